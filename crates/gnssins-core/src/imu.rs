@@ -1,0 +1,122 @@
+//! IMU samples: angular and velocity increments over the interval ending at the time stamp.
+
+use crate::CoreError;
+use nalgebra::Vector3;
+
+/// Number of values in one IMU row: time, `dtheta_b` (3), `dv_b` (3) — the KF-GINS order.
+pub const IMU_ROW_LEN: usize = 7;
+
+/// One IMU sample: the increments over `(t_previous, time]` in the body frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuSample {
+    /// End of the sample interval (s, GPS time).
+    pub time: f64,
+    /// Angular increment `integral of omega_ib_b dt` (rad).
+    pub dtheta_b: Vector3<f64>,
+    /// Velocity increment `integral of f_b dt` (m/s).
+    pub dv_b: Vector3<f64>,
+}
+
+impl ImuSample {
+    /// The sample as a row in the KF-GINS order `[t, dtheta x y z, dv x y z]`.
+    pub fn to_row(&self) -> [f64; IMU_ROW_LEN] {
+        [
+            self.time,
+            self.dtheta_b.x,
+            self.dtheta_b.y,
+            self.dtheta_b.z,
+            self.dv_b.x,
+            self.dv_b.y,
+            self.dv_b.z,
+        ]
+    }
+}
+
+const ROW_FIELDS: [&str; IMU_ROW_LEN] = [
+    "time", "dtheta_x", "dtheta_y", "dtheta_z", "dv_x", "dv_y", "dv_z",
+];
+
+/// Checks a flat row-major `(n, 7)` array `[t, dtheta xyz, dv xyz]` and turns it into
+/// samples: every value finite, time strictly increasing.
+///
+/// # Errors
+/// [`CoreError::BadShape`], [`CoreError::NonFinite`] or [`CoreError::NonIncreasingTime`]
+/// naming the first offending row.
+pub fn samples_from_rows(rows: &[f64]) -> Result<Vec<ImuSample>, CoreError> {
+    if rows.len() % IMU_ROW_LEN != 0 {
+        return Err(CoreError::BadShape {
+            name: "imu",
+            columns: IMU_ROW_LEN,
+            found: rows.len(),
+        });
+    }
+    let mut out = Vec::with_capacity(rows.len() / IMU_ROW_LEN);
+    for (index, r) in rows.chunks_exact(IMU_ROW_LEN).enumerate() {
+        if let Some(k) = r.iter().position(|x| !x.is_finite()) {
+            return Err(CoreError::NonFinite {
+                name: "imu",
+                index,
+                field: ROW_FIELDS[k],
+            });
+        }
+        if let Some(prev) = out.last().map(|s: &ImuSample| s.time) {
+            if r[0] <= prev {
+                return Err(CoreError::NonIncreasingTime {
+                    name: "imu",
+                    index,
+                    previous: prev,
+                    current: r[0],
+                });
+            }
+        }
+        out.push(ImuSample {
+            time: r[0],
+            dtheta_b: Vector3::new(r[1], r[2], r[3]),
+            dv_b: Vector3::new(r[4], r[5], r[6]),
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn good_rows_convert() {
+        let rows = [0.0, 1., 2., 3., 4., 5., 6., 0.01, 1., 1., 1., 1., 1., 1.];
+        let s = samples_from_rows(&rows).unwrap();
+        assert_eq!(s.len(), 2);
+        assert_eq!(s[1].to_row(), [0.01, 1., 1., 1., 1., 1., 1.]);
+    }
+
+    #[test]
+    fn bad_shape_is_refused() {
+        let e = samples_from_rows(&[0.0; 8]).unwrap_err();
+        assert!(matches!(e, CoreError::BadShape { found: 8, .. }));
+    }
+
+    #[test]
+    fn non_finite_names_row_and_field() {
+        let mut rows = [0.0; 14];
+        rows[7] = 1.0;
+        rows[12] = f64::NAN;
+        let e = samples_from_rows(&rows).unwrap_err();
+        assert_eq!(
+            e,
+            CoreError::NonFinite {
+                name: "imu",
+                index: 1,
+                field: "dv_y"
+            }
+        );
+    }
+
+    #[test]
+    fn non_increasing_time_is_refused() {
+        let rows = [1.0, 0., 0., 0., 0., 0., 0., 1.0, 0., 0., 0., 0., 0., 0.];
+        let e = samples_from_rows(&rows).unwrap_err();
+        assert!(matches!(e, CoreError::NonIncreasingTime { index: 1, .. }));
+        assert!(e.to_string().contains("index 1"));
+    }
+}

@@ -1,0 +1,26 @@
+//! # gnssins-core
+//!
+//! The numerical core of gnssins: WGS84 earth model, attitude parameterisations,
+//! strapdown mechanization in the local-level NED frame, and a flight simulator whose
+//! truth is exact. Pure Rust on fixed-size nalgebra types: no Python, no I/O, no printing.
+//!
+//! ## Conventions
+//!
+//! * Frames: `i` inertial, `e` earth-fixed (WGS84 ECEF), `n` local level
+//!   North-East-Down, `b` body Forward-Right-Down.
+//! * A vector quantity in frame `a` is `name_a` (`v_n`, `f_b`); a rotation that maps
+//!   frame `b` to frame `a` is `c_ab` / `q_ab`, so that `x_a = c_ab * x_b`; the rate of
+//!   frame `b` relative to `a`, resolved in `c`, is `omega_ab_c`.
+//! * SI without exception: rad, m, m/s, s — latitude and longitude too.
+//! * Time: GPS seconds (of week or continuous). An IMU sample's increments cover the
+//!   interval that ends at its time stamp.
+#![deny(missing_docs)]
+
+pub mod attitude;
+pub mod earth;
+pub mod error;
+pub mod imu;
+pub mod mechanization;
+pub mod sim;
+
+pub use error::CoreError;

@@ -1,0 +1,418 @@
+//! Flight profiles as smooth, analytic functions of time.
+//!
+//! Every channel (speed, heading rate, climb rate, attitude offsets) is a sum of steps
+//! shaped by the septic smoothstep `S(u) = 35u^4 - 84u^5 + 70u^6 - 20u^7`, whose first
+//! three derivatives vanish at both ends: speed, heading and height are C^3, so
+//! accelerations and angular rates are smooth and the IMU increments can be integrated
+//! to machine precision by Gauss-Legendre quadrature. Heading and height are the exact
+//! integrals of the heading-rate and climb-rate channels (piecewise polynomials).
+
+use crate::CoreError;
+use nalgebra::Vector3;
+
+/// Coefficients of a piecewise polynomial segment: degree up to 8 (an integrated septic).
+const NCOEF: usize = 9;
+/// Septic smoothstep `S(u) = sum SMOOTHSTEP[i] u^i`, C^3 at both ends.
+const SMOOTHSTEP: [f64; 8] = [0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0];
+/// Peak of `S'(u)` (at u = 1/2): the peak rate of a step is `SMOOTHSTEP_PEAK_SLOPE * delta / T`.
+pub const SMOOTHSTEP_PEAK_SLOPE: f64 = 35.0 / 16.0;
+
+/// Standard gravity (m/s^2), BIPM SI Brochure (9th ed.), used only to shape the profile
+/// (bank of a coordinated turn, pitch while accelerating), never in navigation.
+pub const STANDARD_GRAVITY: f64 = 9.806_65;
+
+/// A C^3 piecewise polynomial of time with value and first two derivatives.
+#[derive(Debug, Clone)]
+pub struct PiecewisePoly {
+    starts: Vec<f64>,
+    coeffs: Vec<[f64; NCOEF]>,
+}
+
+impl PiecewisePoly {
+    /// A constant.
+    pub fn constant(value: f64) -> Self {
+        let mut c = [0.0; NCOEF];
+        c[0] = value;
+        Self {
+            starts: vec![f64::NEG_INFINITY],
+            coeffs: vec![c],
+        }
+    }
+
+    /// Value and first two derivatives at `t`.
+    #[inline]
+    pub fn eval(&self, t: f64) -> [f64; 3] {
+        let j = self.starts.partition_point(|&s| s <= t).saturating_sub(1);
+        self.eval_segment(j, t)
+    }
+
+    /// Segment `j` evaluated at `t`. Segment 0 starts at minus infinity and is at most
+    /// linear, in `t` itself; the others are polynomials in `t - start`.
+    #[inline]
+    fn eval_segment(&self, j: usize, t: f64) -> [f64; 3] {
+        let c = &self.coeffs[j];
+        if j == 0 {
+            return [c[0] + c[1] * t, c[1], 0.0];
+        }
+        let tau = t - self.starts[j];
+        let (mut v, mut d1, mut d2) = (0.0, 0.0, 0.0);
+        for &ci in c.iter().rev() {
+            d2 = d2 * tau + 2.0 * d1;
+            d1 = d1 * tau + v;
+            v = v * tau + ci;
+        }
+        [v, d1, d2]
+    }
+
+    fn last_start(&self) -> f64 {
+        *self.starts.last().unwrap_or(&f64::NEG_INFINITY)
+    }
+
+    /// Adds a smooth step of size `delta` from `start` over `duration` (s). Steps of one
+    /// channel must not overlap and must come in time order; only a constant (not a
+    /// linear) tail can take a step.
+    pub fn step(mut self, start: f64, duration: f64, delta: f64) -> Result<Self, CoreError> {
+        if duration <= 0.0 || start < self.last_start() {
+            return Err(CoreError::InvalidParameter {
+                name: "profile",
+                reason: format!("step at {start} s over {duration} s overlaps the previous one"),
+            });
+        }
+        let [v0, slope, _] = self.eval(start);
+        if slope != 0.0 {
+            return Err(CoreError::InvalidParameter {
+                name: "profile",
+                reason: "a step needs a constant channel".into(),
+            });
+        }
+        let mut c = [0.0; NCOEF];
+        for (i, s) in SMOOTHSTEP.iter().enumerate() {
+            c[i] = delta * s / duration.powi(i as i32);
+        }
+        c[0] += v0;
+        self.starts.push(start);
+        self.coeffs.push(c);
+        let mut tail = [0.0; NCOEF];
+        tail[0] = v0 + delta;
+        self.starts.push(start + duration);
+        self.coeffs.push(tail);
+        Ok(self)
+    }
+
+    /// The integral of this channel over time, equal to `initial` at `t0`.
+    pub fn integrate(&self, t0: f64, initial: f64) -> Self {
+        // Integral segment by segment, continuous at each segment start; the leading
+        // segment (from -inf) is constant, so its integral is linear in t.
+        let mut out = Self {
+            starts: self.starts.clone(),
+            coeffs: Vec::with_capacity(self.coeffs.len()),
+        };
+        let c0 = self.coeffs[0][0];
+        let mut lead = [0.0; NCOEF];
+        lead[1] = c0;
+        lead[0] = initial - c0 * t0;
+        out.coeffs.push(lead);
+        for j in 1..self.coeffs.len() {
+            let mut c = [0.0; NCOEF];
+            for i in 0..NCOEF - 1 {
+                c[i + 1] = self.coeffs[j][i] / (i as f64 + 1.0);
+            }
+            debug_assert!(self.coeffs[j][NCOEF - 1] == 0.0, "integral would exceed degree 8");
+            // Continuity: the integral's value where the previous segment ends.
+            c[0] = out.eval_segment(j - 1, self.starts[j])[0];
+            out.coeffs.push(c);
+        }
+        out
+    }
+}
+
+/// Parameters of the helicopter survey flight (SI units).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurveyProfileConfig {
+    /// Length of the whole flight, rest periods included (s).
+    pub duration_s: f64,
+    /// Rest on the ground at the start and at the end (s).
+    pub rest_s: f64,
+    /// Ground speed along the survey lines (m/s).
+    pub speed_mps: f64,
+    /// Peak bank angle in the 180-degree turns (rad).
+    pub bank_rad: f64,
+    /// Flying height above the take-off point (m).
+    pub survey_height_m: f64,
+    /// Nominal duration of one straight survey line (s); adjusted so that the lines fill
+    /// the flight exactly.
+    pub line_s: f64,
+    /// Heading on the ground and along the first line (rad).
+    pub initial_heading_rad: f64,
+    /// Roll and pitch while parked before take-off (rad).
+    pub ground_roll_rad: f64,
+    /// Pitch while parked before take-off (rad).
+    pub ground_pitch_rad: f64,
+}
+
+impl Default for SurveyProfileConfig {
+    fn default() -> Self {
+        Self {
+            duration_s: 7200.0,
+            rest_s: 600.0,
+            speed_mps: 50.0,
+            bank_rad: 25f64.to_radians(),
+            survey_height_m: 300.0,
+            line_s: 300.0,
+            initial_heading_rad: 20f64.to_radians(),
+            ground_roll_rad: 0.4f64.to_radians(),
+            ground_pitch_rad: 1.5f64.to_radians(),
+        }
+    }
+}
+
+/// Lift-off: vertical climb to hover height (m) at this climb rate (m/s).
+const HOVER_HEIGHT_M: f64 = 20.0;
+const HOVER_CLIMB_RATE_MPS: f64 = 2.0;
+/// Climb and descent rate between hover and survey height (m/s).
+const CRUISE_CLIMB_RATE_MPS: f64 = 5.0;
+/// Duration of a climb-rate step, of an attitude-offset step (s).
+const CLIMB_STEP_S: f64 = 4.0;
+const ATTITUDE_STEP_S: f64 = 4.0;
+/// Duration of the acceleration to (and deceleration from) survey speed (s).
+const SPEED_STEP_S: f64 = 60.0;
+/// Duration of the roll-in and roll-out of a turn (s).
+const TURN_ROLL_S: f64 = 8.0;
+/// Time from the end of the rest to the first survey line, and from the last line to the
+/// start of the final rest (s). Checked in `SurveyProfile::new`.
+const TAKEOFF_S: f64 = 90.0;
+const LANDING_S: f64 = 90.0;
+/// Shortest survey line the profile accepts (s).
+const MIN_LINE_S: f64 = 10.0;
+/// Roll and pitch the helicopter settles to after landing, minus those before take-off
+/// (rad): the final rest differs from the first, as on a real apron.
+const LANDING_ATTITUDE_CHANGE_RAD: [f64; 2] = [-0.0105, -0.0087];
+
+/// Kinematics of the profile at one time, relative to the take-off point.
+#[derive(Debug, Clone, Copy)]
+pub struct Kinematics {
+    /// Velocity in NED (m/s).
+    pub v_n: Vector3<f64>,
+    /// Time derivative of `v_n` in the n frame (m/s^2).
+    pub a_n: Vector3<f64>,
+    /// Height above the take-off point (m).
+    pub height_rel: f64,
+    /// ZYX Euler angles `[roll, pitch, heading]` (rad), heading not wrapped.
+    pub euler: Vector3<f64>,
+    /// Time derivatives of the Euler angles (rad/s).
+    pub euler_rate: Vector3<f64>,
+}
+
+/// The helicopter survey flight: rest, lift-off, climb and acceleration, straight lines
+/// joined by alternating 180-degree turns, deceleration and descent, landing, rest.
+#[derive(Debug, Clone)]
+pub struct SurveyProfile {
+    speed: PiecewisePoly,
+    heading: PiecewisePoly,
+    height: PiecewisePoly,
+    roll_offset: PiecewisePoly,
+    pitch_offset: PiecewisePoly,
+    /// The configuration it was built from.
+    pub config: SurveyProfileConfig,
+    /// Start and end of every straight survey line (s from the profile start).
+    pub lines: Vec<(f64, f64)>,
+}
+
+impl SurveyProfile {
+    /// Builds the profile; refuses durations too short for take-off, one line and landing.
+    pub fn new(cfg: &SurveyProfileConfig) -> Result<Self, CoreError> {
+        let bad = |name: &'static str, reason: String| Err(CoreError::InvalidParameter { name, reason });
+        if !(cfg.speed_mps > 0.0 && cfg.speed_mps.is_finite()) {
+            return bad("speed_mps", format!("must be positive, got {}", cfg.speed_mps));
+        }
+        if !(cfg.bank_rad > 0.0 && cfg.bank_rad < 60f64.to_radians()) {
+            return bad("bank", "must be between 0 and 60 deg".into());
+        }
+        if !(cfg.rest_s >= 0.0) {
+            return bad("rest_s", format!("must not be negative, got {}", cfg.rest_s));
+        }
+        if !(cfg.survey_height_m > HOVER_HEIGHT_M + 2.0 * CRUISE_CLIMB_RATE_MPS * CLIMB_STEP_S) {
+            return bad("survey_height_m", format!("must exceed {} m", HOVER_HEIGHT_M + 40.0));
+        }
+        if !(cfg.line_s >= MIN_LINE_S) {
+            return bad("line_s", format!("must be at least {MIN_LINE_S} s"));
+        }
+        let turn_rate = STANDARD_GRAVITY * cfg.bank_rad.tan() / cfg.speed_mps;
+        // Heading change of a turn = rate * (hold + roll step) = pi.
+        let turn_hold = std::f64::consts::PI / turn_rate - TURN_ROLL_S;
+        if turn_hold < 0.0 {
+            return bad("bank", "turns too tight for the roll-in time".into());
+        }
+        let turn_s = turn_hold + 2.0 * TURN_ROLL_S;
+        let survey = cfg.duration_s - 2.0 * cfg.rest_s - TAKEOFF_S - LANDING_S;
+        let n_lines = (((survey + turn_s) / (cfg.line_s + turn_s)).round() as usize).max(1);
+        let line = (survey - (n_lines as f64 - 1.0) * turn_s) / n_lines as f64;
+        if !(line >= MIN_LINE_S) {
+            let min = 2.0 * cfg.rest_s + TAKEOFF_S + LANDING_S + MIN_LINE_S;
+            return bad("duration_s", format!("{} s is too short for this profile: at least {min} s", cfg.duration_s));
+        }
+
+        let t0 = cfg.rest_s;
+        // Lift-off and hover climb, attitude from parked to flying trim.
+        let hover_climb_s = HOVER_HEIGHT_M / HOVER_CLIMB_RATE_MPS;
+        let cruise_climb_s = (cfg.survey_height_m - HOVER_HEIGHT_M) / CRUISE_CLIMB_RATE_MPS;
+        let accel_start = t0 + 20.0;
+        let first_line = t0 + TAKEOFF_S;
+        debug_assert!(accel_start + SPEED_STEP_S <= first_line);
+        debug_assert!(accel_start + cruise_climb_s + CLIMB_STEP_S <= first_line + 1e9);
+        let mut climb = PiecewisePoly::constant(0.0)
+            .step(t0, CLIMB_STEP_S, HOVER_CLIMB_RATE_MPS)?
+            .step(t0 + hover_climb_s, CLIMB_STEP_S, -HOVER_CLIMB_RATE_MPS)?
+            .step(accel_start, CLIMB_STEP_S, CRUISE_CLIMB_RATE_MPS)?
+            .step(accel_start + cruise_climb_s, CLIMB_STEP_S, -CRUISE_CLIMB_RATE_MPS)?;
+        let mut speed = PiecewisePoly::constant(0.0).step(accel_start, SPEED_STEP_S, cfg.speed_mps)?;
+        let mut roll_offset = PiecewisePoly::constant(cfg.ground_roll_rad).step(t0, ATTITUDE_STEP_S, -cfg.ground_roll_rad)?;
+        let mut pitch_offset = PiecewisePoly::constant(cfg.ground_pitch_rad).step(t0, ATTITUDE_STEP_S, -cfg.ground_pitch_rad)?;
+
+        // Lines and turns, alternating left and right: a lawn-mower pattern.
+        let mut turn_rate_ch = PiecewisePoly::constant(0.0);
+        let mut lines = Vec::with_capacity(n_lines);
+        let mut t = first_line;
+        for i in 0..n_lines {
+            lines.push((t, t + line));
+            t += line;
+            if i + 1 < n_lines {
+                let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+                turn_rate_ch = turn_rate_ch
+                    .step(t, TURN_ROLL_S, sign * turn_rate)?
+                    .step(t + turn_hold + TURN_ROLL_S, TURN_ROLL_S, -sign * turn_rate)?;
+                t += turn_s;
+            }
+        }
+        // Deceleration, descent, hover descent, touch-down, settle.
+        let td = t;
+        speed = speed.step(td, SPEED_STEP_S, -cfg.speed_mps)?;
+        climb = climb
+            .step(td, CLIMB_STEP_S, -CRUISE_CLIMB_RATE_MPS)?
+            .step(td + cruise_climb_s, CLIMB_STEP_S, CRUISE_CLIMB_RATE_MPS)?;
+        let hover_down = td + cruise_climb_s + CLIMB_STEP_S + 6.0;
+        climb = climb
+            .step(hover_down, CLIMB_STEP_S, -HOVER_CLIMB_RATE_MPS)?
+            .step(hover_down + hover_climb_s, CLIMB_STEP_S, HOVER_CLIMB_RATE_MPS)?;
+        let touch_down = hover_down + hover_climb_s + CLIMB_STEP_S;
+        if touch_down + ATTITUDE_STEP_S > td + LANDING_S {
+            return bad("survey_height_m", "too high for the landing phase".into());
+        }
+        roll_offset = roll_offset.step(touch_down, ATTITUDE_STEP_S, cfg.ground_roll_rad + LANDING_ATTITUDE_CHANGE_RAD[0])?;
+        pitch_offset = pitch_offset.step(touch_down, ATTITUDE_STEP_S, cfg.ground_pitch_rad + LANDING_ATTITUDE_CHANGE_RAD[1])?;
+
+        Ok(Self {
+            heading: turn_rate_ch.integrate(0.0, cfg.initial_heading_rad),
+            height: climb.integrate(0.0, 0.0),
+            speed,
+            roll_offset,
+            pitch_offset,
+            config: cfg.clone(),
+            lines,
+        })
+    }
+
+    /// Kinematics at profile time `t` (s from the profile start).
+    #[inline]
+    pub fn kinematics(&self, t: f64) -> Kinematics {
+        let g0 = STANDARD_GRAVITY;
+        let [v, dv, ddv] = self.speed.eval(t);
+        let [psi, dpsi, ddpsi] = self.heading.eval(t);
+        let [h, dh, ddh] = self.height.eval(t);
+        let [r0, dr0, _] = self.roll_offset.eval(t);
+        let [p0, dp0, _] = self.pitch_offset.eval(t);
+        let (sp, cp) = psi.sin_cos();
+        let v_n = Vector3::new(v * cp, v * sp, -dh);
+        let a_n = Vector3::new(dv * cp - v * dpsi * sp, dv * sp + v * dpsi * cp, -ddh);
+        // Coordinated turn: tan(bank) = v psi' / g0. Nose down while accelerating:
+        // tan(pitch) = -v' / g0.
+        let x = v * dpsi / g0;
+        let roll = r0 + x.atan();
+        let droll = dr0 + (dv * dpsi + v * ddpsi) / g0 / (1.0 + x * x);
+        let y = dv / g0;
+        let pitch = p0 - y.atan();
+        let dpitch = dp0 - ddv / g0 / (1.0 + y * y);
+        Kinematics {
+            v_n,
+            a_n,
+            height_rel: h,
+            euler: Vector3::new(roll, pitch, psi),
+            euler_rate: Vector3::new(droll, dpitch, dpsi),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_is_smooth_and_reaches_its_target() {
+        let p = PiecewisePoly::constant(1.0).step(10.0, 4.0, 2.0).unwrap();
+        assert_eq!(p.eval(0.0), [1.0, 0.0, 0.0]);
+        assert!((p.eval(12.0)[0] - 2.0).abs() < 1e-12);
+        assert!((p.eval(12.0)[1] - SMOOTHSTEP_PEAK_SLOPE * 2.0 / 4.0).abs() < 1e-12);
+        let end = p.eval(14.0);
+        assert!((end[0] - 3.0).abs() < 1e-12 && end[1].abs() < 1e-12 && end[2].abs() < 1e-12);
+        let before = p.eval(14.0 - 1e-9);
+        assert!((before[0] - 3.0).abs() < 1e-9 && before[1].abs() < 1e-9);
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let p = PiecewisePoly::constant(0.0).step(1.0, 3.0, 5.0).unwrap().integrate(0.0, 2.0);
+        for &t in &[-1.0, 0.5, 1.7, 2.5, 3.9, 6.0] {
+            let h = 1e-5;
+            let [v, d1, d2] = p.eval(t);
+            let (vp, vm) = (p.eval(t + h), p.eval(t - h));
+            assert!(((vp[0] - vm[0]) / (2.0 * h) - d1).abs() < 1e-6, "t {t}");
+            assert!(((vp[1] - vm[1]) / (2.0 * h) - d2).abs() < 1e-6, "t {t}");
+            assert!(v.is_finite());
+        }
+        // Integral of a 5-unit step over 3 s, then 5 per second: at t = 6 it is
+        // 2 + 5 * (6 - 1 - 1.5) (the step's centre is at 2.5 s).
+        assert!((p.eval(6.0)[0] - (2.0 + 5.0 * 3.5)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn overlapping_steps_are_refused() {
+        let p = PiecewisePoly::constant(0.0).step(1.0, 3.0, 5.0).unwrap();
+        assert!(p.step(2.0, 1.0, 1.0).is_err());
+    }
+
+    #[test]
+    fn default_profile_shape() {
+        let p = SurveyProfile::new(&SurveyProfileConfig::default()).unwrap();
+        let cfg = &p.config;
+        assert!(p.lines.len() >= 10);
+        let (a, b) = p.lines[0];
+        let k = p.kinematics(0.5 * (a + b));
+        assert!((k.v_n.xy().norm() - cfg.speed_mps).abs() < 1e-9);
+        assert!((k.height_rel - cfg.survey_height_m).abs() < 1e-9);
+        assert!((k.euler.z - cfg.initial_heading_rad).abs() < 1e-12);
+        // Mid-turn: bank close to the configured one, heading turned by 90 deg.
+        let (_, end0) = p.lines[0];
+        let (start1, _) = p.lines[1];
+        let k = p.kinematics(0.5 * (end0 + start1));
+        assert!((k.euler.x - cfg.bank_rad).abs() < 1e-6, "bank {}", k.euler.x.to_degrees());
+        assert!((k.euler.z - cfg.initial_heading_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        // After the turn: reversed heading.
+        let k = p.kinematics(start1 + 1.0);
+        assert!((k.euler.z - cfg.initial_heading_rad - std::f64::consts::PI).abs() < 1e-9);
+        // Back on the ground, at rest, at the end.
+        let k = p.kinematics(cfg.duration_s - 1.0);
+        assert!(k.v_n.norm() < 1e-12 && k.height_rel.abs() < 1e-9);
+        let k = p.kinematics(1.0);
+        assert!((k.euler.y - cfg.ground_pitch_rad).abs() < 1e-15);
+    }
+
+    #[test]
+    fn too_short_a_flight_is_refused() {
+        let cfg = SurveyProfileConfig {
+            duration_s: 100.0,
+            ..Default::default()
+        };
+        let e = SurveyProfile::new(&cfg).unwrap_err();
+        assert!(e.to_string().contains("too short"), "{e}");
+    }
+}
