@@ -1,1 +1,286 @@
-//! placeholder
+//! Thin PyO3 glue over `gnssins-core`: numpy arrays in, numpy arrays out, the core's
+//! typed errors mapped once to `gnssins._core.InputError`. The GIL is released during
+//! the long numerical work. Imported in Python as `gnssins._core`.
+#![deny(missing_docs)]
+
+use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
+use gnssins_core::imu::{samples_from_rows, IMU_ROW_LEN};
+use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
+use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
+use gnssins_core::{earth, CoreError};
+use nalgebra::Vector3;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::create_exception;
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+create_exception!(_core, GnssinsError, PyException, "Base class of every gnssins error.");
+create_exception!(_core, InputError, GnssinsError, "Invalid input: bad array, parameter or file content.");
+
+/// Columns of a navigation-state row: time, lat, lon (rad), height (m), v_n (m/s),
+/// roll, pitch, heading (rad).
+const STATE_ROW_LEN: usize = 10;
+
+fn input_error(e: CoreError) -> PyErr {
+    InputError::new_err(e.to_string())
+}
+
+fn to_array2(py: Python<'_>, data: Vec<f64>, cols: usize) -> PyResult<Bound<'_, PyArray2<f64>>> {
+    let rows = data.len() / cols;
+    let a = Array2::from_shape_vec((rows, cols), data).map_err(|e| InputError::new_err(e.to_string()))?;
+    Ok(a.into_pyarray(py))
+}
+
+fn imu_samples(imu: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<gnssins_core::imu::ImuSample>> {
+    let shape = imu.shape();
+    if shape[1] != IMU_ROW_LEN {
+        return Err(InputError::new_err(format!(
+            "imu: expected an array of shape (n, {IMU_ROW_LEN}), got ({}, {})",
+            shape[0], shape[1]
+        )));
+    }
+    let owned;
+    let flat = match imu.as_slice() {
+        Ok(s) => s,
+        Err(_) => {
+            owned = imu.as_array().iter().copied().collect::<Vec<f64>>();
+            &owned[..]
+        }
+    };
+    samples_from_rows(flat).map_err(input_error)
+}
+
+fn state_from_row(row: &[f64]) -> PyResult<NavState> {
+    if row.len() != STATE_ROW_LEN || row.iter().any(|x| !x.is_finite()) {
+        return Err(InputError::new_err(
+            "initial state: expected 10 finite values (time, lat, lon, height, vn, ve, vd, roll, pitch, heading)",
+        ));
+    }
+    Ok(NavState {
+        time: row[0],
+        lat: row[1],
+        lon: row[2],
+        height: row[3],
+        v_n: Vector3::new(row[4], row[5], row[6]),
+        q_nb: quat_from_euler(&Vector3::new(row[7], row[8], row[9])),
+    })
+}
+
+fn push_state(out: &mut Vec<f64>, s: &NavState) {
+    let e = euler_from_quat(&s.q_nb);
+    out.extend_from_slice(&[s.time, s.lat, s.lon, s.height, s.v_n.x, s.v_n.y, s.v_n.z, e.x, e.y, e.z]);
+}
+
+/// Strapdown navigation over an IMU record (KF-GINS column order, increments in rad and
+/// m/s), from `initial` = (time, lat, lon, height, vn, ve, vd, roll, pitch, heading) in
+/// SI units at the first epoch (or the last with `backward=True`). Returns an (n, 10)
+/// array of states in time order, in the same layout.
+#[pyfunction]
+#[pyo3(signature = (imu, initial, backward = false))]
+fn mechanize<'py>(
+    py: Python<'py>,
+    imu: PyReadonlyArray2<'py, f64>,
+    initial: PyReadonlyArray1<'py, f64>,
+    backward: bool,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let samples = imu_samples(&imu)?;
+    let start = state_from_row(&initial.as_array().to_vec())?;
+    let direction = if backward { Direction::Backward } else { Direction::Forward };
+    let flat = py
+        .detach(|| {
+            let mut states = Vec::new();
+            core_mechanize(&samples, &start, direction, &mut states)?;
+            let mut flat = Vec::with_capacity(states.len() * STATE_ROW_LEN);
+            for s in &states {
+                push_state(&mut flat, s);
+            }
+            Ok::<_, CoreError>(flat)
+        })
+        .map_err(input_error)?;
+    to_array2(py, flat, STATE_ROW_LEN)
+}
+
+/// Parameters of `simulate`, SI units; the Python layer converts user units.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct SimArgs {
+    duration_s: f64,
+    rest_s: f64,
+    speed_mps: f64,
+    bank_rad: f64,
+    survey_height_m: f64,
+    line_s: f64,
+    initial_heading_rad: f64,
+    ground_roll_rad: f64,
+    ground_pitch_rad: f64,
+    lat_rad: f64,
+    lon_rad: f64,
+    height_m: f64,
+    time0_s: f64,
+    imu_rate_hz: f64,
+    imu_time_offset_s: f64,
+    window_start_s: f64,
+    window_end_s: f64,
+    gnss_rate_hz: f64,
+    gnss_sigma_horizontal_m: f64,
+    gnss_sigma_vertical_m: f64,
+    lever_arm_b_m: [f64; 3],
+    outages_s: Vec<(f64, f64)>,
+    outlier_fraction: f64,
+    outlier_min_m: f64,
+    outlier_max_m: f64,
+    gyro: [f64; 5],
+    accel: [f64; 5],
+    seed: u64,
+}
+
+fn triad(p: [f64; 5]) -> TriadErrors {
+    TriadErrors {
+        bias_sd: p[0],
+        gm_beta: p[1],
+        gm_sigma2: p[2],
+        random_walk: p[3],
+        scale_sd: p[4],
+    }
+}
+
+/// Simulates a helicopter survey flight. `config` is a mapping with the fields of the
+/// Python `gnssins.sim.SimConfig.to_core()` (SI units); `gyro` and `accel` are
+/// `[bias_sd, gm_beta, gm_sigma2, random_walk, scale_sd]`. Returns a dict of arrays:
+/// `imu`, `imu_exact` (n, 7); `truth` (n, 10); `gyro_drift`, `accel_bias` (n, 3);
+/// `gnss` (m, 11): time, lat, lon, height, error n/e/u, outlier flag, true antenna
+/// lat, lon, height; `lines` (k, 2); `gyro_bias`, `accel_bias_turn_on`, `gyro_scale`,
+/// `accel_scale` (3,).
+#[pyfunction]
+fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict>> {
+    let c = config;
+    let cfg = sim::SimulationConfig {
+        profile: SurveyProfileConfig {
+            duration_s: c.duration_s,
+            rest_s: c.rest_s,
+            speed_mps: c.speed_mps,
+            bank_rad: c.bank_rad,
+            survey_height_m: c.survey_height_m,
+            line_s: c.line_s,
+            initial_heading_rad: c.initial_heading_rad,
+            ground_roll_rad: c.ground_roll_rad,
+            ground_pitch_rad: c.ground_pitch_rad,
+        },
+        site: Site {
+            lat: c.lat_rad,
+            lon: c.lon_rad,
+            height: c.height_m,
+        },
+        grid: ImuGrid {
+            time0: c.time0_s,
+            rate_hz: c.imu_rate_hz,
+            offset_s: c.imu_time_offset_s,
+            window: (c.window_start_s, c.window_end_s),
+        },
+        gnss_rate_hz: c.gnss_rate_hz,
+        gnss: GnssConfig {
+            sigma_horizontal_m: c.gnss_sigma_horizontal_m,
+            sigma_vertical_m: c.gnss_sigma_vertical_m,
+            lever_arm_b: Vector3::from(c.lever_arm_b_m),
+            outages: c.outages_s,
+            outlier_fraction: c.outlier_fraction,
+            outlier_range_m: (c.outlier_min_m, c.outlier_max_m),
+        },
+        errors: SensorErrors {
+            gyro: triad(c.gyro),
+            accel: triad(c.accel),
+        },
+        seed: c.seed,
+    };
+    let s = py.detach(|| sim::simulate(&cfg)).map_err(input_error)?;
+    let d = PyDict::new(py);
+    let rows = |v: &[gnssins_core::imu::ImuSample]| v.iter().flat_map(|x| x.to_row()).collect::<Vec<f64>>();
+    d.set_item("imu", to_array2(py, rows(&s.imu), IMU_ROW_LEN)?)?;
+    d.set_item("imu_exact", to_array2(py, rows(&s.exact_imu), IMU_ROW_LEN)?)?;
+    let mut truth = Vec::with_capacity(s.truth.len() * STATE_ROW_LEN);
+    for t in &s.truth {
+        truth.extend_from_slice(&[t.time, t.lat, t.lon, t.height, t.v_n.x, t.v_n.y, t.v_n.z, t.euler.x, t.euler.y, t.euler.z]);
+    }
+    d.set_item("truth", to_array2(py, truth, STATE_ROW_LEN)?)?;
+    let vec3s = |v: &[Vector3<f64>]| v.iter().flat_map(|x| [x.x, x.y, x.z]).collect::<Vec<f64>>();
+    d.set_item("gyro_drift", to_array2(py, vec3s(&s.sensor_truth.gyro_drift_series), 3)?)?;
+    d.set_item("accel_bias", to_array2(py, vec3s(&s.sensor_truth.accel_bias_series), 3)?)?;
+    let gnss: Vec<f64> = s
+        .gnss
+        .iter()
+        .flat_map(|g| {
+            [
+                g.time,
+                g.lat,
+                g.lon,
+                g.height,
+                g.error_neu.x,
+                g.error_neu.y,
+                g.error_neu.z,
+                if g.outlier { 1.0 } else { 0.0 },
+                g.truth.0,
+                g.truth.1,
+                g.truth.2,
+            ]
+        })
+        .collect();
+    d.set_item("gnss", to_array2(py, gnss, 11)?)?;
+    let t0 = c.time0_s;
+    let lines: Vec<f64> = s.profile.lines.iter().flat_map(|(a, b)| [t0 + a, t0 + b]).collect();
+    d.set_item("lines", to_array2(py, lines, 2)?)?;
+    let st = &s.sensor_truth;
+    for (name, v) in [
+        ("gyro_bias", st.gyro_bias_b),
+        ("accel_bias_turn_on", st.accel_bias_b),
+        ("gyro_scale", st.gyro_scale),
+        ("accel_scale", st.accel_scale),
+    ] {
+        d.set_item(name, PyArray1::from_slice(py, v.as_slice()))?;
+    }
+    Ok(d)
+}
+
+/// Meridian and prime-vertical radii of curvature (m) for an array of latitudes (rad).
+#[pyfunction]
+fn radii<'py>(py: Python<'py>, lat: PyReadonlyArray1<'py, f64>) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+    let (m, n): (Vec<f64>, Vec<f64>) = lat.as_array().iter().map(|&l| earth::radii(l)).unzip();
+    (PyArray1::from_vec(py, m), PyArray1::from_vec(py, n))
+}
+
+/// Normal gravity (m/s^2) at latitude `lat` (rad) and ellipsoidal height `height` (m).
+#[pyfunction]
+fn normal_gravity(lat: f64, height: f64) -> f64 {
+    earth::normal_gravity(lat, height)
+}
+
+/// ECEF coordinates (m) of geodetic latitude, longitude (rad) and height (m).
+#[pyfunction]
+fn geodetic_to_ecef(lat: f64, lon: f64, height: f64) -> (f64, f64, f64) {
+    let r = earth::geodetic_to_ecef(lat, lon, height);
+    (r.x, r.y, r.z)
+}
+
+/// Geodetic latitude, longitude (rad) and height (m) of ECEF coordinates (m).
+#[pyfunction]
+fn ecef_to_geodetic(x: f64, y: f64, z: f64) -> (f64, f64, f64) {
+    earth::ecef_to_geodetic(&Vector3::new(x, y, z))
+}
+
+/// The private extension module `gnssins._core`.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("GnssinsError", m.py().get_type::<GnssinsError>())?;
+    m.add("InputError", m.py().get_type::<InputError>())?;
+    m.add("WGS84_A", earth::WGS84_A)?;
+    m.add("WGS84_F", earth::WGS84_F)?;
+    m.add("OMEGA_IE", earth::OMEGA_IE)?;
+    m.add_function(wrap_pyfunction!(mechanize, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(radii, m)?)?;
+    m.add_function(wrap_pyfunction!(normal_gravity, m)?)?;
+    m.add_function(wrap_pyfunction!(geodetic_to_ecef, m)?)?;
+    m.add_function(wrap_pyfunction!(ecef_to_geodetic, m)?)?;
+    Ok(())
+}

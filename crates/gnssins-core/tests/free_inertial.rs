@@ -1,0 +1,99 @@
+//! Acceptance of the mechanization on the simulator's error-free data: free-inertial
+//! navigation over 600 s of the default flight (take-off, climb, a survey line and a
+//! turn) from the true initial state, forward and backward, at 1000 Hz and 200 Hz.
+
+use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
+use gnssins_core::earth::radii;
+use gnssins_core::mechanization::{mechanize, Direction, NavState};
+use gnssins_core::sim::trajectory::simulate_exact;
+use gnssins_core::sim::{ImuGrid, Site, SurveyProfile, SurveyProfileConfig, TruthState};
+
+const MGON_PER_RAD: f64 = 200_000.0 / std::f64::consts::PI;
+
+fn nav_state(t: &TruthState) -> NavState {
+    NavState {
+        time: t.time,
+        lat: t.lat,
+        lon: t.lon,
+        height: t.height,
+        v_n: t.v_n,
+        q_nb: quat_from_euler(&t.euler),
+    }
+}
+
+struct MaxErrors {
+    position_m: f64,
+    velocity_mps: f64,
+    attitude_mgon: f64,
+}
+
+fn max_errors(nav: &[NavState], truth: &[TruthState]) -> MaxErrors {
+    let mut e = MaxErrors {
+        position_m: 0.0,
+        velocity_mps: 0.0,
+        attitude_mgon: 0.0,
+    };
+    for (s, t) in nav.iter().zip(truth) {
+        assert_eq!(s.time, t.time);
+        let (m, n) = radii(t.lat);
+        let dn = (s.lat - t.lat) * (m + t.height);
+        let de = (s.lon - t.lon) * (n + t.height) * t.lat.cos();
+        let dd = t.height - s.height;
+        e.position_m = e.position_m.max((dn * dn + de * de + dd * dd).sqrt());
+        e.velocity_mps = e.velocity_mps.max((s.v_n - t.v_n).norm());
+        e.attitude_mgon = e.attitude_mgon.max(s.q_nb.angle_to(&quat_from_euler(&t.euler)) * MGON_PER_RAD);
+    }
+    e
+}
+
+fn run(rate_hz: f64) {
+    let profile = SurveyProfile::new(&SurveyProfileConfig::default()).unwrap();
+    let (first_line_start, first_line_end) = profile.lines[0];
+    let (second_line_start, _) = profile.lines[1];
+    let rest = profile.config.rest_s;
+    // 600 s from shortly before take-off, through the first line and the first turn.
+    let window = (rest - 40.0, rest + 560.0);
+    assert!(window.0 < rest && first_line_start > window.0 && second_line_start < window.1);
+    assert!(first_line_end < window.1);
+    let site = Site {
+        lat: 48.2f64.to_radians(),
+        lon: 16.37f64.to_radians(),
+        height: 180.0,
+    };
+    let grid = ImuGrid {
+        time0: 345_600.0,
+        rate_hz,
+        offset_s: 0.37 / rate_hz,
+        window,
+    };
+    let rec = simulate_exact(&profile, &site, &grid, &[]).unwrap();
+    let mut fwd = Vec::new();
+    mechanize(&rec.imu, &nav_state(&rec.truth[0]), Direction::Forward, &mut fwd).unwrap();
+    let e = max_errors(&fwd, &rec.truth);
+    println!(
+        "{rate_hz} Hz forward: position {:.2e} m, velocity {:.2e} m/s, attitude {:.2e} mgon",
+        e.position_m, e.velocity_mps, e.attitude_mgon
+    );
+    assert!(e.position_m <= 0.02 && e.velocity_mps <= 1e-3 && e.attitude_mgon <= 0.05);
+
+    let mut bwd = Vec::new();
+    mechanize(&rec.imu, &nav_state(rec.truth.last().unwrap()), Direction::Backward, &mut bwd).unwrap();
+    let e = max_errors(&bwd, &rec.truth);
+    println!(
+        "{rate_hz} Hz backward: position {:.2e} m, velocity {:.2e} m/s, attitude {:.2e} mgon",
+        e.position_m, e.velocity_mps, e.attitude_mgon
+    );
+    assert!(e.position_m <= 0.02 && e.velocity_mps <= 1e-3 && e.attitude_mgon <= 0.05);
+    let h0 = euler_from_quat(&bwd[0].q_nb).z;
+    assert!((h0 - rec.truth[0].euler.z).abs() < 1e-6);
+}
+
+#[test]
+fn free_inertial_600_s_at_1000_hz() {
+    run(1000.0);
+}
+
+#[test]
+fn free_inertial_600_s_at_200_hz() {
+    run(200.0);
+}

@@ -1,0 +1,1 @@
+from gnssins._core import *  # noqa
