@@ -1,0 +1,7 @@
+"""``python -m gnssins``: the command line."""
+
+import sys
+
+from gnssins.cli import main
+
+sys.exit(main())

@@ -1,0 +1,167 @@
+"""The ``gnssins`` command line.
+
+Exit status: 0 success, 1 bad input (a one-line message naming the file, line or field),
+2 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from gnssins.errors import GnssinsError
+from gnssins.sim import IMU_FORMATS, SimConfig, load_sim_config, simulate, write_simulation
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 1
+EXIT_INTERNAL = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are bad input: one line, exit status 1."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _positive(text: str) -> float:
+    v = float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return v
+
+
+#: simulate's flags that set one SimConfig field each: flag -> (field, type, help).
+_SIM_FLAGS: dict[str, tuple[str, type, str]] = {
+    "--duration": ("duration_s", float, "flight length incl. rest, s (default 7200)"),
+    "--rest": ("rest_s", float, "rest on the ground at each end, s (default 600)"),
+    "--imu-rate": ("imu_rate_hz", float, "IMU rate, Hz (default 1000)"),
+    "--gnss-rate": ("gnss_rate_hz", float, "GNSS rate, Hz (default 5)"),
+    "--seed": ("seed", int, "seed of all random draws (default 1)"),
+    "--lat": ("lat_deg", float, "take-off latitude, deg (default 48.2)"),
+    "--lon": ("lon_deg", float, "take-off longitude, deg (default 16.37)"),
+    "--height": ("height_m", float, "take-off ellipsoidal height, m (default 180)"),
+    "--speed": ("speed_mps", float, "survey speed, m/s (default 50)"),
+    "--bank": ("bank_deg", float, "bank in the turns, deg (default 25)"),
+    "--line-duration": ("line_s", float, "nominal survey line duration, s (default 300)"),
+    "--gnss-sigma-h": ("gnss_sigma_horizontal_m", float, "GNSS noise per horizontal axis, m"),
+    "--gnss-sigma-v": ("gnss_sigma_vertical_m", float, "GNSS vertical noise, m"),
+    "--outlier-fraction": ("outlier_fraction", float, "fraction of GNSS outliers 0..1"),
+    "--window-start": ("window_start_s", float, "simulate from this time, s from the start"),
+    "--window-end": ("window_end_s", float, "simulate up to this time, s from the start"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of all sub-commands."""
+    p = _Parser(prog="gnssins", description="Open GNSS/IMU integration for precise trajectories.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    demo = sub.add_parser(
+        "demo",
+        help="simulate a helicopter flight, navigate it, compare with truth",
+        description="Simulate a short helicopter survey flight, navigate it free-inertial "
+        "from the true initial state and print the drift against the exact truth.",
+    )
+    demo.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
+    demo.add_argument("--duration", type=_positive, default=1200.0, help="flight length, s")
+    demo.add_argument("--imu-rate", type=_positive, default=1000.0, help="IMU rate, Hz")
+    demo.add_argument("--seed", type=int, default=1, help="seed of the random draws")
+
+    s = sub.add_parser(
+        "simulate",
+        help="simulate a helicopter survey flight with exact truth",
+        description="Simulate a helicopter survey flight: exact truth, IMU increments with "
+        "sensor errors, GNSS positions; writes IMU, GNSS, truth and parameter files.",
+    )
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--config", help="JSON file of parameters (e.g. a simulation.json)")
+    for flag, (name, typ, text) in _SIM_FLAGS.items():
+        s.add_argument(flag, dest=name, type=typ, default=None, help=text)
+    s.add_argument(
+        "--lever-arm",
+        nargs=3,
+        type=float,
+        metavar=("X", "Y", "Z"),
+        help="IMU to antenna in the body frame (forward, right, down), m",
+    )
+    s.add_argument(
+        "--outage",
+        nargs=2,
+        type=float,
+        action="append",
+        metavar=("START", "END"),
+        help="GNSS outage window, s from the start (repeatable)",
+    )
+    s.add_argument("--error-free", action="store_true", help="no IMU sensor errors")
+    s.add_argument(
+        "--imu-format", choices=IMU_FORMATS, default="both", help="IMU file format(s)"
+    )
+    s.add_argument(
+        "--truth-rate",
+        type=_positive,
+        default=100.0,
+        help="rate of truth.csv, Hz (truth.npz has every IMU epoch; default 100)",
+    )
+    return p
+
+
+def _cmd_demo(a: argparse.Namespace) -> int:
+    from gnssins.demo import run_demo
+
+    print(run_demo(out_dir=a.out, duration_s=a.duration, imu_rate_hz=a.imu_rate, seed=a.seed))
+    print(f"\nfiles written to {a.out}/")
+    return EXIT_OK
+
+
+def _cmd_simulate(a: argparse.Namespace) -> int:
+    cfg = load_sim_config(a.config) if a.config else SimConfig()
+    for name, _, _ in _SIM_FLAGS.values():
+        v = getattr(a, name)
+        if v is not None:
+            setattr(cfg, name, v)
+    if a.lever_arm is not None:
+        cfg.lever_arm_m = tuple(a.lever_arm)
+    if a.outage:
+        cfg.outages_s = [(w[0], w[1]) for w in a.outage]
+    if a.error_free:
+        cfg.sensor_errors = False
+    result = simulate(cfg)
+    files = write_simulation(result, a.out, imu_format=a.imu_format, truth_rate_hz=a.truth_rate)
+    print(
+        f"simulated {cfg.duration_s:.0f} s: {result.imu.shape[0]} IMU samples, "
+        f"{len(result.gnss)} GNSS epochs ({int(result.gnss_outlier.sum())} outliers)"
+    )
+    for f in files:
+        print(f"  {f}")
+    return EXIT_OK
+
+
+_COMMANDS = {"demo": _cmd_demo, "simulate": _cmd_simulate}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``gnssins`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return _COMMANDS[args.command](args)
+    except GnssinsError as e:
+        print(f"gnssins {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as e:  # unreadable input, unwritable output folder, full disk
+        print(f"gnssins {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("gnssins: interrupted", file=sys.stderr)
+        return EXIT_INTERNAL
+    except Exception as e:  # an internal error: still one line, and its own status
+        print(
+            f"gnssins {args.command}: internal error: {type(e).__name__}: {e}", file=sys.stderr
+        )
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""File readers and writers. Readers refuse what they cannot read, naming file and line."""

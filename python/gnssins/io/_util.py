@@ -1,0 +1,99 @@
+"""Helpers shared by the readers and writers."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from gnssins.errors import FileFormatError
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yields a temporary path next to ``path``; moves it into place only on success."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    os.close(fd)
+    # mkstemp creates the file private (0600); give it the permissions of a plain open().
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yields a temporary folder; on success its files move into ``path`` (created if
+    needed), on failure it is removed and ``path`` is left as it was."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    try:
+        yield tmp
+        target.mkdir(parents=True, exist_ok=True)
+        for item in tmp.iterdir():
+            os.replace(item, target / item.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def read_lines(path: str | os.PathLike[str]) -> list[str]:
+    """All lines of a text file, or a one-line error naming it."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(p, "no such file")
+    try:
+        return p.read_text(encoding="utf-8", errors="strict").splitlines()
+    except UnicodeDecodeError as e:
+        raise FileFormatError(p, f"not a text file ({e.reason} at byte {e.start})") from None
+
+
+def parse_numeric_rows(
+    path: object, lines: list[tuple[int, str]], ncols: int, sep: str | None = None
+) -> np.ndarray:
+    """Parses ``(line_number, text)`` pairs into an (n, ncols) float array; names the
+    first line with the wrong number of fields or a value that is not a finite number."""
+    out = np.empty((len(lines), ncols))
+    for i, (lineno, text) in enumerate(lines):
+        fields = text.split(sep)
+        if len(fields) != ncols:
+            raise FileFormatError(path, f"expected {ncols} fields, found {len(fields)}", lineno)
+        try:
+            out[i] = [float(f) for f in fields]
+        except ValueError:
+            bad = next(f for f in fields if not _is_float(f))
+            raise FileFormatError(path, f"not a number: {bad!r}", lineno) from None
+        if not np.all(np.isfinite(out[i])):
+            raise FileFormatError(path, "non-finite value", lineno)
+    return out
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def check_increasing(path: object, time: np.ndarray, linenos: np.ndarray | None = None) -> None:
+    """Refuses time stamps that do not increase strictly, naming the line."""
+    bad = np.flatnonzero(np.diff(time) <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        line = int(linenos[i]) if linenos is not None else None
+        raise FileFormatError(
+            path, f"time does not increase ({time[i - 1]!r} s then {time[i]!r} s)", line
+        )

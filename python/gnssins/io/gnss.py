@@ -1,0 +1,259 @@
+"""GNSS position solutions: RTKLIB ``.pos`` and the KF-GINS GNSS text format.
+
+In memory a solution is a :class:`GnssPositions`: GPS time (seconds of the week of the
+first epoch, continuing past a week rollover), latitude and longitude (rad), ellipsoidal
+height (m), per-epoch standard deviations north/east/up (m).
+
+* RTKLIB ``.pos`` (geodetic solution): header lines start with ``%``; the last header
+  line names the columns. Time as ``yyyy/mm/dd hh:mm:ss.sss`` or ``week tow``, in GPST
+  (UTC is converted with the leap-second table below). Then lat (deg), lon (deg),
+  height (m), Q, ns, sdn, sde, sdu (m), and optional further columns.
+* KF-GINS GNSS text: whitespace-separated, 7 columns: GPS seconds of week, lat (deg),
+  lon (deg), height (m), std north, east, down (m).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gnssins.errors import FileFormatError
+from gnssins.io._util import atomic_file, check_increasing, parse_numeric_rows, read_lines
+from gnssins.units import DEG, WEEK_S
+
+#: Start of GPS time.
+GPS_EPOCH = dt.datetime(1980, 1, 6)
+#: GPS - UTC (s) from each date on (IERS Bulletin C; 18 s since 2017-01-01).
+LEAP_SECONDS: tuple[tuple[dt.datetime, int], ...] = (
+    (dt.datetime(1981, 7, 1), 1),
+    (dt.datetime(1982, 7, 1), 2),
+    (dt.datetime(1983, 7, 1), 3),
+    (dt.datetime(1985, 7, 1), 4),
+    (dt.datetime(1988, 1, 1), 5),
+    (dt.datetime(1990, 1, 1), 6),
+    (dt.datetime(1991, 1, 1), 7),
+    (dt.datetime(1992, 7, 1), 8),
+    (dt.datetime(1993, 7, 1), 9),
+    (dt.datetime(1994, 7, 1), 10),
+    (dt.datetime(1996, 1, 1), 11),
+    (dt.datetime(1997, 7, 1), 12),
+    (dt.datetime(1999, 1, 1), 13),
+    (dt.datetime(2006, 1, 1), 14),
+    (dt.datetime(2009, 1, 1), 15),
+    (dt.datetime(2012, 7, 1), 16),
+    (dt.datetime(2015, 7, 1), 17),
+    (dt.datetime(2017, 1, 1), 18),
+)
+
+KFGINS_GNSS_COLUMNS = 7
+_POS_COLUMNS = ("lat", "lon", "height", "q", "ns", "sdn", "sde", "sdu")
+
+
+@dataclass(frozen=True)
+class GnssPositions:
+    """A GNSS position solution, SI units; arrays of shape (n,) or (n, 3)."""
+
+    time_s: np.ndarray
+    lat_rad: np.ndarray
+    lon_rad: np.ndarray
+    height_m: np.ndarray
+    sd_neu_m: np.ndarray
+    #: GPS week of ``time_s = 0``, when the file tells it.
+    week: int | None = None
+    #: RTKLIB quality flag per epoch (1 fix, 2 float, ...), when the file has it.
+    quality: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.time_s.shape[0])
+
+
+def gps_to_datetime(week: int, tow: float) -> dt.datetime:
+    """Calendar date and time (GPST) of a GPS week and time of week."""
+    return GPS_EPOCH + dt.timedelta(weeks=week, seconds=tow)
+
+
+def datetime_to_gps(t: dt.datetime) -> tuple[int, float]:
+    """GPS week and time of week of a calendar date and time in GPST."""
+    d = t - GPS_EPOCH
+    # From the integer parts, not total_seconds(): a float of ~1e9 s keeps only 0.2 us.
+    week, day = divmod(d.days, 7)
+    return week, day * 86_400.0 + d.seconds + d.microseconds * 1e-6
+
+
+def gps_minus_utc(t: dt.datetime) -> int:
+    """Leap seconds GPS - UTC at UTC time ``t``."""
+    offset = 0
+    for since, value in LEAP_SECONDS:
+        if t >= since:
+            offset = value
+    return offset
+
+
+def write_rtklib_pos(path: str | os.PathLike[str], g: GnssPositions, week: int) -> None:
+    """Writes an RTKLIB-style geodetic ``.pos`` file with calendar GPST time stamps."""
+    q = g.quality if g.quality is not None else np.ones(len(g), dtype=int)
+    lines = [
+        "% program   : gnssins (simulated GNSS solution)",
+        "% pos mode  : simulated",
+        "% elev mask : n/a",
+        "% (lat/lon/height=WGS84/ellipsoidal,Q=1:fix,2:float,3:sbas,4:dgps,5:single,6:ppp)",
+        "%  GPST                  latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)"
+        "   sde(m)   sdu(m)  sdne(m)  sdeu(m)  sdun(m) age(s)  ratio",
+    ]
+    for i in range(len(g)):
+        t = gps_to_datetime(week, float(g.time_s[i]))
+        stamp = t.strftime("%Y/%m/%d %H:%M:%S.") + f"{t.microsecond // 1000:03d}"
+        sd = g.sd_neu_m[i]
+        lines.append(
+            f"{stamp} {g.lat_rad[i] / DEG:14.9f} {g.lon_rad[i] / DEG:14.9f} "
+            f"{g.height_m[i]:10.4f} {int(q[i]):3d} {10:3d} {sd[0]:8.4f} {sd[1]:8.4f} "
+            f"{sd[2]:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:6.2f} {0.0:6.1f}"
+        )
+    with atomic_file(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _pos_column_map(header: str | None) -> dict[str, int]:
+    """Positions of the solution columns after the time stamp, from the header line."""
+    default = {name: i for i, name in enumerate(_POS_COLUMNS)}
+    if header is None:
+        return default
+    names = header.lstrip("%").split()
+    # The time stamp is one header word ("GPST"/"UTC") but two data fields.
+    keys = {
+        "latitude(deg)": "lat",
+        "longitude(deg)": "lon",
+        "height(m)": "height",
+        "q": "q",
+        "ns": "ns",
+        "sdn(m)": "sdn",
+        "sde(m)": "sde",
+        "sdu(m)": "sdu",
+    }
+    found: dict[str, int] = {}
+    for i, n in enumerate(names[1:]):
+        k = keys.get(n.lower())
+        if k is not None:
+            found[k] = i
+    if not {"lat", "lon", "height"} <= found.keys():
+        return default
+    return found
+
+
+def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
+    """Reads an RTKLIB geodetic ``.pos`` file (calendar or week/tow GPST or UTC)."""
+    p = Path(path)
+    lines = read_lines(p)
+    header = None
+    utc = False
+    data: list[tuple[int, list[str]]] = []
+    for i, s in enumerate(lines, start=1):
+        st = s.strip()
+        if not st:
+            continue
+        if st.startswith("%"):
+            if "latitude(deg)" in st:
+                header = st
+                utc = st.lstrip("%").split()[0] == "UTC"
+            if "x-ecef" in st.lower():
+                raise FileFormatError(p, "ECEF solutions are not supported; export lat/lon/height", i)
+            continue
+        data.append((i, st.split()))
+    if not data:
+        raise FileFormatError(p, "no solution epochs")
+    cols = _pos_column_map(header)
+    need = max(cols[k] for k in ("lat", "lon", "height")) + 1
+    times = np.empty(len(data))
+    values = np.full((len(data), len(_POS_COLUMNS)), np.nan)
+    week0: int | None = None
+    for j, (lineno, f) in enumerate(data):
+        if len(f) < 2 + need:
+            raise FileFormatError(p, f"expected at least {2 + need} fields, found {len(f)}", lineno)
+        try:
+            if "/" in f[0]:
+                stamp = dt.datetime.strptime(f"{f[0]} {f[1]}", "%Y/%m/%d %H:%M:%S.%f")
+                if utc:
+                    stamp += dt.timedelta(seconds=gps_minus_utc(stamp))
+                week, tow = datetime_to_gps(stamp)
+            else:
+                week, tow = int(f[0]), float(f[1])
+        except ValueError:
+            raise FileFormatError(p, f"bad time stamp {f[0]} {f[1]!r}", lineno) from None
+        if week0 is None:
+            week0 = week
+        times[j] = tow + (week - week0) * WEEK_S
+        for k, name in enumerate(_POS_COLUMNS):
+            c = cols.get(name)
+            if c is None or 2 + c >= len(f):
+                continue
+            try:
+                values[j, k] = float(f[2 + c])
+            except ValueError:
+                raise FileFormatError(p, f"not a number in column {name}: {f[2 + c]!r}", lineno) from None
+        if not np.all(np.isfinite(values[j, :3])):
+            raise FileFormatError(p, "non-finite position", lineno)
+    linenos = np.array([n for n, _ in data])
+    check_increasing(p, times, linenos)
+    sd = values[:, 5:8]
+    if np.any(np.isnan(sd)):
+        raise FileFormatError(p, "missing sdn/sde/sdu columns: per-epoch sigmas are required")
+    bad = np.flatnonzero(np.any(sd <= 0, axis=1))
+    if bad.size:
+        raise FileFormatError(p, "standard deviation must be positive", int(linenos[bad[0]]))
+    _check_lat_lon(p, values[:, 0], values[:, 1], linenos)
+    q = values[:, 3]
+    return GnssPositions(
+        time_s=times,
+        lat_rad=values[:, 0] * DEG,
+        lon_rad=values[:, 1] * DEG,
+        height_m=values[:, 2],
+        sd_neu_m=sd,
+        week=week0,
+        quality=None if np.any(np.isnan(q)) else q.astype(int),
+    )
+
+
+def write_kfgins_gnss(path: str | os.PathLike[str], g: GnssPositions) -> None:
+    """Writes the KF-GINS GNSS text format (std in north, east, down; down = up sigma)."""
+    a = np.column_stack([g.time_s, g.lat_rad / DEG, g.lon_rad / DEG, g.height_m, g.sd_neu_m])
+    with atomic_file(path) as tmp:
+        np.savetxt(tmp, a, fmt="%.6f %.11f %.11f %.5f %.5f %.5f %.5f")
+
+
+def read_kfgins_gnss(path: str | os.PathLike[str]) -> GnssPositions:
+    """Reads the KF-GINS GNSS text format."""
+    p = Path(path)
+    rows = [
+        (i, s)
+        for i, s in enumerate(read_lines(p), start=1)
+        if s.strip() and not s.lstrip().startswith(("#", "%"))
+    ]
+    if not rows:
+        raise FileFormatError(p, "no GNSS epochs")
+    a = parse_numeric_rows(p, rows, KFGINS_GNSS_COLUMNS)
+    linenos = np.array([n for n, _ in rows])
+    check_increasing(p, a[:, 0], linenos)
+    bad = np.flatnonzero(np.any(a[:, 4:7] <= 0, axis=1))
+    if bad.size:
+        raise FileFormatError(p, "standard deviation must be positive", int(linenos[bad[0]]))
+    _check_lat_lon(p, a[:, 1], a[:, 2], linenos)
+    return GnssPositions(
+        time_s=a[:, 0],
+        lat_rad=a[:, 1] * DEG,
+        lon_rad=a[:, 2] * DEG,
+        height_m=a[:, 3],
+        sd_neu_m=a[:, 4:7],
+    )
+
+
+def _check_lat_lon(p: Path, lat_deg: np.ndarray, lon_deg: np.ndarray, linenos: np.ndarray) -> None:
+    bad = np.flatnonzero((np.abs(lat_deg) > 90) | (np.abs(lon_deg) > 360))
+    if bad.size:
+        i = int(bad[0])
+        raise FileFormatError(
+            p, f"latitude/longitude out of range ({lat_deg[i]}, {lon_deg[i]})", int(linenos[i])
+        )

@@ -1,0 +1,365 @@
+"""The flight simulator from Python: configuration in user units, results as arrays,
+and the files of a simulated data set.
+
+The numerics live in the core (``gnssins._core.simulate``); this module converts units,
+validates, and writes files. Defaults are the paper's scenario: a 2 h helicopter survey
+flight, 10 min rest at each end, a navigation-grade IMU at 1000 Hz, GNSS at 5 Hz.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gnssins import _core
+from gnssins.errors import FileFormatError, InputError
+from gnssins.io._util import atomic_dir, atomic_file
+from gnssins.io.gnss import GnssPositions, write_kfgins_gnss, write_rtklib_pos
+from gnssins.io.imu import write_kfgins_imu, write_npz_imu
+from gnssins.io.trajectory import Trajectory, write_trajectory_csv
+from gnssins.units import (
+    DEG,
+    DEG_PER_H,
+    DEG_PER_SQRT_H,
+    MICRO_G,
+    MPS_PER_SQRT_H,
+    PPM,
+    WEEK_S,
+)
+
+#: Default IMU time offset as a fraction of the sample interval: GNSS epochs on the
+#: whole 0.2 s grid then fall 37 % of an interval after an IMU sample, as on real systems
+#: whose clocks are not aligned.
+IMU_OFFSET_FRACTION = 0.37
+
+
+@dataclass
+class SimConfig:
+    """Every simulation parameter, in the units named by the field (defaults documented
+    in docs/simulator.md). Outage windows are in seconds from the start of the flight."""
+
+    # Flight profile.
+    duration_s: float = 7200.0
+    rest_s: float = 600.0
+    speed_mps: float = 50.0
+    bank_deg: float = 25.0
+    survey_height_m: float = 300.0
+    line_s: float = 300.0
+    initial_heading_deg: float = 20.0
+    ground_roll_deg: float = 0.4
+    ground_pitch_deg: float = 1.5
+    # Take-off point and time.
+    lat_deg: float = 48.2
+    lon_deg: float = 16.37
+    height_m: float = 180.0
+    gps_week: int = 2400
+    start_tow_s: float = 345_600.0
+    # IMU grid and window of the flight to simulate (s from the start).
+    imu_rate_hz: float = 1000.0
+    imu_time_offset_s: float | None = None
+    window_start_s: float = 0.0
+    window_end_s: float | None = None
+    # GNSS.
+    gnss_rate_hz: float = 5.0
+    gnss_sigma_horizontal_m: float = 0.02
+    gnss_sigma_vertical_m: float = 0.04
+    lever_arm_m: tuple[float, float, float] = (0.3, -0.1, -1.2)
+    outages_s: list[tuple[float, float]] = field(default_factory=list)
+    outlier_fraction: float = 0.0
+    outlier_min_m: float = 0.5
+    outlier_max_m: float = 10.0
+    # IMU errors (navigation grade; Gauss-Markov parameters from the paper).
+    sensor_errors: bool = True
+    gyro_bias_sd_deg_per_h: float = 0.003
+    gyro_gm_beta_per_s: float = 3.494e-4
+    gyro_gm_sigma2_rad2_per_s2: float = 8.56e-18
+    gyro_arw_deg_per_sqrt_h: float = 0.002
+    gyro_scale_sd_ppm: float = 0.0
+    accel_bias_sd_micro_g: float = 30.0
+    accel_gm_beta_per_s: float = 5.3986e-4
+    accel_gm_sigma2_m2_per_s4: float = 3.82e-10
+    accel_vrw_mps_per_sqrt_h: float = 0.005
+    accel_scale_sd_ppm: float = 0.0
+    seed: int = 1
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "config") -> SimConfig:
+        """Builds a config from a mapping, refusing unknown keys."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise InputError(f"{source}: unknown simulation parameter(s): {', '.join(unknown)}")
+        d = dict(d)
+        if "lever_arm_m" in d:
+            d["lever_arm_m"] = tuple(float(x) for x in d["lever_arm_m"])
+        if "outages_s" in d:
+            d["outages_s"] = [(float(a), float(b)) for a, b in d["outages_s"]]
+        return cls(**d)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping (JSON-friendly)."""
+        d = dataclasses.asdict(self)
+        d["lever_arm_m"] = list(self.lever_arm_m)
+        d["outages_s"] = [list(w) for w in self.outages_s]
+        return d
+
+    @property
+    def time0_s(self) -> float:
+        """GPS seconds of week at the start of the flight."""
+        return self.start_tow_s
+
+    def imu_offset(self) -> float:
+        """IMU time offset actually used (s)."""
+        if self.imu_time_offset_s is not None:
+            return self.imu_time_offset_s
+        return IMU_OFFSET_FRACTION / self.imu_rate_hz
+
+    def validate(self) -> None:
+        """Checks ranges the core cannot know about (units, integer seed)."""
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                raise InputError(f"{f.name}: must be finite, got {v}")
+        for name in ("imu_rate_hz", "gnss_rate_hz", "duration_s"):
+            if not getattr(self, name) > 0:
+                raise InputError(f"{name}: must be positive, got {getattr(self, name)}")
+        if not (-90.0 <= self.lat_deg <= 90.0):
+            raise InputError(f"lat_deg: must lie in [-90, 90], got {self.lat_deg}")
+        if abs(self.lat_deg) > 85.0:
+            raise InputError("lat_deg: the NED mechanization is not meant for |lat| > 85 deg")
+        if not (0 <= self.seed < 2**64):
+            raise InputError(f"seed: must be a non-negative 64-bit integer, got {self.seed}")
+        if not (0.0 <= self.start_tow_s < WEEK_S):
+            raise InputError(f"start_tow_s: must lie in [0, {WEEK_S}), got {self.start_tow_s}")
+        if len(self.lever_arm_m) != 3:
+            raise InputError("lever_arm_m: needs three values (x forward, y right, z down)")
+
+    def to_core(self) -> dict[str, Any]:
+        """The SI mapping the core's ``simulate`` takes."""
+        self.validate()
+        on = 1.0 if self.sensor_errors else 0.0
+        end = self.duration_s if self.window_end_s is None else self.window_end_s
+        return {
+            "duration_s": self.duration_s,
+            "rest_s": self.rest_s,
+            "speed_mps": self.speed_mps,
+            "bank_rad": self.bank_deg * DEG,
+            "survey_height_m": self.survey_height_m,
+            "line_s": self.line_s,
+            "initial_heading_rad": self.initial_heading_deg * DEG,
+            "ground_roll_rad": self.ground_roll_deg * DEG,
+            "ground_pitch_rad": self.ground_pitch_deg * DEG,
+            "lat_rad": self.lat_deg * DEG,
+            "lon_rad": self.lon_deg * DEG,
+            "height_m": self.height_m,
+            "time0_s": self.time0_s,
+            "imu_rate_hz": self.imu_rate_hz,
+            "imu_time_offset_s": self.imu_offset(),
+            "window_start_s": self.window_start_s,
+            "window_end_s": end,
+            "gnss_rate_hz": self.gnss_rate_hz,
+            "gnss_sigma_horizontal_m": self.gnss_sigma_horizontal_m,
+            "gnss_sigma_vertical_m": self.gnss_sigma_vertical_m,
+            "lever_arm_b_m": [float(x) for x in self.lever_arm_m],
+            "outages_s": [(self.time0_s + a, self.time0_s + b) for a, b in self.outages_s],
+            "outlier_fraction": self.outlier_fraction,
+            "outlier_min_m": self.outlier_min_m,
+            "outlier_max_m": self.outlier_max_m,
+            "gyro": [
+                on * self.gyro_bias_sd_deg_per_h * DEG_PER_H,
+                self.gyro_gm_beta_per_s,
+                on * self.gyro_gm_sigma2_rad2_per_s2,
+                on * self.gyro_arw_deg_per_sqrt_h * DEG_PER_SQRT_H,
+                on * self.gyro_scale_sd_ppm * PPM,
+            ],
+            "accel": [
+                on * self.accel_bias_sd_micro_g * MICRO_G,
+                self.accel_gm_beta_per_s,
+                on * self.accel_gm_sigma2_m2_per_s4,
+                on * self.accel_vrw_mps_per_sqrt_h * MPS_PER_SQRT_H,
+                on * self.accel_scale_sd_ppm * PPM,
+            ],
+            "seed": int(self.seed),
+        }
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A simulated data set with its exact truth (SI units)."""
+
+    config: SimConfig
+    #: (n, 7) IMU record with sensor errors, KF-GINS layout.
+    imu: np.ndarray
+    #: (n, 7) the same record without any sensor error.
+    imu_exact: np.ndarray
+    #: Truth at every IMU epoch.
+    truth: Trajectory
+    #: Simulated GNSS solution at the antenna.
+    gnss: GnssPositions
+    #: (m, 3) error added to each GNSS epoch, north/east/up (m).
+    gnss_error_neu: np.ndarray
+    #: (m,) whether each GNSS epoch is an outlier.
+    gnss_outlier: np.ndarray
+    #: (m, 3) true antenna position: lat, lon (rad), height (m).
+    gnss_truth: np.ndarray
+    #: (n, 3) total accelerometer bias (m/s^2) and gyro drift (rad/s) per IMU interval.
+    accel_bias: np.ndarray
+    gyro_drift: np.ndarray
+    #: Turn-on biases and scale factors drawn, (3,) each, SI.
+    turn_on: dict[str, np.ndarray]
+    #: (k, 2) start and end of each survey line (GPS s).
+    lines: np.ndarray
+
+
+def simulate(config: SimConfig | None = None) -> SimResult:
+    """Simulates a flight: exact truth, IMU increments with errors, GNSS positions."""
+    cfg = config or SimConfig()
+    d = _core.simulate(cfg.to_core())
+    g = d["gnss"]
+    sd = np.tile(
+        [cfg.gnss_sigma_horizontal_m, cfg.gnss_sigma_horizontal_m, cfg.gnss_sigma_vertical_m],
+        (g.shape[0], 1),
+    )
+    gnss = GnssPositions(
+        time_s=g[:, 0].copy(),
+        lat_rad=g[:, 1].copy(),
+        lon_rad=g[:, 2].copy(),
+        height_m=g[:, 3].copy(),
+        sd_neu_m=sd,
+        week=cfg.gps_week,
+        quality=np.ones(g.shape[0], dtype=int),
+    )
+    return SimResult(
+        config=cfg,
+        imu=d["imu"],
+        imu_exact=d["imu_exact"],
+        truth=Trajectory(state=d["truth"]),
+        gnss=gnss,
+        gnss_error_neu=g[:, 4:7].copy(),
+        gnss_outlier=g[:, 7] > 0.5,
+        gnss_truth=g[:, 8:11].copy(),
+        accel_bias=d["accel_bias"],
+        gyro_drift=d["gyro_drift"],
+        turn_on={
+            k: d[k] for k in ("gyro_bias", "accel_bias_turn_on", "gyro_scale", "accel_scale")
+        },
+        lines=d["lines"],
+    )
+
+
+IMU_FORMATS = ("both", "text", "npz")
+
+
+def write_simulation(
+    result: SimResult,
+    out_dir: str | os.PathLike[str],
+    imu_format: str = "both",
+    truth_rate_hz: float | None = 100.0,
+) -> list[Path]:
+    """Writes a simulated data set into ``out_dir`` (all files or none):
+
+    ``imu.txt`` (KF-GINS text) and/or ``imu.npz`` (binary), ``gnss.pos`` (RTKLIB),
+    ``gnss.txt`` (KF-GINS), ``truth.csv`` (trajectory CSV, decimated to ``truth_rate_hz``;
+    ``None`` for every IMU epoch), ``truth.npz`` (truth and sensor errors at every IMU
+    epoch), ``gnss_truth.csv`` (true antenna position and the errors added per epoch),
+    ``simulation.json`` (every parameter, the errors drawn, the files).
+    """
+    if imu_format not in IMU_FORMATS:
+        raise InputError(f"imu format must be one of {', '.join(IMU_FORMATS)}, got {imu_format!r}")
+    cfg = result.config
+    with atomic_dir(out_dir) as tmp:
+        if imu_format in ("both", "text"):
+            write_kfgins_imu(tmp / "imu.txt", result.imu)
+        if imu_format in ("both", "npz"):
+            write_npz_imu(tmp / "imu.npz", result.imu)
+        write_rtklib_pos(tmp / "gnss.pos", result.gnss, week=cfg.gps_week)
+        write_kfgins_gnss(tmp / "gnss.txt", result.gnss)
+        state = result.truth.state
+        if truth_rate_hz is not None:
+            if truth_rate_hz <= 0:
+                raise InputError(f"truth rate must be positive, got {truth_rate_hz}")
+            step = max(1, round(cfg.imu_rate_hz / truth_rate_hz))
+            state = state[::step]
+        write_trajectory_csv(tmp / "truth.csv", Trajectory(state=state))
+        with atomic_file(tmp / "truth.npz") as t, open(t, "wb") as f:
+            np.savez(
+                f,
+                format=np.array("gnssins-truth-1"),
+                state=result.truth.state,
+                accel_bias_mps2=result.accel_bias,
+                gyro_drift_radps=result.gyro_drift,
+            )
+        _write_gnss_truth(tmp / "gnss_truth.csv", result)
+        meta = {
+            "software": "gnssins",
+            "config": cfg.to_dict(),
+            "imu_time_offset_s": cfg.imu_offset(),
+            "samples": int(result.imu.shape[0]),
+            "gnss_epochs": len(result.gnss),
+            "gnss_outliers": int(result.gnss_outlier.sum()),
+            "survey_lines_gps_s": result.lines.tolist(),
+            "drawn": {
+                "gyro_bias_deg_per_h": (result.turn_on["gyro_bias"] / DEG_PER_H).tolist(),
+                "accel_bias_micro_g": (result.turn_on["accel_bias_turn_on"] / MICRO_G).tolist(),
+                "gyro_scale_ppm": (result.turn_on["gyro_scale"] / PPM).tolist(),
+                "accel_scale_ppm": (result.turn_on["accel_scale"] / PPM).tolist(),
+            },
+            "files": sorted(p.name for p in tmp.iterdir()) + ["simulation.json"],
+            "created_unix_s": time.time(),
+        }
+        with atomic_file(tmp / "simulation.json") as t:
+            t.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+        names = sorted(p.name for p in tmp.iterdir())
+    return [Path(out_dir) / n for n in names]
+
+
+def _write_gnss_truth(path: Path, r: SimResult) -> None:
+    table = np.column_stack(
+        [
+            r.gnss.time_s,
+            r.gnss_truth[:, 0] / DEG,
+            r.gnss_truth[:, 1] / DEG,
+            r.gnss_truth[:, 2],
+            r.gnss_error_neu,
+            r.gnss_outlier.astype(int),
+        ]
+    )
+    header = "time_s,lat_deg,lon_deg,height_m,error_north_m,error_east_m,error_up_m,outlier"
+    with atomic_file(path) as t:
+        np.savetxt(
+            t,
+            table,
+            delimiter=",",
+            header=header,
+            comments="",
+            fmt=["%.6f", "%.11f", "%.11f", "%.5f", "%.5f", "%.5f", "%.5f", "%d"],
+        )
+
+
+def load_sim_config(path: str | os.PathLike[str]) -> SimConfig:
+    """Reads a JSON file of simulation parameters: a ``simulation.json`` written by
+    :func:`write_simulation` (its ``config``) or a plain mapping of :class:`SimConfig`
+    fields."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(p, "no such file")
+    try:
+        d = json.loads(p.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise FileFormatError(p, f"not valid JSON ({e})") from None
+    if isinstance(d, dict) and "config" in d and isinstance(d["config"], dict):
+        d = d["config"]
+    if not isinstance(d, dict):
+        raise FileFormatError(p, "expected a JSON object of simulation parameters")
+    try:
+        return SimConfig.from_dict(d, source=str(p))
+    except TypeError as e:
+        raise FileFormatError(p, str(e)) from None

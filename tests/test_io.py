@@ -1,0 +1,207 @@
+"""Readers and writers: round trips, the real RTKLIB file, and bad input for every reader."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gnssins import FileFormatError
+from gnssins.io.gnss import (
+    GnssPositions,
+    datetime_to_gps,
+    gps_to_datetime,
+    read_kfgins_gnss,
+    read_rtklib_pos,
+    write_kfgins_gnss,
+    write_rtklib_pos,
+)
+from gnssins.io.imu import read_imu, read_kfgins_imu, read_npz_imu, write_kfgins_imu, write_npz_imu
+from gnssins.io.trajectory import Trajectory, read_trajectory_csv, write_trajectory_csv
+from gnssins.units import DEG
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+
+
+def imu_array(n=50):
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(n, 7)) * 1e-3
+    a[:, 0] = 345600.0 + np.arange(n) * 0.005
+    return a
+
+
+def gnss_positions(n=20):
+    t = 345600.2 + 0.2 * np.arange(n)
+    return GnssPositions(
+        time_s=t,
+        lat_rad=np.full(n, 48.2 * DEG) + 1e-7 * np.arange(n),
+        lon_rad=np.full(n, 16.37 * DEG),
+        height_m=np.linspace(180, 200, n),
+        sd_neu_m=np.tile([0.02, 0.02, 0.04], (n, 1)),
+        week=2400,
+    )
+
+
+def test_kfgins_imu_round_trip(tmp_path):
+    a = imu_array()
+    write_kfgins_imu(tmp_path / "imu.txt", a)
+    b = read_kfgins_imu(tmp_path / "imu.txt")
+    assert np.allclose(a[:, 0], b[:, 0], atol=1e-6) and np.allclose(a[:, 1:], b[:, 1:], rtol=1e-14)
+
+
+def test_npz_imu_round_trip_is_exact(tmp_path):
+    a = imu_array()
+    write_npz_imu(tmp_path / "imu.npz", a)
+    assert np.array_equal(read_npz_imu(tmp_path / "imu.npz"), a)
+    assert np.array_equal(read_imu(tmp_path / "imu.npz"), a)
+
+
+@pytest.mark.parametrize(
+    ("text", "message", "line"),
+    [
+        ("1 2 3 4 5 6 7\n2 2 3 4 5 6\n", "expected 7 fields", 2),
+        ("1 2 3 4 5 6 7\n2 2 3 x 5 6 7\n", "not a number", 2),
+        ("# head\n1 2 3 4 5 6 7\n1 2 3 4 5 6 7\n", "time does not increase", 3),
+        ("1 2 3 4 5 6 7\n2 2 3 nan 5 6 7\n", "non-finite", 2),
+    ],
+)
+def test_kfgins_imu_bad_lines_are_named(tmp_path, text, message, line):
+    p = tmp_path / "imu.txt"
+    p.write_text(text)
+    with pytest.raises(FileFormatError, match=message) as e:
+        read_kfgins_imu(p)
+    assert e.value.line == line and f"line {line}" in str(e.value)
+
+
+def test_imu_readers_refuse_missing_and_foreign_files(tmp_path):
+    with pytest.raises(FileFormatError, match="no such file"):
+        read_imu(tmp_path / "nope.txt")
+    bad = tmp_path / "x.npz"
+    with zipfile.ZipFile(bad, "w") as z:
+        z.writestr("hello.txt", "hi")
+    with pytest.raises(FileFormatError, match="gnssins-imu-1"):
+        read_imu(bad)
+    one = tmp_path / "one.txt"
+    one.write_text("1 2 3 4 5 6 7\n")
+    with pytest.raises(FileFormatError, match="at least 2"):
+        read_imu(one)
+
+
+def test_rtklib_pos_round_trip(tmp_path):
+    g = gnss_positions()
+    write_rtklib_pos(tmp_path / "g.pos", g, week=2400)
+    r = read_rtklib_pos(tmp_path / "g.pos")
+    assert r.week == 2400
+    assert np.allclose(r.time_s, g.time_s, atol=1e-6)
+    assert np.allclose(r.lat_rad, g.lat_rad, atol=1e-9 * DEG)
+    assert np.allclose(r.height_m, g.height_m, atol=1e-4)
+    assert np.allclose(r.sd_neu_m, g.sd_neu_m)
+
+
+def test_rtklib_week_tow_and_utc_time_stamps(tmp_path):
+    head = "%  {}   latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)   sde(m)   sdu(m)\n"
+    p = tmp_path / "wt.pos"
+    p.write_text(head.format("GPST") + "2400 345600.200 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n")
+    r = read_rtklib_pos(p)
+    assert r.week == 2400 and r.time_s[0] == pytest.approx(345600.2)
+    utc = tmp_path / "utc.pos"
+    utc.write_text(head.format("UTC") + "2026/01/07 23:59:42.200 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n")
+    r = read_rtklib_pos(utc)
+    # 18 leap seconds: 23:59:42 UTC is 00:00:00 GPST on Thursday of week 2400.
+    assert r.week == 2400 and r.time_s[0] == pytest.approx(345600.2)
+
+
+def test_gps_time_conversions():
+    t = gps_to_datetime(2400, 345600.25)
+    assert (t.year, t.month, t.day, t.hour, t.microsecond) == (2026, 1, 8, 0, 250000)
+    assert datetime_to_gps(t) == (2400, pytest.approx(345600.25))
+
+
+def test_real_rtklib_file_reads():
+    p = REAL / "rtklibexplorer-drive0708" / "gnss_1934_sf.pos"
+    if not p.is_file():
+        pytest.skip("shared real data not present")
+    r = read_rtklib_pos(p)
+    assert len(r) > 2000
+    assert np.all(np.abs(r.lat_rad / DEG - 40.1) < 0.1)
+    assert np.all(np.abs(r.lon_rad / DEG + 105.15) < 0.1)
+    assert np.all(np.diff(r.time_s) > 0)
+    # 4 Hz solution.
+    assert np.median(np.diff(r.time_s)) == pytest.approx(0.25, abs=1e-3)
+    assert r.quality is not None and np.mean(r.quality == 1) > 0.9
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("2026/01/08 00:00:00.200 48.2 16.37 180.0 1 9 0.01 0.01\n", "missing sdn"),
+        ("2026/01/08 00:00:00.200 48.2 16.37 180.0 1 9 0.01 0.0 0.02\n", "positive"),
+        ("2026/13/08 00:00:00.200 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n", "bad time stamp"),
+        ("2026/01/08 00:00:00.200 48.2 abc 180.0 1 9 0.01 0.01 0.02\n", "not a number"),
+        ("2026/01/08 00:00:00.200 48.2\n", "expected at least"),
+        ("2026/01/08 00:00:00.200 98.2 16.37 180.0 1 9 0.01 0.01 0.02\n", "out of range"),
+        (
+            "2026/01/08 00:00:00.200 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
+            "2026/01/08 00:00:00.200 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n",
+            "does not increase",
+        ),
+        ("", "no solution epochs"),
+    ],
+)
+def test_rtklib_bad_input(tmp_path, body, message):
+    p = tmp_path / "bad.pos"
+    p.write_text("%  GPST latitude(deg) longitude(deg) height(m) Q ns sdn(m) sde(m) sdu(m)\n" + body)
+    with pytest.raises(FileFormatError, match=message):
+        read_rtklib_pos(p)
+
+
+def test_kfgins_gnss_round_trip_and_bad_input(tmp_path):
+    g = gnss_positions()
+    write_kfgins_gnss(tmp_path / "g.txt", g)
+    r = read_kfgins_gnss(tmp_path / "g.txt")
+    assert np.allclose(r.lat_rad, g.lat_rad, atol=1e-11 * DEG)
+    assert np.allclose(r.sd_neu_m, g.sd_neu_m)
+    bad = tmp_path / "bad.txt"
+    bad.write_text("1 48 16 100 0.1 0.1 0.1\n2 48 16 100 0.1 -0.1 0.1\n")
+    with pytest.raises(FileFormatError, match="line 2.*positive"):
+        read_kfgins_gnss(bad)
+    bad.write_text("1 48 16 100 0.1 0.1\n")
+    with pytest.raises(FileFormatError, match="expected 7 fields"):
+        read_kfgins_gnss(bad)
+
+
+def test_trajectory_csv_round_trip(tmp_path):
+    rng = np.random.default_rng(1)
+    n = 30
+    s = np.column_stack(
+        [
+            345600 + 0.01 * np.arange(n),
+            rng.uniform(0.5, 0.9, n),
+            rng.uniform(0.1, 0.3, n),
+            rng.uniform(100, 500, n),
+            rng.normal(size=(n, 3)),
+            rng.uniform(-0.5, 0.5, (n, 2)),
+            rng.uniform(0, 6.28, n),
+        ]
+    )
+    sd = np.abs(rng.normal(size=(n, 9))) * 1e-2
+    write_trajectory_csv(tmp_path / "t.csv", Trajectory(state=s, sd=sd))
+    r = read_trajectory_csv(tmp_path / "t.csv")
+    assert np.allclose(r.state[:, 1:3], s[:, 1:3], atol=1e-11 * DEG)
+    assert np.allclose(r.state[:, 7:], s[:, 7:], atol=1e-9 * DEG)
+    assert r.sd is not None and np.allclose(r.sd[:, :6], sd[:, :6], atol=1e-5)
+    header = (tmp_path / "t.csv").read_text().splitlines()[0]
+    assert header.startswith("time_s,lat_deg,lon_deg,height_m,vn_mps,ve_mps,vd_mps,roll_deg")
+
+
+def test_trajectory_csv_bad_input(tmp_path):
+    p = tmp_path / "t.csv"
+    p.write_text("time_s,lat_deg\n1,2\n")
+    with pytest.raises(FileFormatError, match="header lacks"):
+        read_trajectory_csv(p)
+    cols = "time_s,lat_deg,lon_deg,height_m,vn_mps,ve_mps,vd_mps,roll_deg,pitch_deg,heading_deg"
+    p.write_text(cols + "\n1,48,16,100,0,0,0,0,0,0\n2,48,16,100,0,0,0,0,zero,0\n")
+    with pytest.raises(FileFormatError, match="line 3: not a number"):
+        read_trajectory_csv(p)

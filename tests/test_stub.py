@@ -1,0 +1,38 @@
+"""The hand-written stub ``gnssins/_core.pyi`` matches the compiled module."""
+
+from __future__ import annotations
+
+import ast
+import inspect
+from pathlib import Path
+
+import gnssins
+from gnssins import _core
+
+STUB = Path(gnssins.__file__).with_name("_core.pyi")
+
+
+def stub_names():
+    tree = ast.parse(STUB.read_text())
+    funcs, others = {}, set()
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef):
+            funcs[node.name] = [a.arg for a in node.args.args]
+        elif isinstance(node, ast.ClassDef):
+            others.add(node.name)
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            others.add(node.target.id)
+    return funcs, others
+
+
+def test_stub_lists_exactly_the_public_names():
+    funcs, others = stub_names()
+    public = {n for n in dir(_core) if not n.startswith("_")}
+    assert public == set(funcs) | others
+
+
+def test_stub_signatures_match():
+    funcs, _ = stub_names()
+    for name, params in funcs.items():
+        sig = inspect.signature(getattr(_core, name))
+        assert list(sig.parameters) == params, name
