@@ -27,8 +27,24 @@ def test_help(cmd):
 def test_simulate_writes_the_data_set(tmp_path):
     out = tmp_path / "sim"
     r = run(
-        "simulate", "--out", str(out), "--duration", "400", "--rest", "30", "--imu-rate", "100",
-        "--seed", "3", "--lever-arm", "0", "0", "-1", "--outage", "200", "230",
+        "simulate",
+        "--out",
+        str(out),
+        "--duration",
+        "400",
+        "--rest",
+        "30",
+        "--imu-rate",
+        "100",
+        "--seed",
+        "3",
+        "--lever-arm",
+        "0",
+        "0",
+        "-1",
+        "--outage",
+        "200",
+        "230",
     )
     assert r.returncode == 0, r.stderr
     imu_txt, imu_npz = read_imu(out / "imu.txt"), read_imu(out / "imu.npz")
@@ -44,9 +60,25 @@ def test_simulate_writes_the_data_set(tmp_path):
 
 def test_simulate_reruns_from_its_json(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
-    assert run("simulate", "--out", str(a), "--duration", "300", "--rest", "20",
-               "--imu-rate", "50", "--imu-format", "npz").returncode == 0
-    r = run("simulate", "--out", str(b), "--config", str(a / "simulation.json"), "--imu-format", "npz")
+    assert (
+        run(
+            "simulate",
+            "--out",
+            str(a),
+            "--duration",
+            "300",
+            "--rest",
+            "20",
+            "--imu-rate",
+            "50",
+            "--imu-format",
+            "npz",
+        ).returncode
+        == 0
+    )
+    r = run(
+        "simulate", "--out", str(b), "--config", str(a / "simulation.json"), "--imu-format", "npz"
+    )
     assert r.returncode == 0, r.stderr
     assert (read_imu(a / "imu.npz") == read_imu(b / "imu.npz")).all()
 
@@ -67,8 +99,10 @@ def test_demo_prints_the_drift_table(tmp_path):
         (["--lat", "91"], "lat_deg"),
         (["--config", "missing.json"], "missing.json: no such file"),
         (["--imu-format", "xml"], "invalid choice"),
-        (["--outlier-fraction", "2", "--duration", "300", "--rest", "20", "--imu-rate", "10"],
-         "outlier_fraction"),
+        (
+            ["--outlier-fraction", "2", "--duration", "300", "--rest", "20", "--imu-rate", "10"],
+            "outlier_fraction",
+        ),
     ],
 )
 def test_simulate_bad_input_is_one_line_and_writes_nothing(tmp_path, args, message):

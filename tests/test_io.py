@@ -107,7 +107,9 @@ def test_rtklib_week_tow_and_utc_time_stamps(tmp_path):
     r = read_rtklib_pos(p)
     assert r.week == 2400 and r.time_s[0] == pytest.approx(345600.2)
     utc = tmp_path / "utc.pos"
-    utc.write_text(head.format("UTC") + "2026/01/07 23:59:42.200 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n")
+    utc.write_text(
+        head.format("UTC") + "2026/01/07 23:59:42.200 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
+    )
     r = read_rtklib_pos(utc)
     # 18 leap seconds: 23:59:42 UTC is 00:00:00 GPST on Thursday of week 2400.
     assert r.week == 2400 and r.time_s[0] == pytest.approx(345600.2)
@@ -152,7 +154,9 @@ def test_real_rtklib_file_reads():
 )
 def test_rtklib_bad_input(tmp_path, body, message):
     p = tmp_path / "bad.pos"
-    p.write_text("%  GPST latitude(deg) longitude(deg) height(m) Q ns sdn(m) sde(m) sdu(m)\n" + body)
+    p.write_text(
+        "%  GPST latitude(deg) longitude(deg) height(m) Q ns sdn(m) sde(m) sdu(m)\n" + body
+    )
     with pytest.raises(FileFormatError, match=message):
         read_rtklib_pos(p)
 
@@ -165,7 +169,7 @@ def test_kfgins_gnss_round_trip_and_bad_input(tmp_path):
     assert np.allclose(r.sd_neu_m, g.sd_neu_m)
     bad = tmp_path / "bad.txt"
     bad.write_text("1 48 16 100 0.1 0.1 0.1\n2 48 16 100 0.1 -0.1 0.1\n")
-    with pytest.raises(FileFormatError, match="line 2.*positive"):
+    with pytest.raises(FileFormatError, match=r"line 2.*positive"):
         read_kfgins_gnss(bad)
     bad.write_text("1 48 16 100 0.1 0.1\n")
     with pytest.raises(FileFormatError, match="expected 7 fields"):

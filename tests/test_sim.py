@@ -48,7 +48,9 @@ def test_gnss_antenna_sits_at_the_lever_arm(short_sim):
     g_t = short_sim.gnss.time_s
     ant = short_sim.gnss_truth
     imu_at_g = np.column_stack([np.interp(g_t, truth[:, 0], truth[:, k]) for k in range(10)])
-    d = neu_difference(ant[:, 0], ant[:, 1], ant[:, 2], imu_at_g[:, 1], imu_at_g[:, 2], imu_at_g[:, 3])
+    d = neu_difference(
+        ant[:, 0], ant[:, 1], ant[:, 2], imu_at_g[:, 1], imu_at_g[:, 2], imu_at_g[:, 3]
+    )
     lever = np.array(short_sim.config.lever_arm_m)
     r, p, y = imu_at_g[:, 7], imu_at_g[:, 8], imu_at_g[:, 9]
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)

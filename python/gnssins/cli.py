@@ -96,9 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="GNSS outage window, s from the start (repeatable)",
     )
     s.add_argument("--error-free", action="store_true", help="no IMU sensor errors")
-    s.add_argument(
-        "--imu-format", choices=IMU_FORMATS, default="both", help="IMU file format(s)"
-    )
+    s.add_argument("--imu-format", choices=IMU_FORMATS, default="both", help="IMU file format(s)")
     s.add_argument(
         "--truth-rate",
         type=_positive,
@@ -157,9 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("gnssins: interrupted", file=sys.stderr)
         return EXIT_INTERNAL
     except Exception as e:  # an internal error: still one line, and its own status
-        print(
-            f"gnssins {args.command}: internal error: {type(e).__name__}: {e}", file=sys.stderr
-        )
+        print(f"gnssins {args.command}: internal error: {type(e).__name__}: {e}", file=sys.stderr)
         return EXIT_INTERNAL
 
 

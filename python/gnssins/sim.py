@@ -248,9 +248,7 @@ def simulate(config: SimConfig | None = None) -> SimResult:
         gnss_truth=g[:, 8:11].copy(),
         accel_bias=d["accel_bias"],
         gyro_drift=d["gyro_drift"],
-        turn_on={
-            k: d[k] for k in ("gyro_bias", "accel_bias_turn_on", "gyro_scale", "accel_scale")
-        },
+        turn_on={k: d[k] for k in ("gyro_bias", "accel_bias_turn_on", "gyro_scale", "accel_scale")},
         lines=d["lines"],
     )
 
@@ -312,7 +310,7 @@ def write_simulation(
                 "gyro_scale_ppm": (result.turn_on["gyro_scale"] / PPM).tolist(),
                 "accel_scale_ppm": (result.turn_on["accel_scale"] / PPM).tolist(),
             },
-            "files": sorted(p.name for p in tmp.iterdir()) + ["simulation.json"],
+            "files": [*sorted(p.name for p in tmp.iterdir()), "simulation.json"],
             "created_unix_s": time.time(),
         }
         with atomic_file(tmp / "simulation.json") as t:

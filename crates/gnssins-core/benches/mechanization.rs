@@ -29,8 +29,20 @@ fn main() {
     let n = rec.imu.len();
     let mut imu = rec.imu.clone();
     let errors = SensorErrors {
-        gyro: TriadErrors { bias_sd: 1.5e-8, gm_beta: 3.494e-4, gm_sigma2: 8.56e-18, random_walk: 5.8e-7, scale_sd: 0.0 },
-        accel: TriadErrors { bias_sd: 2.9e-4, gm_beta: 5.3986e-4, gm_sigma2: 3.82e-10, random_walk: 8.3e-5, scale_sd: 0.0 },
+        gyro: TriadErrors {
+            bias_sd: 1.5e-8,
+            gm_beta: 3.494e-4,
+            gm_sigma2: 8.56e-18,
+            random_walk: 5.8e-7,
+            scale_sd: 0.0,
+        },
+        accel: TriadErrors {
+            bias_sd: 2.9e-4,
+            gm_beta: 5.3986e-4,
+            gm_sigma2: 3.82e-10,
+            random_walk: 8.3e-5,
+            scale_sd: 0.0,
+        },
     };
     let t = Instant::now();
     apply_sensor_errors(&mut imu, &errors, 1).expect("sensor errors");
@@ -57,8 +69,17 @@ fn main() {
     mechanize(black_box(&imu), &last, Direction::Backward, &mut out).expect("mechanize");
     let t_bwd = t.elapsed().as_secs_f64();
     println!("samples                       {n}");
-    println!("simulate exact increments     {t_sim:.2} s  ({:.2} M samples/s)", n as f64 / t_sim / 1e6);
+    println!(
+        "simulate exact increments     {t_sim:.2} s  ({:.2} M samples/s)",
+        n as f64 / t_sim / 1e6
+    );
     println!("apply sensor errors           {t_err:.2} s");
-    println!("mechanize forward (best of 3) {best:.3} s  ({:.2} M samples/s)", n as f64 / best / 1e6);
-    println!("mechanize backward            {t_bwd:.3} s  ({:.2} M samples/s)", n as f64 / t_bwd / 1e6);
+    println!(
+        "mechanize forward (best of 3) {best:.3} s  ({:.2} M samples/s)",
+        n as f64 / best / 1e6
+    );
+    println!(
+        "mechanize backward            {t_bwd:.3} s  ({:.2} M samples/s)",
+        n as f64 / t_bwd / 1e6
+    );
 }

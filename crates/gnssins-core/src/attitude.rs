@@ -3,11 +3,11 @@
 //!
 //! `c_nb` maps body-frame vectors into NED: `x_n = c_nb * x_b`. The Euler angles follow
 //! the aerospace ZYX sequence, `c_nb = R_z(heading) * R_y(pitch) * R_x(roll)`
-//! (Groves eq. 2.22 for `c_bn`, transposed).
+//! (Groves Ch. 2).
 //!
 //! # References
-//! * Groves (2013), Sections 2.2.1-2.2.5, eq. 2.22, 2.23.
-//! * Savage, *Strapdown Analytics*, 2nd ed. (2007), Section 3.2.2 (rotation vector).
+//! * Groves (2013), Ch. 2 (attitude representations).
+//! * Savage, *Strapdown Analytics*, 2nd ed. (2007), Vol. 1 (rotation vector).
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
@@ -109,17 +109,14 @@ pub fn quat_from_dcm(c_nb: &Matrix3<f64>) -> UnitQuaternion<f64> {
 }
 
 /// Quaternion of the rotation vector `phi` (rad): rotation by `|phi|` about `phi / |phi|`
-/// (Savage 2007, eq. 3.2.2.1-8). Series below [`SMALL_ANGLE_RAD`], so that the hot
+/// (Savage 2007). Series below [`SMALL_ANGLE_RAD`], so that the hot
 /// mechanization loop calls no trigonometry for the per-sample rotations.
 #[inline]
 pub fn quat_from_rotation_vector(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
     let a2 = phi.norm_squared();
     let (w, s) = if a2 < SMALL_ANGLE_RAD * SMALL_ANGLE_RAD {
         // cos(a/2) and sin(a/2)/a to fourth order in a.
-        (
-            1.0 - a2 / 8.0 + a2 * a2 / 384.0,
-            0.5 - a2 / 48.0 + a2 * a2 / 3840.0,
-        )
+        (1.0 - a2 / 8.0 + a2 * a2 / 384.0, 0.5 - a2 / 48.0 + a2 * a2 / 3840.0)
     } else {
         let a = a2.sqrt();
         let (sh, ch) = (0.5 * a).sin_cos();
@@ -131,11 +128,7 @@ pub fn quat_from_rotation_vector(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
 /// Rotation vector (rad) of a unit quaternion, angle in `[0, pi]`.
 pub fn rotation_vector_from_quat(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     // Use the representative with a non-negative scalar part: angle <= pi.
-    let (w, v) = if q.w < 0.0 {
-        (-q.w, -q.imag())
-    } else {
-        (q.w, q.imag())
-    };
+    let (w, v) = if q.w < 0.0 { (-q.w, -q.imag()) } else { (q.w, q.imag()) };
     let s = v.norm();
     let angle = 2.0 * s.atan2(w);
     if angle < SMALL_ANGLE_RAD {

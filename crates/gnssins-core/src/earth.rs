@@ -7,8 +7,8 @@
 //!   defining and derived constants (Tables 3.1, 3.3, 3.4), Somigliana's closed formula
 //!   (eq. 4-1) and the normal gravity above the ellipsoid (eq. 4-3).
 //! * P. D. Groves, *Principles of GNSS, Inertial, and Multisensor Integrated Navigation
-//!   Systems*, 2nd ed. (2013): radii of curvature (eq. 2.105, 2.106), transport rate
-//!   (eq. 5.44), curvilinear <-> Cartesian (eq. 2.112, 2.113).
+//!   Systems*, 2nd ed. (2013): radii of curvature and curvilinear <-> Cartesian position
+//!   (Chapter 2), earth and transport rates in the local navigation frame (Chapter 5).
 
 use nalgebra::Vector3;
 
@@ -35,7 +35,7 @@ pub const SOMIGLIANA_K: f64 = 0.001_931_852_652_41;
 pub const GRAVITY_M: f64 = OMEGA_IE * OMEGA_IE * WGS84_A * WGS84_A * WGS84_B / WGS84_GM;
 
 /// Meridian radius of curvature `M` and prime-vertical radius `N` (m) at geodetic
-/// latitude with sine `sin_lat` (Groves eq. 2.105, 2.106).
+/// latitude with sine `sin_lat` (Groves Ch. 2).
 ///
 /// # Units
 /// Returns `(M, N)` in metres.
@@ -94,7 +94,7 @@ pub fn gravity_n(lat: f64, height: f64) -> Vector3<f64> {
 }
 
 /// Earth rotation rate resolved in NED, `omega_ie_n` (rad/s), from the sine and cosine
-/// of latitude (Groves eq. 5.41).
+/// of latitude (Groves Ch. 5).
 #[inline]
 pub fn omega_ie_n_from(sin_lat: f64, cos_lat: f64) -> Vector3<f64> {
     Vector3::new(OMEGA_IE * cos_lat, 0.0, -OMEGA_IE * sin_lat)
@@ -108,7 +108,7 @@ pub fn omega_ie_n(lat: f64) -> Vector3<f64> {
 }
 
 /// Transport rate `omega_en_n` (rad/s): the rotation of the NED frame with respect to the
-/// earth caused by moving over the curved ellipsoid (Groves eq. 5.44).
+/// earth caused by moving over the curved ellipsoid (Groves Ch. 5).
 ///
 /// `m_h = M + h`, `n_h = N + h` (m); `tan_lat` the tangent of latitude; `v_n` (m/s).
 #[inline]
@@ -125,7 +125,7 @@ pub fn omega_en_n(lat: f64, height: f64, v_n: &Vector3<f64>) -> Vector3<f64> {
 }
 
 /// Geodetic (latitude, longitude in rad, ellipsoidal height in m) to ECEF (m)
-/// (Groves eq. 2.112).
+/// (Groves Ch. 2).
 ///
 /// # Examples
 /// ```
@@ -154,7 +154,7 @@ const ECEF_TO_GEODETIC_TOL_RAD: f64 = 1e-15;
 ///
 /// Latitude by fixed-point iteration on `tan(lat) = (z + e^2 N sin(lat)) / p`, started
 /// from Bowring's parametric-latitude estimate, until it changes by less than 1e-15 rad;
-/// height from the better conditioned of the two projections (Groves eq. 2.113).
+/// height from the better conditioned of the two projections.
 pub fn ecef_to_geodetic(r_e: &Vector3<f64>) -> (f64, f64, f64) {
     let p = r_e.x.hypot(r_e.y);
     let lon = r_e.y.atan2(r_e.x);
@@ -187,14 +187,20 @@ pub fn ecef_to_geodetic(r_e: &Vector3<f64>) -> (f64, f64, f64) {
     (lat, lon, height)
 }
 
-/// Rotation from NED at `(lat, lon)` to ECEF, `c_en` (Groves eq. 2.150).
+/// Rotation from NED at `(lat, lon)` to ECEF, `c_en` (Groves Ch. 2).
 pub fn c_en(lat: f64, lon: f64) -> nalgebra::Matrix3<f64> {
     let (sl, cl) = lat.sin_cos();
     let (so, co) = lon.sin_cos();
     nalgebra::Matrix3::new(
-        -sl * co, -so, -cl * co, //
-        -sl * so, co, -cl * so, //
-        cl, 0.0, -sl,
+        -sl * co,
+        -so,
+        -cl * co, //
+        -sl * so,
+        co,
+        -cl * so, //
+        cl,
+        0.0,
+        -sl,
     )
 }
 
@@ -224,7 +230,7 @@ mod tests {
     #[test]
     fn free_air_gradient_is_about_0_3086_mgal_per_m() {
         // The normal free-air gradient -0.3086 mGal/m (Hofmann-Wellenhof & Moritz,
-        // Physical Geodesy, 2nd ed., eq. 2-127 numerical value), 1 mGal = 1e-5 m/s^2.
+        // Physical Geodesy, 2nd ed., Ch. 2), 1 mGal = 1e-5 m/s^2.
         let lat = 45f64.to_radians();
         let grad = (normal_gravity(lat, 100.0) - normal_gravity(lat, 0.0)) / 100.0;
         assert!((grad + 0.3086e-5).abs() < 0.002e-5, "gradient {grad}");

@@ -32,9 +32,7 @@ impl ImuSample {
     }
 }
 
-const ROW_FIELDS: [&str; IMU_ROW_LEN] = [
-    "time", "dtheta_x", "dtheta_y", "dtheta_z", "dv_x", "dv_y", "dv_z",
-];
+const ROW_FIELDS: [&str; IMU_ROW_LEN] = ["time", "dtheta_x", "dtheta_y", "dtheta_z", "dv_x", "dv_y", "dv_z"];
 
 /// Checks a flat row-major `(n, 7)` array `[t, dtheta xyz, dv xyz]` and turns it into
 /// samples: every value finite, time strictly increasing.

@@ -15,6 +15,8 @@
 //! * Time: GPS seconds (of week or continuous). An IMU sample's increments cover the
 //!   interval that ends at its time stamp.
 #![deny(missing_docs)]
+// Range checks are written `!(x > 0.0)` on purpose: unlike `x <= 0.0` they also refuse NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod attitude;
 pub mod earth;

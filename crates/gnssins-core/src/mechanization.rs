@@ -1,18 +1,18 @@
 //! Strapdown navigation equations in the local-level NED frame with geodetic position
 //! (the reference paper's eq. 1a-1c), from IMU increments, forward and backward in time.
 //!
-//! One step from epoch `k-1` to `k` (Groves 2013, Section 5.5, with the increment
-//! formulation of Savage 2007, Chapter 7, and Shin 2001, Section 2.3):
+//! One step from epoch `k-1` to `k` (Groves 2013, Ch. 5, with the increment
+//! formulation of Savage 2007 and Shin 2001, Ch. 2):
 //!
 //! 1. **Increments.** Two-sample coning and sculling corrections and the velocity
 //!    rotation compensation, from the current and the preceding sample:
 //!    `phi = dtheta_k + 1/12 dtheta_{k-1} x dtheta_k` and
 //!    `dv = dv_k + 1/2 dtheta_k x dv_k + 1/12 (dtheta_{k-1} x dv_k + dv_{k-1} x dtheta_k)`.
-//! 2. **Velocity** (paper eq. 1b): `v_k = v_{k-1} + (I - 1/2 [zeta x]) c_nb(k-1) dv
-//!    + (g_n - (2 omega_ie_n + omega_en_n) x v_n) dt`, where `zeta = (omega_ie_n +
-//!    omega_en_n) dt` is the rotation of the n frame over the interval; gravity,
-//!    Coriolis and `zeta` are taken at the interval's midpoint, extrapolated from the two
-//!    preceding epochs.
+//! 2. **Velocity** (paper eq. 1b):
+//!    `v_k = v_{k-1} + (I - 1/2 [zeta x]) c_nb(k-1) dv + (g_n - (2 omega_ie_n + omega_en_n) x v_n) dt`,
+//!    where `zeta = (omega_ie_n + omega_en_n) dt` is the rotation of the n frame over the
+//!    interval; gravity, Coriolis and `zeta` are taken at the interval's midpoint,
+//!    extrapolated from the two preceding epochs.
 //! 3. **Position** (paper eq. 1c): trapezoidal integration of `lat' = v_N / (M + h)`,
 //!    `lon' = v_E / ((N + h) cos lat)`, `h' = -v_D` with the mean of the old and the new
 //!    velocity.
@@ -73,7 +73,7 @@ pub struct CompensatedIncrement {
 }
 
 /// Two-sample coning and sculling compensation of `cur`, with `prev` the sample before
-/// it (Shin 2001, eq. 2.37, 2.44; Savage 2007, eq. 7.1.1.1-13 for the rotation term).
+/// it (Shin 2001, Ch. 2; Savage 2007, attitude and velocity algorithms).
 #[inline]
 pub fn compensate(prev: &ImuSample, cur: &ImuSample) -> CompensatedIncrement {
     let (dth, dv) = (&cur.dtheta_b, &cur.dv_b);
@@ -288,7 +288,13 @@ mod tests {
 
     const MGON_PER_RAD: f64 = 200_000.0 / std::f64::consts::PI;
 
-    fn static_record(lat: f64, euler: Vector3<f64>, rate: f64, seconds: f64, accel_bias_b: Vector3<f64>) -> (Vec<ImuSample>, NavState) {
+    fn static_record(
+        lat: f64,
+        euler: Vector3<f64>,
+        rate: f64,
+        seconds: f64,
+        accel_bias_b: Vector3<f64>,
+    ) -> (Vec<ImuSample>, NavState) {
         let q_nb = quat_from_euler(&euler);
         let dt = 1.0 / rate;
         let w_b = q_nb.inverse() * omega_ie_n(lat);
@@ -339,7 +345,7 @@ mod tests {
     fn accelerometer_bias_gives_schuler_oscillation() {
         // A static IMU, level, heading north, with a north accelerometer bias b: the north
         // position error follows b / g * R * (1 - cos(w_s t)), w_s = sqrt(g / R)
-        // (Titterton & Weston 2004, Section 12.3.3; Groves 2013, eq. 14.70).
+        // (Titterton & Weston 2004, Ch. 12, Schuler oscillation).
         let lat = 48f64.to_radians();
         let b = 1e-4;
         let seconds = 1200.0;
@@ -354,7 +360,11 @@ mod tests {
             let t = s.time;
             let expected = b / g * r * (1.0 - (w_s * t).cos());
             let err = position_error_m(s, &start);
-            assert!((err.x - expected).abs() < 0.01 * expected + 1e-5, "t {t}: north {} vs {expected}", err.x);
+            assert!(
+                (err.x - expected).abs() < 0.01 * expected + 1e-5,
+                "t {t}: north {} vs {expected}",
+                err.x
+            );
             assert!(err.y.abs() < 0.1 * expected, "t {t}: east {}", err.y);
             let v_expected = b / w_s * (w_s * t).sin();
             assert!((s.v_n.x - v_expected).abs() < 0.01 * v_expected.abs() + 1e-6);

@@ -41,7 +41,9 @@ fn max_errors(nav: &[NavState], truth: &[TruthState]) -> MaxErrors {
         let dd = t.height - s.height;
         e.position_m = e.position_m.max((dn * dn + de * de + dd * dd).sqrt());
         e.velocity_mps = e.velocity_mps.max((s.v_n - t.v_n).norm());
-        e.attitude_mgon = e.attitude_mgon.max(s.q_nb.angle_to(&quat_from_euler(&t.euler)) * MGON_PER_RAD);
+        e.attitude_mgon = e
+            .attitude_mgon
+            .max(s.q_nb.angle_to(&quat_from_euler(&t.euler)) * MGON_PER_RAD);
     }
     e
 }
@@ -77,7 +79,13 @@ fn run(rate_hz: f64) {
     assert!(e.position_m <= 0.02 && e.velocity_mps <= 1e-3 && e.attitude_mgon <= 0.05);
 
     let mut bwd = Vec::new();
-    mechanize(&rec.imu, &nav_state(rec.truth.last().unwrap()), Direction::Backward, &mut bwd).unwrap();
+    mechanize(
+        &rec.imu,
+        &nav_state(rec.truth.last().unwrap()),
+        Direction::Backward,
+        &mut bwd,
+    )
+    .unwrap();
     let e = max_errors(&bwd, &rec.truth);
     println!(
         "{rate_hz} Hz backward: position {:.2e} m, velocity {:.2e} m/s, attitude {:.2e} mgon",

@@ -17,7 +17,12 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 create_exception!(_core, GnssinsError, PyException, "Base class of every gnssins error.");
-create_exception!(_core, InputError, GnssinsError, "Invalid input: bad array, parameter or file content.");
+create_exception!(
+    _core,
+    InputError,
+    GnssinsError,
+    "Invalid input: bad array, parameter or file content."
+);
 
 /// Columns of a navigation-state row: time, lat, lon (rad), height (m), v_n (m/s),
 /// roll, pitch, heading (rad).
@@ -87,7 +92,11 @@ fn mechanize<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let samples = imu_samples(&imu)?;
     let start = state_from_row(&initial.as_array().to_vec())?;
-    let direction = if backward { Direction::Backward } else { Direction::Forward };
+    let direction = if backward {
+        Direction::Backward
+    } else {
+        Direction::Forward
+    };
     let flat = py
         .detach(|| {
             let mut states = Vec::new();
@@ -201,12 +210,20 @@ fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict
     d.set_item("imu_exact", to_array2(py, rows(&s.exact_imu), IMU_ROW_LEN)?)?;
     let mut truth = Vec::with_capacity(s.truth.len() * STATE_ROW_LEN);
     for t in &s.truth {
-        truth.extend_from_slice(&[t.time, t.lat, t.lon, t.height, t.v_n.x, t.v_n.y, t.v_n.z, t.euler.x, t.euler.y, t.euler.z]);
+        truth.extend_from_slice(&[
+            t.time, t.lat, t.lon, t.height, t.v_n.x, t.v_n.y, t.v_n.z, t.euler.x, t.euler.y, t.euler.z,
+        ]);
     }
     d.set_item("truth", to_array2(py, truth, STATE_ROW_LEN)?)?;
     let vec3s = |v: &[Vector3<f64>]| v.iter().flat_map(|x| [x.x, x.y, x.z]).collect::<Vec<f64>>();
-    d.set_item("gyro_drift", to_array2(py, vec3s(&s.sensor_truth.gyro_drift_series), 3)?)?;
-    d.set_item("accel_bias", to_array2(py, vec3s(&s.sensor_truth.accel_bias_series), 3)?)?;
+    d.set_item(
+        "gyro_drift",
+        to_array2(py, vec3s(&s.sensor_truth.gyro_drift_series), 3)?,
+    )?;
+    d.set_item(
+        "accel_bias",
+        to_array2(py, vec3s(&s.sensor_truth.accel_bias_series), 3)?,
+    )?;
     let gnss: Vec<f64> = s
         .gnss
         .iter()
@@ -244,7 +261,10 @@ fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict
 
 /// Meridian and prime-vertical radii of curvature (m) for an array of latitudes (rad).
 #[pyfunction]
-fn radii<'py>(py: Python<'py>, lat: PyReadonlyArray1<'py, f64>) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+fn radii<'py>(
+    py: Python<'py>,
+    lat: PyReadonlyArray1<'py, f64>,
+) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
     let (m, n): (Vec<f64>, Vec<f64>) = lat.as_array().iter().map(|&l| earth::radii(l)).unzip();
     (PyArray1::from_vec(py, m), PyArray1::from_vec(py, n))
 }

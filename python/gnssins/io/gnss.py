@@ -160,7 +160,9 @@ def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
                 header = st
                 utc = st.lstrip("%").split()[0] == "UTC"
             if "x-ecef" in st.lower():
-                raise FileFormatError(p, "ECEF solutions are not supported; export lat/lon/height", i)
+                raise FileFormatError(
+                    p, "ECEF solutions are not supported; export lat/lon/height", i
+                )
             continue
         data.append((i, st.split()))
     if not data:
@@ -193,7 +195,9 @@ def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
             try:
                 values[j, k] = float(f[2 + c])
             except ValueError:
-                raise FileFormatError(p, f"not a number in column {name}: {f[2 + c]!r}", lineno) from None
+                raise FileFormatError(
+                    p, f"not a number in column {name}: {f[2 + c]!r}", lineno
+                ) from None
         if not np.all(np.isfinite(values[j, :3])):
             raise FileFormatError(p, "non-finite position", lineno)
     linenos = np.array([n for n, _ in data])

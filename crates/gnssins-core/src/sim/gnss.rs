@@ -63,7 +63,10 @@ pub fn simulate_gnss(truth: &[TruthState], cfg: &GnssConfig, seed: u64) -> Resul
         return bad("gnss sigma", "must not be negative".into());
     }
     if !(0.0..=1.0).contains(&cfg.outlier_fraction) {
-        return bad("outlier_fraction", format!("must lie in [0, 1], got {}", cfg.outlier_fraction));
+        return bad(
+            "outlier_fraction",
+            format!("must lie in [0, 1], got {}", cfg.outlier_fraction),
+        );
     }
     let (lo, hi) = cfg.outlier_range_m;
     if cfg.outlier_fraction > 0.0 && !(lo >= 0.0 && hi >= lo) {
@@ -83,7 +86,11 @@ pub fn simulate_gnss(truth: &[TruthState], cfg: &GnssConfig, seed: u64) -> Resul
             rng.sample::<f64, _>(StandardNormal) * cfg.sigma_vertical_m,
         );
         let u: f64 = rng.random();
-        let dir = Vector3::new(rng.sample(StandardNormal), rng.sample(StandardNormal), rng.sample(StandardNormal));
+        let dir = Vector3::new(
+            rng.sample(StandardNormal),
+            rng.sample(StandardNormal),
+            rng.sample(StandardNormal),
+        );
         let size = lo + (hi - lo) * rng.random::<f64>();
         if cfg.outages.iter().any(|(a, b)| s.time >= *a && s.time <= *b) {
             continue;

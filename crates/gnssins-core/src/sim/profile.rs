@@ -249,7 +249,10 @@ impl SurveyProfile {
         let line = (survey - (n_lines as f64 - 1.0) * turn_s) / n_lines as f64;
         if !(line >= MIN_LINE_S) {
             let min = 2.0 * cfg.rest_s + TAKEOFF_S + LANDING_S + MIN_LINE_S;
-            return bad("duration_s", format!("{} s is too short for this profile: at least {min} s", cfg.duration_s));
+            return bad(
+                "duration_s",
+                format!("{} s is too short for this profile: at least {min} s", cfg.duration_s),
+            );
         }
 
         let t0 = cfg.rest_s;
@@ -266,8 +269,10 @@ impl SurveyProfile {
             .step(accel_start, CLIMB_STEP_S, CRUISE_CLIMB_RATE_MPS)?
             .step(accel_start + cruise_climb_s, CLIMB_STEP_S, -CRUISE_CLIMB_RATE_MPS)?;
         let mut speed = PiecewisePoly::constant(0.0).step(accel_start, SPEED_STEP_S, cfg.speed_mps)?;
-        let mut roll_offset = PiecewisePoly::constant(cfg.ground_roll_rad).step(t0, ATTITUDE_STEP_S, -cfg.ground_roll_rad)?;
-        let mut pitch_offset = PiecewisePoly::constant(cfg.ground_pitch_rad).step(t0, ATTITUDE_STEP_S, -cfg.ground_pitch_rad)?;
+        let mut roll_offset =
+            PiecewisePoly::constant(cfg.ground_roll_rad).step(t0, ATTITUDE_STEP_S, -cfg.ground_roll_rad)?;
+        let mut pitch_offset =
+            PiecewisePoly::constant(cfg.ground_pitch_rad).step(t0, ATTITUDE_STEP_S, -cfg.ground_pitch_rad)?;
 
         // Lines and turns, alternating left and right: a lawn-mower pattern.
         let mut turn_rate_ch = PiecewisePoly::constant(0.0);
@@ -278,28 +283,42 @@ impl SurveyProfile {
             t += line;
             if i + 1 < n_lines {
                 let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
-                turn_rate_ch = turn_rate_ch
-                    .step(t, TURN_ROLL_S, sign * turn_rate)?
-                    .step(t + turn_hold + TURN_ROLL_S, TURN_ROLL_S, -sign * turn_rate)?;
+                turn_rate_ch = turn_rate_ch.step(t, TURN_ROLL_S, sign * turn_rate)?.step(
+                    t + turn_hold + TURN_ROLL_S,
+                    TURN_ROLL_S,
+                    -sign * turn_rate,
+                )?;
                 t += turn_s;
             }
         }
         // Deceleration, descent, hover descent, touch-down, settle.
         let td = t;
         speed = speed.step(td, SPEED_STEP_S, -cfg.speed_mps)?;
-        climb = climb
-            .step(td, CLIMB_STEP_S, -CRUISE_CLIMB_RATE_MPS)?
-            .step(td + cruise_climb_s, CLIMB_STEP_S, CRUISE_CLIMB_RATE_MPS)?;
+        climb = climb.step(td, CLIMB_STEP_S, -CRUISE_CLIMB_RATE_MPS)?.step(
+            td + cruise_climb_s,
+            CLIMB_STEP_S,
+            CRUISE_CLIMB_RATE_MPS,
+        )?;
         let hover_down = td + cruise_climb_s + CLIMB_STEP_S + 6.0;
-        climb = climb
-            .step(hover_down, CLIMB_STEP_S, -HOVER_CLIMB_RATE_MPS)?
-            .step(hover_down + hover_climb_s, CLIMB_STEP_S, HOVER_CLIMB_RATE_MPS)?;
+        climb = climb.step(hover_down, CLIMB_STEP_S, -HOVER_CLIMB_RATE_MPS)?.step(
+            hover_down + hover_climb_s,
+            CLIMB_STEP_S,
+            HOVER_CLIMB_RATE_MPS,
+        )?;
         let touch_down = hover_down + hover_climb_s + CLIMB_STEP_S;
         if touch_down + ATTITUDE_STEP_S > td + LANDING_S {
             return bad("survey_height_m", "too high for the landing phase".into());
         }
-        roll_offset = roll_offset.step(touch_down, ATTITUDE_STEP_S, cfg.ground_roll_rad + LANDING_ATTITUDE_CHANGE_RAD[0])?;
-        pitch_offset = pitch_offset.step(touch_down, ATTITUDE_STEP_S, cfg.ground_pitch_rad + LANDING_ATTITUDE_CHANGE_RAD[1])?;
+        roll_offset = roll_offset.step(
+            touch_down,
+            ATTITUDE_STEP_S,
+            cfg.ground_roll_rad + LANDING_ATTITUDE_CHANGE_RAD[0],
+        )?;
+        pitch_offset = pitch_offset.step(
+            touch_down,
+            ATTITUDE_STEP_S,
+            cfg.ground_pitch_rad + LANDING_ATTITUDE_CHANGE_RAD[1],
+        )?;
 
         Ok(Self {
             heading: turn_rate_ch.integrate(0.0, cfg.initial_heading_rad),
@@ -360,7 +379,10 @@ mod tests {
 
     #[test]
     fn derivatives_match_finite_differences() {
-        let p = PiecewisePoly::constant(0.0).step(1.0, 3.0, 5.0).unwrap().integrate(0.0, 2.0);
+        let p = PiecewisePoly::constant(0.0)
+            .step(1.0, 3.0, 5.0)
+            .unwrap()
+            .integrate(0.0, 2.0);
         for &t in &[-1.0, 0.5, 1.7, 2.5, 3.9, 6.0] {
             let h = 1e-5;
             let [v, d1, d2] = p.eval(t);
@@ -394,7 +416,11 @@ mod tests {
         let (_, end0) = p.lines[0];
         let (start1, _) = p.lines[1];
         let k = p.kinematics(0.5 * (end0 + start1));
-        assert!((k.euler.x - cfg.bank_rad).abs() < 1e-6, "bank {}", k.euler.x.to_degrees());
+        assert!(
+            (k.euler.x - cfg.bank_rad).abs() < 1e-6,
+            "bank {}",
+            k.euler.x.to_degrees()
+        );
         assert!((k.euler.z - cfg.initial_heading_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
         // After the turn: reversed heading.
         let k = p.kinematics(start1 + 1.0);

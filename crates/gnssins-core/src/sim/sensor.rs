@@ -7,8 +7,8 @@
 //! * `s` scale-factor error, `b_0` turn-on bias: constant, drawn once, N(0, sd^2);
 //! * `d_k` first-order Gauss-Markov bias (the paper's eq. 5, `d' = -beta d + w`),
 //!   stationary with variance `sigma^2`: `d_k = exp(-beta dt) d_{k-1} + w_k` with
-//!   `var(w_k) = sigma^2 (1 - exp(-2 beta dt))` (Gelb 1974, Table 3.8-1; Groves 2013,
-//!   eq. 14.96), held constant over each sample interval;
+//!   `var(w_k) = sigma^2 (1 - exp(-2 beta dt))` (Gelb 1974, Table 3.8-1),
+//!   held constant over each sample interval;
 //! * `n_k` white noise of the increment, N(0, N^2 dt), with `N` the angle (velocity)
 //!   random walk in rad/sqrt(s) (m/s/sqrt(s)).
 //!
@@ -44,7 +44,13 @@ pub struct TriadErrors {
 
 impl TriadErrors {
     fn validate(&self, name: &'static str) -> Result<(), CoreError> {
-        let all = [self.bias_sd, self.gm_beta, self.gm_sigma2, self.random_walk, self.scale_sd];
+        let all = [
+            self.bias_sd,
+            self.gm_beta,
+            self.gm_sigma2,
+            self.random_walk,
+            self.scale_sd,
+        ];
         if all.iter().any(|x| !x.is_finite() || *x < 0.0) {
             return Err(CoreError::InvalidParameter {
                 name,
@@ -82,12 +88,20 @@ pub struct SensorErrorTruth {
 }
 
 fn normal3(rng: &mut ChaCha8Rng) -> Vector3<f64> {
-    Vector3::new(rng.sample(StandardNormal), rng.sample(StandardNormal), rng.sample(StandardNormal))
+    Vector3::new(
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+    )
 }
 
 /// Corrupts exact increments in place with the error model of the module docs and
 /// returns the errors drawn. The first sample's interval is taken equal to the second's.
-pub fn apply_sensor_errors(imu: &mut [ImuSample], errors: &SensorErrors, seed: u64) -> Result<SensorErrorTruth, CoreError> {
+pub fn apply_sensor_errors(
+    imu: &mut [ImuSample],
+    errors: &SensorErrors,
+    seed: u64,
+) -> Result<SensorErrorTruth, CoreError> {
     errors.gyro.validate("gyro errors")?;
     errors.accel.validate("accel errors")?;
     if imu.len() < 2 {
@@ -132,7 +146,8 @@ pub fn apply_sensor_errors(imu: &mut [ImuSample], errors: &SensorErrors, seed: u
         let drift = truth.gyro_bias_b + gm_g;
         let bias = truth.accel_bias_b + gm_a;
         let sq = dt.sqrt();
-        s.dtheta_b += s.dtheta_b.component_mul(&truth.gyro_scale) + drift * dt + normal3(&mut rng) * (g.random_walk * sq);
+        s.dtheta_b +=
+            s.dtheta_b.component_mul(&truth.gyro_scale) + drift * dt + normal3(&mut rng) * (g.random_walk * sq);
         s.dv_b += s.dv_b.component_mul(&truth.accel_scale) + bias * dt + normal3(&mut rng) * (a.random_walk * sq);
         truth.gyro_drift_series.push(drift);
         truth.accel_bias_series.push(bias);

@@ -7,10 +7,10 @@
 //! evaluated by three-point Gauss-Legendre quadrature (exact for polynomials up to
 //! degree 5) — not rates sampled at the epochs.
 //!
-//! Specific force from the velocity equation (Groves 2013, eq. 5.54):
+//! Specific force from the velocity equation (Groves 2013, Ch. 5):
 //! `f_n = dv_n/dt - g_n + (2 omega_ie_n + omega_en_n) x v_n`; angular rate
 //! `omega_ib_b = omega_nb_b + c_bn (omega_ie_n + omega_en_n)` with `omega_nb_b` from the
-//! Euler-angle rates (Groves eq. 2.58 rearranged; Titterton & Weston 2004, eq. 3.44).
+//! Euler-angle rates (Titterton & Weston 2004, Ch. 3).
 
 use super::profile::{Kinematics, SurveyProfile};
 use crate::attitude::dcm_from_euler;
@@ -78,7 +78,7 @@ impl ImuGrid {
             return bad("imu_time_offset_s", "must lie in [0, 1 / imu_rate)".into());
         }
         let (a, b) = self.window;
-        if !(a >= 0.0 && b > a + 2.0 / self.rate_hz) || !a.is_finite() || !b.is_finite() {
+        if !(a >= 0.0 && b > a + 2.0 / self.rate_hz && b.is_finite()) {
             return bad("window", format!("invalid window {a}..{b} s"));
         }
         Ok(())
@@ -154,7 +154,12 @@ fn truth_state(site: &Site, time: f64, lat: f64, lon: f64, k: &Kinematics) -> Tr
 /// # Errors
 /// [`CoreError::InvalidParameter`] for a bad grid or window, [`CoreError::NonIncreasingTime`]
 /// for unsorted extra times.
-pub fn simulate_exact(profile: &SurveyProfile, site: &Site, grid: &ImuGrid, extra_times: &[f64]) -> Result<ExactRecord, CoreError> {
+pub fn simulate_exact(
+    profile: &SurveyProfile,
+    site: &Site,
+    grid: &ImuGrid,
+    extra_times: &[f64],
+) -> Result<ExactRecord, CoreError> {
     grid.validate()?;
     for (i, w) in extra_times.windows(2).enumerate() {
         if w[1] <= w[0] {
@@ -180,7 +185,11 @@ pub fn simulate_exact(profile: &SurveyProfile, site: &Site, grid: &ImuGrid, extr
     let n_lead = ((t_pre - t).abs() / LEAD_IN_STEP_S).ceil() as usize;
     let h_lead = (t_pre - t) / n_lead.max(1) as f64;
     for _ in 0..n_lead {
-        let (k0, km, k1) = (profile.kinematics(t), profile.kinematics(t + 0.5 * h_lead), profile.kinematics(t + h_lead));
+        let (k0, km, k1) = (
+            profile.kinematics(t),
+            profile.kinematics(t + 0.5 * h_lead),
+            profile.kinematics(t + h_lead),
+        );
         (lat, lon) = rk4(site, lat, lon, h_lead, &k0, &km, &k1);
         t += h_lead;
     }
@@ -224,7 +233,11 @@ pub fn simulate_exact(profile: &SurveyProfile, site: &Site, grid: &ImuGrid, extr
         let mut dv = Vector3::zeros();
         for (x, w) in GL_NODES.iter().zip(GL_WEIGHTS.iter()) {
             let s = 0.5 * (1.0 + x);
-            let kin = if *x == 0.0 { k_mid } else { profile.kinematics(t_prev + s * h) };
+            let kin = if *x == 0.0 {
+                k_mid
+            } else {
+                profile.kinematics(t_prev + s * h)
+            };
             let h00 = 2.0 * s * s * s - 3.0 * s * s + 1.0;
             let h10 = s * s * s - 2.0 * s * s + s;
             let h01 = -2.0 * s * s * s + 3.0 * s * s;
@@ -277,7 +290,11 @@ mod tests {
     #[test]
     fn extra_times_get_truth_between_samples() {
         let p = SurveyProfile::new(&SurveyProfileConfig::default()).unwrap();
-        let site = Site { lat: 0.8, lon: 0.28, height: 200.0 };
+        let site = Site {
+            lat: 0.8,
+            lon: 0.28,
+            height: 200.0,
+        };
         let grid = ImuGrid {
             time0: 1000.0,
             rate_hz: 100.0,

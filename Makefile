@@ -1,0 +1,55 @@
+# One Makefile for people, CI and the README. `make demo` and `make test` work on a
+# fresh machine: they create .venv and build the extension in release mode first.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+PY     := $(BIN)/python
+STAMP  := $(VENV)/.deps-stamp
+
+# Python tools for building and checking; runtime dependencies come from pyproject.toml.
+DEV_DEPS := "maturin>=1.5,<2" "pytest>=8" "ruff>=0.6" "numpy>=1.24"
+
+.PHONY: all venv build demo test lint fmt cargo-test pytest bench clean
+
+all: test
+
+$(STAMP): pyproject.toml Makefile
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet $(DEV_DEPS)
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+build: venv
+	VIRTUAL_ENV=$(abspath $(VENV)) $(BIN)/maturin develop --release --quiet
+
+demo: build
+	$(BIN)/gnssins demo
+
+lint: venv
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets --release -- -D warnings
+	$(BIN)/ruff check python tests bench
+	$(BIN)/ruff format --check python tests bench
+
+fmt: venv
+	cargo fmt --all
+	$(BIN)/ruff format python tests bench
+	$(BIN)/ruff check --fix python tests bench
+
+cargo-test:
+	cargo test --workspace --exclude gnssins-py
+
+pytest: build
+	$(BIN)/pytest
+
+test: build lint cargo-test pytest
+
+bench: build
+	cargo bench -p gnssins-core --bench mechanization
+	$(PY) bench/bench_python.py
+
+clean:
+	rm -rf target $(VENV) demo-out

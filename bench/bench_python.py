@@ -1,0 +1,29 @@
+"""`make bench`, Python side: the same 2 h, 1000 Hz flight through the Python API —
+simulation (with the copy into numpy arrays) and free-inertial mechanization including
+input validation and the Euler-angle output."""
+
+from __future__ import annotations
+
+import time
+
+from gnssins import SimConfig, mechanize, simulate
+
+
+def main() -> None:
+    """Times simulate() and mechanize() on the default flight and prints the figures."""
+    cfg = SimConfig()
+    t = time.perf_counter()
+    sim = simulate(cfg)
+    t_sim = time.perf_counter() - t
+    n = sim.imu.shape[0]
+    best = float("inf")
+    for _ in range(3):
+        t = time.perf_counter()
+        mechanize(sim.imu, sim.truth.state[0])
+        best = min(best, time.perf_counter() - t)
+    print(f"python simulate() default flight   {t_sim:.2f} s  ({n} samples)")
+    print(f"python mechanize() (best of 3)     {best:.3f} s  ({n / best / 1e6:.2f} M samples/s)")
+
+
+if __name__ == "__main__":
+    main()
