@@ -65,9 +65,13 @@ fn main() {
         black_box(&out);
     }
     let last = *out.last().expect("states");
-    let t = Instant::now();
-    mechanize(black_box(&imu), &last, Direction::Backward, &mut out).expect("mechanize");
-    let t_bwd = t.elapsed().as_secs_f64();
+    let mut t_bwd = f64::INFINITY;
+    for _ in 0..3 {
+        let t = Instant::now();
+        mechanize(black_box(&imu), &last, Direction::Backward, &mut out).expect("mechanize");
+        t_bwd = t_bwd.min(t.elapsed().as_secs_f64());
+        black_box(&out);
+    }
     println!("samples                       {n}");
     println!(
         "simulate exact increments     {t_sim:.2} s  ({:.2} M samples/s)",
@@ -79,7 +83,7 @@ fn main() {
         n as f64 / best / 1e6
     );
     println!(
-        "mechanize backward            {t_bwd:.3} s  ({:.2} M samples/s)",
+        "mechanize backward (best of 3) {t_bwd:.3} s  ({:.2} M samples/s)",
         n as f64 / t_bwd / 1e6
     );
 }

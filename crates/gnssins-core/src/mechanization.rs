@@ -248,14 +248,14 @@ pub fn mechanize(
             });
         }
     }
-    out.clear();
-    out.reserve(n);
     let mut state = *initial;
     state.time = start_epoch;
     let mut older: Option<NavState> = None;
-    out.push(state);
+    out.clear();
     match direction {
         Direction::Forward => {
+            out.reserve(n);
+            out.push(state);
             for k in 1..n {
                 let inc = compensate(&imu[k - 1], &imu[k]);
                 let mut next = step_forward(&state, older.as_ref(), &inc);
@@ -266,15 +266,16 @@ pub fn mechanize(
             }
         }
         Direction::Backward => {
+            // Filled from the end, so that the output is in time order without a reversal.
+            out.resize(n, state);
             for k in (1..n).rev() {
                 let inc = compensate(&imu[k - 1], &imu[k]);
                 let mut next = step_backward(&state, older.as_ref(), &inc);
                 next.time = imu[k - 1].time;
                 older = Some(state);
                 state = next;
-                out.push(state);
+                out[k - 1] = state;
             }
-            out.reverse();
         }
     }
     Ok(())

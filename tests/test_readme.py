@@ -1,0 +1,39 @@
+"""The README's examples run: every `gnssins ...` line of its sh blocks, in order, in one
+folder, and its Python block."""
+
+from __future__ import annotations
+
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def blocks(lang: str) -> list[str]:
+    return re.findall(rf"```{lang}\n(.*?)```", README.read_text(), flags=re.S)
+
+
+def test_readme_cli_examples_run(tmp_path):
+    commands = [
+        line.split("#")[0].strip()
+        for block in blocks("sh")
+        for line in block.splitlines()
+        if line.startswith("gnssins ")
+    ]
+    assert len(commands) >= 3
+    for c in commands:
+        args = shlex.split(c)[1:]
+        r = subprocess.run(
+            [sys.executable, "-m", "gnssins", *args], cwd=tmp_path, capture_output=True, text=True
+        )
+        assert r.returncode == 0, f"{c}: {r.stderr}"
+
+
+def test_readme_python_example_runs():
+    (code,) = blocks("python")
+    namespace: dict[str, object] = {}
+    exec(compile(code, str(README), "exec"), namespace)
+    assert namespace["nav"].state.shape[1] == 10
