@@ -19,9 +19,13 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod attitude;
+pub mod blocks;
 pub mod earth;
 pub mod error;
+pub mod error_model;
 pub mod imu;
+pub mod kalman;
+pub mod measurements;
 pub mod mechanization;
 pub mod sim;
 

@@ -1,0 +1,36 @@
+//! Accelerometer bias block: `f_meas = f + b`, `b` a first-order Gauss-Markov process.
+
+use super::{ErrorBlock, GaussMarkov, ImuCorrection};
+use crate::error_model::{BlockKind, Nominal, VEL};
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+/// Accelerometer biases (m/s^2), body frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AccelBias(pub GaussMarkov);
+
+impl ErrorBlock for AccelBias {
+    fn name(&self) -> &'static str {
+        "accel_bias"
+    }
+    fn kind(&self) -> BlockKind {
+        BlockKind::AccelBias
+    }
+    fn coupling(&self, nom: &Nominal) -> SMatrix<f64, 9, 3> {
+        // The remaining bias enters the velocity error rotated into n: d(dv)/dt += c_nb b.
+        let mut c = SMatrix::<f64, 9, 3>::zeros();
+        c.fixed_view_mut::<3, 3>(VEL, 0).copy_from(&nom.c_nb);
+        c
+    }
+    fn dynamics(&self) -> Matrix3<f64> {
+        self.0.dynamics()
+    }
+    fn noise_psd(&self) -> Vector3<f64> {
+        self.0.noise_psd()
+    }
+    fn initial_sd(&self) -> Vector3<f64> {
+        Vector3::repeat(self.0.initial_sd)
+    }
+    fn feed_back(&self, dx: &Vector3<f64>, corr: &mut ImuCorrection) {
+        corr.accel_bias += dx;
+    }
+}

@@ -1,0 +1,87 @@
+//! IMU error blocks of the error state: one file per block, each 3 states in the body
+//! frame. A block says how its states drive the core errors (`coupling`), how they evolve
+//! (`dynamics`, `noise_psd`), how uncertain they start (`initial_sd`) and how an estimate
+//! is fed back into the compensation of the raw increments (`feed_back`).
+
+mod accel_bias;
+mod accel_scale;
+mod gyro_drift;
+mod gyro_scale;
+
+pub use accel_bias::AccelBias;
+pub use accel_scale::AccelScale;
+pub use gyro_drift::GyroDrift;
+pub use gyro_scale::GyroScale;
+
+use crate::error_model::{BlockKind, Nominal};
+use crate::imu::ImuSample;
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+/// One 3-state block of IMU errors.
+pub trait ErrorBlock: Send + Sync {
+    /// Name used for the state names and in reports.
+    fn name(&self) -> &'static str;
+    /// Which IMU error this is.
+    fn kind(&self) -> BlockKind;
+    /// Partial derivatives of the core error rates (position, velocity, attitude) with
+    /// respect to this block's states.
+    fn coupling(&self, nom: &Nominal) -> SMatrix<f64, 9, 3>;
+    /// The block's own dynamics matrix.
+    fn dynamics(&self) -> Matrix3<f64>;
+    /// Power spectral density of the white noise driving each state.
+    fn noise_psd(&self) -> Vector3<f64>;
+    /// Standard deviation of each state at the start.
+    fn initial_sd(&self) -> Vector3<f64>;
+    /// Adds an estimated error to the compensation.
+    fn feed_back(&self, dx: &Vector3<f64>, corr: &mut ImuCorrection);
+}
+
+/// First-order Gauss-Markov parameters of a sensor error (the paper's eq. 5):
+/// `dx/dt = -beta x + w`, stationary variance `sigma^2`, so `w` has the density
+/// `2 beta sigma^2`. `beta = 0` makes a random constant (no driving noise).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaussMarkov {
+    /// Inverse correlation time (1/s).
+    pub beta: f64,
+    /// Stationary variance (unit^2).
+    pub sigma2: f64,
+    /// Standard deviation at the start (unit): turn-on uncertainty and the process.
+    pub initial_sd: f64,
+}
+
+impl GaussMarkov {
+    pub(crate) fn dynamics(&self) -> Matrix3<f64> {
+        Matrix3::from_diagonal_element(-self.beta)
+    }
+    pub(crate) fn noise_psd(&self) -> Vector3<f64> {
+        Vector3::repeat(2.0 * self.beta * self.sigma2)
+    }
+}
+
+/// The current estimate of the IMU errors, removed from every raw sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ImuCorrection {
+    /// Accelerometer bias (m/s^2).
+    pub accel_bias: Vector3<f64>,
+    /// Gyro drift (rad/s).
+    pub gyro_drift: Vector3<f64>,
+    /// Accelerometer scale-factor error.
+    pub accel_scale: Vector3<f64>,
+    /// Gyro scale-factor error.
+    pub gyro_scale: Vector3<f64>,
+}
+
+impl ImuCorrection {
+    /// The compensated sample: `(raw - bias dt) / (1 + scale)`, per axis, with `dt` the
+    /// sample interval.
+    #[inline]
+    pub fn apply(&self, raw: &ImuSample, dt: f64) -> ImuSample {
+        let dtheta = (raw.dtheta_b - self.gyro_drift * dt).component_div(&(Vector3::repeat(1.0) + self.gyro_scale));
+        let dv = (raw.dv_b - self.accel_bias * dt).component_div(&(Vector3::repeat(1.0) + self.accel_scale));
+        ImuSample {
+            time: raw.time,
+            dtheta_b: dtheta,
+            dv_b: dv,
+        }
+    }
+}

@@ -1,0 +1,416 @@
+//! The error-state model (the paper's eq. 2-6): layout of the state vector from blocks,
+//! the continuous dynamics `dx/dt = F x + G w`, and their discretization.
+//!
+//! # Error definitions (estimate minus truth)
+//!
+//! * position `dr_n = [dlat (M + h), dlon (N + h) cos(lat), -dh]` (m, NED);
+//! * velocity `dv_n` (m/s);
+//! * attitude `eps` (rad, n frame), `c_nb_est = (I - [eps x]) c_nb_true`;
+//! * IMU error blocks (see [`crate::blocks`]): what remains of each sensor error after
+//!   the current compensation, e.g. `b_true - b_est` for a bias.
+//!
+//! # Core dynamics
+//!
+//! The 9 x 9 core of `F` is the local-level (NED) psi-angle error model in the form of
+//! Shin (2001, Ch. 3) and Groves (2013, Ch. 14): transport-rate and curvature terms in
+//! `F_rr`, `F_rv = I`; gravity gradient, Coriolis and centripetal terms in `F_vr`, `F_vv`;
+//! `F_veps = [f_n x]`; the rotation of the n frame in `F_epsr`, `F_epsv`,
+//! `F_epseps = -[omega_in_n x]`. White noise: velocity random walk on `dv_n` and angle
+//! random walk on `eps` (isotropic, so their n-frame densities equal the body's).
+//!
+//! # Discretization
+//!
+//! Over an interval `T` with `F` held at its value for the interval, the series of the
+//! matrix exponential and of the van Loan integral `Q_d = int_0^T Phi(s) Q_c Phi(s)^T ds`
+//! truncated after the terms that make a white velocity noise exact in position:
+//! `Phi = I + F T + (F T)^2 / 2` and
+//! `Q_d = Q_c T + (F Q_c + Q_c F^T) T^2 / 2 + F Q_c F^T T^3 / 3`
+//! (van Loan 1978; Groves 2013, Ch. 3). At T = 0.05 s they agree with a 1000-step
+//! integration to 1e-7 (`Phi`) and 1e-6 (`Q_d`) relative.
+
+use crate::blocks::{ErrorBlock, ImuCorrection};
+use crate::earth::{normal_gravity_from_sin, omega_en_n_from, omega_ie_n_from, radii_from_sin, OMEGA_IE};
+use crate::mechanization::NavState;
+use crate::CoreError;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+/// Number of core error states: position, velocity, attitude.
+pub const CORE_DIM: usize = 9;
+/// Index of the position error in the state vector.
+pub const POS: usize = 0;
+/// Index of the velocity error.
+pub const VEL: usize = 3;
+/// Index of the attitude error.
+pub const ATT: usize = 6;
+
+/// Which IMU error a block models; used by measurements that see one directly.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BlockKind {
+    /// Accelerometer bias (m/s^2).
+    AccelBias,
+    /// Gyro drift (rad/s).
+    GyroDrift,
+    /// Accelerometer scale factor.
+    AccelScale,
+    /// Gyro scale factor.
+    GyroScale,
+}
+
+/// White noise of the core states: the sensors' random walks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoreNoise {
+    /// Velocity random walk (m/s/sqrt(s)).
+    pub velocity_random_walk: f64,
+    /// Angle random walk (rad/sqrt(s)).
+    pub angle_random_walk: f64,
+}
+
+/// Nominal quantities over one propagation interval, on which `F` depends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Nominal {
+    /// Navigation state.
+    pub state: NavState,
+    /// Rotation body to NED.
+    pub c_nb: Matrix3<f64>,
+    /// Mean compensated specific force over the interval, body frame (m/s^2).
+    pub f_b: Vector3<f64>,
+    /// Mean compensated angular rate over the interval, body frame (rad/s).
+    pub omega_ib_b: Vector3<f64>,
+}
+
+/// The state vector: 9 core states then the IMU error blocks, 3 states each.
+pub struct StateLayout {
+    blocks: Vec<Box<dyn ErrorBlock>>,
+}
+
+impl std::fmt::Debug for StateLayout {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.blocks.iter().map(|b| b.name())).finish()
+    }
+}
+
+impl StateLayout {
+    /// A layout of the core states followed by `blocks` in the given order.
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidParameter`] if a kind appears twice.
+    pub fn new(blocks: Vec<Box<dyn ErrorBlock>>) -> Result<Self, CoreError> {
+        for (i, b) in blocks.iter().enumerate() {
+            if blocks[..i].iter().any(|o| o.kind() == b.kind()) {
+                return Err(CoreError::InvalidParameter {
+                    name: "states",
+                    reason: format!("block {} given twice", b.name()),
+                });
+            }
+        }
+        Ok(Self { blocks })
+    }
+
+    /// Total number of error states.
+    pub fn dim(&self) -> usize {
+        CORE_DIM + 3 * self.blocks.len()
+    }
+
+    /// The blocks with their first index.
+    pub fn blocks(&self) -> impl Iterator<Item = (usize, &dyn ErrorBlock)> {
+        self.blocks
+            .iter()
+            .enumerate()
+            .map(|(i, b)| (CORE_DIM + 3 * i, b.as_ref()))
+    }
+
+    /// First index of the block of `kind`, if the layout has one.
+    pub fn offset(&self, kind: BlockKind) -> Option<usize> {
+        self.blocks().find(|(_, b)| b.kind() == kind).map(|(o, _)| o)
+    }
+
+    /// Names of all states, in order (e.g. `"pos_n"`, `"accel_bias_x"`).
+    pub fn state_names(&self) -> Vec<String> {
+        let mut v: Vec<String> = [
+            "pos_n", "pos_e", "pos_d", "vel_n", "vel_e", "vel_d", "att_n", "att_e", "att_d",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        for (_, b) in self.blocks() {
+            for axis in ["x", "y", "z"] {
+                v.push(format!("{}_{axis}", b.name()));
+            }
+        }
+        v
+    }
+
+    /// Applies the estimated IMU errors of `x` to the compensation (closed loop).
+    pub fn feed_back_imu<const N: usize>(&self, x: &SVector<f64, N>, corr: &mut ImuCorrection) {
+        for (o, b) in self.blocks() {
+            b.feed_back(&x.fixed_rows::<3>(o).into_owned(), corr);
+        }
+    }
+
+    /// Initial standard deviations of the block states, in layout order after the core.
+    pub fn initial_block_sd<const N: usize>(&self, sd: &mut SVector<f64, N>) {
+        for (o, b) in self.blocks() {
+            sd.fixed_rows_mut::<3>(o).copy_from(&b.initial_sd());
+        }
+    }
+
+    /// Continuous-time `F` and the diagonal of `Q_c` at `nom`.
+    pub fn dynamics<const N: usize>(&self, nom: &Nominal, noise: &CoreNoise) -> (SMatrix<f64, N, N>, SVector<f64, N>) {
+        let mut f = SMatrix::<f64, N, N>::zeros();
+        f.fixed_view_mut::<9, 9>(0, 0).copy_from(&core_dynamics(nom));
+        let mut q = SVector::<f64, N>::zeros();
+        let vrw2 = noise.velocity_random_walk * noise.velocity_random_walk;
+        let arw2 = noise.angle_random_walk * noise.angle_random_walk;
+        q.fixed_rows_mut::<3>(VEL).fill(vrw2);
+        q.fixed_rows_mut::<3>(ATT).fill(arw2);
+        for (o, b) in self.blocks() {
+            f.fixed_view_mut::<9, 3>(0, o).copy_from(&b.coupling(nom));
+            f.fixed_view_mut::<3, 3>(o, o).copy_from(&b.dynamics());
+            q.fixed_rows_mut::<3>(o).copy_from(&b.noise_psd());
+        }
+        (f, q)
+    }
+}
+
+/// The 9 x 9 core of `F` (Shin 2001, Ch. 3): rows and columns position, velocity,
+/// attitude.
+pub fn core_dynamics(nom: &Nominal) -> SMatrix<f64, 9, 9> {
+    let s = &nom.state;
+    let (sl, cl) = s.lat.sin_cos();
+    let tl = sl / cl;
+    let (m, n) = radii_from_sin(sl);
+    let (rm, rn) = (m + s.height, n + s.height);
+    let (vn, ve, vd) = (s.v_n.x, s.v_n.y, s.v_n.z);
+    let g = normal_gravity_from_sin(sl, s.height);
+    let w = OMEGA_IE;
+    let sec2 = 1.0 / (cl * cl);
+    let w_ie = omega_ie_n_from(sl, cl);
+    let w_en = omega_en_n_from(&s.v_n, rm, rn, tl);
+    let f_n = nom.c_nb * nom.f_b;
+
+    let mut f = SMatrix::<f64, 9, 9>::zeros();
+    // Position error.
+    f.fixed_view_mut::<3, 3>(POS, POS).copy_from(&Matrix3::new(
+        -vd / rm,
+        0.0,
+        vn / rm,
+        ve * tl / rn,
+        -(vd + vn * tl) / rn,
+        ve / rn,
+        0.0,
+        0.0,
+        0.0,
+    ));
+    f.fixed_view_mut::<3, 3>(POS, VEL).copy_from(&Matrix3::identity());
+    // Velocity error.
+    f.fixed_view_mut::<3, 3>(VEL, POS).copy_from(&Matrix3::new(
+        -2.0 * ve * w * cl / rm - ve * ve * sec2 / (rm * rn),
+        0.0,
+        vn * vd / (rm * rm) - ve * ve * tl / (rn * rn),
+        2.0 * w * (vn * cl - vd * sl) / rm + vn * ve * sec2 / (rm * rn),
+        0.0,
+        (ve * vd + vn * ve * tl) / (rn * rn),
+        2.0 * w * ve * sl / rm,
+        0.0,
+        -ve * ve / (rn * rn) - vn * vn / (rm * rm) + 2.0 * g / ((rm * rn).sqrt()),
+    ));
+    f.fixed_view_mut::<3, 3>(VEL, VEL).copy_from(&Matrix3::new(
+        vd / rm,
+        -2.0 * (w * sl + ve * tl / rn),
+        vn / rm,
+        2.0 * w * sl + ve * tl / rn,
+        (vd + vn * tl) / rn,
+        2.0 * w * cl + ve / rn,
+        -2.0 * vn / rm,
+        -2.0 * (w * cl + ve / rn),
+        0.0,
+    ));
+    f.fixed_view_mut::<3, 3>(VEL, ATT)
+        .copy_from(&crate::attitude::skew(&f_n));
+    // Attitude error.
+    f.fixed_view_mut::<3, 3>(ATT, POS).copy_from(&Matrix3::new(
+        -w * sl / rm,
+        0.0,
+        ve / (rn * rn),
+        0.0,
+        0.0,
+        -vn / (rm * rm),
+        -w * cl / rm - ve * sec2 / (rm * rn),
+        0.0,
+        -ve * tl / (rn * rn),
+    ));
+    f.fixed_view_mut::<3, 3>(ATT, VEL).copy_from(&Matrix3::new(
+        0.0,
+        1.0 / rn,
+        0.0,
+        -1.0 / rm,
+        0.0,
+        0.0,
+        0.0,
+        -tl / rn,
+        0.0,
+    ));
+    f.fixed_view_mut::<3, 3>(ATT, ATT)
+        .copy_from(&(-crate::attitude::skew(&(w_ie + w_en))));
+    f
+}
+
+/// Discretizes `F` and diagonal `Q_c` over `dt`: `(Phi, Q_d)` as in the module docs.
+pub fn discretize<const N: usize>(
+    f: &SMatrix<f64, N, N>,
+    q_c: &SVector<f64, N>,
+    dt: f64,
+) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
+    let ft = f * dt;
+    let phi = SMatrix::<f64, N, N>::identity() + ft + 0.5 * ft * ft;
+    let qc = SMatrix::<f64, N, N>::from_diagonal(q_c);
+    let fq = f * qc;
+    let qd = qc * dt + (fq + fq.transpose()) * (0.5 * dt * dt) + fq * f.transpose() * (dt * dt * dt / 3.0);
+    (phi, qd)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::attitude::{dcm_from_quat, quat_from_euler};
+    use crate::imu::ImuSample;
+    use crate::mechanization::{compensate, step_forward};
+    use nalgebra::UnitQuaternion;
+
+    fn nav(lat: f64, v: Vector3<f64>, euler: Vector3<f64>) -> NavState {
+        NavState {
+            time: 0.0,
+            lat,
+            lon: 0.3,
+            height: 500.0,
+            v_n: v,
+            q_nb: quat_from_euler(&euler),
+        }
+    }
+
+    /// Error state of `est` with respect to `truth`, as defined in the module docs.
+    fn error_state(est: &NavState, truth: &NavState) -> SVector<f64, 9> {
+        let (m, n) = crate::earth::radii(truth.lat);
+        let mut x = SVector::<f64, 9>::zeros();
+        x[0] = (est.lat - truth.lat) * (m + truth.height);
+        x[1] = (est.lon - truth.lon) * (n + truth.height) * truth.lat.cos();
+        x[2] = truth.height - est.height;
+        x.fixed_rows_mut::<3>(3).copy_from(&(est.v_n - truth.v_n));
+        // c_est c_true^T = I - [eps x]
+        let d = dcm_from_quat(&est.q_nb) * dcm_from_quat(&truth.q_nb).transpose();
+        x[6] = 0.5 * (d[(1, 2)] - d[(2, 1)]);
+        x[7] = 0.5 * (d[(2, 0)] - d[(0, 2)]);
+        x[8] = 0.5 * (d[(0, 1)] - d[(1, 0)]);
+        x
+    }
+
+    fn perturb(s: &NavState, dx: &SVector<f64, 9>) -> NavState {
+        let (m, n) = crate::earth::radii(s.lat);
+        let eps = Vector3::new(dx[6], dx[7], dx[8]);
+        NavState {
+            lat: s.lat + dx[0] / (m + s.height),
+            lon: s.lon + dx[1] / ((n + s.height) * s.lat.cos()),
+            height: s.height - dx[2],
+            v_n: s.v_n + Vector3::new(dx[3], dx[4], dx[5]),
+            q_nb: UnitQuaternion::from_scaled_axis(-eps) * s.q_nb,
+            ..*s
+        }
+    }
+
+    #[test]
+    fn core_f_predicts_the_growth_of_small_errors() {
+        // Propagate a truth and a perturbed state through the same increments for 1 s;
+        // the difference must follow Phi = expm(F T) to first order.
+        let truth0 = nav(0.8, Vector3::new(40.0, -25.0, 3.0), Vector3::new(0.3, -0.1, 2.0));
+        let f_b = Vector3::new(1.5, 2.0, -9.5);
+        let w_b = Vector3::new(0.02, -0.05, 0.1);
+        let rate = 1000.0;
+        let dt = 1.0 / rate;
+        let imu: Vec<ImuSample> = (0..=1000)
+            .map(|k| ImuSample {
+                time: k as f64 * dt,
+                dtheta_b: w_b * dt,
+                dv_b: f_b * dt,
+            })
+            .collect();
+        let dx0 = SVector::<f64, 9>::from_column_slice(&[0.5, -0.3, 0.2, 0.01, -0.02, 0.015, 2e-5, -3e-5, 1e-4]);
+        let est0 = perturb(&truth0, &dx0);
+        let (mut t, mut e) = (truth0, est0);
+        let nom = Nominal {
+            state: truth0,
+            c_nb: dcm_from_quat(&truth0.q_nb),
+            f_b,
+            omega_ib_b: w_b,
+        };
+        let layout = StateLayout::new(vec![]).unwrap();
+        let (f, _) = layout.dynamics::<9>(
+            &nom,
+            &CoreNoise {
+                velocity_random_walk: 0.0,
+                angle_random_walk: 0.0,
+            },
+        );
+        let mut phi = SMatrix::<f64, 9, 9>::identity();
+        let (mut t_old, mut e_old): (Option<NavState>, Option<NavState>) = (None, None);
+        for k in 1..imu.len() {
+            let inc = compensate(&imu[k - 1], &imu[k]);
+            let tn = step_forward(&t, t_old.as_ref(), &inc);
+            let en = step_forward(&e, e_old.as_ref(), &inc);
+            // F along the truth, 1 ms steps.
+            let nom_k = Nominal {
+                state: t,
+                c_nb: dcm_from_quat(&t.q_nb),
+                ..nom
+            };
+            let (fk, _) = layout.dynamics::<9>(
+                &nom_k,
+                &CoreNoise {
+                    velocity_random_walk: 0.0,
+                    angle_random_walk: 0.0,
+                },
+            );
+            phi = (SMatrix::<f64, 9, 9>::identity() + fk * dt) * phi;
+            (t_old, e_old, t, e) = (Some(t), Some(e), tn, en);
+        }
+        let _ = f;
+        let predicted = phi * dx0;
+        let actual = error_state(&e, &t);
+        for i in 0..9 {
+            let scale = dx0.abs().max().max(predicted[i].abs());
+            assert!(
+                (predicted[i] - actual[i]).abs() < 2e-3 * scale.max(1e-6) + 0.02 * predicted[i].abs(),
+                "state {i}: predicted {} actual {}",
+                predicted[i],
+                actual[i]
+            );
+        }
+    }
+
+    #[test]
+    fn discretization_matches_a_fine_integration() {
+        let nom = Nominal {
+            state: nav(0.6, Vector3::new(50.0, 10.0, -2.0), Vector3::new(0.4, 0.05, 1.0)),
+            c_nb: Matrix3::identity(),
+            f_b: Vector3::new(0.5, 4.0, -9.0),
+            omega_ib_b: Vector3::zeros(),
+        };
+        let layout = StateLayout::new(vec![]).unwrap();
+        let noise = CoreNoise {
+            velocity_random_walk: 1e-3,
+            angle_random_walk: 1e-6,
+        };
+        let (f, q) = layout.dynamics::<9>(&nom, &noise);
+        let t = 0.05;
+        let (phi, qd) = discretize(&f, &q, t);
+        // Reference: 1000 sub-steps.
+        let (mut phi_r, mut qd_r) = (SMatrix::<f64, 9, 9>::identity(), SMatrix::<f64, 9, 9>::zeros());
+        let h = t / 1000.0;
+        for _ in 0..1000 {
+            let (p, qq) = discretize(&f, &q, h);
+            phi_r = p * phi_r;
+            qd_r = p * qd_r * p.transpose() + qq;
+        }
+        assert!((phi - phi_r).norm() < 1e-7 * phi_r.norm(), "{}", (phi - phi_r).norm());
+        assert!((qd - qd_r).norm() < 1e-6 * qd_r.norm());
+    }
+}

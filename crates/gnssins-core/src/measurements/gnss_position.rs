@@ -1,0 +1,53 @@
+//! GNSS position at the antenna, with the lever arm from the IMU centre to the antenna
+//! phase centre in the body frame (Groves 2013, Ch. 14, loosely coupled integration):
+//!
+//! `r_ant = r_imu + c_nb l_b`; with `c_est = (I - [eps x]) c_true` the predicted antenna
+//! position's error is `dr + (c_nb l_b) x eps`, so `H = [I, 0, [(c_nb l_b) x], 0 ...]`.
+//! `z` is the predicted minus the measured antenna position in NED metres.
+
+use crate::attitude::{dcm_from_quat, skew};
+use crate::earth::radii_from_sin;
+use crate::error_model::{ATT, POS};
+use crate::kalman::Linearized;
+use crate::mechanization::NavState;
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+/// One GNSS position epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssPosition {
+    /// GPS time (s).
+    pub time: f64,
+    /// Latitude, longitude (rad), ellipsoidal height (m) of the antenna.
+    pub lat: f64,
+    /// Longitude (rad).
+    pub lon: f64,
+    /// Height (m).
+    pub height: f64,
+    /// Standard deviations north, east, up (m).
+    pub sd_neu: Vector3<f64>,
+}
+
+/// Linearized model of `epoch` at `state` (which must be at the epoch's time).
+pub fn linearize<const N: usize>(
+    state: &NavState,
+    lever_arm_b: &Vector3<f64>,
+    epoch: &GnssPosition,
+) -> Linearized<3, N> {
+    let l_n = dcm_from_quat(&state.q_nb) * lever_arm_b;
+    let (sl, cl) = state.lat.sin_cos();
+    let (m, n) = radii_from_sin(sl);
+    let z = Vector3::new(
+        (state.lat - epoch.lat) * (m + state.height) + l_n.x,
+        (state.lon - epoch.lon) * (n + state.height) * cl + l_n.y,
+        (epoch.height - state.height) + l_n.z,
+    );
+    let mut h = SMatrix::<f64, 3, N>::zeros();
+    h.fixed_view_mut::<3, 3>(0, POS).copy_from(&Matrix3::identity());
+    h.fixed_view_mut::<3, 3>(0, ATT).copy_from(&skew(&l_n));
+    let sd = epoch.sd_neu;
+    Linearized {
+        z,
+        h,
+        r: Matrix3::from_diagonal(&sd.component_mul(&sd)),
+    }
+}

@@ -1,0 +1,51 @@
+//! GNSS velocity (north, east, down) at the antenna (Groves 2013, Ch. 14):
+//!
+//! `v_ant = v_n + c_nb (omega_ib_b x l_b) - omega_in_n x (c_nb l_b)`. With
+//! `c_est = (I - [eps x]) c_true` its attitude sensitivity is
+//! `[(c_nb (omega_ib_b x l_b)) x] - [omega_in_n x][(c_nb l_b) x]`; the small sensitivities
+//! to position and to the gyro drift are neglected.
+
+use crate::attitude::{dcm_from_quat, skew};
+use crate::earth::{omega_en_n_from, omega_ie_n_from, radii_from_sin};
+use crate::error_model::{ATT, VEL};
+use crate::kalman::Linearized;
+use crate::mechanization::NavState;
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+/// One GNSS velocity epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssVelocity {
+    /// GPS time (s).
+    pub time: f64,
+    /// Velocity of the antenna, NED (m/s).
+    pub v_n: Vector3<f64>,
+    /// Standard deviations north, east, down (m/s).
+    pub sd_ned: Vector3<f64>,
+}
+
+/// Linearized model of `epoch` at `state`; `omega_ib_b` is the current compensated
+/// angular rate (rad/s).
+pub fn linearize<const N: usize>(
+    state: &NavState,
+    lever_arm_b: &Vector3<f64>,
+    omega_ib_b: &Vector3<f64>,
+    epoch: &GnssVelocity,
+) -> Linearized<3, N> {
+    let c_nb = dcm_from_quat(&state.q_nb);
+    let (sl, cl) = state.lat.sin_cos();
+    let (m, n) = radii_from_sin(sl);
+    let w_in = omega_ie_n_from(sl, cl) + omega_en_n_from(&state.v_n, m + state.height, n + state.height, sl / cl);
+    let l_n = c_nb * lever_arm_b;
+    let rot_n = c_nb * omega_ib_b.cross(lever_arm_b);
+    let v_ant = state.v_n + rot_n - w_in.cross(&l_n);
+    let mut h = SMatrix::<f64, 3, N>::zeros();
+    h.fixed_view_mut::<3, 3>(0, VEL).copy_from(&Matrix3::identity());
+    h.fixed_view_mut::<3, 3>(0, ATT)
+        .copy_from(&(skew(&rot_n) - skew(&w_in) * skew(&l_n)));
+    let sd = epoch.sd_ned;
+    Linearized {
+        z: v_ant - epoch.v_n,
+        h,
+        r: Matrix3::from_diagonal(&sd.component_mul(&sd)),
+    }
+}

@@ -1,0 +1,128 @@
+//! Each measurement's `H` against a numerical derivative: perturb the true state by a
+//! small error `dx`, and `z(perturbed) - z(true)` must equal `H dx`.
+
+use super::*;
+use crate::attitude::quat_from_euler;
+use crate::earth::radii;
+use crate::mechanization::NavState;
+use nalgebra::{SVector, UnitQuaternion, Vector3};
+
+const N: usize = 15;
+const DRIFT: usize = 12;
+
+fn truth() -> NavState {
+    NavState {
+        time: 10.0,
+        lat: 0.84,
+        lon: 0.28,
+        height: 480.0,
+        v_n: Vector3::new(35.0, -30.0, 1.5),
+        q_nb: quat_from_euler(&Vector3::new(0.35, -0.08, 2.4)),
+    }
+}
+
+fn perturb(s: &NavState, dx: &SVector<f64, N>) -> NavState {
+    let (m, n) = radii(s.lat);
+    NavState {
+        lat: s.lat + dx[0] / (m + s.height),
+        lon: s.lon + dx[1] / ((n + s.height) * s.lat.cos()),
+        height: s.height - dx[2],
+        v_n: s.v_n + Vector3::new(dx[3], dx[4], dx[5]),
+        q_nb: UnitQuaternion::from_scaled_axis(-Vector3::new(dx[6], dx[7], dx[8])) * s.q_nb,
+        ..*s
+    }
+}
+
+fn dx() -> SVector<f64, N> {
+    let mut d = SVector::<f64, N>::zeros();
+    d.fixed_rows_mut::<9>(0)
+        .copy_from_slice(&[0.03, -0.02, 0.05, 0.01, -0.004, 0.002, 2e-5, -1e-5, 3e-5]);
+    d.fixed_rows_mut::<3>(DRIFT).copy_from_slice(&[1e-7, -2e-7, 3e-7]);
+    d
+}
+
+fn check<const M: usize>(z0: SVector<f64, M>, z1: SVector<f64, M>, h: nalgebra::SMatrix<f64, M, N>, tol: f64) {
+    let predicted = h * dx();
+    let actual = z1 - z0;
+    assert!((predicted - actual).norm() < tol, "H dx = {predicted}, actual {actual}");
+}
+
+#[test]
+fn gnss_position_h_matches_numerical_derivative() {
+    let s = truth();
+    let lever = Vector3::new(0.8, -0.3, -1.7);
+    let e = GnssPosition {
+        time: s.time,
+        lat: s.lat + 1e-7,
+        lon: s.lon - 2e-7,
+        height: s.height + 1.0,
+        sd_neu: Vector3::new(0.02, 0.02, 0.04),
+    };
+    let m0 = gnss_position::linearize::<N>(&s, &lever, &e);
+    let m1 = gnss_position::linearize::<N>(&perturb(&s, &dx()), &lever, &e);
+    check(m0.z, m1.z, m0.h, 1e-6);
+    assert_eq!(m0.r[(2, 2)], 0.04 * 0.04);
+}
+
+#[test]
+fn gnss_position_of_the_truth_is_the_lever_arm_away() {
+    // A measurement taken at the true antenna gives z = 0.
+    let s = truth();
+    let lever = Vector3::new(0.8, -0.3, -1.7);
+    let r_e = crate::earth::geodetic_to_ecef(s.lat, s.lon, s.height)
+        + crate::earth::c_en(s.lat, s.lon) * (crate::attitude::dcm_from_quat(&s.q_nb) * lever);
+    let (lat, lon, height) = crate::earth::ecef_to_geodetic(&r_e);
+    let e = GnssPosition {
+        time: s.time,
+        lat,
+        lon,
+        height,
+        sd_neu: Vector3::repeat(0.01),
+    };
+    let m = gnss_position::linearize::<N>(&s, &lever, &e);
+    assert!(m.z.norm() < 1e-6, "{}", m.z);
+}
+
+#[test]
+fn gnss_velocity_h_matches_numerical_derivative() {
+    let s = truth();
+    let lever = Vector3::new(0.8, -0.3, -1.7);
+    let w = Vector3::new(0.1, -0.2, 0.3);
+    let e = GnssVelocity {
+        time: s.time,
+        v_n: Vector3::new(35.0, -30.0, 1.0),
+        sd_ned: Vector3::repeat(0.05),
+    };
+    let m0 = gnss_velocity::linearize::<N>(&s, &lever, &w, &e);
+    let mut d = dx();
+    // Velocity's position sensitivity is neglected by design: perturb the rest only.
+    d.fixed_rows_mut::<3>(0).fill(0.0);
+    let m1 = gnss_velocity::linearize::<N>(&perturb(&s, &d), &lever, &w, &e);
+    let predicted = m0.h * d;
+    assert!((predicted - (m1.z - m0.z)).norm() < 1e-7);
+}
+
+#[test]
+fn zupt_and_zaru_h_match_numerical_derivative() {
+    let mut s = truth();
+    s.v_n = Vector3::new(1e-3, -2e-3, 5e-4);
+    let m0 = zupt::linearize::<N>(&s, 0.001);
+    let m1 = zupt::linearize::<N>(&perturb(&s, &dx()), 0.001);
+    check(m0.z, m1.z, m0.h, 1e-12);
+    // ZARU: the measured rate contains the remaining drift, the attitude error changes
+    // the predicted earth rate.
+    let w_true = crate::attitude::dcm_from_quat(&s.q_nb).transpose() * crate::earth::omega_ie_n(s.lat);
+    let d = dx();
+    let drift = Vector3::new(d[DRIFT], d[DRIFT + 1], d[DRIFT + 2]);
+    let m0 = zaru::linearize::<N>(&s, &w_true, 1e-6, Some(DRIFT));
+    assert!(m0.z.norm() < 1e-18);
+    let mut d_pos = d;
+    d_pos.fixed_rows_mut::<3>(0).fill(0.0); // latitude enters only through omega_ie
+    let m1 = zaru::linearize::<N>(&perturb(&s, &d_pos), &(w_true + drift), 1e-6, Some(DRIFT));
+    let predicted = m0.h * d_pos;
+    assert!(
+        (predicted - (m1.z - m0.z)).norm() < 1e-12,
+        "{predicted} vs {}",
+        m1.z - m0.z
+    );
+}

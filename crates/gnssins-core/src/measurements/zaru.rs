@@ -1,0 +1,37 @@
+//! Zero angular rate update: at rest the body turns with the earth only, so the mean
+//! compensated gyro rate over a window should equal `c_bn omega_ie_n`
+//! (Groves 2013, Ch. 15, ZARU).
+//!
+//! `z = omega_meas - c_bn_est omega_ie_n`. With `c_bn_est = c_bn (I + [eps x])` and a
+//! remaining drift `d`: `z = d + c_bn [omega_ie_n x] eps`, so
+//! `H = [0, 0, c_bn [omega_ie_n x], ..., I at the gyro-drift block]`.
+
+use crate::attitude::{dcm_from_quat, skew};
+use crate::earth::omega_ie_n;
+use crate::error_model::ATT;
+use crate::kalman::Linearized;
+use crate::mechanization::NavState;
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+/// Linearized zero angular rate update from the mean compensated rate `omega_ib_b`
+/// (rad/s) with standard deviation `sd_radps` per axis; `gyro_drift_offset` is the first
+/// index of the gyro-drift block, if the layout has one.
+pub fn linearize<const N: usize>(
+    state: &NavState,
+    omega_ib_b: &Vector3<f64>,
+    sd_radps: f64,
+    gyro_drift_offset: Option<usize>,
+) -> Linearized<3, N> {
+    let c_bn = dcm_from_quat(&state.q_nb).transpose();
+    let w_ie = omega_ie_n(state.lat);
+    let mut h = SMatrix::<f64, 3, N>::zeros();
+    h.fixed_view_mut::<3, 3>(0, ATT).copy_from(&(c_bn * skew(&w_ie)));
+    if let Some(o) = gyro_drift_offset {
+        h.fixed_view_mut::<3, 3>(0, o).copy_from(&Matrix3::identity());
+    }
+    Linearized {
+        z: omega_ib_b - c_bn * w_ie,
+        h,
+        r: Matrix3::from_diagonal_element(sd_radps * sd_radps),
+    }
+}
