@@ -18,15 +18,18 @@
 // Range checks are written `!(x > 0.0)` on purpose: unlike `x <= 0.0` they also refuse NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod alignment;
 pub mod attitude;
 pub mod blocks;
 pub mod earth;
 pub mod error;
 pub mod error_model;
+pub mod filter;
 pub mod imu;
 pub mod kalman;
 pub mod measurements;
 pub mod mechanization;
+pub mod pipeline;
 pub mod sim;
 
 pub use error::CoreError;

@@ -116,7 +116,7 @@ fn local_frame(lat: f64, height: f64, v_n: &Vector3<f64>) -> LocalFrame {
 #[inline]
 fn midpoint(state: &NavState, older: Option<&NavState>, dt: f64) -> (f64, f64, Vector3<f64>) {
     match older {
-        Some(o) => {
+        Some(o) if state.time != o.time => {
             let span = (state.time - o.time).abs();
             let a = 0.5 * dt / span;
             (
@@ -125,7 +125,7 @@ fn midpoint(state: &NavState, older: Option<&NavState>, dt: f64) -> (f64, f64, V
                 state.v_n + a * (state.v_n - o.v_n),
             )
         }
-        None => (state.lat, state.height, state.v_n),
+        _ => (state.lat, state.height, state.v_n),
     }
 }
 

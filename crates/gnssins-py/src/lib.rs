@@ -3,9 +3,15 @@
 //! the long numerical work. Imported in Python as `gnssins._core`.
 #![deny(missing_docs)]
 
+use gnssins_core::alignment::{AlignmentSensor, StaticDetector};
 use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
+use gnssins_core::blocks::{AccelBias, AccelScale, ErrorBlock, GaussMarkov, GyroDrift, GyroScale};
+use gnssins_core::error_model::{CoreNoise, StateLayout};
+use gnssins_core::filter::{FilterConfig, MeasurementKind};
 use gnssins_core::imu::{samples_from_rows, IMU_ROW_LEN};
+use gnssins_core::measurements::{GnssPosition, GnssVelocity};
 use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
+use gnssins_core::pipeline::{process_forward, AttitudeInit, ProcessConfig};
 use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
 use gnssins_core::{earth, CoreError};
 use nalgebra::Vector3;
@@ -259,6 +265,225 @@ fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict
     Ok(d)
 }
 
+/// Filter settings of `run_filter`, SI units; the Python layer converts user units.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct FilterArgs {
+    states: Vec<String>,
+    accel_bias: [f64; 3],
+    gyro_drift: [f64; 3],
+    accel_scale: [f64; 3],
+    gyro_scale: [f64; 3],
+    velocity_random_walk: f64,
+    angle_random_walk: f64,
+    lever_arm_b_m: [f64; 3],
+    covariance_interval_s: f64,
+    innovation_gate: f64,
+    zupt_sd_mps: f64,
+    zupt_interval_s: f64,
+    zaru: bool,
+    zaru_sd_radps: f64,
+    static_intervals: Vec<(f64, f64)>,
+    detect_static: bool,
+    detector: [f64; 7],
+    alignment: String,
+    attitude_rad: [f64; 3],
+    attitude_sd_rad: [f64; 3],
+    decimation: usize,
+}
+
+fn gauss_markov(p: [f64; 3]) -> GaussMarkov {
+    GaussMarkov {
+        beta: p[0],
+        sigma2: p[1],
+        initial_sd: p[2],
+    }
+}
+
+fn layout_from(a: &FilterArgs) -> PyResult<StateLayout> {
+    let mut blocks: Vec<Box<dyn ErrorBlock>> = Vec::new();
+    for name in &a.states {
+        match name.as_str() {
+            "accel_bias" => blocks.push(Box::new(AccelBias(gauss_markov(a.accel_bias)))),
+            "gyro_drift" => blocks.push(Box::new(GyroDrift(gauss_markov(a.gyro_drift)))),
+            "accel_scale" => blocks.push(Box::new(AccelScale(gauss_markov(a.accel_scale)))),
+            "gyro_scale" => blocks.push(Box::new(GyroScale(gauss_markov(a.gyro_scale)))),
+            other => {
+                return Err(InputError::new_err(format!(
+                    "states: unknown block {other:?} (accel_bias, gyro_drift, accel_scale, gyro_scale)"
+                )))
+            }
+        }
+    }
+    StateLayout::new(blocks).map_err(input_error)
+}
+
+fn rows_of(a: &PyReadonlyArray2<'_, f64>, cols: usize, name: &str) -> PyResult<Vec<f64>> {
+    let shape = a.shape();
+    if shape[1] != cols {
+        return Err(InputError::new_err(format!(
+            "{name}: expected an array of shape (n, {cols}), got ({}, {})",
+            shape[0], shape[1]
+        )));
+    }
+    Ok(a.as_array().iter().copied().collect())
+}
+
+/// Runs the forward Kalman filter. `imu` (n, 7) as for `mechanize`; `gnss` (m, 7):
+/// time, lat, lon (rad), height (m), sd north, east, up (m); `gnss_velocity` (k, 7):
+/// time, vn, ve, vd (m/s), sd (m/s), or None; `config` a mapping with the fields of
+/// `gnssins.process.FilterSettings.to_core()`. Returns a dict of arrays (see the stub).
+#[pyfunction]
+#[pyo3(signature = (imu, gnss, gnss_velocity, config))]
+fn run_filter<'py>(
+    py: Python<'py>,
+    imu: PyReadonlyArray2<'py, f64>,
+    gnss: PyReadonlyArray2<'py, f64>,
+    gnss_velocity: Option<PyReadonlyArray2<'py, f64>>,
+    config: FilterArgs,
+) -> PyResult<Bound<'py, PyDict>> {
+    let samples = imu_samples(&imu)?;
+    let g = rows_of(&gnss, 7, "gnss")?;
+    let gnss_epochs: Vec<GnssPosition> = g
+        .chunks_exact(7)
+        .map(|r| GnssPosition {
+            time: r[0],
+            lat: r[1],
+            lon: r[2],
+            height: r[3],
+            sd_neu: Vector3::new(r[4], r[5], r[6]),
+        })
+        .collect();
+    let vel: Vec<GnssVelocity> = match &gnss_velocity {
+        Some(v) => rows_of(v, 7, "gnss_velocity")?
+            .chunks_exact(7)
+            .map(|r| GnssVelocity {
+                time: r[0],
+                v_n: Vector3::new(r[1], r[2], r[3]),
+                sd_ned: Vector3::new(r[4], r[5], r[6]),
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let layout = layout_from(&config)?;
+    let c = &config;
+    let d = c.detector;
+    let attitude = match c.alignment.as_str() {
+        "static" => AttitudeInit::Static(AlignmentSensor {
+            accel_bias_sd: c.accel_bias[2],
+            gyro_drift_sd: c.gyro_drift[2],
+            velocity_random_walk: c.velocity_random_walk,
+            angle_random_walk: c.angle_random_walk,
+        }),
+        "given" => AttitudeInit::Given {
+            euler: Vector3::from(c.attitude_rad),
+            sd: Vector3::from(c.attitude_sd_rad),
+        },
+        other => {
+            return Err(InputError::new_err(format!(
+                "alignment: unknown mode {other:?} (static, given)"
+            )))
+        }
+    };
+    let cfg = ProcessConfig {
+        filter: FilterConfig {
+            noise: CoreNoise {
+                velocity_random_walk: c.velocity_random_walk,
+                angle_random_walk: c.angle_random_walk,
+            },
+            lever_arm_b: Vector3::from(c.lever_arm_b_m),
+            covariance_interval_s: c.covariance_interval_s,
+            gate: c.innovation_gate,
+            zupt_sd_mps: c.zupt_sd_mps,
+            zupt_interval_s: c.zupt_interval_s,
+            zaru: c.zaru,
+            zaru_sd_radps: c.zaru_sd_radps,
+            static_intervals: c.static_intervals.clone(),
+            decimation: c.decimation,
+        },
+        detector: c.detect_static.then_some(StaticDetector {
+            window_s: d[0],
+            accel_sd_mps2: d[1],
+            gyro_sd_radps: d[2],
+            gravity_tolerance_mps2: d[3],
+            gnss_speed_mps: d[4],
+            min_duration_s: d[5],
+            margin_s: d[6],
+        }),
+        attitude,
+    };
+    let names = layout.state_names();
+    let out = py
+        .detach(|| process_forward(&layout, &cfg, &samples, &gnss_epochs, &vel))
+        .map_err(input_error)?;
+    let f = &out.filter;
+    let n = f.n_states;
+    let m = f.epochs.len();
+    let (mut state, mut sd, mut sd_e, mut corr) = (
+        Vec::with_capacity(m * STATE_ROW_LEN),
+        Vec::with_capacity(m * n),
+        Vec::with_capacity(m * 3),
+        Vec::with_capacity(m * 12),
+    );
+    for e in &f.epochs {
+        push_state(&mut state, &e.state);
+        sd.extend_from_slice(&e.sd[..n]);
+        sd_e.extend_from_slice(e.sd_euler.as_slice());
+        let c = &e.correction;
+        for v in [c.accel_bias, c.gyro_drift, c.accel_scale, c.gyro_scale] {
+            corr.extend_from_slice(v.as_slice());
+        }
+    }
+    let dict = PyDict::new(py);
+    dict.set_item("state", to_array2(py, state, STATE_ROW_LEN)?)?;
+    dict.set_item("sd", to_array2(py, sd, n)?)?;
+    dict.set_item("sd_euler", to_array2(py, sd_e, 3)?)?;
+    dict.set_item("correction", to_array2(py, corr, 12)?)?;
+    dict.set_item("state_names", names)?;
+    let mut innov = Vec::with_capacity(f.innovations.len() * 10);
+    for r in &f.innovations {
+        let kind = match r.kind {
+            MeasurementKind::GnssPosition => 0.0,
+            MeasurementKind::GnssVelocity => 1.0,
+            MeasurementKind::Zupt => 2.0,
+            MeasurementKind::Zaru => 3.0,
+        };
+        innov.push(r.time);
+        innov.push(kind);
+        innov.extend_from_slice(&r.innovation);
+        innov.extend_from_slice(&r.innovation_sd);
+        innov.push(r.normalized);
+        innov.push(if r.accepted { 1.0 } else { 0.0 });
+    }
+    dict.set_item("innovations", to_array2(py, innov, 10)?)?;
+    let st: Vec<f64> = out.static_intervals.iter().flat_map(|(a, b)| [*a, *b]).collect();
+    dict.set_item("static_intervals", to_array2(py, st, 2)?)?;
+    let mut init = Vec::with_capacity(STATE_ROW_LEN);
+    push_state(&mut init, &out.initial);
+    dict.set_item("initial", PyArray1::from_vec(py, init))?;
+    if let Some(c) = out.coarse {
+        let cd = PyDict::new(py);
+        cd.set_item("euler", PyArray1::from_slice(py, c.euler.as_slice()))?;
+        cd.set_item("sd_euler", PyArray1::from_slice(py, c.sd_euler.as_slice()))?;
+        cd.set_item("interval", c.interval)?;
+        dict.set_item("coarse", cd)?;
+    } else {
+        dict.set_item("coarse", py.None())?;
+    }
+    if let Some(a) = out.aligned {
+        let ad = PyDict::new(py);
+        let mut row = Vec::with_capacity(STATE_ROW_LEN);
+        push_state(&mut row, &a.state);
+        ad.set_item("state", PyArray1::from_vec(py, row))?;
+        ad.set_item("sd_euler", PyArray1::from_slice(py, a.sd_euler.as_slice()))?;
+        dict.set_item("aligned", ad)?;
+    } else {
+        dict.set_item("aligned", py.None())?;
+    }
+    dict.set_item("gnss_outside", out.gnss_outside)?;
+    Ok(dict)
+}
+
 /// Meridian and prime-vertical radii of curvature (m) for an array of latitudes (rad).
 #[pyfunction]
 fn radii<'py>(
@@ -298,6 +523,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("OMEGA_IE", earth::OMEGA_IE)?;
     m.add_function(wrap_pyfunction!(mechanize, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(run_filter, m)?)?;
     m.add_function(wrap_pyfunction!(radii, m)?)?;
     m.add_function(wrap_pyfunction!(normal_gravity, m)?)?;
     m.add_function(wrap_pyfunction!(geodetic_to_ecef, m)?)?;

@@ -1,0 +1,344 @@
+//! Static-period detection and static coarse alignment.
+//!
+//! **Detection.** The record is cut into windows of `window_s`. A window is static when
+//! the standard deviation of the specific force (`|f - mean f|`, RMS) is below
+//! `accel_sd_mps2`, that of the angular rate below `gyro_sd_radps`, and the mean specific
+//! force is within `gravity_tolerance_mps2` of normal gravity at 45 deg. When GNSS is
+//! given, a window is static only if the GNSS antenna moved less than
+//! `gnss_speed_mps * baseline` between epochs about one window apart. Runs of static
+//! windows at least `min_duration_s` long, shrunk by `margin_s` at both ends, are the
+//! static intervals.
+//!
+//! **Coarse alignment** (Groves 2013, Ch. 5 / 14; Titterton & Weston 2004, Ch. 10): with
+//! the mean specific force `f` and angular rate `w` over a static interval,
+//! levelling `roll = atan2(-f_y, -f_z)`, `pitch = atan2(f_x, hypot(f_y, f_z))`;
+//! gyrocompassing from the levelled rate `w_h = R_y(pitch) R_x(roll) w`:
+//! `heading = atan2(-w_h,y, w_h,x)`. Accuracy: the levelling error is the horizontal
+//! accelerometer bias over gravity, `b_a / g`; the heading error the east gyro drift over
+//! the horizontal earth rate, `b_g / (omega_ie cos(lat))`, plus the tilt coupling
+//! `tan(lat) b_a / g`; white noise adds `N / sqrt(T)` to both biases.
+
+use crate::earth::{normal_gravity, OMEGA_IE};
+use crate::imu::ImuSample;
+use crate::measurements::GnssPosition;
+use crate::CoreError;
+use nalgebra::{Matrix3, Vector3};
+
+/// Normal gravity used as the reference of the static test (45 deg, h = 0); the
+/// tolerance covers every latitude and flying heights.
+const GRAVITY_45_DEG_LAT: f64 = 9.806_2;
+/// Largest heading standard deviation (rad, 10 deg) for which gyrocompassing is accepted:
+/// beyond it the gyros cannot see the earth rate (MEMS) and the heading must be given.
+pub const MAX_GYROCOMPASS_SD_RAD: f64 = 0.174_5;
+
+/// Thresholds of the static detector.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StaticDetector {
+    /// Window length (s).
+    pub window_s: f64,
+    /// Threshold on the RMS deviation of the specific force in a window (m/s^2).
+    pub accel_sd_mps2: f64,
+    /// Threshold on the RMS deviation of the angular rate in a window (rad/s).
+    pub gyro_sd_radps: f64,
+    /// Largest difference of the mean specific force from gravity (m/s^2).
+    pub gravity_tolerance_mps2: f64,
+    /// Largest GNSS antenna speed (m/s) of a static window.
+    pub gnss_speed_mps: f64,
+    /// Shortest static interval kept (s).
+    pub min_duration_s: f64,
+    /// Margin removed at both ends of an interval (s).
+    pub margin_s: f64,
+}
+
+impl Default for StaticDetector {
+    fn default() -> Self {
+        Self {
+            window_s: 1.0,
+            accel_sd_mps2: 0.05,
+            gyro_sd_radps: 0.002,
+            gravity_tolerance_mps2: 0.1,
+            gnss_speed_mps: 0.05,
+            min_duration_s: 5.0,
+            margin_s: 0.5,
+        }
+    }
+}
+
+/// Static intervals `(start, end)` (GPS s) of an IMU record, optionally checked by GNSS.
+pub fn detect_static(imu: &[ImuSample], gnss: &[GnssPosition], det: &StaticDetector) -> Vec<(f64, f64)> {
+    let mut windows: Vec<(f64, f64, bool)> = Vec::new();
+    let mut i = 1;
+    while i < imu.len() {
+        let t_start = imu[i - 1].time;
+        let mut j = i;
+        while j < imu.len() && imu[j].time - t_start < det.window_s {
+            j += 1;
+        }
+        let j_end = j.min(imu.len());
+        if j_end - i < 2 {
+            break;
+        }
+        let s = &imu[i..j_end];
+        let t_end = s[s.len() - 1].time;
+        let span = t_end - t_start;
+        let (mut sum_f, mut sum_w) = (Vector3::zeros(), Vector3::zeros());
+        for (k, x) in s.iter().enumerate() {
+            let dt = x.time - if k == 0 { t_start } else { s[k - 1].time };
+            sum_f += x.dv_b / dt;
+            sum_w += x.dtheta_b / dt;
+        }
+        let nf = s.len() as f64;
+        let (mean_f, mean_w) = (sum_f / nf, sum_w / nf);
+        let (mut var_f, mut var_w) = (0.0, 0.0);
+        for (k, x) in s.iter().enumerate() {
+            let dt = x.time - if k == 0 { t_start } else { s[k - 1].time };
+            var_f += (x.dv_b / dt - mean_f).norm_squared();
+            var_w += (x.dtheta_b / dt - mean_w).norm_squared();
+        }
+        let still = (var_f / nf).sqrt() < det.accel_sd_mps2
+            && (var_w / nf).sqrt() < det.gyro_sd_radps
+            && (mean_f.norm() - GRAVITY_45_DEG_LAT).abs() < det.gravity_tolerance_mps2
+            && span > 0.0;
+        windows.push((t_start, t_end, still && gnss_still(gnss, t_start, t_end, det)));
+        i = j_end;
+    }
+    let mut out = Vec::new();
+    let mut run: Option<(f64, f64)> = None;
+    for &(a, b, still) in &windows {
+        match (still, run) {
+            (true, None) => run = Some((a, b)),
+            (true, Some((s, _))) => run = Some((s, b)),
+            (false, Some(r)) => {
+                push_interval(&mut out, r, det);
+                run = None;
+            }
+            (false, None) => {}
+        }
+    }
+    if let Some(r) = run {
+        push_interval(&mut out, r, det);
+    }
+    out
+}
+
+fn push_interval(out: &mut Vec<(f64, f64)>, (a, b): (f64, f64), det: &StaticDetector) {
+    if b - a >= det.min_duration_s {
+        out.push((a + det.margin_s, b - det.margin_s));
+    }
+}
+
+/// Whether GNSS, if present around `[a, b]`, shows the antenna at rest.
+fn gnss_still(gnss: &[GnssPosition], a: f64, b: f64, det: &StaticDetector) -> bool {
+    let i0 = gnss.partition_point(|g| g.time < a);
+    let i1 = gnss.partition_point(|g| g.time <= b);
+    if i1 < i0 + 2 {
+        return true; // no GNSS here: the IMU alone decides
+    }
+    let (g0, g1) = (&gnss[i0], &gnss[i1 - 1]);
+    let baseline = g1.time - g0.time;
+    if baseline <= 0.0 {
+        return true;
+    }
+    let (m, n) = crate::earth::radii(g0.lat);
+    let dn = (g1.lat - g0.lat) * (m + g0.height);
+    let de = (g1.lon - g0.lon) * (n + g0.height) * g0.lat.cos();
+    let du = g1.height - g0.height;
+    // Allow for the GNSS noise of the two epochs.
+    let noise = 3.0 * (g0.sd_neu.norm_squared() + g1.sd_neu.norm_squared()).sqrt();
+    (dn * dn + de * de + du * du).sqrt() < det.gnss_speed_mps * baseline + noise
+}
+
+/// Result of a static coarse alignment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoarseAlignment {
+    /// `[roll, pitch, heading]` (rad).
+    pub euler: Vector3<f64>,
+    /// Standard deviations of roll, pitch and heading (rad) from the sensor model.
+    pub sd_euler: Vector3<f64>,
+    /// Interval used (GPS s).
+    pub interval: (f64, f64),
+}
+
+/// IMU error magnitudes that limit the alignment (SI).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignmentSensor {
+    /// Accelerometer bias standard deviation (m/s^2).
+    pub accel_bias_sd: f64,
+    /// Gyro drift standard deviation (rad/s).
+    pub gyro_drift_sd: f64,
+    /// Velocity random walk (m/s/sqrt(s)).
+    pub velocity_random_walk: f64,
+    /// Angle random walk (rad/sqrt(s)).
+    pub angle_random_walk: f64,
+}
+
+/// Static coarse alignment over `interval` at latitude `lat` (see the module docs).
+///
+/// # Errors
+/// [`CoreError::TooShort`] without samples in the interval; [`CoreError::InvalidParameter`]
+/// when the gyros are too poor for gyrocompassing (heading sd above 10 deg).
+pub fn coarse_align(
+    imu: &[ImuSample],
+    interval: (f64, f64),
+    lat: f64,
+    sensor: &AlignmentSensor,
+) -> Result<CoarseAlignment, CoreError> {
+    // Samples whose intervals lie inside; the first sample's interval starts before the
+    // record, so it is never used.
+    let i0 = imu.partition_point(|s| s.time <= interval.0).max(1);
+    let i1 = imu.partition_point(|s| s.time <= interval.1);
+    if i1 < i0 + 2 {
+        return Err(CoreError::TooShort {
+            name: "alignment interval",
+            min: 2,
+            found: i1.saturating_sub(i0),
+        });
+    }
+    let (mut dv, mut dth) = (Vector3::zeros(), Vector3::zeros());
+    for s in &imu[i0..i1] {
+        dv += s.dv_b;
+        dth += s.dtheta_b;
+    }
+    let t = imu[i1 - 1].time - imu[i0 - 1].time;
+    let (f, w) = (dv / t, dth / t);
+    let roll = (-f.y).atan2(-f.z);
+    let pitch = f.x.atan2(f.y.hypot(f.z));
+    let (sr, cr) = roll.sin_cos();
+    let (sp, cp) = pitch.sin_cos();
+    let r_x = Matrix3::new(1.0, 0.0, 0.0, 0.0, cr, -sr, 0.0, sr, cr);
+    let r_y = Matrix3::new(cp, 0.0, sp, 0.0, 1.0, 0.0, -sp, 0.0, cp);
+    let w_h = r_y * r_x * w;
+    let heading = crate::attitude::wrap_heading((-w_h.y).atan2(w_h.x));
+
+    let g = normal_gravity(lat, 0.0);
+    let tilt_sd = (sensor.accel_bias_sd.powi(2) + sensor.velocity_random_walk.powi(2) / t).sqrt() / g;
+    let horizontal_rate = OMEGA_IE * lat.cos();
+    let drift_sd = (sensor.gyro_drift_sd.powi(2) + sensor.angle_random_walk.powi(2) / t).sqrt();
+    let heading_sd = ((drift_sd / horizontal_rate).powi(2) + (lat.tan() * tilt_sd).powi(2)).sqrt();
+    if !(heading_sd < MAX_GYROCOMPASS_SD_RAD) {
+        return Err(CoreError::InvalidParameter {
+            name: "alignment",
+            reason: format!(
+                "gyrocompassing would give a heading sd of {:.1} deg: these gyros cannot sense the \
+                 earth rate; give the initial heading",
+                heading_sd.to_degrees()
+            ),
+        });
+    }
+    Ok(CoarseAlignment {
+        euler: Vector3::new(roll, pitch, heading),
+        sd_euler: Vector3::new(tilt_sd, tilt_sd, heading_sd),
+        interval,
+    })
+}
+
+/// Sensitivities of a static alignment's attitude error `eps` (n frame) to the
+/// accelerometer bias `b_a` and the gyro drift `d_g` (body frame): `eps = A_a b_a + A_g d_g`.
+///
+/// Levelling makes `g_n x eps = c_nb b_a`, so `eps_N = (c_nb b_a)_E / g`,
+/// `eps_E = -(c_nb b_a)_N / g`; gyrocompassing makes the east component of
+/// `eps x omega_ie_n` equal `(c_nb d_g)_E`, so
+/// `eps_D = (c_nb d_g)_E / (omega_ie cos lat) - tan(lat) eps_N`.
+pub fn alignment_coupling(c_nb: &Matrix3<f64>, lat: f64, gravity: f64) -> (Matrix3<f64>, Matrix3<f64>) {
+    let north = c_nb.row(0).into_owned();
+    let east = c_nb.row(1).into_owned();
+    let mut a_acc = Matrix3::zeros();
+    a_acc.set_row(0, &(east / gravity));
+    a_acc.set_row(1, &(-north / gravity));
+    a_acc.set_row(2, &(-lat.tan() * east / gravity));
+    let mut a_gyr = Matrix3::zeros();
+    a_gyr.set_row(2, &(east / (OMEGA_IE * lat.cos())));
+    (a_acc, a_gyr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::attitude::quat_from_euler;
+    use crate::earth::{gravity_n, omega_ie_n};
+
+    fn static_imu(euler: Vector3<f64>, lat: f64, seconds: f64, rate: f64, move_after: Option<f64>) -> Vec<ImuSample> {
+        let q = quat_from_euler(&euler);
+        let w_b = q.inverse() * omega_ie_n(lat);
+        let f_b = q.inverse() * (-gravity_n(lat, 0.0));
+        let dt = 1.0 / rate;
+        (0..(seconds * rate) as usize)
+            .map(|k| {
+                let t = k as f64 * dt;
+                let shake = match move_after {
+                    Some(t0) if t > t0 => Vector3::new((40.0 * t).sin(), 0.0, 0.0),
+                    _ => Vector3::zeros(),
+                };
+                ImuSample {
+                    time: t,
+                    dtheta_b: w_b * dt,
+                    dv_b: (f_b + shake) * dt,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn exact_static_data_align_exactly() {
+        let lat = 48.2f64.to_radians();
+        let e = Vector3::new(0.01, -0.02, 1.2);
+        let imu = static_imu(e, lat, 60.0, 100.0, None);
+        let sensor = AlignmentSensor {
+            accel_bias_sd: 2.5e-4,
+            gyro_drift_sd: 1.5e-8,
+            velocity_random_walk: 8e-5,
+            angle_random_walk: 6e-7,
+        };
+        let a = coarse_align(&imu, (0.5, 59.0), lat, &sensor).unwrap();
+        assert!((a.euler - e).norm() < 1e-9, "{} vs {e}", a.euler);
+        // Heading sd: b_g / (omega cos lat) dominates, about 3e-4 rad.
+        assert!(a.sd_euler.z > 2e-4 && a.sd_euler.z < 5e-4);
+    }
+
+    #[test]
+    fn a_tilted_accelerometer_bias_levels_wrong_by_b_over_g() {
+        let lat = 0.7;
+        let imu: Vec<ImuSample> = static_imu(Vector3::zeros(), lat, 30.0, 100.0, None)
+            .into_iter()
+            .map(|mut s| {
+                s.dv_b.x += 1e-4 * 0.01;
+                s
+            })
+            .collect();
+        let sensor = AlignmentSensor {
+            accel_bias_sd: 1e-4,
+            gyro_drift_sd: 1e-8,
+            velocity_random_walk: 0.0,
+            angle_random_walk: 0.0,
+        };
+        let a = coarse_align(&imu, (0.1, 29.9), lat, &sensor).unwrap();
+        let g = normal_gravity(lat, 0.0);
+        assert!((a.euler.y - 1e-4 / g).abs() < 1e-9);
+        // The coupling predicts this error: pitch up by b/g is eps_E = -b/g at heading 0.
+        let (a_acc, _) = alignment_coupling(&Matrix3::identity(), lat, g);
+        let eps = a_acc * Vector3::new(1e-4, 0.0, 0.0);
+        assert!((eps.y + 1e-4 / g).abs() < 1e-12 && eps.x == 0.0);
+    }
+
+    #[test]
+    fn mems_gyros_cannot_gyrocompass() {
+        let imu = static_imu(Vector3::zeros(), 0.7, 30.0, 100.0, None);
+        let sensor = AlignmentSensor {
+            accel_bias_sd: 1e-2,
+            gyro_drift_sd: 10f64.to_radians() / 3600.0 * 100.0,
+            velocity_random_walk: 0.0,
+            angle_random_walk: 0.0,
+        };
+        let e = coarse_align(&imu, (0.1, 29.9), 0.7, &sensor).unwrap_err();
+        assert!(e.to_string().contains("give the initial heading"));
+    }
+
+    #[test]
+    fn detector_finds_the_rest_and_stops_at_motion() {
+        let imu = static_imu(Vector3::new(0.0, 0.0, 0.5), 0.8, 120.0, 200.0, Some(80.0));
+        let found = detect_static(&imu, &[], &StaticDetector::default());
+        assert_eq!(found.len(), 1);
+        let (a, b) = found[0];
+        assert!(a < 1.0 && b > 78.0 && b < 80.0, "{a} {b}");
+    }
+}

@@ -1,0 +1,494 @@
+//! The forward pass of the loosely coupled error-state Kalman filter: schedules the IMU
+//! samples and the measurements in time order, closed loop.
+//!
+//! * Every IMU sample is compensated with the current IMU error estimates
+//!   ([`ImuCorrection`]) and mechanized ([`crate::mechanization`]).
+//! * The covariance is propagated over `covariance_interval_s` (and up to every
+//!   measurement), with `F` evaluated at the current state and the mean compensated
+//!   specific force and rate of the interval ([`crate::error_model`]).
+//! * A measurement is applied at its own time: the IMU sample whose interval contains it
+//!   is split there (increments shared in proportion to time), so there is no error from
+//!   the offset between a GNSS epoch and the nearest IMU sample.
+//! * After every accepted update the estimated errors are fed back into the nominal state
+//!   and into the IMU compensation, and the error estimate is reset to zero.
+
+use crate::attitude::{dcm_from_quat, quat_from_rotation_vector};
+use crate::blocks::ImuCorrection;
+use crate::earth::radii;
+use crate::error_model::{BlockKind, CoreNoise, Nominal, StateLayout, ATT, POS, VEL};
+use crate::imu::ImuSample;
+use crate::kalman::{Kalman, Linearized, UpdateOutcome};
+use crate::measurements::{gnss_position, gnss_velocity, zaru, zupt, GnssPosition, GnssVelocity};
+use crate::mechanization::{compensate, step_forward, NavState};
+use crate::CoreError;
+use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
+
+/// Largest supported number of error states (9 core + four 3-state blocks).
+pub const MAX_STATES: usize = 21;
+/// Pieces of a sample shorter than this (s) are not mechanized separately.
+const MIN_PIECE_S: f64 = 1e-9;
+
+/// Settings of the filter pass (SI units).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterConfig {
+    /// White noise of the IMU.
+    pub noise: CoreNoise,
+    /// IMU centre to antenna phase centre, body frame (m).
+    pub lever_arm_b: Vector3<f64>,
+    /// Interval of the covariance propagation (s).
+    pub covariance_interval_s: f64,
+    /// Gate on the normalized innovation `sqrt(nu^T S^-1 nu)` of GNSS measurements.
+    pub gate: f64,
+    /// Zero-velocity update: standard deviation (m/s) and interval (s).
+    pub zupt_sd_mps: f64,
+    /// Interval between zero updates in a static period (s).
+    pub zupt_interval_s: f64,
+    /// Whether to apply zero angular rate updates with the zero-velocity updates.
+    pub zaru: bool,
+    /// Standard deviation of a zero angular rate update (rad/s).
+    pub zaru_sd_radps: f64,
+    /// Static periods (GPS s) in which the zero updates apply.
+    pub static_intervals: Vec<(f64, f64)>,
+    /// Keep every `decimation`-th IMU epoch in the output (and the last).
+    pub decimation: usize,
+}
+
+/// Initial standard deviations of the core error states.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InitialUncertainty {
+    /// Position, north/east/down (m).
+    pub position_m: Vector3<f64>,
+    /// Velocity, north/east/down (m/s).
+    pub velocity_mps: Vector3<f64>,
+    /// Attitude error about north/east/down (rad): the part not explained by
+    /// `alignment_coupling`.
+    pub attitude_rad: Vector3<f64>,
+    /// A static alignment's attitude error as a function of the IMU biases
+    /// (`eps = A_a b_a + A_g d_g`, see [`crate::alignment::alignment_coupling`]); used where
+    /// the layout has the bias blocks, so the filter knows that levelling and
+    /// gyrocompassing errors are the biases seen through gravity and earth rate.
+    pub alignment_coupling: Option<(Matrix3<f64>, Matrix3<f64>)>,
+}
+
+/// Kind of a measurement in the innovation record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MeasurementKind {
+    /// GNSS position.
+    GnssPosition,
+    /// GNSS velocity.
+    GnssVelocity,
+    /// Zero-velocity update.
+    Zupt,
+    /// Zero angular rate update.
+    Zaru,
+}
+
+/// One measurement epoch as the filter saw it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InnovationRecord {
+    /// GPS time (s).
+    pub time: f64,
+    /// Measurement kind.
+    pub kind: MeasurementKind,
+    /// Innovation (predicted minus measured), 3 components.
+    pub innovation: [f64; 3],
+    /// Standard deviation of each innovation component (`sqrt(S_ii)`).
+    pub innovation_sd: [f64; 3],
+    /// Normalized innovation `sqrt(nu^T S^-1 nu)`.
+    pub normalized: f64,
+    /// Whether it was applied (false: rejected by the gate).
+    pub accepted: bool,
+}
+
+/// The solution at one output epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Epoch {
+    /// Navigation state (feedback applied).
+    pub state: NavState,
+    /// Standard deviation of every error state (first `n_states` used).
+    pub sd: [f64; MAX_STATES],
+    /// Standard deviations of roll, pitch, heading (rad).
+    pub sd_euler: Vector3<f64>,
+    /// IMU error estimates in use.
+    pub correction: ImuCorrection,
+}
+
+/// Output of a filter pass.
+#[derive(Debug, Clone, Default)]
+pub struct FilterOutput {
+    /// Number of error states.
+    pub n_states: usize,
+    /// Solution at the output epochs.
+    pub epochs: Vec<Epoch>,
+    /// Every measurement epoch, accepted or not.
+    pub innovations: Vec<InnovationRecord>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Event {
+    Position(usize),
+    Velocity(usize),
+    /// Zero updates; `true` for the first of a static period.
+    Zero(bool),
+}
+
+/// Measurement epochs in time order within `(t0, t1]`.
+fn schedule(cfg: &FilterConfig, gnss: &[GnssPosition], vel: &[GnssVelocity], t0: f64, t1: f64) -> Vec<(f64, Event)> {
+    let mut ev: Vec<(f64, Event)> = Vec::with_capacity(gnss.len() + vel.len());
+    ev.extend(gnss.iter().enumerate().map(|(i, g)| (g.time, Event::Position(i))));
+    ev.extend(vel.iter().enumerate().map(|(i, g)| (g.time, Event::Velocity(i))));
+    for &(a, b) in &cfg.static_intervals {
+        let mut t = a;
+        let mut first = true;
+        while t <= b {
+            ev.push((t, Event::Zero(first)));
+            first = false;
+            t += cfg.zupt_interval_s;
+        }
+    }
+    ev.retain(|(t, _)| *t > t0 && *t <= t1);
+    // Stable: at equal times positions before velocities before zero updates.
+    ev.sort_by(|a, b| a.0.total_cmp(&b.0));
+    ev
+}
+
+/// Checks the GNSS input: increasing time, positive sigma, finite values.
+pub fn validate_gnss(gnss: &[GnssPosition]) -> Result<(), CoreError> {
+    for (i, g) in gnss.iter().enumerate() {
+        let all = [g.time, g.lat, g.lon, g.height, g.sd_neu.x, g.sd_neu.y, g.sd_neu.z];
+        if all.iter().any(|x| !x.is_finite()) {
+            return Err(CoreError::NonFinite {
+                name: "gnss",
+                index: i,
+                field: "epoch",
+            });
+        }
+        if !(g.sd_neu.min() > 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "gnss",
+                reason: format!("epoch {i} (t = {} s): standard deviation must be positive", g.time),
+            });
+        }
+        if i > 0 && !(g.time > gnss[i - 1].time) {
+            return Err(CoreError::NonIncreasingTime {
+                name: "gnss",
+                index: i,
+                previous: gnss[i - 1].time,
+                current: g.time,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Standard deviations of roll, pitch, heading from the attitude-error covariance
+/// `p_att` (n frame): `d(euler) = -E^-1 c_bn eps`, with `E` mapping Euler rates to body
+/// rates (NaN at pitch +-90 deg).
+pub fn euler_sd(q_nb: &UnitQuaternion<f64>, p_att: &Matrix3<f64>) -> Vector3<f64> {
+    let e = crate::attitude::euler_from_quat(q_nb);
+    let (sr, cr) = e.x.sin_cos();
+    let (sp, cp) = e.y.sin_cos();
+    let m = Matrix3::new(1.0, 0.0, -sp, 0.0, cr, sr * cp, 0.0, -sr, cr * cp);
+    match m.try_inverse() {
+        Some(mi) => {
+            let j = -mi * dcm_from_quat(q_nb).transpose();
+            (j * p_att * j.transpose()).diagonal().map(|v| v.max(0.0).sqrt())
+        }
+        None => Vector3::repeat(f64::NAN),
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Accumulator {
+    dt: f64,
+    dv_b: Vector3<f64>,
+    dtheta_b: Vector3<f64>,
+}
+
+impl Accumulator {
+    fn add(&mut self, s: &ImuSample, dt: f64) {
+        self.dt += dt;
+        self.dv_b += s.dv_b;
+        self.dtheta_b += s.dtheta_b;
+    }
+}
+
+struct Pass<'a, const N: usize> {
+    layout: &'a StateLayout,
+    cfg: &'a FilterConfig,
+    kf: Kalman<N>,
+    corr: ImuCorrection,
+    state: NavState,
+    older: Option<NavState>,
+    prev: ImuSample,
+    cov: Accumulator,
+    zaru_window: Accumulator,
+    drift_offset: Option<usize>,
+}
+
+impl<const N: usize> Pass<'_, N> {
+    /// Mechanizes one (piece of a) compensated sample.
+    fn advance(&mut self, piece: ImuSample) {
+        let inc = compensate(&self.prev, &piece);
+        let mut next = step_forward(&self.state, self.older.as_ref(), &inc);
+        next.time = piece.time;
+        self.older = Some(self.state);
+        self.state = next;
+        self.cov.add(&piece, inc.dt);
+        self.zaru_window.add(&piece, inc.dt);
+        self.prev = piece;
+    }
+
+    fn propagate(&mut self) {
+        let a = self.cov;
+        if a.dt <= 0.0 {
+            return;
+        }
+        let nom = Nominal {
+            state: self.state,
+            c_nb: dcm_from_quat(&self.state.q_nb),
+            f_b: a.dv_b / a.dt,
+            omega_ib_b: a.dtheta_b / a.dt,
+        };
+        let (f, q) = self.layout.dynamics::<N>(&nom, &self.cfg.noise);
+        let (phi, qd) = crate::error_model::discretize(&f, &q, a.dt);
+        self.kf.predict(&phi, &qd);
+        self.cov = Accumulator::default();
+    }
+
+    fn update(&mut self, m: &Linearized<3, N>, gate: f64, kind: MeasurementKind, log: &mut Vec<InnovationRecord>) {
+        let o: UpdateOutcome<3> = self.kf.update(m, gate);
+        log.push(InnovationRecord {
+            time: self.state.time,
+            kind,
+            innovation: o.innovation.into(),
+            innovation_sd: o.innovation_var.map(|v| v.max(0.0).sqrt()).into(),
+            normalized: o.normalized,
+            accepted: o.accepted,
+        });
+        if o.accepted {
+            self.feed_back();
+        }
+    }
+
+    /// Closed loop: corrects the nominal state and the IMU compensation, resets `x`.
+    fn feed_back(&mut self) {
+        let x = self.kf.x;
+        let s = &mut self.state;
+        let (m, n) = radii(s.lat);
+        s.lat -= x[POS] / (m + s.height);
+        s.lon -= x[POS + 1] / ((n + s.height) * s.lat.cos());
+        s.height += x[POS + 2];
+        s.v_n -= x.fixed_rows::<3>(VEL);
+        let eps = x.fixed_rows::<3>(ATT).into_owned();
+        s.q_nb = UnitQuaternion::new_normalize((quat_from_rotation_vector(&eps) * s.q_nb).into_inner());
+        self.layout.feed_back_imu(&x, &mut self.corr);
+        self.kf.x = SVector::zeros();
+        // The extrapolation base would otherwise see the correction as motion.
+        self.older = None;
+    }
+
+    fn epoch(&self) -> Epoch {
+        let mut sd = [f64::NAN; MAX_STATES];
+        for (i, v) in sd.iter_mut().enumerate().take(N) {
+            *v = self.kf.p[(i, i)].max(0.0).sqrt();
+        }
+        let p_att = self.kf.p.fixed_view::<3, 3>(ATT, ATT).into_owned();
+        Epoch {
+            state: self.state,
+            sd,
+            sd_euler: euler_sd(&self.state.q_nb, &p_att),
+            correction: self.corr,
+        }
+    }
+}
+
+/// Runs the forward filter over `imu` from `initial` (at the first IMU epoch).
+///
+/// # Errors
+/// Bad IMU records, bad GNSS epochs (see [`validate_gnss`]), an unsupported layout size,
+/// or invalid settings.
+#[allow(clippy::too_many_arguments)]
+pub fn run_forward(
+    layout: &StateLayout,
+    cfg: &FilterConfig,
+    imu: &[ImuSample],
+    gnss: &[GnssPosition],
+    gnss_vel: &[GnssVelocity],
+    initial: &NavState,
+    init_sd: &InitialUncertainty,
+    initial_correction: &ImuCorrection,
+) -> Result<FilterOutput, CoreError> {
+    match layout.dim() {
+        9 => run::<9>(layout, cfg, imu, gnss, gnss_vel, initial, init_sd, initial_correction),
+        12 => run::<12>(layout, cfg, imu, gnss, gnss_vel, initial, init_sd, initial_correction),
+        15 => run::<15>(layout, cfg, imu, gnss, gnss_vel, initial, init_sd, initial_correction),
+        18 => run::<18>(layout, cfg, imu, gnss, gnss_vel, initial, init_sd, initial_correction),
+        21 => run::<21>(layout, cfg, imu, gnss, gnss_vel, initial, init_sd, initial_correction),
+        d => Err(CoreError::InvalidParameter {
+            name: "states",
+            reason: format!("{d} error states are not supported"),
+        }),
+    }
+}
+
+fn check_config(cfg: &FilterConfig) -> Result<(), CoreError> {
+    let bad = |name: &'static str, reason: &str| {
+        Err(CoreError::InvalidParameter {
+            name,
+            reason: reason.into(),
+        })
+    };
+    if !(cfg.covariance_interval_s > 0.0) {
+        return bad("covariance_interval_s", "must be positive");
+    }
+    if !(cfg.gate > 0.0) {
+        return bad("innovation_gate", "must be positive");
+    }
+    if !(cfg.zupt_sd_mps > 0.0 && cfg.zupt_interval_s > 0.0 && cfg.zaru_sd_radps > 0.0) {
+        return bad("zero updates", "sd and interval must be positive");
+    }
+    if cfg.decimation == 0 {
+        return bad("decimation", "must be at least 1");
+    }
+    if !(cfg.noise.velocity_random_walk >= 0.0 && cfg.noise.angle_random_walk >= 0.0) {
+        return bad("noise", "random walks must not be negative");
+    }
+    if cfg.lever_arm_b.iter().any(|x| !x.is_finite()) {
+        return bad("lever_arm", "must be finite");
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run<const N: usize>(
+    layout: &StateLayout,
+    cfg: &FilterConfig,
+    imu: &[ImuSample],
+    gnss: &[GnssPosition],
+    gnss_vel: &[GnssVelocity],
+    initial: &NavState,
+    init_sd: &InitialUncertainty,
+    initial_correction: &ImuCorrection,
+) -> Result<FilterOutput, CoreError> {
+    check_config(cfg)?;
+    validate_gnss(gnss)?;
+    let n = imu.len();
+    if n < 2 {
+        return Err(CoreError::TooShort {
+            name: "imu",
+            min: 2,
+            found: n,
+        });
+    }
+    for (k, w) in imu.windows(2).enumerate() {
+        if !(w[1].time > w[0].time) {
+            return Err(CoreError::NonIncreasingTime {
+                name: "imu",
+                index: k + 1,
+                previous: w[0].time,
+                current: w[1].time,
+            });
+        }
+    }
+    let mut sd0 = SVector::<f64, N>::zeros();
+    sd0.fixed_rows_mut::<3>(POS).copy_from(&init_sd.position_m);
+    sd0.fixed_rows_mut::<3>(VEL).copy_from(&init_sd.velocity_mps);
+    sd0.fixed_rows_mut::<3>(ATT).copy_from(&init_sd.attitude_rad);
+    layout.initial_block_sd(&mut sd0);
+    let mut kf = Kalman::new(&sd0);
+    if let Some((a_acc, a_gyr)) = init_sd.alignment_coupling {
+        for (a, kind) in [(a_acc, BlockKind::AccelBias), (a_gyr, BlockKind::GyroDrift)] {
+            if let Some(o) = layout.offset(kind) {
+                let p_b = kf.p.fixed_view::<3, 3>(o, o).into_owned();
+                let cross = a * p_b;
+                let att = kf.p.fixed_view::<3, 3>(ATT, ATT) + cross * a.transpose();
+                kf.p.fixed_view_mut::<3, 3>(ATT, ATT).copy_from(&att);
+                kf.p.fixed_view_mut::<3, 3>(ATT, o).copy_from(&cross);
+                kf.p.fixed_view_mut::<3, 3>(o, ATT).copy_from(&cross.transpose());
+            }
+        }
+    }
+    let mut state = *initial;
+    state.time = imu[0].time;
+    let corr = *initial_correction;
+    let prev = corr.apply(&imu[0], imu[1].time - imu[0].time);
+    let mut pass = Pass::<N> {
+        layout,
+        cfg,
+        kf,
+        corr,
+        state,
+        older: None,
+        prev,
+        cov: Accumulator::default(),
+        zaru_window: Accumulator::default(),
+        drift_offset: layout.offset(BlockKind::GyroDrift),
+    };
+    let events = schedule(cfg, gnss, gnss_vel, imu[0].time, imu[n - 1].time);
+    let mut next_event = 0;
+    let mut out = FilterOutput {
+        n_states: N,
+        epochs: Vec::with_capacity(n / cfg.decimation + 2),
+        innovations: Vec::with_capacity(events.len()),
+    };
+    out.epochs.push(pass.epoch());
+    for k in 1..n {
+        let raw = imu[k];
+        let t_prev = imu[k - 1].time;
+        let dt = raw.time - t_prev;
+        let mut t_done = t_prev;
+        while next_event < events.len() && events[next_event].0 <= raw.time {
+            let (t_ev, ev) = events[next_event];
+            next_event += 1;
+            if t_ev - t_done > MIN_PIECE_S {
+                let frac = (t_ev - t_done) / dt;
+                let piece = ImuSample {
+                    time: t_ev,
+                    dtheta_b: raw.dtheta_b * frac,
+                    dv_b: raw.dv_b * frac,
+                };
+                pass.advance(pass.corr.apply(&piece, t_ev - t_done));
+                t_done = t_ev;
+            }
+            pass.propagate();
+            match ev {
+                Event::Position(i) => {
+                    let m = gnss_position::linearize::<N>(&pass.state, &cfg.lever_arm_b, &gnss[i]);
+                    pass.update(&m, cfg.gate, MeasurementKind::GnssPosition, &mut out.innovations);
+                }
+                Event::Velocity(i) => {
+                    let w = pass.corr.apply(&raw, dt).dtheta_b / dt;
+                    let m = gnss_velocity::linearize::<N>(&pass.state, &cfg.lever_arm_b, &w, &gnss_vel[i]);
+                    pass.update(&m, cfg.gate, MeasurementKind::GnssVelocity, &mut out.innovations);
+                }
+                Event::Zero(first) => {
+                    let m = zupt::linearize::<N>(&pass.state, cfg.zupt_sd_mps);
+                    pass.update(&m, f64::INFINITY, MeasurementKind::Zupt, &mut out.innovations);
+                    if cfg.zaru && !first && pass.zaru_window.dt > 0.0 {
+                        let w = pass.zaru_window.dtheta_b / pass.zaru_window.dt;
+                        let m = zaru::linearize::<N>(&pass.state, &w, cfg.zaru_sd_radps, pass.drift_offset);
+                        pass.update(&m, f64::INFINITY, MeasurementKind::Zaru, &mut out.innovations);
+                    }
+                    pass.zaru_window = Accumulator::default();
+                }
+            }
+        }
+        if raw.time - t_done > MIN_PIECE_S {
+            let frac = (raw.time - t_done) / dt;
+            let piece = ImuSample {
+                time: raw.time,
+                dtheta_b: raw.dtheta_b * frac,
+                dv_b: raw.dv_b * frac,
+            };
+            pass.advance(pass.corr.apply(&piece, raw.time - t_done));
+        }
+        if pass.cov.dt >= cfg.covariance_interval_s * (1.0 - 1e-9) {
+            pass.propagate();
+        }
+        if k % cfg.decimation == 0 || k == n - 1 {
+            out.epochs.push(pass.epoch());
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,225 @@
+//! A whole forward run: static periods, initial alignment, initial position from GNSS,
+//! then the filter ([`crate::filter`]).
+
+use crate::alignment::{coarse_align, detect_static, AlignmentSensor, CoarseAlignment, StaticDetector};
+use crate::attitude::{dcm_from_quat, quat_from_euler};
+use crate::blocks::ImuCorrection;
+use crate::earth::{c_en, ecef_to_geodetic, geodetic_to_ecef, radii};
+use crate::error_model::StateLayout;
+use crate::filter::{run_forward, validate_gnss, Epoch, FilterConfig, FilterOutput, InitialUncertainty};
+use crate::imu::ImuSample;
+use crate::measurements::{GnssPosition, GnssVelocity};
+use crate::mechanization::NavState;
+use crate::CoreError;
+use nalgebra::Vector3;
+
+/// Largest gap (s) between the start of the record and the first static interval for a
+/// static alignment: two detector windows.
+const ALIGNMENT_START_WINDOWS: f64 = 2.0;
+/// Shortest static period accepted for the alignment (s).
+pub const MIN_ALIGNMENT_S: f64 = 30.0;
+/// Velocity standard deviation at the start of a static alignment (m/s).
+const STATIC_VELOCITY_SD_MPS: f64 = 0.01;
+
+/// How the initial attitude is found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AttitudeInit {
+    /// Static coarse alignment from the first rest period.
+    Static(AlignmentSensor),
+    /// Given by the user: `[roll, pitch, heading]` and their standard deviations (rad).
+    Given {
+        /// Euler angles (rad).
+        euler: Vector3<f64>,
+        /// Standard deviations (rad).
+        sd: Vector3<f64>,
+    },
+}
+
+/// Settings of a forward run.
+#[derive(Debug, Clone)]
+pub struct ProcessConfig {
+    /// The filter settings; its static intervals are the user-given ones.
+    pub filter: FilterConfig,
+    /// Detect static periods automatically (in addition to the given ones).
+    pub detector: Option<StaticDetector>,
+    /// Initial attitude.
+    pub attitude: AttitudeInit,
+}
+
+/// Result of a forward run.
+#[derive(Debug, Clone)]
+pub struct ProcessOutput {
+    /// The filter's solution.
+    pub filter: FilterOutput,
+    /// Static intervals used for the zero updates.
+    pub static_intervals: Vec<(f64, f64)>,
+    /// Coarse alignment, for a static alignment.
+    pub coarse: Option<CoarseAlignment>,
+    /// The solution at the end of the first static period (the refined alignment).
+    pub aligned: Option<Epoch>,
+    /// Initial state the filter started from.
+    pub initial: NavState,
+    /// GNSS epochs outside the IMU time span, not used.
+    pub gnss_outside: usize,
+}
+
+/// Runs the forward filter with alignment and initialization.
+pub fn process_forward(
+    layout: &StateLayout,
+    cfg: &ProcessConfig,
+    imu: &[ImuSample],
+    gnss: &[GnssPosition],
+    gnss_vel: &[GnssVelocity],
+) -> Result<ProcessOutput, CoreError> {
+    validate_gnss(gnss)?;
+    if imu.len() < 2 {
+        return Err(CoreError::TooShort {
+            name: "imu",
+            min: 2,
+            found: imu.len(),
+        });
+    }
+    let (t0, t1) = (imu[0].time, imu[imu.len() - 1].time);
+    let inside: Vec<GnssPosition> = gnss.iter().copied().filter(|g| g.time >= t0 && g.time <= t1).collect();
+    let vel: Vec<GnssVelocity> = gnss_vel
+        .iter()
+        .copied()
+        .filter(|g| g.time >= t0 && g.time <= t1)
+        .collect();
+    if inside.is_empty() {
+        return Err(CoreError::InvalidParameter {
+            name: "gnss",
+            reason: format!("no GNSS epoch within the IMU time span {t0} .. {t1} s"),
+        });
+    }
+    let mut intervals = cfg.filter.static_intervals.clone();
+    if let Some(det) = &cfg.detector {
+        intervals.extend(detect_static(imu, &inside, det));
+    }
+    intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let first = inside[0];
+
+    let (euler, mut sd_euler, coarse, at_rest) = match cfg.attitude {
+        AttitudeInit::Static(sensor) => {
+            let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
+            let &(a, b) = intervals
+                .iter()
+                .find(|(a, _)| *a - t0 <= ALIGNMENT_START_WINDOWS * window + 1.0)
+                .ok_or_else(|| CoreError::InvalidParameter {
+                    name: "alignment",
+                    reason: "no rest period at the start of the record: give the initial attitude".into(),
+                })?;
+            if b - a < MIN_ALIGNMENT_S {
+                return Err(CoreError::InvalidParameter {
+                    name: "alignment",
+                    reason: format!(
+                        "the initial rest lasts {:.1} s, at least {MIN_ALIGNMENT_S} s needed",
+                        b - a
+                    ),
+                });
+            }
+            let c = coarse_align(imu, (a, b), first.lat, &sensor)?;
+            (c.euler, c.sd_euler, Some(c), true)
+        }
+        AttitudeInit::Given { euler, sd } => {
+            let rest = intervals.first().is_some_and(|(a, _)| *a - t0 < 2.0);
+            (euler, sd, None, rest)
+        }
+    };
+
+    // Position of the IMU from the first GNSS epoch through the lever arm; velocity zero
+    // at rest, otherwise from the first GNSS epochs.
+    let q_nb = quat_from_euler(&euler);
+    let r_ant = geodetic_to_ecef(first.lat, first.lon, first.height);
+    let r_imu = r_ant - c_en(first.lat, first.lon) * (dcm_from_quat(&q_nb) * cfg.filter.lever_arm_b);
+    let (mut lat, mut lon, mut height) = ecef_to_geodetic(&r_imu);
+    let (mut v_n, mut v_sd) = (Vector3::zeros(), Vector3::repeat(STATIC_VELOCITY_SD_MPS));
+    let mut pos_sd = first.sd_neu;
+    if !at_rest {
+        let second = inside
+            .iter()
+            .find(|g| g.time - first.time >= 0.5)
+            .ok_or_else(|| CoreError::InvalidParameter {
+                name: "gnss",
+                reason: "moving start: needs two GNSS epochs at least 0.5 s apart".into(),
+            })?;
+        let (m, n) = radii(first.lat);
+        let dt = second.time - first.time;
+        v_n = Vector3::new(
+            (second.lat - first.lat) * (m + first.height) / dt,
+            (second.lon - first.lon) * (n + first.height) * first.lat.cos() / dt,
+            -(second.height - first.height) / dt,
+        );
+        v_sd = (first.sd_neu + second.sd_neu) / dt + Vector3::repeat(0.5);
+    }
+    // Bring the position from the GNSS epoch back to the first IMU epoch.
+    let back = first.time - t0;
+    let (m, n) = radii(lat);
+    lat -= v_n.x * back / (m + height);
+    lon -= v_n.y * back / ((n + height) * lat.cos());
+    height += v_n.z * back;
+    pos_sd += v_sd * back;
+    let initial = NavState {
+        time: t0,
+        lat,
+        lon,
+        height,
+        v_n,
+        q_nb,
+    };
+    // After a static alignment, the attitude error is the biases seen through gravity and
+    // earth rate: where the layout has bias blocks, that part goes into correlations and
+    // only the white-noise part stays independent.
+    let mut coupling = None;
+    if let (AttitudeInit::Static(sensor), Some(c)) = (cfg.attitude, coarse) {
+        let g = crate::earth::normal_gravity(first.lat, first.height);
+        let span = c.interval.1 - c.interval.0;
+        let has_acc = layout.offset(crate::error_model::BlockKind::AccelBias).is_some();
+        let has_gyr = layout.offset(crate::error_model::BlockKind::GyroDrift).is_some();
+        if has_acc && has_gyr {
+            coupling = Some(crate::alignment::alignment_coupling(
+                &dcm_from_quat(&q_nb),
+                first.lat,
+                g,
+            ));
+            let tilt_noise = sensor.velocity_random_walk / span.sqrt() / g;
+            let heading_noise = sensor.angle_random_walk / span.sqrt() / (crate::earth::OMEGA_IE * first.lat.cos());
+            sd_euler = Vector3::new(tilt_noise, tilt_noise, heading_noise);
+        }
+    }
+    let init_sd = InitialUncertainty {
+        position_m: pos_sd,
+        velocity_mps: v_sd,
+        // Tilt errors about north and east, heading error about down.
+        attitude_rad: Vector3::new(sd_euler.x.max(sd_euler.y), sd_euler.x.max(sd_euler.y), sd_euler.z),
+        alignment_coupling: coupling,
+    };
+    let mut fcfg = cfg.filter.clone();
+    fcfg.static_intervals = intervals.clone();
+    let out = run_forward(
+        layout,
+        &fcfg,
+        imu,
+        &inside,
+        &vel,
+        &initial,
+        &init_sd,
+        &ImuCorrection::default(),
+    )?;
+    let aligned = if at_rest {
+        intervals.first().and_then(|(_, b)| {
+            let i = out.epochs.partition_point(|e| e.state.time <= *b);
+            i.checked_sub(1).map(|i| out.epochs[i])
+        })
+    } else {
+        None
+    };
+    Ok(ProcessOutput {
+        filter: out,
+        static_intervals: intervals,
+        coarse,
+        aligned,
+        initial,
+        gnss_outside: gnss.len() - inside.len(),
+    })
+}

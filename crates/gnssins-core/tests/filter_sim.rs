@@ -1,0 +1,193 @@
+//! The forward filter on simulated flights with exact truth: accuracy against truth and
+//! honesty of its own sigma.
+
+use gnssins_core::alignment::{AlignmentSensor, StaticDetector};
+use gnssins_core::attitude::{dcm_from_quat, quat_from_euler};
+use gnssins_core::blocks::{AccelBias, GaussMarkov, GyroDrift};
+use gnssins_core::earth::radii;
+use gnssins_core::error_model::{CoreNoise, StateLayout};
+use gnssins_core::filter::FilterConfig;
+use gnssins_core::measurements::GnssPosition;
+use gnssins_core::pipeline::{process_forward, AttitudeInit, ProcessConfig};
+use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
+use nalgebra::Vector3;
+
+const DEG_PER_H: f64 = std::f64::consts::PI / 180.0 / 3600.0;
+const MICRO_G: f64 = 9.806_65e-6;
+const MGON: f64 = std::f64::consts::PI / 200_000.0;
+
+struct Setup {
+    gyro: TriadErrors,
+    accel: TriadErrors,
+    lever: Vector3<f64>,
+}
+
+fn setup() -> Setup {
+    Setup {
+        gyro: TriadErrors {
+            bias_sd: 0.003 * DEG_PER_H,
+            gm_beta: 3.494e-4,
+            gm_sigma2: 8.56e-18,
+            random_walk: 0.002 * std::f64::consts::PI / 180.0 / 60.0,
+            scale_sd: 0.0,
+        },
+        accel: TriadErrors {
+            bias_sd: 30.0 * MICRO_G,
+            gm_beta: 5.3986e-4,
+            gm_sigma2: 3.82e-10,
+            random_walk: 0.005 / 60.0,
+            scale_sd: 0.0,
+        },
+        lever: Vector3::new(0.3, -0.1, -1.2),
+    }
+}
+
+fn simulate(duration: f64, rate: f64, seed: u64, s: &Setup) -> sim::Simulation {
+    let cfg = sim::SimulationConfig {
+        profile: SurveyProfileConfig {
+            duration_s: duration,
+            rest_s: 600.0,
+            ..Default::default()
+        },
+        site: Site {
+            lat: 48.2f64.to_radians(),
+            lon: 16.37f64.to_radians(),
+            height: 180.0,
+        },
+        grid: ImuGrid {
+            time0: 345_600.0,
+            rate_hz: rate,
+            offset_s: 0.37 / rate,
+            window: (0.0, duration),
+        },
+        gnss_rate_hz: 5.0,
+        gnss: GnssConfig {
+            sigma_horizontal_m: 0.02,
+            sigma_vertical_m: 0.04,
+            lever_arm_b: s.lever,
+            ..Default::default()
+        },
+        errors: SensorErrors {
+            gyro: s.gyro,
+            accel: s.accel,
+        },
+        seed,
+    };
+    sim::simulate(&cfg).unwrap()
+}
+
+fn gm(t: &TriadErrors) -> GaussMarkov {
+    GaussMarkov {
+        beta: t.gm_beta,
+        sigma2: t.gm_sigma2,
+        initial_sd: (t.bias_sd * t.bias_sd + t.gm_sigma2).sqrt(),
+    }
+}
+
+#[test]
+fn fifteen_state_filter_on_a_short_flight() {
+    let s = setup();
+    let duration: f64 = std::env::var("GNSSINS_TEST_DURATION")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(2400.0);
+    let sim = simulate(duration, 200.0, 1, &s);
+    let layout = StateLayout::new(vec![
+        Box::new(AccelBias(gm(&s.accel))),
+        Box::new(GyroDrift(gm(&s.gyro))),
+    ])
+    .unwrap();
+    let gnss: Vec<GnssPosition> = sim
+        .gnss
+        .iter()
+        .map(|g| GnssPosition {
+            time: g.time,
+            lat: g.lat,
+            lon: g.lon,
+            height: g.height,
+            sd_neu: Vector3::new(0.02, 0.02, 0.04),
+        })
+        .collect();
+    let cfg = ProcessConfig {
+        filter: FilterConfig {
+            noise: CoreNoise {
+                velocity_random_walk: s.accel.random_walk,
+                angle_random_walk: s.gyro.random_walk,
+            },
+            lever_arm_b: s.lever,
+            covariance_interval_s: 0.05,
+            gate: 5.0,
+            zupt_sd_mps: 0.002,
+            zupt_interval_s: 0.2,
+            zaru: true,
+            zaru_sd_radps: 1e-5,
+            static_intervals: vec![],
+            decimation: 10,
+        },
+        detector: Some(StaticDetector::default()),
+        attitude: AttitudeInit::Static(AlignmentSensor {
+            accel_bias_sd: s.accel.bias_sd,
+            gyro_drift_sd: s.gyro.bias_sd,
+            velocity_random_walk: s.accel.random_walk,
+            angle_random_walk: s.gyro.random_walk,
+        }),
+    };
+    let t = std::time::Instant::now();
+    let out = process_forward(&layout, &cfg, &sim.imu, &gnss, &[]).unwrap();
+    println!(
+        "filter {:.2} s for {} samples",
+        t.elapsed().as_secs_f64(),
+        sim.imu.len()
+    );
+    println!("static {:?}", out.static_intervals);
+    let t_align = out.static_intervals[0].1;
+    let (mut sq, mut nz, mut cnt) = ([0.0f64; 9], [0.0f64; 9], 0usize);
+    let truth_at = |time: f64| {
+        let i = sim.truth.partition_point(|x| x.time < time - 1e-9);
+        sim.truth[i]
+    };
+    for e in out.filter.epochs.iter().filter(|e| e.state.time > t_align) {
+        let tr = truth_at(e.state.time);
+        assert!((tr.time - e.state.time).abs() < 1e-9);
+        let (m, n) = radii(tr.lat);
+        let dn = (e.state.lat - tr.lat) * (m + tr.height);
+        let de = (e.state.lon - tr.lon) * (n + tr.height) * tr.lat.cos();
+        let dd = tr.height - e.state.height;
+        let dv = e.state.v_n - tr.v_n;
+        let d = dcm_from_quat(&e.state.q_nb) * dcm_from_quat(&quat_from_euler(&tr.euler)).transpose();
+        let eps = Vector3::new(
+            0.5 * (d[(1, 2)] - d[(2, 1)]),
+            0.5 * (d[(2, 0)] - d[(0, 2)]),
+            0.5 * (d[(0, 1)] - d[(1, 0)]),
+        );
+        let err = [dn, de, dd, dv.x, dv.y, dv.z, eps.x, eps.y, eps.z];
+        for i in 0..9 {
+            sq[i] += err[i] * err[i];
+            nz[i] += (err[i] / e.sd[i]).powi(2);
+        }
+        cnt += 1;
+    }
+    let rms: Vec<f64> = sq.iter().map(|v| (v / cnt as f64).sqrt()).collect();
+    let nrms: Vec<f64> = nz.iter().map(|v| (v / cnt as f64).sqrt()).collect();
+    println!("rms pos {:.4} {:.4} {:.4} m", rms[0], rms[1], rms[2]);
+    println!("rms vel {:.5} {:.5} {:.5} m/s", rms[3], rms[4], rms[5]);
+    println!(
+        "rms att {:.3} {:.3} {:.3} mgon",
+        rms[6] / MGON,
+        rms[7] / MGON,
+        rms[8] / MGON
+    );
+    println!("rms err/sd {:?}", nrms);
+    let rej = out.filter.innovations.iter().filter(|r| !r.accepted).count();
+    println!("rejected {rej}");
+    if let (Some(c), Some(a)) = (out.coarse, out.aligned) {
+        println!("coarse {:?} sd {:?}", c.euler, c.sd_euler);
+        println!("aligned at {} sd {:?}", a.state.time, a.sd_euler);
+    }
+    println!("corr {:?}", out.filter.epochs.last().unwrap().correction);
+    println!(
+        "true accel bias {:?} gyro {:?}",
+        sim.sensor_truth.accel_bias_b, sim.sensor_truth.gyro_bias_b
+    );
+    assert!(rms[0].hypot(rms[1]) < 0.05);
+}

@@ -1,0 +1,221 @@
+"""The processing configuration (``gnssins process CONFIG.toml``): a TOML file validated
+into typed sections, user units converted to SI for the core in one place (``to_core``).
+
+Unknown keys are refused; every error names the file, the section and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from gnssins.errors import FileFormatError
+from gnssins.units import DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MPS_PER_SQRT_H, PPM
+
+#: Largest plausible lever arm component (m): beyond it the value is a unit mistake.
+MAX_LEVER_ARM_M = 50.0
+#: The IMU error blocks the filter knows, in their order in the state vector.
+BLOCKS = ("accel_bias", "gyro_drift", "accel_scale", "gyro_scale")
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class InputSection(_Section):
+    """Input files, relative to the config file."""
+
+    imu: str
+    gnss: str
+    gnss_format: Literal["auto", "rtklib", "kfgins"] = "auto"
+    #: Optional GNSS velocity file: whitespace-separated t, vn, ve, vd, sd_n, sd_e, sd_d.
+    gnss_velocity: str | None = None
+
+
+class ImuSection(_Section):
+    """IMU error model (defaults: navigation grade, Gauss-Markov from the paper)."""
+
+    gyro_arw_deg_per_sqrt_h: float = Field(0.002, ge=0)
+    accel_vrw_mps_per_sqrt_h: float = Field(0.005, ge=0)
+    gyro_bias_sd_deg_per_h: float = Field(0.003, gt=0)
+    accel_bias_sd_micro_g: float = Field(30.0, gt=0)
+    gyro_gm_beta_per_s: float = Field(3.494e-4, ge=0)
+    gyro_gm_sigma2_rad2_per_s2: float = Field(8.56e-18, ge=0)
+    accel_gm_beta_per_s: float = Field(5.3986e-4, ge=0)
+    accel_gm_sigma2_m2_per_s4: float = Field(3.82e-10, ge=0)
+    gyro_scale_sd_ppm: float = Field(10.0, gt=0)
+    accel_scale_sd_ppm: float = Field(100.0, gt=0)
+
+
+class LeverArmSection(_Section):
+    """IMU centre to antenna phase centre in the body frame (x forward, y right, z down)."""
+
+    antenna_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @field_validator("antenna_m")
+    @classmethod
+    def _plausible(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if any(not math.isfinite(x) or abs(x) > MAX_LEVER_ARM_M for x in v):
+            raise ValueError(f"implausible lever arm {list(v)} m (each component within +-50 m)")
+        return v
+
+
+class FilterSection(_Section):
+    """Kalman filter settings."""
+
+    states: list[Literal["accel_bias", "gyro_drift", "accel_scale", "gyro_scale"]] = Field(
+        default_factory=lambda: ["accel_bias", "gyro_drift"]
+    )
+    covariance_interval_s: float = Field(0.05, gt=0, le=1.0)
+    innovation_gate: float = Field(5.0, gt=0)
+    zupt_sd_mps: float = Field(0.002, gt=0)
+    zupt_interval_s: float = Field(0.2, gt=0)
+    zaru: bool = True
+    zaru_sd_deg_per_s: float = Field(5.7e-4, gt=0)
+    detect_static: bool = True
+    static_intervals: list[tuple[float, float]] = Field(default_factory=list)
+
+    @field_validator("states")
+    @classmethod
+    def _unique(cls, v: list[str]) -> list[str]:
+        if len(set(v)) != len(v):
+            raise ValueError("a state block is listed twice")
+        return v
+
+    @field_validator("static_intervals")
+    @classmethod
+    def _ordered(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        for a, b in v:
+            if not b > a:
+                raise ValueError(f"interval [{a}, {b}] is empty")
+        return v
+
+
+class StaticDetectionSection(_Section):
+    """Thresholds of the automatic static detection (see docs/algorithms.md)."""
+
+    window_s: float = Field(1.0, gt=0)
+    accel_sd_mps2: float = Field(0.05, gt=0)
+    gyro_sd_deg_per_s: float = Field(0.1146, gt=0)
+    gravity_tolerance_mps2: float = Field(0.1, gt=0)
+    gnss_speed_mps: float = Field(0.05, gt=0)
+    min_duration_s: float = Field(5.0, ge=0)
+    margin_s: float = Field(0.5, ge=0)
+
+
+class AlignmentSection(_Section):
+    """Initial attitude: static coarse alignment, or given."""
+
+    mode: Literal["static", "given"] = "static"
+    attitude_deg: tuple[float, float, float] | None = None
+    attitude_sd_deg: tuple[float, float, float] = (0.1, 0.1, 1.0)
+
+
+class OutputSection(_Section):
+    """Output folder (relative to the config file) and decimation."""
+
+    dir: str = "out"
+    decimation: int = Field(1, ge=1)
+
+
+class ProcessConfig(_Section):
+    """A whole processing configuration."""
+
+    #: Required by ``gnssins process``; the Python API takes arrays instead.
+    input: InputSection | None = None
+    imu: ImuSection = ImuSection()
+    lever_arm: LeverArmSection = LeverArmSection()
+    filter: FilterSection = FilterSection()
+    static_detection: StaticDetectionSection = StaticDetectionSection()
+    alignment: AlignmentSection = AlignmentSection()
+    output: OutputSection = OutputSection()
+
+    def to_core(self) -> dict[str, Any]:
+        """The SI mapping of the core's ``run_filter``."""
+        i, f, d, a = self.imu, self.filter, self.static_detection, self.alignment
+        if a.mode == "given" and a.attitude_deg is None:
+            raise ValueError("[alignment] mode = 'given' needs attitude_deg")
+        accel_bias_sd = i.accel_bias_sd_micro_g * MICRO_G
+        gyro_bias_sd = i.gyro_bias_sd_deg_per_h * DEG_PER_H
+        return {
+            "states": list(f.states),
+            "accel_bias": [
+                i.accel_gm_beta_per_s,
+                i.accel_gm_sigma2_m2_per_s4,
+                math.sqrt(accel_bias_sd**2 + i.accel_gm_sigma2_m2_per_s4),
+            ],
+            "gyro_drift": [
+                i.gyro_gm_beta_per_s,
+                i.gyro_gm_sigma2_rad2_per_s2,
+                math.sqrt(gyro_bias_sd**2 + i.gyro_gm_sigma2_rad2_per_s2),
+            ],
+            # Scale factors: random constants.
+            "accel_scale": [0.0, 0.0, i.accel_scale_sd_ppm * PPM],
+            "gyro_scale": [0.0, 0.0, i.gyro_scale_sd_ppm * PPM],
+            "velocity_random_walk": i.accel_vrw_mps_per_sqrt_h * MPS_PER_SQRT_H,
+            "angle_random_walk": i.gyro_arw_deg_per_sqrt_h * DEG_PER_SQRT_H,
+            "lever_arm_b_m": list(self.lever_arm.antenna_m),
+            "covariance_interval_s": f.covariance_interval_s,
+            "innovation_gate": f.innovation_gate,
+            "zupt_sd_mps": f.zupt_sd_mps,
+            "zupt_interval_s": f.zupt_interval_s,
+            "zaru": f.zaru,
+            "zaru_sd_radps": f.zaru_sd_deg_per_s * DEG,
+            "static_intervals": [tuple(w) for w in f.static_intervals],
+            "detect_static": f.detect_static,
+            "detector": [
+                d.window_s,
+                d.accel_sd_mps2,
+                d.gyro_sd_deg_per_s * DEG,
+                d.gravity_tolerance_mps2,
+                d.gnss_speed_mps,
+                d.min_duration_s,
+                d.margin_s,
+            ],
+            "alignment": a.mode,
+            "attitude_rad": [x * DEG for x in (a.attitude_deg or (0.0, 0.0, 0.0))],
+            "attitude_sd_rad": [x * DEG for x in a.attitude_sd_deg],
+            "decimation": self.output.decimation,
+        }
+
+    def to_toml(self) -> str:
+        """The configuration with every default filled in, as TOML."""
+        data = self.model_dump(exclude_none=True)
+        return tomli_w.dumps(data)
+
+
+def _describe(e: ValidationError) -> str:
+    err = e.errors()[0]
+    loc = [str(x) for x in err["loc"]]
+    where = f"[{loc[0]}] {'.'.join(loc[1:])}" if len(loc) > 1 else f"[{loc[0]}]" if loc else ""
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    elif err["type"] == "missing":
+        msg = "missing"
+    return f"{where}: {msg}".strip()
+
+
+def parse_config(text: str, source: str = "config") -> ProcessConfig:
+    """Parses and validates a TOML configuration."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise FileFormatError(source, f"not valid TOML ({e})") from None
+    try:
+        return ProcessConfig.model_validate(data)
+    except ValidationError as e:
+        raise FileFormatError(source, _describe(e)) from None
+
+
+def load_config(path: str | Path) -> ProcessConfig:
+    """Reads a configuration file."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(p, "no such file")
+    return parse_config(p.read_text(encoding="utf-8"), source=str(p))

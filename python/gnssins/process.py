@@ -1,0 +1,254 @@
+"""The main job: read the inputs, run the filter in the core, write the products.
+
+``run(config, imu, gnss)`` returns a :class:`ProcessResult` of arrays;
+``process_file(path)`` reads a TOML config and writes the output folder.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gnssins import _core
+from gnssins.config import ProcessConfig, load_config
+from gnssins.errors import FileFormatError, InputError
+from gnssins.io._util import atomic_dir, atomic_file, parse_numeric_rows, read_lines
+from gnssins.io.gnss import GnssPositions, read_kfgins_gnss, read_rtklib_pos
+from gnssins.io.imu import read_imu
+from gnssins.io.trajectory import Trajectory, write_trajectory_csv
+from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
+
+#: Codes of the measurement kinds in the core's innovation table.
+MEASUREMENT_KINDS = ("gnss_position", "gnss_velocity", "zupt", "zaru")
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """Initial alignment: the coarse (static) result and the filter's refined attitude at
+    the end of the first rest, with standard deviations (rad)."""
+
+    coarse_euler: np.ndarray | None
+    coarse_sd: np.ndarray | None
+    interval: tuple[float, float] | None
+    aligned_time: float | None
+    aligned_euler: np.ndarray | None
+    aligned_sd: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class ProcessResult:
+    """Everything a run produces (SI units)."""
+
+    #: Forward solution with standard deviations.
+    trajectory: Trajectory
+    #: (m, n_states) standard deviations of the error states; names in ``state_names``.
+    state_sd: np.ndarray
+    state_names: list[str]
+    #: (m, 12) IMU error estimates: accel bias (m/s^2), gyro drift (rad/s), accel and
+    #: gyro scale factors.
+    imu_errors: np.ndarray
+    #: (k, 10) time, kind, innovation (3), innovation sd (3), normalized, accepted.
+    innovations: np.ndarray
+    static_intervals: np.ndarray
+    alignment: Alignment
+    gnss_outside: int
+    seconds: float
+
+    def rejections(self) -> np.ndarray:
+        """Rows of ``innovations`` that the gate rejected."""
+        return self.innovations[self.innovations[:, 9] < 0.5]
+
+
+def gnss_array(g: GnssPositions) -> np.ndarray:
+    """The (m, 7) layout of the core: time, lat, lon (rad), height, sd n/e/u (m)."""
+    return np.ascontiguousarray(np.column_stack([g.time_s, g.lat_rad, g.lon_rad, g.height_m, g.sd_neu_m]))
+
+
+def read_gnss(path: str | Path, fmt: str = "auto") -> GnssPositions:
+    """Reads a GNSS solution: RTKLIB ``.pos`` (by extension or a ``%`` header) or
+    KF-GINS text."""
+    p = Path(path)
+    if fmt == "auto":
+        fmt = "rtklib" if p.suffix.lower() == ".pos" else "kfgins"
+        if fmt == "kfgins" and p.is_file():
+            head = p.read_text(encoding="utf-8", errors="replace")[:2000]
+            if head.lstrip().startswith("%"):
+                fmt = "rtklib"
+    return read_rtklib_pos(p) if fmt == "rtklib" else read_kfgins_gnss(p)
+
+
+def read_gnss_velocity(path: str | Path) -> np.ndarray:
+    """Reads GNSS velocities: t, vn, ve, vd (m/s), sd n, e, d (m/s) per line."""
+    rows = [(i, s) for i, s in enumerate(read_lines(path), 1) if s.strip() and s[0] not in "#%"]
+    a = parse_numeric_rows(path, rows, 7)
+    if np.any(a[:, 4:7] <= 0):
+        line = rows[int(np.flatnonzero(np.any(a[:, 4:7] <= 0, axis=1))[0])][0]
+        raise FileFormatError(path, "standard deviation must be positive", line)
+    return a
+
+
+def check_gnss(g: GnssPositions, source: str) -> None:
+    """Refuses duplicate epochs and non-positive sigma with the epoch named."""
+    d = np.flatnonzero(np.diff(g.time_s) <= 0)
+    if d.size:
+        i = int(d[0]) + 1
+        raise InputError(f"{source}: duplicate or decreasing GNSS epoch {i} at {g.time_s[i]} s")
+    bad = np.flatnonzero(np.any(g.sd_neu_m <= 0, axis=1))
+    if bad.size:
+        raise InputError(f"{source}: GNSS epoch {int(bad[0])} has a non-positive sigma")
+
+
+def run(
+    config: ProcessConfig,
+    imu: np.ndarray,
+    gnss: GnssPositions,
+    gnss_velocity: np.ndarray | None = None,
+    gnss_source: str = "gnss",
+) -> ProcessResult:
+    """Runs the forward filter on arrays."""
+    check_gnss(gnss, gnss_source)
+    g = gnss_array(gnss)
+    if imu.shape[0] >= 2 and (g[-1, 0] < imu[0, 0] or g[0, 0] > imu[-1, 0]):
+        raise InputError(
+            f"{gnss_source}: GNSS epochs {g[0, 0]:.3f}..{g[-1, 0]:.3f} s lie outside the IMU "
+            f"record {imu[0, 0]:.3f}..{imu[-1, 0]:.3f} s"
+        )
+    try:
+        core_cfg = config.to_core()
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    t0 = time.perf_counter()
+    d = _core.run_filter(
+        np.ascontiguousarray(imu, dtype=float),
+        g,
+        None if gnss_velocity is None else np.ascontiguousarray(gnss_velocity, dtype=float),
+        core_cfg,
+    )
+    seconds = time.perf_counter() - t0
+    sd = d["sd"]
+    traj_sd = np.column_stack([sd[:, 0:6], d["sd_euler"]])
+    coarse, aligned = d["coarse"], d["aligned"]
+    alignment = Alignment(
+        coarse_euler=None if coarse is None else coarse["euler"],
+        coarse_sd=None if coarse is None else coarse["sd_euler"],
+        interval=None if coarse is None else tuple(coarse["interval"]),
+        aligned_time=None if aligned is None else float(aligned["state"][0]),
+        aligned_euler=None if aligned is None else aligned["state"][7:10],
+        aligned_sd=None if aligned is None else aligned["sd_euler"],
+    )
+    return ProcessResult(
+        trajectory=Trajectory(state=d["state"], sd=traj_sd),
+        state_sd=sd,
+        state_names=list(d["state_names"]),
+        imu_errors=d["correction"],
+        innovations=d["innovations"],
+        static_intervals=d["static_intervals"],
+        alignment=alignment,
+        gnss_outside=int(d["gnss_outside"]),
+        seconds=seconds,
+    )
+
+
+def write_products(result: ProcessResult, config: ProcessConfig, out_dir: str | Path) -> list[Path]:
+    """Writes ``trajectory.csv`` (the final solution; the forward one until smoothing
+    exists), ``forward.csv``, ``imu_errors.csv``, ``innovations.csv``, ``rejections.csv``,
+    ``summary.json`` and ``config.resolved.toml`` — all or nothing."""
+    with atomic_dir(out_dir) as tmp:
+        write_trajectory_csv(tmp / "trajectory.csv", result.trajectory)
+        write_trajectory_csv(tmp / "forward.csv", result.trajectory)
+        e = result.imu_errors
+        table = np.column_stack(
+            [result.trajectory.time, e[:, 0:3] / MICRO_G, e[:, 3:6] / DEG_PER_H, e[:, 6:12] * 1e6]
+        )
+        header = (
+            "time_s,accel_bias_x_micro_g,accel_bias_y_micro_g,accel_bias_z_micro_g,"
+            "gyro_drift_x_deg_per_h,gyro_drift_y_deg_per_h,gyro_drift_z_deg_per_h,"
+            "accel_scale_x_ppm,accel_scale_y_ppm,accel_scale_z_ppm,"
+            "gyro_scale_x_ppm,gyro_scale_y_ppm,gyro_scale_z_ppm"
+        )
+        with atomic_file(tmp / "imu_errors.csv") as t:
+            np.savetxt(t, table, delimiter=",", header=header, comments="", fmt="%.6f")
+        _write_innovations(tmp / "innovations.csv", result.innovations)
+        _write_innovations(tmp / "rejections.csv", result.rejections())
+        with atomic_file(tmp / "summary.json") as t:
+            t.write_text(json.dumps(summary(result), indent=2) + "\n", encoding="utf-8")
+        with atomic_file(tmp / "config.resolved.toml") as t:
+            t.write_text(config.to_toml(), encoding="utf-8")
+        names = sorted(p.name for p in tmp.iterdir())
+    return [Path(out_dir) / n for n in names]
+
+
+def _write_innovations(path: Path, rows: np.ndarray) -> None:
+    header = "time_s,kind,nu_1,nu_2,nu_3,sd_1,sd_2,sd_3,normalized,accepted"
+    lines = [header]
+    for r in rows:
+        kind = MEASUREMENT_KINDS[int(r[1])]
+        lines.append(
+            f"{r[0]:.6f},{kind},{r[2]:.6g},{r[3]:.6g},{r[4]:.6g},{r[5]:.6g},{r[6]:.6g},"
+            f"{r[7]:.6g},{r[8]:.4f},{int(r[9])}"
+        )
+    with atomic_file(path) as t:
+        t.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def summary(result: ProcessResult) -> dict[str, Any]:
+    """Counts, alignment and timing of a run, in user units."""
+    inn = result.innovations
+    a = result.alignment
+    out: dict[str, Any] = {
+        "epochs": len(result.trajectory),
+        "states": result.state_names,
+        "filter_seconds": result.seconds,
+        "gnss_epochs_outside_imu": result.gnss_outside,
+        "static_intervals_s": result.static_intervals.tolist(),
+        "measurements": {
+            k: {"used": int(np.sum((inn[:, 1] == i) & (inn[:, 9] > 0.5))),
+                "rejected": int(np.sum((inn[:, 1] == i) & (inn[:, 9] < 0.5)))}
+            for i, k in enumerate(MEASUREMENT_KINDS)
+        },
+        "rejections": [
+            {"time_s": float(r[0]), "kind": MEASUREMENT_KINDS[int(r[1])],
+             "size": float(np.linalg.norm(r[2:5])), "normalized": float(r[8]),
+             "reason": "normalized innovation above the gate"}
+            for r in result.rejections()
+            if int(r[1]) in (0, 1)
+        ],
+    }
+    if a.coarse_euler is not None:
+        out["alignment"] = {
+            "interval_s": list(a.interval or ()),
+            "coarse_deg": (a.coarse_euler / DEG).tolist(),
+            "coarse_sd_mgon": (a.coarse_sd / MGON).tolist(),
+        }
+    if a.aligned_euler is not None:
+        out.setdefault("alignment", {}).update(
+            {
+                "aligned_time_s": a.aligned_time,
+                "aligned_deg": (a.aligned_euler / DEG).tolist(),
+                "aligned_sd_mgon": (a.aligned_sd / MGON).tolist(),
+            }
+        )
+    return out
+
+
+def process_file(config_path: str | Path, out_dir: str | Path | None = None) -> tuple[ProcessResult, list[Path]]:
+    """Reads the config and its inputs, runs, writes the output folder."""
+    path = Path(config_path)
+    cfg = load_config(path)
+    if cfg.input is None:
+        raise FileFormatError(path, "[input]: missing (imu and gnss files)")
+    base = path.resolve().parent
+    imu_path = base / cfg.input.imu
+    gnss_path = base / cfg.input.gnss
+    imu = read_imu(imu_path)
+    gnss = read_gnss(gnss_path, cfg.input.gnss_format)
+    vel = read_gnss_velocity(base / cfg.input.gnss_velocity) if cfg.input.gnss_velocity else None
+    result = run(cfg, imu, gnss, vel, gnss_source=str(gnss_path))
+    out = Path(out_dir) if out_dir is not None else base / cfg.output.dir
+    files = write_products(result, cfg, out)
+    return result, files
