@@ -61,12 +61,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser(
         "demo",
-        help="simulate a helicopter flight, navigate it, compare with truth",
-        description="Simulate a short helicopter survey flight, navigate it free-inertial "
-        "from the true initial state and print the drift against the exact truth.",
+        help="the paper's experiment: simulate, filter with 9 and 15 states, compare",
+        description="Simulate the paper's 2 h helicopter survey flight, process it with the "
+        "9-state and the 15-state filter and print their deviations from the exact truth.",
     )
     demo.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
-    demo.add_argument("--duration", type=_positive, default=1200.0, help="flight length, s")
+    demo.add_argument("--duration", type=_positive, default=7200.0, help="flight length, s")
     demo.add_argument("--imu-rate", type=_positive, default=1000.0, help="IMU rate, Hz")
     demo.add_argument("--seed", type=int, default=1, help="seed of the random draws")
 
@@ -103,7 +103,40 @@ def build_parser() -> argparse.ArgumentParser:
         default=100.0,
         help="rate of truth.csv, Hz (truth.npz has every IMU epoch; default 100)",
     )
+    pr = sub.add_parser(
+        "process",
+        help="run the Kalman filter on an IMU record and a GNSS solution",
+        description="Run the GNSS/IMU Kalman filter as configured in CONFIG.toml and write "
+        "the trajectory and its diagnostics into the output folder.",
+    )
+    pr.add_argument("config", help="TOML configuration (see docs/configuration.md)")
+    pr.add_argument("--out", help="output folder (default: [output] dir of the config)")
     return p
+
+
+def _cmd_process(a: argparse.Namespace) -> int:
+    from gnssins.process import process_file, summary
+
+    result, files = process_file(a.config, a.out)
+    s = summary(result)
+    m = s["measurements"]
+    print(
+        f"processed {s['epochs']} epochs, {len(result.state_names)} states, "
+        f"in {result.seconds:.2f} s: GNSS {m['gnss_position']['used']} used, "
+        f"{m['gnss_position']['rejected']} rejected; "
+        f"{m['zupt']['used']} zero-velocity updates"
+    )
+    if "alignment" in s and "aligned_deg" in s["alignment"]:
+        al = s["alignment"]
+        r, p, h = al["aligned_deg"]
+        sr, sp, sh = al["aligned_sd_mgon"]
+        print(
+            f"alignment: roll {r:.4f} pitch {p:.4f} heading {h:.4f} deg "
+            f"(sd {sr:.1f} / {sp:.1f} / {sh:.1f} mgon)"
+        )
+    for f in files:
+        print(f"  {f}")
+    return EXIT_OK
 
 
 def _cmd_demo(a: argparse.Namespace) -> int:
@@ -137,7 +170,7 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-_COMMANDS = {"demo": _cmd_demo, "simulate": _cmd_simulate}
+_COMMANDS = {"demo": _cmd_demo, "simulate": _cmd_simulate, "process": _cmd_process}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

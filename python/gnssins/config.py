@@ -73,6 +73,7 @@ class FilterSection(_Section):
     )
     covariance_interval_s: float = Field(0.05, gt=0, le=1.0)
     innovation_gate: float = Field(5.0, gt=0)
+    max_rejected_run: int = Field(25, ge=0)
     zupt_sd_mps: float = Field(0.002, gt=0)
     zupt_interval_s: float = Field(0.2, gt=0)
     zaru: bool = True
@@ -144,16 +145,9 @@ class ProcessConfig(_Section):
         gyro_bias_sd = i.gyro_bias_sd_deg_per_h * DEG_PER_H
         return {
             "states": list(f.states),
-            "accel_bias": [
-                i.accel_gm_beta_per_s,
-                i.accel_gm_sigma2_m2_per_s4,
-                math.sqrt(accel_bias_sd**2 + i.accel_gm_sigma2_m2_per_s4),
-            ],
-            "gyro_drift": [
-                i.gyro_gm_beta_per_s,
-                i.gyro_gm_sigma2_rad2_per_s2,
-                math.sqrt(gyro_bias_sd**2 + i.gyro_gm_sigma2_rad2_per_s2),
-            ],
+            # [beta, sigma^2 of the Gauss-Markov part, sd of the turn-on constant]
+            "accel_bias": [i.accel_gm_beta_per_s, i.accel_gm_sigma2_m2_per_s4, accel_bias_sd],
+            "gyro_drift": [i.gyro_gm_beta_per_s, i.gyro_gm_sigma2_rad2_per_s2, gyro_bias_sd],
             # Scale factors: random constants.
             "accel_scale": [0.0, 0.0, i.accel_scale_sd_ppm * PPM],
             "gyro_scale": [0.0, 0.0, i.gyro_scale_sd_ppm * PPM],
@@ -162,6 +156,7 @@ class ProcessConfig(_Section):
             "lever_arm_b_m": list(self.lever_arm.antenna_m),
             "covariance_interval_s": f.covariance_interval_s,
             "innovation_gate": f.innovation_gate,
+            "max_rejected_run": f.max_rejected_run,
             "zupt_sd_mps": f.zupt_sd_mps,
             "zupt_interval_s": f.zupt_interval_s,
             "zaru": f.zaru,

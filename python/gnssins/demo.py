@@ -1,123 +1,211 @@
-"""``gnssins demo``: simulate a short helicopter flight, navigate free-inertial from the
-true initial state, and report the drift against the exact truth — once on error-free
-increments (what remains is the algorithm's own error) and once with the simulated
-navigation-grade sensor errors (what an unaided IMU does)."""
+"""``gnssins demo``: the paper's experiment on simulated data with exact truth.
+
+A 2 h helicopter survey flight with 10 min rest at each end, a navigation-grade IMU at
+1000 Hz whose turn-on biases are large enough to matter, GNSS at 5 Hz. The record is
+processed twice — by the 9-state filter (position, velocity, attitude errors only) and
+by the 15-state filter (plus accelerometer biases and gyro drifts as Gauss-Markov
+processes) — and both are compared with the truth from the end of the alignment on:
+without the bias states the deviations reach decimetres, with them they stay at
+millimetres to centimetres (the finding of the paper's Figs. 2 and 3). The mechanization
+alone is checked too: free-inertial on the error-free increments.
+"""
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from gnssins.deviation import state_deviation
-from gnssins.io._util import atomic_file
+from gnssins.config import FilterSection, ImuSection, LeverArmSection, OutputSection, ProcessConfig
+from gnssins.deviation import state_deviation, wrap_angle
+from gnssins.io._util import atomic_dir, atomic_file
+from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.nav import mechanize
-from gnssins.sim import SimConfig, simulate, write_simulation
+from gnssins.process import ProcessResult, run
+from gnssins.sim import SimConfig, SimResult, simulate
+from gnssins.units import MGON
 
-#: Demo flight: 20 min with 2 min rest at each end — take-off, two survey lines, a turn.
-DEMO_DURATION_S = 1200.0
-DEMO_REST_S = 120.0
-#: Elapsed times (s from the start) at which the drift is tabulated.
-REPORT_TIMES_S = (60.0, 300.0, 600.0, 900.0, 1200.0)
+#: Turn-on biases of the demo IMU, 1 sigma per axis: navigation grade, but at the upper
+#: end, so that leaving them out of the filter shows.
+DEMO_ACCEL_BIAS_MICRO_G = 100.0
+DEMO_GYRO_BIAS_DEG_PER_H = 0.01
+#: Output (and comparison) every 10th IMU epoch: 100 Hz at 1000 Hz.
+DEMO_DECIMATION = 10
+#: Rest at each end (s) of flights of at least an hour; shorter demo flights rest a sixth
+#: of their length.
+PAPER_REST_S = 600.0
+#: Free-inertial check on the error-free increments over the first seconds of flight.
+FREE_INERTIAL_S = 600.0
 
 
 @dataclass(frozen=True)
-class DriftRow:
-    """Largest deviation from truth up to one elapsed time."""
+class DeviationStats:
+    """RMS and maximum deviation from truth of one solution."""
 
-    elapsed_s: float
-    horizontal_m: float
-    vertical_m: float
-    velocity_mps: float
-    roll_pitch_mgon: float
-    heading_mgon: float
-
-
-def drift_table(dev: np.ndarray, elapsed: np.ndarray, times: tuple[float, ...]) -> list[DriftRow]:
-    """Maximum deviations up to each of ``times`` (s since start)."""
-    rows = []
-    for t in times:
-        k = int(np.searchsorted(elapsed, t, side="right"))
-        if k == 0:
-            continue
-        d = dev[:k]
-        rows.append(
-            DriftRow(
-                elapsed_s=float(elapsed[k - 1]),
-                horizontal_m=float(np.max(np.hypot(d[:, 0], d[:, 1]))),
-                vertical_m=float(np.max(np.abs(d[:, 2]))),
-                velocity_mps=float(np.max(np.linalg.norm(d[:, 3:6], axis=1))),
-                roll_pitch_mgon=float(np.max(np.abs(d[:, 6:8]))),
-                heading_mgon=float(np.max(np.abs(d[:, 8]))),
-            )
-        )
-    return rows
+    name: str
+    horizontal_rms_m: float
+    horizontal_max_m: float
+    up_rms_m: float
+    up_max_m: float
+    velocity_rms_mps: float
+    roll_rms_mgon: float
+    pitch_rms_mgon: float
+    heading_rms_mgon: float
+    heading_max_mgon: float
 
 
-def format_table(title: str, rows: list[DriftRow]) -> str:
-    """A plain-text table of drift rows."""
-    head = (
-        f"{'elapsed s':>10} {'horiz m':>12} {'vert m':>12} {'vel m/s':>12} "
-        f"{'roll/pitch mgon':>16} {'heading mgon':>13}"
+def truth_at(sim: SimResult, times: np.ndarray) -> np.ndarray:
+    """Truth rows at the given IMU epochs."""
+    t = sim.truth.state
+    i = np.clip(np.searchsorted(t[:, 0], times - 1e-9), 0, len(t) - 1)
+    return t[i]
+
+
+def deviation_stats(name: str, result: ProcessResult, sim: SimResult) -> DeviationStats:
+    """Deviations of a filter solution from truth after the end of the alignment."""
+    st = result.trajectory.state
+    dev = state_deviation(st, truth_at(sim, st[:, 0]))
+    t_align = result.static_intervals[0][1] if len(result.static_intervals) else st[0, 0]
+    d = dev[st[:, 0] > t_align]
+    h = np.hypot(d[:, 0], d[:, 1])
+
+    def rms(x: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(x**2)))
+
+    return DeviationStats(
+        name=name,
+        horizontal_rms_m=rms(h),
+        horizontal_max_m=float(h.max()),
+        up_rms_m=rms(d[:, 2]),
+        up_max_m=float(np.abs(d[:, 2]).max()),
+        velocity_rms_mps=rms(np.linalg.norm(d[:, 3:6], axis=1)),
+        roll_rms_mgon=rms(d[:, 6]),
+        pitch_rms_mgon=rms(d[:, 7]),
+        heading_rms_mgon=rms(d[:, 8]),
+        heading_max_mgon=float(np.abs(d[:, 8]).max()),
     )
-    lines = [title, head]
+
+
+def format_stats(rows: list[DeviationStats]) -> str:
+    """The comparison table."""
+    head = (
+        f"{'filter':<10} {'horiz rms':>10} {'horiz max':>10} {'up rms':>9} {'up max':>9} "
+        f"{'vel rms':>9} {'roll rms':>9} {'pitch rms':>9} {'head rms':>9} {'head max':>9}"
+    )
+    units = (
+        f"{'':<10} {'m':>10} {'m':>10} {'m':>9} {'m':>9} {'m/s':>9} {'mgon':>9} {'mgon':>9} "
+        f"{'mgon':>9} {'mgon':>9}"
+    )
+    lines = [head, units]
     for r in rows:
         lines.append(
-            f"{r.elapsed_s:10.0f} {r.horizontal_m:12.3e} {r.vertical_m:12.3e} "
-            f"{r.velocity_mps:12.3e} {r.roll_pitch_mgon:16.3e} {r.heading_mgon:13.3e}"
+            f"{r.name:<10} {r.horizontal_rms_m:10.4f} {r.horizontal_max_m:10.4f} "
+            f"{r.up_rms_m:9.4f} {r.up_max_m:9.4f} {r.velocity_rms_mps:9.5f} "
+            f"{r.roll_rms_mgon:9.2f} {r.pitch_rms_mgon:9.2f} {r.heading_rms_mgon:9.2f} "
+            f"{r.heading_max_mgon:9.2f}"
         )
     return "\n".join(lines)
 
 
+def filter_config(sim: SimConfig, states: list[str], decimation: int) -> ProcessConfig:
+    """The processing configuration matching a simulation's sensor model."""
+    return ProcessConfig(
+        imu=ImuSection(
+            gyro_arw_deg_per_sqrt_h=sim.gyro_arw_deg_per_sqrt_h,
+            accel_vrw_mps_per_sqrt_h=sim.accel_vrw_mps_per_sqrt_h,
+            gyro_bias_sd_deg_per_h=sim.gyro_bias_sd_deg_per_h,
+            accel_bias_sd_micro_g=sim.accel_bias_sd_micro_g,
+            gyro_gm_beta_per_s=sim.gyro_gm_beta_per_s,
+            gyro_gm_sigma2_rad2_per_s2=sim.gyro_gm_sigma2_rad2_per_s2,
+            accel_gm_beta_per_s=sim.accel_gm_beta_per_s,
+            accel_gm_sigma2_m2_per_s4=sim.accel_gm_sigma2_m2_per_s4,
+        ),
+        lever_arm=LeverArmSection(antenna_m=sim.lever_arm_m),
+        filter=FilterSection(states=states),
+        output=OutputSection(decimation=decimation),
+    )
+
+
 def run_demo(
     out_dir: str | Path = "demo-out",
-    duration_s: float = DEMO_DURATION_S,
+    duration_s: float = 7200.0,
     imu_rate_hz: float = 1000.0,
     seed: int = 1,
 ) -> str:
     """Runs the demo, writes its files into ``out_dir`` and returns the report text."""
-    cfg = SimConfig(duration_s=duration_s, rest_s=DEMO_REST_S, imu_rate_hz=imu_rate_hz, seed=seed)
+    rest = PAPER_REST_S if duration_s >= 3600.0 else duration_s / 6.0
+    cfg = SimConfig(
+        duration_s=duration_s,
+        rest_s=rest,
+        imu_rate_hz=imu_rate_hz,
+        seed=seed,
+        accel_bias_sd_micro_g=DEMO_ACCEL_BIAS_MICRO_G,
+        gyro_bias_sd_deg_per_h=DEMO_GYRO_BIAS_DEG_PER_H,
+    )
     t0 = time.perf_counter()
     sim = simulate(cfg)
     t_sim = time.perf_counter() - t0
-    truth = sim.truth.state
-    elapsed = truth[:, 0] - truth[0, 0]
-    t0 = time.perf_counter()
-    exact = mechanize(sim.imu_exact, truth[0])
-    noisy = mechanize(sim.imu, truth[0])
-    t_nav = (time.perf_counter() - t0) / 2
-    rows_exact = drift_table(state_deviation(exact.state, truth), elapsed, REPORT_TIMES_S)
-    rows_noisy = drift_table(state_deviation(noisy.state, truth), elapsed, REPORT_TIMES_S)
     n = sim.imu.shape[0]
-    report = "\n\n".join(
-        [
-            f"gnssins demo: {duration_s:.0f} s helicopter flight, {n} IMU samples at "
-            f"{imu_rate_hz:.0f} Hz, {len(sim.gnss)} GNSS epochs at {cfg.gnss_rate_hz:.0f} Hz "
-            f"(simulated in {t_sim:.1f} s; free-inertial navigation {t_nav:.2f} s, "
-            f"{n / t_nav / 1e6:.1f} M samples/s)",
-            format_table(
-                "Free-inertial drift from the true initial state, error-free IMU "
-                "(the mechanization's own error):",
-                rows_exact,
-            ),
-            format_table(
-                "Free-inertial drift, navigation-grade IMU errors (no GNSS aiding yet):",
-                rows_noisy,
-            ),
-        ]
-    )
-    out = Path(out_dir)
-    write_simulation(sim, out, imu_format="npz")
-    summary = {
-        "config": cfg.to_dict(),
-        "free_inertial_error_free": [r.__dict__ for r in rows_exact],
-        "free_inertial_with_sensor_errors": [r.__dict__ for r in rows_noisy],
-    }
-    with atomic_file(out / "demo_summary.json") as t:
-        t.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    with atomic_file(out / "demo_report.txt") as t:
-        t.write_text(report + "\n", encoding="utf-8")
+    decimation = max(1, round(imu_rate_hz / 100.0))
+
+    # The mechanization alone: free-inertial on error-free increments from the truth.
+    k = min(n, int(FREE_INERTIAL_S * imu_rate_hz) + 1)
+    free = mechanize(sim.imu_exact[:k], sim.truth.state[0])
+    dev = state_deviation(free.state, sim.truth.state[:k])
+    free_pos = float(np.max(np.linalg.norm(dev[:, :3], axis=1)))
+    free_att = float(np.max(np.abs(dev[:, 6:9])))
+
+    results: dict[str, ProcessResult] = {}
+    for name, states in (("9-state", []), ("15-state", ["accel_bias", "gyro_drift"])):
+        results[name] = run(filter_config(cfg, states, decimation), sim.imu, sim.gnss)
+    stats = [deviation_stats(name, r, sim) for name, r in results.items()]
+
+    r15 = results["15-state"]
+    al = r15.alignment
+    lines = [
+        f"gnssins demo: {duration_s:.0f} s helicopter survey flight, {rest:.0f} s rest at each "
+        f"end; {n} IMU samples at {imu_rate_hz:.0f} Hz (turn-on biases sd "
+        f"{DEMO_ACCEL_BIAS_MICRO_G:.0f} micro-g, {DEMO_GYRO_BIAS_DEG_PER_H} deg/h), "
+        f"{len(sim.gnss)} GNSS epochs at {cfg.gnss_rate_hz:.0f} Hz "
+        f"(sd {cfg.gnss_sigma_horizontal_m} m / {cfg.gnss_sigma_vertical_m} m); "
+        f"simulated in {t_sim:.1f} s",
+        "",
+        f"Mechanization alone, error-free IMU, first {k / imu_rate_hz:.0f} s free-inertial: "
+        f"max position error {free_pos:.2e} m, attitude {free_att:.2e} mgon",
+        "",
+        "Deviation from truth after the alignment (forward filter):",
+        format_stats(stats),
+        "",
+    ]
+    for name, r in results.items():
+        rej = r.rejections()
+        n_rej = int(np.sum(rej[:, 1] == 0)) if len(rej) else 0
+        lines.append(
+            f"{name}: filter {r.seconds:.2f} s ({n / r.seconds / 1e6:.1f} M samples/s), "
+            f"{n_rej} GNSS epochs rejected"
+        )
+    if al.aligned_euler is not None and al.aligned_sd is not None:
+        true_att = truth_at(sim, np.array([al.aligned_time]))[0, 7:10]
+        err = wrap_angle(al.aligned_euler - true_att) / MGON
+        sd = al.aligned_sd / MGON
+        lines.append(
+            "15-state alignment at the end of the first rest: error roll "
+            f"{err[0]:.1f}, pitch {err[1]:.1f}, heading {err[2]:.1f} mgon "
+            f"(filter sd {sd[0]:.1f}, {sd[1]:.1f}, {sd[2]:.1f} mgon)"
+        )
+    report = "\n".join(lines)
+
+    with atomic_dir(out_dir) as tmp:
+        for name, r in results.items():
+            write_trajectory_csv(tmp / f"forward_{name.replace('-', '')}.csv", r.trajectory)
+        step = max(1, round(imu_rate_hz / 10.0))
+        write_trajectory_csv(tmp / "truth.csv", Trajectory(state=sim.truth.state[::step]))
+        with atomic_file(tmp / "demo_summary.json") as t:
+            summary = {"config": cfg.to_dict(), "deviations": [asdict(s) for s in stats]}
+            t.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        with atomic_file(tmp / "demo_report.txt") as t:
+            t.write_text(report + "\n", encoding="utf-8")
     return report

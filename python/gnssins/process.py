@@ -52,7 +52,7 @@ class ProcessResult:
     #: (m, 12) IMU error estimates: accel bias (m/s^2), gyro drift (rad/s), accel and
     #: gyro scale factors.
     imu_errors: np.ndarray
-    #: (k, 10) time, kind, innovation (3), innovation sd (3), normalized, accepted.
+    #: (k, 11) time, kind, innovation (3), innovation sd (3), normalized, accepted, forced.
     innovations: np.ndarray
     static_intervals: np.ndarray
     alignment: Alignment
@@ -184,13 +184,13 @@ def write_products(result: ProcessResult, config: ProcessConfig, out_dir: str | 
 
 
 def _write_innovations(path: Path, rows: np.ndarray) -> None:
-    header = "time_s,kind,nu_1,nu_2,nu_3,sd_1,sd_2,sd_3,normalized,accepted"
+    header = "time_s,kind,nu_1,nu_2,nu_3,sd_1,sd_2,sd_3,normalized,accepted,forced"
     lines = [header]
     for r in rows:
         kind = MEASUREMENT_KINDS[int(r[1])]
         lines.append(
             f"{r[0]:.6f},{kind},{r[2]:.6g},{r[3]:.6g},{r[4]:.6g},{r[5]:.6g},{r[6]:.6g},"
-            f"{r[7]:.6g},{r[8]:.4f},{int(r[9])}"
+            f"{r[7]:.6g},{r[8]:.4f},{int(r[9])},{int(r[10])}"
         )
     with atomic_file(path) as t:
         t.write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -211,6 +211,7 @@ def summary(result: ProcessResult) -> dict[str, Any]:
                 "rejected": int(np.sum((inn[:, 1] == i) & (inn[:, 9] < 0.5)))}
             for i, k in enumerate(MEASUREMENT_KINDS)
         },
+        "forced_after_rejections": int(np.sum(inn[:, 10] > 0.5)),
         "rejections": [
             {"time_s": float(r[0]), "kind": MEASUREMENT_KINDS[int(r[1])],
              "size": float(np.linalg.norm(r[2:5])), "normalized": float(r[8]),

@@ -39,6 +39,10 @@ pub struct FilterConfig {
     pub covariance_interval_s: f64,
     /// Gate on the normalized innovation `sqrt(nu^T S^-1 nu)` of GNSS measurements.
     pub gate: f64,
+    /// After this many GNSS position epochs rejected in a row the next one is applied
+    /// whatever its innovation (0: never), so that a filter whose own sigma has become too
+    /// small cannot reject its way into free-inertial divergence.
+    pub max_rejected_run: usize,
     /// Zero-velocity update: standard deviation (m/s) and interval (s).
     pub zupt_sd_mps: f64,
     /// Interval between zero updates in a static period (s).
@@ -98,6 +102,8 @@ pub struct InnovationRecord {
     pub normalized: f64,
     /// Whether it was applied (false: rejected by the gate).
     pub accepted: bool,
+    /// Applied although above the gate, after `max_rejected_run` rejections in a row.
+    pub forced: bool,
 }
 
 /// The solution at one output epoch.
@@ -224,6 +230,7 @@ struct Pass<'a, const N: usize> {
     cov: Accumulator,
     zaru_window: Accumulator,
     drift_offset: Option<usize>,
+    rejected_run: usize,
 }
 
 impl<const N: usize> Pass<'_, N> {
@@ -256,8 +263,16 @@ impl<const N: usize> Pass<'_, N> {
         self.cov = Accumulator::default();
     }
 
-    fn update(&mut self, m: &Linearized<3, N>, gate: f64, kind: MeasurementKind, log: &mut Vec<InnovationRecord>) {
-        let o: UpdateOutcome<3> = self.kf.update(m, gate);
+    fn update(
+        &mut self,
+        m: &Linearized<3, N>,
+        gate: f64,
+        kind: MeasurementKind,
+        log: &mut Vec<InnovationRecord>,
+    ) -> bool {
+        let forced =
+            gate.is_finite() && self.cfg.max_rejected_run > 0 && self.rejected_run >= self.cfg.max_rejected_run;
+        let o: UpdateOutcome<3> = self.kf.update(m, if forced { f64::INFINITY } else { gate });
         log.push(InnovationRecord {
             time: self.state.time,
             kind,
@@ -265,10 +280,12 @@ impl<const N: usize> Pass<'_, N> {
             innovation_sd: o.innovation_var.map(|v| v.max(0.0).sqrt()).into(),
             normalized: o.normalized,
             accepted: o.accepted,
+            forced: forced && o.normalized > gate,
         });
         if o.accepted {
             self.feed_back();
         }
+        o.accepted
     }
 
     /// Closed loop: corrects the nominal state and the IMU compensation, resets `x`.
@@ -424,6 +441,7 @@ fn run<const N: usize>(
         cov: Accumulator::default(),
         zaru_window: Accumulator::default(),
         drift_offset: layout.offset(BlockKind::GyroDrift),
+        rejected_run: 0,
     };
     let events = schedule(cfg, gnss, gnss_vel, imu[0].time, imu[n - 1].time);
     let mut next_event = 0;
@@ -455,7 +473,11 @@ fn run<const N: usize>(
             match ev {
                 Event::Position(i) => {
                     let m = gnss_position::linearize::<N>(&pass.state, &cfg.lever_arm_b, &gnss[i]);
-                    pass.update(&m, cfg.gate, MeasurementKind::GnssPosition, &mut out.innovations);
+                    if pass.update(&m, cfg.gate, MeasurementKind::GnssPosition, &mut out.innovations) {
+                        pass.rejected_run = 0;
+                    } else {
+                        pass.rejected_run += 1;
+                    }
                 }
                 Event::Velocity(i) => {
                     let w = pass.corr.apply(&raw, dt).dtheta_b / dt;

@@ -80,7 +80,7 @@ fn gm(t: &TriadErrors) -> GaussMarkov {
     GaussMarkov {
         beta: t.gm_beta,
         sigma2: t.gm_sigma2,
-        initial_sd: (t.bias_sd * t.bias_sd + t.gm_sigma2).sqrt(),
+        turn_on_sd: t.bias_sd,
     }
 }
 
@@ -117,6 +117,7 @@ fn fifteen_state_filter_on_a_short_flight() {
             lever_arm_b: s.lever,
             covariance_interval_s: 0.05,
             gate: 5.0,
+            max_rejected_run: 25,
             zupt_sd_mps: 0.002,
             zupt_interval_s: 0.2,
             zaru: true,

@@ -279,6 +279,7 @@ struct FilterArgs {
     lever_arm_b_m: [f64; 3],
     covariance_interval_s: f64,
     innovation_gate: f64,
+    max_rejected_run: usize,
     zupt_sd_mps: f64,
     zupt_interval_s: f64,
     zaru: bool,
@@ -296,7 +297,7 @@ fn gauss_markov(p: [f64; 3]) -> GaussMarkov {
     GaussMarkov {
         beta: p[0],
         sigma2: p[1],
-        initial_sd: p[2],
+        turn_on_sd: p[2],
     }
 }
 
@@ -370,8 +371,8 @@ fn run_filter<'py>(
     let d = c.detector;
     let attitude = match c.alignment.as_str() {
         "static" => AttitudeInit::Static(AlignmentSensor {
-            accel_bias_sd: c.accel_bias[2],
-            gyro_drift_sd: c.gyro_drift[2],
+            accel_bias_sd: c.accel_bias[2].hypot(c.accel_bias[1].sqrt()),
+            gyro_drift_sd: c.gyro_drift[2].hypot(c.gyro_drift[1].sqrt()),
             velocity_random_walk: c.velocity_random_walk,
             angle_random_walk: c.angle_random_walk,
         }),
@@ -394,6 +395,7 @@ fn run_filter<'py>(
             lever_arm_b: Vector3::from(c.lever_arm_b_m),
             covariance_interval_s: c.covariance_interval_s,
             gate: c.innovation_gate,
+            max_rejected_run: c.max_rejected_run,
             zupt_sd_mps: c.zupt_sd_mps,
             zupt_interval_s: c.zupt_interval_s,
             zaru: c.zaru,
@@ -454,8 +456,9 @@ fn run_filter<'py>(
         innov.extend_from_slice(&r.innovation_sd);
         innov.push(r.normalized);
         innov.push(if r.accepted { 1.0 } else { 0.0 });
+        innov.push(if r.forced { 1.0 } else { 0.0 });
     }
-    dict.set_item("innovations", to_array2(py, innov, 10)?)?;
+    dict.set_item("innovations", to_array2(py, innov, 11)?)?;
     let st: Vec<f64> = out.static_intervals.iter().flat_map(|(a, b)| [*a, *b]).collect();
     dict.set_item("static_intervals", to_array2(py, st, 2)?)?;
     let mut init = Vec::with_capacity(STATE_ROW_LEN);

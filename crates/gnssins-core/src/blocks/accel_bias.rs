@@ -28,7 +28,7 @@ impl ErrorBlock for AccelBias {
         self.0.noise_psd()
     }
     fn initial_sd(&self) -> Vector3<f64> {
-        Vector3::repeat(self.0.initial_sd)
+        self.0.initial_sd()
     }
     fn feed_back(&self, dx: &Vector3<f64>, corr: &mut ImuCorrection) {
         corr.accel_bias += dx;

@@ -30,7 +30,7 @@ impl ErrorBlock for AccelScale {
         self.0.noise_psd()
     }
     fn initial_sd(&self) -> Vector3<f64> {
-        Vector3::repeat(self.0.initial_sd)
+        self.0.initial_sd()
     }
     fn feed_back(&self, dx: &Vector3<f64>, corr: &mut ImuCorrection) {
         // (1 + s_true) = (1 + s_est)(1 + ds) to first order.

@@ -36,25 +36,38 @@ pub trait ErrorBlock: Send + Sync {
     fn feed_back(&self, dx: &Vector3<f64>, corr: &mut ImuCorrection);
 }
 
-/// First-order Gauss-Markov parameters of a sensor error (the paper's eq. 5):
-/// `dx/dt = -beta x + w`, stationary variance `sigma^2`, so `w` has the density
-/// `2 beta sigma^2`. `beta = 0` makes a random constant (no driving noise).
+/// A sensor error made of an unknown turn-on constant `b0` (standard deviation
+/// `turn_on_sd`) and a first-order Gauss-Markov variation `g` (the paper's eq. 5:
+/// `dg/dt = -beta g + w`, stationary variance `sigma^2`, so `w` has the density
+/// `2 beta sigma^2`).
+///
+/// The block's state is what remains after compensation, `x = b0 + g - b_est`, whose exact
+/// rate is `dx/dt = -beta g + w`. Without a turn-on part (`turn_on_sd = 0`) that is the
+/// Gauss-Markov model itself, `dx/dt = -beta x + w`. With one, the three states keep the
+/// driving noise and drop the mean reversion `-beta g` (of order `beta sigma`, 1e-12 m/s^3
+/// for the paper's accelerometers): `dx/dt = w`. The pure Gauss-Markov form would instead
+/// pull the whole estimated turn-on bias back to zero with the correlation time `1/beta`
+/// and report a bias (and a levelling) far more certain than it is.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GaussMarkov {
     /// Inverse correlation time (1/s).
     pub beta: f64,
-    /// Stationary variance (unit^2).
+    /// Stationary variance of the Gauss-Markov part (unit^2).
     pub sigma2: f64,
-    /// Standard deviation at the start (unit): turn-on uncertainty and the process.
-    pub initial_sd: f64,
+    /// Standard deviation of the turn-on constant (unit); 0 for a pure Gauss-Markov error.
+    pub turn_on_sd: f64,
 }
 
 impl GaussMarkov {
     pub(crate) fn dynamics(&self) -> Matrix3<f64> {
-        Matrix3::from_diagonal_element(-self.beta)
+        let decay = if self.turn_on_sd > 0.0 { 0.0 } else { self.beta };
+        Matrix3::from_diagonal_element(-decay)
     }
     pub(crate) fn noise_psd(&self) -> Vector3<f64> {
         Vector3::repeat(2.0 * self.beta * self.sigma2)
+    }
+    pub(crate) fn initial_sd(&self) -> Vector3<f64> {
+        Vector3::repeat((self.turn_on_sd * self.turn_on_sd + self.sigma2).sqrt())
     }
 }
 
