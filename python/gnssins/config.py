@@ -71,7 +71,7 @@ class FilterSection(_Section):
     states: list[Literal["accel_bias", "gyro_drift", "accel_scale", "gyro_scale"]] = Field(
         default_factory=lambda: ["accel_bias", "gyro_drift"]
     )
-    covariance_interval_s: float = Field(0.05, gt=0, le=1.0)
+    covariance_interval_s: float = Field(0.02, gt=0, le=1.0)
     innovation_gate: float = Field(5.0, gt=0)
     max_rejected_run: int = Field(25, ge=0)
     zupt_sd_mps: float = Field(0.002, gt=0)

@@ -66,7 +66,9 @@ class ProcessResult:
 
 def gnss_array(g: GnssPositions) -> np.ndarray:
     """The (m, 7) layout of the core: time, lat, lon (rad), height, sd n/e/u (m)."""
-    return np.ascontiguousarray(np.column_stack([g.time_s, g.lat_rad, g.lon_rad, g.height_m, g.sd_neu_m]))
+    return np.ascontiguousarray(
+        np.column_stack([g.time_s, g.lat_rad, g.lon_rad, g.height_m, g.sd_neu_m])
+    )
 
 
 def read_gnss(path: str | Path, fmt: str = "auto") -> GnssPositions:
@@ -207,15 +209,21 @@ def summary(result: ProcessResult) -> dict[str, Any]:
         "gnss_epochs_outside_imu": result.gnss_outside,
         "static_intervals_s": result.static_intervals.tolist(),
         "measurements": {
-            k: {"used": int(np.sum((inn[:, 1] == i) & (inn[:, 9] > 0.5))),
-                "rejected": int(np.sum((inn[:, 1] == i) & (inn[:, 9] < 0.5)))}
+            k: {
+                "used": int(np.sum((inn[:, 1] == i) & (inn[:, 9] > 0.5))),
+                "rejected": int(np.sum((inn[:, 1] == i) & (inn[:, 9] < 0.5))),
+            }
             for i, k in enumerate(MEASUREMENT_KINDS)
         },
         "forced_after_rejections": int(np.sum(inn[:, 10] > 0.5)),
         "rejections": [
-            {"time_s": float(r[0]), "kind": MEASUREMENT_KINDS[int(r[1])],
-             "size": float(np.linalg.norm(r[2:5])), "normalized": float(r[8]),
-             "reason": "normalized innovation above the gate"}
+            {
+                "time_s": float(r[0]),
+                "kind": MEASUREMENT_KINDS[int(r[1])],
+                "size": float(np.linalg.norm(r[2:5])),
+                "normalized": float(r[8]),
+                "reason": "normalized innovation above the gate",
+            }
             for r in result.rejections()
             if int(r[1]) in (0, 1)
         ],
@@ -237,7 +245,9 @@ def summary(result: ProcessResult) -> dict[str, Any]:
     return out
 
 
-def process_file(config_path: str | Path, out_dir: str | Path | None = None) -> tuple[ProcessResult, list[Path]]:
+def process_file(
+    config_path: str | Path, out_dir: str | Path | None = None
+) -> tuple[ProcessResult, list[Path]]:
     """Reads the config and its inputs, runs, writes the output folder."""
     path = Path(config_path)
     cfg = load_config(path)

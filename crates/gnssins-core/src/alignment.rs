@@ -4,8 +4,11 @@
 //! the standard deviation of the specific force (`|f - mean f|`, RMS) is below
 //! `accel_sd_mps2`, that of the angular rate below `gyro_sd_radps`, and the mean specific
 //! force is within `gravity_tolerance_mps2` of normal gravity at 45 deg. When GNSS is
-//! given, a window is static only if the GNSS antenna moved less than
-//! `gnss_speed_mps * baseline` between epochs about one window apart. Runs of static
+//! given, a window is static only if the GNSS antenna did not move faster than
+//! `gnss_speed_mps`: the median positions of the earlier and later GNSS epochs within
+//! 2 s of the window agree to within that speed and three sigma (medians: robust to
+//! outliers). Where a record with GNSS has none around a window (an outage), the window
+//! is not static: steady straight flight looks static to an IMU. Runs of static
 //! windows at least `min_duration_s` long, shrunk by `margin_s` at both ends, are the
 //! static intervals.
 //!
@@ -127,25 +130,56 @@ fn push_interval(out: &mut Vec<(f64, f64)>, (a, b): (f64, f64), det: &StaticDete
     }
 }
 
-/// Whether GNSS, if present around `[a, b]`, shows the antenna at rest.
+/// Half-length (s) of the GNSS span around a window used by the static test.
+const GNSS_STILL_HALF_SPAN_S: f64 = 2.0;
+/// Inflation of the standard deviation of a median over that of a mean (pi / 2)^(1/2).
+const MEDIAN_SD_FACTOR: f64 = 1.253;
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Whether GNSS, if present around `[a, b]`, shows the antenna at rest: the median
+/// positions of the earlier and the later half of the epochs within 2 s of the window
+/// differ by less than the speed threshold allows plus three sigma of the medians. Medians
+/// make the test robust to GNSS outliers.
 fn gnss_still(gnss: &[GnssPosition], a: f64, b: f64, det: &StaticDetector) -> bool {
-    let i0 = gnss.partition_point(|g| g.time < a);
-    let i1 = gnss.partition_point(|g| g.time <= b);
-    if i1 < i0 + 2 {
-        return true; // no GNSS here: the IMU alone decides
+    let mid = 0.5 * (a + b);
+    let i0 = gnss.partition_point(|g| g.time < mid - GNSS_STILL_HALF_SPAN_S);
+    let i1 = gnss.partition_point(|g| g.time <= mid + GNSS_STILL_HALF_SPAN_S);
+    let n = i1.saturating_sub(i0);
+    if n < 4 {
+        // No GNSS here, but elsewhere in the record: a GNSS outage. Steady straight flight
+        // looks static to an IMU, so without GNSS confirmation nothing is static.
+        return gnss.is_empty();
     }
-    let (g0, g1) = (&gnss[i0], &gnss[i1 - 1]);
-    let baseline = g1.time - g0.time;
-    if baseline <= 0.0 {
-        return true;
-    }
-    let (m, n) = crate::earth::radii(g0.lat);
-    let dn = (g1.lat - g0.lat) * (m + g0.height);
-    let de = (g1.lon - g0.lon) * (n + g0.height) * g0.lat.cos();
-    let du = g1.height - g0.height;
-    // Allow for the GNSS noise of the two epochs.
-    let noise = 3.0 * (g0.sd_neu.norm_squared() + g1.sd_neu.norm_squared()).sqrt();
-    (dn * dn + de * de + du * du).sqrt() < det.gnss_speed_mps * baseline + noise
+    let g = &gnss[i0..i1];
+    let (m, r_n) = crate::earth::radii(g[0].lat);
+    let coords = |h: &[GnssPosition]| -> ([f64; 3], f64) {
+        let mut cols = [Vec::new(), Vec::new(), Vec::new()];
+        let mut t = Vec::new();
+        for x in h {
+            cols[0].push((x.lat - g[0].lat) * (m + g[0].height));
+            cols[1].push((x.lon - g[0].lon) * (r_n + g[0].height) * g[0].lat.cos());
+            cols[2].push(x.height - g[0].height);
+            t.push(x.time);
+        }
+        (
+            [median(&mut cols[0]), median(&mut cols[1]), median(&mut cols[2])],
+            median(&mut t),
+        )
+    };
+    let (p1, t1) = coords(&g[..n / 2]);
+    let (p2, t2) = coords(&g[n / 2..]);
+    let moved = ((p2[0] - p1[0]).powi(2) + (p2[1] - p1[1]).powi(2) + (p2[2] - p1[2]).powi(2)).sqrt();
+    let sd = g[0].sd_neu.norm() * MEDIAN_SD_FACTOR * (2.0 / (n as f64 / 2.0)).sqrt();
+    moved < det.gnss_speed_mps * (t2 - t1) + 3.0 * sd
 }
 
 /// Result of a static coarse alignment.
@@ -291,8 +325,18 @@ mod tests {
         };
         let a = coarse_align(&imu, (0.5, 59.0), lat, &sensor).unwrap();
         assert!((a.euler - e).norm() < 1e-9, "{} vs {e}", a.euler);
-        // Heading sd: b_g / (omega cos lat) dominates, about 3e-4 rad.
-        assert!(a.sd_euler.z > 2e-4 && a.sd_euler.z < 5e-4);
+        // Heading sd: drift and angle random walk over the horizontal earth rate, and the
+        // tilt coupling.
+        let t = imu[imu.partition_point(|s| s.time <= 59.0) - 1].time - 0.5;
+        let drift = (1.5e-8f64.powi(2) + 6e-7f64.powi(2) / t).sqrt();
+        let tilt = (2.5e-4f64.powi(2) + 8e-5f64.powi(2) / t).sqrt() / normal_gravity(lat, 0.0);
+        let expected = ((drift / (OMEGA_IE * lat.cos())).powi(2) + (lat.tan() * tilt).powi(2)).sqrt();
+        assert!(
+            (a.sd_euler.z / expected - 1.0).abs() < 0.01,
+            "{} vs {expected}",
+            a.sd_euler.z
+        );
+        assert!((a.sd_euler.x - tilt).abs() < 0.01 * tilt);
     }
 
     #[test]

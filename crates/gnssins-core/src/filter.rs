@@ -485,12 +485,13 @@ fn run<const N: usize>(
                     pass.update(&m, cfg.gate, MeasurementKind::GnssVelocity, &mut out.innovations);
                 }
                 Event::Zero(first) => {
+                    // Gated like GNSS: a wrongly detected static period cannot stop the solution.
                     let m = zupt::linearize::<N>(&pass.state, cfg.zupt_sd_mps);
-                    pass.update(&m, f64::INFINITY, MeasurementKind::Zupt, &mut out.innovations);
+                    pass.update(&m, cfg.gate, MeasurementKind::Zupt, &mut out.innovations);
                     if cfg.zaru && !first && pass.zaru_window.dt > 0.0 {
                         let w = pass.zaru_window.dtheta_b / pass.zaru_window.dt;
                         let m = zaru::linearize::<N>(&pass.state, &w, cfg.zaru_sd_radps, pass.drift_offset);
-                        pass.update(&m, f64::INFINITY, MeasurementKind::Zaru, &mut out.innovations);
+                        pass.update(&m, cfg.gate, MeasurementKind::Zaru, &mut out.innovations);
                     }
                     pass.zaru_window = Accumulator::default();
                 }

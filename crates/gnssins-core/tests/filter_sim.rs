@@ -42,11 +42,11 @@ fn setup() -> Setup {
     }
 }
 
-fn simulate(duration: f64, rate: f64, seed: u64, s: &Setup) -> sim::Simulation {
+fn simulate(duration: f64, rest: f64, rate: f64, seed: u64, s: &Setup) -> sim::Simulation {
     let cfg = sim::SimulationConfig {
         profile: SurveyProfileConfig {
             duration_s: duration,
-            rest_s: 600.0,
+            rest_s: rest,
             ..Default::default()
         },
         site: Site {
@@ -91,7 +91,7 @@ fn fifteen_state_filter_on_a_short_flight() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(2400.0);
-    let sim = simulate(duration, 200.0, 1, &s);
+    let sim = simulate(duration, 600.0, 200.0, 1, &s);
     let layout = StateLayout::new(vec![
         Box::new(AccelBias(gm(&s.accel))),
         Box::new(GyroDrift(gm(&s.gyro))),
@@ -108,7 +108,8 @@ fn fifteen_state_filter_on_a_short_flight() {
             sd_neu: Vector3::new(0.02, 0.02, 0.04),
         })
         .collect();
-    let cfg = ProcessConfig {
+    let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
+    let _unused = ProcessConfig {
         filter: FilterConfig {
             noise: CoreNoise {
                 velocity_random_walk: s.accel.random_walk,
@@ -191,4 +192,95 @@ fn fifteen_state_filter_on_a_short_flight() {
         sim.sensor_truth.accel_bias_b, sim.sensor_truth.gyro_bias_b
     );
     assert!(rms[0].hypot(rms[1]) < 0.05);
+}
+
+fn process_config(s: &Setup, covariance_interval_s: f64) -> ProcessConfig {
+    ProcessConfig {
+        filter: FilterConfig {
+            noise: CoreNoise {
+                velocity_random_walk: s.accel.random_walk,
+                angle_random_walk: s.gyro.random_walk,
+            },
+            lever_arm_b: s.lever,
+            covariance_interval_s,
+            gate: 5.0,
+            max_rejected_run: 25,
+            zupt_sd_mps: 0.002,
+            zupt_interval_s: 0.2,
+            zaru: true,
+            zaru_sd_radps: 1e-5,
+            static_intervals: vec![],
+            decimation: 1,
+        },
+        detector: Some(StaticDetector::default()),
+        attitude: AttitudeInit::Static(AlignmentSensor {
+            accel_bias_sd: s.accel.bias_sd,
+            gyro_drift_sd: s.gyro.bias_sd,
+            velocity_random_walk: s.accel.random_walk,
+            angle_random_walk: s.gyro.random_walk,
+        }),
+    }
+}
+
+fn gnss_of(sim: &sim::Simulation) -> Vec<GnssPosition> {
+    sim.gnss
+        .iter()
+        .map(|g| GnssPosition {
+            time: g.time,
+            lat: g.lat,
+            lon: g.lon,
+            height: g.height,
+            sd_neu: Vector3::new(0.02, 0.02, 0.04),
+        })
+        .collect()
+}
+
+/// The default covariance propagation interval (s) of `gnssins process`.
+const DEFAULT_COVARIANCE_INTERVAL_S: f64 = 0.02;
+
+#[test]
+fn default_covariance_interval_matches_propagation_at_every_sample() {
+    // Propagating the covariance every 0.02 s instead of at every IMU sample changes the
+    // position by less than 1 mm everywhere, the attitude by less than 0.01 mgon once the
+    // heading has been made observable by the climb-out (up to 0.25 mgon — 1 % of the
+    // heading sigma — in the first seconds of flight, when the first accelerations make
+    // large heading updates).
+    let s = setup();
+    let rate = 200.0;
+    let sim = simulate(1500.0, 150.0, rate, 2, &s);
+    let layout = || {
+        StateLayout::new(vec![
+            Box::new(AccelBias(gm(&s.accel))),
+            Box::new(GyroDrift(gm(&s.gyro))),
+        ])
+        .unwrap()
+    };
+    let gnss = gnss_of(&sim);
+    let interval = DEFAULT_COVARIANCE_INTERVAL_S;
+    let coarse = process_forward(&layout(), &process_config(&s, interval), &sim.imu, &gnss, &[]).unwrap();
+    let fine = process_forward(&layout(), &process_config(&s, 0.5 / rate), &sim.imu, &gnss, &[]).unwrap();
+    let (mut dp, mut da, mut da_all) = (0.0f64, 0.0f64, 0.0f64);
+    for (a, b) in coarse.filter.epochs.iter().zip(&fine.filter.epochs) {
+        assert_eq!(a.state.time, b.state.time);
+        let (m, n) = radii(b.state.lat);
+        let d = Vector3::new(
+            (a.state.lat - b.state.lat) * (m + b.state.height),
+            (a.state.lon - b.state.lon) * (n + b.state.height) * b.state.lat.cos(),
+            a.state.height - b.state.height,
+        );
+        dp = dp.max(d.norm());
+        let ang = a.state.q_nb.angle_to(&b.state.q_nb);
+        da_all = da_all.max(ang);
+        // From the end of the climb-out (lift-off at the end of the rest, + 90 s) on.
+        if a.state.time > sim.truth[0].time + 150.0 + 90.0 {
+            da = da.max(ang);
+        }
+    }
+    println!(
+        "interval {interval} s vs every sample: position {dp:.2e} m, attitude {:.2e} mgon after the climb-out, \
+         {:.2e} mgon overall",
+        da / MGON,
+        da_all / MGON
+    );
+    assert!(dp < 1e-3 && da / MGON < 0.01);
 }
