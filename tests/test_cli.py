@@ -18,7 +18,7 @@ def run(*args, cwd=None):
     )
 
 
-@pytest.mark.parametrize("cmd", [[], ["demo"], ["simulate"]])
+@pytest.mark.parametrize("cmd", [[], ["demo"], ["simulate"], ["process"]])
 def test_help(cmd):
     r = run(*cmd, "--help")
     assert r.returncode == 0 and "usage: gnssins" in r.stdout
@@ -83,11 +83,14 @@ def test_simulate_reruns_from_its_json(tmp_path):
     assert (read_imu(a / "imu.npz") == read_imu(b / "imu.npz")).all()
 
 
-def test_demo_prints_the_drift_table(tmp_path):
-    r = run("demo", "--out", str(tmp_path / "d"), "--duration", "600", "--imu-rate", "200")
+def test_demo_prints_the_comparison_table(tmp_path):
+    r = run("demo", "--out", str(tmp_path / "d"), "--duration", "1500", "--imu-rate", "100")
     assert r.returncode == 0, r.stderr
-    assert "error-free IMU" in r.stdout and "navigation-grade" in r.stdout
-    assert (tmp_path / "d" / "demo_summary.json").is_file()
+    assert "9-state" in r.stdout and "15-state" in r.stdout and "alignment" in r.stdout
+    s = json.loads((tmp_path / "d" / "demo_summary.json").read_text())
+    nine, fifteen = s["deviations"]
+    assert nine["name"] == "9-state" and fifteen["horizontal_rms_m"] < nine["horizontal_rms_m"]
+    assert (tmp_path / "d" / "forward_15state.csv").is_file()
 
 
 @pytest.mark.parametrize(

@@ -11,9 +11,8 @@ import pytest
 from gnssins import _core
 from gnssins.config import FilterSection, LeverArmSection, OutputSection, ProcessConfig
 from gnssins.deviation import state_deviation, wrap_angle
-from gnssins.demo import filter_config
 from gnssins.process import run
-from gnssins.sim import SimConfig, SimResult, simulate
+from gnssins.sim import SimConfig, SimResult, filter_config, simulate
 from gnssins.units import DEG_PER_H, MGON
 
 #: The seed of the acceptance flight. A static alignment levels with the accelerometer

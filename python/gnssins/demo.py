@@ -19,13 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gnssins.config import FilterSection, ImuSection, LeverArmSection, OutputSection, ProcessConfig
 from gnssins.deviation import state_deviation, wrap_angle
 from gnssins.io._util import atomic_dir, atomic_file
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.nav import mechanize
 from gnssins.process import ProcessResult, run
-from gnssins.sim import SimConfig, SimResult, simulate
+from gnssins.sim import SimConfig, SimResult, filter_config, simulate
 from gnssins.units import MGON
 
 #: Turn-on biases of the demo IMU, 1 sigma per axis: navigation grade, but at the upper
@@ -108,25 +107,6 @@ def format_stats(rows: list[DeviationStats]) -> str:
             f"{r.heading_max_mgon:9.2f}"
         )
     return "\n".join(lines)
-
-
-def filter_config(sim: SimConfig, states: list[str], decimation: int) -> ProcessConfig:
-    """The processing configuration matching a simulation's sensor model."""
-    return ProcessConfig(
-        imu=ImuSection(
-            gyro_arw_deg_per_sqrt_h=sim.gyro_arw_deg_per_sqrt_h,
-            accel_vrw_mps_per_sqrt_h=sim.accel_vrw_mps_per_sqrt_h,
-            gyro_bias_sd_deg_per_h=sim.gyro_bias_sd_deg_per_h,
-            accel_bias_sd_micro_g=sim.accel_bias_sd_micro_g,
-            gyro_gm_beta_per_s=sim.gyro_gm_beta_per_s,
-            gyro_gm_sigma2_rad2_per_s2=sim.gyro_gm_sigma2_rad2_per_s2,
-            accel_gm_beta_per_s=sim.accel_gm_beta_per_s,
-            accel_gm_sigma2_m2_per_s4=sim.accel_gm_sigma2_m2_per_s4,
-        ),
-        lever_arm=LeverArmSection(antenna_m=sim.lever_arm_m),
-        filter=FilterSection(states=states),
-        output=OutputSection(decimation=decimation),
-    )
 
 
 def run_demo(

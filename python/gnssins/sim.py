@@ -20,6 +20,14 @@ from typing import Any
 import numpy as np
 
 from gnssins import _core
+from gnssins.config import (
+    FilterSection,
+    ImuSection,
+    InputSection,
+    LeverArmSection,
+    OutputSection,
+    ProcessConfig,
+)
 from gnssins.errors import FileFormatError, InputError
 from gnssins.io._util import atomic_dir, atomic_file
 from gnssins.io.gnss import GnssPositions, write_kfgins_gnss, write_rtklib_pos
@@ -296,6 +304,13 @@ def write_simulation(
                 gyro_drift_radps=result.gyro_drift,
             )
         _write_gnss_truth(tmp / "gnss_truth.csv", result)
+        # A processing configuration for this data set, with the sensor model it was made with.
+        imu_name = "imu.npz" if imu_format in ("both", "npz") else "imu.txt"
+        proc = filter_config(
+            cfg, list(FilterSection().states), 1, InputSection(imu=imu_name, gnss="gnss.pos")
+        )
+        with atomic_file(tmp / "process.toml") as t:
+            t.write_text(proc.to_toml(), encoding="utf-8")
         meta = {
             "software": "gnssins",
             "config": cfg.to_dict(),
@@ -340,6 +355,28 @@ def _write_gnss_truth(path: Path, r: SimResult) -> None:
             comments="",
             fmt=["%.6f", "%.11f", "%.11f", "%.5f", "%.5f", "%.5f", "%.5f", "%d"],
         )
+
+
+def filter_config(
+    sim: SimConfig, states: list[str], decimation: int, input: InputSection | None = None
+) -> ProcessConfig:
+    """The processing configuration matching a simulation's sensor model and lever arm."""
+    return ProcessConfig(
+        input=input,
+        imu=ImuSection(
+            gyro_arw_deg_per_sqrt_h=sim.gyro_arw_deg_per_sqrt_h,
+            accel_vrw_mps_per_sqrt_h=sim.accel_vrw_mps_per_sqrt_h,
+            gyro_bias_sd_deg_per_h=sim.gyro_bias_sd_deg_per_h,
+            accel_bias_sd_micro_g=sim.accel_bias_sd_micro_g,
+            gyro_gm_beta_per_s=sim.gyro_gm_beta_per_s,
+            gyro_gm_sigma2_rad2_per_s2=sim.gyro_gm_sigma2_rad2_per_s2,
+            accel_gm_beta_per_s=sim.accel_gm_beta_per_s,
+            accel_gm_sigma2_m2_per_s4=sim.accel_gm_sigma2_m2_per_s4,
+        ),
+        lever_arm=LeverArmSection(antenna_m=sim.lever_arm_m),
+        filter=FilterSection(states=states),
+        output=OutputSection(decimation=decimation),
+    )
 
 
 def load_sim_config(path: str | os.PathLike[str]) -> SimConfig:

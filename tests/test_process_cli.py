@@ -1,0 +1,160 @@
+"""`gnssins process` through a subprocess: a simulated data set end to end, and every
+kind of bad input refused with one line, a non-zero exit and no output."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gnssins.deviation import state_deviation
+from gnssins.io.trajectory import read_trajectory_csv
+from gnssins.sim import SimConfig, simulate, write_simulation
+
+
+def run(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "gnssins", *args], capture_output=True, text=True, cwd=cwd
+    )
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    d = tmp_path_factory.mktemp("data")
+    sim = simulate(SimConfig(duration_s=900.0, rest_s=100.0, imu_rate_hz=100.0, seed=3))
+    write_simulation(sim, d, imu_format="both", truth_rate_hz=10.0)
+    return d, sim
+
+
+def test_process_a_simulated_data_set(dataset, tmp_path):
+    d, sim = dataset
+    out = tmp_path / "out"
+    r = run("process", str(d / "process.toml"), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "alignment: roll" in r.stdout
+    names = {p.name for p in out.iterdir()}
+    assert {"trajectory.csv", "forward.csv", "innovations.csv", "rejections.csv"} <= names
+    assert {"summary.json", "config.resolved.toml", "imu_errors.csv"} <= names
+    traj = read_trajectory_csv(out / "trajectory.csv")
+    assert traj.sd is not None and len(traj) == sim.imu.shape[0]
+    i = np.searchsorted(sim.truth.state[:, 0], traj.state[:, 0] - 1e-9)
+    dev = state_deviation(traj.state, sim.truth.state[i])
+    moving = traj.state[:, 0] > sim.config.start_tow_s + 100.0
+    assert np.sqrt(np.mean(np.sum(dev[moving, :3] ** 2, axis=1))) < 0.03
+    s = json.loads((out / "summary.json").read_text())
+    assert s["measurements"]["gnss_position"]["used"] > 4000
+    assert "aligned_sd_mgon" in s["alignment"]
+    # The resolved config runs again and gives the same trajectory.
+    again = tmp_path / "again"
+    shutil.copy(out / "config.resolved.toml", d / "resolved.toml")
+    r = run("process", str(d / "resolved.toml"), "--out", str(again))
+    assert r.returncode == 0, r.stderr
+    assert (again / "trajectory.csv").read_text() == (out / "trajectory.csv").read_text()
+
+
+def test_kfgins_text_inputs_give_the_same_result(dataset, tmp_path):
+    d, _ = dataset
+    text = (d / "process.toml").read_text()
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(
+        text.replace('imu = "imu.npz"', f'imu = "{d / "imu.txt"}"').replace(
+            'gnss = "gnss.pos"', f'gnss = "{d / "gnss.txt"}"'
+        )
+    )
+    r = run("process", str(cfg), "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    t = read_trajectory_csv(tmp_path / "o" / "trajectory.csv")
+    assert np.isfinite(t.state).all()
+
+
+def broken(d, tmp_path, edit):
+    """A copy of the data set with `edit(folder)` applied; returns the config path."""
+    c = tmp_path / "case"
+    shutil.copytree(d, c)
+    edit(c)
+    return c / "process.toml"
+
+
+def edit_text(name, old, new, count=1):
+    def f(c):
+        p = c / name
+        p.write_text(p.read_text().replace(old, new, count))
+
+    return f
+
+
+def shift_gnss(c):
+    lines = (c / "gnss.txt").read_text().splitlines()
+    shifted = [f"{float(s.split()[0]) + 1e5:.6f} " + " ".join(s.split()[1:]) for s in lines]
+    (c / "gnss.txt").write_text("\n".join(shifted) + "\n")
+    edit_text("process.toml", 'gnss = "gnss.pos"', 'gnss = "gnss.txt"')(c)
+
+
+def duplicate_epoch(c):
+    lines = (c / "gnss.txt").read_text().splitlines()
+    lines.insert(10, lines[10])
+    (c / "gnss.txt").write_text("\n".join(lines) + "\n")
+    edit_text("process.toml", 'gnss = "gnss.pos"', 'gnss = "gnss.txt"')(c)
+
+
+def zero_sigma(c):
+    lines = (c / "gnss.txt").read_text().splitlines()
+    f = lines[20].split()
+    f[4] = "0.00000"
+    lines[20] = " ".join(f)
+    (c / "gnss.txt").write_text("\n".join(lines) + "\n")
+    edit_text("process.toml", 'gnss = "gnss.pos"', 'gnss = "gnss.txt"')(c)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (shift_gnss, "outside the IMU record"),
+        (duplicate_epoch, "time does not increase"),
+        (zero_sigma, "line 21: standard deviation must be positive"),
+        (edit_text("process.toml", "    0.3,\n", "    75.0,\n"), "implausible lever arm"),
+        (
+            edit_text("process.toml", "[output]", "[output]\nrate_hz = 10"),
+            "[output] rate_hz: unknown key",
+        ),
+        (
+            edit_text("process.toml", "zaru = true", "zaru = true\nzupt = 1"),
+            "[filter] zupt: unknown key",
+        ),
+        (
+            edit_text("process.toml", 'imu = "imu.npz"', 'imu = "nope.npz"'),
+            "nope.npz: no such file",
+        ),
+        (
+            edit_text("process.toml", 'gnss = "gnss.pos"', 'gnss = "missing.pos"'),
+            "missing.pos: no such file",
+        ),
+        (
+            edit_text("process.toml", '"gyro_drift",', '"gyro_drift",\n    "lever_arm",'),
+            "[filter] states",
+        ),
+        (edit_text("process.toml", "[input]", "[input"), "not valid TOML"),
+        (
+            edit_text("process.toml", "covariance_interval_s = 0.02", "covariance_interval_s = -1"),
+            "[filter] covariance_interval_s",
+        ),
+    ],
+)
+def test_bad_input_is_one_line_and_writes_nothing(dataset, tmp_path, edit, message):
+    d, _ = dataset
+    cfg = broken(d, tmp_path, edit)
+    out = tmp_path / "out"
+    r = run("process", str(cfg), "--out", str(out))
+    assert r.returncode == 1, r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], r.stderr
+    assert not out.exists()
+
+
+def test_missing_config_file(tmp_path):
+    r = run("process", str(tmp_path / "none.toml"))
+    assert r.returncode == 1 and "none.toml: no such file" in r.stderr
