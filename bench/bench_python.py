@@ -7,6 +7,8 @@ from __future__ import annotations
 import time
 
 from gnssins import SimConfig, mechanize, simulate
+from gnssins.process import run
+from gnssins.sim import filter_config
 
 
 def main() -> None:
@@ -23,6 +25,15 @@ def main() -> None:
         best = min(best, time.perf_counter() - t)
     print(f"python simulate() default flight   {t_sim:.2f} s  ({n} samples)")
     print(f"python mechanize() (best of 3)     {best:.3f} s  ({n / best / 1e6:.2f} M samples/s)")
+    for decimation in (1, 10):
+        cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], decimation)
+        t = time.perf_counter()
+        r = run(cfg, sim.imu, sim.gnss)
+        total = time.perf_counter() - t
+        print(
+            f"python run() 15 states, every {decimation:>2}: core {r.seconds:.2f} s, "
+            f"with arrays {total:.2f} s"
+        )
 
 
 if __name__ == "__main__":

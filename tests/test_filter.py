@@ -271,3 +271,56 @@ def test_nine_and_fifteen_state_layouts_from_the_same_code():
     )
     r = run(cfg, sim.imu, sim.gnss)
     assert len(r.state_names) == 21 and r.state_names[-1] == "gyro_scale_z"
+
+
+def test_gnss_velocity_updates_are_consistent():
+    """GNSS velocities at the antenna (from the true antenna track, with 2 cm/s noise) are
+    used with normalized innovations of about one and keep the accuracy."""
+    sim = simulate(SimConfig(duration_s=1500.0, rest_s=150.0, imu_rate_hz=100.0, seed=4))
+    t = sim.gnss.time_s
+    ant = sim.gnss_truth
+    m, n = _core.radii(np.ascontiguousarray(ant[:, 0]))
+    rates = np.gradient(ant, t, axis=0)  # lat', lon' (rad/s), h' (m/s), central differences
+    v = np.column_stack(
+        [rates[:, 0] * (m + ant[:, 2]), rates[:, 1] * (n + ant[:, 2]) * np.cos(ant[:, 0]), -rates[:, 2]]
+    )[1:-1]
+    rng = np.random.default_rng(0)
+    vel = np.column_stack([t[1:-1], v + rng.normal(0, 0.02, v.shape), np.full((len(v), 3), 0.02)])
+    cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], 1)
+    r = run(cfg, sim.imu, sim.gnss, vel)
+    inn = r.innovations[(r.innovations[:, 1] == 1)]
+    assert len(inn) == len(vel)
+    used = inn[inn[:, 9] > 0.5]
+    assert len(used) > 0.99 * len(inn)
+    # Normalized innovation of 3 components: rms about sqrt(3).
+    nis = rms(used[:, 8]) / np.sqrt(3)
+    print(f"GNSS velocity: {len(used)} used, rms normalized innovation / sqrt(3) = {nis:.2f}")
+    assert 0.7 < nis < 1.5
+    st, dev = deviations(r, sim)
+    assert rms(np.linalg.norm(dev[st[:, 0] > r.static_intervals[0][1], 3:6], axis=1)) < 0.002
+
+
+def test_given_attitude_and_static_intervals():
+    """Alignment given by the user, zero updates in given intervals, no detection."""
+    sim = simulate(SimConfig(duration_s=1500.0, rest_s=150.0, imu_rate_hz=100.0, seed=4))
+    true0 = sim.truth.state[0, 7:10]
+    t0 = sim.config.start_tow_s
+    base = filter_config(sim.config, ["accel_bias", "gyro_drift"], 1)
+    cfg = base.model_copy(
+        update={
+            "alignment": base.alignment.model_copy(
+                update={"mode": "given", "attitude_deg": tuple(np.degrees(true0) + [0.01, -0.01, 0.2]),
+                        "attitude_sd_deg": (0.02, 0.02, 0.3)}
+            ),
+            "filter": base.filter.model_copy(
+                update={"detect_static": False, "static_intervals": [(t0 + 1.0, t0 + 149.0)]}
+            ),
+        }
+    )
+    r = run(cfg, sim.imu, sim.gnss)
+    assert r.alignment.coarse_euler is None
+    assert np.allclose(r.static_intervals, [[t0 + 1.0, t0 + 149.0]])
+    st, dev = deviations(r, sim)
+    after = st[:, 0] > sim.lines[1][0]
+    assert rms(np.hypot(dev[after, 0], dev[after, 1])) < 0.012
+    assert rms(dev[after, 8]) < 2.0

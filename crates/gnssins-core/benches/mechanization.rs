@@ -1,5 +1,6 @@
-//! `make bench`: throughput of the simulator and of the strapdown mechanization on the
-//! default 2 h, 1000 Hz helicopter flight (7.2 M samples), single-threaded.
+//! `make bench`: throughput of the simulator, the strapdown mechanization and the
+//! 15-state forward filter on the default 2 h, 1000 Hz helicopter flight (7.2 M
+//! samples, 36 000 GNSS epochs), single-threaded.
 
 use gnssins_core::attitude::quat_from_euler;
 use gnssins_core::mechanization::{mechanize, Direction, NavState};
@@ -72,6 +73,7 @@ fn main() {
         t_bwd = t_bwd.min(t.elapsed().as_secs_f64());
         black_box(&out);
     }
+    let filter_s = bench_filter(&imu, &rec.truth, &site, &grid, &errors);
     println!("samples                       {n}");
     println!(
         "simulate exact increments     {t_sim:.2} s  ({:.2} M samples/s)",
@@ -86,4 +88,96 @@ fn main() {
         "mechanize backward (best of 3) {t_bwd:.3} s  ({:.2} M samples/s)",
         n as f64 / t_bwd / 1e6
     );
+    for (decimation, t) in filter_s {
+        println!(
+            "forward filter, 15 states, output every {decimation:>2} epoch(s): {t:.2} s  ({:.2} M samples/s)",
+            n as f64 / t / 1e6
+        );
+    }
+}
+
+/// Times the 15-state forward filter with GNSS from the same flight (best of 2).
+fn bench_filter(
+    imu: &[gnssins_core::imu::ImuSample],
+    truth: &[gnssins_core::sim::TruthState],
+    site: &Site,
+    grid: &ImuGrid,
+    errors: &SensorErrors,
+) -> Vec<(usize, f64)> {
+    use gnssins_core::alignment::{AlignmentSensor, StaticDetector};
+    use gnssins_core::blocks::{AccelBias, GaussMarkov, GyroDrift};
+    use gnssins_core::error_model::{CoreNoise, StateLayout};
+    use gnssins_core::filter::FilterConfig;
+    use gnssins_core::measurements::GnssPosition;
+    use gnssins_core::pipeline::{process_forward, AttitudeInit, ProcessConfig};
+    use gnssins_core::sim::{gnss, GnssConfig};
+    use nalgebra::Vector3;
+
+    let lever = Vector3::new(0.3, -0.1, -1.2);
+    let gnss_truth: Vec<_> = truth.iter().step_by((grid.rate_hz / 5.0) as usize).copied().collect();
+    let cfg = GnssConfig {
+        sigma_horizontal_m: 0.02,
+        sigma_vertical_m: 0.04,
+        lever_arm_b: lever,
+        ..Default::default()
+    };
+    let epochs: Vec<GnssPosition> = gnss::simulate_gnss(&gnss_truth, &cfg, 1)
+        .expect("gnss")
+        .iter()
+        .map(|g| GnssPosition {
+            time: g.time,
+            lat: g.lat,
+            lon: g.lon,
+            height: g.height,
+            sd_neu: Vector3::new(0.02, 0.02, 0.04),
+        })
+        .collect();
+    let _ = site;
+    let gm = |t: &TriadErrors| GaussMarkov {
+        beta: t.gm_beta,
+        sigma2: t.gm_sigma2,
+        turn_on_sd: t.bias_sd,
+    };
+    let mut out = Vec::new();
+    for decimation in [1, 10] {
+        let layout = StateLayout::new(vec![
+            Box::new(AccelBias(gm(&errors.accel))),
+            Box::new(GyroDrift(gm(&errors.gyro))),
+        ])
+        .expect("layout");
+        let pc = ProcessConfig {
+            filter: FilterConfig {
+                noise: CoreNoise {
+                    velocity_random_walk: errors.accel.random_walk,
+                    angle_random_walk: errors.gyro.random_walk,
+                },
+                lever_arm_b: lever,
+                covariance_interval_s: 0.02,
+                gate: 5.0,
+                max_rejected_run: 25,
+                zupt_sd_mps: 0.002,
+                zupt_interval_s: 0.2,
+                zaru: true,
+                zaru_sd_radps: 1e-5,
+                static_intervals: vec![],
+                decimation,
+            },
+            detector: Some(StaticDetector::default()),
+            attitude: AttitudeInit::Static(AlignmentSensor {
+                accel_bias_sd: errors.accel.bias_sd,
+                gyro_drift_sd: errors.gyro.bias_sd,
+                velocity_random_walk: errors.accel.random_walk,
+                angle_random_walk: errors.gyro.random_walk,
+            }),
+        };
+        let mut best = f64::INFINITY;
+        for _ in 0..2 {
+            let t = Instant::now();
+            let r = process_forward(&layout, &pc, black_box(imu), &epochs, &[]).expect("filter");
+            best = best.min(t.elapsed().as_secs_f64());
+            black_box(&r);
+        }
+        out.push((decimation, best));
+    }
+    out
 }

@@ -231,6 +231,9 @@ struct Pass<'a, const N: usize> {
     zaru_window: Accumulator,
     drift_offset: Option<usize>,
     rejected_run: usize,
+    /// Standard deviations of the current covariance (state and Euler angles), computed
+    /// once per change of `P`: between propagations they are the same for every epoch.
+    sd_cache: Option<([f64; MAX_STATES], Vector3<f64>)>,
 }
 
 impl<const N: usize> Pass<'_, N> {
@@ -261,6 +264,7 @@ impl<const N: usize> Pass<'_, N> {
         let (phi, qd) = crate::error_model::discretize(&f, &q, a.dt);
         self.kf.predict(&phi, &qd);
         self.cov = Accumulator::default();
+        self.sd_cache = None;
     }
 
     fn update(
@@ -284,6 +288,7 @@ impl<const N: usize> Pass<'_, N> {
         });
         if o.accepted {
             self.feed_back();
+            self.sd_cache = None;
         }
         o.accepted
     }
@@ -305,16 +310,19 @@ impl<const N: usize> Pass<'_, N> {
         self.older = None;
     }
 
-    fn epoch(&self) -> Epoch {
-        let mut sd = [f64::NAN; MAX_STATES];
-        for (i, v) in sd.iter_mut().enumerate().take(N) {
-            *v = self.kf.p[(i, i)].max(0.0).sqrt();
-        }
-        let p_att = self.kf.p.fixed_view::<3, 3>(ATT, ATT).into_owned();
+    fn epoch(&mut self) -> Epoch {
+        let (sd, sd_euler) = *self.sd_cache.get_or_insert_with(|| {
+            let mut sd = [f64::NAN; MAX_STATES];
+            for (i, v) in sd.iter_mut().enumerate().take(N) {
+                *v = self.kf.p[(i, i)].max(0.0).sqrt();
+            }
+            let p_att = self.kf.p.fixed_view::<3, 3>(ATT, ATT).into_owned();
+            (sd, euler_sd(&self.state.q_nb, &p_att))
+        });
         Epoch {
             state: self.state,
             sd,
-            sd_euler: euler_sd(&self.state.q_nb, &p_att),
+            sd_euler,
             correction: self.corr,
         }
     }
@@ -442,6 +450,7 @@ fn run<const N: usize>(
         zaru_window: Accumulator::default(),
         drift_offset: layout.offset(BlockKind::GyroDrift),
         rejected_run: 0,
+        sd_cache: None,
     };
     let events = schedule(cfg, gnss, gnss_vel, imu[0].time, imu[n - 1].time);
     let mut next_event = 0;
