@@ -282,7 +282,11 @@ def test_gnss_velocity_updates_are_consistent():
     m, n = _core.radii(np.ascontiguousarray(ant[:, 0]))
     rates = np.gradient(ant, t, axis=0)  # lat', lon' (rad/s), h' (m/s), central differences
     v = np.column_stack(
-        [rates[:, 0] * (m + ant[:, 2]), rates[:, 1] * (n + ant[:, 2]) * np.cos(ant[:, 0]), -rates[:, 2]]
+        [
+            rates[:, 0] * (m + ant[:, 2]),
+            rates[:, 1] * (n + ant[:, 2]) * np.cos(ant[:, 0]),
+            -rates[:, 2],
+        ]
     )[1:-1]
     rng = np.random.default_rng(0)
     vel = np.column_stack([t[1:-1], v + rng.normal(0, 0.02, v.shape), np.full((len(v), 3), 0.02)])
@@ -309,8 +313,11 @@ def test_given_attitude_and_static_intervals():
     cfg = base.model_copy(
         update={
             "alignment": base.alignment.model_copy(
-                update={"mode": "given", "attitude_deg": tuple(np.degrees(true0) + [0.01, -0.01, 0.2]),
-                        "attitude_sd_deg": (0.02, 0.02, 0.3)}
+                update={
+                    "mode": "given",
+                    "attitude_deg": tuple(np.degrees(true0) + np.array([0.01, -0.01, 0.2])),
+                    "attitude_sd_deg": (0.02, 0.02, 0.3),
+                }
             ),
             "filter": base.filter.model_copy(
                 update={"detect_static": False, "static_intervals": [(t0 + 1.0, t0 + 149.0)]}
