@@ -77,7 +77,7 @@ class FilterSection(_Section):
     zupt_sd_mps: float = Field(0.002, gt=0)
     zupt_interval_s: float = Field(0.2, gt=0)
     zaru: bool = True
-    zaru_sd_deg_per_s: float = Field(5.7e-4, gt=0)
+    zaru_sd_deg_per_s: float = Field(5.7296e-4, gt=0)  # 1e-5 rad/s
     detect_static: bool = True
     static_intervals: list[tuple[float, float]] = Field(default_factory=list)
 

@@ -145,22 +145,14 @@ fn bench_filter(
             Box::new(GyroDrift(gm(&errors.gyro))),
         ])
         .expect("layout");
+        let noise = CoreNoise {
+            velocity_random_walk: errors.accel.random_walk,
+            angle_random_walk: errors.gyro.random_walk,
+        };
         let pc = ProcessConfig {
             filter: FilterConfig {
-                noise: CoreNoise {
-                    velocity_random_walk: errors.accel.random_walk,
-                    angle_random_walk: errors.gyro.random_walk,
-                },
-                lever_arm_b: lever,
-                covariance_interval_s: 0.02,
-                gate: 5.0,
-                max_rejected_run: 25,
-                zupt_sd_mps: 0.002,
-                zupt_interval_s: 0.2,
-                zaru: true,
-                zaru_sd_radps: 1e-5,
-                static_intervals: vec![],
                 decimation,
+                ..FilterConfig::with_defaults(noise, lever)
             },
             detector: Some(StaticDetector::default()),
             attitude: AttitudeInit::Static(AlignmentSensor {

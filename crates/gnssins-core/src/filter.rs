@@ -57,6 +57,26 @@ pub struct FilterConfig {
     pub decimation: usize,
 }
 
+impl FilterConfig {
+    /// The default settings (those of `gnssins process`, docs/configuration.md) for an
+    /// IMU with the given white noise and an antenna at `lever_arm_b`.
+    pub fn with_defaults(noise: CoreNoise, lever_arm_b: Vector3<f64>) -> Self {
+        Self {
+            noise,
+            lever_arm_b,
+            covariance_interval_s: 0.02,
+            gate: 5.0,
+            max_rejected_run: 25,
+            zupt_sd_mps: 0.002,
+            zupt_interval_s: 0.2,
+            zaru: true,
+            zaru_sd_radps: 1e-5,
+            static_intervals: Vec::new(),
+            decimation: 1,
+        }
+    }
+}
+
 /// Initial standard deviations of the core error states.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InitialUncertainty {
@@ -398,24 +418,8 @@ fn run<const N: usize>(
 ) -> Result<FilterOutput, CoreError> {
     check_config(cfg)?;
     validate_gnss(gnss)?;
+    crate::imu::check_record(imu)?;
     let n = imu.len();
-    if n < 2 {
-        return Err(CoreError::TooShort {
-            name: "imu",
-            min: 2,
-            found: n,
-        });
-    }
-    for (k, w) in imu.windows(2).enumerate() {
-        if !(w[1].time > w[0].time) {
-            return Err(CoreError::NonIncreasingTime {
-                name: "imu",
-                index: k + 1,
-                previous: w[0].time,
-                current: w[1].time,
-            });
-        }
-    }
     let mut sd0 = SVector::<f64, N>::zeros();
     sd0.fixed_rows_mut::<3>(POS).copy_from(&init_sd.position_m);
     sd0.fixed_rows_mut::<3>(VEL).copy_from(&init_sd.velocity_mps);

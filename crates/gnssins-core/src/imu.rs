@@ -76,6 +76,31 @@ pub fn samples_from_rows(rows: &[f64]) -> Result<Vec<ImuSample>, CoreError> {
     Ok(out)
 }
 
+/// Checks that a record has at least two samples and strictly increasing time.
+///
+/// # Errors
+/// [`CoreError::TooShort`] or [`CoreError::NonIncreasingTime`] naming the sample.
+pub fn check_record(imu: &[ImuSample]) -> Result<(), CoreError> {
+    if imu.len() < 2 {
+        return Err(CoreError::TooShort {
+            name: "imu",
+            min: 2,
+            found: imu.len(),
+        });
+    }
+    for (k, w) in imu.windows(2).enumerate() {
+        if !(w[1].time > w[0].time) {
+            return Err(CoreError::NonIncreasingTime {
+                name: "imu",
+                index: k + 1,
+                previous: w[0].time,
+                current: w[1].time,
+            });
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

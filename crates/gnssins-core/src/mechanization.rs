@@ -220,14 +220,8 @@ pub fn mechanize(
     direction: Direction,
     out: &mut Vec<NavState>,
 ) -> Result<(), CoreError> {
+    crate::imu::check_record(imu)?;
     let n = imu.len();
-    if n < 2 {
-        return Err(CoreError::TooShort {
-            name: "imu",
-            min: 2,
-            found: n,
-        });
-    }
     let start_epoch = match direction {
         Direction::Forward => imu[0].time,
         Direction::Backward => imu[n - 1].time,
@@ -237,16 +231,6 @@ pub fn mechanize(
             state_time: initial.time,
             imu_time: start_epoch,
         });
-    }
-    for (k, w) in imu.windows(2).enumerate() {
-        if w[1].time <= w[0].time {
-            return Err(CoreError::NonIncreasingTime {
-                name: "imu",
-                index: k + 1,
-                previous: w[0].time,
-                current: w[1].time,
-            });
-        }
     }
     let mut state = *initial;
     state.time = start_epoch;

@@ -97,43 +97,8 @@ fn fifteen_state_filter_on_a_short_flight() {
         Box::new(GyroDrift(gm(&s.gyro))),
     ])
     .unwrap();
-    let gnss: Vec<GnssPosition> = sim
-        .gnss
-        .iter()
-        .map(|g| GnssPosition {
-            time: g.time,
-            lat: g.lat,
-            lon: g.lon,
-            height: g.height,
-            sd_neu: Vector3::new(0.02, 0.02, 0.04),
-        })
-        .collect();
+    let gnss = gnss_of(&sim);
     let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
-    let _unused = ProcessConfig {
-        filter: FilterConfig {
-            noise: CoreNoise {
-                velocity_random_walk: s.accel.random_walk,
-                angle_random_walk: s.gyro.random_walk,
-            },
-            lever_arm_b: s.lever,
-            covariance_interval_s: 0.05,
-            gate: 5.0,
-            max_rejected_run: 25,
-            zupt_sd_mps: 0.002,
-            zupt_interval_s: 0.2,
-            zaru: true,
-            zaru_sd_radps: 1e-5,
-            static_intervals: vec![],
-            decimation: 10,
-        },
-        detector: Some(StaticDetector::default()),
-        attitude: AttitudeInit::Static(AlignmentSensor {
-            accel_bias_sd: s.accel.bias_sd,
-            gyro_drift_sd: s.gyro.bias_sd,
-            velocity_random_walk: s.accel.random_walk,
-            angle_random_walk: s.gyro.random_walk,
-        }),
-    };
     let t = std::time::Instant::now();
     let out = process_forward(&layout, &cfg, &sim.imu, &gnss, &[]).unwrap();
     println!(
@@ -195,22 +160,14 @@ fn fifteen_state_filter_on_a_short_flight() {
 }
 
 fn process_config(s: &Setup, covariance_interval_s: f64) -> ProcessConfig {
+    let noise = CoreNoise {
+        velocity_random_walk: s.accel.random_walk,
+        angle_random_walk: s.gyro.random_walk,
+    };
     ProcessConfig {
         filter: FilterConfig {
-            noise: CoreNoise {
-                velocity_random_walk: s.accel.random_walk,
-                angle_random_walk: s.gyro.random_walk,
-            },
-            lever_arm_b: s.lever,
             covariance_interval_s,
-            gate: 5.0,
-            max_rejected_run: 25,
-            zupt_sd_mps: 0.002,
-            zupt_interval_s: 0.2,
-            zaru: true,
-            zaru_sd_radps: 1e-5,
-            static_intervals: vec![],
-            decimation: 1,
+            ..FilterConfig::with_defaults(noise, s.lever)
         },
         detector: Some(StaticDetector::default()),
         attitude: AttitudeInit::Static(AlignmentSensor {
