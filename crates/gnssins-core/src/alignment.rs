@@ -2,8 +2,10 @@
 //!
 //! **Detection.** The record is cut into windows of `window_s`. A window is static when
 //! the standard deviation of the specific force (`|f - mean f|`, RMS) is below
-//! `accel_sd_mps2`, that of the angular rate below `gyro_sd_radps`, and the mean specific
-//! force is within `gravity_tolerance_mps2` of normal gravity at 45 deg. When GNSS is
+//! `accel_sd_mps2`, that of the angular rate below `gyro_sd_radps`, the mean rate is within
+//! `gyro_sd_radps` of the earth rate (a steady rotation has little spread about its mean),
+//! and the mean specific force is within `gravity_tolerance_mps2` of normal gravity at
+//! 45 deg. When GNSS is
 //! given, a window is static only if the GNSS antenna did not move faster than
 //! `gnss_speed_mps`: the median positions of the earlier and later GNSS epochs within
 //! 2 s of the window agree to within that speed and three sigma (medians: robust to
@@ -98,8 +100,11 @@ pub fn detect_static(imu: &[ImuSample], gnss: &[GnssPosition], det: &StaticDetec
             var_f += (x.dv_b / dt - mean_f).norm_squared();
             var_w += (x.dtheta_b / dt - mean_w).norm_squared();
         }
+        // A steady rotation has little spread about its mean: the mean rate itself must be
+        // the earth rate (within the same threshold).
         let still = (var_f / nf).sqrt() < det.accel_sd_mps2
             && (var_w / nf).sqrt() < det.gyro_sd_radps
+            && mean_w.norm() < OMEGA_IE + det.gyro_sd_radps
             && (mean_f.norm() - GRAVITY_45_DEG_LAT).abs() < det.gravity_tolerance_mps2
             && span > 0.0;
         windows.push((t_start, t_end, still && gnss_still(gnss, t_start, t_end, det)));

@@ -19,7 +19,7 @@ use crate::error_model::{BlockKind, CoreNoise, Nominal, StateLayout, ATT, POS, V
 use crate::imu::ImuSample;
 use crate::kalman::{Kalman, Linearized, UpdateOutcome};
 use crate::measurements::{gnss_position, gnss_velocity, zaru, zupt, GnssPosition, GnssVelocity};
-use crate::mechanization::{compensate, step_forward, NavState};
+use crate::mechanization::{compensate, step_backward, step_forward, Direction, NavState};
 use crate::CoreError;
 use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 
@@ -240,6 +240,7 @@ impl Accumulator {
 }
 
 struct Pass<'a, const N: usize> {
+    direction: Direction,
     layout: &'a StateLayout,
     cfg: &'a FilterConfig,
     kf: Kalman<N>,
@@ -257,16 +258,61 @@ struct Pass<'a, const N: usize> {
 }
 
 impl<const N: usize> Pass<'_, N> {
-    /// Mechanizes one (piece of a) compensated sample.
-    fn advance(&mut self, piece: ImuSample) {
-        let inc = compensate(&self.prev, &piece);
-        let mut next = step_forward(&self.state, self.older.as_ref(), &inc);
-        next.time = piece.time;
+    /// Mechanizes one (piece of a) compensated sample covering `(start, piece.time]`:
+    /// forward from `start` to `piece.time`, backward from `piece.time` to `start`. The
+    /// coning and sculling correction uses `self.prev`, the compensated sample (or piece)
+    /// before it in time.
+    fn advance(&mut self, start: f64, piece: ImuSample) {
+        let prev = ImuSample {
+            time: start,
+            ..self.prev
+        };
+        let inc = compensate(&prev, &piece);
+        let mut next = match self.direction {
+            Direction::Forward => step_forward(&self.state, self.older.as_ref(), &inc),
+            Direction::Backward => step_backward(&self.state, self.older.as_ref(), &inc),
+        };
+        next.time = match self.direction {
+            Direction::Forward => piece.time,
+            Direction::Backward => start,
+        };
         self.older = Some(self.state);
         self.state = next;
         self.cov.add(&piece, inc.dt);
         self.zaru_window.add(&piece, inc.dt);
-        self.prev = piece;
+        if self.direction == Direction::Forward {
+            self.prev = piece;
+        }
+    }
+
+    /// Applies the measurement of one event at the current state.
+    fn handle(&mut self, ev: Event, raw_rate: Vector3<f64>, input: &Inputs<'_>, log: &mut Vec<InnovationRecord>) {
+        let cfg = self.cfg;
+        match ev {
+            Event::Position(i) => {
+                let m = gnss_position::linearize::<N>(&self.state, &cfg.lever_arm_b, &input.gnss[i]);
+                if self.update(&m, cfg.gate, MeasurementKind::GnssPosition, log) {
+                    self.rejected_run = 0;
+                } else {
+                    self.rejected_run += 1;
+                }
+            }
+            Event::Velocity(i) => {
+                let m = gnss_velocity::linearize::<N>(&self.state, &cfg.lever_arm_b, &raw_rate, &input.gnss_vel[i]);
+                self.update(&m, cfg.gate, MeasurementKind::GnssVelocity, log);
+            }
+            Event::Zero(first) => {
+                // Gated like GNSS: a wrongly detected static period cannot stop the solution.
+                let m = zupt::linearize::<N>(&self.state, cfg.zupt_sd_mps);
+                self.update(&m, cfg.gate, MeasurementKind::Zupt, log);
+                if cfg.zaru && !first && self.zaru_window.dt > 0.0 {
+                    let w = self.zaru_window.dtheta_b / self.zaru_window.dt;
+                    let m = zaru::linearize::<N>(&self.state, &w, cfg.zaru_sd_radps, self.drift_offset);
+                    self.update(&m, cfg.gate, MeasurementKind::Zaru, log);
+                }
+                self.zaru_window = Accumulator::default();
+            }
+        }
     }
 
     fn propagate(&mut self) {
@@ -280,7 +326,13 @@ impl<const N: usize> Pass<'_, N> {
             f_b: a.dv_b / a.dt,
             omega_ib_b: a.dtheta_b / a.dt,
         };
-        let (f, q) = self.layout.dynamics::<N>(&nom, &self.cfg.noise);
+        let (mut f, q) = self.layout.dynamics::<N>(&nom, &self.cfg.noise);
+        if self.direction == Direction::Backward {
+            // In reverse time the kinematic error dynamics change sign; the blocks keep
+            // theirs (a stationary Gauss-Markov process is the same backward in time).
+            let mut kinematic = f.fixed_rows_mut::<9>(0);
+            kinematic *= -1.0;
+        }
         let (phi, qd) = crate::error_model::discretize(&f, &q, a.dt);
         self.kf.predict(&phi, &qd);
         self.cov = Accumulator::default();
@@ -348,13 +400,22 @@ impl<const N: usize> Pass<'_, N> {
     }
 }
 
-/// Runs the forward filter over `imu` from `initial` (at the first IMU epoch).
+/// The inputs of a pass.
+struct Inputs<'a> {
+    gnss: &'a [GnssPosition],
+    gnss_vel: &'a [GnssVelocity],
+}
+
+/// Runs the filter over `imu` from `initial`, forward (from the first IMU epoch) or
+/// backward in time (from the last). The output epochs are in time order for both, at
+/// the same IMU epochs (every `decimation`-th and the last).
 ///
 /// # Errors
 /// Bad IMU records, bad GNSS epochs (see [`validate_gnss`]), an unsupported layout size,
 /// or invalid settings.
 #[allow(clippy::too_many_arguments)]
-pub fn run_forward(
+pub fn run_pass(
+    direction: Direction,
     layout: &StateLayout,
     cfg: &FilterConfig,
     imu: &[ImuSample],
@@ -362,14 +423,14 @@ pub fn run_forward(
     gnss_vel: &[GnssVelocity],
     initial: &NavState,
     init_sd: &InitialUncertainty,
-    initial_correction: &ImuCorrection,
 ) -> Result<FilterOutput, CoreError> {
+    let input = Inputs { gnss, gnss_vel };
     match layout.dim() {
-        9 => run::<9>(layout, cfg, imu, gnss, gnss_vel, initial, init_sd, initial_correction),
-        12 => run::<12>(layout, cfg, imu, gnss, gnss_vel, initial, init_sd, initial_correction),
-        15 => run::<15>(layout, cfg, imu, gnss, gnss_vel, initial, init_sd, initial_correction),
-        18 => run::<18>(layout, cfg, imu, gnss, gnss_vel, initial, init_sd, initial_correction),
-        21 => run::<21>(layout, cfg, imu, gnss, gnss_vel, initial, init_sd, initial_correction),
+        9 => run::<9>(direction, layout, cfg, imu, &input, initial, init_sd),
+        12 => run::<12>(direction, layout, cfg, imu, &input, initial, init_sd),
+        15 => run::<15>(direction, layout, cfg, imu, &input, initial, init_sd),
+        18 => run::<18>(direction, layout, cfg, imu, &input, initial, init_sd),
+        21 => run::<21>(direction, layout, cfg, imu, &input, initial, init_sd),
         d => Err(CoreError::InvalidParameter {
             name: "states",
             reason: format!("{d} error states are not supported"),
@@ -405,19 +466,17 @@ fn check_config(cfg: &FilterConfig) -> Result<(), CoreError> {
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
 fn run<const N: usize>(
+    direction: Direction,
     layout: &StateLayout,
     cfg: &FilterConfig,
     imu: &[ImuSample],
-    gnss: &[GnssPosition],
-    gnss_vel: &[GnssVelocity],
+    input: &Inputs<'_>,
     initial: &NavState,
     init_sd: &InitialUncertainty,
-    initial_correction: &ImuCorrection,
 ) -> Result<FilterOutput, CoreError> {
     check_config(cfg)?;
-    validate_gnss(gnss)?;
+    validate_gnss(input.gnss)?;
     crate::imu::check_record(imu)?;
     let n = imu.len();
     let mut sd0 = SVector::<f64, N>::zeros();
@@ -439,91 +498,117 @@ fn run<const N: usize>(
         }
     }
     let mut state = *initial;
-    state.time = imu[0].time;
-    let corr = *initial_correction;
-    let prev = corr.apply(&imu[0], imu[1].time - imu[0].time);
+    state.time = match direction {
+        Direction::Forward => imu[0].time,
+        Direction::Backward => imu[n - 1].time,
+    };
+    let corr = ImuCorrection::default();
+    let sample_dt = |k: usize| {
+        if k == 0 {
+            imu[1].time - imu[0].time
+        } else {
+            imu[k].time - imu[k - 1].time
+        }
+    };
     let mut pass = Pass::<N> {
+        direction,
         layout,
         cfg,
         kf,
         corr,
         state,
         older: None,
-        prev,
+        prev: corr.apply(&imu[0], sample_dt(0)),
         cov: Accumulator::default(),
         zaru_window: Accumulator::default(),
         drift_offset: layout.offset(BlockKind::GyroDrift),
         rejected_run: 0,
         sd_cache: None,
     };
-    let events = schedule(cfg, gnss, gnss_vel, imu[0].time, imu[n - 1].time);
-    let mut next_event = 0;
+    let events = schedule(cfg, input.gnss, input.gnss_vel, imu[0].time, imu[n - 1].time);
     let mut out = FilterOutput {
         n_states: N,
         epochs: Vec::with_capacity(n / cfg.decimation + 2),
         innovations: Vec::with_capacity(events.len()),
     };
+    let piece = |raw: &ImuSample, end: f64, len: f64, dt: f64| ImuSample {
+        time: end,
+        dtheta_b: raw.dtheta_b * (len / dt),
+        dv_b: raw.dv_b * (len / dt),
+    };
     out.epochs.push(pass.epoch());
-    for k in 1..n {
-        let raw = imu[k];
-        let t_prev = imu[k - 1].time;
-        let dt = raw.time - t_prev;
-        let mut t_done = t_prev;
-        while next_event < events.len() && events[next_event].0 <= raw.time {
-            let (t_ev, ev) = events[next_event];
-            next_event += 1;
-            if t_ev - t_done > MIN_PIECE_S {
-                let frac = (t_ev - t_done) / dt;
-                let piece = ImuSample {
-                    time: t_ev,
-                    dtheta_b: raw.dtheta_b * frac,
-                    dv_b: raw.dv_b * frac,
-                };
-                pass.advance(pass.corr.apply(&piece, t_ev - t_done));
-                t_done = t_ev;
-            }
-            pass.propagate();
-            match ev {
-                Event::Position(i) => {
-                    let m = gnss_position::linearize::<N>(&pass.state, &cfg.lever_arm_b, &gnss[i]);
-                    if pass.update(&m, cfg.gate, MeasurementKind::GnssPosition, &mut out.innovations) {
-                        pass.rejected_run = 0;
-                    } else {
-                        pass.rejected_run += 1;
+    match direction {
+        Direction::Forward => {
+            let mut next_event = 0;
+            for k in 1..n {
+                let raw = imu[k];
+                let t_prev = imu[k - 1].time;
+                let dt = raw.time - t_prev;
+                let rate = pass.corr.apply(&raw, dt).dtheta_b / dt;
+                let mut t_done = t_prev;
+                while next_event < events.len() && events[next_event].0 <= raw.time {
+                    let (t_ev, ev) = events[next_event];
+                    next_event += 1;
+                    if t_ev - t_done > MIN_PIECE_S {
+                        let p = pass.corr.apply(&piece(&raw, t_ev, t_ev - t_done, dt), t_ev - t_done);
+                        pass.advance(t_done, p);
+                        t_done = t_ev;
                     }
+                    pass.propagate();
+                    pass.handle(ev, rate, input, &mut out.innovations);
                 }
-                Event::Velocity(i) => {
-                    let w = pass.corr.apply(&raw, dt).dtheta_b / dt;
-                    let m = gnss_velocity::linearize::<N>(&pass.state, &cfg.lever_arm_b, &w, &gnss_vel[i]);
-                    pass.update(&m, cfg.gate, MeasurementKind::GnssVelocity, &mut out.innovations);
+                if raw.time - t_done > MIN_PIECE_S {
+                    let p = pass
+                        .corr
+                        .apply(&piece(&raw, raw.time, raw.time - t_done, dt), raw.time - t_done);
+                    pass.advance(t_done, p);
                 }
-                Event::Zero(first) => {
-                    // Gated like GNSS: a wrongly detected static period cannot stop the solution.
-                    let m = zupt::linearize::<N>(&pass.state, cfg.zupt_sd_mps);
-                    pass.update(&m, cfg.gate, MeasurementKind::Zupt, &mut out.innovations);
-                    if cfg.zaru && !first && pass.zaru_window.dt > 0.0 {
-                        let w = pass.zaru_window.dtheta_b / pass.zaru_window.dt;
-                        let m = zaru::linearize::<N>(&pass.state, &w, cfg.zaru_sd_radps, pass.drift_offset);
-                        pass.update(&m, cfg.gate, MeasurementKind::Zaru, &mut out.innovations);
-                    }
-                    pass.zaru_window = Accumulator::default();
+                // An event within MIN_PIECE_S of the epoch leaves no piece: pin the epoch.
+                pass.state.time = raw.time;
+                if pass.cov.dt >= cfg.covariance_interval_s * (1.0 - 1e-9) {
+                    pass.propagate();
+                }
+                if k % cfg.decimation == 0 || k == n - 1 {
+                    out.epochs.push(pass.epoch());
                 }
             }
         }
-        if raw.time - t_done > MIN_PIECE_S {
-            let frac = (raw.time - t_done) / dt;
-            let piece = ImuSample {
-                time: raw.time,
-                dtheta_b: raw.dtheta_b * frac,
-                dv_b: raw.dv_b * frac,
-            };
-            pass.advance(pass.corr.apply(&piece, raw.time - t_done));
-        }
-        if pass.cov.dt >= cfg.covariance_interval_s * (1.0 - 1e-9) {
-            pass.propagate();
-        }
-        if k % cfg.decimation == 0 || k == n - 1 {
-            out.epochs.push(pass.epoch());
+        Direction::Backward => {
+            let mut next_event = events.len();
+            for k in (1..n).rev() {
+                let raw = imu[k];
+                let t_prev = imu[k - 1].time;
+                let dt = raw.time - t_prev;
+                let rate = pass.corr.apply(&raw, dt).dtheta_b / dt;
+                pass.prev = pass.corr.apply(&imu[k - 1], sample_dt(k - 1));
+                let mut t_done = raw.time;
+                while next_event > 0 && events[next_event - 1].0 > t_prev {
+                    let (t_ev, ev) = events[next_event - 1];
+                    next_event -= 1;
+                    if t_done - t_ev > MIN_PIECE_S {
+                        let p = pass.corr.apply(&piece(&raw, t_done, t_done - t_ev, dt), t_done - t_ev);
+                        pass.advance(t_ev, p);
+                        t_done = t_ev;
+                    }
+                    pass.propagate();
+                    pass.handle(ev, rate, input, &mut out.innovations);
+                }
+                if t_done - t_prev > MIN_PIECE_S {
+                    let p = pass
+                        .corr
+                        .apply(&piece(&raw, t_done, t_done - t_prev, dt), t_done - t_prev);
+                    pass.advance(t_prev, p);
+                }
+                pass.state.time = t_prev;
+                if pass.cov.dt >= cfg.covariance_interval_s * (1.0 - 1e-9) {
+                    pass.propagate();
+                }
+                if (k - 1) % cfg.decimation == 0 {
+                    out.epochs.push(pass.epoch());
+                }
+            }
+            out.epochs.reverse();
+            out.innovations.reverse();
         }
     }
     Ok(out)

@@ -3,12 +3,12 @@
 
 use crate::alignment::{coarse_align, detect_static, AlignmentSensor, CoarseAlignment, StaticDetector};
 use crate::attitude::{dcm_from_quat, quat_from_euler};
-use crate::blocks::ImuCorrection;
 use crate::earth::{c_en, ecef_to_geodetic, geodetic_to_ecef, radii};
 use crate::error_model::StateLayout;
-use crate::filter::{run_forward, validate_gnss, Epoch, FilterConfig, FilterOutput, InitialUncertainty};
+use crate::filter::{run_pass, validate_gnss, Epoch, FilterConfig, FilterOutput, InitialUncertainty};
 use crate::imu::ImuSample;
 use crate::measurements::{GnssPosition, GnssVelocity};
+use crate::mechanization::Direction;
 use crate::mechanization::NavState;
 use crate::CoreError;
 use nalgebra::Vector3;
@@ -63,7 +63,8 @@ pub struct ProcessOutput {
     pub gnss_outside: usize,
 }
 
-/// Runs the forward filter with alignment and initialization.
+/// Runs the forward filter with alignment (first rest) and initialization (first GNSS
+/// epoch).
 pub fn process_forward(
     layout: &StateLayout,
     cfg: &ProcessConfig,
@@ -71,6 +72,33 @@ pub fn process_forward(
     gnss: &[GnssPosition],
     gnss_vel: &[GnssVelocity],
 ) -> Result<ProcessOutput, CoreError> {
+    process(Direction::Forward, layout, cfg, imu, gnss, gnss_vel)
+}
+
+/// Runs the filter backward in time with alignment from the final rest and
+/// initialization from the last GNSS epoch (reverse processing).
+pub fn process_backward(
+    layout: &StateLayout,
+    cfg: &ProcessConfig,
+    imu: &[ImuSample],
+    gnss: &[GnssPosition],
+    gnss_vel: &[GnssVelocity],
+) -> Result<ProcessOutput, CoreError> {
+    process(Direction::Backward, layout, cfg, imu, gnss, gnss_vel)
+}
+
+/// One pass in either direction: the start of the pass is the first epoch (forward) or
+/// the last (backward); "first" static period, GNSS epoch and so on are counted from
+/// there.
+pub fn process(
+    direction: Direction,
+    layout: &StateLayout,
+    cfg: &ProcessConfig,
+    imu: &[ImuSample],
+    gnss: &[GnssPosition],
+    gnss_vel: &[GnssVelocity],
+) -> Result<ProcessOutput, CoreError> {
+    let backward = direction == Direction::Backward;
     validate_gnss(gnss)?;
     if imu.len() < 2 {
         return Err(CoreError::TooShort {
@@ -97,18 +125,31 @@ pub fn process_forward(
         intervals.extend(detect_static(imu, &inside, det));
     }
     intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let first = inside[0];
+    // Start of the pass, the GNSS epoch nearest to it, the rest period it starts in.
+    let t_start = if backward { t1 } else { t0 };
+    let first = if backward { inside[inside.len() - 1] } else { inside[0] };
+    let start_rest = |window: f64| {
+        let near = |&&(a, b): &&(f64, f64)| {
+            let gap = if backward { t1 - b } else { a - t0 };
+            gap <= ALIGNMENT_START_WINDOWS * window + 1.0
+        };
+        if backward {
+            intervals.iter().rev().find(near).copied()
+        } else {
+            intervals.iter().find(near).copied()
+        }
+    };
 
     let (euler, mut sd_euler, coarse, at_rest) = match cfg.attitude {
         AttitudeInit::Static(sensor) => {
             let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
-            let &(a, b) = intervals
-                .iter()
-                .find(|(a, _)| *a - t0 <= ALIGNMENT_START_WINDOWS * window + 1.0)
-                .ok_or_else(|| CoreError::InvalidParameter {
-                    name: "alignment",
-                    reason: "no rest period at the start of the record: give the initial attitude".into(),
-                })?;
+            let (a, b) = start_rest(window).ok_or_else(|| CoreError::InvalidParameter {
+                name: "alignment",
+                reason: format!(
+                    "no rest period at the {} of the record: give the initial attitude",
+                    if backward { "end" } else { "start" }
+                ),
+            })?;
             if b - a < MIN_ALIGNMENT_S {
                 return Err(CoreError::InvalidParameter {
                     name: "alignment",
@@ -121,10 +162,7 @@ pub fn process_forward(
             let c = coarse_align(imu, (a, b), first.lat, &sensor)?;
             (c.euler, c.sd_euler, Some(c), true)
         }
-        AttitudeInit::Given { euler, sd } => {
-            let rest = intervals.first().is_some_and(|(a, _)| *a - t0 < 2.0);
-            (euler, sd, None, rest)
-        }
+        AttitudeInit::Given { euler, sd } => (euler, sd, None, start_rest(1.0).is_some()),
     };
 
     // Position of the IMU from the first GNSS epoch through the lever arm; velocity zero
@@ -152,15 +190,15 @@ pub fn process_forward(
         );
         v_sd = (first.sd_neu + second.sd_neu) / dt + Vector3::repeat(0.5);
     }
-    // Bring the position from the GNSS epoch back to the first IMU epoch.
-    let back = first.time - t0;
+    // Bring the position from the GNSS epoch to the start of the pass.
+    let back = first.time - t_start;
     let (m, n) = radii(lat);
     lat -= v_n.x * back / (m + height);
     lon -= v_n.y * back / ((n + height) * lat.cos());
     height += v_n.z * back;
-    pos_sd += v_sd * back;
+    pos_sd += v_sd * back.abs();
     let initial = NavState {
-        time: t0,
+        time: t_start,
         lat,
         lon,
         height,
@@ -196,23 +234,19 @@ pub fn process_forward(
     };
     let mut fcfg = cfg.filter.clone();
     fcfg.static_intervals = intervals.clone();
-    let out = run_forward(
-        layout,
-        &fcfg,
-        imu,
-        &inside,
-        &vel,
-        &initial,
-        &init_sd,
-        &ImuCorrection::default(),
-    )?;
-    let aligned = if at_rest {
-        intervals.first().and_then(|(_, b)| {
-            let i = out.epochs.partition_point(|e| e.state.time <= *b);
-            i.checked_sub(1).map(|i| out.epochs[i])
-        })
-    } else {
-        None
+    let out = run_pass(direction, layout, &fcfg, imu, &inside, &vel, &initial, &init_sd)?;
+    // The refined alignment: the solution where the starting rest ends.
+    let aligned = match (at_rest, start_rest(cfg.detector.map(|d| d.window_s).unwrap_or(1.0))) {
+        (true, Some((a, b))) => {
+            if backward {
+                let i = out.epochs.partition_point(|e| e.state.time < a);
+                out.epochs.get(i).copied()
+            } else {
+                let i = out.epochs.partition_point(|e| e.state.time <= b);
+                i.checked_sub(1).map(|i| out.epochs[i])
+            }
+        }
+        _ => None,
     };
     Ok(ProcessOutput {
         filter: out,

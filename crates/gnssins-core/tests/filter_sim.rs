@@ -241,3 +241,71 @@ fn default_covariance_interval_matches_propagation_at_every_sample() {
     );
     assert!(dp < 1e-3 && da / MGON < 0.01);
 }
+
+/// RMS error and rms(error / sigma) of the core states of `epochs` against the truth,
+/// over epochs in `[t_a, t_b]`.
+fn score(epochs: &[gnssins_core::filter::Epoch], sim: &sim::Simulation, t_a: f64, t_b: f64) -> ([f64; 9], [f64; 9]) {
+    let (mut sq, mut nz, mut cnt) = ([0.0f64; 9], [0.0f64; 9], 0usize);
+    for e in epochs.iter().filter(|e| e.state.time >= t_a && e.state.time <= t_b) {
+        let i = sim.truth.partition_point(|x| x.time < e.state.time - 1e-9);
+        let tr = sim.truth[i];
+        let (m, n) = radii(tr.lat);
+        let d = dcm_from_quat(&e.state.q_nb) * dcm_from_quat(&quat_from_euler(&tr.euler)).transpose();
+        let dv = e.state.v_n - tr.v_n;
+        let err = [
+            (e.state.lat - tr.lat) * (m + tr.height),
+            (e.state.lon - tr.lon) * (n + tr.height) * tr.lat.cos(),
+            tr.height - e.state.height,
+            dv.x,
+            dv.y,
+            dv.z,
+            0.5 * (d[(1, 2)] - d[(2, 1)]),
+            0.5 * (d[(2, 0)] - d[(0, 2)]),
+            0.5 * (d[(0, 1)] - d[(1, 0)]),
+        ];
+        for k in 0..9 {
+            sq[k] += err[k] * err[k];
+            nz[k] += (err[k] / e.sd[k]).powi(2);
+        }
+        cnt += 1;
+    }
+    (sq.map(|v| (v / cnt as f64).sqrt()), nz.map(|v| (v / cnt as f64).sqrt()))
+}
+
+#[test]
+fn backward_filter_is_as_good_as_forward() {
+    // Reverse processing: the same filter run backward in time, aligned in the final rest.
+    let s = setup();
+    let sim = simulate(2400.0, 600.0, 200.0, 1, &s);
+    let layout = || {
+        StateLayout::new(vec![
+            Box::new(AccelBias(gm(&s.accel))),
+            Box::new(GyroDrift(gm(&s.gyro))),
+        ])
+        .unwrap()
+    };
+    let gnss = gnss_of(&sim);
+    let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
+    let fwd = process_forward(&layout(), &cfg, &sim.imu, &gnss, &[]).unwrap();
+    let bwd = gnssins_core::pipeline::process_backward(&layout(), &cfg, &sim.imu, &gnss, &[]).unwrap();
+    assert_eq!(fwd.filter.epochs.len(), bwd.filter.epochs.len());
+    for (a, b) in fwd.filter.epochs.iter().zip(&bwd.filter.epochs) {
+        assert_eq!(a.state.time, b.state.time);
+    }
+    let (t0, t1) = (sim.truth[0].time, sim.truth[sim.truth.len() - 1].time);
+    // Flight part only: each pass from the end of its own alignment.
+    let (rf, nf) = score(&fwd.filter.epochs, &sim, t0 + 600.0, t1);
+    let (rb, nb) = score(&bwd.filter.epochs, &sim, t0, t1 - 600.0);
+    println!("forward  rms {:?}\n         err/sd {:?}", rf, nf);
+    println!("backward rms {:?}\n         err/sd {:?}", rb, nb);
+    let last_rest = bwd.static_intervals.last().unwrap();
+    assert!(t1 - last_rest.1 < 2.0, "final rest used: {last_rest:?}");
+    assert!(bwd.aligned.is_some());
+    for k in 0..3 {
+        assert!(rb[k] < 0.015, "backward position rms {k}: {}", rb[k]);
+        assert!(rb[3 + k] < 0.002);
+    }
+    for k in 0..9 {
+        assert!(nb[k] > 0.5 && nb[k] < 1.6, "backward err/sd {k}: {}", nb[k]);
+    }
+}
