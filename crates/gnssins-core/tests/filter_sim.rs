@@ -305,7 +305,7 @@ fn backward_filter_is_as_good_as_forward() {
         assert!(rb[k] < 0.015, "backward position rms {k}: {}", rb[k]);
         assert!(rb[3 + k] < 0.002);
     }
-    for k in 0..9 {
-        assert!(nb[k] > 0.5 && nb[k] < 1.6, "backward err/sd {k}: {}", nb[k]);
+    for (k, v) in nb.iter().enumerate() {
+        assert!(*v > 0.5 && *v < 1.6, "backward err/sd {k}: {v}");
     }
 }
