@@ -65,7 +65,7 @@ def flight() -> SimResult:
 @pytest.fixture(scope="module")
 def fifteen(flight):
     return run(
-        filter_config(flight.config, ["accel_bias", "gyro_drift"], DECIMATION),
+        filter_config(flight.config, ["accel_bias", "gyro_drift"], DECIMATION, smooth="off"),
         flight.imu,
         flight.gnss,
     )
@@ -139,7 +139,9 @@ def test_alignment(fifteen, flight):
 def test_alignment_error_is_the_bias_over_gravity():
     """Levelling error = horizontal accelerometer bias / g, whatever the seed."""
     sim = simulate(SimConfig(duration_s=1500.0, rest_s=200.0, imu_rate_hz=100.0, seed=1))
-    r = run(filter_config(sim.config, ["accel_bias", "gyro_drift"], 1), sim.imu, sim.gnss)
+    r = run(
+        filter_config(sim.config, ["accel_bias", "gyro_drift"], 1, smooth="off"), sim.imu, sim.gnss
+    )
     al = r.alignment
     true = sim.truth.state[np.searchsorted(sim.truth.state[:, 0], al.aligned_time - 1e-9), 7:10]
     err = wrap_angle(al.aligned_euler - true)
@@ -155,7 +157,11 @@ def test_outliers_are_rejected_and_change_nothing(fifteen, flight):
         SimConfig(seed=SEED, outlier_fraction=0.01, outlier_min_m=0.5, outlier_max_m=10.0)
     )
     assert np.array_equal(bad.imu, flight.imu)
-    r = run(filter_config(bad.config, ["accel_bias", "gyro_drift"], DECIMATION), bad.imu, bad.gnss)
+    r = run(
+        filter_config(bad.config, ["accel_bias", "gyro_drift"], DECIMATION, smooth="off"),
+        bad.imu,
+        bad.gnss,
+    )
     inn = r.innovations[r.innovations[:, 1] == 0]
     size = np.linalg.norm(bad.gnss_error_neu, axis=1)
     big = bad.gnss.time_s[bad.gnss_outlier & (size > 1.0)]
@@ -175,7 +181,11 @@ def test_gnss_outage_in_a_survey_line(flight):
     line = flight.lines[3] - flight.config.start_tow_s
     start = line[0] + 100.0
     sim = simulate(SimConfig(seed=SEED, outages_s=[(start, start + 60.0)]))
-    r = run(filter_config(sim.config, ["accel_bias", "gyro_drift"], DECIMATION), sim.imu, sim.gnss)
+    r = run(
+        filter_config(sim.config, ["accel_bias", "gyro_drift"], DECIMATION, smooth="off"),
+        sim.imu,
+        sim.gnss,
+    )
     st, dev = deviations(r, sim)
     rel = st[:, 0] - sim.config.start_tow_s
     inside = (rel >= start) & (rel <= start + 60.0)
@@ -189,7 +199,9 @@ def test_gnss_outage_in_a_survey_line(flight):
 
 def test_the_same_at_200_hz():
     sim = simulate(SimConfig(seed=SEED, imu_rate_hz=200.0))
-    r = run(filter_config(sim.config, ["accel_bias", "gyro_drift"], 2), sim.imu, sim.gnss)
+    r = run(
+        filter_config(sim.config, ["accel_bias", "gyro_drift"], 2, smooth="off"), sim.imu, sim.gnss
+    )
     st, dev = deviations(r, sim)
     m = after_alignment(r, st)
     h, v = rms(np.hypot(dev[m, 0], dev[m, 1])), rms(dev[m, 2])
@@ -224,7 +236,7 @@ def test_measurements_are_applied_at_their_own_time():
     )
     sim = simulate(cfg)
     sim.gnss.sd_neu_m[:] = [0.02, 0.02, 0.04]
-    pc = filter_config(SimConfig(), ["accel_bias", "gyro_drift"], 1)
+    pc = filter_config(SimConfig(), ["accel_bias", "gyro_drift"], 1, smooth="off")
     pc = pc.model_copy(update={"lever_arm": LeverArmSection(antenna_m=cfg.lever_arm_m)})
     r = run(pc, sim.imu, sim.gnss)
     st, dev = deviations(r, sim)
@@ -244,8 +256,8 @@ def test_nine_state_filter_reaches_decimetres_with_large_biases():
         seed=1,
     )
     sim = simulate(cfg)
-    nine = run(filter_config(cfg, [], 1), sim.imu, sim.gnss)
-    fift = run(filter_config(cfg, ["accel_bias", "gyro_drift"], 1), sim.imu, sim.gnss)
+    nine = run(filter_config(cfg, [], 1, smooth="off"), sim.imu, sim.gnss)
+    fift = run(filter_config(cfg, ["accel_bias", "gyro_drift"], 1, smooth="off"), sim.imu, sim.gnss)
     _, d9 = deviations(nine, sim)
     _, d15 = deviations(fift, sim)
     h9, h15 = np.max(np.linalg.norm(d9[:, :3], axis=1)), np.max(np.linalg.norm(d15[:, :3], axis=1))
@@ -262,7 +274,9 @@ def test_bias_estimates_converge(fifteen, flight):
 
 
 def test_nine_and_fifteen_state_layouts_from_the_same_code():
-    cfg = ProcessConfig(filter=FilterSection(states=[]), output=OutputSection(decimation=5))
+    cfg = ProcessConfig(
+        filter=FilterSection(states=[], smooth="off"), output=OutputSection(decimation=5)
+    )
     sim = simulate(SimConfig(duration_s=600.0, rest_s=60.0, imu_rate_hz=50.0))
     r = run(cfg, sim.imu, sim.gnss)
     assert r.state_names[:3] == ["pos_n", "pos_e", "pos_d"] and len(r.state_names) == 9
@@ -290,7 +304,7 @@ def test_gnss_velocity_updates_are_consistent():
     )[1:-1]
     rng = np.random.default_rng(0)
     vel = np.column_stack([t[1:-1], v + rng.normal(0, 0.02, v.shape), np.full((len(v), 3), 0.02)])
-    cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], 1)
+    cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], 1, smooth="off")
     r = run(cfg, sim.imu, sim.gnss, vel)
     inn = r.innovations[(r.innovations[:, 1] == 1)]
     assert len(inn) == len(vel)
@@ -309,7 +323,7 @@ def test_given_attitude_and_static_intervals():
     sim = simulate(SimConfig(duration_s=1500.0, rest_s=150.0, imu_rate_hz=100.0, seed=4))
     true0 = sim.truth.state[0, 7:10]
     t0 = sim.config.start_tow_s
-    base = filter_config(sim.config, ["accel_bias", "gyro_drift"], 1)
+    base = filter_config(sim.config, ["accel_bias", "gyro_drift"], 1, smooth="off")
     cfg = base.model_copy(
         update={
             "alignment": base.alignment.model_copy(

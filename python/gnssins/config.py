@@ -80,6 +80,10 @@ class FilterSection(_Section):
     zaru_sd_deg_per_s: float = Field(5.7296e-4, gt=0)  # 1e-5 rad/s
     detect_static: bool = True
     static_intervals: list[tuple[float, float]] = Field(default_factory=list)
+    #: Reverse pass and smoothing: "auto" smooths when the reverse pass can be aligned
+    #: (a rest at the end, or a given attitude) and falls back to the forward solution
+    #: otherwise; "on" requires it; "off" runs the forward pass only.
+    smooth: Literal["auto", "on", "off"] = "auto"
 
     @field_validator("states")
     @classmethod
@@ -176,6 +180,7 @@ class ProcessConfig(_Section):
             "attitude_rad": [x * DEG for x in (a.attitude_deg or (0.0, 0.0, 0.0))],
             "attitude_sd_rad": [x * DEG for x in a.attitude_sd_deg],
             "decimation": self.output.decimation,
+            "smooth": f.smooth != "off",
         }
 
     def to_toml(self) -> str:

@@ -16,6 +16,7 @@ import numpy as np
 
 from gnssins import _core
 from gnssins.config import ProcessConfig, load_config
+from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
 from gnssins.io._util import atomic_dir, atomic_file, parse_numeric_rows, read_lines
 from gnssins.io.gnss import GnssPositions, read_kfgins_gnss, read_rtklib_pos
@@ -44,24 +45,59 @@ class Alignment:
 class ProcessResult:
     """Everything a run produces (SI units)."""
 
-    #: Forward solution with standard deviations.
+    #: The final solution with standard deviations: the smoothed one when smoothing ran,
+    #: else the forward one.
     trajectory: Trajectory
-    #: (m, n_states) standard deviations of the error states; names in ``state_names``.
+    #: The forward and (when run) the reverse pass.
+    forward: Trajectory
+    reverse: Trajectory | None
+    #: Whether ``trajectory`` is smoothed; if not although asked for, why.
+    smoothed: bool
+    smoothing_note: str | None
+    #: (m, n_states) standard deviations of the error states of ``trajectory``; names in
+    #: ``state_names``.
     state_sd: np.ndarray
     state_names: list[str]
-    #: (m, 12) IMU error estimates: accel bias (m/s^2), gyro drift (rad/s), accel and
-    #: gyro scale factors.
+    #: (m, 12) IMU error estimates of ``trajectory``: accel bias (m/s^2), gyro drift
+    #: (rad/s), accel and gyro scale factors.
     imu_errors: np.ndarray
-    #: (k, 11) time, kind, innovation (3), innovation sd (3), normalized, accepted, forced.
+    #: (k, 11) of the forward pass: time, kind, innovation (3), innovation sd (3),
+    #: normalized, accepted, forced.
     innovations: np.ndarray
     static_intervals: np.ndarray
     alignment: Alignment
+    #: Alignment of the reverse pass (in the final rest), when run.
+    reverse_alignment: Alignment | None
     gnss_outside: int
     seconds: float
 
     def rejections(self) -> np.ndarray:
         """Rows of ``innovations`` that the gate rejected."""
         return self.innovations[self.innovations[:, 9] < 0.5]
+
+    def separation(self) -> np.ndarray | None:
+        """Forward minus reverse at the output epochs, (m, 9) as
+        :func:`gnssins.deviation.state_deviation`; None without a reverse pass."""
+        if self.reverse is None:
+            return None
+        return state_deviation(self.forward.state, self.reverse.state)
+
+
+def _alignment(p: dict[str, Any]) -> Alignment:
+    coarse, aligned = p["coarse"], p["aligned"]
+    return Alignment(
+        coarse_euler=None if coarse is None else coarse["euler"],
+        coarse_sd=None if coarse is None else coarse["sd_euler"],
+        interval=None if coarse is None else tuple(coarse["interval"]),
+        aligned_time=None if aligned is None else float(aligned["state"][0]),
+        aligned_euler=None if aligned is None else aligned["state"][7:10],
+        aligned_sd=None if aligned is None else aligned["sd_euler"],
+    )
+
+
+def _trajectory(p: dict[str, Any]) -> Trajectory:
+    sd = p["sd"]
+    return Trajectory(state=p["state"], sd=np.column_stack([sd[:, 0:6], p["sd_euler"]]))
 
 
 def gnss_array(g: GnssPositions) -> np.ndarray:
@@ -124,45 +160,60 @@ def run(
         core_cfg = config.to_core()
     except ValueError as e:
         raise InputError(str(e)) from None
+    imu_c = np.ascontiguousarray(imu, dtype=float)
+    vel_c = None if gnss_velocity is None else np.ascontiguousarray(gnss_velocity, dtype=float)
     t0 = time.perf_counter()
-    d = _core.run_filter(
-        np.ascontiguousarray(imu, dtype=float),
-        g,
-        None if gnss_velocity is None else np.ascontiguousarray(gnss_velocity, dtype=float),
-        core_cfg,
-    )
+    note = None
+    try:
+        d = _core.run_filter(imu_c, g, vel_c, core_cfg)
+    except InputError as e:
+        if config.filter.smooth != "auto" or not core_cfg["smooth"]:
+            raise
+        # The reverse pass could not start (e.g. no rest at the end): forward only.
+        note = f"smoothing skipped: {e}"
+        d = _core.run_filter(imu_c, g, vel_c, {**core_cfg, "smooth": False})
     seconds = time.perf_counter() - t0
-    sd = d["sd"]
-    traj_sd = np.column_stack([sd[:, 0:6], d["sd_euler"]])
-    coarse, aligned = d["coarse"], d["aligned"]
-    alignment = Alignment(
-        coarse_euler=None if coarse is None else coarse["euler"],
-        coarse_sd=None if coarse is None else coarse["sd_euler"],
-        interval=None if coarse is None else tuple(coarse["interval"]),
-        aligned_time=None if aligned is None else float(aligned["state"][0]),
-        aligned_euler=None if aligned is None else aligned["state"][7:10],
-        aligned_sd=None if aligned is None else aligned["sd_euler"],
-    )
+    fwd, rev, smo = d["forward"], d["reverse"], d["smoothed"]
+    final = smo if smo is not None else fwd
     return ProcessResult(
-        trajectory=Trajectory(state=d["state"], sd=traj_sd),
-        state_sd=sd,
+        trajectory=_trajectory(final),
+        forward=_trajectory(fwd),
+        reverse=None if rev is None else _trajectory(rev),
+        smoothed=smo is not None,
+        smoothing_note=note,
+        state_sd=final["sd"],
         state_names=list(d["state_names"]),
-        imu_errors=d["correction"],
-        innovations=d["innovations"],
-        static_intervals=d["static_intervals"],
-        alignment=alignment,
-        gnss_outside=int(d["gnss_outside"]),
+        imu_errors=final["correction"],
+        innovations=fwd["innovations"],
+        static_intervals=fwd["static_intervals"],
+        alignment=_alignment(fwd),
+        reverse_alignment=None if rev is None else _alignment(rev),
+        gnss_outside=int(fwd["gnss_outside"]),
         seconds=seconds,
     )
 
 
 def write_products(result: ProcessResult, config: ProcessConfig, out_dir: str | Path) -> list[Path]:
-    """Writes ``trajectory.csv`` (the final solution; the forward one until smoothing
-    exists), ``forward.csv``, ``imu_errors.csv``, ``innovations.csv``, ``rejections.csv``,
-    ``summary.json`` and ``config.resolved.toml`` — all or nothing."""
+    """Writes ``trajectory.csv`` (the final solution: smoothed when smoothing ran),
+    ``forward.csv``, ``reverse.csv`` and ``separation.csv`` (when the reverse pass ran),
+    ``imu_errors.csv``, ``innovations.csv``, ``rejections.csv``, ``summary.json`` and
+    ``config.resolved.toml`` — all or nothing."""
     with atomic_dir(out_dir) as tmp:
         write_trajectory_csv(tmp / "trajectory.csv", result.trajectory)
-        write_trajectory_csv(tmp / "forward.csv", result.trajectory)
+        write_trajectory_csv(tmp / "forward.csv", result.forward)
+        if result.reverse is not None:
+            write_trajectory_csv(tmp / "reverse.csv", result.reverse)
+            sep = result.separation()
+            assert sep is not None
+            with atomic_file(tmp / "separation.csv") as t:
+                np.savetxt(
+                    t,
+                    np.column_stack([result.forward.time, sep]),
+                    delimiter=",",
+                    comments="",
+                    header="time_s," + ",".join(COMPONENTS),
+                    fmt="%.6f",
+                )
         e = result.imu_errors
         table = np.column_stack(
             [result.trajectory.time, e[:, 0:3] / MICRO_G, e[:, 3:6] / DEG_PER_H, e[:, 6:12] * 1e6]
@@ -204,6 +255,8 @@ def summary(result: ProcessResult) -> dict[str, Any]:
     a = result.alignment
     out: dict[str, Any] = {
         "epochs": len(result.trajectory),
+        "solution": "smoothed" if result.smoothed else "forward",
+        "smoothing_note": result.smoothing_note,
         "states": result.state_names,
         "filter_seconds": result.seconds,
         "gnss_epochs_outside_imu": result.gnss_outside,
@@ -228,6 +281,16 @@ def summary(result: ProcessResult) -> dict[str, Any]:
             if int(r[1]) in (0, 1)
         ],
     }
+    sep = result.separation()
+    if sep is not None:
+        out["separation"] = separation_stats(sep)
+        ra = result.reverse_alignment
+        if ra is not None and ra.aligned_euler is not None and ra.aligned_sd is not None:
+            out["reverse_alignment"] = {
+                "aligned_time_s": ra.aligned_time,
+                "aligned_deg": (ra.aligned_euler / DEG).tolist(),
+                "aligned_sd_mgon": (ra.aligned_sd / MGON).tolist(),
+            }
     if a.coarse_euler is not None:
         out["alignment"] = {
             "interval_s": list(a.interval or ()),
@@ -243,6 +306,22 @@ def summary(result: ProcessResult) -> dict[str, Any]:
             }
         )
     return out
+
+
+def separation_stats(sep: np.ndarray) -> dict[str, dict[str, float]]:
+    """RMS, mean, max |.| and 95th percentile of |.| of each separation component, and of
+    the horizontal separation."""
+    cols = {name: sep[:, i] for i, name in enumerate(COMPONENTS)}
+    cols["horizontal_m"] = np.hypot(sep[:, 0], sep[:, 1])
+    return {
+        name: {
+            "rms": float(np.sqrt(np.mean(v**2))),
+            "mean": float(np.mean(v)),
+            "max": float(np.max(np.abs(v))),
+            "p95": float(np.percentile(np.abs(v), 95)),
+        }
+        for name, v in cols.items()
+    }
 
 
 def process_file(

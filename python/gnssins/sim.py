@@ -358,7 +358,11 @@ def _write_gnss_truth(path: Path, r: SimResult) -> None:
 
 
 def filter_config(
-    sim: SimConfig, states: list[str], decimation: int, input: InputSection | None = None
+    sim: SimConfig,
+    states: list[str],
+    decimation: int,
+    input: InputSection | None = None,
+    smooth: str = "auto",
 ) -> ProcessConfig:
     """The processing configuration matching a simulation's sensor model and lever arm."""
     return ProcessConfig(
@@ -374,7 +378,7 @@ def filter_config(
             accel_gm_sigma2_m2_per_s4=sim.accel_gm_sigma2_m2_per_s4,
         ),
         lever_arm=LeverArmSection(antenna_m=sim.lever_arm_m),
-        filter=FilterSection(states=states),
+        filter=FilterSection(states=states, smooth=smooth),
         output=OutputSection(decimation=decimation),
     )
 

@@ -172,6 +172,37 @@ impl StateLayout {
     }
 }
 
+/// The core error state of `est` with respect to `reference` (as defined in the module
+/// docs: position in NED metres, velocity, attitude `eps` with
+/// `c_est = (I - [eps x]) c_ref`).
+pub fn nav_error(est: &NavState, reference: &NavState) -> SVector<f64, 9> {
+    let (m, n) = crate::earth::radii(reference.lat);
+    let mut x = SVector::<f64, 9>::zeros();
+    x[POS] = (est.lat - reference.lat) * (m + reference.height);
+    x[POS + 1] = (est.lon - reference.lon) * (n + reference.height) * reference.lat.cos();
+    x[POS + 2] = reference.height - est.height;
+    x.fixed_rows_mut::<3>(VEL).copy_from(&(est.v_n - reference.v_n));
+    // c_est c_ref^T = I - [eps x] for small eps: the rotation vector of c_ref c_est^T.
+    let d = reference.q_nb * est.q_nb.inverse();
+    x.fixed_rows_mut::<3>(ATT)
+        .copy_from(&crate::attitude::rotation_vector_from_quat(&d));
+    x
+}
+
+/// Removes an estimated core error `dx` (estimate minus truth) from `state`: the inverse
+/// of [`nav_error`] to first order.
+pub fn correct_nav(state: &mut NavState, dx: &SVector<f64, 9>) {
+    let (m, n) = crate::earth::radii(state.lat);
+    state.lat -= dx[POS] / (m + state.height);
+    state.lon -= dx[POS + 1] / ((n + state.height) * state.lat.cos());
+    state.height += dx[POS + 2];
+    state.v_n -= dx.fixed_rows::<3>(VEL);
+    let eps = dx.fixed_rows::<3>(ATT).into_owned();
+    state.q_nb = nalgebra::UnitQuaternion::new_normalize(
+        (crate::attitude::quat_from_rotation_vector(&eps) * state.q_nb).into_inner(),
+    );
+}
+
 /// The 9 x 9 core of `F` (Shin 2001, Ch. 3): rows and columns position, velocity,
 /// attitude.
 pub fn core_dynamics(nom: &Nominal) -> SMatrix<f64, 9, 9> {
@@ -315,6 +346,19 @@ mod tests {
             q_nb: UnitQuaternion::from_scaled_axis(-eps) * s.q_nb,
             ..*s
         }
+    }
+
+    #[test]
+    fn nav_error_and_correction_are_inverse() {
+        let truth = nav(0.8, Vector3::new(40.0, -25.0, 3.0), Vector3::new(0.3, -0.1, 2.0));
+        let dx = SVector::<f64, 9>::from_column_slice(&[0.5, -0.3, 0.2, 0.01, -0.02, 0.015, 2e-5, -3e-5, 1e-4]);
+        let est = perturb(&truth, &dx);
+        let e = nav_error(&est, &truth);
+        assert!((e - dx).norm() < 1e-7, "{e} vs {dx}");
+        assert!((e - error_state(&est, &truth)).norm() < 1e-8);
+        let mut back = est;
+        correct_nav(&mut back, &e);
+        assert!(nav_error(&back, &truth).norm() < 1e-7);
     }
 
     #[test]

@@ -12,9 +12,8 @@
 //! * After every accepted update the estimated errors are fed back into the nominal state
 //!   and into the IMU compensation, and the error estimate is reset to zero.
 
-use crate::attitude::{dcm_from_quat, quat_from_rotation_vector};
+use crate::attitude::dcm_from_quat;
 use crate::blocks::ImuCorrection;
-use crate::earth::radii;
 use crate::error_model::{BlockKind, CoreNoise, Nominal, StateLayout, ATT, POS, VEL};
 use crate::imu::ImuSample;
 use crate::kalman::{Kalman, Linearized, UpdateOutcome};
@@ -55,6 +54,8 @@ pub struct FilterConfig {
     pub static_intervals: Vec<(f64, f64)>,
     /// Keep every `decimation`-th IMU epoch in the output (and the last).
     pub decimation: usize,
+    /// Keep every change of the covariance (for the smoother).
+    pub record_covariance: bool,
 }
 
 impl FilterConfig {
@@ -73,6 +74,7 @@ impl FilterConfig {
             zaru_sd_radps: 1e-5,
             static_intervals: Vec::new(),
             decimation: 1,
+            record_covariance: false,
         }
     }
 }
@@ -148,6 +150,29 @@ pub struct FilterOutput {
     pub epochs: Vec<Epoch>,
     /// Every measurement epoch, accepted or not.
     pub innovations: Vec<InnovationRecord>,
+    /// With `record_covariance`: the times (in time order) at which the covariance
+    /// changed, and after each the upper triangle of `P` row by row.
+    pub covariance_times: Vec<f64>,
+    /// Upper triangles of `P`, `n_states (n_states + 1) / 2` values each.
+    pub covariance: Vec<f64>,
+}
+
+impl FilterOutput {
+    /// The covariance recorded at index `i`, as a full matrix.
+    pub fn covariance_at<const N: usize>(&self, i: usize) -> nalgebra::SMatrix<f64, N, N> {
+        let len = N * (N + 1) / 2;
+        let v = &self.covariance[i * len..(i + 1) * len];
+        let mut p = nalgebra::SMatrix::<f64, N, N>::zeros();
+        let mut k = 0;
+        for r in 0..N {
+            for c in r..N {
+                p[(r, c)] = v[k];
+                p[(c, r)] = v[k];
+                k += 1;
+            }
+        }
+        p
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -255,6 +280,8 @@ struct Pass<'a, const N: usize> {
     /// Standard deviations of the current covariance (state and Euler angles), computed
     /// once per change of `P`: between propagations they are the same for every epoch.
     sd_cache: Option<([f64; MAX_STATES], Vector3<f64>)>,
+    /// Covariance changes (times, upper triangles), in processing order.
+    p_log: (Vec<f64>, Vec<f64>),
 }
 
 impl<const N: usize> Pass<'_, N> {
@@ -337,6 +364,7 @@ impl<const N: usize> Pass<'_, N> {
         self.kf.predict(&phi, &qd);
         self.cov = Accumulator::default();
         self.sd_cache = None;
+        self.record_p();
     }
 
     fn update(
@@ -361,21 +389,34 @@ impl<const N: usize> Pass<'_, N> {
         if o.accepted {
             self.feed_back();
             self.sd_cache = None;
+            self.record_p();
         }
         o.accepted
+    }
+
+    fn record_p(&mut self) {
+        if !self.cfg.record_covariance {
+            return;
+        }
+        let log = &mut self.p_log;
+        if log.0.last() == Some(&self.state.time) {
+            // Several changes at one time: keep the last.
+            let len = N * (N + 1) / 2;
+            log.1.truncate(log.1.len() - len);
+            log.0.pop();
+        }
+        log.0.push(self.state.time);
+        for r in 0..N {
+            for c in r..N {
+                log.1.push(self.kf.p[(r, c)]);
+            }
+        }
     }
 
     /// Closed loop: corrects the nominal state and the IMU compensation, resets `x`.
     fn feed_back(&mut self) {
         let x = self.kf.x;
-        let s = &mut self.state;
-        let (m, n) = radii(s.lat);
-        s.lat -= x[POS] / (m + s.height);
-        s.lon -= x[POS + 1] / ((n + s.height) * s.lat.cos());
-        s.height += x[POS + 2];
-        s.v_n -= x.fixed_rows::<3>(VEL);
-        let eps = x.fixed_rows::<3>(ATT).into_owned();
-        s.q_nb = UnitQuaternion::new_normalize((quat_from_rotation_vector(&eps) * s.q_nb).into_inner());
+        crate::error_model::correct_nav(&mut self.state, &x.fixed_rows::<9>(0).into_owned());
         self.layout.feed_back_imu(&x, &mut self.corr);
         self.kf.x = SVector::zeros();
         // The extrapolation base would otherwise see the correction as motion.
@@ -524,13 +565,17 @@ fn run<const N: usize>(
         drift_offset: layout.offset(BlockKind::GyroDrift),
         rejected_run: 0,
         sd_cache: None,
+        p_log: (Vec::new(), Vec::new()),
     };
     let events = schedule(cfg, input.gnss, input.gnss_vel, imu[0].time, imu[n - 1].time);
     let mut out = FilterOutput {
         n_states: N,
         epochs: Vec::with_capacity(n / cfg.decimation + 2),
         innovations: Vec::with_capacity(events.len()),
+        covariance_times: Vec::new(),
+        covariance: Vec::new(),
     };
+    pass.record_p();
     let piece = |raw: &ImuSample, end: f64, len: f64, dt: f64| ImuSample {
         time: end,
         dtheta_b: raw.dtheta_b * (len / dt),
@@ -609,7 +654,17 @@ fn run<const N: usize>(
             }
             out.epochs.reverse();
             out.innovations.reverse();
+            // Covariance changes back into time order.
+            let len = N * (N + 1) / 2;
+            let (t, v) = &mut pass.p_log;
+            t.reverse();
+            let mut rev = Vec::with_capacity(v.len());
+            for chunk in v.chunks_exact(len).rev() {
+                rev.extend_from_slice(chunk);
+            }
+            *v = rev;
         }
     }
+    (out.covariance_times, out.covariance) = std::mem::take(&mut pass.p_log);
     Ok(out)
 }

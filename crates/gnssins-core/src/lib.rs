@@ -31,5 +31,6 @@ pub mod measurements;
 pub mod mechanization;
 pub mod pipeline;
 pub mod sim;
+pub mod smoother;
 
 pub use error::CoreError;

@@ -257,3 +257,34 @@ pub fn process(
         gnss_outside: gnss.len() - inside.len(),
     })
 }
+
+/// Forward pass, reverse pass and their smoothed combination.
+#[derive(Debug, Clone)]
+pub struct SmoothedOutput {
+    /// The forward pass.
+    pub forward: ProcessOutput,
+    /// The reverse pass.
+    pub reverse: ProcessOutput,
+    /// The smoothed solution at the output epochs.
+    pub smoothed: Vec<Epoch>,
+}
+
+/// Runs both passes and combines them ([`crate::smoother`]).
+pub fn process_smoothed(
+    layout: &StateLayout,
+    cfg: &ProcessConfig,
+    imu: &[ImuSample],
+    gnss: &[GnssPosition],
+    gnss_vel: &[GnssVelocity],
+) -> Result<SmoothedOutput, CoreError> {
+    let mut c = cfg.clone();
+    c.filter.record_covariance = true;
+    let forward = process(Direction::Forward, layout, &c, imu, gnss, gnss_vel)?;
+    let reverse = process(Direction::Backward, layout, &c, imu, gnss, gnss_vel)?;
+    let smoothed = crate::smoother::combine(layout, &forward.filter, &reverse.filter)?;
+    Ok(SmoothedOutput {
+        forward,
+        reverse,
+        smoothed,
+    })
+}

@@ -309,3 +309,40 @@ fn backward_filter_is_as_good_as_forward() {
         assert!(*v > 0.5 && *v < 1.6, "backward err/sd {k}: {v}");
     }
 }
+
+#[test]
+fn smoothed_solution_beats_both_passes_and_is_honest() {
+    let s = setup();
+    let sim = simulate(2400.0, 600.0, 200.0, 1, &s);
+    let layout = StateLayout::new(vec![
+        Box::new(AccelBias(gm(&s.accel))),
+        Box::new(GyroDrift(gm(&s.gyro))),
+    ])
+    .unwrap();
+    let gnss = gnss_of(&sim);
+    let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
+    let t = std::time::Instant::now();
+    let out = gnssins_core::pipeline::process_smoothed(&layout, &cfg, &sim.imu, &gnss, &[]).unwrap();
+    println!("both passes and smoothing {:.2} s", t.elapsed().as_secs_f64());
+    let (t0, t1) = (sim.truth[0].time, sim.truth[sim.truth.len() - 1].time);
+    let (rf, _) = score(&out.forward.filter.epochs, &sim, t0, t1);
+    let (rb, _) = score(&out.reverse.filter.epochs, &sim, t0, t1);
+    let (rs, ns) = score(&out.smoothed, &sim, t0, t1);
+    println!("forward  {rf:?}\nreverse  {rb:?}\nsmoothed {rs:?}\nerr/sd   {ns:?}");
+    // Position and velocity at least 1.5x better than either pass; attitude better. The
+    // honesty bound is looser for the attitude on this short flight, whose seed draws a
+    // 47 micro-g accelerometer bias: the forward pass alone already has 1.65 there (on
+    // the default 2 h flight all are within 0.6-1.5, tests/test_filter.py).
+    for k in 0..9 {
+        let factor = if k < 6 { 1.5 } else { 1.0 };
+        assert!(
+            rs[k] * factor < rf[k] && rs[k] * factor < rb[k],
+            "state {k}: smoothed {} forward {} reverse {}",
+            rs[k],
+            rf[k],
+            rb[k]
+        );
+        let upper = if k < 6 { 1.5 } else { 1.8 };
+        assert!(ns[k] > 0.5 && ns[k] < upper, "state {k}: err/sd {}", ns[k]);
+    }
+}

@@ -7,11 +7,11 @@ use gnssins_core::alignment::{AlignmentSensor, StaticDetector};
 use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
 use gnssins_core::blocks::{AccelBias, AccelScale, ErrorBlock, GaussMarkov, GyroDrift, GyroScale};
 use gnssins_core::error_model::{CoreNoise, StateLayout};
-use gnssins_core::filter::{FilterConfig, MeasurementKind};
+use gnssins_core::filter::{Epoch, FilterConfig, MeasurementKind};
 use gnssins_core::imu::{samples_from_rows, IMU_ROW_LEN};
 use gnssins_core::measurements::{GnssPosition, GnssVelocity};
 use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
-use gnssins_core::pipeline::{process_forward, AttitudeInit, ProcessConfig};
+use gnssins_core::pipeline::{process_forward, process_smoothed, AttitudeInit, ProcessConfig, ProcessOutput};
 use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
 use gnssins_core::{earth, CoreError};
 use nalgebra::Vector3;
@@ -291,6 +291,7 @@ struct FilterArgs {
     attitude_rad: [f64; 3],
     attitude_sd_rad: [f64; 3],
     decimation: usize,
+    smooth: bool,
 }
 
 fn gauss_markov(p: [f64; 3]) -> GaussMarkov {
@@ -402,6 +403,7 @@ fn run_filter<'py>(
             zaru_sd_radps: c.zaru_sd_radps,
             static_intervals: c.static_intervals.clone(),
             decimation: c.decimation,
+            record_covariance: false,
         },
         detector: c.detect_static.then_some(StaticDetector {
             window_s: d[0],
@@ -415,19 +417,49 @@ fn run_filter<'py>(
         attitude,
     };
     let names = layout.state_names();
-    let out = py
-        .detach(|| process_forward(&layout, &cfg, &samples, &gnss_epochs, &vel))
+    let smooth = c.smooth;
+    let (forward, reverse, smoothed) = py
+        .detach(|| -> Result<_, CoreError> {
+            if smooth {
+                let s = process_smoothed(&layout, &cfg, &samples, &gnss_epochs, &vel)?;
+                Ok((s.forward, Some(s.reverse), Some(s.smoothed)))
+            } else {
+                Ok((
+                    process_forward(&layout, &cfg, &samples, &gnss_epochs, &vel)?,
+                    None,
+                    None,
+                ))
+            }
+        })
         .map_err(input_error)?;
-    let f = &out.filter;
-    let n = f.n_states;
-    let m = f.epochs.len();
+    let n = forward.filter.n_states;
+    let dict = PyDict::new(py);
+    dict.set_item("forward", pass_dict(py, &forward, n)?)?;
+    if let Some(r) = &reverse {
+        dict.set_item("reverse", pass_dict(py, r, n)?)?;
+    } else {
+        dict.set_item("reverse", py.None())?;
+    }
+    if let Some(s) = &smoothed {
+        dict.set_item("smoothed", epochs_dict(py, s, n)?)?;
+    } else {
+        dict.set_item("smoothed", py.None())?;
+    }
+    dict.set_item("state_names", names)?;
+    Ok(dict)
+}
+
+/// Arrays of a list of output epochs: `state` (m, 10), `sd` (m, n), `sd_euler` (m, 3),
+/// `correction` (m, 12).
+fn epochs_dict<'py>(py: Python<'py>, epochs: &[Epoch], n: usize) -> PyResult<Bound<'py, PyDict>> {
+    let m = epochs.len();
     let (mut state, mut sd, mut sd_e, mut corr) = (
         Vec::with_capacity(m * STATE_ROW_LEN),
         Vec::with_capacity(m * n),
         Vec::with_capacity(m * 3),
         Vec::with_capacity(m * 12),
     );
-    for e in &f.epochs {
+    for e in epochs {
         push_state(&mut state, &e.state);
         sd.extend_from_slice(&e.sd[..n]);
         sd_e.extend_from_slice(e.sd_euler.as_slice());
@@ -436,13 +468,19 @@ fn run_filter<'py>(
             corr.extend_from_slice(v.as_slice());
         }
     }
-    let dict = PyDict::new(py);
-    dict.set_item("state", to_array2(py, state, STATE_ROW_LEN)?)?;
-    dict.set_item("sd", to_array2(py, sd, n)?)?;
-    dict.set_item("sd_euler", to_array2(py, sd_e, 3)?)?;
-    dict.set_item("correction", to_array2(py, corr, 12)?)?;
-    dict.set_item("state_names", names)?;
-    let mut innov = Vec::with_capacity(f.innovations.len() * 10);
+    let d = PyDict::new(py);
+    d.set_item("state", to_array2(py, state, STATE_ROW_LEN)?)?;
+    d.set_item("sd", to_array2(py, sd, n)?)?;
+    d.set_item("sd_euler", to_array2(py, sd_e, 3)?)?;
+    d.set_item("correction", to_array2(py, corr, 12)?)?;
+    Ok(d)
+}
+
+/// A pass: its epochs' arrays plus innovations, static intervals, alignment.
+fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, n: usize) -> PyResult<Bound<'py, PyDict>> {
+    let f = &out.filter;
+    let dict = epochs_dict(py, &f.epochs, n)?;
+    let mut innov = Vec::with_capacity(f.innovations.len() * 11);
     for r in &f.innovations {
         let kind = match r.kind {
             MeasurementKind::GnssPosition => 0.0,
