@@ -58,7 +58,7 @@ def test_smoothed_accuracy_over_the_whole_flight(smoothed, flight):
 
 
 def test_smoothed_uncertainty_is_honest(smoothed, flight):
-    st, dev = deviations(smoothed, flight)
+    _, dev = deviations(smoothed, flight)
     sd = smoothed.state_sd
     eps = attitude_error_n(smoothed, flight)
     ratios = {
