@@ -2,12 +2,13 @@
 
 A 2 h helicopter survey flight with 10 min rest at each end, a navigation-grade IMU at
 1000 Hz whose turn-on biases are large enough to matter, GNSS at 5 Hz. The record is
-processed twice — by the 9-state filter (position, velocity, attitude errors only) and
-by the 15-state filter (plus accelerometer biases and gyro drifts as Gauss-Markov
-processes) — and both are compared with the truth from the end of the alignment on:
-without the bias states the deviations reach decimetres, with them they stay at
-millimetres to centimetres (the finding of the paper's Figs. 2 and 3). The mechanization
-alone is checked too: free-inertial on the error-free increments.
+processed by the 9-state filter (position, velocity, attitude errors only, forward) and
+by the 15-state filter (plus accelerometer biases and gyro drifts), forward, reverse and
+smoothed; all are compared with the truth from the end of the alignment on: without the
+bias states the deviations reach decimetres, with them they stay at millimetres (the
+finding of the paper's Figs. 2 and 3), and smoothing halves them again. The
+forward-minus-reverse separation, the quality check without truth, is reported too. The
+mechanization alone is checked as well: free-inertial on the error-free increments.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from gnssins.deviation import state_deviation, wrap_angle
 from gnssins.io._util import atomic_dir, atomic_file
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.nav import mechanize
-from gnssins.process import ProcessResult, run
+from gnssins.process import ProcessResult, run, separation_stats
 from gnssins.sim import SimConfig, SimResult, filter_config, simulate
 from gnssins.units import MGON
 
@@ -63,9 +64,12 @@ def truth_at(sim: SimResult, times: np.ndarray) -> np.ndarray:
     return t[i]
 
 
-def deviation_stats(name: str, result: ProcessResult, sim: SimResult) -> DeviationStats:
-    """Deviations of a filter solution from truth after the end of the alignment."""
-    st = result.trajectory.state
+def deviation_stats(
+    name: str, result: ProcessResult, sim: SimResult, traj: Trajectory | None = None
+) -> DeviationStats:
+    """Deviations of a solution (default: the result's final one) from truth after the
+    end of the alignment."""
+    st = (traj or result.trajectory).state
     dev = state_deviation(st, truth_at(sim, st[:, 0]))
     t_align = result.static_intervals[0][1] if len(result.static_intervals) else st[0, 0]
     d = dev[st[:, 0] > t_align]
@@ -138,12 +142,21 @@ def run_demo(
     free_pos = float(np.max(np.linalg.norm(dev[:, :3], axis=1)))
     free_att = float(np.max(np.abs(dev[:, 6:9])))
 
-    results: dict[str, ProcessResult] = {}
-    for name, states in (("9-state", []), ("15-state", ["accel_bias", "gyro_drift"])):
-        results[name] = run(filter_config(cfg, states, decimation), sim.imu, sim.gnss)
-    stats = [deviation_stats(name, r, sim) for name, r in results.items()]
-
+    results: dict[str, ProcessResult] = {
+        "9-state": run(filter_config(cfg, [], decimation, smooth="off"), sim.imu, sim.gnss),
+        "15-state": run(
+            filter_config(cfg, ["accel_bias", "gyro_drift"], decimation), sim.imu, sim.gnss
+        ),
+    }
     r15 = results["15-state"]
+    stats = [
+        deviation_stats("9 fwd", results["9-state"], sim),
+        deviation_stats("15 fwd", r15, sim, r15.forward),
+    ]
+    if r15.reverse is not None:
+        stats.append(deviation_stats("15 rev", r15, sim, r15.reverse))
+    if r15.smoothed:
+        stats.append(deviation_stats("15 smooth", r15, sim))
     al = r15.alignment
     lines = [
         f"gnssins demo: {duration_s:.0f} s helicopter survey flight, {rest:.0f} s rest at each "
@@ -156,16 +169,28 @@ def run_demo(
         f"Mechanization alone, error-free IMU, first {k / imu_rate_hz:.0f} s free-inertial: "
         f"max position error {free_pos:.2e} m, attitude {free_att:.2e} mgon",
         "",
-        "Deviation from truth after the alignment (forward filter):",
+        "Deviation from truth after the alignment:",
         format_stats(stats),
         "",
     ]
+    sep = r15.separation()
+    if sep is not None:
+        s = separation_stats(sep)
+        lines += [
+            "15-state forward minus reverse (the quality check without truth; the smoothed "
+            "error is at most half of it, RMS):",
+            f"  horizontal RMS {s['horizontal_m']['rms']:.4f} m "
+            f"(max {s['horizontal_m']['max']:.4f}), "
+            f"up RMS {s['down_m']['rms']:.4f} m, roll {s['roll_mgon']['rms']:.2f}, pitch "
+            f"{s['pitch_mgon']['rms']:.2f}, heading {s['heading_mgon']['rms']:.2f} mgon RMS",
+            "",
+        ]
     for name, r in results.items():
         rej = r.rejections()
         n_rej = int(np.sum(rej[:, 1] == 0)) if len(rej) else 0
         lines.append(
-            f"{name}: filter {r.seconds:.2f} s ({n / r.seconds / 1e6:.1f} M samples/s), "
-            f"{n_rej} GNSS epochs rejected"
+            f"{name}: {'forward + reverse + smoothing' if r.smoothed else 'forward'} "
+            f"{r.seconds:.2f} s, {n_rej} GNSS epochs rejected"
         )
     if al.aligned_euler is not None and al.aligned_sd is not None:
         true_att = truth_at(sim, np.array([al.aligned_time]))[0, 7:10]
@@ -179,8 +204,11 @@ def run_demo(
     report = "\n".join(lines)
 
     with atomic_dir(out_dir) as tmp:
-        for name, r in results.items():
-            write_trajectory_csv(tmp / f"forward_{name.replace('-', '')}.csv", r.trajectory)
+        write_trajectory_csv(tmp / "forward_9state.csv", results["9-state"].forward)
+        write_trajectory_csv(tmp / "forward_15state.csv", r15.forward)
+        if r15.reverse is not None:
+            write_trajectory_csv(tmp / "reverse_15state.csv", r15.reverse)
+        write_trajectory_csv(tmp / "smoothed_15state.csv", r15.trajectory)
         step = max(1, round(imu_rate_hz / 10.0))
         write_trajectory_csv(tmp / "truth.csv", Trajectory(state=sim.truth.state[::step]))
         with atomic_file(tmp / "demo_summary.json") as t:

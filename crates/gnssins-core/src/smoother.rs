@@ -54,6 +54,15 @@ pub fn combine(layout: &StateLayout, fwd: &FilterOutput, bwd: &FilterOutput) -> 
     }
 }
 
+/// The combination's gain and smoothed uncertainty for one pair of covariances.
+struct Gain<const N: usize> {
+    forward_index: usize,
+    reverse_index: usize,
+    k: SMatrix<f64, N, N>,
+    sd: SVector<f64, N>,
+    p_att: SMatrix<f64, 3, 3>,
+}
+
 fn combine_n<const N: usize>(
     layout: &StateLayout,
     fwd: &FilterOutput,
@@ -76,7 +85,7 @@ fn combine_n<const N: usize>(
     }
     let mut out = Vec::with_capacity(fwd.epochs.len());
     let (mut i_f, mut i_b) = (0usize, 0usize);
-    let mut cached: Option<(usize, usize, SMatrix<f64, N, N>, SVector<f64, N>, SMatrix<f64, 3, 3>)> = None;
+    let mut cached: Option<Gain<N>> = None;
     for (ef, eb) in fwd.epochs.iter().zip(&bwd.epochs) {
         let t = ef.state.time;
         if eb.state.time != t {
@@ -90,7 +99,10 @@ fn combine_n<const N: usize>(
         while i_b < bwd.covariance_times.len() - 1 && bwd.covariance_times[i_b] < t {
             i_b += 1;
         }
-        if cached.as_ref().is_none_or(|c| c.0 != i_f || c.1 != i_b) {
+        if cached
+            .as_ref()
+            .is_none_or(|c| c.forward_index != i_f || c.reverse_index != i_b)
+        {
             let p_f = fwd.covariance_at::<N>(i_f);
             let p_b = bwd.covariance_at::<N>(i_b);
             let s = p_f + p_b;
@@ -103,9 +115,15 @@ fn combine_n<const N: usize>(
             let p_s = (p_s + p_s.transpose()) * 0.5;
             let sd = p_s.diagonal().map(|v| v.max(0.0).sqrt());
             let p_att = p_s.fixed_view::<3, 3>(ATT, ATT).into_owned();
-            cached = Some((i_f, i_b, k, sd, p_att));
+            cached = Some(Gain {
+                forward_index: i_f,
+                reverse_index: i_b,
+                k,
+                sd,
+                p_att,
+            });
         }
-        let Some((_, _, k, sd, p_att)) = cached.as_ref() else {
+        let Some(Gain { k, sd, p_att, .. }) = cached.as_ref() else {
             unreachable!("cache filled above")
         };
         // x_f - x_b in the filter's error coordinates.
