@@ -50,6 +50,7 @@ test: build lint cargo-test pytest
 bench: build
 	cargo bench -p gnssins-core --bench mechanization
 	$(PY) bench/bench_python.py
+	$(PY) bench/bench_smoothing.py
 
 clean:
 	rm -rf target $(VENV) demo-out

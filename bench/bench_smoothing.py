@@ -1,0 +1,54 @@
+"""`make bench`: forward + reverse + smoothing over the default 2 h, 1000 Hz flight with
+output at every IMU epoch, the way `gnssins process` runs it: the IMU and GNSS files are
+read from disk in a fresh process, whose peak resident memory is reported (the
+simulation itself is not counted)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from gnssins import SimConfig, simulate, write_simulation
+
+CHILD = r"""
+import json, resource, sys, time
+from gnssins.io.imu import read_imu
+from gnssins.process import read_gnss, run
+from gnssins.config import load_config
+d = sys.argv[1]
+cfg = load_config(d + "/process.toml")
+t = time.perf_counter()
+imu = read_imu(d + "/imu.npz")
+gnss = read_gnss(d + "/gnss.pos")
+t_read = time.perf_counter() - t
+t = time.perf_counter()
+r = run(cfg, imu, gnss)
+wall = time.perf_counter() - t
+print(json.dumps({"read_s": t_read, "core_s": r.seconds, "run_s": wall, "smoothed": r.smoothed,
+                  "epochs": len(r.trajectory),
+                  "max_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6}))
+"""
+
+
+def main() -> None:
+    """Simulates the flight into a temporary folder and times a processing run on it."""
+    sim = simulate(SimConfig())
+    with tempfile.TemporaryDirectory() as tmp:
+        write_simulation(sim, Path(tmp), imu_format="npz", truth_rate_hz=1.0)
+        del sim
+        out = subprocess.run(
+            [sys.executable, "-c", CHILD, tmp], capture_output=True, text=True, check=True
+        )
+    r = json.loads(out.stdout)
+    print(
+        f"forward + reverse + smoothing, every epoch ({r['epochs']} epochs): core "
+        f"{r['core_s']:.2f} s, with arrays {r['run_s']:.2f} s; reading the files "
+        f"{r['read_s']:.2f} s; peak RSS {r['max_rss_gb']:.2f} GB"
+    )
+
+
+if __name__ == "__main__":
+    main()
