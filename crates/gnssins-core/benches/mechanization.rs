@@ -170,6 +170,25 @@ fn bench_filter(
             black_box(&r);
         }
         out.push((decimation, best));
+        use gnssins_core::mechanization::Direction;
+        use gnssins_core::pipeline::process;
+        let mut pr = pc.clone();
+        pr.filter.record_covariance = true;
+        let t = Instant::now();
+        let f = process(Direction::Forward, &layout, &pr, black_box(imu), &epochs, &[]).expect("forward");
+        let t_f = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let b = process(Direction::Backward, &layout, &pr, black_box(imu), &epochs, &[]).expect("reverse");
+        let t_b = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let s = gnssins_core::smoother::combine(&layout, &f.filter, &b.filter).expect("combine");
+        let t_c = t.elapsed().as_secs_f64();
+        println!(
+            "forward + reverse + smoothing, output every {decimation:>2}: {:.2} s = {t_f:.2} + {t_b:.2} + {t_c:.2} s ({} epochs, {} covariance records)",
+            t_f + t_b + t_c,
+            s.len(),
+            f.filter.covariance_times.len() + b.filter.covariance_times.len()
+        );
     }
     out
 }

@@ -59,8 +59,10 @@ struct Gain<const N: usize> {
     forward_index: usize,
     reverse_index: usize,
     k: SMatrix<f64, N, N>,
-    sd: SVector<f64, N>,
-    p_att: SMatrix<f64, 3, 3>,
+    sd: [f64; MAX_STATES],
+    /// Euler-angle sigmas at the attitude of the epoch where the gain was computed (at
+    /// most one covariance interval earlier), as the filter's own output does.
+    sd_euler: Vector3<f64>,
 }
 
 fn combine_n<const N: usize>(
@@ -113,17 +115,20 @@ fn combine_n<const N: usize>(
             let k = chol.solve(&p_f).transpose();
             let p_s = p_f - k * p_f;
             let p_s = (p_s + p_s.transpose()) * 0.5;
-            let sd = p_s.diagonal().map(|v| v.max(0.0).sqrt());
+            let mut sd = [f64::NAN; MAX_STATES];
+            for (i, v) in sd.iter_mut().enumerate().take(N) {
+                *v = p_s[(i, i)].max(0.0).sqrt();
+            }
             let p_att = p_s.fixed_view::<3, 3>(ATT, ATT).into_owned();
             cached = Some(Gain {
                 forward_index: i_f,
                 reverse_index: i_b,
                 k,
                 sd,
-                p_att,
+                sd_euler: euler_sd(&ef.state.q_nb, &p_att),
             });
         }
-        let Some(Gain { k, sd, p_att, .. }) = cached.as_ref() else {
+        let Some(Gain { k, sd, sd_euler, .. }) = cached.as_ref() else {
             unreachable!("cache filled above")
         };
         // x_f - x_b in the filter's error coordinates.
@@ -138,12 +143,10 @@ fn combine_n<const N: usize>(
         correct_nav(&mut state, &c.fixed_rows::<9>(0).into_owned());
         let mut correction = ef.correction;
         layout.feed_back_imu(&c, &mut correction);
-        let mut sd_all = [f64::NAN; MAX_STATES];
-        sd_all[..N].copy_from_slice(sd.as_slice());
         out.push(Epoch {
             state,
-            sd: sd_all,
-            sd_euler: euler_sd(&state.q_nb, p_att),
+            sd: *sd,
+            sd_euler: *sd_euler,
             correction,
         });
     }
