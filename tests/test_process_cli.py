@@ -35,9 +35,11 @@ def test_process_a_simulated_data_set(dataset, tmp_path):
     out = tmp_path / "out"
     r = run("process", str(d / "process.toml"), "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert "alignment: roll" in r.stdout
+    assert "alignment: roll" in r.stdout and "solution: smoothed" in r.stdout
+    assert "separation RMS" in r.stdout
     names = {p.name for p in out.iterdir()}
     assert {"trajectory.csv", "forward.csv", "innovations.csv", "rejections.csv"} <= names
+    assert {"reverse.csv", "separation.csv"} <= names
     assert {"summary.json", "config.resolved.toml", "imu_errors.csv"} <= names
     traj = read_trajectory_csv(out / "trajectory.csv")
     assert traj.sd is not None and len(traj) == sim.imu.shape[0]
@@ -47,7 +49,8 @@ def test_process_a_simulated_data_set(dataset, tmp_path):
     assert np.sqrt(np.mean(np.sum(dev[moving, :3] ** 2, axis=1))) < 0.03
     s = json.loads((out / "summary.json").read_text())
     assert s["measurements"]["gnss_position"]["used"] > 4000
-    assert "aligned_sd_mgon" in s["alignment"]
+    assert "aligned_sd_mgon" in s["alignment"] and "aligned_sd_mgon" in s["reverse_alignment"]
+    assert s["solution"] == "smoothed" and s["separation"]["horizontal_m"]["rms"] < 0.05
     # The resolved config runs again and gives the same trajectory.
     again = tmp_path / "again"
     shutil.copy(out / "config.resolved.toml", d / "resolved.toml")
@@ -158,3 +161,22 @@ def test_bad_input_is_one_line_and_writes_nothing(dataset, tmp_path, edit, messa
 def test_missing_config_file(tmp_path):
     r = run("process", str(tmp_path / "none.toml"))
     assert r.returncode == 1 and "none.toml: no such file" in r.stderr
+
+
+def test_no_final_rest_falls_back_to_forward(tmp_path):
+    """Without a rest at the end the reverse pass cannot align: 'auto' gives the forward
+    solution and says why; 'on' refuses with one line."""
+    d = tmp_path / "data"
+    sim = simulate(
+        SimConfig(duration_s=900.0, rest_s=100.0, imu_rate_hz=50.0, window_end_s=700.0, seed=3)
+    )
+    write_simulation(sim, d, imu_format="npz", truth_rate_hz=1.0)
+    r = run("process", str(d / "process.toml"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    assert "solution: forward (smoothing skipped: alignment: no rest period at the end" in r.stdout
+    assert not (tmp_path / "o" / "reverse.csv").exists()
+    cfg = d / "process.toml"
+    cfg.write_text(cfg.read_text().replace('smooth = "auto"', 'smooth = "on"'))
+    r = run("process", str(cfg), "--out", str(tmp_path / "o2"))
+    assert r.returncode == 1 and "no rest period at the end" in r.stderr
+    assert not (tmp_path / "o2").exists()

@@ -126,6 +126,15 @@ def _cmd_process(a: argparse.Namespace) -> int:
         f"{m['gnss_position']['rejected']} rejected; "
         f"{m['zupt']['used']} zero-velocity updates"
     )
+    print(
+        f"solution: {s['solution']}" + (f" ({s['smoothing_note']})" if s["smoothing_note"] else "")
+    )
+    if "separation" in s:
+        sep = s["separation"]
+        print(
+            f"forward - reverse separation RMS: horizontal {sep['horizontal_m']['rms']:.4f} m, "
+            f"down {sep['down_m']['rms']:.4f} m, heading {sep['heading_mgon']['rms']:.2f} mgon"
+        )
     if "alignment" in s and "aligned_deg" in s["alignment"]:
         al = s["alignment"]
         r, p, h = al["aligned_deg"]
