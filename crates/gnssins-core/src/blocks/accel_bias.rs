@@ -2,7 +2,7 @@
 
 use super::{ErrorBlock, GaussMarkov, ImuCorrection};
 use crate::error_model::{BlockKind, Nominal, VEL};
-use nalgebra::{Matrix3, SMatrix, Vector3};
+use nalgebra::{SMatrix, Vector3};
 
 /// Accelerometer biases (m/s^2), body frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,14 +21,8 @@ impl ErrorBlock for AccelBias {
         c.fixed_view_mut::<3, 3>(VEL, 0).copy_from(&nom.c_nb);
         c
     }
-    fn dynamics(&self) -> Matrix3<f64> {
-        self.0.dynamics()
-    }
-    fn noise_psd(&self) -> Vector3<f64> {
-        self.0.noise_psd()
-    }
-    fn initial_sd(&self) -> Vector3<f64> {
-        self.0.initial_sd()
+    fn model(&self) -> &GaussMarkov {
+        &self.0
     }
     fn feed_back(&self, dx: &Vector3<f64>, corr: &mut ImuCorrection) {
         corr.accel_bias += dx;

@@ -2,7 +2,7 @@
 
 use super::{ErrorBlock, GaussMarkov, ImuCorrection};
 use crate::error_model::{BlockKind, Nominal, ATT};
-use nalgebra::{Matrix3, SMatrix, Vector3};
+use nalgebra::{SMatrix, Vector3};
 
 /// Gyro drifts (rad/s), body frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,14 +22,8 @@ impl ErrorBlock for GyroDrift {
         c.fixed_view_mut::<3, 3>(ATT, 0).copy_from(&(-nom.c_nb));
         c
     }
-    fn dynamics(&self) -> Matrix3<f64> {
-        self.0.dynamics()
-    }
-    fn noise_psd(&self) -> Vector3<f64> {
-        self.0.noise_psd()
-    }
-    fn initial_sd(&self) -> Vector3<f64> {
-        self.0.initial_sd()
+    fn model(&self) -> &GaussMarkov {
+        &self.0
     }
     fn feed_back(&self, dx: &Vector3<f64>, corr: &mut ImuCorrection) {
         corr.gyro_drift += dx;

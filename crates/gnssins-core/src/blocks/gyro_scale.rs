@@ -23,14 +23,8 @@ impl ErrorBlock for GyroScale {
             .copy_from(&(-(nom.c_nb * Matrix3::from_diagonal(&nom.omega_ib_b))));
         c
     }
-    fn dynamics(&self) -> Matrix3<f64> {
-        self.0.dynamics()
-    }
-    fn noise_psd(&self) -> Vector3<f64> {
-        self.0.noise_psd()
-    }
-    fn initial_sd(&self) -> Vector3<f64> {
-        self.0.initial_sd()
+    fn model(&self) -> &GaussMarkov {
+        &self.0
     }
     fn feed_back(&self, dx: &Vector3<f64>, corr: &mut ImuCorrection) {
         corr.gyro_scale += dx;

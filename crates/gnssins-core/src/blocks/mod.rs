@@ -26,14 +26,22 @@ pub trait ErrorBlock: Send + Sync {
     /// Partial derivatives of the core error rates (position, velocity, attitude) with
     /// respect to this block's states.
     fn coupling(&self, nom: &Nominal) -> SMatrix<f64, 9, 3>;
-    /// The block's own dynamics matrix.
-    fn dynamics(&self) -> Matrix3<f64>;
-    /// Power spectral density of the white noise driving each state.
-    fn noise_psd(&self) -> Vector3<f64>;
-    /// Standard deviation of each state at the start.
-    fn initial_sd(&self) -> Vector3<f64>;
+    /// The stochastic model of each of the block's states.
+    fn model(&self) -> &GaussMarkov;
     /// Adds an estimated error to the compensation.
     fn feed_back(&self, dx: &Vector3<f64>, corr: &mut ImuCorrection);
+    /// The block's own dynamics matrix.
+    fn dynamics(&self) -> Matrix3<f64> {
+        self.model().dynamics()
+    }
+    /// Power spectral density of the white noise driving each state.
+    fn noise_psd(&self) -> Vector3<f64> {
+        self.model().noise_psd()
+    }
+    /// Standard deviation of each state at the start.
+    fn initial_sd(&self) -> Vector3<f64> {
+        self.model().initial_sd()
+    }
 }
 
 /// A sensor error made of an unknown turn-on constant `b0` (standard deviation
