@@ -36,3 +36,25 @@ def test_stub_signatures_match():
     for name, params in funcs.items():
         sig = inspect.signature(getattr(_core, name))
         assert list(sig.parameters) == params, name
+
+
+def test_python_config_defaults_are_the_cores():
+    """The configuration's defaults (user units) equal the core's (SI)."""
+    import pytest
+
+    from gnssins.config import ProcessConfig
+
+    core = _core.filter_defaults()
+    ours = ProcessConfig().to_core()
+    for key in (
+        "covariance_interval_s",
+        "innovation_gate",
+        "max_rejected_run",
+        "zupt_sd_mps",
+        "zupt_interval_s",
+        "zaru",
+        "decimation",
+    ):
+        assert ours[key] == core[key], key
+    assert ours["zaru_sd_radps"] == pytest.approx(core["zaru_sd_radps"], rel=1e-4)
+    assert ours["detector"] == pytest.approx(core["detector"], rel=1e-3)

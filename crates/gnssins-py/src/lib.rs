@@ -525,6 +525,40 @@ fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, n: usize) -> PyResult<Bo
     Ok(dict)
 }
 
+/// The core's default filter settings and static-detection thresholds (SI), so that the
+/// Python configuration's defaults can be checked against them.
+#[pyfunction]
+fn filter_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let noise = CoreNoise {
+        velocity_random_walk: 0.0,
+        angle_random_walk: 0.0,
+    };
+    let f = FilterConfig::with_defaults(noise, Vector3::zeros());
+    let d = StaticDetector::default();
+    let out = PyDict::new(py);
+    out.set_item("covariance_interval_s", f.covariance_interval_s)?;
+    out.set_item("innovation_gate", f.gate)?;
+    out.set_item("max_rejected_run", f.max_rejected_run)?;
+    out.set_item("zupt_sd_mps", f.zupt_sd_mps)?;
+    out.set_item("zupt_interval_s", f.zupt_interval_s)?;
+    out.set_item("zaru", f.zaru)?;
+    out.set_item("zaru_sd_radps", f.zaru_sd_radps)?;
+    out.set_item("decimation", f.decimation)?;
+    out.set_item(
+        "detector",
+        vec![
+            d.window_s,
+            d.accel_sd_mps2,
+            d.gyro_sd_radps,
+            d.gravity_tolerance_mps2,
+            d.gnss_speed_mps,
+            d.min_duration_s,
+            d.margin_s,
+        ],
+    )?;
+    Ok(out)
+}
+
 /// Meridian and prime-vertical radii of curvature (m) for an array of latitudes (rad).
 #[pyfunction]
 fn radii<'py>(
@@ -565,6 +599,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(mechanize, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(run_filter, m)?)?;
+    m.add_function(wrap_pyfunction!(filter_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(radii, m)?)?;
     m.add_function(wrap_pyfunction!(normal_gravity, m)?)?;
     m.add_function(wrap_pyfunction!(geodetic_to_ecef, m)?)?;
