@@ -178,10 +178,18 @@ const ATTITUDE_STEP_S: f64 = 4.0;
 const SPEED_STEP_S: f64 = 60.0;
 /// Duration of the roll-in and roll-out of a turn (s).
 const TURN_ROLL_S: f64 = 8.0;
-/// Time from the end of the rest to the first survey line, and from the last line to the
-/// start of the final rest (s). Checked in `SurveyProfile::new`.
+/// Shortest time from the end of the rest to the first survey line, and from the last
+/// line to the start of the final rest (s); longer when the climb to survey height takes
+/// longer.
 const TAKEOFF_S: f64 = 90.0;
 const LANDING_S: f64 = 90.0;
+/// Start of the acceleration and cruise climb after the end of the rest (s): lift-off and
+/// hover climb take 20 s.
+const TRANSITION_START_S: f64 = 20.0;
+/// Hover at 20 m between the descent to it and the vertical descent (s).
+const HOVER_BEFORE_LANDING_S: f64 = 6.0;
+/// Time the helicopter settles on the ground before the final rest starts (s).
+const SETTLE_S: f64 = 2.0;
 /// Shortest survey line the profile accepts (s).
 const MIN_LINE_S: f64 = 10.0;
 /// Roll and pitch the helicopter settles to after landing, minus those before take-off
@@ -244,11 +252,18 @@ impl SurveyProfile {
             return bad("bank", "turns too tight for the roll-in time".into());
         }
         let turn_s = turn_hold + 2.0 * TURN_ROLL_S;
-        let survey = cfg.duration_s - 2.0 * cfg.rest_s - TAKEOFF_S - LANDING_S;
+        let hover_climb_s = HOVER_HEIGHT_M / HOVER_CLIMB_RATE_MPS;
+        let cruise_climb_s = (cfg.survey_height_m - HOVER_HEIGHT_M) / CRUISE_CLIMB_RATE_MPS;
+        // Climb-out: acceleration and cruise climb, both finished before the first line.
+        let takeoff_s = TAKEOFF_S.max(TRANSITION_START_S + (cruise_climb_s + CLIMB_STEP_S).max(SPEED_STEP_S));
+        // Descent: cruise descent, hover, vertical descent, touch-down, settling.
+        let descent_s = cruise_climb_s + CLIMB_STEP_S + HOVER_BEFORE_LANDING_S + hover_climb_s + CLIMB_STEP_S;
+        let landing_s = LANDING_S.max(descent_s.max(SPEED_STEP_S) + ATTITUDE_STEP_S + SETTLE_S);
+        let survey = cfg.duration_s - 2.0 * cfg.rest_s - takeoff_s - landing_s;
         let n_lines = (((survey + turn_s) / (cfg.line_s + turn_s)).round() as usize).max(1);
         let line = (survey - (n_lines as f64 - 1.0) * turn_s) / n_lines as f64;
         if !(line >= MIN_LINE_S) {
-            let min = 2.0 * cfg.rest_s + TAKEOFF_S + LANDING_S + MIN_LINE_S;
+            let min = 2.0 * cfg.rest_s + takeoff_s + landing_s + MIN_LINE_S;
             return bad(
                 "duration_s",
                 format!("{} s is too short for this profile: at least {min} s", cfg.duration_s),
@@ -257,12 +272,8 @@ impl SurveyProfile {
 
         let t0 = cfg.rest_s;
         // Lift-off and hover climb, attitude from parked to flying trim.
-        let hover_climb_s = HOVER_HEIGHT_M / HOVER_CLIMB_RATE_MPS;
-        let cruise_climb_s = (cfg.survey_height_m - HOVER_HEIGHT_M) / CRUISE_CLIMB_RATE_MPS;
-        let accel_start = t0 + 20.0;
-        let first_line = t0 + TAKEOFF_S;
-        debug_assert!(accel_start + SPEED_STEP_S <= first_line);
-        debug_assert!(accel_start + cruise_climb_s + CLIMB_STEP_S <= first_line + 1e9);
+        let accel_start = t0 + TRANSITION_START_S;
+        let first_line = t0 + takeoff_s;
         let mut climb = PiecewisePoly::constant(0.0)
             .step(t0, CLIMB_STEP_S, HOVER_CLIMB_RATE_MPS)?
             .step(t0 + hover_climb_s, CLIMB_STEP_S, -HOVER_CLIMB_RATE_MPS)?
@@ -299,16 +310,14 @@ impl SurveyProfile {
             CLIMB_STEP_S,
             CRUISE_CLIMB_RATE_MPS,
         )?;
-        let hover_down = td + cruise_climb_s + CLIMB_STEP_S + 6.0;
+        let hover_down = td + cruise_climb_s + CLIMB_STEP_S + HOVER_BEFORE_LANDING_S;
         climb = climb.step(hover_down, CLIMB_STEP_S, -HOVER_CLIMB_RATE_MPS)?.step(
             hover_down + hover_climb_s,
             CLIMB_STEP_S,
             HOVER_CLIMB_RATE_MPS,
         )?;
         let touch_down = hover_down + hover_climb_s + CLIMB_STEP_S;
-        if touch_down + ATTITUDE_STEP_S > td + LANDING_S {
-            return bad("survey_height_m", "too high for the landing phase".into());
-        }
+        debug_assert!(touch_down + ATTITUDE_STEP_S <= td + landing_s);
         roll_offset = roll_offset.step(
             touch_down,
             ATTITUDE_STEP_S,
@@ -430,6 +439,20 @@ mod tests {
         assert!(k.v_n.norm() < 1e-12 && k.height_rel.abs() < 1e-9);
         let k = p.kinematics(1.0);
         assert!((k.euler.y - cfg.ground_pitch_rad).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_high_survey_lengthens_climb_and_descent() {
+        let cfg = SurveyProfileConfig {
+            survey_height_m: 900.0,
+            ..Default::default()
+        };
+        let p = SurveyProfile::new(&cfg).unwrap();
+        let (a, b) = p.lines[0];
+        assert!((p.kinematics(a + 1.0).height_rel - 900.0).abs() < 1e-9);
+        assert!((p.kinematics(0.5 * (a + b)).v_n.z).abs() < 1e-12);
+        let end = p.kinematics(cfg.duration_s - cfg.rest_s + 0.5);
+        assert!(end.height_rel.abs() < 1e-9 && end.v_n.norm() < 1e-12);
     }
 
     #[test]
