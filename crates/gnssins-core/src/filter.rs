@@ -1,5 +1,5 @@
-//! The forward pass of the loosely coupled error-state Kalman filter: schedules the IMU
-//! samples and the measurements in time order, closed loop.
+//! A pass of the loosely coupled error-state Kalman filter, forward or backward in time:
+//! schedules the IMU samples and the measurements in time order, closed loop.
 //!
 //! * Every IMU sample is compensated with the current IMU error estimates
 //!   ([`ImuCorrection`]) and mechanized ([`crate::mechanization`]).
@@ -11,6 +11,8 @@
 //!   the offset between a GNSS epoch and the nearest IMU sample.
 //! * After every accepted update the estimated errors are fed back into the nominal state
 //!   and into the IMU compensation, and the error estimate is reset to zero.
+//! * Backward, the samples are mechanized in reverse ([`step_backward`]) and the
+//!   covariance propagated in reverse time (see [`run_pass`]).
 
 use crate::attitude::dcm_from_quat;
 use crate::blocks::ImuCorrection;
@@ -36,7 +38,7 @@ pub struct FilterConfig {
     pub lever_arm_b: Vector3<f64>,
     /// Interval of the covariance propagation (s).
     pub covariance_interval_s: f64,
-    /// Gate on the normalized innovation `sqrt(nu^T S^-1 nu)` of GNSS measurements.
+    /// Gate on the normalized innovation `sqrt(nu^T S^-1 nu)` of every measurement.
     pub gate: f64,
     /// After this many GNSS position epochs rejected in a row the next one is applied
     /// whatever its innovation (0: never), so that a filter whose own sigma has become too
