@@ -1,5 +1,6 @@
 //! Aiding measurements, one file each. Every one returns its linearized model
-//! `(z, H, R)` (see [`crate::kalman`]) for the error state of a [`StateLayout`]: a new
+//! `(z, H, R)` (see [`crate::kalman`]) for the error state of a
+//! [`StateLayout`](crate::error_model::StateLayout): a new
 //! aiding source is a new file, not an edit of the filter.
 //!
 //! `z` is always *predicted minus measured*, so that `z = H x + v` with `x` the error
