@@ -340,6 +340,16 @@ def test_given_attitude_and_static_intervals():
     )
     r = run(cfg, sim.imu, sim.gnss)
     assert r.alignment.coarse_euler is None
+    # Smoothing ("auto") needs the reverse pass aligned in the final rest: a given attitude
+    # is that of the start, so the forward solution is delivered, with the reason.
+    smoothed = run(
+        cfg.model_copy(update={"filter": cfg.filter.model_copy(update={"smooth": "auto"})}),
+        sim.imu,
+        sim.gnss,
+    )
+    assert (
+        not smoothed.smoothed and "reverse pass needs a static alignment" in smoothed.smoothing_note
+    )
     assert np.allclose(r.static_intervals, [[t0 + 1.0, t0 + 149.0]])
     st, dev = deviations(r, sim)
     after = st[:, 0] > sim.lines[1][0]

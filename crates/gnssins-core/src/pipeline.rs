@@ -154,13 +154,22 @@ pub fn process(
                 return Err(CoreError::InvalidParameter {
                     name: "alignment",
                     reason: format!(
-                        "the initial rest lasts {:.1} s, at least {MIN_ALIGNMENT_S} s needed",
+                        "the {} rest lasts {:.1} s, at least {MIN_ALIGNMENT_S} s needed",
+                        if backward { "final" } else { "initial" },
                         b - a
                     ),
                 });
             }
             let c = coarse_align(imu, (a, b), first.lat, &sensor)?;
             (c.euler, c.sd_euler, Some(c), true)
+        }
+        AttitudeInit::Given { .. } if backward => {
+            return Err(CoreError::InvalidParameter {
+                name: "alignment",
+                reason: "the reverse pass needs a static alignment in a rest at the end of the record; \
+                         the given attitude is that of the start"
+                    .into(),
+            })
         }
         AttitudeInit::Given { euler, sd } => (euler, sd, None, start_rest(1.0).is_some()),
     };
@@ -174,13 +183,16 @@ pub fn process(
     let (mut v_n, mut v_sd) = (Vector3::zeros(), Vector3::repeat(STATIC_VELOCITY_SD_MPS));
     let mut pos_sd = first.sd_neu;
     if !at_rest {
-        let second = inside
-            .iter()
-            .find(|g| g.time - first.time >= 0.5)
-            .ok_or_else(|| CoreError::InvalidParameter {
-                name: "gnss",
-                reason: "moving start: needs two GNSS epochs at least 0.5 s apart".into(),
-            })?;
+        // The next GNSS epoch in the direction of the pass, at least 0.5 s away.
+        let second = if backward {
+            inside.iter().rev().find(|g| first.time - g.time >= 0.5)
+        } else {
+            inside.iter().find(|g| g.time - first.time >= 0.5)
+        }
+        .ok_or_else(|| CoreError::InvalidParameter {
+            name: "gnss",
+            reason: "moving start: needs two GNSS epochs at least 0.5 s apart".into(),
+        })?;
         let (m, n) = radii(first.lat);
         let dt = second.time - first.time;
         v_n = Vector3::new(
@@ -188,7 +200,7 @@ pub fn process(
             (second.lon - first.lon) * (n + first.height) * first.lat.cos() / dt,
             -(second.height - first.height) / dt,
         );
-        v_sd = (first.sd_neu + second.sd_neu) / dt + Vector3::repeat(0.5);
+        v_sd = (first.sd_neu + second.sd_neu) / dt.abs() + Vector3::repeat(0.5);
     }
     // Bring the position from the GNSS epoch to the start of the pass.
     let back = first.time - t_start;
