@@ -1,4 +1,5 @@
-"""The main job: read the inputs, run the filter in the core, write the products.
+"""The main job: read the inputs, run the filter (forward, reverse, smoothed) in the
+core, write the products.
 
 ``run(config, imu, gnss)`` returns a :class:`ProcessResult` of arrays;
 ``process_file(path)`` reads a TOML config and writes the output folder.
@@ -148,7 +149,12 @@ def run(
     gnss_velocity: np.ndarray | None = None,
     gnss_source: str = "gnss",
 ) -> ProcessResult:
-    """Runs the forward filter on arrays."""
+    """Runs the filter on arrays: the forward pass and, unless ``[filter] smooth = "off"``,
+    the reverse pass and the smoothed combination ("auto" falls back to the forward
+    solution, with the reason in ``smoothing_note``, when the reverse pass cannot start).
+
+    ``imu`` is (n, 7) as for :func:`gnssins.mechanize`; ``gnss_velocity`` optionally
+    (k, 7): time, vn, ve, vd (m/s), sd north/east/down (m/s)."""
     check_gnss(gnss, gnss_source)
     g = gnss_array(gnss)
     if imu.shape[0] >= 2 and (g[-1, 0] < imu[0, 0] or g[0, 0] > imu[-1, 0]):
