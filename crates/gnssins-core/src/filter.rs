@@ -315,7 +315,9 @@ impl<const N: usize> Pass<'_, N> {
     }
 
     /// Applies the measurement of one event at the current state.
-    fn handle(&mut self, ev: Event, raw_rate: Vector3<f64>, input: &Inputs<'_>, log: &mut Vec<InnovationRecord>) {
+    /// `raw` is the IMU sample being processed, `dt` its interval (for the angular rate a
+    /// velocity update needs).
+    fn handle(&mut self, ev: Event, raw: &ImuSample, dt: f64, input: &Inputs<'_>, log: &mut Vec<InnovationRecord>) {
         let cfg = self.cfg;
         match ev {
             Event::Position(i) => {
@@ -327,7 +329,8 @@ impl<const N: usize> Pass<'_, N> {
                 }
             }
             Event::Velocity(i) => {
-                let m = gnss_velocity::linearize::<N>(&self.state, &cfg.lever_arm_b, &raw_rate, &input.gnss_vel[i]);
+                let rate = self.corr.apply(raw, dt).dtheta_b / dt;
+                let m = gnss_velocity::linearize::<N>(&self.state, &cfg.lever_arm_b, &rate, &input.gnss_vel[i]);
                 self.update(&m, cfg.gate, MeasurementKind::GnssVelocity, log);
             }
             Event::Zero(first) => {
@@ -591,7 +594,6 @@ fn run<const N: usize>(
                 let raw = imu[k];
                 let t_prev = imu[k - 1].time;
                 let dt = raw.time - t_prev;
-                let rate = pass.corr.apply(&raw, dt).dtheta_b / dt;
                 let mut t_done = t_prev;
                 while next_event < events.len() && events[next_event].0 <= raw.time {
                     let (t_ev, ev) = events[next_event];
@@ -602,7 +604,7 @@ fn run<const N: usize>(
                         t_done = t_ev;
                     }
                     pass.propagate();
-                    pass.handle(ev, rate, input, &mut out.innovations);
+                    pass.handle(ev, &raw, dt, input, &mut out.innovations);
                 }
                 if raw.time - t_done > MIN_PIECE_S {
                     let p = pass
@@ -626,7 +628,6 @@ fn run<const N: usize>(
                 let raw = imu[k];
                 let t_prev = imu[k - 1].time;
                 let dt = raw.time - t_prev;
-                let rate = pass.corr.apply(&raw, dt).dtheta_b / dt;
                 pass.prev = pass.corr.apply(&imu[k - 1], sample_dt(k - 1));
                 let mut t_done = raw.time;
                 while next_event > 0 && events[next_event - 1].0 > t_prev {
@@ -638,7 +639,7 @@ fn run<const N: usize>(
                         t_done = t_ev;
                     }
                     pass.propagate();
-                    pass.handle(ev, rate, input, &mut out.innovations);
+                    pass.handle(ev, &raw, dt, input, &mut out.innovations);
                 }
                 if t_done - t_prev > MIN_PIECE_S {
                     let p = pass
