@@ -314,6 +314,19 @@ impl<const N: usize> Pass<'_, N> {
         }
     }
 
+    /// Compensates and mechanizes the part `(start, end]` of the raw sample `raw` (interval
+    /// `dt`), its increments shared in proportion to time.
+    fn advance_part(&mut self, raw: &ImuSample, dt: f64, start: f64, end: f64) {
+        let share = (end - start) / dt;
+        let part = ImuSample {
+            time: end,
+            dtheta_b: raw.dtheta_b * share,
+            dv_b: raw.dv_b * share,
+        };
+        let compensated = self.corr.apply(&part, end - start);
+        self.advance(start, compensated);
+    }
+
     /// Applies the measurement of one event at the current state.
     /// `raw` is the IMU sample being processed, `dt` its interval (for the angular rate a
     /// velocity update needs).
@@ -581,11 +594,6 @@ fn run<const N: usize>(
         covariance: Vec::new(),
     };
     pass.record_p();
-    let piece = |raw: &ImuSample, end: f64, len: f64, dt: f64| ImuSample {
-        time: end,
-        dtheta_b: raw.dtheta_b * (len / dt),
-        dv_b: raw.dv_b * (len / dt),
-    };
     out.epochs.push(pass.epoch());
     match direction {
         Direction::Forward => {
@@ -599,18 +607,14 @@ fn run<const N: usize>(
                     let (t_ev, ev) = events[next_event];
                     next_event += 1;
                     if t_ev - t_done > MIN_PIECE_S {
-                        let p = pass.corr.apply(&piece(&raw, t_ev, t_ev - t_done, dt), t_ev - t_done);
-                        pass.advance(t_done, p);
+                        pass.advance_part(&raw, dt, t_done, t_ev);
                         t_done = t_ev;
                     }
                     pass.propagate();
                     pass.handle(ev, &raw, dt, input, &mut out.innovations);
                 }
                 if raw.time - t_done > MIN_PIECE_S {
-                    let p = pass
-                        .corr
-                        .apply(&piece(&raw, raw.time, raw.time - t_done, dt), raw.time - t_done);
-                    pass.advance(t_done, p);
+                    pass.advance_part(&raw, dt, t_done, raw.time);
                 }
                 // An event within MIN_PIECE_S of the epoch leaves no piece: pin the epoch.
                 pass.state.time = raw.time;
@@ -634,18 +638,14 @@ fn run<const N: usize>(
                     let (t_ev, ev) = events[next_event - 1];
                     next_event -= 1;
                     if t_done - t_ev > MIN_PIECE_S {
-                        let p = pass.corr.apply(&piece(&raw, t_done, t_done - t_ev, dt), t_done - t_ev);
-                        pass.advance(t_ev, p);
+                        pass.advance_part(&raw, dt, t_ev, t_done);
                         t_done = t_ev;
                     }
                     pass.propagate();
                     pass.handle(ev, &raw, dt, input, &mut out.innovations);
                 }
                 if t_done - t_prev > MIN_PIECE_S {
-                    let p = pass
-                        .corr
-                        .apply(&piece(&raw, t_done, t_done - t_prev, dt), t_done - t_prev);
-                    pass.advance(t_prev, p);
+                    pass.advance_part(&raw, dt, t_prev, t_done);
                 }
                 pass.state.time = t_prev;
                 if pass.cov.dt >= cfg.covariance_interval_s * (1.0 - 1e-9) {

@@ -100,13 +100,7 @@ pub fn process(
 ) -> Result<ProcessOutput, CoreError> {
     let backward = direction == Direction::Backward;
     validate_gnss(gnss)?;
-    if imu.len() < 2 {
-        return Err(CoreError::TooShort {
-            name: "imu",
-            min: 2,
-            found: imu.len(),
-        });
-    }
+    crate::imu::check_record(imu)?;
     let (t0, t1) = (imu[0].time, imu[imu.len() - 1].time);
     let inside: Vec<GnssPosition> = gnss.iter().copied().filter(|g| g.time >= t0 && g.time <= t1).collect();
     let vel: Vec<GnssVelocity> = gnss_vel
