@@ -1,5 +1,6 @@
 """Type stubs of the compiled core ``gnssins._core`` (checked by tests/test_stub.py)."""
 
+import os
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,9 @@ def run_filter(
     gnss: npt.NDArray[np.float64],
     gnss_velocity: npt.NDArray[np.float64] | None,
     config: dict[str, Any],
+    sbet: str | os.PathLike[str] | None = None,
+    smrmsg: str | os.PathLike[str] | None = None,
+    smrmsg_interval_s: float = 1.0,
 ) -> dict[str, Any]: ...
 def filter_defaults() -> dict[str, Any]: ...
 def radii(

@@ -11,12 +11,15 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from gnssins.errors import FileFormatError
 from gnssins.units import DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MPS_PER_SQRT_H, PPM
 
+#: Highest rate of the CSV products with ``[output] decimation = "auto"`` (Hz).
+AUTO_OUTPUT_RATE_HZ = 100.0
 #: Largest plausible lever arm component (m): beyond it the value is a unit mistake.
 MAX_LEVER_ARM_M = 50.0
 #: The IMU error blocks the filter knows, in their order in the state vector.
@@ -122,10 +125,32 @@ class AlignmentSection(_Section):
 
 
 class OutputSection(_Section):
-    """Output folder (relative to the config file) and decimation."""
+    """Output folder (relative to the config file), rate of the CSV products, binary
+    products."""
 
     dir: str = "out"
-    decimation: int = Field(1, ge=1)
+    #: Every n-th IMU epoch in the CSV trajectories (and the arrays of the Python API);
+    #: "auto": every epoch up to 100 Hz, decimated to 100 Hz above.
+    decimation: int | Literal["auto"] = "auto"
+    #: trajectory.sbet (every IMU epoch) and trajectory.smrmsg of the final solution.
+    sbet: bool = True
+    smrmsg_interval_s: float = Field(1.0, ge=0.0)
+
+    @field_validator("decimation")
+    @classmethod
+    def _positive(cls, v: int | str) -> int | str:
+        if isinstance(v, int) and v < 1:
+            raise ValueError("must be at least 1 (or 'auto')")
+        return v
+
+    def decimation_for(self, imu_time: np.ndarray) -> int:
+        """The decimation to use for an IMU record with these time stamps."""
+        if self.decimation != "auto":
+            return int(self.decimation)
+        if imu_time.size < 2:
+            return 1
+        rate = 1.0 / float(np.median(np.diff(imu_time)))
+        return max(1, round(rate / AUTO_OUTPUT_RATE_HZ))
 
 
 class ProcessConfig(_Section):
@@ -179,7 +204,8 @@ class ProcessConfig(_Section):
             "alignment": a.mode,
             "attitude_rad": [x * DEG for x in (a.attitude_deg or (0.0, 0.0, 0.0))],
             "attitude_sd_rad": [x * DEG for x in a.attitude_sd_deg],
-            "decimation": self.output.decimation,
+            # "auto" depends on the IMU rate: process.run resolves it.
+            "decimation": self.output.decimation if isinstance(self.output.decimation, int) else 1,
             "smooth": f.smooth != "off",
         }
 

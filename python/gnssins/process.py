@@ -71,6 +71,8 @@ class ProcessResult:
     reverse_alignment: Alignment | None
     gnss_outside: int
     seconds: float
+    #: IMU epochs per output epoch of the arrays.
+    decimation: int
 
     def rejections(self) -> np.ndarray:
         """Rows of ``innovations`` that the gate rejected."""
@@ -148,13 +150,18 @@ def run(
     gnss: GnssPositions,
     gnss_velocity: np.ndarray | None = None,
     gnss_source: str = "gnss",
+    sbet: str | Path | None = None,
+    smrmsg: str | Path | None = None,
 ) -> ProcessResult:
     """Runs the filter on arrays: the forward pass and, unless ``[filter] smooth = "off"``,
     the reverse pass and the smoothed combination ("auto" falls back to the forward
     solution, with the reason in ``smoothing_note``, when the reverse pass cannot start).
 
     ``imu`` is (n, 7) as for :func:`gnssins.mechanize`; ``gnss_velocity`` optionally
-    (k, 7): time, vn, ve, vd (m/s), sd north/east/down (m/s)."""
+    (k, 7): time, vn, ve, vd (m/s), sd north/east/down (m/s). The arrays of the result
+    are at the ``[output] decimation``; with ``sbet`` / ``smrmsg`` the final solution is
+    also written there at every IMU epoch / every ``smrmsg_interval_s`` while the filter
+    runs (:mod:`gnssins.io.sbet`)."""
     check_gnss(gnss, gnss_source)
     g = gnss_array(gnss)
     if imu.shape[0] >= 2 and (g[-1, 0] < imu[0, 0] or g[0, 0] > imu[-1, 0]):
@@ -167,17 +174,21 @@ def run(
     except ValueError as e:
         raise InputError(str(e)) from None
     imu_c = np.ascontiguousarray(imu, dtype=float)
+    if imu_c.ndim == 2 and imu_c.shape[0] >= 2:
+        core_cfg["decimation"] = config.output.decimation_for(imu_c[:, 0])
     vel_c = None if gnss_velocity is None else np.ascontiguousarray(gnss_velocity, dtype=float)
+    binary = {"sbet": sbet, "smrmsg": smrmsg, "smrmsg_interval_s": config.output.smrmsg_interval_s}
     t0 = time.perf_counter()
     note = None
     try:
-        d = _core.run_filter(imu_c, g, vel_c, core_cfg)
+        d = _core.run_filter(imu_c, g, vel_c, core_cfg, **binary)
     except InputError as e:
         if config.filter.smooth != "auto" or not core_cfg["smooth"]:
             raise
-        # The reverse pass could not start (e.g. no rest at the end): forward only.
+        # The reverse pass could not start (e.g. no rest at the end): forward only. Both
+        # passes are prepared before either runs, so this costs no filter time.
         note = f"smoothing skipped: {e}"
-        d = _core.run_filter(imu_c, g, vel_c, {**core_cfg, "smooth": False})
+        d = _core.run_filter(imu_c, g, vel_c, {**core_cfg, "smooth": False}, **binary)
     seconds = time.perf_counter() - t0
     fwd, rev, smo = d["forward"], d["reverse"], d["smoothed"]
     final = smo if smo is not None else fwd
@@ -196,50 +207,57 @@ def run(
         reverse_alignment=None if rev is None else _alignment(rev),
         gnss_outside=int(fwd["gnss_outside"]),
         seconds=seconds,
+        decimation=int(core_cfg["decimation"]),
     )
 
 
 def write_products(result: ProcessResult, config: ProcessConfig, out_dir: str | Path) -> list[Path]:
+    """Writes the CSV and JSON products of a run into ``out_dir``, all or nothing (see
+    :func:`write_products_into`)."""
+    with atomic_dir(out_dir) as tmp:
+        write_products_into(result, config, tmp)
+        names = sorted(p.name for p in tmp.iterdir())
+    return [Path(out_dir) / n for n in names]
+
+
+def write_products_into(result: ProcessResult, config: ProcessConfig, folder: Path) -> None:
     """Writes ``trajectory.csv`` (the final solution: smoothed when smoothing ran),
     ``forward.csv``, ``reverse.csv`` and ``separation.csv`` (when the reverse pass ran),
     ``imu_errors.csv``, ``innovations.csv``, ``rejections.csv``, ``summary.json`` and
-    ``config.resolved.toml`` — all or nothing."""
-    with atomic_dir(out_dir) as tmp:
-        write_trajectory_csv(tmp / "trajectory.csv", result.trajectory)
-        write_trajectory_csv(tmp / "forward.csv", result.forward)
-        if result.reverse is not None:
-            write_trajectory_csv(tmp / "reverse.csv", result.reverse)
-            sep = result.separation()
-            assert sep is not None
-            with atomic_file(tmp / "separation.csv") as t:
-                np.savetxt(
-                    t,
-                    np.column_stack([result.forward.time, sep]),
-                    delimiter=",",
-                    comments="",
-                    header="time_s," + ",".join(COMPONENTS),
-                    fmt="%.6f",
-                )
-        e = result.imu_errors
-        table = np.column_stack(
-            [result.trajectory.time, e[:, 0:3] / MICRO_G, e[:, 3:6] / DEG_PER_H, e[:, 6:12] * 1e6]
-        )
-        header = (
-            "time_s,accel_bias_x_micro_g,accel_bias_y_micro_g,accel_bias_z_micro_g,"
-            "gyro_drift_x_deg_per_h,gyro_drift_y_deg_per_h,gyro_drift_z_deg_per_h,"
-            "accel_scale_x_ppm,accel_scale_y_ppm,accel_scale_z_ppm,"
-            "gyro_scale_x_ppm,gyro_scale_y_ppm,gyro_scale_z_ppm"
-        )
-        with atomic_file(tmp / "imu_errors.csv") as t:
-            np.savetxt(t, table, delimiter=",", header=header, comments="", fmt="%.6f")
-        _write_innovations(tmp / "innovations.csv", result.innovations)
-        _write_innovations(tmp / "rejections.csv", result.rejections())
-        with atomic_file(tmp / "summary.json") as t:
-            t.write_text(json.dumps(summary(result), indent=2) + "\n", encoding="utf-8")
-        with atomic_file(tmp / "config.resolved.toml") as t:
-            t.write_text(config.to_toml(), encoding="utf-8")
-        names = sorted(p.name for p in tmp.iterdir())
-    return [Path(out_dir) / n for n in names]
+    ``config.resolved.toml`` into ``folder`` (the temporary folder of an output)."""
+    write_trajectory_csv(folder / "trajectory.csv", result.trajectory)
+    write_trajectory_csv(folder / "forward.csv", result.forward)
+    if result.reverse is not None:
+        write_trajectory_csv(folder / "reverse.csv", result.reverse)
+        sep = result.separation()
+        assert sep is not None
+        with atomic_file(folder / "separation.csv") as t:
+            np.savetxt(
+                t,
+                np.column_stack([result.forward.time, sep]),
+                delimiter=",",
+                comments="",
+                header="time_s," + ",".join(COMPONENTS),
+                fmt="%.6f",
+            )
+    e = result.imu_errors
+    table = np.column_stack(
+        [result.trajectory.time, e[:, 0:3] / MICRO_G, e[:, 3:6] / DEG_PER_H, e[:, 6:12] * 1e6]
+    )
+    header = (
+        "time_s,accel_bias_x_micro_g,accel_bias_y_micro_g,accel_bias_z_micro_g,"
+        "gyro_drift_x_deg_per_h,gyro_drift_y_deg_per_h,gyro_drift_z_deg_per_h,"
+        "accel_scale_x_ppm,accel_scale_y_ppm,accel_scale_z_ppm,"
+        "gyro_scale_x_ppm,gyro_scale_y_ppm,gyro_scale_z_ppm"
+    )
+    with atomic_file(folder / "imu_errors.csv") as t:
+        np.savetxt(t, table, delimiter=",", header=header, comments="", fmt="%.6f")
+    _write_innovations(folder / "innovations.csv", result.innovations)
+    _write_innovations(folder / "rejections.csv", result.rejections())
+    with atomic_file(folder / "summary.json") as t:
+        t.write_text(json.dumps(summary(result), indent=2) + "\n", encoding="utf-8")
+    with atomic_file(folder / "config.resolved.toml") as t:
+        t.write_text(config.to_toml(), encoding="utf-8")
 
 
 def _write_innovations(path: Path, rows: np.ndarray) -> None:
@@ -265,6 +283,7 @@ def summary(result: ProcessResult) -> dict[str, Any]:
         "smoothing_note": result.smoothing_note,
         "states": result.state_names,
         "filter_seconds": result.seconds,
+        "output_decimation": result.decimation,
         "gnss_epochs_outside_imu": result.gnss_outside,
         "static_intervals_s": result.static_intervals.tolist(),
         "measurements": {
@@ -344,7 +363,12 @@ def process_file(
     imu = read_imu(imu_path)
     gnss = read_gnss(gnss_path, cfg.input.gnss_format)
     vel = read_gnss_velocity(base / cfg.input.gnss_velocity) if cfg.input.gnss_velocity else None
-    result = run(cfg, imu, gnss, vel, gnss_source=str(gnss_path))
     out = Path(out_dir) if out_dir is not None else base / cfg.output.dir
-    files = write_products(result, cfg, out)
-    return result, files
+    with atomic_dir(out) as tmp:
+        binary = {}
+        if cfg.output.sbet:
+            binary = {"sbet": tmp / "trajectory.sbet", "smrmsg": tmp / "trajectory.smrmsg"}
+        result = run(cfg, imu, gnss, vel, gnss_source=str(gnss_path), **binary)
+        write_products_into(result, cfg, tmp)
+        names = sorted(p.name for p in tmp.iterdir())
+    return result, [out / n for n in names]

@@ -171,24 +171,38 @@ fn bench_filter(
         }
         out.push((decimation, best));
         use gnssins_core::mechanization::Direction;
-        use gnssins_core::pipeline::process;
-        let mut pr = pc.clone();
-        pr.filter.record_covariance = true;
+        use gnssins_core::pipeline::{process, process_smoothed};
         let t = Instant::now();
-        let f = process(Direction::Forward, &layout, &pr, black_box(imu), &epochs, &[]).expect("forward");
-        let t_f = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let b = process(Direction::Backward, &layout, &pr, black_box(imu), &epochs, &[]).expect("reverse");
+        let b = process(Direction::Backward, &layout, &pc, black_box(imu), &epochs, &[]).expect("reverse");
         let t_b = t.elapsed().as_secs_f64();
+        black_box(&b);
+        // The smoothed solution at every epoch into SBET records (not written to disk here).
+        let mut sink = RecordSum::default();
         let t = Instant::now();
-        let s = gnssins_core::smoother::combine(&layout, &f.filter, &b.filter).expect("combine");
-        let t_c = t.elapsed().as_secs_f64();
+        let s = process_smoothed(&layout, &pc, black_box(imu), &epochs, &[], Some(&mut sink)).expect("smoothed");
+        let t_s = t.elapsed().as_secs_f64();
         println!(
-            "forward + reverse + smoothing, output every {decimation:>2}: {:.2} s = {t_f:.2} + {t_b:.2} + {t_c:.2} s ({} epochs, {} covariance records)",
-            t_f + t_b + t_c,
-            s.len(),
-            f.filter.covariance_times.len() + b.filter.covariance_times.len()
+            "reverse pass alone, output every {decimation:>2}: {t_b:.2} s; forward + reverse + smoothing with \
+             every epoch as an SBET record: {t_s:.2} s ({} records, {} output epochs)",
+            sink.records,
+            s.smoothed.len(),
         );
     }
     out
+}
+
+/// Turns every smoothed epoch into its SBET record, as the file writer would.
+#[derive(Default)]
+struct RecordSum {
+    records: usize,
+    sum: f64,
+}
+
+impl gnssins_core::filter::SolutionSink for RecordSum {
+    fn sample(&mut self, s: &gnssins_core::filter::SolutionSample<'_>) -> Result<(), gnssins_core::CoreError> {
+        let r = gnssins_core::sbet::sbet_record(s);
+        self.sum += black_box(r)[1];
+        self.records += 1;
+        Ok(())
+    }
 }

@@ -63,4 +63,7 @@ pub enum CoreError {
         /// Why it is refused.
         reason: String,
     },
+    /// Writing a product failed (reported by the caller's sink).
+    #[error("{0}")]
+    Output(String),
 }

@@ -22,7 +22,7 @@ use crate::kalman::{Kalman, Linearized, UpdateOutcome};
 use crate::measurements::{gnss_position, gnss_velocity, zaru, zupt, GnssPosition, GnssVelocity};
 use crate::mechanization::{compensate, step_backward, step_forward, Direction, NavState};
 use crate::CoreError;
-use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
 /// Largest supported number of error states (9 core + four 3-state blocks).
 pub const MAX_STATES: usize = 21;
@@ -56,8 +56,6 @@ pub struct FilterConfig {
     pub static_intervals: Vec<(f64, f64)>,
     /// Keep every `decimation`-th IMU epoch in the output (and the last).
     pub decimation: usize,
-    /// Keep every change of the covariance (for the smoother).
-    pub record_covariance: bool,
 }
 
 impl FilterConfig {
@@ -76,7 +74,6 @@ impl FilterConfig {
             zaru_sd_radps: 1e-5,
             static_intervals: Vec::new(),
             decimation: 1,
-            record_covariance: false,
         }
     }
 }
@@ -152,28 +149,204 @@ pub struct FilterOutput {
     pub epochs: Vec<Epoch>,
     /// Every measurement epoch, accepted or not.
     pub innovations: Vec<InnovationRecord>,
-    /// With `record_covariance`: the times (in time order) at which the covariance
-    /// changed, and after each the upper triangle of `P` row by row.
-    pub covariance_times: Vec<f64>,
-    /// Upper triangles of `P`, `n_states (n_states + 1) / 2` values each.
-    pub covariance: Vec<f64>,
 }
 
-impl FilterOutput {
-    /// The covariance recorded at index `i`, as a full matrix.
-    pub fn covariance_at<const N: usize>(&self, i: usize) -> nalgebra::SMatrix<f64, N, N> {
-        let len = N * (N + 1) / 2;
-        let v = &self.covariance[i * len..(i + 1) * len];
-        let mut p = nalgebra::SMatrix::<f64, N, N>::zeros();
-        let mut k = 0;
-        for r in 0..N {
-            for c in r..N {
-                p[(r, c)] = v[k];
-                p[(c, r)] = v[k];
-                k += 1;
+/// What a pass shows its [`PassSink`] at an IMU epoch, after everything up to that
+/// epoch (forward) or down to it (backward) has been processed.
+#[derive(Debug, Clone, Copy)]
+pub struct EpochView<'a, const N: usize> {
+    /// Index of the IMU epoch.
+    pub index: usize,
+    /// Navigation state (feedback applied).
+    pub state: &'a NavState,
+    /// IMU error estimates in use.
+    pub correction: &'a ImuCorrection,
+    /// Error covariance.
+    pub p: &'a SMatrix<f64, N, N>,
+    /// Changes whenever `p` (and with it `correction`) changes.
+    pub p_version: u64,
+    /// The raw IMU sample of this epoch (the one ending at it; the first sample for the
+    /// first epoch) and its interval (s).
+    pub sample: &'a ImuSample,
+    /// Interval of `sample` (s).
+    pub dt: f64,
+}
+
+impl<const N: usize> EpochView<'_, N> {
+    /// The compensated specific force and angular rate of the epoch's sample, body frame.
+    pub fn body_rates(&self, correction: &ImuCorrection) -> (Vector3<f64>, Vector3<f64>) {
+        let c = correction.apply(self.sample, self.dt);
+        (c.dv_b / self.dt, c.dtheta_b / self.dt)
+    }
+}
+
+/// Receives the solution of a pass at every IMU epoch, in processing order (increasing
+/// index forward, decreasing backward).
+pub trait PassSink<const N: usize> {
+    /// One epoch.
+    ///
+    /// # Errors
+    /// Whatever the sink cannot do (it ends the pass).
+    fn epoch(&mut self, view: &EpochView<'_, N>) -> Result<(), CoreError>;
+}
+
+/// Standard deviations of the error states and of the Euler angles, computed once per
+/// change of the covariance.
+#[derive(Debug, Clone, Default)]
+pub struct SdCache {
+    key: Option<u64>,
+    sd: [f64; MAX_STATES],
+    sd_euler: Vector3<f64>,
+}
+
+impl SdCache {
+    /// The sigmas of `p` at attitude `q_nb`, recomputed only when `key` changes (between
+    /// covariance changes the attitude moves by at most one propagation interval).
+    pub fn get<const N: usize>(
+        &mut self,
+        key: u64,
+        p: &SMatrix<f64, N, N>,
+        q_nb: &UnitQuaternion<f64>,
+    ) -> (&[f64; MAX_STATES], &Vector3<f64>) {
+        if self.key != Some(key) {
+            self.key = Some(key);
+            self.sd = [f64::NAN; MAX_STATES];
+            for (i, v) in self.sd.iter_mut().enumerate().take(N) {
+                *v = p[(i, i)].max(0.0).sqrt();
             }
+            self.sd_euler = euler_sd(q_nb, &p.fixed_view::<3, 3>(ATT, ATT).into_owned());
         }
-        p
+        (&self.sd, &self.sd_euler)
+    }
+}
+
+/// Keeps every `decimation`-th epoch (counted from the first IMU epoch) and the last, in
+/// time order once [`Decimated::into_epochs`] is called.
+#[derive(Debug, Clone)]
+pub struct Decimated {
+    decimation: usize,
+    last: usize,
+    epochs: Vec<Epoch>,
+    cache: SdCache,
+}
+
+impl Decimated {
+    /// For a record of `n` IMU epochs.
+    pub fn new(n: usize, decimation: usize) -> Self {
+        let decimation = decimation.max(1);
+        Self {
+            decimation,
+            last: n.saturating_sub(1),
+            epochs: Vec::with_capacity(n / decimation + 2),
+            cache: SdCache::default(),
+        }
+    }
+
+    /// Whether epoch `index` is kept.
+    pub fn keeps(&self, index: usize) -> bool {
+        index % self.decimation == 0 || index == self.last
+    }
+
+    /// Keeps `epoch` (at IMU epoch `index`) if it is one of the kept ones.
+    pub fn push(&mut self, index: usize, epoch: Epoch) {
+        if self.keeps(index) {
+            self.epochs.push(epoch);
+        }
+    }
+
+    /// The kept epochs in time order.
+    pub fn into_epochs(mut self) -> Vec<Epoch> {
+        if self.epochs.len() > 1 && self.epochs[0].state.time > self.epochs[1].state.time {
+            self.epochs.reverse();
+        }
+        self.epochs
+    }
+}
+
+impl<const N: usize> PassSink<N> for Decimated {
+    fn epoch(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
+        if self.keeps(v.index) {
+            let (sd, sd_euler) = self.cache.get(v.p_version, v.p, &v.state.q_nb);
+            let e = Epoch {
+                state: *v.state,
+                sd: *sd,
+                sd_euler: *sd_euler,
+                correction: *v.correction,
+            };
+            self.epochs.push(e);
+        }
+        Ok(())
+    }
+}
+
+/// The final solution at one IMU epoch, for products written at the full IMU rate
+/// (SBET and its error file).
+#[derive(Debug, Clone, Copy)]
+pub struct SolutionSample<'a> {
+    /// Index of the IMU epoch.
+    pub index: usize,
+    /// Navigation state.
+    pub state: &'a NavState,
+    /// Compensated specific force of the epoch's IMU sample, body frame (m/s^2).
+    pub specific_force_b: Vector3<f64>,
+    /// Compensated angular rate of the epoch's IMU sample, body frame (rad/s).
+    pub angular_rate_b: Vector3<f64>,
+    /// Standard deviations of the error states (first `n_states` used).
+    pub sd: &'a [f64; MAX_STATES],
+    /// Standard deviations of roll, pitch, heading (rad).
+    pub sd_euler: &'a Vector3<f64>,
+}
+
+/// Receives the final solution at every IMU epoch exactly once: in increasing index
+/// order for a forward solution, in decreasing order for the smoothed one (which the
+/// reverse pass produces).
+pub trait SolutionSink {
+    /// One epoch.
+    ///
+    /// # Errors
+    /// [`CoreError::Output`] when the product cannot be written (ends the run).
+    fn sample(&mut self, s: &SolutionSample<'_>) -> Result<(), CoreError>;
+}
+
+/// A forward solution: the decimated output, and every epoch to a [`SolutionSink`].
+pub struct WithSolution<'s> {
+    /// The decimated output.
+    pub decimated: Decimated,
+    solution: &'s mut dyn SolutionSink,
+    cache: SdCache,
+}
+
+impl<'s> WithSolution<'s> {
+    /// Decimated output as [`Decimated::new`], every epoch to `solution`.
+    pub fn new(n: usize, decimation: usize, solution: &'s mut dyn SolutionSink) -> Self {
+        Self {
+            decimated: Decimated::new(n, decimation),
+            solution,
+            cache: SdCache::default(),
+        }
+    }
+}
+
+impl<const N: usize> PassSink<N> for WithSolution<'_> {
+    fn epoch(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
+        let (sd, sd_euler) = self.cache.get(v.p_version, v.p, &v.state.q_nb);
+        let (f_b, w_b) = v.body_rates(v.correction);
+        self.solution.sample(&SolutionSample {
+            index: v.index,
+            state: v.state,
+            specific_force_b: f_b,
+            angular_rate_b: w_b,
+            sd,
+            sd_euler,
+        })?;
+        let epoch = Epoch {
+            state: *v.state,
+            sd: *sd,
+            sd_euler: *sd_euler,
+            correction: *v.correction,
+        };
+        self.decimated.push(v.index, epoch);
+        Ok(())
     }
 }
 
@@ -279,11 +452,8 @@ struct Pass<'a, const N: usize> {
     zaru_window: Accumulator,
     drift_offset: Option<usize>,
     rejected_run: usize,
-    /// Standard deviations of the current covariance (state and Euler angles), computed
-    /// once per change of `P`: between propagations they are the same for every epoch.
-    sd_cache: Option<([f64; MAX_STATES], Vector3<f64>)>,
-    /// Covariance changes (times, upper triangles), in processing order.
-    p_log: (Vec<f64>, Vec<f64>),
+    /// Counts the changes of `P` (and of `corr`, which changes only with it).
+    p_version: u64,
 }
 
 impl<const N: usize> Pass<'_, N> {
@@ -381,8 +551,7 @@ impl<const N: usize> Pass<'_, N> {
         let (phi, qd) = crate::error_model::discretize(&f, &q, a.dt);
         self.kf.predict(&phi, &qd);
         self.cov = Accumulator::default();
-        self.sd_cache = None;
-        self.record_p();
+        self.p_version += 1;
     }
 
     fn update(
@@ -406,29 +575,9 @@ impl<const N: usize> Pass<'_, N> {
         });
         if o.accepted {
             self.feed_back();
-            self.sd_cache = None;
-            self.record_p();
+            self.p_version += 1;
         }
         o.accepted
-    }
-
-    fn record_p(&mut self) {
-        if !self.cfg.record_covariance {
-            return;
-        }
-        let log = &mut self.p_log;
-        if log.0.last() == Some(&self.state.time) {
-            // Several changes at one time: keep the last.
-            let len = N * (N + 1) / 2;
-            log.1.truncate(log.1.len() - len);
-            log.0.pop();
-        }
-        log.0.push(self.state.time);
-        for r in 0..N {
-            for c in r..N {
-                log.1.push(self.kf.p[(r, c)]);
-            }
-        }
     }
 
     /// Closed loop: corrects the nominal state and the IMU compensation, resets `x`.
@@ -441,28 +590,27 @@ impl<const N: usize> Pass<'_, N> {
         self.older = None;
     }
 
-    fn epoch(&mut self) -> Epoch {
-        let (sd, sd_euler) = *self.sd_cache.get_or_insert_with(|| {
-            let mut sd = [f64::NAN; MAX_STATES];
-            for (i, v) in sd.iter_mut().enumerate().take(N) {
-                *v = self.kf.p[(i, i)].max(0.0).sqrt();
-            }
-            let p_att = self.kf.p.fixed_view::<3, 3>(ATT, ATT).into_owned();
-            (sd, euler_sd(&self.state.q_nb, &p_att))
-        });
-        Epoch {
-            state: self.state,
-            sd,
-            sd_euler,
-            correction: self.corr,
-        }
+    /// Shows the sink IMU epoch `index` (raw sample `sample`, interval `dt`).
+    fn show<S: PassSink<N>>(&self, sink: &mut S, index: usize, sample: &ImuSample, dt: f64) -> Result<(), CoreError> {
+        sink.epoch(&EpochView {
+            index,
+            state: &self.state,
+            correction: &self.corr,
+            p: &self.kf.p,
+            p_version: self.p_version,
+            sample,
+            dt,
+        })
     }
 }
 
-/// The inputs of a pass.
-struct Inputs<'a> {
-    gnss: &'a [GnssPosition],
-    gnss_vel: &'a [GnssVelocity],
+/// The measurement inputs of a pass.
+#[derive(Debug, Clone, Copy)]
+pub struct Inputs<'a> {
+    /// GNSS positions, increasing time.
+    pub gnss: &'a [GnssPosition],
+    /// GNSS velocities, increasing time.
+    pub gnss_vel: &'a [GnssVelocity],
 }
 
 /// Runs the filter over `imu` from `initial`, forward (from the first IMU epoch) or
@@ -484,17 +632,28 @@ pub fn run_pass(
     init_sd: &InitialUncertainty,
 ) -> Result<FilterOutput, CoreError> {
     let input = Inputs { gnss, gnss_vel };
-    match layout.dim() {
-        9 => run::<9>(direction, layout, cfg, imu, &input, initial, init_sd),
-        12 => run::<12>(direction, layout, cfg, imu, &input, initial, init_sd),
-        15 => run::<15>(direction, layout, cfg, imu, &input, initial, init_sd),
-        18 => run::<18>(direction, layout, cfg, imu, &input, initial, init_sd),
-        21 => run::<21>(direction, layout, cfg, imu, &input, initial, init_sd),
-        d => Err(CoreError::InvalidParameter {
-            name: "states",
-            reason: format!("{d} error states are not supported"),
-        }),
-    }
+    with_states!(
+        layout.dim(),
+        decimated_pass(direction, layout, cfg, imu, &input, initial, init_sd)
+    )
+}
+
+fn decimated_pass<const N: usize>(
+    direction: Direction,
+    layout: &StateLayout,
+    cfg: &FilterConfig,
+    imu: &[ImuSample],
+    input: &Inputs<'_>,
+    initial: &NavState,
+    init_sd: &InitialUncertainty,
+) -> Result<FilterOutput, CoreError> {
+    let mut sink = Decimated::new(imu.len(), cfg.decimation);
+    let innovations = run::<N, _>(direction, layout, cfg, imu, input, initial, init_sd, &mut sink)?;
+    Ok(FilterOutput {
+        n_states: N,
+        epochs: sink.into_epochs(),
+        innovations,
+    })
 }
 
 fn check_config(cfg: &FilterConfig) -> Result<(), CoreError> {
@@ -525,7 +684,13 @@ fn check_config(cfg: &FilterConfig) -> Result<(), CoreError> {
     Ok(())
 }
 
-fn run<const N: usize>(
+/// Runs one pass (see [`run_pass`]), showing `sink` every IMU epoch in processing order;
+/// returns the innovation record in time order.
+///
+/// # Errors
+/// As [`run_pass`], and whatever the sink refuses.
+#[allow(clippy::too_many_arguments)]
+pub fn run<const N: usize, S: PassSink<N>>(
     direction: Direction,
     layout: &StateLayout,
     cfg: &FilterConfig,
@@ -533,7 +698,8 @@ fn run<const N: usize>(
     input: &Inputs<'_>,
     initial: &NavState,
     init_sd: &InitialUncertainty,
-) -> Result<FilterOutput, CoreError> {
+    sink: &mut S,
+) -> Result<Vec<InnovationRecord>, CoreError> {
     check_config(cfg)?;
     validate_gnss(input.gnss)?;
     crate::imu::check_record(imu)?;
@@ -582,21 +748,13 @@ fn run<const N: usize>(
         zaru_window: Accumulator::default(),
         drift_offset: layout.offset(BlockKind::GyroDrift),
         rejected_run: 0,
-        sd_cache: None,
-        p_log: (Vec::new(), Vec::new()),
+        p_version: 0,
     };
     let events = schedule(cfg, input.gnss, input.gnss_vel, imu[0].time, imu[n - 1].time);
-    let mut out = FilterOutput {
-        n_states: N,
-        epochs: Vec::with_capacity(n / cfg.decimation + 2),
-        innovations: Vec::with_capacity(events.len()),
-        covariance_times: Vec::new(),
-        covariance: Vec::new(),
-    };
-    pass.record_p();
-    out.epochs.push(pass.epoch());
+    let mut innovations = Vec::with_capacity(events.len());
     match direction {
         Direction::Forward => {
+            pass.show(sink, 0, &imu[0], sample_dt(0))?;
             let mut next_event = 0;
             for k in 1..n {
                 let raw = imu[k];
@@ -611,7 +769,7 @@ fn run<const N: usize>(
                         t_done = t_ev;
                     }
                     pass.propagate();
-                    pass.handle(ev, &raw, dt, input, &mut out.innovations);
+                    pass.handle(ev, &raw, dt, input, &mut innovations);
                 }
                 if raw.time - t_done > MIN_PIECE_S {
                     pass.advance_part(&raw, dt, t_done, raw.time);
@@ -621,12 +779,11 @@ fn run<const N: usize>(
                 if pass.cov.dt >= cfg.covariance_interval_s * (1.0 - 1e-9) {
                     pass.propagate();
                 }
-                if k % cfg.decimation == 0 || k == n - 1 {
-                    out.epochs.push(pass.epoch());
-                }
+                pass.show(sink, k, &raw, dt)?;
             }
         }
         Direction::Backward => {
+            pass.show(sink, n - 1, &imu[n - 1], sample_dt(n - 1))?;
             let mut next_event = events.len();
             for k in (1..n).rev() {
                 let raw = imu[k];
@@ -642,7 +799,7 @@ fn run<const N: usize>(
                         t_done = t_ev;
                     }
                     pass.propagate();
-                    pass.handle(ev, &raw, dt, input, &mut out.innovations);
+                    pass.handle(ev, &raw, dt, input, &mut innovations);
                 }
                 if t_done - t_prev > MIN_PIECE_S {
                     pass.advance_part(&raw, dt, t_prev, t_done);
@@ -651,23 +808,10 @@ fn run<const N: usize>(
                 if pass.cov.dt >= cfg.covariance_interval_s * (1.0 - 1e-9) {
                     pass.propagate();
                 }
-                if (k - 1) % cfg.decimation == 0 {
-                    out.epochs.push(pass.epoch());
-                }
+                pass.show(sink, k - 1, &imu[k - 1], sample_dt(k - 1))?;
             }
-            out.epochs.reverse();
-            out.innovations.reverse();
-            // Covariance changes back into time order.
-            let len = N * (N + 1) / 2;
-            let (t, v) = &mut pass.p_log;
-            t.reverse();
-            let mut rev = Vec::with_capacity(v.len());
-            for chunk in v.chunks_exact(len).rev() {
-                rev.extend_from_slice(chunk);
-            }
-            *v = rev;
+            innovations.reverse();
         }
     }
-    (out.covariance_times, out.covariance) = std::mem::take(&mut pass.p_log);
-    Ok(out)
+    Ok(innovations)
 }

@@ -18,6 +18,24 @@
 // Range checks are written `!(x > 0.0)` on purpose: unlike `x <= 0.0` they also refuse NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+/// Calls `f::<N>(args)` with the const `N` equal to the run-time number of error states
+/// `dim` (9, 12, 15, 18 or 21), or returns the error for any other number.
+macro_rules! with_states {
+    ($dim:expr, $f:ident($($arg:expr),* $(,)?)) => {
+        match $dim {
+            9 => $f::<9>($($arg),*),
+            12 => $f::<12>($($arg),*),
+            15 => $f::<15>($($arg),*),
+            18 => $f::<18>($($arg),*),
+            21 => $f::<21>($($arg),*),
+            d => Err($crate::CoreError::InvalidParameter {
+                name: "states",
+                reason: format!("{d} error states are not supported"),
+            }),
+        }
+    };
+}
+
 pub mod alignment;
 pub mod attitude;
 pub mod blocks;
@@ -30,6 +48,7 @@ pub mod kalman;
 pub mod measurements;
 pub mod mechanization;
 pub mod pipeline;
+pub mod sbet;
 pub mod sim;
 pub mod smoother;
 

@@ -5,11 +5,15 @@ use crate::alignment::{coarse_align, detect_static, AlignmentSensor, CoarseAlign
 use crate::attitude::{dcm_from_quat, quat_from_euler};
 use crate::earth::{c_en, ecef_to_geodetic, geodetic_to_ecef, radii};
 use crate::error_model::StateLayout;
-use crate::filter::{run_pass, validate_gnss, Epoch, FilterConfig, FilterOutput, InitialUncertainty};
+use crate::filter::{
+    run, validate_gnss, Decimated, Epoch, FilterConfig, FilterOutput, InitialUncertainty, Inputs, SolutionSink,
+    WithSolution,
+};
 use crate::imu::ImuSample;
 use crate::measurements::{GnssPosition, GnssVelocity};
 use crate::mechanization::Direction;
 use crate::mechanization::NavState;
+use crate::smoother::{Combiner, ForwardStore};
 use crate::CoreError;
 use nalgebra::Vector3;
 
@@ -98,6 +102,117 @@ pub fn process(
     gnss: &[GnssPosition],
     gnss_vel: &[GnssVelocity],
 ) -> Result<ProcessOutput, CoreError> {
+    let p = prepare(direction, layout, cfg, imu, gnss, gnss_vel)?;
+    with_states!(layout.dim(), decimated(layout, imu, p))
+}
+
+/// The forward run of [`process_forward`], also handing every epoch to `solution`.
+pub fn process_forward_with(
+    layout: &StateLayout,
+    cfg: &ProcessConfig,
+    imu: &[ImuSample],
+    gnss: &[GnssPosition],
+    gnss_vel: &[GnssVelocity],
+    solution: &mut dyn SolutionSink,
+) -> Result<ProcessOutput, CoreError> {
+    let p = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel)?;
+    with_states!(layout.dim(), forward_with(layout, imu, p, solution))
+}
+
+fn decimated<const N: usize>(layout: &StateLayout, imu: &[ImuSample], p: Prepared) -> Result<ProcessOutput, CoreError> {
+    let mut sink = Decimated::new(imu.len(), p.fcfg.decimation);
+    let innovations = p.run::<N, _>(layout, imu, &mut sink)?;
+    Ok(p.finish(N, sink.into_epochs(), innovations))
+}
+
+fn forward_with<const N: usize>(
+    layout: &StateLayout,
+    imu: &[ImuSample],
+    p: Prepared,
+    solution: &mut dyn SolutionSink,
+) -> Result<ProcessOutput, CoreError> {
+    let mut sink = WithSolution::new(imu.len(), p.fcfg.decimation, solution);
+    let innovations = p.run::<N, _>(layout, imu, &mut sink)?;
+    Ok(p.finish(N, sink.decimated.into_epochs(), innovations))
+}
+
+/// Everything a pass needs, worked out before it runs.
+struct Prepared {
+    direction: Direction,
+    inside: Vec<GnssPosition>,
+    vel: Vec<GnssVelocity>,
+    intervals: Vec<(f64, f64)>,
+    initial: NavState,
+    init_sd: InitialUncertainty,
+    coarse: Option<CoarseAlignment>,
+    /// The rest the pass starts in (for the refined alignment).
+    rest: Option<(f64, f64)>,
+    fcfg: FilterConfig,
+    gnss_outside: usize,
+}
+
+impl Prepared {
+    fn run<const N: usize, S: crate::filter::PassSink<N>>(
+        &self,
+        layout: &StateLayout,
+        imu: &[ImuSample],
+        sink: &mut S,
+    ) -> Result<Vec<crate::filter::InnovationRecord>, CoreError> {
+        let input = Inputs {
+            gnss: &self.inside,
+            gnss_vel: &self.vel,
+        };
+        run::<N, S>(
+            self.direction,
+            layout,
+            &self.fcfg,
+            imu,
+            &input,
+            &self.initial,
+            &self.init_sd,
+            sink,
+        )
+    }
+
+    fn finish(
+        self,
+        n_states: usize,
+        epochs: Vec<Epoch>,
+        innovations: Vec<crate::filter::InnovationRecord>,
+    ) -> ProcessOutput {
+        // The refined alignment: the solution where the starting rest ends.
+        let aligned = self.rest.and_then(|(a, b)| {
+            if self.direction == Direction::Backward {
+                let i = epochs.partition_point(|e| e.state.time < a);
+                epochs.get(i).copied()
+            } else {
+                let i = epochs.partition_point(|e| e.state.time <= b);
+                i.checked_sub(1).map(|i| epochs[i])
+            }
+        });
+        ProcessOutput {
+            filter: FilterOutput {
+                n_states,
+                epochs,
+                innovations,
+            },
+            static_intervals: self.intervals,
+            coarse: self.coarse,
+            aligned,
+            initial: self.initial,
+            gnss_outside: self.gnss_outside,
+        }
+    }
+}
+
+fn prepare(
+    direction: Direction,
+    layout: &StateLayout,
+    cfg: &ProcessConfig,
+    imu: &[ImuSample],
+    gnss: &[GnssPosition],
+    gnss_vel: &[GnssVelocity],
+) -> Result<Prepared, CoreError> {
     let backward = direction == Direction::Backward;
     validate_gnss(gnss)?;
     crate::imu::check_record(imu)?;
@@ -240,27 +355,18 @@ pub fn process(
     };
     let mut fcfg = cfg.filter.clone();
     fcfg.static_intervals = intervals.clone();
-    let out = run_pass(direction, layout, &fcfg, imu, &inside, &vel, &initial, &init_sd)?;
-    // The refined alignment: the solution where the starting rest ends.
-    let aligned = match (at_rest, start_rest(cfg.detector.map(|d| d.window_s).unwrap_or(1.0))) {
-        (true, Some((a, b))) => {
-            if backward {
-                let i = out.epochs.partition_point(|e| e.state.time < a);
-                out.epochs.get(i).copied()
-            } else {
-                let i = out.epochs.partition_point(|e| e.state.time <= b);
-                i.checked_sub(1).map(|i| out.epochs[i])
-            }
-        }
-        _ => None,
-    };
-    Ok(ProcessOutput {
-        filter: out,
-        static_intervals: intervals,
-        coarse,
-        aligned,
-        initial,
+    let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
+    Ok(Prepared {
+        direction,
+        rest: if at_rest { start_rest(window) } else { None },
         gnss_outside: gnss.len() - inside.len(),
+        inside,
+        vel,
+        intervals,
+        initial,
+        init_sd,
+        coarse,
+        fcfg,
     })
 }
 
@@ -275,22 +381,47 @@ pub struct SmoothedOutput {
     pub smoothed: Vec<Epoch>,
 }
 
-/// Runs both passes and combines them ([`crate::smoother`]).
+/// Runs both passes and combines them ([`crate::smoother`]); the smoothed solution at
+/// every IMU epoch also goes to `solution`, when given. Both passes are prepared (static
+/// periods, alignments) before either runs, so a record without a final rest is refused
+/// at once.
 pub fn process_smoothed(
     layout: &StateLayout,
     cfg: &ProcessConfig,
     imu: &[ImuSample],
     gnss: &[GnssPosition],
     gnss_vel: &[GnssVelocity],
+    solution: Option<&mut dyn SolutionSink>,
 ) -> Result<SmoothedOutput, CoreError> {
-    let mut c = cfg.clone();
-    c.filter.record_covariance = true;
-    let forward = process(Direction::Forward, layout, &c, imu, gnss, gnss_vel)?;
-    let reverse = process(Direction::Backward, layout, &c, imu, gnss, gnss_vel)?;
-    let smoothed = crate::smoother::combine(layout, &forward.filter, &reverse.filter)?;
+    let pf = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel)?;
+    let pb = prepare(Direction::Backward, layout, cfg, imu, gnss, gnss_vel)?;
+    with_states!(layout.dim(), smoothed(layout, imu, pf, pb, solution))
+}
+
+fn smoothed<const N: usize>(
+    layout: &StateLayout,
+    imu: &[ImuSample],
+    pf: Prepared,
+    pb: Prepared,
+    solution: Option<&mut dyn SolutionSink>,
+) -> Result<SmoothedOutput, CoreError> {
+    let n = imu.len();
+    let mut store = ForwardStore::<N>::new(n, pf.fcfg.decimation);
+    let inn_f = pf.run::<N, _>(layout, imu, &mut store)?;
+    let mut comb = Combiner::<N>::new(layout, &store, n, pb.fcfg.decimation, solution)?;
+    let inn_b = pb.run::<N, _>(layout, imu, &mut comb)?;
+    if !comb.is_complete() {
+        return Err(CoreError::InvalidParameter {
+            name: "smoother",
+            reason: "the reverse pass did not cover the record".into(),
+        });
+    }
+    let Combiner { reverse, smoothed, .. } = comb;
+    let (reverse, smoothed) = (reverse.into_epochs(), smoothed.into_epochs());
+    let forward = pf.finish(N, store.output.into_epochs(), inn_f);
     Ok(SmoothedOutput {
         forward,
-        reverse,
+        reverse: pb.finish(N, reverse, inn_b),
         smoothed,
     })
 }

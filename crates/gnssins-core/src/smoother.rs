@@ -11,9 +11,14 @@
 //! and `x_f - x_b` is known without the truth: it is the difference of the two estimates
 //! in error-state coordinates, `[est_f - est_b (position, velocity, attitude), b_b - b_f
 //! (IMU errors)]`. The smoothed estimate is the forward one corrected by `K (x_f - x_b)`,
-//! exactly like a filter feedback. `P_f` and `P_b` are the covariances of the last change
-//! before (forward) and after (reverse) the epoch; `K` is recomputed whenever one of them
-//! changes.
+//! exactly like a filter feedback. `P_f` and `P_b` are the covariances the two passes carry
+//! at the epoch; `K` is recomputed whenever one of them changes.
+//!
+//! Memory: the forward pass ([`ForwardStore`]) keeps its navigation state at every IMU
+//! epoch and its covariance (upper triangle) and IMU error estimates once per change;
+//! the reverse pass then combines epoch by epoch as it goes ([`Combiner`]), so neither
+//! the reverse nor the smoothed solution is ever held at the full rate — the smoothed
+//! one streams to a [`SolutionSink`] (the SBET writer) and is kept only decimated.
 //!
 //! The forward-minus-reverse separation has the covariance `P_f + P_b`, and
 //! `P_s = P_f P_b / (P_f + P_b) <= (P_f + P_b) / 4` for every scalar component, with
@@ -22,7 +27,8 @@
 
 use crate::blocks::ImuCorrection;
 use crate::error_model::{correct_nav, nav_error, BlockKind, StateLayout, ATT};
-use crate::filter::{euler_sd, Epoch, FilterOutput, MAX_STATES};
+use crate::filter::{euler_sd, Decimated, Epoch, EpochView, PassSink, SolutionSample, SolutionSink, MAX_STATES};
+use crate::mechanization::NavState;
 use crate::CoreError;
 use nalgebra::{SMatrix, SVector, Vector3};
 
@@ -35,120 +41,245 @@ fn correction_field(c: &ImuCorrection, kind: BlockKind) -> Vector3<f64> {
     }
 }
 
-/// Combines a forward and a reverse pass (same layout, same output epochs, covariance
-/// recorded) into the smoothed solution at every output epoch.
-///
-/// # Errors
-/// [`CoreError::InvalidParameter`] when the passes do not fit together.
-pub fn combine(layout: &StateLayout, fwd: &FilterOutput, bwd: &FilterOutput) -> Result<Vec<Epoch>, CoreError> {
-    match layout.dim() {
-        9 => combine_n::<9>(layout, fwd, bwd),
-        12 => combine_n::<12>(layout, fwd, bwd),
-        15 => combine_n::<15>(layout, fwd, bwd),
-        18 => combine_n::<18>(layout, fwd, bwd),
-        21 => combine_n::<21>(layout, fwd, bwd),
-        d => Err(CoreError::InvalidParameter {
-            name: "states",
-            reason: format!("{d} error states are not supported"),
-        }),
+/// The forward pass as the smoother needs it: the navigation state at every IMU epoch,
+/// and per change of the covariance its upper triangle and the IMU error estimates.
+#[derive(Debug, Clone)]
+pub struct ForwardStore<const N: usize> {
+    states: Vec<NavState>,
+    /// Per epoch: index of the covariance (and correction) it carries.
+    cov_index: Vec<u32>,
+    /// Upper triangles of `P`, row by row, `N (N + 1) / 2` values each.
+    covariances: Vec<f64>,
+    corrections: Vec<ImuCorrection>,
+    last_version: Option<u64>,
+    /// The forward solution, decimated.
+    pub output: Decimated,
+}
+
+impl<const N: usize> ForwardStore<N> {
+    const TRIANGLE: usize = N * (N + 1) / 2;
+
+    /// For a record of `n` IMU epochs; `output` keeps every `decimation`-th.
+    pub fn new(n: usize, decimation: usize) -> Self {
+        Self {
+            states: Vec::with_capacity(n),
+            cov_index: Vec::with_capacity(n),
+            covariances: Vec::new(),
+            corrections: Vec::new(),
+            last_version: None,
+            output: Decimated::new(n, decimation),
+        }
+    }
+
+    /// Number of epochs stored.
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+
+    /// Whether no epoch is stored.
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+
+    /// Number of distinct covariances stored.
+    pub fn covariance_count(&self) -> usize {
+        self.corrections.len()
+    }
+
+    fn covariance(&self, i: usize) -> SMatrix<f64, N, N> {
+        let v = &self.covariances[i * Self::TRIANGLE..(i + 1) * Self::TRIANGLE];
+        let mut p = SMatrix::<f64, N, N>::zeros();
+        let mut k = 0;
+        for r in 0..N {
+            for c in r..N {
+                p[(r, c)] = v[k];
+                p[(c, r)] = v[k];
+                k += 1;
+            }
+        }
+        p
+    }
+}
+
+impl<const N: usize> PassSink<N> for ForwardStore<N> {
+    fn epoch(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
+        if v.index != self.states.len() {
+            return Err(CoreError::InvalidParameter {
+                name: "smoother",
+                reason: "the forward store takes the epochs of a forward pass in order".into(),
+            });
+        }
+        if self.last_version != Some(v.p_version) {
+            self.last_version = Some(v.p_version);
+            for r in 0..N {
+                for c in r..N {
+                    self.covariances.push(v.p[(r, c)]);
+                }
+            }
+            self.corrections.push(*v.correction);
+        }
+        let i = u32::try_from(self.corrections.len() - 1).map_err(|_| CoreError::InvalidParameter {
+            name: "smoother",
+            reason: "too many covariance changes for one record".into(),
+        })?;
+        self.states.push(*v.state);
+        self.cov_index.push(i);
+        PassSink::<N>::epoch(&mut self.output, v)
     }
 }
 
 /// The combination's gain and smoothed uncertainty for one pair of covariances.
 struct Gain<const N: usize> {
-    forward_index: usize,
-    reverse_index: usize,
+    forward_index: u32,
+    reverse_version: u64,
     k: SMatrix<f64, N, N>,
     sd: [f64; MAX_STATES],
     /// Euler-angle sigmas at the attitude of the epoch where the gain was computed (at
-    /// most one covariance interval earlier), as the filter's own output does.
+    /// most one covariance interval away), as the filter's own output does.
     sd_euler: Vector3<f64>,
 }
 
-fn combine_n<const N: usize>(
-    layout: &StateLayout,
-    fwd: &FilterOutput,
-    bwd: &FilterOutput,
-) -> Result<Vec<Epoch>, CoreError> {
-    let bad = |reason: &str| {
-        Err(CoreError::InvalidParameter {
-            name: "smoother",
-            reason: reason.into(),
+/// The reverse pass's sink: keeps the reverse solution decimated and combines it with
+/// the [`ForwardStore`] at every epoch into the smoothed solution (kept decimated, and
+/// every epoch to an optional [`SolutionSink`]).
+pub struct Combiner<'a, 's, const N: usize> {
+    layout: &'a StateLayout,
+    forward: &'a ForwardStore<N>,
+    gain: Option<Gain<N>>,
+    /// The reverse solution, decimated.
+    pub reverse: Decimated,
+    /// The smoothed solution, decimated.
+    pub smoothed: Decimated,
+    solution: Option<&'s mut dyn SolutionSink>,
+    /// Index of the next epoch expected (the reverse pass runs from the last down).
+    next: Option<usize>,
+}
+
+impl<'a, 's, const N: usize> Combiner<'a, 's, N> {
+    /// Combines with `forward` (a whole forward pass over the same `n` epochs).
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidParameter`] when the store does not hold `n` epochs or the layout
+    /// has a different size.
+    pub fn new(
+        layout: &'a StateLayout,
+        forward: &'a ForwardStore<N>,
+        n: usize,
+        decimation: usize,
+        solution: Option<&'s mut dyn SolutionSink>,
+    ) -> Result<Self, CoreError> {
+        if forward.len() != n || layout.dim() != N || n == 0 {
+            return Err(CoreError::InvalidParameter {
+                name: "smoother",
+                reason: "the forward pass does not cover the record".into(),
+            });
+        }
+        Ok(Self {
+            layout,
+            forward,
+            gain: None,
+            reverse: Decimated::new(n, decimation),
+            smoothed: Decimated::new(n, decimation),
+            solution,
+            next: Some(n - 1),
         })
-    };
-    if fwd.n_states != N || bwd.n_states != N {
-        return bad("the passes have different state layouts");
     }
-    if fwd.epochs.len() != bwd.epochs.len() {
-        return bad("the passes have different output epochs");
+
+    /// Whether every epoch has been combined.
+    pub fn is_complete(&self) -> bool {
+        self.next.is_none()
     }
-    if fwd.covariance_times.is_empty() || bwd.covariance_times.is_empty() {
-        return bad("the passes did not record their covariance");
-    }
-    let mut out = Vec::with_capacity(fwd.epochs.len());
-    let (mut i_f, mut i_b) = (0usize, 0usize);
-    let mut cached: Option<Gain<N>> = None;
-    for (ef, eb) in fwd.epochs.iter().zip(&bwd.epochs) {
-        let t = ef.state.time;
-        if eb.state.time != t {
-            return bad("the passes have different output epochs");
-        }
-        // Forward: the last covariance change at or before t; reverse: the first at or
-        // after t (the one the reverse pass carried into t).
-        while i_f + 1 < fwd.covariance_times.len() && fwd.covariance_times[i_f + 1] <= t {
-            i_f += 1;
-        }
-        while i_b < bwd.covariance_times.len() - 1 && bwd.covariance_times[i_b] < t {
-            i_b += 1;
-        }
-        if cached
+
+    fn gain(&mut self, i_f: u32, v: &EpochView<'_, N>, fwd_state: &NavState) -> Result<&Gain<N>, CoreError> {
+        let stale = self
+            .gain
             .as_ref()
-            .is_none_or(|c| c.forward_index != i_f || c.reverse_index != i_b)
-        {
-            let p_f = fwd.covariance_at::<N>(i_f);
-            let p_b = bwd.covariance_at::<N>(i_b);
-            let s = p_f + p_b;
+            .is_none_or(|g| g.forward_index != i_f || g.reverse_version != v.p_version);
+        if stale {
+            let p_f = self.forward.covariance(i_f as usize);
+            let s = p_f + v.p;
             let Some(chol) = ((s + s.transpose()) * 0.5).cholesky() else {
-                return bad("forward plus reverse covariance is not positive definite");
+                return Err(CoreError::InvalidParameter {
+                    name: "smoother",
+                    reason: format!(
+                        "forward plus reverse covariance is not positive definite at {} s",
+                        v.state.time
+                    ),
+                });
             };
             // K = P_f S^-1 from S K^T = P_f (both symmetric).
             let k = chol.solve(&p_f).transpose();
             let p_s = p_f - k * p_f;
             let p_s = (p_s + p_s.transpose()) * 0.5;
             let mut sd = [f64::NAN; MAX_STATES];
-            for (i, v) in sd.iter_mut().enumerate().take(N) {
-                *v = p_s[(i, i)].max(0.0).sqrt();
+            for (i, x) in sd.iter_mut().enumerate().take(N) {
+                *x = p_s[(i, i)].max(0.0).sqrt();
             }
             let p_att = p_s.fixed_view::<3, 3>(ATT, ATT).into_owned();
-            cached = Some(Gain {
+            self.gain = Some(Gain {
                 forward_index: i_f,
-                reverse_index: i_b,
+                reverse_version: v.p_version,
                 k,
                 sd,
-                sd_euler: euler_sd(&ef.state.q_nb, &p_att),
+                sd_euler: euler_sd(&fwd_state.q_nb, &p_att),
             });
         }
-        let Some(Gain { k, sd, sd_euler, .. }) = cached.as_ref() else {
-            unreachable!("cache filled above")
-        };
+        Ok(self.gain.as_ref().expect("gain computed above"))
+    }
+}
+
+impl<const N: usize> PassSink<N> for Combiner<'_, '_, N> {
+    fn epoch(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
+        let k = v.index;
+        if self.next != Some(k) {
+            return Err(CoreError::InvalidParameter {
+                name: "smoother",
+                reason: "the combiner takes the epochs of a reverse pass in order".into(),
+            });
+        }
+        self.next = k.checked_sub(1);
+        PassSink::<N>::epoch(&mut self.reverse, v)?;
+        if !self.smoothed.keeps(k) && self.solution.is_none() {
+            return Ok(());
+        }
+        let forward = self.forward;
+        let ef = &forward.states[k];
+        let i_f = forward.cov_index[k];
+        let corr_f = forward.corrections[i_f as usize];
+        let layout = self.layout;
         // x_f - x_b in the filter's error coordinates.
         let mut d = SVector::<f64, N>::zeros();
-        d.fixed_rows_mut::<9>(0).copy_from(&nav_error(&ef.state, &eb.state));
+        d.fixed_rows_mut::<9>(0).copy_from(&nav_error(ef, v.state));
         for (o, b) in layout.blocks() {
-            let diff = correction_field(&eb.correction, b.kind()) - correction_field(&ef.correction, b.kind());
+            let diff = correction_field(v.correction, b.kind()) - correction_field(&corr_f, b.kind());
             d.fixed_rows_mut::<3>(o).copy_from(&diff);
         }
-        let c = k * d;
-        let mut state = ef.state;
+        let (c, sd, sd_euler) = {
+            let g = self.gain(i_f, v, ef)?;
+            (g.k * d, g.sd, g.sd_euler)
+        };
+        let mut state = *ef;
         correct_nav(&mut state, &c.fixed_rows::<9>(0).into_owned());
-        let mut correction = ef.correction;
+        let mut correction = corr_f;
         layout.feed_back_imu(&c, &mut correction);
-        out.push(Epoch {
+        let epoch = Epoch {
             state,
-            sd: *sd,
-            sd_euler: *sd_euler,
+            sd,
+            sd_euler,
             correction,
-        });
+        };
+        if let Some(sink) = self.solution.as_deref_mut() {
+            let (f_b, w_b) = v.body_rates(&correction);
+            sink.sample(&SolutionSample {
+                index: k,
+                state: &epoch.state,
+                specific_force_b: f_b,
+                angular_rate_b: w_b,
+                sd: &epoch.sd,
+                sd_euler: &epoch.sd_euler,
+            })?;
+        }
+        self.smoothed.push(k, epoch);
+        Ok(())
     }
-    Ok(out)
 }

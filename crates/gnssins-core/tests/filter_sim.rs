@@ -321,9 +321,19 @@ fn smoothed_solution_beats_both_passes_and_is_honest() {
     .unwrap();
     let gnss = gnss_of(&sim);
     let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
+    let mut every = Collect::default();
     let t = std::time::Instant::now();
-    let out = gnssins_core::pipeline::process_smoothed(&layout, &cfg, &sim.imu, &gnss, &[]).unwrap();
+    let out = gnssins_core::pipeline::process_smoothed(&layout, &cfg, &sim.imu, &gnss, &[], Some(&mut every)).unwrap();
     println!("both passes and smoothing {:.2} s", t.elapsed().as_secs_f64());
+    // Every epoch reached the solution sink once, from the last down, and the decimated
+    // output holds the same epochs.
+    let n = sim.imu.len();
+    assert_eq!(every.0.len(), n);
+    assert!(every.0.iter().enumerate().all(|(i, (k, _))| *k == n - 1 - i));
+    assert_eq!(out.smoothed.len(), n);
+    for (e, (k, s)) in out.smoothed.iter().rev().zip(&every.0).step_by(997) {
+        assert_eq!(e.state, *s, "epoch {k}");
+    }
     let (t0, t1) = (sim.truth[0].time, sim.truth[sim.truth.len() - 1].time);
     let (rf, _) = score(&out.forward.filter.epochs, &sim, t0, t1);
     let (rb, _) = score(&out.reverse.filter.epochs, &sim, t0, t1);
@@ -344,5 +354,16 @@ fn smoothed_solution_beats_both_passes_and_is_honest() {
         );
         let upper = if k < 6 { 1.5 } else { 1.8 };
         assert!(ns[k] > 0.5 && ns[k] < upper, "state {k}: err/sd {}", ns[k]);
+    }
+}
+
+/// Every epoch of a solution sink, in arrival order.
+#[derive(Default)]
+struct Collect(Vec<(usize, gnssins_core::mechanization::NavState)>);
+
+impl gnssins_core::filter::SolutionSink for Collect {
+    fn sample(&mut self, s: &gnssins_core::filter::SolutionSample<'_>) -> Result<(), gnssins_core::CoreError> {
+        self.0.push((s.index, *s.state));
+        Ok(())
     }
 }

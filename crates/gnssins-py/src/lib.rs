@@ -7,11 +7,18 @@ use gnssins_core::alignment::{AlignmentSensor, StaticDetector};
 use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
 use gnssins_core::blocks::{AccelBias, AccelScale, ErrorBlock, GaussMarkov, GyroDrift, GyroScale};
 use gnssins_core::error_model::{CoreNoise, StateLayout};
+use gnssins_core::filter::SolutionSink;
 use gnssins_core::filter::{Epoch, FilterConfig, MeasurementKind};
 use gnssins_core::imu::{samples_from_rows, IMU_ROW_LEN};
 use gnssins_core::measurements::{GnssPosition, GnssVelocity};
 use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
-use gnssins_core::pipeline::{process_forward, process_smoothed, AttitudeInit, ProcessConfig, ProcessOutput};
+use gnssins_core::pipeline::{
+    process_forward, process_forward_with, process_smoothed, AttitudeInit, ProcessConfig, ProcessOutput,
+};
+use products::BinaryProducts;
+use std::path::PathBuf;
+
+mod products;
 use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
 use gnssins_core::{earth, CoreError};
 use nalgebra::Vector3;
@@ -331,18 +338,25 @@ fn rows_of(a: &PyReadonlyArray2<'_, f64>, cols: usize, name: &str) -> PyResult<V
     Ok(a.as_array().iter().copied().collect())
 }
 
-/// Runs the forward Kalman filter. `imu` (n, 7) as for `mechanize`; `gnss` (m, 7):
-/// time, lat, lon (rad), height (m), sd north, east, up (m); `gnss_velocity` (k, 7):
-/// time, vn, ve, vd (m/s), sd (m/s), or None; `config` a mapping with the fields of
-/// `gnssins.process.FilterSettings.to_core()`. Returns a dict of arrays (see the stub).
+/// Runs the Kalman filter: forward, and with `config["smooth"]` also reverse and smoothed.
+/// `imu` (n, 7) as for `mechanize`; `gnss` (m, 7): time, lat, lon (rad), height (m), sd
+/// north, east, up (m); `gnss_velocity` (k, 7): time, vn, ve, vd (m/s), sd (m/s), or
+/// None; `config` a mapping with the fields of `gnssins.config.ProcessConfig.to_core()`.
+/// With `sbet` / `smrmsg` the final solution is written to those files at every IMU
+/// epoch / every `smrmsg_interval_s` (removed again if the run fails). Returns a dict of
+/// arrays at the decimated output epochs (see the stub).
 #[pyfunction]
-#[pyo3(signature = (imu, gnss, gnss_velocity, config))]
+#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0))]
+#[allow(clippy::too_many_arguments)]
 fn run_filter<'py>(
     py: Python<'py>,
     imu: PyReadonlyArray2<'py, f64>,
     gnss: PyReadonlyArray2<'py, f64>,
     gnss_velocity: Option<PyReadonlyArray2<'py, f64>>,
     config: FilterArgs,
+    sbet: Option<PathBuf>,
+    smrmsg: Option<PathBuf>,
+    smrmsg_interval_s: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let samples = imu_samples(&imu)?;
     let g = rows_of(&gnss, 7, "gnss")?;
@@ -403,7 +417,6 @@ fn run_filter<'py>(
             zaru_sd_radps: c.zaru_sd_radps,
             static_intervals: c.static_intervals.clone(),
             decimation: c.decimation,
-            record_covariance: false,
         },
         detector: c.detect_static.then_some(StaticDetector {
             window_s: d[0],
@@ -420,16 +433,35 @@ fn run_filter<'py>(
     let smooth = c.smooth;
     let (forward, reverse, smoothed) = py
         .detach(|| -> Result<_, CoreError> {
-            if smooth {
-                let s = process_smoothed(&layout, &cfg, &samples, &gnss_epochs, &vel)?;
-                Ok((s.forward, Some(s.reverse), Some(s.smoothed)))
+            let mut products = match (&sbet, &smrmsg) {
+                (None, None) => None,
+                _ => Some(BinaryProducts::create(
+                    sbet.as_deref(),
+                    smrmsg.as_deref(),
+                    smrmsg_interval_s,
+                    samples.len(),
+                    samples.iter().map(|s| s.time),
+                    smooth,
+                )?),
+            };
+            let result = if smooth {
+                let sink = products.as_mut().map(|p| p as &mut dyn SolutionSink);
+                process_smoothed(&layout, &cfg, &samples, &gnss_epochs, &vel, sink)
+                    .map(|s| (s.forward, Some(s.reverse), Some(s.smoothed)))
             } else {
-                Ok((
-                    process_forward(&layout, &cfg, &samples, &gnss_epochs, &vel)?,
-                    None,
-                    None,
-                ))
+                match products.as_mut() {
+                    Some(p) => process_forward_with(&layout, &cfg, &samples, &gnss_epochs, &vel, p),
+                    None => process_forward(&layout, &cfg, &samples, &gnss_epochs, &vel),
+                }
+                .map(|f| (f, None, None))
+            };
+            let result = result.and_then(|r| products.as_mut().map_or(Ok(()), |p| p.finish()).map(|_| r));
+            if result.is_err() {
+                if let Some(p) = products {
+                    p.remove();
+                }
             }
+            result
         })
         .map_err(input_error)?;
     let n = forward.filter.n_states;

@@ -1,0 +1,140 @@
+"""SBET and smrmsg: the full-rate products the core writes while the filter runs (forward
+or smoothed, in time order), and the readers and writers for arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gnssins.errors import FileFormatError
+from gnssins.io.sbet import (
+    ARCMIN,
+    read_sbet,
+    read_sbet_records,
+    read_smrmsg_records,
+    sbet_records,
+    smrmsg_records,
+    write_sbet,
+    write_smrmsg,
+)
+from gnssins.io.trajectory import Trajectory
+from gnssins.process import process_file, run
+from gnssins.sim import SimConfig, filter_config, simulate, write_simulation
+
+
+@pytest.fixture(scope="module")
+def flight():
+    return simulate(SimConfig(duration_s=600.0, rest_s=60.0, imu_rate_hz=100.0, seed=4))
+
+
+def config(sim, decimation=1, smooth="auto"):
+    return filter_config(sim.config, ["accel_bias", "gyro_drift"], decimation, smooth=smooth)
+
+
+@pytest.mark.parametrize("smooth", ["on", "off"])
+def test_sbet_holds_the_solution_at_every_imu_epoch(flight, tmp_path, smooth):
+    sbet, smrmsg = tmp_path / "t.sbet", tmp_path / "t.smrmsg"
+    r = run(config(flight, 7, smooth), flight.imu, flight.gnss, sbet=sbet, smrmsg=smrmsg)
+    assert r.smoothed == (smooth == "on")
+    rec = read_sbet_records(sbet)
+    n = flight.imu.shape[0]
+    assert rec.shape == (n, 17)
+    np.testing.assert_array_equal(rec[:, 0], flight.imu[:, 0])
+    # The decimated arrays are the same epochs of the same solution.
+    k = np.searchsorted(rec[:, 0], r.trajectory.time)
+    np.testing.assert_array_equal(k[:-1] % 7, 0)
+    np.testing.assert_allclose(rec[k, 0:10], r.trajectory.state, rtol=0, atol=1e-12)
+    assert np.all(rec[:, 10] == 0.0)
+    # Body rates: at rest the specific force is -g along down and the rate the earth's.
+    rest = rec[:, 0] < flight.config.start_tow_s + 50.0
+    assert np.linalg.norm(rec[rest, 11:14], axis=1) == pytest.approx(9.81, abs=0.01)
+    assert np.linalg.norm(rec[rest, 14:17], axis=1).mean() == pytest.approx(7.29e-5, rel=0.05)
+    # smrmsg: one record per second, the solution's sigmas there.
+    m = read_smrmsg_records(smrmsg)
+    assert np.allclose(np.diff(m[:, 0]), 1.0) and m[0, 0] == flight.imu[0, 0]
+    j = np.searchsorted(r.trajectory.time, m[:, 0])
+    on_grid = np.isin(m[:, 0], r.trajectory.time)
+    assert on_grid.sum() > 50
+    sd = r.trajectory.sd[j[on_grid]]
+    np.testing.assert_allclose(m[on_grid, 1:7], sd[:, 0:6], rtol=1e-12)
+    np.testing.assert_allclose(m[on_grid, 7:10] * ARCMIN, sd[:, 6:9], rtol=1e-9)
+    # read_sbet with the error file: a trajectory with sigmas.
+    t = read_sbet(sbet, smrmsg)
+    assert len(t) == n and t.sd is not None and t.sd.shape == (n, 9)
+
+
+def test_process_writes_the_sbet_pair(flight, tmp_path):
+    write_simulation(flight, tmp_path / "data", imu_format="npz", truth_rate_hz=1.0)
+    _, files = process_file(tmp_path / "data" / "process.toml", tmp_path / "out")
+    names = {p.name for p in files}
+    assert {"trajectory.sbet", "trajectory.smrmsg", "trajectory.csv"} <= names
+    t = read_sbet(tmp_path / "out" / "trajectory.sbet")
+    assert len(t) == flight.imu.shape[0]
+    assert not any(p.name.startswith(".") for p in (tmp_path / "out").iterdir())
+
+
+def test_a_failed_run_leaves_no_sbet(flight, tmp_path):
+    sbet = tmp_path / "t.sbet"
+    # No rest at the end: smoothing "on" refuses, and nothing is left behind.
+    cut = flight.imu[flight.imu[:, 0] < flight.imu[-1, 0] - 100.0]
+    with pytest.raises(Exception, match="rest"):
+        run(config(flight, smooth="on"), cut, flight.gnss, sbet=sbet, smrmsg=tmp_path / "m")
+    assert not sbet.exists() and not (tmp_path / "m").exists()
+
+
+def test_round_trip_is_exact(tmp_path):
+    rng = np.random.default_rng(1)
+    n = 1000
+    rec = rng.normal(size=(n, 17))
+    rec[:, 0] = 1000.0 + np.cumsum(rng.uniform(0.001, 0.01, n))
+    rec[:, 1] = rng.uniform(-1.5, 1.5, n)
+    rec[:, 2] = rng.uniform(-3.1, 3.1, n)
+    write_sbet(tmp_path / "a.sbet", rec)
+    assert (tmp_path / "a.sbet").stat().st_size == n * 136
+    np.testing.assert_array_equal(read_sbet_records(tmp_path / "a.sbet"), rec)
+    m = np.abs(rng.normal(size=(n, 10)))
+    m[:, 0] = rec[:, 0]
+    write_smrmsg(tmp_path / "a.smrmsg", m)
+    np.testing.assert_array_equal(read_smrmsg_records(tmp_path / "a.smrmsg"), m)
+    # Through a Trajectory (wander angle 0): the navigation fields come back as they went.
+    rec[:, 10:] = 0.0
+    write_sbet(tmp_path / "a.sbet", rec)
+    t = read_sbet(tmp_path / "a.sbet", tmp_path / "a.smrmsg")
+    again = sbet_records(t)
+    rec[:, 9] = np.angle(np.exp(1j * rec[:, 9]))
+    np.testing.assert_allclose(again, rec, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(smrmsg_records(t), m, rtol=1e-12)
+
+
+def test_wander_angle_rotates_the_velocity(tmp_path):
+    rec = np.zeros((2, 17))
+    rec[:, 0] = [0.0, 1.0]
+    rec[:, 4] = 1.0  # along the wander x axis
+    rec[:, 10] = np.pi / 2  # x axis points east
+    write_sbet(tmp_path / "w.sbet", rec)
+    t = read_sbet(tmp_path / "w.sbet")
+    np.testing.assert_allclose(t.state[:, 4:6], [[0.0, 1.0], [0.0, 1.0]], atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"", "empty SBET file"),
+        (b"\0" * (136 * 3 + 40), "truncated SBET file"),
+        (np.full((2, 17), np.nan).tobytes(), "non-finite value in record 1"),
+        (np.array([[1.0] + [0.0] * 16, [0.5] + [0.0] * 16]).tobytes(), "time does not increase"),
+        (np.array([[1.0, 45.0] + [0.0] * 15]).tobytes(), "out of range for radians"),
+    ],
+)
+def test_bad_sbet_files_are_named(tmp_path, content, message):
+    p = tmp_path / "bad.sbet"
+    p.write_bytes(content)
+    with pytest.raises(FileFormatError, match=message) as e:
+        read_sbet(p)
+    assert str(p) in str(e.value)
+
+
+def test_smrmsg_of_a_trajectory_without_sigma_is_refused():
+    t = Trajectory(state=np.zeros((1, 10)))
+    with pytest.raises(ValueError, match="no standard deviations"):
+        smrmsg_records(t)
