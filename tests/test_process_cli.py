@@ -41,8 +41,12 @@ def test_process_a_simulated_data_set(dataset, tmp_path):
     assert {"trajectory.csv", "forward.csv", "innovations.csv", "rejections.csv"} <= names
     assert {"reverse.csv", "separation.csv"} <= names
     assert {"summary.json", "config.resolved.toml", "imu_errors.csv"} <= names
+    assert {"trajectory.sbet", "trajectory.smrmsg"} <= names
     traj = read_trajectory_csv(out / "trajectory.csv")
-    assert traj.sd is not None and len(traj) == sim.imu.shape[0]
+    # decimation "auto": the 100 Hz record at 10 Hz in the CSV, every epoch in the SBET.
+    n = sim.imu.shape[0]
+    assert traj.sd is not None and len(traj) == len(range(0, n, 10)) + ((n - 1) % 10 != 0)
+    assert (out / "trajectory.sbet").stat().st_size == sim.imu.shape[0] * 136
     i = np.searchsorted(sim.truth.state[:, 0], traj.state[:, 0] - 1e-9)
     dev = state_deviation(traj.state, sim.truth.state[i])
     moving = traj.state[:, 0] > sim.config.start_tow_s + 100.0

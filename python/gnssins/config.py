@@ -19,7 +19,7 @@ from gnssins.errors import FileFormatError
 from gnssins.units import DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MPS_PER_SQRT_H, PPM
 
 #: Highest rate of the CSV products with ``[output] decimation = "auto"`` (Hz).
-AUTO_OUTPUT_RATE_HZ = 100.0
+AUTO_OUTPUT_RATE_HZ = 10.0
 #: Largest plausible lever arm component (m): beyond it the value is a unit mistake.
 MAX_LEVER_ARM_M = 50.0
 #: The IMU error blocks the filter knows, in their order in the state vector.
@@ -130,7 +130,7 @@ class OutputSection(_Section):
 
     dir: str = "out"
     #: Every n-th IMU epoch in the CSV trajectories (and the arrays of the Python API);
-    #: "auto": every epoch up to 100 Hz, decimated to 100 Hz above.
+    #: "auto": every epoch up to 10 Hz, decimated to 10 Hz above (the SBET has every epoch).
     decimation: int | Literal["auto"] = "auto"
     #: trajectory.sbet (every IMU epoch) and trajectory.smrmsg of the final solution.
     sbet: bool = True

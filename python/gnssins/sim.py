@@ -15,7 +15,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -307,7 +307,7 @@ def write_simulation(
         # A processing configuration for this data set, with the sensor model it was made with.
         imu_name = "imu.npz" if imu_format in ("both", "npz") else "imu.txt"
         proc = filter_config(
-            cfg, list(FilterSection().states), 1, InputSection(imu=imu_name, gnss="gnss.pos")
+            cfg, list(FilterSection().states), "auto", InputSection(imu=imu_name, gnss="gnss.pos")
         )
         with atomic_file(tmp / "process.toml") as t:
             t.write_text(proc.to_toml(), encoding="utf-8")
@@ -360,7 +360,7 @@ def _write_gnss_truth(path: Path, r: SimResult) -> None:
 def filter_config(
     sim: SimConfig,
     states: list[str],
-    decimation: int,
+    decimation: int | Literal["auto"],
     input: InputSection | None = None,
     smooth: str = "auto",
 ) -> ProcessConfig:

@@ -129,7 +129,13 @@ pub fn quat_from_rotation_vector(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
 pub fn rotation_vector_from_quat(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     // Use the representative with a non-negative scalar part: angle <= pi.
     let (w, v) = if q.w < 0.0 { (-q.w, -q.imag()) } else { (q.w, q.imag()) };
-    let s = v.norm();
+    let s2 = v.norm_squared();
+    if s2 < 0.25 * SMALL_ANGLE_RAD * SMALL_ANGLE_RAD {
+        // Small angle without trigonometry: with s = sin(angle/2) = |v|,
+        // angle / s = 2 asin(s) / s = 2 + s^2/3 + 3 s^4/20 + O(s^6).
+        return v * (2.0 + s2 / 3.0 + 0.15 * s2 * s2);
+    }
+    let s = s2.sqrt();
     let angle = 2.0 * s.atan2(w);
     if angle < SMALL_ANGLE_RAD {
         // angle / sin(angle/2) to fourth order, with sin(angle/2) = s:

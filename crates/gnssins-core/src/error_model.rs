@@ -176,10 +176,36 @@ impl StateLayout {
 /// docs: position in NED metres, velocity, attitude `eps` with
 /// `c_est = (I - [eps x]) c_ref`).
 pub fn nav_error(est: &NavState, reference: &NavState) -> SVector<f64, 9> {
-    let (m, n) = crate::earth::radii(reference.lat);
+    nav_error_scaled(est, reference, &LocalScale::at(reference))
+}
+
+/// Metres per radian of latitude (`M + h`) and of longitude (`(N + h) cos(lat)`) at a
+/// state: the scale of the position error. It changes by parts in 1e8 over a covariance
+/// interval, so a caller that needs many errors near one state can compute it once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalScale {
+    /// `M + h` (m/rad).
+    pub north: f64,
+    /// `(N + h) cos(lat)` (m/rad).
+    pub east: f64,
+}
+
+impl LocalScale {
+    /// The scale at `s`.
+    pub fn at(s: &NavState) -> Self {
+        let (m, n) = crate::earth::radii(s.lat);
+        Self {
+            north: m + s.height,
+            east: (n + s.height) * s.lat.cos(),
+        }
+    }
+}
+
+/// [`nav_error`] with the position scale given.
+pub fn nav_error_scaled(est: &NavState, reference: &NavState, scale: &LocalScale) -> SVector<f64, 9> {
     let mut x = SVector::<f64, 9>::zeros();
-    x[POS] = (est.lat - reference.lat) * (m + reference.height);
-    x[POS + 1] = (est.lon - reference.lon) * (n + reference.height) * reference.lat.cos();
+    x[POS] = (est.lat - reference.lat) * scale.north;
+    x[POS + 1] = (est.lon - reference.lon) * scale.east;
     x[POS + 2] = reference.height - est.height;
     x.fixed_rows_mut::<3>(VEL).copy_from(&(est.v_n - reference.v_n));
     // c_est c_ref^T = I - [eps x] for small eps: the rotation vector of c_ref c_est^T.
@@ -192,9 +218,13 @@ pub fn nav_error(est: &NavState, reference: &NavState) -> SVector<f64, 9> {
 /// Removes an estimated core error `dx` (estimate minus truth) from `state`: the inverse
 /// of [`nav_error`] to first order.
 pub fn correct_nav(state: &mut NavState, dx: &SVector<f64, 9>) {
-    let (m, n) = crate::earth::radii(state.lat);
-    state.lat -= dx[POS] / (m + state.height);
-    state.lon -= dx[POS + 1] / ((n + state.height) * state.lat.cos());
+    correct_nav_scaled(state, dx, &LocalScale::at(state));
+}
+
+/// [`correct_nav`] with the position scale given.
+pub fn correct_nav_scaled(state: &mut NavState, dx: &SVector<f64, 9>, scale: &LocalScale) {
+    state.lat -= dx[POS] / scale.north;
+    state.lon -= dx[POS + 1] / scale.east;
     state.height += dx[POS + 2];
     state.v_n -= dx.fixed_rows::<3>(VEL);
     let eps = dx.fixed_rows::<3>(ATT).into_owned();

@@ -3,9 +3,11 @@
 //!
 //! * Every IMU sample is compensated with the current IMU error estimates
 //!   ([`ImuCorrection`]) and mechanized ([`crate::mechanization`]).
-//! * The covariance is propagated over `covariance_interval_s` (and up to every
-//!   measurement), with `F` evaluated at the current state and the mean compensated
-//!   specific force and rate of the interval ([`crate::error_model`]).
+//! * The covariance is propagated after every IMU sample that contains a slot boundary
+//!   of `covariance_interval_s` counted from the first epoch (the same samples forward
+//!   and backward) and up to every measurement, with `F` evaluated at the current state and
+//!   the mean compensated specific force and rate since the last propagation
+//!   ([`crate::error_model`]).
 //! * A measurement is applied at its own time: the IMU sample whose interval contains it
 //!   is split there (increments shared in proportion to time), so there is no error from
 //!   the offset between a GNSS epoch and the nearest IMU sample.
@@ -751,6 +753,13 @@ pub fn run<const N: usize, S: PassSink<N>>(
         p_version: 0,
     };
     let events = schedule(cfg, input.gnss, input.gnss_vel, imu[0].time, imu[n - 1].time);
+    // The covariance is propagated (besides at every measurement) after the samples that
+    // contain a slot boundary of `covariance_interval_s` counted from the first epoch: the
+    // same samples in both directions, so that a forward and a reverse pass change their
+    // covariances between the same two epochs (as they do at a measurement) and the
+    // smoother recomputes its gain once per change, not twice.
+    let slot = |k: usize| ((imu[k].time - imu[0].time) / cfg.covariance_interval_s + 1e-9).floor();
+    let owns_grid_line = |k: usize| k >= 1 && slot(k) > slot(k - 1);
     let mut innovations = Vec::with_capacity(events.len());
     match direction {
         Direction::Forward => {
@@ -776,7 +785,7 @@ pub fn run<const N: usize, S: PassSink<N>>(
                 }
                 // An event within MIN_PIECE_S of the epoch leaves no piece: pin the epoch.
                 pass.state.time = raw.time;
-                if pass.cov.dt >= cfg.covariance_interval_s * (1.0 - 1e-9) {
+                if owns_grid_line(k) {
                     pass.propagate();
                 }
                 pass.show(sink, k, &raw, dt)?;
@@ -805,7 +814,7 @@ pub fn run<const N: usize, S: PassSink<N>>(
                     pass.advance_part(&raw, dt, t_prev, t_done);
                 }
                 pass.state.time = t_prev;
-                if pass.cov.dt >= cfg.covariance_interval_s * (1.0 - 1e-9) {
+                if owns_grid_line(k) {
                     pass.propagate();
                 }
                 pass.show(sink, k - 1, &imu[k - 1], sample_dt(k - 1))?;

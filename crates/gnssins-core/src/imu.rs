@@ -6,8 +6,11 @@ use nalgebra::Vector3;
 /// Number of values in one IMU row: time, `dtheta_b` (3), `dv_b` (3) — the KF-GINS order.
 pub const IMU_ROW_LEN: usize = 7;
 
-/// One IMU sample: the increments over `(t_previous, time]` in the body frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One IMU sample: the increments over `(t_previous, time]` in the body frame. Laid out
+/// as the 7 values of a row (`repr(C)`), so that a row-major `(n, 7)` array can be used as
+/// samples without a copy ([`samples_view`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct ImuSample {
     /// End of the sample interval (s, GPS time).
     pub time: f64,
@@ -38,9 +41,18 @@ const ROW_FIELDS: [&str; IMU_ROW_LEN] = ["time", "dtheta_x", "dtheta_y", "dtheta
 /// samples: every value finite, time strictly increasing.
 ///
 /// # Errors
+/// As [`samples_view`].
+pub fn samples_from_rows(rows: &[f64]) -> Result<Vec<ImuSample>, CoreError> {
+    samples_view(rows).map(<[ImuSample]>::to_vec)
+}
+
+/// The samples of a flat row-major `(n, 7)` array, checked as [`samples_from_rows`] does,
+/// without copying them.
+///
+/// # Errors
 /// [`CoreError::BadShape`], [`CoreError::NonFinite`] or [`CoreError::NonIncreasingTime`]
 /// naming the first offending row.
-pub fn samples_from_rows(rows: &[f64]) -> Result<Vec<ImuSample>, CoreError> {
+pub fn samples_view(rows: &[f64]) -> Result<&[ImuSample], CoreError> {
     if rows.len() % IMU_ROW_LEN != 0 {
         return Err(CoreError::BadShape {
             name: "imu",
@@ -48,7 +60,6 @@ pub fn samples_from_rows(rows: &[f64]) -> Result<Vec<ImuSample>, CoreError> {
             found: rows.len(),
         });
     }
-    let mut out = Vec::with_capacity(rows.len() / IMU_ROW_LEN);
     for (index, r) in rows.chunks_exact(IMU_ROW_LEN).enumerate() {
         if let Some(k) = r.iter().position(|x| !x.is_finite()) {
             return Err(CoreError::NonFinite {
@@ -57,7 +68,8 @@ pub fn samples_from_rows(rows: &[f64]) -> Result<Vec<ImuSample>, CoreError> {
                 field: ROW_FIELDS[k],
             });
         }
-        if let Some(prev) = out.last().map(|s: &ImuSample| s.time) {
+        if index > 0 {
+            let prev = rows[(index - 1) * IMU_ROW_LEN];
             if r[0] <= prev {
                 return Err(CoreError::NonIncreasingTime {
                     name: "imu",
@@ -67,13 +79,9 @@ pub fn samples_from_rows(rows: &[f64]) -> Result<Vec<ImuSample>, CoreError> {
                 });
             }
         }
-        out.push(ImuSample {
-            time: r[0],
-            dtheta_b: Vector3::new(r[1], r[2], r[3]),
-            dv_b: Vector3::new(r[4], r[5], r[6]),
-        });
     }
-    Ok(out)
+    // Same size and alignment as [f64; 7]: the cast cannot fail for a whole number of rows.
+    Ok(bytemuck::cast_slice(rows))
 }
 
 /// Checks that a record has at least two samples and strictly increasing time.

@@ -102,7 +102,7 @@ pub fn process(
     gnss: &[GnssPosition],
     gnss_vel: &[GnssVelocity],
 ) -> Result<ProcessOutput, CoreError> {
-    let p = prepare(direction, layout, cfg, imu, gnss, gnss_vel)?;
+    let p = prepare(direction, layout, cfg, imu, gnss, gnss_vel, None)?;
     with_states!(layout.dim(), decimated(layout, imu, p))
 }
 
@@ -115,7 +115,7 @@ pub fn process_forward_with(
     gnss_vel: &[GnssVelocity],
     solution: &mut dyn SolutionSink,
 ) -> Result<ProcessOutput, CoreError> {
-    let p = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel)?;
+    let p = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel, None)?;
     with_states!(layout.dim(), forward_with(layout, imu, p, solution))
 }
 
@@ -205,6 +205,8 @@ impl Prepared {
     }
 }
 
+/// Prepares a pass; `known_intervals` are the static intervals of the other pass over the
+/// same record (the detection does not depend on the direction).
 fn prepare(
     direction: Direction,
     layout: &StateLayout,
@@ -212,6 +214,7 @@ fn prepare(
     imu: &[ImuSample],
     gnss: &[GnssPosition],
     gnss_vel: &[GnssVelocity],
+    known_intervals: Option<&[(f64, f64)]>,
 ) -> Result<Prepared, CoreError> {
     let backward = direction == Direction::Backward;
     validate_gnss(gnss)?;
@@ -229,11 +232,17 @@ fn prepare(
             reason: format!("no GNSS epoch within the IMU time span {t0} .. {t1} s"),
         });
     }
-    let mut intervals = cfg.filter.static_intervals.clone();
-    if let Some(det) = &cfg.detector {
-        intervals.extend(detect_static(imu, &inside, det));
-    }
-    intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let intervals = match known_intervals {
+        Some(known) => known.to_vec(),
+        None => {
+            let mut v = cfg.filter.static_intervals.clone();
+            if let Some(det) = &cfg.detector {
+                v.extend(detect_static(imu, &inside, det));
+            }
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            v
+        }
+    };
     // Start of the pass, the GNSS epoch nearest to it, the rest period it starts in.
     let t_start = if backward { t1 } else { t0 };
     let first = if backward { inside[inside.len() - 1] } else { inside[0] };
@@ -393,8 +402,16 @@ pub fn process_smoothed(
     gnss_vel: &[GnssVelocity],
     solution: Option<&mut dyn SolutionSink>,
 ) -> Result<SmoothedOutput, CoreError> {
-    let pf = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel)?;
-    let pb = prepare(Direction::Backward, layout, cfg, imu, gnss, gnss_vel)?;
+    let pf = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel, None)?;
+    let pb = prepare(
+        Direction::Backward,
+        layout,
+        cfg,
+        imu,
+        gnss,
+        gnss_vel,
+        Some(&pf.intervals),
+    )?;
     with_states!(layout.dim(), smoothed(layout, imu, pf, pb, solution))
 }
 
@@ -406,7 +423,16 @@ fn smoothed<const N: usize>(
     solution: Option<&mut dyn SolutionSink>,
 ) -> Result<SmoothedOutput, CoreError> {
     let n = imu.len();
-    let mut store = ForwardStore::<N>::new(n, pf.fcfg.decimation);
+    // Covariance changes: one per propagation slot and per measurement epoch (at most).
+    let span = imu[n - 1].time - imu[0].time;
+    let zero_updates: f64 = pf
+        .intervals
+        .iter()
+        .map(|(a, b)| (b - a) / pf.fcfg.zupt_interval_s + 1.0)
+        .sum();
+    let changes =
+        (span / pf.fcfg.covariance_interval_s) as usize + pf.inside.len() + pf.vel.len() + zero_updates as usize + 16;
+    let mut store = ForwardStore::<N>::new(n, changes.min(n), pf.fcfg.decimation);
     let inn_f = pf.run::<N, _>(layout, imu, &mut store)?;
     let mut comb = Combiner::<N>::new(layout, &store, n, pb.fcfg.decimation, solution)?;
     let inn_b = pb.run::<N, _>(layout, imu, &mut comb)?;

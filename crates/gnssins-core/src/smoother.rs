@@ -26,7 +26,7 @@
 //! separation (in the RMS sense).
 
 use crate::blocks::ImuCorrection;
-use crate::error_model::{correct_nav, nav_error, BlockKind, StateLayout, ATT};
+use crate::error_model::{correct_nav_scaled, nav_error_scaled, BlockKind, LocalScale, StateLayout, ATT};
 use crate::filter::{euler_sd, Decimated, Epoch, EpochView, PassSink, SolutionSample, SolutionSink, MAX_STATES};
 use crate::mechanization::NavState;
 use crate::CoreError;
@@ -59,13 +59,15 @@ pub struct ForwardStore<const N: usize> {
 impl<const N: usize> ForwardStore<N> {
     const TRIANGLE: usize = N * (N + 1) / 2;
 
-    /// For a record of `n` IMU epochs; `output` keeps every `decimation`-th.
-    pub fn new(n: usize, decimation: usize) -> Self {
+    /// For a record of `n` IMU epochs and about `changes` changes of the covariance
+    /// (room is reserved, so that growing never holds two copies); `output` keeps every
+    /// `decimation`-th epoch.
+    pub fn new(n: usize, changes: usize, decimation: usize) -> Self {
         Self {
             states: Vec::with_capacity(n),
             cov_index: Vec::with_capacity(n),
-            covariances: Vec::new(),
-            corrections: Vec::new(),
+            covariances: Vec::with_capacity(changes * Self::TRIANGLE),
+            corrections: Vec::with_capacity(changes),
             last_version: None,
             output: Decimated::new(n, decimation),
         }
@@ -128,15 +130,31 @@ impl<const N: usize> PassSink<N> for ForwardStore<N> {
     }
 }
 
-/// The combination's gain and smoothed uncertainty for one pair of covariances.
+/// The combination for one pair of covariances, in factored form: with `S = P_f + P_b =
+/// L L^T` and `W = L^-1 P_f`, the gain applied to `d` is `K d = P_f S^-1 d = W^T (L^-1 d)`
+/// and `P_s = P_f - P_f S^-1 P_f = P_f - W^T W` (only its diagonal and attitude block are
+/// needed): a Cholesky factorization and one triangular solve per change of either
+/// covariance, two triangular-sized products per epoch.
 struct Gain<const N: usize> {
     forward_index: u32,
     reverse_version: u64,
-    k: SMatrix<f64, N, N>,
+    l: SMatrix<f64, N, N>,
+    w: SMatrix<f64, N, N>,
+    /// Position scale at the forward state where the gain was computed.
+    scale: LocalScale,
     sd: [f64; MAX_STATES],
     /// Euler-angle sigmas at the attitude of the epoch where the gain was computed (at
     /// most one covariance interval away), as the filter's own output does.
     sd_euler: Vector3<f64>,
+}
+
+impl<const N: usize> Gain<N> {
+    /// `K d`.
+    fn apply(&self, d: &SVector<f64, N>) -> SVector<f64, N> {
+        let mut y = *d;
+        self.l.solve_lower_triangular_unchecked_mut(&mut y);
+        self.w.tr_mul(&y)
+    }
 }
 
 /// The reverse pass's sink: keeps the reverse solution decimated and combines it with
@@ -207,19 +225,21 @@ impl<'a, 's, const N: usize> Combiner<'a, 's, N> {
                     ),
                 });
             };
-            // K = P_f S^-1 from S K^T = P_f (both symmetric).
-            let k = chol.solve(&p_f).transpose();
-            let p_s = p_f - k * p_f;
-            let p_s = (p_s + p_s.transpose()) * 0.5;
+            let l = chol.l();
+            let mut w = p_f;
+            l.solve_lower_triangular_unchecked_mut(&mut w);
             let mut sd = [f64::NAN; MAX_STATES];
             for (i, x) in sd.iter_mut().enumerate().take(N) {
-                *x = p_s[(i, i)].max(0.0).sqrt();
+                *x = (p_f[(i, i)] - w.column(i).norm_squared()).max(0.0).sqrt();
             }
-            let p_att = p_s.fixed_view::<3, 3>(ATT, ATT).into_owned();
+            let w_att = w.fixed_columns::<3>(ATT);
+            let p_att = p_f.fixed_view::<3, 3>(ATT, ATT) - w_att.tr_mul(&w_att);
             self.gain = Some(Gain {
                 forward_index: i_f,
                 reverse_version: v.p_version,
-                k,
+                l,
+                w,
+                scale: LocalScale::at(fwd_state),
                 sd,
                 sd_euler: euler_sd(&fwd_state.q_nb, &p_att),
             });
@@ -247,19 +267,21 @@ impl<const N: usize> PassSink<N> for Combiner<'_, '_, N> {
         let i_f = forward.cov_index[k];
         let corr_f = forward.corrections[i_f as usize];
         let layout = self.layout;
+        let (scale, sd, sd_euler) = {
+            let g = self.gain(i_f, v, ef)?;
+            (g.scale, g.sd, g.sd_euler)
+        };
         // x_f - x_b in the filter's error coordinates.
         let mut d = SVector::<f64, N>::zeros();
-        d.fixed_rows_mut::<9>(0).copy_from(&nav_error(ef, v.state));
+        d.fixed_rows_mut::<9>(0)
+            .copy_from(&nav_error_scaled(ef, v.state, &scale));
         for (o, b) in layout.blocks() {
             let diff = correction_field(v.correction, b.kind()) - correction_field(&corr_f, b.kind());
             d.fixed_rows_mut::<3>(o).copy_from(&diff);
         }
-        let (c, sd, sd_euler) = {
-            let g = self.gain(i_f, v, ef)?;
-            (g.k * d, g.sd, g.sd_euler)
-        };
+        let c = self.gain.as_ref().expect("gain computed above").apply(&d);
         let mut state = *ef;
-        correct_nav(&mut state, &c.fixed_rows::<9>(0).into_owned());
+        correct_nav_scaled(&mut state, &c.fixed_rows::<9>(0).into_owned(), &scale);
         let mut correction = corr_f;
         layout.feed_back_imu(&c, &mut correction);
         let epoch = Epoch {

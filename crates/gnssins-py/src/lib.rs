@@ -9,13 +9,14 @@ use gnssins_core::blocks::{AccelBias, AccelScale, ErrorBlock, GaussMarkov, GyroD
 use gnssins_core::error_model::{CoreNoise, StateLayout};
 use gnssins_core::filter::SolutionSink;
 use gnssins_core::filter::{Epoch, FilterConfig, MeasurementKind};
-use gnssins_core::imu::{samples_from_rows, IMU_ROW_LEN};
+use gnssins_core::imu::{samples_from_rows, samples_view, IMU_ROW_LEN};
 use gnssins_core::measurements::{GnssPosition, GnssVelocity};
 use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
 use gnssins_core::pipeline::{
     process_forward, process_forward_with, process_smoothed, AttitudeInit, ProcessConfig, ProcessOutput,
 };
 use products::BinaryProducts;
+use std::borrow::Cow;
 use std::path::PathBuf;
 
 mod products;
@@ -51,7 +52,9 @@ fn to_array2(py: Python<'_>, data: Vec<f64>, cols: usize) -> PyResult<Bound<'_, 
     Ok(a.into_pyarray(py))
 }
 
-fn imu_samples(imu: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<gnssins_core::imu::ImuSample>> {
+/// The samples of an (n, 7) array: a view when the array is C-contiguous (no copy of a
+/// large record), else a checked copy.
+fn imu_samples<'a>(imu: &'a PyReadonlyArray2<'_, f64>) -> PyResult<Cow<'a, [gnssins_core::imu::ImuSample]>> {
     let shape = imu.shape();
     if shape[1] != IMU_ROW_LEN {
         return Err(InputError::new_err(format!(
@@ -59,15 +62,13 @@ fn imu_samples(imu: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<gnssins_core::im
             shape[0], shape[1]
         )));
     }
-    let owned;
-    let flat = match imu.as_slice() {
-        Ok(s) => s,
+    match imu.as_slice() {
+        Ok(flat) => samples_view(flat).map(Cow::Borrowed).map_err(input_error),
         Err(_) => {
-            owned = imu.as_array().iter().copied().collect::<Vec<f64>>();
-            &owned[..]
+            let owned = imu.as_array().iter().copied().collect::<Vec<f64>>();
+            samples_from_rows(&owned).map(Cow::Owned).map_err(input_error)
         }
-    };
-    samples_from_rows(flat).map_err(input_error)
+    }
 }
 
 fn state_from_row(row: &[f64]) -> PyResult<NavState> {

@@ -23,6 +23,7 @@ struct RecordFile<const W: usize> {
     /// Position of `buf[0]`.
     first: usize,
     buf: Vec<[f64; W]>,
+    /// Little-endian bytes of `buf` on a big-endian machine.
     bytes: Vec<u8>,
     written: usize,
 }
@@ -37,7 +38,7 @@ impl<const W: usize> RecordFile<W> {
             descending,
             first: if descending { n.wrapping_sub(1) } else { 0 },
             buf: Vec::with_capacity(CHUNK),
-            bytes: Vec::with_capacity(CHUNK * W * 8),
+            bytes: Vec::new(),
             written: 0,
         })
     }
@@ -72,21 +73,22 @@ impl<const W: usize> RecordFile<W> {
         } else {
             self.first
         };
-        self.bytes.clear();
-        let mut add = |r: &[f64; W]| {
-            for v in r {
+        if self.descending {
+            self.buf.reverse();
+        }
+        let bytes: &[u8] = if cfg!(target_endian = "little") {
+            bytemuck::cast_slice(self.buf.as_flattened())
+        } else {
+            self.bytes.clear();
+            for v in self.buf.iter().flatten() {
                 self.bytes.extend_from_slice(&v.to_le_bytes());
             }
+            &self.bytes
         };
-        if self.descending {
-            self.buf.iter().rev().for_each(&mut add);
-        } else {
-            self.buf.iter().for_each(&mut add);
-        }
         let offset = (start * W * 8) as u64;
         self.file
             .seek(SeekFrom::Start(offset))
-            .and_then(|_| self.file.write_all(&self.bytes))
+            .and_then(|_| self.file.write_all(bytes))
             .map_err(|e| io_error(&self.path, &e))?;
         self.written += len;
         self.first = if self.descending {
@@ -108,7 +110,7 @@ impl<const W: usize> RecordFile<W> {
                 self.n
             )));
         }
-        self.file.sync_data().map_err(|e| io_error(&self.path, &e))
+        self.file.flush().map_err(|e| io_error(&self.path, &e))
     }
 }
 
