@@ -1,6 +1,6 @@
 """`make bench`, Python side: the same 2 h, 1000 Hz flight through the Python API —
-simulation (with the copy into numpy arrays) and free-inertial mechanization including
-input validation and the Euler-angle output."""
+simulation (with the copy into numpy arrays), free-inertial mechanization including
+input validation and the Euler-angle output, and the forward filter."""
 
 from __future__ import annotations
 
@@ -25,13 +25,14 @@ def main() -> None:
         best = min(best, time.perf_counter() - t)
     print(f"python simulate() default flight   {t_sim:.2f} s  ({n} samples)")
     print(f"python mechanize() (best of 3)     {best:.3f} s  ({n / best / 1e6:.2f} M samples/s)")
+    # The forward filter alone (smoothing: bench_smoothing.py).
     for decimation in (1, 10):
-        cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], decimation)
+        cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], decimation, smooth="off")
         t = time.perf_counter()
         r = run(cfg, sim.imu, sim.gnss)
         total = time.perf_counter() - t
         print(
-            f"python run() 15 states, every {decimation:>2}: core {r.seconds:.2f} s, "
+            f"python run() forward, 15 states, every {decimation:>2}: core {r.seconds:.2f} s, "
             f"with arrays {total:.2f} s"
         )
 
