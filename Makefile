@@ -41,7 +41,7 @@ fmt: venv
 	$(BIN)/ruff check --fix python tests bench
 
 cargo-test:
-	cargo test --workspace --exclude gnssins-py
+	cargo test --workspace
 
 pytest: build
 	$(BIN)/pytest

@@ -27,8 +27,9 @@ REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
 
 def imu_array(n=50):
     rng = np.random.default_rng(0)
-    a = rng.normal(size=(n, 7)) * 1e-3
+    a = rng.normal(size=(n, 7)) * 1e-5
     a[:, 0] = 345600.0 + np.arange(n) * 0.005
+    a[:, 6] -= 9.81 * 0.005  # at rest, level: gravity on the down axis
     return a
 
 

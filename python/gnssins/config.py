@@ -16,6 +16,7 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from gnssins.errors import FileFormatError
+from gnssins.io.imu import ImuTextLayout
 from gnssins.units import DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MPS_PER_SQRT_H, PPM
 
 #: Highest rate of the CSV products with ``[output] decimation = "auto"`` (Hz).
@@ -35,9 +36,64 @@ class InputSection(_Section):
 
     imu: str
     gnss: str
+    #: auto: binary by content, else KF-GINS text; text: generic, laid out as [imu_text].
+    imu_format: Literal["auto", "npz", "kfgins", "text"] = "auto"
     gnss_format: Literal["auto", "rtklib", "kfgins"] = "auto"
     #: Optional GNSS velocity file: whitespace-separated t, vn, ve, vd, sd_n, sd_e, sd_d.
     gnss_velocity: str | None = None
+
+
+class ImuTextSection(_Section):
+    """Layout of a generic IMU text file (``[input] imu_format = "text"``); columns count
+    from 1. Units of rates (``deg_per_s``, ``rad_per_s``; ``g``, ``mps2``) or increments
+    (``deg``, ``rad``; ``mps``); ``axes``: where the sensor's x, y, z point in the body
+    frame (forward-right-down), e.g. ``"RFU"``."""
+
+    delimiter: str = ","
+    skip_lines: int = Field(0, ge=0)
+    time_column: int = Field(1, ge=1)
+    time_scale_s: float = Field(1.0, gt=0)
+    gyro_columns: tuple[int, int, int] = (2, 3, 4)
+    accel_columns: tuple[int, int, int] = (5, 6, 7)
+    gyro_unit: Literal["rad_per_s", "deg_per_s", "rad", "deg"] = "rad_per_s"
+    accel_unit: Literal["mps2", "g", "mps"] = "mps2"
+    axes: str = "FRD"
+
+    @field_validator("delimiter")
+    @classmethod
+    def _one_char(cls, v: str) -> str:
+        if v != "whitespace" and len(v) != 1:
+            raise ValueError('one character, or "whitespace"')
+        return v
+
+    @field_validator("axes")
+    @classmethod
+    def _axes(cls, v: str) -> str:
+        from gnssins.io.imu import axes_matrix
+
+        axes_matrix(v)
+        return v.upper()
+
+    @field_validator("gyro_columns", "accel_columns")
+    @classmethod
+    def _columns(cls, v: tuple[int, int, int]) -> tuple[int, int, int]:
+        if min(v) < 1:
+            raise ValueError("columns count from 1")
+        return v
+
+    def layout(self) -> ImuTextLayout:
+        """The reader's layout."""
+        return ImuTextLayout(
+            time_column=self.time_column,
+            gyro_columns=self.gyro_columns,
+            accel_columns=self.accel_columns,
+            gyro_unit=self.gyro_unit,
+            accel_unit=self.accel_unit,
+            delimiter=None if self.delimiter == "whitespace" else self.delimiter,
+            skip_lines=self.skip_lines,
+            time_scale=self.time_scale_s,
+            axes=self.axes,
+        )
 
 
 class ImuSection(_Section):
@@ -158,6 +214,7 @@ class ProcessConfig(_Section):
 
     #: Required by ``gnssins process``; the Python API takes arrays instead.
     input: InputSection | None = None
+    imu_text: ImuTextSection = ImuTextSection()
     imu: ImuSection = ImuSection()
     lever_arm: LeverArmSection = LeverArmSection()
     filter: FilterSection = FilterSection()

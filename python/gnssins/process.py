@@ -360,7 +360,7 @@ def process_file(
     base = path.resolve().parent
     imu_path = base / cfg.input.imu
     gnss_path = base / cfg.input.gnss
-    imu = read_imu(imu_path)
+    imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout())
     gnss = read_gnss(gnss_path, cfg.input.gnss_format)
     vel = read_gnss_velocity(base / cfg.input.gnss_velocity) if cfg.input.gnss_velocity else None
     out = Path(out_dir) if out_dir is not None else base / cfg.output.dir

@@ -20,6 +20,7 @@ use std::borrow::Cow;
 use std::path::PathBuf;
 
 mod products;
+mod text;
 use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
 use gnssins_core::{earth, CoreError};
 use nalgebra::Vector3;
@@ -36,6 +37,12 @@ create_exception!(
     InputError,
     GnssinsError,
     "Invalid input: bad array, parameter or file content."
+);
+create_exception!(
+    _core,
+    TableError,
+    InputError,
+    "A numeric text table that cannot be read; args (line, message), line 0 for the whole file."
 );
 
 /// Columns of a navigation-state row: time, lat, lon (rad), height (m), v_n (m/s),
@@ -621,11 +628,51 @@ fn ecef_to_geodetic(x: f64, y: f64, z: f64) -> (f64, f64, f64) {
     earth::ecef_to_geodetic(&Vector3::new(x, y, z))
 }
 
+/// Values (n, m) and line numbers (n) of a table read by `read_table`.
+type TableArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<u32>>);
+
+/// Reads a numeric text table fast: `delimiter` one ASCII character or None (runs of
+/// whitespace), `skip_lines` header lines, lines starting with a character of `comments`
+/// skipped, `columns` fields per line (None: as the first data line). Returns the (n, m)
+/// values and the 1-based line number of every row; raises `TableError(line, message)`.
+#[pyfunction]
+#[pyo3(signature = (path, delimiter = None, skip_lines = 0, comments = "#%", columns = None))]
+fn read_table<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    delimiter: Option<String>,
+    skip_lines: usize,
+    comments: &str,
+    columns: Option<usize>,
+) -> PyResult<TableArrays<'py>> {
+    let delimiter = match delimiter.as_deref() {
+        None => None,
+        Some(d) if d.len() == 1 && d.is_ascii() => Some(d.as_bytes()[0]),
+        Some(d) => {
+            return Err(InputError::new_err(format!(
+                "delimiter must be one character, got {d:?}"
+            )))
+        }
+    };
+    let layout = text::Layout {
+        delimiter,
+        skip_lines,
+        comments: comments.as_bytes(),
+        columns,
+    };
+    let table = py
+        .detach(|| text::read_table(&path, &layout))
+        .map_err(|(line, msg)| TableError::new_err((line, msg)))?;
+    let lines = PyArray1::from_vec(py, table.lines);
+    Ok((to_array2(py, table.values, table.columns)?, lines))
+}
+
 /// The private extension module `gnssins._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GnssinsError", m.py().get_type::<GnssinsError>())?;
     m.add("InputError", m.py().get_type::<InputError>())?;
+    m.add("TableError", m.py().get_type::<TableError>())?;
     m.add("WGS84_A", earth::WGS84_A)?;
     m.add("WGS84_F", earth::WGS84_F)?;
     m.add("OMEGA_IE", earth::OMEGA_IE)?;
@@ -637,5 +684,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(normal_gravity, m)?)?;
     m.add_function(wrap_pyfunction!(geodetic_to_ecef, m)?)?;
     m.add_function(wrap_pyfunction!(ecef_to_geodetic, m)?)?;
+    m.add_function(wrap_pyfunction!(read_table, m)?)?;
     Ok(())
 }

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gnssins import _core
 from gnssins.errors import FileFormatError
 
 
@@ -97,3 +98,23 @@ def check_increasing(path: object, time: np.ndarray, linenos: np.ndarray | None 
         raise FileFormatError(
             path, f"time does not increase ({time[i - 1]!r} s then {time[i]!r} s)", line
         )
+
+
+def read_table(
+    path: str | os.PathLike[str],
+    columns: int | None = None,
+    delimiter: str | None = None,
+    skip_lines: int = 0,
+    comments: str = "#%",
+) -> tuple[np.ndarray, np.ndarray]:
+    """A numeric text table read fast by the core: the (n, m) values and the line number
+    of every row. Refusals (missing file, wrong field count, not a number, NaN/inf, no
+    data) name the file and the line."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(p, "no such file")
+    try:
+        return _core.read_table(p, delimiter, skip_lines, comments, columns)
+    except _core.TableError as e:
+        line, message = e.args
+        raise FileFormatError(p, message, int(line) or None) from None

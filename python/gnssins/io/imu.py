@@ -1,9 +1,15 @@
-"""IMU records: the KF-GINS text format and the gnssins binary format.
+"""IMU records: the KF-GINS text format, generic delimited text, the gnssins binary format.
 
-Both hold increments in the body frame (FRD) over the interval ending at each time stamp:
-an (n, 7) array ``[t (GPS s), dtheta x y z (rad), dv x y z (m/s)]``.
+In memory a record is increments in the body frame (FRD) over the interval ending at
+each time stamp: an (n, 7) array ``[t (GPS s), dtheta x y z (rad), dv x y z (m/s)]``.
 
 * KF-GINS text: whitespace-separated, 7 columns, one sample per line.
+* Generic text/CSV (:class:`ImuTextLayout`): any delimiter, header lines, the columns of
+  time, gyro and accelerometer, rates (deg/s, rad/s; g, m/s^2) or increments (rad, deg;
+  m/s), a time scale (e.g. ms), and the sensor axes as seen in the body frame (``"RFU"``:
+  sensor x points right, y forward, z up), turned into FRD increments. A rate sample is
+  taken as the mean rate over the interval ending at its time stamp (the first sample's
+  interval is that to the second).
 * gnssins binary (``.npz``, numpy's uncompressed zip of ``.npy`` arrays): ``time_s`` (n,),
   ``dtheta_rad`` (n, 3), ``dv_mps`` (n, 3) and ``format`` = ``"gnssins-imu-1"``; loads
   7.2 M samples in well under a second where text takes tens of seconds.
@@ -13,12 +19,14 @@ from __future__ import annotations
 
 import os
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from gnssins.errors import FileFormatError
-from gnssins.io._util import atomic_file, check_increasing, parse_numeric_rows, read_lines
+from gnssins.io._util import atomic_file, check_increasing, read_table
+from gnssins.units import DEG, STANDARD_GRAVITY
 
 IMU_COLUMNS = 7
 NPZ_FORMAT = "gnssins-imu-1"
@@ -35,34 +43,121 @@ def write_kfgins_imu(path: str | os.PathLike[str], imu: np.ndarray) -> None:
 def read_kfgins_imu(path: str | os.PathLike[str]) -> np.ndarray:
     """Reads a KF-GINS IMU text file into an (n, 7) array; blank lines and lines starting
     with ``#`` or ``%`` are skipped."""
-    p = Path(path)
-    if not p.is_file():
-        raise FileFormatError(p, "no such file")
-    try:
-        data = np.loadtxt(p, comments=("#", "%"), ndmin=2, dtype=float)
-    except (ValueError, UnicodeDecodeError):
-        data = None  # locate the offending line below
-    if data is None or data.shape[1] != IMU_COLUMNS or not np.all(np.isfinite(data)):
-        rows = [
-            (i + 1, s)
-            for i, s in enumerate(read_lines(p))
-            if s.strip() and not s.lstrip().startswith(("#", "%"))
-        ]
-        data = parse_numeric_rows(p, rows, IMU_COLUMNS)
-        linenos = np.array([n for n, _ in rows])
-    else:
-        linenos = None
+    data, lines = read_table(path, columns=IMU_COLUMNS)
+    return _checked_record(Path(path), data, lines)
+
+
+def _checked_record(p: Path, data: np.ndarray, lines: np.ndarray) -> np.ndarray:
     if data.shape[0] < 2:
         raise FileFormatError(p, f"needs at least 2 samples, found {data.shape[0]}")
-    if linenos is None and np.any(np.diff(data[:, 0]) <= 0):
-        rows = [
-            (i + 1, s)
-            for i, s in enumerate(read_lines(p))
-            if s.strip() and not s.lstrip().startswith(("#", "%"))
-        ]
-        linenos = np.array([n for n, _ in rows])
-    check_increasing(p, data[:, 0], linenos)
+    check_increasing(p, data[:, 0], lines)
     return data
+
+
+#: Body-frame unit vector of each axis letter (F/B forward/back, R/L right/left, D/U).
+_AXIS = {
+    "F": (1.0, 0.0, 0.0),
+    "B": (-1.0, 0.0, 0.0),
+    "R": (0.0, 1.0, 0.0),
+    "L": (0.0, -1.0, 0.0),
+    "D": (0.0, 0.0, 1.0),
+    "U": (0.0, 0.0, -1.0),
+}
+GYRO_UNITS = {
+    "rad_per_s": (1.0, True),
+    "deg_per_s": (DEG, True),
+    "rad": (1.0, False),
+    "deg": (DEG, False),
+}
+ACCEL_UNITS = {"mps2": (1.0, True), "g": (STANDARD_GRAVITY, True), "mps": (1.0, False)}
+
+
+def axes_matrix(axes: str) -> np.ndarray:
+    """``c_bs``: body (FRD) from sensor axes, for three letters naming where the sensor's
+    x, y, z axes point in the body (``"FRD"``: identity; ``"RFU"``; ``"FLU"``)."""
+    a = axes.upper()
+    if len(a) != 3 or any(c not in _AXIS for c in a):
+        raise ValueError(f"axes must be three of F B R L D U, got {axes!r}")
+    c = np.array([_AXIS[ch] for ch in a]).T
+    if abs(np.linalg.det(c) - 1.0) > 1e-9:
+        raise ValueError(f"axes {axes!r} do not form a right-handed frame")
+    return c
+
+
+@dataclass(frozen=True)
+class ImuTextLayout:
+    """Layout of a generic IMU text file; columns are 1-based."""
+
+    time_column: int = 1
+    gyro_columns: tuple[int, int, int] = (2, 3, 4)
+    accel_columns: tuple[int, int, int] = (5, 6, 7)
+    gyro_unit: str = "rad_per_s"
+    accel_unit: str = "mps2"
+    #: Field separator; None: runs of whitespace.
+    delimiter: str | None = ","
+    skip_lines: int = 0
+    #: Seconds per unit of the time column (0.001 for ms).
+    time_scale: float = 1.0
+    axes: str = "FRD"
+
+
+def read_text_imu(path: str | os.PathLike[str], layout: ImuTextLayout) -> np.ndarray:
+    """Reads a generic IMU text file into FRD increments, (n, 7)."""
+    p = Path(path)
+    cols = (layout.time_column, *layout.gyro_columns, *layout.accel_columns)
+    if layout.gyro_unit not in GYRO_UNITS or layout.accel_unit not in ACCEL_UNITS:
+        raise FileFormatError(
+            p,
+            f"unknown unit {layout.gyro_unit!r} / {layout.accel_unit!r}: gyro one of "
+            f"{', '.join(GYRO_UNITS)}, accelerometer one of {', '.join(ACCEL_UNITS)}",
+        )
+    raw, lines = read_table(p, delimiter=layout.delimiter, skip_lines=layout.skip_lines)
+    if min(cols) < 1 or max(cols) > raw.shape[1]:
+        raise FileFormatError(
+            p,
+            f"the layout uses columns {sorted(set(cols))} but the file has {raw.shape[1]}",
+            int(lines[0]),
+        )
+    t = raw[:, layout.time_column - 1] * layout.time_scale
+    if t.size < 2:
+        raise FileFormatError(p, f"needs at least 2 samples, found {t.size}")
+    check_increasing(p, t, lines)
+    dt = np.diff(t, prepend=2 * t[0] - t[1])
+    c_bs = axes_matrix(layout.axes)
+    out = np.empty((t.size, IMU_COLUMNS))
+    out[:, 0] = t
+    for (scale, is_rate), idx, dst in (
+        (GYRO_UNITS[layout.gyro_unit], layout.gyro_columns, slice(1, 4)),
+        (ACCEL_UNITS[layout.accel_unit], layout.accel_columns, slice(4, 7)),
+    ):
+        v = raw[:, [i - 1 for i in idx]] * scale
+        if is_rate:
+            v *= dt[:, None]
+        out[:, dst] = v @ c_bs.T
+    return out
+
+
+def plausibility(imu: np.ndarray) -> str | None:
+    """Why an (n, 7) increment record cannot be in the units it claims, or None: the
+    median specific force of any vehicle is near g, and its median rate far below
+    1 rad/s — values in g, degrees or rates where increments are expected fail these."""
+    dt = np.diff(imu[:, 0])
+    if dt.size == 0:
+        return None
+    dt = np.concatenate([dt[:1], dt])
+    f = np.median(np.linalg.norm(imu[:, 4:7], axis=1) / dt)
+    w = np.median(np.linalg.norm(imu[:, 1:4], axis=1) / dt)
+    if not 3.0 <= f <= 30.0:
+        return (
+            f"median specific force {f:.4g} m/s^2 is not near gravity (9.8): wrong "
+            "accelerometer unit (g, rates, increments?)"
+        )
+    if w > 1.0:
+        return (
+            f"median angular rate {w:.4g} rad/s ({w / DEG:.4g} deg/s) is implausible: "
+            "degrees given where radians are expected?"
+        )
+    return None
 
 
 def write_npz_imu(path: str | os.PathLike[str], imu: np.ndarray) -> None:
@@ -110,12 +205,27 @@ def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
     return imu
 
 
-def read_imu(path: str | os.PathLike[str]) -> np.ndarray:
-    """Reads an IMU file, binary (``.npz``) or KF-GINS text by its content."""
+def read_imu(
+    path: str | os.PathLike[str], fmt: str = "auto", layout: ImuTextLayout | None = None
+) -> np.ndarray:
+    """Reads an IMU file: ``fmt`` "npz", "kfgins", "text" (with ``layout``) or "auto"
+    (binary by content, else KF-GINS text). Refuses records whose magnitudes do not fit
+    their units (:func:`plausibility`)."""
     p = Path(path)
-    if p.is_file() and zipfile.is_zipfile(p):
-        return read_npz_imu(p)
-    return read_kfgins_imu(p)
+    if fmt == "auto":
+        fmt = "npz" if p.is_file() and zipfile.is_zipfile(p) else "kfgins"
+    if fmt == "npz":
+        imu = read_npz_imu(p)
+    elif fmt == "kfgins":
+        imu = read_kfgins_imu(p)
+    elif fmt == "text":
+        imu = read_text_imu(p, layout or ImuTextLayout())
+    else:
+        raise FileFormatError(p, f"unknown IMU format {fmt!r} (auto, npz, kfgins, text)")
+    why = plausibility(imu)
+    if why is not None:
+        raise FileFormatError(p, why)
+    return imu
 
 
 def _check_imu_array(imu: np.ndarray) -> np.ndarray:

@@ -1,0 +1,107 @@
+"""Generic IMU text files: columns, units (rates or increments), time scale and sensor
+axes turned into FRD increments; a sensor mounted RFU gives the same trajectory as FRD."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gnssins.errors import FileFormatError
+from gnssins.io.imu import ImuTextLayout, axes_matrix, read_imu, read_text_imu
+from gnssins.process import run
+from gnssins.sim import SimConfig, filter_config, simulate
+from gnssins.units import DEG, STANDARD_GRAVITY
+
+# The rtklibexplorer car's layout: accel x y z (g), gyro x y z (deg/s), time (ms).
+CAR_LIKE = ImuTextLayout(
+    time_column=7,
+    gyro_columns=(4, 5, 6),
+    accel_columns=(1, 2, 3),
+    gyro_unit="deg_per_s",
+    accel_unit="g",
+    time_scale=1e-3,
+    axes="RFU",
+)
+
+
+@pytest.fixture(scope="module")
+def flight():
+    return simulate(SimConfig(duration_s=600.0, rest_s=60.0, imu_rate_hz=100.0, seed=2))
+
+
+def write_sensor_file(path, imu, layout):
+    """The FRD increments as the sensor of ``layout`` would log them (rates, its units,
+    its axes, its column order)."""
+    t = imu[:, 0]
+    dt = np.diff(t, prepend=2 * t[0] - t[1])
+    c_sb = axes_matrix(layout.axes).T
+    gyro = imu[:, 1:4] @ c_sb.T / dt[:, None] / DEG
+    accel = imu[:, 4:7] @ c_sb.T / dt[:, None] / STANDARD_GRAVITY
+    cols = np.empty((t.size, 7))
+    cols[:, [c - 1 for c in layout.gyro_columns]] = gyro
+    cols[:, [c - 1 for c in layout.accel_columns]] = accel
+    cols[:, layout.time_column - 1] = t / layout.time_scale
+    np.savetxt(path, cols, delimiter=",", fmt="%.17g")
+
+
+def test_axes_letters_give_rotations():
+    np.testing.assert_array_equal(axes_matrix("FRD"), np.eye(3))
+    c = axes_matrix("RFU")  # sensor x = right, y = forward, z = up
+    np.testing.assert_array_equal(c @ [1, 0, 0], [0, 1, 0])
+    np.testing.assert_array_equal(c @ [0, 1, 0], [1, 0, 0])
+    np.testing.assert_array_equal(c @ [0, 0, 1], [0, 0, -1])
+    np.testing.assert_array_equal(axes_matrix("flu") @ [0, 1, 0], [0, -1, 0])
+    for bad in ("FRU", "FFD", "XYZ", "FR"):
+        with pytest.raises(ValueError):
+            axes_matrix(bad)
+
+
+def test_sensor_file_reads_back_as_the_frd_increments(flight, tmp_path):
+    write_sensor_file(tmp_path / "imu.csv", flight.imu, CAR_LIKE)
+    back = read_text_imu(tmp_path / "imu.csv", CAR_LIKE)
+    np.testing.assert_allclose(back[:, 0], flight.imu[:, 0], rtol=0, atol=1e-9)
+    # Times through milliseconds carry ~3e-11 s of rounding at 3.5e5 s: 4e-9 of a 10 ms dt.
+    np.testing.assert_allclose(back[:, 1:], flight.imu[:, 1:], rtol=1e-8, atol=1e-18)
+    # Increments in rad and m/s, whitespace-separated, with a header line.
+    inc = ImuTextLayout(delimiter=None, skip_lines=1, gyro_unit="rad", accel_unit="mps")
+    (tmp_path / "inc.txt").write_text(
+        "t gx gy gz ax ay az\n" + "\n".join(" ".join(f"{v:.17g}" for v in r) for r in flight.imu)
+    )
+    np.testing.assert_array_equal(read_text_imu(tmp_path / "inc.txt", inc), flight.imu)
+
+
+def test_rfu_mounted_imu_gives_the_frd_trajectory(flight, tmp_path):
+    write_sensor_file(tmp_path / "imu.csv", flight.imu, CAR_LIKE)
+    imu = read_imu(tmp_path / "imu.csv", "text", CAR_LIKE)
+    cfg = filter_config(flight.config, ["accel_bias", "gyro_drift"], 10, smooth="off")
+    a = run(cfg, flight.imu, flight.gnss).trajectory.state
+    b = run(cfg, imu, flight.gnss).trajectory.state
+    # Equal up to the millisecond time stamps' rounding (4e-9 of each increment).
+    assert np.max(np.abs(a[:, 1:3] - b[:, 1:3])) * 6.4e6 < 1e-4  # m
+    # Attitude: 2.6e-7 rad at most (0.02 mgon, where the heading is still gyrocompassing).
+    d = np.angle(np.exp(1j * (a[:, 7:10] - b[:, 7:10])))
+    assert np.max(np.abs(d)) < 1e-6
+
+
+def test_wrong_units_are_caught_by_their_magnitude(flight, tmp_path):
+    write_sensor_file(tmp_path / "imu.csv", flight.imu, CAR_LIKE)
+    as_mps2 = ImuTextLayout(**{**CAR_LIKE.__dict__, "accel_unit": "mps2"})
+    with pytest.raises(FileFormatError, match="not near gravity"):
+        read_imu(tmp_path / "imu.csv", "text", as_mps2)
+    # Degrees where radians are expected: the simulated flight turns at up to 0.1 rad/s,
+    # its median rate is far below 1 rad/s, in degrees above.
+    degrees = ImuTextLayout(**{**CAR_LIKE.__dict__, "gyro_unit": "rad_per_s"})
+    write_sensor_file(tmp_path / "fast.csv", flight.imu * [1, 500, 500, 500, 1, 1, 1], CAR_LIKE)
+    with pytest.raises(FileFormatError, match="degrees given where radians"):
+        read_imu(tmp_path / "fast.csv", "text", degrees)
+
+
+def test_layout_errors_name_the_file(tmp_path):
+    p = tmp_path / "short.csv"
+    p.write_text("1,2,3\n2,2,3\n")
+    with pytest.raises(FileFormatError, match="uses columns .* but the file has 3") as e:
+        read_text_imu(p, ImuTextLayout())
+    assert str(p) in str(e.value)
+    p.write_text("1,2,3,4,5,6,7\n1,2,3,4,5,6,7\n")
+    with pytest.raises(FileFormatError, match="time does not increase"):
+        read_text_imu(p, ImuTextLayout())
