@@ -99,7 +99,7 @@ def test_wrong_units_are_caught_by_their_magnitude(flight, tmp_path):
 def test_layout_errors_name_the_file(tmp_path):
     p = tmp_path / "short.csv"
     p.write_text("1,2,3\n2,2,3\n")
-    with pytest.raises(FileFormatError, match="uses columns .* but the file has 3") as e:
+    with pytest.raises(FileFormatError, match=r"uses columns .* but the file has 3") as e:
         read_text_imu(p, ImuTextLayout())
     assert str(p) in str(e.value)
     p.write_text("1,2,3,4,5,6,7\n1,2,3,4,5,6,7\n")
