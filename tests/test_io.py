@@ -15,11 +15,13 @@ from gnssins.io.gnss import (
     gps_to_datetime,
     read_kfgins_gnss,
     read_rtklib_pos,
+    select_quality,
     write_kfgins_gnss,
     write_rtklib_pos,
 )
 from gnssins.io.imu import read_imu, read_kfgins_imu, read_npz_imu, write_kfgins_imu, write_npz_imu
 from gnssins.io.trajectory import Trajectory, read_trajectory_csv, write_trajectory_csv
+from gnssins.process import gnss_array, gnss_velocity_from
 from gnssins.units import DEG
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
@@ -114,6 +116,40 @@ def test_rtklib_week_tow_and_utc_time_stamps(tmp_path):
     r = read_rtklib_pos(utc)
     # 18 leap seconds: 23:59:42 UTC is 00:00:00 GPST on Thursday of week 2400.
     assert r.week == 2400 and r.time_s[0] == pytest.approx(345600.2)
+
+
+FULL_HEAD = (
+    "%  GPST            latitude(deg) longitude(deg) height(m) Q ns sdn(m) sde(m) sdu(m) "
+    "sdne(m) sdeu(m) sdun(m) age(s) ratio vn(m/s) ve(m/s) vu(m/s) sdvn sdve sdvu\n"
+)
+
+
+def test_rtklib_correlations_velocity_and_quality(tmp_path):
+    p = tmp_path / "full.pos"
+    p.write_text(
+        FULL_HEAD
+        + "2025/07/08 19:34:18.499 40.1 -105.1 1601.0 1 21 0.02 0.03 0.04 0.01 -0.02 0.005 "
+        "0.0 0.0 1.5 -0.5 0.25 0.05 0.06 0.07\n"
+        + "2025/07/08 19:34:18.749 40.1 -105.1 1601.0 5 21 1.2 1.3 2.0 0.0 0.0 0.0 "
+        "0.0 0.0 1.5 -0.5 0.25 0.05 0.06 0.07\n"
+    )
+    g = read_rtklib_pos(p)
+    assert g.quality.tolist() == [1, 5]
+    # Signed square roots of the covariances.
+    np.testing.assert_allclose(g.cov_neu_m2[0], [1e-4, -4e-4, 2.5e-5])
+    np.testing.assert_allclose(g.vel_neu_mps[0], [1.5, -0.5, 0.25])
+    np.testing.assert_allclose(g.vel_sd_neu_mps[1], [0.05, 0.06, 0.07])
+    fixed = select_quality(g, 2, p)
+    assert len(fixed) == 1 and fixed.cov_neu_m2.shape == (1, 3)
+    with pytest.raises(
+        FileFormatError, match=r"no epoch with Q <= 1 \(fix or better\); found Q=5 \(single\)"
+    ):
+        select_quality(g.subset(g.quality == 5), 1, p)
+    # The core's layout: covariances turned into north-east-down.
+    a = gnss_array(g)
+    np.testing.assert_allclose(a[0, 7:10], [1e-4, 4e-4, -2.5e-5])
+    v = gnss_velocity_from(g)
+    np.testing.assert_allclose(v[0, 1:4], [1.5, -0.5, -0.25])
 
 
 def test_gps_time_conversions():

@@ -39,8 +39,12 @@ class InputSection(_Section):
     #: auto: binary by content, else KF-GINS text; text: generic, laid out as [imu_text].
     imu_format: Literal["auto", "npz", "kfgins", "text"] = "auto"
     gnss_format: Literal["auto", "rtklib", "kfgins"] = "auto"
+    #: Worst RTKLIB quality flag used: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp.
+    gnss_max_q: int = Field(6, ge=1, le=6)
     #: Optional GNSS velocity file: whitespace-separated t, vn, ve, vd, sd_n, sd_e, sd_d.
     gnss_velocity: str | None = None
+    #: Use the velocity columns of the GNSS solution (RTKLIB vn, ve, vu with sigmas).
+    use_gnss_velocity: bool = False
 
 
 class ImuTextSection(_Section):

@@ -20,7 +20,7 @@ from gnssins.config import ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
 from gnssins.io._util import atomic_dir, atomic_file, parse_numeric_rows, read_lines
-from gnssins.io.gnss import GnssPositions, read_kfgins_gnss, read_rtklib_pos
+from gnssins.io.gnss import GnssPositions, read_kfgins_gnss, read_rtklib_pos, select_quality
 from gnssins.io.imu import read_imu
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
@@ -104,10 +104,24 @@ def _trajectory(p: dict[str, Any]) -> Trajectory:
 
 
 def gnss_array(g: GnssPositions) -> np.ndarray:
-    """The (m, 7) layout of the core: time, lat, lon (rad), height, sd n/e/u (m)."""
+    """The (m, 10) layout of the core: time, lat, lon (rad), height, sd n/e/u (m),
+    covariance north-east, east-down, down-north (m^2)."""
+    if g.cov_neu_m2 is None:
+        off = np.zeros((len(g), 3))
+    else:
+        # [ne, eu, un] in north-east-up -> [ne, ed, dn] in north-east-down.
+        off = g.cov_neu_m2 * [1.0, -1.0, -1.0]
     return np.ascontiguousarray(
-        np.column_stack([g.time_s, g.lat_rad, g.lon_rad, g.height_m, g.sd_neu_m])
+        np.column_stack([g.time_s, g.lat_rad, g.lon_rad, g.height_m, g.sd_neu_m, off])
     )
+
+
+def gnss_velocity_from(g: GnssPositions) -> np.ndarray | None:
+    """The GNSS velocities of a solution that has them, (k, 7) as for :func:`run`."""
+    if g.vel_neu_mps is None or g.vel_sd_neu_mps is None:
+        return None
+    v, sd = g.vel_neu_mps, g.vel_sd_neu_mps
+    return np.column_stack([g.time_s, v[:, 0], v[:, 1], -v[:, 2], sd])
 
 
 def read_gnss(path: str | Path, fmt: str = "auto") -> GnssPositions:
@@ -361,8 +375,16 @@ def process_file(
     imu_path = base / cfg.input.imu
     gnss_path = base / cfg.input.gnss
     imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout())
-    gnss = read_gnss(gnss_path, cfg.input.gnss_format)
+    gnss = select_quality(
+        read_gnss(gnss_path, cfg.input.gnss_format), cfg.input.gnss_max_q, gnss_path
+    )
     vel = read_gnss_velocity(base / cfg.input.gnss_velocity) if cfg.input.gnss_velocity else None
+    if vel is None and cfg.input.use_gnss_velocity:
+        vel = gnss_velocity_from(gnss)
+        if vel is None:
+            raise FileFormatError(
+                gnss_path, "use_gnss_velocity: the solution has no velocity columns"
+            )
     out = Path(out_dir) if out_dir is not None else base / cfg.output.dir
     with atomic_dir(out) as tmp:
         binary = {}

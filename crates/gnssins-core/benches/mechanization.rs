@@ -130,6 +130,7 @@ fn bench_filter(
             lon: g.lon,
             height: g.height,
             sd_neu: Vector3::new(0.02, 0.02, 0.04),
+            cov_ne_ed_dn: Vector3::zeros(),
         })
         .collect();
     let _ = site;

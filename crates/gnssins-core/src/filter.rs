@@ -397,6 +397,15 @@ pub fn validate_gnss(gnss: &[GnssPosition]) -> Result<(), CoreError> {
                 reason: format!("epoch {i} (t = {} s): standard deviation must be positive", g.time),
             });
         }
+        if !g.cov_ne_ed_dn.iter().all(|c| c.is_finite()) || g.covariance_ned().cholesky().is_none() {
+            return Err(CoreError::InvalidParameter {
+                name: "gnss",
+                reason: format!(
+                    "epoch {i} (t = {} s): the covariance (sigmas and correlations) is not positive definite",
+                    g.time
+                ),
+            });
+        }
         if i > 0 && !(g.time > gnss[i - 1].time) {
             return Err(CoreError::NonIncreasingTime {
                 name: "gnss",

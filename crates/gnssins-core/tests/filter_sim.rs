@@ -188,6 +188,7 @@ fn gnss_of(sim: &sim::Simulation) -> Vec<GnssPosition> {
             lon: g.lon,
             height: g.height,
             sd_neu: Vector3::new(0.02, 0.02, 0.04),
+            cov_ne_ed_dn: Vector3::zeros(),
         })
         .collect()
 }

@@ -48,6 +48,9 @@ create_exception!(
 /// Columns of a navigation-state row: time, lat, lon (rad), height (m), v_n (m/s),
 /// roll, pitch, heading (rad).
 const STATE_ROW_LEN: usize = 10;
+/// Columns of a GNSS position row: time, lat, lon (rad), height (m), sd north, east, up
+/// (m), covariance north-east, east-down, down-north (m^2).
+const GNSS_ROW_LEN: usize = 10;
 
 fn input_error(e: CoreError) -> PyErr {
     InputError::new_err(e.to_string())
@@ -347,8 +350,8 @@ fn rows_of(a: &PyReadonlyArray2<'_, f64>, cols: usize, name: &str) -> PyResult<V
 }
 
 /// Runs the Kalman filter: forward, and with `config["smooth"]` also reverse and smoothed.
-/// `imu` (n, 7) as for `mechanize`; `gnss` (m, 7): time, lat, lon (rad), height (m), sd
-/// north, east, up (m); `gnss_velocity` (k, 7): time, vn, ve, vd (m/s), sd (m/s), or
+/// `imu` (n, 7) as for `mechanize`; `gnss` (m, 10): time, lat, lon (rad), height (m), sd
+/// north, east, up (m), covariance north-east, east-down, down-north (m^2); `gnss_velocity` (k, 7): time, vn, ve, vd (m/s), sd (m/s), or
 /// None; `config` a mapping with the fields of `gnssins.config.ProcessConfig.to_core()`.
 /// With `sbet` / `smrmsg` the final solution is written to those files at every IMU
 /// epoch / every `smrmsg_interval_s` (removed again if the run fails). Returns a dict of
@@ -367,15 +370,16 @@ fn run_filter<'py>(
     smrmsg_interval_s: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let samples = imu_samples(&imu)?;
-    let g = rows_of(&gnss, 7, "gnss")?;
+    let g = rows_of(&gnss, GNSS_ROW_LEN, "gnss")?;
     let gnss_epochs: Vec<GnssPosition> = g
-        .chunks_exact(7)
+        .chunks_exact(GNSS_ROW_LEN)
         .map(|r| GnssPosition {
             time: r[0],
             lat: r[1],
             lon: r[2],
             height: r[3],
             sd_neu: Vector3::new(r[4], r[5], r[6]),
+            cov_ne_ed_dn: Vector3::new(r[7], r[8], r[9]),
         })
         .collect();
     let vel: Vec<GnssVelocity> = match &gnss_velocity {

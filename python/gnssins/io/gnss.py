@@ -50,7 +50,12 @@ LEAP_SECONDS: tuple[tuple[dt.datetime, int], ...] = (
 )
 
 KFGINS_GNSS_COLUMNS = 7
-_POS_COLUMNS = ("lat", "lon", "height", "q", "ns", "sdn", "sde", "sdu")
+#: Solution columns after the time stamp, in RTKLIB's order (the header may reorder them).
+_POS_COLUMNS = (
+    "lat", "lon", "height", "q", "ns", "sdn", "sde", "sdu", "sdne", "sdeu", "sdun",
+    "age", "ratio", "vn", "ve", "vu", "sdvn", "sdve", "sdvu",
+)  # fmt: skip
+_COL = {name: i for i, name in enumerate(_POS_COLUMNS)}
 
 
 @dataclass(frozen=True)
@@ -66,6 +71,30 @@ class GnssPositions:
     week: int | None = None
     #: RTKLIB quality flag per epoch (1 fix, 2 float, ...), when the file has it.
     quality: np.ndarray | None = None
+    #: (n, 3) covariances north-east, east-up, up-north (m^2), when the file has them.
+    cov_neu_m2: np.ndarray | None = None
+    #: (n, 3) velocity north, east, up (m/s) and (n, 3) its sigmas, when the file has them.
+    vel_neu_mps: np.ndarray | None = None
+    vel_sd_neu_mps: np.ndarray | None = None
+
+    def subset(self, keep: np.ndarray) -> GnssPositions:
+        """The epochs where ``keep`` (a boolean mask) is true."""
+
+        def take(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[keep]
+
+        return GnssPositions(
+            time_s=self.time_s[keep],
+            lat_rad=self.lat_rad[keep],
+            lon_rad=self.lon_rad[keep],
+            height_m=self.height_m[keep],
+            sd_neu_m=self.sd_neu_m[keep],
+            week=self.week,
+            quality=take(self.quality),
+            cov_neu_m2=take(self.cov_neu_m2),
+            vel_neu_mps=take(self.vel_neu_mps),
+            vel_sd_neu_mps=take(self.vel_sd_neu_mps),
+        )
 
     def __len__(self) -> int:
         return int(self.time_s.shape[0])
@@ -130,10 +159,16 @@ def _pos_column_map(header: str | None) -> dict[str, int]:
         "height(m)": "height",
         "q": "q",
         "ns": "ns",
-        "sdn(m)": "sdn",
-        "sde(m)": "sde",
-        "sdu(m)": "sdu",
+        "age(s)": "age",
+        "ratio": "ratio",
+        "vn(m/s)": "vn",
+        "ve(m/s)": "ve",
+        "vu(m/s)": "vu",
     }
+    for name in ("sdn", "sde", "sdu", "sdne", "sdeu", "sdun", "sdvn", "sdve", "sdvu"):
+        keys[name] = name
+        keys[f"{name}(m)"] = name
+        keys[f"{name}(m/s)"] = name
     found: dict[str, int] = {}
     for i, n in enumerate(names[1:]):
         k = keys.get(n.lower())
@@ -209,7 +244,17 @@ def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
     if bad.size:
         raise FileFormatError(p, "standard deviation must be positive", int(linenos[bad[0]]))
     _check_lat_lon(p, values[:, 0], values[:, 1], linenos)
-    q = values[:, 3]
+    q = values[:, _COL["q"]]
+
+    def present(*names: str) -> np.ndarray | None:
+        a = values[:, [_COL[n] for n in names]]
+        return None if np.any(np.isnan(a)) else a
+
+    # RTKLIB writes the off-diagonal terms as signed square roots of the covariances.
+    off = present("sdne", "sdeu", "sdun")
+    vel, vel_sd = present("vn", "ve", "vu"), present("sdvn", "sdve", "sdvu")
+    if vel is not None and (vel_sd is None or np.any(vel_sd <= 0)):
+        vel = vel_sd = None
     return GnssPositions(
         time_s=times,
         lat_rad=values[:, 0] * DEG,
@@ -218,7 +263,29 @@ def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
         sd_neu_m=sd,
         week=week0,
         quality=None if np.any(np.isnan(q)) else q.astype(int),
+        cov_neu_m2=None if off is None else np.sign(off) * off**2,
+        vel_neu_mps=vel,
+        vel_sd_neu_mps=vel_sd,
     )
+
+
+#: RTKLIB solution quality flags.
+Q_NAMES = {1: "fix", 2: "float", 3: "sbas", 4: "dgps", 5: "single", 6: "ppp"}
+
+
+def select_quality(g: GnssPositions, max_q: int, source: object) -> GnssPositions:
+    """The epochs whose RTKLIB Q flag is ``max_q`` or better (1 fix, 2 float, 3 sbas,
+    4 dgps, 5 single, 6 ppp); all epochs when the solution has no Q flags."""
+    if g.quality is None:
+        return g
+    keep = g.quality <= max_q
+    if not np.any(keep):
+        found = ", ".join(f"Q={q} ({Q_NAMES.get(int(q), '?')})" for q in np.unique(g.quality))
+        raise FileFormatError(
+            source,
+            f"no epoch with Q <= {max_q} ({Q_NAMES.get(max_q, '?')} or better); found {found}",
+        )
+    return g.subset(keep)
 
 
 def write_kfgins_gnss(path: str | os.PathLike[str], g: GnssPositions) -> None:

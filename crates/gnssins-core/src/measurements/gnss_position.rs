@@ -25,6 +25,18 @@ pub struct GnssPosition {
     pub height: f64,
     /// Standard deviations north, east, up (m).
     pub sd_neu: Vector3<f64>,
+    /// Covariances north-east, east-down, down-north (m^2); zero for uncorrelated
+    /// components.
+    pub cov_ne_ed_dn: Vector3<f64>,
+}
+
+impl GnssPosition {
+    /// The measurement covariance in NED (m^2).
+    pub fn covariance_ned(&self) -> Matrix3<f64> {
+        let v = self.sd_neu.component_mul(&self.sd_neu);
+        let c = self.cov_ne_ed_dn;
+        Matrix3::new(v.x, c.x, c.z, c.x, v.y, c.y, c.z, c.y, v.z)
+    }
 }
 
 /// Linearized model of `epoch` at `state` (which must be at the epoch's time).
@@ -44,10 +56,9 @@ pub fn linearize<const N: usize>(
     let mut h = SMatrix::<f64, 3, N>::zeros();
     h.fixed_view_mut::<3, 3>(0, POS).copy_from(&Matrix3::identity());
     h.fixed_view_mut::<3, 3>(0, ATT).copy_from(&skew(&l_n));
-    let sd = epoch.sd_neu;
     Linearized {
         z,
         h,
-        r: Matrix3::from_diagonal(&sd.component_mul(&sd)),
+        r: epoch.covariance_ned(),
     }
 }

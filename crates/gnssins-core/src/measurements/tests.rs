@@ -57,6 +57,7 @@ fn gnss_position_h_matches_numerical_derivative() {
         lon: s.lon - 2e-7,
         height: s.height + 1.0,
         sd_neu: Vector3::new(0.02, 0.02, 0.04),
+        cov_ne_ed_dn: Vector3::zeros(),
     };
     let m0 = gnss_position::linearize::<N>(&s, &lever, &e);
     let m1 = gnss_position::linearize::<N>(&perturb(&s, &dx()), &lever, &e);
@@ -78,6 +79,7 @@ fn gnss_position_of_the_truth_is_the_lever_arm_away() {
         lon,
         height,
         sd_neu: Vector3::repeat(0.01),
+        cov_ne_ed_dn: Vector3::zeros(),
     };
     let m = gnss_position::linearize::<N>(&s, &lever, &e);
     assert!(m.z.norm() < 1e-6, "{}", m.z);
@@ -125,4 +127,25 @@ fn zupt_and_zaru_h_match_numerical_derivative() {
         "{predicted} vs {}",
         m1.z - m0.z
     );
+}
+
+#[test]
+fn gnss_position_covariance_carries_the_correlations() {
+    let s = truth();
+    let mut e = GnssPosition {
+        time: s.time,
+        lat: s.lat,
+        lon: s.lon,
+        height: s.height,
+        sd_neu: Vector3::new(0.02, 0.03, 0.04),
+        cov_ne_ed_dn: Vector3::new(1e-4, -2e-4, 3e-4),
+    };
+    let r = gnss_position::linearize::<N>(&s, &Vector3::zeros(), &e).r;
+    let expected = nalgebra::Matrix3::new(4e-4, 1e-4, 3e-4, 1e-4, 9e-4, -2e-4, 3e-4, -2e-4, 16e-4);
+    assert!((r - expected).abs().max() < 1e-18, "{r}");
+    assert!(crate::filter::validate_gnss(&[e]).is_ok());
+    // Correlation above 1 between north and east: refused.
+    e.cov_ne_ed_dn.x = 7e-4;
+    let err = crate::filter::validate_gnss(&[e]).unwrap_err().to_string();
+    assert!(err.contains("not positive definite"), "{err}");
 }
