@@ -143,6 +143,8 @@ def _cmd_process(a: argparse.Namespace) -> int:
             f"alignment: roll {r:.4f} pitch {p:.4f} heading {h:.4f} deg "
             f"(sd {sr:.1f} / {sp:.1f} / {sh:.1f} mgon)"
         )
+    for note in result.input_notes:
+        print(f"note: {note}")
     for f in files:
         print(f"  {f}")
     return EXIT_OK

@@ -6,6 +6,7 @@ Unknown keys are refused; every error names the file, the section and the key.
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from pathlib import Path
@@ -276,6 +277,26 @@ class ProcessConfig(_Section):
         return tomli_w.dumps(data)
 
 
+def _known_keys(path: list[str]) -> list[str]:
+    """The keys allowed at ``path`` (a section name, or nothing for the top level)."""
+    model: Any = ProcessConfig
+    for name in path:
+        field = model.model_fields.get(name)
+        if field is None:
+            return []
+        model = next(
+            (
+                t
+                for t in (field.annotation, *getattr(field.annotation, "__args__", ()))
+                if isinstance(t, type) and issubclass(t, BaseModel)
+            ),
+            None,
+        )
+        if model is None:
+            return []
+    return list(model.model_fields)
+
+
 def _describe(e: ValidationError) -> str:
     err = e.errors()[0]
     loc = [str(x) for x in err["loc"]]
@@ -283,6 +304,10 @@ def _describe(e: ValidationError) -> str:
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
         msg = "unknown key"
+        known = _known_keys(loc[:-1])
+        close = difflib.get_close_matches(loc[-1], known, n=1, cutoff=0.6) if loc else []
+        if close:
+            msg += f" (did you mean {close[0]}?)"
     elif err["type"] == "missing":
         msg = "missing"
     return f"{where}: {msg}".strip()

@@ -7,6 +7,7 @@ core, write the products.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass
@@ -73,6 +74,8 @@ class ProcessResult:
     seconds: float
     #: IMU epochs per output epoch of the arrays.
     decimation: int
+    #: What the readers repaired (bridged IMU gaps, ...), one line each.
+    input_notes: tuple[str, ...] = ()
 
     def rejections(self) -> np.ndarray:
         """Rows of ``innovations`` that the gate rejected."""
@@ -298,6 +301,7 @@ def summary(result: ProcessResult) -> dict[str, Any]:
         "states": result.state_names,
         "filter_seconds": result.seconds,
         "output_decimation": result.decimation,
+        "input_notes": list(result.input_notes),
         "gnss_epochs_outside_imu": result.gnss_outside,
         "static_intervals_s": result.static_intervals.tolist(),
         "measurements": {
@@ -374,7 +378,8 @@ def process_file(
     base = path.resolve().parent
     imu_path = base / cfg.input.imu
     gnss_path = base / cfg.input.gnss
-    imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout())
+    notes: list[str] = []
+    imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout(), notes)
     gnss = select_quality(
         read_gnss(gnss_path, cfg.input.gnss_format), cfg.input.gnss_max_q, gnss_path
     )
@@ -391,6 +396,7 @@ def process_file(
         if cfg.output.sbet:
             binary = {"sbet": tmp / "trajectory.sbet", "smrmsg": tmp / "trajectory.smrmsg"}
         result = run(cfg, imu, gnss, vel, gnss_source=str(gnss_path), **binary)
+        result = dataclasses.replace(result, input_notes=tuple(notes))
         write_products_into(result, cfg, tmp)
         names = sorted(p.name for p in tmp.iterdir())
     return result, [out / n for n in names]

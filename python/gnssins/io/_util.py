@@ -96,7 +96,9 @@ def check_increasing(path: object, time: np.ndarray, linenos: np.ndarray | None 
         i = int(bad[0]) + 1
         line = int(linenos[i]) if linenos is not None else None
         raise FileFormatError(
-            path, f"time does not increase ({time[i - 1]!r} s then {time[i]!r} s)", line
+            path,
+            f"time does not increase ({float(time[i - 1])!r} s then {float(time[i])!r} s)",
+            line,
         )
 
 

@@ -40,11 +40,11 @@ def write_kfgins_imu(path: str | os.PathLike[str], imu: np.ndarray) -> None:
         np.savetxt(tmp, imu, fmt=_KFGINS_FMT)
 
 
-def read_kfgins_imu(path: str | os.PathLike[str]) -> np.ndarray:
+def read_kfgins_imu(path: str | os.PathLike[str], report: list[str] | None = None) -> np.ndarray:
     """Reads a KF-GINS IMU text file into an (n, 7) array; blank lines and lines starting
-    with ``#`` or ``%`` are skipped."""
+    with ``#`` or ``%`` are skipped; short gaps are bridged (:func:`bridge_gaps`)."""
     data, lines = read_table(path, columns=IMU_COLUMNS)
-    return _checked_record(Path(path), data, lines)
+    return bridge_gaps(path, _checked_record(Path(path), data, lines), lines, report)
 
 
 def _checked_record(p: Path, data: np.ndarray, lines: np.ndarray) -> np.ndarray:
@@ -52,6 +52,50 @@ def _checked_record(p: Path, data: np.ndarray, lines: np.ndarray) -> np.ndarray:
         raise FileFormatError(p, f"needs at least 2 samples, found {data.shape[0]}")
     check_increasing(p, data[:, 0], lines)
     return data
+
+
+#: Longest gap bridged in an IMU record (missing samples); longer gaps are refused.
+MAX_BRIDGED_SAMPLES = 5
+
+
+def bridge_gaps(
+    p: object, imu: np.ndarray, lines: np.ndarray | None = None, report: list[str] | None = None
+) -> np.ndarray:
+    """Fills gaps of up to :data:`MAX_BRIDGED_SAMPLES` missing samples (an interval above
+    1.5 nominal ones) with samples at the nominal rate carrying the mean rate of the two
+    neighbours, and says so in ``report``; refuses longer gaps, naming the line (or the
+    sample) after the gap."""
+    dt = np.diff(imu[:, 0])
+    nominal = float(np.median(dt))
+    gaps = np.flatnonzero(dt > 1.5 * nominal)
+    if gaps.size == 0:
+        return imu
+    missing = np.rint(dt[gaps] / nominal).astype(int) - 1
+    worst = int(np.argmax(missing))
+    if missing[worst] > MAX_BRIDGED_SAMPLES:
+        k = int(gaps[worst]) + 1
+        where = f"line {int(lines[k])}" if lines is not None else f"sample {k}"
+        raise FileFormatError(
+            p,
+            f"gap of {dt[gaps[worst]]:.6g} s in the IMU record before {where} "
+            f"({missing[worst]} samples missing, at most {MAX_BRIDGED_SAMPLES} are bridged)",
+        )
+    pieces = []
+    start = 0
+    for g, m in zip(gaps.tolist(), missing.tolist(), strict=True):
+        pieces.append(imu[start : g + 1])
+        before, after = imu[g], imu[g + 1]
+        d_before = imu[g, 0] - imu[g - 1, 0] if g > 0 else nominal
+        rate = 0.5 * (before[1:] / d_before + after[1:] / nominal)
+        fill = np.empty((m, IMU_COLUMNS))
+        fill[:, 0] = before[0] + nominal * np.arange(1, m + 1)
+        fill[:, 1:] = rate * nominal
+        pieces.append(fill)
+        start = g + 1
+        if report is not None:
+            report.append(f"{p}: bridged a gap of {m} IMU samples after t = {before[0]:.6f} s")
+    pieces.append(imu[start:])
+    return np.concatenate(pieces)
 
 
 #: Body-frame unit vector of each axis letter (F/B forward/back, R/L right/left, D/U).
@@ -101,8 +145,11 @@ class ImuTextLayout:
     axes: str = "FRD"
 
 
-def read_text_imu(path: str | os.PathLike[str], layout: ImuTextLayout) -> np.ndarray:
-    """Reads a generic IMU text file into FRD increments, (n, 7)."""
+def read_text_imu(
+    path: str | os.PathLike[str], layout: ImuTextLayout, report: list[str] | None = None
+) -> np.ndarray:
+    """Reads a generic IMU text file into FRD increments, (n, 7); short gaps are bridged
+    (:func:`bridge_gaps`)."""
     p = Path(path)
     cols = (layout.time_column, *layout.gyro_columns, *layout.accel_columns)
     if layout.gyro_unit not in GYRO_UNITS or layout.accel_unit not in ACCEL_UNITS:
@@ -123,6 +170,9 @@ def read_text_imu(path: str | os.PathLike[str], layout: ImuTextLayout) -> np.nda
         raise FileFormatError(p, f"needs at least 2 samples, found {t.size}")
     check_increasing(p, t, lines)
     dt = np.diff(t, prepend=2 * t[0] - t[1])
+    # A rate sample after a gap stands for its own nominal interval, not for the gap.
+    nominal = float(np.median(dt))
+    dt = np.where(dt > 1.5 * nominal, nominal, dt)
     c_bs = axes_matrix(layout.axes)
     out = np.empty((t.size, IMU_COLUMNS))
     out[:, 0] = t
@@ -134,7 +184,7 @@ def read_text_imu(path: str | os.PathLike[str], layout: ImuTextLayout) -> np.nda
         if is_rate:
             v *= dt[:, None]
         out[:, dst] = v @ c_bs.T
-    return out
+    return bridge_gaps(p, out, lines, report)
 
 
 def plausibility(imu: np.ndarray) -> str | None:
@@ -156,6 +206,15 @@ def plausibility(imu: np.ndarray) -> str | None:
         return (
             f"median angular rate {w:.4g} rad/s ({w / DEG:.4g} deg/s) is implausible: "
             "degrees given where radians are expected?"
+        )
+    # At rest (steady specific force over the first second) no gyro reads 0.1 rad/s.
+    head = slice(0, max(2, int(round(1.0 / float(np.median(dt))))))
+    f_head = imu[head, 4:7] / dt[head, None]
+    w_head = np.median(np.linalg.norm(imu[head, 1:4], axis=1) / dt[head])
+    if np.max(np.std(f_head, axis=0)) < 0.05 and w_head > 0.1:
+        return (
+            f"angular rate {w_head:.4g} rad/s ({w_head / DEG:.4g} deg/s) while the record "
+            "starts at rest: degrees given where radians are expected?"
         )
     return None
 
@@ -186,8 +245,9 @@ def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
                 if key not in z:
                     raise FileFormatError(p, f"missing array {key!r}")
             t, dth, dv = z["time_s"], z["dtheta_rad"], z["dv_mps"]
-    except (zipfile.BadZipFile, OSError, ValueError) as e:
-        raise FileFormatError(p, f"not a numpy .npz file ({e})") from None
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+        what = "truncated or damaged .npz file" if _looks_like_zip(p) else "not a numpy .npz file"
+        raise FileFormatError(p, f"{what} ({e})") from None
     n = t.shape[0] if t.ndim == 1 else -1
     if n < 0 or dth.shape != (n, 3) or dv.shape != (n, 3):
         raise FileFormatError(
@@ -205,21 +265,33 @@ def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
     return imu
 
 
+def _looks_like_zip(p: Path) -> bool:
+    """A zip file by its first bytes (a truncated one has no readable directory)."""
+    if not p.is_file():
+        return False
+    with open(p, "rb") as f:
+        return f.read(4) == b"PK\x03\x04"
+
+
 def read_imu(
-    path: str | os.PathLike[str], fmt: str = "auto", layout: ImuTextLayout | None = None
+    path: str | os.PathLike[str],
+    fmt: str = "auto",
+    layout: ImuTextLayout | None = None,
+    report: list[str] | None = None,
 ) -> np.ndarray:
     """Reads an IMU file: ``fmt`` "npz", "kfgins", "text" (with ``layout``) or "auto"
-    (binary by content, else KF-GINS text). Refuses records whose magnitudes do not fit
-    their units (:func:`plausibility`)."""
+    (binary by content, else KF-GINS text). Bridges short gaps (listed in ``report``),
+    refuses long ones and records whose magnitudes do not fit their units
+    (:func:`plausibility`)."""
     p = Path(path)
     if fmt == "auto":
-        fmt = "npz" if p.is_file() and zipfile.is_zipfile(p) else "kfgins"
+        fmt = "npz" if _looks_like_zip(p) else "kfgins"
     if fmt == "npz":
-        imu = read_npz_imu(p)
+        imu = bridge_gaps(p, read_npz_imu(p), None, report)
     elif fmt == "kfgins":
-        imu = read_kfgins_imu(p)
+        imu = read_kfgins_imu(p, report)
     elif fmt == "text":
-        imu = read_text_imu(p, layout or ImuTextLayout())
+        imu = read_text_imu(p, layout or ImuTextLayout(), report)
     else:
         raise FileFormatError(p, f"unknown IMU format {fmt!r} (auto, npz, kfgins, text)")
     why = plausibility(imu)

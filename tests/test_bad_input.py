@@ -1,0 +1,81 @@
+"""The bad-input corpus (tests/data/bad/, one defect per file): `gnssins process` refuses
+each with one line naming the file and the line or the key, exit status 1, and leaves no
+output behind. Also: short IMU gaps are bridged and reported."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gnssins.io.imu import MAX_BRIDGED_SAMPLES, read_imu
+
+BAD = Path(__file__).parent / "data" / "bad"
+
+CASES = [
+    ("imu_time_backwards", r"imu_time_backwards\.txt, line 50: time does not increase"),
+    ("imu_duplicate_time", r"imu_duplicate_time\.txt, line 60: time does not increase"),
+    ("imu_gap", r"imu_gap\.txt: gap of 0\.11 s .* before line 101 \(10 samples missing"),
+    ("imu_nan", r"imu_nan\.txt, line 30: non-finite value"),
+    ("imu_columns", r"imu_columns\.txt, line 40: expected 7 fields, found 6"),
+    ("imu_header_middle", r"imu_header_middle\.txt, line 80: not a number in field 1"),
+    ("imu_truncated", r"imu_truncated\.npz: truncated or damaged \.npz file"),
+    ("imu_empty", r"imu_empty\.txt: no data lines"),
+    ("imu_degrees", r"imu_degrees\.txt: .*degrees given where radians are expected"),
+    ("gnss_q_below_minimum", r"gnss_q_single\.pos: no epoch with Q <= 2 .*found Q=5"),
+    ("config_unknown_key", r"config_unknown_key\.toml: \[filter\] innovation_gates: unknown key"),
+    (
+        "config_wrong_unit",
+        r"config_wrong_unit\.toml: \[imu\] gyro_arw_rad_per_sqrt_h: unknown key "
+        r"\(did you mean gyro_arw_deg_per_sqrt_h\?\)",
+    ),
+]
+
+
+def gnssins(*args: str, console_script: bool = False) -> subprocess.CompletedProcess[str]:
+    exe = Path(sys.executable).parent / "gnssins"
+    cmd = [str(exe)] if console_script else [sys.executable, "-m", "gnssins"]
+    return subprocess.run([*cmd, *args], capture_output=True, text=True)
+
+
+@pytest.mark.parametrize(("case", "message"), CASES, ids=[c for c, _ in CASES])
+def test_each_defect_is_refused_in_one_line(case, message, tmp_path):
+    out = tmp_path / "out"
+    r = gnssins("process", str(BAD / f"{case}.toml"), "--out", str(out))
+    assert r.returncode == 1, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    assert re.search(message, lines[0]), lines[0]
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_console_script_refuses_alike(tmp_path):
+    r = gnssins(
+        "process", str(BAD / "imu_nan.toml"), "--out", str(tmp_path / "o"), console_script=True
+    )
+    assert r.returncode == 1 and "line 30: non-finite value" in r.stderr
+
+
+def test_every_corpus_file_has_a_case():
+    cases = {c for c, _ in CASES}
+    assert {p.stem for p in BAD.glob("*.toml")} == cases
+
+
+def test_short_gaps_are_bridged_and_reported(tmp_path):
+    lines = (BAD / "imu.txt").read_text().splitlines()
+    missing = MAX_BRIDGED_SAMPLES
+    (tmp_path / "gap.txt").write_text("\n".join(lines[:100] + lines[100 + missing :]) + "\n")
+    report: list[str] = []
+    imu = read_imu(tmp_path / "gap.txt", report=report)
+    full = read_imu(BAD / "imu.txt")
+    assert imu.shape == full.shape
+    np.testing.assert_allclose(imu[:, 0], full[:, 0], atol=1e-9)
+    # At rest the bridged samples carry the neighbours' rate: the same increments.
+    np.testing.assert_allclose(imu[:, 1:], full[:, 1:], rtol=1e-9, atol=1e-15)
+    assert len(report) == 1 and f"bridged a gap of {missing} IMU samples" in report[0]
