@@ -208,7 +208,7 @@ def plausibility(imu: np.ndarray) -> str | None:
             "degrees given where radians are expected?"
         )
     # At rest (steady specific force over the first second) no gyro reads 0.1 rad/s.
-    head = slice(0, max(2, int(round(1.0 / float(np.median(dt))))))
+    head = slice(0, max(2, round(1.0 / float(np.median(dt)))))
     f_head = imu[head, 4:7] / dt[head, None]
     w_head = np.median(np.linalg.norm(imu[head, 1:4], axis=1) / dt[head])
     if np.max(np.std(f_head, axis=0)) < 0.05 and w_head > 0.1:
