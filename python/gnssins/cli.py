@@ -103,6 +103,23 @@ def build_parser() -> argparse.ArgumentParser:
         default=100.0,
         help="rate of truth.csv, Hz (truth.npz has every IMU epoch; default 100)",
     )
+    ini = sub.add_parser(
+        "init",
+        help="write a commented processing configuration",
+        description="Write a commented processing configuration with the defaults of an IMU "
+        "grade, pointing at the input files. Example: gnssins init flight.toml --imu imu.txt "
+        "--gnss rover.pos --profile tactical",
+    )
+    ini.add_argument("config", help="the TOML file to write")
+    ini.add_argument("--imu", help="IMU file (default imu.txt)")
+    ini.add_argument("--gnss", help="GNSS solution (default gnss.pos)")
+    ini.add_argument(
+        "--profile",
+        choices=("navigation", "tactical", "mems"),
+        default="navigation",
+        help="IMU grade of the error model (default navigation: the paper's values)",
+    )
+    ini.add_argument("--force", action="store_true", help="overwrite an existing file")
     pr = sub.add_parser(
         "process",
         help="run the Kalman filter on an IMU record and a GNSS solution",
@@ -112,6 +129,14 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("config", help="TOML configuration (see docs/configuration.md)")
     pr.add_argument("--out", help="output folder (default: [output] dir of the config)")
     return p
+
+
+def _cmd_init(a: argparse.Namespace) -> int:
+    from gnssins.template import write_template
+
+    p = write_template(a.config, a.profile, a.imu, a.gnss, a.force)
+    print(f"wrote {p} ({a.profile}-grade IMU); edit it, then: gnssins process {p}")
+    return EXIT_OK
 
 
 def _cmd_process(a: argparse.Namespace) -> int:
@@ -181,7 +206,12 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-_COMMANDS = {"demo": _cmd_demo, "simulate": _cmd_simulate, "process": _cmd_process}
+_COMMANDS = {
+    "demo": _cmd_demo,
+    "simulate": _cmd_simulate,
+    "process": _cmd_process,
+    "init": _cmd_init,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,200 @@
+"""``gnssins init``: a commented processing configuration with the defaults of an IMU
+grade (navigation: the paper's values; tactical; MEMS), pointing at the user's files.
+
+The template is text with comments; ``tests/test_template.py`` checks that it parses to
+exactly the configuration it claims and names every key of the schema.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+from gnssins.config import ImuSection, ProcessConfig, parse_config
+from gnssins.errors import InputError
+from gnssins.io._util import atomic_file
+from gnssins.units import DEG_PER_H, MICRO_G
+
+
+def _gm(sd: float, tau_s: float) -> tuple[float, float]:
+    """(beta 1/s, sigma^2) of a first-order Gauss-Markov process with standard deviation
+    ``sd`` and correlation time ``tau_s``."""
+    return 1.0 / tau_s, sd * sd
+
+
+_TAC_G = _gm(0.3 * DEG_PER_H, 1000.0)
+_TAC_A = _gm(50.0 * MICRO_G, 1000.0)
+_MEMS_G = _gm(3.0 * DEG_PER_H, 300.0)
+_MEMS_A = _gm(200.0 * MICRO_G, 300.0)
+
+#: IMU error models by grade (user units). Navigation grade: the paper's values.
+IMU_PROFILES: dict[str, ImuSection] = {
+    "navigation": ImuSection(),
+    "tactical": ImuSection(
+        gyro_arw_deg_per_sqrt_h=0.05,
+        accel_vrw_mps_per_sqrt_h=0.05,
+        gyro_bias_sd_deg_per_h=1.0,
+        accel_bias_sd_micro_g=300.0,
+        gyro_gm_beta_per_s=_TAC_G[0],
+        gyro_gm_sigma2_rad2_per_s2=_TAC_G[1],
+        accel_gm_beta_per_s=_TAC_A[0],
+        accel_gm_sigma2_m2_per_s4=_TAC_A[1],
+        gyro_scale_sd_ppm=100.0,
+        accel_scale_sd_ppm=300.0,
+    ),
+    "mems": ImuSection(
+        gyro_arw_deg_per_sqrt_h=0.2,
+        accel_vrw_mps_per_sqrt_h=0.1,
+        gyro_bias_sd_deg_per_h=10.0,
+        accel_bias_sd_micro_g=3000.0,
+        gyro_gm_beta_per_s=_MEMS_G[0],
+        gyro_gm_sigma2_rad2_per_s2=_MEMS_G[1],
+        accel_gm_beta_per_s=_MEMS_A[0],
+        accel_gm_sigma2_m2_per_s4=_MEMS_A[1],
+        gyro_scale_sd_ppm=1000.0,
+        accel_scale_sd_ppm=1000.0,
+    ),
+}
+
+
+_ALIGNMENT_NOTE = {
+    "tactical": '\n# A 1 deg/h gyro bias gyrocompasses to about 6 deg at mid latitudes: give the heading (mode = "given").',
+    "mems": '\n# MEMS gyros cannot sense the earth rate: give the attitude (mode = "given").',
+}
+
+
+def _f(x: float) -> str:
+    """A float as TOML that reads back exactly."""
+    if x == 0 or (1e-3 <= abs(x) < 1e6):
+        r = repr(float(x))
+    else:
+        r = f"{x:.17g}"
+        if "e" not in r and "." not in r:
+            r += ".0"
+    assert math.isfinite(float(r))
+    return r
+
+
+def _s(x: str) -> str:
+    """A TOML basic string (JSON's escaping is TOML's for these)."""
+    return json.dumps(x)
+
+
+def render(profile: str = "navigation", imu: str = "imu.txt", gnss: str = "gnss.pos") -> str:
+    """The commented template for an IMU grade and the two input files."""
+    if profile not in IMU_PROFILES:
+        raise InputError(f"unknown IMU profile {profile!r} ({', '.join(IMU_PROFILES)})")
+    i = IMU_PROFILES[profile]
+    d = ProcessConfig()
+    f, sd, al, o, t = d.filter, d.static_detection, d.alignment, d.output, d.imu_text
+    return f"""# gnssins processing configuration ({profile}-grade IMU). Written by `gnssins init`.
+# Units are in the key names; paths are relative to this file. Reference:
+# docs/configuration.md. Unknown keys are refused.
+
+[input]
+imu = {_s(imu)}
+gnss = {_s(gnss)}
+imu_format = "auto"            # auto (binary .npz by content, else KF-GINS text), npz, kfgins, text
+gnss_format = "auto"           # auto (RTKLIB .pos by extension or header), rtklib, kfgins
+gnss_max_q = 6                 # worst RTKLIB Q used: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp
+use_gnss_velocity = false      # also use the velocity columns of the GNSS solution
+# gnss_velocity = "vel.txt"    # or a file: t, vn, ve, vd, sd_n, sd_e, sd_d (m/s)
+
+[imu_text]                     # layout of a generic IMU text file (imu_format = "text")
+delimiter = {_s(t.delimiter)}                # one character, or "whitespace"
+skip_lines = {t.skip_lines}                 # header lines
+time_column = {t.time_column}                # columns count from 1
+time_scale_s = {_f(t.time_scale_s)}           # seconds per unit of the time column (0.001: ms)
+gyro_columns = {list(t.gyro_columns)}
+accel_columns = {list(t.accel_columns)}
+gyro_unit = {_s(t.gyro_unit)}         # rates rad_per_s, deg_per_s; increments rad, deg
+accel_unit = {_s(t.accel_unit)}             # rates mps2, g; increments mps
+axes = {_s(t.axes)}                   # sensor x, y, z in the body frame (F/B, R/L, D/U), e.g. "RFU"
+
+[imu]                          # error model, {profile} grade
+gyro_arw_deg_per_sqrt_h = {_f(i.gyro_arw_deg_per_sqrt_h)}        # angle random walk
+accel_vrw_mps_per_sqrt_h = {_f(i.accel_vrw_mps_per_sqrt_h)}       # velocity random walk
+gyro_bias_sd_deg_per_h = {_f(i.gyro_bias_sd_deg_per_h)}         # turn-on gyro bias
+accel_bias_sd_micro_g = {_f(i.accel_bias_sd_micro_g)}          # turn-on accelerometer bias
+gyro_gm_beta_per_s = {_f(i.gyro_gm_beta_per_s)}             # Gauss-Markov: 1 / correlation time
+gyro_gm_sigma2_rad2_per_s2 = {_f(i.gyro_gm_sigma2_rad2_per_s2)}     # Gauss-Markov variance
+accel_gm_beta_per_s = {_f(i.accel_gm_beta_per_s)}
+accel_gm_sigma2_m2_per_s4 = {_f(i.accel_gm_sigma2_m2_per_s4)}
+gyro_scale_sd_ppm = {_f(i.gyro_scale_sd_ppm)}              # used with the gyro_scale state block
+accel_scale_sd_ppm = {_f(i.accel_scale_sd_ppm)}             # used with the accel_scale state block
+
+[lever_arm]
+antenna_m = {list(d.lever_arm.antenna_m)}      # IMU centre to antenna phase centre: forward, right, down (m)
+
+[filter]
+states = {list(f.states)!r}    # + "accel_scale", "gyro_scale"; [] for 9 states
+covariance_interval_s = {_f(f.covariance_interval_s)}
+innovation_gate = {_f(f.innovation_gate)}          # refuse measurements above this normalized innovation
+max_rejected_run = {f.max_rejected_run}           # then accept one anyway (0: never)
+zupt_sd_mps = {_f(f.zupt_sd_mps)}
+zupt_interval_s = {_f(f.zupt_interval_s)}
+zaru = {str(f.zaru).lower()}
+zaru_sd_deg_per_s = {_f(f.zaru_sd_deg_per_s)}
+detect_static = {str(f.detect_static).lower()}           # find rest periods from the IMU and GNSS
+static_intervals = []          # [[start, end], ...] GPS s, in addition
+smooth = {_s(f.smooth)}                # auto, on, off: reverse pass and smoothing
+
+[static_detection]
+window_s = {_f(sd.window_s)}
+accel_sd_mps2 = {_f(sd.accel_sd_mps2)}
+gyro_sd_deg_per_s = {_f(sd.gyro_sd_deg_per_s)}
+gravity_tolerance_mps2 = {_f(sd.gravity_tolerance_mps2)}
+gnss_speed_mps = {_f(sd.gnss_speed_mps)}
+min_duration_s = {_f(sd.min_duration_s)}
+margin_s = {_f(sd.margin_s)}
+
+[alignment]{_ALIGNMENT_NOTE.get(profile, "")}
+mode = {_s(al.mode)}                # static: levelling + gyrocompassing in the first rest; given
+# attitude_deg = [0.0, 0.0, 0.0] # roll, pitch, heading for mode = "given"
+attitude_sd_deg = {list(al.attitude_sd_deg)}
+
+[output]
+dir = {_s(o.dir)}
+decimation = {_s(str(o.decimation))}            # CSV rows every n-th IMU epoch; "auto": at most 10 Hz
+sbet = {str(o.sbet).lower()}                    # trajectory.sbet at every IMU epoch + trajectory.smrmsg
+smrmsg_interval_s = {_f(o.smrmsg_interval_s)}
+"""
+
+
+def expected(profile: str, imu: str, gnss: str) -> ProcessConfig:
+    """The configuration the template stands for."""
+    from gnssins.config import InputSection
+
+    return ProcessConfig(input=InputSection(imu=imu, gnss=gnss), imu=IMU_PROFILES[profile])
+
+
+def write_template(
+    path: str | os.PathLike[str],
+    profile: str = "navigation",
+    imu: str | None = None,
+    gnss: str | None = None,
+    force: bool = False,
+) -> Path:
+    """Writes the template to ``path`` (refuses to overwrite without ``force``); input paths
+    are written relative to the config's folder when they lie below it."""
+    p = Path(path)
+    if p.exists() and not force:
+        raise InputError(f"{p}: exists (use --force to overwrite)")
+    base = p.resolve().parent
+
+    def rel(x: str | None, default: str) -> str:
+        if x is None:
+            return default
+        q = Path(x).resolve()
+        try:
+            return q.relative_to(base).as_posix()
+        except ValueError:
+            return str(q)
+
+    text = render(profile, rel(imu, "imu.txt"), rel(gnss, "gnss.pos"))
+    parse_config(text, str(p))  # never write what would not load
+    with atomic_file(p) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return p
