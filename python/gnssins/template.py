@@ -60,7 +60,8 @@ IMU_PROFILES: dict[str, ImuSection] = {
 
 
 _ALIGNMENT_NOTE = {
-    "tactical": '\n# A 1 deg/h gyro bias gyrocompasses to about 6 deg at mid latitudes: give the heading (mode = "given").',
+    "tactical": "\n# A 1 deg/h gyro bias gyrocompasses to about 6 deg at mid latitudes:"
+    ' give the heading (mode = "given").',
     "mems": '\n# MEMS gyros cannot sense the earth rate: give the attitude (mode = "given").',
 }
 
@@ -98,7 +99,7 @@ imu = {_s(imu)}
 gnss = {_s(gnss)}
 imu_format = "auto"            # auto (binary .npz by content, else KF-GINS text), npz, kfgins, text
 gnss_format = "auto"           # auto (RTKLIB .pos by extension or header), rtklib, kfgins
-gnss_max_q = 6                 # worst RTKLIB Q used: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp
+gnss_max_q = 6                 # worst RTKLIB Q: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp
 use_gnss_velocity = false      # also use the velocity columns of the GNSS solution
 # gnss_velocity = "vel.txt"    # or a file: t, vn, ve, vd, sd_n, sd_e, sd_d (m/s)
 
@@ -126,12 +127,13 @@ gyro_scale_sd_ppm = {_f(i.gyro_scale_sd_ppm)}              # used with the gyro_
 accel_scale_sd_ppm = {_f(i.accel_scale_sd_ppm)}             # used with the accel_scale state block
 
 [lever_arm]
-antenna_m = {list(d.lever_arm.antenna_m)}      # IMU centre to antenna phase centre: forward, right, down (m)
+# IMU centre to antenna phase centre: forward, right, down (m)
+antenna_m = {list(d.lever_arm.antenna_m)}
 
 [filter]
 states = {list(f.states)!r}    # + "accel_scale", "gyro_scale"; [] for 9 states
 covariance_interval_s = {_f(f.covariance_interval_s)}
-innovation_gate = {_f(f.innovation_gate)}          # refuse measurements above this normalized innovation
+innovation_gate = {_f(f.innovation_gate)}          # refuse above this normalized innovation
 max_rejected_run = {f.max_rejected_run}           # then accept one anyway (0: never)
 zupt_sd_mps = {_f(f.zupt_sd_mps)}
 zupt_interval_s = {_f(f.zupt_interval_s)}
@@ -157,8 +159,8 @@ attitude_sd_deg = {list(al.attitude_sd_deg)}
 
 [output]
 dir = {_s(o.dir)}
-decimation = {_s(str(o.decimation))}            # CSV rows every n-th IMU epoch; "auto": at most 10 Hz
-sbet = {str(o.sbet).lower()}                    # trajectory.sbet at every IMU epoch + trajectory.smrmsg
+decimation = {_s(str(o.decimation))}            # CSV every n-th IMU epoch; "auto": <= 10 Hz
+sbet = {str(o.sbet).lower()}                    # trajectory.sbet (every epoch) + .smrmsg
 smrmsg_interval_s = {_f(o.smrmsg_interval_s)}
 """
 
