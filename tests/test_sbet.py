@@ -65,9 +65,13 @@ def test_sbet_holds_the_solution_at_every_imu_epoch(flight, tmp_path, smooth):
 
 def test_process_writes_the_sbet_pair(flight, tmp_path):
     write_simulation(flight, tmp_path / "data", imu_format="npz", truth_rate_hz=1.0)
-    _, files = process_file(tmp_path / "data" / "process.toml", tmp_path / "out")
+    cfg = tmp_path / "data" / "process.toml"
+    # Ask for the other frames too.
+    cfg.write_text(cfg.read_text().replace("frames = []", 'frames = ["ecef", "utm"]'))
+    _, files = process_file(cfg, tmp_path / "out")
     names = {p.name for p in files}
     assert {"trajectory.sbet", "trajectory.smrmsg", "trajectory.csv"} <= names
+    assert {"trajectory_ecef.csv", "trajectory_utm.csv", "trajectory.kml"} <= names
     t = read_sbet(tmp_path / "out" / "trajectory.sbet")
     assert len(t) == flight.imu.shape[0]
     assert not any(p.name.startswith(".") for p in (tmp_path / "out").iterdir())

@@ -196,6 +196,13 @@ class OutputSection(_Section):
     #: trajectory.sbet (every IMU epoch) and trajectory.smrmsg of the final solution.
     sbet: bool = True
     smrmsg_interval_s: float = Field(1.0, ge=0.0)
+    #: Extra CSV frames of the final solution besides trajectory.csv (geodetic):
+    #: trajectory_ecef.csv, trajectory_utm.csv.
+    frames: list[Literal["ecef", "utm"]] = Field(default_factory=list)
+    #: UTM zone 1..60; 0: the zone of the first epoch.
+    utm_zone: int = Field(0, ge=0, le=60)
+    #: trajectory.kml, the track for Google Earth.
+    kml: bool = True
 
     @field_validator("decimation")
     @classmethod

@@ -21,6 +21,7 @@ from gnssins.config import ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
 from gnssins.io._util import atomic_dir, atomic_file, parse_numeric_rows, read_lines
+from gnssins.io.export import write_kml, write_trajectory_ecef_csv, write_trajectory_utm_csv
 from gnssins.io.gnss import GnssPositions, read_kfgins_gnss, read_rtklib_pos, select_quality
 from gnssins.io.imu import read_imu
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
@@ -243,6 +244,13 @@ def write_products_into(result: ProcessResult, config: ProcessConfig, folder: Pa
     ``imu_errors.csv``, ``innovations.csv``, ``rejections.csv``, ``summary.json`` and
     ``config.resolved.toml`` into ``folder`` (the temporary folder of an output)."""
     write_trajectory_csv(folder / "trajectory.csv", result.trajectory)
+    out = config.output
+    if "ecef" in out.frames:
+        write_trajectory_ecef_csv(folder / "trajectory_ecef.csv", result.trajectory)
+    if "utm" in out.frames:
+        write_trajectory_utm_csv(folder / "trajectory_utm.csv", result.trajectory, out.utm_zone)
+    if out.kml:
+        write_kml(folder / "trajectory.kml", result.trajectory)
     write_trajectory_csv(folder / "forward.csv", result.forward)
     if result.reverse is not None:
         write_trajectory_csv(folder / "reverse.csv", result.reverse)

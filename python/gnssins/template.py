@@ -162,6 +162,9 @@ dir = {_s(o.dir)}
 decimation = {_s(str(o.decimation))}            # CSV every n-th IMU epoch; "auto": <= 10 Hz
 sbet = {str(o.sbet).lower()}                    # trajectory.sbet (every epoch) + .smrmsg
 smrmsg_interval_s = {_f(o.smrmsg_interval_s)}
+frames = []                    # also "ecef", "utm": trajectory_ecef.csv, trajectory_utm.csv
+utm_zone = {o.utm_zone}                   # 0: the zone of the first epoch
+kml = {str(o.kml).lower()}                    # trajectory.kml (Google Earth)
 """
 
 
