@@ -35,8 +35,13 @@ def test_process_a_simulated_data_set(dataset, tmp_path):
     out = tmp_path / "out"
     r = run("process", str(d / "process.toml"), "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert "alignment: roll" in r.stdout and "solution: smoothed" in r.stdout
-    assert "separation RMS" in r.stdout
+    # The summary table: one row per item.
+    rows = {line.split(maxsplit=1)[0]: line for line in r.stdout.splitlines() if line.strip()}
+    assert "alignment" in rows and "roll" in rows["alignment"]
+    assert rows["solution"].split() == ["solution", "smoothed"]
+    assert "separation RMS" in r.stdout and "files" in rows
+    quiet = run("process", str(d / "process.toml"), "--out", str(tmp_path / "q"), "--quiet")
+    assert quiet.returncode == 0 and quiet.stdout == "" and quiet.stderr == ""
     names = {p.name for p in out.iterdir()}
     assert {"trajectory.csv", "forward.csv", "innovations.csv", "rejections.csv"} <= names
     assert {"reverse.csv", "separation.csv"} <= names
@@ -177,7 +182,9 @@ def test_no_final_rest_falls_back_to_forward(tmp_path):
     write_simulation(sim, d, imu_format="npz", truth_rate_hz=1.0)
     r = run("process", str(d / "process.toml"), "--out", str(tmp_path / "o"))
     assert r.returncode == 0, r.stderr
-    assert "solution: forward (smoothing skipped: alignment: no rest period at the end" in r.stdout
+    assert "forward (smoothing skipped: alignment: no rest period at the end" in " ".join(
+        r.stdout.split()
+    )
     assert not (tmp_path / "o" / "reverse.csv").exists()
     cfg = d / "process.toml"
     cfg.write_text(cfg.read_text().replace('smooth = "auto"', 'smooth = "on"'))

@@ -142,3 +142,25 @@ def test_smrmsg_of_a_trajectory_without_sigma_is_refused():
     t = Trajectory(state=np.zeros((1, 10)))
     with pytest.raises(ValueError, match="no standard deviations"):
         smrmsg_records(t)
+
+
+def test_progress_is_reported_and_can_stop_the_run(flight, tmp_path):
+    calls: list[tuple[str, int, int]] = []
+    run(config(flight, 10), flight.imu, flight.gnss, progress=lambda *a: calls.append(a))
+    n = flight.imu.shape[0]
+    for stage in ("forward", "reverse"):
+        done = [d for s, d, t in calls if s == stage]
+        assert 99 <= len(done) <= 101 and done == sorted(done) and done[-1] == n
+    assert [s for s, _, _ in calls].index("reverse") > [s for s, _, _ in calls].index("forward")
+
+    class StopError(Exception):
+        pass
+
+    def stop(stage, done, total):
+        if stage == "reverse" and done > total // 2:
+            raise StopError
+
+    sbet = tmp_path / "t.sbet"
+    with pytest.raises(StopError):
+        run(config(flight, 10), flight.imu, flight.gnss, sbet=sbet, progress=stop)
+    assert not sbet.exists()

@@ -1,6 +1,7 @@
 """Type stubs of the compiled core ``gnssins._core`` (checked by tests/test_stub.py)."""
 
 import os
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -26,6 +27,7 @@ def run_filter(
     sbet: str | os.PathLike[str] | None = None,
     smrmsg: str | os.PathLike[str] | None = None,
     smrmsg_interval_s: float = 1.0,
+    progress: Callable[[str, int, int], object] | None = None,
 ) -> dict[str, Any]: ...
 def filter_defaults() -> dict[str, Any]: ...
 def radii(

@@ -7,9 +7,10 @@ Exit status: 0 success, 1 bad input (a one-line message naming the file, line or
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
-from collections.abc import Sequence
-from typing import NoReturn
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, NoReturn
 
 from gnssins.errors import GnssinsError
 from gnssins.sim import IMU_FORMATS, SimConfig, load_sim_config, simulate, write_simulation
@@ -64,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="the paper's experiment: simulate, filter with 9 and 15 states, compare",
         description="Simulate the paper's 2 h helicopter survey flight, process it with the "
         "9-state and the 15-state filter and print their deviations from the exact truth.",
+        epilog="examples:\n  gnssins demo\n  gnssins demo --out demo-out --duration 1800 "
+        "--imu-rate 200",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     demo.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
     demo.add_argument("--duration", type=_positive, default=7200.0, help="flight length, s")
@@ -75,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate a helicopter survey flight with exact truth",
         description="Simulate a helicopter survey flight: exact truth, IMU increments with "
         "sensor errors, GNSS positions; writes IMU, GNSS, truth and parameter files.",
+        epilog="examples:\n  gnssins simulate --out sim --duration 900 --rest 60 --imu-rate 200\n"
+        "  gnssins simulate --out sim2 --outage 300 360 --outlier-fraction 0.01 --imu-format npz",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     s.add_argument("--out", required=True, help="output folder")
     s.add_argument("--config", help="JSON file of parameters (e.g. a simulation.json)")
@@ -107,8 +114,10 @@ def build_parser() -> argparse.ArgumentParser:
         "init",
         help="write a commented processing configuration",
         description="Write a commented processing configuration with the defaults of an IMU "
-        "grade, pointing at the input files. Example: gnssins init flight.toml --imu imu.txt "
-        "--gnss rover.pos --profile tactical",
+        "grade, pointing at the input files.",
+        epilog="examples:\n  gnssins init flight.toml --imu imu.txt --gnss rover.pos\n"
+        "  gnssins init drone.toml --imu imu.csv --gnss rover.pos --profile mems",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ini.add_argument("config", help="the TOML file to write")
     ini.add_argument("--imu", help="IMU file (default imu.txt)")
@@ -125,9 +134,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the Kalman filter on an IMU record and a GNSS solution",
         description="Run the GNSS/IMU Kalman filter as configured in CONFIG.toml and write "
         "the trajectory and its diagnostics into the output folder.",
+        epilog="examples:\n  gnssins process flight.toml\n  gnssins process sim/process.toml "
+        "--out sim/result --quiet",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     pr.add_argument("config", help="TOML configuration (see docs/configuration.md)")
     pr.add_argument("--out", help="output folder (default: [output] dir of the config)")
+    pr.add_argument(
+        "--quiet", action="store_true", help="no progress bars and no summary (errors only)"
+    )
     return p
 
 
@@ -140,39 +155,90 @@ def _cmd_init(a: argparse.Namespace) -> int:
 
 
 def _cmd_process(a: argparse.Namespace) -> int:
+    from rich.console import Console
+
     from gnssins.process import process_file, summary
 
-    result, files = process_file(a.config, a.out)
-    s = summary(result)
+    err = Console(stderr=True)
+    show = not a.quiet and err.is_terminal
+    if show:
+        with _progress_bars(err) as tell:
+            result, files = process_file(a.config, a.out, tell)
+    else:
+        result, files = process_file(a.config, a.out)
+    if not a.quiet:
+        Console(soft_wrap=True).print(_summary_table(summary(result), result, files))
+    return EXIT_OK
+
+
+@contextlib.contextmanager
+def _progress_bars(console: Any) -> Iterator[Callable[[str, int, int], None]]:
+    """Rich progress bars for reading, the forward pass, the reverse pass with the
+    smoothing, and writing; yields the callback for :func:`gnssins.process.process_file`."""
+    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
+
+    labels = {
+        "reading": "reading the inputs",
+        "forward": "forward pass",
+        "reverse": "reverse pass + smoothing",
+        "writing": "writing the products",
+    }
+    with Progress(
+        TextColumn("{task.description:<26}"),
+        BarColumn(),
+        TaskProgressColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        transient=False,
+    ) as bars:
+        tasks: dict[str, Any] = {}
+
+        def tell(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = bars.add_task(labels.get(stage, stage), total=total)
+            bars.update(tasks[stage], completed=done, total=total)
+
+        yield tell
+
+
+def _summary_table(s: dict[str, Any], result: Any, files: list[Any]) -> Any:
+    from rich.table import Table
+
+    t = Table(title="gnssins process", show_header=False, box=None, pad_edge=False)
+    t.add_column(style="bold")
+    t.add_column()
     m = s["measurements"]
-    print(
-        f"processed {s['epochs']} epochs, {len(result.state_names)} states, "
-        f"in {result.seconds:.2f} s: GNSS {m['gnss_position']['used']} used, "
-        f"{m['gnss_position']['rejected']} rejected; "
-        f"{m['zupt']['used']} zero-velocity updates"
+    t.add_row("epochs", f"{s['epochs']} output epochs, {len(result.state_names)} states")
+    t.add_row(
+        "solution",
+        s["solution"] + (f" ({s['smoothing_note']})" if s["smoothing_note"] else ""),
     )
-    print(
-        f"solution: {s['solution']}" + (f" ({s['smoothing_note']})" if s["smoothing_note"] else "")
+    t.add_row(
+        "measurements",
+        f"GNSS {m['gnss_position']['used']} used, {m['gnss_position']['rejected']} rejected; "
+        f"{m['zupt']['used']} zero-velocity updates",
     )
-    if "separation" in s:
-        sep = s["separation"]
-        print(
-            f"forward - reverse separation RMS: horizontal {sep['horizontal_m']['rms']:.4f} m, "
-            f"down {sep['down_m']['rms']:.4f} m, heading {sep['heading_mgon']['rms']:.2f} mgon"
-        )
     if "alignment" in s and "aligned_deg" in s["alignment"]:
         al = s["alignment"]
         r, p, h = al["aligned_deg"]
         sr, sp, sh = al["aligned_sd_mgon"]
-        print(
-            f"alignment: roll {r:.4f} pitch {p:.4f} heading {h:.4f} deg "
-            f"(sd {sr:.1f} / {sp:.1f} / {sh:.1f} mgon)"
+        t.add_row(
+            "alignment",
+            f"roll {r:.4f} pitch {p:.4f} heading {h:.4f} deg "
+            f"(sd {sr:.1f} / {sp:.1f} / {sh:.1f} mgon)",
         )
+    if "separation" in s:
+        sep = s["separation"]
+        t.add_row(
+            "separation RMS",
+            f"horizontal {sep['horizontal_m']['rms']:.4f} m, down {sep['down_m']['rms']:.4f} m, "
+            f"heading {sep['heading_mgon']['rms']:.2f} mgon (forward - reverse)",
+        )
+    t.add_row("filter time", f"{result.seconds:.2f} s")
     for note in result.input_notes:
-        print(f"note: {note}")
-    for f in files:
-        print(f"  {f}")
-    return EXIT_OK
+        t.add_row("note", note)
+    t.add_row("files", "\n".join(str(f) for f in files))
+    return t
 
 
 def _cmd_demo(a: argparse.Namespace) -> int:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -170,6 +171,7 @@ def run(
     gnss_source: str = "gnss",
     sbet: str | Path | None = None,
     smrmsg: str | Path | None = None,
+    progress: Callable[[str, int, int], object] | None = None,
 ) -> ProcessResult:
     """Runs the filter on arrays: the forward pass and, unless ``[filter] smooth = "off"``,
     the reverse pass and the smoothed combination ("auto" falls back to the forward
@@ -179,7 +181,8 @@ def run(
     (k, 7): time, vn, ve, vd (m/s), sd north/east/down (m/s). The arrays of the result
     are at the ``[output] decimation``; with ``sbet`` / ``smrmsg`` the final solution is
     also written there at every IMU epoch / every ``smrmsg_interval_s`` while the filter
-    runs (:mod:`gnssins.io.sbet`)."""
+    runs (:mod:`gnssins.io.sbet`). ``progress(pass, done, total)`` is called about every
+    1 % of each pass ("forward", "reverse"); an exception it raises stops the run."""
     check_gnss(gnss, gnss_source)
     g = gnss_array(gnss)
     if imu.shape[0] >= 2 and (g[-1, 0] < imu[0, 0] or g[0, 0] > imu[-1, 0]):
@@ -195,7 +198,12 @@ def run(
     if imu_c.ndim == 2 and imu_c.shape[0] >= 2:
         core_cfg["decimation"] = config.output.decimation_for(imu_c[:, 0])
     vel_c = None if gnss_velocity is None else np.ascontiguousarray(gnss_velocity, dtype=float)
-    binary = {"sbet": sbet, "smrmsg": smrmsg, "smrmsg_interval_s": config.output.smrmsg_interval_s}
+    binary = {
+        "sbet": sbet,
+        "smrmsg": smrmsg,
+        "smrmsg_interval_s": config.output.smrmsg_interval_s,
+        "progress": progress,
+    }
     t0 = time.perf_counter()
     note = None
     try:
@@ -376,9 +384,14 @@ def separation_stats(sep: np.ndarray) -> dict[str, dict[str, float]]:
 
 
 def process_file(
-    config_path: str | Path, out_dir: str | Path | None = None
+    config_path: str | Path,
+    out_dir: str | Path | None = None,
+    progress: Callable[[str, int, int], object] | None = None,
 ) -> tuple[ProcessResult, list[Path]]:
-    """Reads the config and its inputs, runs, writes the output folder."""
+    """Reads the config and its inputs, runs, writes the output folder. ``progress`` as
+    for :func:`run`, and also called as ``progress("reading" / "writing", 0, 1)`` and
+    ``(..., 1, 1)`` around those steps."""
+    tell = progress or (lambda stage, done, total: None)
     path = Path(config_path)
     cfg = load_config(path)
     if cfg.input is None:
@@ -387,6 +400,7 @@ def process_file(
     imu_path = base / cfg.input.imu
     gnss_path = base / cfg.input.gnss
     notes: list[str] = []
+    tell("reading", 0, 1)
     imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout(), notes)
     gnss = select_quality(
         read_gnss(gnss_path, cfg.input.gnss_format), cfg.input.gnss_max_q, gnss_path
@@ -403,8 +417,11 @@ def process_file(
         binary = {}
         if cfg.output.sbet:
             binary = {"sbet": tmp / "trajectory.sbet", "smrmsg": tmp / "trajectory.smrmsg"}
-        result = run(cfg, imu, gnss, vel, gnss_source=str(gnss_path), **binary)
+        tell("reading", 1, 1)
+        result = run(cfg, imu, gnss, vel, gnss_source=str(gnss_path), progress=progress, **binary)
         result = dataclasses.replace(result, input_notes=tuple(notes))
+        tell("writing", 0, 1)
         write_products_into(result, cfg, tmp)
+        tell("writing", 1, 1)
         names = sorted(p.name for p in tmp.iterdir())
     return result, [out / n for n in names]

@@ -180,7 +180,7 @@ fn bench_filter(
         // The smoothed solution at every epoch into SBET records (not written to disk here).
         let mut sink = RecordSum::default();
         let t = Instant::now();
-        let s = process_smoothed(&layout, &pc, black_box(imu), &epochs, &[], Some(&mut sink)).expect("smoothed");
+        let s = process_smoothed(&layout, &pc, black_box(imu), &epochs, &[], Some(&mut sink), None).expect("smoothed");
         let t_s = t.elapsed().as_secs_f64();
         println!(
             "reverse pass alone, output every {decimation:>2}: {t_b:.2} s; forward + reverse + smoothing with \

@@ -310,6 +310,51 @@ pub trait SolutionSink {
     fn sample(&mut self, s: &SolutionSample<'_>) -> Result<(), CoreError>;
 }
 
+/// Told how far a pass has come, about every 1 % of the record; an error ends the run
+/// (e.g. the user interrupted it).
+pub trait Progress {
+    /// `done` of `total` IMU epochs of the pass in `direction` are processed.
+    ///
+    /// # Errors
+    /// Whatever should stop the run.
+    fn advance(&mut self, direction: Direction, done: usize, total: usize) -> Result<(), CoreError>;
+}
+
+/// A sink that reports progress and passes every epoch on.
+pub struct Progressed<'a, S> {
+    inner: &'a mut S,
+    progress: &'a mut dyn Progress,
+    direction: Direction,
+    total: usize,
+    step: usize,
+    count: usize,
+}
+
+impl<'a, S> Progressed<'a, S> {
+    /// Wraps `inner` for a pass of `total` epochs in `direction`.
+    pub fn new(inner: &'a mut S, progress: &'a mut dyn Progress, direction: Direction, total: usize) -> Self {
+        Self {
+            inner,
+            progress,
+            direction,
+            total,
+            step: (total / 100).max(1),
+            count: 0,
+        }
+    }
+}
+
+impl<const N: usize, S: PassSink<N>> PassSink<N> for Progressed<'_, S> {
+    fn epoch(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
+        self.inner.epoch(v)?;
+        self.count += 1;
+        if self.count % self.step == 0 || self.count == self.total {
+            self.progress.advance(self.direction, self.count, self.total)?;
+        }
+        Ok(())
+    }
+}
+
 /// A forward solution: the decimated output, and every epoch to a [`SolutionSink`].
 pub struct WithSolution<'s> {
     /// The decimated output.

@@ -6,8 +6,8 @@ use crate::attitude::{dcm_from_quat, quat_from_euler};
 use crate::earth::{c_en, ecef_to_geodetic, geodetic_to_ecef, radii};
 use crate::error_model::StateLayout;
 use crate::filter::{
-    run, validate_gnss, Decimated, Epoch, FilterConfig, FilterOutput, InitialUncertainty, Inputs, SolutionSink,
-    WithSolution,
+    run, validate_gnss, Decimated, Epoch, FilterConfig, FilterOutput, InitialUncertainty, Inputs, Progress, Progressed,
+    SolutionSink, WithSolution,
 };
 use crate::imu::ImuSample;
 use crate::measurements::{GnssPosition, GnssVelocity};
@@ -106,22 +106,24 @@ pub fn process(
     with_states!(layout.dim(), decimated(layout, imu, p))
 }
 
-/// The forward run of [`process_forward`], also handing every epoch to `solution`.
+/// The forward run of [`process_forward`], also handing every epoch to `solution` (when
+/// given) and reporting to `progress`.
 pub fn process_forward_with(
     layout: &StateLayout,
     cfg: &ProcessConfig,
     imu: &[ImuSample],
     gnss: &[GnssPosition],
     gnss_vel: &[GnssVelocity],
-    solution: &mut dyn SolutionSink,
+    solution: Option<&mut dyn SolutionSink>,
+    progress: Option<&mut dyn Progress>,
 ) -> Result<ProcessOutput, CoreError> {
     let p = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel, None)?;
-    with_states!(layout.dim(), forward_with(layout, imu, p, solution))
+    with_states!(layout.dim(), forward_with(layout, imu, p, solution, progress))
 }
 
 fn decimated<const N: usize>(layout: &StateLayout, imu: &[ImuSample], p: Prepared) -> Result<ProcessOutput, CoreError> {
     let mut sink = Decimated::new(imu.len(), p.fcfg.decimation);
-    let innovations = p.run::<N, _>(layout, imu, &mut sink)?;
+    let innovations = p.run::<N, _>(layout, imu, &mut sink, None)?;
     Ok(p.finish(N, sink.into_epochs(), innovations))
 }
 
@@ -129,11 +131,22 @@ fn forward_with<const N: usize>(
     layout: &StateLayout,
     imu: &[ImuSample],
     p: Prepared,
-    solution: &mut dyn SolutionSink,
+    solution: Option<&mut dyn SolutionSink>,
+    progress: Option<&mut dyn Progress>,
 ) -> Result<ProcessOutput, CoreError> {
-    let mut sink = WithSolution::new(imu.len(), p.fcfg.decimation, solution);
-    let innovations = p.run::<N, _>(layout, imu, &mut sink)?;
-    Ok(p.finish(N, sink.decimated.into_epochs(), innovations))
+    let (epochs, innovations) = match solution {
+        Some(solution) => {
+            let mut sink = WithSolution::new(imu.len(), p.fcfg.decimation, solution);
+            let innovations = p.run::<N, _>(layout, imu, &mut sink, progress)?;
+            (sink.decimated.into_epochs(), innovations)
+        }
+        None => {
+            let mut sink = Decimated::new(imu.len(), p.fcfg.decimation);
+            let innovations = p.run::<N, _>(layout, imu, &mut sink, progress)?;
+            (sink.into_epochs(), innovations)
+        }
+    };
+    Ok(p.finish(N, epochs, innovations))
 }
 
 /// Everything a pass needs, worked out before it runs.
@@ -157,21 +170,37 @@ impl Prepared {
         layout: &StateLayout,
         imu: &[ImuSample],
         sink: &mut S,
+        progress: Option<&mut dyn Progress>,
     ) -> Result<Vec<crate::filter::InnovationRecord>, CoreError> {
         let input = Inputs {
             gnss: &self.inside,
             gnss_vel: &self.vel,
         };
-        run::<N, S>(
-            self.direction,
-            layout,
-            &self.fcfg,
-            imu,
-            &input,
-            &self.initial,
-            &self.init_sd,
-            sink,
-        )
+        match progress {
+            None => run::<N, S>(
+                self.direction,
+                layout,
+                &self.fcfg,
+                imu,
+                &input,
+                &self.initial,
+                &self.init_sd,
+                sink,
+            ),
+            Some(p) => {
+                let mut wrapped = Progressed::new(sink, p, self.direction, imu.len());
+                run::<N, _>(
+                    self.direction,
+                    layout,
+                    &self.fcfg,
+                    imu,
+                    &input,
+                    &self.initial,
+                    &self.init_sd,
+                    &mut wrapped,
+                )
+            }
+        }
     }
 
     fn finish(
@@ -391,9 +420,9 @@ pub struct SmoothedOutput {
 }
 
 /// Runs both passes and combines them ([`crate::smoother`]); the smoothed solution at
-/// every IMU epoch also goes to `solution`, when given. Both passes are prepared (static
-/// periods, alignments) before either runs, so a record without a final rest is refused
-/// at once.
+/// every IMU epoch also goes to `solution`, when given, and both passes report to
+/// `progress`. Both passes are prepared (static periods, alignments) before either runs,
+/// so a record without a final rest is refused at once.
 pub fn process_smoothed(
     layout: &StateLayout,
     cfg: &ProcessConfig,
@@ -401,6 +430,7 @@ pub fn process_smoothed(
     gnss: &[GnssPosition],
     gnss_vel: &[GnssVelocity],
     solution: Option<&mut dyn SolutionSink>,
+    progress: Option<&mut dyn Progress>,
 ) -> Result<SmoothedOutput, CoreError> {
     let pf = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel, None)?;
     let pb = prepare(
@@ -412,7 +442,7 @@ pub fn process_smoothed(
         gnss_vel,
         Some(&pf.intervals),
     )?;
-    with_states!(layout.dim(), smoothed(layout, imu, pf, pb, solution))
+    with_states!(layout.dim(), smoothed(layout, imu, pf, pb, solution, progress))
 }
 
 fn smoothed<const N: usize>(
@@ -421,6 +451,7 @@ fn smoothed<const N: usize>(
     pf: Prepared,
     pb: Prepared,
     solution: Option<&mut dyn SolutionSink>,
+    mut progress: Option<&mut dyn Progress>,
 ) -> Result<SmoothedOutput, CoreError> {
     let n = imu.len();
     // Covariance changes: one per propagation slot and per measurement epoch (at most).
@@ -433,9 +464,14 @@ fn smoothed<const N: usize>(
     let changes =
         (span / pf.fcfg.covariance_interval_s) as usize + pf.inside.len() + pf.vel.len() + zero_updates as usize + 16;
     let mut store = ForwardStore::<N>::new(n, changes.min(n), pf.fcfg.decimation);
-    let inn_f = pf.run::<N, _>(layout, imu, &mut store)?;
+    let inn_f = pf.run::<N, _>(
+        layout,
+        imu,
+        &mut store,
+        progress.as_mut().map(|p| &mut **p as &mut dyn Progress),
+    )?;
     let mut comb = Combiner::<N>::new(layout, &store, n, pb.fcfg.decimation, solution)?;
-    let inn_b = pb.run::<N, _>(layout, imu, &mut comb)?;
+    let inn_b = pb.run::<N, _>(layout, imu, &mut comb, progress)?;
     if !comb.is_complete() {
         return Err(CoreError::InvalidParameter {
             name: "smoother",

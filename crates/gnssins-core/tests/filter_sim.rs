@@ -324,7 +324,8 @@ fn smoothed_solution_beats_both_passes_and_is_honest() {
     let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
     let mut every = Collect::default();
     let t = std::time::Instant::now();
-    let out = gnssins_core::pipeline::process_smoothed(&layout, &cfg, &sim.imu, &gnss, &[], Some(&mut every)).unwrap();
+    let out =
+        gnssins_core::pipeline::process_smoothed(&layout, &cfg, &sim.imu, &gnss, &[], Some(&mut every), None).unwrap();
     println!("both passes and smoothing {:.2} s", t.elapsed().as_secs_f64());
     // Every epoch reached the solution sink once, from the last down, and the decimated
     // output holds the same epochs.

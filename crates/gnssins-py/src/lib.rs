@@ -7,14 +7,12 @@ use gnssins_core::alignment::{AlignmentSensor, StaticDetector};
 use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
 use gnssins_core::blocks::{AccelBias, AccelScale, ErrorBlock, GaussMarkov, GyroDrift, GyroScale};
 use gnssins_core::error_model::{CoreNoise, StateLayout};
-use gnssins_core::filter::SolutionSink;
 use gnssins_core::filter::{Epoch, FilterConfig, MeasurementKind};
+use gnssins_core::filter::{Progress, SolutionSink};
 use gnssins_core::imu::{samples_from_rows, samples_view, IMU_ROW_LEN};
 use gnssins_core::measurements::{GnssPosition, GnssVelocity};
 use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
-use gnssins_core::pipeline::{
-    process_forward, process_forward_with, process_smoothed, AttitudeInit, ProcessConfig, ProcessOutput,
-};
+use gnssins_core::pipeline::{process_forward_with, process_smoothed, AttitudeInit, ProcessConfig, ProcessOutput};
 use products::BinaryProducts;
 use std::borrow::Cow;
 use std::path::PathBuf;
@@ -354,10 +352,12 @@ fn rows_of(a: &PyReadonlyArray2<'_, f64>, cols: usize, name: &str) -> PyResult<V
 /// north, east, up (m), covariance north-east, east-down, down-north (m^2); `gnss_velocity` (k, 7): time, vn, ve, vd (m/s), sd (m/s), or
 /// None; `config` a mapping with the fields of `gnssins.config.ProcessConfig.to_core()`.
 /// With `sbet` / `smrmsg` the final solution is written to those files at every IMU
-/// epoch / every `smrmsg_interval_s` (removed again if the run fails). Returns a dict of
-/// arrays at the decimated output epochs (see the stub).
+/// epoch / every `smrmsg_interval_s` (removed again if the run fails). `progress`, if
+/// given, is called as `progress(pass, done, total)` ("forward" / "reverse", IMU epochs)
+/// about every 1 % of each pass; an exception it raises stops the run and is raised.
+/// Returns a dict of arrays at the decimated output epochs (see the stub).
 #[pyfunction]
-#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0))]
+#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0, progress = None))]
 #[allow(clippy::too_many_arguments)]
 fn run_filter<'py>(
     py: Python<'py>,
@@ -368,6 +368,7 @@ fn run_filter<'py>(
     sbet: Option<PathBuf>,
     smrmsg: Option<PathBuf>,
     smrmsg_interval_s: f64,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let samples = imu_samples(&imu)?;
     let g = rows_of(&gnss, GNSS_ROW_LEN, "gnss")?;
@@ -443,39 +444,40 @@ fn run_filter<'py>(
     };
     let names = layout.state_names();
     let smooth = c.smooth;
-    let (forward, reverse, smoothed) = py
-        .detach(|| -> Result<_, CoreError> {
-            let mut products = match (&sbet, &smrmsg) {
-                (None, None) => None,
-                _ => Some(BinaryProducts::create(
-                    sbet.as_deref(),
-                    smrmsg.as_deref(),
-                    smrmsg_interval_s,
-                    samples.len(),
-                    samples.iter().map(|s| s.time),
-                    smooth,
-                )?),
-            };
-            let result = if smooth {
-                let sink = products.as_mut().map(|p| p as &mut dyn SolutionSink);
-                process_smoothed(&layout, &cfg, &samples, &gnss_epochs, &vel, sink)
-                    .map(|s| (s.forward, Some(s.reverse), Some(s.smoothed)))
-            } else {
-                match products.as_mut() {
-                    Some(p) => process_forward_with(&layout, &cfg, &samples, &gnss_epochs, &vel, p),
-                    None => process_forward(&layout, &cfg, &samples, &gnss_epochs, &vel),
-                }
-                .map(|f| (f, None, None))
-            };
-            let result = result.and_then(|r| products.as_mut().map_or(Ok(()), |p| p.finish()).map(|_| r));
-            if result.is_err() {
-                if let Some(p) = products {
-                    p.remove();
-                }
+    let mut reporter = progress.map(|cb| PyProgress { cb, error: None });
+    let outcome = py.detach(|| -> Result<_, CoreError> {
+        let mut products = match (&sbet, &smrmsg) {
+            (None, None) => None,
+            _ => Some(BinaryProducts::create(
+                sbet.as_deref(),
+                smrmsg.as_deref(),
+                smrmsg_interval_s,
+                samples.len(),
+                samples.iter().map(|s| s.time),
+                smooth,
+            )?),
+        };
+        let sink = products.as_mut().map(|p| p as &mut dyn SolutionSink);
+        let prog = reporter.as_mut().map(|p| p as &mut dyn Progress);
+        let result = if smooth {
+            process_smoothed(&layout, &cfg, &samples, &gnss_epochs, &vel, sink, prog)
+                .map(|s| (s.forward, Some(s.reverse), Some(s.smoothed)))
+        } else {
+            process_forward_with(&layout, &cfg, &samples, &gnss_epochs, &vel, sink, prog).map(|f| (f, None, None))
+        };
+        let result = result.and_then(|r| products.as_mut().map_or(Ok(()), |p| p.finish()).map(|_| r));
+        if result.is_err() {
+            if let Some(p) = products {
+                p.remove();
             }
-            result
-        })
-        .map_err(input_error)?;
+        }
+        result
+    });
+    // An exception of the progress callback (e.g. KeyboardInterrupt) is raised as it was.
+    if let Some(e) = reporter.and_then(|r| r.error) {
+        return Err(e);
+    }
+    let (forward, reverse, smoothed) = outcome.map_err(input_error)?;
     let n = forward.filter.n_states;
     let dict = PyDict::new(py);
     dict.set_item("forward", pass_dict(py, &forward, n)?)?;
@@ -491,6 +493,25 @@ fn run_filter<'py>(
     }
     dict.set_item("state_names", names)?;
     Ok(dict)
+}
+
+/// Calls a Python progress callback from the filter thread (taking the GIL each time).
+struct PyProgress {
+    cb: Py<PyAny>,
+    error: Option<PyErr>,
+}
+
+impl Progress for PyProgress {
+    fn advance(&mut self, direction: Direction, done: usize, total: usize) -> Result<(), CoreError> {
+        let stage = match direction {
+            Direction::Forward => "forward",
+            Direction::Backward => "reverse",
+        };
+        Python::attach(|py| self.cb.call1(py, (stage, done, total)).map(|_| ())).map_err(|e| {
+            self.error = Some(e);
+            CoreError::Output("interrupted by the progress callback".into())
+        })
+    }
 }
 
 /// Arrays of a list of output epochs: `state` (m, 10), `sd` (m, n), `sd_euler` (m, 3),
