@@ -18,10 +18,17 @@ def run(*args, cwd=None):
     )
 
 
-@pytest.mark.parametrize("cmd", [[], ["demo"], ["simulate"], ["process"]])
+@pytest.mark.parametrize("cmd", [[], ["demo"], ["simulate"], ["init"], ["process"]])
 def test_help(cmd):
     r = run(*cmd, "--help")
-    assert r.returncode == 0 and "usage: gnssins" in r.stdout
+    assert r.returncode == 0 and "Usage: gnssins" in r.stdout
+    if cmd:
+        assert f"Examples:\n    gnssins {cmd[0]}" in r.stdout
+
+
+def test_no_command_shows_the_commands():
+    r = run()
+    assert r.returncode == 1 and "process" in r.stderr and "simulate" in r.stderr
 
 
 def test_simulate_writes_the_data_set(tmp_path):
@@ -100,10 +107,10 @@ def test_demo_prints_the_comparison_table(tmp_path):
     [
         (["--duration", "100"], "too short"),
         (["--imu-rate", "0"], "imu_rate_hz"),
-        (["--duration", "abc"], "invalid float value"),
+        (["--duration", "abc"], "'abc' is not a valid float"),
         (["--lat", "91"], "lat_deg"),
         (["--config", "missing.json"], "missing.json: no such file"),
-        (["--imu-format", "xml"], "invalid choice"),
+        (["--imu-format", "xml"], "'xml' is not one of"),
         (
             ["--outlier-fraction", "2", "--duration", "300", "--rest", "20", "--imu-rate", "10"],
             "outlier_fraction",

@@ -66,4 +66,4 @@ def test_init_command(tmp_path):
     assert subprocess.run([*cmd, "--force"], capture_output=True).returncode == 0
     assert load_config(cfg).imu == IMU_PROFILES["navigation"]
     bad = subprocess.run([*cmd, "--force", "--profile", "gold"], capture_output=True, text=True)
-    assert bad.returncode == 1 and "invalid choice" in bad.stderr
+    assert bad.returncode == 1 and "'gold' is not one of" in bad.stderr

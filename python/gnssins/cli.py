@@ -1,16 +1,17 @@
-"""The ``gnssins`` command line.
+"""The ``gnssins`` command line (click).
 
-Exit status: 0 success, 1 bad input (a one-line message naming the file, line or field),
-2 internal error.
+Exit status: 0 success, 1 bad input (a one-line message naming the file, line or field;
+also for usage errors), 2 internal error. Every command's ``--help`` has examples.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import sys
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any, NoReturn
+from typing import Any
+
+import click
 
 from gnssins.errors import GnssinsError
 from gnssins.sim import IMU_FORMATS, SimConfig, load_sim_config, simulate, write_simulation
@@ -19,19 +20,13 @@ EXIT_OK = 0
 EXIT_BAD_INPUT = 1
 EXIT_INTERNAL = 2
 
-
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are bad input: one line, exit status 1."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+_CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+_POSITIVE = click.FloatRange(min=0.0, min_open=True)
 
 
-def _positive(text: str) -> float:
-    v = float(text)
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
-    return v
+def _examples(*lines: str) -> str:
+    """An epilog of examples, kept as written (click's \\b: no rewrapping)."""
+    return "\b\nExamples:\n" + "\n".join(f"  {x}" for x in lines)
 
 
 #: simulate's flags that set one SimConfig field each: flag -> (field, type, help).
@@ -55,120 +50,161 @@ _SIM_FLAGS: dict[str, tuple[str, type, str]] = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of all sub-commands."""
-    p = _Parser(prog="gnssins", description="Open GNSS/IMU integration for precise trajectories.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    demo = sub.add_parser(
-        "demo",
-        help="the paper's experiment: simulate, filter with 9 and 15 states, compare",
-        description="Simulate the paper's 2 h helicopter survey flight, process it with the "
-        "9-state and the 15-state filter and print their deviations from the exact truth.",
-        epilog="examples:\n  gnssins demo\n  gnssins demo --out demo-out --duration 1800 "
-        "--imu-rate 200",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    demo.add_argument("--out", default="demo-out", help="output folder (default demo-out)")
-    demo.add_argument("--duration", type=_positive, default=7200.0, help="flight length, s")
-    demo.add_argument("--imu-rate", type=_positive, default=1000.0, help="IMU rate, Hz")
-    demo.add_argument("--seed", type=int, default=1, help="seed of the random draws")
-
-    s = sub.add_parser(
-        "simulate",
-        help="simulate a helicopter survey flight with exact truth",
-        description="Simulate a helicopter survey flight: exact truth, IMU increments with "
-        "sensor errors, GNSS positions; writes IMU, GNSS, truth and parameter files.",
-        epilog="examples:\n  gnssins simulate --out sim --duration 900 --rest 60 --imu-rate 200\n"
-        "  gnssins simulate --out sim2 --outage 300 360 --outlier-fraction 0.01 --imu-format npz",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    s.add_argument("--out", required=True, help="output folder")
-    s.add_argument("--config", help="JSON file of parameters (e.g. a simulation.json)")
-    for flag, (name, typ, text) in _SIM_FLAGS.items():
-        s.add_argument(flag, dest=name, type=typ, default=None, help=text)
-    s.add_argument(
-        "--lever-arm",
-        nargs=3,
-        type=float,
-        metavar=("X", "Y", "Z"),
-        help="IMU to antenna in the body frame (forward, right, down), m",
-    )
-    s.add_argument(
-        "--outage",
-        nargs=2,
-        type=float,
-        action="append",
-        metavar=("START", "END"),
-        help="GNSS outage window, s from the start (repeatable)",
-    )
-    s.add_argument("--error-free", action="store_true", help="no IMU sensor errors")
-    s.add_argument("--imu-format", choices=IMU_FORMATS, default="both", help="IMU file format(s)")
-    s.add_argument(
-        "--truth-rate",
-        type=_positive,
-        default=100.0,
-        help="rate of truth.csv, Hz (truth.npz has every IMU epoch; default 100)",
-    )
-    ini = sub.add_parser(
-        "init",
-        help="write a commented processing configuration",
-        description="Write a commented processing configuration with the defaults of an IMU "
-        "grade, pointing at the input files.",
-        epilog="examples:\n  gnssins init flight.toml --imu imu.txt --gnss rover.pos\n"
-        "  gnssins init drone.toml --imu imu.csv --gnss rover.pos --profile mems",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    ini.add_argument("config", help="the TOML file to write")
-    ini.add_argument("--imu", help="IMU file (default imu.txt)")
-    ini.add_argument("--gnss", help="GNSS solution (default gnss.pos)")
-    ini.add_argument(
-        "--profile",
-        choices=("navigation", "tactical", "mems"),
-        default="navigation",
-        help="IMU grade of the error model (default navigation: the paper's values)",
-    )
-    ini.add_argument("--force", action="store_true", help="overwrite an existing file")
-    pr = sub.add_parser(
-        "process",
-        help="run the Kalman filter on an IMU record and a GNSS solution",
-        description="Run the GNSS/IMU Kalman filter as configured in CONFIG.toml and write "
-        "the trajectory and its diagnostics into the output folder.",
-        epilog="examples:\n  gnssins process flight.toml\n  gnssins process sim/process.toml "
-        "--out sim/result --quiet",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    pr.add_argument("config", help="TOML configuration (see docs/configuration.md)")
-    pr.add_argument("--out", help="output folder (default: [output] dir of the config)")
-    pr.add_argument(
-        "--quiet", action="store_true", help="no progress bars and no summary (errors only)"
-    )
-    return p
+@click.group(context_settings=_CONTEXT)
+def cli() -> None:
+    """Open GNSS/IMU integration for precise trajectories."""
 
 
-def _cmd_init(a: argparse.Namespace) -> int:
+@cli.command(
+    short_help="the paper's experiment: simulate, filter with 9 and 15 states, compare",
+    epilog=_examples("gnssins demo", "gnssins demo --out demo-out --duration 1800 --imu-rate 200"),
+)
+@click.option("--out", default="demo-out", show_default=True, help="output folder")
+@click.option(
+    "--duration", type=_POSITIVE, default=7200.0, show_default=True, help="flight length, s"
+)
+@click.option("--imu-rate", type=_POSITIVE, default=1000.0, show_default=True, help="IMU rate, Hz")
+@click.option("--seed", type=int, default=1, show_default=True, help="seed of the random draws")
+def demo(out: str, duration: float, imu_rate: float, seed: int) -> None:
+    """The paper's experiment: simulate the 2 h helicopter survey flight, process it with
+    the 9-state and the 15-state filter, print their deviations from the exact truth."""
+    from gnssins.demo import run_demo
+
+    click.echo(run_demo(out_dir=out, duration_s=duration, imu_rate_hz=imu_rate, seed=seed))
+    click.echo(f"\nfiles written to {out}/")
+
+
+def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
+    for flag, (name, typ, text) in reversed(list(_SIM_FLAGS.items())):
+        f = click.option(flag, name, type=typ, default=None, help=text)(f)
+    return f
+
+
+@cli.command(
+    "simulate",
+    short_help="simulate a helicopter survey flight with exact truth",
+    epilog=_examples(
+        "gnssins simulate --out sim --duration 900 --rest 60 --imu-rate 200",
+        "gnssins simulate --out sim2 --outage 300 360 --outlier-fraction 0.01 --imu-format npz",
+    ),
+)
+@click.option("--out", required=True, help="output folder")
+@click.option("--config", "config_file", help="JSON file of parameters (e.g. a simulation.json)")
+@_sim_options
+@click.option(
+    "--lever-arm",
+    nargs=3,
+    type=float,
+    default=None,
+    metavar="X Y Z",
+    help="IMU to antenna in the body frame (forward, right, down), m",
+)
+@click.option(
+    "--outage",
+    nargs=2,
+    type=float,
+    multiple=True,
+    metavar="START END",
+    help="GNSS outage window, s from the start (repeatable)",
+)
+@click.option("--error-free", is_flag=True, help="no IMU sensor errors")
+@click.option(
+    "--imu-format",
+    type=click.Choice(IMU_FORMATS),
+    default="both",
+    show_default=True,
+    help="IMU file format(s)",
+)
+@click.option(
+    "--truth-rate",
+    type=_POSITIVE,
+    default=100.0,
+    show_default=True,
+    help="rate of truth.csv, Hz (truth.npz has every IMU epoch)",
+)
+def simulate_cmd(
+    out: str,
+    config_file: str | None,
+    lever_arm: tuple[float, float, float] | None,
+    outage: tuple[tuple[float, float], ...],
+    error_free: bool,
+    imu_format: str,
+    truth_rate: float,
+    **fields: Any,
+) -> None:
+    """Simulate a helicopter survey flight: exact truth, IMU increments with sensor errors,
+    GNSS positions; writes IMU, GNSS, truth and parameter files (and a process.toml)."""
+    cfg = load_sim_config(config_file) if config_file else SimConfig()
+    for name, v in fields.items():
+        if v is not None:
+            setattr(cfg, name, v)
+    if lever_arm:
+        cfg.lever_arm_m = tuple(lever_arm)
+    if outage:
+        cfg.outages_s = [(a, b) for a, b in outage]
+    if error_free:
+        cfg.sensor_errors = False
+    result = simulate(cfg)
+    files = write_simulation(result, out, imu_format=imu_format, truth_rate_hz=truth_rate)
+    click.echo(
+        f"simulated {cfg.duration_s:.0f} s: {result.imu.shape[0]} IMU samples, "
+        f"{len(result.gnss)} GNSS epochs ({int(result.gnss_outlier.sum())} outliers)"
+    )
+    for f in files:
+        click.echo(f"  {f}")
+
+
+@cli.command(
+    short_help="write a commented processing configuration",
+    epilog=_examples(
+        "gnssins init flight.toml --imu imu.txt --gnss rover.pos",
+        "gnssins init drone.toml --imu imu.csv --gnss rover.pos --profile mems",
+    ),
+)
+@click.argument("config")
+@click.option("--imu", help="IMU file (default imu.txt)")
+@click.option("--gnss", help="GNSS solution (default gnss.pos)")
+@click.option(
+    "--profile",
+    type=click.Choice(("navigation", "tactical", "mems")),
+    default="navigation",
+    show_default=True,
+    help="IMU grade of the error model (navigation: the paper's values)",
+)
+@click.option("--force", is_flag=True, help="overwrite an existing file")
+def init(config: str, imu: str | None, gnss: str | None, profile: str, force: bool) -> None:
+    """Write a commented processing configuration CONFIG with the defaults of an IMU
+    grade, pointing at the input files."""
     from gnssins.template import write_template
 
-    p = write_template(a.config, a.profile, a.imu, a.gnss, a.force)
-    print(f"wrote {p} ({a.profile}-grade IMU); edit it, then: gnssins process {p}")
-    return EXIT_OK
+    p = write_template(config, profile, imu, gnss, force)
+    click.echo(f"wrote {p} ({profile}-grade IMU); edit it, then: gnssins process {p}")
 
 
-def _cmd_process(a: argparse.Namespace) -> int:
+@cli.command(
+    short_help="run the Kalman filter on an IMU record and a GNSS solution",
+    epilog=_examples(
+        "gnssins process flight.toml", "gnssins process sim/process.toml --out sim/result --quiet"
+    ),
+)
+@click.argument("config")
+@click.option("--out", help="output folder (default: [output] dir of the config)")
+@click.option("--quiet", "-q", is_flag=True, help="no progress bars and no summary (errors only)")
+def process(config: str, out: str | None, quiet: bool) -> None:
+    """Run the GNSS/IMU Kalman filter as configured in CONFIG (TOML, see
+    docs/configuration.md) and write the trajectory and its diagnostics."""
     from rich.console import Console
 
     from gnssins.process import process_file, summary
 
     err = Console(stderr=True)
-    show = not a.quiet and err.is_terminal
-    if show:
+    if not quiet and err.is_terminal:
         with _progress_bars(err) as tell:
-            result, files = process_file(a.config, a.out, tell)
+            result, files = process_file(config, out, tell)
     else:
-        result, files = process_file(a.config, a.out)
-    if not a.quiet:
+        result, files = process_file(config, out)
+    if not quiet:
         Console(soft_wrap=True).print(_summary_table(summary(result), result, files))
-    return EXIT_OK
 
 
 @contextlib.contextmanager
@@ -241,61 +277,36 @@ def _summary_table(s: dict[str, Any], result: Any, files: list[Any]) -> Any:
     return t
 
 
-def _cmd_demo(a: argparse.Namespace) -> int:
-    from gnssins.demo import run_demo
-
-    print(run_demo(out_dir=a.out, duration_s=a.duration, imu_rate_hz=a.imu_rate, seed=a.seed))
-    print(f"\nfiles written to {a.out}/")
-    return EXIT_OK
-
-
-def _cmd_simulate(a: argparse.Namespace) -> int:
-    cfg = load_sim_config(a.config) if a.config else SimConfig()
-    for name, _, _ in _SIM_FLAGS.values():
-        v = getattr(a, name)
-        if v is not None:
-            setattr(cfg, name, v)
-    if a.lever_arm is not None:
-        cfg.lever_arm_m = tuple(a.lever_arm)
-    if a.outage:
-        cfg.outages_s = [(w[0], w[1]) for w in a.outage]
-    if a.error_free:
-        cfg.sensor_errors = False
-    result = simulate(cfg)
-    files = write_simulation(result, a.out, imu_format=a.imu_format, truth_rate_hz=a.truth_rate)
-    print(
-        f"simulated {cfg.duration_s:.0f} s: {result.imu.shape[0]} IMU samples, "
-        f"{len(result.gnss)} GNSS epochs ({int(result.gnss_outlier.sum())} outliers)"
-    )
-    for f in files:
-        print(f"  {f}")
-    return EXIT_OK
-
-
-_COMMANDS = {
-    "demo": _cmd_demo,
-    "simulate": _cmd_simulate,
-    "process": _cmd_process,
-    "init": _cmd_init,
-}
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gnssins`` console script."""
-    args = build_parser().parse_args(argv)
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args:
+        click.echo(cli.get_help(click.Context(cli, info_name="gnssins")), err=True)
+        return EXIT_BAD_INPUT
+    command = next((a for a in args if not a.startswith("-")), "")
+    name = f"gnssins {command}".strip()
     try:
-        return _COMMANDS[args.command](args)
+        cli.main(args=args, prog_name="gnssins", standalone_mode=False)
+        return EXIT_OK
+    except click.exceptions.Exit as e:
+        return int(e.exit_code)
+    except click.ClickException as e:  # usage errors: bad option, value, missing argument
+        print(f"{name}: error: {e.format_message()}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except click.exceptions.Abort:
+        print("gnssins: interrupted", file=sys.stderr)
+        return EXIT_INTERNAL
     except GnssinsError as e:
-        print(f"gnssins {args.command}: error: {e}", file=sys.stderr)
+        print(f"{name}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as e:  # unreadable input, unwritable output folder, full disk
-        print(f"gnssins {args.command}: error: {e}", file=sys.stderr)
+        print(f"{name}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("gnssins: interrupted", file=sys.stderr)
         return EXIT_INTERNAL
     except Exception as e:  # an internal error: still one line, and its own status
-        print(f"gnssins {args.command}: internal error: {type(e).__name__}: {e}", file=sys.stderr)
+        print(f"{name}: internal error: {type(e).__name__}: {e}", file=sys.stderr)
         return EXIT_INTERNAL
 
 
