@@ -26,6 +26,25 @@ def test_help(cmd):
         assert f"Examples:\n    gnssins {cmd[0]}" in r.stdout
 
 
+def test_quiet_prints_nothing(tmp_path):
+    r = run(
+        "simulate",
+        "--out",
+        str(tmp_path / "s"),
+        "--duration",
+        "300",
+        "--rest",
+        "20",
+        "--imu-rate",
+        "20",
+        "--imu-format",
+        "npz",
+        "--quiet",
+    )
+    assert r.returncode == 0 and r.stdout == "" and r.stderr == ""
+    assert (tmp_path / "s" / "imu.npz").is_file()
+
+
 def test_no_command_shows_the_commands():
     r = run()
     assert r.returncode == 1 and "process" in r.stderr and "simulate" in r.stderr

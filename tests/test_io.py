@@ -246,3 +246,37 @@ def test_trajectory_csv_bad_input(tmp_path):
     p.write_text(cols + "\n1,48,16,100,0,0,0,0,0,0\n2,48,16,100,0,0,0,0,zero,0\n")
     with pytest.raises(FileFormatError, match="line 3: not a number"):
         read_trajectory_csv(p)
+
+
+def test_generic_gnss_text(tmp_path):
+    from gnssins.io.gnss import GnssTextLayout, read_text_gnss
+
+    g = gnss_positions()
+    # Time in ms, longitude before latitude, sigmas last.
+    rows = np.column_stack(
+        [g.time_s * 1e3, g.lon_rad / DEG, g.lat_rad / DEG, g.height_m, g.sd_neu_m]
+    )
+    p = tmp_path / "g.csv"
+    p.write_text(
+        "t_ms;lon;lat;h;sn;se;su\n" + "\n".join(";".join(f"{v:.17g}" for v in r) for r in rows)
+    )
+    layout = GnssTextLayout(
+        time_column=1,
+        lon_column=2,
+        lat_column=3,
+        height_column=4,
+        sd_columns=(5, 6, 7),
+        delimiter=";",
+        skip_lines=1,
+        time_scale=1e-3,
+    )
+    r = read_text_gnss(p, layout)
+    np.testing.assert_allclose(r.time_s, g.time_s, rtol=1e-15)
+    np.testing.assert_allclose(r.lat_rad, g.lat_rad, rtol=1e-15)
+    np.testing.assert_allclose(r.lon_rad, g.lon_rad, rtol=1e-15)
+    np.testing.assert_array_equal(r.sd_neu_m, g.sd_neu_m)
+    # Without sigma columns: the constant.
+    r = read_text_gnss(p, GnssTextLayout(**{**layout.__dict__, "sd_columns": None}))
+    assert np.all(r.sd_neu_m == [0.02, 0.02, 0.05])
+    with pytest.raises(FileFormatError, match=r"uses columns .* but the file has 7"):
+        read_text_gnss(p, GnssTextLayout(**{**layout.__dict__, "sd_columns": (5, 6, 9)}))

@@ -65,13 +65,16 @@ def cli() -> None:
 )
 @click.option("--imu-rate", type=_POSITIVE, default=1000.0, show_default=True, help="IMU rate, Hz")
 @click.option("--seed", type=int, default=1, show_default=True, help="seed of the random draws")
-def demo(out: str, duration: float, imu_rate: float, seed: int) -> None:
+@click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
+def demo(out: str, duration: float, imu_rate: float, seed: int, quiet: bool) -> None:
     """The paper's experiment: simulate the 2 h helicopter survey flight, process it with
     the 9-state and the 15-state filter, print their deviations from the exact truth."""
     from gnssins.demo import run_demo
 
-    click.echo(run_demo(out_dir=out, duration_s=duration, imu_rate_hz=imu_rate, seed=seed))
-    click.echo(f"\nfiles written to {out}/")
+    report = run_demo(out_dir=out, duration_s=duration, imu_rate_hz=imu_rate, seed=seed)
+    if not quiet:
+        click.echo(report)
+        click.echo(f"\nfiles written to {out}/")
 
 
 def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
@@ -108,6 +111,7 @@ def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
     help="GNSS outage window, s from the start (repeatable)",
 )
 @click.option("--error-free", is_flag=True, help="no IMU sensor errors")
+@click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
 @click.option(
     "--imu-format",
     type=click.Choice(IMU_FORMATS),
@@ -130,6 +134,7 @@ def simulate_cmd(
     error_free: bool,
     imu_format: str,
     truth_rate: float,
+    quiet: bool,
     **fields: Any,
 ) -> None:
     """Simulate a helicopter survey flight: exact truth, IMU increments with sensor errors,
@@ -146,6 +151,8 @@ def simulate_cmd(
         cfg.sensor_errors = False
     result = simulate(cfg)
     files = write_simulation(result, out, imu_format=imu_format, truth_rate_hz=truth_rate)
+    if quiet:
+        return
     click.echo(
         f"simulated {cfg.duration_s:.0f} s: {result.imu.shape[0]} IMU samples, "
         f"{len(result.gnss)} GNSS epochs ({int(result.gnss_outlier.sum())} outliers)"
@@ -172,13 +179,17 @@ def simulate_cmd(
     help="IMU grade of the error model (navigation: the paper's values)",
 )
 @click.option("--force", is_flag=True, help="overwrite an existing file")
-def init(config: str, imu: str | None, gnss: str | None, profile: str, force: bool) -> None:
+@click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
+def init(
+    config: str, imu: str | None, gnss: str | None, profile: str, force: bool, quiet: bool
+) -> None:
     """Write a commented processing configuration CONFIG with the defaults of an IMU
     grade, pointing at the input files."""
     from gnssins.template import write_template
 
     p = write_template(config, profile, imu, gnss, force)
-    click.echo(f"wrote {p} ({profile}-grade IMU); edit it, then: gnssins process {p}")
+    if not quiet:
+        click.echo(f"wrote {p} ({profile}-grade IMU); edit it, then: gnssins process {p}")
 
 
 @cli.command(

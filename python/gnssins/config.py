@@ -17,6 +17,7 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from gnssins.errors import FileFormatError
+from gnssins.io.gnss import GnssTextLayout
 from gnssins.io.imu import ImuTextLayout
 from gnssins.units import DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MPS_PER_SQRT_H, PPM
 
@@ -39,7 +40,8 @@ class InputSection(_Section):
     gnss: str
     #: auto: binary by content, else KF-GINS text; text: generic, laid out as [imu_text].
     imu_format: Literal["auto", "npz", "kfgins", "text"] = "auto"
-    gnss_format: Literal["auto", "rtklib", "kfgins"] = "auto"
+    #: text: generic, laid out as [gnss_text].
+    gnss_format: Literal["auto", "rtklib", "kfgins", "text"] = "auto"
     #: Worst RTKLIB quality flag used: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp.
     gnss_max_q: int = Field(6, ge=1, le=6)
     #: Optional GNSS velocity file: whitespace-separated t, vn, ve, vd, sd_n, sd_e, sd_d.
@@ -98,6 +100,60 @@ class ImuTextSection(_Section):
             skip_lines=self.skip_lines,
             time_scale=self.time_scale_s,
             axes=self.axes,
+        )
+
+
+class GnssTextSection(_Section):
+    """Layout of a generic GNSS text file (``[input] gnss_format = "text"``); columns
+    count from 1; sigmas north, east, up (m) from ``sd_columns``, or ``sd_neu_m`` for all
+    epochs when ``sd_columns = []``."""
+
+    delimiter: str = ","
+    skip_lines: int = Field(0, ge=0)
+    time_column: int = Field(1, ge=1)
+    time_scale_s: float = Field(1.0, gt=0)
+    lat_column: int = Field(2, ge=1)
+    lon_column: int = Field(3, ge=1)
+    height_column: int = Field(4, ge=1)
+    sd_columns: list[int] = Field(default_factory=lambda: [5, 6, 7])
+    sd_neu_m: tuple[float, float, float] = (0.02, 0.02, 0.05)
+    angle_unit: Literal["deg", "rad"] = "deg"
+
+    @field_validator("delimiter")
+    @classmethod
+    def _one_char(cls, v: str) -> str:
+        if v != "whitespace" and len(v) != 1:
+            raise ValueError('one character, or "whitespace"')
+        return v
+
+    @field_validator("sd_columns")
+    @classmethod
+    def _three_or_none(cls, v: list[int]) -> list[int]:
+        if v and (len(v) != 3 or min(v) < 1):
+            raise ValueError("three columns counted from 1, or [] for sd_neu_m")
+        return v
+
+    @field_validator("sd_neu_m")
+    @classmethod
+    def _positive(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if min(v) <= 0:
+            raise ValueError("sigmas must be positive")
+        return v
+
+    def layout(self) -> GnssTextLayout:
+        """The reader's layout."""
+        sd = self.sd_columns
+        return GnssTextLayout(
+            time_column=self.time_column,
+            lat_column=self.lat_column,
+            lon_column=self.lon_column,
+            height_column=self.height_column,
+            sd_columns=(sd[0], sd[1], sd[2]) if sd else None,
+            sd_neu_m=self.sd_neu_m,
+            angle_unit=self.angle_unit,
+            delimiter=None if self.delimiter == "whitespace" else self.delimiter,
+            skip_lines=self.skip_lines,
+            time_scale=self.time_scale_s,
         )
 
 
@@ -227,6 +283,7 @@ class ProcessConfig(_Section):
     #: Required by ``gnssins process``; the Python API takes arrays instead.
     input: InputSection | None = None
     imu_text: ImuTextSection = ImuTextSection()
+    gnss_text: GnssTextSection = GnssTextSection()
     imu: ImuSection = ImuSection()
     lever_arm: LeverArmSection = LeverArmSection()
     filter: FilterSection = FilterSection()

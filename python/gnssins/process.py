@@ -23,7 +23,14 @@ from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
 from gnssins.io._util import atomic_dir, atomic_file, parse_numeric_rows, read_lines
 from gnssins.io.export import write_kml, write_trajectory_ecef_csv, write_trajectory_utm_csv
-from gnssins.io.gnss import GnssPositions, read_kfgins_gnss, read_rtklib_pos, select_quality
+from gnssins.io.gnss import (
+    GnssPositions,
+    GnssTextLayout,
+    read_kfgins_gnss,
+    read_rtklib_pos,
+    read_text_gnss,
+    select_quality,
+)
 from gnssins.io.imu import read_imu
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
@@ -129,10 +136,14 @@ def gnss_velocity_from(g: GnssPositions) -> np.ndarray | None:
     return np.column_stack([g.time_s, v[:, 0], v[:, 1], -v[:, 2], sd])
 
 
-def read_gnss(path: str | Path, fmt: str = "auto") -> GnssPositions:
-    """Reads a GNSS solution: RTKLIB ``.pos`` (by extension or a ``%`` header) or
-    KF-GINS text."""
+def read_gnss(
+    path: str | Path, fmt: str = "auto", layout: GnssTextLayout | None = None
+) -> GnssPositions:
+    """Reads a GNSS solution: RTKLIB ``.pos`` (by extension or a ``%`` header), KF-GINS
+    text, or generic text (``fmt = "text"`` with ``layout``)."""
     p = Path(path)
+    if fmt == "text":
+        return read_text_gnss(p, layout or GnssTextLayout())
     if fmt == "auto":
         fmt = "rtklib" if p.suffix.lower() == ".pos" else "kfgins"
         if fmt == "kfgins" and p.is_file():
@@ -403,7 +414,9 @@ def process_file(
     tell("reading", 0, 1)
     imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout(), notes)
     gnss = select_quality(
-        read_gnss(gnss_path, cfg.input.gnss_format), cfg.input.gnss_max_q, gnss_path
+        read_gnss(gnss_path, cfg.input.gnss_format, cfg.gnss_text.layout()),
+        cfg.input.gnss_max_q,
+        gnss_path,
     )
     vel = read_gnss_velocity(base / cfg.input.gnss_velocity) if cfg.input.gnss_velocity else None
     if vel is None and cfg.input.use_gnss_velocity:

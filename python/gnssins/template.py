@@ -90,6 +90,7 @@ def render(profile: str = "navigation", imu: str = "imu.txt", gnss: str = "gnss.
     i = IMU_PROFILES[profile]
     d = ProcessConfig()
     f, sd, al, o, t = d.filter, d.static_detection, d.alignment, d.output, d.imu_text
+    g = d.gnss_text
     return f"""# gnssins processing configuration ({profile}-grade IMU). Written by `gnssins init`.
 # Units are in the key names; paths are relative to this file. Reference:
 # docs/configuration.md. Unknown keys are refused.
@@ -98,7 +99,7 @@ def render(profile: str = "navigation", imu: str = "imu.txt", gnss: str = "gnss.
 imu = {_s(imu)}
 gnss = {_s(gnss)}
 imu_format = "auto"            # auto (binary .npz by content, else KF-GINS text), npz, kfgins, text
-gnss_format = "auto"           # auto (RTKLIB .pos by extension or header), rtklib, kfgins
+gnss_format = "auto"           # auto (RTKLIB .pos by extension or header), rtklib, kfgins, text
 gnss_max_q = 6                 # worst RTKLIB Q: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp
 use_gnss_velocity = false      # also use the velocity columns of the GNSS solution
 # gnss_velocity = "vel.txt"    # or a file: t, vn, ve, vd, sd_n, sd_e, sd_d (m/s)
@@ -113,6 +114,18 @@ accel_columns = {list(t.accel_columns)}
 gyro_unit = {_s(t.gyro_unit)}         # rates rad_per_s, deg_per_s; increments rad, deg
 accel_unit = {_s(t.accel_unit)}             # rates mps2, g; increments mps
 axes = {_s(t.axes)}                   # sensor x, y, z in the body frame (F/B, R/L, D/U), e.g. "RFU"
+
+[gnss_text]                    # layout of a generic GNSS text file (gnss_format = "text")
+delimiter = {_s(g.delimiter)}
+skip_lines = {g.skip_lines}
+time_column = {g.time_column}
+time_scale_s = {_f(g.time_scale_s)}
+lat_column = {g.lat_column}
+lon_column = {g.lon_column}
+height_column = {g.height_column}             # ellipsoidal height (m)
+sd_columns = {list(g.sd_columns)}           # sigmas north, east, up (m); [] for sd_neu_m
+sd_neu_m = {list(g.sd_neu_m)}      # used when the file has no sigmas
+angle_unit = {_s(g.angle_unit)}             # deg or rad
 
 [imu]                          # error model, {profile} grade
 gyro_arw_deg_per_sqrt_h = {_f(i.gyro_arw_deg_per_sqrt_h)}        # angle random walk

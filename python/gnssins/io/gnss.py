@@ -10,6 +10,9 @@ height (m), per-epoch standard deviations north/east/up (m).
   height (m), Q, ns, sdn, sde, sdu (m), and optional further columns.
 * KF-GINS GNSS text: whitespace-separated, 7 columns: GPS seconds of week, lat (deg),
   lon (deg), height (m), std north, east, down (m).
+* Generic text/CSV (:class:`GnssTextLayout`): any delimiter and header lines, the
+  columns of time, latitude, longitude, height and (optionally) the sigmas north, east,
+  up; angles in degrees or radians; a time scale; a constant sigma where the file has none.
 """
 
 from __future__ import annotations
@@ -22,7 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from gnssins.errors import FileFormatError
-from gnssins.io._util import atomic_file, check_increasing, parse_numeric_rows, read_lines
+from gnssins.io._util import (
+    atomic_file,
+    check_increasing,
+    parse_numeric_rows,
+    read_lines,
+    read_table,
+)
 from gnssins.units import DEG, WEEK_S
 
 #: Start of GPS time.
@@ -328,3 +337,56 @@ def _check_lat_lon(p: Path, lat_deg: np.ndarray, lon_deg: np.ndarray, linenos: n
         raise FileFormatError(
             p, f"latitude/longitude out of range ({lat_deg[i]}, {lon_deg[i]})", int(linenos[i])
         )
+
+
+@dataclass(frozen=True)
+class GnssTextLayout:
+    """Layout of a generic GNSS position text file; columns count from 1."""
+
+    time_column: int = 1
+    lat_column: int = 2
+    lon_column: int = 3
+    height_column: int = 4
+    #: Columns of the sigmas north, east, up (m); None: ``sd_neu_m`` for every epoch.
+    sd_columns: tuple[int, int, int] | None = (5, 6, 7)
+    sd_neu_m: tuple[float, float, float] = (0.02, 0.02, 0.05)
+    #: "deg" or "rad".
+    angle_unit: str = "deg"
+    #: Field separator; None: runs of whitespace.
+    delimiter: str | None = ","
+    skip_lines: int = 0
+    #: Seconds per unit of the time column.
+    time_scale: float = 1.0
+
+
+def read_text_gnss(path: str | os.PathLike[str], layout: GnssTextLayout) -> GnssPositions:
+    """Reads a generic GNSS text file."""
+    p = Path(path)
+    a, lines = read_table(p, delimiter=layout.delimiter, skip_lines=layout.skip_lines)
+    cols = [layout.time_column, layout.lat_column, layout.lon_column, layout.height_column]
+    if layout.sd_columns is not None:
+        cols += list(layout.sd_columns)
+    if min(cols) < 1 or max(cols) > a.shape[1]:
+        raise FileFormatError(
+            p,
+            f"the layout uses columns {sorted(set(cols))} but the file has {a.shape[1]}",
+            int(lines[0]),
+        )
+    if layout.angle_unit not in ("deg", "rad"):
+        raise FileFormatError(p, f"angle unit must be deg or rad, got {layout.angle_unit!r}")
+    t = a[:, layout.time_column - 1] * layout.time_scale
+    check_increasing(p, t, lines)
+    scale = DEG if layout.angle_unit == "deg" else 1.0
+    lat = a[:, layout.lat_column - 1] * scale
+    lon = a[:, layout.lon_column - 1] * scale
+    _check_lat_lon(p, lat / DEG, lon / DEG, lines)
+    if layout.sd_columns is None:
+        sd = np.tile(np.asarray(layout.sd_neu_m, dtype=float), (t.size, 1))
+    else:
+        sd = a[:, [c - 1 for c in layout.sd_columns]]
+    bad = np.flatnonzero(np.any(sd <= 0, axis=1))
+    if bad.size:
+        raise FileFormatError(p, "standard deviation must be positive", int(lines[bad[0]]))
+    return GnssPositions(
+        time_s=t, lat_rad=lat, lon_rad=lon, height_m=a[:, layout.height_column - 1], sd_neu_m=sd
+    )
