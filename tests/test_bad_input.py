@@ -21,6 +21,7 @@ CASES = [
     ("imu_duplicate_time", r"imu_duplicate_time\.txt, line 60: time does not increase"),
     ("imu_gap", r"imu_gap\.txt: gap of 0\.11 s .* before line 101 \(10 samples missing"),
     ("imu_nan", r"imu_nan\.txt, line 30: non-finite value"),
+    ("imu_inf", r"imu_inf\.txt, line 45: non-finite value in field 6"),
     ("imu_columns", r"imu_columns\.txt, line 40: expected 7 fields, found 6"),
     ("imu_header_middle", r"imu_header_middle\.txt, line 80: not a number in field 1"),
     ("imu_truncated", r"imu_truncated\.npz: truncated or damaged \.npz file"),

@@ -164,3 +164,14 @@ def test_progress_is_reported_and_can_stop_the_run(flight, tmp_path):
     with pytest.raises(StopError):
         run(config(flight, 10), flight.imu, flight.gnss, sbet=sbet, progress=stop)
     assert not sbet.exists()
+
+
+def test_output_rate_sets_the_decimation(flight):
+    from gnssins.config import OutputSection
+
+    t = flight.imu[:, 0]  # 100 Hz
+    assert OutputSection().decimation_for(t) == 10
+    assert OutputSection(decimation=3).decimation_for(t) == 3
+    assert OutputSection(rate_hz=25.0).decimation_for(t) == 4
+    assert OutputSection(decimation=3, rate_hz=50.0).decimation_for(t) == 2
+    assert OutputSection(rate_hz=1000.0).decimation_for(t) == 1

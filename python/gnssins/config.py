@@ -249,6 +249,9 @@ class OutputSection(_Section):
     #: Every n-th IMU epoch in the CSV trajectories (and the arrays of the Python API);
     #: "auto": every epoch up to 10 Hz, decimated to 10 Hz above (the SBET has every epoch).
     decimation: int | Literal["auto"] = "auto"
+    #: Rate of the CSV rows (Hz, the nearest whole decimation of the IMU rate); 0: use
+    #: ``decimation``.
+    rate_hz: float = Field(0.0, ge=0.0)
     #: trajectory.sbet (every IMU epoch) and trajectory.smrmsg of the final solution.
     sbet: bool = True
     smrmsg_interval_s: float = Field(1.0, ge=0.0)
@@ -269,12 +272,12 @@ class OutputSection(_Section):
 
     def decimation_for(self, imu_time: np.ndarray) -> int:
         """The decimation to use for an IMU record with these time stamps."""
-        if self.decimation != "auto":
+        if self.rate_hz == 0 and self.decimation != "auto":
             return int(self.decimation)
         if imu_time.size < 2:
             return 1
         rate = 1.0 / float(np.median(np.diff(imu_time)))
-        return max(1, round(rate / AUTO_OUTPUT_RATE_HZ))
+        return max(1, round(rate / (self.rate_hz or AUTO_OUTPUT_RATE_HZ)))
 
 
 class ProcessConfig(_Section):

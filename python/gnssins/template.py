@@ -173,6 +173,7 @@ attitude_sd_deg = {list(al.attitude_sd_deg)}
 [output]
 dir = {_s(o.dir)}
 decimation = {_s(str(o.decimation))}            # CSV every n-th IMU epoch; "auto": <= 10 Hz
+rate_hz = {_f(o.rate_hz)}                  # or a CSV rate (Hz); 0: use decimation
 sbet = {str(o.sbet).lower()}                    # trajectory.sbet (every epoch) + .smrmsg
 smrmsg_interval_s = {_f(o.smrmsg_interval_s)}
 frames = []                    # also "ecef", "utm": trajectory_ecef.csv, trajectory_utm.csv
