@@ -130,8 +130,8 @@ def zero_sigma(c):
         (zero_sigma, "line 21: standard deviation must be positive"),
         (edit_text("process.toml", "    0.3,\n", "    75.0,\n"), "implausible lever arm"),
         (
-            edit_text("process.toml", "[output]", "[output]\nrate_hz = 10"),
-            "[output] rate_hz: unknown key",
+            edit_text("process.toml", "[output]", "[output]\noutput_rate = 10"),
+            "[output] output_rate: unknown key",
         ),
         (
             edit_text("process.toml", "zaru = true", "zaru = true\nzupt = 1"),

@@ -111,6 +111,13 @@ def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
     help="GNSS outage window, s from the start (repeatable)",
 )
 @click.option("--error-free", is_flag=True, help="no IMU sensor errors")
+@click.option(
+    "--static",
+    "static_s",
+    type=_POSITIVE,
+    default=None,
+    help="only a rest of this many seconds (a static record for gnssins imu-noise)",
+)
 @click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
 @click.option(
     "--imu-format",
@@ -135,6 +142,7 @@ def simulate_cmd(
     imu_format: str,
     truth_rate: float,
     quiet: bool,
+    static_s: float | None,
     **fields: Any,
 ) -> None:
     """Simulate a helicopter survey flight: exact truth, IMU increments with sensor errors,
@@ -149,6 +157,10 @@ def simulate_cmd(
         cfg.outages_s = [(a, b) for a, b in outage]
     if error_free:
         cfg.sensor_errors = False
+    if static_s is not None:
+        # A rest that long, then a short flight that is not simulated.
+        cfg.rest_s, cfg.duration_s, cfg.window_start_s = static_s, 2 * static_s + 600.0, 0.0
+        cfg.window_end_s = static_s
     result = simulate(cfg)
     files = write_simulation(result, out, imu_format=imu_format, truth_rate_hz=truth_rate)
     if quiet:
@@ -216,6 +228,86 @@ def process(config: str, out: str | None, quiet: bool) -> None:
         result, files = process_file(config, out)
     if not quiet:
         Console(soft_wrap=True).print(_summary_table(summary(result), result, files))
+
+
+@cli.command(
+    "imu-noise",
+    short_help="Allan deviation and Gauss-Markov fit of a static IMU record",
+    epilog=_examples(
+        "gnssins simulate --out static --static 21600 --imu-rate 100 --imu-format npz",
+        "gnssins imu-noise static/imu.npz --lat 48.2 --plot allan.png --toml imu.toml",
+    ),
+)
+@click.argument("imu_file")
+@click.option(
+    "--lat", "lat_deg", type=click.FloatRange(-90, 90), required=True, help="site latitude, deg"
+)
+@click.option(
+    "--height", "height_m", type=float, default=0.0, show_default=True, help="site height, m"
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(("auto", "npz", "kfgins", "text")),
+    default="auto",
+    show_default=True,
+    help="IMU file format (text: laid out as [imu_text] of --config)",
+)
+@click.option(
+    "--config", "config_file", help="processing config whose [imu_text] describes a text file"
+)
+@click.option("--rate-random-walk", is_flag=True, help="also fit a rate random walk")
+@click.option("--plot", "plot_file", help="write the Allan curves with the fit (PNG)")
+@click.option("--toml", "toml_file", help="write the [imu] snippet to this file")
+@click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
+def imu_noise(
+    imu_file: str,
+    lat_deg: float,
+    height_m: float,
+    fmt: str,
+    config_file: str | None,
+    rate_random_walk: bool,
+    plot_file: str | None,
+    toml_file: str | None,
+    quiet: bool,
+) -> None:
+    """Characterize the noise of a static IMU record IMU_FILE: overlapping Allan deviation
+    per axis, angle / velocity random walk, bias instability, first-order Gauss-Markov
+    fit (IEEE Std 952), and the [imu] keys of the processing configuration."""
+    import numpy as np
+    from rich.console import Console
+    from rich.table import Table
+
+    from gnssins import noise
+    from gnssins.config import load_config
+    from gnssins.io._util import atomic_file
+    from gnssins.io.imu import read_imu
+
+    layout = load_config(config_file).imu_text.layout() if config_file else None
+    imu = read_imu(imu_file, fmt, layout)
+    axes = noise.characterize(imu, np.radians(lat_deg), height_m, rate_random_walk)
+    snippet = noise.toml_snippet(axes)
+    if plot_file:
+        noise.plot(axes, plot_file)
+    if toml_file:
+        with atomic_file(toml_file) as tmp:
+            tmp.write_text(snippet, encoding="utf-8")
+    if quiet:
+        return
+    t = Table(title=f"IMU noise of {imu_file} ({imu.shape[0]} samples)")
+    for head in (
+        "axis",
+        "random walk",
+        "bias instability",
+        "Gauss-Markov sigma",
+        "correlation time",
+    ):
+        t.add_column(head)
+    for row in noise.table_rows(axes):
+        t.add_row(*row)
+    out = Console(soft_wrap=True)
+    out.print(t)
+    out.print(snippet, markup=False, highlight=False)
 
 
 @contextlib.contextmanager

@@ -1,0 +1,166 @@
+"""IMU noise characterization on simulated static records with known parameters: the
+Allan-deviation fit recovers the random walks within 10 % and the Gauss-Markov beta and
+sigma within 30 %, for a navigation-grade and a MEMS-grade set; fed back into the filter
+the fitted parameters give honest sigmas; the command line writes table, plot, snippet."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gnssins.config import parse_config
+from gnssins.noise import _basis, characterize, config_values, fit_allan, toml_snippet
+from gnssins.sim import SimConfig, filter_config, simulate
+from gnssins.units import DEG_PER_H, MICRO_G
+
+HOURS = 12 * 3600.0  # about 140 correlation times: the fit scatters ~25 % per axis at 6 h
+# Gauss-Markov processes that a 6 h record can show above the white noise.
+SETS = {
+    "navigation": {
+        "gyro_arw_deg_per_sqrt_h": 0.002,
+        "gyro_bias_sd_deg_per_h": 0.003,
+        "gyro_gm_beta_per_s": 1 / 300,
+        "gyro_gm_sigma2_rad2_per_s2": (0.05 * DEG_PER_H) ** 2,
+        "accel_vrw_mps_per_sqrt_h": 0.005,
+        "accel_bias_sd_micro_g": 30.0,
+        "accel_gm_beta_per_s": 1 / 300,
+        "accel_gm_sigma2_m2_per_s4": (10 * MICRO_G) ** 2,
+    },
+    "mems": {
+        "gyro_arw_deg_per_sqrt_h": 0.2,
+        "gyro_bias_sd_deg_per_h": 10.0,
+        "gyro_gm_beta_per_s": 1 / 300,
+        "gyro_gm_sigma2_rad2_per_s2": (5 * DEG_PER_H) ** 2,
+        "accel_vrw_mps_per_sqrt_h": 0.1,
+        "accel_bias_sd_micro_g": 3000.0,
+        "accel_gm_beta_per_s": 1 / 300,
+        "accel_gm_sigma2_m2_per_s4": (300 * MICRO_G) ** 2,
+    },
+}
+
+
+def static_record(params, seed=3, hours=HOURS):
+    c = SimConfig(
+        duration_s=2 * hours + 600,
+        rest_s=hours,
+        window_end_s=hours,
+        imu_rate_hz=100,
+        seed=seed,
+        **params,
+    )
+    return c, simulate(c)
+
+
+@pytest.fixture(scope="module", params=sorted(SETS))
+def fitted(request):
+    params = SETS[request.param]
+    c, sim = static_record(params)
+    return (
+        request.param,
+        params,
+        config_values(characterize(sim.imu, np.radians(c.lat_deg), c.height_m)),
+    )
+
+
+def test_fit_recovers_an_exact_model_curve():
+    taus = np.geomspace(0.01, 2000, 40)
+    n, sigma, t = 3e-4, 2e-5, 250.0
+    adev = np.sqrt(_basis(taus, t) @ [n**2, sigma**2, 0.0])
+    got = fit_allan(taus, adev)
+    assert got[0] == pytest.approx(n, rel=1e-3)
+    assert got[1] == pytest.approx(sigma, rel=0.02)
+    assert got[2] == pytest.approx(t, rel=0.05)
+
+
+def test_parameters_are_recovered(fitted):
+    name, true, got = fitted
+    print(name, {k: round(got[k] / true[k], 3) for k in got})
+    for k in ("gyro_arw_deg_per_sqrt_h", "accel_vrw_mps_per_sqrt_h"):
+        assert got[k] == pytest.approx(true[k], rel=0.10), k
+    for sensor in ("gyro", "accel"):
+        beta = f"{sensor}_gm_beta_per_s"
+        s2 = [k for k in got if k.startswith(f"{sensor}_gm_sigma2")][0]
+        assert got[beta] == pytest.approx(true[beta], rel=0.30), beta
+        assert np.sqrt(got[s2]) == pytest.approx(np.sqrt(true[s2]), rel=0.30), s2
+
+
+def test_fitted_parameters_give_an_honest_filter(fitted):
+    name, true, got = fitted
+    if name != "navigation":
+        pytest.skip("MEMS gyros cannot gyrocompass: static alignment needs a navigation-grade IMU")
+    from gnssins.deviation import state_deviation
+    from gnssins.process import run
+
+    sim = simulate(SimConfig(duration_s=2400, rest_s=300, imu_rate_hz=100, seed=11, **true))
+    cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], 10, smooth="off")
+    cfg = cfg.model_copy(update={"imu": cfg.imu.model_copy(update=got)})
+    r = run(cfg, sim.imu, sim.gnss)
+    st = r.trajectory.state
+    i = np.searchsorted(sim.truth.state[:, 0], st[:, 0] - 1e-9)
+    dev = state_deviation(st, sim.truth.state[i])
+    after = st[:, 0] > sim.config.start_tow_s + 300.0
+    sd = r.state_sd[after]
+    ratios = [
+        float(np.sqrt(np.mean((dev[after, 0:3] / sd[:, 0:3]) ** 2))),
+        float(np.sqrt(np.mean((dev[after, 3:6] * 1.0 / sd[:, 3:6]) ** 2))),
+    ]
+    print("rms(err/sd) position, velocity", ratios)
+    for v in ratios:
+        assert 0.6 <= v <= 1.5
+
+
+def test_command_line(tmp_path):
+    c, sim = static_record(SETS["mems"], hours=1800.0)
+    d = tmp_path / "st"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gnssins",
+            "simulate",
+            "--out",
+            str(d),
+            "--static",
+            "1800",
+            "--imu-rate",
+            "100",
+            "--imu-format",
+            "npz",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gnssins",
+            "imu-noise",
+            str(d / "imu.npz"),
+            "--lat",
+            "48.2",
+            "--plot",
+            str(tmp_path / "allan.png"),
+            "--toml",
+            str(tmp_path / "imu.toml"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "gyro x" in r.stdout and "gyro_arw_deg_per_sqrt_h" in r.stdout
+    assert (tmp_path / "allan.png").stat().st_size > 10_000
+    cfg = parse_config((tmp_path / "imu.toml").read_text())
+    assert cfg.imu.gyro_arw_deg_per_sqrt_h == pytest.approx(0.002, rel=0.1)
+    bad = subprocess.run(
+        [sys.executable, "-m", "gnssins", "imu-noise", str(d / "imu.npz")],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 1 and "--lat" in bad.stderr
+    assert toml_snippet  # imported for the API check
