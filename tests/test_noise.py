@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from gnssins.config import parse_config
-from gnssins.noise import _basis, characterize, config_values, fit_allan, toml_snippet
+from gnssins.noise import _basis, characterize, config_values, fit_allan
 from gnssins.sim import SimConfig, filter_config, simulate
 from gnssins.units import DEG_PER_H, MICRO_G
 
@@ -82,7 +82,7 @@ def test_parameters_are_recovered(fitted):
         assert got[k] == pytest.approx(true[k], rel=0.10), k
     for sensor in ("gyro", "accel"):
         beta = f"{sensor}_gm_beta_per_s"
-        s2 = [k for k in got if k.startswith(f"{sensor}_gm_sigma2")][0]
+        s2 = next(k for k in got if k.startswith(f"{sensor}_gm_sigma2"))
         assert got[beta] == pytest.approx(true[beta], rel=0.30), beta
         assert np.sqrt(got[s2]) == pytest.approx(np.sqrt(true[s2]), rel=0.30), s2
 
@@ -113,7 +113,6 @@ def test_fitted_parameters_give_an_honest_filter(fitted):
 
 
 def test_command_line(tmp_path):
-    c, sim = static_record(SETS["mems"], hours=1800.0)
     d = tmp_path / "st"
     r = subprocess.run(
         [
@@ -163,4 +162,5 @@ def test_command_line(tmp_path):
         text=True,
     )
     assert bad.returncode == 1 and "--lat" in bad.stderr
-    assert toml_snippet  # imported for the API check
+    # The snippet of the API is the file's.
+    assert "[imu]" in (tmp_path / "imu.toml").read_text()
