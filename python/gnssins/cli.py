@@ -310,6 +310,80 @@ def imu_noise(
     out.print(snippet, markup=False, highlight=False)
 
 
+@cli.command(
+    short_help="deviations of a trajectory from a reference trajectory",
+    epilog=_examples(
+        "gnssins compare out/trajectory.csv vendor.sbet",
+        "gnssins compare out/trajectory.sbet truth.csv --json",
+        "gnssins compare a.csv b.csv --exact --plot deviations.png --segment line1 346000 346300",
+    ),
+)
+@click.argument("traj")
+@click.argument("reference")
+@click.option("--exact", is_flag=True, help="only the epochs both have (no interpolation)")
+@click.option("--json", "as_json", is_flag=True, help="print the statistics as JSON")
+@click.option("--plot", "plot_file", help="draw the deviations over time (PNG)")
+@click.option(
+    "--segment",
+    "segments",
+    nargs=3,
+    type=(str, float, float),
+    multiple=True,
+    metavar="NAME START END",
+    help="a window of GPS seconds with its own statistics (repeatable; default: the static "
+    "start, the motion, the static end)",
+)
+def compare_cmd(
+    traj: str,
+    reference: str,
+    exact: bool,
+    as_json: bool,
+    plot_file: str | None,
+    segments: tuple[tuple[str, float, float], ...],
+) -> None:
+    """TRAJ minus REFERENCE: north, east, up (m), velocity (m/s), roll, pitch, heading (mgon),
+    RMS, mean, max and 95th percentile over the whole span and per segment. Either may be a
+    trajectory CSV, an SBET or a KF-GINS .nav file."""
+    import json
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from gnssins import compare as cmp
+    from gnssins.errors import InputError
+
+    try:
+        c = cmp.compare(
+            cmp.read_any_trajectory(traj),
+            cmp.read_any_trajectory(reference),
+            exact=exact,
+            segments=[(n, a, b) for n, a, b in segments] or None,
+        )
+    except ValueError as e:
+        raise InputError(f"{traj} vs {reference}: {e}") from None
+    rep = c.report()
+    if plot_file:
+        cmp.plot(c, plot_file, title=f"{traj} - {reference}")
+    if as_json:
+        click.echo(json.dumps(rep, indent=2))
+        return
+    out = Console(soft_wrap=True)
+    for seg, stats in rep.items():
+        t = Table(title=f"{traj} - {reference}: {seg}")
+        for head in ("component", "RMS", "mean", "max", "95 %"):
+            t.add_column(head, justify="right" if head != "component" else "left")
+        for name, v in stats.items():
+            if name.endswith("_mgon"):
+                cell = [
+                    f"{v[k]:.3f} ({v[k] * 9e-4:.6f} deg)" for k in ("rms", "mean", "max", "p95")
+                ]
+            else:
+                cell = [f"{v[k]:.4f}" for k in ("rms", "mean", "max", "p95")]
+            t.add_row(name, *cell)
+        out.print(t)
+    out.print(f"{c.time.size} common epochs")
+
+
 @contextlib.contextmanager
 def _progress_bars(console: Any) -> Iterator[Callable[[str, int, int], None]]:
     """Rich progress bars for reading, the forward pass, the reverse pass with the
