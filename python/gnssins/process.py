@@ -260,8 +260,10 @@ def write_products(result: ProcessResult, config: ProcessConfig, out_dir: str | 
 def write_products_into(result: ProcessResult, config: ProcessConfig, folder: Path) -> None:
     """Writes ``trajectory.csv`` (the final solution: smoothed when smoothing ran),
     ``forward.csv``, ``reverse.csv`` and ``separation.csv`` (when the reverse pass ran),
-    ``imu_errors.csv``, ``innovations.csv``, ``rejections.csv``, ``summary.json`` and
-    ``config.resolved.toml`` into ``folder`` (the temporary folder of an output)."""
+    ``imu_errors.csv``, ``innovations.csv``, ``rejections.csv``, ``summary.json``,
+    ``config.resolved.toml``, and as configured ``trajectory_ecef.csv``,
+    ``trajectory_utm.csv`` and ``trajectory.kml`` into ``folder`` (the temporary folder of
+    an output; the SBET pair is written there by :func:`run`)."""
     write_trajectory_csv(folder / "trajectory.csv", result.trajectory)
     out = config.output
     if "ecef" in out.frames:
