@@ -43,3 +43,9 @@ def read_table(
     comments: str = "#%",
     columns: int | None = None,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]: ...
+def write_table(
+    path: str | os.PathLike[str],
+    array: npt.NDArray[np.float64],
+    formats: list[str],
+    delimiter: str = " ",
+) -> None: ...

@@ -692,6 +692,45 @@ fn read_table<'py>(
     Ok((to_array2(py, table.values, table.columns)?, lines))
 }
 
+/// Writes an (n, m) array as text, one row per line: `formats` one per column, `"f6"`
+/// (fixed, 6 decimals) or `"e15"` (scientific, 15 decimals); `delimiter` one character.
+#[pyfunction]
+#[pyo3(signature = (path, array, formats, delimiter = " "))]
+fn write_table(
+    py: Python<'_>,
+    path: PathBuf,
+    array: PyReadonlyArray2<'_, f64>,
+    formats: Vec<String>,
+    delimiter: &str,
+) -> PyResult<()> {
+    let shape = array.shape();
+    if formats.len() != shape[1] {
+        return Err(InputError::new_err(format!(
+            "write_table: {} formats for {} columns",
+            formats.len(),
+            shape[1]
+        )));
+    }
+    let f: Vec<text::Format> = formats
+        .iter()
+        .map(|x| text::Format::parse(x).ok_or_else(|| InputError::new_err(format!("write_table: bad format {x:?}"))))
+        .collect::<PyResult<_>>()?;
+    let mut chars = delimiter.chars();
+    let (Some(d), None) = (chars.next(), chars.next()) else {
+        return Err(InputError::new_err("write_table: the delimiter must be one character"));
+    };
+    let owned;
+    let flat = match array.as_slice() {
+        Ok(s) => s,
+        Err(_) => {
+            owned = array.as_array().iter().copied().collect::<Vec<f64>>();
+            &owned[..]
+        }
+    };
+    py.detach(|| text::write_table(&path, flat, &f, d))
+        .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
+}
+
 /// The private extension module `gnssins._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -710,5 +749,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(geodetic_to_ecef, m)?)?;
     m.add_function(wrap_pyfunction!(ecef_to_geodetic, m)?)?;
     m.add_function(wrap_pyfunction!(read_table, m)?)?;
+    m.add_function(wrap_pyfunction!(write_table, m)?)?;
     Ok(())
 }

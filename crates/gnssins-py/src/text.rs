@@ -3,7 +3,7 @@
 //! refusal naming the line. No table is held as text.
 
 use std::fs::File;
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::Path;
 
 /// A table of numbers, row-major, with the file line of every row.
@@ -105,6 +105,52 @@ pub fn read_table(path: &Path, layout: &Layout<'_>) -> Result<Table, TableError>
     Ok(Table { values, columns, lines })
 }
 
+/// How one column is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// Fixed point with this many decimals.
+    Fixed(usize),
+    /// Scientific with this many decimals.
+    Exp(usize),
+}
+
+impl Format {
+    /// `"f6"` (fixed, 6 decimals) or `"e15"` (scientific, 15 decimals).
+    pub fn parse(text: &str) -> Option<Self> {
+        let (kind, digits) = text.split_at(1.min(text.len()));
+        let n: usize = digits.parse().ok().filter(|n| *n <= 17)?;
+        match kind {
+            "f" => Some(Self::Fixed(n)),
+            "e" => Some(Self::Exp(n)),
+            _ => None,
+        }
+    }
+}
+
+/// Writes a row-major table, one row per line, fields separated by `delimiter`.
+///
+/// # Errors
+/// The I/O error, as text.
+pub fn write_table(path: &Path, values: &[f64], formats: &[Format], delimiter: char) -> Result<(), String> {
+    let file = File::create(path).map_err(|e| e.to_string())?;
+    let mut w = BufWriter::with_capacity(1 << 20, file);
+    let cols = formats.len().max(1);
+    for row in values.chunks_exact(cols) {
+        for (k, (v, f)) in row.iter().zip(formats).enumerate() {
+            if k > 0 {
+                write!(w, "{delimiter}").map_err(|e| e.to_string())?;
+            }
+            match f {
+                Format::Fixed(p) => write!(w, "{v:.p$}"),
+                Format::Exp(p) => write!(w, "{v:.p$e}"),
+            }
+            .map_err(|e| e.to_string())?;
+        }
+        w.write_all(b"\n").map_err(|e| e.to_string())?;
+    }
+    w.flush().map_err(|e| e.to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,5 +200,33 @@ mod tests {
         assert_eq!(table("", &WS).err().unwrap().1, "no data lines");
         let four = Layout { columns: Some(4), ..WS };
         assert_eq!(table("1 2 3\n", &four).err().unwrap().0, 1);
+    }
+
+    #[test]
+    fn written_tables_read_back() {
+        let dir = std::env::temp_dir().join(format!("gnssins-write-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("w.txt");
+        let v = [
+            345600.123456,
+            1.2345678901234567e-7,
+            -9.80665e-2,
+            345600.133456,
+            -3.0e-9,
+            0.0,
+        ];
+        let f = [Format::parse("f6").unwrap(), Format::Exp(15), Format::Exp(15)];
+        write_table(&p, &v, &f, ' ').unwrap();
+        let t = read_table(&p, &WS).unwrap();
+        assert_eq!(t.columns, 3);
+        for (a, b) in t.values.iter().zip(v) {
+            assert!(
+                (a - b).abs() <= 1e-15 * b.abs().max(1e-300) || (a - b).abs() < 1e-6,
+                "{a} {b}"
+            );
+        }
+        assert_eq!(Format::parse("x3"), None);
+        assert_eq!(Format::parse("e99"), None);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -24,20 +24,22 @@ from pathlib import Path
 
 import numpy as np
 
+from gnssins import _core
 from gnssins.errors import FileFormatError
 from gnssins.io._util import atomic_file, check_increasing, read_table
 from gnssins.units import DEG, STANDARD_GRAVITY
 
 IMU_COLUMNS = 7
 NPZ_FORMAT = "gnssins-imu-1"
-_KFGINS_FMT = "%.6f" + " %.15e" * 6
+#: Time to 1 us, increments to 16 significant digits (lossless to 1e-15).
+_KFGINS_FORMATS = ["f6"] + ["e15"] * 6
 
 
 def write_kfgins_imu(path: str | os.PathLike[str], imu: np.ndarray) -> None:
     """Writes an (n, 7) IMU array in the KF-GINS text format (lossless to 1e-15)."""
-    imu = _check_imu_array(imu)
+    imu = np.ascontiguousarray(_check_imu_array(imu))
     with atomic_file(path) as tmp:
-        np.savetxt(tmp, imu, fmt=_KFGINS_FMT)
+        _core.write_table(tmp, imu, _KFGINS_FORMATS)
 
 
 def read_kfgins_imu(path: str | os.PathLike[str], report: list[str] | None = None) -> np.ndarray:
