@@ -105,3 +105,49 @@ def test_layout_errors_name_the_file(tmp_path):
     p.write_text("1,2,3,4,5,6,7\n1,2,3,4,5,6,7\n")
     with pytest.raises(FileFormatError, match="time does not increase"):
         read_text_imu(p, ImuTextLayout())
+
+
+def test_mounting_rotation_gives_the_vehicle_trajectory(flight, tmp_path):
+    """A sensor mounted 180/0/180 deg with a measured misalignment (the car's) gives the
+    vehicle's trajectory once [imu_mounting] names that mounting."""
+    from gnssins import _core
+    from gnssins.config import ImuMountingSection
+    from gnssins.io.imu import apply_mounting, mounting_matrix, write_npz_imu
+    from gnssins.process import process_file
+    from gnssins.sim import write_simulation
+
+    c_bs = mounting_matrix((180.0, 0.0, 180.0), (0.0, -6.79, 5.35))
+    np.testing.assert_allclose(c_bs @ c_bs.T, np.eye(3), atol=1e-15)
+    # ZYX: yaw 180 then roll 180 turns the sensor's x, y, z into the body's -x, y, -z.
+    np.testing.assert_allclose(
+        mounting_matrix((180, 0, 180)), np.diag([-1.0, 1.0, -1.0]), atol=1e-15
+    )
+    np.testing.assert_allclose(
+        _core.dcm_from_euler(0.0, 0.0, np.pi / 2) @ [1, 0, 0], [0, 1, 0], atol=1e-15
+    )
+    sensor = apply_mounting(flight.imu, c_bs.T)  # what the mounted sensor measures
+    np.testing.assert_allclose(apply_mounting(sensor, c_bs), flight.imu, rtol=0, atol=1e-15)
+    d = tmp_path / "data"
+    write_simulation(flight, d, imu_format="npz", truth_rate_hz=1.0)
+    write_npz_imu(d / "sensor.npz", sensor)
+    base = (d / "process.toml").read_text()
+    mount = ImuMountingSection(rpy_deg=(180.0, 0.0, 180.0), misalignment_deg=(0.0, -6.79, 5.35))
+    assert not mount.is_identity()
+    (d / "mounted.toml").write_text(
+        base.replace('imu = "imu.npz"', 'imu = "sensor.npz"')
+        .replace(
+            "[imu_mounting]\nrpy_deg = [\n    0.0,\n    0.0,\n    0.0,\n]",
+            "[imu_mounting]\nrpy_deg = [180.0, 0.0, 180.0]",
+        )
+        .replace(
+            "misalignment_deg = [\n    0.0,\n    0.0,\n    0.0,\n]",
+            "misalignment_deg = [0.0, -6.79, 5.35]",
+        )
+    )
+    assert "sensor.npz" in (d / "mounted.toml").read_text()
+    assert "[180.0, 0.0, 180.0]" in (d / "mounted.toml").read_text()
+    a, _ = process_file(d / "process.toml", tmp_path / "a")
+    b, _ = process_file(d / "mounted.toml", tmp_path / "b")
+    da = a.trajectory.state - b.trajectory.state
+    assert np.max(np.abs(da[:, 1:3])) * 6.4e6 < 1e-6
+    assert np.max(np.abs(np.angle(np.exp(1j * da[:, 7:10])))) < 1e-9

@@ -157,6 +157,21 @@ class GnssTextSection(_Section):
         )
 
 
+class ImuMountingSection(_Section):
+    """How the IMU sits in the vehicle: roll, pitch, yaw of the sensor axes in the vehicle
+    body frame (ZYX, deg) and a measured misalignment on top of that; navigation and the
+    output attitude are the vehicle body's. ``time_offset_s`` is added to the IMU time
+    stamps (a logging delay)."""
+
+    rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    misalignment_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    time_offset_s: float = 0.0
+
+    def is_identity(self) -> bool:
+        """No rotation."""
+        return not any(self.rpy_deg) and not any(self.misalignment_deg)
+
+
 class ImuSection(_Section):
     """IMU error model (defaults: navigation grade, Gauss-Markov from the paper)."""
 
@@ -286,6 +301,7 @@ class ProcessConfig(_Section):
     #: Required by ``gnssins process``; the Python API takes arrays instead.
     input: InputSection | None = None
     imu_text: ImuTextSection = ImuTextSection()
+    imu_mounting: ImuMountingSection = ImuMountingSection()
     gnss_text: GnssTextSection = GnssTextSection()
     imu: ImuSection = ImuSection()
     lever_arm: LeverArmSection = LeverArmSection()

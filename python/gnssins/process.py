@@ -31,7 +31,7 @@ from gnssins.io.gnss import (
     read_text_gnss,
     select_quality,
 )
-from gnssins.io.imu import read_imu
+from gnssins.io.imu import apply_mounting, mounting_matrix, read_imu
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
 
@@ -415,6 +415,11 @@ def process_file(
     notes: list[str] = []
     tell("reading", 0, 1)
     imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout(), notes)
+    mount = cfg.imu_mounting
+    if not mount.is_identity():
+        imu = apply_mounting(imu, mounting_matrix(mount.rpy_deg, mount.misalignment_deg))
+    if mount.time_offset_s:
+        imu[:, 0] += mount.time_offset_s
     gnss = select_quality(
         read_gnss(gnss_path, cfg.input.gnss_format, cfg.gnss_text.layout()),
         cfg.input.gnss_max_q,

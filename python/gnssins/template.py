@@ -127,6 +127,11 @@ sd_columns = {list(g.sd_columns)}           # sigmas north, east, up (m); [] for
 sd_neu_m = {list(g.sd_neu_m)}      # used when the file has no sigmas
 angle_unit = {_s(g.angle_unit)}             # deg or rad
 
+[imu_mounting]                 # the IMU in the vehicle (output attitude: the vehicle's)
+rpy_deg = {list(d.imu_mounting.rpy_deg)}      # sensor roll, pitch, yaw in the body frame (ZYX)
+misalignment_deg = {list(d.imu_mounting.misalignment_deg)}  # measured, on top of rpy_deg
+time_offset_s = {_f(d.imu_mounting.time_offset_s)}           # added to the IMU time stamps
+
 [imu]                          # error model, {profile} grade
 gyro_arw_deg_per_sqrt_h = {_f(i.gyro_arw_deg_per_sqrt_h)}        # angle random walk
 accel_vrw_mps_per_sqrt_h = {_f(i.accel_vrw_mps_per_sqrt_h)}       # velocity random walk

@@ -653,6 +653,14 @@ fn ecef_to_geodetic(x: f64, y: f64, z: f64) -> (f64, f64, f64) {
     earth::ecef_to_geodetic(&Vector3::new(x, y, z))
 }
 
+/// The DCM `c_nb` (3, 3) of ZYX Euler angles roll, pitch, heading (rad).
+#[pyfunction]
+fn dcm_from_euler(py: Python<'_>, roll: f64, pitch: f64, heading: f64) -> PyResult<Bound<'_, PyArray2<f64>>> {
+    let c = gnssins_core::attitude::dcm_from_euler(&Vector3::new(roll, pitch, heading));
+    let rows: Vec<f64> = (0..3).flat_map(|r| (0..3).map(move |k| c[(r, k)])).collect();
+    to_array2(py, rows, 3)
+}
+
 /// Values (n, m) and line numbers (n) of a table read by `read_table`.
 type TableArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<u32>>);
 
@@ -750,5 +758,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ecef_to_geodetic, m)?)?;
     m.add_function(wrap_pyfunction!(read_table, m)?)?;
     m.add_function(wrap_pyfunction!(write_table, m)?)?;
+    m.add_function(wrap_pyfunction!(dcm_from_euler, m)?)?;
     Ok(())
 }

@@ -189,6 +189,26 @@ def read_text_imu(
     return bridge_gaps(p, out, lines, report)
 
 
+def mounting_matrix(
+    rpy_deg: tuple[float, float, float], misalignment_deg: tuple[float, float, float] = (0, 0, 0)
+) -> np.ndarray:
+    """``c_bs``: vehicle body from sensor axes for a sensor mounted at roll, pitch, yaw
+    ``rpy_deg`` (ZYX, the sensor's attitude in the body frame) with a further small
+    ``misalignment_deg`` (ZYX, relative to that nominal mounting): ``c_bs = R(rpy) R(mis)``."""
+    r = _core.dcm_from_euler(*np.radians(rpy_deg))
+    m = _core.dcm_from_euler(*np.radians(misalignment_deg))
+    return r @ m
+
+
+def apply_mounting(imu: np.ndarray, c_bs: np.ndarray) -> np.ndarray:
+    """The increments of an (n, 7) sensor record in the vehicle body frame (a constant
+    rotation turns increments exactly)."""
+    out = np.array(imu, dtype=float, copy=True)
+    out[:, 1:4] = imu[:, 1:4] @ c_bs.T
+    out[:, 4:7] = imu[:, 4:7] @ c_bs.T
+    return out
+
+
 def plausibility(imu: np.ndarray) -> str | None:
     """Why an (n, 7) increment record cannot be in the units it claims, or None: the
     median specific force of any vehicle is near g, and its median rate far below
