@@ -103,7 +103,7 @@ pub fn process(
     gnss_vel: &[GnssVelocity],
 ) -> Result<ProcessOutput, CoreError> {
     let p = prepare(direction, layout, cfg, imu, gnss, gnss_vel, None)?;
-    with_states!(layout.dim(), decimated(layout, imu, p))
+    with_states!(layout.dim(), run_prepared(layout, imu, p, None, None))
 }
 
 /// The forward run of [`process_forward`], also handing every epoch to `solution` (when
@@ -118,16 +118,11 @@ pub fn process_forward_with(
     progress: Option<&mut dyn Progress>,
 ) -> Result<ProcessOutput, CoreError> {
     let p = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel, None)?;
-    with_states!(layout.dim(), forward_with(layout, imu, p, solution, progress))
+    with_states!(layout.dim(), run_prepared(layout, imu, p, solution, progress))
 }
 
-fn decimated<const N: usize>(layout: &StateLayout, imu: &[ImuSample], p: Prepared) -> Result<ProcessOutput, CoreError> {
-    let mut sink = Decimated::new(imu.len(), p.fcfg.decimation);
-    let innovations = p.run::<N, _>(layout, imu, &mut sink, None)?;
-    Ok(p.finish(N, sink.into_epochs(), innovations))
-}
-
-fn forward_with<const N: usize>(
+/// Runs a prepared pass: its decimated output, and every epoch to `solution` when given.
+fn run_prepared<const N: usize>(
     layout: &StateLayout,
     imu: &[ImuSample],
     p: Prepared,
