@@ -50,21 +50,13 @@ class InputSection(_Section):
     use_gnss_velocity: bool = False
 
 
-class ImuTextSection(_Section):
-    """Layout of a generic IMU text file (``[input] imu_format = "text"``); columns count
-    from 1. Units of rates (``deg_per_s``, ``rad_per_s``; ``g``, ``mps2``) or increments
-    (``deg``, ``rad``; ``mps``); ``axes``: where the sensor's x, y, z point in the body
-    frame (forward-right-down), e.g. ``"RFU"``."""
+class _TextTableSection(_Section):
+    """What every generic text file has: field separator, header lines, time column."""
 
     delimiter: str = ","
     skip_lines: int = Field(0, ge=0)
     time_column: int = Field(1, ge=1)
     time_scale_s: float = Field(1.0, gt=0)
-    gyro_columns: tuple[int, int, int] = (2, 3, 4)
-    accel_columns: tuple[int, int, int] = (5, 6, 7)
-    gyro_unit: Literal["rad_per_s", "deg_per_s", "rad", "deg"] = "rad_per_s"
-    accel_unit: Literal["mps2", "g", "mps"] = "mps2"
-    axes: str = "FRD"
 
     @field_validator("delimiter")
     @classmethod
@@ -72,6 +64,23 @@ class ImuTextSection(_Section):
         if v != "whitespace" and len(v) != 1:
             raise ValueError('one character, or "whitespace"')
         return v
+
+    def reader_delimiter(self) -> str | None:
+        """The reader's delimiter: None for runs of whitespace."""
+        return None if self.delimiter == "whitespace" else self.delimiter
+
+
+class ImuTextSection(_TextTableSection):
+    """Layout of a generic IMU text file (``[input] imu_format = "text"``); columns count
+    from 1. Units of rates (``deg_per_s``, ``rad_per_s``; ``g``, ``mps2``) or increments
+    (``deg``, ``rad``; ``mps``); ``axes``: where the sensor's x, y, z point in the body
+    frame (forward-right-down), e.g. ``"RFU"``."""
+
+    gyro_columns: tuple[int, int, int] = (2, 3, 4)
+    accel_columns: tuple[int, int, int] = (5, 6, 7)
+    gyro_unit: Literal["rad_per_s", "deg_per_s", "rad", "deg"] = "rad_per_s"
+    accel_unit: Literal["mps2", "g", "mps"] = "mps2"
+    axes: str = "FRD"
 
     @field_validator("axes")
     @classmethod
@@ -96,35 +105,24 @@ class ImuTextSection(_Section):
             accel_columns=self.accel_columns,
             gyro_unit=self.gyro_unit,
             accel_unit=self.accel_unit,
-            delimiter=None if self.delimiter == "whitespace" else self.delimiter,
+            delimiter=self.reader_delimiter(),
             skip_lines=self.skip_lines,
             time_scale=self.time_scale_s,
             axes=self.axes,
         )
 
 
-class GnssTextSection(_Section):
+class GnssTextSection(_TextTableSection):
     """Layout of a generic GNSS text file (``[input] gnss_format = "text"``); columns
     count from 1; sigmas north, east, up (m) from ``sd_columns``, or ``sd_neu_m`` for all
     epochs when ``sd_columns = []``."""
 
-    delimiter: str = ","
-    skip_lines: int = Field(0, ge=0)
-    time_column: int = Field(1, ge=1)
-    time_scale_s: float = Field(1.0, gt=0)
     lat_column: int = Field(2, ge=1)
     lon_column: int = Field(3, ge=1)
     height_column: int = Field(4, ge=1)
     sd_columns: list[int] = Field(default_factory=lambda: [5, 6, 7])
     sd_neu_m: tuple[float, float, float] = (0.02, 0.02, 0.05)
     angle_unit: Literal["deg", "rad"] = "deg"
-
-    @field_validator("delimiter")
-    @classmethod
-    def _one_char(cls, v: str) -> str:
-        if v != "whitespace" and len(v) != 1:
-            raise ValueError('one character, or "whitespace"')
-        return v
 
     @field_validator("sd_columns")
     @classmethod
@@ -151,7 +149,7 @@ class GnssTextSection(_Section):
             sd_columns=(sd[0], sd[1], sd[2]) if sd else None,
             sd_neu_m=self.sd_neu_m,
             angle_unit=self.angle_unit,
-            delimiter=None if self.delimiter == "whitespace" else self.delimiter,
+            delimiter=self.reader_delimiter(),
             skip_lines=self.skip_lines,
             time_scale=self.time_scale_s,
         )
