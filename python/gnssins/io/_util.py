@@ -120,3 +120,18 @@ def read_table(
     except _core.TableError as e:
         line, message = e.args
         raise FileFormatError(p, message, int(line) or None) from None
+
+
+def read_laid_out_table(
+    path: Path, columns: list[int], delimiter: str | None, skip_lines: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """A generic text table (:func:`read_table`) whose layout uses the 1-based
+    ``columns``; refuses a file that lacks one of them, naming its first data line."""
+    a, lines = read_table(path, delimiter=delimiter, skip_lines=skip_lines)
+    if min(columns) < 1 or max(columns) > a.shape[1]:
+        raise FileFormatError(
+            path,
+            f"the layout uses columns {sorted(set(columns))} but the file has {a.shape[1]}",
+            int(lines[0]),
+        )
+    return a, lines

@@ -29,8 +29,8 @@ from gnssins.io._util import (
     atomic_file,
     check_increasing,
     parse_numeric_rows,
+    read_laid_out_table,
     read_lines,
-    read_table,
 )
 from gnssins.units import DEG, WEEK_S
 
@@ -362,16 +362,10 @@ class GnssTextLayout:
 def read_text_gnss(path: str | os.PathLike[str], layout: GnssTextLayout) -> GnssPositions:
     """Reads a generic GNSS text file."""
     p = Path(path)
-    a, lines = read_table(p, delimiter=layout.delimiter, skip_lines=layout.skip_lines)
     cols = [layout.time_column, layout.lat_column, layout.lon_column, layout.height_column]
     if layout.sd_columns is not None:
         cols += list(layout.sd_columns)
-    if min(cols) < 1 or max(cols) > a.shape[1]:
-        raise FileFormatError(
-            p,
-            f"the layout uses columns {sorted(set(cols))} but the file has {a.shape[1]}",
-            int(lines[0]),
-        )
+    a, lines = read_laid_out_table(p, cols, layout.delimiter, layout.skip_lines)
     if layout.angle_unit not in ("deg", "rad"):
         raise FileFormatError(p, f"angle unit must be deg or rad, got {layout.angle_unit!r}")
     t = a[:, layout.time_column - 1] * layout.time_scale

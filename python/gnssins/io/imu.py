@@ -26,7 +26,7 @@ import numpy as np
 
 from gnssins import _core
 from gnssins.errors import FileFormatError
-from gnssins.io._util import atomic_file, check_increasing, read_table
+from gnssins.io._util import atomic_file, check_increasing, read_laid_out_table, read_table
 from gnssins.units import DEG, STANDARD_GRAVITY
 
 IMU_COLUMNS = 7
@@ -160,13 +160,7 @@ def read_text_imu(
             f"unknown unit {layout.gyro_unit!r} / {layout.accel_unit!r}: gyro one of "
             f"{', '.join(GYRO_UNITS)}, accelerometer one of {', '.join(ACCEL_UNITS)}",
         )
-    raw, lines = read_table(p, delimiter=layout.delimiter, skip_lines=layout.skip_lines)
-    if min(cols) < 1 or max(cols) > raw.shape[1]:
-        raise FileFormatError(
-            p,
-            f"the layout uses columns {sorted(set(cols))} but the file has {raw.shape[1]}",
-            int(lines[0]),
-        )
+    raw, lines = read_laid_out_table(p, list(cols), layout.delimiter, layout.skip_lines)
     t = raw[:, layout.time_column - 1] * layout.time_scale
     if t.size < 2:
         raise FileFormatError(p, f"needs at least 2 samples, found {t.size}")
