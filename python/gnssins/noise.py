@@ -41,6 +41,7 @@ import numpy as np
 from scipy.optimize import minimize, nnls
 
 from gnssins import _core
+from gnssins.io.imu import sample_intervals
 from gnssins.units import DEG_PER_H, DEG_PER_SQRT_H, MPS_PER_SQRT_H
 
 #: Bias instability = minimum Allan deviation / this (flicker floor, IEEE 952).
@@ -144,8 +145,7 @@ def fit_gauss_markov_psd(
 def static_residuals(imu: np.ndarray, lat_rad: float, height_m: float = 0.0) -> np.ndarray:
     """(n, 6) gyro rates (rad/s) and specific forces (m/s^2) of a static record with the
     earth rate and gravity removed (attitude levelled and gyrocompassed from the means)."""
-    dt = np.diff(imu[:, 0])
-    dt = np.concatenate([dt[:1], dt])
+    dt = sample_intervals(imu[:, 0])
     w = imu[:, 1:4] / dt[:, None]
     f = imu[:, 4:7] / dt[:, None]
     fm, wm = f.mean(axis=0), w.mean(axis=0)

@@ -118,6 +118,13 @@ GYRO_UNITS = {
 ACCEL_UNITS = {"mps2": (1.0, True), "g": (STANDARD_GRAVITY, True), "mps": (1.0, False)}
 
 
+def sample_intervals(t: np.ndarray) -> np.ndarray:
+    """The interval (s) each sample covers: to the sample before, for the first sample
+    the interval to the second (the core's convention)."""
+    dt = np.diff(t)
+    return np.concatenate([dt[:1], dt])
+
+
 def axes_matrix(axes: str) -> np.ndarray:
     """``c_bs``: body (FRD) from sensor axes, for three letters naming where the sensor's
     x, y, z axes point in the body (``"FRD"``: identity; ``"RFU"``; ``"FLU"``)."""
@@ -165,7 +172,7 @@ def read_text_imu(
     if t.size < 2:
         raise FileFormatError(p, f"needs at least 2 samples, found {t.size}")
     check_increasing(p, t, lines)
-    dt = np.diff(t, prepend=2 * t[0] - t[1])
+    dt = sample_intervals(t)
     # A rate sample after a gap stands for its own nominal interval, not for the gap.
     nominal = float(np.median(dt))
     dt = np.where(dt > 1.5 * nominal, nominal, dt)
@@ -207,10 +214,9 @@ def plausibility(imu: np.ndarray) -> str | None:
     """Why an (n, 7) increment record cannot be in the units it claims, or None: the
     median specific force of any vehicle is near g, and its median rate far below
     1 rad/s — values in g, degrees or rates where increments are expected fail these."""
-    dt = np.diff(imu[:, 0])
-    if dt.size == 0:
+    if imu.shape[0] < 2:
         return None
-    dt = np.concatenate([dt[:1], dt])
+    dt = sample_intervals(imu[:, 0])
     f = np.median(np.linalg.norm(imu[:, 4:7], axis=1) / dt)
     w = np.median(np.linalg.norm(imu[:, 1:4], axis=1) / dt)
     if not 3.0 <= f <= 30.0:
