@@ -84,6 +84,29 @@ def test_reverse_pass_aligns_in_the_final_rest(smoothed, flight):
     assert np.all(np.abs(err) <= 3 * ra.aligned_sd)
 
 
+def test_a_short_final_rest_after_settling_aligns_the_reverse_pass():
+    """The simulated helicopter is still rotating into its parked attitude for a few
+    seconds after it has stopped; with a 100 s rest that rotation, if left in the
+    alignment interval, turned the reverse gyrocompass heading by about 1 gon (15 sigma).
+    The detector cuts the settling windows: both alignments within 3 sigma, and the
+    separation within its sigma over the whole record."""
+    sim = simulate(SimConfig(duration_s=900.0, rest_s=100.0, imu_rate_hz=100.0, seed=3))
+    r = run(filter_config(sim.config, ["accel_bias", "gyro_drift"], DECIMATION), sim.imu, sim.gnss)
+    assert r.reverse is not None and r.reverse_alignment is not None
+    t = sim.truth.state
+    for al in (r.alignment, r.reverse_alignment):
+        assert al.aligned_time is not None and al.aligned_euler is not None
+        true = t[np.searchsorted(t[:, 0], al.aligned_time - 1e-9), 7:10]
+        err = (al.aligned_euler - true + np.pi) % (2 * np.pi) - np.pi
+        print(err / MGON, al.aligned_sd / MGON)
+        assert np.all(np.abs(err) <= 3 * al.aligned_sd)
+    sep = r.separation()
+    assert sep is not None and r.forward.sd is not None and r.reverse.sd is not None
+    spread = np.hypot(r.forward.sd[:, 8], r.reverse.sd[:, 8]) / MGON
+    print("heading separation / sigma", rms(sep[:, 8] / spread))
+    assert rms(sep[:, 8] / spread) <= 1.5
+
+
 def test_separation_bounds_the_error(smoothed, flight):
     """The smoothed error is at most half the forward-minus-reverse separation (RMS):
     P_s = P_f P_b / (P_f + P_b) <= (P_f + P_b) / 4 = var(separation) / 4."""

@@ -14,6 +14,15 @@
 //! windows at least `min_duration_s` long, shrunk by `margin_s` at both ends, are the
 //! static intervals.
 //!
+//! **Settling.** A vehicle that has stopped may still be rotating slowly into its rest
+//! attitude (a helicopter settling on its skids, a car on its springs): rates far below
+//! `gyro_sd_radps`, yet a rotation of 1e-5 rad within a 100 s rest turns the gyrocompassed
+//! heading by 0.2 rad / 100 s / (omega_ie cos lat), about 0.1 deg at 48 deg latitude. So
+//! the windows at either end of a run whose mean rate differs from the run's median
+//! window rate by more than [`SETTLE_FACTOR`] times the median such difference (at least
+//! [`SETTLE_MIN_RADPS`]) are cut off, with one more window as a margin; the median
+//! difference is the scatter of the window means from sensor noise and vibration.
+//!
 //! **Coarse alignment** (Groves 2013, Ch. 5 / 14; Titterton & Weston 2004, Ch. 10): with
 //! the mean specific force `f` and angular rate `w` over a static interval,
 //! levelling `roll = atan2(-f_y, -f_z)`, `pitch = atan2(f_x, hypot(f_y, f_z))`;
@@ -35,6 +44,13 @@ const GRAVITY_45_DEG_LAT: f64 = 9.806_2;
 /// Largest heading standard deviation (rad, 10 deg) for which gyrocompassing is accepted:
 /// beyond it the gyros cannot see the earth rate (MEMS) and the heading must be given.
 pub const MAX_GYROCOMPASS_SD_RAD: f64 = 0.174_5;
+
+/// A window at the end of a rest is still settling when its mean rate is further than
+/// this many median differences from the rest's median window rate.
+pub const SETTLE_FACTOR: f64 = 6.0;
+/// Smallest settling threshold (rad/s): below it the window means of a navigation-grade
+/// gyro differ by noise alone.
+pub const SETTLE_MIN_RADPS: f64 = 2e-6;
 
 /// Thresholds of the static detector.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,7 +87,7 @@ impl Default for StaticDetector {
 
 /// Static intervals `(start, end)` (GPS s) of an IMU record, optionally checked by GNSS.
 pub fn detect_static(imu: &[ImuSample], gnss: &[GnssPosition], det: &StaticDetector) -> Vec<(f64, f64)> {
-    let mut windows: Vec<(f64, f64, bool)> = Vec::new();
+    let mut windows: Vec<Window> = Vec::new();
     let mut i = 1;
     while i < imu.len() {
         let t_start = imu[i - 1].time;
@@ -107,32 +123,65 @@ pub fn detect_static(imu: &[ImuSample], gnss: &[GnssPosition], det: &StaticDetec
             && mean_w.norm() < OMEGA_IE + det.gyro_sd_radps
             && (mean_f.norm() - GRAVITY_45_DEG_LAT).abs() < det.gravity_tolerance_mps2
             && span > 0.0;
-        windows.push((t_start, t_end, still && gnss_still(gnss, t_start, t_end, det)));
+        windows.push(Window {
+            start: t_start,
+            end: t_end,
+            still: still && gnss_still(gnss, t_start, t_end, det),
+            mean_rate: mean_w,
+        });
         i = j_end;
     }
     let mut out = Vec::new();
-    let mut run: Option<(f64, f64)> = None;
-    for &(a, b, still) in &windows {
-        match (still, run) {
-            (true, None) => run = Some((a, b)),
-            (true, Some((s, _))) => run = Some((s, b)),
-            (false, Some(r)) => {
-                push_interval(&mut out, r, det);
-                run = None;
-            }
-            (false, None) => {}
+    let mut k = 0;
+    while k < windows.len() {
+        if !windows[k].still {
+            k += 1;
+            continue;
         }
-    }
-    if let Some(r) = run {
-        push_interval(&mut out, r, det);
+        let first = k;
+        while k < windows.len() && windows[k].still {
+            k += 1;
+        }
+        if let Some(run) = settled(&windows[first..k]) {
+            let (a, b) = (run[0].start, run[run.len() - 1].end);
+            if b - a >= det.min_duration_s {
+                out.push((a + det.margin_s, b - det.margin_s));
+            }
+        }
     }
     out
 }
 
-fn push_interval(out: &mut Vec<(f64, f64)>, (a, b): (f64, f64), det: &StaticDetector) {
-    if b - a >= det.min_duration_s {
-        out.push((a + det.margin_s, b - det.margin_s));
+/// One detector window.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    start: f64,
+    end: f64,
+    still: bool,
+    mean_rate: Vector3<f64>,
+}
+
+/// The run of static windows without the settling windows at its ends (module docs);
+/// None when nothing is left.
+fn settled(run: &[Window]) -> Option<&[Window]> {
+    let mut m = Vector3::zeros();
+    let mut scratch: Vec<f64> = Vec::with_capacity(run.len());
+    for axis in 0..3 {
+        scratch.clear();
+        scratch.extend(run.iter().map(|w| w.mean_rate[axis]));
+        m[axis] = median(&mut scratch);
     }
+    let dev: Vec<f64> = run.iter().map(|w| (w.mean_rate - m).norm()).collect();
+    scratch.clear();
+    scratch.extend_from_slice(&dev);
+    let threshold = (SETTLE_FACTOR * median(&mut scratch)).max(SETTLE_MIN_RADPS);
+    let calm = |d: &f64| *d <= threshold;
+    let lead = dev.iter().position(calm)?;
+    let trail = dev.iter().rev().position(calm)?;
+    // One window of margin beyond the last settling one.
+    let a = if lead > 0 { lead + 1 } else { 0 };
+    let b = if trail > 0 { run.len() - trail - 1 } else { run.len() };
+    (a < b).then(|| &run[a..b])
 }
 
 /// Half-length (s) of the GNSS span around a window used by the static test.
@@ -380,6 +429,32 @@ mod tests {
         };
         let e = coarse_align(&imu, (0.1, 29.9), 0.7, &sensor).unwrap_err();
         assert!(e.to_string().contains("give the initial heading"));
+    }
+
+    #[test]
+    fn a_settling_rotation_is_cut_from_the_rest() {
+        // Rotating about x at 3e-4 rad/s falling to 0 over the first 3 s (4.5e-4 rad): far
+        // below the detector's rate threshold, but it would turn the gyrocompass heading.
+        let lat = 48.2f64.to_radians();
+        let e = Vector3::new(0.01, -0.02, 1.2);
+        let mut imu = static_imu(e, lat, 120.0, 100.0, None);
+        for s in imu.iter_mut().filter(|s| s.time < 3.0) {
+            s.dtheta_b.x += 3e-4 * (1.0 - s.time / 3.0) * 0.01;
+        }
+        let found = detect_static(&imu, &[], &StaticDetector::default());
+        assert_eq!(found.len(), 1);
+        let (a, b) = found[0];
+        assert!(a > 3.0 && a < 6.0 && b > 118.0, "{a} {b}");
+        let sensor = AlignmentSensor {
+            accel_bias_sd: 2.5e-4,
+            gyro_drift_sd: 1.5e-8,
+            velocity_random_walk: 8e-5,
+            angle_random_walk: 6e-7,
+        };
+        let trimmed = coarse_align(&imu, (a, b), lat, &sensor).unwrap();
+        assert!((trimmed.euler.z - e.z).abs() < 1e-9, "{}", trimmed.euler.z - e.z);
+        let whole = coarse_align(&imu, (0.5, b), lat, &sensor).unwrap();
+        assert!((whole.euler.z - e.z).abs() > 0.02, "{}", whole.euler.z - e.z);
     }
 
     #[test]
