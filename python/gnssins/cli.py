@@ -207,13 +207,20 @@ def init(
 @cli.command(
     short_help="run the Kalman filter on an IMU record and a GNSS solution",
     epilog=_examples(
-        "gnssins process flight.toml", "gnssins process sim/process.toml --out sim/result --quiet"
+        "gnssins process flight.toml",
+        "gnssins process sim/process.toml --out sim/result --quiet",
+        "gnssins process flight.toml --reference vendor.sbet",
     ),
 )
 @click.argument("config")
 @click.option("--out", help="output folder (default: [output] dir of the config)")
+@click.option(
+    "--reference",
+    help="reference trajectory (CSV, SBET or .nav) for comparison.json and the report "
+    "(default: [input] reference)",
+)
 @click.option("--quiet", "-q", is_flag=True, help="no progress bars and no summary (errors only)")
-def process(config: str, out: str | None, quiet: bool) -> None:
+def process(config: str, out: str | None, reference: str | None, quiet: bool) -> None:
     """Run the GNSS/IMU Kalman filter as configured in CONFIG (TOML, see
     docs/configuration.md) and write the trajectory and its diagnostics."""
     from rich.console import Console
@@ -223,9 +230,9 @@ def process(config: str, out: str | None, quiet: bool) -> None:
     err = Console(stderr=True)
     if not quiet and err.is_terminal:
         with _progress_bars(err) as tell:
-            result, files = process_file(config, out, tell)
+            result, files = process_file(config, out, tell, reference)
     else:
-        result, files = process_file(config, out)
+        result, files = process_file(config, out, reference=reference)
     if not quiet:
         Console(soft_wrap=True).print(_summary_table(summary(result), result, files))
 

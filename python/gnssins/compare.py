@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -151,9 +152,9 @@ def auto_segments(traj: Trajectory) -> list[tuple[str, float, float]]:
     return out
 
 
-def plot(c: Comparison, path: str | os.PathLike[str], title: str = "") -> None:
+def figure(c: Comparison, title: str = "") -> Any:
     """Deviation time series like the paper's Figs. 2-3: north, east, up; roll, pitch,
-    heading."""
+    heading (a matplotlib figure)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -174,8 +175,16 @@ def plot(c: Comparison, path: str | os.PathLike[str], title: str = "") -> None:
     if title:
         axes[0].set_title(title)
     fig.tight_layout()
+    return fig
+
+
+def plot(c: Comparison, path: str | os.PathLike[str], title: str = "") -> None:
+    """Writes :func:`figure` as a PNG."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(c, title)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-__all__ = ["Comparison", "auto_segments", "compare", "plot", "read_any_trajectory"]
+__all__ = ["Comparison", "auto_segments", "compare", "figure", "plot", "read_any_trajectory"]

@@ -48,6 +48,9 @@ class InputSection(_Section):
     gnss_velocity: str | None = None
     #: Use the velocity columns of the GNSS solution (RTKLIB vn, ve, vu with sigmas).
     use_gnss_velocity: bool = False
+    #: Optional reference trajectory (CSV, SBET or KF-GINS .nav) compared with the final
+    #: solution in comparison.json and the report.
+    reference: str | None = None
 
 
 class _TextTableSection(_Section):
@@ -275,6 +278,8 @@ class OutputSection(_Section):
     utm_zone: int = Field(0, ge=0, le=60)
     #: trajectory.kml, the track for Google Earth.
     kml: bool = True
+    #: report.html (self-contained) and plots/*.png.
+    report: bool = True
 
     @field_validator("decimation")
     @classmethod

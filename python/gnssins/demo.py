@@ -24,7 +24,19 @@ from gnssins.deviation import state_deviation, wrap_angle
 from gnssins.io._util import atomic_dir, atomic_file
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.nav import mechanize
-from gnssins.process import ProcessResult, run, separation_stats
+from gnssins.process import ProcessResult, run, separation_stats, summary
+from gnssins.report import (
+    Figure,
+    Report,
+    Table,
+    process_figures,
+    pyplot,
+    render,
+    summary_table,
+    thin,
+    timing_table,
+    write_report,
+)
 from gnssins.sim import SimConfig, SimResult, filter_config, simulate
 from gnssins.units import MGON
 
@@ -142,11 +154,10 @@ def run_demo(
     free_pos = float(np.max(np.linalg.norm(dev[:, :3], axis=1)))
     free_att = float(np.max(np.abs(dev[:, 6:9])))
 
+    c15 = filter_config(cfg, ["accel_bias", "gyro_drift"], decimation)
     results: dict[str, ProcessResult] = {
         "9-state": run(filter_config(cfg, [], decimation, smooth="off"), sim.imu, sim.gnss),
-        "15-state": run(
-            filter_config(cfg, ["accel_bias", "gyro_drift"], decimation), sim.imu, sim.gnss
-        ),
+        "15-state": run(c15, sim.imu, sim.gnss),
     }
     r15 = results["15-state"]
     stats = [
@@ -202,6 +213,7 @@ def run_demo(
             f"(filter sd {sd[0]:.1f}, {sd[1]:.1f}, {sd[2]:.1f} mgon)"
         )
     report = "\n".join(lines)
+    timings = {"simulation": t_sim, **{f"{k} filter": r.seconds for k, r in results.items()}}
 
     with atomic_dir(out_dir) as tmp:
         write_trajectory_csv(tmp / "forward_9state.csv", results["9-state"].forward)
@@ -212,8 +224,85 @@ def run_demo(
         step = max(1, round(imu_rate_hz / 10.0))
         write_trajectory_csv(tmp / "truth.csv", Trajectory(state=sim.truth.state[::step]))
         with atomic_file(tmp / "demo_summary.json") as t:
-            summary = {"config": cfg.to_dict(), "deviations": [asdict(s) for s in stats]}
-            t.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+            content = {"config": cfg.to_dict(), "deviations": [asdict(s) for s in stats]}
+            t.write_text(json.dumps(content, indent=2) + "\n", encoding="utf-8")
         with atomic_file(tmp / "demo_report.txt") as t:
             t.write_text(report + "\n", encoding="utf-8")
+        t0 = time.perf_counter()
+        gate = c15.filter.innovation_gate
+        figures = [side_by_side_figure(results, sim), *process_figures(r15, gate)]
+        timings["report plots"] = time.perf_counter() - t0
+        page = Report(
+            title="gnssins demo: the paper's experiment on a simulated flight",
+            subtitle=lines[0],
+            tables=[
+                stats_table(stats),
+                summary_table(summary(r15)),
+                timing_table(timings),
+            ],
+            figures=figures,
+            texts={"Demo report": report, "Simulation": json.dumps(cfg.to_dict(), indent=2)},
+        )
+        write_report(tmp, page)
     return report
+
+
+def stats_table(rows: list[DeviationStats]) -> Table:
+    """The deviation statistics as a report table."""
+    cols = (
+        "solution",
+        "horizontal RMS / max (cm)",
+        "up RMS / max (cm)",
+        "velocity RMS (mm/s)",
+        "roll RMS (mgon)",
+        "pitch RMS (mgon)",
+        "heading RMS / max (mgon)",
+    )
+    body = [
+        [
+            r.name,
+            f"{r.horizontal_rms_m * 100:.2f} / {r.horizontal_max_m * 100:.2f}",
+            f"{r.up_rms_m * 100:.2f} / {r.up_max_m * 100:.2f}",
+            f"{r.velocity_rms_mps * 1000:.2f}",
+            f"{r.roll_rms_mgon:.2f}",
+            f"{r.pitch_rms_mgon:.2f}",
+            f"{r.heading_rms_mgon:.2f} / {r.heading_max_mgon:.2f}",
+        ]
+        for r in rows
+    ]
+    return Table("Deviation from truth after the alignment", cols, body)
+
+
+def side_by_side_figure(results: dict[str, ProcessResult], sim: SimResult) -> Figure:
+    """The paper's Figs. 2-3 for both filters: deviation from truth of the 9-state
+    forward solution (left) and of the 15-state smoothed one (right)."""
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    for c, (name, r) in enumerate(results.items()):
+        st = r.trajectory.state
+        k = thin(len(st))
+        dev = state_deviation(st[k], truth_at(sim, st[k, 0]))
+        x = st[k, 0] - st[0, 0]
+        for j, comp in ((0, "north"), (1, "east"), (2, "up")):
+            sign = -1.0 if comp == "up" else 1.0
+            axes[0, c].plot(x, sign * dev[:, j] * 100.0, lw=0.8, label=comp)
+        for j, comp in ((6, "roll"), (7, "pitch"), (8, "heading")):
+            axes[1, c].plot(x, dev[:, j], lw=0.8, label=comp)
+        kind = "smoothed" if r.smoothed else "forward"
+        axes[0, c].set_title(f"{name} filter, {kind}")
+        axes[0, c].set_ylabel("position deviation (cm)")
+        axes[1, c].set_ylabel("attitude deviation (mgon)")
+        axes[1, c].set_xlabel(f"time since {st[0, 0]:.1f} s GPS (s)")
+        for ax in axes[:, c]:
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc="upper right", fontsize="small")
+    fig.tight_layout()
+    return Figure(
+        "nine_vs_fifteen",
+        "9-state vs 15-state: deviation from truth",
+        "Left: without the bias states the unmodelled accelerometer biases and gyro drifts "
+        "show as decimetre position and tens of mgon attitude deviations (the paper's Figs. "
+        "2-3). Right: with them, smoothed, millimetres and below a mgon in roll and pitch. "
+        "Note the different scales.",
+        render(fig),
+    )

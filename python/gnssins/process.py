@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from gnssins import _core
+from gnssins import _core, report
+from gnssins.compare import compare, read_any_trajectory
 from gnssins.config import ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
@@ -400,10 +401,12 @@ def process_file(
     config_path: str | Path,
     out_dir: str | Path | None = None,
     progress: Callable[[str, int, int], object] | None = None,
+    reference: str | Path | None = None,
 ) -> tuple[ProcessResult, list[Path]]:
     """Reads the config and its inputs, runs, writes the output folder. ``progress`` as
     for :func:`run`, and also called as ``progress("reading" / "writing", 0, 1)`` and
-    ``(..., 1, 1)`` around those steps."""
+    ``(..., 1, 1)`` around those steps. ``reference`` (a trajectory CSV, SBET or KF-GINS
+    .nav; default ``[input] reference``) is compared with the final solution."""
     tell = progress or (lambda stage, done, total: None)
     path = Path(config_path)
     cfg = load_config(path)
@@ -412,7 +415,11 @@ def process_file(
     base = path.resolve().parent
     imu_path = base / cfg.input.imu
     gnss_path = base / cfg.input.gnss
+    if reference is None and cfg.input.reference:
+        reference = base / cfg.input.reference
     notes: list[str] = []
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
     tell("reading", 0, 1)
     imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout(), notes)
     mount = cfg.imu_mounting
@@ -432,6 +439,9 @@ def process_file(
             raise FileFormatError(
                 gnss_path, "use_gnss_velocity: the solution has no velocity columns"
             )
+    ref = read_any_trajectory(reference) if reference is not None else None
+    ref_name = Path(reference).name if reference is not None else ""
+    timings["reading the inputs"] = time.perf_counter() - t0
     out = Path(out_dir) if out_dir is not None else base / cfg.output.dir
     with atomic_dir(out) as tmp:
         binary = {}
@@ -440,8 +450,37 @@ def process_file(
         tell("reading", 1, 1)
         result = run(cfg, imu, gnss, vel, gnss_source=str(gnss_path), progress=progress, **binary)
         result = dataclasses.replace(result, input_notes=tuple(notes))
+        timings["filter (forward, reverse, smoothing)"] = result.seconds
         tell("writing", 0, 1)
+        t0 = time.perf_counter()
         write_products_into(result, cfg, tmp)
+        comparison = None
+        if ref is not None:
+            try:
+                comparison = compare(result.trajectory, ref)
+            except ValueError as e:
+                raise InputError(f"{reference}: {e}") from None
+            with atomic_file(tmp / "comparison.json") as t:
+                t.write_text(json.dumps(comparison.report(), indent=2) + "\n", encoding="utf-8")
+        timings["writing the products"] = time.perf_counter() - t0
+        if cfg.output.report:
+            t0 = time.perf_counter()
+            figures = report.process_figures(
+                result, cfg.filter.innovation_gate, comparison, ref_name
+            )
+            timings["report plots"] = time.perf_counter() - t0
+            page = report.Report(
+                title=f"gnssins: {path.name}",
+                subtitle=f"IMU {imu_path.name}, GNSS {gnss_path.name}"
+                + (f", reference {ref_name}" if ref_name else ""),
+                tables=[report.summary_table(summary(result))],
+                figures=figures,
+                texts={"Resolved configuration": cfg.to_toml()},
+            )
+            if comparison is not None:
+                page.tables.append(report.comparison_table(comparison.report(), ref_name))
+            page.tables.append(report.timing_table(timings))
+            report.write_report(tmp, page)
         tell("writing", 1, 1)
         names = sorted(p.name for p in tmp.iterdir())
     return result, [out / n for n in names]

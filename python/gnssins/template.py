@@ -103,6 +103,7 @@ gnss_format = "auto"           # auto (RTKLIB .pos by extension or header), rtkl
 gnss_max_q = 6                 # worst RTKLIB Q: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp
 use_gnss_velocity = false      # also use the velocity columns of the GNSS solution
 # gnss_velocity = "vel.txt"    # or a file: t, vn, ve, vd, sd_n, sd_e, sd_d (m/s)
+# reference = "ref.sbet"       # a reference trajectory (CSV, SBET, .nav) to compare with
 
 [imu_text]                     # layout of a generic IMU text file (imu_format = "text")
 delimiter = {_s(t.delimiter)}                # one character, or "whitespace"
@@ -184,6 +185,7 @@ smrmsg_interval_s = {_f(o.smrmsg_interval_s)}
 frames = []                    # also "ecef", "utm": trajectory_ecef.csv, trajectory_utm.csv
 utm_zone = {o.utm_zone}                   # 0: the zone of the first epoch
 kml = {str(o.kml).lower()}                    # trajectory.kml (Google Earth)
+report = {str(o.report).lower()}                 # report.html + plots/*.png
 """
 
 

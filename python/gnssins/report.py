@@ -1,0 +1,581 @@
+"""``report.html``: one self-contained page per run, and the same plots as PNG files.
+
+The page needs nothing but a browser: the plots are PNG images embedded as data URIs,
+the style sheet is inline, there is no script and no external resource, so it opens
+offline and can be mailed. The plots (matplotlib, Agg backend) are also written to
+``plots/*.png`` next to it for papers and e-mail.
+
+What a run's report shows (:func:`process_figures`): the plan view of the track coloured
+by the horizontal sigma, the height profile, the position/velocity/attitude sigma over
+time, the estimated IMU errors against their sigma, the GNSS innovations with the
+rejected epochs marked, the forward-minus-reverse separation against its expected
+spread, the comparison with a reference when one is given; zero-velocity-update and
+GNSS-outage intervals are shaded in the time plots. Then the summary, the resolved
+configuration and the run's timings.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from gnssins.io._util import atomic_file
+from gnssins.units import DEG_PER_H, MGON, MICRO_G, PPM
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure as MplFigure
+
+    from gnssins.compare import Comparison
+    from gnssins.process import ProcessResult
+
+#: Most points drawn per series (longer series are thinned evenly; the statistics in
+#: the tables use every epoch).
+MAX_POINTS = 40_000
+#: A gap between GNSS epochs longer than this many nominal intervals is an outage.
+OUTAGE_FACTOR = 2.5
+#: Image resolution of the PNGs (dots per inch; the figures are 11 inch wide).
+DPI = 100
+_WGS84_A = 6_378_137.0
+_WGS84_E2 = 6.694_379_990_14e-3
+
+#: Columns of ``ProcessResult.imu_errors`` per error block, with the unit of the plots.
+_BLOCKS = {
+    "accel_bias": (0, MICRO_G, "micro-g", "accelerometer bias"),
+    "gyro_drift": (3, DEG_PER_H, "deg/h", "gyro drift"),
+    "accel_scale": (6, PPM, "ppm", "accelerometer scale factor"),
+    "gyro_scale": (9, PPM, "ppm", "gyro scale factor"),
+}
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One plot of the report: ``plots/<name>.png`` and a section of the page."""
+
+    name: str
+    title: str
+    caption: str
+    png: bytes
+
+
+@dataclass(frozen=True)
+class Table:
+    """A table of the page: a heading, column titles and rows of text."""
+
+    title: str
+    columns: Sequence[str]
+    rows: Sequence[Sequence[str]]
+
+
+@dataclass
+class Report:
+    """Everything on one page, in order: tables first, then figures, then the texts."""
+
+    title: str
+    subtitle: str = ""
+    tables: list[Table] = field(default_factory=list)
+    figures: list[Figure] = field(default_factory=list)
+    #: Preformatted texts (the resolved configuration, ...): heading -> text.
+    texts: dict[str, str] = field(default_factory=dict)
+
+
+def pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def render(fig: MplFigure) -> bytes:
+    """The figure as PNG bytes; closes it."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI)
+    pyplot().close(fig)
+    return buf.getvalue()
+
+
+def thin(n: int, most: int = MAX_POINTS) -> slice:
+    """A stride that keeps at most ``most`` of ``n`` points."""
+    return slice(None, None, max(1, -(-n // most)))
+
+
+def gnss_outages(times: np.ndarray) -> list[tuple[float, float]]:
+    """Gaps between GNSS epochs longer than :data:`OUTAGE_FACTOR` nominal (median)
+    intervals, as (start, end) times."""
+    if times.size < 3:
+        return []
+    dt = np.diff(times)
+    big = np.flatnonzero(dt > OUTAGE_FACTOR * float(np.median(dt)))
+    return [(float(times[i]), float(times[i + 1])) for i in big]
+
+
+def local_north_east(lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """North and east (m) from the first point, with the WGS84 radii of curvature there
+    (a plan view, not a map projection)."""
+    s = np.sin(lat[0])
+    w = np.sqrt(1.0 - _WGS84_E2 * s * s)
+    r_m = _WGS84_A * (1.0 - _WGS84_E2) / w**3
+    r_n = _WGS84_A / w
+    return (lat - lat[0]) * r_m, np.unwrap(lon - lon[0]) * r_n * np.cos(lat[0])
+
+
+@dataclass(frozen=True)
+class _Timeline:
+    """Time axis and the shaded intervals shared by the time plots."""
+
+    t0: float
+    static: list[tuple[float, float]]
+    outages: list[tuple[float, float]]
+
+    def x(self, t: np.ndarray) -> np.ndarray:
+        return t - self.t0
+
+    def label(self) -> str:
+        return f"time since {self.t0:.1f} s GPS (s)"
+
+    def shade(self, ax: Axes, legend: bool = False) -> None:
+        for i, (a, b) in enumerate(self.static):
+            ax.axvspan(
+                a - self.t0,
+                b - self.t0,
+                color="tab:green",
+                alpha=0.12,
+                lw=0,
+                label="zero-velocity updates" if legend and i == 0 else None,
+            )
+        for i, (a, b) in enumerate(self.outages):
+            ax.axvspan(
+                a - self.t0,
+                b - self.t0,
+                color="0.5",
+                alpha=0.25,
+                lw=0,
+                label="GNSS outage" if legend and i == 0 else None,
+            )
+
+
+def _timeline(result: ProcessResult) -> _Timeline:
+    inn = result.innovations
+    gnss_t = inn[inn[:, 1] == 0, 0] if len(inn) else np.empty(0)
+    return _Timeline(
+        t0=float(result.trajectory.time[0]),
+        static=[(float(a), float(b)) for a, b in result.static_intervals],
+        outages=gnss_outages(gnss_t),
+    )
+
+
+def _finish(axes: Sequence[Axes], tl: _Timeline) -> None:
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel(tl.label())
+
+
+def track_figure(result: ProcessResult) -> Figure:
+    """Plan view of the final solution coloured by its horizontal sigma."""
+    plt = pyplot()
+    st, sd = result.trajectory.state, result.trajectory.sd
+    k = thin(len(st))
+    north, east = local_north_east(st[k, 1], st[k, 2])
+    fig, ax = plt.subplots(figsize=(11, 7))
+    if sd is not None:
+        sig = np.hypot(sd[k, 0], sd[k, 1]) * 100.0
+        pts = ax.scatter(east, north, c=sig, s=2, cmap="viridis", lw=0)
+        fig.colorbar(pts, ax=ax, label="horizontal sigma (cm)")
+    else:
+        ax.plot(east, north, lw=0.8)
+    ax.plot(east[0], north[0], "k^", ms=8, label="start")
+    ax.plot(east[-1], north[-1], "ks", ms=7, label="end")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.legend(loc="best")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return Figure(
+        "track",
+        "Track",
+        "Plan view of the final solution from the first epoch (local north/east), coloured by "
+        "the filter's horizontal standard deviation.",
+        render(fig),
+    )
+
+
+def height_figure(result: ProcessResult, tl: _Timeline) -> Figure:
+    """Ellipsoidal height over time."""
+    plt = pyplot()
+    st = result.trajectory.state
+    k = thin(len(st))
+    fig, ax = plt.subplots(figsize=(11, 4))
+    tl.shade(ax, legend=True)
+    ax.plot(tl.x(st[k, 0]), st[k, 3], lw=0.9, color="tab:blue", label="height")
+    ax.set_ylabel("ellipsoidal height (m)")
+    ax.legend(loc="best")
+    _finish([ax], tl)
+    fig.tight_layout()
+    return Figure(
+        "height",
+        "Height profile",
+        "Ellipsoidal height of the final solution; shaded: zero-velocity updates (green) and "
+        "GNSS outages (grey).",
+        render(fig),
+    )
+
+
+def sigma_figure(result: ProcessResult, tl: _Timeline) -> Figure:
+    """Position, velocity and attitude standard deviations over time."""
+    plt = pyplot()
+    traj = result.trajectory
+    assert traj.sd is not None
+    k = thin(len(traj))
+    x = tl.x(traj.time[k])
+    sd = traj.sd[k]
+    fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+    groups = (
+        (0, 100.0, "position sigma (cm)", ("north", "east", "down")),
+        (3, 1000.0, "velocity sigma (mm/s)", ("north", "east", "down")),
+        (6, 1.0 / MGON, "attitude sigma (mgon)", ("roll", "pitch", "heading")),
+    )
+    for ax, (j, scale, label, names) in zip(axes, groups, strict=True):
+        tl.shade(ax, legend=ax is axes[0])
+        for i, name in enumerate(names):
+            ax.plot(x, sd[:, j + i] * scale, lw=0.9, label=name)
+        ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.legend(loc="upper right", ncol=5, fontsize="small")
+    _finish(axes, tl)
+    fig.tight_layout()
+    return Figure(
+        "sigma",
+        "Standard deviations",
+        "The filter's standard deviations of the final solution (log scale).",
+        render(fig),
+    )
+
+
+def imu_error_figure(result: ProcessResult, tl: _Timeline) -> Figure | None:
+    """Estimated IMU error states with their +-1 sigma band; None without such states."""
+    blocks = []
+    for j, name in enumerate(result.state_names):
+        block = name.rsplit("_", 1)[0]
+        if name.endswith("_x") and block in _BLOCKS:
+            blocks.append((block, j))
+    if not blocks:
+        return None
+    plt = pyplot()
+    t = result.trajectory.time
+    k = thin(t.size)
+    x = tl.x(t[k])
+    fig, axes = plt.subplots(len(blocks), 1, figsize=(11, 3.2 * len(blocks)), sharex=True)
+    axes = np.atleast_1d(axes)
+    for ax, (block, j) in zip(axes, blocks, strict=True):
+        col, scale, unit, title = _BLOCKS[block]
+        tl.shade(ax)
+        for i, axis in enumerate("xyz"):
+            est = result.imu_errors[k, col + i] / scale
+            sig = result.state_sd[k, j + i] / scale
+            (line,) = ax.plot(x, est, lw=0.9, label=axis)
+            ax.fill_between(x, est - sig, est + sig, color=line.get_color(), alpha=0.15, lw=0)
+        ax.set_ylabel(f"{title} ({unit})")
+        ax.legend(loc="upper right", ncol=3, fontsize="small")
+    _finish(list(axes), tl)
+    fig.tight_layout()
+    return Figure(
+        "imu_errors",
+        "IMU errors",
+        "Estimated accelerometer biases, gyro drifts (and scale factors when estimated) in "
+        "the sensor axes, with their +-1 sigma band.",
+        render(fig),
+    )
+
+
+def innovation_figure(result: ProcessResult, gate: float, tl: _Timeline) -> Figure | None:
+    """GNSS position innovations and their normalized size, rejected epochs marked."""
+    inn = result.innovations
+    g = inn[inn[:, 1] == 0] if len(inn) else inn
+    if len(g) == 0:
+        return None
+    plt = pyplot()
+    ok = g[:, 9] > 0.5
+    fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
+    for ax in axes:
+        tl.shade(ax, legend=ax is axes[0])
+    for i, name in enumerate(("north", "east", "down")):
+        axes[0].plot(tl.x(g[ok, 0]), g[ok, 2 + i] * 100.0, ".", ms=2, label=name)
+    axes[1].plot(tl.x(g[ok, 0]), g[ok, 8], ".", ms=2, color="tab:blue", label="accepted")
+    if np.any(~ok):
+        bad = g[~ok]
+        for i in range(3):
+            axes[0].plot(
+                tl.x(bad[:, 0]),
+                bad[:, 2 + i] * 100.0,
+                "x",
+                color="tab:red",
+                ms=6,
+                label="rejected" if i == 0 else None,
+            )
+        axes[1].plot(tl.x(bad[:, 0]), bad[:, 8], "x", color="tab:red", ms=6, label="rejected")
+    axes[1].axhline(gate, color="k", lw=0.8, ls="--", label=f"gate {gate:g}")
+    axes[0].set_ylabel("innovation (cm)")
+    axes[1].set_ylabel("normalized innovation")
+    axes[1].set_yscale("log")
+    for ax in axes:
+        ax.legend(loc="upper right", ncol=5, fontsize="small")
+    _finish(list(axes), tl)
+    fig.tight_layout()
+    n_bad = int(np.sum(~ok))
+    return Figure(
+        "innovations",
+        "GNSS innovations",
+        f"GNSS position minus the prediction of the forward pass, and its size normalized by "
+        f"the innovation covariance; {len(g)} epochs, {n_bad} rejected (red crosses).",
+        render(fig),
+    )
+
+
+def separation_figure(result: ProcessResult, tl: _Timeline) -> Figure | None:
+    """Forward minus reverse with the +-2 sigma band of the difference."""
+    sep = result.separation()
+    if sep is None or result.reverse is None:
+        return None
+    fwd_sd, rev_sd = result.forward.sd, result.reverse.sd
+    assert fwd_sd is not None and rev_sd is not None
+    plt = pyplot()
+    k = thin(sep.shape[0])
+    x = tl.x(result.forward.time[k])
+    band = 2.0 * np.sqrt(fwd_sd[k] ** 2 + rev_sd[k] ** 2)
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    names = (("north", "east", "down"), ("roll", "pitch", "heading"))
+    # separation(): metres and mgon; the sigmas: metres and radians.
+    groups = ((0, 100.0, 100.0, "cm"), (6, 1.0, 1.0 / MGON, "mgon"))
+    for c, (j0, sep_scale, sd_scale, unit) in enumerate(groups):
+        for i in range(3):
+            ax = axes[i, c]
+            tl.shade(ax)
+            b = band[:, j0 + i] * sd_scale
+            ax.fill_between(x, -b, b, color="0.8", lw=0)
+            ax.plot(x, sep[k, j0 + i] * sep_scale, lw=0.8, color="tab:blue")
+            ax.set_ylabel(f"{names[c][i]} ({unit})")
+            ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel(tl.label())
+    fig.tight_layout()
+    return Figure(
+        "separation",
+        "Forward minus reverse",
+        "Separation of the two independent passes (blue) within +-2 sigma of their difference "
+        "(grey), the quality check without a reference.",
+        render(fig),
+    )
+
+
+def comparison_figure(c: Comparison, reference_name: str) -> Figure:
+    """Deviations from a reference over time (the paper's Figs. 2-3)."""
+    from gnssins.compare import figure
+
+    return Figure(
+        "comparison",
+        "Comparison with the reference",
+        f"Final solution minus {reference_name}, interpolated to the solution's epochs.",
+        render(figure(c)),
+    )
+
+
+def process_figures(
+    result: ProcessResult,
+    gate: float,
+    comparison: Comparison | None = None,
+    reference_name: str = "the reference",
+) -> list[Figure]:
+    """The plots of a run's report, in page order."""
+    tl = _timeline(result)
+    figs: list[Figure | None] = [track_figure(result), height_figure(result, tl)]
+    if result.trajectory.sd is not None:
+        figs.append(sigma_figure(result, tl))
+    figs += [
+        imu_error_figure(result, tl),
+        innovation_figure(result, gate, tl),
+        separation_figure(result, tl),
+    ]
+    if comparison is not None:
+        figs.append(comparison_figure(comparison, reference_name))
+    return [f for f in figs if f is not None]
+
+
+def summary_table(s: dict[str, Any]) -> Table:
+    """The run's summary (from :func:`gnssins.process.summary`) as a table."""
+    m = s["measurements"]
+    rows = [
+        ["solution", s["solution"] + (f" ({s['smoothing_note']})" if s["smoothing_note"] else "")],
+        ["output epochs", f"{s['epochs']} (every {s['output_decimation']}. IMU epoch)"],
+        ["error states", f"{len(s['states'])}: {', '.join(s['states'])}"],
+        [
+            "GNSS positions",
+            f"{m['gnss_position']['used']} used, {m['gnss_position']['rejected']} rejected",
+        ],
+        ["GNSS velocities", f"{m['gnss_velocity']['used']} used"],
+        ["zero-velocity updates", f"{m['zupt']['used']} (zero angular rate {m['zaru']['used']})"],
+        ["rest intervals (s)", ", ".join(f"{a:.1f}-{b:.1f}" for a, b in s["static_intervals_s"])],
+    ]
+    al = s.get("alignment", {})
+    if "aligned_deg" in al:
+        r, p, h = al["aligned_deg"]
+        sr, sp, sh = al["aligned_sd_mgon"]
+        rows.append(
+            [
+                "alignment",
+                f"roll {r:.4f}, pitch {p:.4f}, heading {h:.4f} deg at {al['aligned_time_s']:.1f} "
+                f"s (sd {sr:.1f} / {sp:.1f} / {sh:.1f} mgon)",
+            ]
+        )
+    if "separation" in s:
+        sep = s["separation"]
+        rows.append(
+            [
+                "forward - reverse RMS",
+                f"horizontal {sep['horizontal_m']['rms'] * 100:.2f} cm, down "
+                f"{sep['down_m']['rms'] * 100:.2f} cm, roll {sep['roll_mgon']['rms']:.2f}, pitch "
+                f"{sep['pitch_mgon']['rms']:.2f}, heading {sep['heading_mgon']['rms']:.2f} mgon",
+            ]
+        )
+    rows += [["note", n] for n in s["input_notes"]]
+    return Table("Summary", ("", ""), rows)
+
+
+def comparison_table(stats: dict[str, dict[str, dict[str, float]]], reference_name: str) -> Table:
+    """RMS / max of the deviations from a reference per segment."""
+    rows = []
+    for seg, comp in stats.items():
+        rows.append(
+            [
+                seg,
+                *(
+                    f"{comp[k]['rms'] * 100:.2f} / {comp[k]['max'] * 100:.2f}"
+                    for k in ("north_m", "east_m", "up_m")
+                ),
+                *(
+                    f"{comp[k]['rms']:.2f} / {comp[k]['max']:.2f}"
+                    for k in ("roll_mgon", "pitch_mgon", "heading_mgon")
+                ),
+            ]
+        )
+    cols = (
+        "segment",
+        "north cm",
+        "east cm",
+        "up cm",
+        "roll mgon",
+        "pitch mgon",
+        "heading mgon",
+    )
+    return Table(f"Deviation from {reference_name} (RMS / max)", cols, rows)
+
+
+def timing_table(timings: dict[str, float]) -> Table:
+    """Wall-clock seconds per stage."""
+    rows = [[k, f"{v:.2f}"] for k, v in timings.items()]
+    rows.append(["total", f"{sum(timings.values()):.2f}"])
+    return Table("Timings (s)", ("stage", "seconds"), rows)
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",sans-serif;margin:2em auto;max-width:1150px;
+color:#222;padding:0 1em}
+h1{margin-bottom:.2em}h2{margin-top:1.6em;border-bottom:1px solid #ccc}
+.sub{color:#666}
+table{border-collapse:collapse;margin:.5em 0}td,th{padding:.25em .8em;border-bottom:1px solid #eee;
+text-align:left;vertical-align:top}th{background:#f4f4f4}
+td.num{text-align:right;font-variant-numeric:tabular-nums}
+figure{margin:1em 0}figure img{max-width:100%;height:auto;border:1px solid #eee}
+figcaption{color:#555;font-size:.92em}
+pre{background:#f7f7f7;padding:1em;overflow-x:auto;font-size:.85em}
+nav a{margin-right:1em}
+"""
+
+
+def _table_html(t: Table) -> str:
+    esc = html.escape
+    head = ""
+    headed = any(t.columns)
+    if headed:
+        head = "<tr>" + "".join(f"<th>{esc(c)}</th>" for c in t.columns) + "</tr>"
+    body = []
+    for row in t.rows:
+        cells = []
+        for i, cell in enumerate(row):
+            numeric = i > 0 and headed and (cell[:1].isdigit() or cell[:1] == "-")
+            cls = ' class="num"' if numeric else ""
+            tag = "th" if i == 0 and not headed else "td"
+            cells.append(f"<{tag}{cls}>{esc(cell)}</{tag}>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<h2>{esc(t.title)}</h2>\n<table>{head}{''.join(body)}</table>"
+
+
+def to_html(r: Report) -> str:
+    """The page as one string."""
+    esc = html.escape
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{esc(r.title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{esc(r.title)}</h1>",
+    ]
+    if r.subtitle:
+        parts.append(f'<p class="sub">{esc(r.subtitle)}</p>')
+    links = [f'<a href="#{f.name}">{esc(f.title)}</a>' for f in r.figures]
+    if links:
+        parts.append("<nav>" + "".join(links) + "</nav>")
+    parts += [_table_html(t) for t in r.tables]
+    for f in r.figures:
+        data = base64.b64encode(f.png).decode("ascii")
+        parts.append(
+            f'<h2 id="{f.name}">{esc(f.title)}</h2><figure>'
+            f'<img src="data:image/png;base64,{data}" alt="{esc(f.title)}">'
+            f"<figcaption>{esc(f.caption)}</figcaption></figure>"
+        )
+    for head, text in r.texts.items():
+        parts.append(f"<h2>{esc(head)}</h2><pre>{esc(text)}</pre>")
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
+
+
+def write_report(folder: str | os.PathLike[str], r: Report) -> Path:
+    """Writes ``report.html`` and ``plots/<name>.png`` into ``folder``; returns the page."""
+    folder = Path(folder)
+    plots = folder / "plots"
+    plots.mkdir(exist_ok=True)
+    for f in r.figures:
+        with atomic_file(plots / f"{f.name}.png") as t:
+            t.write_bytes(f.png)
+    page = folder / "report.html"
+    with atomic_file(page) as t:
+        t.write_text(to_html(r), encoding="utf-8")
+    return page
+
+
+__all__ = [
+    "Figure",
+    "Report",
+    "Table",
+    "comparison_table",
+    "gnss_outages",
+    "local_north_east",
+    "process_figures",
+    "render",
+    "summary_table",
+    "thin",
+    "timing_table",
+    "to_html",
+    "write_report",
+]
