@@ -132,8 +132,10 @@ def test_alignment(fifteen, flight):
     assert abs(err[2]) <= 3 * limit
     # The reported sigma covers the error (3 sigma).
     assert np.all(np.abs(err) <= 3 * al.aligned_sd / MGON)
-    # The rest ends at 600 s: the alignment is reported there.
-    assert al.aligned_time - flight.config.start_tow_s == pytest.approx(600.0, abs=1.0)
+    # The rest ends at 600 s: the alignment is reported there, less the window in which
+    # the lift-off rotation begins (slow enough for the detector's rate threshold, cut as
+    # settling) and one window of margin.
+    assert 597.0 <= al.aligned_time - flight.config.start_tow_s <= 599.5
 
 
 def test_alignment_error_is_the_bias_over_gravity():
