@@ -37,3 +37,10 @@ def test_readme_python_example_runs():
     namespace: dict[str, object] = {}
     exec(compile(code, str(README), "exec"), namespace)
     assert namespace["nav"].state.shape[1] == 10
+
+
+def test_readme_pictures_exist():
+    pictures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", README.read_text())
+    assert pictures
+    for p in pictures:
+        assert (README.parent / p).is_file(), p
