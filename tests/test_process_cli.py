@@ -173,20 +173,31 @@ def test_missing_config_file(tmp_path):
 
 
 def test_no_final_rest_falls_back_to_forward(tmp_path):
-    """Without a rest at the end the reverse pass cannot align: 'auto' gives the forward
-    solution and says why; 'on' refuses with one line."""
+    """Without a rest at the end a static reverse alignment is impossible: smoothing
+    "auto" gives the forward solution and says why, "on" refuses with one line. With
+    alignment "auto" (the default) the reverse pass aligns in motion instead."""
     d = tmp_path / "data"
     sim = simulate(
         SimConfig(duration_s=900.0, rest_s=100.0, imu_rate_hz=50.0, window_end_s=700.0, seed=3)
     )
     write_simulation(sim, d, imu_format="npz", truth_rate_hz=1.0)
+    cfg = d / "process.toml"
+    text = cfg.read_text()
+    assert 'mode = "auto"' in text
+    r = run("process", str(cfg), "--out", str(tmp_path / "motion"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "motion" / "summary.json").read_text())
+    assert s["solution"] == "smoothed"
+    assert s["alignment"]["method"] == "static"
+    assert s["reverse_alignment"]["method"] == "in_motion"
+    assert s["reverse_alignment"]["motion_speed_mps"] >= 5.0
+    cfg.write_text(text.replace('mode = "auto"', 'mode = "static"'))
     r = run("process", str(d / "process.toml"), "--out", str(tmp_path / "o"))
     assert r.returncode == 0, r.stderr
     assert "forward (smoothing skipped: alignment: no rest period at the end" in " ".join(
         r.stdout.split()
     )
     assert not (tmp_path / "o" / "reverse.csv").exists()
-    cfg = d / "process.toml"
     cfg.write_text(cfg.read_text().replace('smooth = "auto"', 'smooth = "on"'))
     r = run("process", str(cfg), "--out", str(tmp_path / "o2"))
     assert r.returncode == 1 and "no rest period at the end" in r.stderr

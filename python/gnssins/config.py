@@ -250,9 +250,21 @@ class StaticDetectionSection(_Section):
 
 
 class AlignmentSection(_Section):
-    """Initial attitude: static coarse alignment, or given."""
+    """Initial attitude: static (levelling + gyrocompassing in a rest), in motion (heading
+    from the GNSS course), auto (static when the gyros can gyrocompass, else in motion),
+    or given."""
 
-    mode: Literal["static", "given"] = "static"
+    mode: Literal["auto", "static", "in_motion", "given"] = "auto"
+    #: auto: static when the predicted gyrocompass heading sigma is at most this (deg).
+    max_gyrocompass_sd_deg: float = Field(1.0, gt=0)
+    #: In motion: every quarter of the window at least this fast (m/s) ...
+    motion_min_speed_mps: float = Field(5.0, gt=0)
+    #: ... over this window (s) ...
+    motion_window_s: float = Field(4.0, gt=0)
+    #: ... and within this many degrees of the window's course.
+    motion_max_course_change_deg: float = Field(3.0, gt=0)
+    #: Heading minus course over ground (side-slip, crab, mounting), 1 sigma (deg).
+    motion_heading_sd_deg: float = Field(2.0, gt=0)
     attitude_deg: tuple[float, float, float] | None = None
     attitude_sd_deg: tuple[float, float, float] = (0.1, 0.1, 1.0)
 
@@ -350,6 +362,13 @@ class ProcessConfig(_Section):
                 d.margin_s,
             ],
             "alignment": a.mode,
+            "motion": [
+                a.motion_min_speed_mps,
+                a.motion_window_s,
+                a.motion_max_course_change_deg * DEG,
+                a.motion_heading_sd_deg * DEG,
+            ],
+            "max_gyrocompass_sd_rad": a.max_gyrocompass_sd_deg * DEG,
             "attitude_rad": [x * DEG for x in (a.attitude_deg or (0.0, 0.0, 0.0))],
             "attitude_sd_rad": [x * DEG for x in a.attitude_sd_deg],
             # "auto" depends on the IMU rate: process.run resolves it.

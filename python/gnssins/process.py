@@ -51,6 +51,14 @@ class Alignment:
     aligned_time: float | None
     aligned_euler: np.ndarray | None
     aligned_sd: np.ndarray | None
+    #: "static", "in_motion" or "given".
+    method: str = "static"
+    #: In motion: the GNSS window used, the speed there, and the attitude with its sigma
+    #: at the window's middle (before the filter).
+    motion_window: tuple[float, float] | None = None
+    motion_speed_mps: float | None = None
+    motion_euler: np.ndarray | None = None
+    motion_sd: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -100,8 +108,13 @@ class ProcessResult:
 
 
 def _alignment(p: dict[str, Any]) -> Alignment:
-    coarse, aligned = p["coarse"], p["aligned"]
+    coarse, aligned, motion = p["coarse"], p["aligned"], p["motion"]
     return Alignment(
+        method=p["method"],
+        motion_window=None if motion is None else tuple(motion["window"]),
+        motion_speed_mps=None if motion is None else float(motion["speed_mps"]),
+        motion_euler=None if motion is None else motion["euler"],
+        motion_sd=None if motion is None else motion["sd_euler"],
         coarse_euler=None if coarse is None else coarse["euler"],
         coarse_sd=None if coarse is None else coarse["sd_euler"],
         interval=None if coarse is None else tuple(coarse["interval"]),
@@ -358,14 +371,21 @@ def summary(result: ProcessResult) -> dict[str, Any]:
     if sep is not None:
         out["separation"] = separation_stats(sep)
         ra = result.reverse_alignment
-        if ra is not None and ra.aligned_euler is not None and ra.aligned_sd is not None:
-            out["reverse_alignment"] = {
-                "aligned_time_s": ra.aligned_time,
-                "aligned_deg": (ra.aligned_euler / DEG).tolist(),
-                "aligned_sd_mgon": (ra.aligned_sd / MGON).tolist(),
-            }
+        if ra is not None:
+            out["reverse_alignment"] = {"method": ra.method}
+            if ra.motion_window is not None:
+                out["reverse_alignment"].update(motion_summary(ra))
+            if ra.aligned_euler is not None and ra.aligned_sd is not None:
+                out["reverse_alignment"] |= {
+                    "aligned_time_s": ra.aligned_time,
+                    "aligned_deg": (ra.aligned_euler / DEG).tolist(),
+                    "aligned_sd_mgon": (ra.aligned_sd / MGON).tolist(),
+                }
+    out["alignment"] = {"method": a.method}
+    if a.motion_window is not None and a.motion_euler is not None and a.motion_sd is not None:
+        out["alignment"].update(motion_summary(a))
     if a.coarse_euler is not None:
-        out["alignment"] = {
+        out["alignment"] |= {
             "interval_s": list(a.interval or ()),
             "coarse_deg": (a.coarse_euler / DEG).tolist(),
             "coarse_sd_mgon": (a.coarse_sd / MGON).tolist(),
@@ -379,6 +399,17 @@ def summary(result: ProcessResult) -> dict[str, Any]:
             }
         )
     return out
+
+
+def motion_summary(a: Alignment) -> dict[str, Any]:
+    """The motion window of an in-motion alignment, in user units."""
+    assert a.motion_window is not None and a.motion_euler is not None and a.motion_sd is not None
+    return {
+        "motion_window_s": list(a.motion_window),
+        "motion_speed_mps": a.motion_speed_mps,
+        "motion_deg": (a.motion_euler / DEG).tolist(),
+        "motion_sd_deg": (a.motion_sd / DEG).tolist(),
+    }
 
 
 def separation_stats(sep: np.ndarray) -> dict[str, dict[str, float]]:

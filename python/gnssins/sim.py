@@ -383,6 +383,34 @@ def filter_config(
     )
 
 
+#: The IMU error fields of :class:`SimConfig` that an IMU profile of ``gnssins init``
+#: sets (same names in :class:`gnssins.config.ImuSection`).
+PROFILE_FIELDS = (
+    "gyro_bias_sd_deg_per_h",
+    "gyro_gm_beta_per_s",
+    "gyro_gm_sigma2_rad2_per_s2",
+    "gyro_arw_deg_per_sqrt_h",
+    "gyro_scale_sd_ppm",
+    "accel_bias_sd_micro_g",
+    "accel_gm_beta_per_s",
+    "accel_gm_sigma2_m2_per_s4",
+    "accel_vrw_mps_per_sqrt_h",
+    "accel_scale_sd_ppm",
+)
+
+
+def profile_errors(profile: str, scale_factors: bool = False) -> dict[str, float]:
+    """The sensor errors of an IMU profile (``navigation``, ``tactical``, ``mems``) as
+    :class:`SimConfig` fields; scale-factor errors only with ``scale_factors``."""
+    from gnssins.template import IMU_PROFILES
+
+    imu = IMU_PROFILES[profile]
+    out = {name: float(getattr(imu, name)) for name in PROFILE_FIELDS}
+    if not scale_factors:
+        out["gyro_scale_sd_ppm"] = out["accel_scale_sd_ppm"] = 0.0
+    return out
+
+
 def load_sim_config(path: str | os.PathLike[str]) -> SimConfig:
     """Reads a JSON file of simulation parameters: a ``simulation.json`` written by
     :func:`write_simulation` (its ``config``) or a plain mapping of :class:`SimConfig`

@@ -60,9 +60,10 @@ IMU_PROFILES: dict[str, ImuSection] = {
 
 
 _ALIGNMENT_NOTE = {
-    "tactical": "\n# A 1 deg/h gyro bias gyrocompasses to about 6 deg at mid latitudes:"
-    ' give the heading (mode = "given").',
-    "mems": '\n# MEMS gyros cannot sense the earth rate: give the attitude (mode = "given").',
+    "tactical": "\n# A 1 deg/h gyro bias gyrocompasses to about 6 deg at mid latitudes: auto"
+    " aligns in motion (heading from the GNSS course).",
+    "mems": "\n# MEMS gyros cannot sense the earth rate: auto aligns in motion (heading from"
+    " the GNSS course).",
 }
 
 
@@ -172,7 +173,16 @@ min_duration_s = {_f(sd.min_duration_s)}
 margin_s = {_f(sd.margin_s)}
 
 [alignment]{_ALIGNMENT_NOTE.get(profile, "")}
-mode = {_s(al.mode)}                # static: levelling + gyrocompassing in the first rest; given
+# mode: auto, static (gyrocompassing in a rest), in_motion (GNSS course), given
+mode = {_s(al.mode)}
+# auto: static if gyrocompassing predicts a heading sigma this small (deg)
+max_gyrocompass_sd_deg = {_f(al.max_gyrocompass_sd_deg)}
+# in motion: heading = course over ground once the track is this fast and straight
+motion_min_speed_mps = {_f(al.motion_min_speed_mps)}
+motion_window_s = {_f(al.motion_window_s)}
+motion_max_course_change_deg = {_f(al.motion_max_course_change_deg)}
+# heading minus course (side-slip, crab, mounting), 1 sigma (deg)
+motion_heading_sd_deg = {_f(al.motion_heading_sd_deg)}
 # attitude_deg = [0.0, 0.0, 0.0] # roll, pitch, heading for mode = "given"
 attitude_sd_deg = {list(al.attitude_sd_deg)}
 

@@ -282,15 +282,8 @@ pub fn coarse_align(
             found: i1.saturating_sub(i0),
         });
     }
-    let (mut dv, mut dth) = (Vector3::zeros(), Vector3::zeros());
-    for s in &imu[i0..i1] {
-        dv += s.dv_b;
-        dth += s.dtheta_b;
-    }
-    let t = imu[i1 - 1].time - imu[i0 - 1].time;
-    let (f, w) = (dv / t, dth / t);
-    let roll = (-f.y).atan2(-f.z);
-    let pitch = f.x.atan2(f.y.hypot(f.z));
+    let (f, w, t) = mean_rates(imu, i0, i1);
+    let (roll, pitch) = level(&f);
     let (sr, cr) = roll.sin_cos();
     let (sp, cp) = pitch.sin_cos();
     let r_x = Matrix3::new(1.0, 0.0, 0.0, 0.0, cr, -sr, 0.0, sr, cr);
@@ -316,6 +309,54 @@ pub fn coarse_align(
     Ok(CoarseAlignment {
         euler: Vector3::new(roll, pitch, heading),
         sd_euler: Vector3::new(tilt_sd, tilt_sd, heading_sd),
+        interval,
+    })
+}
+
+/// Mean specific force and angular rate over the samples `i0..i1` (their intervals), and
+/// the time they span.
+pub fn mean_rates(imu: &[ImuSample], i0: usize, i1: usize) -> (Vector3<f64>, Vector3<f64>, f64) {
+    let (mut dv, mut dth) = (Vector3::zeros(), Vector3::zeros());
+    for s in &imu[i0..i1] {
+        dv += s.dv_b;
+        dth += s.dtheta_b;
+    }
+    let t = imu[i1 - 1].time - imu[i0.max(1) - 1].time;
+    (dv / t, dth / t, t)
+}
+
+/// Roll and pitch (rad) of a body at rest whose mean specific force is `f` (levelling).
+pub fn level(f: &Vector3<f64>) -> (f64, f64) {
+    ((-f.y).atan2(-f.z), f.x.atan2(f.y.hypot(f.z)))
+}
+
+/// Levelling alone over a static interval, for gyros that cannot gyrocompass: roll and
+/// pitch with their standard deviation (rad), the heading left undetermined (0).
+///
+/// # Errors
+/// [`CoreError::TooShort`] without samples in the interval.
+pub fn level_static(
+    imu: &[ImuSample],
+    interval: (f64, f64),
+    lat: f64,
+    sensor: &AlignmentSensor,
+) -> Result<CoarseAlignment, CoreError> {
+    let i0 = imu.partition_point(|s| s.time <= interval.0).max(1);
+    let i1 = imu.partition_point(|s| s.time <= interval.1);
+    if i1 < i0 + 2 {
+        return Err(CoreError::TooShort {
+            name: "levelling interval",
+            min: 2,
+            found: i1.saturating_sub(i0),
+        });
+    }
+    let (f, _, t) = mean_rates(imu, i0, i1);
+    let (roll, pitch) = level(&f);
+    let g = normal_gravity(lat, 0.0);
+    let tilt_sd = (sensor.accel_bias_sd.powi(2) + sensor.velocity_random_walk.powi(2) / t).sqrt() / g;
+    Ok(CoarseAlignment {
+        euler: Vector3::new(roll, pitch, 0.0),
+        sd_euler: Vector3::new(tilt_sd, tilt_sd, f64::INFINITY),
         interval,
     })
 }

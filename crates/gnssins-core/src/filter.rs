@@ -578,7 +578,12 @@ impl<const N: usize> Pass<'_, N> {
                 self.update(&m, cfg.gate, MeasurementKind::Zupt, log);
                 if cfg.zaru && !first && self.zaru_window.dt > 0.0 {
                     let w = self.zaru_window.dtheta_b / self.zaru_window.dt;
-                    let m = zaru::linearize::<N>(&self.state, &w, cfg.zaru_sd_radps, self.drift_offset);
+                    // The window's mean rate carries the angle random walk over the window:
+                    // for MEMS gyros far more than `zaru_sd_radps`.
+                    let sd = cfg
+                        .zaru_sd_radps
+                        .hypot(cfg.noise.angle_random_walk / self.zaru_window.dt.sqrt());
+                    let m = zaru::linearize::<N>(&self.state, &w, sd, self.drift_offset);
                     self.update(&m, cfg.gate, MeasurementKind::Zaru, log);
                 }
                 self.zaru_window = Accumulator::default();

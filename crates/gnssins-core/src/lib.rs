@@ -47,6 +47,7 @@ pub mod imu;
 pub mod kalman;
 pub mod measurements;
 pub mod mechanization;
+pub mod motion;
 pub mod pipeline;
 pub mod sbet;
 pub mod sim;

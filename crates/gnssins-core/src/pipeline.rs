@@ -1,7 +1,7 @@
 //! A whole forward run: static periods, initial alignment, initial position from GNSS,
 //! then the filter ([`crate::filter`]).
 
-use crate::alignment::{coarse_align, detect_static, AlignmentSensor, CoarseAlignment, StaticDetector};
+use crate::alignment::{coarse_align, detect_static, level_static, AlignmentSensor, CoarseAlignment, StaticDetector};
 use crate::attitude::{dcm_from_quat, quat_from_euler};
 use crate::earth::{c_en, ecef_to_geodetic, geodetic_to_ecef, radii};
 use crate::error_model::StateLayout;
@@ -13,6 +13,7 @@ use crate::imu::ImuSample;
 use crate::measurements::{GnssPosition, GnssVelocity};
 use crate::mechanization::Direction;
 use crate::mechanization::NavState;
+use crate::motion::{carry_attitude, motion_alignment, MotionAlignment, MotionSettings};
 use crate::smoother::{Combiner, ForwardStore};
 use crate::CoreError;
 use nalgebra::Vector3;
@@ -25,11 +26,47 @@ pub const MIN_ALIGNMENT_S: f64 = 30.0;
 /// Velocity standard deviation at the start of a static alignment (m/s).
 const STATIC_VELOCITY_SD_MPS: f64 = 0.01;
 
+/// How a pass was aligned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AlignmentMethod {
+    /// Levelling and gyrocompassing in a rest.
+    Static,
+    /// Heading from the GNSS course ([`crate::motion`]).
+    InMotion,
+    /// The user's attitude.
+    Given,
+}
+
+impl AlignmentMethod {
+    /// Lower-case name (`"static"`, `"in_motion"`, `"given"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Static => "static",
+            Self::InMotion => "in_motion",
+            Self::Given => "given",
+        }
+    }
+}
+
 /// How the initial attitude is found.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum AttitudeInit {
     /// Static coarse alignment from the first rest period.
     Static(AlignmentSensor),
+    /// In motion ([`crate::motion`]): heading from the GNSS course, roll and pitch from
+    /// levelling in the starting rest if there is one, else from the specific force minus
+    /// the GNSS acceleration; carried to the start of the pass by the gyros.
+    InMotion(AlignmentSensor, MotionSettings),
+    /// Static when gyrocompassing in the starting rest would give a heading sigma of at
+    /// most `max_gyrocompass_sd` (rad), else in motion.
+    Auto {
+        /// The IMU's error magnitudes.
+        sensor: AlignmentSensor,
+        /// Settings of the in-motion alternative.
+        motion: MotionSettings,
+        /// Largest predicted gyrocompass heading sigma of a static alignment (rad).
+        max_gyrocompass_sd: f64,
+    },
     /// Given by the user: `[roll, pitch, heading]` and their standard deviations (rad).
     Given {
         /// Euler angles (rad).
@@ -57,8 +94,13 @@ pub struct ProcessOutput {
     pub filter: FilterOutput,
     /// Static intervals used for the zero updates.
     pub static_intervals: Vec<(f64, f64)>,
-    /// Coarse alignment, for a static alignment.
+    /// How the pass was aligned.
+    pub method: AlignmentMethod,
+    /// Coarse alignment, for a static alignment; the levelling in the starting rest, for an
+    /// in-motion one.
     pub coarse: Option<CoarseAlignment>,
+    /// The motion window, for an in-motion alignment.
+    pub motion: Option<MotionAlignment>,
     /// The solution at the end of the first static period (the refined alignment).
     pub aligned: Option<Epoch>,
     /// Initial state the filter started from.
@@ -153,6 +195,8 @@ struct Prepared {
     initial: NavState,
     init_sd: InitialUncertainty,
     coarse: Option<CoarseAlignment>,
+    method: AlignmentMethod,
+    motion: Option<MotionAlignment>,
     /// The rest the pass starts in (for the refined alignment).
     rest: Option<(f64, f64)>,
     fcfg: FilterConfig,
@@ -221,7 +265,9 @@ impl Prepared {
                 innovations,
             },
             static_intervals: self.intervals,
+            method: self.method,
             coarse: self.coarse,
+            motion: self.motion,
             aligned,
             initial: self.initial,
             gnss_outside: self.gnss_outside,
@@ -282,7 +328,52 @@ fn prepare(
         }
     };
 
-    let (euler, mut sd_euler, coarse, at_rest) = match cfg.attitude {
+    // Auto: static when the gyros can gyrocompass well enough in a starting rest.
+    let attitude = match cfg.attitude {
+        AttitudeInit::Auto {
+            sensor,
+            motion,
+            max_gyrocompass_sd,
+        } => {
+            let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
+            let good = start_rest(window)
+                .filter(|(a, b)| b - a >= MIN_ALIGNMENT_S)
+                .and_then(|r| coarse_align(imu, r, first.lat, &sensor).ok())
+                .is_some_and(|c| c.sd_euler.z <= max_gyrocompass_sd);
+            if good {
+                AttitudeInit::Static(sensor)
+            } else {
+                AttitudeInit::InMotion(sensor, motion)
+            }
+        }
+        other => other,
+    };
+    let mut motion = None;
+    let (euler, mut sd_euler, coarse, at_rest) = match attitude {
+        AttitudeInit::Auto { .. } => unreachable!("resolved above"),
+        AttitudeInit::InMotion(sensor, settings) => {
+            let m = motion_alignment(imu, &inside, &sensor, &settings, backward)?;
+            let target = if backward { imu.len() - 1 } else { 0 };
+            let (mut euler, mut sd) = carry_attitude(imu, &m.euler, &m.sd_euler, m.time(), target, first.lat, &sensor);
+            let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
+            let rest = start_rest(window);
+            let mut levelled = None;
+            if let Some(r) = rest {
+                // Roll and pitch from the rest: better than from the motion window.
+                let l = level_static(imu, r, first.lat, &sensor)?;
+                euler.x = l.euler.x;
+                euler.y = l.euler.y;
+                sd.x = l.sd_euler.x;
+                sd.y = l.sd_euler.y;
+                levelled = Some(CoarseAlignment {
+                    euler,
+                    sd_euler: sd,
+                    interval: r,
+                });
+            }
+            motion = Some(m);
+            (euler, sd, levelled, rest.is_some())
+        }
         AttitudeInit::Static(sensor) => {
             let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
             let (a, b) = start_rest(window).ok_or_else(|| CoreError::InvalidParameter {
@@ -363,7 +454,21 @@ fn prepare(
     // earth rate: where the layout has bias blocks, that part goes into correlations and
     // only the white-noise part stays independent.
     let mut coupling = None;
-    if let (AttitudeInit::Static(sensor), Some(c)) = (cfg.attitude, coarse) {
+    if let (AttitudeInit::InMotion(sensor, _), Some(c)) = (attitude, coarse) {
+        // Levelled in the rest: the tilt error is the accelerometer bias over gravity; the
+        // heading (from the course) is independent of the biases.
+        let g = crate::earth::normal_gravity(first.lat, first.height);
+        if layout.offset(crate::error_model::BlockKind::AccelBias).is_some() {
+            let (mut a_acc, _) = crate::alignment::alignment_coupling(&dcm_from_quat(&q_nb), first.lat, g);
+            a_acc.set_row(2, &nalgebra::RowVector3::zeros());
+            coupling = Some((a_acc, nalgebra::Matrix3::zeros()));
+            let span = c.interval.1 - c.interval.0;
+            let tilt_noise = sensor.velocity_random_walk / span.sqrt() / g;
+            sd_euler.x = tilt_noise;
+            sd_euler.y = tilt_noise;
+        }
+    }
+    if let (AttitudeInit::Static(sensor), Some(c)) = (attitude, coarse) {
         let g = crate::earth::normal_gravity(first.lat, first.height);
         let span = c.interval.1 - c.interval.0;
         let has_acc = layout.offset(crate::error_model::BlockKind::AccelBias).is_some();
@@ -389,8 +494,15 @@ fn prepare(
     let mut fcfg = cfg.filter.clone();
     fcfg.static_intervals = intervals.clone();
     let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
+    let method = match attitude {
+        AttitudeInit::Static(_) => AlignmentMethod::Static,
+        AttitudeInit::InMotion(..) => AlignmentMethod::InMotion,
+        _ => AlignmentMethod::Given,
+    };
     Ok(Prepared {
         direction,
+        method,
+        motion,
         rest: if at_rest { start_rest(window) } else { None },
         gnss_outside: gnss.len() - inside.len(),
         inside,

@@ -12,6 +12,7 @@ use gnssins_core::filter::{Progress, SolutionSink};
 use gnssins_core::imu::{samples_from_rows, samples_view, IMU_ROW_LEN};
 use gnssins_core::measurements::{GnssPosition, GnssVelocity};
 use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
+use gnssins_core::motion::MotionSettings;
 use gnssins_core::pipeline::{process_forward_with, process_smoothed, AttitudeInit, ProcessConfig, ProcessOutput};
 use products::BinaryProducts;
 use std::borrow::Cow;
@@ -304,6 +305,10 @@ struct FilterArgs {
     detect_static: bool,
     detector: [f64; 7],
     alignment: String,
+    /// In motion: slowest speed (m/s), window (s), largest course change (rad), heading
+    /// minus course sd (rad).
+    motion: [f64; 4],
+    max_gyrocompass_sd_rad: f64,
     attitude_rad: [f64; 3],
     attitude_sd_rad: [f64; 3],
     decimation: usize,
@@ -397,20 +402,33 @@ fn run_filter<'py>(
     let layout = layout_from(&config)?;
     let c = &config;
     let d = c.detector;
+    let sensor = AlignmentSensor {
+        accel_bias_sd: c.accel_bias[2].hypot(c.accel_bias[1].sqrt()),
+        gyro_drift_sd: c.gyro_drift[2].hypot(c.gyro_drift[1].sqrt()),
+        velocity_random_walk: c.velocity_random_walk,
+        angle_random_walk: c.angle_random_walk,
+    };
+    let motion = MotionSettings {
+        min_speed_mps: c.motion[0],
+        window_s: c.motion[1],
+        max_course_change_rad: c.motion[2],
+        heading_sd_rad: c.motion[3],
+    };
     let attitude = match c.alignment.as_str() {
-        "static" => AttitudeInit::Static(AlignmentSensor {
-            accel_bias_sd: c.accel_bias[2].hypot(c.accel_bias[1].sqrt()),
-            gyro_drift_sd: c.gyro_drift[2].hypot(c.gyro_drift[1].sqrt()),
-            velocity_random_walk: c.velocity_random_walk,
-            angle_random_walk: c.angle_random_walk,
-        }),
+        "static" => AttitudeInit::Static(sensor),
+        "in_motion" => AttitudeInit::InMotion(sensor, motion),
+        "auto" => AttitudeInit::Auto {
+            sensor,
+            motion,
+            max_gyrocompass_sd: c.max_gyrocompass_sd_rad,
+        },
         "given" => AttitudeInit::Given {
             euler: Vector3::from(c.attitude_rad),
             sd: Vector3::from(c.attitude_sd_rad),
         },
         other => {
             return Err(InputError::new_err(format!(
-                "alignment: unknown mode {other:?} (static, given)"
+                "alignment: unknown mode {other:?} (auto, static, in_motion, given)"
             )))
         }
     };
@@ -585,6 +603,17 @@ fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, n: usize) -> PyResult<Bo
         dict.set_item("aligned", ad)?;
     } else {
         dict.set_item("aligned", py.None())?;
+    }
+    dict.set_item("method", out.method.name())?;
+    if let Some(m) = out.motion {
+        let md = PyDict::new(py);
+        md.set_item("window", m.window)?;
+        md.set_item("speed_mps", m.speed_mps)?;
+        md.set_item("euler", PyArray1::from_slice(py, m.euler.as_slice()))?;
+        md.set_item("sd_euler", PyArray1::from_slice(py, m.sd_euler.as_slice()))?;
+        dict.set_item("motion", md)?;
+    } else {
+        dict.set_item("motion", py.None())?;
     }
     dict.set_item("gnss_outside", out.gnss_outside)?;
     Ok(dict)

@@ -1,0 +1,140 @@
+"""In-motion alignment with tactical- and MEMS-grade IMUs (gyros that cannot
+gyrocompass): simulated flights starting at headings all round the compass, processed
+with the profiles of `gnssins init` and `[alignment] mode = "auto"`.
+
+Acceptance: the forward heading within 0.05 deg (tactical) / 0.5 deg (MEMS) from 60 s
+after the vehicle starts to move (checked over the following minute); the smoothed
+trajectory with position RMS <= 2 cm, roll/pitch RMS <= 0.01 / 0.05 deg, heading RMS
+<= 0.03 / 0.3 deg, and rms(error / sigma) within 0.6-1.5 for position, velocity, roll,
+pitch and heading."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gnssins.config import FilterSection, LeverArmSection, OutputSection, ProcessConfig
+from gnssins.deviation import state_deviation
+from gnssins.process import ProcessResult, run
+from gnssins.sim import SimConfig, SimResult, profile_errors, simulate
+from gnssins.template import IMU_PROFILES
+from gnssins.units import DEG, MGON
+
+from .test_filter import rms
+
+#: grade -> (forward heading after 60 s of motion, smoothed roll/pitch RMS, smoothed
+#: heading RMS), deg.
+BOUNDS = {"tactical": (0.05, 0.01, 0.03), "mems": (0.5, 0.05, 0.3)}
+
+
+def fly(grade: str, heading: float, seed: int, scale_factors: bool = False) -> SimResult:
+    return simulate(
+        SimConfig(
+            duration_s=1800.0,
+            rest_s=120.0,
+            imu_rate_hz=100.0,
+            seed=seed,
+            initial_heading_deg=heading,
+            **profile_errors(grade, scale_factors),
+        )
+    )
+
+
+def process(grade: str, sim: SimResult, states: list[str]) -> ProcessResult:
+    cfg = ProcessConfig(
+        imu=IMU_PROFILES[grade],
+        lever_arm=LeverArmSection(antenna_m=sim.config.lever_arm_m),
+        filter=FilterSection(states=states),
+        output=OutputSection(decimation=10),
+    )
+    return run(cfg, sim.imu, sim.gnss)
+
+
+def deviation(traj, sim: SimResult) -> np.ndarray:
+    st, tr = traj.state, sim.truth.state
+    return state_deviation(st, tr[np.searchsorted(tr[:, 0], st[:, 0] - 1e-9)])
+
+
+@pytest.mark.parametrize(
+    ("grade", "heading", "seed", "scale"),
+    [
+        ("tactical", 0.0, 1, False),
+        ("tactical", 137.0, 2, False),
+        ("tactical", 359.7, 3, False),
+        ("mems", 45.0, 4, False),
+        ("mems", 225.0, 5, False),
+        ("mems", 300.0, 6, True),
+    ],
+)
+def test_in_motion_alignment_converges_and_the_smoothed_trajectory_is_honest(
+    grade, heading, seed, scale
+):
+    sim = fly(grade, heading, seed, scale)
+    states = ["accel_bias", "gyro_drift"] + (["accel_scale", "gyro_scale"] if scale else [])
+    r = process(grade, sim, states)
+    head_bound, tilt_bound, smooth_head_bound = BOUNDS[grade]
+    # auto chose the in-motion alignment for both passes, from the GNSS course.
+    assert r.alignment.method == "in_motion" and r.smoothed
+    assert r.reverse_alignment is not None and r.reverse_alignment.method == "in_motion"
+    a = r.alignment
+    assert a.motion_window is not None and a.motion_speed_mps is not None
+    assert a.motion_speed_mps >= 5.0
+    tr = sim.truth.state
+    speed = np.linalg.norm(tr[:, 4:7], axis=1)
+    t_motion = tr[np.argmax(speed > 0.5), 0]
+    # Forward heading from 60 s after the start of the motion, for a minute.
+    fwd = r.forward
+    d = deviation(fwd, sim)
+    t = fwd.time
+    w = (t >= t_motion + 60.0) & (t <= t_motion + 120.0)
+    head_err = np.abs(d[w, 8]) * MGON / DEG
+    print(f"{grade} {heading}: forward heading error after 60 s max {head_err.max():.4f} deg")
+    assert head_err.max() <= head_bound
+    # The smoothed trajectory.
+    s = r.trajectory
+    assert s.sd is not None
+    d = deviation(s, sim)
+    pos = rms(np.linalg.norm(d[:, 0:3], axis=1))
+    roll, pitch, hdg = (rms(d[:, k]) * MGON / DEG for k in (6, 7, 8))
+    ratio = {
+        "position": rms(d[:, 0:3] / s.sd[:, 0:3]),
+        "velocity": rms(d[:, 3:6] / s.sd[:, 3:6]),
+        **{
+            n: rms(d[:, k] * MGON / s.sd[:, k])
+            for n, k in (("roll", 6), ("pitch", 7), ("heading", 8))
+        },
+    }
+    print(
+        f"smoothed: position {pos:.4f} m, roll {roll:.4f}, pitch {pitch:.4f}, heading {hdg:.4f} deg"
+    )
+    print("rms(err/sd)", {k: round(v, 2) for k, v in ratio.items()})
+    assert pos <= 0.02
+    assert roll <= tilt_bound and pitch <= tilt_bound and hdg <= smooth_head_bound
+    for name, v in ratio.items():
+        assert 0.6 <= v <= 1.5, (name, v)
+
+
+def test_navigation_grade_auto_still_gyrocompasses():
+    sim = simulate(SimConfig(duration_s=900.0, rest_s=100.0, imu_rate_hz=100.0, seed=3))
+    r = process("navigation", sim, ["accel_bias", "gyro_drift"])
+    assert r.alignment.method == "static" and r.alignment.motion_window is None
+    assert r.reverse_alignment is not None and r.reverse_alignment.method == "static"
+
+
+def test_a_track_that_never_moves_straight_is_refused():
+    """A MEMS record whose GNSS never moves fast enough: the in-motion alignment names
+    the speed and window it could not find."""
+    sim = simulate(
+        SimConfig(
+            duration_s=1800.0,
+            rest_s=120.0,
+            imu_rate_hz=50.0,
+            window_end_s=125.0,
+            seed=1,
+            **profile_errors("mems"),
+        )
+    )
+    from gnssins.errors import InputError
+
+    with pytest.raises(InputError, match=r"never moves faster than 5\.0 m/s.*4\.0 s"):
+        process("mems", sim, ["accel_bias", "gyro_drift"])
