@@ -15,7 +15,7 @@ import pytest
 
 from gnssins.config import FilterSection, LeverArmSection, OutputSection, ProcessConfig
 from gnssins.deviation import state_deviation
-from gnssins.process import ProcessResult, run
+from gnssins.process import ProcessResult, run, summary
 from gnssins.sim import SimConfig, SimResult, profile_errors, simulate
 from gnssins.template import IMU_PROFILES
 from gnssins.units import DEG, MGON
@@ -90,6 +90,12 @@ def test_in_motion_alignment_converges_and_the_smoothed_trajectory_is_honest(
     head_err = np.abs(d[w, 8]) * MGON / DEG
     print(f"{grade} {heading}: forward heading error after 60 s max {head_err.max():.4f} deg")
     assert head_err.max() <= head_bound
+    # The summary reports the convergence; its sigma after 60 s covers the error.
+    al = summary(r)["alignment"]
+    print({k: v for k, v in al.items() if k.startswith(("converged", "heading_sd"))})
+    assert al["method"] == "in_motion" and al["converged_after_s"] <= 60.0
+    assert al["motion_start_s"] == pytest.approx(t_motion, abs=2.0)
+    assert head_err.max() <= 3.0 * al["heading_sd_60s_deg"] + 0.01
     # The smoothed trajectory.
     s = r.trajectory
     assert s.sd is not None
@@ -138,3 +144,70 @@ def test_a_track_that_never_moves_straight_is_refused():
 
     with pytest.raises(InputError, match=r"never moves faster than 5\.0 m/s.*4\.0 s"):
         process("mems", sim, ["accel_bias", "gyro_drift"])
+
+
+def dual_antenna(sim: SimResult, sd_deg: float, rate_hz: float = 1.0) -> np.ndarray:
+    """Headings of a dual-antenna receiver: the true body heading with white noise."""
+    tr = sim.truth.state
+    t = np.arange(tr[0, 0], tr[-1, 0], 1.0 / rate_hz)
+    i = np.searchsorted(tr[:, 0], t - 1e-9)
+    rng = np.random.default_rng(sim.config.seed + 100)
+    return np.column_stack(
+        [t, tr[i, 9] + rng.normal(0.0, sd_deg * DEG, t.size), np.full(t.size, sd_deg * DEG)]
+    )
+
+
+def test_dual_antenna_heading_aligns_a_mems_imu_at_rest():
+    """With a dual-antenna heading (0.2 deg at 1 Hz) the MEMS IMU is aligned in the first
+    rest already, and the heading stays near the measurement's accuracy throughout."""
+    sim = fly("mems", 200.0, 7)
+    states = ["accel_bias", "gyro_drift"]
+    cfg = ProcessConfig(
+        imu=IMU_PROFILES["mems"],
+        lever_arm=LeverArmSection(antenna_m=sim.config.lever_arm_m),
+        filter=FilterSection(states=states),
+        output=OutputSection(decimation=10),
+    )
+    heading = dual_antenna(sim, 0.2)
+    r = run(cfg, sim.imu, sim.gnss, heading=heading)
+    without = process("mems", sim, states)
+    assert r.alignment.method == "dual_antenna"
+    assert r.reverse_alignment is not None and r.reverse_alignment.method == "dual_antenna"
+    al = r.alignment
+    assert (
+        al.aligned_time is not None and al.aligned_euler is not None and al.aligned_sd is not None
+    )
+    tr = sim.truth.state
+    true = tr[np.searchsorted(tr[:, 0], al.aligned_time - 1e-9), 9]
+    err = abs((al.aligned_euler[2] - true + np.pi) % (2 * np.pi) - np.pi)
+    print(
+        f"heading at the end of the rest: error {err / DEG:.3f} deg, "
+        f"sd {al.aligned_sd[2] / DEG:.3f}"
+    )
+    assert err <= 3 * al.aligned_sd[2] and al.aligned_sd[2] <= 0.2 * DEG
+    d, d0 = deviation(r.trajectory, sim), deviation(without.trajectory, sim)
+    hdg, hdg0 = rms(d[:, 8]) * MGON / DEG, rms(d0[:, 8]) * MGON / DEG
+    ratio = rms(d[:, 8] * MGON / r.trajectory.sd[:, 8])
+    print(
+        f"smoothed heading RMS {hdg:.4f} deg (without the antenna {hdg0:.4f}); err/sd {ratio:.2f}"
+    )
+    assert hdg < hdg0 and 0.6 <= ratio <= 1.5
+    inn = r.innovations[r.innovations[:, 1] == 4]
+    assert len(inn) >= 0.95 * len(heading) and np.mean(inn[:, 9]) > 0.99
+
+
+def test_heading_file_is_read_with_the_baseline_offset(tmp_path):
+    from gnssins.errors import FileFormatError
+    from gnssins.process import read_heading
+
+    f = tmp_path / "heading.txt"
+    f.write_text("# t heading sd\n100.0 90.5 0.2\n101.0 359.0 0.2\n", encoding="utf-8")
+    h = read_heading(f, offset_deg=90.0)
+    assert h[:, 0].tolist() == [100.0, 101.0]
+    assert np.allclose(h[:, 1] / DEG, [0.5, 269.0]) and np.allclose(h[:, 2] / DEG, 0.2)
+    f.write_text("100.0 90.5 0.2\n100.0 91.0 0.2\n", encoding="utf-8")
+    with pytest.raises(FileFormatError, match="line 2: time does not increase"):
+        read_heading(f)
+    f.write_text("100.0 90.5 0\n", encoding="utf-8")
+    with pytest.raises(FileFormatError, match="line 1: standard deviation must be positive"):
+        read_heading(f)

@@ -89,8 +89,6 @@ def test_parameters_are_recovered(fitted):
 
 def test_fitted_parameters_give_an_honest_filter(fitted):
     name, true, got = fitted
-    if name != "navigation":
-        pytest.skip("MEMS gyros cannot gyrocompass: static alignment needs a navigation-grade IMU")
     from gnssins.deviation import state_deviation
     from gnssins.process import run
 
@@ -98,6 +96,8 @@ def test_fitted_parameters_give_an_honest_filter(fitted):
     cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], 10, smooth="off")
     cfg = cfg.model_copy(update={"imu": cfg.imu.model_copy(update=got)})
     r = run(cfg, sim.imu, sim.gnss)
+    # MEMS gyros cannot gyrocompass: "auto" aligns them in motion.
+    assert r.alignment.method == ("static" if name == "navigation" else "in_motion")
     st = r.trajectory.state
     i = np.searchsorted(sim.truth.state[:, 0], st[:, 0] - 1e-9)
     dev = state_deviation(st, sim.truth.state[i])

@@ -28,6 +28,7 @@ def run_filter(
     smrmsg: str | os.PathLike[str] | None = None,
     smrmsg_interval_s: float = 1.0,
     progress: Callable[[str, int, int], object] | None = None,
+    heading: npt.NDArray[np.float64] | None = None,
 ) -> dict[str, Any]: ...
 def filter_defaults() -> dict[str, Any]: ...
 def radii(

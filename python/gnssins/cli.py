@@ -14,7 +14,14 @@ from typing import Any
 import click
 
 from gnssins.errors import GnssinsError
-from gnssins.sim import IMU_FORMATS, SimConfig, load_sim_config, simulate, write_simulation
+from gnssins.sim import (
+    IMU_FORMATS,
+    SimConfig,
+    load_sim_config,
+    profile_errors,
+    simulate,
+    write_simulation,
+)
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 1
@@ -42,6 +49,11 @@ _SIM_FLAGS: dict[str, tuple[str, type, str]] = {
     "--speed": ("speed_mps", float, "survey speed, m/s (default 50)"),
     "--bank": ("bank_deg", float, "bank in the turns, deg (default 25)"),
     "--line-duration": ("line_s", float, "nominal survey line duration, s (default 300)"),
+    "--heading": (
+        "initial_heading_deg",
+        float,
+        "heading on the ground and of the first line, deg (default 20)",
+    ),
     "--gnss-sigma-h": ("gnss_sigma_horizontal_m", float, "GNSS noise per horizontal axis, m"),
     "--gnss-sigma-v": ("gnss_sigma_vertical_m", float, "GNSS vertical noise, m"),
     "--outlier-fraction": ("outlier_fraction", float, "fraction of GNSS outliers 0..1"),
@@ -89,6 +101,7 @@ def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
     epilog=_examples(
         "gnssins simulate --out sim --duration 900 --rest 60 --imu-rate 200",
         "gnssins simulate --out sim2 --outage 300 360 --outlier-fraction 0.01 --imu-format npz",
+        "gnssins simulate --out drone --imu-profile mems --heading 250 --duration 1800 --rest 120",
     ),
 )
 @click.option("--out", required=True, help="output folder")
@@ -111,6 +124,12 @@ def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
     help="GNSS outage window, s from the start (repeatable)",
 )
 @click.option("--error-free", is_flag=True, help="no IMU sensor errors")
+@click.option(
+    "--imu-profile",
+    type=click.Choice(["navigation", "tactical", "mems"]),
+    default=None,
+    help="sensor errors of an IMU grade (as gnssins init --profile; default: the paper's)",
+)
 @click.option(
     "--static",
     "static_s",
@@ -139,6 +158,7 @@ def simulate_cmd(
     lever_arm: tuple[float, float, float] | None,
     outage: tuple[tuple[float, float], ...],
     error_free: bool,
+    imu_profile: str | None,
     imu_format: str,
     truth_rate: float,
     quiet: bool,
@@ -148,6 +168,9 @@ def simulate_cmd(
     """Simulate a helicopter survey flight: exact truth, IMU increments with sensor errors,
     GNSS positions; writes IMU, GNSS, truth and parameter files (and a process.toml)."""
     cfg = load_sim_config(config_file) if config_file else SimConfig()
+    if imu_profile:
+        for name, v in profile_errors(imu_profile).items():
+            setattr(cfg, name, v)
     for name, v in fields.items():
         if v is not None:
             setattr(cfg, name, v)
@@ -438,15 +461,11 @@ def _summary_table(s: dict[str, Any], result: Any, files: list[Any]) -> Any:
         f"GNSS {m['gnss_position']['used']} used, {m['gnss_position']['rejected']} rejected; "
         f"{m['zupt']['used']} zero-velocity updates",
     )
-    if "alignment" in s and "aligned_deg" in s["alignment"]:
-        al = s["alignment"]
-        r, p, h = al["aligned_deg"]
-        sr, sp, sh = al["aligned_sd_mgon"]
-        t.add_row(
-            "alignment",
-            f"roll {r:.4f} pitch {p:.4f} heading {h:.4f} deg "
-            f"(sd {sr:.1f} / {sp:.1f} / {sh:.1f} mgon)",
-        )
+    from gnssins.process import alignment_text
+
+    for key, name in (("alignment", "alignment"), ("reverse_alignment", "reverse align.")):
+        if key in s:
+            t.add_row(name, alignment_text(s[key]))
     if "separation" in s:
         sep = s["separation"]
         t.add_row(

@@ -48,6 +48,11 @@ class InputSection(_Section):
     gnss_velocity: str | None = None
     #: Use the velocity columns of the GNSS solution (RTKLIB vn, ve, vu with sigmas).
     use_gnss_velocity: bool = False
+    #: Optional dual-antenna heading file: whitespace-separated t (GPS s), heading (deg),
+    #: sd (deg) per line; aligns the heading in the first rest and updates it throughout.
+    heading: str | None = None
+    #: Azimuth of the antenna baseline minus the body heading (deg).
+    heading_offset_deg: float = 0.0
     #: Optional reference trajectory (CSV, SBET or KF-GINS .nav) compared with the final
     #: solution in comparison.json and the report.
     reference: str | None = None

@@ -37,7 +37,7 @@ from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
 
 #: Codes of the measurement kinds in the core's innovation table.
-MEASUREMENT_KINDS = ("gnss_position", "gnss_velocity", "zupt", "zaru")
+MEASUREMENT_KINDS = ("gnss_position", "gnss_velocity", "zupt", "zaru", "heading")
 
 
 @dataclass(frozen=True)
@@ -177,6 +177,20 @@ def read_gnss_velocity(path: str | Path) -> np.ndarray:
     return a
 
 
+def read_heading(path: str | Path, offset_deg: float = 0.0) -> np.ndarray:
+    """Reads dual-antenna headings: t (GPS s), heading (deg), sd (deg) per line; returns
+    (k, 3) time, body heading (rad, the baseline azimuth minus ``offset_deg``), sd (rad)."""
+    rows = [(i, s) for i, s in enumerate(read_lines(path), 1) if s.strip() and s[0] not in "#%"]
+    a = parse_numeric_rows(path, rows, 3)
+    bad = np.flatnonzero(a[:, 2] <= 0)
+    if bad.size:
+        raise FileFormatError(path, "standard deviation must be positive", rows[int(bad[0])][0])
+    back = np.flatnonzero(np.diff(a[:, 0]) <= 0)
+    if back.size:
+        raise FileFormatError(path, "time does not increase", rows[int(back[0]) + 1][0])
+    return np.column_stack([a[:, 0], (a[:, 1] - offset_deg) * DEG, a[:, 2] * DEG])
+
+
 def check_gnss(g: GnssPositions, source: str) -> None:
     """Refuses duplicate epochs and non-positive sigma with the epoch named."""
     d = np.flatnonzero(np.diff(g.time_s) <= 0)
@@ -197,13 +211,15 @@ def run(
     sbet: str | Path | None = None,
     smrmsg: str | Path | None = None,
     progress: Callable[[str, int, int], object] | None = None,
+    heading: np.ndarray | None = None,
 ) -> ProcessResult:
     """Runs the filter on arrays: the forward pass and, unless ``[filter] smooth = "off"``,
     the reverse pass and the smoothed combination ("auto" falls back to the forward
     solution, with the reason in ``smoothing_note``, when the reverse pass cannot start).
 
     ``imu`` is (n, 7) as for :func:`gnssins.mechanize`; ``gnss_velocity`` optionally
-    (k, 7): time, vn, ve, vd (m/s), sd north/east/down (m/s). The arrays of the result
+    (k, 7): time, vn, ve, vd (m/s), sd north/east/down (m/s); ``heading`` optionally
+    (j, 3): time, body heading (rad), sd (rad) of a dual-antenna receiver. The arrays of the result
     are at the ``[output] decimation``; with ``sbet`` / ``smrmsg`` the final solution is
     also written there at every IMU epoch / every ``smrmsg_interval_s`` while the filter
     runs (:mod:`gnssins.io.sbet`). ``progress(pass, done, total)`` is called about every
@@ -228,6 +244,7 @@ def run(
         "smrmsg": smrmsg,
         "smrmsg_interval_s": config.output.smrmsg_interval_s,
         "progress": progress,
+        "heading": None if heading is None else np.ascontiguousarray(heading, dtype=float),
     }
     t0 = time.perf_counter()
     note = None
@@ -374,7 +391,7 @@ def summary(result: ProcessResult) -> dict[str, Any]:
         if ra is not None:
             out["reverse_alignment"] = {"method": ra.method}
             if ra.motion_window is not None:
-                out["reverse_alignment"].update(motion_summary(ra))
+                out["reverse_alignment"].update(motion_summary(ra, result.reverse))
             if ra.aligned_euler is not None and ra.aligned_sd is not None:
                 out["reverse_alignment"] |= {
                     "aligned_time_s": ra.aligned_time,
@@ -383,7 +400,7 @@ def summary(result: ProcessResult) -> dict[str, Any]:
                 }
     out["alignment"] = {"method": a.method}
     if a.motion_window is not None and a.motion_euler is not None and a.motion_sd is not None:
-        out["alignment"].update(motion_summary(a))
+        out["alignment"].update(motion_summary(a, result.forward))
     if a.coarse_euler is not None:
         out["alignment"] |= {
             "interval_s": list(a.interval or ()),
@@ -401,15 +418,71 @@ def summary(result: ProcessResult) -> dict[str, Any]:
     return out
 
 
-def motion_summary(a: Alignment) -> dict[str, Any]:
-    """The motion window of an in-motion alignment, in user units."""
+#: The heading of an in-motion alignment has converged once its sigma is within this
+#: factor of the median sigma of the pass while moving.
+CONVERGED_FACTOR = 2.0
+
+
+def motion_summary(a: Alignment, traj: Trajectory | None = None) -> dict[str, Any]:
+    """The motion window of an in-motion alignment, in user units; with the pass's
+    trajectory also the convergence: the time after the vehicle starts to move (in the
+    direction of the pass) at which the heading sigma first comes within
+    :data:`CONVERGED_FACTOR` of its median while moving, the sigma then, and the sigma
+    60 s after the start of the motion."""
     assert a.motion_window is not None and a.motion_euler is not None and a.motion_sd is not None
-    return {
+    out: dict[str, Any] = {
         "motion_window_s": list(a.motion_window),
         "motion_speed_mps": a.motion_speed_mps,
         "motion_deg": (a.motion_euler / DEG).tolist(),
         "motion_sd_deg": (a.motion_sd / DEG).tolist(),
     }
+    if traj is None or traj.sd is None:
+        return out
+    t_mid = 0.5 * (a.motion_window[0] + a.motion_window[1])
+    t, sd = traj.time, traj.sd[:, 8]
+    reverse = t_mid > 0.5 * (t[0] + t[-1])
+    moving = np.linalg.norm(traj.state[:, 4:7], axis=1) > 0.5
+    if not np.any(moving):
+        return out
+    k0 = int(moving.size - 1 - np.argmax(moving[::-1])) if reverse else int(np.argmax(moving))
+    t_move = float(t[k0])
+    limit = CONVERGED_FACTOR * float(np.median(sd[moving]))
+    ahead = t <= t_move if reverse else t >= t_move
+    idx = np.flatnonzero(ahead & moving & (sd <= limit))
+    out["motion_start_s"] = t_move
+    if idx.size:
+        k = int(idx[-1] if reverse else idx[0])
+        out["converged_after_s"] = float(abs(t[k] - t_move))
+        out["converged_heading_sd_deg"] = float(sd[k] / DEG)
+    k60 = int(np.clip(np.searchsorted(t, t_move + (-60.0 if reverse else 60.0)), 0, t.size - 1))
+    out["heading_sd_60s_deg"] = float(sd[k60] / DEG)
+    return out
+
+
+def alignment_text(al: dict[str, Any]) -> str:
+    """One line for the summary tables: the method, the attitude at the end of the first
+    rest (when there was one) and, in motion, the window and the convergence."""
+    parts = []
+    if "aligned_deg" in al:
+        r, p, h = al["aligned_deg"]
+        sr, sp, sh = al["aligned_sd_mgon"]
+        parts.append(
+            f"roll {r:.4f}, pitch {p:.4f}, heading {h:.4f} deg at {al['aligned_time_s']:.1f} s "
+            f"(sd {sr:.1f} / {sp:.1f} / {sh:.1f} mgon)"
+        )
+    if "motion_window_s" in al:
+        a, _ = al["motion_window_s"]
+        text = (
+            f"course {al['motion_deg'][2]:.2f} deg at {a:.1f} s, {al['motion_speed_mps']:.1f} m/s"
+        )
+        if "converged_after_s" in al:
+            text += (
+                f"; heading converged {al['converged_after_s']:.0f} s after the motion began "
+                f"(sd {al['converged_heading_sd_deg']:.3f} deg; "
+                f"{al['heading_sd_60s_deg']:.3f} deg after 60 s)"
+            )
+        parts.append(text)
+    return f"{al['method']}: " + "; ".join(parts)
 
 
 def separation_stats(sep: np.ndarray) -> dict[str, dict[str, float]]:
@@ -470,6 +543,9 @@ def process_file(
             raise FileFormatError(
                 gnss_path, "use_gnss_velocity: the solution has no velocity columns"
             )
+    heading = None
+    if cfg.input.heading:
+        heading = read_heading(base / cfg.input.heading, cfg.input.heading_offset_deg)
     ref = read_any_trajectory(reference) if reference is not None else None
     ref_name = Path(reference).name if reference is not None else ""
     timings["reading the inputs"] = time.perf_counter() - t0
@@ -479,7 +555,16 @@ def process_file(
         if cfg.output.sbet:
             binary = {"sbet": tmp / "trajectory.sbet", "smrmsg": tmp / "trajectory.smrmsg"}
         tell("reading", 1, 1)
-        result = run(cfg, imu, gnss, vel, gnss_source=str(gnss_path), progress=progress, **binary)
+        result = run(
+            cfg,
+            imu,
+            gnss,
+            vel,
+            gnss_source=str(gnss_path),
+            progress=progress,
+            heading=heading,
+            **binary,
+        )
         result = dataclasses.replace(result, input_notes=tuple(notes))
         timings["filter (forward, reverse, smoothing)"] = result.seconds
         tell("writing", 0, 1)

@@ -427,17 +427,11 @@ def summary_table(s: dict[str, Any]) -> Table:
         ["zero-velocity updates", f"{m['zupt']['used']} (zero angular rate {m['zaru']['used']})"],
         ["rest intervals (s)", ", ".join(f"{a:.1f}-{b:.1f}" for a, b in s["static_intervals_s"])],
     ]
-    al = s.get("alignment", {})
-    if "aligned_deg" in al:
-        r, p, h = al["aligned_deg"]
-        sr, sp, sh = al["aligned_sd_mgon"]
-        rows.append(
-            [
-                "alignment",
-                f"roll {r:.4f}, pitch {p:.4f}, heading {h:.4f} deg at {al['aligned_time_s']:.1f} "
-                f"s (sd {sr:.1f} / {sp:.1f} / {sh:.1f} mgon)",
-            ]
-        )
+    from gnssins.process import alignment_text
+
+    for key, name in (("alignment", "alignment"), ("reverse_alignment", "reverse alignment")):
+        if key in s:
+            rows.append([name, alignment_text(s[key])])
     if "separation" in s:
         sep = s["separation"]
         rows.append(

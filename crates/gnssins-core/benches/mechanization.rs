@@ -109,7 +109,7 @@ fn bench_filter(
     use gnssins_core::error_model::{CoreNoise, StateLayout};
     use gnssins_core::filter::FilterConfig;
     use gnssins_core::measurements::GnssPosition;
-    use gnssins_core::pipeline::{process_forward, AttitudeInit, ProcessConfig};
+    use gnssins_core::pipeline::{process_forward, Aiding, AttitudeInit, ProcessConfig};
     use gnssins_core::sim::{gnss, GnssConfig};
     use nalgebra::Vector3;
 
@@ -166,7 +166,7 @@ fn bench_filter(
         let mut best = f64::INFINITY;
         for _ in 0..2 {
             let t = Instant::now();
-            let r = process_forward(&layout, &pc, black_box(imu), &epochs, &[]).expect("filter");
+            let r = process_forward(&layout, &pc, black_box(imu), &epochs, Aiding::default()).expect("filter");
             best = best.min(t.elapsed().as_secs_f64());
             black_box(&r);
         }
@@ -174,13 +174,30 @@ fn bench_filter(
         use gnssins_core::mechanization::Direction;
         use gnssins_core::pipeline::{process, process_smoothed};
         let t = Instant::now();
-        let b = process(Direction::Backward, &layout, &pc, black_box(imu), &epochs, &[]).expect("reverse");
+        let b = process(
+            Direction::Backward,
+            &layout,
+            &pc,
+            black_box(imu),
+            &epochs,
+            Aiding::default(),
+        )
+        .expect("reverse");
         let t_b = t.elapsed().as_secs_f64();
         black_box(&b);
         // The smoothed solution at every epoch into SBET records (not written to disk here).
         let mut sink = RecordSum::default();
         let t = Instant::now();
-        let s = process_smoothed(&layout, &pc, black_box(imu), &epochs, &[], Some(&mut sink), None).expect("smoothed");
+        let s = process_smoothed(
+            &layout,
+            &pc,
+            black_box(imu),
+            &epochs,
+            Aiding::default(),
+            Some(&mut sink),
+            None,
+        )
+        .expect("smoothed");
         let t_s = t.elapsed().as_secs_f64();
         println!(
             "reverse pass alone, output every {decimation:>2}: {t_b:.2} s; forward + reverse + smoothing with \

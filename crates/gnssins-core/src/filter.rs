@@ -21,7 +21,7 @@ use crate::blocks::ImuCorrection;
 use crate::error_model::{BlockKind, CoreNoise, Nominal, StateLayout, ATT, POS, VEL};
 use crate::imu::ImuSample;
 use crate::kalman::{Kalman, Linearized, UpdateOutcome};
-use crate::measurements::{gnss_position, gnss_velocity, zaru, zupt, GnssPosition, GnssVelocity};
+use crate::measurements::{gnss_position, gnss_velocity, heading, zaru, zupt, GnssPosition, GnssVelocity, Heading};
 use crate::mechanization::{compensate, step_backward, step_forward, Direction, NavState};
 use crate::CoreError;
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
@@ -108,6 +108,8 @@ pub enum MeasurementKind {
     Zupt,
     /// Zero angular rate update.
     Zaru,
+    /// Dual-antenna heading (the first innovation component; the others zero).
+    Heading,
 }
 
 /// One measurement epoch as the filter saw it.
@@ -401,15 +403,24 @@ impl<const N: usize> PassSink<N> for WithSolution<'_> {
 enum Event {
     Position(usize),
     Velocity(usize),
+    Heading(usize),
     /// Zero updates; `true` for the first of a static period.
     Zero(bool),
 }
 
 /// Measurement epochs in time order within `(t0, t1]`.
-fn schedule(cfg: &FilterConfig, gnss: &[GnssPosition], vel: &[GnssVelocity], t0: f64, t1: f64) -> Vec<(f64, Event)> {
-    let mut ev: Vec<(f64, Event)> = Vec::with_capacity(gnss.len() + vel.len());
+fn schedule(cfg: &FilterConfig, input: &Inputs<'_>, t0: f64, t1: f64) -> Vec<(f64, Event)> {
+    let (gnss, vel) = (input.gnss, input.gnss_vel);
+    let mut ev: Vec<(f64, Event)> = Vec::with_capacity(gnss.len() + vel.len() + input.heading.len());
     ev.extend(gnss.iter().enumerate().map(|(i, g)| (g.time, Event::Position(i))));
     ev.extend(vel.iter().enumerate().map(|(i, g)| (g.time, Event::Velocity(i))));
+    ev.extend(
+        input
+            .heading
+            .iter()
+            .enumerate()
+            .map(|(i, g)| (g.time, Event::Heading(i))),
+    );
     for &(a, b) in &cfg.static_intervals {
         let mut t = a;
         let mut first = true;
@@ -420,7 +431,8 @@ fn schedule(cfg: &FilterConfig, gnss: &[GnssPosition], vel: &[GnssVelocity], t0:
         }
     }
     ev.retain(|(t, _)| *t > t0 && *t <= t1);
-    // Stable: at equal times positions before velocities before zero updates.
+    // Stable: at equal times positions before velocities before headings before zero
+    // updates.
     ev.sort_by(|a, b| a.0.total_cmp(&b.0));
     ev
 }
@@ -572,6 +584,10 @@ impl<const N: usize> Pass<'_, N> {
                 let m = gnss_velocity::linearize::<N>(&self.state, &cfg.lever_arm_b, &rate, &input.gnss_vel[i]);
                 self.update(&m, cfg.gate, MeasurementKind::GnssVelocity, log);
             }
+            Event::Heading(i) => {
+                let m = heading::linearize::<N>(&self.state, &input.heading[i]);
+                self.update(&m, cfg.gate, MeasurementKind::Heading, log);
+            }
             Event::Zero(first) => {
                 // Gated like GNSS: a wrongly detected static period cannot stop the solution.
                 let m = zupt::linearize::<N>(&self.state, cfg.zupt_sd_mps);
@@ -615,21 +631,26 @@ impl<const N: usize> Pass<'_, N> {
         self.p_version += 1;
     }
 
-    fn update(
+    fn update<const M: usize>(
         &mut self,
-        m: &Linearized<3, N>,
+        m: &Linearized<M, N>,
         gate: f64,
         kind: MeasurementKind,
         log: &mut Vec<InnovationRecord>,
     ) -> bool {
         let forced =
             gate.is_finite() && self.cfg.max_rejected_run > 0 && self.rejected_run >= self.cfg.max_rejected_run;
-        let o: UpdateOutcome<3> = self.kf.update(m, if forced { f64::INFINITY } else { gate });
+        let o: UpdateOutcome<M> = self.kf.update(m, if forced { f64::INFINITY } else { gate });
+        let (mut nu, mut sd) = ([0.0; 3], [0.0; 3]);
+        for k in 0..M.min(3) {
+            nu[k] = o.innovation[k];
+            sd[k] = o.innovation_var[k].max(0.0).sqrt();
+        }
         log.push(InnovationRecord {
             time: self.state.time,
             kind,
-            innovation: o.innovation.into(),
-            innovation_sd: o.innovation_var.map(|v| v.max(0.0).sqrt()).into(),
+            innovation: nu,
+            innovation_sd: sd,
             normalized: o.normalized,
             accepted: o.accepted,
             forced: forced && o.normalized > gate,
@@ -672,6 +693,8 @@ pub struct Inputs<'a> {
     pub gnss: &'a [GnssPosition],
     /// GNSS velocities, increasing time.
     pub gnss_vel: &'a [GnssVelocity],
+    /// Dual-antenna headings, increasing time.
+    pub heading: &'a [Heading],
 }
 
 /// Runs the filter over `imu` from `initial`, forward (from the first IMU epoch) or
@@ -692,7 +715,11 @@ pub fn run_pass(
     initial: &NavState,
     init_sd: &InitialUncertainty,
 ) -> Result<FilterOutput, CoreError> {
-    let input = Inputs { gnss, gnss_vel };
+    let input = Inputs {
+        gnss,
+        gnss_vel,
+        heading: &[],
+    };
     with_states!(
         layout.dim(),
         decimated_pass(direction, layout, cfg, imu, &input, initial, init_sd)
@@ -811,7 +838,7 @@ pub fn run<const N: usize, S: PassSink<N>>(
         rejected_run: 0,
         p_version: 0,
     };
-    let events = schedule(cfg, input.gnss, input.gnss_vel, imu[0].time, imu[n - 1].time);
+    let events = schedule(cfg, input, imu[0].time, imu[n - 1].time);
     // The covariance is propagated (besides at every measurement) after the samples that
     // contain a slot boundary of `covariance_interval_s` counted from the first epoch: the
     // same samples in both directions, so that a forward and a reverse pass change their

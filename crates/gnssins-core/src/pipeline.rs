@@ -10,7 +10,7 @@ use crate::filter::{
     SolutionSink, WithSolution,
 };
 use crate::imu::ImuSample;
-use crate::measurements::{GnssPosition, GnssVelocity};
+use crate::measurements::{GnssPosition, GnssVelocity, Heading};
 use crate::mechanization::Direction;
 use crate::mechanization::NavState;
 use crate::motion::{carry_attitude, motion_alignment, MotionAlignment, MotionSettings};
@@ -26,6 +26,34 @@ pub const MIN_ALIGNMENT_S: f64 = 30.0;
 /// Velocity standard deviation at the start of a static alignment (m/s).
 const STATIC_VELOCITY_SD_MPS: f64 = 0.01;
 
+/// Aiding measurements besides the GNSS positions, all in increasing time.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Aiding<'a> {
+    /// GNSS velocities.
+    pub gnss_vel: &'a [GnssVelocity],
+    /// Dual-antenna headings (body heading).
+    pub heading: &'a [Heading],
+}
+
+/// Refuses non-finite or decreasing heading epochs and non-positive sigmas.
+fn validate_heading(h: &[Heading]) -> Result<(), CoreError> {
+    for (i, e) in h.iter().enumerate() {
+        if !(e.time.is_finite() && e.heading.is_finite() && e.sd > 0.0 && e.sd.is_finite()) {
+            return Err(CoreError::InvalidParameter {
+                name: "heading",
+                reason: format!("epoch {i} (t = {} s): needs finite values and a positive sigma", e.time),
+            });
+        }
+        if i > 0 && !(e.time > h[i - 1].time) {
+            return Err(CoreError::InvalidParameter {
+                name: "heading",
+                reason: format!("epoch {i} (t = {} s): time does not increase", e.time),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// How a pass was aligned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AlignmentMethod {
@@ -33,16 +61,19 @@ pub enum AlignmentMethod {
     Static,
     /// Heading from the GNSS course ([`crate::motion`]).
     InMotion,
+    /// Levelling in the rest, heading from a dual-antenna measurement there.
+    DualAntenna,
     /// The user's attitude.
     Given,
 }
 
 impl AlignmentMethod {
-    /// Lower-case name (`"static"`, `"in_motion"`, `"given"`).
+    /// Lower-case name (`"static"`, `"in_motion"`, `"dual_antenna"`, `"given"`).
     pub fn name(self) -> &'static str {
         match self {
             Self::Static => "static",
             Self::InMotion => "in_motion",
+            Self::DualAntenna => "dual_antenna",
             Self::Given => "given",
         }
     }
@@ -116,9 +147,9 @@ pub fn process_forward(
     cfg: &ProcessConfig,
     imu: &[ImuSample],
     gnss: &[GnssPosition],
-    gnss_vel: &[GnssVelocity],
+    aiding: Aiding<'_>,
 ) -> Result<ProcessOutput, CoreError> {
-    process(Direction::Forward, layout, cfg, imu, gnss, gnss_vel)
+    process(Direction::Forward, layout, cfg, imu, gnss, aiding)
 }
 
 /// Runs the filter backward in time with alignment from the final rest and
@@ -128,9 +159,9 @@ pub fn process_backward(
     cfg: &ProcessConfig,
     imu: &[ImuSample],
     gnss: &[GnssPosition],
-    gnss_vel: &[GnssVelocity],
+    aiding: Aiding<'_>,
 ) -> Result<ProcessOutput, CoreError> {
-    process(Direction::Backward, layout, cfg, imu, gnss, gnss_vel)
+    process(Direction::Backward, layout, cfg, imu, gnss, aiding)
 }
 
 /// One pass in either direction: the start of the pass is the first epoch (forward) or
@@ -142,9 +173,9 @@ pub fn process(
     cfg: &ProcessConfig,
     imu: &[ImuSample],
     gnss: &[GnssPosition],
-    gnss_vel: &[GnssVelocity],
+    aiding: Aiding<'_>,
 ) -> Result<ProcessOutput, CoreError> {
-    let p = prepare(direction, layout, cfg, imu, gnss, gnss_vel, None)?;
+    let p = prepare(direction, layout, cfg, imu, gnss, aiding, None)?;
     with_states!(layout.dim(), run_prepared(layout, imu, p, None, None))
 }
 
@@ -155,11 +186,11 @@ pub fn process_forward_with(
     cfg: &ProcessConfig,
     imu: &[ImuSample],
     gnss: &[GnssPosition],
-    gnss_vel: &[GnssVelocity],
+    aiding: Aiding<'_>,
     solution: Option<&mut dyn SolutionSink>,
     progress: Option<&mut dyn Progress>,
 ) -> Result<ProcessOutput, CoreError> {
-    let p = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel, None)?;
+    let p = prepare(Direction::Forward, layout, cfg, imu, gnss, aiding, None)?;
     with_states!(layout.dim(), run_prepared(layout, imu, p, solution, progress))
 }
 
@@ -191,6 +222,7 @@ struct Prepared {
     direction: Direction,
     inside: Vec<GnssPosition>,
     vel: Vec<GnssVelocity>,
+    heading: Vec<Heading>,
     intervals: Vec<(f64, f64)>,
     initial: NavState,
     init_sd: InitialUncertainty,
@@ -214,6 +246,7 @@ impl Prepared {
         let input = Inputs {
             gnss: &self.inside,
             gnss_vel: &self.vel,
+            heading: &self.heading,
         };
         match progress {
             None => run::<N, S>(
@@ -283,7 +316,7 @@ fn prepare(
     cfg: &ProcessConfig,
     imu: &[ImuSample],
     gnss: &[GnssPosition],
-    gnss_vel: &[GnssVelocity],
+    aiding: Aiding<'_>,
     known_intervals: Option<&[(f64, f64)]>,
 ) -> Result<Prepared, CoreError> {
     let backward = direction == Direction::Backward;
@@ -291,11 +324,19 @@ fn prepare(
     crate::imu::check_record(imu)?;
     let (t0, t1) = (imu[0].time, imu[imu.len() - 1].time);
     let inside: Vec<GnssPosition> = gnss.iter().copied().filter(|g| g.time >= t0 && g.time <= t1).collect();
-    let vel: Vec<GnssVelocity> = gnss_vel
+    let vel: Vec<GnssVelocity> = aiding
+        .gnss_vel
         .iter()
         .copied()
         .filter(|g| g.time >= t0 && g.time <= t1)
         .collect();
+    let heading: Vec<Heading> = aiding
+        .heading
+        .iter()
+        .copied()
+        .filter(|g| g.time >= t0 && g.time <= t1)
+        .collect();
+    validate_heading(&heading)?;
     if inside.is_empty() {
         return Err(CoreError::InvalidParameter {
             name: "gnss",
@@ -348,9 +389,39 @@ fn prepare(
         }
         other => other,
     };
+    // A dual-antenna heading inside the starting rest aligns the heading at once.
+    let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
+    let dual_antenna = start_rest(window).and_then(|(a, b)| {
+        let inside_rest = |h: &&Heading| h.time >= a && h.time <= b;
+        let h = if backward {
+            heading.iter().rev().find(inside_rest)
+        } else {
+            heading.iter().find(inside_rest)
+        };
+        h.map(|h| ((a, b), *h))
+    });
     let mut motion = None;
     let (euler, mut sd_euler, coarse, at_rest) = match attitude {
         AttitudeInit::Auto { .. } => unreachable!("resolved above"),
+        AttitudeInit::InMotion(sensor, _) if dual_antenna.is_some() => {
+            // Levelled in the starting rest, the heading measured there.
+            let ((a, b), h) = dual_antenna.expect("checked");
+            let l = level_static(imu, (a, b), first.lat, &sensor)?;
+            let target = if backward { imu.len() - 1 } else { 0 };
+            let e = Vector3::new(l.euler.x, l.euler.y, h.heading);
+            let sd = Vector3::new(l.sd_euler.x, l.sd_euler.y, h.sd);
+            let (euler, sd) = carry_attitude(imu, &e, &sd, h.time, target, first.lat, &sensor);
+            (
+                euler,
+                sd,
+                Some(CoarseAlignment {
+                    euler,
+                    sd_euler: sd,
+                    interval: (a, b),
+                }),
+                true,
+            )
+        }
         AttitudeInit::InMotion(sensor, settings) => {
             let m = motion_alignment(imu, &inside, &sensor, &settings, backward)?;
             let target = if backward { imu.len() - 1 } else { 0 };
@@ -496,6 +567,7 @@ fn prepare(
     let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
     let method = match attitude {
         AttitudeInit::Static(_) => AlignmentMethod::Static,
+        AttitudeInit::InMotion(..) if dual_antenna.is_some() => AlignmentMethod::DualAntenna,
         AttitudeInit::InMotion(..) => AlignmentMethod::InMotion,
         _ => AlignmentMethod::Given,
     };
@@ -507,6 +579,7 @@ fn prepare(
         gnss_outside: gnss.len() - inside.len(),
         inside,
         vel,
+        heading,
         intervals,
         initial,
         init_sd,
@@ -535,20 +608,12 @@ pub fn process_smoothed(
     cfg: &ProcessConfig,
     imu: &[ImuSample],
     gnss: &[GnssPosition],
-    gnss_vel: &[GnssVelocity],
+    aiding: Aiding<'_>,
     solution: Option<&mut dyn SolutionSink>,
     progress: Option<&mut dyn Progress>,
 ) -> Result<SmoothedOutput, CoreError> {
-    let pf = prepare(Direction::Forward, layout, cfg, imu, gnss, gnss_vel, None)?;
-    let pb = prepare(
-        Direction::Backward,
-        layout,
-        cfg,
-        imu,
-        gnss,
-        gnss_vel,
-        Some(&pf.intervals),
-    )?;
+    let pf = prepare(Direction::Forward, layout, cfg, imu, gnss, aiding, None)?;
+    let pb = prepare(Direction::Backward, layout, cfg, imu, gnss, aiding, Some(&pf.intervals))?;
     with_states!(layout.dim(), smoothed(layout, imu, pf, pb, solution, progress))
 }
 
@@ -568,8 +633,12 @@ fn smoothed<const N: usize>(
         .iter()
         .map(|(a, b)| (b - a) / pf.fcfg.zupt_interval_s + 1.0)
         .sum();
-    let changes =
-        (span / pf.fcfg.covariance_interval_s) as usize + pf.inside.len() + pf.vel.len() + zero_updates as usize + 16;
+    let changes = (span / pf.fcfg.covariance_interval_s) as usize
+        + pf.inside.len()
+        + pf.vel.len()
+        + pf.heading.len()
+        + zero_updates as usize
+        + 16;
     let mut store = ForwardStore::<N>::new(n, changes.min(n), pf.fcfg.decimation);
     let inn_f = pf.run::<N, _>(
         layout,

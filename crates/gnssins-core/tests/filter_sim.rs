@@ -8,7 +8,7 @@ use gnssins_core::earth::radii;
 use gnssins_core::error_model::{CoreNoise, StateLayout};
 use gnssins_core::filter::FilterConfig;
 use gnssins_core::measurements::GnssPosition;
-use gnssins_core::pipeline::{process_forward, AttitudeInit, ProcessConfig};
+use gnssins_core::pipeline::{process_forward, Aiding, AttitudeInit, ProcessConfig};
 use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
 use nalgebra::Vector3;
 
@@ -100,7 +100,7 @@ fn fifteen_state_filter_on_a_short_flight() {
     let gnss = gnss_of(&sim);
     let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
     let t = std::time::Instant::now();
-    let out = process_forward(&layout, &cfg, &sim.imu, &gnss, &[]).unwrap();
+    let out = process_forward(&layout, &cfg, &sim.imu, &gnss, Aiding::default()).unwrap();
     println!(
         "filter {:.2} s for {} samples",
         t.elapsed().as_secs_f64(),
@@ -215,8 +215,22 @@ fn default_covariance_interval_matches_propagation_at_every_sample() {
     };
     let gnss = gnss_of(&sim);
     let interval = DEFAULT_COVARIANCE_INTERVAL_S;
-    let coarse = process_forward(&layout(), &process_config(&s, interval), &sim.imu, &gnss, &[]).unwrap();
-    let fine = process_forward(&layout(), &process_config(&s, 0.5 / rate), &sim.imu, &gnss, &[]).unwrap();
+    let coarse = process_forward(
+        &layout(),
+        &process_config(&s, interval),
+        &sim.imu,
+        &gnss,
+        Aiding::default(),
+    )
+    .unwrap();
+    let fine = process_forward(
+        &layout(),
+        &process_config(&s, 0.5 / rate),
+        &sim.imu,
+        &gnss,
+        Aiding::default(),
+    )
+    .unwrap();
     let (mut dp, mut da, mut da_all) = (0.0f64, 0.0f64, 0.0f64);
     for (a, b) in coarse.filter.epochs.iter().zip(&fine.filter.epochs) {
         assert_eq!(a.state.time, b.state.time);
@@ -287,8 +301,8 @@ fn backward_filter_is_as_good_as_forward() {
     };
     let gnss = gnss_of(&sim);
     let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
-    let fwd = process_forward(&layout(), &cfg, &sim.imu, &gnss, &[]).unwrap();
-    let bwd = gnssins_core::pipeline::process_backward(&layout(), &cfg, &sim.imu, &gnss, &[]).unwrap();
+    let fwd = process_forward(&layout(), &cfg, &sim.imu, &gnss, Aiding::default()).unwrap();
+    let bwd = gnssins_core::pipeline::process_backward(&layout(), &cfg, &sim.imu, &gnss, Aiding::default()).unwrap();
     assert_eq!(fwd.filter.epochs.len(), bwd.filter.epochs.len());
     for (a, b) in fwd.filter.epochs.iter().zip(&bwd.filter.epochs) {
         assert_eq!(a.state.time, b.state.time);
@@ -324,8 +338,16 @@ fn smoothed_solution_beats_both_passes_and_is_honest() {
     let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
     let mut every = Collect::default();
     let t = std::time::Instant::now();
-    let out =
-        gnssins_core::pipeline::process_smoothed(&layout, &cfg, &sim.imu, &gnss, &[], Some(&mut every), None).unwrap();
+    let out = gnssins_core::pipeline::process_smoothed(
+        &layout,
+        &cfg,
+        &sim.imu,
+        &gnss,
+        Aiding::default(),
+        Some(&mut every),
+        None,
+    )
+    .unwrap();
     println!("both passes and smoothing {:.2} s", t.elapsed().as_secs_f64());
     // Every epoch reached the solution sink once, from the last down, and the decimated
     // output holds the same epochs.

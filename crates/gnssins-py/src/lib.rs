@@ -10,10 +10,12 @@ use gnssins_core::error_model::{CoreNoise, StateLayout};
 use gnssins_core::filter::{Epoch, FilterConfig, MeasurementKind};
 use gnssins_core::filter::{Progress, SolutionSink};
 use gnssins_core::imu::{samples_from_rows, samples_view, IMU_ROW_LEN};
-use gnssins_core::measurements::{GnssPosition, GnssVelocity};
+use gnssins_core::measurements::{GnssPosition, GnssVelocity, Heading};
 use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
 use gnssins_core::motion::MotionSettings;
-use gnssins_core::pipeline::{process_forward_with, process_smoothed, AttitudeInit, ProcessConfig, ProcessOutput};
+use gnssins_core::pipeline::{
+    process_forward_with, process_smoothed, Aiding, AttitudeInit, ProcessConfig, ProcessOutput,
+};
 use products::BinaryProducts;
 use std::borrow::Cow;
 use std::path::PathBuf;
@@ -355,14 +357,14 @@ fn rows_of(a: &PyReadonlyArray2<'_, f64>, cols: usize, name: &str) -> PyResult<V
 /// Runs the Kalman filter: forward, and with `config["smooth"]` also reverse and smoothed.
 /// `imu` (n, 7) as for `mechanize`; `gnss` (m, 10): time, lat, lon (rad), height (m), sd
 /// north, east, up (m), covariance north-east, east-down, down-north (m^2); `gnss_velocity` (k, 7): time, vn, ve, vd (m/s), sd (m/s), or
-/// None; `config` a mapping with the fields of `gnssins.config.ProcessConfig.to_core()`.
+/// None; `heading` (j, 3): time, body heading (rad), sd (rad), or None; `config` a mapping with the fields of `gnssins.config.ProcessConfig.to_core()`.
 /// With `sbet` / `smrmsg` the final solution is written to those files at every IMU
 /// epoch / every `smrmsg_interval_s` (removed again if the run fails). `progress`, if
 /// given, is called as `progress(pass, done, total)` ("forward" / "reverse", IMU epochs)
 /// about every 1 % of each pass; an exception it raises stops the run and is raised.
 /// Returns a dict of arrays at the decimated output epochs (see the stub).
 #[pyfunction]
-#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0, progress = None))]
+#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0, progress = None, heading = None))]
 #[allow(clippy::too_many_arguments)]
 fn run_filter<'py>(
     py: Python<'py>,
@@ -374,6 +376,7 @@ fn run_filter<'py>(
     smrmsg: Option<PathBuf>,
     smrmsg_interval_s: f64,
     progress: Option<Py<PyAny>>,
+    heading: Option<PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let samples = imu_samples(&imu)?;
     let g = rows_of(&gnss, GNSS_ROW_LEN, "gnss")?;
@@ -395,6 +398,17 @@ fn run_filter<'py>(
                 time: r[0],
                 v_n: Vector3::new(r[1], r[2], r[3]),
                 sd_ned: Vector3::new(r[4], r[5], r[6]),
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let headings: Vec<Heading> = match &heading {
+        Some(h) => rows_of(h, 3, "heading")?
+            .chunks_exact(3)
+            .map(|r| Heading {
+                time: r[0],
+                heading: r[1],
+                sd: r[2],
             })
             .collect(),
         None => Vec::new(),
@@ -477,11 +491,15 @@ fn run_filter<'py>(
         };
         let sink = products.as_mut().map(|p| p as &mut dyn SolutionSink);
         let prog = reporter.as_mut().map(|p| p as &mut dyn Progress);
+        let aiding = Aiding {
+            gnss_vel: &vel,
+            heading: &headings,
+        };
         let result = if smooth {
-            process_smoothed(&layout, &cfg, &samples, &gnss_epochs, &vel, sink, prog)
+            process_smoothed(&layout, &cfg, &samples, &gnss_epochs, aiding, sink, prog)
                 .map(|s| (s.forward, Some(s.reverse), Some(s.smoothed)))
         } else {
-            process_forward_with(&layout, &cfg, &samples, &gnss_epochs, &vel, sink, prog).map(|f| (f, None, None))
+            process_forward_with(&layout, &cfg, &samples, &gnss_epochs, aiding, sink, prog).map(|f| (f, None, None))
         };
         let result = result.and_then(|r| products.as_mut().map_or(Ok(()), |p| p.finish()).map(|_| r));
         if result.is_err() {
@@ -570,6 +588,7 @@ fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, n: usize) -> PyResult<Bo
             MeasurementKind::GnssVelocity => 1.0,
             MeasurementKind::Zupt => 2.0,
             MeasurementKind::Zaru => 3.0,
+            MeasurementKind::Heading => 4.0,
         };
         innov.push(r.time);
         innov.push(kind);

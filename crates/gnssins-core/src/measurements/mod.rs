@@ -8,11 +8,13 @@
 
 pub mod gnss_position;
 pub mod gnss_velocity;
+pub mod heading;
 pub mod zaru;
 pub mod zupt;
 
 pub use gnss_position::GnssPosition;
 pub use gnss_velocity::GnssVelocity;
+pub use heading::Heading;
 
 #[cfg(test)]
 mod tests;

@@ -149,3 +149,18 @@ fn gnss_position_covariance_carries_the_correlations() {
     let err = crate::filter::validate_gnss(&[e]).unwrap_err().to_string();
     assert!(err.contains("not positive definite"), "{err}");
 }
+
+#[test]
+fn heading_h_matches_numerical_derivative() {
+    let s = truth();
+    let e = heading::Heading {
+        time: s.time,
+        heading: 2.4 - std::f64::consts::TAU + 1e-3,
+        sd: 0.002,
+    };
+    let m0 = heading::linearize::<N>(&s, &e);
+    // Wrapped: the measurement one turn away is 1 mrad off, not 2 pi.
+    assert!((m0.z[0] + 1e-3).abs() < 1e-9, "{}", m0.z[0]);
+    let m1 = heading::linearize::<N>(&perturb(&s, &dx()), &e);
+    check(m0.z, m1.z, m0.h, 1e-9);
+}
