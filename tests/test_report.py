@@ -203,3 +203,14 @@ def test_html_escapes_and_embeds(tmp_path):
     assert "a &lt;b&gt; &amp; c" in text and "&lt;i&gt;" in text and "&lt;v&gt;" in text
     assert "data:image/png;base64," in text
     assert (tmp_path / "plots" / "one.png").read_bytes() == png
+
+
+def test_processing_again_into_the_same_folder_replaces_the_plots(processed, tmp_path):
+    out, _ = processed
+    data = out.parent / "data"
+    target = tmp_path / "again"
+    for _ in range(2):
+        r = run("process", str(data / "process.toml"), "--out", str(target), "--quiet")
+        assert r.returncode == 0, r.stderr
+    assert {p.stem for p in (target / "plots").glob("*.png")} >= {"track", "sigma"}
+    assert not list(tmp_path.glob(".again.*"))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gnssins.config import AlignmentSection
 from gnssins.errors import FileFormatError
 from gnssins.io.sbet import (
     ARCMIN,
@@ -79,10 +80,13 @@ def test_process_writes_the_sbet_pair(flight, tmp_path):
 
 def test_a_failed_run_leaves_no_sbet(flight, tmp_path):
     sbet = tmp_path / "t.sbet"
-    # No rest at the end: smoothing "on" refuses, and nothing is left behind.
+    # No rest at the end and a static alignment asked for: smoothing "on" refuses (the
+    # forward pass ran and wrote), and nothing is left behind.
     cut = flight.imu[flight.imu[:, 0] < flight.imu[-1, 0] - 100.0]
+    cfg = config(flight, smooth="on")
+    cfg = cfg.model_copy(update={"alignment": AlignmentSection(mode="static")})
     with pytest.raises(Exception, match="rest"):
-        run(config(flight, smooth="on"), cut, flight.gnss, sbet=sbet, smrmsg=tmp_path / "m")
+        run(cfg, cut, flight.gnss, sbet=sbet, smrmsg=tmp_path / "m")
     assert not sbet.exists() and not (tmp_path / "m").exists()
 
 

@@ -44,6 +44,9 @@ class InputSection(_Section):
     gnss_format: Literal["auto", "rtklib", "kfgins", "text"] = "auto"
     #: Worst RTKLIB quality flag used: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp.
     gnss_max_q: int = Field(6, ge=1, le=6)
+    #: Optional RTKLIB time-tag file of a text IMU whose time column is a tick counter:
+    #: the ticks are mapped to GPS time through it (gnssins.io.timetag).
+    imu_timetag: str | None = None
     #: Optional GNSS velocity file: whitespace-separated t, vn, ve, vd, sd_n, sd_e, sd_d.
     gnss_velocity: str | None = None
     #: Use the velocity columns of the GNSS solution (RTKLIB vn, ve, vu with sigmas).

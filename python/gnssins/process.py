@@ -22,7 +22,13 @@ from gnssins.compare import compare, read_any_trajectory
 from gnssins.config import ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
-from gnssins.io._util import atomic_dir, atomic_file, parse_numeric_rows, read_lines
+from gnssins.io._util import (
+    atomic_dir,
+    atomic_file,
+    parse_numeric_rows,
+    read_laid_out_table,
+    read_lines,
+)
 from gnssins.io.export import write_kml, write_trajectory_ecef_csv, write_trajectory_utm_csv
 from gnssins.io.gnss import (
     GnssPositions,
@@ -501,6 +507,27 @@ def separation_stats(sep: np.ndarray) -> dict[str, dict[str, float]]:
     }
 
 
+def tick_times(
+    imu_path: Path, tag_path: Path, cfg: ProcessConfig, ticks_s: np.ndarray, notes: list[str]
+) -> np.ndarray:
+    """GPS time of IMU samples whose time column is a tick counter (in s after the
+    column's ``time_scale_s``), through the RTKLIB time-tag file (:mod:`gnssins.io.timetag`)."""
+    from gnssins.io.timetag import fit_ticks, read_timetag
+
+    if cfg.input is None or cfg.input.imu_format != "text":
+        raise FileFormatError(tag_path, "imu_timetag: needs imu_format = 'text' (a tick column)")
+    tag = read_timetag(tag_path)
+    t = cfg.imu_text
+    a, lines = read_laid_out_table(imu_path, [t.time_column], t.reader_delimiter(), t.skip_lines)
+    fit = fit_ticks(tag, imu_path, lines, a[:, t.time_column - 1] * t.time_scale_s * 1000.0)
+    crlf = ", CRLF positions" if fit.crlf else ""
+    notes.append(
+        f"{tag_path.name}: IMU ticks to GPS time, clock rate {fit.c1 - 1.0:+.2e}, logging "
+        f"jitter {fit.rms_ms:.1f} ms RMS ({fit.max_ms:.1f} max){crlf}"
+    )
+    return fit(ticks_s * 1000.0)
+
+
 def process_file(
     config_path: str | Path,
     out_dir: str | Path | None = None,
@@ -526,6 +553,8 @@ def process_file(
     t0 = time.perf_counter()
     tell("reading", 0, 1)
     imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout(), notes)
+    if cfg.input.imu_timetag:
+        imu[:, 0] = tick_times(imu_path, base / cfg.input.imu_timetag, cfg, imu[:, 0], notes)
     mount = cfg.imu_mounting
     if not mount.is_identity():
         imu = apply_mounting(imu, mounting_matrix(mount.rpy_deg, mount.misalignment_deg))

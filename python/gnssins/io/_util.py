@@ -45,7 +45,11 @@ def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
         yield tmp
         target.mkdir(parents=True, exist_ok=True)
         for item in tmp.iterdir():
-            os.replace(item, target / item.name)
+            dest = target / item.name
+            if item.is_dir() and dest.is_dir():
+                # A folder of the products (plots/): the new one replaces the old one.
+                shutil.rmtree(dest)
+            os.replace(item, dest)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

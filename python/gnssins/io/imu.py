@@ -195,10 +195,16 @@ def mounting_matrix(
 ) -> np.ndarray:
     """``c_bs``: vehicle body from sensor axes for a sensor mounted at roll, pitch, yaw
     ``rpy_deg`` (ZYX, the sensor's attitude in the body frame) with a further small
-    ``misalignment_deg`` (ZYX, relative to that nominal mounting): ``c_bs = R(rpy) R(mis)``."""
+    ``misalignment_deg`` (ZYX) of the nominally mounted sensor, about the vehicle's axes:
+    ``c_bs = R(mis) R(rpy)``. The order matters for a turned-over sensor: under the
+    180/0/180 mounting of the car recording a yaw misalignment about the sensor's own
+    (upside-down) z axis would be the opposite yaw in the vehicle; the car's data (the
+    IMU's forward and lateral specific force against the GNSS along- and cross-track
+    accelerations) fix the vehicle-axes reading: the other order leaves the IMU 2 x 5.35
+    deg off the track."""
     r = _core.dcm_from_euler(*np.radians(rpy_deg))
     m = _core.dcm_from_euler(*np.radians(misalignment_deg))
-    return r @ m
+    return m @ r
 
 
 def apply_mounting(imu: np.ndarray, c_bs: np.ndarray) -> np.ndarray:
