@@ -104,6 +104,7 @@ gnss_format = "auto"           # auto (RTKLIB .pos by extension or header), rtkl
 gnss_max_q = 6                 # worst RTKLIB Q: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp
 use_gnss_velocity = false      # also use the velocity columns of the GNSS solution
 # gnss_velocity = "vel.txt"    # or a file: t, vn, ve, vd, sd_n, sd_e, sd_d (m/s)
+# imu_timetag = "imu.csv.tag"  # RTKLIB time tag of a text IMU with a tick time column
 # heading = "heading.txt"      # dual-antenna heading: t, heading (deg), sd (deg)
 heading_offset_deg = 0.0       # baseline azimuth minus body heading (deg)
 # reference = "ref.sbet"       # a reference trajectory (CSV, SBET, .nav) to compare with
