@@ -222,6 +222,13 @@ class FilterSection(_Section):
     zupt_interval_s: float = Field(0.2, gt=0)
     zaru: bool = True
     zaru_sd_deg_per_s: float = Field(5.7296e-4, gt=0)  # 1e-5 rad/s
+    #: Non-holonomic constraints of a ground vehicle (no lateral, no vertical body
+    #: velocity) while it moves faster than nhc_min_speed_mps; off by default.
+    nhc: bool = False
+    nhc_lateral_sd_mps: float = Field(0.1, gt=0)
+    nhc_vertical_sd_mps: float = Field(0.1, gt=0)
+    nhc_interval_s: float = Field(0.2, gt=0)
+    nhc_min_speed_mps: float = Field(1.0, ge=0)
     detect_static: bool = True
     static_intervals: list[tuple[float, float]] = Field(default_factory=list)
     #: Reverse pass and smoothing: "auto" smooths when the reverse pass can be aligned
@@ -359,6 +366,14 @@ class ProcessConfig(_Section):
             "zaru": f.zaru,
             "zaru_sd_radps": f.zaru_sd_deg_per_s * DEG,
             "static_intervals": [tuple(w) for w in f.static_intervals],
+            "nhc": [
+                f.nhc_lateral_sd_mps,
+                f.nhc_vertical_sd_mps,
+                f.nhc_interval_s,
+                f.nhc_min_speed_mps,
+            ]
+            if f.nhc
+            else None,
             "detect_static": f.detect_static,
             "detector": [
                 d.window_s,

@@ -43,7 +43,7 @@ from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
 
 #: Codes of the measurement kinds in the core's innovation table.
-MEASUREMENT_KINDS = ("gnss_position", "gnss_velocity", "zupt", "zaru", "heading")
+MEASUREMENT_KINDS = ("gnss_position", "gnss_velocity", "zupt", "zaru", "heading", "nhc")
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ use crate::blocks::ImuCorrection;
 use crate::error_model::{BlockKind, CoreNoise, Nominal, StateLayout, ATT, POS, VEL};
 use crate::imu::ImuSample;
 use crate::kalman::{Kalman, Linearized, UpdateOutcome};
+use crate::measurements::nhc::{self, NhcConfig};
 use crate::measurements::{gnss_position, gnss_velocity, heading, zaru, zupt, GnssPosition, GnssVelocity, Heading};
 use crate::mechanization::{compensate, step_backward, step_forward, Direction, NavState};
 use crate::CoreError;
@@ -56,6 +57,8 @@ pub struct FilterConfig {
     pub zaru_sd_radps: f64,
     /// Static periods (GPS s) in which the zero updates apply.
     pub static_intervals: Vec<(f64, f64)>,
+    /// Non-holonomic constraint updates of a ground vehicle (None: off).
+    pub nhc: Option<NhcConfig>,
     /// Keep every `decimation`-th IMU epoch in the output (and the last).
     pub decimation: usize,
 }
@@ -75,6 +78,7 @@ impl FilterConfig {
             zaru: true,
             zaru_sd_radps: 1e-5,
             static_intervals: Vec::new(),
+            nhc: None,
             decimation: 1,
         }
     }
@@ -110,6 +114,8 @@ pub enum MeasurementKind {
     Zaru,
     /// Dual-antenna heading (the first innovation component; the others zero).
     Heading,
+    /// Non-holonomic constraint (lateral, vertical body velocity; the third zero).
+    Nhc,
 }
 
 /// One measurement epoch as the filter saw it.
@@ -404,6 +410,7 @@ enum Event {
     Position(usize),
     Velocity(usize),
     Heading(usize),
+    Nhc,
     /// Zero updates; `true` for the first of a static period.
     Zero(bool),
 }
@@ -428,6 +435,19 @@ fn schedule(cfg: &FilterConfig, input: &Inputs<'_>, t0: f64, t1: f64) -> Vec<(f6
             ev.push((t, Event::Zero(first)));
             first = false;
             t += cfg.zupt_interval_s;
+        }
+    }
+    if let Some(nhc) = &cfg.nhc {
+        if nhc.interval_s > 0.0 {
+            let still = |t: f64| cfg.static_intervals.iter().any(|&(a, b)| t >= a && t <= b);
+            let mut k = 1.0;
+            while t0 + k * nhc.interval_s <= t1 {
+                let t = t0 + k * nhc.interval_s;
+                if !still(t) {
+                    ev.push((t, Event::Nhc));
+                }
+                k += 1.0;
+            }
         }
     }
     ev.retain(|(t, _)| *t > t0 && *t <= t1);
@@ -587,6 +607,14 @@ impl<const N: usize> Pass<'_, N> {
             Event::Heading(i) => {
                 let m = heading::linearize::<N>(&self.state, &input.heading[i]);
                 self.update(&m, cfg.gate, MeasurementKind::Heading, log);
+            }
+            Event::Nhc => {
+                if let Some(nhc) = &cfg.nhc {
+                    if self.state.v_n.xy().norm() >= nhc.min_speed_mps {
+                        let m = nhc::linearize::<N>(&self.state, nhc);
+                        self.update(&m, cfg.gate, MeasurementKind::Nhc, log);
+                    }
+                }
             }
             Event::Zero(first) => {
                 // Gated like GNSS: a wrongly detected static period cannot stop the solution.
@@ -762,6 +790,11 @@ fn check_config(cfg: &FilterConfig) -> Result<(), CoreError> {
     }
     if cfg.decimation == 0 {
         return bad("decimation", "must be at least 1");
+    }
+    if let Some(n) = &cfg.nhc {
+        if !(n.sd_mps.min() > 0.0 && n.interval_s > 0.0 && n.min_speed_mps >= 0.0) {
+            return bad("nhc", "sd and interval must be positive, the speed not negative");
+        }
     }
     if !(cfg.noise.velocity_random_walk >= 0.0 && cfg.noise.angle_random_walk >= 0.0) {
         return bad("noise", "random walks must not be negative");

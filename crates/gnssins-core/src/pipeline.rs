@@ -637,6 +637,7 @@ fn smoothed<const N: usize>(
         + pf.inside.len()
         + pf.vel.len()
         + pf.heading.len()
+        + pf.fcfg.nhc.map_or(0, |c| (span / c.interval_s) as usize)
         + zero_updates as usize
         + 16;
     let mut store = ForwardStore::<N>::new(n, changes.min(n), pf.fcfg.decimation);

@@ -10,6 +10,7 @@ use gnssins_core::error_model::{CoreNoise, StateLayout};
 use gnssins_core::filter::{Epoch, FilterConfig, MeasurementKind};
 use gnssins_core::filter::{Progress, SolutionSink};
 use gnssins_core::imu::{samples_from_rows, samples_view, IMU_ROW_LEN};
+use gnssins_core::measurements::nhc::NhcConfig;
 use gnssins_core::measurements::{GnssPosition, GnssVelocity, Heading};
 use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
 use gnssins_core::motion::MotionSettings;
@@ -304,6 +305,9 @@ struct FilterArgs {
     zaru: bool,
     zaru_sd_radps: f64,
     static_intervals: Vec<(f64, f64)>,
+    /// Non-holonomic constraints: None, or lateral sd, vertical sd (m/s), interval (s),
+    /// slowest speed (m/s).
+    nhc: Option<[f64; 4]>,
     detect_static: bool,
     detector: [f64; 7],
     alignment: String,
@@ -461,6 +465,11 @@ fn run_filter<'py>(
             zaru: c.zaru,
             zaru_sd_radps: c.zaru_sd_radps,
             static_intervals: c.static_intervals.clone(),
+            nhc: c.nhc.map(|n| NhcConfig {
+                sd_mps: nalgebra::Vector2::new(n[0], n[1]),
+                interval_s: n[2],
+                min_speed_mps: n[3],
+            }),
             decimation: c.decimation,
         },
         detector: c.detect_static.then_some(StaticDetector {
@@ -589,6 +598,7 @@ fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, n: usize) -> PyResult<Bo
             MeasurementKind::Zupt => 2.0,
             MeasurementKind::Zaru => 3.0,
             MeasurementKind::Heading => 4.0,
+            MeasurementKind::Nhc => 5.0,
         };
         innov.push(r.time);
         innov.push(kind);

@@ -9,6 +9,7 @@
 pub mod gnss_position;
 pub mod gnss_velocity;
 pub mod heading;
+pub mod nhc;
 pub mod zaru;
 pub mod zupt;
 

@@ -164,3 +164,16 @@ fn heading_h_matches_numerical_derivative() {
     let m1 = heading::linearize::<N>(&perturb(&s, &dx()), &e);
     check(m0.z, m1.z, m0.h, 1e-9);
 }
+
+#[test]
+fn nhc_h_matches_numerical_derivative() {
+    let s = truth();
+    let cfg = nhc::NhcConfig {
+        sd_mps: nalgebra::Vector2::new(0.1, 0.1),
+        interval_s: 0.2,
+        min_speed_mps: 1.0,
+    };
+    let m0 = nhc::linearize::<N>(&s, &cfg);
+    let m1 = nhc::linearize::<N>(&perturb(&s, &dx()), &cfg);
+    check(m0.z, m1.z, m0.h, 1e-6);
+}

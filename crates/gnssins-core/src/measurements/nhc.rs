@@ -1,0 +1,45 @@
+//! Non-holonomic constraints of a ground vehicle (Groves 2013, Sec. 13.1.2; Shin 2001):
+//! a wheeled vehicle neither slips sideways nor leaves the road, so the body-frame velocity
+//! has no lateral and no vertical component, `[v_b,y, v_b,z] = 0`, with `v_b = c_bn v_n`.
+//!
+//! With `c_est = (I - [eps x]) c_true` the predicted `v_b = c_bn (I + [eps x]) (v_n + dv)`,
+//! so `H_v = c_bn`, `H_eps = -c_bn [v_n x]`, rows y and z. The constraint holds at the
+//! axles; an IMU elsewhere sees `omega x l` in turns as well, which the standard deviation
+//! (`[filter] nhc_sd_mps`) has to cover.
+
+use crate::attitude::{dcm_from_quat, skew};
+use crate::error_model::{ATT, VEL};
+use crate::kalman::Linearized;
+use crate::mechanization::NavState;
+use nalgebra::{Matrix2, SMatrix, Vector2};
+
+/// Settings of the constraint updates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NhcConfig {
+    /// Standard deviation of the lateral and the vertical body velocity (m/s).
+    pub sd_mps: Vector2<f64>,
+    /// Interval between updates (s).
+    pub interval_s: f64,
+    /// Applied only at this horizontal speed or faster (m/s): at a stop the zero-velocity
+    /// updates take over, and slow manoeuvres are not constrained.
+    pub min_speed_mps: f64,
+}
+
+/// Linearized constraint at `state`.
+pub fn linearize<const N: usize>(state: &NavState, cfg: &NhcConfig) -> Linearized<2, N> {
+    let c_bn = dcm_from_quat(&state.q_nb).transpose();
+    let v_b = c_bn * state.v_n;
+    let h_eps = -(c_bn * skew(&state.v_n));
+    let mut h = SMatrix::<f64, 2, N>::zeros();
+    for (r, row) in [1usize, 2].into_iter().enumerate() {
+        for c in 0..3 {
+            h[(r, VEL + c)] = c_bn[(row, c)];
+            h[(r, ATT + c)] = h_eps[(row, c)];
+        }
+    }
+    Linearized {
+        z: Vector2::new(v_b.y, v_b.z),
+        h,
+        r: Matrix2::from_diagonal(&cfg.sd_mps.component_mul(&cfg.sd_mps)),
+    }
+}
