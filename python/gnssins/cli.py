@@ -473,6 +473,16 @@ def _summary_table(s: dict[str, Any], result: Any, files: list[Any]) -> Any:
             f"horizontal {sep['horizontal_m']['rms']:.4f} m, down {sep['down_m']['rms']:.4f} m, "
             f"heading {sep['heading_mgon']['rms']:.2f} mgon (forward - reverse)",
         )
+    w = s.get("withheld_gnss", {})
+    if w:
+        t.add_row(
+            "withheld GNSS",
+            ", ".join(
+                f"{name}: RMS {w[name]['rms_m']:.3f} m, max {w[name]['max_m']:.3f} m"
+                for name in ("forward", "final")
+                if name in w
+            ),
+        )
     t.add_row("filter time", f"{result.seconds:.2f} s")
     for note in result.input_notes:
         t.add_row("note", note)

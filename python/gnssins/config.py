@@ -56,6 +56,14 @@ class InputSection(_Section):
     heading: str | None = None
     #: Azimuth of the antenna baseline minus the body heading (deg).
     heading_offset_deg: float = 0.0
+    #: Simulated GNSS outages: epochs in these windows (s from the first GNSS epoch) are
+    #: withheld from the filter and score the solution (gnssins.withhold) ...
+    withhold_gnss_windows_s: list[tuple[float, float]] = Field(default_factory=list)
+    #: ... or windows of withhold_gnss_duration_s every withhold_gnss_every_s (0: off),
+    #: the first withhold_gnss_offset_s after the first epoch.
+    withhold_gnss_every_s: float = Field(0.0, ge=0)
+    withhold_gnss_duration_s: float = Field(15.0, gt=0)
+    withhold_gnss_offset_s: float = Field(45.0, ge=0)
     #: Optional reference trajectory (CSV, SBET or KF-GINS .nav) compared with the final
     #: solution in comparison.json and the report.
     reference: str | None = None

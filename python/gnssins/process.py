@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from gnssins import _core, report
+from gnssins import _core, report, withhold
 from gnssins.compare import compare, read_any_trajectory
 from gnssins.config import ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
@@ -100,6 +100,8 @@ class ProcessResult:
     decimation: int
     #: What the readers repaired (bridged IMU gaps, ...), one line each.
     input_notes: tuple[str, ...] = ()
+    #: Scores against withheld GNSS epochs (:func:`gnssins.withhold.summary`), when any.
+    withheld: dict[str, Any] | None = None
 
     def rejections(self) -> np.ndarray:
         """Rows of ``innovations`` that the gate rejected."""
@@ -390,6 +392,8 @@ def summary(result: ProcessResult) -> dict[str, Any]:
             if int(r[1]) in (0, 1)
         ],
     }
+    if result.withheld:
+        out["withheld_gnss"] = result.withheld
     sep = result.separation()
     if sep is not None:
         out["separation"] = separation_stats(sep)
@@ -507,6 +511,19 @@ def separation_stats(sep: np.ndarray) -> dict[str, dict[str, float]]:
     }
 
 
+def withhold_windows(cfg: ProcessConfig, g: GnssPositions) -> list[tuple[float, float]]:
+    """The GNSS windows to withhold (GPS s), from ``[input] withhold_gnss_*``."""
+    assert cfg.input is not None
+    i = cfg.input
+    t0, t1 = float(g.time_s[0]), float(g.time_s[-1])
+    out = [(t0 + a, t0 + b) for a, b in i.withhold_gnss_windows_s]
+    if i.withhold_gnss_every_s > 0:
+        out += withhold.repeating_windows(
+            t0, t1, i.withhold_gnss_every_s, i.withhold_gnss_duration_s, i.withhold_gnss_offset_s
+        )
+    return sorted(out)
+
+
 def tick_times(
     imu_path: Path, tag_path: Path, cfg: ProcessConfig, ticks_s: np.ndarray, notes: list[str]
 ) -> np.ndarray:
@@ -565,6 +582,10 @@ def process_file(
         cfg.input.gnss_max_q,
         gnss_path,
     )
+    windows = withhold_windows(cfg, gnss)
+    withheld = None
+    if windows:
+        gnss, withheld = withhold.split(gnss, windows)
     vel = read_gnss_velocity(base / cfg.input.gnss_velocity) if cfg.input.gnss_velocity else None
     if vel is None and cfg.input.use_gnss_velocity:
         vel = gnss_velocity_from(gnss)
@@ -594,7 +615,16 @@ def process_file(
             heading=heading,
             **binary,
         )
-        result = dataclasses.replace(result, input_notes=tuple(notes))
+        scores = None
+        if withheld is not None:
+            lever = cfg.lever_arm.antenna_m
+            scores = withhold.summary(
+                {
+                    "forward": withhold.score(result.forward, withheld, windows, lever),
+                    "final": withhold.score(result.trajectory, withheld, windows, lever),
+                }
+            )
+        result = dataclasses.replace(result, input_notes=tuple(notes), withheld=scores)
         timings["filter (forward, reverse, smoothing)"] = result.seconds
         tell("writing", 0, 1)
         t0 = time.perf_counter()
@@ -624,6 +654,8 @@ def process_file(
             )
             if comparison is not None:
                 page.tables.append(report.comparison_table(comparison.report(), ref_name))
+            if result.withheld:
+                page.tables.append(report.withheld_table(result.withheld))
             page.tables.append(report.timing_table(timings))
             report.write_report(tmp, page)
         tell("writing", 1, 1)

@@ -475,6 +475,32 @@ def comparison_table(stats: dict[str, dict[str, dict[str, float]]], reference_na
     return Table(f"Deviation from {reference_name} (RMS / max)", cols, rows)
 
 
+def withheld_table(w: dict[str, Any]) -> Table:
+    """Deviation from the withheld GNSS epochs per window: forward and final solution."""
+    fwd = {x["start_s"]: x for x in w.get("forward", {}).get("windows", [])}
+    fin = {x["start_s"]: x for x in w.get("final", {}).get("windows", [])}
+    rows = []
+    for a in sorted(set(fwd) | set(fin)):
+        f, s = fwd.get(a), fin.get(a)
+        any_ = f or s
+        assert any_ is not None
+        rows.append(
+            [
+                f"{any_['start_s']:.1f}-{any_['end_s']:.1f}",
+                str(any_["epochs"]),
+                f"{f['rms_m']:.3f} / {f['max_m']:.3f}" if f else "-",
+                f"{s['rms_m']:.3f} / {s['max_m']:.3f}" if s else "-",
+            ]
+        )
+    for name in ("forward", "final"):
+        if name in w:
+            rows.append(
+                [f"all ({name})", "", f"RMS {w[name]['rms_m']:.3f}", f"max {w[name]['max_m']:.3f}"]
+            )
+    cols = ("window (GPS s)", "epochs", "forward RMS / max (m)", "final RMS / max (m)")
+    return Table("Withheld GNSS epochs (simulated outages), horizontal", cols, rows)
+
+
 def timing_table(timings: dict[str, float]) -> Table:
     """Wall-clock seconds per stage."""
     rows = [[k, f"{v:.2f}"] for k, v in timings.items()]

@@ -108,6 +108,11 @@ use_gnss_velocity = false      # also use the velocity columns of the GNSS solut
 # heading = "heading.txt"      # dual-antenna heading: t, heading (deg), sd (deg)
 heading_offset_deg = 0.0       # baseline azimuth minus body heading (deg)
 # reference = "ref.sbet"       # a reference trajectory (CSV, SBET, .nav) to compare with
+# Simulated outages: GNSS withheld in windows (s from the first epoch) score the solution
+withhold_gnss_windows_s = []   # e.g. [[300.0, 330.0]]
+withhold_gnss_every_s = 0.0    # or every this many seconds (0: off) ...
+withhold_gnss_duration_s = 15.0  # ... for this long ...
+withhold_gnss_offset_s = 45.0  # ... the first this long after the first epoch
 
 [imu_text]                     # layout of a generic IMU text file (imu_format = "text")
 delimiter = {_s(t.delimiter)}                # one character, or "whitespace"

@@ -1,0 +1,138 @@
+"""Simulated GNSS outages on real data: epochs in given windows are withheld from the
+filter and score the solution afterwards.
+
+A recording with RTK GNSS has no truth, but the fixed positions the filter did not see
+are one: within each window the solution's antenna position (the IMU position moved
+through the lever arm with the solution's attitude) is interpolated to the withheld
+epochs and compared horizontally. Windows are ``[input] withhold_gnss_windows_s``
+(seconds from the first GNSS epoch) or repeat every ``withhold_gnss_every_s`` for
+``withhold_gnss_duration_s`` (e.g. 15 s every 60 s), starting ``withhold_gnss_offset_s``
+after the first epoch. Only epochs with Q = 1 (fixed) score when the solution has Q flags.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gnssins import _core
+from gnssins.io.gnss import GnssPositions
+from gnssins.io.trajectory import Trajectory
+
+
+def repeating_windows(
+    t_first: float, t_last: float, every_s: float, duration_s: float, offset_s: float
+) -> list[tuple[float, float]]:
+    """``[a, a + duration)`` for ``a = t_first + offset + k every`` up to ``t_last``."""
+    out = []
+    a = t_first + offset_s
+    while a < t_last:
+        out.append((a, min(a + duration_s, t_last)))
+        a += every_s
+    return out
+
+
+def split(
+    g: GnssPositions, windows: list[tuple[float, float]]
+) -> tuple[GnssPositions, GnssPositions]:
+    """The epochs the filter gets, and the withheld ones (inside a window)."""
+    inside = np.zeros(len(g.time_s), bool)
+    for a, b in windows:
+        inside |= (g.time_s >= a) & (g.time_s < b)
+    return g.subset(~inside), g.subset(inside)
+
+
+def antenna_north_east(
+    traj: Trajectory, lever_arm_b: tuple[float, float, float], times: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The solution's antenna latitude, longitude (rad) and height at ``times``: the IMU
+    position and attitude interpolated linearly (heading unwrapped), the lever arm turned
+    into north/east/down and added with the local radii."""
+    st = traj.state
+    t = st[:, 0]
+
+    def at(j: int, unwrap: bool = False) -> np.ndarray:
+        y = np.unwrap(st[:, j]) if unwrap else st[:, j]
+        return np.interp(times, t, y)
+
+    lat, lon, h = at(1), at(2, True), at(3)
+    roll, pitch, head = at(7), at(8), at(9, True)
+    lever = np.asarray(lever_arm_b, float)
+    off = np.array(
+        [
+            np.asarray(_core.dcm_from_euler(r, p, y)) @ lever
+            for r, p, y in zip(roll, pitch, head, strict=True)
+        ]
+    ).reshape(-1, 3)
+    m, n = _core.radii(lat)
+    return (
+        lat + off[:, 0] / (m + h),
+        lon + off[:, 1] / ((n + h) * np.cos(lat)),
+        h - off[:, 2],
+    )
+
+
+@dataclass(frozen=True)
+class WindowScore:
+    """Horizontal deviation of a solution from the withheld epochs of one window."""
+
+    start_s: float
+    end_s: float
+    epochs: int
+    rms_m: float
+    max_m: float
+
+
+def score(
+    traj: Trajectory,
+    withheld: GnssPositions,
+    windows: list[tuple[float, float]],
+    lever_arm_b: tuple[float, float, float],
+) -> list[WindowScore]:
+    """Per window with scoring epochs (fixed, inside the solution's span)."""
+    good = np.ones(len(withheld.time_s), bool)
+    if withheld.quality is not None:
+        good &= withheld.quality == 1
+    t = withheld.time_s
+    good &= (t >= traj.state[0, 0]) & (t <= traj.state[-1, 0])
+    out = []
+    for a, b in windows:
+        m = good & (t >= a) & (t < b)
+        if not np.any(m):
+            continue
+        lat, lon, h = antenna_north_east(traj, lever_arm_b, t[m])
+        mm, nn = _core.radii(lat)
+        dn = (lat - withheld.lat_rad[m]) * (mm + h)
+        de = (lon - withheld.lon_rad[m]) * (nn + h) * np.cos(lat)
+        d = np.hypot(dn, de)
+        out.append(
+            WindowScore(
+                start_s=a,
+                end_s=b,
+                epochs=int(m.sum()),
+                rms_m=float(np.sqrt(np.mean(d**2))),
+                max_m=float(d.max()),
+            )
+        )
+    return out
+
+
+def summary(scores: dict[str, list[WindowScore]]) -> dict[str, object]:
+    """Per solution: the windows, and over all of them the RMS and the largest maximum."""
+    out: dict[str, object] = {}
+    for name, s in scores.items():
+        if not s:
+            continue
+        n = np.array([w.epochs for w in s])
+        rms = np.array([w.rms_m for w in s])
+        out[name] = {
+            "windows": [w.__dict__ for w in s],
+            "rms_m": float(np.sqrt(np.sum(n * rms**2) / n.sum())),
+            "max_m": float(max(w.max_m for w in s)),
+            "worst_window_rms_m": float(rms.max()),
+        }
+    return out
+
+
+__all__ = ["WindowScore", "antenna_north_east", "repeating_windows", "score", "split", "summary"]

@@ -1,0 +1,87 @@
+"""Withheld GNSS epochs: the windows, the split, and the score — which, for the exact
+truth against noise-free antenna positions, is zero to the interpolation error (the lever
+arm is turned with the attitude); through `gnssins process` the windows really are
+withheld and the summary scores forward and final solutions."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gnssins.io.trajectory import Trajectory
+from gnssins.sim import SimConfig, simulate, write_simulation
+from gnssins.withhold import repeating_windows, score, split, summary
+
+
+def test_repeating_windows():
+    w = repeating_windows(100.0, 300.0, 60.0, 15.0, 45.0)
+    assert w == [(145.0, 160.0), (205.0, 220.0), (265.0, 280.0)]
+    assert repeating_windows(0.0, 50.0, 60.0, 15.0, 45.0) == [(45.0, 50.0)]
+
+
+def test_truth_scores_zero_against_exact_antenna_positions():
+    sim = simulate(
+        SimConfig(
+            duration_s=900.0,
+            rest_s=100.0,
+            imu_rate_hz=100.0,
+            seed=2,
+            gnss_sigma_horizontal_m=1e-6,
+            gnss_sigma_vertical_m=1e-6,
+            sensor_errors=False,
+        )
+    )
+    t0 = float(sim.gnss.time_s[0])
+    windows = repeating_windows(t0, float(sim.gnss.time_s[-1]), 60.0, 15.0, 45.0)
+    kept, withheld = split(sim.gnss, windows)
+    assert len(kept) + len(withheld) == len(sim.gnss)
+    assert len(withheld.time_s) == pytest.approx(len(sim.gnss.time_s) * 15 / 60, rel=0.03)
+    s = score(Trajectory(state=sim.truth.state), withheld, windows, sim.config.lever_arm_m)
+    assert len(s) == len(windows)
+    worst = max(w.max_m for w in s)
+    print(f"truth vs exact antenna positions: max {worst:.2e} m")
+    assert worst < 1e-3
+    # Without the lever arm the 1.2 m antenna height above the IMU would show in turns.
+    no_lever = score(Trajectory(state=sim.truth.state), withheld, windows, (0.0, 0.0, 0.0))
+    assert max(w.max_m for w in no_lever) > 0.05
+    out = summary({"final": s})
+    assert out["final"]["max_m"] == worst and len(out["final"]["windows"]) == len(windows)
+
+
+def test_process_withholds_and_scores(tmp_path):
+    d = tmp_path / "data"
+    sim = simulate(SimConfig(duration_s=900.0, rest_s=100.0, imu_rate_hz=100.0, seed=3))
+    write_simulation(sim, d, imu_format="npz", truth_rate_hz=1.0)
+    cfg = d / "process.toml"
+    text = cfg.read_text()
+    assert "withhold_gnss_every_s = 0.0" in text
+    cfg.write_text(text.replace("withhold_gnss_every_s = 0.0", "withhold_gnss_every_s = 60.0"))
+    r = subprocess.run(
+        [sys.executable, "-m", "gnssins", "process", str(cfg), "--out", str(tmp_path / "o"), "-q"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    w = s["withheld_gnss"]
+    n_all = len(sim.gnss.time_s)
+    used = (
+        s["measurements"]["gnss_position"]["used"] + s["measurements"]["gnss_position"]["rejected"]
+    )
+    assert used == pytest.approx(n_all * 45 / 60, rel=0.03)
+    print(
+        "forward",
+        w["forward"]["rms_m"],
+        w["forward"]["max_m"],
+        "final",
+        w["final"]["rms_m"],
+        w["final"]["max_m"],
+    )
+    # Navigation grade: 15 s without GNSS costs centimetres forward, less smoothed.
+    assert w["final"]["max_m"] < w["forward"]["max_m"] < 0.2
+    assert np.isfinite(w["final"]["rms_m"])
+    assert "Withheld GNSS epochs" in (tmp_path / "o" / "report.html").read_text()
