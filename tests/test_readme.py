@@ -24,7 +24,12 @@ def test_readme_cli_examples_run(tmp_path):
         if line.startswith("gnssins ")
     ]
     assert len(commands) >= 3
+    # The examples/ configurations read the shared real recordings beside the repository.
+    (tmp_path / "examples").symlink_to(README.parent / "examples")
+    shared = README.parent.parent / "shared" / "data" / "real"
     for c in commands:
+        if "examples/" in c and not shared.is_dir():
+            continue
         args = shlex.split(c)[1:]
         r = subprocess.run(
             [sys.executable, "-m", "gnssins", *args], cwd=tmp_path, capture_output=True, text=True
