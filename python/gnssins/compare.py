@@ -46,12 +46,17 @@ STATIC_MIN_S = 5.0
 
 
 def read_any_trajectory(path: str | os.PathLike[str]) -> Trajectory:
-    """A trajectory CSV, an SBET or a KF-GINS ``.nav`` file, recognised by content."""
+    """A trajectory CSV, an SBET, a KF-GINS ``.nav`` file or the onboard EKF solution of
+    a UMN flight-data MATLAB file, recognised by content."""
     p = Path(path)
     if not p.is_file():
         raise FileFormatError(p, "no such file")
     with open(p, "rb") as f:
         head = f.read(4096)
+    if head.startswith(b"MATLAB"):
+        from gnssins.io.umn import read_umn_mat
+
+        return read_umn_mat(p).ekf
     if p.suffix.lower() == ".sbet" or (b"\0" in head and p.suffix.lower() != ".nav"):
         return read_sbet(p)
     first = head.split(b"\n", 1)[0].decode("utf-8", "replace")

@@ -39,9 +39,12 @@ class InputSection(_Section):
     imu: str
     gnss: str
     #: auto: binary by content, else KF-GINS text; text: generic, laid out as [imu_text].
-    imu_format: Literal["auto", "npz", "kfgins", "text"] = "auto"
+    #: umn_mat: a UMN UAV flight-data MATLAB file (gnssins.io.umn).
+    imu_format: Literal["auto", "npz", "kfgins", "text", "umn_mat"] = "auto"
     #: text: generic, laid out as [gnss_text].
-    gnss_format: Literal["auto", "rtklib", "kfgins", "text"] = "auto"
+    gnss_format: Literal["auto", "rtklib", "kfgins", "text", "umn_mat"] = "auto"
+    #: Sigma north, east, up (m) of GNSS fixes from a format without sigmas (umn_mat).
+    gnss_sd_neu_m: tuple[float, float, float] = (2.5, 2.5, 5.0)
     #: Worst RTKLIB quality flag used: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp.
     gnss_max_q: int = Field(6, ge=1, le=6)
     #: Optional RTKLIB time-tag file of a text IMU whose time column is a tick counter:

@@ -569,7 +569,22 @@ def process_file(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     tell("reading", 0, 1)
-    imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout(), notes)
+    flight = None
+    if "umn_mat" in (cfg.input.imu_format, cfg.input.gnss_format):
+        from gnssins.io.umn import read_umn_mat
+
+        src = imu_path if cfg.input.imu_format == "umn_mat" else gnss_path
+        flight = read_umn_mat(src, cfg.input.gnss_sd_neu_m)
+        notes.append(
+            f"{src.name}: flight-computer clock to GPS time over {len(flight.gnss.time_s)} "
+            f"fixes, rate {flight.clock[1] - 1.0:+.2e}, residual {flight.clock_rms_s * 1000:.0f} "
+            f"ms RMS ({flight.clock_max_s * 1000:.0f} max)"
+        )
+    if cfg.input.imu_format == "umn_mat":
+        assert flight is not None
+        imu = flight.imu.copy()
+    else:
+        imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout(), notes)
     if cfg.input.imu_timetag:
         imu[:, 0] = tick_times(imu_path, base / cfg.input.imu_timetag, cfg, imu[:, 0], notes)
     mount = cfg.imu_mounting
@@ -577,11 +592,15 @@ def process_file(
         imu = apply_mounting(imu, mounting_matrix(mount.rpy_deg, mount.misalignment_deg))
     if mount.time_offset_s:
         imu[:, 0] += mount.time_offset_s
-    gnss = select_quality(
-        read_gnss(gnss_path, cfg.input.gnss_format, cfg.gnss_text.layout()),
-        cfg.input.gnss_max_q,
-        gnss_path,
-    )
+    if cfg.input.gnss_format == "umn_mat":
+        assert flight is not None
+        gnss = flight.gnss
+    else:
+        gnss = select_quality(
+            read_gnss(gnss_path, cfg.input.gnss_format, cfg.gnss_text.layout()),
+            cfg.input.gnss_max_q,
+            gnss_path,
+        )
     windows = withhold_windows(cfg, gnss)
     withheld = None
     if windows:

@@ -1,4 +1,4 @@
-"""The car recording end to end (../shared/data/real/rtklibexplorer-drive0708, skipped
+"""The real recordings end to end (../shared/data/real; the car drive and the UAV flight, skipped
 where the shared data is not present): examples/car-drive0708/*.toml run as they are,
 against bounds measured on 2026-12-13 (regression guards, not the issue's goals: the
 forward outage goal of 2 m is not met yet)."""
@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,3 +57,44 @@ def test_car_drive_with_simulated_outages(tmp_path):
     assert len(w["final"]["windows"]) >= 8
     assert w["final"]["max_m"] <= 0.6 and w["final"]["rms_m"] <= 0.25
     assert w["forward"]["max_m"] <= 8.0
+
+
+UAV = ROOT.parent / "shared" / "data" / "real" / "umn-thor-flight75" / "thor_flight75.mat"
+
+
+@pytest.mark.skipif(not UAV.is_file(), reason="shared real data not present")
+def test_uav_file_is_read_and_its_clock_fitted():
+    from gnssins.io.umn import read_umn_mat
+
+    f = read_umn_mat(UAV)
+    # 50 Hz IMU over 696 s, a fix about every second, the EKF from its first valid row.
+    assert f.imu.shape == (34811, 7) and len(f.gnss.time_s) == 674
+    assert np.median(np.diff(f.imu[:, 0])) == pytest.approx(0.02, rel=1e-3)
+    assert abs(f.clock[1] - 1.0) < 1e-3 and f.clock_rms_s < 0.05
+    assert len(f.ekf) > 33000 and np.all(np.diff(f.ekf.time) > 0)
+
+
+@pytest.mark.skipif(not UAV.is_file(), reason="shared real data not present")
+def test_uav_flight_runs_and_its_attitude_agrees_with_the_onboard_ekf(tmp_path):
+    text = (ROOT / "examples" / "uav-thor75" / "process.toml").read_text(encoding="utf-8")
+    cfg = tmp_path / "uav.toml"
+    cfg.write_text(
+        text.replace(
+            "../../../shared/data/real/umn-thor-flight75/thor_flight75.mat", UAV.as_posix()
+        )
+    )
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [sys.executable, "-m", "gnssins", "process", str(cfg), "--out", str(out), "-q"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    c = json.loads((out / "comparison.json").read_text())["all"]
+    g = s["measurements"]["gnss_position"]
+    print(g, {k: round(v["rms"], 2) for k, v in c.items()})
+    assert s["alignment"]["method"] == "in_motion" and g["rejected"] <= 40
+    # Degree-level agreement in roll and pitch (mgon: 1 deg = 1111 mgon).
+    assert c["roll_mgon"]["rms"] <= 1111.0 and c["pitch_mgon"]["rms"] <= 1111.0
+    assert c["north_m"]["rms"] <= 4.0 and c["east_m"]["rms"] <= 4.0
