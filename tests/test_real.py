@@ -1,7 +1,7 @@
-"""The real recordings end to end (../shared/data/real; the car drive and the UAV flight, skipped
-where the shared data is not present): examples/car-drive0708/*.toml run as they are,
-against bounds measured on 2026-12-13 (regression guards, not the issue's goals: the
-forward outage goal of 2 m is not met yet)."""
+"""The real recordings end to end (../shared/data/real: the car drive and the UAV
+flight; skipped where the shared data is not present): the examples/ configurations run
+as they are, against bounds measured on 2026-12-13 (regression guards, not the issue's
+goals: the car's forward outage goal of 2 m and the UAV heading are not met yet)."""
 
 from __future__ import annotations
 

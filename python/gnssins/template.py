@@ -102,6 +102,7 @@ gnss = {_s(gnss)}
 imu_format = "auto"            # auto (binary .npz by content, else KF-GINS text), npz, kfgins, text
 gnss_format = "auto"           # auto (RTKLIB .pos by extension or header), rtklib, kfgins, text
 gnss_max_q = 6                 # worst RTKLIB Q: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp
+gnss_sd_neu_m = [2.5, 2.5, 5.0]  # GNSS sigma of formats without sigmas (umn_mat)
 use_gnss_velocity = false      # also use the velocity columns of the GNSS solution
 # gnss_velocity = "vel.txt"    # or a file: t, vn, ve, vd, sd_n, sd_e, sd_d (m/s)
 # imu_timetag = "imu.csv.tag"  # RTKLIB time tag of a text IMU with a tick time column
