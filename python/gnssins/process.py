@@ -57,7 +57,7 @@ class Alignment:
     aligned_time: float | None
     aligned_euler: np.ndarray | None
     aligned_sd: np.ndarray | None
-    #: "static", "in_motion" or "given".
+    #: "static", "in_motion", "dual_antenna" or "given".
     method: str = "static"
     #: In motion: the GNSS window used, the speed there, and the attitude with its sigma
     #: at the window's middle (before the filter).

@@ -369,6 +369,8 @@ fn prepare(
         }
     };
 
+    // Detector window length: the starting rest may begin this far into the record.
+    let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
     // Auto: static when the gyros can gyrocompass well enough in a starting rest.
     let attitude = match cfg.attitude {
         AttitudeInit::Auto {
@@ -376,7 +378,6 @@ fn prepare(
             motion,
             max_gyrocompass_sd,
         } => {
-            let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
             let good = start_rest(window)
                 .filter(|(a, b)| b - a >= MIN_ALIGNMENT_S)
                 .and_then(|r| coarse_align(imu, r, first.lat, &sensor).ok())
@@ -390,7 +391,6 @@ fn prepare(
         other => other,
     };
     // A dual-antenna heading inside the starting rest aligns the heading at once.
-    let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
     let dual_antenna = start_rest(window).and_then(|(a, b)| {
         let inside_rest = |h: &&Heading| h.time >= a && h.time <= b;
         let h = if backward {
@@ -426,7 +426,6 @@ fn prepare(
             let m = motion_alignment(imu, &inside, &sensor, &settings, backward)?;
             let target = if backward { imu.len() - 1 } else { 0 };
             let (mut euler, mut sd) = carry_attitude(imu, &m.euler, &m.sd_euler, m.time(), target, first.lat, &sensor);
-            let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
             let rest = start_rest(window);
             let mut levelled = None;
             if let Some(r) = rest {
@@ -446,7 +445,6 @@ fn prepare(
             (euler, sd, levelled, rest.is_some())
         }
         AttitudeInit::Static(sensor) => {
-            let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
             let (a, b) = start_rest(window).ok_or_else(|| CoreError::InvalidParameter {
                 name: "alignment",
                 reason: format!(
@@ -564,7 +562,6 @@ fn prepare(
     };
     let mut fcfg = cfg.filter.clone();
     fcfg.static_intervals = intervals.clone();
-    let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
     let method = match attitude {
         AttitudeInit::Static(_) => AlignmentMethod::Static,
         AttitudeInit::InMotion(..) if dual_antenna.is_some() => AlignmentMethod::DualAntenna,
