@@ -240,6 +240,9 @@ class FilterSection(_Section):
     nhc_vertical_sd_mps: float = Field(0.1, gt=0)
     nhc_interval_s: float = Field(0.2, gt=0)
     nhc_min_speed_mps: float = Field(1.0, ge=0)
+    #: From the IMU to the point without sideways and vertical velocity (the middle of the
+    #: rear axle), body frame forward, right, down (m).
+    nhc_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     detect_static: bool = True
     static_intervals: list[tuple[float, float]] = Field(default_factory=list)
     #: Reverse pass and smoothing: "auto" smooths when the reverse pass can be aligned
@@ -382,6 +385,7 @@ class ProcessConfig(_Section):
                 f.nhc_vertical_sd_mps,
                 f.nhc_interval_s,
                 f.nhc_min_speed_mps,
+                *f.nhc_point_m,
             ]
             if f.nhc
             else None,

@@ -173,6 +173,7 @@ nhc_lateral_sd_mps = {_f(f.nhc_lateral_sd_mps)}
 nhc_vertical_sd_mps = {_f(f.nhc_vertical_sd_mps)}
 nhc_interval_s = {_f(f.nhc_interval_s)}
 nhc_min_speed_mps = {_f(f.nhc_min_speed_mps)}        # only while faster
+nhc_point_m = {list(f.nhc_point_m)}       # IMU to the rear axle's middle (forward, right, down)
 detect_static = {str(f.detect_static).lower()}           # find rest periods from the IMU and GNSS
 static_intervals = []          # [[start, end], ...] GPS s, in addition
 smooth = {_s(f.smooth)}                # auto, on, off: reverse pass and smoothing

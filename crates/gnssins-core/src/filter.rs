@@ -611,7 +611,8 @@ impl<const N: usize> Pass<'_, N> {
             Event::Nhc => {
                 if let Some(nhc) = &cfg.nhc {
                     if self.state.v_n.xy().norm() >= nhc.min_speed_mps {
-                        let m = nhc::linearize::<N>(&self.state, nhc);
+                        let rate = self.corr.apply(raw, dt).dtheta_b / dt;
+                        let m = nhc::linearize::<N>(&self.state, &rate, nhc);
                         self.update(&m, cfg.gate, MeasurementKind::Nhc, log);
                     }
                 }

@@ -306,8 +306,8 @@ struct FilterArgs {
     zaru_sd_radps: f64,
     static_intervals: Vec<(f64, f64)>,
     /// Non-holonomic constraints: None, or lateral sd, vertical sd (m/s), interval (s),
-    /// slowest speed (m/s).
-    nhc: Option<[f64; 4]>,
+    /// slowest speed (m/s), the constrained point from the IMU x, y, z (m).
+    nhc: Option<[f64; 7]>,
     detect_static: bool,
     detector: [f64; 7],
     alignment: String,
@@ -469,6 +469,7 @@ fn run_filter<'py>(
                 sd_mps: nalgebra::Vector2::new(n[0], n[1]),
                 interval_s: n[2],
                 min_speed_mps: n[3],
+                point_b: Vector3::new(n[4], n[5], n[6]),
             }),
             decimation: c.decimation,
         },

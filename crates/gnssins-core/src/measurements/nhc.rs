@@ -4,14 +4,15 @@
 //!
 //! With `c_est = (I - [eps x]) c_true` the predicted `v_b = c_bn (I + [eps x]) (v_n + dv)`,
 //! so `H_v = c_bn`, `H_eps = -c_bn [v_n x]`, rows y and z. The constraint holds at the
-//! axles; an IMU elsewhere sees `omega x l` in turns as well, which the standard deviation
-//! (`[filter] nhc_sd_mps`) has to cover.
+//! rear axle, not at an IMU elsewhere: with `point_b` from the IMU to the constrained point
+//! (body frame) the constrained velocity is `c_bn v_n + omega_ib_b x point_b` (the earth
+//! rate part of `omega` neglected; its sensitivity to the gyro drift is left out of `H`).
 
 use crate::attitude::{dcm_from_quat, skew};
 use crate::error_model::{ATT, VEL};
 use crate::kalman::Linearized;
 use crate::mechanization::NavState;
-use nalgebra::{Matrix2, SMatrix, Vector2};
+use nalgebra::{Matrix2, SMatrix, Vector2, Vector3};
 
 /// Settings of the constraint updates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,12 +24,16 @@ pub struct NhcConfig {
     /// Applied only at this horizontal speed or faster (m/s): at a stop the zero-velocity
     /// updates take over, and slow manoeuvres are not constrained.
     pub min_speed_mps: f64,
+    /// From the IMU to the point without lateral and vertical velocity (the middle of the
+    /// rear axle), body frame (m).
+    pub point_b: Vector3<f64>,
 }
 
-/// Linearized constraint at `state`.
-pub fn linearize<const N: usize>(state: &NavState, cfg: &NhcConfig) -> Linearized<2, N> {
+/// Linearized constraint at `state`; `omega_ib_b` is the current compensated angular
+/// rate (rad/s).
+pub fn linearize<const N: usize>(state: &NavState, omega_ib_b: &Vector3<f64>, cfg: &NhcConfig) -> Linearized<2, N> {
     let c_bn = dcm_from_quat(&state.q_nb).transpose();
-    let v_b = c_bn * state.v_n;
+    let v_b = c_bn * state.v_n + omega_ib_b.cross(&cfg.point_b);
     let h_eps = -(c_bn * skew(&state.v_n));
     let mut h = SMatrix::<f64, 2, N>::zeros();
     for (r, row) in [1usize, 2].into_iter().enumerate() {

@@ -172,8 +172,21 @@ fn nhc_h_matches_numerical_derivative() {
         sd_mps: nalgebra::Vector2::new(0.1, 0.1),
         interval_s: 0.2,
         min_speed_mps: 1.0,
+        point_b: Vector3::new(-1.2, 0.1, 0.4),
     };
-    let m0 = nhc::linearize::<N>(&s, &cfg);
-    let m1 = nhc::linearize::<N>(&perturb(&s, &dx()), &cfg);
+    let w = Vector3::new(0.02, -0.01, 0.3);
+    let m0 = nhc::linearize::<N>(&s, &w, &cfg);
+    let m1 = nhc::linearize::<N>(&perturb(&s, &dx()), &w, &cfg);
     check(m0.z, m1.z, m0.h, 1e-6);
+    // In a turn the constrained point's sideways velocity is the IMU's plus omega x l.
+    let at_imu = nhc::linearize::<N>(
+        &s,
+        &w,
+        &nhc::NhcConfig {
+            point_b: Vector3::zeros(),
+            ..cfg
+        },
+    );
+    let rot = w.cross(&cfg.point_b);
+    assert!((m0.z - at_imu.z - nalgebra::Vector2::new(rot.y, rot.z)).norm() < 1e-12);
 }
