@@ -91,10 +91,26 @@ def test_uav_flight_runs_and_its_attitude_agrees_with_the_onboard_ekf(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
-    c = json.loads((out / "comparison.json").read_text())["all"]
     g = s["measurements"]["gnss_position"]
-    print(g, {k: round(v["rms"], 2) for k, v in c.items()})
     assert s["alignment"]["method"] == "in_motion" and g["rejected"] <= 40
-    # Degree-level agreement in roll and pitch (mgon: 1 deg = 1111 mgon).
+    assert any("before the first GNSS epoch" in n for n in s["input_notes"])
+    assert s["separation"]["horizontal_m"]["rms"] <= 15.0
+    # Against the onboard EKF while airborne (GPS faster than 10 m/s): degree-level
+    # agreement (1 deg = 1111 mgon). On the ground the heading differs by tens of degrees.
+    from gnssins.compare import compare
+    from gnssins.io.trajectory import read_trajectory_csv
+    from gnssins.io.umn import read_umn_mat
+
+    f = read_umn_mat(UAV)
+    v = f.gnss.vel_neu_mps
+    assert v is not None
+    fast = f.gnss.time_s[np.hypot(v[:, 0], v[:, 1]) > 10.0]
+    c = compare(
+        read_trajectory_csv(out / "trajectory.csv"),
+        f.ekf,
+        segments=[("airborne", float(fast[0]), float(fast[-1]))],
+    ).report()["airborne"]
+    print(g, {k: round(x["rms"], 2) for k, x in c.items()})
     assert c["roll_mgon"]["rms"] <= 1111.0 and c["pitch_mgon"]["rms"] <= 1111.0
-    assert c["north_m"]["rms"] <= 4.0 and c["east_m"]["rms"] <= 4.0
+    assert c["heading_mgon"]["rms"] <= 3333.0
+    assert c["horizontal_m"]["rms"] <= 4.0

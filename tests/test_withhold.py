@@ -85,3 +85,16 @@ def test_process_withholds_and_scores(tmp_path):
     assert w["final"]["max_m"] < w["forward"]["max_m"] < 0.2
     assert np.isfinite(w["final"]["rms_m"])
     assert "Withheld GNSS epochs" in (tmp_path / "o" / "report.html").read_text()
+
+
+def test_imu_outside_the_gnss_span_is_cut():
+    from gnssins.process import within_gnss
+
+    sim = simulate(SimConfig(duration_s=900.0, rest_s=100.0, imu_rate_hz=20.0, seed=1))
+    g = sim.gnss.subset(sim.gnss.time_s > sim.gnss.time_s[0] + 20.0)
+    notes: list[str] = []
+    cut = within_gnss(sim.imu, g, notes)
+    assert cut[0, 0] >= g.time_s[0] - 1.0 and cut[0, 0] - (g.time_s[0] - 1.0) < 0.05
+    assert cut[-1, 0] == sim.imu[-1, 0]
+    assert len(notes) == 1 and "before the first GNSS epoch" in notes[0]
+    assert within_gnss(sim.imu, sim.gnss, []) is sim.imu

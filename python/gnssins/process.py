@@ -511,6 +511,32 @@ def separation_stats(sep: np.ndarray) -> dict[str, dict[str, float]]:
     }
 
 
+#: IMU samples more than this before the first / after the last GNSS epoch are not
+#: processed (s).
+GNSS_SPAN_MARGIN_S = 1.0
+
+
+def within_gnss(imu: np.ndarray, g: GnssPositions, notes: list[str]) -> np.ndarray:
+    """The IMU record cut to the GNSS span (with :data:`GNSS_SPAN_MARGIN_S`): before the
+    first fix the position is unknown and, without GNSS, no rest can be confirmed, so those
+    samples would be free-inertial guesswork (the UAV recording: 22 s before its first fix).
+    The cut is listed in ``notes``."""
+    if imu.shape[0] < 2 or len(g.time_s) == 0:
+        return imu
+    a, b = float(g.time_s[0]) - GNSS_SPAN_MARGIN_S, float(g.time_s[-1]) + GNSS_SPAN_MARGIN_S
+    keep = (imu[:, 0] >= a) & (imu[:, 0] <= b)
+    if keep.all() or keep.sum() < 2:
+        return imu
+    before, after = float(a - imu[0, 0]), float(imu[-1, 0] - b)
+    parts = [
+        f"{x:.1f} s {w}"
+        for x, w in ((before, "before the first"), (after, "after the last"))
+        if x > 0
+    ]
+    notes.append(f"IMU samples {' and '.join(parts)} GNSS epoch not processed")
+    return imu[keep]
+
+
 def withhold_windows(cfg: ProcessConfig, g: GnssPositions) -> list[tuple[float, float]]:
     """The GNSS windows to withhold (GPS s), from ``[input] withhold_gnss_*``."""
     assert cfg.input is not None
@@ -601,6 +627,7 @@ def process_file(
             cfg.input.gnss_max_q,
             gnss_path,
         )
+    imu = within_gnss(imu, gnss, notes)
     windows = withhold_windows(cfg, gnss)
     withheld = None
     if windows:
