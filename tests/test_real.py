@@ -44,10 +44,22 @@ def test_car_drive_runs_with_few_rejections(tmp_path):
     g = s["measurements"]["gnss_position"]
     print(g, s["separation"]["horizontal_m"]["rms"], s["alignment"]["method"])
     assert s["solution"] == "smoothed" and s["alignment"]["method"] == "in_motion"
-    assert g["used"] + g["rejected"] == 2184 and g["rejected"] <= 110
+    assert g["used"] + g["rejected"] == 2184 and g["rejected"] <= 50
     assert s["measurements"]["nhc"]["used"] > 2000
-    assert s["separation"]["horizontal_m"]["rms"] <= 0.45
+    assert s["separation"]["horizontal_m"]["rms"] <= 0.15
     assert any("imu_1934.csv.tag" in n for n in s["input_notes"])
+    # The separation is within its sigma (forward and reverse are independent).
+    from gnssins.deviation import state_deviation
+    from gnssins.io.trajectory import read_trajectory_csv
+
+    f = read_trajectory_csv(tmp_path / "out" / "forward.csv")
+    r = read_trajectory_csv(tmp_path / "out" / "reverse.csv")
+    assert f.sd is not None and r.sd is not None
+    d = state_deviation(f.state, r.state)
+    d[:, 6:9] *= np.pi / 200_000.0
+    ratio = np.sqrt(np.mean((d / np.hypot(f.sd, r.sd)) ** 2, axis=0))
+    print("rms(separation / sigma)", np.round(ratio, 2))
+    assert np.all(ratio[[0, 1, 2, 6, 7, 8]] <= 2.0)
 
 
 def test_car_drive_with_simulated_outages(tmp_path):
@@ -55,8 +67,8 @@ def test_car_drive_with_simulated_outages(tmp_path):
     w = s["withheld_gnss"]
     print({k: (round(v["rms_m"], 3), round(v["max_m"], 3)) for k, v in w.items()})
     assert len(w["final"]["windows"]) >= 8
-    assert w["final"]["max_m"] <= 0.6 and w["final"]["rms_m"] <= 0.25
-    assert w["forward"]["max_m"] <= 8.0
+    assert w["final"]["max_m"] <= 0.5 and w["final"]["rms_m"] <= 0.2
+    assert w["forward"]["max_m"] <= 3.5 and w["forward"]["rms_m"] <= 1.2
 
 
 UAV = ROOT.parent / "shared" / "data" / "real" / "umn-thor-flight75" / "thor_flight75.mat"
