@@ -239,7 +239,7 @@ def init(
 @click.option("--out", help="output folder (default: [output] dir of the config)")
 @click.option(
     "--reference",
-    help="reference trajectory (CSV, SBET or .nav) for comparison.json and the report "
+    help="reference trajectory (CSV, SBET, .nav or a UMN .mat) for comparison.json and the report "
     "(default: [input] reference)",
 )
 @click.option("--quiet", "-q", is_flag=True, help="no progress bars and no summary (errors only)")
