@@ -271,18 +271,7 @@ pub fn coarse_align(
     lat: f64,
     sensor: &AlignmentSensor,
 ) -> Result<CoarseAlignment, CoreError> {
-    // Samples whose intervals lie inside; the first sample's interval starts before the
-    // record, so it is never used.
-    let i0 = imu.partition_point(|s| s.time <= interval.0).max(1);
-    let i1 = imu.partition_point(|s| s.time <= interval.1);
-    if i1 < i0 + 2 {
-        return Err(CoreError::TooShort {
-            name: "alignment interval",
-            min: 2,
-            found: i1.saturating_sub(i0),
-        });
-    }
-    let (f, w, t) = mean_rates(imu, i0, i1);
+    let (f, w, t) = mean_rates(imu, interval, "alignment interval")?;
     let (roll, pitch) = level(&f);
     let (sr, cr) = roll.sin_cos();
     let (sp, cp) = pitch.sin_cos();
@@ -291,8 +280,7 @@ pub fn coarse_align(
     let w_h = r_y * r_x * w;
     let heading = crate::attitude::wrap_heading((-w_h.y).atan2(w_h.x));
 
-    let g = normal_gravity(lat, 0.0);
-    let tilt_sd = (sensor.accel_bias_sd.powi(2) + sensor.velocity_random_walk.powi(2) / t).sqrt() / g;
+    let tilt_sd = levelling_sd(sensor, t, lat);
     let horizontal_rate = OMEGA_IE * lat.cos();
     let drift_sd = (sensor.gyro_drift_sd.powi(2) + sensor.angle_random_walk.powi(2) / t).sqrt();
     let heading_sd = ((drift_sd / horizontal_rate).powi(2) + (lat.tan() * tilt_sd).powi(2)).sqrt();
@@ -313,16 +301,39 @@ pub fn coarse_align(
     })
 }
 
-/// Mean specific force and angular rate over the samples `i0..i1` (their intervals), and
-/// the time they span.
-pub fn mean_rates(imu: &[ImuSample], i0: usize, i1: usize) -> (Vector3<f64>, Vector3<f64>, f64) {
+/// Mean specific force and angular rate over the samples whose intervals lie inside
+/// `interval` (the first sample's interval starts before the record, so it is never used),
+/// and the time they span.
+///
+/// # Errors
+/// [`CoreError::TooShort`], naming the interval `name`, with fewer than two such samples.
+pub fn mean_rates(
+    imu: &[ImuSample],
+    interval: (f64, f64),
+    name: &'static str,
+) -> Result<(Vector3<f64>, Vector3<f64>, f64), CoreError> {
+    let i0 = imu.partition_point(|s| s.time <= interval.0).max(1);
+    let i1 = imu.partition_point(|s| s.time <= interval.1);
+    if i1 < i0 + 2 {
+        return Err(CoreError::TooShort {
+            name,
+            min: 2,
+            found: i1.saturating_sub(i0),
+        });
+    }
     let (mut dv, mut dth) = (Vector3::zeros(), Vector3::zeros());
     for s in &imu[i0..i1] {
         dv += s.dv_b;
         dth += s.dtheta_b;
     }
-    let t = imu[i1 - 1].time - imu[i0.max(1) - 1].time;
-    (dv / t, dth / t, t)
+    let t = imu[i1 - 1].time - imu[i0 - 1].time;
+    Ok((dv / t, dth / t, t))
+}
+
+/// Standard deviation (rad) of roll and pitch levelled over `t` seconds at rest: the
+/// accelerometer bias and the velocity random walk over gravity.
+fn levelling_sd(sensor: &AlignmentSensor, t: f64, lat: f64) -> f64 {
+    (sensor.accel_bias_sd.powi(2) + sensor.velocity_random_walk.powi(2) / t).sqrt() / normal_gravity(lat, 0.0)
 }
 
 /// Roll and pitch (rad) of a body at rest whose mean specific force is `f` (levelling).
@@ -341,19 +352,9 @@ pub fn level_static(
     lat: f64,
     sensor: &AlignmentSensor,
 ) -> Result<CoarseAlignment, CoreError> {
-    let i0 = imu.partition_point(|s| s.time <= interval.0).max(1);
-    let i1 = imu.partition_point(|s| s.time <= interval.1);
-    if i1 < i0 + 2 {
-        return Err(CoreError::TooShort {
-            name: "levelling interval",
-            min: 2,
-            found: i1.saturating_sub(i0),
-        });
-    }
-    let (f, _, t) = mean_rates(imu, i0, i1);
+    let (f, _, t) = mean_rates(imu, interval, "levelling interval")?;
     let (roll, pitch) = level(&f);
-    let g = normal_gravity(lat, 0.0);
-    let tilt_sd = (sensor.accel_bias_sd.powi(2) + sensor.velocity_random_walk.powi(2) / t).sqrt() / g;
+    let tilt_sd = levelling_sd(sensor, t, lat);
     Ok(CoarseAlignment {
         euler: Vector3::new(roll, pitch, 0.0),
         sd_euler: Vector3::new(tilt_sd, tilt_sd, f64::INFINITY),

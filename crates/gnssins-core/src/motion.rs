@@ -223,16 +223,7 @@ pub fn motion_alignment(
     let (sh, ch) = psi.sin_cos();
     let d = a_n - g_n;
     let u = Vector3::new(ch * d.x + sh * d.y, -sh * d.x + ch * d.y, d.z);
-    let i0 = imu.partition_point(|x| x.time <= a).max(1);
-    let i1 = imu.partition_point(|x| x.time <= b);
-    if i1 < i0 + 2 {
-        return Err(CoreError::TooShort {
-            name: "motion alignment window (IMU samples)",
-            min: 2,
-            found: i1.saturating_sub(i0),
-        });
-    }
-    let (f_b, _, _) = mean_rates(imu, i0, i1);
+    let (f_b, _, _) = mean_rates(imu, (a, b), "motion alignment window (IMU samples)")?;
     let (roll, pitch) = tilt_from(&f_b, &u);
 
     let sd_v = sd_pos * std::f64::consts::SQRT_2 / quarter;
