@@ -675,14 +675,15 @@ def process_file(
         tell("writing", 0, 1)
         t0 = time.perf_counter()
         write_products_into(result, cfg, tmp)
-        comparison = None
+        comparison, comparison_stats = None, None
         if ref is not None:
             try:
                 comparison = compare(result.trajectory, ref)
             except ValueError as e:
                 raise InputError(f"{reference}: {e}") from None
             with atomic_file(tmp / "comparison.json") as t:
-                t.write_text(json.dumps(comparison.report(), indent=2) + "\n", encoding="utf-8")
+                comparison_stats = comparison.report()
+                t.write_text(json.dumps(comparison_stats, indent=2) + "\n", encoding="utf-8")
         timings["writing the products"] = time.perf_counter() - t0
         if cfg.output.report:
             t0 = time.perf_counter()
@@ -698,8 +699,8 @@ def process_file(
                 figures=figures,
                 texts={"Resolved configuration": cfg.to_toml()},
             )
-            if comparison is not None:
-                page.tables.append(report.comparison_table(comparison.report(), ref_name))
+            if comparison_stats is not None:
+                page.tables.append(report.comparison_table(comparison_stats, ref_name))
             if result.withheld:
                 page.tables.append(report.withheld_table(result.withheld))
             page.tables.append(report.timing_table(timings))
