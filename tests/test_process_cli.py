@@ -151,6 +151,14 @@ def zero_sigma(c):
         ),
         (edit_text("process.toml", "[input]", "[input"), "not valid TOML"),
         (
+            edit_text(
+                "process.toml",
+                "gyro_arw_deg_per_sqrt_h = 0.002",
+                "gyro_arw_deg_per_sqrt_h = [0.002, -0.002, 0.002]",
+            ),
+            "[imu] gyro_arw_deg_per_sqrt_h",
+        ),
+        (
             edit_text("process.toml", "covariance_interval_s = 0.02", "covariance_interval_s = -1"),
             "[filter] covariance_interval_s",
         ),

@@ -58,3 +58,21 @@ def test_python_config_defaults_are_the_cores():
         assert ours[key] == core[key], key
     assert ours["zaru_sd_radps"] == pytest.approx(core["zaru_sd_radps"], rel=1e-4)
     assert ours["detector"] == pytest.approx(core["detector"], rel=1e-3)
+    assert ours["detector_imu_alone_in_gnss_gaps"] == core["detector_imu_alone_in_gnss_gaps"]
+
+
+def test_random_walks_per_axis_or_one_for_all():
+    """``[imu]`` white noise: one number for every axis, or ``[x, y, z]``; the core gets
+    three values (SI) either way."""
+    import pytest
+
+    from gnssins.config import ImuSection, ProcessConfig
+    from gnssins.units import DEG_PER_SQRT_H, MPS_PER_SQRT_H
+
+    one = ProcessConfig(imu=ImuSection(gyro_arw_deg_per_sqrt_h=0.2)).to_core()
+    assert one["angle_random_walk"] == pytest.approx([0.2 * DEG_PER_SQRT_H] * 3)
+    each = ProcessConfig(
+        imu=ImuSection(gyro_arw_deg_per_sqrt_h=(6.0, 6.0, 1.0), accel_vrw_mps_per_sqrt_h=(1, 2, 3))
+    ).to_core()
+    assert each["angle_random_walk"] == pytest.approx([x * DEG_PER_SQRT_H for x in (6, 6, 1)])
+    assert each["velocity_random_walk"] == pytest.approx([x * MPS_PER_SQRT_H for x in (1, 2, 3)])

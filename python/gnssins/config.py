@@ -192,11 +192,20 @@ class ImuMountingSection(_Section):
         return not any(self.rpy_deg) and not any(self.misalignment_deg)
 
 
+def per_axis(v: float | tuple[float, float, float]) -> tuple[float, float, float]:
+    """A per-axis value given as one number for all axes or as ``[x, y, z]``."""
+    if isinstance(v, (int, float)):
+        return (float(v),) * 3
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 class ImuSection(_Section):
     """IMU error model (defaults: navigation grade, Gauss-Markov from the paper)."""
 
-    gyro_arw_deg_per_sqrt_h: float = Field(0.002, ge=0)
-    accel_vrw_mps_per_sqrt_h: float = Field(0.005, ge=0)
+    #: White noise: one value for all axes, or [x, y, z] per IMU axis (after mounting:
+    #: vehicle body axes), e.g. a car whose vibration rocks it about x and y.
+    gyro_arw_deg_per_sqrt_h: float | tuple[float, float, float] = 0.002
+    accel_vrw_mps_per_sqrt_h: float | tuple[float, float, float] = 0.005
     gyro_bias_sd_deg_per_h: float = Field(0.003, gt=0)
     accel_bias_sd_micro_g: float = Field(30.0, gt=0)
     gyro_gm_beta_per_s: float = Field(3.494e-4, ge=0)
@@ -205,6 +214,15 @@ class ImuSection(_Section):
     accel_gm_sigma2_m2_per_s4: float = Field(3.82e-10, ge=0)
     gyro_scale_sd_ppm: float = Field(10.0, gt=0)
     accel_scale_sd_ppm: float = Field(100.0, gt=0)
+
+    @field_validator("gyro_arw_deg_per_sqrt_h", "accel_vrw_mps_per_sqrt_h")
+    @classmethod
+    def _not_negative(
+        cls, v: float | tuple[float, float, float]
+    ) -> float | tuple[float, float, float]:
+        if any(not math.isfinite(x) or x < 0 for x in per_axis(v)):
+            raise ValueError("must be finite and not negative (a number or [x, y, z])")
+        return v
 
 
 class LeverArmSection(_Section):
@@ -243,6 +261,10 @@ class FilterSection(_Section):
     #: From the IMU to the point without sideways and vertical velocity (the middle of the
     #: rear axle), body frame forward, right, down (m).
     nhc_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: The part of the constraint noise that grows with the speed: the angle between the
+    #: body's x axis and its path, sideways (slip) and vertically (suspension pitch), deg.
+    nhc_lateral_angle_sd_deg: float = Field(0.0, ge=0)
+    nhc_vertical_angle_sd_deg: float = Field(0.0, ge=0)
     detect_static: bool = True
     static_intervals: list[tuple[float, float]] = Field(default_factory=list)
     #: Reverse pass and smoothing: "auto" smooths when the reverse pass can be aligned
@@ -276,6 +298,9 @@ class StaticDetectionSection(_Section):
     gnss_speed_mps: float = Field(0.05, gt=0)
     min_duration_s: float = Field(5.0, ge=0)
     margin_s: float = Field(0.5, ge=0)
+    #: In a GNSS outage, decide rest by the IMU alone (ground vehicles whose vibration
+    #: tells a stop from a steady drive); otherwise nothing in an outage is a rest.
+    imu_alone_in_gnss_gaps: bool = False
 
 
 class AlignmentSection(_Section):
@@ -369,8 +394,10 @@ class ProcessConfig(_Section):
             # Scale factors: random constants.
             "accel_scale": [0.0, 0.0, i.accel_scale_sd_ppm * PPM],
             "gyro_scale": [0.0, 0.0, i.gyro_scale_sd_ppm * PPM],
-            "velocity_random_walk": i.accel_vrw_mps_per_sqrt_h * MPS_PER_SQRT_H,
-            "angle_random_walk": i.gyro_arw_deg_per_sqrt_h * DEG_PER_SQRT_H,
+            "velocity_random_walk": [
+                x * MPS_PER_SQRT_H for x in per_axis(i.accel_vrw_mps_per_sqrt_h)
+            ],
+            "angle_random_walk": [x * DEG_PER_SQRT_H for x in per_axis(i.gyro_arw_deg_per_sqrt_h)],
             "lever_arm_b_m": list(self.lever_arm.antenna_m),
             "covariance_interval_s": f.covariance_interval_s,
             "innovation_gate": f.innovation_gate,
@@ -386,6 +413,8 @@ class ProcessConfig(_Section):
                 f.nhc_interval_s,
                 f.nhc_min_speed_mps,
                 *f.nhc_point_m,
+                f.nhc_lateral_angle_sd_deg * DEG,
+                f.nhc_vertical_angle_sd_deg * DEG,
             ]
             if f.nhc
             else None,
@@ -399,6 +428,7 @@ class ProcessConfig(_Section):
                 d.min_duration_s,
                 d.margin_s,
             ],
+            "detector_imu_alone_in_gnss_gaps": d.imu_alone_in_gnss_gaps,
             "alignment": a.mode,
             "motion": [
                 a.motion_min_speed_mps,

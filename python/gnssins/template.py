@@ -144,8 +144,8 @@ misalignment_deg = {list(d.imu_mounting.misalignment_deg)}  # measured, on top o
 time_offset_s = {_f(d.imu_mounting.time_offset_s)}           # added to the IMU time stamps
 
 [imu]                          # error model, {profile} grade
-gyro_arw_deg_per_sqrt_h = {_f(i.gyro_arw_deg_per_sqrt_h)}        # angle random walk
-accel_vrw_mps_per_sqrt_h = {_f(i.accel_vrw_mps_per_sqrt_h)}       # velocity random walk
+gyro_arw_deg_per_sqrt_h = {_f(i.gyro_arw_deg_per_sqrt_h)}        # angle random walk (or [x, y, z])
+accel_vrw_mps_per_sqrt_h = {_f(i.accel_vrw_mps_per_sqrt_h)}      # velocity random walk (or [x,y,z])
 gyro_bias_sd_deg_per_h = {_f(i.gyro_bias_sd_deg_per_h)}         # turn-on gyro bias
 accel_bias_sd_micro_g = {_f(i.accel_bias_sd_micro_g)}          # turn-on accelerometer bias
 gyro_gm_beta_per_s = {_f(i.gyro_gm_beta_per_s)}             # Gauss-Markov: 1 / correlation time
@@ -174,6 +174,8 @@ nhc_vertical_sd_mps = {_f(f.nhc_vertical_sd_mps)}
 nhc_interval_s = {_f(f.nhc_interval_s)}
 nhc_min_speed_mps = {_f(f.nhc_min_speed_mps)}        # only while faster
 nhc_point_m = {list(f.nhc_point_m)}       # IMU to the rear axle's middle (forward, right, down)
+nhc_lateral_angle_sd_deg = {_f(f.nhc_lateral_angle_sd_deg)}  # + speed x angle: tyre slip
+nhc_vertical_angle_sd_deg = {_f(f.nhc_vertical_angle_sd_deg)} #   and suspension pitch
 detect_static = {str(f.detect_static).lower()}           # find rest periods from the IMU and GNSS
 static_intervals = []          # [[start, end], ...] GPS s, in addition
 smooth = {_s(f.smooth)}                # auto, on, off: reverse pass and smoothing
@@ -186,6 +188,7 @@ gravity_tolerance_mps2 = {_f(sd.gravity_tolerance_mps2)}
 gnss_speed_mps = {_f(sd.gnss_speed_mps)}
 min_duration_s = {_f(sd.min_duration_s)}
 margin_s = {_f(sd.margin_s)}
+imu_alone_in_gnss_gaps = {str(sd.imu_alone_in_gnss_gaps).lower()}  # cars: outage rests by IMU
 
 [alignment]{_ALIGNMENT_NOTE.get(profile, "")}
 # mode: auto, static (gyrocompassing in a rest), in_motion (GNSS course), given

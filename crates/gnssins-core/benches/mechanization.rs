@@ -146,10 +146,7 @@ fn bench_filter(
             Box::new(GyroDrift(gm(&errors.gyro))),
         ])
         .expect("layout");
-        let noise = CoreNoise {
-            velocity_random_walk: errors.accel.random_walk,
-            angle_random_walk: errors.gyro.random_walk,
-        };
+        let noise = CoreNoise::isotropic(errors.accel.random_walk, errors.gyro.random_walk);
         let pc = ProcessConfig {
             filter: FilterConfig {
                 decimation,

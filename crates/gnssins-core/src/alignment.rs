@@ -10,7 +10,9 @@
 //! `gnss_speed_mps`: the median positions of the earlier and later GNSS epochs within
 //! 2 s of the window agree to within that speed and three sigma (medians: robust to
 //! outliers). Where a record with GNSS has none around a window (an outage), the window
-//! is not static: steady straight flight looks static to an IMU. Runs of static
+//! is not static: steady straight flight looks static to an IMU; unless
+//! `imu_alone_in_gnss_gaps` is set, for vehicles whose IMU tells a stop from a steady
+//! drive (a car: the road's vibration stops with the wheels). Runs of static
 //! windows at least `min_duration_s` long, shrunk by `margin_s` at both ends, are the
 //! static intervals.
 //!
@@ -69,6 +71,9 @@ pub struct StaticDetector {
     pub min_duration_s: f64,
     /// Margin removed at both ends of an interval (s).
     pub margin_s: f64,
+    /// Where GNSS has no epochs around a window (an outage), decide by the IMU tests
+    /// alone instead of calling the window moving.
+    pub imu_alone_in_gnss_gaps: bool,
 }
 
 impl Default for StaticDetector {
@@ -81,6 +86,7 @@ impl Default for StaticDetector {
             gnss_speed_mps: 0.05,
             min_duration_s: 5.0,
             margin_s: 0.5,
+            imu_alone_in_gnss_gaps: false,
         }
     }
 }
@@ -210,8 +216,9 @@ fn gnss_still(gnss: &[GnssPosition], a: f64, b: f64, det: &StaticDetector) -> bo
     let n = i1.saturating_sub(i0);
     if n < 4 {
         // No GNSS here, but elsewhere in the record: a GNSS outage. Steady straight flight
-        // looks static to an IMU, so without GNSS confirmation nothing is static.
-        return gnss.is_empty();
+        // looks static to an IMU, so without GNSS confirmation nothing is static, unless
+        // the vehicle's IMU is trusted to tell (module docs).
+        return gnss.is_empty() || det.imu_alone_in_gnss_gaps;
     }
     let g = &gnss[i0..i1];
     let (m, r_n) = crate::earth::radii(g[0].lat);
@@ -497,6 +504,32 @@ mod tests {
         assert!((trimmed.euler.z - e.z).abs() < 1e-9, "{}", trimmed.euler.z - e.z);
         let whole = coarse_align(&imu, (0.5, b), lat, &sensor).unwrap();
         assert!((whole.euler.z - e.z).abs() > 0.02, "{}", whole.euler.z - e.z);
+    }
+
+    #[test]
+    fn in_a_gnss_gap_only_the_imu_alone_option_finds_a_rest() {
+        // 120 s at rest; GNSS (still, 1 Hz) only in the first 40 s: the rest after that is
+        // in an outage.
+        let imu = static_imu(Vector3::new(0.0, 0.0, 0.5), 0.8, 120.0, 100.0, None);
+        let gnss: Vec<GnssPosition> = (0..40)
+            .map(|k| GnssPosition {
+                time: k as f64,
+                lat: 0.8,
+                lon: 0.2,
+                height: 300.0,
+                sd_neu: Vector3::repeat(0.02),
+                cov_ne_ed_dn: Vector3::zeros(),
+            })
+            .collect();
+        let ends = |det: &StaticDetector| detect_static(&imu, &gnss, det).last().map(|r| r.1);
+        let strict = ends(&StaticDetector::default()).unwrap();
+        assert!(strict > 35.0 && strict < 42.0, "{strict}");
+        let alone = ends(&StaticDetector {
+            imu_alone_in_gnss_gaps: true,
+            ..StaticDetector::default()
+        })
+        .unwrap();
+        assert!(alone > 118.0, "{alone}");
     }
 
     #[test]

@@ -56,13 +56,33 @@ pub enum BlockKind {
     GyroScale,
 }
 
-/// White noise of the core states: the sensors' random walks.
+/// White noise of the core states: the sensors' random walks, per body axis x, y, z
+/// (accelerometer and gyro triads whose axes differ, or a vehicle whose vibration does).
+/// Their spectral densities `C_nb diag(n^2) C_bn` drive the velocity and attitude errors;
+/// equal axes give `n^2 I` in any attitude.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CoreNoise {
-    /// Velocity random walk (m/s/sqrt(s)).
-    pub velocity_random_walk: f64,
-    /// Angle random walk (rad/sqrt(s)).
-    pub angle_random_walk: f64,
+    /// Velocity random walk per body axis (m/s/sqrt(s)).
+    pub velocity_random_walk: Vector3<f64>,
+    /// Angle random walk per body axis (rad/sqrt(s)).
+    pub angle_random_walk: Vector3<f64>,
+}
+
+impl CoreNoise {
+    /// The same random walks on every axis.
+    pub fn isotropic(velocity_random_walk: f64, angle_random_walk: f64) -> Self {
+        Self {
+            velocity_random_walk: Vector3::repeat(velocity_random_walk),
+            angle_random_walk: Vector3::repeat(angle_random_walk),
+        }
+    }
+
+    /// Whether all axes have the same random walks (the noise does not turn with the body).
+    fn is_isotropic(&self) -> bool {
+        let v = &self.velocity_random_walk;
+        let a = &self.angle_random_walk;
+        v.x == v.y && v.y == v.z && a.x == a.y && a.y == a.z
+    }
 }
 
 /// Nominal quantities over one propagation interval, on which `F` depends.
@@ -154,19 +174,31 @@ impl StateLayout {
         }
     }
 
-    /// Continuous-time `F` and the diagonal of `Q_c` at `nom`.
-    pub fn dynamics<const N: usize>(&self, nom: &Nominal, noise: &CoreNoise) -> (SMatrix<f64, N, N>, SVector<f64, N>) {
+    /// Continuous-time `F` and `Q_c` at `nom` (the random walks turned from the body axes
+    /// into the navigation frame, [`CoreNoise`]).
+    pub fn dynamics<const N: usize>(
+        &self,
+        nom: &Nominal,
+        noise: &CoreNoise,
+    ) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
         let mut f = SMatrix::<f64, N, N>::zeros();
         f.fixed_view_mut::<9, 9>(0, 0).copy_from(&core_dynamics(nom));
-        let mut q = SVector::<f64, N>::zeros();
-        let vrw2 = noise.velocity_random_walk * noise.velocity_random_walk;
-        let arw2 = noise.angle_random_walk * noise.angle_random_walk;
-        q.fixed_rows_mut::<3>(VEL).fill(vrw2);
-        q.fixed_rows_mut::<3>(ATT).fill(arw2);
+        let mut q = SMatrix::<f64, N, N>::zeros();
+        let vrw2 = noise.velocity_random_walk.component_mul(&noise.velocity_random_walk);
+        let arw2 = noise.angle_random_walk.component_mul(&noise.angle_random_walk);
+        if noise.is_isotropic() {
+            q.fixed_view_mut::<3, 3>(VEL, VEL).fill_diagonal(vrw2.x);
+            q.fixed_view_mut::<3, 3>(ATT, ATT).fill_diagonal(arw2.x);
+        } else {
+            let c = &nom.c_nb;
+            let turn = |d: Vector3<f64>| c * Matrix3::from_diagonal(&d) * c.transpose();
+            q.fixed_view_mut::<3, 3>(VEL, VEL).copy_from(&turn(vrw2));
+            q.fixed_view_mut::<3, 3>(ATT, ATT).copy_from(&turn(arw2));
+        }
         for (o, b) in self.blocks() {
             f.fixed_view_mut::<9, 3>(0, o).copy_from(&b.coupling(nom));
             f.fixed_view_mut::<3, 3>(o, o).copy_from(&b.dynamics());
-            q.fixed_rows_mut::<3>(o).copy_from(&b.noise_psd());
+            q.fixed_view_mut::<3, 3>(o, o).set_diagonal(&b.noise_psd());
         }
         (f, q)
     }
@@ -319,12 +351,11 @@ pub fn core_dynamics(nom: &Nominal) -> SMatrix<f64, 9, 9> {
 /// Discretizes `F` and diagonal `Q_c` over `dt`: `(Phi, Q_d)` as in the module docs.
 pub fn discretize<const N: usize>(
     f: &SMatrix<f64, N, N>,
-    q_c: &SVector<f64, N>,
+    qc: &SMatrix<f64, N, N>,
     dt: f64,
 ) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
     let ft = f * dt;
     let phi = SMatrix::<f64, N, N>::identity() + ft + 0.5 * ft * ft;
-    let qc = SMatrix::<f64, N, N>::from_diagonal(q_c);
     let fq = f * qc;
     let qd = qc * dt + (fq + fq.transpose()) * (0.5 * dt * dt) + fq * f.transpose() * (dt * dt * dt / 3.0);
     (phi, qd)
@@ -417,13 +448,7 @@ mod tests {
             omega_ib_b: w_b,
         };
         let layout = StateLayout::new(vec![]).unwrap();
-        let (f, _) = layout.dynamics::<9>(
-            &nom,
-            &CoreNoise {
-                velocity_random_walk: 0.0,
-                angle_random_walk: 0.0,
-            },
-        );
+        let (f, _) = layout.dynamics::<9>(&nom, &CoreNoise::isotropic(0.0, 0.0));
         let mut phi = SMatrix::<f64, 9, 9>::identity();
         let (mut t_old, mut e_old): (Option<NavState>, Option<NavState>) = (None, None);
         for k in 1..imu.len() {
@@ -436,13 +461,7 @@ mod tests {
                 c_nb: dcm_from_quat(&t.q_nb),
                 ..nom
             };
-            let (fk, _) = layout.dynamics::<9>(
-                &nom_k,
-                &CoreNoise {
-                    velocity_random_walk: 0.0,
-                    angle_random_walk: 0.0,
-                },
-            );
+            let (fk, _) = layout.dynamics::<9>(&nom_k, &CoreNoise::isotropic(0.0, 0.0));
             phi = (SMatrix::<f64, 9, 9>::identity() + fk * dt) * phi;
             (t_old, e_old, t, e) = (Some(t), Some(e), tn, en);
         }
@@ -461,6 +480,32 @@ mod tests {
     }
 
     #[test]
+    fn per_axis_random_walks_turn_with_the_body() {
+        // Heading 90 deg: body x points east, body y south.
+        let c_nb = dcm_from_quat(&quat_from_euler(&Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2)));
+        let nom = Nominal {
+            state: nav(0.6, Vector3::zeros(), Vector3::zeros()),
+            c_nb,
+            f_b: Vector3::new(0.0, 0.0, -9.8),
+            omega_ib_b: Vector3::zeros(),
+        };
+        let layout = StateLayout::new(vec![]).unwrap();
+        let noise = CoreNoise {
+            velocity_random_walk: Vector3::new(1.0, 2.0, 3.0),
+            angle_random_walk: Vector3::new(4.0, 5.0, 6.0),
+        };
+        let (_, q) = layout.dynamics::<9>(&nom, &noise);
+        let want_v = Matrix3::from_diagonal(&Vector3::new(4.0, 1.0, 9.0));
+        let want_a = Matrix3::from_diagonal(&Vector3::new(25.0, 16.0, 36.0));
+        assert!((q.fixed_view::<3, 3>(VEL, VEL) - want_v).norm() < 1e-12);
+        assert!((q.fixed_view::<3, 3>(ATT, ATT) - want_a).norm() < 1e-12);
+        // Equal axes: the same in any attitude.
+        let (_, qi) = layout.dynamics::<9>(&nom, &CoreNoise::isotropic(2.0, 5.0));
+        assert!((qi.fixed_view::<3, 3>(VEL, VEL) - Matrix3::identity() * 4.0).norm() < 1e-12);
+        assert!((qi.fixed_view::<3, 3>(ATT, ATT) - Matrix3::identity() * 25.0).norm() < 1e-12);
+    }
+
+    #[test]
     fn discretization_matches_a_fine_integration() {
         let nom = Nominal {
             state: nav(0.6, Vector3::new(50.0, 10.0, -2.0), Vector3::new(0.4, 0.05, 1.0)),
@@ -469,10 +514,7 @@ mod tests {
             omega_ib_b: Vector3::zeros(),
         };
         let layout = StateLayout::new(vec![]).unwrap();
-        let noise = CoreNoise {
-            velocity_random_walk: 1e-3,
-            angle_random_walk: 1e-6,
-        };
+        let noise = CoreNoise::isotropic(1e-3, 1e-6);
         let (f, q) = layout.dynamics::<9>(&nom, &noise);
         let t = 0.05;
         let (phi, qd) = discretize(&f, &q, t);

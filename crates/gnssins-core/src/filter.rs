@@ -626,8 +626,9 @@ impl<const N: usize> Pass<'_, N> {
                     // The window's mean rate carries the angle random walk over the window:
                     // for MEMS gyros far more than `zaru_sd_radps`.
                     let sd = cfg
-                        .zaru_sd_radps
-                        .hypot(cfg.noise.angle_random_walk / self.zaru_window.dt.sqrt());
+                        .noise
+                        .angle_random_walk
+                        .map(|n| cfg.zaru_sd_radps.hypot(n / self.zaru_window.dt.sqrt()));
                     let m = zaru::linearize::<N>(&self.state, &w, sd, self.drift_offset);
                     self.update(&m, cfg.gate, MeasurementKind::Zaru, log);
                 }
@@ -793,11 +794,14 @@ fn check_config(cfg: &FilterConfig) -> Result<(), CoreError> {
         return bad("decimation", "must be at least 1");
     }
     if let Some(n) = &cfg.nhc {
-        if !(n.sd_mps.min() > 0.0 && n.interval_s > 0.0 && n.min_speed_mps >= 0.0) {
-            return bad("nhc", "sd and interval must be positive, the speed not negative");
+        if !(n.sd_mps.min() > 0.0 && n.angle_sd_rad.min() >= 0.0 && n.interval_s > 0.0 && n.min_speed_mps >= 0.0) {
+            return bad(
+                "nhc",
+                "sd and interval must be positive, the angle sd and the speed not negative",
+            );
         }
     }
-    if !(cfg.noise.velocity_random_walk >= 0.0 && cfg.noise.angle_random_walk >= 0.0) {
+    if !(cfg.noise.velocity_random_walk.min() >= 0.0 && cfg.noise.angle_random_walk.min() >= 0.0) {
         return bad("noise", "random walks must not be negative");
     }
     if cfg.lever_arm_b.iter().any(|x| !x.is_finite()) {

@@ -160,10 +160,7 @@ fn fifteen_state_filter_on_a_short_flight() {
 }
 
 fn process_config(s: &Setup, covariance_interval_s: f64) -> ProcessConfig {
-    let noise = CoreNoise {
-        velocity_random_walk: s.accel.random_walk,
-        angle_random_walk: s.gyro.random_walk,
-    };
+    let noise = CoreNoise::isotropic(s.accel.random_walk, s.gyro.random_walk);
     ProcessConfig {
         filter: FilterConfig {
             covariance_interval_s,

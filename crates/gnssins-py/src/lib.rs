@@ -294,8 +294,10 @@ struct FilterArgs {
     gyro_drift: [f64; 3],
     accel_scale: [f64; 3],
     gyro_scale: [f64; 3],
-    velocity_random_walk: f64,
-    angle_random_walk: f64,
+    /// Per body axis x, y, z.
+    velocity_random_walk: [f64; 3],
+    /// Per body axis x, y, z.
+    angle_random_walk: [f64; 3],
     lever_arm_b_m: [f64; 3],
     covariance_interval_s: f64,
     innovation_gate: f64,
@@ -306,10 +308,13 @@ struct FilterArgs {
     zaru_sd_radps: f64,
     static_intervals: Vec<(f64, f64)>,
     /// Non-holonomic constraints: None, or lateral sd, vertical sd (m/s), interval (s),
-    /// slowest speed (m/s), the constrained point from the IMU x, y, z (m).
-    nhc: Option<[f64; 7]>,
+    /// slowest speed (m/s), the constrained point from the IMU x, y, z (m), lateral and
+    /// vertical angle sd (rad).
+    nhc: Option<[f64; 9]>,
     detect_static: bool,
     detector: [f64; 7],
+    /// Static detection in GNSS gaps by the IMU alone.
+    detector_imu_alone_in_gnss_gaps: bool,
     alignment: String,
     /// In motion: slowest speed (m/s), window (s), largest course change (rad), heading
     /// minus course sd (rad).
@@ -423,8 +428,9 @@ fn run_filter<'py>(
     let sensor = AlignmentSensor {
         accel_bias_sd: c.accel_bias[2].hypot(c.accel_bias[1].sqrt()),
         gyro_drift_sd: c.gyro_drift[2].hypot(c.gyro_drift[1].sqrt()),
-        velocity_random_walk: c.velocity_random_walk,
-        angle_random_walk: c.angle_random_walk,
+        // One value for the alignment's accuracy prediction: the noisiest axis.
+        velocity_random_walk: c.velocity_random_walk.iter().copied().fold(0.0, f64::max),
+        angle_random_walk: c.angle_random_walk.iter().copied().fold(0.0, f64::max),
     };
     let motion = MotionSettings {
         min_speed_mps: c.motion[0],
@@ -453,8 +459,8 @@ fn run_filter<'py>(
     let cfg = ProcessConfig {
         filter: FilterConfig {
             noise: CoreNoise {
-                velocity_random_walk: c.velocity_random_walk,
-                angle_random_walk: c.angle_random_walk,
+                velocity_random_walk: Vector3::from(c.velocity_random_walk),
+                angle_random_walk: Vector3::from(c.angle_random_walk),
             },
             lever_arm_b: Vector3::from(c.lever_arm_b_m),
             covariance_interval_s: c.covariance_interval_s,
@@ -467,6 +473,7 @@ fn run_filter<'py>(
             static_intervals: c.static_intervals.clone(),
             nhc: c.nhc.map(|n| NhcConfig {
                 sd_mps: nalgebra::Vector2::new(n[0], n[1]),
+                angle_sd_rad: nalgebra::Vector2::new(n[7], n[8]),
                 interval_s: n[2],
                 min_speed_mps: n[3],
                 point_b: Vector3::new(n[4], n[5], n[6]),
@@ -481,6 +488,7 @@ fn run_filter<'py>(
             gnss_speed_mps: d[4],
             min_duration_s: d[5],
             margin_s: d[6],
+            imu_alone_in_gnss_gaps: c.detector_imu_alone_in_gnss_gaps,
         }),
         attitude,
     };
@@ -653,10 +661,7 @@ fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, n: usize) -> PyResult<Bo
 /// Python configuration's defaults can be checked against them.
 #[pyfunction]
 fn filter_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
-    let noise = CoreNoise {
-        velocity_random_walk: 0.0,
-        angle_random_walk: 0.0,
-    };
+    let noise = CoreNoise::isotropic(0.0, 0.0);
     let f = FilterConfig::with_defaults(noise, Vector3::zeros());
     let d = StaticDetector::default();
     let out = PyDict::new(py);
@@ -680,6 +685,7 @@ fn filter_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
             d.margin_s,
         ],
     )?;
+    out.set_item("detector_imu_alone_in_gnss_gaps", d.imu_alone_in_gnss_gaps)?;
     Ok(out)
 }
 

@@ -7,6 +7,11 @@
 //! rear axle, not at an IMU elsewhere: with `point_b` from the IMU to the constrained point
 //! (body frame) the constrained velocity is `c_bn v_n + omega_ib_b x point_b` (the earth
 //! rate part of `omega` neglected; its sensitivity to the gyro drift is left out of `H`).
+//!
+//! **Noise.** Besides a velocity floor, the constraint is broken in proportion to the
+//! speed: the body leaves its path by an angle (tyre slip angle sideways, suspension pitch
+//! under braking and acceleration, some 0.35 deg per m/s^2 on the car recording), so the
+//! variance per axis is `sd^2 + (|v| angle_sd)^2`.
 
 use crate::attitude::{dcm_from_quat, skew};
 use crate::error_model::{ATT, VEL};
@@ -19,6 +24,9 @@ use nalgebra::{Matrix2, SMatrix, Vector2, Vector3};
 pub struct NhcConfig {
     /// Standard deviation of the lateral and the vertical body velocity (m/s).
     pub sd_mps: Vector2<f64>,
+    /// Standard deviation of the angle between the body's x axis and its path, sideways
+    /// and vertically (rad): the part of the noise that grows with the speed.
+    pub angle_sd_rad: Vector2<f64>,
     /// Interval between updates (s).
     pub interval_s: f64,
     /// Applied only at this horizontal speed or faster (m/s): at a stop the zero-velocity
@@ -45,6 +53,12 @@ pub fn linearize<const N: usize>(state: &NavState, omega_ib_b: &Vector3<f64>, cf
     Linearized {
         z: Vector2::new(v_b.y, v_b.z),
         h,
-        r: Matrix2::from_diagonal(&cfg.sd_mps.component_mul(&cfg.sd_mps)),
+        r: Matrix2::from_diagonal(&noise_variance(cfg, state.v_n.norm())),
     }
+}
+
+/// Variance of the lateral and vertical constraint at `speed` (m/s): module docs.
+pub fn noise_variance(cfg: &NhcConfig, speed: f64) -> Vector2<f64> {
+    let a = cfg.angle_sd_rad * speed;
+    cfg.sd_mps.component_mul(&cfg.sd_mps) + a.component_mul(&a)
 }

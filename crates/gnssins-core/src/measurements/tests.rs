@@ -116,11 +116,16 @@ fn zupt_and_zaru_h_match_numerical_derivative() {
     let w_true = crate::attitude::dcm_from_quat(&s.q_nb).transpose() * crate::earth::omega_ie_n(s.lat);
     let d = dx();
     let drift = Vector3::new(d[DRIFT], d[DRIFT + 1], d[DRIFT + 2]);
-    let m0 = zaru::linearize::<N>(&s, &w_true, 1e-6, Some(DRIFT));
+    let m0 = zaru::linearize::<N>(&s, &w_true, Vector3::repeat(1e-6), Some(DRIFT));
     assert!(m0.z.norm() < 1e-18);
     let mut d_pos = d;
     d_pos.fixed_rows_mut::<3>(0).fill(0.0); // latitude enters only through omega_ie
-    let m1 = zaru::linearize::<N>(&perturb(&s, &d_pos), &(w_true + drift), 1e-6, Some(DRIFT));
+    let m1 = zaru::linearize::<N>(
+        &perturb(&s, &d_pos),
+        &(w_true + drift),
+        Vector3::repeat(1e-6),
+        Some(DRIFT),
+    );
     let predicted = m0.h * d_pos;
     assert!(
         (predicted - (m1.z - m0.z)).norm() < 1e-12,
@@ -170,6 +175,7 @@ fn nhc_h_matches_numerical_derivative() {
     let s = truth();
     let cfg = nhc::NhcConfig {
         sd_mps: nalgebra::Vector2::new(0.1, 0.1),
+        angle_sd_rad: nalgebra::Vector2::new(0.01, 0.02),
         interval_s: 0.2,
         min_speed_mps: 1.0,
         point_b: Vector3::new(-1.2, 0.1, 0.4),
@@ -189,4 +195,10 @@ fn nhc_h_matches_numerical_derivative() {
     );
     let rot = w.cross(&cfg.point_b);
     assert!((m0.z - at_imu.z - nalgebra::Vector2::new(rot.y, rot.z)).norm() < 1e-12);
+    // The noise grows with the speed: sd^2 + (|v| angle)^2 per axis.
+    let v = s.v_n.norm();
+    for (k, a) in [0.01, 0.02].into_iter().enumerate() {
+        let want = 0.1f64.powi(2) + (v * a).powi(2);
+        assert!((m0.r[(k, k)] - want).abs() < 1e-15, "axis {k}");
+    }
 }

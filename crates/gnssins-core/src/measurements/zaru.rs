@@ -19,7 +19,7 @@ use nalgebra::{Matrix3, SMatrix, Vector3};
 pub fn linearize<const N: usize>(
     state: &NavState,
     omega_ib_b: &Vector3<f64>,
-    sd_radps: f64,
+    sd_radps: Vector3<f64>,
     gyro_drift_offset: Option<usize>,
 ) -> Linearized<3, N> {
     let c_bn = dcm_from_quat(&state.q_nb).transpose();
@@ -32,6 +32,6 @@ pub fn linearize<const N: usize>(
     Linearized {
         z: omega_ib_b - c_bn * w_ie,
         h,
-        r: Matrix3::from_diagonal_element(sd_radps * sd_radps),
+        r: Matrix3::from_diagonal(&sd_radps.component_mul(&sd_radps)),
     }
 }
