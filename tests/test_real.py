@@ -1,7 +1,8 @@
 """The real recordings end to end (../shared/data/real: the car drive and the UAV
 flight; skipped where the shared data is not present): the examples/ configurations run
-as they are, against bounds measured on 2026-12-13 (regression guards, not the issue's
-goals: the car's forward outage goal of 2 m and the UAV heading are not met yet)."""
+as they are, against bounds measured on 2026-12-13: the car's outage bounds are the
+issue's goals (smoothed <= 0.5 m, forward <= 2 m; measured 0.44 and 1.98 m), the others
+regression guards."""
 
 from __future__ import annotations
 
@@ -60,6 +61,16 @@ def test_car_drive_runs_with_few_rejections(tmp_path):
     ratio = np.sqrt(np.mean((d / np.hypot(f.sd, r.sd)) ** 2, axis=0))
     print("rms(separation / sigma)", np.round(ratio, 2))
     assert np.all(ratio[[0, 1, 2, 6, 7, 8]] <= 2.0)
+    # The position residuals against RTK (forward pass, before each update) are within
+    # their sigma: measured 0.91 / 0.75 / 1.11 north / east / up.
+    inn = np.genfromtxt(
+        tmp_path / "out" / "innovations.csv", delimiter=",", names=True, dtype=None, encoding=None
+    )
+    m = inn["kind"] == "gnss_position"
+    z = np.column_stack([inn[f"nu_{k}"][m] / inn[f"sd_{k}"][m] for k in (1, 2, 3)])
+    rms = np.sqrt(np.mean(z**2, axis=0))
+    print("rms(residual / sigma)", np.round(rms, 2))
+    assert np.all((rms > 0.5) & (rms < 1.5))
 
 
 def test_car_drive_with_simulated_outages(tmp_path):
@@ -68,7 +79,7 @@ def test_car_drive_with_simulated_outages(tmp_path):
     print({k: (round(v["rms_m"], 3), round(v["max_m"], 3)) for k, v in w.items()})
     assert len(w["final"]["windows"]) >= 8
     assert w["final"]["max_m"] <= 0.5 and w["final"]["rms_m"] <= 0.2
-    assert w["forward"]["max_m"] <= 3.5 and w["forward"]["rms_m"] <= 1.2
+    assert w["forward"]["max_m"] <= 2.0 and w["forward"]["rms_m"] <= 0.85
 
 
 UAV = ROOT.parent / "shared" / "data" / "real" / "umn-thor-flight75" / "thor_flight75.mat"
