@@ -115,9 +115,24 @@ def test_uav_flight_runs_and_its_attitude_agrees_with_the_onboard_ekf(tmp_path):
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     g = s["measurements"]["gnss_position"]
-    assert s["alignment"]["method"] == "in_motion" and g["rejected"] <= 40
+    assert s["alignment"]["method"] == "in_motion" and g["rejected"] <= 5
+    assert s["reverse_measurements"]["gnss_position"]["rejected"] <= 5
+    assert s["reverse_measurements"]["zupt"]["rejected"] <= 5
     assert any("before the first GNSS epoch" in n for n in s["input_notes"])
-    assert s["separation"]["horizontal_m"]["rms"] <= 15.0
+    # Measured 1.48 m (10.7 m before the GNSS velocities joined the static test).
+    assert s["separation"]["horizontal_m"]["rms"] <= 3.0
+    # Residuals against GPS before each update, against their sigma: positions (sigma
+    # 2.5 / 2.5 / 5 m assumed, measured 0.38 / 0.24 / 0.38) and velocities (0.4 m/s,
+    # measured 0.80 / 0.73 / 0.88).
+    inn = np.genfromtxt(
+        out / "innovations.csv", delimiter=",", names=True, dtype=None, encoding=None
+    )
+    for kind, lo in (("gnss_position", 0.1), ("gnss_velocity", 0.5)):
+        m = inn["kind"] == kind
+        z = np.column_stack([inn[f"nu_{k}"][m] / inn[f"sd_{k}"][m] for k in (1, 2, 3)])
+        rms = np.sqrt(np.mean(z**2, axis=0))
+        print(kind, "rms(residual / sigma)", np.round(rms, 2))
+        assert np.all((rms > lo) & (rms < 1.5)), kind
     # Against the onboard EKF while airborne (GPS faster than 10 m/s): degree-level
     # agreement (1 deg = 1111 mgon). On the ground the heading differs by tens of degrees.
     from gnssins.compare import compare
@@ -134,6 +149,7 @@ def test_uav_flight_runs_and_its_attitude_agrees_with_the_onboard_ekf(tmp_path):
         segments=[("airborne", float(fast[0]), float(fast[-1]))],
     ).report()["airborne"]
     print(g, {k: round(x["rms"], 2) for k, x in c.items()})
-    assert c["roll_mgon"]["rms"] <= 1111.0 and c["pitch_mgon"]["rms"] <= 1111.0
-    assert c["heading_mgon"]["rms"] <= 3333.0
-    assert c["horizontal_m"]["rms"] <= 4.0
+    # Measured roll 0.80, pitch 0.36, heading 1.83 deg, horizontal 1.05 m.
+    assert c["roll_mgon"]["rms"] <= 1111.0 and c["pitch_mgon"]["rms"] <= 667.0
+    assert c["heading_mgon"]["rms"] <= 2500.0
+    assert c["horizontal_m"]["rms"] <= 1.5

@@ -456,12 +456,11 @@ def _summary_table(s: dict[str, Any], result: Any, files: list[Any]) -> Any:
         "solution",
         s["solution"] + (f" ({s['smoothing_note']})" if s["smoothing_note"] else ""),
     )
-    t.add_row(
-        "measurements",
-        f"GNSS {m['gnss_position']['used']} used, {m['gnss_position']['rejected']} rejected; "
-        f"{m['zupt']['used']} zero-velocity updates",
-    )
-    from gnssins.process import alignment_text
+    from gnssins.process import alignment_text, measurements_text
+
+    t.add_row("measurements", measurements_text(m))
+    if "reverse_measurements" in s:
+        t.add_row("reverse pass", measurements_text(s["reverse_measurements"]))
 
     for key, name in (("alignment", "alignment"), ("reverse_alignment", "reverse align.")):
         if key in s:

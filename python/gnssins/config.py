@@ -45,6 +45,8 @@ class InputSection(_Section):
     gnss_format: Literal["auto", "rtklib", "kfgins", "text", "umn_mat"] = "auto"
     #: Sigma north, east, up (m) of GNSS fixes from a format without sigmas (umn_mat).
     gnss_sd_neu_m: tuple[float, float, float] = (2.5, 2.5, 5.0)
+    #: ... and of their velocities (m/s), used with use_gnss_velocity.
+    gnss_vel_sd_neu_mps: tuple[float, float, float] = (0.2, 0.2, 0.4)
     #: Worst RTKLIB quality flag used: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp.
     gnss_max_q: int = Field(6, ge=1, le=6)
     #: Optional RTKLIB time-tag file of a text IMU whose time column is a tick counter:

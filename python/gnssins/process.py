@@ -90,6 +90,8 @@ class ProcessResult:
     #: (k, 11) of the forward pass: time, kind, innovation (3), innovation sd (3),
     #: normalized, accepted, forced.
     innovations: np.ndarray
+    #: The same of the reverse pass, when it ran ((0, 11) otherwise).
+    reverse_innovations: np.ndarray
     static_intervals: np.ndarray
     alignment: Alignment
     #: Alignment of the reverse pass (in the final rest), when run.
@@ -278,6 +280,7 @@ def run(
         state_names=list(d["state_names"]),
         imu_errors=final["correction"],
         innovations=fwd["innovations"],
+        reverse_innovations=np.zeros((0, 11)) if rev is None else rev["innovations"],
         static_intervals=fwd["static_intervals"],
         alignment=_alignment(fwd),
         reverse_alignment=None if rev is None else _alignment(rev),
@@ -358,6 +361,36 @@ def _write_innovations(path: Path, rows: np.ndarray) -> None:
         t.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
+def measurement_counts(inn: np.ndarray) -> dict[str, dict[str, int]]:
+    """Used and rejected updates per measurement kind of a pass's innovation rows."""
+    return {
+        k: {
+            "used": int(np.sum((inn[:, 1] == i) & (inn[:, 9] > 0.5))),
+            "rejected": int(np.sum((inn[:, 1] == i) & (inn[:, 9] < 0.5))),
+        }
+        for i, k in enumerate(MEASUREMENT_KINDS)
+    }
+
+
+def measurements_text(m: dict[str, dict[str, int]]) -> str:
+    """One line of a pass's measurement counts (:func:`measurement_counts`): GNSS
+    positions, and the other kinds that were used or rejected."""
+    g = m["gnss_position"]
+    parts = [f"GNSS {g['used']} used, {g['rejected']} rejected"]
+    for key, name in (
+        ("gnss_velocity", "velocities"),
+        ("zupt", "zero-velocity updates"),
+        ("heading", "headings"),
+        ("nhc", "constraints"),
+    ):
+        k = m[key]
+        if k["used"] or k["rejected"]:
+            parts.append(
+                f"{k['used']} {name}" + (f" ({k['rejected']} rejected)" if k["rejected"] else "")
+            )
+    return "; ".join(parts)
+
+
 def summary(result: ProcessResult) -> dict[str, Any]:
     """Counts, alignment and timing of a run, in user units."""
     inn = result.innovations
@@ -372,13 +405,7 @@ def summary(result: ProcessResult) -> dict[str, Any]:
         "input_notes": list(result.input_notes),
         "gnss_epochs_outside_imu": result.gnss_outside,
         "static_intervals_s": result.static_intervals.tolist(),
-        "measurements": {
-            k: {
-                "used": int(np.sum((inn[:, 1] == i) & (inn[:, 9] > 0.5))),
-                "rejected": int(np.sum((inn[:, 1] == i) & (inn[:, 9] < 0.5))),
-            }
-            for i, k in enumerate(MEASUREMENT_KINDS)
-        },
+        "measurements": measurement_counts(inn),
         "forced_after_rejections": int(np.sum(inn[:, 10] > 0.5)),
         "rejections": [
             {
@@ -392,6 +419,8 @@ def summary(result: ProcessResult) -> dict[str, Any]:
             if int(r[1]) in (0, 1)
         ],
     }
+    if result.reverse is not None:
+        out["reverse_measurements"] = measurement_counts(result.reverse_innovations)
     if result.withheld:
         out["withheld_gnss"] = result.withheld
     sep = result.separation()
@@ -600,7 +629,7 @@ def process_file(
         from gnssins.io.umn import read_umn_mat
 
         src = imu_path if cfg.input.imu_format == "umn_mat" else gnss_path
-        flight = read_umn_mat(src, cfg.input.gnss_sd_neu_m)
+        flight = read_umn_mat(src, cfg.input.gnss_sd_neu_m, cfg.input.gnss_vel_sd_neu_mps)
         notes.append(
             f"{src.name}: flight-computer clock to GPS time over {len(flight.gnss.time_s)} "
             f"fixes, rate {flight.clock[1] - 1.0:+.2e}, residual {flight.clock_rms_s * 1000:.0f} "

@@ -427,7 +427,10 @@ def summary_table(s: dict[str, Any]) -> Table:
         ["zero-velocity updates", f"{m['zupt']['used']} (zero angular rate {m['zaru']['used']})"],
         ["rest intervals (s)", ", ".join(f"{a:.1f}-{b:.1f}" for a, b in s["static_intervals_s"])],
     ]
-    from gnssins.process import alignment_text
+    from gnssins.process import alignment_text, measurements_text
+
+    if "reverse_measurements" in s:
+        rows.append(["reverse pass", measurements_text(s["reverse_measurements"])])
 
     for key, name in (("alignment", "alignment"), ("reverse_alignment", "reverse alignment")):
         if key in s:

@@ -9,7 +9,11 @@
 //! given, a window is static only if the GNSS antenna did not move faster than
 //! `gnss_speed_mps`: the median positions of the earlier and later GNSS epochs within
 //! 2 s of the window agree to within that speed and three sigma (medians: robust to
-//! outliers). Where a record with GNSS has none around a window (an outage), the window
+//! outliers). GNSS velocities, when given, must agree too: every one within half a window
+//! of the window is within `gnss_speed_mps` plus three sigma of zero per component (a
+//! standalone receiver's positions scatter by metres, its Doppler velocities by
+//! decimetres per second: an aircraft pushed along the ground at 2 m/s passes the
+//! position test but not this one). Where a record with GNSS has none around a window (an outage), the window
 //! is not static: steady straight flight looks static to an IMU; unless
 //! `imu_alone_in_gnss_gaps` is set, for vehicles whose IMU tells a stop from a steady
 //! drive (a car: the road's vibration stops with the wheels). Runs of static
@@ -36,7 +40,7 @@
 
 use crate::earth::{normal_gravity, OMEGA_IE};
 use crate::imu::ImuSample;
-use crate::measurements::GnssPosition;
+use crate::measurements::{GnssPosition, GnssVelocity};
 use crate::CoreError;
 use nalgebra::{Matrix3, Vector3};
 
@@ -91,8 +95,14 @@ impl Default for StaticDetector {
     }
 }
 
-/// Static intervals `(start, end)` (GPS s) of an IMU record, optionally checked by GNSS.
-pub fn detect_static(imu: &[ImuSample], gnss: &[GnssPosition], det: &StaticDetector) -> Vec<(f64, f64)> {
+/// Static intervals `(start, end)` (GPS s) of an IMU record, optionally checked by GNSS
+/// positions and velocities (module docs).
+pub fn detect_static(
+    imu: &[ImuSample],
+    gnss: &[GnssPosition],
+    gnss_vel: &[GnssVelocity],
+    det: &StaticDetector,
+) -> Vec<(f64, f64)> {
     let mut windows: Vec<Window> = Vec::new();
     let mut i = 1;
     while i < imu.len() {
@@ -132,7 +142,7 @@ pub fn detect_static(imu: &[ImuSample], gnss: &[GnssPosition], det: &StaticDetec
         windows.push(Window {
             start: t_start,
             end: t_end,
-            still: still && gnss_still(gnss, t_start, t_end, det),
+            still: still && gnss_still(gnss, t_start, t_end, det) && velocity_still(gnss_vel, t_start, t_end, det),
             mean_rate: mean_w,
         });
         i = j_end;
@@ -241,6 +251,17 @@ fn gnss_still(gnss: &[GnssPosition], a: f64, b: f64, det: &StaticDetector) -> bo
     let moved = ((p2[0] - p1[0]).powi(2) + (p2[1] - p1[1]).powi(2) + (p2[2] - p1[2]).powi(2)).sqrt();
     let sd = g[0].sd_neu.norm() * MEDIAN_SD_FACTOR * (2.0 / (n as f64 / 2.0)).sqrt();
     moved < det.gnss_speed_mps * (t2 - t1) + 3.0 * sd
+}
+
+/// Whether the GNSS velocities within half a window of `[a, b]` (if any) are zero within
+/// `gnss_speed_mps` plus three sigma per component.
+fn velocity_still(vel: &[GnssVelocity], a: f64, b: f64, det: &StaticDetector) -> bool {
+    let half = 0.5 * det.window_s;
+    let i0 = vel.partition_point(|v| v.time < a - half);
+    let i1 = vel.partition_point(|v| v.time <= b + half);
+    vel[i0..i1]
+        .iter()
+        .all(|v| (0..3).all(|k| v.v_n[k].abs() <= det.gnss_speed_mps + 3.0 * v.sd_ned[k]))
 }
 
 /// Result of a static coarse alignment.
@@ -490,7 +511,7 @@ mod tests {
         for s in imu.iter_mut().filter(|s| s.time < 3.0) {
             s.dtheta_b.x += 3e-4 * (1.0 - s.time / 3.0) * 0.01;
         }
-        let found = detect_static(&imu, &[], &StaticDetector::default());
+        let found = detect_static(&imu, &[], &[], &StaticDetector::default());
         assert_eq!(found.len(), 1);
         let (a, b) = found[0];
         assert!(a > 3.0 && a < 6.0 && b > 118.0, "{a} {b}");
@@ -521,7 +542,7 @@ mod tests {
                 cov_ne_ed_dn: Vector3::zeros(),
             })
             .collect();
-        let ends = |det: &StaticDetector| detect_static(&imu, &gnss, det).last().map(|r| r.1);
+        let ends = |det: &StaticDetector| detect_static(&imu, &gnss, &[], det).last().map(|r| r.1);
         let strict = ends(&StaticDetector::default()).unwrap();
         assert!(strict > 35.0 && strict < 42.0, "{strict}");
         let alone = ends(&StaticDetector {
@@ -533,9 +554,27 @@ mod tests {
     }
 
     #[test]
+    fn gnss_velocity_splits_a_rest_the_imu_cannot_see() {
+        // A still IMU record, but the GNSS Doppler says 2 m/s east from 50 to 60 s (the
+        // vehicle pushed along smoothly): two rests, neither touching 50..60 s.
+        let imu = static_imu(Vector3::new(0.0, 0.0, 0.5), 0.8, 120.0, 100.0, None);
+        let vel: Vec<GnssVelocity> = (0..120)
+            .map(|k| GnssVelocity {
+                time: k as f64,
+                v_n: Vector3::new(0.0, if (50..=60).contains(&k) { 2.0 } else { 0.03 }, 0.0),
+                sd_ned: Vector3::repeat(0.2),
+            })
+            .collect();
+        let found = detect_static(&imu, &[], &vel, &StaticDetector::default());
+        assert_eq!(found.len(), 2, "{found:?}");
+        assert!(found[0].1 < 50.0 && found[1].0 > 60.0, "{found:?}");
+        assert!(found[0].0 < 2.0 && found[1].1 > 118.0, "{found:?}");
+    }
+
+    #[test]
     fn detector_finds_the_rest_and_stops_at_motion() {
         let imu = static_imu(Vector3::new(0.0, 0.0, 0.5), 0.8, 120.0, 200.0, Some(80.0));
-        let found = detect_static(&imu, &[], &StaticDetector::default());
+        let found = detect_static(&imu, &[], &[], &StaticDetector::default());
         assert_eq!(found.len(), 1);
         let (a, b) = found[0];
         assert!(a < 1.0 && b > 78.0 && b < 80.0, "{a} {b}");

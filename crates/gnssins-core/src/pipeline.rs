@@ -348,7 +348,7 @@ fn prepare(
         None => {
             let mut v = cfg.filter.static_intervals.clone();
             if let Some(det) = &cfg.detector {
-                v.extend(detect_static(imu, &inside, det));
+                v.extend(detect_static(imu, &inside, &vel, det));
             }
             v.sort_by(|a, b| a.0.total_cmp(&b.0));
             v

@@ -66,9 +66,12 @@ def _struct(path: Path) -> Any:
 
 
 def read_umn_mat(
-    path: str | os.PathLike[str], sd_neu_m: tuple[float, float, float] = (2.5, 2.5, 5.0)
+    path: str | os.PathLike[str],
+    sd_neu_m: tuple[float, float, float] = (2.5, 2.5, 5.0),
+    vel_sd_neu_mps: tuple[float, float, float] = (0.2, 0.2, 0.4),
 ) -> UmnFlight:
-    """Reads a UMN flight-data file (module notes)."""
+    """Reads a UMN flight-data file (module notes); the file has no sigmas: ``sd_neu_m``
+    for the positions, ``vel_sd_neu_mps`` for the velocities."""
     p = Path(path)
     fd = _struct(p)
     col = {f: np.asarray(getattr(fd, f), dtype=float).ravel() for f in _IMU_FIELDS + _GPS_FIELDS}
@@ -103,6 +106,7 @@ def read_umn_mat(
         height_m=col["alt"][fix],
         sd_neu_m=sd,
         vel_neu_mps=np.column_stack([col["vn"][fix], col["ve"][fix], -col["vd"][fix]]),
+        vel_sd_neu_mps=np.tile(np.asarray(vel_sd_neu_mps, dtype=float), (fix.size, 1)),
     )
     nav = {f: np.asarray(getattr(fd, f), dtype=float).ravel() for f in _NAV_FIELDS}
     ok = (nav["navlat"] != 0) & np.all(np.isfinite(np.column_stack(list(nav.values()))), axis=1)
