@@ -164,3 +164,38 @@ def test_command_line(tmp_path):
     assert bad.returncode == 1 and "--lat" in bad.stderr
     # The snippet of the API is the file's.
     assert "[imu]" in (tmp_path / "imu.toml").read_text()
+
+
+def test_axes_that_differ_get_a_value_each():
+    """A car rocking about x and y: the gyro white noise goes into the config per axis,
+    the accelerometers' (alike) as one value; the snippet parses."""
+    from gnssins.config import parse_config
+    from gnssins.noise import AxisNoise, toml_snippet
+    from gnssins.units import DEG_PER_SQRT_H, MPS_PER_SQRT_H
+
+    def axis(sensor: str, name: str, white: float) -> AxisNoise:
+        return AxisNoise(
+            sensor=sensor,
+            axis=name,
+            taus=np.array([1.0]),
+            adev=np.array([white]),
+            white=white,
+            gm_sigma=0.0,
+            gm_tau_s=100.0,
+            rate_random_walk=0.0,
+            bias_instability=0.0,
+            bias_instability_tau_s=1.0,
+            bias=0.0,
+        )
+
+    gyro = [
+        axis("gyro", n, w * DEG_PER_SQRT_H) for n, w in zip("xyz", (6.0, 6.0, 1.0), strict=True)
+    ]
+    acc = [
+        axis("accel", n, w * MPS_PER_SQRT_H) for n, w in zip("xyz", (0.5, 0.55, 0.6), strict=True)
+    ]
+    v = config_values(gyro + acc)
+    assert v["gyro_arw_deg_per_sqrt_h"] == pytest.approx([6.0, 6.0, 1.0])
+    assert v["accel_vrw_mps_per_sqrt_h"] == pytest.approx(0.55)
+    cfg = parse_config(toml_snippet(gyro + acc))
+    assert cfg.imu.gyro_arw_deg_per_sqrt_h == pytest.approx((6.0, 6.0, 1.0))

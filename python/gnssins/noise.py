@@ -200,15 +200,25 @@ def characterize(
     return out
 
 
-def config_values(axes: list[AxisNoise]) -> dict[str, float]:
-    """The ``[imu]`` keys of the processing configuration (user units) from the axes."""
-    out: dict[str, float] = {}
+#: Axes whose white noise differs by more than this factor get a value each.
+PER_AXIS_RATIO = 1.25
+
+
+def config_values(axes: list[AxisNoise]) -> dict[str, float | list[float]]:
+    """The ``[imu]`` keys of the processing configuration (user units) from the axes: the
+    white noise as one value (the mean), or per axis ``[x, y, z]`` when the axes differ
+    by more than :data:`PER_AXIS_RATIO`; the Gauss-Markov process shared."""
+    out: dict[str, float | list[float]] = {}
     for sensor, key_n, unit_n in (
         ("gyro", "gyro_arw_deg_per_sqrt_h", DEG_PER_SQRT_H),
         ("accel", "accel_vrw_mps_per_sqrt_h", MPS_PER_SQRT_H),
     ):
         a = [x for x in axes if x.sensor == sensor]
-        out[key_n] = float(np.mean([x.white for x in a]) / unit_n)
+        white = [x.white / unit_n for x in a]
+        if len(white) == 3 and max(white) > PER_AXIS_RATIO * min(white):
+            out[key_n] = [float(w) for w in white]
+        else:
+            out[key_n] = float(np.mean(white))
         seen = [x for x in a if x.gm_sigma > 0]
         if not seen:
             continue  # no Gauss-Markov process above the white noise of this record
@@ -228,7 +238,11 @@ def toml_snippet(axes: list[AxisNoise]) -> str:
     """The ``[imu]`` section to paste into a processing configuration."""
     v = config_values(axes)
     lines = ["[imu]  # from gnssins imu-noise (Allan deviation fit)"]
-    lines += [f"{k} = {x:.6g}" for k, x in v.items()]
+
+    def value(x: float | list[float]) -> str:
+        return f"[{', '.join(f'{w:.6g}' for w in x)}]" if isinstance(x, list) else f"{x:.6g}"
+
+    lines += [f"{k} = {value(x)}" for k, x in v.items()]
     for sensor in ("gyro", "accel"):
         if f"{sensor}_gm_beta_per_s" not in v:
             lines.append(
