@@ -13,7 +13,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gnssins.config import FilterSection, LeverArmSection, OutputSection, ProcessConfig
+from gnssins.config import (
+    FilterSection,
+    LeverArmSection,
+    OutputSection,
+    ProcessConfig,
+    StaticDetectionSection,
+)
 from gnssins.deviation import state_deviation
 from gnssins.process import ProcessResult, run, summary
 from gnssins.sim import SimConfig, SimResult, profile_errors, simulate
@@ -211,3 +217,39 @@ def test_heading_file_is_read_with_the_baseline_offset(tmp_path):
     f.write_text("100.0 90.5 0\n", encoding="utf-8")
     with pytest.raises(FileFormatError, match="line 1: standard deviation must be positive"):
         read_heading(f)
+
+
+def test_a_large_gyro_drift_is_measured_in_the_starting_rest():
+    """A MEMS gyro with a turn-on drift of hundreds of deg/h: carried from the motion
+    window back over the 2 min rest unmeasured, the start heading would be off by the drift
+    times that span (tens of degrees). Measured in the rest, the forward heading there is
+    within three sigma and two degrees of the truth."""
+    imu = IMU_PROFILES["mems"].model_copy(update={"gyro_bias_sd_deg_per_h": 600.0})
+    errors = profile_errors("mems") | {"gyro_bias_sd_deg_per_h": 600.0}
+    sim = simulate(SimConfig(duration_s=600.0, rest_s=120.0, imu_rate_hz=100.0, seed=8, **errors))
+    cfg = ProcessConfig(
+        imu=imu,
+        lever_arm=LeverArmSection(antenna_m=sim.config.lever_arm_m),
+        output=OutputSection(decimation=10),
+        # The rest's mean rate is the drift (up to 0.2 deg/s here): above the detector's
+        # default steady-rotation threshold (0.11 deg/s), so widened as for such a gyro.
+        static_detection=StaticDetectionSection(gyro_sd_deg_per_s=0.5),
+    )
+    r = run(cfg, sim.imu, sim.gnss)
+    assert r.alignment.method == "in_motion" and r.alignment.motion_window is not None
+    assert r.alignment.interval is not None  # levelled (and the drift measured) at rest
+    span = r.alignment.motion_window[0] - sim.imu[0, 0]
+    drift_z = sim.gyro_drift[0, 2]
+    d = deviation(r.forward, sim)
+    t = r.forward.state[:, 0] - sim.imu[0, 0]
+    rest = (t > 5.0) & (t < 100.0)
+    err = d[rest, 8] * 0.0009  # mgon -> deg
+    sd = r.forward.sd[rest, 8] / DEG
+    print(
+        f"true z drift {drift_z / DEG * 3600:.0f} deg/h over {span:.0f} s: unmeasured "
+        f"{abs(drift_z) * span / DEG:.1f} deg; measured: error {np.abs(err).max():.3f} deg, "
+        f"sd {sd.mean():.3f}"
+    )
+    assert abs(drift_z) * span / DEG > 10.0
+    # What is left is the motion alignment's own heading error (its sigma 2 deg).
+    assert np.abs(err).max() < 2.0 and np.all(np.abs(err) < 3.0 * sd)

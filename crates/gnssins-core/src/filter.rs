@@ -99,6 +99,10 @@ pub struct InitialUncertainty {
     /// the layout has the bias blocks, so the filter knows that levelling and
     /// gyrocompassing errors are the biases seen through gravity and earth rate.
     pub alignment_coupling: Option<(Matrix3<f64>, Matrix3<f64>)>,
+    /// A gyro drift measured before the pass (estimate and sigma per axis, rad/s): the pass
+    /// compensates it from the start and, where the layout has the drift block, starts
+    /// that block's sigma there instead of at the turn-on value.
+    pub gyro_drift: Option<(Vector3<f64>, Vector3<f64>)>,
 }
 
 /// Kind of a measurement in the innovation record.
@@ -835,6 +839,9 @@ pub fn run<const N: usize, S: PassSink<N>>(
     sd0.fixed_rows_mut::<3>(VEL).copy_from(&init_sd.velocity_mps);
     sd0.fixed_rows_mut::<3>(ATT).copy_from(&init_sd.attitude_rad);
     layout.initial_block_sd(&mut sd0);
+    if let (Some((_, sd)), Some(o)) = (init_sd.gyro_drift, layout.offset(BlockKind::GyroDrift)) {
+        sd0.fixed_rows_mut::<3>(o).copy_from(&sd);
+    }
     let mut kf = Kalman::new(&sd0);
     if let Some((a_acc, a_gyr)) = init_sd.alignment_coupling {
         for (a, kind) in [(a_acc, BlockKind::AccelBias), (a_gyr, BlockKind::GyroDrift)] {
@@ -853,7 +860,10 @@ pub fn run<const N: usize, S: PassSink<N>>(
         Direction::Forward => imu[0].time,
         Direction::Backward => imu[n - 1].time,
     };
-    let corr = ImuCorrection::default();
+    let corr = ImuCorrection {
+        gyro_drift: init_sd.gyro_drift.map_or(Vector3::zeros(), |(d, _)| d),
+        ..ImuCorrection::default()
+    };
     let sample_dt = |k: usize| {
         if k == 0 {
             imu[1].time - imu[0].time

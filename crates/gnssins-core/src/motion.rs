@@ -26,10 +26,19 @@
 //! angle random walk over that time. So the pass still starts at the first epoch of the
 //! record, with the heading sigma of the motion alignment instead of an unknown heading;
 //! the filter converges from there once the vehicle moves.
+//!
+//! **Gyro drift from the starting rest.** A MEMS gyro's drift (hundreds of deg/h) carried
+//! over minutes turns the heading by tens of degrees, and in a rest nothing observes it
+//! unless zero-rate updates run (not with a vibrating engine). Where the pass starts in a
+//! rest, the drift is measured there as the mean rate minus the earth rate seen with the
+//! carried attitude, `d = w_mean - C_bn w_ie`; the carry is repeated with the increments
+//! less `d dt`, and the filter starts with `d` as its gyro-drift estimate, of sigma
+//! `sqrt(N^2 / T + (w_ie sd_heading)^2)` (angle random walk over the rest; the earth rate's
+//! horizontal part, unknown with the heading), instead of the turn-on sigma.
 
 use crate::alignment::{level, mean_rates, AlignmentSensor};
-use crate::attitude::{euler_from_quat, quat_from_euler, quat_from_rotation_vector, wrap_heading};
-use crate::earth::{normal_gravity, omega_ie_n, radii};
+use crate::attitude::{dcm_from_euler, euler_from_quat, quat_from_euler, quat_from_rotation_vector, wrap_heading};
+use crate::earth::{normal_gravity, omega_ie_n, radii, OMEGA_IE};
 use crate::imu::ImuSample;
 use crate::measurements::GnssPosition;
 use crate::CoreError;
@@ -239,9 +248,51 @@ pub fn motion_alignment(
     })
 }
 
+/// A gyro drift measured in a rest (rad/s) and its sigma per axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasuredDrift {
+    /// The drift (rad/s).
+    pub drift: Vector3<f64>,
+    /// Its standard deviation (rad/s).
+    pub sd: Vector3<f64>,
+}
+
+impl MeasuredDrift {
+    /// No drift measured: zero, with the sensor's turn-on sigma.
+    pub fn unmeasured(sensor: &AlignmentSensor) -> Self {
+        Self {
+            drift: Vector3::zeros(),
+            sd: Vector3::repeat(sensor.gyro_drift_sd),
+        }
+    }
+}
+
+/// The gyro drift over the rest `interval` of a body with attitude `euler` (heading sigma
+/// `sd_heading`): module docs.
+pub fn rest_drift(
+    imu: &[ImuSample],
+    interval: (f64, f64),
+    euler: &Vector3<f64>,
+    sd_heading: f64,
+    lat: f64,
+    sensor: &AlignmentSensor,
+) -> Result<MeasuredDrift, CoreError> {
+    let (_, w, t) = mean_rates(imu, interval, "rest for the gyro drift")?;
+    let c_bn = dcm_from_euler(euler).transpose();
+    let drift = w - c_bn * omega_ie_n(lat);
+    let horizontal = OMEGA_IE * sd_heading.min(1.0);
+    let sd = (sensor.angle_random_walk.powi(2) / t + horizontal.powi(2)).sqrt();
+    Ok(MeasuredDrift {
+        drift,
+        sd: Vector3::repeat(sd),
+    })
+}
+
 /// Carries the attitude `euler` at `time` to the epoch `imu[target].time` with the gyro
-/// increments and the earth rate at `lat` (module docs); the sigma `sd_euler` grows by the
-/// drift and the angle random walk. Returns the attitude and sigma there.
+/// increments less `drift` (rad/s) and the earth rate at `lat` (module docs); the sigma
+/// `sd_euler` grows by the drift's sigma (`drift_sd`, rad/s) and the angle random walk.
+/// Returns the attitude and sigma there.
+#[allow(clippy::too_many_arguments)]
 pub fn carry_attitude(
     imu: &[ImuSample],
     euler: &Vector3<f64>,
@@ -250,6 +301,7 @@ pub fn carry_attitude(
     target: usize,
     lat: f64,
     sensor: &AlignmentSensor,
+    drift: &MeasuredDrift,
 ) -> (Vector3<f64>, Vector3<f64>) {
     let w_ie = omega_ie_n(lat);
     let mut q: UnitQuaternion<f64> = quat_from_euler(euler);
@@ -262,7 +314,8 @@ pub fn carry_attitude(
             let (lo, hi) = (imu[j - 1].time, imu[j].time);
             let part = ((t.min(hi) - lo) / (hi - lo)).clamp(0.0, 1.0);
             let dt = t.min(hi) - lo;
-            q = quat_from_rotation_vector(&(w_ie * dt)) * q * quat_from_rotation_vector(&(-imu[j].dtheta_b * part));
+            let dtheta = imu[j].dtheta_b * part - drift.drift * dt;
+            q = quat_from_rotation_vector(&(w_ie * dt)) * q * quat_from_rotation_vector(&(-dtheta));
             t = lo;
         }
     } else {
@@ -273,13 +326,16 @@ pub fn carry_attitude(
             }
             let part = ((hi - t.max(lo)) / (hi - lo)).clamp(0.0, 1.0);
             let dt = hi - t.max(lo);
-            q = quat_from_rotation_vector(&(-w_ie * dt)) * q * quat_from_rotation_vector(&(imu[j].dtheta_b * part));
+            let dtheta = imu[j].dtheta_b * part - drift.drift * dt;
+            q = quat_from_rotation_vector(&(-w_ie * dt)) * q * quat_from_rotation_vector(&dtheta);
             t = hi;
         }
     }
     let span = (imu[target].time - time).abs();
-    let grow = (sensor.gyro_drift_sd * span).hypot(sensor.angle_random_walk * span.sqrt());
-    let sd = sd_euler.map(|s| s.hypot(grow));
+    let sd = Vector3::from_fn(|k, _| {
+        let grow = (drift.sd[k] * span).hypot(sensor.angle_random_walk * span.sqrt());
+        sd_euler[k].hypot(grow)
+    });
     (euler_from_quat(&q), sd)
 }
 
@@ -312,7 +368,16 @@ mod tests {
         };
         let sd = Vector3::repeat(0.01);
         for target in [0, imu.len() - 1] {
-            let (back, sd_back) = carry_attitude(&imu, &e, &sd, 50.005, target, lat, &sensor);
+            let (back, sd_back) = carry_attitude(
+                &imu,
+                &e,
+                &sd,
+                50.005,
+                target,
+                lat,
+                &sensor,
+                &MeasuredDrift::unmeasured(&sensor),
+            );
             assert!((back - e).norm() < 1e-9, "{target}: {back} vs {e}");
             assert!((sd_back.z - 0.01f64.hypot(1e-6 * 50.005)).abs() < 1e-6);
         }
@@ -324,7 +389,16 @@ mod tests {
                 ..*s
             })
             .collect();
-        let (start, _) = carry_attitude(&turning, &e, &sd, 100.0, 0, lat, &sensor);
+        let (start, _) = carry_attitude(
+            &turning,
+            &e,
+            &sd,
+            100.0,
+            0,
+            lat,
+            &sensor,
+            &MeasuredDrift::unmeasured(&sensor),
+        );
         assert!(
             (crate::attitude::wrap_heading(start.z - (e.z - 1.0))).abs() < 1e-3,
             "{}",

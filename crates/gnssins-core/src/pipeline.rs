@@ -13,7 +13,7 @@ use crate::imu::ImuSample;
 use crate::measurements::{GnssPosition, GnssVelocity, Heading};
 use crate::mechanization::Direction;
 use crate::mechanization::NavState;
-use crate::motion::{carry_attitude, motion_alignment, MotionAlignment, MotionSettings};
+use crate::motion::{carry_attitude, motion_alignment, rest_drift, MeasuredDrift, MotionAlignment, MotionSettings};
 use crate::smoother::{Combiner, ForwardStore};
 use crate::CoreError;
 use nalgebra::Vector3;
@@ -401,6 +401,7 @@ fn prepare(
         h.map(|h| ((a, b), *h))
     });
     let mut motion = None;
+    let mut drift: Option<MeasuredDrift> = None;
     let (euler, mut sd_euler, coarse, at_rest) = match attitude {
         AttitudeInit::Auto { .. } => unreachable!("resolved above"),
         AttitudeInit::InMotion(sensor, _) if dual_antenna.is_some() => {
@@ -410,7 +411,16 @@ fn prepare(
             let target = if backward { imu.len() - 1 } else { 0 };
             let e = Vector3::new(l.euler.x, l.euler.y, h.heading);
             let sd = Vector3::new(l.sd_euler.x, l.sd_euler.y, h.sd);
-            let (euler, sd) = carry_attitude(imu, &e, &sd, h.time, target, first.lat, &sensor);
+            let (euler, sd) = carry_attitude(
+                imu,
+                &e,
+                &sd,
+                h.time,
+                target,
+                first.lat,
+                &sensor,
+                &MeasuredDrift::unmeasured(&sensor),
+            );
             (
                 euler,
                 sd,
@@ -425,12 +435,21 @@ fn prepare(
         AttitudeInit::InMotion(sensor, settings) => {
             let m = motion_alignment(imu, &inside, &sensor, &settings, backward)?;
             let target = if backward { imu.len() - 1 } else { 0 };
-            let (mut euler, mut sd) = carry_attitude(imu, &m.euler, &m.sd_euler, m.time(), target, first.lat, &sensor);
+            let carry = |drift: &MeasuredDrift| {
+                carry_attitude(imu, &m.euler, &m.sd_euler, m.time(), target, first.lat, &sensor, drift)
+            };
+            let (mut euler, mut sd) = carry(&MeasuredDrift::unmeasured(&sensor));
             let rest = start_rest(window);
             let mut levelled = None;
             if let Some(r) = rest {
                 // Roll and pitch from the rest: better than from the motion window.
                 let l = level_static(imu, r, first.lat, &sensor)?;
+                // The gyro drift measured in the rest, and the carry repeated without it
+                // (motion module docs).
+                let seen = Vector3::new(l.euler.x, l.euler.y, euler.z);
+                let d = rest_drift(imu, r, &seen, sd.z, first.lat, &sensor)?;
+                (euler, sd) = carry(&d);
+                drift = Some(d);
                 euler.x = l.euler.x;
                 euler.y = l.euler.y;
                 sd.x = l.sd_euler.x;
@@ -559,6 +578,7 @@ fn prepare(
         // Tilt errors about north and east, heading error about down.
         attitude_rad: Vector3::new(sd_euler.x.max(sd_euler.y), sd_euler.x.max(sd_euler.y), sd_euler.z),
         alignment_coupling: coupling,
+        gyro_drift: drift.map(|d| (d.drift, d.sd)),
     };
     let mut fcfg = cfg.filter.clone();
     fcfg.static_intervals = intervals.clone();
