@@ -1,7 +1,7 @@
 """The real recordings end to end (../shared/data/real: the car drive and the UAV
 flight; skipped where the shared data is not present): the examples/ configurations run
 as they are, against bounds measured on 2026-12-13: the car's outage bounds are the
-issue's goals (smoothed <= 0.5 m, forward <= 2 m; measured 0.44 and 1.98 m), the others
+issue's goals (smoothed <= 0.5 m, forward <= 2 m; measured 0.44 and 1.99 m), the others
 regression guards."""
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ def test_car_drive_runs_with_few_rejections(tmp_path):
     print("rms(separation / sigma)", np.round(ratio, 2))
     assert np.all(ratio[[0, 1, 2, 6, 7, 8]] <= 2.0)
     # The position residuals against RTK (forward pass, before each update) are within
-    # their sigma: measured 0.91 / 0.75 / 1.11 north / east / up.
+    # their sigma: measured 0.89 / 0.75 / 1.10 north / east / up.
     inn = np.genfromtxt(
         tmp_path / "out" / "innovations.csv", delimiter=",", names=True, dtype=None, encoding=None
     )
@@ -119,11 +119,11 @@ def test_uav_flight_runs_and_its_attitude_agrees_with_the_onboard_ekf(tmp_path):
     assert s["reverse_measurements"]["gnss_position"]["rejected"] <= 5
     assert s["reverse_measurements"]["zupt"]["rejected"] <= 5
     assert any("before the first GNSS epoch" in n for n in s["input_notes"])
-    # Measured 1.48 m (10.7 m before the GNSS velocities joined the static test).
+    # Measured 1.42 m (10.7 m before the GNSS velocities joined the static test).
     assert s["separation"]["horizontal_m"]["rms"] <= 3.0
     # Residuals against GPS before each update, against their sigma: positions (sigma
-    # 2.5 / 2.5 / 5 m assumed, measured 0.38 / 0.24 / 0.38) and velocities (0.4 m/s,
-    # measured 0.80 / 0.73 / 0.88).
+    # 2.5 / 2.5 / 5 m assumed, measured 0.36 / 0.22 / 0.36) and velocities (0.4 m/s,
+    # measured 0.77 / 0.71 / 0.87).
     inn = np.genfromtxt(
         out / "innovations.csv", delimiter=",", names=True, dtype=None, encoding=None
     )
@@ -149,7 +149,7 @@ def test_uav_flight_runs_and_its_attitude_agrees_with_the_onboard_ekf(tmp_path):
         segments=[("airborne", float(fast[0]), float(fast[-1]))],
     ).report()["airborne"]
     print(g, {k: round(x["rms"], 2) for k, x in c.items()})
-    # Measured roll 0.80, pitch 0.36, heading 1.83 deg, horizontal 1.05 m.
+    # Measured roll 0.82, pitch 0.38, heading 1.82 deg, horizontal 1.07 m.
     assert c["roll_mgon"]["rms"] <= 1111.0 and c["pitch_mgon"]["rms"] <= 667.0
     assert c["heading_mgon"]["rms"] <= 2500.0
     assert c["horizontal_m"]["rms"] <= 1.5
