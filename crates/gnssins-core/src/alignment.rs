@@ -13,10 +13,10 @@
 //! of the window is within `gnss_speed_mps` plus three sigma of zero per component (a
 //! standalone receiver's positions scatter by metres, its Doppler velocities by
 //! decimetres per second: an aircraft pushed along the ground at 2 m/s passes the
-//! position test but not this one). Where a record with GNSS has none around a window (an outage), the window
-//! is not static: steady straight flight looks static to an IMU; unless
-//! `imu_alone_in_gnss_gaps` is set, for vehicles whose IMU tells a stop from a steady
-//! drive (a car: the road's vibration stops with the wheels). Runs of static
+//! position test but not this one). Where a record with GNSS has none around a window
+//! (an outage), the window is not static: steady straight flight looks static to an IMU;
+//! unless `imu_alone_in_gnss_gaps` is set, for vehicles whose IMU tells a stop from a
+//! steady drive (a car: the road's vibration stops with the wheels). Runs of static
 //! windows at least `min_duration_s` long, shrunk by `margin_s` at both ends, are the
 //! static intervals.
 //!

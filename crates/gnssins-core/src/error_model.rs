@@ -16,7 +16,8 @@
 //! `F_rr`, `F_rv = I`; gravity gradient, Coriolis and centripetal terms in `F_vr`, `F_vv`;
 //! `F_veps = [f_n x]`; the rotation of the n frame in `F_epsr`, `F_epsv`,
 //! `F_epseps = -[omega_in_n x]`. White noise: velocity random walk on `dv_n` and angle
-//! random walk on `eps` (isotropic, so their n-frame densities equal the body's).
+//! random walk on `eps`, per body axis and turned into the n frame,
+//! `C_nb diag(n_x^2, n_y^2, n_z^2) C_bn` ([`CoreNoise`]; equal axes: `n^2 I`).
 //!
 //! # Discretization
 //!
@@ -348,7 +349,7 @@ pub fn core_dynamics(nom: &Nominal) -> SMatrix<f64, 9, 9> {
     f
 }
 
-/// Discretizes `F` and diagonal `Q_c` over `dt`: `(Phi, Q_d)` as in the module docs.
+/// Discretizes `F` and `Q_c` over `dt`: `(Phi, Q_d)` as in the module docs.
 pub fn discretize<const N: usize>(
     f: &SMatrix<f64, N, N>,
     qc: &SMatrix<f64, N, N>,

@@ -289,8 +289,8 @@ pub fn rest_drift(
 }
 
 /// Carries the attitude `euler` at `time` to the epoch `imu[target].time` with the gyro
-/// increments less `drift` (rad/s) and the earth rate at `lat` (module docs); the sigma
-/// `sd_euler` grows by the drift's sigma (`drift_sd`, rad/s) and the angle random walk.
+/// increments less `drift.drift` (rad/s) and the earth rate at `lat` (module docs); the
+/// sigma `sd_euler` grows by `drift.sd` (rad/s) and the angle random walk over the span.
 /// Returns the attitude and sigma there.
 #[allow(clippy::too_many_arguments)]
 pub fn carry_attitude(
