@@ -44,7 +44,14 @@ def test_process_a_simulated_data_set(dataset, tmp_path):
     assert quiet.returncode == 0 and quiet.stdout == "" and quiet.stderr == ""
     names = {p.name for p in out.iterdir()}
     assert {"trajectory.csv", "forward.csv", "innovations.csv", "rejections.csv"} <= names
-    assert {"reverse.csv", "separation.csv"} <= names
+    assert {"reverse.csv", "separation.csv", "innovations_reverse.csv"} <= names
+    # Both passes' updates: the reverse file is counted in summary.json too.
+    rev = np.genfromtxt(
+        out / "innovations_reverse.csv", delimiter=",", names=True, dtype=None, encoding=None
+    )
+    s_rev = json.loads((out / "summary.json").read_text())["reverse_measurements"]
+    m = rev["kind"] == "gnss_position"
+    assert int(np.sum(m & (rev["accepted"] == 1))) == s_rev["gnss_position"]["used"] > 4000
     assert {"summary.json", "config.resolved.toml", "imu_errors.csv"} <= names
     assert {"trajectory.sbet", "trajectory.smrmsg"} <= names
     traj = read_trajectory_csv(out / "trajectory.csv")

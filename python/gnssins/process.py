@@ -301,8 +301,9 @@ def write_products(result: ProcessResult, config: ProcessConfig, out_dir: str | 
 
 def write_products_into(result: ProcessResult, config: ProcessConfig, folder: Path) -> None:
     """Writes ``trajectory.csv`` (the final solution: smoothed when smoothing ran),
-    ``forward.csv``, ``reverse.csv`` and ``separation.csv`` (when the reverse pass ran),
-    ``imu_errors.csv``, ``innovations.csv``, ``rejections.csv``, ``summary.json``,
+    ``forward.csv``, ``reverse.csv``, ``separation.csv`` and ``innovations_reverse.csv``
+    (when the reverse pass ran), ``imu_errors.csv``, ``innovations.csv`` and
+    ``rejections.csv`` (of the forward pass), ``summary.json``,
     ``config.resolved.toml``, and as configured ``trajectory_ecef.csv``,
     ``trajectory_utm.csv`` and ``trajectory.kml`` into ``folder`` (the temporary folder of
     an output; the SBET pair is written there by :func:`run`)."""
@@ -317,6 +318,7 @@ def write_products_into(result: ProcessResult, config: ProcessConfig, folder: Pa
     write_trajectory_csv(folder / "forward.csv", result.forward)
     if result.reverse is not None:
         write_trajectory_csv(folder / "reverse.csv", result.reverse)
+        _write_innovations(folder / "innovations_reverse.csv", result.reverse_innovations)
         sep = result.separation()
         assert sep is not None
         with atomic_file(folder / "separation.csv") as t:
