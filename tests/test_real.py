@@ -15,20 +15,20 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CAR = ROOT.parent / "shared" / "data" / "real" / "rtklibexplorer-drive0708"
+REAL = ROOT.parent / "shared" / "data" / "real"
+CAR = REAL / "rtklibexplorer-drive0708"
 EXAMPLE = ROOT / "examples" / "car-drive0708"
 
 pytestmark = pytest.mark.skipif(not CAR.is_dir(), reason="shared real data not present")
 
 
-def process(name: str, tmp_path: Path) -> dict:
+def process(config: Path, data: Path, tmp_path: Path) -> dict:
+    """Runs an example configuration on the shared recording ``data`` (a folder or file
+    under ../shared/data/real) into tmp_path/out; its summary."""
     # The example's paths assume the repository beside the shared folder; point them at it.
-    text = (
-        (EXAMPLE / name)
-        .read_text(encoding="utf-8")
-        .replace("../../../shared/data/real/rtklibexplorer-drive0708", CAR.as_posix())
-    )
-    cfg = tmp_path / name
+    relative = "../../../shared/data/real/" + data.relative_to(REAL).as_posix()
+    text = config.read_text(encoding="utf-8").replace(relative, data.as_posix())
+    cfg = tmp_path / config.name
     cfg.write_text(text, encoding="utf-8")
     out = tmp_path / "out"
     r = subprocess.run(
@@ -40,8 +40,18 @@ def process(name: str, tmp_path: Path) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
+def residual_ratios(out: Path, kind: str) -> np.ndarray:
+    """rms(innovation / its sigma) per component of the forward pass's ``kind`` updates."""
+    inn = np.genfromtxt(
+        out / "innovations.csv", delimiter=",", names=True, dtype=None, encoding=None
+    )
+    m = inn["kind"] == kind
+    z = np.column_stack([inn[f"nu_{k}"][m] / inn[f"sd_{k}"][m] for k in (1, 2, 3)])
+    return np.sqrt(np.mean(z**2, axis=0))
+
+
 def test_car_drive_runs_with_few_rejections(tmp_path):
-    s = process("process.toml", tmp_path)
+    s = process(EXAMPLE / "process.toml", CAR, tmp_path)
     g = s["measurements"]["gnss_position"]
     print(g, s["separation"]["horizontal_m"]["rms"], s["alignment"]["method"])
     assert s["solution"] == "smoothed" and s["alignment"]["method"] == "in_motion"
@@ -63,18 +73,13 @@ def test_car_drive_runs_with_few_rejections(tmp_path):
     assert np.all(ratio[[0, 1, 2, 6, 7, 8]] <= 2.0)
     # The position residuals against RTK (forward pass, before each update) are within
     # their sigma: measured 0.89 / 0.75 / 1.10 north / east / up.
-    inn = np.genfromtxt(
-        tmp_path / "out" / "innovations.csv", delimiter=",", names=True, dtype=None, encoding=None
-    )
-    m = inn["kind"] == "gnss_position"
-    z = np.column_stack([inn[f"nu_{k}"][m] / inn[f"sd_{k}"][m] for k in (1, 2, 3)])
-    rms = np.sqrt(np.mean(z**2, axis=0))
+    rms = residual_ratios(tmp_path / "out", "gnss_position")
     print("rms(residual / sigma)", np.round(rms, 2))
     assert np.all((rms > 0.5) & (rms < 1.5))
 
 
 def test_car_drive_with_simulated_outages(tmp_path):
-    s = process("outages.toml", tmp_path)
+    s = process(EXAMPLE / "outages.toml", CAR, tmp_path)
     w = s["withheld_gnss"]
     print({k: (round(v["rms_m"], 3), round(v["max_m"], 3)) for k, v in w.items()})
     assert len(w["final"]["windows"]) >= 8
@@ -82,7 +87,7 @@ def test_car_drive_with_simulated_outages(tmp_path):
     assert w["forward"]["max_m"] <= 2.0 and w["forward"]["rms_m"] <= 0.85
 
 
-UAV = ROOT.parent / "shared" / "data" / "real" / "umn-thor-flight75" / "thor_flight75.mat"
+UAV = REAL / "umn-thor-flight75" / "thor_flight75.mat"
 
 
 @pytest.mark.skipif(not UAV.is_file(), reason="shared real data not present")
@@ -99,21 +104,8 @@ def test_uav_file_is_read_and_its_clock_fitted():
 
 @pytest.mark.skipif(not UAV.is_file(), reason="shared real data not present")
 def test_uav_flight_runs_and_its_attitude_agrees_with_the_onboard_ekf(tmp_path):
-    text = (ROOT / "examples" / "uav-thor75" / "process.toml").read_text(encoding="utf-8")
-    cfg = tmp_path / "uav.toml"
-    cfg.write_text(
-        text.replace(
-            "../../../shared/data/real/umn-thor-flight75/thor_flight75.mat", UAV.as_posix()
-        )
-    )
+    s = process(ROOT / "examples" / "uav-thor75" / "process.toml", UAV, tmp_path)
     out = tmp_path / "out"
-    r = subprocess.run(
-        [sys.executable, "-m", "gnssins", "process", str(cfg), "--out", str(out), "-q"],
-        capture_output=True,
-        text=True,
-    )
-    assert r.returncode == 0, r.stderr
-    s = json.loads((out / "summary.json").read_text())
     g = s["measurements"]["gnss_position"]
     assert s["alignment"]["method"] == "in_motion" and g["rejected"] <= 5
     assert s["reverse_measurements"]["gnss_position"]["rejected"] <= 5
@@ -124,13 +116,8 @@ def test_uav_flight_runs_and_its_attitude_agrees_with_the_onboard_ekf(tmp_path):
     # Residuals against GPS before each update, against their sigma: positions (sigma
     # 2.5 / 2.5 / 5 m assumed, measured 0.36 / 0.22 / 0.36) and velocities (0.4 m/s,
     # measured 0.77 / 0.71 / 0.87).
-    inn = np.genfromtxt(
-        out / "innovations.csv", delimiter=",", names=True, dtype=None, encoding=None
-    )
     for kind, lo in (("gnss_position", 0.1), ("gnss_velocity", 0.5)):
-        m = inn["kind"] == kind
-        z = np.column_stack([inn[f"nu_{k}"][m] / inn[f"sd_{k}"][m] for k in (1, 2, 3)])
-        rms = np.sqrt(np.mean(z**2, axis=0))
+        rms = residual_ratios(out, kind)
         print(kind, "rms(residual / sigma)", np.round(rms, 2))
         assert np.all((rms > lo) & (rms < 1.5)), kind
     # Against the onboard EKF while airborne (GPS faster than 10 m/s): degree-level
