@@ -17,7 +17,8 @@ from gnssins import SimConfig, simulate, write_simulation
 CHILD = r"""
 import json, os, sys, time
 from gnssins.io.imu import read_imu
-from gnssins.process import read_gnss, run
+from gnssins.io.gnss import read_rtklib_pos as read_gnss
+from gnssins.process import run
 from gnssins.config import load_config
 d = sys.argv[1]
 cfg = load_config(d + "/process.toml")

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gnssins.errors import FileFormatError
 from gnssins.io.imu import MAX_BRIDGED_SAMPLES, read_imu
 
 BAD = Path(__file__).parent / "data" / "bad"
@@ -79,4 +80,34 @@ def test_short_gaps_are_bridged_and_reported(tmp_path):
     np.testing.assert_allclose(imu[:, 0], full[:, 0], atol=1e-9)
     # At rest the bridged samples carry the neighbours' rate: the same increments.
     np.testing.assert_allclose(imu[:, 1:], full[:, 1:], rtol=1e-9, atol=1e-15)
-    assert len(report) == 1 and f"bridged a gap of {missing} IMU samples" in report[0]
+    assert len(report) == 1 and f"bridged 1 gap of up to {missing} IMU samples" in report[0]
+
+
+def test_many_gaps_make_one_note(tmp_path):
+    lines = (BAD / "imu.txt").read_text().splitlines()
+    kept = [s for i, s in enumerate(lines) if i < 5 or i % 10 != 0 or i > len(lines) - 5]
+    (tmp_path / "gaps.txt").write_text("\n".join(kept) + "\n")
+    report: list[str] = []
+    read_imu(tmp_path / "gaps.txt", report=report)
+    n = len(lines) - len(kept)
+    assert len(report) == 1 and f"bridged {n} gaps of up to 1 IMU samples ({n} in all)" in report[0]
+
+
+def test_partial_first_and_last_lines_are_left_out(tmp_path):
+    """A logger that started and stopped mid-record: half a line at both ends, the last
+    without its line end; one note each, the record otherwise as it is."""
+    lines = (BAD / "imu.txt").read_text().splitlines()
+    head, tail = lines[0][len(lines[0]) // 2 :], lines[-1][: len(lines[-1]) // 3]
+    (tmp_path / "cut.txt").write_text("\n".join([head, *lines[1:-1], tail]))
+    report: list[str] = []
+    imu = read_imu(tmp_path / "cut.txt", report=report)
+    full = read_imu(BAD / "imu.txt")
+    np.testing.assert_array_equal(imu, full[1:-1])
+    assert len(report) == 2
+    assert "cut.txt, line 1: partial first record" in report[0]
+    assert f"line {len(lines)}: partial last record" in report[1]
+    # Damage in the middle is still refused, naming its line.
+    lines[50] = lines[50][:20]
+    (tmp_path / "mid.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(FileFormatError, match=r"mid\.txt, line 51: expected 7 fields"):
+        read_imu(tmp_path / "mid.txt")

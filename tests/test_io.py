@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from gnssins import FileFormatError
+from gnssins.inputs import gnss_velocity_from
 from gnssins.io.gnss import (
     GnssPositions,
     datetime_to_gps,
@@ -21,7 +22,7 @@ from gnssins.io.gnss import (
 )
 from gnssins.io.imu import read_imu, read_kfgins_imu, read_npz_imu, write_kfgins_imu, write_npz_imu
 from gnssins.io.trajectory import Trajectory, read_trajectory_csv, write_trajectory_csv
-from gnssins.process import gnss_array, gnss_velocity_from
+from gnssins.process import gnss_array
 from gnssins.units import DEG
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
@@ -64,10 +65,11 @@ def test_npz_imu_round_trip_is_exact(tmp_path):
 @pytest.mark.parametrize(
     ("text", "message", "line"),
     [
-        ("1 2 3 4 5 6 7\n2 2 3 4 5 6\n", "expected 7 fields", 2),
-        ("1 2 3 4 5 6 7\n2 2 3 x 5 6 7\n", "not a number", 2),
+        # Damage in the middle (a partial first or last line is left out).
+        ("1 2 3 4 5 6 7\n2 2 3 4 5 6\n3 2 3 4 5 6 7\n", "expected 7 fields", 2),
+        ("1 2 3 4 5 6 7\n2 2 3 x 5 6 7\n3 2 3 4 5 6 7\n", "not a number", 2),
         ("# head\n1 2 3 4 5 6 7\n1 2 3 4 5 6 7\n", "time does not increase", 3),
-        ("1 2 3 4 5 6 7\n2 2 3 nan 5 6 7\n", "non-finite", 2),
+        ("1 2 3 4 5 6 7\n2 2 3 nan 5 6 7\n3 2 3 4 5 6 7\n", "non-finite", 2),
     ],
 )
 def test_kfgins_imu_bad_lines_are_named(tmp_path, text, message, line):

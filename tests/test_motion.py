@@ -204,7 +204,7 @@ def test_dual_antenna_heading_aligns_a_mems_imu_at_rest():
 
 def test_heading_file_is_read_with_the_baseline_offset(tmp_path):
     from gnssins.errors import FileFormatError
-    from gnssins.process import read_heading
+    from gnssins.inputs import read_heading
 
     f = tmp_path / "heading.txt"
     f.write_text("# t heading sd\n100.0 90.5 0.2\n101.0 359.0 0.2\n", encoding="utf-8")

@@ -64,6 +64,25 @@ def test_synthetic_log_maps_to_gps_time(tmp_path, crlf):
     assert np.ptp(err) < 0.002 and 0.005 < err.mean() < 0.020
 
 
+def test_crlf_log_without_last_line_end_and_cut_partial_line(tmp_path):
+    """A CRLF-logged file converted to LF whose last line lost its line end; and one whose
+    last (partial) line was cut off: both fit as the whole file does."""
+    data, tag_path, true_t, _ = write_log(tmp_path, True)
+    tag = read_timetag(tag_path)
+    text = data.read_text()
+    for name, body in (
+        ("noeol.csv", text.rstrip("\n")),
+        ("cut.csv", text[: text.rindex("\n", 0, -1) + 1]),
+    ):
+        f = tmp_path / name
+        f.write_text(body)
+        a, lines = read_table(f, delimiter=",")
+        fit = fit_ticks(tag, f, lines, a[:, 3])
+        assert fit.crlf, name
+        err = fit(a[:, 3]) - true_t[: a.shape[0]]
+        assert np.ptp(err) < 0.002 and 0.005 < err.mean() < 0.020, name
+
+
 def test_bad_tag_files_are_refused(tmp_path):
     f = tmp_path / "x.tag"
     f.write_bytes(b"not a tag file at all, just some bytes" * 3)

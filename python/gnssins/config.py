@@ -27,6 +27,9 @@ AUTO_OUTPUT_RATE_HZ = 10.0
 MAX_LEVER_ARM_M = 50.0
 #: The IMU error blocks the filter knows, in their order in the state vector.
 BLOCKS = ("accel_bias", "gyro_drift", "accel_scale", "gyro_scale")
+#: The value that asks ``gnssins tune`` to find a key (``process`` refuses it).
+ESTIMATE = "estimate"
+Estimate = Literal["estimate"]
 
 
 class _Section(BaseModel):
@@ -47,6 +50,10 @@ class InputSection(_Section):
     gnss_sd_neu_m: tuple[float, float, float] = (2.5, 2.5, 5.0)
     #: ... and of their velocities (m/s), used with use_gnss_velocity.
     gnss_vel_sd_neu_mps: tuple[float, float, float] = (0.2, 0.2, 0.4)
+    #: The GNSS sigma used is sqrt((gnss_sd_scale * sd)^2 + gnss_sd_floor_m^2) of the
+    #: file's (or gnss_sd_neu_m's) sd, per component; gnssins tune fits both.
+    gnss_sd_scale: float = Field(1.0, gt=0)
+    gnss_sd_floor_m: float = Field(0.0, ge=0)
     #: Worst RTKLIB quality flag used: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp.
     gnss_max_q: int = Field(6, ge=1, le=6)
     #: Optional RTKLIB time-tag file of a text IMU whose time column is a tick counter:
@@ -185,13 +192,28 @@ class ImuMountingSection(_Section):
     output attitude are the vehicle body's. ``time_offset_s`` is added to the IMU time
     stamps (a logging delay)."""
 
-    rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy_deg: tuple[float, float, float] | Estimate = (0.0, 0.0, 0.0)
     misalignment_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    time_offset_s: float = 0.0
+    time_offset_s: float | Estimate = 0.0
 
     def is_identity(self) -> bool:
         """No rotation."""
-        return not any(self.rpy_deg) and not any(self.misalignment_deg)
+        return not any(self.rpy()) and not any(self.misalignment_deg)
+
+    def rpy(self) -> tuple[float, float, float]:
+        """``rpy_deg``; refuses "estimate" (only ``gnssins tune`` resolves it)."""
+        if self.rpy_deg == ESTIMATE:
+            raise ValueError(_ESTIMATE_LEFT.format("[imu_mounting] rpy_deg"))
+        return self.rpy_deg
+
+    def offset(self) -> float:
+        """``time_offset_s``; refuses "estimate"."""
+        if self.time_offset_s == ESTIMATE:
+            raise ValueError(_ESTIMATE_LEFT.format("[imu_mounting] time_offset_s"))
+        return self.time_offset_s
+
+
+_ESTIMATE_LEFT = '{} = "estimate": run gnssins tune on this config first'
 
 
 def per_axis(v: float | tuple[float, float, float]) -> tuple[float, float, float]:
@@ -230,14 +252,22 @@ class ImuSection(_Section):
 class LeverArmSection(_Section):
     """IMU centre to antenna phase centre in the body frame (x forward, y right, z down)."""
 
-    antenna_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    antenna_m: tuple[float, float, float] | Estimate = (0.0, 0.0, 0.0)
 
     @field_validator("antenna_m")
     @classmethod
-    def _plausible(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+    def _plausible(cls, v: tuple[float, float, float] | str) -> tuple[float, float, float] | str:
+        if v == ESTIMATE:
+            return v
         if any(not math.isfinite(x) or abs(x) > MAX_LEVER_ARM_M for x in v):
             raise ValueError(f"implausible lever arm {list(v)} m (each component within +-50 m)")
         return v
+
+    def antenna(self) -> tuple[float, float, float]:
+        """``antenna_m``; refuses "estimate"."""
+        if self.antenna_m == ESTIMATE:
+            raise ValueError(_ESTIMATE_LEFT.format("[lever_arm] antenna_m"))
+        return self.antenna_m
 
 
 class FilterSection(_Section):
@@ -381,9 +411,22 @@ class ProcessConfig(_Section):
     alignment: AlignmentSection = AlignmentSection()
     output: OutputSection = OutputSection()
 
+    def estimates(self) -> list[str]:
+        """The keys still set to "estimate", as ``[section] key``."""
+        keys = [
+            ("imu_mounting", "rpy_deg", self.imu_mounting.rpy_deg),
+            ("imu_mounting", "time_offset_s", self.imu_mounting.time_offset_s),
+            ("lever_arm", "antenna_m", self.lever_arm.antenna_m),
+        ]
+        return [f"[{s}] {k}" for s, k, v in keys if v == ESTIMATE]
+
     def to_core(self) -> dict[str, Any]:
-        """The SI mapping of the core's ``run_filter``."""
+        """The SI mapping of the core's ``run_filter``; refuses a key left at
+        "estimate"."""
         i, f, d, a = self.imu, self.filter, self.static_detection, self.alignment
+        left = self.estimates()
+        if left:
+            raise ValueError(_ESTIMATE_LEFT.format(left[0]))
         if a.mode == "given" and a.attitude_deg is None:
             raise ValueError("[alignment] mode = 'given' needs attitude_deg")
         accel_bias_sd = i.accel_bias_sd_micro_g * MICRO_G
@@ -400,7 +443,7 @@ class ProcessConfig(_Section):
                 x * MPS_PER_SQRT_H for x in per_axis(i.accel_vrw_mps_per_sqrt_h)
             ],
             "angle_random_walk": [x * DEG_PER_SQRT_H for x in per_axis(i.gyro_arw_deg_per_sqrt_h)],
-            "lever_arm_b_m": list(self.lever_arm.antenna_m),
+            "lever_arm_b_m": list(self.lever_arm.antenna()),
             "covariance_interval_s": f.covariance_interval_s,
             "innovation_gate": f.innovation_gate,
             "max_rejected_run": f.max_rejected_run,

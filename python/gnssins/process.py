@@ -22,23 +22,10 @@ from gnssins.compare import compare, read_any_trajectory
 from gnssins.config import ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
-from gnssins.io._util import (
-    atomic_dir,
-    atomic_file,
-    parse_numeric_rows,
-    read_laid_out_table,
-    read_lines,
-)
+from gnssins.inputs import read_recording, vehicle_imu
+from gnssins.io._util import atomic_dir, atomic_file
 from gnssins.io.export import write_kml, write_trajectory_ecef_csv, write_trajectory_utm_csv
-from gnssins.io.gnss import (
-    GnssPositions,
-    GnssTextLayout,
-    read_kfgins_gnss,
-    read_rtklib_pos,
-    read_text_gnss,
-    select_quality,
-)
-from gnssins.io.imu import apply_mounting, mounting_matrix, read_imu
+from gnssins.io.gnss import GnssPositions
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
 
@@ -87,10 +74,10 @@ class ProcessResult:
     #: (m, 12) IMU error estimates of ``trajectory``: accel bias (m/s^2), gyro drift
     #: (rad/s), accel and gyro scale factors.
     imu_errors: np.ndarray
-    #: (k, 11) of the forward pass: time, kind, innovation (3), innovation sd (3),
-    #: normalized, accepted, forced.
+    #: (k, 12) of the forward pass: time, kind, innovation (3), innovation sd (3),
+    #: normalized, accepted, forced, ln det S (the innovation covariance).
     innovations: np.ndarray
-    #: The same of the reverse pass, when it ran ((0, 11) otherwise).
+    #: The same of the reverse pass, when it ran ((0, 12) otherwise).
     reverse_innovations: np.ndarray
     static_intervals: np.ndarray
     alignment: Alignment
@@ -116,6 +103,19 @@ class ProcessResult:
             return None
         return state_deviation(self.forward.state, self.reverse.state)
 
+    def separation_ratio(self) -> np.ndarray | None:
+        """rms(separation / sigma) per component (9), the sigma that of the difference of
+        two independent passes; about 1 when both passes' sigmas are honest. None without
+        a reverse pass."""
+        sep = self.separation()
+        if sep is None or self.reverse is None or self.reverse.sd is None:
+            return None
+        assert self.forward.sd is not None
+        sep = sep.copy()
+        sep[:, 6:9] *= MGON
+        sd = np.hypot(self.forward.sd, self.reverse.sd)
+        return np.sqrt(np.mean((sep / np.maximum(sd, 1e-15)) ** 2, axis=0))
+
 
 def _alignment(p: dict[str, Any]) -> Alignment:
     coarse, aligned, motion = p["coarse"], p["aligned"], p["motion"]
@@ -139,66 +139,20 @@ def _trajectory(p: dict[str, Any]) -> Trajectory:
     return Trajectory(state=p["state"], sd=np.column_stack([sd[:, 0:6], p["sd_euler"]]))
 
 
-def gnss_array(g: GnssPositions) -> np.ndarray:
+def gnss_array(g: GnssPositions, sd_scale: float = 1.0, sd_floor_m: float = 0.0) -> np.ndarray:
     """The (m, 10) layout of the core: time, lat, lon (rad), height, sd n/e/u (m),
-    covariance north-east, east-down, down-north (m^2)."""
+    covariance north-east, east-down, down-north (m^2). The sigmas used are
+    ``sqrt((sd_scale sd)^2 + sd_floor_m^2)`` (``[input] gnss_sd_scale``,
+    ``gnss_sd_floor_m``), the covariances scaled by ``sd_scale^2``."""
     if g.cov_neu_m2 is None:
         off = np.zeros((len(g), 3))
     else:
         # [ne, eu, un] in north-east-up -> [ne, ed, dn] in north-east-down.
-        off = g.cov_neu_m2 * [1.0, -1.0, -1.0]
+        off = g.cov_neu_m2 * [sd_scale**2, -(sd_scale**2), -(sd_scale**2)]
+    sd = np.hypot(sd_scale * g.sd_neu_m, sd_floor_m)
     return np.ascontiguousarray(
-        np.column_stack([g.time_s, g.lat_rad, g.lon_rad, g.height_m, g.sd_neu_m, off])
+        np.column_stack([g.time_s, g.lat_rad, g.lon_rad, g.height_m, sd, off])
     )
-
-
-def gnss_velocity_from(g: GnssPositions) -> np.ndarray | None:
-    """The GNSS velocities of a solution that has them, (k, 7) as for :func:`run`."""
-    if g.vel_neu_mps is None or g.vel_sd_neu_mps is None:
-        return None
-    v, sd = g.vel_neu_mps, g.vel_sd_neu_mps
-    return np.column_stack([g.time_s, v[:, 0], v[:, 1], -v[:, 2], sd])
-
-
-def read_gnss(
-    path: str | Path, fmt: str = "auto", layout: GnssTextLayout | None = None
-) -> GnssPositions:
-    """Reads a GNSS solution: RTKLIB ``.pos`` (by extension or a ``%`` header), KF-GINS
-    text, or generic text (``fmt = "text"`` with ``layout``)."""
-    p = Path(path)
-    if fmt == "text":
-        return read_text_gnss(p, layout or GnssTextLayout())
-    if fmt == "auto":
-        fmt = "rtklib" if p.suffix.lower() == ".pos" else "kfgins"
-        if fmt == "kfgins" and p.is_file():
-            head = p.read_text(encoding="utf-8", errors="replace")[:2000]
-            if head.lstrip().startswith("%"):
-                fmt = "rtklib"
-    return read_rtklib_pos(p) if fmt == "rtklib" else read_kfgins_gnss(p)
-
-
-def read_gnss_velocity(path: str | Path) -> np.ndarray:
-    """Reads GNSS velocities: t, vn, ve, vd (m/s), sd n, e, d (m/s) per line."""
-    rows = [(i, s) for i, s in enumerate(read_lines(path), 1) if s.strip() and s[0] not in "#%"]
-    a = parse_numeric_rows(path, rows, 7)
-    if np.any(a[:, 4:7] <= 0):
-        line = rows[int(np.flatnonzero(np.any(a[:, 4:7] <= 0, axis=1))[0])][0]
-        raise FileFormatError(path, "standard deviation must be positive", line)
-    return a
-
-
-def read_heading(path: str | Path, offset_deg: float = 0.0) -> np.ndarray:
-    """Reads dual-antenna headings: t (GPS s), heading (deg), sd (deg) per line; returns
-    (k, 3) time, body heading (rad, the baseline azimuth minus ``offset_deg``), sd (rad)."""
-    rows = [(i, s) for i, s in enumerate(read_lines(path), 1) if s.strip() and s[0] not in "#%"]
-    a = parse_numeric_rows(path, rows, 3)
-    bad = np.flatnonzero(a[:, 2] <= 0)
-    if bad.size:
-        raise FileFormatError(path, "standard deviation must be positive", rows[int(bad[0])][0])
-    back = np.flatnonzero(np.diff(a[:, 0]) <= 0)
-    if back.size:
-        raise FileFormatError(path, "time does not increase", rows[int(back[0]) + 1][0])
-    return np.column_stack([a[:, 0], (a[:, 1] - offset_deg) * DEG, a[:, 2] * DEG])
 
 
 def check_gnss(g: GnssPositions, source: str) -> None:
@@ -235,7 +189,15 @@ def run(
     runs (:mod:`gnssins.io.sbet`). ``progress(pass, done, total)`` is called about every
     1 % of each pass ("forward", "reverse"); an exception it raises stops the run."""
     check_gnss(gnss, gnss_source)
-    g = gnss_array(gnss)
+    scale = (
+        (1.0, 0.0)
+        if config.input is None
+        else (
+            config.input.gnss_sd_scale,
+            config.input.gnss_sd_floor_m,
+        )
+    )
+    g = gnss_array(gnss, *scale)
     if imu.shape[0] >= 2 and (g[-1, 0] < imu[0, 0] or g[0, 0] > imu[-1, 0]):
         raise InputError(
             f"{gnss_source}: GNSS epochs {g[0, 0]:.3f}..{g[-1, 0]:.3f} s lie outside the IMU "
@@ -280,7 +242,7 @@ def run(
         state_names=list(d["state_names"]),
         imu_errors=final["correction"],
         innovations=fwd["innovations"],
-        reverse_innovations=np.zeros((0, 11)) if rev is None else rev["innovations"],
+        reverse_innovations=np.zeros((0, 12)) if rev is None else rev["innovations"],
         static_intervals=fwd["static_intervals"],
         alignment=_alignment(fwd),
         reverse_alignment=None if rev is None else _alignment(rev),
@@ -581,27 +543,6 @@ def withhold_windows(cfg: ProcessConfig, g: GnssPositions) -> list[tuple[float, 
     return sorted(out)
 
 
-def tick_times(
-    imu_path: Path, tag_path: Path, cfg: ProcessConfig, ticks_s: np.ndarray, notes: list[str]
-) -> np.ndarray:
-    """GPS time of IMU samples whose time column is a tick counter (in s after the
-    column's ``time_scale_s``), through the RTKLIB time-tag file (:mod:`gnssins.io.timetag`)."""
-    from gnssins.io.timetag import fit_ticks, read_timetag
-
-    if cfg.input is None or cfg.input.imu_format != "text":
-        raise FileFormatError(tag_path, "imu_timetag: needs imu_format = 'text' (a tick column)")
-    tag = read_timetag(tag_path)
-    t = cfg.imu_text
-    a, lines = read_laid_out_table(imu_path, [t.time_column], t.reader_delimiter(), t.skip_lines)
-    fit = fit_ticks(tag, imu_path, lines, a[:, t.time_column - 1] * t.time_scale_s * 1000.0)
-    crlf = ", CRLF positions" if fit.crlf else ""
-    notes.append(
-        f"{tag_path.name}: IMU ticks to GPS time, clock rate {fit.c1 - 1.0:+.2e}, logging "
-        f"jitter {fit.rms_ms:.1f} ms RMS ({fit.max_ms:.1f} max){crlf}"
-    )
-    return fit(ticks_s * 1000.0)
-
-
 def process_file(
     config_path: str | Path,
     out_dir: str | Path | None = None,
@@ -618,61 +559,24 @@ def process_file(
     if cfg.input is None:
         raise FileFormatError(path, "[input]: missing (imu and gnss files)")
     base = path.resolve().parent
-    imu_path = base / cfg.input.imu
-    gnss_path = base / cfg.input.gnss
     if reference is None and cfg.input.reference:
         reference = base / cfg.input.reference
     notes: list[str] = []
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     tell("reading", 0, 1)
-    flight = None
-    if "umn_mat" in (cfg.input.imu_format, cfg.input.gnss_format):
-        from gnssins.io.umn import read_umn_mat
-
-        src = imu_path if cfg.input.imu_format == "umn_mat" else gnss_path
-        flight = read_umn_mat(src, cfg.input.gnss_sd_neu_m, cfg.input.gnss_vel_sd_neu_mps)
-        notes.append(
-            f"{src.name}: flight-computer clock to GPS time over {len(flight.gnss.time_s)} "
-            f"fixes, rate {flight.clock[1] - 1.0:+.2e}, residual {flight.clock_rms_s * 1000:.0f} "
-            f"ms RMS ({flight.clock_max_s * 1000:.0f} max)"
-        )
-    if cfg.input.imu_format == "umn_mat":
-        assert flight is not None
-        imu = flight.imu.copy()
-    else:
-        imu = read_imu(imu_path, cfg.input.imu_format, cfg.imu_text.layout(), notes)
-    if cfg.input.imu_timetag:
-        imu[:, 0] = tick_times(imu_path, base / cfg.input.imu_timetag, cfg, imu[:, 0], notes)
+    left = cfg.estimates()
+    if left:
+        raise FileFormatError(path, f'{left[0]} = "estimate": run gnssins tune on it first')
+    rec = read_recording(cfg, path, notes)
     mount = cfg.imu_mounting
-    if not mount.is_identity():
-        imu = apply_mounting(imu, mounting_matrix(mount.rpy_deg, mount.misalignment_deg))
-    if mount.time_offset_s:
-        imu[:, 0] += mount.time_offset_s
-    if cfg.input.gnss_format == "umn_mat":
-        assert flight is not None
-        gnss = flight.gnss
-    else:
-        gnss = select_quality(
-            read_gnss(gnss_path, cfg.input.gnss_format, cfg.gnss_text.layout()),
-            cfg.input.gnss_max_q,
-            gnss_path,
-        )
+    imu = vehicle_imu(rec.imu, mount.rpy(), mount.misalignment_deg, mount.offset())
+    gnss, vel, heading = rec.gnss, rec.gnss_velocity, rec.heading
     imu = within_gnss(imu, gnss, notes)
     windows = withhold_windows(cfg, gnss)
     withheld = None
     if windows:
         gnss, withheld = withhold.split(gnss, windows)
-    vel = read_gnss_velocity(base / cfg.input.gnss_velocity) if cfg.input.gnss_velocity else None
-    if vel is None and cfg.input.use_gnss_velocity:
-        vel = gnss_velocity_from(gnss)
-        if vel is None:
-            raise FileFormatError(
-                gnss_path, "use_gnss_velocity: the solution has no velocity columns"
-            )
-    heading = None
-    if cfg.input.heading:
-        heading = read_heading(base / cfg.input.heading, cfg.input.heading_offset_deg)
     ref = read_any_trajectory(reference) if reference is not None else None
     ref_name = Path(reference).name if reference is not None else ""
     timings["reading the inputs"] = time.perf_counter() - t0
@@ -687,14 +591,14 @@ def process_file(
             imu,
             gnss,
             vel,
-            gnss_source=str(gnss_path),
+            gnss_source=str(rec.gnss_path),
             progress=progress,
             heading=heading,
             **binary,
         )
         scores = None
         if withheld is not None:
-            lever = cfg.lever_arm.antenna_m
+            lever = cfg.lever_arm.antenna()
             scores = withhold.summary(
                 {
                     "forward": withhold.score(result.forward, withheld, windows, lever),
@@ -724,7 +628,7 @@ def process_file(
             timings["report plots"] = time.perf_counter() - t0
             page = report.Report(
                 title=f"gnssins: {path.name}",
-                subtitle=f"IMU {imu_path.name}, GNSS {gnss_path.name}"
+                subtitle=f"IMU {rec.imu_path.name}, GNSS {rec.gnss_path.name}"
                 + (f", reference {ref_name}" if ref_name else ""),
                 tables=[report.summary_table(summary(result))],
                 figures=figures,

@@ -104,6 +104,8 @@ gnss_format = "auto"           # auto (RTKLIB .pos by extension or header), rtkl
 gnss_max_q = 6                 # worst RTKLIB Q: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp
 gnss_sd_neu_m = [2.5, 2.5, 5.0]  # GNSS sigma of formats without sigmas (umn_mat)
 gnss_vel_sd_neu_mps = [0.2, 0.2, 0.4]  # ... of their velocities (m/s)
+gnss_sd_scale = 1.0            # sigma used: sqrt((scale * sd)^2 + floor^2) (gnssins tune fits)
+gnss_sd_floor_m = 0.0
 use_gnss_velocity = false      # also use the GNSS velocities (updates, static test)
 # gnss_velocity = "vel.txt"    # or a file: t, vn, ve, vd, sd_n, sd_e, sd_d (m/s)
 # imu_timetag = "imu.csv.tag"  # RTKLIB time tag of a text IMU with a tick time column
@@ -140,9 +142,10 @@ sd_neu_m = {list(g.sd_neu_m)}      # used when the file has no sigmas
 angle_unit = {_s(g.angle_unit)}             # deg or rad
 
 [imu_mounting]                 # the IMU in the vehicle (output attitude: the vehicle's)
-rpy_deg = {list(d.imu_mounting.rpy_deg)}      # sensor roll, pitch, yaw in the body frame (ZYX)
+# "estimate" for rpy_deg or time_offset_s: gnssins tune finds it (process refuses it)
+rpy_deg = {list(d.imu_mounting.rpy())}      # sensor roll, pitch, yaw in the body frame (ZYX)
 misalignment_deg = {list(d.imu_mounting.misalignment_deg)}  # measured, on top of rpy_deg
-time_offset_s = {_f(d.imu_mounting.time_offset_s)}           # added to the IMU time stamps
+time_offset_s = {_f(d.imu_mounting.offset())}           # added to the IMU time stamps
 
 [imu]                          # error model, {profile} grade
 gyro_arw_deg_per_sqrt_h = {_f(i.gyro_arw_deg_per_sqrt_h)}        # angle random walk (or [x, y, z])
@@ -158,7 +161,7 @@ accel_scale_sd_ppm = {_f(i.accel_scale_sd_ppm)}             # used with the acce
 
 [lever_arm]
 # IMU centre to antenna phase centre: forward, right, down (m)
-antenna_m = {list(d.lever_arm.antenna_m)}
+antenna_m = {list(d.lever_arm.antenna())}
 
 [filter]
 states = {list(f.states)!r}    # + "accel_scale", "gyro_scale"; [] for 9 states

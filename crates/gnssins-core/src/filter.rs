@@ -135,6 +135,8 @@ pub struct InnovationRecord {
     pub innovation_sd: [f64; 3],
     /// Normalized innovation `sqrt(nu^T S^-1 nu)`.
     pub normalized: f64,
+    /// `ln det S` of the innovation covariance (for the log-likelihood).
+    pub log_det_s: f64,
     /// Whether it was applied (false: rejected by the gate).
     pub accepted: bool,
     /// Applied although above the gate, after `max_rejected_run` rejections in a row.
@@ -686,6 +688,7 @@ impl<const N: usize> Pass<'_, N> {
             innovation: nu,
             innovation_sd: sd,
             normalized: o.normalized,
+            log_det_s: o.log_det_s,
             accepted: o.accepted,
             forced: forced && o.normalized > gate,
         });

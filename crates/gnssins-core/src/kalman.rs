@@ -29,6 +29,10 @@ pub struct UpdateOutcome<const M: usize> {
     pub innovation_var: SVector<f64, M>,
     /// `sqrt(nu^T S^-1 nu)`.
     pub normalized: f64,
+    /// `ln det S`: with `normalized` the epoch's term of the innovation log-likelihood,
+    /// `-(M ln 2 pi + ln det S + nu^T S^-1 nu) / 2` (prediction-error decomposition,
+    /// Harvey 1989, eq. 3.4.7). NaN when `S` is not positive definite.
+    pub log_det_s: f64,
     /// Whether the update was applied.
     pub accepted: bool,
 }
@@ -75,12 +79,14 @@ impl<const N: usize> Kalman<N> {
             innovation: nu,
             innovation_var: s.diagonal(),
             normalized: f64::INFINITY,
+            log_det_s: f64::NAN,
             accepted: false,
         };
         let Some(chol) = s.cholesky() else {
             return out;
         };
         out.normalized = nu.dot(&chol.solve(&nu)).max(0.0).sqrt();
+        out.log_det_s = 2.0 * chol.l_dirty().diagonal().iter().map(|d| d.ln()).sum::<f64>();
         if !(out.normalized <= gate) {
             return out;
         }
@@ -113,6 +119,8 @@ mod tests {
         // Prior 0 +- 2, measurement 1 +- 2: mean 0.5, variance 2.
         assert!((k.x[0] - 0.5).abs() < 1e-15 && (k.p[(0, 0)] - 2.0).abs() < 1e-15);
         assert!((out.normalized - 1.0 / 8f64.sqrt()).abs() < 1e-15);
+        // S = P + R = 4 + 4.
+        assert!((out.log_det_s - 8f64.ln()).abs() < 1e-14);
     }
 
     #[test]

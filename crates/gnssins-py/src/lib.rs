@@ -595,11 +595,15 @@ fn epochs_dict<'py>(py: Python<'py>, epochs: &[Epoch], n: usize) -> PyResult<Bou
     Ok(d)
 }
 
+/// Columns of the innovation table: time, kind, innovation (3), its sd (3), normalized,
+/// accepted, forced, ln det S.
+const INNOVATION_COLUMNS: usize = 12;
+
 /// A pass: its epochs' arrays plus innovations, static intervals, alignment.
 fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, n: usize) -> PyResult<Bound<'py, PyDict>> {
     let f = &out.filter;
     let dict = epochs_dict(py, &f.epochs, n)?;
-    let mut innov = Vec::with_capacity(f.innovations.len() * 11);
+    let mut innov = Vec::with_capacity(f.innovations.len() * INNOVATION_COLUMNS);
     for r in &f.innovations {
         let kind = match r.kind {
             MeasurementKind::GnssPosition => 0.0,
@@ -616,8 +620,9 @@ fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, n: usize) -> PyResult<Bo
         innov.push(r.normalized);
         innov.push(if r.accepted { 1.0 } else { 0.0 });
         innov.push(if r.forced { 1.0 } else { 0.0 });
+        innov.push(r.log_det_s);
     }
-    dict.set_item("innovations", to_array2(py, innov, 11)?)?;
+    dict.set_item("innovations", to_array2(py, innov, INNOVATION_COLUMNS)?)?;
     let st: Vec<f64> = out.static_intervals.iter().flat_map(|(a, b)| [*a, *b]).collect();
     dict.set_item("static_intervals", to_array2(py, st, 2)?)?;
     let mut init = Vec::with_capacity(STATE_ROW_LEN);
@@ -726,13 +731,15 @@ fn dcm_from_euler(py: Python<'_>, roll: f64, pitch: f64, heading: f64) -> PyResu
     to_array2(py, rows, 3)
 }
 
-/// Values (n, m) and line numbers (n) of a table read by `read_table`.
-type TableArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<u32>>);
+/// Values (n, m), line numbers (n) and the partial records left out of a table read by
+/// `read_table`.
+type TableArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<u32>>, Vec<(u32, String)>);
 
 /// Reads a numeric text table fast: `delimiter` one ASCII character or None (runs of
 /// whitespace), `skip_lines` header lines, lines starting with a character of `comments`
 /// skipped, `columns` fields per line (None: as the first data line). Returns the (n, m)
-/// values and the 1-based line number of every row; raises `TableError(line, message)`.
+/// values, the 1-based line number of every row and the partial first / last records
+/// left out as (line, reason); raises `TableError(line, message)`.
 #[pyfunction]
 #[pyo3(signature = (path, delimiter = None, skip_lines = 0, comments = "#%", columns = None))]
 fn read_table<'py>(
@@ -762,7 +769,7 @@ fn read_table<'py>(
         .detach(|| text::read_table(&path, &layout))
         .map_err(|(line, msg)| TableError::new_err((line, msg)))?;
     let lines = PyArray1::from_vec(py, table.lines);
-    Ok((to_array2(py, table.values, table.columns)?, lines))
+    Ok((to_array2(py, table.values, table.columns)?, lines, table.dropped))
 }
 
 /// Writes an (n, m) array as text, one row per line: `formats` one per column, `"f6"`

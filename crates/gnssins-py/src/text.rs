@@ -14,6 +14,8 @@ pub struct Table {
     pub columns: usize,
     /// 1-based line number of every row.
     pub lines: Vec<u32>,
+    /// Partial first or last records left out: their line and what was wrong.
+    pub dropped: Vec<(u32, String)>,
 }
 
 /// A refusal: the line (0 when the whole file is meant) and what is wrong.
@@ -31,7 +33,43 @@ pub struct Layout<'a> {
     pub columns: Option<usize>,
 }
 
+impl Layout<'_> {
+    /// The data text of a line, or `None` for a blank or comment line.
+    fn data<'t>(&self, text: &'t str) -> Option<&'t str> {
+        let text = text.trim();
+        (!text.is_empty() && !self.comments.contains(&text.as_bytes()[0])).then_some(text)
+    }
+
+    /// Parses the fields of a data line into `row` (cleared first).
+    fn parse(&self, text: &str, row: &mut Vec<f64>) -> Result<(), String> {
+        row.clear();
+        let mut push = |k: usize, field: &str| -> Result<(), String> {
+            let v: f64 = field
+                .trim()
+                .parse()
+                .map_err(|_| format!("not a number in field {}: {:?}", k + 1, field.trim()))?;
+            if !v.is_finite() {
+                return Err(format!("non-finite value in field {}: {:?}", k + 1, field.trim()));
+            }
+            row.push(v);
+            Ok(())
+        };
+        match self.delimiter {
+            Some(d) => text.split(d as char).enumerate().try_for_each(|(k, f)| push(k, f)),
+            None => text
+                .split_ascii_whitespace()
+                .enumerate()
+                .try_for_each(|(k, f)| push(k, f)),
+        }
+    }
+}
+
 /// Reads the numeric table at `path`.
+///
+/// Loggers start and stop mid-record: a first data line that does not parse or whose
+/// field count is not the record's (`columns`, else that of the next two lines when they
+/// agree), and a last data line that does not parse or has the wrong field count, are
+/// left out and listed in [`Table::dropped`]. A damaged line anywhere else is refused.
 ///
 /// # Errors
 /// The line and the reason for a missing file, non-text bytes, a wrong number of
@@ -41,9 +79,17 @@ pub fn read_table(path: &Path, layout: &Layout<'_>) -> Result<Table, TableError>
     let size = file.metadata().map(|m| m.len()).unwrap_or(0) as usize;
     let mut reader = BufReader::with_capacity(1 << 20, file);
     let mut buf = Vec::with_capacity(256);
-    let mut values = Vec::with_capacity(size / 12);
-    let mut lines = Vec::with_capacity(size / 80);
+    let mut t = Table {
+        values: Vec::with_capacity(size / 12),
+        columns: 0,
+        lines: Vec::with_capacity(size / 80),
+        dropped: Vec::new(),
+    };
     let mut columns = layout.columns;
+    let mut row = Vec::with_capacity(16);
+    // The first data lines wait until the record's field count is known.
+    let mut head: Vec<(u32, Result<Vec<f64>, String>)> = Vec::new();
+    let mut settled = false;
     let mut lineno: u32 = 0;
     loop {
         buf.clear();
@@ -58,51 +104,123 @@ pub fn read_table(path: &Path, layout: &Layout<'_>) -> Result<Table, TableError>
             continue;
         }
         let text = std::str::from_utf8(&buf).map_err(|_| (lineno, "not a text line (invalid UTF-8)".to_string()))?;
-        let text = text.trim();
-        if text.is_empty() || layout.comments.contains(&text.as_bytes()[0]) {
+        let Some(text) = layout.data(text) else {
+            continue;
+        };
+        let parsed = layout.parse(text, &mut row);
+        if !settled {
+            head.push((lineno, parsed.map(|_| row.clone())));
+            if head.len() < HEAD_LINES {
+                continue;
+            }
+            settled = true;
+            if settle(&mut t, &mut columns, &head, || {
+                rest_has_data(&mut reader, layout, lineno)
+            })? {
+                break;
+            }
             continue;
         }
-        let start = values.len();
-        let mut push = |k: usize, field: &str| -> Result<(), TableError> {
-            let v: f64 = field
-                .trim()
-                .parse()
-                .map_err(|_| (lineno, format!("not a number in field {}: {:?}", k + 1, field.trim())))?;
-            if !v.is_finite() {
-                return Err((
-                    lineno,
-                    format!("non-finite value in field {}: {:?}", k + 1, field.trim()),
-                ));
+        let wrong = field_error(&parsed, &row, columns);
+        if let Some(msg) = wrong {
+            // Only the last data line may be partial.
+            if rest_has_data(&mut reader, layout, lineno)? {
+                return Err((lineno, msg));
             }
-            values.push(v);
-            Ok(())
-        };
-        match layout.delimiter {
-            Some(d) => {
-                for (k, field) in text.split(d as char).enumerate() {
-                    push(k, field)?;
-                }
-            }
-            None => {
-                for (k, field) in text.split_ascii_whitespace().enumerate() {
-                    push(k, field)?;
-                }
-            }
+            t.dropped.push((lineno, format!("partial last record ({msg})")));
+            break;
         }
-        let found = values.len() - start;
-        match columns {
-            None => columns = Some(found),
-            Some(c) if c != found => {
-                return Err((lineno, format!("expected {c} fields, found {found}")));
-            }
-            Some(_) => {}
-        }
-        lines.push(lineno);
+        t.values.extend_from_slice(&row);
+        t.lines.push(lineno);
     }
-    let Some(columns) = columns.filter(|_| !lines.is_empty()) else {
-        return Err((0, "no data lines".into()));
+    if !settled {
+        settle(&mut t, &mut columns, &head, || Ok(false))?;
+    }
+    match columns.filter(|_| !t.lines.is_empty()) {
+        Some(c) => t.columns = c,
+        None => return Err((0, "no data lines".into())),
+    }
+    Ok(t)
+}
+
+/// Data lines read before the record's field count is decided.
+const HEAD_LINES: usize = 3;
+
+/// What is wrong with a parsed line for a record of `columns` fields.
+fn field_error(parsed: &Result<(), String>, row: &[f64], columns: Option<usize>) -> Option<String> {
+    match (parsed, columns) {
+        (Err(e), _) => Some(e.clone()),
+        (Ok(()), Some(c)) if c != row.len() => Some(format!("expected {c} fields, found {}", row.len())),
+        _ => None,
+    }
+}
+
+/// Decides the field count from the first data lines (`head`, in file order), drops a
+/// partial first line, then takes the others as any line; `more` tells whether data
+/// follows `head`. Returns whether reading stops (a partial last line was dropped).
+fn settle(
+    t: &mut Table,
+    columns: &mut Option<usize>,
+    head: &[(u32, Result<Vec<f64>, String>)],
+    more: impl FnOnce() -> Result<bool, TableError>,
+) -> Result<bool, TableError> {
+    let count = |k: usize| head.get(k).and_then(|(_, r)| r.as_ref().ok()).map(Vec::len);
+    if columns.is_none() {
+        *columns = match (count(0), count(1), count(2)) {
+            (_, Some(b), Some(c)) if b == c => Some(b),
+            (Some(a), b, c) if Some(a) == b || Some(a) == c || head.len() == 1 => Some(a),
+            (a, b, _) => b.or(a),
+        };
+    }
+    let Some(((l1, first), rest)) = head.split_first() else {
+        return Ok(false);
     };
-    Ok(Table { values, columns, lines })
+    let split = |r: &Result<Vec<f64>, String>| match r {
+        Ok(v) => (Ok(()), v.clone()),
+        Err(e) => (Err(e.clone()), Vec::new()),
+    };
+    let (parsed, row) = split(first);
+    match field_error(&parsed, &row, *columns) {
+        None => {
+            t.values.extend_from_slice(&row);
+            t.lines.push(*l1);
+        }
+        Some(msg) if !rest.is_empty() => t.dropped.push((*l1, format!("partial first record ({msg})"))),
+        Some(msg) => return Err((*l1, msg)),
+    }
+    let mut more = Some(more);
+    for (k, (l, r)) in rest.iter().enumerate() {
+        let (parsed, row) = split(r);
+        if let Some(msg) = field_error(&parsed, &row, *columns) {
+            let last = k + 1 == rest.len() && !more.take().map_or(Ok(false), |f| f())?;
+            if !last {
+                return Err((*l, msg));
+            }
+            t.dropped.push((*l, format!("partial last record ({msg})")));
+            return Ok(true);
+        }
+        t.values.extend_from_slice(&row);
+        t.lines.push(*l);
+    }
+    Ok(false)
+}
+
+/// Whether a data line follows (read to the end of the file).
+fn rest_has_data(reader: &mut impl BufRead, layout: &Layout<'_>, lineno: u32) -> Result<bool, TableError> {
+    let mut buf = Vec::new();
+    loop {
+        buf.clear();
+        if reader
+            .read_until(b'\n', &mut buf)
+            .map_err(|e| (lineno + 1, e.to_string()))?
+            == 0
+        {
+            return Ok(false);
+        }
+        if layout.data(&String::from_utf8_lossy(&buf)).is_some() {
+            return Ok(true);
+        }
+    }
 }
 
 /// How one column is written.
@@ -190,16 +308,45 @@ mod tests {
     #[test]
     fn refusals_name_the_line() {
         assert_eq!(
-            table("1 2\n3\n", &WS).err().unwrap(),
+            table("1 2\n3\n4 5\n", &WS).err().unwrap(),
             (2, "expected 2 fields, found 1".into())
         );
-        assert_eq!(table("1 2\nx y\n", &WS).err().unwrap().0, 2);
+        assert_eq!(table("1 2\nx y\n3 4\n", &WS).err().unwrap().0, 2);
         assert!(table("1 nan\n", &WS).err().unwrap().1.contains("non-finite"));
         assert!(table("1 inf\n", &WS).err().unwrap().1.contains("non-finite"));
+        // Two damaged lines: the second is named.
+        assert_eq!(table("1 2 3\n4 5\n6\n7 8\n", &WS).err().unwrap().0, 3);
         assert_eq!(table("# only\n", &WS).err().unwrap(), (0, "no data lines".into()));
         assert_eq!(table("", &WS).err().unwrap().1, "no data lines");
         let four = Layout { columns: Some(4), ..WS };
         assert_eq!(table("1 2 3\n", &four).err().unwrap().0, 1);
+    }
+
+    #[test]
+    fn partial_first_and_last_records_are_left_out() {
+        // A logger started mid-record (half a line) and stopped mid-record (no line end).
+        let t = table("3.5 6\n1 2 3\n4 5 6\n7 8", &WS).unwrap();
+        assert_eq!((t.values, t.lines), (vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], vec![2, 3]));
+        assert_eq!(t.dropped.len(), 2);
+        assert_eq!(t.dropped[0].0, 1);
+        assert!(t.dropped[0]
+            .1
+            .contains("partial first record (expected 3 fields, found 2)"));
+        assert_eq!(t.dropped[1].0, 4);
+        assert!(t.dropped[1]
+            .1
+            .contains("partial last record (expected 3 fields, found 2)"));
+        // Cut inside a number: "-" or "1e" does not parse; trailing blanks and comments.
+        let t = table("e-3 4\n1 2\n3 4\n5 1e\n\n# end\n", &WS).unwrap();
+        assert_eq!(t.lines, vec![2, 3]);
+        assert_eq!(t.dropped.iter().map(|d| d.0).collect::<Vec<_>>(), vec![1, 4]);
+        // A whole last line without its line end is kept.
+        let t = table("1 2\n3 4", &WS).unwrap();
+        assert_eq!((t.lines, t.dropped.len()), (vec![1, 2], 0));
+        // With the field count given, a first line that lacks fields is partial.
+        let four = Layout { columns: Some(2), ..WS };
+        let t = table("2\n1 2\n3 4\n", &four).unwrap();
+        assert_eq!((t.lines, t.dropped[0].0), (vec![2, 3], 1));
     }
 
     #[test]

@@ -112,26 +112,35 @@ def read_table(
     delimiter: str | None = None,
     skip_lines: int = 0,
     comments: str = "#%",
+    notes: list[str] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """A numeric text table read fast by the core: the (n, m) values and the line number
-    of every row. Refusals (missing file, wrong field count, not a number, NaN/inf, no
-    data) name the file and the line."""
+    of every row. A partial first or last record (a logger started or stopped mid-line)
+    is left out with a line in ``notes``; other refusals (missing file, wrong field count,
+    not a number, NaN/inf, no data) name the file and the line."""
     p = Path(path)
     if not p.is_file():
         raise FileFormatError(p, "no such file")
     try:
-        return _core.read_table(p, delimiter, skip_lines, comments, columns)
+        values, lines, dropped = _core.read_table(p, delimiter, skip_lines, comments, columns)
     except _core.TableError as e:
         line, message = e.args
         raise FileFormatError(p, message, int(line) or None) from None
+    if notes is not None:
+        notes.extend(f"{p.name}, line {line}: {why}, left out" for line, why in dropped)
+    return values, lines
 
 
 def read_laid_out_table(
-    path: Path, columns: list[int], delimiter: str | None, skip_lines: int
+    path: Path,
+    columns: list[int],
+    delimiter: str | None,
+    skip_lines: int,
+    notes: list[str] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """A generic text table (:func:`read_table`) whose layout uses the 1-based
     ``columns``; refuses a file that lacks one of them, naming its first data line."""
-    a, lines = read_table(path, delimiter=delimiter, skip_lines=skip_lines)
+    a, lines = read_table(path, delimiter=delimiter, skip_lines=skip_lines, notes=notes)
     if min(columns) < 1 or max(columns) > a.shape[1]:
         raise FileFormatError(
             path,

@@ -45,7 +45,7 @@ def write_kfgins_imu(path: str | os.PathLike[str], imu: np.ndarray) -> None:
 def read_kfgins_imu(path: str | os.PathLike[str], report: list[str] | None = None) -> np.ndarray:
     """Reads a KF-GINS IMU text file into an (n, 7) array; blank lines and lines starting
     with ``#`` or ``%`` are skipped; short gaps are bridged (:func:`bridge_gaps`)."""
-    data, lines = read_table(path, columns=IMU_COLUMNS)
+    data, lines = read_table(path, columns=IMU_COLUMNS, notes=report)
     return bridge_gaps(path, _checked_record(Path(path), data, lines), lines, report)
 
 
@@ -65,8 +65,9 @@ def bridge_gaps(
 ) -> np.ndarray:
     """Fills gaps of up to :data:`MAX_BRIDGED_SAMPLES` missing samples (an interval above
     1.5 nominal ones) with samples at the nominal rate carrying the mean rate of the two
-    neighbours, and says so in ``report``; refuses longer gaps, naming the line (or the
-    sample) after the gap."""
+    neighbours, and says so in ``report`` (one line for all gaps: their count, the
+    largest, the first); refuses longer gaps, naming the line (or the sample) after the
+    gap."""
     dt = np.diff(imu[:, 0])
     nominal = float(np.median(dt))
     gaps = np.flatnonzero(dt > 1.5 * nominal)
@@ -94,8 +95,13 @@ def bridge_gaps(
         fill[:, 1:] = rate * nominal
         pieces.append(fill)
         start = g + 1
-        if report is not None:
-            report.append(f"{p}: bridged a gap of {m} IMU samples after t = {before[0]:.6f} s")
+    if report is not None:
+        first = float(imu[gaps[0], 0])
+        report.append(
+            f"{Path(str(p)).name}: bridged {gaps.size} gap{'s' if gaps.size > 1 else ''} of "
+            f"up to {int(missing.max())} IMU samples ({int(missing.sum())} in all), the "
+            f"first after t = {first:.6f} s"
+        )
     pieces.append(imu[start:])
     return np.concatenate(pieces)
 
@@ -167,7 +173,7 @@ def read_text_imu(
             f"unknown unit {layout.gyro_unit!r} / {layout.accel_unit!r}: gyro one of "
             f"{', '.join(GYRO_UNITS)}, accelerometer one of {', '.join(ACCEL_UNITS)}",
         )
-    raw, lines = read_laid_out_table(p, list(cols), layout.delimiter, layout.skip_lines)
+    raw, lines = read_laid_out_table(p, list(cols), layout.delimiter, layout.skip_lines, report)
     t = raw[:, layout.time_column - 1] * layout.time_scale
     if t.size < 2:
         raise FileFormatError(p, f"needs at least 2 samples, found {t.size}")

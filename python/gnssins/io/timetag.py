@@ -20,8 +20,10 @@ the ticks (least squares) gives GPS time for every tick,
 ``c0`` and is what ``[imu_mounting] time_offset_s`` corrects.
 
 Logs written on Windows and converted to LF line ends afterwards are recognised: the
-byte positions then count one more byte per line (CRLF), which is checked against the
-file.
+byte positions then count one more byte per line (CRLF); both counts are fitted and the
+one whose records fit the ticks is taken (the other drifts by a byte a line). The last
+line may lack its line end, and a partial last line may have been cut off (the tag then
+counts up to one line more than the file holds).
 """
 
 from __future__ import annotations
@@ -122,36 +124,55 @@ def fit_ticks(
     p = Path(data_path)
     raw = p.read_bytes()
     lengths = np.array([len(x) for x in raw.split(b"\n")], dtype=np.int64)
-    if raw.endswith(b"\n"):
+    ended = raw.endswith(b"\n")
+    if ended:
         lengths = lengths[:-1]
-    # Byte offset after each line as the logger counted it: as the file is, or with CRLF.
-    native = np.cumsum(lengths + 1)
-    crlf = b"\r\n" not in raw and int(tag.fpos[-1]) == int(native[-1]) + lengths.size
-    ends = native + np.arange(1, lengths.size + 1) if crlf else native
-    if tag.fpos[-1] > ends[-1] + 2:
+    # Byte offset after each line as the file is (the last line may lack its line end).
+    native = np.cumsum(lengths + 1) - (0 if ended else 1)
+    tick_of_line = np.full(lengths.size + 1, np.nan)
+    tick_of_line[np.asarray(lines, dtype=np.int64)] = ticks_ms
+    # A log converted from CRLF counted one more byte per line end when it was written;
+    # the count that fits the ticks (the wrong one drifts by a byte a line) is the one.
+    fits = [_fit_line(tag, native, tick_of_line, p, crlf=False)]
+    if b"\r\n" not in raw:
+        crlf_ends = native + np.minimum(np.arange(1, lengths.size + 1), lengths.size - (not ended))
+        fits.append(_fit_line(tag, crlf_ends, tick_of_line, p, crlf=True))
+    fits = [f for f in fits if f is not None]
+    if not fits:
+        raise FileFormatError(p, "its tag file has fewer than two records after a data line")
+    best, ends = min(fits, key=lambda f: f[0].rms_ms)
+    # The logger may have stopped mid-line, and that partial line have been cut off.
+    if tag.fpos[-1] > ends[-1] + int(lengths.max()) + 2:
         raise FileFormatError(
             p, f"shorter ({ends[-1]} bytes) than its tag file says ({tag.fpos[-1]} bytes)"
         )
-    tick_of_line = np.full(lengths.size + 1, np.nan)
-    tick_of_line[np.asarray(lines, dtype=np.int64)] = ticks_ms
+    return best
+
+
+def _fit_line(
+    tag: TimeTag, ends: np.ndarray, tick_of_line: np.ndarray, p: Path, crlf: bool
+) -> tuple[TickFit, np.ndarray] | None:
+    """The straight-line fit with the line ``ends`` (byte offsets after each line as the
+    logger counted them), or None with fewer than two usable records."""
     # The last line complete at each record (1-based line number; 0: none yet).
     last = np.searchsorted(ends, tag.fpos, side="right")
     tick = tick_of_line[last]
     ok = np.isfinite(tick) & (last > 0)
     if ok.sum() < 2:
-        raise FileFormatError(p, "its tag file has fewer than two records after a data line")
+        return None
     tick, ms = tick[ok], tag.ms[ok].astype(float)
     a = np.column_stack([np.ones_like(tick), tick - tick[0]])
     (c0, c1), *_ = np.linalg.lstsq(a, ms, rcond=None)
     resid = ms - a @ [c0, c1]
-    return TickFit(
+    fit = TickFit(
         start_tow_s=tag.start_tow_s,
         c0_ms=float(c0 - c1 * tick[0]),
         c1=float(c1),
         rms_ms=float(np.sqrt(np.mean(resid**2))),
         max_ms=float(np.max(np.abs(resid))),
-        crlf=bool(crlf),
+        crlf=crlf,
     )
+    return fit, ends
 
 
 __all__ = ["TickFit", "TimeTag", "fit_ticks", "read_timetag"]

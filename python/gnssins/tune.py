@@ -1,0 +1,937 @@
+"""``gnssins tune``: fit the configuration to the recording it names.
+
+In order (docs/algorithms.md, "Tuning"): the mounting's axis permutation from the
+specific force at rest and the along-track acceleration (:mod:`gnssins.tune_rest`); the
+IMU time offset by the innovation log-likelihood of the forward filter over +-0.5 s,
+refined to a few ms; the rest detector, turn-on biases and white noise per axis from the
+rests; the small misalignment of a ground vehicle from its body-frame velocity; then the
+process and measurement noise by maximising the (robust) innovation log-likelihood, one
+parameter at a time on log scales within physical bounds, many forward passes in
+parallel. The result is a complete config whose every changed key carries its old value
+and its evidence.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gnssins import _core, tune_rest
+from gnssins.config import ESTIMATE, ProcessConfig, load_config, per_axis
+from gnssins.errors import FileFormatError, GnssinsError, InputError
+from gnssins.inputs import Recording, read_recording, vehicle_imu
+from gnssins.io._util import atomic_file
+from gnssins.io.gnss import GnssPositions
+from gnssins.io.trajectory import Trajectory
+from gnssins.process import MEASUREMENT_KINDS, run, within_gnss
+from gnssins.units import DEG
+from gnssins.withhold import antenna_north_east, repeating_windows, split
+
+#: Normalized innovations above this count linearly in the objective (Huber), so a few
+#: outliers do not decide the noise (sigma units).
+HUBER_C = 3.0
+#: The time-offset scan: +-this (s) around the start, in steps of ...
+OFFSET_SCAN_S = 0.5
+OFFSET_STEP_S = 0.05
+#: ... then refined to this (s); after the noise, again within +-REFINE_S.
+OFFSET_TOLERANCE_S = 0.002
+REFINE_S = 0.06
+#: Factors of the first and the later sweeps of the noise search (log-spaced).
+FIRST_FACTORS = (0.25, 0.5, 2.0, 4.0)
+LATER_FACTORS = (0.5, 2.0**-0.5, 2.0**0.5, 2.0)
+SWEEPS = 2
+#: The outage check of every tuning pass: GNSS withheld for CHECK_DURATION_S every
+#: CHECK_EVERY_S (the first CHECK_OFFSET_S after the first epoch), the withheld epochs
+#: scored by the filter's prediction: the noise must carry the solution through gaps,
+#: not only from one epoch to the next.
+CHECK_EVERY_S = 60.0
+CHECK_DURATION_S = 10.0
+CHECK_OFFSET_S = 20.0
+#: Speeds (m/s) above which the body-frame velocity tells a ground vehicle's
+#: misalignment.
+MISALIGNMENT_SPEED_MPS = 3.0
+#: Re-estimated until the velocity is this close to x (rad), at most this often.
+MISALIGNMENT_TOLERANCE_RAD = 0.05 * math.pi / 180.0
+MISALIGNMENT_ITERATIONS = 3
+
+
+# --------------------------------------------------------------------------------------
+# One evaluation: a forward pass and its innovation log-likelihood.
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The forward pass of one candidate configuration."""
+
+    #: The objective: innovation log-likelihood plus the predictive one of the withheld
+    #: epochs.
+    loglik: float
+    #: Per measurement kind: updates, rejected, rms(normalized / sqrt(dim)).
+    stats: dict[str, tuple[int, int, float]]
+    error: str | None = None
+    #: The predictive part and its epochs.
+    predictive: float = 0.0
+    predicted_epochs: int = 0
+
+
+#: Components of each measurement kind (NHC: lateral and vertical).
+_DIMS = {"gnss_position": 3, "gnss_velocity": 3, "zupt": 3, "zaru": 3, "heading": 1, "nhc": 2}
+
+
+#: The measurement kinds that are data (their likelihood is the objective); zero-velocity,
+#: zero-rate and non-holonomic updates are part of the model: their sigmas count by how
+#: well the model then predicts the data.
+DATA_KINDS = tuple(
+    MEASUREMENT_KINDS.index(k) for k in ("gnss_position", "gnss_velocity", "heading")
+)
+
+
+def loglik(innovations: np.ndarray) -> float:
+    """The robust innovation log-likelihood of a pass (prediction-error decomposition):
+    ``-1/2 sum (ln det S + rho(nu^T S^-1 nu))``, ``rho`` quadratic up to
+    :data:`HUBER_C` and linear beyond (in the normalized innovation), over every update of
+    the :data:`DATA_KINDS` the filter made or rejected."""
+    d = innovations[:, 8]
+    logdet = innovations[:, 11]
+    ok = np.isfinite(d) & np.isfinite(logdet) & np.isin(innovations[:, 1], DATA_KINDS)
+    return float(-0.5 * np.sum(logdet[ok] + _huber(d[ok])))
+
+
+def _huber(d: np.ndarray) -> np.ndarray:
+    return np.where(d <= HUBER_C, d**2, 2.0 * HUBER_C * d - HUBER_C**2)
+
+
+def predictive_loglik(
+    traj: Trajectory,
+    withheld: GnssPositions,
+    lever_arm_b: tuple[float, float, float],
+    sd_m: np.ndarray,
+) -> tuple[float, int]:
+    """The robust log-likelihood of withheld GNSS positions under the filter's prediction
+    through the outage: ``-1/2 sum (ln det S + rho(e^T S^-1 e))`` with ``e`` the
+    predicted antenna position minus the withheld one and ``S`` the predicted position
+    variance plus the GNSS variance ``sd_m^2`` (n, 3; north, east, up), diagonal; and the
+    epochs scored. A composite likelihood: every epoch's marginal given the data before
+    its outage."""
+    t = withheld.time_s
+    keep = (t >= traj.state[0, 0]) & (t <= traj.state[-1, 0])
+    if not np.any(keep) or traj.sd is None:
+        return 0.0, 0
+    t = t[keep]
+    lat, lon, h = antenna_north_east(traj, lever_arm_b, t)
+    m, n = _core.radii(lat)
+    e = np.column_stack(
+        [
+            (lat - withheld.lat_rad[keep]) * (m + h),
+            (lon - withheld.lon_rad[keep]) * (n + h) * np.cos(lat),
+            h - withheld.height_m[keep],
+        ]
+    )
+    sd_f = np.column_stack([np.interp(t, traj.time, traj.sd[:, k]) for k in range(3)])
+    var = sd_f**2 + sd_m[keep] ** 2
+    d = np.sqrt(np.sum(e**2 / var, axis=1))
+    return float(-0.5 * np.sum(np.sum(np.log(var), axis=1) + _huber(d))), int(t.size)
+
+
+def innovation_stats(innovations: np.ndarray) -> dict[str, tuple[int, int, float]]:
+    """Per kind: updates, rejected, rms(normalized innovation / sqrt(components)) (1 for
+    a consistent filter)."""
+    out = {}
+    for i, kind in enumerate(MEASUREMENT_KINDS):
+        rows = innovations[innovations[:, 1] == i]
+        if rows.shape[0] == 0:
+            continue
+        d = rows[:, 8][np.isfinite(rows[:, 8])]
+        rms = float(np.sqrt(np.mean(d**2) / _DIMS[kind])) if d.size else math.nan
+        out[kind] = (int(rows.shape[0]), int(np.sum(rows[:, 9] < 0.5)), rms)
+    return out
+
+
+#: The recording of this worker process (set by :func:`_init_worker`).
+_RECORDING: dict[str, Any] = {}
+
+
+def _init_worker(
+    imu: np.ndarray,
+    gnss: GnssPositions,
+    vel: np.ndarray | None,
+    heading: np.ndarray | None,
+    withheld: GnssPositions | None = None,
+) -> None:
+    _RECORDING.update(imu=imu, gnss=gnss, vel=vel, heading=heading, withheld=withheld)
+
+
+def evaluate(cfg_data: dict[str, Any]) -> Evaluation:
+    """The forward pass of a configuration (a validated config's data, mounting and
+    time offset resolved) on this worker's recording."""
+    cfg = ProcessConfig.model_validate(cfg_data)
+    m = cfg.imu_mounting
+    r = _RECORDING
+    gnss, held = r["gnss"], r["withheld"]
+    try:
+        imu = vehicle_imu(r["imu"], m.rpy(), m.misalignment_deg, m.offset())
+        imu = within_gnss(imu, gnss, [])
+        res = run(cfg, imu, gnss, r["vel"], heading=r["heading"])
+    except (GnssinsError, ValueError) as e:
+        return Evaluation(-math.inf, {}, str(e))
+    ll = loglik(res.innovations)
+    pred, n = 0.0, 0
+    if held is not None and len(held):
+        assert cfg.input is not None
+        sd = np.hypot(cfg.input.gnss_sd_scale * held.sd_neu_m, cfg.input.gnss_sd_floor_m)
+        pred, n = predictive_loglik(res.forward, held, cfg.lever_arm.antenna(), sd)
+    return Evaluation(ll + pred, innovation_stats(res.innovations), None, pred, n)
+
+
+def forward_only(cfg: ProcessConfig) -> ProcessConfig:
+    """The configuration for a tuning pass: forward only, arrays at 1 Hz at most, no
+    products."""
+    out = cfg.output.model_copy(update={"rate_hz": 1.0, "sbet": False, "report": False})
+    return cfg.model_copy(
+        update={"filter": cfg.filter.model_copy(update={"smooth": "off"}), "output": out}
+    )
+
+
+class Evaluator:
+    """Runs candidate configurations on ``workers`` processes (the executor is made once;
+    each worker holds the recording)."""
+
+    def __init__(self, rec: dict[str, Any], workers: int) -> None:
+        self.count = 0
+        self.seconds = 0.0
+        self._pool: Executor | None = None
+        _init_worker(**rec)
+        if workers > 1:
+            self._pool = ProcessPoolExecutor(
+                max_workers=workers, initializer=_init_worker, initargs=tuple(rec.values())
+            )
+
+    def map(self, cfgs: list[ProcessConfig]) -> list[Evaluation]:
+        """The evaluations of these configurations, in order."""
+        t0 = time.perf_counter()
+        data = [forward_only(c).model_dump() for c in cfgs]
+        if self._pool is None or len(data) == 1:
+            out = [evaluate(d) for d in data]
+        else:
+            out = list(self._pool.map(evaluate, data))
+        self.count += len(data)
+        self.seconds += time.perf_counter() - t0
+        return out
+
+    def close(self) -> None:
+        """Stops the worker processes."""
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+
+
+# --------------------------------------------------------------------------------------
+# Changes and their evidence.
+
+
+@dataclass
+class Change:
+    """One key the tuner set: section, key, old and new value, and why."""
+
+    section: str
+    key: str
+    old: Any
+    new: Any
+    evidence: str
+
+
+def _set(cfg: ProcessConfig, section: str, key: str, value: Any) -> ProcessConfig:
+    sec = getattr(cfg, section)
+    return cfg.model_copy(update={section: sec.model_copy(update={key: value})})
+
+
+@dataclass
+class Tuning:
+    """The state of a tuning run: the current config, what changed, the evidence."""
+
+    cfg: ProcessConfig
+    changes: dict[tuple[str, str], Change] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    #: Parameter name -> (values, log-likelihoods) of every evaluation along it.
+    profiles: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
+
+    def set(self, section: str, key: str, value: Any, evidence: str) -> None:
+        """Sets a key, remembering the first old value."""
+        old = getattr(getattr(self.cfg, section), key)
+        if isinstance(value, float):
+            value = float(f"{value:.4g}")
+        elif isinstance(value, tuple) and value and isinstance(value[0], float):
+            value = tuple(float(f"{x:.4g}") for x in value)
+        prev = self.changes.get((section, key))
+        first_old = prev.old if prev is not None else old
+        self.cfg = _set(self.cfg, section, key, value)
+        if value == first_old:
+            self.changes.pop((section, key), None)
+            return
+        self.changes[(section, key)] = Change(section, key, first_old, value, evidence)
+
+
+# --------------------------------------------------------------------------------------
+# The steps.
+
+
+def _mounting(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_rest.AxisFit:
+    """The axis permutation (when ``rpy_deg = "estimate"``) from the data; the evidence
+    for the report."""
+    cfg = t.cfg
+    win = tune_rest.windows(rec.imu, cfg.static_detection.window_s)
+    cls = tune_rest.classify(win, kin)
+    rest_f = None
+    if cls is not None and cls[0].sum() >= 3:
+        rest_f = np.mean(win.mean_f[cls[0]], axis=0)
+    fit = tune_rest.fit_axes(rec.imu, kin, rest_f)
+    if cfg.imu_mounting.rpy_deg == ESTIMATE:
+        rpy = tuple(float(round(x)) + 0.0 for x in np.degrees(tune_rest.euler_from_dcm(fit.c_bs)))
+        where = "at rest" if rest_f is not None else "over the record (no rest found)"
+        t.set(
+            "imu_mounting",
+            "rpy_deg",
+            rpy,
+            f"down from the specific force {where} ({fit.down_angle_deg:.1f} deg off the "
+            f"axis), forward from the along-track acceleration (correlation "
+            f"{fit.forward_correlation:.2f} over {fit.samples} GNSS epochs)",
+        )
+    else:
+        # The given mounting: check it against the data.
+        c_given = _given_c_bs(cfg)
+        if c_given is not None and not np.allclose(np.round(c_given), fit.c_bs, atol=0.3):
+            t.notes.append(
+                "the IMU axes do not look as the mounting says: the data put the sensor at "
+                f"roll/pitch/yaw {np.degrees(tune_rest.euler_from_dcm(fit.c_bs)).round()} deg "
+                '(set rpy_deg = "estimate" to use that)'
+            )
+    return fit
+
+
+def _given_c_bs(cfg: ProcessConfig) -> np.ndarray | None:
+    from gnssins.io.imu import mounting_matrix
+
+    m = cfg.imu_mounting
+    if m.rpy_deg == ESTIMATE:
+        return None
+    return mounting_matrix(m.rpy(), m.misalignment_deg)
+
+
+def _vehicle(t: Tuning, rec: Recording) -> np.ndarray:
+    m = t.cfg.imu_mounting
+    offset = 0.0 if m.time_offset_s == ESTIMATE else m.offset()
+    return vehicle_imu(rec.imu, m.rpy(), m.misalignment_deg, offset)
+
+
+def _time_offset(
+    t: Tuning, ev: Evaluator, rec: Recording, kin: tune_rest.Kinematics
+) -> dict[str, Any] | None:
+    """The IMU time offset by the likelihood (when ``time_offset_s = "estimate"``)."""
+    if t.cfg.imu_mounting.time_offset_s != ESTIMATE:
+        return None
+    imu = _vehicle(t, rec)
+    lag, corr = tune_rest.yaw_rate_lag(imu, kin)
+    centre = round(lag) if abs(lag) > OFFSET_SCAN_S else 0.0
+    if centre:
+        t.notes.append(
+            f"the IMU and GNSS clocks differ by about {lag:.1f} s (yaw rate against GNSS "
+            f"course rate, correlation {corr:.2f}): {_clock_diagnosis(lag)}"
+        )
+    grid = centre + np.arange(-OFFSET_SCAN_S, OFFSET_SCAN_S + 1e-9, OFFSET_STEP_S)
+    ll = _offset_logliks(t, ev, grid)
+    k = int(np.argmax(ll))
+    if not math.isfinite(ll[k]):
+        raise InputError("tune: no time offset within +-0.5 s lets the filter run")
+    best = _golden(t, ev, grid[max(0, k - 1)], grid[min(len(grid) - 1, k + 1)])
+    t.set(
+        "imu_mounting",
+        "time_offset_s",
+        round(float(best), 4),
+        f"innovation log-likelihood over {centre - OFFSET_SCAN_S:+.2f}.."
+        f"{centre + OFFSET_SCAN_S:+.2f} s, refined to {OFFSET_TOLERANCE_S * 1000:.0f} ms "
+        f"(yaw-rate cross-correlation: {lag:+.1f} s)",
+    )
+    return {"lag_s": lag, "lag_correlation": corr}
+
+
+def _offset_logliks(t: Tuning, ev: Evaluator, xs: Iterable[float]) -> list[float]:
+    """The log-likelihood at these time offsets (recorded in the offset's profile)."""
+    xs = [float(x) for x in xs]
+    cands = [_set(t.cfg, "imu_mounting", "time_offset_s", x) for x in xs]
+    ys = [e.loglik for e in ev.map(cands)]
+    px, py = t.profiles.setdefault("time_offset_s", ([], []))
+    px.extend(xs)
+    py.extend(ys)
+    return ys
+
+
+def _golden(t: Tuning, ev: Evaluator, a: float, b: float) -> float:
+    """The time offset of the highest log-likelihood in [a, b] by golden-section search
+    to :data:`OFFSET_TOLERANCE_S` (the likelihood is smooth near its peak)."""
+    phi = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = b - phi * (b - a), a + phi * (b - a)
+    fc, fd = _offset_logliks(t, ev, [c, d])
+    while b - a > OFFSET_TOLERANCE_S:
+        if fc > fd:
+            b, d, fd = d, c, fc
+            c = b - phi * (b - a)
+            (fc,) = _offset_logliks(t, ev, [c])
+        else:
+            a, c, fc = c, d, fd
+            d = a + phi * (b - a)
+            (fd,) = _offset_logliks(t, ev, [d])
+    return c if fc > fd else d
+
+
+def _clock_diagnosis(offset_s: float) -> str:
+    """What a gross clock difference most likely is."""
+    if abs(abs(offset_s) - 18.0) < 1.5:
+        return "UTC against GPS time (18 leap seconds since 2017)?"
+    if abs(abs(offset_s) - 604800.0) < 100.0:
+        return "a GPS week off?"
+    return "a different time base (local time, ms read as s, a logger delay)?"
+
+
+def _rest_parts(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_rest.RestFit | None:
+    """Detector thresholds, turn-on bias sigmas, white noise per axis, ZUPT/ZARU sigmas
+    from the rests (the IMU in vehicle axes)."""
+    imu = _vehicle(t, rec)
+    cfg = t.cfg
+    win = tune_rest.windows(imu, cfg.static_detection.window_s)
+    cls = tune_rest.classify(win, kin)
+    fit = None if cls is None else tune_rest.fit_rest(imu, win, *cls, cfg.filter.zupt_interval_s)
+    if fit is None:
+        why = (
+            "the GNSS speed is too noisy to tell rest"
+            if cls is None
+            else f"no rest of 5 s found ({0 if cls is None else int(cls[0].sum())} rest windows)"
+        )
+        t.notes.append(f"rest-based parts not tuned: {why}")
+        return None
+    ev = f"{fit.rest_windows} rest / {fit.motion_windows} moving windows of {win.window_s:g} s"
+    t.set(
+        "static_detection",
+        "accel_sd_mps2",
+        fit.accel_sd_mps2,
+        f"rest p95 {fit.accel_p[0]:.3g}, motion p5 {fit.accel_p[1]:.3g} m/s^2 ({ev})",
+    )
+    t.set(
+        "static_detection",
+        "gyro_sd_deg_per_s",
+        fit.gyro_sd_deg_per_s,
+        f"rest p95 {fit.gyro_p[0]:.3g}, motion p5 {fit.gyro_p[1]:.3g} deg/s",
+    )
+    t.set(
+        "static_detection",
+        "gravity_tolerance_mps2",
+        fit.gravity_tolerance_mps2,
+        "1.5 x the 99th percentile of |mean f| - g at rest",
+    )
+    if tune_rest_ground(t):
+        t.set(
+            "static_detection",
+            "imu_alone_in_gnss_gaps",
+            fit.imu_alone,
+            "ground vehicle; the accelerometer spread "
+            + ("tells" if fit.imu_alone else "does not tell")
+            + " rest from motion (motion p5 over rest p95 "
+            f"{fit.accel_p[1] / max(fit.accel_p[0], 1e-12):.1f}, needs "
+            f"{tune_rest.SEPARABLE_RATIO:g})",
+        )
+    i = cfg.imu
+    if fit.gyro_bias_deg_per_h > i.gyro_bias_sd_deg_per_h:
+        t.set(
+            "imu",
+            "gyro_bias_sd_deg_per_h",
+            1.5 * fit.gyro_bias_deg_per_h,
+            f"a gyro reads {fit.gyro_bias_deg_per_h:.4g} deg/h beyond the earth rate at rest",
+        )
+    if fit.accel_bias_micro_g > i.accel_bias_sd_micro_g:
+        t.set(
+            "imu",
+            "accel_bias_sd_micro_g",
+            1.5 * fit.accel_bias_micro_g,
+            f"|f| at rest is {fit.accel_bias_micro_g:.4g} micro-g off normal gravity",
+        )
+    t.set(
+        "imu",
+        "gyro_arw_deg_per_sqrt_h",
+        fit.gyro_arw_deg_per_sqrt_h,
+        "Allan deviation at 1 s per axis in the rests (then scaled by the likelihood)",
+    )
+    t.set(
+        "imu",
+        "accel_vrw_mps_per_sqrt_h",
+        fit.accel_vrw_mps_per_sqrt_h,
+        "Allan deviation at 1 s per axis in the rests (then scaled by the likelihood)",
+    )
+    zupt = max(fit.zupt_sd_mps, 1e-4)
+    t.set(
+        "filter",
+        "zupt_sd_mps",
+        zupt,
+        f"velocity change over {cfg.filter.zupt_interval_s:g} s at rest (RMS, largest axis)",
+    )
+    if cfg.filter.zaru:
+        t.set(
+            "filter",
+            "zaru_sd_deg_per_s",
+            max(fit.zaru_sd_deg_per_s, 1e-5),
+            f"mean rate over {cfg.filter.zupt_interval_s:g} s at rest about its run mean (RMS)",
+        )
+    return fit
+
+
+def tune_rest_ground(t: Tuning) -> bool:
+    """Whether the current configuration treats the vehicle as a ground vehicle (NHC)."""
+    return bool(t.cfg.filter.nhc)
+
+
+def _ground(t: Tuning, axes: tune_rest.AxisFit) -> None:
+    """A ground vehicle gets the non-holonomic constraints."""
+    if axes.lateral_slope is None:
+        return
+    if axes.ground_vehicle and not t.cfg.filter.nhc:
+        t.set(
+            "filter",
+            "nhc",
+            True,
+            f"a ground vehicle: lateral specific force {axes.lateral_slope:.2f} x the "
+            "centripetal acceleration in turns (a banking aircraft: near 0)",
+        )
+
+
+def _body_velocity_angles(cfg: ProcessConfig) -> tuple[float, float, int] | None:
+    """Median yaw and pitch (rad) of the body-frame velocity of the smoothed solution
+    without NHC above :data:`MISALIGNMENT_SPEED_MPS`, and the epochs used."""
+    from gnssins import _core
+
+    c = _set(cfg, "filter", "nhc", False)
+    if c.imu_mounting.time_offset_s == ESTIMATE:
+        c = _set(c, "imu_mounting", "time_offset_s", 0.0)
+    c = c.model_copy(update={"output": forward_only(c).output})
+    r = _RECORDING
+    m = c.imu_mounting
+    try:
+        imu = within_gnss(
+            vehicle_imu(r["imu"], m.rpy(), m.misalignment_deg, m.offset()), r["gnss"], []
+        )
+        res = run(c, imu, r["gnss"], r["vel"], heading=r["heading"])
+    except (GnssinsError, ValueError):
+        return None
+    s = res.trajectory.state
+    v_n = s[:, 4:7]
+    fast = np.hypot(v_n[:, 0], v_n[:, 1]) > MISALIGNMENT_SPEED_MPS
+    if fast.sum() < 20:
+        return None
+    yaw, pitch = [], []
+    for row in s[fast]:
+        c_nb = _core.dcm_from_euler(row[7], row[8], row[9])
+        v_b = c_nb.T @ row[4:7]
+        yaw.append(math.atan2(v_b[1], v_b[0]))
+        pitch.append(math.atan2(-v_b[2], math.hypot(v_b[0], v_b[1])))
+    return float(np.median(yaw)), float(np.median(pitch)), int(fast.sum())
+
+
+def _misalignment(t: Tuning) -> bool:
+    """A ground vehicle's small misalignment (when the mounting is estimated): the
+    rotation that turns its body-frame velocity onto the x axis (roll is not observable so
+    and stays). Returns whether it changed."""
+    if not (t.cfg.filter.nhc and t.changes.get(("imu_mounting", "rpy_deg"))):
+        return False
+    from gnssins import _core
+
+    for _ in range(MISALIGNMENT_ITERATIONS):
+        ang = _body_velocity_angles(t.cfg)
+        if ang is None:
+            t.notes.append("misalignment not tuned: too little motion above 3 m/s")
+            return False
+        yaw, pitch, n = ang
+        m = t.cfg.imu_mounting
+        roll = m.misalignment_deg[0] * DEG
+        # The body-frame velocity direction u is R(mis) R(true)^T x: in the frame before
+        # the misalignment w = R(mis)^T u = R(true)^T x. With R(true) = Rz(y) Ry(p) Rx(roll)
+        # and q = Rx(roll) w = (cos y cos p, -sin y, cos y sin p) for any roll.
+        u = np.array(
+            [math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), -math.sin(pitch)]
+        )
+        w = _core.dcm_from_euler(*np.radians(m.misalignment_deg)).T @ u
+        q = _core.dcm_from_euler(roll, 0.0, 0.0) @ w
+        mis = (roll, math.atan2(q[2], q[0]), math.atan2(-q[1], math.hypot(q[0], q[2])))
+        t.set(
+            "imu_mounting",
+            "misalignment_deg",
+            tuple(float(x) for x in np.degrees(mis)),
+            f"the smoothed body-frame velocity without NHC (median over {n} epochs above "
+            f"{MISALIGNMENT_SPEED_MPS:g} m/s) is along x; last correction "
+            f"{np.degrees(yaw):+.2f} deg yaw, {np.degrees(pitch):+.2f} deg pitch; roll not "
+            "observable so, kept",
+        )
+        if max(abs(yaw), abs(pitch)) < MISALIGNMENT_TOLERANCE_RAD:
+            break
+    return True
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A noise parameter searched on a log scale: where it lives, its bounds (in its
+    config unit) and how a factor applies."""
+
+    name: str
+    section: str
+    key: str
+    low: float
+    high: float
+    #: The factor applies squared (a variance).
+    squared: bool = False
+    #: Of a per-axis value, the one axis the factor applies to (None: all).
+    axis: int | None = None
+
+
+def _parameters(cfg: ProcessConfig, has_rest: bool) -> list[Parameter]:
+    """The noise parameters this configuration has."""
+    i, f = cfg.imu, cfg.filter
+    out = []
+    for name, key, high in (
+        ("gyro white noise", "gyro_arw_deg_per_sqrt_h", 100.0),
+        ("accel white noise", "accel_vrw_mps_per_sqrt_h", 30.0),
+    ):
+        # Per axis where the rests found the axes different (vibration), else one value.
+        if isinstance(getattr(i, key), tuple):
+            out += [
+                Parameter(f"{name} {a}", "imu", key, 1e-4, high, axis=k)
+                for k, a in enumerate("xyz")
+            ]
+        else:
+            out.append(Parameter(name, "imu", key, 1e-4, high))
+    if "gyro_drift" in f.states and i.gyro_gm_sigma2_rad2_per_s2 > 0:
+        out.append(
+            Parameter("gyro GM sigma", "imu", "gyro_gm_sigma2_rad2_per_s2", 1e-24, 1e-4, True)
+        )
+    if "gyro_drift" in f.states and i.gyro_gm_beta_per_s > 0:
+        out.append(Parameter("gyro GM 1/tau", "imu", "gyro_gm_beta_per_s", 1e-5, 1.0))
+    if "accel_bias" in f.states and i.accel_gm_sigma2_m2_per_s4 > 0:
+        out.append(
+            Parameter("accel GM sigma", "imu", "accel_gm_sigma2_m2_per_s4", 1e-16, 1.0, True)
+        )
+    if "accel_bias" in f.states and i.accel_gm_beta_per_s > 0:
+        out.append(Parameter("accel GM 1/tau", "imu", "accel_gm_beta_per_s", 1e-5, 1.0))
+    out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", 0.05, 20.0))
+    out.append(Parameter("GNSS sigma floor", "input", "gnss_sd_floor_m", 1e-4, 10.0))
+    if f.nhc:
+        out.append(Parameter("NHC lateral", "filter", "nhc_lateral_sd_mps", 1e-3, 3.0))
+        out.append(Parameter("NHC vertical", "filter", "nhc_vertical_sd_mps", 1e-3, 3.0))
+    if has_rest and f.detect_static:
+        out.append(Parameter("ZUPT sigma", "filter", "zupt_sd_mps", 1e-5, 1.0))
+        if f.zaru:
+            out.append(Parameter("ZARU sigma", "filter", "zaru_sd_deg_per_s", 1e-6, 10.0))
+    return out
+
+
+def _scaled(value: Any, factor: float, p: Parameter) -> Any:
+    k = factor**2 if p.squared else factor
+
+    def one(x: float) -> float:
+        return float(min(max(x * k, p.low), p.high))
+
+    if p.axis is not None:
+        return tuple(one(x) if k == p.axis else float(x) for k, x in enumerate(per_axis(value)))
+    if isinstance(value, tuple):
+        return tuple(one(x) for x in value)
+    return one(float(value))
+
+
+def _norm(value: Any, p: Parameter) -> float:
+    """The number a parameter's profile is drawn over."""
+    if p.axis is not None:
+        return float(per_axis(value)[p.axis])
+    return float(np.mean(value)) if isinstance(value, tuple) else float(value)
+
+
+def _noise_sweep(
+    t: Tuning, ev: Evaluator, current: Evaluation, factors: tuple[float, ...], median_sd: float
+) -> Evaluation:
+    """One sweep of the noise search: each parameter in turn at log-spaced trial factors
+    (evaluated in parallel), then at the vertex of a parabola through the best and its
+    neighbours in log value; the best is kept when it raises the innovation
+    log-likelihood. Returns the evaluation of the configuration it leaves."""
+    for p in _parameters(t.cfg, t.cfg.filter.zupt_sd_mps > 0):
+        base = getattr(getattr(t.cfg, p.section), p.key)
+        if p.key == "gnss_sd_floor_m" and base == 0.0:
+            # A floor from nothing: trial values around the file's median sigma.
+            values: list[Any] = [0.0] + [median_sd * x for x in (0.25, 0.5, 1.0, 2.0)]
+        else:
+            values = [base] + [_scaled(base, x, p) for x in factors]
+        evs = [current, *ev.map([_set(t.cfg, p.section, p.key, v) for v in values[1:]])]
+        lls = [e.loglik for e in evs]
+        xs = [_norm(v, p) for v in values]
+        prof = t.profiles.setdefault(p.name, ([], []))
+        prof[0].extend(xs)
+        prof[1].extend(lls)
+        k = int(np.argmax(lls))
+        best_v, best_e = values[k], evs[k]
+        order = np.argsort(xs)
+        pos = int(np.flatnonzero(order == k)[0])
+        if 0 < pos < len(order) - 1 and xs[int(order[pos - 1])] > 0:
+            i0, i2 = int(order[pos - 1]), int(order[pos + 1])
+            u = np.log([xs[i0], xs[k], xs[i2]])
+            coef = np.polyfit(u, [lls[i0], lls[k], lls[i2]], 2)
+            vertex = float(-coef[1] / (2 * coef[0])) if coef[0] < 0 else math.nan
+            if u[0] < vertex < u[2]:
+                v = _scaled(values[k], math.exp(vertex - u[1]) ** (0.5 if p.squared else 1.0), p)
+                (e,) = ev.map([_set(t.cfg, p.section, p.key, v)])
+                prof[0].append(_norm(v, p))
+                prof[1].append(e.loglik)
+                if e.loglik > best_e.loglik:
+                    best_v, best_e = v, e
+        if best_e.loglik > current.loglik:
+            prev = t.changes.get((p.section, p.key))
+            step = f"innovation log-likelihood {current.loglik:.1f} -> {best_e.loglik:.1f}"
+            if prev is not None and "log-likelihood" not in prev.evidence:
+                step = f"{prev.evidence}, then {step}"
+            elif prev is not None:
+                step = f"{prev.evidence.rsplit(' -> ', 1)[0]} -> {best_e.loglik:.1f}"
+            current = best_e
+            t.set(p.section, p.key, best_v, step)
+    return current
+
+
+@dataclass
+class TuneResult:
+    """What ``tune`` found and how."""
+
+    config: ProcessConfig
+    changes: list[Change]
+    notes: list[str]
+    before: Evaluation
+    after: Evaluation
+    profiles: dict[str, tuple[list[float], list[float]]]
+    axes: tune_rest.AxisFit | None
+    rest: tune_rest.RestFit | None
+    clock: dict[str, Any] | None
+    evaluations: int
+    seconds: float
+    consistency: dict[str, Any] | None = None
+
+
+def tune(
+    config_path: str | Path,
+    workers: int = 1,
+    progress: Callable[[str], object] | None = None,
+) -> TuneResult:
+    """Fits the configuration at ``config_path`` to its recording (module doc)."""
+    tell = progress or (lambda stage: None)
+    t_start = time.perf_counter()
+    path = Path(config_path)
+    cfg = load_config(path)
+    if cfg.lever_arm.antenna_m == ESTIMATE:
+        raise FileFormatError(
+            path,
+            '[lever_arm] antenna_m = "estimate": not yet tuned (measure the lever arm; '
+            "the lever-arm state block is an open issue)",
+        )
+    tell("reading")
+    rec = read_recording(cfg, path)
+    kin = tune_rest.kinematics(rec.gnss, rec.gnss_velocity)
+    t = Tuning(cfg)
+    t.notes.extend(rec.notes)
+    tell("mounting")
+    axes = _mounting(t, rec, kin)
+    _ground(t, axes)
+    kept, held = _outage_check(rec.gnss)
+    ev = Evaluator(
+        {
+            "imu": rec.imu,
+            "gnss": kept,
+            "vel": rec.gnss_velocity,
+            "heading": rec.heading,
+            "withheld": held,
+        },
+        workers,
+    )
+    try:
+        tell("rests")
+        rest = _rest_parts(t, rec, kin)
+        tell("misalignment")
+        _misalignment(t)
+        tell("time offset")
+        clock = _time_offset(t, ev, rec, kin)
+        (before,) = ev.map([t.cfg])
+        if not math.isfinite(before.loglik):
+            raise InputError(
+                f"tune: the filter does not run with the values found ({before.error})"
+            )
+        median_sd = float(np.median(rec.gnss.sd_neu_m[:, :2]))
+        tell("noise")
+        current = _noise_sweep(t, ev, before, FIRST_FACTORS, median_sd)
+        if _misalignment(t):
+            (current,) = ev.map([t.cfg])
+        for _ in range(SWEEPS - 1):
+            tell("noise")
+            current = _noise_sweep(t, ev, current, LATER_FACTORS, median_sd)
+        if clock is not None:
+            tell("time offset")
+            _time_offset_refine(t, ev)
+        tell("misalignment")
+        _misalignment(t)
+        (after,) = ev.map([t.cfg])
+        tell("consistency")
+        consistency = _consistency(t.cfg, rec)
+    finally:
+        ev.close()
+    return TuneResult(
+        config=t.cfg,
+        changes=list(t.changes.values()),
+        notes=t.notes,
+        before=before,
+        after=after,
+        profiles=t.profiles,
+        axes=axes,
+        rest=rest,
+        clock=clock,
+        evaluations=ev.count,
+        seconds=time.perf_counter() - t_start,
+        consistency=consistency,
+    )
+
+
+def _outage_check(g: GnssPositions) -> tuple[GnssPositions, GnssPositions | None]:
+    """The GNSS epochs the tuning passes get and those they predict: windows of
+    :data:`CHECK_DURATION_S` every :data:`CHECK_EVERY_S` (none in a record too short for
+    two)."""
+    t0, t1 = float(g.time_s[0]), float(g.time_s[-1])
+    if t1 - t0 < 2 * CHECK_EVERY_S:
+        return g, None
+    windows = repeating_windows(t0, t1, CHECK_EVERY_S, CHECK_DURATION_S, CHECK_OFFSET_S)
+    kept, held = split(g, windows)
+    return kept, held
+
+
+def _time_offset_refine(t: Tuning, ev: Evaluator) -> None:
+    """The time offset again with the tuned noise, within +-:data:`REFINE_S` of the
+    first result."""
+    x0 = float(t.cfg.imu_mounting.offset())
+    best = _golden(t, ev, x0 - REFINE_S, x0 + REFINE_S)
+    ch = t.changes.get(("imu_mounting", "time_offset_s"))
+    evidence = ch.evidence if ch else "innovation log-likelihood"
+    if "tuned noise" not in evidence:
+        evidence += f"; again with the tuned noise within +-{REFINE_S * 1000:.0f} ms"
+    t.set("imu_mounting", "time_offset_s", round(best, 4), evidence)
+
+
+def _consistency(cfg: ProcessConfig, rec: Recording) -> dict[str, Any] | None:
+    """The check, not the objective: forward and reverse with the tuned config, the
+    rms(separation / sigma) per component and the GNSS epochs used."""
+    m = cfg.imu_mounting
+    c = cfg.model_copy(
+        update={
+            "output": cfg.output.model_copy(update={"rate_hz": 1.0, "sbet": False, "report": False})
+        }
+    )
+    try:
+        imu = within_gnss(
+            vehicle_imu(rec.imu, m.rpy(), m.misalignment_deg, m.offset()), rec.gnss, []
+        )
+        res = run(c, imu, rec.gnss, rec.gnss_velocity, heading=rec.heading)
+    except (GnssinsError, ValueError):
+        return None
+    out: dict[str, Any] = {
+        "gnss_rejected": int(np.sum((res.innovations[:, 1] == 0) & (res.innovations[:, 9] < 0.5)))
+    }
+    ratio = res.separation_ratio()
+    sep = res.separation()
+    if ratio is not None and sep is not None:
+        out["rms_sep_over_sigma"] = [float(x) for x in ratio]
+        out["horizontal_separation_rms_m"] = float(
+            np.sqrt(np.mean(sep[:, 0] ** 2 + sep[:, 1] ** 2))
+        )
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# The tuned config, as TOML with the evidence.
+
+
+def _toml_value(v: Any) -> str:
+    """A value as one line of TOML."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, str):
+        return json.dumps(v)
+    return repr(v)
+
+
+def _rebase(cfg: ProcessConfig, src: Path, dst: Path) -> ProcessConfig:
+    """Input paths (and the output folder) relative to ``dst``'s folder instead of
+    ``src``'s."""
+    if cfg.input is None:
+        return cfg
+    a, b = src.resolve().parent, dst.resolve().parent
+
+    def move(p: str | None) -> str | None:
+        if p is None:
+            return None
+        return os.path.relpath(a / p, b)
+
+    upd = {
+        k: move(getattr(cfg.input, k))
+        for k in ("imu", "gnss", "imu_timetag", "gnss_velocity", "heading", "reference")
+    }
+    out = cfg.output.model_copy(update={"dir": move(cfg.output.dir)})
+    return cfg.model_copy(update={"input": cfg.input.model_copy(update=upd), "output": out})
+
+
+def tuned_toml(result: TuneResult, src: Path, dst: Path) -> str:
+    """The complete tuned config, each changed key commented with its old value and the
+    evidence."""
+    cfg = _rebase(result.config, src, dst)
+    changed = {(c.section, c.key): c for c in result.changes}
+    lines = [
+        f"# gnssins tune {src.name}: fitted to its recording in {result.seconds:.0f} s "
+        f"({result.evaluations} forward passes).",
+        "# Keys the tuner set carry the old value and the evidence.",
+    ]
+    lines += [f"# note: {n}" for n in result.notes]
+    data = cfg.model_dump(exclude_none=True)
+    for section, values in data.items():
+        if not isinstance(values, dict):
+            continue
+        lines += ["", f"[{section}]"]
+        for key, value in values.items():
+            ch = changed.get((section, key))
+            if ch is not None:
+                lines.append(f"# was {_toml_value(ch.old)}: {ch.evidence}")
+            lines.append(f"{key} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def write_tuned(result: TuneResult, src: Path, dst: Path) -> None:
+    """Writes the tuned config (all or nothing)."""
+    text = tuned_toml(result, src, dst)
+    from gnssins.config import parse_config
+
+    parse_config(text, str(dst))  # what we write must load
+    with atomic_file(dst) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+__all__ = [
+    "Change",
+    "Evaluation",
+    "TuneResult",
+    "evaluate",
+    "loglik",
+    "tune",
+    "tuned_toml",
+    "write_tuned",
+]

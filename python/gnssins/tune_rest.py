@@ -1,0 +1,408 @@
+"""What the data tell before any filter runs: GNSS kinematics (velocity, along- and
+cross-track acceleration), the IMU's window statistics in rest and in motion, and from
+them the mounting's axis permutation, whether the vehicle is a ground vehicle, the rest
+detector's thresholds, the turn-on biases and the white noise per axis
+(docs/algorithms.md, "Tuning").
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from gnssins import _core
+from gnssins.io.gnss import GnssPositions
+from gnssins.io.imu import sample_intervals
+from gnssins.units import DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MPS_PER_SQRT_H
+
+#: Normal gravity at 45 deg latitude (m/s^2), the core's static-detector reference.
+GRAVITY_45 = _core.normal_gravity(45.0 * DEG, 0.0)
+#: A GNSS window is at rest below this speed plus twice the speed's own sigma (m/s) ...
+REST_SPEED_MPS = 0.05
+#: ... and in motion above this speed (m/s).
+MOTION_SPEED_MPS = 1.0
+#: The GNSS speed cannot tell rest from motion when its sigma is above this (m/s).
+MAX_SPEED_SD_MPS = 0.25
+#: Turns and accelerations used for the axis fits: at least this strong (m/s^2).
+MIN_HORIZONTAL_ACCEL_MPS2 = 0.5
+#: A ground vehicle's lateral specific force follows its centripetal acceleration
+#: (slope 1); a banking aircraft's does not (slope near 0). Split at this slope.
+GROUND_SLOPE = 0.5
+#: Window statistics at rest and in motion are separable when the motion's 5th percentile
+#: is this many times the rest's 95th.
+SEPARABLE_RATIO = 1.5
+
+
+def euler_from_dcm(c: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw (rad, ZYX) of a rotation matrix (inverse of ``dcm_from_euler``)."""
+    return np.array(
+        [
+            np.arctan2(c[2, 1], c[2, 2]),
+            -np.arcsin(np.clip(c[2, 0], -1.0, 1.0)),
+            np.arctan2(c[1, 0], c[0, 0]),
+        ]
+    )
+
+
+def _signed_axes() -> list[np.ndarray]:
+    """The 24 right-handed axis permutations with signs, as ``c_bs`` matrices."""
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            c = np.zeros((3, 3))
+            for row, (col, sg) in enumerate(zip(perm, signs, strict=True)):
+                c[row, col] = sg
+            if np.linalg.det(c) > 0:
+                out.append(c)
+    return out
+
+
+#: Every way a sensor can sit with its axes along the vehicle's.
+AXIS_PERMUTATIONS = _signed_axes()
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """GNSS kinematics at the GNSS epochs: NED velocity (m/s), its 1-sigma per component,
+    horizontal speed, along- and cross-track acceleration (m/s^2, cross positive to the
+    right), and the course rate (rad/s)."""
+
+    time: np.ndarray
+    vel_ned: np.ndarray
+    speed_sd: float
+    speed: np.ndarray
+    along: np.ndarray
+    cross: np.ndarray
+    course_rate: np.ndarray
+
+
+def _ned_positions(g: GnssPositions) -> np.ndarray:
+    lat0 = float(g.lat_rad[0])
+    rm, rn = (float(np.ravel(x)[0]) for x in _core.radii(np.array([lat0])))
+    return np.column_stack(
+        [
+            (g.lat_rad - lat0) * (rm + g.height_m),
+            (g.lon_rad - float(g.lon_rad[0])) * (rn + g.height_m) * np.cos(lat0),
+            -(g.height_m - float(g.height_m[0])),
+        ]
+    )
+
+
+def _smooth_derivative(t: np.ndarray, x: np.ndarray, span_s: float) -> np.ndarray:
+    """d x / d t by differences over about ``span_s`` (x: (n,) or (n, k))."""
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    k = max(1, round(0.5 * span_s / dt))
+    i0 = np.clip(np.arange(t.size) - k, 0, t.size - 1)
+    i1 = np.clip(np.arange(t.size) + k, 0, t.size - 1)
+    span = np.where(t[i1] > t[i0], t[i1] - t[i0], np.inf)
+    d = x[i1] - x[i0]
+    return d / (span[:, None] if d.ndim == 2 else span)
+
+
+def kinematics(g: GnssPositions, vel: np.ndarray | None) -> Kinematics:
+    """GNSS kinematics from the velocities (k, 7; time, vn, ve, vd, sd) when given and at
+    the position epochs, else from the positions differenced over 1 s."""
+    t = g.time_s
+    if vel is None and g.vel_neu_mps is not None and g.vel_sd_neu_mps is not None:
+        v_neu, v_sd = g.vel_neu_mps, g.vel_sd_neu_mps
+        vel = np.column_stack([t, v_neu[:, 0], v_neu[:, 1], -v_neu[:, 2], v_sd])
+    if vel is not None and vel.shape[0] == t.size and np.allclose(vel[:, 0], t):
+        v = vel[:, 1:4]
+        sd = float(np.median(np.hypot(vel[:, 4], vel[:, 5])))
+    else:
+        v = _smooth_derivative(t, _ned_positions(g), 1.0)
+        dt = min(1.0, float(np.median(np.diff(t)))) if t.size > 1 else 1.0
+        sd = float(np.median(np.hypot(g.sd_neu_m[:, 0], g.sd_neu_m[:, 1]))) * np.sqrt(2.0)
+        sd /= max(dt, 1.0)
+    a = _smooth_derivative(t, v, 1.0)
+    speed = np.hypot(v[:, 0], v[:, 1])
+    u = v[:, :2] / np.maximum(speed, 1e-9)[:, None]
+    along = np.sum(a[:, :2] * u, axis=1)
+    cross = u[:, 0] * a[:, 1] - u[:, 1] * a[:, 0]
+    course_rate = np.where(speed > 1.0, cross / np.maximum(speed, 1e-9), 0.0)
+    return Kinematics(t, v, sd, speed, along, cross, course_rate)
+
+
+@dataclass(frozen=True)
+class Windows:
+    """The IMU record in windows of ``window_s``: start and end time, RMS spread of the
+    specific force and of the rate about their means, the mean specific force (n, 3)
+    and mean rate (n, 3), in the record's axes."""
+
+    window_s: float
+    start: np.ndarray
+    end: np.ndarray
+    accel_sd: np.ndarray
+    gyro_sd: np.ndarray
+    mean_f: np.ndarray
+    mean_w: np.ndarray
+
+
+def windows(imu: np.ndarray, window_s: float) -> Windows:
+    """The static detector's window statistics (alignment.rs), for the whole record."""
+    dt = sample_intervals(imu[:, 0])
+    n = max(2, round(window_s / float(np.median(dt))))
+    m = imu.shape[0] // n
+    f = (imu[: m * n, 4:7] / dt[: m * n, None]).reshape(m, n, 3)
+    w = (imu[: m * n, 1:4] / dt[: m * n, None]).reshape(m, n, 3)
+    mf, mw = f.mean(axis=1), w.mean(axis=1)
+    t = imu[: m * n, 0].reshape(m, n)
+    return Windows(
+        window_s,
+        t[:, 0],
+        t[:, -1],
+        np.sqrt(np.mean(np.sum((f - mf[:, None]) ** 2, axis=2), axis=1)),
+        np.sqrt(np.mean(np.sum((w - mw[:, None]) ** 2, axis=2), axis=1)),
+        mf,
+        mw,
+    )
+
+
+def classify(win: Windows, kin: Kinematics) -> tuple[np.ndarray, np.ndarray] | None:
+    """Boolean masks of the windows at rest and in motion by the GNSS speed (None when the
+    GNSS speed is too noisy to tell). A window needs GNSS epochs around it."""
+    if kin.speed_sd > MAX_SPEED_SD_MPS or kin.time.size < 4:
+        return None
+    mid = 0.5 * (win.start + win.end)
+    k = np.clip(np.searchsorted(kin.time, mid), 1, kin.time.size - 1)
+    gap = np.minimum(np.abs(kin.time[k] - mid), np.abs(kin.time[k - 1] - mid))
+    covered = gap < max(1.0, win.window_s)
+    # The fastest GNSS speed within a window of the window's middle: a window between a
+    # stop and a start is not at rest.
+    speed = np.linalg.norm(kin.vel_ned, axis=1)
+    lo = np.searchsorted(kin.time, mid - win.window_s)
+    hi = np.searchsorted(kin.time, mid + win.window_s, side="right")
+    peak = np.maximum.reduceat(np.append(speed, 0.0), np.minimum(lo, speed.size))
+    peak = np.where(hi > lo, peak, np.interp(mid, kin.time, speed))
+    rest = covered & (peak < REST_SPEED_MPS + 2.0 * kin.speed_sd)
+    # Settled: the windows either side at rest too.
+    rest[1:-1] &= rest[:-2] & rest[2:]
+    rest[[0, -1]] = False
+    moving = covered & (speed_at(mid, kin) > max(MOTION_SPEED_MPS, 5.0 * kin.speed_sd))
+    return rest, moving
+
+
+def speed_at(t: np.ndarray, kin: Kinematics) -> np.ndarray:
+    """The GNSS speed (3-D, m/s) interpolated to times ``t``."""
+    return np.interp(t, kin.time, np.linalg.norm(kin.vel_ned, axis=1))
+
+
+@dataclass(frozen=True)
+class AxisFit:
+    """The mounting's axis permutation found from the data."""
+
+    #: ``c_bs`` (3, 3): vehicle body from sensor axes.
+    c_bs: np.ndarray
+    #: Evidence: the sensor's mean specific force at rest (or over the record) and its
+    #: angle from the chosen down axis; correlation of the chosen forward axis with the
+    #: along-track acceleration; lateral specific force per centripetal acceleration.
+    down_f: np.ndarray
+    down_angle_deg: float
+    forward_correlation: float
+    lateral_slope: float | None
+    samples: int
+
+    @property
+    def ground_vehicle(self) -> bool:
+        """A ground vehicle: its lateral specific force is the centripetal acceleration."""
+        return self.lateral_slope is not None and self.lateral_slope > GROUND_SLOPE
+
+
+def _mean_f_at(imu: np.ndarray, times: np.ndarray, half_s: float) -> np.ndarray:
+    """The mean specific force (m/s^2, record axes) over +-half_s about each time."""
+    dv = np.cumsum(imu[:, 4:7], axis=0)
+    t = imu[:, 0]
+    a = np.clip(np.searchsorted(t, times - half_s), 0, t.size - 1)
+    b = np.clip(np.searchsorted(t, times + half_s), 0, t.size - 1)
+    span = np.maximum(t[b] - t[a], 1e-9)[:, None]
+    return (dv[b] - dv[a]) / span
+
+
+def fit_axes(imu: np.ndarray, kin: Kinematics, rest_f: np.ndarray | None) -> AxisFit:
+    """Which of the 24 axis permutations: down from the specific force at rest (it points
+    up, -g along down), forward from the along-track acceleration against each remaining
+    axis's specific force; then the lateral slope tells a ground vehicle."""
+    down_f = (
+        rest_f
+        if rest_f is not None
+        else np.mean(imu[:, 4:7], axis=0) / float(np.median(sample_intervals(imu[:, 0])))
+    )
+    u = -down_f / np.linalg.norm(down_f)
+    k = int(np.argmax(np.abs(u)))
+    down = np.zeros(3)
+    down[k] = np.sign(u[k])
+    angle = float(np.degrees(np.arccos(np.clip(abs(u[k]), -1.0, 1.0))))
+    inside = (kin.time > imu[0, 0] + 1.0) & (kin.time < imu[-1, 0] - 1.0)
+    f = _mean_f_at(imu, kin.time[inside], 0.5)
+    along, cross = kin.along[inside], kin.cross[inside]
+    strong = (np.abs(along) > MIN_HORIZONTAL_ACCEL_MPS2) & (kin.speed[inside] > MOTION_SPEED_MPS)
+    best, best_c, corr = None, -np.inf, 0.0
+    for c in AXIS_PERMUTATIONS:
+        if not np.allclose(c[2], down):
+            continue
+        fx = f[:, :] @ c[0]
+        if strong.sum() < 3:
+            score = 0.0
+        else:
+            x, y = fx[strong], along[strong]
+            score = float(
+                np.sum((x - x.mean()) * (y - y.mean())) / (len(x) * x.std() * y.std() + 1e-12)
+            )
+        if score > best_c:
+            best, best_c, corr = c, score, score
+    assert best is not None
+    turning = (np.abs(cross) > MIN_HORIZONTAL_ACCEL_MPS2) & (kin.speed[inside] > MOTION_SPEED_MPS)
+    slope = None
+    if turning.sum() >= 5:
+        fy, ac = f[turning] @ best[1], cross[turning]
+        slope = float(np.sum(fy * ac) / np.sum(ac * ac))
+    return AxisFit(best, down_f, angle, corr, slope, int(strong.sum()))
+
+
+@dataclass(frozen=True)
+class RestFit:
+    """What the rests and the motion tell about the sensor, in config units."""
+
+    rest_seconds: float
+    rest_windows: int
+    motion_windows: int
+    #: Detector thresholds (config units) and whether the IMU alone tells rest.
+    accel_sd_mps2: float
+    gyro_sd_deg_per_s: float
+    gravity_tolerance_mps2: float
+    imu_alone: bool
+    #: Percentiles (rest p95, motion p5) of the window statistics, for the evidence.
+    accel_p: tuple[float, float]
+    gyro_p: tuple[float, float]
+    #: Turn-on biases seen at rest: gyro rate beyond the earth rate (deg/h, largest axis)
+    #: and |f| minus normal gravity (micro-g).
+    gyro_bias_deg_per_h: float
+    accel_bias_micro_g: float
+    #: White noise per body axis from the Allan deviation at 1 s in the rests.
+    gyro_arw_deg_per_sqrt_h: tuple[float, float, float]
+    accel_vrw_mps_per_sqrt_h: tuple[float, float, float]
+    #: Velocity and rate scatter over a zero-update interval at rest.
+    zupt_sd_mps: float
+    zaru_sd_deg_per_s: float
+    #: The mean specific force at rest (record axes).
+    mean_f: np.ndarray
+
+
+def _allan_1s(x: np.ndarray, n: int) -> np.ndarray:
+    """Non-overlapping Allan deviation per column of rates ``x`` (m, 3) at ``n`` samples."""
+    m = x.shape[0] // n
+    if m < 3:
+        return np.full(x.shape[1], np.nan)
+    means = x[: m * n].reshape(m, n, -1).mean(axis=1)
+    return np.sqrt(0.5 * np.mean(np.diff(means, axis=0) ** 2, axis=0))
+
+
+def fit_rest(
+    imu: np.ndarray, win: Windows, rest: np.ndarray, moving: np.ndarray, zupt_interval_s: float
+) -> RestFit | None:
+    """The rest-based parts (module doc); None without at least 5 s of rest."""
+    if rest.sum() * win.window_s < 5.0:
+        return None
+    dt = float(np.median(sample_intervals(imu[:, 0])))
+
+    def pcts(x: np.ndarray) -> tuple[float, float]:
+        r = float(np.percentile(x[rest], 95))
+        m = float(np.percentile(x[moving], 5)) if moving.sum() >= 5 else np.inf
+        return r, m
+
+    def threshold(x: np.ndarray) -> tuple[float, bool]:
+        r95, m5 = pcts(x)
+        r99 = float(np.percentile(x[rest], 99))
+        if m5 > SEPARABLE_RATIO * r95:
+            return max(np.sqrt(r95 * m5), 1.2 * r99) if 1.2 * r99 < m5 else np.sqrt(r95 * m5), True
+        return 1.3 * r99, False
+
+    acc_thr, acc_sep = threshold(win.accel_sd)
+    gyr_thr, _ = threshold(win.gyro_sd)
+    g_dev = np.abs(np.linalg.norm(win.mean_f[rest], axis=1) - GRAVITY_45)
+    # Every sample of the rest windows, for noise and biases.
+    idx = np.flatnonzero(rest)
+    n = max(2, round(win.window_s / dt))
+    samples = (idx[:, None] * n + np.arange(n)).ravel()
+    samples = samples[samples < imu.shape[0]]
+    w = imu[samples, 1:4] / dt
+    f = imu[samples, 4:7] / dt
+    mean_w, mean_f = w.mean(axis=0), f.mean(axis=0)
+    # Allan deviation at 1 s inside each run of consecutive rest windows.
+    runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+    n1 = max(2, round(1.0 / dt))
+    adev_w, adev_f, weight = np.zeros(3), np.zeros(3), 0.0
+    nz = max(1, round(zupt_interval_s / dt))
+    zv, zw = [], []
+    for r in runs:
+        s = slice(int(r[0]) * n, min(imu.shape[0], (int(r[-1]) + 1) * n))
+        rw, rf = imu[s, 1:4] / dt, imu[s, 4:7] / dt
+        aw, af = _allan_1s(rw, n1), _allan_1s(rf, n1)
+        if np.all(np.isfinite(aw)):
+            k = rw.shape[0]
+            adev_w, adev_f, weight = adev_w + k * aw**2, adev_f + k * af**2, weight + k
+        m = rw.shape[0] // nz
+        if m >= 2:
+            # The velocity change and the mean rate over a zero-update interval, about
+            # their run means: what a zero-velocity / zero-rate update sees at rest.
+            dvz = imu[s, 4:7][: m * nz].reshape(m, nz, 3).sum(axis=1)
+            zv.append(dvz - dvz.mean(axis=0))
+            wz = rw[: m * nz].reshape(m, nz, 3).mean(axis=1)
+            zw.append(wz - wz.mean(axis=0))
+    if weight == 0:
+        return None
+    arw = np.sqrt(adev_w / weight)  # rad/s at 1 s == rad/sqrt(s)
+    vrw = np.sqrt(adev_f / weight)
+    zupt = float(np.sqrt(np.mean(np.concatenate(zv) ** 2))) if zv else 0.0
+    zaru = float(np.sqrt(np.mean(np.concatenate(zw) ** 2))) if zw else 0.0
+    gyro_bias = max(0.0, float(np.max(np.abs(mean_w))) - _core.OMEGA_IE)
+    accel_bias = abs(float(np.linalg.norm(mean_f)) - GRAVITY_45)
+    return RestFit(
+        rest_seconds=float(rest.sum() * win.window_s),
+        rest_windows=int(rest.sum()),
+        motion_windows=int(moving.sum()),
+        accel_sd_mps2=float(acc_thr),
+        gyro_sd_deg_per_s=float(gyr_thr / DEG),
+        gravity_tolerance_mps2=float(max(0.05, 1.5 * np.percentile(g_dev, 99))),
+        imu_alone=bool(acc_sep),
+        accel_p=pcts(win.accel_sd),
+        gyro_p=tuple(x / DEG for x in pcts(win.gyro_sd)),  # type: ignore[arg-type]
+        gyro_bias_deg_per_h=gyro_bias / DEG_PER_H,
+        accel_bias_micro_g=accel_bias / MICRO_G,
+        gyro_arw_deg_per_sqrt_h=tuple(float(x) for x in arw / DEG_PER_SQRT_H),  # type: ignore[arg-type]
+        accel_vrw_mps_per_sqrt_h=tuple(float(x) for x in vrw / MPS_PER_SQRT_H),  # type: ignore[arg-type]
+        zupt_sd_mps=zupt,
+        zaru_sd_deg_per_s=zaru / DEG,
+        mean_f=mean_f,
+    )
+
+
+def yaw_rate_lag(imu: np.ndarray, kin: Kinematics, max_lag_s: float = 30.0) -> tuple[float, float]:
+    """The IMU time offset (s, added to the IMU time) at which the vertical-axis rate
+    (body axes, down: the record's z) best matches the GNSS course rate, by
+    cross-correlation at 0.1 s over +-``max_lag_s``; and the correlation there."""
+    step = 0.1
+    t0, t1 = kin.time[0], kin.time[-1]
+    grid = np.arange(t0, t1, step)
+    if grid.size < 50:
+        return 0.0, 0.0
+    g = np.interp(grid, kin.time, kin.course_rate)
+    rate_z = imu[:, 3] / sample_intervals(imu[:, 0])
+    # The IMU's rate smoothed to the GNSS derivative's 1 s span.
+    cs = np.cumsum(rate_z) * float(np.median(sample_intervals(imu[:, 0])))
+    tt = imu[:, 0]
+    best, best_r = 0.0, -np.inf
+    for lag in np.arange(-max_lag_s, max_lag_s + step / 2, step):
+        a = np.interp(grid - lag - 0.5, tt, cs)
+        b = np.interp(grid - lag + 0.5, tt, cs)
+        w = b - a
+        ok = (grid - lag > tt[0] + 0.5) & (grid - lag < tt[-1] - 0.5)
+        if ok.sum() < 50:
+            continue
+        x, y = w[ok], g[ok]
+        r = float(np.corrcoef(x, y)[0, 1]) if x.std() > 0 and y.std() > 0 else 0.0
+        if r > best_r:
+            best, best_r = float(lag), r
+    return best, best_r
