@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from gnssins import _core, tune_rest
-from gnssins.config import ESTIMATE, ProcessConfig, load_config, per_axis
+from gnssins.config import ESTIMATE, ImuSection, ProcessConfig, load_config, per_axis
 from gnssins.errors import FileFormatError, GnssinsError, InputError
 from gnssins.inputs import Recording, read_recording, vehicle_imu
 from gnssins.io._util import atomic_file
@@ -46,7 +46,7 @@ OFFSET_STEP_S = 0.05
 OFFSET_TOLERANCE_S = 0.002
 REFINE_S = 0.06
 #: Factors of the first and the later sweeps of the noise search (log-spaced).
-FIRST_FACTORS = (0.25, 0.5, 2.0, 4.0)
+FIRST_FACTORS = (1.0 / 16.0, 0.25, 4.0, 16.0)
 LATER_FACTORS = (0.5, 2.0**-0.5, 2.0**0.5, 2.0)
 SWEEPS = 2
 #: The outage check of every tuning pass: GNSS withheld for CHECK_DURATION_S every
@@ -56,6 +56,8 @@ SWEEPS = 2
 CHECK_EVERY_S = 60.0
 CHECK_DURATION_S = 10.0
 CHECK_OFFSET_S = 20.0
+#: Lower bound of [input] gnss_sd_scale (see _parameters).
+MIN_GNSS_SD_SCALE = 0.5
 #: Speeds (m/s) above which the body-frame velocity tells a ground vehicle's
 #: misalignment.
 MISALIGNMENT_SPEED_MPS = 3.0
@@ -446,33 +448,8 @@ def _rest_parts(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_re
             f"{fit.accel_p[1] / max(fit.accel_p[0], 1e-12):.1f}, needs "
             f"{tune_rest.SEPARABLE_RATIO:g})",
         )
-    i = cfg.imu
-    if fit.gyro_bias_deg_per_h > i.gyro_bias_sd_deg_per_h:
-        t.set(
-            "imu",
-            "gyro_bias_sd_deg_per_h",
-            1.5 * fit.gyro_bias_deg_per_h,
-            f"a gyro reads {fit.gyro_bias_deg_per_h:.4g} deg/h beyond the earth rate at rest",
-        )
-    if fit.accel_bias_micro_g > i.accel_bias_sd_micro_g:
-        t.set(
-            "imu",
-            "accel_bias_sd_micro_g",
-            1.5 * fit.accel_bias_micro_g,
-            f"|f| at rest is {fit.accel_bias_micro_g:.4g} micro-g off normal gravity",
-        )
-    t.set(
-        "imu",
-        "gyro_arw_deg_per_sqrt_h",
-        fit.gyro_arw_deg_per_sqrt_h,
-        "Allan deviation at 1 s per axis in the rests (then scaled by the likelihood)",
-    )
-    t.set(
-        "imu",
-        "accel_vrw_mps_per_sqrt_h",
-        fit.accel_vrw_mps_per_sqrt_h,
-        "Allan deviation at 1 s per axis in the rests (then scaled by the likelihood)",
-    )
+    for key, (value, why) in _rest_imu(cfg.imu, fit).items():
+        t.set("imu", key, value, why)
     zupt = max(fit.zupt_sd_mps, 1e-4)
     t.set(
         "filter",
@@ -488,6 +465,56 @@ def _rest_parts(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_re
             f"mean rate over {cfg.filter.zupt_interval_s:g} s at rest about its run mean (RMS)",
         )
     return fit
+
+
+def _rest_imu(i: ImuSection, fit: tune_rest.RestFit | None) -> dict[str, tuple[Any, str]]:
+    """The [imu] keys the rests set on top of ``i``: white noise per axis, and turn-on
+    bias sigmas where a sensor reads more at rest than ``i`` allows."""
+    if fit is None:
+        return {}
+    allan = "Allan deviation at 1 s per axis in the rests (then scaled by the likelihood)"
+    out: dict[str, tuple[Any, str]] = {
+        "gyro_arw_deg_per_sqrt_h": (fit.gyro_arw_deg_per_sqrt_h, allan),
+        "accel_vrw_mps_per_sqrt_h": (fit.accel_vrw_mps_per_sqrt_h, allan),
+    }
+    if fit.gyro_bias_deg_per_h > i.gyro_bias_sd_deg_per_h:
+        out["gyro_bias_sd_deg_per_h"] = (
+            1.5 * fit.gyro_bias_deg_per_h,
+            f"a gyro reads {fit.gyro_bias_deg_per_h:.4g} deg/h beyond the earth rate at rest",
+        )
+    if fit.accel_bias_micro_g > i.accel_bias_sd_micro_g:
+        out["accel_bias_sd_micro_g"] = (
+            1.5 * fit.accel_bias_micro_g,
+            f"|f| at rest is {fit.accel_bias_micro_g:.4g} micro-g off normal gravity",
+        )
+    return out
+
+
+def _grade(t: Tuning, ev: Evaluator, fit: tune_rest.RestFit | None) -> None:
+    """The error model to start the noise search from: the configuration's, or that of
+    an IMU grade of ``gnssins init`` (with what the rests measured on top), whichever
+    gives the highest log-likelihood: the search's factors cover a grade's neighbours,
+    not a navigation-grade model on a MEMS sensor."""
+    from gnssins.template import IMU_PROFILES
+
+    names = ["as given", *IMU_PROFILES]
+    sections = [t.cfg.imu]
+    for profile in IMU_PROFILES.values():
+        upd = {k: v for k, (v, _) in _rest_imu(profile, fit).items()}
+        sections.append(profile.model_copy(update=upd))
+    evs = ev.map([t.cfg.model_copy(update={"imu": sec}) for sec in sections])
+    lls = [e.loglik for e in evs]
+    k = int(np.argmax(lls))
+    if k == 0:
+        return
+    scores = ", ".join(f"{n} {ll:.1f}" for n, ll in zip(names, lls, strict=True))
+    rest = _rest_imu(IMU_PROFILES[names[k]], fit)
+    for key in ImuSection.model_fields:
+        value = getattr(sections[k], key)
+        why = f"the {names[k]} grade of gnssins init by the log-likelihood ({scores})"
+        if key in rest:
+            why = f"{rest[key][1]} (on the {names[k]} grade: {scores})"
+        t.set("imu", key, value, why)
 
 
 def tune_rest_ground(t: Tuning) -> bool:
@@ -624,7 +651,10 @@ def _parameters(cfg: ProcessConfig, has_rest: bool) -> list[Parameter]:
         )
     if "accel_bias" in f.states and i.accel_gm_beta_per_s > 0:
         out.append(Parameter("accel GM 1/tau", "imu", "accel_gm_beta_per_s", 1e-5, 1.0))
-    out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", 0.05, 20.0))
+    # A solution's own sigma is taken as at most 2x pessimistic: below that, the
+    # likelihood would read the time-correlated errors of a standalone receiver (which
+    # the filter follows epoch by epoch) as precision.
+    out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", MIN_GNSS_SD_SCALE, 20.0))
     out.append(Parameter("GNSS sigma floor", "input", "gnss_sd_floor_m", 1e-4, 10.0))
     if f.nhc:
         out.append(Parameter("NHC lateral", "filter", "nhc_lateral_sd_mps", 1e-3, 3.0))
@@ -762,6 +792,8 @@ def tune(
         rest = _rest_parts(t, rec, kin)
         tell("misalignment")
         _misalignment(t)
+        tell("grade")
+        _grade(t, ev, rest)
         tell("time offset")
         clock = _time_offset(t, ev, rec, kin)
         (before,) = ev.map([t.cfg])

@@ -24,7 +24,10 @@ REST_SPEED_MPS = 0.05
 #: ... and in motion above this speed (m/s).
 MOTION_SPEED_MPS = 1.0
 #: The GNSS speed cannot tell rest from motion when its sigma is above this (m/s).
-MAX_SPEED_SD_MPS = 0.25
+MAX_SPEED_SD_MPS = 0.5
+#: A window at GNSS rest whose IMU spread or mean rate is this many times the median of
+#: such windows is moving on the spot.
+REST_OUTLIER_FACTOR = 3.0
 #: Turns and accelerations used for the axis fits: at least this strong (m/s^2).
 MIN_HORIZONTAL_ACCEL_MPS2 = 0.5
 #: A ground vehicle's lateral specific force follows its centripetal acceleration
@@ -177,6 +180,12 @@ def classify(win: Windows, kin: Kinematics) -> tuple[np.ndarray, np.ndarray] | N
     peak = np.maximum.reduceat(np.append(speed, 0.0), np.minimum(lo, speed.size))
     peak = np.where(hi > lo, peak, np.interp(mid, kin.time, speed))
     rest = covered & (peak < REST_SPEED_MPS + 2.0 * kin.speed_sd)
+    # Still by the IMU too: not turned on the spot (by hand, a turntable): a window whose
+    # spread or mean rate is far above the typical window at rest is not a rest.
+    if rest.sum() >= 3:
+        wn = np.linalg.norm(win.mean_w, axis=1)
+        for x in (win.accel_sd, win.gyro_sd, wn):
+            rest &= x <= REST_OUTLIER_FACTOR * float(np.median(x[rest])) + 1e-12
     # Settled: the windows either side at rest too.
     rest[1:-1] &= rest[:-2] & rest[2:]
     rest[[0, -1]] = False
