@@ -261,6 +261,81 @@ def process(config: str, out: str | None, reference: str | None, quiet: bool) ->
 
 
 @cli.command(
+    "tune",
+    short_help="fit the configuration (noise, mounting, time offset) to its recording",
+    epilog=_examples(
+        "gnssins tune car.toml --out car.tuned.toml --report car-tune",
+        "gnssins tune flight.toml --out flight.tuned.toml --workers 2 --quiet",
+    ),
+)
+@click.argument("config")
+@click.option("--out", "out", required=True, help="the tuned configuration to write (TOML)")
+@click.option("--report", "report_dir", help="write report.html with the evidence here")
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    help="forward passes run in parallel (processes; default: the CPU count)",
+)
+@click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
+def tune_cmd(
+    config: str, out: str, report_dir: str | None, workers: int | None, quiet: bool
+) -> None:
+    """Fit CONFIG to the recording it names and write a complete configuration to OUT, each
+    changed key commented with its old value and the evidence: the IMU mounting where
+    [imu_mounting] rpy_deg = "estimate", the time offset where time_offset_s = "estimate",
+    the rest detector, turn-on biases and white noise from the rests, the process and
+    measurement noise by the innovation log-likelihood (docs/algorithms.md, "Tuning")."""
+    import os
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from gnssins.tune import tune, write_tuned
+
+    err = Console(stderr=True)
+    show = not quiet and err.is_terminal
+    tell = (lambda stage: err.print(f"[dim]tune: {stage}[/dim]")) if show else None
+    result = tune(config, workers or os.cpu_count() or 1, tell)
+    write_tuned(result, Path(config), Path(out))
+    if report_dir:
+        from gnssins.tune_report import write_tune_report
+
+        write_tune_report(report_dir, result, Path(config).name)
+    if quiet:
+        return
+    from gnssins.tune import toml_value
+
+    t = Table(title=f"gnssins tune {config}: {len(result.changes)} keys set")
+    for head in ("key", "was", "now", "evidence"):
+        t.add_column(head, overflow="fold")
+    for c in result.changes:
+        t.add_row(f"[{c.section}] {c.key}", toml_value(c.old), toml_value(c.new), c.evidence)
+    con = Console(soft_wrap=True)
+    con.print(t)
+    for n in result.notes:
+        con.print(f"note: {n}")
+    g0, g1 = result.before.stats.get("gnss_position"), result.after.stats.get("gnss_position")
+    if g0 and g1:
+        con.print(
+            f"GNSS positions (forward, tuning passes): rejected {g0[1]} -> {g1[1]} of {g1[0]}, "
+            f"rms(normalized) {g0[2]:.2f} -> {g1[2]:.2f}"
+        )
+    c = result.consistency
+    if c and "rms_sep_over_sigma" in c:
+        r = c["rms_sep_over_sigma"]
+        con.print(
+            f"check, forward vs reverse: {c['horizontal_separation_rms_m']:.3f} m horizontal RMS, "
+            f"rms(separation/sigma) position {max(r[0:3]):.2f}, velocity {max(r[3:6]):.2f}, "
+            f"attitude {max(r[6:9]):.2f} (largest component)"
+        )
+    con.print(
+        f"wrote {out} ({result.evaluations} forward passes in {result.seconds:.1f} s)"
+        + (f"; report {report_dir}/report.html" if report_dir else "")
+    )
+
+
+@cli.command(
     "imu-noise",
     short_help="Allan deviation and Gauss-Markov fit of a static IMU record",
     epilog=_examples(

@@ -892,12 +892,12 @@ def _consistency(cfg: ProcessConfig, rec: Recording) -> dict[str, Any] | None:
 # The tuned config, as TOML with the evidence.
 
 
-def _toml_value(v: Any) -> str:
-    """A value as one line of TOML."""
+def toml_value(v: Any) -> str:
+    """A config value as one line of TOML."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, str):
         return json.dumps(v)
     return repr(v)
@@ -942,8 +942,8 @@ def tuned_toml(result: TuneResult, src: Path, dst: Path) -> str:
         for key, value in values.items():
             ch = changed.get((section, key))
             if ch is not None:
-                lines.append(f"# was {_toml_value(ch.old)}: {ch.evidence}")
-            lines.append(f"{key} = {_toml_value(value)}")
+                lines.append(f"# was {toml_value(ch.old)}: {ch.evidence}")
+            lines.append(f"{key} = {toml_value(value)}")
     return "\n".join(lines) + "\n"
 
 

@@ -1,0 +1,167 @@
+"""The report of ``gnssins tune --report DIR``: the changed keys with their evidence, the
+innovation statistics before and after, the forward/reverse check, the evidence for the
+mounting and the time offset, and the likelihood profile of every fitted parameter
+(same page style as the process report, :mod:`gnssins.report`)."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from gnssins import report
+from gnssins.deviation import COMPONENTS
+from gnssins.tune import TuneResult, toml_value
+
+
+def changes_table(r: TuneResult) -> report.Table:
+    """Every key the tuner set: old, new, evidence."""
+    return report.Table(
+        "What the tuner set",
+        ("key", "was", "now", "evidence"),
+        [
+            (f"[{c.section}] {c.key}", toml_value(c.old), toml_value(c.new), c.evidence)
+            for c in r.changes
+        ],
+    )
+
+
+def innovations_table(r: TuneResult) -> report.Table:
+    """Per measurement kind: updates, rejected and rms(normalized innovation per
+    component) before and after."""
+    rows = []
+    for kind in sorted(set(r.before.stats) | set(r.after.stats)):
+        b = r.before.stats.get(kind, (0, 0, math.nan))
+        a = r.after.stats.get(kind, (0, 0, math.nan))
+        rows.append((kind, f"{b[0]} / {b[1]}", f"{b[2]:.2f}", f"{a[0]} / {a[1]}", f"{a[2]:.2f}"))
+    rows.append(
+        ("objective (log-likelihood)", "", f"{r.before.loglik:.1f}", "", f"{r.after.loglik:.1f}")
+    )
+    return report.Table(
+        "Innovations of the forward pass, before and after (1 is consistent)",
+        (
+            "measurement",
+            "updates / rejected before",
+            "rms(normalized) before",
+            "updates / rejected after",
+            "rms(normalized) after",
+        ),
+        rows,
+    )
+
+
+def check_table(r: TuneResult) -> report.Table | None:
+    """The forward/reverse consistency of the tuned config (the check, not the
+    objective)."""
+    c = r.consistency
+    if not c or "rms_sep_over_sigma" not in c:
+        return None
+    rows = [(name, f"{x:.2f}") for name, x in zip(COMPONENTS, c["rms_sep_over_sigma"], strict=True)]
+    rows.append(("horizontal separation RMS", f"{c['horizontal_separation_rms_m']:.3f} m"))
+    rows.append(("GNSS epochs rejected", str(c["gnss_rejected"])))
+    return report.Table(
+        "Check: forward against reverse with the tuned config, rms(separation / sigma)",
+        ("component", "value"),
+        rows,
+    )
+
+
+def evidence_table(r: TuneResult) -> report.Table:
+    """Mounting, vehicle and clock evidence."""
+    rows = []
+    a = r.axes
+    if a is not None:
+        rows.append(
+            (
+                "sensor mean specific force (x, y, z)",
+                ", ".join(f"{x:.3f}" for x in a.down_f) + " m/s^2",
+            )
+        )
+        rows.append(("angle of the down axis from gravity", f"{a.down_angle_deg:.1f} deg"))
+        rows.append(
+            (
+                "forward axis: correlation with the along-track acceleration",
+                f"{a.forward_correlation:.2f} ({a.samples} epochs)",
+            )
+        )
+        if a.lateral_slope is not None:
+            rows.append(
+                (
+                    "lateral specific force per centripetal acceleration",
+                    f"{a.lateral_slope:.2f} (ground vehicle: 1, aircraft: 0)",
+                )
+            )
+    if r.clock is not None:
+        rows.append(
+            (
+                "yaw-rate cross-correlation lag",
+                f"{r.clock['lag_s']:+.2f} s (correlation {r.clock['lag_correlation']:.2f})",
+            )
+        )
+    if r.rest is not None:
+        f = r.rest
+        rows.append(
+            (
+                "rest",
+                f"{f.rest_seconds:.0f} s in {f.rest_windows} windows; {f.motion_windows} moving",
+            )
+        )
+    rows.append(("forward passes", f"{r.evaluations} in {r.seconds:.1f} s"))
+    rows += [("note", n) for n in r.notes]
+    return report.Table("Evidence", ("what", "value"), rows)
+
+
+def profile_figure(r: TuneResult) -> report.Figure | None:
+    """The log-likelihood along every fitted parameter (relative to its maximum)."""
+    names = [n for n, (xs, _) in r.profiles.items() if len(xs) >= 3]
+    if not names:
+        return None
+    plt = report.pyplot()
+    cols = 3
+    rows = -(-len(names) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(11, 2.6 * rows), squeeze=False)
+    for ax, name in zip(axes.ravel(), names, strict=False):
+        xs, ys = (np.asarray(v, float) for v in r.profiles[name])
+        ok = np.isfinite(ys)
+        order = np.argsort(xs[ok])
+        x, y = xs[ok][order], ys[ok][order]
+        ax.plot(x, y - y.max(), "o-", ms=3)
+        if name != "time_offset_s" and np.all(x > 0):
+            ax.set_xscale("log")
+        ax.set_title(name, fontsize=9)
+        ax.set_ylim(max(-50.0, float((y - y.max()).min()) - 1.0), 2.0)
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(names) :]:
+        ax.set_visible(False)
+    fig.supylabel("log-likelihood - max")
+    fig.tight_layout()
+    return report.Figure(
+        "likelihood_profiles",
+        "Likelihood profiles",
+        "The objective at every evaluation along each parameter, relative to its maximum "
+        "(the time offset in s; the others in their config units, per-axis values by axis).",
+        report.render(fig),
+    )
+
+
+def write_tune_report(folder: str | os.PathLike[str], r: TuneResult, config_name: str) -> Path:
+    """Writes ``report.html`` and its plots into ``folder``."""
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    tables = [changes_table(r), innovations_table(r)]
+    check = check_table(r)
+    if check is not None:
+        tables.append(check)
+    tables.append(evidence_table(r))
+    fig = profile_figure(r)
+    page = report.Report(
+        title=f"gnssins tune: {config_name}",
+        subtitle=f"{len(r.changes)} keys set in {r.seconds:.0f} s ({r.evaluations} forward passes)",
+        tables=tables,
+        figures=[fig] if fig is not None else [],
+    )
+    return report.write_report(folder, page)
+
+
+__all__ = ["write_tune_report"]
