@@ -1,7 +1,8 @@
 """The ``gnssins`` command line (click).
 
 Exit status: 0 success, 1 bad input (a one-line message naming the file, line or field;
-also for usage errors), 2 internal error. Every command's ``--help`` has examples.
+also for usage errors), 2 internal error, 3 (``process``) products written but the
+verdict on them is "failed" (:mod:`gnssins.quality`). Every command's ``--help`` has examples.
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ from typing import Any
 
 import click
 
-from gnssins.errors import GnssinsError
+from gnssins.errors import FailedVerdictError, GnssinsError
+from gnssins.quality import EXIT_FAILED
 from gnssins.sim import (
     IMU_FORMATS,
     SimConfig,
@@ -26,6 +28,8 @@ from gnssins.sim import (
 EXIT_OK = 0
 EXIT_BAD_INPUT = 1
 EXIT_INTERNAL = 2
+#: process: the products are written, but the verdict on them is "failed".
+EXIT_FAILED_VERDICT = EXIT_FAILED
 
 _CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 _POSITIVE = click.FloatRange(min=0.0, min_open=True)
@@ -258,6 +262,11 @@ def process(config: str, out: str | None, reference: str | None, quiet: bool) ->
         result, files = process_file(config, out, reference=reference)
     if not quiet:
         Console(soft_wrap=True).print(_summary_table(summary(result), result, files))
+    v = result.verdict
+    if v is not None and v.level == "failed":
+        raise FailedVerdictError(f"verdict failed (products written): {v.line()}")
+    if v is not None and v.level == "doubtful" and not quiet:
+        err.print(f"gnssins process: verdict doubtful: {v.line()}")
 
 
 @cli.command(
@@ -558,6 +567,8 @@ def _summary_table(s: dict[str, Any], result: Any, files: list[Any]) -> Any:
             ),
         )
     t.add_row("filter time", f"{result.seconds:.2f} s")
+    if result.verdict is not None:
+        t.add_row("verdict", result.verdict.line())
     for note in result.input_notes:
         t.add_row("note", note)
     t.add_row("files", "\n".join(str(f) for f in files))
@@ -583,6 +594,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except click.exceptions.Abort:
         print("gnssins: interrupted", file=sys.stderr)
         return EXIT_INTERNAL
+    except FailedVerdictError as e:
+        print(f"{name}: {e}", file=sys.stderr)
+        return EXIT_FAILED_VERDICT
     except GnssinsError as e:
         print(f"{name}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -18,4 +18,9 @@ class FileFormatError(InputError):
         self.line = line
 
 
-__all__ = ["FileFormatError", "GnssinsError", "InputError"]
+class FailedVerdictError(GnssinsError):
+    """A run that wrote its products but whose verdict is "failed" (its own exit
+    status, :data:`gnssins.quality.EXIT_FAILED`)."""
+
+
+__all__ = ["FailedVerdictError", "FileFormatError", "GnssinsError", "InputError"]

@@ -27,6 +27,7 @@ from gnssins.io._util import atomic_dir, atomic_file
 from gnssins.io.export import write_kml, write_trajectory_ecef_csv, write_trajectory_utm_csv
 from gnssins.io.gnss import GnssPositions
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
+from gnssins.quality import Verdict, clock_check, judge, span_diagnosis
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
 
 #: Codes of the measurement kinds in the core's innovation table.
@@ -91,6 +92,8 @@ class ProcessResult:
     input_notes: tuple[str, ...] = ()
     #: Scores against withheld GNSS epochs (:func:`gnssins.withhold.summary`), when any.
     withheld: dict[str, Any] | None = None
+    #: The verdict on the run (:mod:`gnssins.quality`), set by :func:`process_file`.
+    verdict: Verdict | None = None
 
     def rejections(self) -> np.ndarray:
         """Rows of ``innovations`` that the gate rejected."""
@@ -199,9 +202,10 @@ def run(
     )
     g = gnss_array(gnss, *scale)
     if imu.shape[0] >= 2 and (g[-1, 0] < imu[0, 0] or g[0, 0] > imu[-1, 0]):
+        why = span_diagnosis((imu[0, 0], imu[-1, 0]), (g[0, 0], g[-1, 0]))
         raise InputError(
             f"{gnss_source}: GNSS epochs {g[0, 0]:.3f}..{g[-1, 0]:.3f} s lie outside the IMU "
-            f"record {imu[0, 0]:.3f}..{imu[-1, 0]:.3f} s"
+            f"record {imu[0, 0]:.3f}..{imu[-1, 0]:.3f} s{why}"
         )
     try:
         core_cfg = config.to_core()
@@ -387,6 +391,8 @@ def summary(result: ProcessResult) -> dict[str, Any]:
         out["reverse_measurements"] = measurement_counts(result.reverse_innovations)
     if result.withheld:
         out["withheld_gnss"] = result.withheld
+    if result.verdict is not None:
+        out["quality"] = result.verdict.to_json()
     sep = result.separation()
     if sep is not None:
         out["separation"] = separation_stats(sep)
@@ -605,7 +611,11 @@ def process_file(
                     "final": withhold.score(result.trajectory, withheld, windows, lever),
                 }
             )
-        result = dataclasses.replace(result, input_notes=tuple(notes), withheld=scores)
+        verdict = judge(result)
+        clock_check(verdict, imu, gnss, vel)
+        result = dataclasses.replace(
+            result, input_notes=tuple(notes), withheld=scores, verdict=verdict
+        )
         timings["filter (forward, reverse, smoothing)"] = result.seconds
         tell("writing", 0, 1)
         t0 = time.perf_counter()

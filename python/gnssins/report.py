@@ -415,7 +415,9 @@ def process_figures(
 def summary_table(s: dict[str, Any]) -> Table:
     """The run's summary (from :func:`gnssins.process.summary`) as a table."""
     m = s["measurements"]
-    rows = [
+    q = s.get("quality")
+    rows = [["verdict", q["verdict"] + "".join(f"; {r}" for r in q["reasons"])]] if q else []
+    rows += [
         ["solution", s["solution"] + (f" ({s['smoothing_note']})" if s["smoothing_note"] else "")],
         ["output epochs", f"{s['epochs']} (every {s['output_decimation']}. IMU epoch)"],
         ["error states", f"{len(s['states'])}: {', '.join(s['states'])}"],

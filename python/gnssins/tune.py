@@ -13,6 +13,7 @@ and its evidence.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -49,6 +50,10 @@ REFINE_S = 0.06
 FIRST_FACTORS = (1.0 / 16.0, 0.25, 4.0, 16.0)
 LATER_FACTORS = (0.5, 2.0**-0.5, 2.0**0.5, 2.0)
 SWEEPS = 2
+#: A parameter moves only for a gain of the log-likelihood above this: the 95 % point of
+#: the likelihood-ratio test with one degree of freedom (chi-square 3.84 / 2). A flat
+#: profile (a weakly observable parameter) keeps its value.
+MIN_GAIN = 1.92
 #: The outage check of every tuning pass: GNSS withheld for CHECK_DURATION_S every
 #: CHECK_EVERY_S (the first CHECK_OFFSET_S after the first epoch), the withheld epochs
 #: scored by the filter's prediction: the noise must carry the solution through gaps,
@@ -56,6 +61,8 @@ SWEEPS = 2
 CHECK_EVERY_S = 60.0
 CHECK_DURATION_S = 10.0
 CHECK_OFFSET_S = 20.0
+#: After an in-motion alignment the objective starts this long after its window (s).
+ALIGNMENT_SETTLE_S = 60.0
 #: Lower bound of [input] gnss_sd_scale (see _parameters).
 MIN_GNSS_SD_SCALE = 0.5
 #: Speeds (m/s) above which the body-frame velocity tells a ground vehicle's
@@ -83,6 +90,9 @@ class Evaluation:
     #: The predictive part and its epochs.
     predictive: float = 0.0
     predicted_epochs: int = 0
+    #: Share of the epochs above MISALIGNMENT_SPEED_MPS whose body-frame velocity points
+    #: within 45 deg of +x (NaN without such epochs): the vehicle moves forward.
+    forward_share: float = math.nan
 
 
 #: Components of each measurement kind (NHC: lateral and vertical).
@@ -185,13 +195,32 @@ def evaluate(cfg_data: dict[str, Any]) -> Evaluation:
         res = run(cfg, imu, gnss, r["vel"], heading=r["heading"])
     except (GnssinsError, ValueError) as e:
         return Evaluation(-math.inf, {}, str(e))
-    ll = loglik(res.innovations)
+    # The transient of an in-motion alignment is no evidence about the noise (its start
+    # is a heuristic: the course for the heading): larger noise would win by converging
+    # faster, and leave the heading noisier ever after.
+    a = res.alignment
+    t_cut = -math.inf
+    if a.method == "in_motion" and a.motion_window is not None:
+        t_cut = a.motion_window[1] + ALIGNMENT_SETTLE_S
+    inn = res.innovations[res.innovations[:, 0] >= t_cut]
+    ll = loglik(inn)
     pred, n = 0.0, 0
+    if held is not None:
+        held = held.subset(held.time_s >= t_cut)
     if held is not None and len(held):
         assert cfg.input is not None
         sd = np.hypot(cfg.input.gnss_sd_scale * held.sd_neu_m, cfg.input.gnss_sd_floor_m)
         pred, n = predictive_loglik(res.forward, held, cfg.lever_arm.antenna(), sd)
-    return Evaluation(ll + pred, innovation_stats(res.innovations), None, pred, n)
+    return Evaluation(ll + pred, innovation_stats(inn), None, pred, n, _forward_share(res))
+
+
+def _forward_share(res: Any) -> float:
+    st = res.forward.state
+    fast = np.hypot(st[:, 4], st[:, 5]) > MISALIGNMENT_SPEED_MPS
+    if not np.any(fast):
+        return math.nan
+    v = tune_rest.body_velocity(st[fast])
+    return float(np.mean(np.abs(np.arctan2(v[:, 1], v[:, 0])) < math.pi / 4))
 
 
 def forward_only(cfg: ProcessConfig) -> ProcessConfig:
@@ -285,9 +314,15 @@ class Tuning:
 # The steps.
 
 
-def _mounting(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_rest.AxisFit:
-    """The axis permutation (when ``rpy_deg = "estimate"``) from the data; the evidence
-    for the report."""
+def _mounting(
+    t: Tuning, ev: Evaluator, rec: Recording, kin: tune_rest.Kinematics
+) -> tune_rest.AxisFit:
+    """The axis permutation (when ``rpy_deg = "estimate"``): down from the specific force
+    at rest; forward among the four axes left by a forward pass each, the one whose
+    body-frame velocity points forward with the highest log-likelihood (the specific
+    force's along-track correlation breaks a tie: a gyrocompassing IMU navigates equally
+    well turned by 90 deg, and a helicopter's specific force stays along its rotor axis).
+    A given mounting is checked the same way. Returns the evidence for the report."""
     cfg = t.cfg
     win = tune_rest.windows(rec.imu, cfg.static_detection.window_s)
     cls = tune_rest.classify(win, kin)
@@ -295,27 +330,55 @@ def _mounting(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_rest
     if cls is not None and cls[0].sum() >= 3:
         rest_f = np.mean(win.mean_f[cls[0]], axis=0)
     fit = tune_rest.fit_axes(rec.imu, kin, rest_f)
-    if cfg.imu_mounting.rpy_deg == ESTIMATE:
-        rpy = tuple(float(round(x)) + 0.0 for x in np.degrees(tune_rest.euler_from_dcm(fit.c_bs)))
-        where = "at rest" if rest_f is not None else "over the record (no rest found)"
-        t.set(
-            "imu_mounting",
-            "rpy_deg",
-            rpy,
-            f"down from the specific force {where} ({fit.down_angle_deg:.1f} deg off the "
-            f"axis), forward from the along-track acceleration (correlation "
-            f"{fit.forward_correlation:.2f} over {fit.samples} GNSS epochs)",
-        )
-    else:
-        # The given mounting: check it against the data.
-        c_given = _given_c_bs(cfg)
-        if c_given is not None and not np.allclose(np.round(c_given), fit.c_bs, atol=0.3):
+    if cfg.imu_mounting.rpy_deg != ESTIMATE:
+        (e,) = ev.map([_probe(cfg)])
+        if e.forward_share < 0.5:
             t.notes.append(
-                "the IMU axes do not look as the mounting says: the data put the sensor at "
-                f"roll/pitch/yaw {np.degrees(tune_rest.euler_from_dcm(fit.c_bs)).round()} deg "
-                '(set rpy_deg = "estimate" to use that)'
+                f"with the given mounting the vehicle moves forward in {e.forward_share:.0%} of "
+                'the epochs: is the forward axis right? (rpy_deg = "estimate" finds it)'
             )
+        return fit
+    cands = [c for c in tune_rest.AXIS_PERMUTATIONS if np.allclose(c[2], fit.c_bs[2])]
+    rpys = [_rpy_of(c) for c in cands]
+    evs = ev.map([_probe(_set(cfg, "imu_mounting", "rpy_deg", r)) for r in rpys])
+    corr = [tune_rest.forward_correlation(rec.imu, kin, c) for c in cands]
+    forward = [i for i, e in enumerate(evs) if e.forward_share >= 0.5] or list(range(len(evs)))
+    best = max(forward, key=lambda i: evs[i].loglik)
+    close = [i for i in forward if evs[i].loglik >= evs[best].loglik - MIN_GAIN]
+    k = max(close, key=lambda i: corr[i])
+    scores = "; ".join(
+        f"{list(r)}: log-likelihood {e.loglik:.1f}, forward {e.forward_share:.0%}, "
+        f"along-track correlation {c:+.2f}"
+        for r, e, c in zip(rpys, evs, corr, strict=True)
+    )
+    where = "at rest" if rest_f is not None else "over the record (no rest found)"
+    t.set(
+        "imu_mounting",
+        "rpy_deg",
+        rpys[k],
+        f"down from the specific force {where} ({fit.down_angle_deg:.1f} deg off the axis); "
+        f"forward by a forward pass each ({scores})",
+    )
+    fit = dataclasses.replace(
+        fit,
+        c_bs=cands[k],
+        forward_correlation=corr[k],
+        lateral_slope=tune_rest.lateral_slope(rec.imu, kin, cands[k]),
+    )
     return fit
+
+
+def _rpy_of(c_bs: np.ndarray) -> tuple[float, float, float]:
+    """Roll, pitch, yaw (deg, whole) of an axis permutation."""
+    r, p, y = (float(round(x)) + 0.0 for x in np.degrees(tune_rest.euler_from_dcm(c_bs)))
+    return (r, p, y)
+
+
+def _probe(cfg: ProcessConfig) -> ProcessConfig:
+    """A configuration a pass can run: a time offset still to estimate taken as 0."""
+    if cfg.imu_mounting.time_offset_s == ESTIMATE:
+        return _set(cfg, "imu_mounting", "time_offset_s", 0.0)
+    return cfg
 
 
 def _given_c_bs(cfg: ProcessConfig) -> np.ndarray | None:
@@ -345,7 +408,7 @@ def _time_offset(
     if centre:
         t.notes.append(
             f"the IMU and GNSS clocks differ by about {lag:.1f} s (yaw rate against GNSS "
-            f"course rate, correlation {corr:.2f}): {_clock_diagnosis(lag)}"
+            f"course rate, correlation {corr:.2f}): {clock_diagnosis(lag)}"
         )
     grid = centre + np.arange(-OFFSET_SCAN_S, OFFSET_SCAN_S + 1e-9, OFFSET_STEP_S)
     ll = _offset_logliks(t, ev, grid)
@@ -393,7 +456,7 @@ def _golden(t: Tuning, ev: Evaluator, a: float, b: float) -> float:
     return c if fc > fd else d
 
 
-def _clock_diagnosis(offset_s: float) -> str:
+def clock_diagnosis(offset_s: float) -> str:
     """What a gross clock difference most likely is."""
     if abs(abs(offset_s) - 18.0) < 1.5:
         return "UTC against GPS time (18 leap seconds since 2017)?"
@@ -539,7 +602,6 @@ def _ground(t: Tuning, axes: tune_rest.AxisFit) -> None:
 def _body_velocity_angles(cfg: ProcessConfig) -> tuple[float, float, int] | None:
     """Median yaw and pitch (rad) of the body-frame velocity of the smoothed solution
     without NHC above :data:`MISALIGNMENT_SPEED_MPS`, and the epochs used."""
-    from gnssins import _core
 
     c = _set(cfg, "filter", "nhc", False)
     if c.imu_mounting.time_offset_s == ESTIMATE:
@@ -555,16 +617,12 @@ def _body_velocity_angles(cfg: ProcessConfig) -> tuple[float, float, int] | None
     except (GnssinsError, ValueError):
         return None
     s = res.trajectory.state
-    v_n = s[:, 4:7]
-    fast = np.hypot(v_n[:, 0], v_n[:, 1]) > MISALIGNMENT_SPEED_MPS
+    fast = np.hypot(s[:, 4], s[:, 5]) > MISALIGNMENT_SPEED_MPS
     if fast.sum() < 20:
         return None
-    yaw, pitch = [], []
-    for row in s[fast]:
-        c_nb = _core.dcm_from_euler(row[7], row[8], row[9])
-        v_b = c_nb.T @ row[4:7]
-        yaw.append(math.atan2(v_b[1], v_b[0]))
-        pitch.append(math.atan2(-v_b[2], math.hypot(v_b[0], v_b[1])))
+    v = tune_rest.body_velocity(s[fast])
+    yaw = np.arctan2(v[:, 1], v[:, 0])
+    pitch = np.arctan2(-v[:, 2], np.hypot(v[:, 0], v[:, 1]))
     return float(np.median(yaw)), float(np.median(pitch)), int(fast.sum())
 
 
@@ -722,7 +780,7 @@ def _noise_sweep(
                 prof[1].append(e.loglik)
                 if e.loglik > best_e.loglik:
                     best_v, best_e = v, e
-        if best_e.loglik > current.loglik:
+        if best_e.loglik > current.loglik + MIN_GAIN:
             prev = t.changes.get((p.section, p.key))
             step = f"innovation log-likelihood {current.loglik:.1f} -> {best_e.loglik:.1f}"
             if prev is not None and "log-likelihood" not in prev.evidence:
@@ -773,9 +831,6 @@ def tune(
     kin = tune_rest.kinematics(rec.gnss, rec.gnss_velocity)
     t = Tuning(cfg)
     t.notes.extend(rec.notes)
-    tell("mounting")
-    axes = _mounting(t, rec, kin)
-    _ground(t, axes)
     kept, held = _outage_check(rec.gnss)
     ev = Evaluator(
         {
@@ -788,6 +843,9 @@ def tune(
         workers,
     )
     try:
+        tell("mounting")
+        axes = _mounting(t, ev, rec, kin)
+        _ground(t, axes)
         tell("rests")
         rest = _rest_parts(t, rec, kin)
         tell("misalignment")

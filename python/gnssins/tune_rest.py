@@ -25,6 +25,8 @@ REST_SPEED_MPS = 0.05
 MOTION_SPEED_MPS = 1.0
 #: The GNSS speed cannot tell rest from motion when its sigma is above this (m/s).
 MAX_SPEED_SD_MPS = 0.5
+#: The GNSS course rate is used above this speed (and ten times the speed's sigma), m/s.
+COURSE_MIN_SPEED_MPS = 2.0
 #: A window at GNSS rest whose IMU spread or mean rate is this many times the median of
 #: such windows is moving on the spot.
 REST_OUTLIER_FACTOR = 3.0
@@ -47,6 +49,17 @@ def euler_from_dcm(c: np.ndarray) -> np.ndarray:
             np.arctan2(c[1, 0], c[0, 0]),
         ]
     )
+
+
+def body_velocity(state: np.ndarray) -> np.ndarray:
+    """The velocity in the body frame, (n, 3), of (n, 10) core states: ``C_bn v_n`` with
+    ``C_nb = Rz(heading) Ry(pitch) Rx(roll)``."""
+    vn, ve, vd = state[:, 4], state[:, 5], state[:, 6]
+    r, p, y = state[:, 7], state[:, 8], state[:, 9]
+    cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
+    u1, u2 = cy * vn + sy * ve, -sy * vn + cy * ve
+    w1, w3 = cp * u1 - sp * vd, sp * u1 + cp * vd
+    return np.column_stack([w1, cr * u2 + sr * w3, -sr * u2 + cr * w3])
 
 
 def _signed_axes() -> list[np.ndarray]:
@@ -124,7 +137,9 @@ def kinematics(g: GnssPositions, vel: np.ndarray | None) -> Kinematics:
     u = v[:, :2] / np.maximum(speed, 1e-9)[:, None]
     along = np.sum(a[:, :2] * u, axis=1)
     cross = u[:, 0] * a[:, 1] - u[:, 1] * a[:, 0]
-    course_rate = np.where(speed > 1.0, cross / np.maximum(speed, 1e-9), 0.0)
+    # The course is noise at low speed: its rate counts where the speed is well known.
+    steady = speed > max(COURSE_MIN_SPEED_MPS, 10.0 * sd)
+    course_rate = np.where(steady, cross / np.maximum(speed, 1e-9), 0.0)
     return Kinematics(t, v, sd, speed, along, cross, course_rate)
 
 
@@ -229,10 +244,40 @@ def _mean_f_at(imu: np.ndarray, times: np.ndarray, half_s: float) -> np.ndarray:
     return (dv[b] - dv[a]) / span
 
 
+def _inside(imu: np.ndarray, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+    """The GNSS epochs well inside the IMU record and the mean specific force there."""
+    inside = (kin.time > imu[0, 0] + 1.0) & (kin.time < imu[-1, 0] - 1.0)
+    return inside, _mean_f_at(imu, kin.time[inside], 0.5)
+
+
+def forward_correlation(imu: np.ndarray, kin: Kinematics, c_bs: np.ndarray) -> float:
+    """Correlation of the specific force along the body x axis of ``c_bs`` with the
+    along-track acceleration, over the epochs of strong acceleration (0 without)."""
+    inside, f = _inside(imu, kin)
+    along = kin.along[inside]
+    strong = (np.abs(along) > MIN_HORIZONTAL_ACCEL_MPS2) & (kin.speed[inside] > MOTION_SPEED_MPS)
+    if strong.sum() < 3:
+        return 0.0
+    x, y = f[strong] @ c_bs[0], along[strong]
+    return float(np.sum((x - x.mean()) * (y - y.mean())) / (len(x) * x.std() * y.std() + 1e-12))
+
+
+def lateral_slope(imu: np.ndarray, kin: Kinematics, c_bs: np.ndarray) -> float | None:
+    """Lateral specific force (body y of ``c_bs``) per centripetal acceleration in turns:
+    1 for a ground vehicle, near 0 for a banking aircraft (None without turns)."""
+    inside, f = _inside(imu, kin)
+    cross = kin.cross[inside]
+    turning = (np.abs(cross) > MIN_HORIZONTAL_ACCEL_MPS2) & (kin.speed[inside] > MOTION_SPEED_MPS)
+    if turning.sum() < 5:
+        return None
+    fy, ac = f[turning] @ c_bs[1], cross[turning]
+    return float(np.sum(fy * ac) / np.sum(ac * ac))
+
+
 def fit_axes(imu: np.ndarray, kin: Kinematics, rest_f: np.ndarray | None) -> AxisFit:
-    """Which of the 24 axis permutations: down from the specific force at rest (it points
-    up, -g along down), forward from the along-track acceleration against each remaining
-    axis's specific force; then the lateral slope tells a ground vehicle."""
+    """A first guess of the 24 axis permutations: down from the specific force at rest
+    (it points up, -g along down), forward the remaining axis whose specific force
+    follows the along-track acceleration best; the lateral slope of that guess."""
     down_f = (
         rest_f
         if rest_f is not None
@@ -243,31 +288,15 @@ def fit_axes(imu: np.ndarray, kin: Kinematics, rest_f: np.ndarray | None) -> Axi
     down = np.zeros(3)
     down[k] = np.sign(u[k])
     angle = float(np.degrees(np.arccos(np.clip(abs(u[k]), -1.0, 1.0))))
-    inside = (kin.time > imu[0, 0] + 1.0) & (kin.time < imu[-1, 0] - 1.0)
-    f = _mean_f_at(imu, kin.time[inside], 0.5)
-    along, cross = kin.along[inside], kin.cross[inside]
-    strong = (np.abs(along) > MIN_HORIZONTAL_ACCEL_MPS2) & (kin.speed[inside] > MOTION_SPEED_MPS)
-    best, best_c, corr = None, -np.inf, 0.0
-    for c in AXIS_PERMUTATIONS:
-        if not np.allclose(c[2], down):
-            continue
-        fx = f[:, :] @ c[0]
-        if strong.sum() < 3:
-            score = 0.0
-        else:
-            x, y = fx[strong], along[strong]
-            score = float(
-                np.sum((x - x.mean()) * (y - y.mean())) / (len(x) * x.std() * y.std() + 1e-12)
-            )
-        if score > best_c:
-            best, best_c, corr = c, score, score
-    assert best is not None
-    turning = (np.abs(cross) > MIN_HORIZONTAL_ACCEL_MPS2) & (kin.speed[inside] > MOTION_SPEED_MPS)
-    slope = None
-    if turning.sum() >= 5:
-        fy, ac = f[turning] @ best[1], cross[turning]
-        slope = float(np.sum(fy * ac) / np.sum(ac * ac))
-    return AxisFit(best, down_f, angle, corr, slope, int(strong.sum()))
+    cands = [c for c in AXIS_PERMUTATIONS if np.allclose(c[2], down)]
+    corr = [forward_correlation(imu, kin, c) for c in cands]
+    i = int(np.argmax(corr))
+    inside, _ = _inside(imu, kin)
+    strong = (np.abs(kin.along[inside]) > MIN_HORIZONTAL_ACCEL_MPS2) & (
+        kin.speed[inside] > MOTION_SPEED_MPS
+    )
+    slope = lateral_slope(imu, kin, cands[i])
+    return AxisFit(cands[i], down_f, angle, corr[i], slope, int(strong.sum()))
 
 
 @dataclass(frozen=True)

@@ -47,29 +47,47 @@ def antenna_north_east(
     traj: Trajectory, lever_arm_b: tuple[float, float, float], times: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The solution's antenna latitude, longitude (rad) and height at ``times``: the IMU
-    position and attitude interpolated linearly (heading unwrapped), the lever arm turned
-    into north/east/down and added with the local radii."""
+    position interpolated by cubic Hermite with the velocities at the solution's epochs
+    (linear interpolation would cut the corners of a turn: 0.6 m at 50 m/s in a
+    25-degree bank between epochs 1 s apart), the attitude linearly (heading unwrapped),
+    the lever arm turned into north/east/down and added with the local radii."""
     st = traj.state
     t = st[:, 0]
+    k = np.clip(np.searchsorted(t, times, side="right") - 1, 0, max(t.size - 2, 0))
+    dt = t[k + 1] - t[k]
+    s = np.clip((times - t[k]) / np.where(dt > 0, dt, 1.0), 0.0, 1.0)
+    m0, n0 = _core.radii(np.ascontiguousarray(st[k, 1]))
+    h0 = st[k, 3]
+    # The next epoch in metres north, east, down of this one.
+    d = np.column_stack(
+        [
+            (st[k + 1, 1] - st[k, 1]) * (m0 + h0),
+            (st[k + 1, 2] - st[k, 2]) * (n0 + h0) * np.cos(st[k, 1]),
+            -(st[k + 1, 3] - st[k, 3]),
+        ]
+    )
+    h01 = s * s * (3.0 - 2.0 * s)
+    h10 = s * (1.0 - s) ** 2
+    h11 = s * s * (s - 1.0)
+    p = h01[:, None] * d + (dt * h10)[:, None] * st[k, 4:7] + (dt * h11)[:, None] * st[k + 1, 4:7]
 
     def at(j: int, unwrap: bool = False) -> np.ndarray:
         y = np.unwrap(st[:, j]) if unwrap else st[:, j]
         return np.interp(times, t, y)
 
-    lat, lon, h = at(1), at(2, True), at(3)
     roll, pitch, head = at(7), at(8), at(9, True)
     lever = np.asarray(lever_arm_b, float)
     off = np.array(
         [
-            np.asarray(_core.dcm_from_euler(r, p, y)) @ lever
-            for r, p, y in zip(roll, pitch, head, strict=True)
+            np.asarray(_core.dcm_from_euler(r, q, y)) @ lever
+            for r, q, y in zip(roll, pitch, head, strict=True)
         ]
     ).reshape(-1, 3)
-    m, n = _core.radii(lat)
+    p = p + off
     return (
-        lat + off[:, 0] / (m + h),
-        lon + off[:, 1] / ((n + h) * np.cos(lat)),
-        h - off[:, 2],
+        st[k, 1] + p[:, 0] / (m0 + h0),
+        st[k, 2] + p[:, 1] / ((n0 + h0) * np.cos(st[k, 1])),
+        h0 - p[:, 2],
     )
 
 

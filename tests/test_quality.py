@@ -1,0 +1,92 @@
+"""The verdict of `gnssins process`: pass on good data; a GNSS solution in UTC against an
+IMU in GPS time (18 s) and an IMU mounted upside down are named, with exit status 3 after
+the products are written; a week off is named in the refusal."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import tomllib
+
+import pytest
+import tomli_w
+
+from gnssins.quality import EXIT_FAILED
+from gnssins.sim import SimConfig, simulate, write_simulation
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "gnssins", *args], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    d = tmp_path_factory.mktemp("quality")
+    # Rest, take-off, two survey lines and a turn (the clock check needs a turn).
+    sim = simulate(SimConfig(duration_s=900.0, rest_s=60.0, imu_rate_hz=100.0, seed=11))
+    write_simulation(sim, d, imu_format="npz", truth_rate_hz=None)
+    # The same GNSS as KF-GINS text: the one its process.toml reads.
+    (d / "process.toml").write_text(
+        (d / "process.toml").read_text().replace("gnss.pos", "gnss.txt")
+    )
+    return d
+
+
+def shifted_gnss(d, name, seconds):
+    """The GNSS file (KF-GINS text) with every time stamp moved by ``seconds``."""
+    out = []
+    for line in (d / "gnss.txt").read_text().splitlines():
+        f = line.split()
+        if f and not line.startswith("#"):
+            f[0] = f"{float(f[0]) + seconds:.3f}"
+        out.append(" ".join(f))
+    (d / name).write_text("\n".join(out) + "\n")
+
+
+def config(d, name, section, key, value):
+    data = tomllib.loads((d / "process.toml").read_text())
+    data.setdefault(section, {})[key] = value
+    (d / name).write_text(tomli_w.dumps(data))
+    return d / name
+
+
+def test_good_data_pass(dataset, tmp_path):
+    r = run("process", str(dataset / "process.toml"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    assert re.search(r"verdict\s+pass", r.stdout)
+    q = json.loads((tmp_path / "o" / "summary.json").read_text())["quality"]
+    assert q["verdict"] == "pass" and q["reasons"] == []
+
+
+def test_gnss_in_utc_is_named_and_fails(dataset, tmp_path):
+    # UTC is 18 s behind GPS time: the GNSS epochs carry times 18 s too early.
+    shifted_gnss(dataset, "gnss_utc.txt", -18.0)
+    cfg = config(dataset, "utc.toml", "input", "gnss", "gnss_utc.txt")
+    r = run("process", str(cfg), "--out", str(tmp_path / "o"), "--quiet")
+    print(r.stderr)
+    assert r.returncode == EXIT_FAILED
+    assert "verdict failed (products written)" in r.stderr and "UTC against GPS time" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    q = json.loads((tmp_path / "o" / "summary.json").read_text())["quality"]
+    assert q["verdict"] == "failed"
+    # The IMU time stamps would need -18 s to match the GNSS ones.
+    assert q["figures"]["yaw_rate_lag_s"] == pytest.approx(-18.0, abs=0.2)
+    assert (tmp_path / "o" / "trajectory.csv").is_file()
+
+
+def test_upside_down_imu_is_named(dataset, tmp_path):
+    cfg = config(dataset, "flipped.toml", "imu_mounting", "rpy_deg", [180.0, 0.0, 0.0])
+    r = run("process", str(cfg), "--out", str(tmp_path / "o"), "--quiet")
+    print(r.stderr)
+    assert r.returncode == EXIT_FAILED
+    assert "upside down" in r.stderr and "roll" in r.stderr
+
+
+def test_a_week_off_is_named(dataset, tmp_path):
+    shifted_gnss(dataset, "gnss_week.txt", 604800.0)
+    cfg = config(dataset, "week.toml", "input", "gnss", "gnss_week.txt")
+    r = run("process", str(cfg), "--out", str(tmp_path / "o"), "--quiet")
+    assert r.returncode == 1 and "a GPS week off?" in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()
