@@ -43,7 +43,7 @@ def read_table(
     skip_lines: int = 0,
     comments: str = "#%",
     columns: int | None = None,
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]: ...
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32], list[tuple[int, str]]]: ...
 def write_table(
     path: str | os.PathLike[str],
     array: npt.NDArray[np.float64],

@@ -217,16 +217,30 @@ def simulate_cmd(
     show_default=True,
     help="IMU grade of the error model (navigation: the paper's values)",
 )
+@click.option(
+    "--lever-arm",
+    nargs=3,
+    type=float,
+    default=(0.0, 0.0, 0.0),
+    metavar="X Y Z",
+    help="IMU centre to antenna phase centre, body forward, right, down (m)",
+)
 @click.option("--force", is_flag=True, help="overwrite an existing file")
 @click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
 def init(
-    config: str, imu: str | None, gnss: str | None, profile: str, force: bool, quiet: bool
+    config: str,
+    imu: str | None,
+    gnss: str | None,
+    profile: str,
+    lever_arm: tuple[float, float, float],
+    force: bool,
+    quiet: bool,
 ) -> None:
     """Write a commented processing configuration CONFIG with the defaults of an IMU
     grade, pointing at the input files."""
     from gnssins.template import write_template
 
-    p = write_template(config, profile, imu, gnss, force)
+    p = write_template(config, profile, imu, gnss, force, lever_arm)
     if not quiet:
         click.echo(f"wrote {p} ({profile}-grade IMU); edit it, then: gnssins process {p}")
 

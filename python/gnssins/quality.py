@@ -4,8 +4,8 @@ A run can finish and write a trajectory that nobody should use: GNSS in UTC agai
 IMU in GPS time (18 s apart) leaves most epochs rejected, an IMU mounted upside down
 aligns to a roll of 180 deg. The verdict reads four signs (thresholds below,
 docs/algorithms.md "Verdict"): the share of GNSS positions the gate rejected, the
-normalized innovations of the GNSS positions (rms per component, 1 for a consistent
-filter), the forward-minus-reverse separation against its sigma, and the plausibility of
+normalized innovations of the accepted GNSS positions (rms per component, 1 for a
+consistent filter), the forward-minus-reverse separation against its sigma, and the plausibility of
 the alignment; when the GNSS fits badly it also looks for a gross clock offset between
 IMU and GNSS by cross-correlating the yaw rate with the GNSS course rate.
 """
@@ -76,7 +76,8 @@ def judge(result: Any) -> Verdict:
     g = inn[inn[:, 1] == 0]
     if g.shape[0]:
         rejected = float(np.mean(g[:, 9] < 0.5))
-        d = g[:, 8][np.isfinite(g[:, 8])]
+        # Of the accepted updates: the rejected outliers are counted above.
+        d = g[:, 8][np.isfinite(g[:, 8]) & (g[:, 9] > 0.5)]
         nis = float(np.sqrt(np.mean(d**2) / 3.0)) if d.size else float("nan")
         v.figures |= {"gnss_rejected_share": rejected, "gnss_rms_normalized": nis}
         if rejected > REJECTED_FAILED:

@@ -84,8 +84,14 @@ def _s(x: str) -> str:
     return json.dumps(x)
 
 
-def render(profile: str = "navigation", imu: str = "imu.txt", gnss: str = "gnss.pos") -> str:
-    """The commented template for an IMU grade and the two input files."""
+def render(
+    profile: str = "navigation",
+    imu: str = "imu.txt",
+    gnss: str = "gnss.pos",
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> str:
+    """The commented template for an IMU grade, the two input files and the antenna
+    lever arm."""
     if profile not in IMU_PROFILES:
         raise InputError(f"unknown IMU profile {profile!r} ({', '.join(IMU_PROFILES)})")
     i = IMU_PROFILES[profile]
@@ -161,7 +167,7 @@ accel_scale_sd_ppm = {_f(i.accel_scale_sd_ppm)}             # used with the acce
 
 [lever_arm]
 # IMU centre to antenna phase centre: forward, right, down (m)
-antenna_m = {list(d.lever_arm.antenna())}
+antenna_m = {[float(x) for x in lever_arm_m]}
 
 [filter]
 states = {list(f.states)!r}    # + "accel_scale", "gyro_scale"; [] for 9 states
@@ -221,11 +227,17 @@ report = {str(o.report).lower()}                 # report.html + plots/*.png
 """
 
 
-def expected(profile: str, imu: str, gnss: str) -> ProcessConfig:
+def expected(
+    profile: str, imu: str, gnss: str, lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+) -> ProcessConfig:
     """The configuration the template stands for."""
-    from gnssins.config import InputSection
+    from gnssins.config import InputSection, LeverArmSection
 
-    return ProcessConfig(input=InputSection(imu=imu, gnss=gnss), imu=IMU_PROFILES[profile])
+    return ProcessConfig(
+        input=InputSection(imu=imu, gnss=gnss),
+        imu=IMU_PROFILES[profile],
+        lever_arm=LeverArmSection(antenna_m=lever_arm_m),
+    )
 
 
 def write_template(
@@ -234,6 +246,7 @@ def write_template(
     imu: str | None = None,
     gnss: str | None = None,
     force: bool = False,
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> Path:
     """Writes the template to ``path`` (refuses to overwrite without ``force``); input paths
     are written relative to the config's folder when they lie below it."""
@@ -251,7 +264,7 @@ def write_template(
         except ValueError:
             return str(q)
 
-    text = render(profile, rel(imu, "imu.txt"), rel(gnss, "gnss.pos"))
+    text = render(profile, rel(imu, "imu.txt"), rel(gnss, "gnss.pos"), lever_arm_m)
     parse_config(text, str(p))  # never write what would not load
     with atomic_file(p) as tmp:
         tmp.write_text(text, encoding="utf-8")

@@ -32,10 +32,8 @@ from gnssins.errors import FileFormatError, GnssinsError, InputError
 from gnssins.inputs import Recording, read_recording, vehicle_imu
 from gnssins.io._util import atomic_file
 from gnssins.io.gnss import GnssPositions
-from gnssins.io.trajectory import Trajectory
 from gnssins.process import MEASUREMENT_KINDS, run, within_gnss
 from gnssins.units import DEG
-from gnssins.withhold import antenna_north_east, repeating_windows, split
 
 #: Normalized innovations above this count linearly in the objective (Huber), so a few
 #: outliers do not decide the noise (sigma units).
@@ -44,23 +42,20 @@ HUBER_C = 3.0
 OFFSET_SCAN_S = 0.5
 OFFSET_STEP_S = 0.05
 #: ... then refined to this (s); after the noise, again within +-REFINE_S.
-OFFSET_TOLERANCE_S = 0.002
+OFFSET_TOLERANCE_S = 0.0005
 REFINE_S = 0.06
 #: Factors of the first and the later sweeps of the noise search (log-spaced).
 FIRST_FACTORS = (1.0 / 16.0, 0.25, 4.0, 16.0)
 LATER_FACTORS = (0.5, 2.0**-0.5, 2.0**0.5, 2.0)
 SWEEPS = 2
-#: A parameter moves only for a gain of the log-likelihood above this: the 95 % point of
-#: the likelihood-ratio test with one degree of freedom (chi-square 3.84 / 2). A flat
-#: profile (a weakly observable parameter) keeps its value.
-MIN_GAIN = 1.92
-#: The outage check of every tuning pass: GNSS withheld for CHECK_DURATION_S every
-#: CHECK_EVERY_S (the first CHECK_OFFSET_S after the first epoch), the withheld epochs
-#: scored by the filter's prediction: the noise must carry the solution through gaps,
-#: not only from one epoch to the next.
-CHECK_EVERY_S = 60.0
-CHECK_DURATION_S = 10.0
-CHECK_OFFSET_S = 20.0
+#: A parameter moves only for a gain of the log-likelihood above this: the 99 % point of
+#: the likelihood-ratio test with one degree of freedom (chi-square 6.63 / 2; 99 % for
+#: the four or five trial values of a step). A flat profile (a weakly observable
+#: parameter) keeps its value.
+MIN_GAIN = 3.32
+#: White noise never goes below this share of what the rests measured (the Allan
+#: deviation's own scatter over a few minutes of rest).
+REST_NOISE_FLOOR = 0.7
 #: After an in-motion alignment the objective starts this long after its window (s).
 ALIGNMENT_SETTLE_S = 60.0
 #: Lower bound of [input] gnss_sd_scale (see _parameters).
@@ -81,15 +76,11 @@ MISALIGNMENT_ITERATIONS = 3
 class Evaluation:
     """The forward pass of one candidate configuration."""
 
-    #: The objective: innovation log-likelihood plus the predictive one of the withheld
-    #: epochs.
+    #: The objective: the robust innovation log-likelihood (:func:`loglik`).
     loglik: float
     #: Per measurement kind: updates, rejected, rms(normalized / sqrt(dim)).
     stats: dict[str, tuple[int, int, float]]
     error: str | None = None
-    #: The predictive part and its epochs.
-    predictive: float = 0.0
-    predicted_epochs: int = 0
     #: Share of the epochs above MISALIGNMENT_SPEED_MPS whose body-frame velocity points
     #: within 45 deg of +x (NaN without such epochs): the vehicle moves forward.
     forward_share: float = math.nan
@@ -122,38 +113,6 @@ def _huber(d: np.ndarray) -> np.ndarray:
     return np.where(d <= HUBER_C, d**2, 2.0 * HUBER_C * d - HUBER_C**2)
 
 
-def predictive_loglik(
-    traj: Trajectory,
-    withheld: GnssPositions,
-    lever_arm_b: tuple[float, float, float],
-    sd_m: np.ndarray,
-) -> tuple[float, int]:
-    """The robust log-likelihood of withheld GNSS positions under the filter's prediction
-    through the outage: ``-1/2 sum (ln det S + rho(e^T S^-1 e))`` with ``e`` the
-    predicted antenna position minus the withheld one and ``S`` the predicted position
-    variance plus the GNSS variance ``sd_m^2`` (n, 3; north, east, up), diagonal; and the
-    epochs scored. A composite likelihood: every epoch's marginal given the data before
-    its outage."""
-    t = withheld.time_s
-    keep = (t >= traj.state[0, 0]) & (t <= traj.state[-1, 0])
-    if not np.any(keep) or traj.sd is None:
-        return 0.0, 0
-    t = t[keep]
-    lat, lon, h = antenna_north_east(traj, lever_arm_b, t)
-    m, n = _core.radii(lat)
-    e = np.column_stack(
-        [
-            (lat - withheld.lat_rad[keep]) * (m + h),
-            (lon - withheld.lon_rad[keep]) * (n + h) * np.cos(lat),
-            h - withheld.height_m[keep],
-        ]
-    )
-    sd_f = np.column_stack([np.interp(t, traj.time, traj.sd[:, k]) for k in range(3)])
-    var = sd_f**2 + sd_m[keep] ** 2
-    d = np.sqrt(np.sum(e**2 / var, axis=1))
-    return float(-0.5 * np.sum(np.sum(np.log(var), axis=1) + _huber(d))), int(t.size)
-
-
 def innovation_stats(innovations: np.ndarray) -> dict[str, tuple[int, int, float]]:
     """Per kind: updates, rejected, rms(normalized innovation / sqrt(components)) (1 for
     a consistent filter)."""
@@ -173,13 +132,9 @@ _RECORDING: dict[str, Any] = {}
 
 
 def _init_worker(
-    imu: np.ndarray,
-    gnss: GnssPositions,
-    vel: np.ndarray | None,
-    heading: np.ndarray | None,
-    withheld: GnssPositions | None = None,
+    imu: np.ndarray, gnss: GnssPositions, vel: np.ndarray | None, heading: np.ndarray | None
 ) -> None:
-    _RECORDING.update(imu=imu, gnss=gnss, vel=vel, heading=heading, withheld=withheld)
+    _RECORDING.update(imu=imu, gnss=gnss, vel=vel, heading=heading)
 
 
 def evaluate(cfg_data: dict[str, Any]) -> Evaluation:
@@ -188,7 +143,7 @@ def evaluate(cfg_data: dict[str, Any]) -> Evaluation:
     cfg = ProcessConfig.model_validate(cfg_data)
     m = cfg.imu_mounting
     r = _RECORDING
-    gnss, held = r["gnss"], r["withheld"]
+    gnss = r["gnss"]
     try:
         imu = vehicle_imu(r["imu"], m.rpy(), m.misalignment_deg, m.offset())
         imu = within_gnss(imu, gnss, [])
@@ -203,15 +158,7 @@ def evaluate(cfg_data: dict[str, Any]) -> Evaluation:
     if a.method == "in_motion" and a.motion_window is not None:
         t_cut = a.motion_window[1] + ALIGNMENT_SETTLE_S
     inn = res.innovations[res.innovations[:, 0] >= t_cut]
-    ll = loglik(inn)
-    pred, n = 0.0, 0
-    if held is not None:
-        held = held.subset(held.time_s >= t_cut)
-    if held is not None and len(held):
-        assert cfg.input is not None
-        sd = np.hypot(cfg.input.gnss_sd_scale * held.sd_neu_m, cfg.input.gnss_sd_floor_m)
-        pred, n = predictive_loglik(res.forward, held, cfg.lever_arm.antenna(), sd)
-    return Evaluation(ll + pred, innovation_stats(inn), None, pred, n, _forward_share(res))
+    return Evaluation(loglik(inn), innovation_stats(inn), None, _forward_share(res))
 
 
 def _forward_share(res: Any) -> float:
@@ -293,6 +240,8 @@ class Tuning:
     notes: list[str] = field(default_factory=list)
     #: Parameter name -> (values, log-likelihoods) of every evaluation along it.
     profiles: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
+    #: What the rests measured, when there were rests.
+    rest: tune_rest.RestFit | None = None
 
     def set(self, section: str, key: str, value: Any, evidence: str) -> None:
         """Sets a key, remembering the first old value."""
@@ -632,7 +581,6 @@ def _misalignment(t: Tuning) -> bool:
     and stays). Returns whether it changed."""
     if not (t.cfg.filter.nhc and t.changes.get(("imu_mounting", "rpy_deg"))):
         return False
-    from gnssins import _core
 
     for _ in range(MISALIGNMENT_ITERATIONS):
         ang = _body_velocity_angles(t.cfg)
@@ -681,22 +629,36 @@ class Parameter:
     axis: int | None = None
 
 
-def _parameters(cfg: ProcessConfig, has_rest: bool) -> list[Parameter]:
-    """The noise parameters this configuration has."""
+def _parameters(
+    cfg: ProcessConfig, has_rest: bool, rest: tune_rest.RestFit | None = None
+) -> list[Parameter]:
+    """The noise parameters this configuration has. White noise measured in the rests is
+    a floor (within :data:`REST_NOISE_FLOOR`): motion adds vibration, it removes none."""
     i, f = cfg.imu, cfg.filter
     out = []
-    for name, key, high in (
-        ("gyro white noise", "gyro_arw_deg_per_sqrt_h", 100.0),
-        ("accel white noise", "accel_vrw_mps_per_sqrt_h", 30.0),
+    for name, key, high, measured in (
+        (
+            "gyro white noise",
+            "gyro_arw_deg_per_sqrt_h",
+            100.0,
+            rest and rest.gyro_arw_deg_per_sqrt_h,
+        ),
+        (
+            "accel white noise",
+            "accel_vrw_mps_per_sqrt_h",
+            30.0,
+            rest and rest.accel_vrw_mps_per_sqrt_h,
+        ),
     ):
+        floor = [REST_NOISE_FLOOR * x for x in measured] if measured else [1e-4] * 3
         # Per axis where the rests found the axes different (vibration), else one value.
         if isinstance(getattr(i, key), tuple):
             out += [
-                Parameter(f"{name} {a}", "imu", key, 1e-4, high, axis=k)
+                Parameter(f"{name} {a}", "imu", key, max(1e-4, floor[k]), high, axis=k)
                 for k, a in enumerate("xyz")
             ]
         else:
-            out.append(Parameter(name, "imu", key, 1e-4, high))
+            out.append(Parameter(name, "imu", key, max(1e-4, min(floor)), high))
     if "gyro_drift" in f.states and i.gyro_gm_sigma2_rad2_per_s2 > 0:
         out.append(
             Parameter("gyro GM sigma", "imu", "gyro_gm_sigma2_rad2_per_s2", 1e-24, 1e-4, True)
@@ -751,7 +713,7 @@ def _noise_sweep(
     (evaluated in parallel), then at the vertex of a parabola through the best and its
     neighbours in log value; the best is kept when it raises the innovation
     log-likelihood. Returns the evaluation of the configuration it leaves."""
-    for p in _parameters(t.cfg, t.cfg.filter.zupt_sd_mps > 0):
+    for p in _parameters(t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest):
         base = getattr(getattr(t.cfg, p.section), p.key)
         if p.key == "gnss_sd_floor_m" and base == 0.0:
             # A floor from nothing: trial values around the file's median sigma.
@@ -831,15 +793,8 @@ def tune(
     kin = tune_rest.kinematics(rec.gnss, rec.gnss_velocity)
     t = Tuning(cfg)
     t.notes.extend(rec.notes)
-    kept, held = _outage_check(rec.gnss)
     ev = Evaluator(
-        {
-            "imu": rec.imu,
-            "gnss": kept,
-            "vel": rec.gnss_velocity,
-            "heading": rec.heading,
-            "withheld": held,
-        },
+        {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading},
         workers,
     )
     try:
@@ -847,7 +802,7 @@ def tune(
         axes = _mounting(t, ev, rec, kin)
         _ground(t, axes)
         tell("rests")
-        rest = _rest_parts(t, rec, kin)
+        rest = t.rest = _rest_parts(t, rec, kin)
         tell("misalignment")
         _misalignment(t)
         tell("grade")
@@ -891,18 +846,6 @@ def tune(
         seconds=time.perf_counter() - t_start,
         consistency=consistency,
     )
-
-
-def _outage_check(g: GnssPositions) -> tuple[GnssPositions, GnssPositions | None]:
-    """The GNSS epochs the tuning passes get and those they predict: windows of
-    :data:`CHECK_DURATION_S` every :data:`CHECK_EVERY_S` (none in a record too short for
-    two)."""
-    t0, t1 = float(g.time_s[0]), float(g.time_s[-1])
-    if t1 - t0 < 2 * CHECK_EVERY_S:
-        return g, None
-    windows = repeating_windows(t0, t1, CHECK_EVERY_S, CHECK_DURATION_S, CHECK_OFFSET_S)
-    kept, held = split(g, windows)
-    return kept, held
 
 
 def _time_offset_refine(t: Tuning, ev: Evaluator) -> None:

@@ -1,0 +1,205 @@
+"""`gnssins tune` on simulated flights with exact truth: a tactical-grade IMU mounted
+turned by 90 deg, its clock 0.123 s off, the config from `gnssins init --profile
+tactical` with the white noise 3x wrong. The tuner must find the mounting and the clock
+and give a solution as accurate as, and with sigmas as honest as, the run with the true
+model; the objective, the written config and the refusals are checked too."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+from gnssins.compare import compare
+from gnssins.config import load_config
+from gnssins.io.imu import mounting_matrix, read_npz_imu, write_npz_imu
+from gnssins.io.trajectory import read_trajectory_csv
+from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
+from gnssins.template import write_template
+from gnssins.tune import HUBER_C, loglik, tune, write_tuned
+from gnssins.units import MGON
+
+#: The sensor's mounting in the vehicle and its clock error, to be found.
+MOUNT_RPY = (0.0, 0.0, 90.0)
+CLOCK_S = 0.123
+
+
+def gnssins(*args):
+    return subprocess.run([sys.executable, "-m", "gnssins", *args], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    """A 900 s tactical flight at 100 Hz; the IMU file in sensor axes and clock, and a
+    config from `init --profile tactical` with the white noise 3x too large."""
+    d = tmp_path_factory.mktemp("tune")
+    sim = simulate(
+        SimConfig(
+            duration_s=900.0, rest_s=90.0, imu_rate_hz=100.0, seed=21, **profile_errors("tactical")
+        )
+    )
+    write_simulation(sim, d, imu_format="npz", truth_rate_hz=10.0)
+    imu = read_npz_imu(d / "imu.npz")
+    c_bs = mounting_matrix(MOUNT_RPY)
+    sensor = imu.copy()
+    sensor[:, 1:4] = imu[:, 1:4] @ c_bs
+    sensor[:, 4:7] = imu[:, 4:7] @ c_bs
+    # The sensor's clock runs CLOCK_S behind: time_offset_s = +CLOCK_S corrects it.
+    sensor[:, 0] -= CLOCK_S
+    write_npz_imu(d / "sensor.npz", sensor)
+    write_template(d / "init.toml", "tactical", str(d / "sensor.npz"), str(d / "gnss.pos"))
+    text = (d / "init.toml").read_text()
+    text = re.sub(r"(?m)^rpy_deg = .*$", 'rpy_deg = "estimate"', text)
+    text = re.sub(r"(?m)^time_offset_s = .*$", 'time_offset_s = "estimate"', text)
+    text = re.sub(r"(?m)^antenna_m = .*$", f"antenna_m = {list(sim.config.lever_arm_m)}", text)
+    text = re.sub(r"(?m)^gyro_arw_deg_per_sqrt_h = .*$", "gyro_arw_deg_per_sqrt_h = 0.15", text)
+    text = re.sub(r"(?m)^accel_vrw_mps_per_sqrt_h = .*$", "accel_vrw_mps_per_sqrt_h = 0.15", text)
+    (d / "wrong.toml").write_text(text)
+    return d
+
+
+@pytest.fixture(scope="module")
+def tuned(flight):
+    result = tune(flight / "wrong.toml", workers=2)
+    write_tuned(result, flight / "wrong.toml", flight / "tuned.toml")
+    return result
+
+
+def accuracy(d, config, tmp):
+    """Horizontal RMS (m), heading RMS (mgon) and rms(error / sigma) of position,
+    velocity and attitude against the truth after the first 200 s."""
+    r = gnssins("process", str(config), "--out", str(tmp), "--quiet")
+    assert r.returncode == 0, r.stderr
+    traj = read_trajectory_csv(tmp / "trajectory.csv")
+    truth = read_trajectory_csv(d / "truth.csv")
+    c = compare(traj, truth)
+    keep = (traj.time >= truth.time[0]) & (traj.time <= truth.time[-1])
+    assert traj.sd is not None
+    sd = traj.sd[keep]
+    late = c.time > c.time[0] + 200.0
+    dev = c.deviations[late]
+    sd = sd[late]
+
+    def rms(x: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(x**2)))
+
+    st = c.stats(late)
+    return {
+        "horizontal_m": st["horizontal_m"]["rms"],
+        "heading_mgon": st["heading_mgon"]["rms"],
+        "position": rms(dev[:, 0:3] / sd[:, 0:3]),
+        "velocity": rms(dev[:, 4:7] / sd[:, 3:6]),
+        "attitude": rms(dev[:, 7:10] * MGON / sd[:, 6:9]),
+    }
+
+
+def test_mounting_and_clock_are_found(tuned):
+    cfg = tuned.config.imu_mounting
+    print(cfg, [c.evidence for c in tuned.changes if c.key in ("rpy_deg", "time_offset_s")])
+    assert cfg.rpy() == MOUNT_RPY
+    # Measured +0.1226 s.
+    assert cfg.offset() == pytest.approx(CLOCK_S, abs=0.005)
+    assert cfg.misalignment_deg == (0.0, 0.0, 0.0)  # an aircraft: nothing to tell it by
+
+
+def test_tuned_solution_is_accurate_and_honest(flight, tuned, tmp_path):
+    true_model = flight / "process.toml"
+    ref = accuracy(flight, true_model, tmp_path / "true")
+    got = accuracy(flight, flight / "tuned.toml", tmp_path / "tuned")
+    print("true model", ref)
+    print("tuned", got)
+    # The position is as good as with the true model.
+    assert got["horizontal_m"] <= 1.1 * ref["horizontal_m"] + 0.001
+    for group in ("position", "velocity", "attitude"):
+        assert 0.7 <= got[group] <= 1.3, group
+
+
+def test_tuned_config_records_its_evidence(flight, tuned):
+    text = (flight / "tuned.toml").read_text()
+    cfg = load_config(flight / "tuned.toml")
+    assert cfg.estimates() == []
+    lines = text.splitlines()
+    for c in tuned.changes:
+        i = next(k for k, s in enumerate(lines) if s.startswith(f"{c.key} = "))
+        assert lines[i - 1].startswith("# was "), c.key
+    # Input paths still point at the files (written relative to the tuned config).
+    data = tomllib.loads(text)
+    assert (flight / data["input"]["imu"]).resolve() == (flight / "sensor.npz").resolve()
+    # The rests set the detector and the white noise per axis.
+    keys = {(c.section, c.key) for c in tuned.changes}
+    assert ("static_detection", "accel_sd_mps2") in keys
+    assert isinstance(cfg.imu.gyro_arw_deg_per_sqrt_h, tuple)
+
+
+def test_the_cli_writes_the_config_and_the_report(flight, tmp_path):
+    r = gnssins(
+        "tune",
+        str(flight / "wrong.toml"),
+        "--out",
+        str(tmp_path / "t.toml"),
+        "--report",
+        str(tmp_path / "rep"),
+        "--workers",
+        "2",
+    )
+    assert r.returncode == 0, r.stderr
+    assert "rpy_deg" in r.stdout and "wrote" in r.stdout
+    page = (tmp_path / "rep" / "report.html").read_text()
+    assert "What the tuner set" in page and "Likelihood profiles" in page
+    assert (tmp_path / "rep" / "plots" / "likelihood_profiles.png").is_file()
+
+
+def test_process_refuses_an_estimate_left(flight, tmp_path):
+    r = gnssins("process", str(flight / "wrong.toml"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 1
+    assert '[imu_mounting] rpy_deg = "estimate"' in r.stderr and "gnssins tune" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_lever_arm_estimate_is_refused_by_name(flight, tmp_path):
+    text = (flight / "wrong.toml").read_text()
+    text = re.sub(r"(?m)^antenna_m = .*$", 'antenna_m = "estimate"', text)
+    (tmp_path / "lever.toml").write_text(text)
+    r = gnssins("tune", str(tmp_path / "lever.toml"), "--out", str(tmp_path / "t.toml"))
+    assert r.returncode == 1 and "[lever_arm] antenna_m" in r.stderr
+    assert not (tmp_path / "t.toml").exists()
+
+
+def test_a_record_without_rest_tunes_the_rest(tmp_path):
+    """The flight from after the take-off: no rest, so no rest-based values (said so),
+    the rest is still tuned and the config runs."""
+    sim = simulate(
+        SimConfig(
+            duration_s=900.0,
+            rest_s=60.0,
+            imu_rate_hz=100.0,
+            seed=22,
+            **profile_errors("tactical"),
+            window_start_s=150.0,
+            window_end_s=800.0,
+        )
+    )
+    write_simulation(sim, tmp_path, imu_format="npz", truth_rate_hz=None)
+    result = tune(tmp_path / "process.toml", workers=2)
+    print(result.notes)
+    assert any("rest-based parts not tuned" in n for n in result.notes)
+    assert not any(c.section == "static_detection" for c in result.changes)
+    write_tuned(result, tmp_path / "process.toml", tmp_path / "tuned.toml")
+    r = gnssins("process", str(tmp_path / "tuned.toml"), "--out", str(tmp_path / "o"), "-q")
+    assert r.returncode in (0, 3), r.stderr
+
+
+def test_loglik_is_the_prediction_error_decomposition():
+    """-1/2 sum(ln det S + d^2) of the data kinds, d^2 linear beyond HUBER_C."""
+    rows = np.zeros((4, 12))
+    rows[:, 1] = [0, 0, 2, 1]  # GNSS position, position, ZUPT (not data), GNSS velocity
+    rows[:, 8] = [1.0, 2.0 * HUBER_C, 0.5, 2.0]
+    rows[:, 11] = [np.log(4.0), np.log(9.0), 1.0, 0.0]
+    huber = 2.0 * HUBER_C * (2.0 * HUBER_C) - HUBER_C**2
+    expected = -0.5 * ((np.log(4.0) + 1.0) + (np.log(9.0) + huber) + (0.0 + 4.0))
+    assert loglik(rows) == pytest.approx(expected, rel=1e-12)
