@@ -5,9 +5,10 @@ IMU in GPS time (18 s apart) leaves most epochs rejected, an IMU mounted upside 
 aligns to a roll of 180 deg. The verdict reads four signs (thresholds below,
 docs/algorithms.md "Verdict"): the share of GNSS positions the gate rejected, the
 normalized innovations of the accepted GNSS positions (rms per component, 1 for a
-consistent filter), the forward-minus-reverse separation against its sigma, and the plausibility of
-the alignment; when the GNSS fits badly it also looks for a gross clock offset between
-IMU and GNSS by cross-correlating the yaw rate with the GNSS course rate.
+consistent filter), the forward-minus-reverse separation against its sigma (every
+component), and the plausibility of the alignment; when the GNSS fits badly it also
+looks for a gross clock offset between IMU and GNSS by cross-correlating the yaw rate
+with the GNSS course rate.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ REJECTED_FAILED = 0.25
 NIS_LOW = 0.3
 NIS_HIGH = 2.0
 NIS_FAILED = 4.0
-#: Largest rms(separation / sigma) of the position components: doubtful / failed above.
+#: Largest rms(separation / sigma) of the nine components (position, velocity,
+#: attitude): doubtful / failed above.
 SEPARATION_DOUBTFUL = 2.5
 SEPARATION_FAILED = 5.0
 #: A rest attitude with |roll| or |pitch| above this (deg) is an axes or mounting mistake.
@@ -90,7 +92,7 @@ def judge(result: Any) -> Verdict:
             v.worse("doubtful", f"GNSS innovations {nis:.2f} x their sigma (rms)")
     ratio = result.separation_ratio()
     if ratio is not None:
-        worst = float(np.max(ratio[0:3]))
+        worst = float(np.max(ratio))
         v.figures["separation_over_sigma_max"] = worst
         if worst > SEPARATION_FAILED:
             v.worse("failed", f"forward and reverse {worst:.1f} x their sigma apart")

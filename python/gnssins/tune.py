@@ -289,7 +289,19 @@ def _mounting(
         return fit
     cands = [c for c in tune_rest.AXIS_PERMUTATIONS if np.allclose(c[2], fit.c_bs[2])]
     rpys = [_rpy_of(c) for c in cands]
-    evs = ev.map([_probe(_set(cfg, "imu_mounting", "rpy_deg", r)) for r in rpys])
+    # Each candidate with each error model it could have (the config's, the grades'
+    # with the rests' noise and biases): one that diverges tells nothing.
+    models = _probe_models(cfg, rec.imu, win, cls)
+    probes = [
+        _probe(_set(cfg, "imu_mounting", "rpy_deg", r).model_copy(update={"imu": m}))
+        for r in rpys
+        for m in models
+    ]
+    flat = ev.map(probes)
+    evs = [
+        max(flat[i * len(models) : (i + 1) * len(models)], key=lambda e: e.loglik)
+        for i in range(len(rpys))
+    ]
     corr = [tune_rest.forward_correlation(rec.imu, kin, c) for c in cands]
     forward = [i for i, e in enumerate(evs) if e.forward_share >= 0.5] or list(range(len(evs)))
     best = max(forward, key=lambda i: evs[i].loglik)
@@ -315,6 +327,28 @@ def _mounting(
         lateral_slope=tune_rest.lateral_slope(rec.imu, kin, cands[k]),
     )
     return fit
+
+
+def _probe_models(
+    cfg: ProcessConfig,
+    imu: np.ndarray,
+    win: tune_rest.Windows,
+    cls: tuple[np.ndarray, np.ndarray] | None,
+) -> list[ImuSection]:
+    """The error models a mounting candidate is tried with: the configuration's, and each
+    grade of ``gnssins init`` with the rests' white noise (the largest axis: the axes are
+    not known yet) and bias sigmas on top."""
+    from gnssins.template import IMU_PROFILES
+
+    fit = None if cls is None else tune_rest.fit_rest(imu, win, *cls, cfg.filter.zupt_interval_s)
+    out = [cfg.imu]
+    for profile in IMU_PROFILES.values():
+        upd = {k: v for k, (v, _) in _rest_imu(profile, fit).items()}
+        for key in ("gyro_arw_deg_per_sqrt_h", "accel_vrw_mps_per_sqrt_h"):
+            if key in upd:
+                upd[key] = float(max(upd[key]))
+        out.append(profile.model_copy(update=upd))
+    return out
 
 
 def _rpy_of(c_bs: np.ndarray) -> tuple[float, float, float]:
@@ -370,7 +404,7 @@ def _time_offset(
         "time_offset_s",
         round(float(best), 4),
         f"innovation log-likelihood over {centre - OFFSET_SCAN_S:+.2f}.."
-        f"{centre + OFFSET_SCAN_S:+.2f} s, refined to {OFFSET_TOLERANCE_S * 1000:.0f} ms "
+        f"{centre + OFFSET_SCAN_S:+.2f} s, refined to {OFFSET_TOLERANCE_S * 1000:g} ms "
         f"(yaw-rate cross-correlation: {lag:+.1f} s)",
     )
     return {"lag_s": lag, "lag_correlation": corr}
@@ -706,6 +740,18 @@ def _norm(value: Any, p: Parameter) -> float:
     return float(np.mean(value)) if isinstance(value, tuple) else float(value)
 
 
+def _vertex(u: np.ndarray, y: np.ndarray) -> float:
+    """The abscissa of the maximum of the parabola through three points (NaN when it
+    opens upwards or the points are degenerate)."""
+    d1 = (y[1] - y[0]) / (u[1] - u[0]) if u[1] != u[0] else math.nan
+    d2 = (y[2] - y[1]) / (u[2] - u[1]) if u[2] != u[1] else math.nan
+    a = (d2 - d1) / (u[2] - u[0]) if u[2] != u[0] else math.nan
+    if not (a < 0):
+        return math.nan
+    # y = a (u - u0)(u - u1) + d1 (u - u0) + y0: its derivative vanishes at the vertex.
+    return float(0.5 * (u[0] + u[1]) - d1 / (2.0 * a))
+
+
 def _noise_sweep(
     t: Tuning, ev: Evaluator, current: Evaluation, factors: tuple[float, ...], median_sd: float
 ) -> Evaluation:
@@ -733,8 +779,7 @@ def _noise_sweep(
         if 0 < pos < len(order) - 1 and xs[int(order[pos - 1])] > 0:
             i0, i2 = int(order[pos - 1]), int(order[pos + 1])
             u = np.log([xs[i0], xs[k], xs[i2]])
-            coef = np.polyfit(u, [lls[i0], lls[k], lls[i2]], 2)
-            vertex = float(-coef[1] / (2 * coef[0])) if coef[0] < 0 else math.nan
+            vertex = _vertex(u, np.array([lls[i0], lls[k], lls[i2]]))
             if u[0] < vertex < u[2]:
                 v = _scaled(values[k], math.exp(vertex - u[1]) ** (0.5 if p.squared else 1.0), p)
                 (e,) = ev.map([_set(t.cfg, p.section, p.key, v)])

@@ -1,0 +1,144 @@
+"""`gnssins tune` on the real recordings (../shared/data/real; skipped without it), from
+configs that hold only what a user knows: the file layout, the time tag, the antenna
+lever arm, and "estimate" for the mounting and the time offset; no noise values. Bounds
+as measured on 2026-12-15 against the hand-tuned examples (examples/)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+
+from gnssins.config import load_config
+from gnssins.io.imu import mounting_matrix
+
+ROOT = Path(__file__).resolve().parents[1]
+REAL = ROOT.parent / "shared" / "data" / "real"
+CAR = REAL / "rtklibexplorer-drive0708"
+UAV = REAL / "umn-thor-flight75" / "thor_flight75.mat"
+
+
+def gnssins(*args):
+    r = subprocess.run([sys.executable, "-m", "gnssins", *args], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return r
+
+
+def tune_and_process(cfg: Path, tmp_path: Path, **inputs: object) -> tuple[Path, dict]:
+    """Tunes ``cfg``, then processes the tuned config with the ``inputs`` keys set in
+    its [input]; the tuned config and the summary."""
+    tuned = tmp_path / "tuned.toml"
+    gnssins("tune", str(cfg), "--out", str(tuned), "--workers", "2", "--quiet")
+    data = tomllib.loads(tuned.read_text())
+    data["input"].update(inputs)
+    run = tmp_path / "run.toml"
+    run.write_text(tomli_w.dumps(data))
+    gnssins("process", str(run), "--out", str(tmp_path / "out"), "--quiet")
+    return tuned, json.loads((tmp_path / "out" / "summary.json").read_text())
+
+
+CAR_CONFIG = f"""
+[input]
+imu = "{CAR / "imu_1934.csv"}"
+imu_format = "text"
+imu_timetag = "{CAR / "imu_1934.csv.tag"}"
+gnss = "{CAR / "gnss_1934_sf.pos"}"
+
+[imu_text]
+delimiter = ","
+time_column = 7
+time_scale_s = 0.001
+accel_columns = [1, 2, 3]
+accel_unit = "g"
+gyro_columns = [4, 5, 6]
+gyro_unit = "deg_per_s"
+
+[imu_mounting]
+rpy_deg = "estimate"
+time_offset_s = "estimate"
+
+[lever_arm]
+antenna_m = [0.0, -0.05, 0.0]
+"""
+
+
+@pytest.mark.skipif(not CAR.is_dir(), reason="shared real data not present")
+def test_car_from_the_file_layout_alone(tmp_path):
+    cfg = tmp_path / "car.toml"
+    cfg.write_text(CAR_CONFIG)
+    tuned, s = tune_and_process(cfg, tmp_path, withhold_gnss_every_s=60.0)
+    got = load_config(tuned)
+    example = load_config(ROOT / "examples" / "car-drive0708" / "process.toml")
+    m, e = got.imu_mounting, example.imu_mounting
+    d = (
+        mounting_matrix(m.rpy(), m.misalignment_deg)
+        @ mounting_matrix(e.rpy(), e.misalignment_deg).T
+    )
+    angle = np.degrees(np.arccos(np.clip((np.trace(d) - 1.0) / 2.0, -1.0, 1.0)))
+    w = s["withheld_gnss"]
+    print(m, f"{angle:.2f} deg from the example", w["forward"]["max_m"], w["final"]["max_m"])
+    # Measured 0.7 deg (yaw 4.98 against the example's 5.69: at 5.69 the velocity points
+    # 0.67 deg right of x, at 5.0 along it) and -0.265 s (the example's -0.257 s).
+    assert angle <= 1.0
+    assert m.offset() == pytest.approx(e.offset(), abs=0.020)
+    assert got.filter.nhc and got.static_detection.imu_alone_in_gnss_gaps
+    # 15 s outages every 60 s: smoothed measured 0.25 m (goal 0.45, the example 0.44);
+    # forward measured 3.3 m (the example 1.99: the goal of 2 m is not met; over six
+    # window offsets the tuned and the example's forward RMS are 1.1 and 1.07 m).
+    assert w["final"]["max_m"] <= 0.45
+    assert w["forward"]["max_m"] <= 4.0 and w["forward"]["rms_m"] <= 1.0
+    assert s["quality"]["verdict"] in ("pass", "doubtful")
+
+
+UAV_CONFIG = f"""
+[input]
+imu = "{UAV}"
+imu_format = "umn_mat"
+gnss = "{UAV}"
+gnss_format = "umn_mat"
+use_gnss_velocity = true
+reference = "{UAV}"
+
+[imu_mounting]
+rpy_deg = "estimate"
+time_offset_s = "estimate"
+"""
+
+
+@pytest.mark.skipif(not UAV.is_file(), reason="shared real data not present")
+def test_uav_from_the_file_layout_alone(tmp_path):
+    cfg = tmp_path / "uav.toml"
+    cfg.write_text(UAV_CONFIG)
+    tuned, s = tune_and_process(cfg, tmp_path)
+    got = load_config(tuned)
+    assert got.imu_mounting.rpy() == (0.0, 0.0, 0.0)
+    assert not got.filter.nhc  # a banking aircraft
+    g, r = s["measurements"]["gnss_position"], s["reverse_measurements"]["gnss_position"]
+    print(g, r, s["separation"]["horizontal_m"]["rms"], got.imu_mounting)
+    # Measured 0 and 0 rejected, 1.35 m (the example: 0, 0, 1.42 m).
+    assert g["rejected"] <= 5 and r["rejected"] <= 5
+    assert s["separation"]["horizontal_m"]["rms"] <= 2.0
+    from gnssins.compare import compare
+    from gnssins.io.trajectory import read_trajectory_csv
+    from gnssins.io.umn import read_umn_mat
+
+    f = read_umn_mat(UAV)
+    v = f.gnss.vel_neu_mps
+    assert v is not None
+    fast = f.gnss.time_s[np.hypot(v[:, 0], v[:, 1]) > 10.0]
+    c = compare(
+        read_trajectory_csv(tmp_path / "out" / "trajectory.csv"),
+        f.ekf,
+        segments=[("airborne", float(fast[0]), float(fast[-1]))],
+    ).report()["airborne"]
+    print({k: round(x["rms"], 2) for k, x in c.items()})
+    # Against the onboard EKF while airborne, measured roll 1.34, pitch 0.62, heading
+    # 2.07 deg, 0.97 m horizontal (the example: 0.92, 0.42, 2.02 deg, 1.07 m).
+    assert c["roll_mgon"]["rms"] <= 1700.0 and c["pitch_mgon"]["rms"] <= 850.0
+    assert c["heading_mgon"]["rms"] <= 2800.0 and c["horizontal_m"]["rms"] <= 1.5
