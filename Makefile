@@ -52,6 +52,7 @@ bench: build
 	cargo bench -p gnssins-core --bench mechanization
 	$(PY) bench/bench_python.py
 	$(PY) bench/bench_smoothing.py
+	$(PY) bench/bench_tune.py
 
 clean:
 	rm -rf target $(VENV) demo-out

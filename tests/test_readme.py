@@ -27,10 +27,14 @@ def test_readme_cli_examples_run(tmp_path):
     # The examples/ configurations read the shared real recordings beside the repository.
     (tmp_path / "examples").symlink_to(README.parent / "examples")
     shared = README.parent.parent / "shared" / "data" / "real"
+    skipped: list[str] = []
     for c in commands:
-        if "examples/" in c and not shared.is_dir():
-            continue
         args = shlex.split(c)[1:]
+        # Without the shared data the examples/ lines are skipped, and the lines that
+        # read what a skipped line would have written.
+        if not shared.is_dir() and ("examples/" in c or any(o in args for o in skipped)):
+            skipped += [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--out"]
+            continue
         r = subprocess.run(
             [sys.executable, "-m", "gnssins", *args], cwd=tmp_path, capture_output=True, text=True
         )

@@ -2,9 +2,11 @@
 
 A 2 h helicopter survey flight with 10 min rest at each end, a navigation-grade IMU at
 1000 Hz whose turn-on biases are large enough to matter, GNSS at 5 Hz. The record is
-processed by the 9-state filter (position, velocity, attitude errors only, forward) and
-by the 15-state filter (plus accelerometer biases and gyro drifts), forward, reverse and
-smoothed; all are compared with the truth from the end of the alignment on: without the
+processed by the 9-state filter (position, velocity, attitude errors only, forward),
+tuned the way a user of a 9-state filter tunes it — white noise raised until it absorbs
+the unmodelled biases, here by `gnssins tune`'s likelihood search on the first 30 min —
+and by the 15-state filter (plus accelerometer biases and gyro drifts), forward, reverse
+and smoothed; all are compared with the truth from the end of the alignment on: without the
 bias states the deviations reach decimetres, with them they stay at millimetres (the
 finding of the paper's Figs. 2 and 3), and smoothing halves them again. The
 forward-minus-reverse separation, the quality check without truth, is reported too. The
@@ -14,12 +16,14 @@ mechanization alone is checked as well: free-inertial on the error-free incremen
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from gnssins.config import ProcessConfig
 from gnssins.deviation import state_deviation, wrap_angle
 from gnssins.io._util import atomic_dir, atomic_file
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
@@ -125,6 +129,28 @@ def format_stats(rows: list[DeviationStats]) -> str:
     return "\n".join(lines)
 
 
+#: The 9-state filter's noise is tuned on this first part of the record (s).
+DEMO_TUNE_S = 1800.0
+
+
+def tuned_nine_state(
+    cfg: SimConfig, sim: SimResult, decimation: int
+) -> tuple[ProcessConfig, float, str]:
+    """The 9-state configuration with its noise tuned (:func:`gnssins.tune.tune_noise`)
+    on the first :data:`DEMO_TUNE_S` of the record, the seconds it took and what
+    changed."""
+    from gnssins.tune import toml_value, tune_noise
+
+    t0 = time.perf_counter()
+    given = filter_config(cfg, [], decimation, smooth="off")
+    end = float(sim.imu[0, 0]) + DEMO_TUNE_S
+    k = int(np.searchsorted(sim.imu[:, 0], end))
+    gnss = sim.gnss.subset(sim.gnss.time_s < end - 1.0)
+    tuned, changes = tune_noise(given, sim.imu[:k], gnss, workers=os.cpu_count() or 1)
+    text = ", ".join(f"{c.key} {toml_value(c.old)} -> {toml_value(c.new)}" for c in changes)
+    return tuned, time.perf_counter() - t0, text or "nothing changed"
+
+
 def run_demo(
     out_dir: str | Path = "demo-out",
     duration_s: float = 7200.0,
@@ -155,8 +181,9 @@ def run_demo(
     free_att = float(np.max(np.abs(dev[:, 6:9])))
 
     c15 = filter_config(cfg, ["accel_bias", "gyro_drift"], decimation)
+    c9, t_tune, tuned_text = tuned_nine_state(cfg, sim, decimation)
     results: dict[str, ProcessResult] = {
-        "9-state": run(filter_config(cfg, [], decimation, smooth="off"), sim.imu, sim.gnss),
+        "9-state": run(c9, sim.imu, sim.gnss),
         "15-state": run(c15, sim.imu, sim.gnss),
     }
     r15 = results["15-state"]
@@ -179,6 +206,9 @@ def run_demo(
         "",
         f"Mechanization alone, error-free IMU, first {k / imu_rate_hz:.0f} s free-inertial: "
         f"max position error {free_pos:.2e} m, attitude {free_att:.2e} mgon",
+        "",
+        f"9-state filter tuned in {t_tune:.1f} s on the first {DEMO_TUNE_S / 60:.0f} min "
+        f"(the innovation likelihood): {tuned_text}",
         "",
         "Deviation from truth after the alignment:",
         format_stats(stats),
@@ -213,7 +243,11 @@ def run_demo(
             f"(filter sd {sd[0]:.1f}, {sd[1]:.1f}, {sd[2]:.1f} mgon)"
         )
     report = "\n".join(lines)
-    timings = {"simulation": t_sim, **{f"{k} filter": r.seconds for k, r in results.items()}}
+    timings = {
+        "simulation": t_sim,
+        "tuning the 9-state filter": t_tune,
+        **{f"{k} filter": r.seconds for k, r in results.items()},
+    }
 
     with atomic_dir(out_dir) as tmp:
         write_trajectory_csv(tmp / "forward_9state.csv", results["9-state"].forward)

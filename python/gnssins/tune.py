@@ -708,8 +708,9 @@ def _parameters(
     # A solution's own sigma is taken as at most 2x pessimistic: below that, the
     # likelihood would read the time-correlated errors of a standalone receiver (which
     # the filter follows epoch by epoch) as precision.
-    out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", MIN_GNSS_SD_SCALE, 20.0))
-    out.append(Parameter("GNSS sigma floor", "input", "gnss_sd_floor_m", 1e-4, 10.0))
+    if cfg.input is not None:
+        out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", MIN_GNSS_SD_SCALE, 20.0))
+        out.append(Parameter("GNSS sigma floor", "input", "gnss_sd_floor_m", 1e-4, 10.0))
     if f.nhc:
         out.append(Parameter("NHC lateral", "filter", "nhc_lateral_sd_mps", 1e-3, 3.0))
         out.append(Parameter("NHC vertical", "filter", "nhc_vertical_sd_mps", 1e-3, 3.0))
@@ -815,6 +816,34 @@ class TuneResult:
     evaluations: int
     seconds: float
     consistency: dict[str, Any] | None = None
+
+
+def tune_noise(
+    cfg: ProcessConfig,
+    imu: np.ndarray,
+    gnss: GnssPositions,
+    workers: int = 1,
+    sweeps: int = SWEEPS,
+) -> tuple[ProcessConfig, list[Change]]:
+    """The noise search alone (process and measurement noise by the likelihood) on
+    arrays: the IMU record in the vehicle frame and GPS time, mounting and time offset
+    already applied (``cfg``'s are not used). For the Python API and the demo."""
+    t = Tuning(cfg.model_copy(update={"imu_mounting": type(cfg.imu_mounting)()}))
+    ev = Evaluator({"imu": imu, "gnss": gnss, "vel": None, "heading": None}, workers)
+    try:
+        (current,) = ev.map([t.cfg])
+        if not math.isfinite(current.loglik):
+            raise InputError(
+                f"tune: the filter does not run with the values given ({current.error})"
+            )
+        median_sd = float(np.median(gnss.sd_neu_m[:, :2]))
+        for k in range(sweeps):
+            factors = FIRST_FACTORS if k == 0 else LATER_FACTORS
+            current = _noise_sweep(t, ev, current, factors, median_sd)
+    finally:
+        ev.close()
+    out = t.cfg.model_copy(update={"imu_mounting": cfg.imu_mounting})
+    return out, list(t.changes.values())
 
 
 def tune(
