@@ -32,7 +32,7 @@ from gnssins.errors import FileFormatError, GnssinsError, InputError
 from gnssins.inputs import Recording, read_recording, vehicle_imu
 from gnssins.io._util import atomic_file
 from gnssins.io.gnss import GnssPositions
-from gnssins.process import MEASUREMENT_KINDS, run, within_gnss
+from gnssins.process import MEASUREMENT_KINDS, ProcessResult, run, within_gnss
 from gnssins.units import DEG
 
 #: Normalized innovations above this count linearly in the objective (Huber), so a few
@@ -137,17 +137,21 @@ def _init_worker(
     _RECORDING.update(imu=imu, gnss=gnss, vel=vel, heading=heading)
 
 
+def _pass(cfg: ProcessConfig, rec: dict[str, Any] | None = None) -> ProcessResult:
+    """The filter on a recording (default this worker's; sensor axes and clock) with the
+    configuration's mounting and time offset, as ``process`` runs it."""
+    r = _RECORDING if rec is None else rec
+    m = cfg.imu_mounting
+    imu = vehicle_imu(r["imu"], m.rpy(), m.misalignment_deg, m.offset())
+    imu = within_gnss(imu, r["gnss"], [])
+    return run(cfg, imu, r["gnss"], r["vel"], heading=r["heading"])
+
+
 def evaluate(cfg_data: dict[str, Any]) -> Evaluation:
     """The forward pass of a configuration (a validated config's data, mounting and
     time offset resolved) on this worker's recording."""
-    cfg = ProcessConfig.model_validate(cfg_data)
-    m = cfg.imu_mounting
-    r = _RECORDING
-    gnss = r["gnss"]
     try:
-        imu = vehicle_imu(r["imu"], m.rpy(), m.misalignment_deg, m.offset())
-        imu = within_gnss(imu, gnss, [])
-        res = run(cfg, imu, gnss, r["vel"], heading=r["heading"])
+        res = _pass(ProcessConfig.model_validate(cfg_data))
     except (GnssinsError, ValueError) as e:
         return Evaluation(-math.inf, {}, str(e))
     # The transient of an in-motion alignment is no evidence about the noise (its start
@@ -161,7 +165,7 @@ def evaluate(cfg_data: dict[str, Any]) -> Evaluation:
     return Evaluation(loglik(inn), innovation_stats(inn), None, _forward_share(res))
 
 
-def _forward_share(res: Any) -> float:
+def _forward_share(res: ProcessResult) -> float:
     st = res.forward.state
     fast = np.hypot(st[:, 4], st[:, 5]) > MISALIGNMENT_SPEED_MPS
     if not np.any(fast):
@@ -483,7 +487,7 @@ def _rest_parts(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_re
         fit.gravity_tolerance_mps2,
         "1.5 x the 99th percentile of |mean f| - g at rest",
     )
-    if tune_rest_ground(t):
+    if t.cfg.filter.nhc:  # a ground vehicle
         t.set(
             "static_detection",
             "imu_alone_in_gnss_gaps",
@@ -563,11 +567,6 @@ def _grade(t: Tuning, ev: Evaluator, fit: tune_rest.RestFit | None) -> None:
         t.set("imu", key, value, why)
 
 
-def tune_rest_ground(t: Tuning) -> bool:
-    """Whether the current configuration treats the vehicle as a ground vehicle (NHC)."""
-    return bool(t.cfg.filter.nhc)
-
-
 def _ground(t: Tuning, axes: tune_rest.AxisFit) -> None:
     """A ground vehicle gets the non-holonomic constraints."""
     if axes.lateral_slope is None:
@@ -590,13 +589,8 @@ def _body_velocity_angles(cfg: ProcessConfig) -> tuple[float, float, int] | None
     if c.imu_mounting.time_offset_s == ESTIMATE:
         c = _set(c, "imu_mounting", "time_offset_s", 0.0)
     c = c.model_copy(update={"output": forward_only(c).output})
-    r = _RECORDING
-    m = c.imu_mounting
     try:
-        imu = within_gnss(
-            vehicle_imu(r["imu"], m.rpy(), m.misalignment_deg, m.offset()), r["gnss"], []
-        )
-        res = run(c, imu, r["gnss"], r["vel"], heading=r["heading"])
+        res = _pass(c)
     except (GnssinsError, ValueError):
         return None
     s = res.trajectory.state
@@ -937,17 +931,10 @@ def _time_offset_refine(t: Tuning, ev: Evaluator) -> None:
 def _consistency(cfg: ProcessConfig, rec: Recording) -> dict[str, Any] | None:
     """The check, not the objective: forward and reverse with the tuned config, the
     rms(separation / sigma) per component and the GNSS epochs used."""
-    m = cfg.imu_mounting
-    c = cfg.model_copy(
-        update={
-            "output": cfg.output.model_copy(update={"rate_hz": 1.0, "sbet": False, "report": False})
-        }
-    )
+    c = cfg.model_copy(update={"output": forward_only(cfg).output})
+    r = {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading}
     try:
-        imu = within_gnss(
-            vehicle_imu(rec.imu, m.rpy(), m.misalignment_deg, m.offset()), rec.gnss, []
-        )
-        res = run(c, imu, rec.gnss, rec.gnss_velocity, heading=rec.heading)
+        res = _pass(c, r)
     except (GnssinsError, ValueError):
         return None
     out: dict[str, Any] = {
