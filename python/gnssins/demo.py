@@ -334,9 +334,11 @@ def side_by_side_figure(results: dict[str, ProcessResult], sim: SimResult) -> Fi
     return Figure(
         "nine_vs_fifteen",
         "9-state vs 15-state: deviation from truth",
-        "Left: without the bias states the unmodelled accelerometer biases and gyro drifts "
-        "show as decimetre position and tens of mgon attitude deviations (the paper's Figs. "
-        "2-3). Right: with them, smoothed, millimetres and below a mgon in roll and pitch. "
-        "Note the different scales.",
+        "Left: without the bias states, the white noise tuned to absorb the unmodelled "
+        "accelerometer biases and gyro drifts: centimetres in position (the raised noise "
+        "lets the GNSS noise through), roll and pitch offset by the biases (7-10 mgon), "
+        "the heading stepping in every turn; untuned, the paper's Figs. 2-3 show "
+        "decimetres. Right: with the bias states, smoothed, millimetres and below a mgon "
+        "in roll and pitch. Note the different scales.",
         render(fig),
     )
