@@ -235,6 +235,10 @@ def _set(cfg: ProcessConfig, section: str, key: str, value: Any) -> ProcessConfi
     return cfg.model_copy(update={section: sec.model_copy(update={key: value})})
 
 
+#: The evaluations of one profile step: values and log-likelihoods.
+Profile = tuple[list[float], list[float]]
+
+
 @dataclass
 class Tuning:
     """The state of a tuning run: the current config, what changed, the evidence."""
@@ -242,8 +246,17 @@ class Tuning:
     cfg: ProcessConfig
     changes: dict[tuple[str, str], Change] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
-    #: Parameter name -> (values, log-likelihoods) of every evaluation along it.
-    profiles: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
+    #: Parameter name -> its steps, each the (values, log-likelihoods) of the evaluations
+    #: along it with the other parameters fixed (a sweep of the noise search; the scan
+    #: and the refinement of the time offset).
+    profiles: dict[str, list[Profile]] = field(default_factory=dict)
+
+    def step(self, name: str) -> Profile:
+        """A new step of ``name``'s profile."""
+        s: Profile = ([], [])
+        self.profiles.setdefault(name, []).append(s)
+        return s
+
     #: What the rests measured, when there were rests.
     rest: tune_rest.RestFit | None = None
 
@@ -398,11 +411,12 @@ def _time_offset(
             f"course rate, correlation {corr:.2f}): {clock_diagnosis(lag)}"
         )
     grid = centre + np.arange(-OFFSET_SCAN_S, OFFSET_SCAN_S + 1e-9, OFFSET_STEP_S)
-    ll = _offset_logliks(t, ev, grid)
+    step = t.step("time_offset_s")
+    ll = _offset_logliks(t, ev, grid, step)
     k = int(np.argmax(ll))
     if not math.isfinite(ll[k]):
         raise InputError("tune: no time offset within +-0.5 s lets the filter run")
-    best = _golden(t, ev, grid[max(0, k - 1)], grid[min(len(grid) - 1, k + 1)])
+    best = _golden(t, ev, grid[max(0, k - 1)], grid[min(len(grid) - 1, k + 1)], step)
     t.set(
         "imu_mounting",
         "time_offset_s",
@@ -414,32 +428,31 @@ def _time_offset(
     return {"lag_s": lag, "lag_correlation": corr}
 
 
-def _offset_logliks(t: Tuning, ev: Evaluator, xs: Iterable[float]) -> list[float]:
-    """The log-likelihood at these time offsets (recorded in the offset's profile)."""
+def _offset_logliks(t: Tuning, ev: Evaluator, xs: Iterable[float], step: Profile) -> list[float]:
+    """The log-likelihood at these time offsets (recorded in ``step``)."""
     xs = [float(x) for x in xs]
     cands = [_set(t.cfg, "imu_mounting", "time_offset_s", x) for x in xs]
     ys = [e.loglik for e in ev.map(cands)]
-    px, py = t.profiles.setdefault("time_offset_s", ([], []))
-    px.extend(xs)
-    py.extend(ys)
+    step[0].extend(xs)
+    step[1].extend(ys)
     return ys
 
 
-def _golden(t: Tuning, ev: Evaluator, a: float, b: float) -> float:
+def _golden(t: Tuning, ev: Evaluator, a: float, b: float, step: Profile) -> float:
     """The time offset of the highest log-likelihood in [a, b] by golden-section search
     to :data:`OFFSET_TOLERANCE_S` (the likelihood is smooth near its peak)."""
     phi = (math.sqrt(5.0) - 1.0) / 2.0
     c, d = b - phi * (b - a), a + phi * (b - a)
-    fc, fd = _offset_logliks(t, ev, [c, d])
+    fc, fd = _offset_logliks(t, ev, [c, d], step)
     while b - a > OFFSET_TOLERANCE_S:
         if fc > fd:
             b, d, fd = d, c, fc
             c = b - phi * (b - a)
-            (fc,) = _offset_logliks(t, ev, [c])
+            (fc,) = _offset_logliks(t, ev, [c], step)
         else:
             a, c, fc = c, d, fd
             d = a + phi * (b - a)
-            (fd,) = _offset_logliks(t, ev, [d])
+            (fd,) = _offset_logliks(t, ev, [d], step)
     return c if fc > fd else d
 
 
@@ -764,7 +777,7 @@ def _noise_sweep(
         evs = [current, *ev.map([_set(t.cfg, p.section, p.key, v) for v in values[1:]])]
         lls = [e.loglik for e in evs]
         xs = [_norm(v, p) for v in values]
-        prof = t.profiles.setdefault(p.name, ([], []))
+        prof = t.step(p.name)
         prof[0].extend(xs)
         prof[1].extend(lls)
         k = int(np.argmax(lls))
@@ -803,7 +816,7 @@ class TuneResult:
     notes: list[str]
     before: Evaluation
     after: Evaluation
-    profiles: dict[str, tuple[list[float], list[float]]]
+    profiles: dict[str, list[Profile]]
     axes: tune_rest.AxisFit | None
     rest: tune_rest.RestFit | None
     clock: dict[str, Any] | None
@@ -920,7 +933,7 @@ def _time_offset_refine(t: Tuning, ev: Evaluator) -> None:
     """The time offset again with the tuned noise, within +-:data:`REFINE_S` of the
     first result."""
     x0 = float(t.cfg.imu_mounting.offset())
-    best = _golden(t, ev, x0 - REFINE_S, x0 + REFINE_S)
+    best = _golden(t, ev, x0 - REFINE_S, x0 + REFINE_S, t.step("time_offset_s"))
     ch = t.changes.get(("imu_mounting", "time_offset_s"))
     evidence = ch.evidence if ch else "innovation log-likelihood"
     if "tuned noise" not in evidence:

@@ -114,8 +114,11 @@ def evidence_table(r: TuneResult) -> report.Table:
 
 
 def profile_figure(r: TuneResult) -> report.Figure | None:
-    """The log-likelihood along every fitted parameter (relative to its maximum)."""
-    names = [n for n, (xs, _) in r.profiles.items() if len(xs) >= 3]
+    """The log-likelihood along every fitted parameter, one line per step (the other
+    parameters fixed), relative to that step's maximum."""
+    from matplotlib.ticker import NullFormatter
+
+    names = [n for n, steps in r.profiles.items() if any(len(xs) >= 3 for xs, _ in steps)]
     if not names:
         return None
     plt = report.pyplot()
@@ -123,25 +126,35 @@ def profile_figure(r: TuneResult) -> report.Figure | None:
     rows = -(-len(names) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(11, 2.6 * rows), squeeze=False)
     for ax, name in zip(axes.ravel(), names, strict=False):
-        xs, ys = (np.asarray(v, float) for v in r.profiles[name])
-        ok = np.isfinite(ys)
-        order = np.argsort(xs[ok])
-        x, y = xs[ok][order], ys[ok][order]
-        ax.plot(x, y - y.max(), "o-", ms=3)
-        if name != "time_offset_s" and np.all(x > 0):
+        steps = r.profiles[name]
+        for k, (xs_, ys_) in enumerate(steps):
+            xs, ys = np.asarray(xs_, float), np.asarray(ys_, float)
+            ok = np.isfinite(ys)
+            if ok.sum() < 2:
+                continue
+            order = np.argsort(xs[ok])
+            x, y = xs[ok][order], ys[ok][order]
+            ax.plot(x, y - y.max(), "o-", ms=3, label=f"step {k + 1}")
+        allx = np.concatenate([np.asarray(xs, float) for xs, _ in steps])
+        if name != "time_offset_s" and np.all(allx > 0):
             ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_title(name, fontsize=9)
-        ax.set_ylim(max(-50.0, float((y - y.max()).min()) - 1.0), 2.0)
+        ax.set_ylim(-30.0, 2.0)
         ax.grid(alpha=0.3)
+        if len(steps) > 1:
+            ax.legend(fontsize=7)
     for ax in axes.ravel()[len(names) :]:
         ax.set_visible(False)
-    fig.supylabel("log-likelihood - max")
+    fig.supylabel("log-likelihood - max of the step")
     fig.tight_layout()
     return report.Figure(
         "likelihood_profiles",
         "Likelihood profiles",
-        "The objective at every evaluation along each parameter, relative to its maximum "
-        "(the time offset in s; the others in their config units, per-axis values by axis).",
+        "The objective at every evaluation along each parameter, one line per step (a sweep "
+        "of the noise search with the other parameters fixed; the scan and the refinement of "
+        "the time offset), relative to the step's maximum; the time offset in s, the others "
+        "in their config units (per-axis values by axis).",
         report.render(fig),
     )
 
