@@ -203,17 +203,18 @@ class ImuMountingSection(_Section):
     def rpy(self) -> tuple[float, float, float]:
         """``rpy_deg``; refuses "estimate" (only ``gnssins tune`` resolves it)."""
         if self.rpy_deg == ESTIMATE:
-            raise ValueError(_ESTIMATE_LEFT.format("[imu_mounting] rpy_deg"))
+            raise ValueError(ESTIMATE_LEFT.format("[imu_mounting] rpy_deg"))
         return self.rpy_deg
 
     def offset(self) -> float:
         """``time_offset_s``; refuses "estimate"."""
         if self.time_offset_s == ESTIMATE:
-            raise ValueError(_ESTIMATE_LEFT.format("[imu_mounting] time_offset_s"))
+            raise ValueError(ESTIMATE_LEFT.format("[imu_mounting] time_offset_s"))
         return self.time_offset_s
 
 
-_ESTIMATE_LEFT = '{} = "estimate": run gnssins tune on this config first'
+#: The refusal of a key left at "estimate" (formatted with the key).
+ESTIMATE_LEFT = '{} = "estimate": run gnssins tune on this config first'
 
 
 def per_axis(v: float | tuple[float, float, float]) -> tuple[float, float, float]:
@@ -266,7 +267,7 @@ class LeverArmSection(_Section):
     def antenna(self) -> tuple[float, float, float]:
         """``antenna_m``; refuses "estimate"."""
         if self.antenna_m == ESTIMATE:
-            raise ValueError(_ESTIMATE_LEFT.format("[lever_arm] antenna_m"))
+            raise ValueError(ESTIMATE_LEFT.format("[lever_arm] antenna_m"))
         return self.antenna_m
 
 
@@ -426,7 +427,7 @@ class ProcessConfig(_Section):
         i, f, d, a = self.imu, self.filter, self.static_detection, self.alignment
         left = self.estimates()
         if left:
-            raise ValueError(_ESTIMATE_LEFT.format(left[0]))
+            raise ValueError(ESTIMATE_LEFT.format(left[0]))
         if a.mode == "given" and a.attitude_deg is None:
             raise ValueError("[alignment] mode = 'given' needs attitude_deg")
         accel_bias_sd = i.accel_bias_sd_micro_g * MICRO_G

@@ -19,7 +19,7 @@ import numpy as np
 
 from gnssins import _core, report, withhold
 from gnssins.compare import compare, read_any_trajectory
-from gnssins.config import ProcessConfig, load_config
+from gnssins.config import ESTIMATE_LEFT, ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
 from gnssins.inputs import read_recording, vehicle_imu
@@ -573,7 +573,7 @@ def process_file(
     tell("reading", 0, 1)
     left = cfg.estimates()
     if left:
-        raise FileFormatError(path, f'{left[0]} = "estimate": run gnssins tune on it first')
+        raise FileFormatError(path, ESTIMATE_LEFT.format(left[0]))
     rec = read_recording(cfg, path, notes)
     mount = cfg.imu_mounting
     imu = vehicle_imu(rec.imu, mount.rpy(), mount.misalignment_deg, mount.offset())
