@@ -20,7 +20,7 @@ from gnssins.io.imu import mounting_matrix, read_npz_imu, write_npz_imu
 from gnssins.io.trajectory import read_trajectory_csv
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
 from gnssins.template import write_template
-from gnssins.tune import HUBER_C, loglik, tune, write_tuned
+from gnssins.tune import HUBER_C, _vertex, loglik, tune, write_tuned
 from gnssins.units import MGON
 
 #: The sensor's mounting in the vehicle and its clock error, to be found.
@@ -203,3 +203,9 @@ def test_loglik_is_the_prediction_error_decomposition():
     huber = 2.0 * HUBER_C * (2.0 * HUBER_C) - HUBER_C**2
     expected = -0.5 * ((np.log(4.0) + 1.0) + (np.log(9.0) + huber) + (0.0 + 4.0))
     assert loglik(rows) == pytest.approx(expected, rel=1e-12)
+
+
+def test_parabola_vertex():
+    u = np.array([0.0, 1.0, 3.0])
+    assert _vertex(u, -((u - 1.7) ** 2) + 5.0) == pytest.approx(1.7, abs=1e-12)
+    assert np.isnan(_vertex(u, (u - 1.7) ** 2))  # a minimum: no vertex to go to
