@@ -381,15 +381,6 @@ def _probe(cfg: ProcessConfig) -> ProcessConfig:
     return cfg
 
 
-def _given_c_bs(cfg: ProcessConfig) -> np.ndarray | None:
-    from gnssins.io.imu import mounting_matrix
-
-    m = cfg.imu_mounting
-    if m.rpy_deg == ESTIMATE:
-        return None
-    return mounting_matrix(m.rpy(), m.misalignment_deg)
-
-
 def _vehicle(t: Tuning, rec: Recording) -> np.ndarray:
     m = t.cfg.imu_mounting
     offset = 0.0 if m.time_offset_s == ESTIMATE else m.offset()
