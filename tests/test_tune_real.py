@@ -83,14 +83,14 @@ def test_car_from_the_file_layout_alone(tmp_path):
     angle = np.degrees(np.arccos(np.clip((np.trace(d) - 1.0) / 2.0, -1.0, 1.0)))
     w = s["withheld_gnss"]
     print(m, f"{angle:.2f} deg from the example", w["forward"]["max_m"], w["final"]["max_m"])
-    # Measured 0.7 deg (yaw 4.98 against the example's 5.69: at 5.69 the velocity points
-    # 0.67 deg right of x, at 5.0 along it) and -0.265 s (the example's -0.257 s).
+    # Measured 0.64 deg (yaw 5.05 against the example's 5.69: at 5.69 the velocity points
+    # 0.67 deg right of x, at 5.0 along it) and -0.258 s (the example's -0.257 s).
     assert angle <= 1.0
     assert m.offset() == pytest.approx(e.offset(), abs=0.020)
     assert got.filter.nhc and got.static_detection.imu_alone_in_gnss_gaps
-    # 15 s outages every 60 s: smoothed measured 0.25 m (goal 0.45, the example 0.44);
-    # forward measured 3.3 m (the example 1.99: the goal of 2 m is not met; over six
-    # window offsets the tuned and the example's forward RMS are 1.1 and 1.07 m).
+    # 15 s outages every 60 s: smoothed measured 0.21 m (goal 0.45, the example 0.44);
+    # forward measured 3.39 m (the example 1.99: the goal of 2 m is not met; over six
+    # window offsets the tuned and the example's forward RMS are 1.15 and 1.07 m).
     assert w["final"]["max_m"] <= 0.45
     assert w["forward"]["max_m"] <= 4.0 and w["forward"]["rms_m"] <= 1.0
     assert s["quality"]["verdict"] in ("pass", "doubtful")
@@ -121,7 +121,7 @@ def test_uav_from_the_file_layout_alone(tmp_path):
     assert not got.filter.nhc  # a banking aircraft
     g, r = s["measurements"]["gnss_position"], s["reverse_measurements"]["gnss_position"]
     print(g, r, s["separation"]["horizontal_m"]["rms"], got.imu_mounting)
-    # Measured 0 and 0 rejected, 1.35 m (the example: 0, 0, 1.42 m).
+    # Measured 0 and 0 rejected, 1.36 m (the example: 0, 0, 1.42 m).
     assert g["rejected"] <= 5 and r["rejected"] <= 5
     assert s["separation"]["horizontal_m"]["rms"] <= 2.0
     from gnssins.compare import compare
@@ -139,6 +139,6 @@ def test_uav_from_the_file_layout_alone(tmp_path):
     ).report()["airborne"]
     print({k: round(x["rms"], 2) for k, x in c.items()})
     # Against the onboard EKF while airborne, measured roll 1.34, pitch 0.62, heading
-    # 2.07 deg, 0.97 m horizontal (the example: 0.92, 0.42, 2.02 deg, 1.07 m).
+    # 2.08 deg, 0.97 m horizontal (the example: 0.92, 0.42, 2.02 deg, 1.07 m).
     assert c["roll_mgon"]["rms"] <= 1700.0 and c["pitch_mgon"]["rms"] <= 850.0
     assert c["heading_mgon"]["rms"] <= 2800.0 and c["horizontal_m"]["rms"] <= 1.5

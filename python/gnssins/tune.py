@@ -54,8 +54,12 @@ SWEEPS = 2
 #: parameter) keeps its value.
 MIN_GAIN = 3.32
 #: White noise never goes below this share of what the rests measured (the Allan
-#: deviation's own scatter over a few minutes of rest).
+#: deviation's own scatter over a few minutes of rest) ...
 REST_NOISE_FLOOR = 0.7
+#: ... and has a log-normal prior around it with this factor as one sigma: motion adds
+#: vibration (the car: 3x), but a flat likelihood (a navigation-grade z gyro against 2 cm
+#: GNSS: +4 to +6 for 8x on one seed of three, -3 on another) must not move it far.
+PRIOR_FACTOR = 2.0
 #: After an in-motion alignment the objective starts this long after its window (s).
 ALIGNMENT_SETTLE_S = 60.0
 #: Lower bound of [input] gnss_sd_scale (see _parameters).
@@ -659,6 +663,15 @@ class Parameter:
     squared: bool = False
     #: Of a per-axis value, the one axis the factor applies to (None: all).
     axis: int | None = None
+    #: A measured value (the rests' white noise): a log-normal prior around it, sd
+    #: ln(PRIOR_FACTOR), is added to the log-likelihood (None: no prior).
+    prior: float | None = None
+
+    def log_prior(self, x: float) -> float:
+        """The prior's log density at ``x`` (up to a constant)."""
+        if self.prior is None or x <= 0:
+            return 0.0
+        return -0.5 * (math.log(x / self.prior) / math.log(PRIOR_FACTOR)) ** 2
 
 
 def _parameters(
@@ -686,7 +699,15 @@ def _parameters(
         # Per axis where the rests found the axes different (vibration), else one value.
         if isinstance(getattr(i, key), tuple):
             out += [
-                Parameter(f"{name} {a}", "imu", key, max(1e-4, floor[k]), high, axis=k)
+                Parameter(
+                    f"{name} {a}",
+                    "imu",
+                    key,
+                    max(1e-4, floor[k]),
+                    high,
+                    axis=k,
+                    prior=float(measured[k]) if measured else None,
+                )
                 for k, a in enumerate("xyz")
             ]
         else:
@@ -766,13 +787,14 @@ def _noise_sweep(
         else:
             values = [base] + [_scaled(base, x, p) for x in factors]
         evs = [current, *ev.map([_set(t.cfg, p.section, p.key, v) for v in values[1:]])]
-        lls = [e.loglik for e in evs]
         xs = [_norm(v, p) for v in values]
+        # The objective of this step: the log-likelihood plus the parameter's prior.
+        lls = [e.loglik + p.log_prior(x) for e, x in zip(evs, xs, strict=True)]
         prof = t.step(p.name)
         prof[0].extend(xs)
         prof[1].extend(lls)
         k = int(np.argmax(lls))
-        best_v, best_e = values[k], evs[k]
+        best_v, best_e, best_ll = values[k], evs[k], lls[k]
         order = np.argsort(xs)
         pos = int(np.flatnonzero(order == k)[0])
         if 0 < pos < len(order) - 1 and xs[int(order[pos - 1])] > 0:
@@ -782,11 +804,12 @@ def _noise_sweep(
             if u[0] < vertex < u[2]:
                 v = _scaled(values[k], math.exp(vertex - u[1]) ** (0.5 if p.squared else 1.0), p)
                 (e,) = ev.map([_set(t.cfg, p.section, p.key, v)])
+                ll = e.loglik + p.log_prior(_norm(v, p))
                 prof[0].append(_norm(v, p))
-                prof[1].append(e.loglik)
-                if e.loglik > best_e.loglik:
-                    best_v, best_e = v, e
-        if best_e.loglik > current.loglik + MIN_GAIN:
+                prof[1].append(ll)
+                if ll > best_ll:
+                    best_v, best_e, best_ll = v, e, ll
+        if best_ll > lls[0] + MIN_GAIN:
             prev = t.changes.get((p.section, p.key))
             step = f"innovation log-likelihood {current.loglik:.1f} -> {best_e.loglik:.1f}"
             if prev is not None and "log-likelihood" not in prev.evidence:
