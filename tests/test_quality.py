@@ -90,3 +90,20 @@ def test_a_week_off_is_named(dataset, tmp_path):
     r = run("process", str(cfg), "--out", str(tmp_path / "o"), "--quiet")
     assert r.returncode == 1 and "a GPS week off?" in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_tune_finds_and_names_the_utc_offset(dataset, tmp_path):
+    shifted_gnss(dataset, "gnss_utc2.txt", -18.0)
+    data = tomllib.loads((dataset / "process.toml").read_text())
+    data["input"]["gnss"] = "gnss_utc2.txt"
+    data["imu_mounting"]["time_offset_s"] = "estimate"
+    (dataset / "utc_est.toml").write_text(tomli_w.dumps(data))
+    out = tmp_path / "t.toml"
+    r = run("tune", str(dataset / "utc_est.toml"), "--out", str(out), "--workers", "2")
+    assert r.returncode == 0, r.stderr
+    assert "UTC against GPS time" in r.stdout
+    text = out.read_text()
+    assert re.search(r"(?m)^time_offset_s = -18\.0", text), text[:2000]
+    # Processed with the offset found, the verdict passes.
+    p = run("process", str(out), "--out", str(tmp_path / "o"), "--quiet")
+    assert p.returncode == 0, p.stderr
