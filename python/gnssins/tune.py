@@ -60,6 +60,11 @@ REST_NOISE_FLOOR = 0.7
 #: vibration (the car: 3x), but a flat likelihood (a navigation-grade z gyro against 2 cm
 #: GNSS: +4 to +6 for 8x on one seed of three, -3 on another) must not move it far.
 PRIOR_FACTOR = 2.0
+#: The prior of the Gauss-Markov parameters around the grade's values: one sigma a factor
+#: 4 (of the standard deviation; of 1/tau). Their profiles are flat where the process
+#: lies below the white noise (a navigation IMU against 2 cm GNSS: a 290x variance move
+#: by chance), and a grade's datasheet values are a fair guess.
+MODEL_PRIOR_FACTOR = 4.0
 #: After an in-motion alignment the objective starts this long after its window (s).
 ALIGNMENT_SETTLE_S = 60.0
 #: Lower bound of [input] gnss_sd_scale (see _parameters).
@@ -263,6 +268,8 @@ class Tuning:
 
     #: What the rests measured, when there were rests.
     rest: tune_rest.RestFit | None = None
+    #: The error model the noise search starts from (the grade's), its priors' centre.
+    start_imu: ImuSection | None = None
 
     def set(self, section: str, key: str, value: Any, evidence: str) -> None:
         """Sets a key, remembering the first old value."""
@@ -666,19 +673,27 @@ class Parameter:
     #: A measured value (the rests' white noise): a log-normal prior around it, sd
     #: ln(PRIOR_FACTOR), is added to the log-likelihood (None: no prior).
     prior: float | None = None
+    #: One sigma of the prior, as a factor (of the standard deviation for a variance).
+    prior_factor: float = 2.0
 
     def log_prior(self, x: float) -> float:
         """The prior's log density at ``x`` (up to a constant)."""
-        if self.prior is None or x <= 0:
+        if self.prior is None or self.prior <= 0 or x <= 0:
             return 0.0
-        return -0.5 * (math.log(x / self.prior) / math.log(PRIOR_FACTOR)) ** 2
+        r = math.log(x / self.prior) / (2.0 if self.squared else 1.0)
+        return -0.5 * (r / math.log(self.prior_factor)) ** 2
 
 
 def _parameters(
-    cfg: ProcessConfig, has_rest: bool, rest: tune_rest.RestFit | None = None
+    cfg: ProcessConfig,
+    has_rest: bool,
+    rest: tune_rest.RestFit | None = None,
+    start: ImuSection | None = None,
 ) -> list[Parameter]:
     """The noise parameters this configuration has. White noise measured in the rests is
-    a floor (within :data:`REST_NOISE_FLOOR`): motion adds vibration, it removes none."""
+    a floor (within :data:`REST_NOISE_FLOOR`) and a prior (:data:`PRIOR_FACTOR`): motion
+    adds vibration, it removes none. The Gauss-Markov parameters have a wider prior
+    (:data:`MODEL_PRIOR_FACTOR`) around the ``start`` model (the grade's)."""
     i, f = cfg.imu, cfg.filter
     out = []
     for name, key, high, measured in (
@@ -707,23 +722,59 @@ def _parameters(
                     high,
                     axis=k,
                     prior=float(measured[k]) if measured else None,
+                    prior_factor=PRIOR_FACTOR,
                 )
                 for k, a in enumerate("xyz")
             ]
         else:
             out.append(Parameter(name, "imu", key, max(1e-4, min(floor)), high))
+
+    def gm(key: str) -> dict[str, Any]:
+        if start is None:
+            return {}
+        return {"prior": float(getattr(start, key)), "prior_factor": MODEL_PRIOR_FACTOR}
+
     if "gyro_drift" in f.states and i.gyro_gm_sigma2_rad2_per_s2 > 0:
         out.append(
-            Parameter("gyro GM sigma", "imu", "gyro_gm_sigma2_rad2_per_s2", 1e-24, 1e-4, True)
+            Parameter(
+                "gyro GM sigma",
+                "imu",
+                "gyro_gm_sigma2_rad2_per_s2",
+                1e-24,
+                1e-4,
+                True,
+                **gm("gyro_gm_sigma2_rad2_per_s2"),
+            )
         )
     if "gyro_drift" in f.states and i.gyro_gm_beta_per_s > 0:
-        out.append(Parameter("gyro GM 1/tau", "imu", "gyro_gm_beta_per_s", 1e-5, 1.0))
+        out.append(
+            Parameter(
+                "gyro GM 1/tau", "imu", "gyro_gm_beta_per_s", 1e-5, 1.0, **gm("gyro_gm_beta_per_s")
+            )
+        )
     if "accel_bias" in f.states and i.accel_gm_sigma2_m2_per_s4 > 0:
         out.append(
-            Parameter("accel GM sigma", "imu", "accel_gm_sigma2_m2_per_s4", 1e-16, 1.0, True)
+            Parameter(
+                "accel GM sigma",
+                "imu",
+                "accel_gm_sigma2_m2_per_s4",
+                1e-16,
+                1.0,
+                True,
+                **gm("accel_gm_sigma2_m2_per_s4"),
+            )
         )
     if "accel_bias" in f.states and i.accel_gm_beta_per_s > 0:
-        out.append(Parameter("accel GM 1/tau", "imu", "accel_gm_beta_per_s", 1e-5, 1.0))
+        out.append(
+            Parameter(
+                "accel GM 1/tau",
+                "imu",
+                "accel_gm_beta_per_s",
+                1e-5,
+                1.0,
+                **gm("accel_gm_beta_per_s"),
+            )
+        )
     # A solution's own sigma is taken as at most 2x pessimistic: below that, the
     # likelihood would read the time-correlated errors of a standalone receiver (which
     # the filter follows epoch by epoch) as precision.
@@ -779,7 +830,7 @@ def _noise_sweep(
     (evaluated in parallel), then at the vertex of a parabola through the best and its
     neighbours in log value; the best is kept when it raises the innovation
     log-likelihood. Returns the evaluation of the configuration it leaves."""
-    for p in _parameters(t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest):
+    for p in _parameters(t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest, t.start_imu):
         base = getattr(getattr(t.cfg, p.section), p.key)
         if p.key == "gnss_sd_floor_m" and base == 0.0:
             # A floor from nothing: trial values around the file's median sigma.
@@ -850,6 +901,7 @@ def tune_noise(
     arrays: the IMU record in the vehicle frame and GPS time, mounting and time offset
     already applied (``cfg``'s are not used). For the Python API and the demo."""
     t = Tuning(cfg.model_copy(update={"imu_mounting": type(cfg.imu_mounting)()}))
+    t.start_imu = cfg.imu
     ev = Evaluator({"imu": imu, "gnss": gnss, "vel": None, "heading": None}, workers)
     try:
         (current,) = ev.map([t.cfg])
@@ -902,6 +954,7 @@ def tune(
         _misalignment(t)
         tell("grade")
         _grade(t, ev, rest)
+        t.start_imu = t.cfg.imu
         tell("time offset")
         clock = _time_offset(t, ev, rec, kin)
         (before,) = ev.map([t.cfg])
