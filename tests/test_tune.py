@@ -6,6 +6,7 @@ model; the objective, the written config and the refusals are checked too."""
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -13,6 +14,7 @@ import tomllib
 
 import numpy as np
 import pytest
+import tomli_w
 
 from gnssins.compare import compare
 from gnssins.config import load_config
@@ -161,13 +163,49 @@ def test_process_refuses_an_estimate_left(flight, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-def test_lever_arm_estimate_is_refused_by_name(flight, tmp_path):
+def test_process_estimates_the_lever_arm_with_its_block(flight, tmp_path):
+    """The true model with the antenna lever arm off by 30 / -20 / 25 cm and the
+    lever-arm block: summary.json holds the true lever arm within 3 sigma, a sigma below
+    5 cm (measured on this 15 min flight: errors 7.1 / 2.0 / 2.8 cm, sd 2.9 / 2.3 /
+    1.9 cm)."""
+    data = tomllib.loads((flight / "process.toml").read_text())
+    true = np.array(data["lever_arm"]["antenna_m"])
+    wrong = true + np.array([0.3, -0.2, 0.25])
+    data["lever_arm"]["antenna_m"] = wrong.tolist()
+    data["filter"]["states"] = ["accel_bias", "gyro_drift", "lever_arm"]
+    (flight / "lever.toml").write_text(tomli_w.dumps(data))
+    r = gnssins("process", str(flight / "lever.toml"), "--out", str(tmp_path / "o"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    est, sd = np.array(s["lever_arm"]["estimated_m"]), np.array(s["lever_arm"]["sd_m"])
+    print("lever arm", est, "sd", sd, "true", true)
+    assert s["lever_arm"]["configured_m"] == pytest.approx(wrong.tolist())
+    assert np.all(np.abs(est - true) < np.maximum(3 * sd, 0.002))
+    assert np.all(sd < 0.05)
+    assert "antenna lever arm" in (tmp_path / "o" / "report.html").read_text()
+
+
+def test_tune_estimates_the_lever_arm(flight, tmp_path):
+    """`antenna_m = "estimate"`: the tuned config holds the lever arm within 3 sigma of
+    the truth (the sigma of the evidence) and 10 cm, with the evidence, and no lever-arm
+    block left."""
+    true = np.array(tomllib.loads((flight / "process.toml").read_text())["lever_arm"]["antenna_m"])
     text = (flight / "wrong.toml").read_text()
     text = re.sub(r"(?m)^antenna_m = .*$", 'antenna_m = "estimate"', text)
-    (tmp_path / "lever.toml").write_text(text)
-    r = gnssins("tune", str(tmp_path / "lever.toml"), "--out", str(tmp_path / "t.toml"))
-    assert r.returncode == 1 and "[lever_arm] antenna_m" in r.stderr
-    assert not (tmp_path / "t.toml").exists()
+    (flight / "tune-lever.toml").write_text(text)
+    result = tune(flight / "tune-lever.toml", workers=2)
+    got = np.array(result.config.lever_arm.antenna())
+    change = next(c for c in result.changes if c.key == "antenna_m")
+    sd = np.array(
+        [float(x) for x in re.findall(r"sd x/y/z ([-\d./]+) m", change.evidence)[0].split("/")]
+    )
+    print("tuned lever arm", got, "sd", sd, "true", true, result.notes)
+    assert np.all(np.abs(got - true) < np.maximum(3 * sd, 0.002))
+    assert np.all(np.abs(got - true) < 0.1)
+    assert "lever_arm" not in result.config.filter.states
+    assert result.config.lever_arm.antenna_sd_m == 0.5
+    assert change.old == "estimate" and "lever-arm state block" in change.evidence
+    assert result.config.imu_mounting.rpy() == MOUNT_RPY
 
 
 def test_a_record_without_rest_tunes_the_rest(tmp_path):

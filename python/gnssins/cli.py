@@ -554,9 +554,11 @@ def _summary_table(s: dict[str, Any], result: Any, files: list[Any]) -> Any:
         "solution",
         s["solution"] + (f" ({s['smoothing_note']})" if s["smoothing_note"] else ""),
     )
-    from gnssins.process import alignment_text, measurements_text
+    from gnssins.process import alignment_text, lever_arm_text, measurements_text
 
     t.add_row("measurements", measurements_text(m))
+    if "lever_arm" in s:
+        t.add_row("antenna lever arm", lever_arm_text(s["lever_arm"]))
     if "reverse_measurements" in s:
         t.add_row("reverse pass", measurements_text(s["reverse_measurements"]))
 

@@ -10,7 +10,7 @@ import difflib
 import math
 import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 import tomli_w
@@ -25,8 +25,10 @@ from gnssins.units import DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MPS_PER_SQRT_
 AUTO_OUTPUT_RATE_HZ = 10.0
 #: Largest plausible lever arm component (m): beyond it the value is a unit mistake.
 MAX_LEVER_ARM_M = 50.0
-#: The IMU error blocks the filter knows, in their order in the state vector.
-BLOCKS = ("accel_bias", "gyro_drift", "accel_scale", "gyro_scale")
+#: The error blocks the filter knows (``[filter] states``): the IMU errors and the
+#: antenna lever arm.
+Block = Literal["accel_bias", "gyro_drift", "accel_scale", "gyro_scale", "lever_arm"]
+BLOCKS: tuple[str, ...] = get_args(Block)
 #: The value that asks ``gnssins tune`` to find a key (``process`` refuses it).
 ESTIMATE = "estimate"
 Estimate = Literal["estimate"]
@@ -254,6 +256,9 @@ class LeverArmSection(_Section):
     """IMU centre to antenna phase centre in the body frame (x forward, y right, z down)."""
 
     antenna_m: tuple[float, float, float] | Estimate = (0.0, 0.0, 0.0)
+    #: Prior sigma per axis of ``antenna_m`` for the lever-arm state block
+    #: (``[filter] states`` += "lever_arm"), and the start of tune's estimate.
+    antenna_sd_m: float = Field(0.5, gt=0, le=MAX_LEVER_ARM_M)
 
     @field_validator("antenna_m")
     @classmethod
@@ -274,9 +279,7 @@ class LeverArmSection(_Section):
 class FilterSection(_Section):
     """Kalman filter settings."""
 
-    states: list[Literal["accel_bias", "gyro_drift", "accel_scale", "gyro_scale"]] = Field(
-        default_factory=lambda: ["accel_bias", "gyro_drift"]
-    )
+    states: list[Block] = Field(default_factory=lambda: ["accel_bias", "gyro_drift"])
     covariance_interval_s: float = Field(0.02, gt=0, le=1.0)
     innovation_gate: float = Field(5.0, gt=0)
     max_rejected_run: int = Field(25, ge=0)
@@ -440,6 +443,7 @@ class ProcessConfig(_Section):
             # Scale factors: random constants.
             "accel_scale": [0.0, 0.0, i.accel_scale_sd_ppm * PPM],
             "gyro_scale": [0.0, 0.0, i.gyro_scale_sd_ppm * PPM],
+            "lever_arm_sd_m": self.lever_arm.antenna_sd_m,
             "velocity_random_walk": [
                 x * MPS_PER_SQRT_H for x in per_axis(i.accel_vrw_mps_per_sqrt_h)
             ],

@@ -72,8 +72,8 @@ class ProcessResult:
     #: ``state_names``.
     state_sd: np.ndarray
     state_names: list[str]
-    #: (m, 12) IMU error estimates of ``trajectory``: accel bias (m/s^2), gyro drift
-    #: (rad/s), accel and gyro scale factors.
+    #: (m, 15) error estimates of ``trajectory``: accel bias (m/s^2), gyro drift
+    #: (rad/s), accel and gyro scale factors, the correction to ``lever_arm_b`` (m).
     imu_errors: np.ndarray
     #: (k, 12) of the forward pass: time, kind, innovation (3), innovation sd (3),
     #: normalized, accepted, forced, ln det S (the innovation covariance).
@@ -94,6 +94,18 @@ class ProcessResult:
     withheld: dict[str, Any] | None = None
     #: The verdict on the run (:mod:`gnssins.quality`), set by :func:`process_file`.
     verdict: Verdict | None = None
+    #: The configured antenna lever arm, body frame (m).
+    lever_arm_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def lever_arm_estimate(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The antenna lever arm estimated by the lever-arm block (m, body frame) and
+        its sigma, at the last epoch (for a smoothed solution every epoch carries the
+        estimate from all the data); None without the block."""
+        if "lever_arm_x" not in self.state_names:
+            return None
+        j = self.state_names.index("lever_arm_x")
+        value = np.asarray(self.lever_arm_b, dtype=float) + self.imu_errors[-1, 12:15]
+        return value, self.state_sd[-1, j : j + 3]
 
     def rejections(self) -> np.ndarray:
         """Rows of ``innovations`` that the gate rejected."""
@@ -253,6 +265,7 @@ def run(
         gnss_outside=int(fwd["gnss_outside"]),
         seconds=seconds,
         decimation=int(core_cfg["decimation"]),
+        lever_arm_b=tuple(core_cfg["lever_arm_b_m"]),
     )
 
 
@@ -393,6 +406,13 @@ def summary(result: ProcessResult) -> dict[str, Any]:
         out["withheld_gnss"] = result.withheld
     if result.verdict is not None:
         out["quality"] = result.verdict.to_json()
+    lever = result.lever_arm_estimate()
+    if lever is not None:
+        out["lever_arm"] = {
+            "configured_m": list(result.lever_arm_b),
+            "estimated_m": lever[0].round(4).tolist(),
+            "sd_m": lever[1].round(4).tolist(),
+        }
     sep = result.separation()
     if sep is not None:
         out["separation"] = separation_stats(sep)
@@ -466,6 +486,15 @@ def motion_summary(a: Alignment, traj: Trajectory | None = None) -> dict[str, An
     k60 = int(np.clip(np.searchsorted(t, t_move + (-60.0 if reverse else 60.0)), 0, t.size - 1))
     out["heading_sd_60s_deg"] = float(sd[k60] / DEG)
     return out
+
+
+def lever_arm_text(la: dict[str, Any]) -> str:
+    """One line for the summary tables: the estimated antenna lever arm with its sigma
+    and the configured one (summary.json's "lever_arm")."""
+    pairs = zip(la["estimated_m"], la["sd_m"], strict=True)
+    est = ", ".join(f"{v:.3f} +- {e:.3f}" for v, e in pairs)
+    given = ", ".join(f"{v:.3f}" for v in la["configured_m"])
+    return f"x, y, z {est} m (configured {given} m)"
 
 
 def alignment_text(al: dict[str, Any]) -> str:

@@ -53,6 +53,7 @@ _BLOCKS = {
     "gyro_drift": (3, DEG_PER_H, "deg/h", "gyro drift"),
     "accel_scale": (6, PPM, "ppm", "accelerometer scale factor"),
     "gyro_scale": (9, PPM, "ppm", "gyro scale factor"),
+    "lever_arm": (12, 1.0, "m", "antenna lever-arm correction"),
 }
 
 
@@ -293,8 +294,9 @@ def imu_error_figure(result: ProcessResult, tl: _Timeline) -> Figure | None:
     return Figure(
         "imu_errors",
         "IMU errors",
-        "Estimated accelerometer biases, gyro drifts (and scale factors when estimated) in "
-        "the sensor axes, with their +-1 sigma band.",
+        "Estimated accelerometer biases, gyro drifts (and scale factors and the correction "
+        "to the antenna lever arm when estimated) in the body axes, with their +-1 sigma "
+        "band.",
         render(fig),
     )
 
@@ -429,8 +431,10 @@ def summary_table(s: dict[str, Any]) -> Table:
         ["zero-velocity updates", f"{m['zupt']['used']} (zero angular rate {m['zaru']['used']})"],
         ["rest intervals (s)", ", ".join(f"{a:.1f}-{b:.1f}" for a, b in s["static_intervals_s"])],
     ]
-    from gnssins.process import alignment_text, measurements_text
+    from gnssins.process import alignment_text, lever_arm_text, measurements_text
 
+    if "lever_arm" in s:
+        rows.append(["antenna lever arm", lever_arm_text(s["lever_arm"])])
     if "reverse_measurements" in s:
         rows.append(["reverse pass", measurements_text(s["reverse_measurements"])])
 

@@ -166,11 +166,14 @@ gyro_scale_sd_ppm = {_f(i.gyro_scale_sd_ppm)}              # used with the gyro_
 accel_scale_sd_ppm = {_f(i.accel_scale_sd_ppm)}             # used with the accel_scale state block
 
 [lever_arm]
-# IMU centre to antenna phase centre: forward, right, down (m)
+# IMU centre to antenna phase centre: forward, right, down (m); "estimate" asks
+# gnssins tune for it (the lever-arm state block, [filter] states += "lever_arm", also
+# estimates it in process, from antenna_m with the sigma antenna_sd_m)
 antenna_m = {[float(x) for x in lever_arm_m]}
+antenna_sd_m = 0.5
 
 [filter]
-states = {list(f.states)!r}    # + "accel_scale", "gyro_scale"; [] for 9 states
+states = {list(f.states)!r}    # + "accel_scale", "gyro_scale", "lever_arm"; [] for 9
 covariance_interval_s = {_f(f.covariance_interval_s)}
 innovation_gate = {_f(f.innovation_gate)}          # refuse above this normalized innovation
 max_rejected_run = {f.max_rejected_run}           # then accept one anyway (0: never)

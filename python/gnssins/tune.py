@@ -28,7 +28,7 @@ import numpy as np
 
 from gnssins import _core, tune_rest
 from gnssins.config import ESTIMATE, ImuSection, ProcessConfig, load_config, per_axis
-from gnssins.errors import FileFormatError, GnssinsError, InputError
+from gnssins.errors import GnssinsError, InputError
 from gnssins.inputs import Recording, read_recording, vehicle_imu
 from gnssins.io._util import atomic_file
 from gnssins.io.gnss import GnssPositions
@@ -72,6 +72,11 @@ MIN_GNSS_SD_SCALE = 0.5
 #: Speeds (m/s) above which the body-frame velocity tells a ground vehicle's
 #: misalignment.
 MISALIGNMENT_SPEED_MPS = 3.0
+#: Prior sigma per axis (m) of an antenna lever arm to estimate, from zero: antennas sit
+#: within a few metres of the IMU.
+LEVER_ARM_PRIOR_SD_M = 2.0
+#: A lever-arm axis whose estimate keeps a larger sigma (m) is named as not observable.
+LEVER_ARM_OBSERVABLE_SD_M = 0.05
 #: Re-estimated until the velocity is this close to x (rad), at most this often.
 MISALIGNMENT_TOLERANCE_RAD = 0.05 * math.pi / 180.0
 MISALIGNMENT_ITERATIONS = 3
@@ -929,16 +934,11 @@ def tune(
     t_start = time.perf_counter()
     path = Path(config_path)
     cfg = load_config(path)
-    if cfg.lever_arm.antenna_m == ESTIMATE:
-        raise FileFormatError(
-            path,
-            '[lever_arm] antenna_m = "estimate": not yet tuned (measure the lever arm; '
-            "the lever-arm state block is an open issue)",
-        )
     tell("reading")
     rec = read_recording(cfg, path)
     kin = tune_rest.kinematics(rec.gnss, rec.gnss_velocity)
     t = Tuning(cfg)
+    lever = _lever_arm_start(t)
     t.notes.extend(rec.notes)
     ev = Evaluator(
         {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading},
@@ -975,6 +975,9 @@ def tune(
             _time_offset_refine(t, ev)
         tell("misalignment")
         _misalignment(t)
+        if lever:
+            tell("lever arm")
+            _lever_arm_fix(t, rec, cfg)
         (after,) = ev.map([t.cfg])
         tell("consistency")
         consistency = _consistency(t.cfg, rec)
@@ -994,6 +997,52 @@ def tune(
         seconds=time.perf_counter() - t_start,
         consistency=consistency,
     )
+
+
+def _lever_arm_start(t: Tuning) -> bool:
+    """With ``antenna_m = "estimate"``: every evaluation estimates the lever arm with the
+    lever-arm state block, from zero with the prior sigma :data:`LEVER_ARM_PRIOR_SD_M`
+    (the likelihood is then the marginal one over the lever arm). Returns whether so."""
+    if t.cfg.lever_arm.antenna_m != ESTIMATE:
+        return False
+    t.set("lever_arm", "antenna_m", (0.0, 0.0, 0.0), "the start of the lever-arm block")
+    t.cfg = _set(t.cfg, "lever_arm", "antenna_sd_m", LEVER_ARM_PRIOR_SD_M)
+    states = t.cfg.filter.states
+    if "lever_arm" not in states:
+        t.cfg = _set(t.cfg, "filter", "states", [*states, "lever_arm"])
+    return True
+
+
+def _lever_arm_fix(t: Tuning, rec: Recording, given: ProcessConfig) -> None:
+    """The lever arm from the forward pass with the tuned model (its last estimate uses
+    all the data), written into ``antenna_m``; the block and its prior go back to what
+    the config had. An axis whose sigma stays above :data:`LEVER_ARM_OBSERVABLE_SD_M` is
+    named in the notes (not observable in this motion: measure it)."""
+    r = {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading}
+    try:
+        est = _pass(forward_only(t.cfg), r).lever_arm_estimate()
+    except (GnssinsError, ValueError) as e:
+        raise InputError(f"tune: the lever-arm estimate failed ({e})") from None
+    assert est is not None
+    value, sd = est
+    t.cfg = _set(t.cfg, "filter", "states", given.filter.states)
+    t.cfg = _set(t.cfg, "lever_arm", "antenna_sd_m", given.lever_arm.antenna_sd_m)
+    t.set(
+        "lever_arm",
+        "antenna_m",
+        tuple(round(float(x), 3) for x in value),
+        f"the lever-arm state block from 0 (prior sd {LEVER_ARM_PRIOR_SD_M:g} m) in every "
+        f"evaluation; forward pass with the tuned model, sd x/y/z "
+        + "/".join(f"{x:.3f}" for x in sd)
+        + " m",
+    )
+    weak = [a for a, x in zip("xyz", sd, strict=True) if x > LEVER_ARM_OBSERVABLE_SD_M]
+    if weak:
+        t.notes.append(
+            f"lever arm {', '.join(weak)}: sd "
+            + ", ".join(f"{x:.2f}" for a, x in zip("xyz", sd, strict=True) if a in weak)
+            + " m, not observable in this motion: measure it"
+        )
 
 
 def _time_offset_refine(t: Tuning, ev: Evaluator) -> None:

@@ -55,6 +55,8 @@ pub enum BlockKind {
     AccelScale,
     /// Gyro scale factor.
     GyroScale,
+    /// Antenna lever arm (m).
+    LeverArm,
 }
 
 /// White noise of the core states: the sensors' random walks, per body axis x, y, z
@@ -99,7 +101,7 @@ pub struct Nominal {
     pub omega_ib_b: Vector3<f64>,
 }
 
-/// The state vector: 9 core states then the IMU error blocks, 3 states each.
+/// The state vector: 9 core states then the error blocks, 3 states each.
 pub struct StateLayout {
     blocks: Vec<Box<dyn ErrorBlock>>,
 }

@@ -27,8 +27,8 @@ use crate::mechanization::{compensate, step_backward, step_forward, Direction, N
 use crate::CoreError;
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
-/// Largest supported number of error states (9 core + four 3-state blocks).
-pub const MAX_STATES: usize = 21;
+/// Largest supported number of error states (9 core + five 3-state blocks).
+pub const MAX_STATES: usize = 24;
 /// Pieces of a sample shorter than this (s) are not mechanized separately.
 const MIN_PIECE_S: f64 = 1e-9;
 
@@ -103,6 +103,11 @@ pub struct InitialUncertainty {
     /// compensates it from the start and, where the layout has the drift block, starts
     /// that block's sigma there instead of at the turn-on value.
     pub gyro_drift: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// The body-to-NED rotation through which the initial position was taken from a GNSS
+    /// antenna position and the configured lever arm: where the layout has the lever-arm
+    /// block, the initial position error then contains `c_nb dl` (`dl` the lever-arm
+    /// state), so position and lever arm start correlated (`P_rl = c_nb P_l`).
+    pub position_from_antenna: Option<Matrix3<f64>>,
 }
 
 /// Kind of a measurement in the innovation record.
@@ -545,6 +550,7 @@ struct Pass<'a, const N: usize> {
     cov: Accumulator,
     zaru_window: Accumulator,
     drift_offset: Option<usize>,
+    lever_offset: Option<usize>,
     rejected_run: usize,
     /// Counts the changes of `P` (and of `corr`, which changes only with it).
     p_version: u64,
@@ -598,7 +604,8 @@ impl<const N: usize> Pass<'_, N> {
         let cfg = self.cfg;
         match ev {
             Event::Position(i) => {
-                let m = gnss_position::linearize::<N>(&self.state, &cfg.lever_arm_b, &input.gnss[i]);
+                let lever = cfg.lever_arm_b + self.corr.lever_arm;
+                let m = gnss_position::linearize::<N>(&self.state, &lever, &input.gnss[i], self.lever_offset);
                 if self.update(&m, cfg.gate, MeasurementKind::GnssPosition, log) {
                     self.rejected_run = 0;
                 } else {
@@ -607,7 +614,9 @@ impl<const N: usize> Pass<'_, N> {
             }
             Event::Velocity(i) => {
                 let rate = self.corr.apply(raw, dt).dtheta_b / dt;
-                let m = gnss_velocity::linearize::<N>(&self.state, &cfg.lever_arm_b, &rate, &input.gnss_vel[i]);
+                let lever = cfg.lever_arm_b + self.corr.lever_arm;
+                let m =
+                    gnss_velocity::linearize::<N>(&self.state, &lever, &rate, &input.gnss_vel[i], self.lever_offset);
                 self.update(&m, cfg.gate, MeasurementKind::GnssVelocity, log);
             }
             Event::Heading(i) => {
@@ -858,6 +867,13 @@ pub fn run<const N: usize, S: PassSink<N>>(
             }
         }
     }
+    if let (Some(c_nb), Some(o)) = (init_sd.position_from_antenna, layout.offset(BlockKind::LeverArm)) {
+        let cross = c_nb * kf.p.fixed_view::<3, 3>(o, o);
+        let pos = kf.p.fixed_view::<3, 3>(POS, POS) + cross * c_nb.transpose();
+        kf.p.fixed_view_mut::<3, 3>(POS, POS).copy_from(&pos);
+        kf.p.fixed_view_mut::<3, 3>(POS, o).copy_from(&cross);
+        kf.p.fixed_view_mut::<3, 3>(o, POS).copy_from(&cross.transpose());
+    }
     let mut state = *initial;
     state.time = match direction {
         Direction::Forward => imu[0].time,
@@ -886,6 +902,7 @@ pub fn run<const N: usize, S: PassSink<N>>(
         cov: Accumulator::default(),
         zaru_window: Accumulator::default(),
         drift_offset: layout.offset(BlockKind::GyroDrift),
+        lever_offset: layout.offset(BlockKind::LeverArm),
         rejected_run: 0,
         p_version: 0,
     };

@@ -579,6 +579,7 @@ fn prepare(
         attitude_rad: Vector3::new(sd_euler.x.max(sd_euler.y), sd_euler.x.max(sd_euler.y), sd_euler.z),
         alignment_coupling: coupling,
         gyro_drift: drift.map(|d| (d.drift, d.sd)),
+        position_from_antenna: Some(dcm_from_quat(&q_nb)),
     };
     let mut fcfg = cfg.filter.clone();
     fcfg.static_intervals = intervals.clone();

@@ -38,6 +38,7 @@ fn correction_field(c: &ImuCorrection, kind: BlockKind) -> Vector3<f64> {
         BlockKind::GyroDrift => c.gyro_drift,
         BlockKind::AccelScale => c.accel_scale,
         BlockKind::GyroScale => c.gyro_scale,
+        BlockKind::LeverArm => c.lever_arm,
     }
 }
 

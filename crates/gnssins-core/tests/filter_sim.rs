@@ -3,7 +3,7 @@
 
 use gnssins_core::alignment::{AlignmentSensor, StaticDetector};
 use gnssins_core::attitude::{dcm_from_quat, quat_from_euler};
-use gnssins_core::blocks::{AccelBias, GaussMarkov, GyroDrift};
+use gnssins_core::blocks::{AccelBias, GaussMarkov, GyroDrift, LeverArm};
 use gnssins_core::earth::radii;
 use gnssins_core::error_model::{CoreNoise, StateLayout};
 use gnssins_core::filter::FilterConfig;
@@ -389,4 +389,64 @@ impl gnssins_core::filter::SolutionSink for Collect {
         self.0.push((s.index, *s.state));
         Ok(())
     }
+}
+
+#[test]
+fn lever_arm_block_finds_a_wrong_antenna_lever_arm() {
+    // The configured lever arm is off by 25 / -20 / 15 cm; the lever-arm block must find
+    // the true one within its own sigma, and the smoothed position must be within a
+    // centimetre and honest (the lever arm's remaining 6-8 mm sigma is in the position),
+    // where the same wrong lever arm without the block is off by decimetres.
+    let s = setup();
+    let sim = simulate(1500.0, 300.0, 100.0, 3, &s);
+    let gnss = gnss_of(&sim);
+    let wrong = s.lever + Vector3::new(0.25, -0.2, 0.15);
+    let lever_sd = 0.5;
+    let layout = |with_lever: bool| {
+        let mut blocks: Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> =
+            vec![Box::new(AccelBias(gm(&s.accel))), Box::new(GyroDrift(gm(&s.gyro)))];
+        if with_lever {
+            blocks.push(Box::new(LeverArm::with_sd(lever_sd)));
+        }
+        StateLayout::new(blocks).unwrap()
+    };
+    let mut cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
+    cfg.filter.lever_arm_b = wrong;
+    let run = |layout: &StateLayout, cfg: &ProcessConfig| {
+        gnssins_core::pipeline::process_smoothed(layout, cfg, &sim.imu, &gnss, Aiding::default(), None, None).unwrap()
+    };
+    let estimated = run(&layout(true), &cfg);
+    let last = estimated.forward.filter.epochs.last().unwrap();
+    let lever = wrong + last.correction.lever_arm;
+    let sd = Vector3::new(last.sd[15], last.sd[16], last.sd[17]);
+    println!("lever arm {lever:?} (true {:?}) sd {sd:?}", s.lever);
+    for k in 0..3 {
+        let e = lever[k] - s.lever[k];
+        assert!(
+            e.abs() < 3.0 * sd[k] && e.abs() < 0.03,
+            "axis {k}: error {e} sd {}",
+            sd[k]
+        );
+        assert!(sd[k] < 0.02, "axis {k}: sd {}", sd[k]);
+    }
+    // The smoothed solution carries the same estimate from both passes.
+    let mid = &estimated.smoothed[estimated.smoothed.len() / 2];
+    assert!((wrong + mid.correction.lever_arm - lever).norm() < 0.01);
+    let ignored = run(&layout(false), &cfg);
+    cfg.filter.lever_arm_b = s.lever;
+    let given = run(&layout(false), &cfg);
+    let (t0, t1) = (sim.truth[0].time + 300.0, sim.truth[sim.truth.len() - 1].time);
+    let (r_est, n_est) = score(&estimated.smoothed, &sim, t0, t1);
+    let (r_given, _) = score(&given.smoothed, &sim, t0, t1);
+    // (given: the true lever arm without the block, for the printout)
+    let (r_ignored, _) = score(&ignored.smoothed, &sim, t0, t1);
+    println!("estimated {r_est:?}\ngiven     {r_given:?}\nignored   {r_ignored:?}\nerr/sd    {n_est:?}");
+    for k in 0..3 {
+        assert!(r_est[k] < 0.01, "position {k}: {} m", r_est[k]);
+        assert!(n_est[k] > 0.4 && n_est[k] < 1.5, "position {k}: err/sd {}", n_est[k]);
+    }
+    assert!(
+        r_ignored[0].hypot(r_ignored[1]) > 0.1,
+        "without the block: {r_ignored:?}"
+    );
 }

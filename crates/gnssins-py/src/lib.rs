@@ -5,7 +5,7 @@
 
 use gnssins_core::alignment::{AlignmentSensor, StaticDetector};
 use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
-use gnssins_core::blocks::{AccelBias, AccelScale, ErrorBlock, GaussMarkov, GyroDrift, GyroScale};
+use gnssins_core::blocks::{AccelBias, AccelScale, ErrorBlock, GaussMarkov, GyroDrift, GyroScale, LeverArm};
 use gnssins_core::error_model::{CoreNoise, StateLayout};
 use gnssins_core::filter::{Epoch, FilterConfig, MeasurementKind};
 use gnssins_core::filter::{Progress, SolutionSink};
@@ -294,6 +294,8 @@ struct FilterArgs {
     gyro_drift: [f64; 3],
     accel_scale: [f64; 3],
     gyro_scale: [f64; 3],
+    /// Prior sigma of the antenna lever arm (m) for the lever-arm block.
+    lever_arm_sd_m: f64,
     /// Per body axis x, y, z.
     velocity_random_walk: [f64; 3],
     /// Per body axis x, y, z.
@@ -342,9 +344,10 @@ fn layout_from(a: &FilterArgs) -> PyResult<StateLayout> {
             "gyro_drift" => blocks.push(Box::new(GyroDrift(gauss_markov(a.gyro_drift)))),
             "accel_scale" => blocks.push(Box::new(AccelScale(gauss_markov(a.accel_scale)))),
             "gyro_scale" => blocks.push(Box::new(GyroScale(gauss_markov(a.gyro_scale)))),
+            "lever_arm" => blocks.push(Box::new(LeverArm::with_sd(a.lever_arm_sd_m))),
             other => {
                 return Err(InputError::new_err(format!(
-                    "states: unknown block {other:?} (accel_bias, gyro_drift, accel_scale, gyro_scale)"
+                    "states: unknown block {other:?} (accel_bias, gyro_drift, accel_scale, gyro_scale, lever_arm)"
                 )))
             }
         }
@@ -569,21 +572,22 @@ impl Progress for PyProgress {
 }
 
 /// Arrays of a list of output epochs: `state` (m, 10), `sd` (m, n), `sd_euler` (m, 3),
-/// `correction` (m, 12).
+/// `correction` (m, 15): accelerometer bias, gyro drift, accelerometer and gyro scale
+/// factors, lever-arm correction.
 fn epochs_dict<'py>(py: Python<'py>, epochs: &[Epoch], n: usize) -> PyResult<Bound<'py, PyDict>> {
     let m = epochs.len();
     let (mut state, mut sd, mut sd_e, mut corr) = (
         Vec::with_capacity(m * STATE_ROW_LEN),
         Vec::with_capacity(m * n),
         Vec::with_capacity(m * 3),
-        Vec::with_capacity(m * 12),
+        Vec::with_capacity(m * CORRECTION_COLUMNS),
     );
     for e in epochs {
         push_state(&mut state, &e.state);
         sd.extend_from_slice(&e.sd[..n]);
         sd_e.extend_from_slice(e.sd_euler.as_slice());
         let c = &e.correction;
-        for v in [c.accel_bias, c.gyro_drift, c.accel_scale, c.gyro_scale] {
+        for v in [c.accel_bias, c.gyro_drift, c.accel_scale, c.gyro_scale, c.lever_arm] {
             corr.extend_from_slice(v.as_slice());
         }
     }
@@ -591,9 +595,12 @@ fn epochs_dict<'py>(py: Python<'py>, epochs: &[Epoch], n: usize) -> PyResult<Bou
     d.set_item("state", to_array2(py, state, STATE_ROW_LEN)?)?;
     d.set_item("sd", to_array2(py, sd, n)?)?;
     d.set_item("sd_euler", to_array2(py, sd_e, 3)?)?;
-    d.set_item("correction", to_array2(py, corr, 12)?)?;
+    d.set_item("correction", to_array2(py, corr, CORRECTION_COLUMNS)?)?;
     Ok(d)
 }
+
+/// Columns of the correction table: five 3-vectors.
+const CORRECTION_COLUMNS: usize = 15;
 
 /// Columns of the innovation table: time, kind, innovation (3), its sd (3), normalized,
 /// accepted, forced, ln det S.

@@ -1,5 +1,5 @@
-//! IMU error blocks of the error state: one file per block, each 3 states in the body
-//! frame. A block says how its states drive the core errors (`coupling`), how they evolve
+//! IMU error blocks of the error state, and the antenna lever arm: one file per block,
+//! each 3 states in the body frame. A block says how its states drive the core errors (`coupling`), how they evolve
 //! (`dynamics`, `noise_psd`), how uncertain they start (`initial_sd`) and how an estimate
 //! is fed back into the compensation of the raw increments (`feed_back`).
 
@@ -7,11 +7,13 @@ mod accel_bias;
 mod accel_scale;
 mod gyro_drift;
 mod gyro_scale;
+mod lever_arm;
 
 pub use accel_bias::AccelBias;
 pub use accel_scale::AccelScale;
 pub use gyro_drift::GyroDrift;
 pub use gyro_scale::GyroScale;
+pub use lever_arm::LeverArm;
 
 use crate::error_model::{BlockKind, Nominal};
 use crate::imu::ImuSample;
@@ -79,7 +81,8 @@ impl GaussMarkov {
     }
 }
 
-/// The current estimate of the IMU errors, removed from every raw sample.
+/// The current estimate of the IMU errors, removed from every raw sample, and of the
+/// antenna lever arm's error, added to the configured lever arm.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ImuCorrection {
     /// Accelerometer bias (m/s^2).
@@ -90,6 +93,9 @@ pub struct ImuCorrection {
     pub accel_scale: Vector3<f64>,
     /// Gyro scale-factor error.
     pub gyro_scale: Vector3<f64>,
+    /// Correction to the configured antenna lever arm (m, body frame); not applied to
+    /// the samples.
+    pub lever_arm: Vector3<f64>,
 }
 
 impl ImuCorrection {

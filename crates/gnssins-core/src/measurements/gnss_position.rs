@@ -3,6 +3,8 @@
 //!
 //! `r_ant = r_imu + c_nb l_b`; with `c_est = (I - [eps x]) c_true` the predicted antenna
 //! position's error is `dr + (c_nb l_b) x eps`, so `H = [I, 0, [(c_nb l_b) x], 0 ...]`.
+//! With a lever-arm block (state `dl = l_true - l_est`, [`crate::blocks::LeverArm`]) the
+//! predicted position also misses `c_nb dl`: its columns are `-c_nb`.
 //! `z` is the predicted minus the measured antenna position in NED metres.
 
 use crate::attitude::{dcm_from_quat, skew};
@@ -39,13 +41,17 @@ impl GnssPosition {
     }
 }
 
-/// Linearized model of `epoch` at `state` (which must be at the epoch's time).
+/// Linearized model of `epoch` at `state` (which must be at the epoch's time), with the
+/// current lever-arm estimate `lever_arm_b`; `lever_arm_offset` is the first index of the
+/// lever-arm block, if the layout has one.
 pub fn linearize<const N: usize>(
     state: &NavState,
     lever_arm_b: &Vector3<f64>,
     epoch: &GnssPosition,
+    lever_arm_offset: Option<usize>,
 ) -> Linearized<3, N> {
-    let l_n = dcm_from_quat(&state.q_nb) * lever_arm_b;
+    let c_nb = dcm_from_quat(&state.q_nb);
+    let l_n = c_nb * lever_arm_b;
     let (sl, cl) = state.lat.sin_cos();
     let (m, n) = radii_from_sin(sl);
     let z = Vector3::new(
@@ -56,6 +62,9 @@ pub fn linearize<const N: usize>(
     let mut h = SMatrix::<f64, 3, N>::zeros();
     h.fixed_view_mut::<3, 3>(0, POS).copy_from(&Matrix3::identity());
     h.fixed_view_mut::<3, 3>(0, ATT).copy_from(&skew(&l_n));
+    if let Some(o) = lever_arm_offset {
+        h.fixed_view_mut::<3, 3>(0, o).copy_from(&(-c_nb));
+    }
     Linearized {
         z,
         h,

@@ -3,7 +3,9 @@
 //! `v_ant = v_n + c_nb (omega_ib_b x l_b) - omega_in_n x (c_nb l_b)`. With
 //! `c_est = (I - [eps x]) c_true` its attitude sensitivity is
 //! `[(c_nb (omega_ib_b x l_b)) x] - [omega_in_n x][(c_nb l_b) x]`; the small sensitivities
-//! to position and to the gyro drift are neglected.
+//! to position and to the gyro drift are neglected. With a lever-arm block (state
+//! `dl = l_true - l_est`) the predicted velocity misses
+//! `(c_nb [omega_ib_b x] - [omega_in_n x] c_nb) dl`: its columns are minus that.
 
 use crate::attitude::{dcm_from_quat, skew};
 use crate::earth::{omega_en_n_from, omega_ie_n_from, radii_from_sin};
@@ -24,12 +26,14 @@ pub struct GnssVelocity {
 }
 
 /// Linearized model of `epoch` at `state`; `omega_ib_b` is the current compensated
-/// angular rate (rad/s).
+/// angular rate (rad/s), `lever_arm_offset` the first index of the lever-arm block, if
+/// the layout has one.
 pub fn linearize<const N: usize>(
     state: &NavState,
     lever_arm_b: &Vector3<f64>,
     omega_ib_b: &Vector3<f64>,
     epoch: &GnssVelocity,
+    lever_arm_offset: Option<usize>,
 ) -> Linearized<3, N> {
     let c_nb = dcm_from_quat(&state.q_nb);
     let (sl, cl) = state.lat.sin_cos();
@@ -42,6 +46,10 @@ pub fn linearize<const N: usize>(
     h.fixed_view_mut::<3, 3>(0, VEL).copy_from(&Matrix3::identity());
     h.fixed_view_mut::<3, 3>(0, ATT)
         .copy_from(&(skew(&rot_n) - skew(&w_in) * skew(&l_n)));
+    if let Some(o) = lever_arm_offset {
+        h.fixed_view_mut::<3, 3>(0, o)
+            .copy_from(&(skew(&w_in) * c_nb - c_nb * skew(omega_ib_b)));
+    }
     let sd = epoch.sd_ned;
     Linearized {
         z: v_ant - epoch.v_n,

@@ -59,8 +59,8 @@ fn gnss_position_h_matches_numerical_derivative() {
         sd_neu: Vector3::new(0.02, 0.02, 0.04),
         cov_ne_ed_dn: Vector3::zeros(),
     };
-    let m0 = gnss_position::linearize::<N>(&s, &lever, &e);
-    let m1 = gnss_position::linearize::<N>(&perturb(&s, &dx()), &lever, &e);
+    let m0 = gnss_position::linearize::<N>(&s, &lever, &e, None);
+    let m1 = gnss_position::linearize::<N>(&perturb(&s, &dx()), &lever, &e, None);
     check(m0.z, m1.z, m0.h, 1e-6);
     assert_eq!(m0.r[(2, 2)], 0.04 * 0.04);
 }
@@ -81,7 +81,7 @@ fn gnss_position_of_the_truth_is_the_lever_arm_away() {
         sd_neu: Vector3::repeat(0.01),
         cov_ne_ed_dn: Vector3::zeros(),
     };
-    let m = gnss_position::linearize::<N>(&s, &lever, &e);
+    let m = gnss_position::linearize::<N>(&s, &lever, &e, None);
     assert!(m.z.norm() < 1e-6, "{}", m.z);
 }
 
@@ -95,13 +95,57 @@ fn gnss_velocity_h_matches_numerical_derivative() {
         v_n: Vector3::new(35.0, -30.0, 1.0),
         sd_ned: Vector3::repeat(0.05),
     };
-    let m0 = gnss_velocity::linearize::<N>(&s, &lever, &w, &e);
+    let m0 = gnss_velocity::linearize::<N>(&s, &lever, &w, &e, None);
     let mut d = dx();
     // Velocity's position sensitivity is neglected by design: perturb the rest only.
     d.fixed_rows_mut::<3>(0).fill(0.0);
-    let m1 = gnss_velocity::linearize::<N>(&perturb(&s, &d), &lever, &w, &e);
+    let m1 = gnss_velocity::linearize::<N>(&perturb(&s, &d), &lever, &w, &e, None);
     let predicted = m0.h * d;
     assert!((predicted - (m1.z - m0.z)).norm() < 1e-7);
+}
+
+#[test]
+fn lever_arm_columns_match_a_changed_lever_arm() {
+    // The lever-arm state is what the estimate misses, dl = l_true - l_est: the model at
+    // l_est minus the model at l_true must be H_l dl, for position and velocity.
+    const L: usize = 9;
+    let s = truth();
+    let l_est = Vector3::new(0.8, -0.3, -1.7);
+    let dl = Vector3::new(0.04, -0.03, 0.05);
+    let l_true = l_est + dl;
+    let w = Vector3::new(0.1, -0.2, 0.3);
+    let p = GnssPosition {
+        time: s.time,
+        lat: s.lat,
+        lon: s.lon,
+        height: s.height,
+        sd_neu: Vector3::repeat(0.01),
+        cov_ne_ed_dn: Vector3::zeros(),
+    };
+    let v = GnssVelocity {
+        time: s.time,
+        v_n: s.v_n,
+        sd_ned: Vector3::repeat(0.05),
+    };
+    let p_est = gnss_position::linearize::<12>(&s, &l_est, &p, Some(L));
+    let p_true = gnss_position::linearize::<12>(&s, &l_true, &p, Some(L));
+    let h = p_est.h.fixed_columns::<3>(L) * dl;
+    assert!(
+        (h - (p_est.z - p_true.z)).norm() < 1e-9,
+        "{h} vs {}",
+        p_est.z - p_true.z
+    );
+    let v_est = gnss_velocity::linearize::<12>(&s, &l_est, &w, &v, Some(L));
+    let v_true = gnss_velocity::linearize::<12>(&s, &l_true, &w, &v, Some(L));
+    let h = v_est.h.fixed_columns::<3>(L) * dl;
+    assert!(
+        (h - (v_est.z - v_true.z)).norm() < 1e-12,
+        "{h} vs {}",
+        v_est.z - v_true.z
+    );
+    // Without the block the columns stay zero.
+    let none = gnss_position::linearize::<12>(&s, &l_est, &p, None);
+    assert_eq!(none.h.fixed_columns::<3>(L).norm(), 0.0);
 }
 
 #[test]
@@ -145,7 +189,7 @@ fn gnss_position_covariance_carries_the_correlations() {
         sd_neu: Vector3::new(0.02, 0.03, 0.04),
         cov_ne_ed_dn: Vector3::new(1e-4, -2e-4, 3e-4),
     };
-    let r = gnss_position::linearize::<N>(&s, &Vector3::zeros(), &e).r;
+    let r = gnss_position::linearize::<N>(&s, &Vector3::zeros(), &e, None).r;
     let expected = nalgebra::Matrix3::new(4e-4, 1e-4, 3e-4, 1e-4, 9e-4, -2e-4, 3e-4, -2e-4, 16e-4);
     assert!((r - expected).abs().max() < 1e-18, "{r}");
     assert!(crate::filter::validate_gnss(&[e]).is_ok());
