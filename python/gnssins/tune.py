@@ -75,6 +75,9 @@ MISALIGNMENT_SPEED_MPS = 3.0
 #: Prior sigma per axis (m) of an antenna lever arm to estimate, from zero: antennas sit
 #: within a few metres of the IMU.
 LEVER_ARM_PRIOR_SD_M = 2.0
+#: The lever arm is estimated only from GNSS positions whose median horizontal sigma is
+#: this or better (m): RTK / PPK class.
+LEVER_ARM_MAX_GNSS_SD_M = 0.1
 #: A lever-arm axis whose estimate keeps a larger sigma (m) is named as not observable.
 LEVER_ARM_OBSERVABLE_SD_M = 0.05
 #: Re-estimated until the velocity is this close to x (rad), at most this often.
@@ -938,8 +941,9 @@ def tune(
     rec = read_recording(cfg, path)
     kin = tune_rest.kinematics(rec.gnss, rec.gnss_velocity)
     t = Tuning(cfg)
-    lever = _lever_arm_start(t)
     t.notes.extend(rec.notes)
+    median_sd = float(np.median(rec.gnss.sd_neu_m[:, :2]))
+    lever = _lever_arm_start(t, median_sd)
     ev = Evaluator(
         {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading},
         workers,
@@ -962,7 +966,6 @@ def tune(
             raise InputError(
                 f"tune: the filter does not run with the values found ({before.error})"
             )
-        median_sd = float(np.median(rec.gnss.sd_neu_m[:, :2]))
         tell("noise")
         current = _noise_sweep(t, ev, before, FIRST_FACTORS, median_sd)
         if _misalignment(t):
@@ -999,11 +1002,23 @@ def tune(
     )
 
 
-def _lever_arm_start(t: Tuning) -> bool:
-    """With ``antenna_m = "estimate"``: every evaluation estimates the lever arm with the
-    lever-arm state block, from zero with the prior sigma :data:`LEVER_ARM_PRIOR_SD_M`
-    (the likelihood is then the marginal one over the lever arm). Returns whether so."""
+def _lever_arm_start(t: Tuning, median_sd: float) -> bool:
+    """With ``antenna_m = "estimate"``: every evaluation carries the lever-arm state
+    block, from zero with the prior sigma :data:`LEVER_ARM_PRIOR_SD_M`, so each
+    likelihood is the marginal one over the lever arm. Only with GNSS positions of
+    :data:`LEVER_ARM_MAX_GNSS_SD_M` or better: coarser ones have errors correlated over
+    minutes, which a lever arm (and along the track the time offset) would absorb with a
+    sigma far too small (a UAV's single-point GPS: 1.2 m forward, sd 5 cm, the time
+    offset 0.18 s away, and roll 6 deg off the onboard EKF). Returns whether the block
+    runs."""
     if t.cfg.lever_arm.antenna_m != ESTIMATE:
+        return False
+    if median_sd > LEVER_ARM_MAX_GNSS_SD_M:
+        t.notes.append(
+            f"lever arm not estimated: the GNSS positions' median sigma {median_sd:.2f} m is "
+            f"above {LEVER_ARM_MAX_GNSS_SD_M:g} m (left at 0: measure it)"
+        )
+        t.set("lever_arm", "antenna_m", (0.0, 0.0, 0.0), "not estimated: GNSS too coarse")
         return False
     t.set("lever_arm", "antenna_m", (0.0, 0.0, 0.0), "the start of the lever-arm block")
     t.cfg = _set(t.cfg, "lever_arm", "antenna_sd_m", LEVER_ARM_PRIOR_SD_M)
@@ -1032,7 +1047,7 @@ def _lever_arm_fix(t: Tuning, rec: Recording, given: ProcessConfig) -> None:
         "antenna_m",
         tuple(round(float(x), 3) for x in value),
         f"the lever-arm state block from 0 (prior sd {LEVER_ARM_PRIOR_SD_M:g} m) in every "
-        f"evaluation; forward pass with the tuned model, sd x/y/z "
+        "evaluation; forward pass with the tuned model, sd x/y/z "
         + "/".join(f"{x:.3f}" for x in sd)
         + " m",
     )
