@@ -67,8 +67,10 @@ PRIOR_FACTOR = 2.0
 MODEL_PRIOR_FACTOR = 4.0
 #: After an in-motion alignment the objective starts this long after its window (s).
 ALIGNMENT_SETTLE_S = 60.0
-#: Lower bound of [input] gnss_sd_scale (see _parameters).
-MIN_GNSS_SD_SCALE = 0.5
+#: Lower bounds of [input] gnss_sd_scale (see _parameters): for the solution's own
+#: per-epoch sigmas, and for one configured sigma (the file having none).
+MIN_GNSS_SD_SCALE = 1.0
+MIN_GNSS_SD_SCALE_CONFIGURED = 0.5
 #: Speeds (m/s) above which the body-frame velocity tells a ground vehicle's
 #: misalignment.
 MISALIGNMENT_SPEED_MPS = 3.0
@@ -278,6 +280,8 @@ class Tuning:
     rest: tune_rest.RestFit | None = None
     #: The error model the noise search starts from (the grade's), its priors' centre.
     start_imu: ImuSection | None = None
+    #: Whether the GNSS sigmas are the solution's own (:class:`GnssPositions`).
+    gnss_sd_from_file: bool = True
 
     def set(self, section: str, key: str, value: Any, evidence: str) -> None:
         """Sets a key, remembering the first old value."""
@@ -697,6 +701,7 @@ def _parameters(
     has_rest: bool,
     rest: tune_rest.RestFit | None = None,
     start: ImuSection | None = None,
+    gnss_sd_from_file: bool = True,
 ) -> list[Parameter]:
     """The noise parameters this configuration has. White noise measured in the rests is
     a floor (within :data:`REST_NOISE_FLOOR`) and a prior (:data:`PRIOR_FACTOR`): motion
@@ -783,11 +788,14 @@ def _parameters(
                 **gm("accel_gm_beta_per_s"),
             )
         )
-    # A solution's own sigma is taken as at most 2x pessimistic: below that, the
-    # likelihood would read the time-correlated errors of a standalone receiver (which
-    # the filter follows epoch by epoch) as precision.
+    # A solution's own sigma is never scaled down, a configured one at most by 2: below
+    # that the one-epoch-ahead likelihood reads the time-correlated errors of the
+    # solution (which the filter follows epoch by epoch) as precision. The car's RTK at
+    # 4 Hz went to the old bound 0.5: 29 instead of 3 GNSS epochs rejected, forward max
+    # in 15 s outages 3.39 m instead of 2.38 m.
     if cfg.input is not None:
-        out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", MIN_GNSS_SD_SCALE, 20.0))
+        low = MIN_GNSS_SD_SCALE if gnss_sd_from_file else MIN_GNSS_SD_SCALE_CONFIGURED
+        out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", low, 20.0))
         out.append(Parameter("GNSS sigma floor", "input", "gnss_sd_floor_m", 1e-4, 10.0))
     if f.nhc:
         out.append(Parameter("NHC lateral", "filter", "nhc_lateral_sd_mps", 1e-3, 3.0))
@@ -838,7 +846,9 @@ def _noise_sweep(
     (evaluated in parallel), then at the vertex of a parabola through the best and its
     neighbours in log value; the best is kept when it raises the innovation
     log-likelihood. Returns the evaluation of the configuration it leaves."""
-    for p in _parameters(t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest, t.start_imu):
+    for p in _parameters(
+        t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest, t.start_imu, t.gnss_sd_from_file
+    ):
         base = getattr(getattr(t.cfg, p.section), p.key)
         if p.key == "gnss_sd_floor_m" and base == 0.0:
             # A floor from nothing: trial values around the file's median sigma.
@@ -908,7 +918,10 @@ def tune_noise(
     """The noise search alone (process and measurement noise by the likelihood) on
     arrays: the IMU record in the vehicle frame and GPS time, mounting and time offset
     already applied (``cfg``'s are not used). For the Python API and the demo."""
-    t = Tuning(cfg.model_copy(update={"imu_mounting": type(cfg.imu_mounting)()}))
+    t = Tuning(
+        cfg.model_copy(update={"imu_mounting": type(cfg.imu_mounting)()}),
+        gnss_sd_from_file=gnss.sd_from_file,
+    )
     t.start_imu = cfg.imu
     ev = Evaluator({"imu": imu, "gnss": gnss, "vel": None, "heading": None}, workers)
     try:
@@ -940,7 +953,7 @@ def tune(
     tell("reading")
     rec = read_recording(cfg, path)
     kin = tune_rest.kinematics(rec.gnss, rec.gnss_velocity)
-    t = Tuning(cfg)
+    t = Tuning(cfg, gnss_sd_from_file=rec.gnss.sd_from_file)
     t.notes.extend(rec.notes)
     median_sd = float(np.median(rec.gnss.sd_neu_m[:, :2]))
     lever = _lever_arm_start(t, median_sd)

@@ -85,6 +85,9 @@ class GnssPositions:
     #: (n, 3) velocity north, east, up (m/s) and (n, 3) its sigmas, when the file has them.
     vel_neu_mps: np.ndarray | None = None
     vel_sd_neu_mps: np.ndarray | None = None
+    #: Whether ``sd_neu_m`` is the solution's own per-epoch sigma (False: one configured
+    #: value for every epoch, the file having none).
+    sd_from_file: bool = True
 
     def subset(self, keep: np.ndarray) -> GnssPositions:
         """The epochs where ``keep`` (a boolean mask) is true."""
@@ -103,6 +106,7 @@ class GnssPositions:
             cov_neu_m2=take(self.cov_neu_m2),
             vel_neu_mps=take(self.vel_neu_mps),
             vel_sd_neu_mps=take(self.vel_sd_neu_mps),
+            sd_from_file=self.sd_from_file,
         )
 
     def __len__(self) -> int:
@@ -382,5 +386,10 @@ def read_text_gnss(path: str | os.PathLike[str], layout: GnssTextLayout) -> Gnss
     if bad.size:
         raise FileFormatError(p, "standard deviation must be positive", int(lines[bad[0]]))
     return GnssPositions(
-        time_s=t, lat_rad=lat, lon_rad=lon, height_m=a[:, layout.height_column - 1], sd_neu_m=sd
+        time_s=t,
+        lat_rad=lat,
+        lon_rad=lon,
+        height_m=a[:, layout.height_column - 1],
+        sd_neu_m=sd,
+        sd_from_file=layout.sd_columns is not None,
     )

@@ -107,6 +107,7 @@ def read_umn_mat(
         sd_neu_m=sd,
         vel_neu_mps=np.column_stack([col["vn"][fix], col["ve"][fix], -col["vd"][fix]]),
         vel_sd_neu_mps=np.tile(np.asarray(vel_sd_neu_mps, dtype=float), (fix.size, 1)),
+        sd_from_file=False,
     )
     nav = {f: np.asarray(getattr(fd, f), dtype=float).ravel() for f in _NAV_FIELDS}
     ok = (nav["navlat"] != 0) & np.all(np.isfinite(np.column_stack(list(nav.values()))), axis=1)
