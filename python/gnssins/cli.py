@@ -297,11 +297,18 @@ def process(config: str, out: str | None, reference: str | None, quiet: bool) ->
 @click.option(
     "--workers",
     type=click.IntRange(min=1),
-    help="forward passes run in parallel (processes; default: the CPU count)",
+    help="forward passes run in parallel (processes of a local Dask cluster; default: the "
+    "CPU count)",
 )
+@click.option("--scheduler", help="run the forward passes on the Dask cluster at this address")
 @click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
 def tune_cmd(
-    config: str, out: str, report_dir: str | None, workers: int | None, quiet: bool
+    config: str,
+    out: str,
+    report_dir: str | None,
+    workers: int | None,
+    scheduler: str | None,
+    quiet: bool,
 ) -> None:
     """Fit CONFIG to the recording it names and write a complete configuration to OUT, each
     changed key commented with its old value and the evidence: the IMU mounting where
@@ -319,7 +326,7 @@ def tune_cmd(
     err = Console(stderr=True)
     show = not quiet and err.is_terminal
     tell = (lambda stage: err.print(f"[dim]tune: {stage}[/dim]")) if show else None
-    result = tune(config, workers or os.cpu_count() or 1, tell)
+    result = tune(config, workers or os.cpu_count() or 1, tell, scheduler)
     write_tuned(result, Path(config), Path(out))
     if report_dir:
         from gnssins.tune_report import write_tune_report
@@ -356,6 +363,83 @@ def tune_cmd(
         f"wrote {out} ({result.evaluations} forward passes in {result.seconds:.1f} s)"
         + (f"; report {report_dir}/report.html" if report_dir else "")
     )
+
+
+@cli.command(
+    "batch",
+    short_help="many flights, each an independent process run, on Dask distributed",
+    epilog=_examples(
+        "gnssins batch flights/*.toml --out-root season --workers 2",
+        "gnssins batch flights/*.toml --out-root season --scheduler tcp://10.0.0.5:8786",
+    ),
+)
+@click.argument("configs", nargs=-1, required=True)
+@click.option(
+    "--out-root",
+    help="each flight's folder is DIR/<config file stem>/ (default: each config's [output] "
+    "dir); results.csv and results.json go here (default: the current folder)",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    help="worker processes of the local cluster (default: the CPU count)",
+)
+@click.option("--scheduler", help="run on the Dask cluster at this address instead")
+@click.option("--quiet", "-q", is_flag=True, help="no progress bar and no table (errors only)")
+def batch_cmd(
+    configs: tuple[str, ...],
+    out_root: str | None,
+    workers: int | None,
+    scheduler: str | None,
+    quiet: bool,
+) -> None:
+    """Process every CONFIG as `gnssins process` does, as independent tasks on a Dask
+    distributed cluster (a local one of --workers processes, or the one at --scheduler).
+    A flight whose folder holds a finished result for the same config and inputs (content
+    hash) is skipped, so an interrupted batch resumes. Exit status 1 if a flight failed,
+    3 if none failed but a verdict did, else 0."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from gnssins.batch import COLUMNS, exit_status, run_batch, write_results
+
+    err = Console(stderr=True)
+    show = not quiet and err.is_terminal
+
+    def failed_line(r: dict[str, Any]) -> None:
+        if r["status"] == "failed":
+            err.print(f"gnssins batch: {r['flight']}: {r['message']}", soft_wrap=True)
+
+    if show:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+        with Progress(
+            "flights", BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=err
+        ) as bars:
+            task = bars.add_task("flights", total=len(configs))
+
+            def tell(r: dict[str, Any], done: int, total: int) -> None:
+                bars.update(task, completed=done)
+                failed_line(r)
+
+            rows = run_batch(list(configs), out_root, workers, scheduler, tell)
+    else:
+        rows = run_batch(
+            list(configs), out_root, workers, scheduler, lambda r, d, t: failed_line(r)
+        )
+    files = write_results(rows, out_root or ".")
+    if not quiet:
+        t = Table(title=f"gnssins batch: {len(rows)} flights")
+        for c in COLUMNS[:7]:
+            t.add_column(c, overflow="fold")
+        for r in rows:
+            t.add_row(*(str(r[c]) for c in COLUMNS[:7]))
+        con = Console(soft_wrap=True)
+        con.print(t)
+        con.print(f"wrote {files[0]} and {files[1]}")
+    status = exit_status(rows)
+    if status:
+        raise click.exceptions.Exit(status)
 
 
 @cli.command(
@@ -600,8 +684,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = next((a for a in args if not a.startswith("-")), "")
     name = f"gnssins {command}".strip()
     try:
-        cli.main(args=args, prog_name="gnssins", standalone_mode=False)
-        return EXIT_OK
+        rv = cli.main(args=args, prog_name="gnssins", standalone_mode=False)
+        # Without standalone mode click returns the status of a click.exceptions.Exit.
+        return int(rv) if isinstance(rv, int) else EXIT_OK
     except click.exceptions.Exit as e:
         return int(e.exit_code)
     except click.ClickException as e:  # usage errors: bad option, value, missing argument

@@ -13,20 +13,20 @@ and its evidence.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import os
 import time
 from collections.abc import Callable, Iterable
-from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gnssins import _core, tune_rest
+from gnssins import _core, engine, tune_rest
 from gnssins.config import ESTIMATE, ImuSection, ProcessConfig, load_config, per_axis
 from gnssins.errors import GnssinsError, InputError
 from gnssins.inputs import Recording, read_recording, vehicle_imu
@@ -166,11 +166,11 @@ def _pass(cfg: ProcessConfig, rec: dict[str, Any] | None = None) -> ProcessResul
     return run(cfg, imu, r["gnss"], r["vel"], heading=r["heading"])
 
 
-def evaluate(cfg_data: dict[str, Any]) -> Evaluation:
+def evaluate(cfg_data: dict[str, Any], rec: dict[str, Any] | None = None) -> Evaluation:
     """The forward pass of a configuration (a validated config's data, mounting and
-    time offset resolved) on this worker's recording."""
+    time offset resolved) on ``rec`` (default: this process's recording)."""
     try:
-        res = _pass(ProcessConfig.model_validate(cfg_data))
+        res = _pass(ProcessConfig.model_validate(cfg_data), rec)
     except (GnssinsError, ValueError) as e:
         return Evaluation(-math.inf, {}, str(e))
     # The transient of an in-motion alignment is no evidence about the noise (its start
@@ -203,35 +203,37 @@ def forward_only(cfg: ProcessConfig) -> ProcessConfig:
 
 
 class Evaluator:
-    """Runs candidate configurations on ``workers`` processes (the executor is made once;
-    each worker holds the recording)."""
+    """Runs candidate configurations: in this process, or in parallel as tasks on the
+    distributed engine (:mod:`gnssins.engine`: a local cluster of ``workers`` processes,
+    or the cluster at ``scheduler``), to which the recording goes once."""
 
-    def __init__(self, rec: dict[str, Any], workers: int) -> None:
+    def __init__(self, rec: dict[str, Any], workers: int, scheduler: str | None = None) -> None:
         self.count = 0
         self.seconds = 0.0
-        self._pool: Executor | None = None
         _init_worker(**rec)
-        if workers > 1:
-            self._pool = ProcessPoolExecutor(
-                max_workers=workers, initializer=_init_worker, initargs=tuple(rec.values())
-            )
+        self._stack = contextlib.ExitStack()
+        self._client: Any = None
+        self._rec: Any = None
+        if workers > 1 or scheduler is not None:
+            self._client = self._stack.enter_context(engine.client(workers, scheduler))
+            (self._rec,) = self._client.scatter([rec], broadcast=True)
 
     def map(self, cfgs: list[ProcessConfig]) -> list[Evaluation]:
         """The evaluations of these configurations, in order."""
         t0 = time.perf_counter()
         data = [forward_only(c).model_dump() for c in cfgs]
-        if self._pool is None or len(data) == 1:
+        if self._client is None or len(data) == 1:
             out = [evaluate(d) for d in data]
         else:
-            out = list(self._pool.map(evaluate, data))
+            futures = self._client.map(evaluate, data, rec=self._rec, pure=False)
+            out = self._client.gather(futures)
         self.count += len(data)
         self.seconds += time.perf_counter() - t0
         return out
 
     def close(self) -> None:
-        """Stops the worker processes."""
-        if self._pool is not None:
-            self._pool.shutdown(cancel_futures=True)
+        """Lets the engine go (a local cluster stops)."""
+        self._stack.close()
 
 
 # --------------------------------------------------------------------------------------
@@ -944,8 +946,11 @@ def tune(
     config_path: str | Path,
     workers: int = 1,
     progress: Callable[[str], object] | None = None,
+    scheduler: str | None = None,
 ) -> TuneResult:
-    """Fits the configuration at ``config_path`` to its recording (module doc)."""
+    """Fits the configuration at ``config_path`` to its recording (module doc); the
+    evaluations run on ``workers`` local processes or on the Dask cluster at
+    ``scheduler`` (:class:`Evaluator`)."""
     tell = progress or (lambda stage: None)
     t_start = time.perf_counter()
     path = Path(config_path)
@@ -960,6 +965,7 @@ def tune(
     ev = Evaluator(
         {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading},
         workers,
+        scheduler,
     )
     try:
         tell("mounting")
