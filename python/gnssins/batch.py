@@ -136,11 +136,13 @@ def finished(f: Flight) -> dict[str, Any] | None:
 
 
 def _remove_leftovers(out: Path) -> None:
-    """Staging and replaced folders of earlier attempts at ``out``."""
+    """Staging and replaced folders of earlier attempts at ``out`` (and the temporary
+    folders ``process`` makes inside a staging folder's parent)."""
     if not out.parent.is_dir():
         return
+    mine = (f"{out.name}{_STAGE}", f"{out.name}{_TRASH}")
     for p in out.parent.iterdir():
-        if p.name.startswith(f".{out.name}{_STAGE}") or p.name.startswith(f".{out.name}{_TRASH}"):
+        if p.name.startswith(".") and p.name.lstrip(".").startswith(mine):
             shutil.rmtree(p, ignore_errors=True)
 
 
