@@ -442,6 +442,82 @@ def batch_cmd(
         raise click.exceptions.Exit(status)
 
 
+#: montecarlo's flight unless its simulate options say otherwise.
+_MC_DEFAULTS = {"duration_s": 900.0, "rest_s": 120.0, "imu_rate_hz": 100.0}
+
+
+@cli.command(
+    "montecarlo",
+    short_help="N seeds of simulate + process: are the filter's sigmas honest?",
+    epilog=_examples(
+        "gnssins montecarlo --runs 50 --out mc",
+        "gnssins montecarlo --runs 200 --duration 1800 --imu-rate 200 --scheduler tcp://10.0.0.5:8786",
+    ),
+)
+@click.option("--runs", type=click.IntRange(min=2), required=True, help="number of seeds")
+@click.option("--out", default="montecarlo-out", show_default=True, help="output folder")
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    help="worker processes of the local cluster (default: the CPU count)",
+)
+@click.option("--scheduler", help="run on the Dask cluster at this address instead")
+@click.option(
+    "--imu-profile",
+    type=click.Choice(["navigation", "tactical", "mems"]),
+    default=None,
+    help="sensor errors of an IMU grade (default: the paper's)",
+)
+@_sim_options
+@click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
+def montecarlo_cmd(
+    runs: int,
+    out: str,
+    workers: int | None,
+    scheduler: str | None,
+    imu_profile: str | None,
+    quiet: bool,
+    **fields: Any,
+) -> None:
+    """Simulate RUNS flights (seeds from --seed, default 1; a 15 min flight at 100 Hz
+    unless the simulate options say otherwise), process each with the true error model
+    on a Dask cluster, and report per state group the time-averaged NEES against its
+    chi-square 95 % band and the runs' rms(error / sigma) (montecarlo.json, runs.csv,
+    report.html)."""
+    from rich.console import Console
+
+    from gnssins.montecarlo import run_montecarlo, write_montecarlo
+
+    cfg = SimConfig(**_MC_DEFAULTS)
+    if imu_profile:
+        for name, v in profile_errors(imu_profile).items():
+            setattr(cfg, name, v)
+    seed = fields.pop("seed", None)
+    for name, v in fields.items():
+        if v is not None:
+            setattr(cfg, name, v)
+    cfg.validate()
+    err = Console(stderr=True)
+    tell = None
+    if not quiet and err.is_terminal:
+        tell = lambda done, total: err.print(f"[dim]run {done} of {total}[/dim]")  # noqa: E731
+    mc = run_montecarlo(cfg, runs, seed or 1, workers, scheduler, progress=tell)
+    write_montecarlo(mc, cfg, out)
+    if quiet:
+        return
+    con = Console(soft_wrap=True)
+    con.print(f"gnssins montecarlo: {runs} runs in {mc.seconds:.1f} s")
+    for g, s in mc.summary.items():
+        r = s["rms_err_over_sigma"]
+        lo, hi = s["band"]
+        con.print(
+            f"  {g:<9} mean NEES {s['mean_nees']:.2f} (95 % band {lo:.2f}-{hi:.2f}: "
+            f"{'inside' if s['inside_band'] else 'OUTSIDE'}; {100 * s['epochs_in_band']:.0f} % "
+            f"of epochs), rms(error/sigma) {r['mean']:.2f} ({r['p5']:.2f}-{r['p95']:.2f})"
+        )
+    con.print(f"wrote {out}/montecarlo.json, runs.csv, report.html")
+
+
 @cli.command(
     "imu-noise",
     short_help="Allan deviation and Gauss-Markov fit of a static IMU record",

@@ -1,0 +1,45 @@
+"""`gnssins montecarlo`: 50 seeds of a 15 min 100 Hz flight on a local Dask cluster of
+two processes; the time-averaged NEES of position, velocity and attitude must lie in
+its chi-square 95 % band (measured 2026-12-15: 2.79, 2.75, 3.00 in 2.36-3.72)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from gnssins.montecarlo import nees_band
+
+
+def test_the_band_is_the_chi_square_quantiles():
+    # Tables of the chi-square distribution: 3 degrees of freedom, 2.5 % and 97.5 %:
+    # 0.2158 and 9.348; 150 degrees of freedom: 117.98 and 185.80.
+    assert nees_band(1) == pytest.approx((0.2158, 9.348), abs=1e-3)
+    lo, hi = nees_band(50)
+    assert (lo * 50, hi * 50) == pytest.approx((117.98, 185.80), abs=0.05)
+
+
+def test_fifty_runs_have_honest_sigmas(tmp_path):
+    out = tmp_path / "mc"
+    args = ("--runs", "50", "--workers", "2", "--out", str(out))
+    r = subprocess.run(
+        [sys.executable, "-m", "gnssins", "montecarlo", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "montecarlo.json").read_text())
+    print(r.stdout)
+    assert doc["runs"] == 50 and len(doc["per_run"]) == 50
+    assert doc["simulation"]["duration_s"] == 900.0 and doc["simulation"]["imu_rate_hz"] == 100.0
+    assert len({p["seed"] for p in doc["per_run"]}) == 50
+    for group in ("position", "velocity", "attitude"):
+        s = doc["summary"][group]
+        lo, hi = s["band"]
+        assert lo <= s["mean_nees"] <= hi, (group, s)
+        assert 0.8 <= s["rms_err_over_sigma"]["mean"] <= 1.2, (group, s)
+    assert (out / "report.html").is_file() and (out / "plots" / "nees.png").is_file()
+    assert len((out / "runs.csv").read_text().splitlines()) == 51
