@@ -53,6 +53,7 @@ bench: build
 	$(PY) bench/bench_python.py
 	$(PY) bench/bench_smoothing.py
 	$(PY) bench/bench_tune.py
+	$(PY) bench/bench_batch.py
 
 clean:
 	rm -rf target $(VENV) demo-out

@@ -13,6 +13,14 @@ from typing import Any
 
 from gnssins.errors import InputError
 
+#: Dask settings of the local cluster's workers: no statistical profiler (it samples
+#: every thread's stack each 10 ms, which took a fifth of a flight's time) and no GIL
+#: monitor.
+WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.gil.enabled": False,
+}
+
 
 def default_workers() -> int:
     """One worker process per CPU."""
@@ -24,6 +32,7 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
     """A ``distributed.Client``: connected to ``scheduler`` (an address such as
     ``tcp://10.0.0.5:8786``) when given, else to a new ``LocalCluster`` of ``workers``
     single-threaded worker processes on 127.0.0.1 (closed on exit)."""
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -36,14 +45,15 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
         finally:
             c.close()
         return
-    cluster = LocalCluster(
-        n_workers=workers or default_workers(),
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
-    )
+    with dask.config.set(WORKER_CONFIG):
+        cluster = LocalCluster(
+            n_workers=workers or default_workers(),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
     c = Client(cluster)
     try:
         yield c
