@@ -220,3 +220,40 @@ def test_a_killed_worker_s_flight_is_retried_elsewhere(cluster, tmp_path):
         r = gnssins("process", str(configs[i - 1]), "--out", str(clean), "-q")
         assert r.returncode == 0, r.stderr
         assert products(out / f"long{i}") == products(clean), f"long{i}"
+
+
+def test_bad_input_is_one_line_each(flights, tmp_path):
+    good, _ = flights
+    # A config that does not exist is its flight's failure; the other flight completes.
+    r = gnssins(
+        "batch", str(tmp_path / "nope.toml"), str(good[0]), "--out-root", str(tmp_path / "a"), "-q"
+    )
+    assert r.returncode == 1
+    assert r.stderr.strip().splitlines() == [
+        f"gnssins batch: nope: {tmp_path / 'nope.toml'}: no such file"
+    ]
+    got = rows(tmp_path / "a")
+    assert got["nope"]["status"] == "failed" and got["f1"]["status"] in ("ok", "done earlier")
+    # Two configs with one file name cannot share --out-root.
+    r = gnssins("batch", str(good[0]), str(good[0]), "--out-root", str(tmp_path / "b"), "-q")
+    assert (
+        r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1 and "writes into" in r.stderr
+    )
+    # No scheduler at the address: one line, nothing written.
+    r = gnssins(
+        "batch",
+        str(good[0]),
+        "--out-root",
+        str(tmp_path / "c"),
+        "--scheduler",
+        "tcp://127.0.0.1:9",
+        "-q",
+    )
+    assert r.returncode == 1 and "cannot connect" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "c").exists()
+    # A flight the simulator refuses: montecarlo says so once.
+    r = gnssins(
+        "montecarlo", "--runs", "3", "--duration", "10", "--out", str(tmp_path / "mc"), "-q"
+    )
+    assert r.returncode == 1 and r.stderr.count("too short") == 1, r.stderr
+    assert not (tmp_path / "mc").exists()

@@ -37,7 +37,7 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
 
     if scheduler is not None:
         try:
-            c = Client(scheduler, timeout="20s")
+            c = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError) as e:
             raise InputError(f"--scheduler {scheduler}: cannot connect ({e})") from None
         try:
@@ -51,8 +51,9 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
+            # The scheduler's HTTP routes (health, metrics) on a free local port.
+            dashboard_address="127.0.0.1:0",
+            silence_logs=logging.CRITICAL,
         )
     c = Client(cluster)
     try:

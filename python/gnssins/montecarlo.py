@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from gnssins import engine
+from gnssins.errors import GnssinsError, InputError
 from gnssins.io._util import atomic_dir
 from gnssins.sim import SimConfig
 
@@ -48,9 +49,12 @@ def run_seed(sim_fields: dict[str, Any], seed: int, states: list[str]) -> dict[s
 
     t0 = time.perf_counter()
     cfg = SimConfig.from_dict({**sim_fields, "seed": seed})
-    sim = simulate(cfg)
     decimation = max(1, round(cfg.imu_rate_hz / RATE_HZ))
-    result = run(filter_config(cfg, states, decimation), sim.imu, sim.gnss)
+    try:
+        sim = simulate(cfg)
+        result = run(filter_config(cfg, states, decimation), sim.imu, sim.gnss)
+    except GnssinsError as e:  # the same for every seed: the client says it once
+        return {"seed": seed, "error": str(e)}
     traj = result.trajectory
     c = compare(traj, sim.truth, exact=True)
     assert traj.sd is not None
@@ -138,7 +142,11 @@ def run_montecarlo(
             c.submit(run_seed, fields, first_seed + k, blocks, pure=False) for k in range(runs)
         ]
         for fut in as_completed(futures):
-            done.append(fut.result())
+            r = fut.result()
+            if "error" in r:
+                c.cancel(futures)
+                raise InputError(f"montecarlo, seed {r['seed']}: {r['error']}")
+            done.append(r)
             if progress:
                 progress(len(done), runs)
     done.sort(key=lambda r: r["seed"])
