@@ -541,7 +541,8 @@ def _rest_parts(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_re
             "filter",
             "zaru_sd_deg_per_s",
             max(fit.zaru_sd_deg_per_s, 1e-5),
-            f"mean rate over {cfg.filter.zupt_interval_s:g} s at rest about its run mean (RMS)",
+            f"mean rate over {cfg.filter.zupt_interval_s:g} s at rest about its run mean (RMS "
+            "over the axes) beyond the angle random walk's share, which the filter adds",
         )
     return fit
 
@@ -551,7 +552,10 @@ def _rest_imu(i: ImuSection, fit: tune_rest.RestFit | None) -> dict[str, tuple[A
     bias sigmas where a sensor reads more at rest than ``i`` allows."""
     if fit is None:
         return {}
-    allan = "Allan deviation at 1 s per axis in the rests (then scaled by the likelihood)"
+    allan = (
+        "white noise per axis in the rests (the samples' sd where it agrees with the Allan "
+        "deviation at 1 s, else the latter; then scaled by the likelihood)"
+    )
     out: dict[str, tuple[Any, str]] = {
         "gyro_arw_deg_per_sqrt_h": (fit.gyro_arw_deg_per_sqrt_h, allan),
         "accel_vrw_mps_per_sqrt_h": (fit.accel_vrw_mps_per_sqrt_h, allan),

@@ -8,6 +8,7 @@ detector's thresholds, the turn-on biases and the white noise per axis
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -337,6 +338,18 @@ def _allan_1s(x: np.ndarray, n: int) -> np.ndarray:
     return np.sqrt(0.5 * np.mean(np.diff(means, axis=0) ** 2, axis=0))
 
 
+def _white_or_allan(white: np.ndarray, allan: np.ndarray, clusters: int) -> np.ndarray:
+    """The random walk per axis (per sqrt(s)): from the samples' standard deviation
+    (``white``: sd x sqrt(dt), exact for white noise and far more precise) where it agrees
+    with the Allan deviation at 1 s (``allan``) within twice the latter's relative
+    standard error ``1 / sqrt(2 (K - 1))`` over its K clusters (IEEE Std 952-1997, Annex
+    C); else the Allan deviation, which vibration or a sensor's internal filter do not
+    bias (the car's engine: samples 3-10x the Allan value). On a simulated tactical IMU's
+    67 s of rest the Allan deviation alone was 13 % low and 23 % high on two axes."""
+    tol = 2.0 / math.sqrt(2.0 * max(clusters - 1, 1))
+    return np.where(np.abs(white / allan - 1.0) < tol, white, allan)
+
+
 def fit_rest(
     imu: np.ndarray, win: Windows, rest: np.ndarray, moving: np.ndarray, zupt_interval_s: float
 ) -> RestFit | None:
@@ -372,6 +385,7 @@ def fit_rest(
     runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
     n1 = max(2, round(1.0 / dt))
     adev_w, adev_f, weight = np.zeros(3), np.zeros(3), 0.0
+    var_w, var_f, clusters = np.zeros(3), np.zeros(3), 0
     nz = max(1, round(zupt_interval_s / dt))
     zv, zw = [], []
     for r in runs:
@@ -381,6 +395,8 @@ def fit_rest(
         if np.all(np.isfinite(aw)):
             k = rw.shape[0]
             adev_w, adev_f, weight = adev_w + k * aw**2, adev_f + k * af**2, weight + k
+            var_w, var_f = var_w + k * rw.var(axis=0), var_f + k * rf.var(axis=0)
+            clusters += k // n1
         m = rw.shape[0] // nz
         if m >= 2:
             # The velocity change and the mean rate over a zero-update interval, about
@@ -391,10 +407,16 @@ def fit_rest(
             zw.append(wz - wz.mean(axis=0))
     if weight == 0:
         return None
-    arw = np.sqrt(adev_w / weight)  # rad/s at 1 s == rad/sqrt(s)
-    vrw = np.sqrt(adev_f / weight)
+    arw = _white_or_allan(np.sqrt(var_w / weight * dt), np.sqrt(adev_w / weight), clusters)
+    vrw = _white_or_allan(np.sqrt(var_f / weight * dt), np.sqrt(adev_f / weight), clusters)
     zupt = float(np.sqrt(np.mean(np.concatenate(zv) ** 2))) if zv else 0.0
-    zaru = float(np.sqrt(np.mean(np.concatenate(zw) ** 2))) if zw else 0.0
+    # The filter's ZARU sigma is hypot(zaru_sd, N / sqrt(T)) per axis (zaru.rs): it adds
+    # the angle random walk's share of the mean rate over T itself, so the key is what
+    # the rests show beyond it (RMS over the axes). Counted twice, a tactical IMU's
+    # heading came out 10 % noisier.
+    t_zero = nz * dt
+    zaru_sq = np.mean(np.concatenate(zw) ** 2) - np.mean(arw**2) / t_zero if zw else 0.0
+    zaru = float(np.sqrt(max(0.0, float(zaru_sq))))
     gyro_bias = max(0.0, float(np.max(np.abs(mean_w))) - _core.OMEGA_IE)
     accel_bias = abs(float(np.linalg.norm(mean_f)) - GRAVITY_45)
     return RestFit(
