@@ -83,15 +83,15 @@ def test_car_from_the_file_layout_alone(tmp_path):
     angle = np.degrees(np.arccos(np.clip((np.trace(d) - 1.0) / 2.0, -1.0, 1.0)))
     w = s["withheld_gnss"]
     print(m, f"{angle:.2f} deg from the example", w["forward"]["max_m"], w["final"]["max_m"])
-    # Measured 0.69 deg (yaw 5.01 against the example's 5.69: at 5.69 the velocity points
-    # 0.67 deg right of x, at 5.0 along it) and -0.266 s (the example's -0.257 s).
+    # Measured 0.72 deg (yaw 4.98 against the example's 5.69: at 5.69 the velocity points
+    # 0.67 deg right of x, at 5.0 along it) and -0.268 s (the example's -0.257 s).
     assert angle <= 1.0
     assert m.offset() == pytest.approx(e.offset(), abs=0.020)
     assert got.filter.nhc and got.static_detection.imu_alone_in_gnss_gaps
-    # 15 s outages every 60 s: smoothed measured 0.28 m (goal 0.45, the example 0.44);
-    # forward measured 2.70 m, RMS 0.63 m (the example 1.99 / 0.74 m: the goal of 2 m is
-    # not met; over six window offsets the tuned and the example's forward RMS are 1.01
-    # and 1.07 m, the forward max 2.2-6.3 and 2.0-7.3 m).
+    # 15 s outages every 60 s: smoothed measured 0.30 m (goal 0.45, the example 0.44);
+    # forward measured 2.62 m, RMS 0.61 m (the example 1.99 / 0.74 m: the goal of 2 m is
+    # not met; over six window offsets the tuned and the example's forward RMS are 0.96
+    # and 1.07 m, the forward max 2.6-6.2 and 2.0-7.3 m).
     assert w["final"]["max_m"] <= 0.45
     assert w["forward"]["max_m"] <= 3.0 and w["forward"]["rms_m"] <= 0.75
     assert s["quality"]["verdict"] in ("pass", "doubtful")

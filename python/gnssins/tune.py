@@ -48,11 +48,25 @@ REFINE_S = 0.06
 FIRST_FACTORS = (1.0 / 16.0, 0.25, 4.0, 16.0)
 LATER_FACTORS = (0.5, 2.0**-0.5, 2.0**0.5, 2.0)
 SWEEPS = 2
-#: A parameter moves only for a gain of the log-likelihood above this: the 99 % point of
-#: the likelihood-ratio test with one degree of freedom (chi-square 6.63 / 2; 99 % for
-#: the four or five trial values of a step). A flat profile (a weakly observable
-#: parameter) keeps its value.
+#: A mounting candidate within this of the best log-likelihood is as good: the 99 % point
+#: of the likelihood-ratio test with one degree of freedom (chi-square 6.63 / 2).
 MIN_GAIN = 3.32
+#: Family-wise level of the noise search: a parameter moves only for a gain of the
+#: log-likelihood above the (1 - level / tests) point of the likelihood-ratio test with one
+#: degree of freedom, the tests being every parameter of every sweep (Bonferroni; about 6
+#: for 15 parameters in 2 sweeps). A flat profile (a weakly observable parameter) keeps
+#: its value: at 99 % per test a MEMS gyro's Gauss-Markov variance moved 14x down on a
+#: gain of 5.7 and left the attitude sigmas 1.46x too small (the true model's 1.15).
+FAMILY_LEVEL = 0.01
+
+
+def family_gain(tests: int) -> float:
+    """The log-likelihood gain one of ``tests`` noise-search steps must exceed."""
+    from scipy.stats import chi2
+
+    return 0.5 * float(chi2.ppf(1.0 - FAMILY_LEVEL / max(tests, 1), 1))
+
+
 #: White noise never goes below this share of what the rests measured (the Allan
 #: deviation's own scatter over a few minutes of rest) ...
 REST_NOISE_FLOOR = 0.7
@@ -61,10 +75,11 @@ REST_NOISE_FLOOR = 0.7
 #: GNSS: +4 to +6 for 8x on one seed of three, -3 on another) must not move it far.
 PRIOR_FACTOR = 2.0
 #: The prior of the Gauss-Markov parameters around the grade's values: one sigma a factor
-#: 4 (of the standard deviation; of 1/tau). Their profiles are flat where the process
+#: 2 (of the standard deviation; of 1/tau). Their profiles are flat where the process
 #: lies below the white noise (a navigation IMU against 2 cm GNSS: a 290x variance move
-#: by chance), and a grade's datasheet values are a fair guess.
-MODEL_PRIOR_FACTOR = 4.0
+#: by chance; a MEMS gyro 55x at a factor 4), and a grade's datasheet values are a fair
+#: guess.
+MODEL_PRIOR_FACTOR = 2.0
 #: After an in-motion alignment the objective starts this long after its window (s).
 ALIGNMENT_SETTLE_S = 60.0
 #: Lower bounds of [input] gnss_sd_scale (see _parameters): for the solution's own
@@ -852,9 +867,11 @@ def _noise_sweep(
     (evaluated in parallel), then at the vertex of a parabola through the best and its
     neighbours in log value; the best is kept when it raises the innovation
     log-likelihood. Returns the evaluation of the configuration it leaves."""
-    for p in _parameters(
+    params = _parameters(
         t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest, t.start_imu, t.gnss_sd_from_file
-    ):
+    )
+    gain = family_gain(SWEEPS * len(params))
+    for p in params:
         base = getattr(getattr(t.cfg, p.section), p.key)
         if p.key == "gnss_sd_floor_m" and base == 0.0:
             # A floor from nothing: trial values around the file's median sigma.
@@ -884,7 +901,7 @@ def _noise_sweep(
                 prof[1].append(ll)
                 if ll > best_ll:
                     best_v, best_e, best_ll = v, e, ll
-        if best_ll > lls[0] + MIN_GAIN:
+        if best_ll > lls[0] + gain:
             prev = t.changes.get((p.section, p.key))
             step = f"innovation log-likelihood {current.loglik:.1f} -> {best_e.loglik:.1f}"
             if prev is not None and "log-likelihood" not in prev.evidence:
