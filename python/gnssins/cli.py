@@ -313,7 +313,8 @@ def tune_cmd(
     """Fit CONFIG to the recording it names and write a complete configuration to OUT, each
     changed key commented with its old value and the evidence: the IMU mounting where
     [imu_mounting] rpy_deg = "estimate", the time offset where time_offset_s = "estimate",
-    the rest detector, turn-on biases and white noise from the rests, the process and
+    the antenna lever arm where [lever_arm] antenna_m = "estimate" (RTK-class GNSS), the
+    rest detector, turn-on biases and white noise from the rests, the process and
     measurement noise by the innovation log-likelihood (docs/algorithms.md, "Tuning")."""
     import os
     from pathlib import Path
