@@ -153,7 +153,7 @@ def zero_sigma(c):
             "missing.pos: no such file",
         ),
         (
-            edit_text("process.toml", '"gyro_drift",', '"gyro_drift",\n    "lever_arm",'),
+            edit_text("process.toml", '"gyro_drift",', '"gyro_drift",\n    "clock_bias",'),
             "[filter] states",
         ),
         (edit_text("process.toml", "[input]", "[input"), "not valid TOML"),
