@@ -227,8 +227,9 @@ def run_batch(
                 c.submit(
                     run_flight,
                     f.name,
-                    str(f.config),
-                    str(f.out),
+                    # Absolute: a worker elsewhere (or in another folder) sees the same.
+                    str(f.config.resolve()),
+                    str(f.out.resolve()),
                     f.digest,
                     key=f"gnssins-flight-{f.name}-{f.digest[:16]}",
                     pure=False,
