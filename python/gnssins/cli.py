@@ -480,8 +480,9 @@ def montecarlo_cmd(
     quiet: bool,
     **fields: Any,
 ) -> None:
-    """Simulate RUNS flights (seeds from --seed, default 1; a 15 min flight at 100 Hz
-    unless the simulate options say otherwise), process each with the true error model
+    """Simulate RUNS flights (seeds from --seed, default 1; here --duration 900, --rest
+    120 and --imu-rate 100 unless given, not simulate's defaults listed below), process
+    each with the true error model
     on a Dask cluster, and report per state group the time-averaged NEES against its
     chi-square 95 % band and the runs' rms(error / sigma) (montecarlo.json, runs.csv,
     report.html)."""
