@@ -8,7 +8,8 @@ PY     := $(BIN)/python
 STAMP  := $(VENV)/.deps-stamp
 
 # Python tools for building and checking; runtime dependencies come from pyproject.toml.
-DEV_DEPS := "maturin>=1.5,<2" "pytest>=8" "ruff>=0.6" "numpy>=1.24" "websocket-client>=1.6"
+DEV_DEPS := "maturin>=1.5,<2" "pytest>=8" "ruff>=0.6" "numpy>=1.24" "websocket-client>=1.6" \
+            "allantools>=2019.9"
 
 .PHONY: all venv build demo test lint fmt cargo-test pytest bench clean
 

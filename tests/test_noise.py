@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from gnssins.config import parse_config
-from gnssins.noise import _basis, characterize, config_values, fit_allan
+from gnssins.noise import _basis, characterize, config_values, fit_allan, overlapping_allan
 from gnssins.sim import SimConfig, filter_config, simulate
 from gnssins.units import DEG_PER_H, MICRO_G
 
@@ -199,3 +199,21 @@ def test_axes_that_differ_get_a_value_each():
     assert v["accel_vrw_mps_per_sqrt_h"] == pytest.approx(0.55)
     cfg = parse_config(toml_snippet(gyro + acc))
     assert cfg.imu.gyro_arw_deg_per_sqrt_h == pytest.approx((6.0, 6.0, 1.0))
+
+
+@pytest.mark.parametrize("taus", ["octave", "all", "log-spaced"])
+def test_overlapping_allan_equals_allantools(taus):
+    """The core's overlapping Allan deviation against allantools.oadev (a test-only
+    dependency now) on white noise plus a random walk plus a large offset: the same
+    cluster times and counts, deviations equal to 1e-12 (measured 1.5e-14)."""
+    allantools = pytest.importorskip("allantools")
+    rng = np.random.default_rng(4)
+    n = 3000 if taus == "all" else 100_000
+    y = 0.3 + 0.01 * rng.normal(size=n) + 1e-4 * np.cumsum(rng.normal(size=n))
+    arg = np.geomspace(0.01, n / 800.0, 40) if taus == "log-spaced" else taus
+    t, adev, count = overlapping_allan(y, 100.0, arg)
+    t_ref, adev_ref, _, n_ref = allantools.oadev(y, rate=100.0, data_type="freq", taus=arg)
+    assert t.shape == np.asarray(t_ref).shape and t.size > 5
+    np.testing.assert_allclose(t, t_ref, rtol=1e-15, atol=0)
+    np.testing.assert_array_equal(count, np.asarray(n_ref).astype(np.uint64))
+    np.testing.assert_allclose(adev, adev_ref, rtol=1e-12, atol=0)

@@ -7,7 +7,8 @@ Method, per axis of the rates (gyro ``dtheta / dt``, accelerometer ``dv / dt``):
 1. The static signal is removed: the attitude is levelled from the mean specific force
    and gyrocompassed from the mean rate, and the earth rate and normal gravity at the
    site latitude, rotated into the body, are subtracted (what is left is bias and noise).
-2. Overlapping Allan deviation (``allantools.oadev``) at octave-spaced cluster times.
+2. Overlapping Allan deviation (:func:`overlapping_allan`, in the core) at 40
+   log-spaced cluster times.
 3. A fit of the Allan variance model of the filter's error model — white noise (angle /
    velocity random walk ``N``), a first-order Gauss-Markov process (variance ``sigma^2``,
    correlation time ``T``) and, optionally, rate random walk ``K``, on relative residuals
@@ -35,8 +36,8 @@ models every axis alike: mean ``N``, mean ``sigma^2``, geometric mean ``T``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
-import allantools
 import numpy as np
 from scipy.optimize import minimize, nnls
 
@@ -162,6 +163,31 @@ def static_residuals(imu: np.ndarray, lat_rad: float, height_m: float = 0.0) -> 
     return np.column_stack([w - c_nb.T @ w_ie_n, f - c_nb.T @ f_n])
 
 
+def overlapping_allan(
+    y: np.ndarray, rate_hz: float, taus: np.ndarray | Literal["octave", "all"] = "octave"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Overlapping Allan deviation of the rates ``y`` sampled at ``rate_hz`` (the core's
+    ``gnssins_core::allan``; IEEE Std 952-1997, NIST SP 1065 eq. 11): cluster times (s),
+    deviations and numbers of second differences. ``taus`` are wanted cluster times
+    (rounded to whole samples, duplicates dropped), "octave" (1, 2, 4, ... samples) or
+    "all" (every whole number of samples: the work grows with the square of the record).
+    Cluster times that leave fewer than two second differences are left out."""
+    y = np.ascontiguousarray(y, dtype=float)
+    n = y.shape[0]
+    if isinstance(taus, str):
+        if taus == "octave":
+            m = 2 ** np.arange(int(np.floor(np.log2(n + 1))) + 1)
+        elif taus == "all":
+            m = np.arange(1, n + 1)
+        else:
+            raise ValueError(f"taus: 'octave', 'all' or cluster times, got {taus!r}")
+    else:
+        m = np.unique(np.round(np.asarray(taus, dtype=float) * rate_hz))
+        m = m[(m > 0) & (m < n + 1)]
+    t, adev, count = _core.allan_deviation(y, float(rate_hz), [int(x) for x in m])
+    return t, adev, count
+
+
 def characterize(
     imu: np.ndarray, lat_rad: float, height_m: float = 0.0, rate_random_walk: bool = False
 ) -> list[AxisNoise]:
@@ -175,8 +201,7 @@ def characterize(
     out = []
     for j in range(6):
         sensor = "gyro" if j < 3 else "accel"
-        t, ad, _, _ = allantools.oadev(res[:, j], rate=rate, data_type="freq", taus=taus)
-        t, ad = np.asarray(t), np.asarray(ad)
+        t, ad, _ = overlapping_allan(res[:, j], rate, taus)
         n, sig, tau_gm, k = fit_allan(t, ad, rate_random_walk)
         if sig > 0:
             # The Allan fit locates the process; the likelihood of the spectrum fixes it.

@@ -38,6 +38,7 @@ macro_rules! with_states {
 }
 
 pub mod alignment;
+pub mod allan;
 pub mod attitude;
 pub mod blocks;
 pub mod earth;

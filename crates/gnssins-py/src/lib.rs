@@ -701,6 +701,36 @@ fn filter_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(out)
 }
 
+/// Overlapping Allan deviation of the rates `y` sampled at `rate_hz` for the averaging
+/// `factors` (`gnssins_core::allan`): arrays of cluster time (s), deviation and number of
+/// second differences, for the factors that leave at least two.
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn allan_deviation<'py>(
+    py: Python<'py>,
+    y: PyReadonlyArray1<'py, f64>,
+    rate_hz: f64,
+    factors: Vec<usize>,
+) -> PyResult<(
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<u64>>,
+)> {
+    if !(rate_hz.is_finite() && rate_hz > 0.0) {
+        return Err(InputError::new_err(format!("rate_hz: must be positive, got {rate_hz}")));
+    }
+    let data = y.as_slice()?.to_vec();
+    let pts = py.detach(|| gnssins_core::allan::overlapping_allan(&data, rate_hz, &factors));
+    let tau: Vec<f64> = pts.iter().map(|p| p.tau_s).collect();
+    let adev: Vec<f64> = pts.iter().map(|p| p.adev).collect();
+    let n: Vec<u64> = pts.iter().map(|p| p.n as u64).collect();
+    Ok((
+        PyArray1::from_vec(py, tau),
+        PyArray1::from_vec(py, adev),
+        PyArray1::from_vec(py, n),
+    ))
+}
+
 /// Meridian and prime-vertical radii of curvature (m) for an array of latitudes (rad).
 #[pyfunction]
 fn radii<'py>(
@@ -832,6 +862,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_filter, m)?)?;
     m.add_function(wrap_pyfunction!(filter_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(radii, m)?)?;
+    m.add_function(wrap_pyfunction!(allan_deviation, m)?)?;
     m.add_function(wrap_pyfunction!(normal_gravity, m)?)?;
     m.add_function(wrap_pyfunction!(geodetic_to_ecef, m)?)?;
     m.add_function(wrap_pyfunction!(ecef_to_geodetic, m)?)?;
