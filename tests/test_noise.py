@@ -206,7 +206,8 @@ def test_overlapping_allan_equals_allantools(taus):
     """The core's overlapping Allan deviation against allantools.oadev (a test-only
     dependency now) on white noise plus a random walk plus a large offset: the same
     cluster times and counts, deviations equal to 1e-12 (measured 1.5e-14)."""
-    allantools = pytest.importorskip("allantools")
+    import allantools  # a dev dependency (Makefile DEV_DEPS, pyproject dev)
+
     rng = np.random.default_rng(4)
     n = 3000 if taus == "all" else 100_000
     y = 0.3 + 0.01 * rng.normal(size=n) + 1e-4 * np.cumsum(rng.normal(size=n))
