@@ -150,7 +150,7 @@ def run_flight(name: str, config: str, out: str, digest: str) -> dict[str, Any]:
     """One flight on a worker: ``process`` into a staging folder, the marker, the swap.
     Returns its row; a flight that cannot be processed returns a failed row with the
     one-line message (it is not retried: the same input fails the same way)."""
-    from gnssins.process import process_file, separation_stats
+    from gnssins.process import measurement_counts, process_file, separation_stats
 
     t0 = time.perf_counter()
     target = Path(out)
@@ -167,8 +167,7 @@ def run_flight(name: str, config: str, out: str, digest: str) -> dict[str, Any]:
         shutil.rmtree(stage, ignore_errors=True)
         msg = f"internal error: {type(e).__name__}: {e}"
         return row(name, FAILED, output=str(target), message=msg, wall_s=_wall(t0))
-    m = result.innovations
-    gnss = m[m[:, 1] == 0]
+    gnss = measurement_counts(result.innovations)["gnss_position"]
     sep = result.separation()
     sep_rms = "" if sep is None else round(separation_stats(sep)["horizontal_m"]["rms"], 4)
     v = result.verdict
@@ -176,8 +175,8 @@ def run_flight(name: str, config: str, out: str, digest: str) -> dict[str, Any]:
         name,
         OK,
         verdict="" if v is None else v.level,
-        gnss_used=int((gnss[:, 9] > 0.5).sum()),
-        gnss_rejected=int((gnss[:, 9] <= 0.5).sum()),
+        gnss_used=gnss["used"],
+        gnss_rejected=gnss["rejected"],
         separation_rms_m=sep_rms,
         output=str(target),
         message="" if v is None or v.level == "pass" else v.line(),

@@ -61,8 +61,3 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
     finally:
         c.close()
         cluster.close()
-
-
-def worker_count(c: Any) -> int:
-    """The number of workers the client's cluster has now."""
-    return len(c.scheduler_info(n_workers=-1)["workers"])

@@ -171,6 +171,11 @@ def _init_worker(
     _RECORDING.update(imu=imu, gnss=gnss, vel=vel, heading=heading)
 
 
+def _arrays(rec: Recording) -> dict[str, Any]:
+    """A recording's arrays as :func:`_pass` and the workers take them."""
+    return {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading}
+
+
 def _pass(cfg: ProcessConfig, rec: dict[str, Any] | None = None) -> ProcessResult:
     """The filter on a recording (default this worker's; sensor axes and clock) with the
     configuration's mounting and time offset, as ``process`` runs it."""
@@ -984,7 +989,7 @@ def tune(
     median_sd = float(np.median(rec.gnss.sd_neu_m[:, :2]))
     lever = _lever_arm_start(t, median_sd)
     ev = Evaluator(
-        {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading},
+        _arrays(rec),
         workers,
         scheduler,
     )
@@ -1073,7 +1078,7 @@ def _lever_arm_fix(t: Tuning, rec: Recording, given: ProcessConfig) -> None:
     all the data), written into ``antenna_m``; the block and its prior go back to what
     the config had. An axis whose sigma stays above :data:`LEVER_ARM_OBSERVABLE_SD_M` is
     named in the notes (not observable in this motion: measure it)."""
-    r = {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading}
+    r = _arrays(rec)
     try:
         est = _pass(forward_only(t.cfg), r).lever_arm_estimate()
     except (GnssinsError, ValueError) as e:
@@ -1116,7 +1121,7 @@ def _consistency(cfg: ProcessConfig, rec: Recording) -> dict[str, Any] | None:
     """The check, not the objective: forward and reverse with the tuned config, the
     rms(separation / sigma) per component and the GNSS epochs used."""
     c = cfg.model_copy(update={"output": forward_only(cfg).output})
-    r = {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading}
+    r = _arrays(rec)
     try:
         res = _pass(c, r)
     except (GnssinsError, ValueError):
