@@ -63,6 +63,7 @@ _SIM_FLAGS: dict[str, tuple[str, type, str]] = {
     "--outlier-fraction": ("outlier_fraction", float, "fraction of GNSS outliers 0..1"),
     "--window-start": ("window_start_s", float, "simulate from this time, s from the start"),
     "--window-end": ("window_end_s", float, "simulate up to this time, s from the start"),
+    "--events": ("events_hz", float, "camera events (exposures) at this rate while airborne, Hz"),
 }
 
 
@@ -281,6 +282,77 @@ def process(config: str, out: str | None, reference: str | None, quiet: bool) ->
         raise FailedVerdictError(f"verdict failed (products written): {v.line()}")
     if v is not None and v.level == "doubtful" and not quiet:
         err.print(f"gnssins process: verdict doubtful: {v.line()}")
+
+
+@cli.command(
+    "export",
+    short_help="sensor products (camera EO, scanner SBET) from a finished output folder",
+    epilog=_examples(
+        "gnssins export out --sensor cam --events events.txt --crs EPSG:25833 --out cam.csv",
+        "gnssins export out --sensor cam --format metashape --heights orthometric --out eo.csv",
+        "gnssins export out --sensor lidar --format sbet --out lidar.sbet",
+    ),
+)
+@click.argument("output_dir")
+@click.option("--sensor", "sensor", required=True, help="name of a [[sensor]] of the config")
+@click.option(
+    "--config",
+    "config_file",
+    help="config with [[sensor]] and [export] (default: OUTPUT_DIR/config.resolved.toml)",
+)
+@click.option("--events", help="event file (default: [input] events of the config)")
+@click.option("--crs", help='map CRS: EPSG:XXXX or a PROJ string (default: [export] crs, "utm")')
+@click.option(
+    "--heights",
+    type=click.Choice(["ellipsoidal", "orthometric"]),
+    help="height system (default: [export] heights)",
+)
+@click.option("--geoid", help="geoid grid for orthometric heights (default: EGM96)")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "metashape", "pix4d", "sbet"]),
+    default="csv",
+    show_default=True,
+    help="the contract CSV, a Metashape or Pix4D reference file, or the scanner's SBET",
+)
+@click.option("--out", "out", required=True, help="file to write (sbet: and its .smrmsg)")
+@click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
+def export_cmd(
+    output_dir: str,
+    sensor: str,
+    config_file: str | None,
+    events: str | None,
+    crs: str | None,
+    heights: str | None,
+    geoid: str | None,
+    fmt: str,
+    out: str,
+    quiet: bool,
+) -> None:
+    """Products at a sensor from OUTPUT_DIR (a gnssins process output with its
+    trajectory.sbet and .smrmsg): each event's position, omega-phi-kappa and
+    roll/pitch/heading in the map frame with sigmas, or a scanner's full-rate SBET."""
+    from gnssins import sensor_export
+
+    result = sensor_export.export(
+        output_dir,
+        sensor,
+        out,
+        config=config_file,
+        events=events,
+        fmt=fmt,  # type: ignore[arg-type]
+        crs=crs,
+        heights=heights,
+        geoid=geoid,
+    )
+    if quiet:
+        return
+    if isinstance(result, int):
+        click.echo(f"{out}: {result} records at sensor {sensor} (and its .smrmsg)")
+    else:
+        click.echo(f"{out}: {sensor_export.describe(result)}")
+        click.echo(f"  {result.frame}")
 
 
 @cli.command(

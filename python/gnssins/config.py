@@ -14,7 +14,14 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from gnssins.errors import FileFormatError
 from gnssins.io.gnss import GnssTextLayout
@@ -81,6 +88,9 @@ class InputSection(_Section):
     #: Optional reference trajectory (CSV, SBET or KF-GINS .nav) compared with the final
     #: solution in comparison.json and the report.
     reference: str | None = None
+    #: Optional event file (camera exposures: generic text, RTKLIB events .pos, or a
+    #: u-blox .ubx log with TIM-TM2 marks): ``process`` exports every [[sensor]] at them.
+    events: str | None = None
 
 
 class _TextTableSection(_Section):
@@ -400,6 +410,66 @@ class OutputSection(_Section):
         return max(1, round(rate / (self.rate_hz or AUTO_OUTPUT_RATE_HZ)))
 
 
+class SensorSection(_Section):
+    """A sensor on the IMU's platform (``[[sensor]]``, DESIGN.md "Sensors"): lever arm
+    from the IMU centre to the sensor's origin (body FRD, m) and boresight (roll, pitch,
+    yaw of the sensor axes in the body frame, ZYX, deg); a camera's axes convention for
+    omega-phi-kappa."""
+
+    name: str = Field(min_length=1)
+    kind: Literal["camera", "scanner", "other"] = "camera"
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    boresight_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    axes: Literal["photogrammetric", "opencv"] = "photogrammetric"
+
+    @field_validator("lever_arm_m")
+    @classmethod
+    def _plausible(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if any(not math.isfinite(x) or abs(x) > MAX_LEVER_ARM_M for x in v):
+            raise ValueError(f"implausible lever arm {list(v)} m (each component within +-50 m)")
+        return v
+
+    @field_validator("boresight_deg")
+    @classmethod
+    def _angles(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if any(not math.isfinite(x) or abs(x) > 360.0 for x in v):
+            raise ValueError(f"boresight angles must be finite degrees within +-360, got {list(v)}")
+        return v
+
+    @field_validator("name")
+    @classmethod
+    def _file_safe(cls, v: str) -> str:
+        if not all(c.isalnum() or c in "-_." for c in v) or v.startswith("."):
+            raise ValueError(f"{v!r}: letters, digits, '-', '_' and '.' only (it names files)")
+        return v
+
+
+#: Event-table formats of sensor products, and every format of ``gnssins export
+#: --format`` (scanners: "sbet", the full-rate trajectory at the sensor).
+TableFormat = Literal["csv", "metashape", "pix4d"]
+ExportFormat = Literal["csv", "metashape", "pix4d", "sbet"]
+
+
+class ExportSection(_Section):
+    """The map frame of the sensor products (``gnssins export``, and ``process`` with
+    [[sensor]] tables and ``[input] events``)."""
+
+    #: EPSG code or PROJ string of a horizontal CRS; "utm": the WGS 84 UTM zone of the
+    #: first event.
+    crs: str = "utm"
+    heights: Literal["ellipsoidal", "orthometric"] = "ellipsoidal"
+    #: Geoid grid for orthometric heights (a file or a name on PROJ's search path);
+    #: unset: EGM96 (Debian's proj-data).
+    geoid: str | None = None
+    #: Geographic 3D CRS of the GNSS solution, e.g. "EPSG:7912" (ITRF2014).
+    gnss_frame: str = "EPSG:4979"
+    #: Observation epoch (decimal year) for time-dependent datum transformations; unset:
+    #: the flight's own date when the GNSS file tells the GPS week.
+    epoch_year: float | None = None
+    #: Event tables ``process`` writes per sensor (scanners also get their SBET pair).
+    formats: list[TableFormat] = Field(default_factory=lambda: ["csv"])
+
+
 class ProcessConfig(_Section):
     """A whole processing configuration."""
 
@@ -414,6 +484,31 @@ class ProcessConfig(_Section):
     static_detection: StaticDetectionSection = StaticDetectionSection()
     alignment: AlignmentSection = AlignmentSection()
     output: OutputSection = OutputSection()
+    sensor: list[SensorSection] = Field(default_factory=list)
+    export: ExportSection = ExportSection()
+
+    @field_validator("sensor")
+    @classmethod
+    def _unique_names(cls, v: list[SensorSection]) -> list[SensorSection]:
+        names = [x.name for x in v]
+        dup = next((n for n in names if names.count(n) > 1), None)
+        if dup is not None:
+            raise ValueError(f"two sensors are named {dup!r}")
+        return v
+
+    @model_validator(mode="after")
+    def _sensors_need_sbet(self) -> ProcessConfig:
+        if self.sensor and not self.output.sbet:
+            raise ValueError("[[sensor]] products are made from the SBET: set [output] sbet = true")
+        return self
+
+    def find_sensor(self, name: str) -> SensorSection:
+        """The ``[[sensor]]`` called ``name``; KeyError naming the known ones."""
+        for x in self.sensor:
+            if x.name == name:
+                return x
+        known = ", ".join(x.name for x in self.sensor) or "none"
+        raise KeyError(f"no sensor {name!r} in the config (sensors: {known})")
 
     def estimates(self) -> list[str]:
         """The keys still set to "estimate", as ``[section] key``."""
@@ -495,8 +590,12 @@ class ProcessConfig(_Section):
         }
 
     def to_toml(self) -> str:
-        """The configuration with every default filled in, as TOML."""
+        """The configuration with every default filled in, as TOML (without the
+        ``[export]`` settings when there is no ``[[sensor]]``)."""
         data = self.model_dump(exclude_none=True)
+        if not self.sensor:
+            # No sensors: nothing to export ([[sensor]] and [export] can be added by hand).
+            del data["sensor"], data["export"]
         return tomli_w.dumps(data)
 
 
@@ -510,7 +609,8 @@ def _known_keys(path: list[str]) -> list[str]:
         model = next(
             (
                 t
-                for t in (field.annotation, *getattr(field.annotation, "__args__", ()))
+                for a in (field.annotation, *getattr(field.annotation, "__args__", ()))
+                for t in (a, *getattr(a, "__args__", ()))
                 if isinstance(t, type) and issubclass(t, BaseModel)
             ),
             None,
@@ -522,8 +622,13 @@ def _known_keys(path: list[str]) -> list[str]:
 
 def _describe(e: ValidationError) -> str:
     err = e.errors()[0]
-    loc = [str(x) for x in err["loc"]]
+    raw = list(err["loc"])
+    table = len(raw) > 1 and isinstance(raw[1], int)
+    # An array of tables ([[sensor]]): name the table by its number from 1.
+    loc = [str(x) for i, x in enumerate(raw) if not (table and i == 1)]
     where = f"[{loc[0]}] {'.'.join(loc[1:])}" if len(loc) > 1 else f"[{loc[0]}]" if loc else ""
+    if table:
+        where = f"[[{loc[0]}]] {int(raw[1]) + 1} {'.'.join(loc[1:])}".rstrip()
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
         msg = "unknown key"

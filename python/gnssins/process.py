@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from gnssins import _core, report, withhold
+from gnssins import _core, report, sensor_export, withhold
 from gnssins.compare import compare, read_any_trajectory
 from gnssins.config import ESTIMATE_LEFT, ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
@@ -96,6 +96,12 @@ class ProcessResult:
     verdict: Verdict | None = None
     #: The configured antenna lever arm, body frame (m).
     lever_arm_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: GPS week of the times (when the GNSS file tells it) and the folder of the config
+    #: (for the relative paths of config.resolved.toml), set by :func:`process_file`.
+    gps_week: int | None = None
+    config_dir: str | None = None
+    #: Sensor products written (one line each), set by :func:`process_file`.
+    sensor_products: tuple[str, ...] = ()
 
     def lever_arm_estimate(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The antenna lever arm estimated by the lever-arm block (m, body frame) and
@@ -400,6 +406,12 @@ def summary(result: ProcessResult) -> dict[str, Any]:
             if int(r[1]) in (0, 1)
         ],
     }
+    if result.gps_week is not None:
+        out["gps_week"] = result.gps_week
+    if result.config_dir is not None:
+        out["config_dir"] = result.config_dir
+    if result.sensor_products:
+        out["sensor_products"] = list(result.sensor_products)
     if result.reverse is not None:
         out["reverse_measurements"] = measurement_counts(result.reverse_innovations)
     if result.withheld:
@@ -565,6 +577,11 @@ def within_gnss(imu: np.ndarray, g: GnssPositions, notes: list[str]) -> np.ndarr
     return imu[keep]
 
 
+def _accepted_gnss_times(result: ProcessResult) -> np.ndarray:
+    inn = result.innovations
+    return inn[(inn[:, 1] == 0) & (inn[:, 9] > 0.5), 0]
+
+
 def withhold_windows(cfg: ProcessConfig, g: GnssPositions) -> list[tuple[float, float]]:
     """The GNSS windows to withhold (GPS s), from ``[input] withhold_gnss_*``."""
     assert cfg.input is not None
@@ -642,12 +659,21 @@ def process_file(
             )
         verdict = judge(result)
         clock_check(verdict, imu, gnss, vel)
-        result = dataclasses.replace(
-            result, input_notes=tuple(notes), withheld=scores, verdict=verdict
-        )
         timings["filter (forward, reverse, smoothing)"] = result.seconds
         tell("writing", 0, 1)
         t0 = time.perf_counter()
+        tables = sensor_export.process_products(
+            cfg, base, tmp, gnss.week, _accepted_gnss_times(result), notes
+        )
+        result = dataclasses.replace(
+            result,
+            input_notes=tuple(notes),
+            withheld=scores,
+            verdict=verdict,
+            gps_week=gnss.week,
+            config_dir=str(base),
+            sensor_products=tuple(sensor_export.describe(t) for t in tables),
+        )
         write_products_into(result, cfg, tmp)
         comparison, comparison_stats = None, None
         if ref is not None:
@@ -677,6 +703,9 @@ def process_file(
                 page.tables.append(report.comparison_table(comparison_stats, ref_name))
             if result.withheld:
                 page.tables.append(report.withheld_table(result.withheld))
+            if tables:
+                page.tables.append(report.sensor_summary_table(tables))
+                figures += [report.sensor_figure(result, t) for t in tables]
             page.tables.append(report.timing_table(timings))
             report.write_report(tmp, page)
         tell("writing", 1, 1)

@@ -36,6 +36,7 @@ if TYPE_CHECKING:
 
     from gnssins.compare import Comparison
     from gnssins.process import ProcessResult
+    from gnssins.sensor_export import SensorTable
 
 #: Most points drawn per series (longer series are thinned evenly; the statistics in
 #: the tables use every epoch).
@@ -508,6 +509,84 @@ def withheld_table(w: dict[str, Any]) -> Table:
             )
     cols = ("window (GPS s)", "epochs", "forward RMS / max (m)", "final RMS / max (m)")
     return Table("Withheld GNSS epochs (simulated outages), horizontal", cols, rows)
+
+
+def sensor_summary_table(tables: Sequence[SensorTable]) -> Table:
+    """Per sensor: events, those in GNSS outages, and the largest sigmas at the events."""
+    rows = []
+    for t in tables:
+        worst = ["-", "-", "-"]
+        if t.sd_enh is not None and t.sd_opk is not None:
+            h = np.hypot(t.sd_enh[:, 0], t.sd_enh[:, 1])
+            worst = [
+                f"{100 * np.median(h):.1f} / {100 * h.max():.1f}",
+                f"{100 * np.median(t.sd_enh[:, 2]):.1f} / {100 * t.sd_enh[:, 2].max():.1f}",
+                f"{np.median(t.sd_opk.max(axis=1)) / MGON:.1f} / {t.sd_opk.max() / MGON:.1f}",
+            ]
+        rows.append(
+            [
+                f"{t.sensor.name} ({t.sensor.kind})",
+                str(t.time.size),
+                str(int(t.in_outage.sum())),
+                *worst,
+            ]
+        )
+    cols = (
+        "sensor",
+        "events",
+        "in GNSS outages",
+        "sd horizontal median / max (cm)",
+        "sd height median / max (cm)",
+        "sd angles median / max (mgon)",
+    )
+    title = f"Sensor products ({tables[0].frame})" if tables else "Sensor products"
+    return Table(title, cols, rows)
+
+
+def sensor_figure(result: ProcessResult, t: SensorTable) -> Figure:
+    """The events of one sensor on the track (those in GNSS outages marked) and their
+    sigmas over time."""
+    plt = pyplot()
+    st = result.trajectory.state
+    k = thin(len(st))
+    north, east = local_north_east(st[k, 1], st[k, 2])
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 5.5))
+    ax.plot(east, north, color="0.75", lw=0.8, label="track")
+    # Events on the same local plan (first epoch of the track as origin).
+    lat = np.interp(t.time, st[:, 0], st[:, 1])
+    lon = np.interp(t.time, st[:, 0], np.unwrap(st[:, 2]))
+    en, ee = local_north_east(np.concatenate([st[:1, 1], lat]), np.concatenate([st[:1, 2], lon]))
+    ok = ~t.in_outage
+    ax.plot(ee[1:][ok], en[1:][ok], ".", ms=3, color="tab:blue", label="events")
+    if t.in_outage.any():
+        ax.plot(ee[1:][~ok], en[1:][~ok], "x", ms=5, color="tab:red", label="in a GNSS outage")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.legend(loc="best")
+    ax.grid(True, alpha=0.3)
+    if t.sd_enh is not None and t.sd_opk is not None:
+        x = t.time - st[0, 0]
+        bx.plot(
+            x, 100 * np.hypot(t.sd_enh[:, 0], t.sd_enh[:, 1]), ".", ms=2, label="horizontal (cm)"
+        )
+        bx.plot(x, 100 * t.sd_enh[:, 2], ".", ms=2, label="height (cm)")
+        cx = bx.twinx()
+        cx.plot(x, t.sd_opk[:, 2] / MGON, ".", ms=2, color="tab:green", label="kappa (mgon)")
+        cx.set_ylabel("kappa sd (mgon)")
+        bx.set_xlabel(f"time from {st[0, 0]:.0f} s (GPS s)")
+        bx.set_ylabel("position sd (cm)")
+        bx.legend(loc="upper left")
+        cx.legend(loc="upper right")
+        bx.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return Figure(
+        f"sensor_{t.sensor.name}",
+        f"Sensor {t.sensor.name}",
+        f"Events of {t.sensor.name} on the track (crosses: in a GNSS outage, where the "
+        "solution is inertial only) and the sigmas of the exported positions and kappa.",
+        render(fig),
+    )
 
 
 def timing_table(timings: dict[str, float]) -> Table:

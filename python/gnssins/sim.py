@@ -30,6 +30,7 @@ from gnssins.config import (
 )
 from gnssins.errors import FileFormatError, InputError
 from gnssins.io._util import atomic_dir, atomic_file
+from gnssins.io.events import write_events
 from gnssins.io.gnss import GnssPositions, write_kfgins_gnss, write_rtklib_pos
 from gnssins.io.imu import write_kfgins_imu, write_npz_imu
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
@@ -47,6 +48,8 @@ from gnssins.units import (
 #: whole 0.2 s grid then fall 37 % of an interval after an IMU sample, as on real systems
 #: whose clocks are not aligned.
 IMU_OFFSET_FRACTION = 0.37
+#: Offset (s) of the simulated events after the whole seconds of the flight.
+EVENT_PHASE_S = 0.3141
 
 
 @dataclass
@@ -97,6 +100,10 @@ class SimConfig:
     accel_vrw_mps_per_sqrt_h: float = 0.005
     accel_scale_sd_ppm: float = 0.0
     seed: int = 1
+    # Events (camera exposures): every 1 / events_hz s while airborne (0: none), and/or
+    # at the given GPS times; the exact truth is simulated at each.
+    events_hz: float = 0.0
+    event_times_s: list[float] = field(default_factory=list)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "config") -> SimConfig:
@@ -110,6 +117,8 @@ class SimConfig:
             d["lever_arm_m"] = tuple(float(x) for x in d["lever_arm_m"])
         if "outages_s" in d:
             d["outages_s"] = [(float(a), float(b)) for a, b in d["outages_s"]]
+        if "event_times_s" in d:
+            d["event_times_s"] = [float(x) for x in d["event_times_s"]]
         return cls(**d)
 
     def to_dict(self) -> dict[str, Any]:
@@ -117,6 +126,7 @@ class SimConfig:
         d = dataclasses.asdict(self)
         d["lever_arm_m"] = list(self.lever_arm_m)
         d["outages_s"] = [list(w) for w in self.outages_s]
+        d["event_times_s"] = list(self.event_times_s)
         return d
 
     @property
@@ -147,6 +157,8 @@ class SimConfig:
             raise InputError(f"seed: must be a non-negative 64-bit integer, got {self.seed}")
         if not (0.0 <= self.start_tow_s < WEEK_S):
             raise InputError(f"start_tow_s: must lie in [0, {WEEK_S}), got {self.start_tow_s}")
+        if not 0.0 <= self.events_hz <= 100.0:
+            raise InputError(f"events_hz: must lie in [0, 100], got {self.events_hz}")
         if len(self.lever_arm_m) != 3:
             raise InputError("lever_arm_m: needs three values (x forward, y right, z down)")
 
@@ -196,7 +208,20 @@ class SimConfig:
                 on * self.accel_scale_sd_ppm * PPM,
             ],
             "seed": int(self.seed),
+            "event_times_s": self.events(),
         }
+
+    def events(self) -> list[float]:
+        """GPS times of the simulated events, sorted: ``event_times_s`` and, with
+        ``events_hz``, one every ``1 / events_hz`` s from the end of the first rest to the
+        start of the last, EVENT_PHASE_S after the whole second so that they fall between
+        IMU and GNSS epochs."""
+        times = list(self.event_times_s)
+        if self.events_hz > 0:
+            a, b = self.rest_s, self.duration_s - self.rest_s
+            k = np.arange(math.floor((b - a) * self.events_hz))
+            times += (self.time0_s + a + EVENT_PHASE_S + k / self.events_hz).tolist()
+        return sorted(set(times))
 
 
 @dataclass(frozen=True)
@@ -225,6 +250,8 @@ class SimResult:
     turn_on: dict[str, np.ndarray]
     #: (k, 2) start and end of each survey line (GPS s).
     lines: np.ndarray
+    #: The exact truth at the events inside the record (``SimConfig.events``).
+    events: Trajectory
 
 
 def simulate(config: SimConfig | None = None) -> SimResult:
@@ -258,6 +285,7 @@ def simulate(config: SimConfig | None = None) -> SimResult:
         gyro_drift=d["gyro_drift"],
         turn_on={k: d[k] for k in ("gyro_bias", "accel_bias_turn_on", "gyro_scale", "accel_scale")},
         lines=d["lines"],
+        events=Trajectory(state=d["events"]),
     )
 
 
@@ -276,7 +304,9 @@ def write_simulation(
     ``gnss.txt`` (KF-GINS), ``truth.csv`` (trajectory CSV, decimated to ``truth_rate_hz``;
     ``None`` for every IMU epoch), ``truth.npz`` (truth and sensor errors at every IMU
     epoch), ``gnss_truth.csv`` (true antenna position and the errors added per epoch),
-    ``simulation.json`` (every parameter, the errors drawn, the files).
+    ``simulation.json`` (every parameter, the errors drawn, the files); with events
+    ``events.txt`` (the event file) and ``events_truth.csv`` (the truth at the IMU centre at
+    each event).
     """
     if imu_format not in IMU_FORMATS:
         raise InputError(f"imu format must be one of {', '.join(IMU_FORMATS)}, got {imu_format!r}")
@@ -304,11 +334,16 @@ def write_simulation(
                 gyro_drift_radps=result.gyro_drift,
             )
         _write_gnss_truth(tmp / "gnss_truth.csv", result)
+        events = result.events.state[:, 0]
+        if events.size:
+            write_events(tmp / "events.txt", events, [str(i + 1) for i in range(events.size)])
+            write_trajectory_csv(tmp / "events_truth.csv", result.events)
         # A processing configuration for this data set, with the sensor model it was made with.
         imu_name = "imu.npz" if imu_format in ("both", "npz") else "imu.txt"
-        proc = filter_config(
-            cfg, list(FilterSection().states), "auto", InputSection(imu=imu_name, gnss="gnss.pos")
+        inputs = InputSection(
+            imu=imu_name, gnss="gnss.pos", events="events.txt" if events.size else None
         )
+        proc = filter_config(cfg, list(FilterSection().states), "auto", inputs)
         with atomic_file(tmp / "process.toml") as t:
             t.write_text(proc.to_toml(), encoding="utf-8")
         meta = {

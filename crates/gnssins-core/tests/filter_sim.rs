@@ -72,6 +72,7 @@ fn simulate(duration: f64, rest: f64, rate: f64, seed: u64, s: &Setup) -> sim::S
             accel: s.accel,
         },
         seed,
+        event_times: Vec::new(),
     };
     sim::simulate(&cfg).unwrap()
 }

@@ -169,6 +169,8 @@ struct SimArgs {
     gyro: [f64; 5],
     accel: [f64; 5],
     seed: u64,
+    /// GPS times (s) of events (camera exposures) at which the exact truth is returned.
+    event_times_s: Vec<f64>,
 }
 
 fn triad(p: [f64; 5]) -> TriadErrors {
@@ -186,7 +188,8 @@ fn triad(p: [f64; 5]) -> TriadErrors {
 /// `[bias_sd, gm_beta, gm_sigma2, random_walk, scale_sd]`. Returns a dict of arrays:
 /// `imu`, `imu_exact` (n, 7); `truth` (n, 10); `gyro_drift`, `accel_bias` (n, 3);
 /// `gnss` (m, 11): time, lat, lon, height, error n/e/u, outlier flag, true antenna
-/// lat, lon, height; `lines` (k, 2); `gyro_bias`, `accel_bias_turn_on`, `gyro_scale`,
+/// lat, lon, height; `events` (e, 10): the truth at `event_times_s` inside the record;
+/// `lines` (k, 2); `gyro_bias`, `accel_bias_turn_on`, `gyro_scale`,
 /// `accel_scale` (3,).
 #[pyfunction]
 fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict>> {
@@ -228,19 +231,24 @@ fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict
             accel: triad(c.accel),
         },
         seed: c.seed,
+        event_times: c.event_times_s,
     };
     let s = py.detach(|| sim::simulate(&cfg)).map_err(input_error)?;
     let d = PyDict::new(py);
     let rows = |v: &[gnssins_core::imu::ImuSample]| v.iter().flat_map(|x| x.to_row()).collect::<Vec<f64>>();
     d.set_item("imu", to_array2(py, rows(&s.imu), IMU_ROW_LEN)?)?;
     d.set_item("imu_exact", to_array2(py, rows(&s.exact_imu), IMU_ROW_LEN)?)?;
-    let mut truth = Vec::with_capacity(s.truth.len() * STATE_ROW_LEN);
-    for t in &s.truth {
-        truth.extend_from_slice(&[
-            t.time, t.lat, t.lon, t.height, t.v_n.x, t.v_n.y, t.v_n.z, t.euler.x, t.euler.y, t.euler.z,
-        ]);
-    }
-    d.set_item("truth", to_array2(py, truth, STATE_ROW_LEN)?)?;
+    let states = |v: &[sim::TruthState]| {
+        v.iter()
+            .flat_map(|t| {
+                [
+                    t.time, t.lat, t.lon, t.height, t.v_n.x, t.v_n.y, t.v_n.z, t.euler.x, t.euler.y, t.euler.z,
+                ]
+            })
+            .collect::<Vec<f64>>()
+    };
+    d.set_item("truth", to_array2(py, states(&s.truth), STATE_ROW_LEN)?)?;
+    d.set_item("events", to_array2(py, states(&s.event_truth), STATE_ROW_LEN)?)?;
     let vec3s = |v: &[Vector3<f64>]| v.iter().flat_map(|x| [x.x, x.y, x.z]).collect::<Vec<f64>>();
     d.set_item(
         "gyro_drift",

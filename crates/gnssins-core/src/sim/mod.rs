@@ -31,6 +31,9 @@ pub struct SimulationConfig {
     pub errors: SensorErrors,
     /// Seed of all random draws.
     pub seed: u64,
+    /// GPS times (s) at which the exact truth is wanted besides the IMU
+    /// epochs, e.g. camera exposures; times outside the IMU record are dropped.
+    pub event_times: Vec<f64>,
 }
 
 /// Output of [`simulate`].
@@ -48,6 +51,8 @@ pub struct Simulation {
     pub sensor_truth: SensorErrorTruth,
     /// GNSS epochs (outages removed).
     pub gnss: Vec<GnssEpoch>,
+    /// Exact truth at the `event_times` inside the IMU record.
+    pub event_truth: Vec<TruthState>,
 }
 
 /// Runs a whole simulation.
@@ -64,10 +69,20 @@ pub fn simulate(cfg: &SimulationConfig) -> Result<Simulation, CoreError> {
     let j0 = (a / gdt).ceil() as i64;
     let j1 = (b / gdt).floor() as i64;
     let gnss_times: Vec<f64> = (j0..=j1).map(|j| cfg.grid.time0 + j as f64 * gdt).collect();
-    let exact = trajectory::simulate_exact(&profile, &cfg.site, &cfg.grid, &gnss_times)?;
+    // One sorted list of GNSS and event times; the truth at each is split back by time.
+    let mut events = cfg.event_times.clone();
+    events.sort_by(f64::total_cmp);
+    let mut extra: Vec<f64> = gnss_times.iter().chain(events.iter()).copied().collect();
+    extra.sort_by(f64::total_cmp);
+    extra.dedup();
+    let exact = trajectory::simulate_exact(&profile, &cfg.site, &cfg.grid, &extra)?;
+    let is_gnss = |t: f64| gnss_times.binary_search_by(|x| x.total_cmp(&t)).is_ok();
+    let is_event = |t: f64| events.binary_search_by(|x| x.total_cmp(&t)).is_ok();
+    let gnss_truth: Vec<TruthState> = exact.extra.iter().copied().filter(|s| is_gnss(s.time)).collect();
+    let event_truth: Vec<TruthState> = exact.extra.iter().copied().filter(|s| is_event(s.time)).collect();
     let mut imu = exact.imu.clone();
     let sensor_truth = sensor::apply_sensor_errors(&mut imu, &cfg.errors, cfg.seed)?;
-    let gnss = gnss::simulate_gnss(&exact.extra, &cfg.gnss, cfg.seed)?;
+    let gnss = gnss::simulate_gnss(&gnss_truth, &cfg.gnss, cfg.seed)?;
     Ok(Simulation {
         profile,
         exact_imu: exact.imu,
@@ -75,5 +90,6 @@ pub fn simulate(cfg: &SimulationConfig) -> Result<Simulation, CoreError> {
         truth: exact.truth,
         sensor_truth,
         gnss,
+        event_truth,
     })
 }
