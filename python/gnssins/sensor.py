@@ -156,6 +156,16 @@ def _attitude(s: np.ndarray, k: np.ndarray, u: np.ndarray) -> np.ndarray:
     return euler_of((c0 * Rotation.from_rotvec(rho)).as_matrix())
 
 
+def c_en(lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
+    """(m, 3, 3) NED axes in ECEF (columns north, east, down) at latitudes, longitudes."""
+    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    c = np.empty((np.size(lat), 3, 3))
+    c[:, 0, 0], c[:, 0, 1], c[:, 0, 2] = -sl * co, -so, -cl * co
+    c[:, 1, 0], c[:, 1, 1], c[:, 1, 2] = -sl * so, co, -cl * so
+    c[:, 2, 0], c[:, 2, 1], c[:, 2, 2] = cl, 0.0, -sl
+    return c
+
+
 @dataclass(frozen=True)
 class SensorPoses:
     """The sensor at m epochs (SI units)."""
@@ -223,7 +233,11 @@ def at_sensor(
             h - d[:, 2],
         ]
     )
-    c_ns = c_nb @ c_bs
+    # Attitude relative to the NED frame at the sensor (it differs from the IMU's by the
+    # lever arm over the Earth radius, ~1e-7 rad per metre).
+    c_ns = np.einsum("mji,mjk->mik", c_en(pos[:, 0], pos[:, 1]), c_en(s[:, 1], s[:, 2])) @ (
+        c_nb @ c_bs
+    )
     sd_ned = None
     sd_euler = None if traj.sd is None else traj.sd[:, 6:9]
     if traj.sd is not None:
