@@ -23,9 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from gnssins.config import ProcessConfig
+from gnssins.config import ExportSection, ProcessConfig, SensorSection
 from gnssins.deviation import state_deviation, wrap_angle
 from gnssins.io._util import atomic_dir, atomic_file
+from gnssins.io.events import Events
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.nav import mechanize
 from gnssins.process import ProcessResult, run, separation_stats, summary
@@ -41,6 +42,7 @@ from gnssins.report import (
     timing_table,
     write_report,
 )
+from gnssins.sensor_export import SensorTable, map_frame, sensor_table, write_table
 from gnssins.sim import SimConfig, SimResult, filter_config, simulate
 from gnssins.units import MGON
 
@@ -166,6 +168,7 @@ def run_demo(
         seed=seed,
         accel_bias_sd_micro_g=DEMO_ACCEL_BIAS_MICRO_G,
         gyro_bias_sd_deg_per_h=DEMO_GYRO_BIAS_DEG_PER_H,
+        events_hz=DEMO_EVENTS_HZ,
     )
     t0 = time.perf_counter()
     sim = simulate(cfg)
@@ -242,6 +245,8 @@ def run_demo(
             f"{err[0]:.1f}, pitch {err[1]:.1f}, heading {err[2]:.1f} mgon "
             f"(filter sd {sd[0]:.1f}, {sd[1]:.1f}, {sd[2]:.1f} mgon)"
         )
+    camera, camera_text = camera_check(sim, r15)
+    lines += ["", camera_text]
     report = "\n".join(lines)
     timings = {
         "simulation": t_sim,
@@ -260,6 +265,7 @@ def run_demo(
         with atomic_file(tmp / "demo_summary.json") as t:
             content = {"config": cfg.to_dict(), "deviations": [asdict(s) for s in stats]}
             t.write_text(json.dumps(content, indent=2) + "\n", encoding="utf-8")
+        write_table(tmp / "camera.csv", camera, "csv")
         with atomic_file(tmp / "demo_report.txt") as t:
             t.write_text(report + "\n", encoding="utf-8")
         t0 = time.perf_counter()
@@ -279,6 +285,41 @@ def run_demo(
         )
         write_report(tmp, page)
     return report
+
+
+#: The demo's camera: exposures per second, and where it sits (DESIGN.md "Sensors").
+DEMO_EVENTS_HZ = 1.0
+DEMO_CAMERA = SensorSection(
+    name="camera", kind="camera", lever_arm_m=(0.45, -0.15, 0.35), boresight_deg=(0.8, -1.2, 90.5)
+)
+
+
+def camera_check(sim: SimResult, result: ProcessResult) -> tuple[SensorTable, str]:
+    """The camera's exterior orientation at the simulated exposures (UTM, ellipsoidal
+    heights) from the smoothed solution, against the same from the exact truth; one line
+    of the report."""
+    ev = sim.events
+    names = [str(i + 1) for i in range(len(ev))]
+    events = Events(time_s=ev.time.copy(), names=names, source="text")
+    first = result.trajectory.state[0]
+    frame = map_frame(ExportSection(), float(first[1]), float(first[2]), None)
+    got = sensor_table(result.trajectory, events, DEMO_CAMERA, frame)
+    true = sensor_table(ev, events, DEMO_CAMERA, frame)
+    d_pos = got.enh - true.enh
+    d_opk = wrap_angle(got.opk - true.opk)
+    assert got.sd_enh is not None and got.sd_opk is not None
+    z_pos = np.sqrt(np.mean((d_pos / got.sd_enh) ** 2))
+    z_opk = np.sqrt(np.mean((d_opk / got.sd_opk) ** 2))
+    rms = np.sqrt(np.mean(d_pos**2, axis=0)) * 1000.0
+    rms_opk = np.sqrt(np.mean(d_opk**2, axis=0)) / MGON
+    text = (
+        f"Camera exterior orientation at {len(ev)} exposures ({frame.crs}, lever arm "
+        f"{list(DEMO_CAMERA.lever_arm_m)} m, boresight {list(DEMO_CAMERA.boresight_deg)} deg) "
+        f"against the truth: RMS easting {rms[0]:.1f}, northing {rms[1]:.1f}, height "
+        f"{rms[2]:.1f} mm; omega {rms_opk[0]:.2f}, phi {rms_opk[1]:.2f}, kappa {rms_opk[2]:.2f} "
+        f"mgon; rms(error/sd) position {z_pos:.2f}, angles {z_opk:.2f} (camera.csv)"
+    )
+    return got, text
 
 
 def stats_table(rows: list[DeviationStats]) -> Table:
