@@ -352,7 +352,7 @@ def test_bad_export_input_is_one_line_exit_1_and_no_file(flight, tmp_path, args,
 
 
 def test_export_reads_a_finished_folder_with_another_frame(flight, tmp_path):
-    sim, d, out = flight
+    sim, _, out = flight
     target = tmp_path / "eo.csv"
     r = run(
         "export",
