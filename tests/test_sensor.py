@@ -5,6 +5,8 @@ code shared with gnssins.sensor / gnssins.mapframe.
 
 from __future__ import annotations
 
+import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +16,7 @@ import pytest
 from pyproj import Proj, Transformer
 
 from gnssins.config import SensorSection
+from gnssins.errors import InputError
 from gnssins.io.events import Events
 from gnssins.io.sbet import read_sbet_records
 from gnssins.io.trajectory import Trajectory
@@ -109,10 +112,11 @@ def test_interpolation_error_in_bank_turns_is_below_the_bound():
 
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
-    """A 900 s flight at 200 Hz with a camera firing at 1 Hz, processed with a camera and
-    a scanner in the config."""
+    """A 900 s flight at 200 Hz with a camera firing at 1 Hz and a 30 s GNSS outage,
+    processed with a camera and a scanner in the config."""
     d = tmp_path_factory.mktemp("flight")
     cfg = SimConfig(duration_s=900.0, rest_s=100.0, imu_rate_hz=200.0, events_hz=1.0, seed=4)
+    cfg.outages_s = [(400.0, 430.0)]
     sim = simulate(cfg)
     write_simulation(sim, d, imu_format="npz", truth_rate_hz=10.0)
     with open(d / "process.toml", "a", encoding="utf-8") as f:
@@ -383,3 +387,57 @@ def test_export_reads_a_finished_folder_with_another_frame(flight, tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "l.sbet").read_bytes() == (out / "lidar.sbet").read_bytes()
+
+
+def test_events_in_gnss_outages_are_flagged_in_summary_and_report(flight):
+    _, _, out = flight
+    summary = json.loads((out / "summary.json").read_text())
+    cam = next(x for x in summary["sensor_products"] if x.startswith("cam "))
+    # 30 s outage, events at 1 Hz: 29 or 30 of them inside.
+    n = int(re.search(r"(\d+) in GNSS outages", cam).group(1))
+    assert 28 <= n <= 30, cam
+    html = (out / "report.html").read_text()
+    assert "Sensor products" in html and "Sensor cam" in html
+    assert (out / "plots" / "sensor_cam.png").is_file()
+
+
+def test_an_event_in_a_gap_or_outside_is_refused_with_its_number_and_time():
+    t = np.concatenate([np.arange(0, 10, 0.01), np.arange(12, 20, 0.01)])
+    state = np.zeros((t.size, 10))
+    state[:, 0], state[:, 1], state[:, 3] = t, 0.8, 100.0
+    traj = Trajectory(state=state)
+    with pytest.raises(InputError, match=r"event b at 11.000000 s: in a gap of the trajectory"):
+        interpolate(traj, np.array([5.0, 11.0]), ["a", "b"])
+    with pytest.raises(InputError, match=r"event 1 at -1.000000 s: outside the trajectory"):
+        interpolate(traj, np.array([-1.0]))
+
+
+def test_time_dependent_datum_transformation_at_the_epoch():
+    # ITRF2014 to ETRS89 / UTM 33N: the plate motion since 1989 is in it (~0.7 m by 2026).
+    lat, lon, h = np.array([48.2 * D]), np.array([16.37 * D]), np.array([300.0])
+    now = MapFrame(crs="EPSG:25833", gnss_frame="EPSG:7912", epoch_year=2026.9)
+    then = MapFrame(crs="EPSG:25833", gnss_frame="EPSG:7912", epoch_year=2000.0)
+    t = Transformer.from_crs("EPSG:7912", "EPSG:4937", always_xy=True)
+    lo, la, hh, _ = t.transform(16.37, 48.2, 300.0, 2026.9)
+    e, n = Transformer.from_crs(4326, 25833, always_xy=True).transform(lo, la)
+    got = now.project(lat, lon, h)[0]
+    np.testing.assert_allclose(got[:2], [e, n], atol=1e-6)
+    np.testing.assert_allclose(got[2], hh, atol=1e-6)
+    moved = np.linalg.norm(got[:2] - then.project(lat, lon, h)[0, :2])
+    assert 0.5 < moved < 0.8, moved
+
+
+def test_process_refuses_events_outside_the_data_and_sensors_without_sbet(flight, tmp_path):
+    _, d, _ = flight
+    late = tmp_path / "late.txt"
+    late.write_text("345700.5\n999999.0\n")
+    text = (d / "process.toml").read_text().replace('events = "events.txt"', f'events = "{late}"')
+    bad = d / "late.toml"
+    bad.write_text(text)
+    r = run("process", str(bad), "--out", str(tmp_path / "o"), "-q")
+    assert r.returncode == 1 and "event 2 at 999999.000000 s: outside the trajectory" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+    nosbet = d / "nosbet.toml"
+    nosbet.write_text(text.replace("sbet = true", "sbet = false"))
+    r = run("process", str(nosbet), "--out", str(tmp_path / "o"), "-q")
+    assert r.returncode == 1 and "set [output] sbet = true" in r.stderr, r.stderr

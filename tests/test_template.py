@@ -23,11 +23,12 @@ def test_template_is_the_profile(profile):
 def test_template_names_every_key():
     text = render()
     written = set(re.findall(r"^#? ?(\w+) =", text, flags=re.M))
+    # [input] is optional, [[sensor]] a list: their models are the annotation's argument.
     schema = {
         key
         for name, field in ProcessConfig.model_fields.items()
         for key in (
-            field.annotation.__args__[0] if name == "input" else field.annotation
+            field.annotation.__args__[0] if name in ("input", "sensor") else field.annotation
         ).model_fields
     }
     assert schema <= written, schema - written

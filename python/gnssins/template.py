@@ -118,6 +118,7 @@ use_gnss_velocity = false      # also use the GNSS velocities (updates, static t
 # heading = "heading.txt"      # dual-antenna heading: t, heading (deg), sd (deg)
 heading_offset_deg = 0.0       # baseline azimuth minus body heading (deg)
 # reference = "ref.sbet"       # a reference trajectory (CSV, SBET, .nav) to compare with
+# events = "events.txt"        # exposure times (text, RTKLIB _events.pos, u-blox .ubx)
 # Simulated outages: GNSS withheld in windows (s from the first epoch) score the solution
 withhold_gnss_windows_s = []   # e.g. [[300.0, 330.0]]
 withhold_gnss_every_s = 0.0    # or every this many seconds (0: off) ...
@@ -227,6 +228,22 @@ frames = []                    # also "ecef", "utm": trajectory_ecef.csv, trajec
 utm_zone = {o.utm_zone}                   # 0: the zone of the first epoch
 kml = {str(o.kml).lower()}                    # trajectory.kml (Google Earth)
 report = {str(o.report).lower()}                 # report.html + plots/*.png
+
+# Sensors exported at [input] events in the [export] map frame (gnssins export, too):
+# [[sensor]]
+# name = "camera"
+# kind = "camera"                # camera | scanner | other
+# lever_arm_m = [0.0, 0.0, 0.0]  # IMU centre to the sensor, body frame FRD (m)
+# boresight_deg = [0.0, 0.0, 0.0]  # roll, pitch, yaw of the sensor in the body (ZYX, deg)
+# axes = "photogrammetric"       # camera axes of omega-phi-kappa: photogrammetric | opencv
+#
+# [export]
+# crs = "utm"                    # EPSG:XXXX or a PROJ string; utm: the zone of the flight
+# heights = "ellipsoidal"        # or orthometric (geoid: EGM96 unless named)
+# geoid = "my_geoid.tif"         # a PROJ geoid grid (file or name)
+# gnss_frame = "EPSG:4979"       # the GNSS solution's frame (EPSG:7912: ITRF2014)
+# epoch_year = 2026.95           # for time-dependent datum transformations
+# formats = ["csv"]              # and "metashape", "pix4d" (cameras)
 """
 
 
