@@ -127,9 +127,16 @@ def sensor_table(
     sensor: SensorSection,
     frame: MapFrame,
     gnss_outages: Sequence[tuple[float, float]] = (),
+    sigmas: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> SensorTable:
-    """The sensor at the events (interpolated from the full-rate ``traj``)."""
+    """The sensor at the events (interpolated from the full-rate ``traj``); the sigmas
+    from ``traj.sd`` or from ``sigmas`` = (times, (k, 9) sd) such as an smrmsg's
+    (:func:`smrmsg_sigmas`), linearly."""
     at = interpolate(traj, events.time_s, events.names)
+    if sigmas is not None:
+        st, sd = sigmas
+        cols = [np.interp(events.time_s, st, sd[:, j]) for j in range(sd.shape[1])]
+        at = Trajectory(state=at.state, sd=np.column_stack(cols))
     poses = at_sensor(at, sensor.lever_arm_m, sensor.boresight_deg)
     lat, lon, h = poses.position.T
     enh = frame.project(lat, lon, h)
@@ -220,6 +227,14 @@ def write_table(path: str | os.PathLike[str], t: SensorTable, fmt: TableFormat) 
         tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
+def smrmsg_sigmas(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The times and (k, 9) sigmas (SI: m, m/s, rad) of an smrmsg file."""
+    msg = read_smrmsg_records(path)
+    sd = msg[:, 1:].copy()
+    sd[:, 6:9] *= ARCMIN
+    return msg[:, 0], sd
+
+
 def write_scanner_sbet(
     sbet_in: Path, smrmsg_in: Path, sensor: SensorSection, sbet_out: Path, smrmsg_out: Path
 ) -> int:
@@ -230,11 +245,8 @@ def write_scanner_sbet(
     for a in range(0, rec.shape[0], _CHUNK):
         out[a : a + _CHUNK] = _sbet_at_sensor(rec[a : a + _CHUNK], sensor)
     msg = read_smrmsg_records(smrmsg_in)
-    traj = read_sbet(sbet_in)
-    at = interpolate(traj, msg[:, 0])
-    sd = msg[:, 1:].copy()
-    sd[:, 6:9] *= ARCMIN
-    at = Trajectory(state=at.state, sd=sd)
+    t_msg, sd = smrmsg_sigmas(smrmsg_in)
+    at = Trajectory(state=interpolate(Trajectory(state=rec[:, 0:10]), t_msg).state, sd=sd)
     poses = at_sensor(at, sensor.lever_arm_m, sensor.boresight_deg)
     from gnssins.sensor import euler_of
 
@@ -271,7 +283,9 @@ def _sbet_at_sensor(rec: np.ndarray, sensor: SensorSection) -> np.ndarray:
 class FolderRun:
     """What an output folder offers the export."""
 
+    #: The full-rate solution (no sigmas) and its smrmsg sigmas (:func:`smrmsg_sigmas`).
     traj: Trajectory
+    sigmas: tuple[np.ndarray, np.ndarray]
     week: int | None
     outages: list[tuple[float, float]]
 
@@ -286,7 +300,7 @@ def read_folder(folder: str | os.PathLike[str]) -> FolderRun:
     for p in (sbet, msg):
         if not p.is_file():
             raise FileFormatError(p, "missing: run gnssins process with [output] sbet = true")
-    traj = read_sbet(sbet, msg)
+    traj, sigmas = read_sbet(sbet), smrmsg_sigmas(msg)
     week = None
     summary = d / "summary.json"
     if summary.is_file():
@@ -294,7 +308,7 @@ def read_folder(folder: str | os.PathLike[str]) -> FolderRun:
             week = json.loads(summary.read_text(encoding="utf-8")).get("gps_week")
         except json.JSONDecodeError:
             raise FileFormatError(summary, "not valid JSON") from None
-    return FolderRun(traj=traj, week=week, outages=_outages(d / "innovations.csv"))
+    return FolderRun(traj=traj, sigmas=sigmas, week=week, outages=_outages(d / "innovations.csv"))
 
 
 def _outages(path: Path) -> list[tuple[float, float]]:
@@ -365,7 +379,7 @@ def export(
     )
     frame = map_frame(settings, float(run.traj.state[0, 1]), float(run.traj.state[0, 2]), run.week)
     try:
-        table = sensor_table(run.traj, ev, sensor, frame, run.outages)
+        table = sensor_table(run.traj, ev, sensor, frame, run.outages, run.sigmas)
     except InputError as e:
         raise InputError(f"{ev_path}: {e}") from None
     write_table(out_p, table, fmt)
@@ -412,7 +426,7 @@ def process_products(
     if cfg.input.events is not None:
         ev = align_week(read_events(base / cfg.input.events), week)
     tables: list[SensorTable] = []
-    traj = read_sbet(sbet, msg) if ev is not None else None
+    traj = read_sbet(sbet) if ev is not None else None
     for sensor in cfg.sensor:
         if sensor.kind == "scanner":
             name = FILE_NAMES["sbet"].format(sensor.name)
@@ -425,7 +439,9 @@ def process_products(
             continue
         frame = map_frame(cfg.export, float(traj.state[0, 1]), float(traj.state[0, 2]), week)
         try:
-            table = sensor_table(traj, ev, sensor, frame, gnss_outages(gnss_times))
+            table = sensor_table(
+                traj, ev, sensor, frame, gnss_outages(gnss_times), smrmsg_sigmas(msg)
+            )
         except InputError as e:
             raise InputError(f"{base / cfg.input.events}: {e}") from None
         for fmt in cfg.export.formats:
