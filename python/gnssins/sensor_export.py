@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gnssins import _core
 from gnssins.config import (
     ExportFormat,
     ExportSection,
@@ -64,8 +65,6 @@ CSV_COLUMNS = (
     "pitch_deg,heading_deg,sd_easting_m,sd_northing_m,sd_height_m,sd_omega_deg,sd_phi_deg,"
     "sd_kappa_deg"
 )
-#: Epochs per chunk of the full-rate SBET export (bounded memory).
-_CHUNK = 500_000
 #: File name of each format in an output folder (``process``).
 FILE_NAMES = {
     "csv": "{}.csv",
@@ -241,9 +240,7 @@ def write_scanner_sbet(
     """The full-rate SBET and smrmsg at the sensor's origin from an output folder's pair;
     returns the number of records."""
     rec = read_sbet_records(sbet_in)
-    out = np.empty_like(rec)
-    for a in range(0, rec.shape[0], _CHUNK):
-        out[a : a + _CHUNK] = _sbet_at_sensor(rec[a : a + _CHUNK], sensor)
+    out = _sbet_at_sensor(rec, sensor)
     msg = read_smrmsg_records(smrmsg_in)
     t_msg, sd = smrmsg_sigmas(smrmsg_in)
     at = Trajectory(state=interpolate(Trajectory(state=rec[:, 0:10]), t_msg).state, sd=sd)
@@ -261,22 +258,8 @@ def write_scanner_sbet(
 
 
 def _sbet_at_sensor(rec: np.ndarray, sensor: SensorSection) -> np.ndarray:
-    from gnssins.sensor import boresight_matrix
-
-    traj = Trajectory(state=rec[:, 0:10].copy())
-    poses = at_sensor(traj, sensor.lever_arm_m, sensor.boresight_deg)
-    lever = np.asarray(sensor.lever_arm_m, dtype=float)
-    c_sb = boresight_matrix(sensor.boresight_deg).T
-    c_nb = np.einsum("mij,jk->mik", poses.c_ns, c_sb)
-    w_b = rec[:, 14:17]
-    out = rec.copy()
-    out[:, 1:4] = poses.position
-    out[:, 4:7] = rec[:, 4:7] + np.einsum("mij,mj->mi", c_nb, np.cross(w_b, lever))
-    out[:, 7:10] = poses.euler
-    out[:, 10] = 0.0
-    out[:, 11:14] = rec[:, 11:14] @ c_sb.T
-    out[:, 14:17] = w_b @ c_sb.T
-    return out
+    bs = [x * DEG for x in sensor.boresight_deg]
+    return _core.sbet_at_sensor(np.ascontiguousarray(rec), list(sensor.lever_arm_m), bs)
 
 
 @dataclass(frozen=True)

@@ -52,6 +52,7 @@ pub mod mechanization;
 pub mod motion;
 pub mod pipeline;
 pub mod sbet;
+pub mod sensor;
 pub mod sim;
 pub mod smoother;
 

@@ -776,6 +776,34 @@ fn dcm_from_euler(py: Python<'_>, roll: f64, pitch: f64, heading: f64) -> PyResu
     to_array2(py, rows, 3)
 }
 
+/// SBET records (n, 17) carried to a sensor at `lever_arm_m` (IMU centre to the sensor,
+/// body FRD) with the boresight `boresight_rad` (roll, pitch, yaw of the sensor axes in the
+/// body, ZYX): position, attitude of the sensor frame, velocity with the lever arm's
+/// rotation, specific force and rate in the sensor axes (`gnssins_core::sensor`).
+#[pyfunction]
+fn sbet_at_sensor<'py>(
+    py: Python<'py>,
+    records: PyReadonlyArray2<'py, f64>,
+    lever_arm_m: [f64; 3],
+    boresight_rad: [f64; 3],
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    use gnssins_core::sbet::SBET_FIELDS;
+    use gnssins_core::sensor::{sbet_at_sensor as at_sensor, Mount};
+    if records.shape()[1] != SBET_FIELDS {
+        return Err(InputError::new_err(format!(
+            "records: expected {SBET_FIELDS} columns, got {}",
+            records.shape()[1]
+        )));
+    }
+    let input = records
+        .as_slice()
+        .map_err(|_| InputError::new_err("records: not a contiguous array"))?;
+    let mount = Mount::new(Vector3::from(lever_arm_m), Vector3::from(boresight_rad));
+    let mut out = vec![0.0; input.len()];
+    py.detach(|| at_sensor(input, &mount, &mut out));
+    to_array2(py, out, SBET_FIELDS)
+}
+
 /// Values (n, m), line numbers (n) and the partial records left out of a table read by
 /// `read_table`.
 type TableArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<u32>>, Vec<(u32, String)>);
@@ -877,5 +905,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read_table, m)?)?;
     m.add_function(wrap_pyfunction!(write_table, m)?)?;
     m.add_function(wrap_pyfunction!(dcm_from_euler, m)?)?;
+    m.add_function(wrap_pyfunction!(sbet_at_sensor, m)?)?;
     Ok(())
 }
