@@ -356,6 +356,90 @@ def export_cmd(
 
 
 @cli.command(
+    "gnss",
+    short_help="raw rover/base logs (RINEX, u-blox) -> RTKLIB .pos (Debian's rtklib)",
+    epilog=_examples(
+        "gnssins gnss rover.05o --base base.05o --nav rover.05n --out rover.pos",
+        "gnssins gnss rover.obs --base base.obs --base-position 48.2,16.37,220.5 --out r.pos",
+        "gnssins gnss drone.ubx --mode single --out drone.pos",
+    ),
+)
+@click.argument("rover")
+@click.option("--out", "out", required=True, help="the .pos file to write")
+@click.option("--base", help="base station observations (RINEX or a receiver log)")
+@click.option(
+    "--nav", multiple=True, help="navigation file (repeatable; default: beside the rover)"
+)
+@click.option(
+    "--base-position",
+    default="rinex",
+    show_default=True,
+    help="'rinex' (the base's header) or LAT,LON,H (deg, deg, m ellipsoidal)",
+)
+@click.option(
+    "--mode",
+    type=click.Choice(["kinematic", "static", "single"]),
+    default="kinematic",
+    show_default=True,
+)
+@click.option(
+    "--solution",
+    type=click.Choice(["combined", "forward", "backward"]),
+    default="combined",
+    show_default=True,
+)
+@click.option("--elevation-mask", type=float, default=15.0, show_default=True, help="deg")
+@click.option("--systems", default="GREC", show_default=True, help="G R E C J S I letters")
+@click.option(
+    "--option",
+    "extra",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="any other RTKLIB option, e.g. pos1-frequency=l1 (repeatable)",
+)
+@click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
+def gnss_cmd(
+    rover: str,
+    out: str,
+    base: str | None,
+    nav: tuple[str, ...],
+    base_position: str,
+    mode: str,
+    solution: str,
+    elevation_mask: float,
+    systems: str,
+    extra: tuple[str, ...],
+    quiet: bool,
+) -> None:
+    """Process raw GNSS observations of ROVER (and a base) with RTKLIB into the .pos that
+    gnssins process reads: RINEX 2/3, or a receiver log convbin converts (u-blox .ubx);
+    kinematic, combined forward/backward and fix-and-hold unless told otherwise."""
+    from gnssins import gnss_raw
+
+    options = {}
+    for kv in extra:
+        key, sep, value = kv.partition("=")
+        if not sep or not key.strip():
+            raise click.BadParameter(f"{kv!r}: KEY=VALUE", param_hint="--option")
+        options[key.strip()] = value.strip()
+    settings = gnss_raw.from_paths(
+        rover,
+        base,
+        nav,
+        base_position=base_position,
+        mode=mode,
+        solution=solution,
+        elevation_mask_deg=elevation_mask,
+        systems=systems,
+        options=options,
+    )
+    summary = gnss_raw.run_rtklib(settings, out)
+    if not quiet:
+        for line in summary.lines():
+            click.echo(line)
+
+
+@cli.command(
     "tune",
     short_help="fit the configuration (noise, mounting, time offset) to its recording",
     epilog=_examples(

@@ -1,0 +1,496 @@
+"""GNSS from raw observations: rover (and base) logs through RTKLIB, the well-kept open GNSS
+engine (Debian's ``rtklib`` package: ``rnx2rtkp``, ``convbin``), to the ``.pos`` that
+``process`` reads.
+
+* Inputs: RINEX 2/3 observation files (recognised by their header), or a receiver log
+  that ``convbin`` turns into RINEX (u-blox ``.ubx`` first; ``convbin`` knows the format
+  by the file's extension). Navigation files: ``--nav`` (RINEX nav, any number), else the
+  ones convbin wrote, else a RINEX nav beside the rover with the same name (``.05n``,
+  ``.nav``, ``.rnx`` ...).
+* Options (docs/algorithms.md, "Raw GNSS through RTKLIB"): kinematic, combined forward +
+  backward, fix-and-hold, L1+L2, velocities in the output (estimated with RTKLIB's
+  dynamics model when the rover logs at 1 Hz or faster), the elevation mask and
+  systems given, the base position from the base's RINEX header or given; any other
+  RTKLIB option passes through (``options``).
+* Checked before RTKLIB runs: the tools on PATH, every file there, rover and base with
+  common epochs, a base position in the header when "rinex" is asked. After: RTKLIB's
+  version (2.4.2 or newer) and at least one solution epoch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import hashlib
+import itertools
+import json
+import math
+import re
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from gnssins.errors import FileFormatError, InputError
+
+#: The Debian package that has rnx2rtkp and convbin.
+DEBIAN_PACKAGE = "rtklib"
+#: Oldest RTKLIB whose options gnssins writes.
+MIN_VERSION = (2, 4, 2)
+#: RTKLIB's navigation-system bits (pos1-navsys) per system letter.
+SYSTEM_BITS = {"G": 1, "S": 2, "R": 4, "E": 8, "J": 16, "C": 32, "I": 64}
+#: Quality flags of a .pos and their names.
+Q_NAMES = {1: "fix", 2: "float", 3: "sbas", 4: "dgps", 5: "single", 6: "ppp"}
+#: The longest RTKLIB run allowed (s).
+TIMEOUT_S = 3600.0
+#: A gap: an interval between solutions longer than this many median intervals.
+GAP_FACTOR = 1.5
+#: Rover observation interval (s) up to which the velocities are estimated (dynamics).
+DYNAMICS_MAX_INTERVAL_S = 1.0
+
+Mode = Literal["kinematic", "static", "single"]
+Solution = Literal["combined", "forward", "backward"]
+
+
+@dataclass(frozen=True)
+class RawGnss:
+    """What to give RTKLIB (the ``[gnss_raw]`` table and ``gnssins gnss``)."""
+
+    rover: Path
+    base: Path | None = None
+    nav: tuple[Path, ...] = ()
+    #: "rinex" (the base's APPROX POSITION XYZ) or "LAT,LON,H" (deg, deg, m ellipsoidal).
+    base_position: str = "rinex"
+    mode: Mode = "kinematic"
+    solution: Solution = "combined"
+    elevation_mask_deg: float = 15.0
+    systems: str = "GREC"
+    #: Any other RTKLIB option, e.g. {"pos1-frequency": "l1"} (they win over gnssins').
+    options: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RinexHeader:
+    """What gnssins reads of a RINEX observation file."""
+
+    path: Path
+    version: float
+    #: APPROX POSITION XYZ (m), None when missing or zero.
+    approx_xyz: tuple[float, float, float] | None
+    #: First and last epoch, and the median interval between the first epochs (s).
+    first: dt.datetime
+    last: dt.datetime
+    interval_s: float
+
+
+@dataclass
+class GnssSummary:
+    """What RTKLIB made of the data."""
+
+    pos: Path
+    version: str
+    mode: str
+    epochs: int
+    #: Share of epochs per quality ("fix", "float", "single", ...).
+    shares: dict[str, float]
+    #: Ratio of the fixed epochs: min, 5 %, median.
+    ratio: dict[str, float]
+    satellites: dict[str, float]
+    #: Gaps between solutions (start, end GPST as text, seconds).
+    gaps: list[tuple[str, str, float]]
+    base_position: str
+    first: str
+    last: str
+    options: dict[str, str]
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-friendly mapping."""
+        d = dataclasses.asdict(self)
+        d["pos"] = str(self.pos)
+        return d
+
+    def lines(self) -> list[str]:
+        """The summary for the console, a line each."""
+        share = ", ".join(f"{k} {100 * v:.1f} %" for k, v in self.shares.items() if v > 0)
+        out = [
+            f"{self.pos}: {self.epochs} epochs {self.first} - {self.last} GPST ({self.mode}); "
+            f"{share}",
+            f"satellites min {self.satellites['min']:.0f}, median {self.satellites['median']:.0f}",
+        ]
+        if self.ratio:
+            out.append(
+                f"ratio of fixed epochs: min {self.ratio['min']:.1f}, 5 % "
+                f"{self.ratio['p5']:.1f}, median {self.ratio['median']:.1f}"
+            )
+        gaps = (
+            f"{len(self.gaps)} gaps, longest {max(g[2] for g in self.gaps):.0f} s"
+            if self.gaps
+            else "no gaps"
+        )
+        out.append(f"{gaps}; base position {self.base_position}; RTKLIB {self.version}")
+        return out
+
+
+def tool(name: str) -> str:
+    """The path of an RTKLIB program on PATH, or a one-line error naming the package."""
+    p = shutil.which(name)
+    if p is None:
+        raise InputError(
+            f"RTKLIB's {name} is not on PATH: install Debian's {DEBIAN_PACKAGE} package "
+            f"(apt-get install {DEBIAN_PACKAGE})"
+        )
+    return p
+
+
+_EPOCH2 = re.compile(r"^ (\d\d) ([ \d]\d) ([ \d]\d) ([ \d]\d) ([ \d]\d) ([ \d]\d\.\d+)\s+[0-6]")
+_EPOCH3 = re.compile(r"^> (\d{4}) (\d\d) (\d\d) (\d\d) (\d\d) ([ \d]\d\.\d+)\s+[0-6]")
+
+
+def is_rinex_obs(path: Path) -> bool:
+    """Whether a file is a RINEX observation file (by its first header line)."""
+    with open(path, "rb") as f:
+        first = f.readline(200).decode("ascii", errors="replace")
+    return "RINEX VERSION / TYPE" in first and first[20:21] in ("O", "o")
+
+
+def _stamp(m: re.Match[str]) -> dt.datetime:
+    y = int(m.group(1))
+    if y < 100:
+        y += 2000 if y < 80 else 1900
+    sec = float(m.group(6))
+    return dt.datetime(y, int(m.group(2)), int(m.group(3)), int(m.group(4)), int(m.group(5))) + (
+        dt.timedelta(seconds=sec)
+    )
+
+
+def read_rinex_header(path: Path) -> RinexHeader:
+    """The header facts and the epoch range of a RINEX 2/3 observation file."""
+    version = 0.0
+    xyz = None
+    epochs: list[dt.datetime] = []
+    last = None
+    with open(path, encoding="ascii", errors="replace") as f:
+        for i, line in enumerate(f, start=1):
+            label = line[60:].strip()
+            if i == 1:
+                try:
+                    version = float(line[:9])
+                except ValueError:
+                    raise FileFormatError(path, "bad RINEX version", 1) from None
+            if label == "APPROX POSITION XYZ":
+                try:
+                    v = tuple(float(line[k : k + 14]) for k in (0, 14, 28))
+                except ValueError:
+                    raise FileFormatError(path, "bad APPROX POSITION XYZ", i) from None
+                xyz = v if any(abs(x) > 1.0 for x in v) else None
+            if label == "END OF HEADER":
+                break
+        pattern = _EPOCH3 if version >= 3 else _EPOCH2
+        for line in f:
+            m = pattern.match(line)
+            if m:
+                last = _stamp(m)
+                if len(epochs) < 20:
+                    epochs.append(last)
+    if not epochs or last is None:
+        raise FileFormatError(path, "no observation epochs")
+    steps = [d for a, b in itertools.pairwise(epochs) if (d := (b - a).total_seconds()) > 0]
+    interval = float(np.median(steps)) if steps else 0.0
+    return RinexHeader(
+        path=path,
+        version=version,
+        approx_xyz=xyz,  # type: ignore[arg-type]
+        first=epochs[0],
+        last=last,
+        interval_s=interval,
+    )
+
+
+def _to_rinex(path: Path, work: Path, name: str) -> tuple[Path, list[Path]]:
+    """A RINEX observation file for ``path`` (itself, or convbin's conversion in
+    ``work``) and the navigation files convbin wrote."""
+    if not path.is_file():
+        raise FileFormatError(path, "no such file")
+    if is_rinex_obs(path):
+        return path, []
+    convbin = tool("convbin")
+    obs, nav = work / f"{name}.obs", work / f"{name}.nav"
+    r = subprocess.run(
+        [convbin, "-o", str(obs), "-n", str(nav), "-od", "-os", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    if r.returncode != 0 or not obs.is_file() or obs.stat().st_size == 0:
+        why = (r.stderr.strip().splitlines() or ["no observations"])[-1][-120:]
+        raise FileFormatError(
+            path, f"not RINEX, and convbin could not convert it (by its extension: .ubx ...): {why}"
+        )
+    return obs, [nav] if nav.is_file() and nav.stat().st_size > 0 else []
+
+
+def _nav_beside(rover: Path) -> list[Path]:
+    # 07590920.05o -> 07590920.05n / .05N / .05g; x.obs -> x.nav; RINEX 3 *_MO.rnx -> *_MN.rnx
+    s = rover.name
+    cands = []
+    if len(s) > 1 and s[-1] in "oO":
+        cands += [s[:-1] + c for c in "nNgGpP"]
+    cands += [rover.stem + ext for ext in (".nav", ".NAV", ".rnx")]
+    cands += [s.replace("_MO.", "_MN.")]
+    found = []
+    for c in cands:
+        p = rover.with_name(c)
+        if p != rover and p.is_file() and p not in found:
+            found.append(p)
+    return found
+
+
+def _llh_of(text: str) -> tuple[float, float, float]:
+    try:
+        lat, lon, h = (float(x) for x in text.split(","))
+    except ValueError:
+        raise InputError(
+            f"base position {text!r}: 'rinex' or LAT,LON,H (deg, deg, m ellipsoidal)"
+        ) from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 360 and math.isfinite(h)):
+        raise InputError(f"base position {text!r}: latitude or longitude out of range")
+    return lat, lon, h
+
+
+def options_text(s: RawGnss, rover: RinexHeader) -> dict[str, str]:
+    """The RTKLIB options gnssins writes for ``s`` (then ``s.options`` on top)."""
+    bits = 0
+    for c in s.systems.upper():
+        if c not in SYSTEM_BITS:
+            raise InputError(f"systems {s.systems!r}: letters of {''.join(SYSTEM_BITS)}")
+        bits |= SYSTEM_BITS[c]
+    if not 0 <= s.elevation_mask_deg < 90:
+        raise InputError(f"elevation mask {s.elevation_mask_deg}: must lie in [0, 90) deg")
+    o = {
+        "pos1-posmode": s.mode,
+        "pos1-soltype": s.solution,
+        "pos1-frequency": "l1+l2",
+        "pos1-elmask": f"{s.elevation_mask_deg:g}",
+        "pos1-navsys": str(bits),
+        "pos2-armode": "fix-and-hold" if s.mode != "single" else "off",
+        "out-solformat": "llh",
+        "out-outhead": "on",
+        "out-timesys": "gpst",
+        "out-outvel": "on",
+    }
+    if s.mode == "kinematic":
+        fast = 0 < rover.interval_s <= DYNAMICS_MAX_INTERVAL_S
+        o["pos1-dynamics"] = "on" if fast else "off"
+    if s.mode != "single":
+        if s.base_position == "rinex":
+            o["ant2-postype"] = "rinexhead"
+        else:
+            lat, lon, h = _llh_of(s.base_position)
+            o.update(
+                {
+                    "ant2-postype": "llh",
+                    "ant2-pos1": f"{lat:.9f}",
+                    "ant2-pos2": f"{lon:.9f}",
+                    "ant2-pos3": f"{h:.4f}",
+                }
+            )
+    o.update({str(k): str(v) for k, v in s.options.items()})
+    return o
+
+
+def _check_overlap(rover: RinexHeader, base: RinexHeader) -> None:
+    if rover.last < base.first or base.last < rover.first:
+        f = "%Y-%m-%d %H:%M:%S"
+        raise InputError(
+            f"rover {rover.path.name} and base {base.path.name} have no common epochs (rover "
+            f"{rover.first:{f}} - {rover.last:{f}}, base {base.first:{f}} - {base.last:{f}})"
+        )
+
+
+def _version(pos: Path) -> str:
+    with open(pos, encoding="ascii", errors="replace") as f:
+        for line in f:
+            if not line.startswith("%"):
+                break
+            m = re.search(r"RTKLIB ver\.(\d+)\.(\d+)\.(\d+)(\S*)", line)
+            if m:
+                v = tuple(int(m.group(k)) for k in (1, 2, 3))
+                if v < MIN_VERSION:
+                    raise InputError(
+                        f"RTKLIB {'.'.join(map(str, v))} is older than "
+                        f"{'.'.join(map(str, MIN_VERSION))}: update Debian's {DEBIAN_PACKAGE}"
+                    )
+                return ".".join(m.group(k) for k in (1, 2, 3)) + m.group(4)
+    return "unknown"
+
+
+def content_hash(s: RawGnss) -> str:
+    """A hash of the inputs' bytes and the options: a cached .pos is reused while equal."""
+    h = hashlib.blake2b(digest_size=16)
+    for p in [s.rover, *([s.base] if s.base else []), *s.nav]:
+        h.update(str(p.name).encode())
+        with open(p, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+    fields = dataclasses.asdict(s)
+    for k in ("rover", "base", "nav"):
+        fields.pop(k)
+    h.update(json.dumps(fields, sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def run_rtklib(s: RawGnss, out: str | Path) -> GnssSummary:
+    """Runs convbin (when needed) and rnx2rtkp; writes ``out`` (.pos) only when RTKLIB
+    produced a solution."""
+    out = Path(out)
+    rnx2rtkp = tool("rnx2rtkp")
+    for p in s.nav:
+        if not p.is_file():
+            raise FileFormatError(p, "no such navigation file")
+    if s.mode != "single" and s.base is None:
+        raise InputError(f"{s.mode} processing needs a base (--base), or use --mode single")
+    with tempfile.TemporaryDirectory(prefix="gnssins-rtklib-") as tmp:
+        work = Path(tmp)
+        rover, navs = _to_rinex(s.rover, work, "rover")
+        rover_h = read_rinex_header(rover)
+        files = [rover]
+        base_h = None
+        if s.mode != "single":
+            assert s.base is not None
+            base, base_navs = _to_rinex(s.base, work, "base")
+            base_h = read_rinex_header(base)
+            _check_overlap(rover_h, base_h)
+            if s.base_position == "rinex" and base_h.approx_xyz is None:
+                raise FileFormatError(
+                    s.base,
+                    "base position: no APPROX POSITION XYZ in the RINEX header: give "
+                    "--base-position LAT,LON,H",
+                )
+            files.append(base)
+            navs += base_navs
+        nav = list(s.nav) or navs or _nav_beside(s.rover)
+        if not nav:
+            raise InputError(f"{s.rover}: no navigation file: name one with --nav")
+        opts = options_text(s, rover_h)
+        conf = work / "gnssins.conf"
+        conf.write_text("".join(f"{k:<18} ={v}\n" for k, v in opts.items()), encoding="ascii")
+        pos = work / "out.pos"
+        cmd = [rnx2rtkp, "-k", str(conf), "-o", str(pos), *map(str, files), *map(str, nav)]
+        try:
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            raise InputError(f"rnx2rtkp did not finish within {TIMEOUT_S:.0f} s") from None
+        if r.returncode != 0 or not pos.is_file():
+            why = (r.stderr.strip().split("\r")[-1] or "no output")[-160:]
+            raise InputError(f"rnx2rtkp failed on {s.rover.name}: {why.strip()}")
+        version = _version(pos)
+        summary = summarize(pos, opts, version, s.mode)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(pos), str(out))
+    summary.pos = out
+    return summary
+
+
+def solution_columns(pos: Path) -> dict[str, np.ndarray]:
+    """Time (datetime64), quality, satellites and ratio of a .pos file's solutions."""
+    from gnssins.io.gnss import _pos_column_map
+
+    header = None
+    stamps: list[str] = []
+    rows: list[list[str]] = []
+    with open(pos, encoding="ascii", errors="replace") as f:
+        for line in f:
+            if line.startswith("%"):
+                if "latitude(deg)" in line:
+                    header = line
+                continue
+            fields = line.split()
+            if len(fields) > 4:
+                stamps.append(f"{fields[0].replace('/', '-')}T{fields[1]}")
+                rows.append(fields[2:])
+    cols = _pos_column_map(header)
+
+    def col(name: str) -> np.ndarray:
+        k = cols.get(name)
+        if k is None:
+            return np.full(len(rows), np.nan)
+        return np.array([float(r[k]) if k < len(r) else np.nan for r in rows])
+
+    return {
+        "time": np.array(stamps, dtype="datetime64[ms]"),
+        "q": col("q"),
+        "ns": col("ns"),
+        "ratio": col("ratio"),
+    }
+
+
+def summarize(pos: Path, options: dict[str, str], version: str, mode: str) -> GnssSummary:
+    """The summary of an RTKLIB .pos file."""
+    c = solution_columns(pos)
+    n = c["q"].size
+    if n == 0:
+        raise InputError(
+            f"RTKLIB produced no solution for {pos.name} (no common satellites, no usable "
+            "navigation data, or an elevation mask too high)"
+        )
+    shares = {name: float(np.mean(c["q"] == q)) for q, name in Q_NAMES.items()}
+    fixed = c["ratio"][(c["q"] == 1) & np.isfinite(c["ratio"])]
+    ratio = (
+        {
+            "min": float(fixed.min()),
+            "p5": float(np.percentile(fixed, 5)),
+            "median": float(np.median(fixed)),
+        }
+        if fixed.size
+        else {}
+    )
+    t = c["time"]
+    gaps: list[tuple[str, str, float]] = []
+    if n > 2:
+        dts = np.diff(t).astype("timedelta64[ms]").astype(float) / 1000.0
+        med = float(np.median(dts))
+        for i in np.flatnonzero(dts > GAP_FACTOR * med):
+            gaps.append((str(t[i]), str(t[i + 1]), float(dts[i])))
+    ref = "none (single point)"
+    with open(pos, encoding="ascii", errors="replace") as f:
+        for line in f:
+            if line.startswith("% ref pos"):
+                ref = line.split(":", 1)[1].strip()
+                break
+            if not line.startswith("%"):
+                break
+    ns = c["ns"][np.isfinite(c["ns"])]
+    return GnssSummary(
+        pos=pos,
+        version=version,
+        mode=mode,
+        epochs=int(n),
+        shares=shares,
+        ratio=ratio,
+        satellites={"min": float(ns.min()), "median": float(np.median(ns))} if ns.size else {},
+        gaps=gaps,
+        base_position=ref,
+        first=str(t[0]).replace("T", " "),
+        last=str(t[-1]).replace("T", " "),
+        options=options,
+    )
+
+
+def from_paths(
+    rover: str | Path,
+    base: str | Path | None = None,
+    nav: Sequence[str | Path] = (),
+    **kw: Any,
+) -> RawGnss:
+    """A :class:`RawGnss` from path strings."""
+    return RawGnss(
+        rover=Path(rover),
+        base=Path(base) if base is not None else None,
+        nav=tuple(Path(p) for p in nav),
+        **kw,
+    )
