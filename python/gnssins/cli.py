@@ -50,6 +50,8 @@ _SIM_FLAGS: dict[str, tuple[str, type, str]] = {
     "--lat": ("lat_deg", float, "take-off latitude, deg (default 48.2)"),
     "--lon": ("lon_deg", float, "take-off longitude, deg (default 16.37)"),
     "--height": ("height_m", float, "take-off ellipsoidal height, m (default 180)"),
+    "--gps-week": ("gps_week", int, "GPS week of the start (default 2400)"),
+    "--start-tow": ("start_tow_s", float, "GPS seconds of week at the start (default 345600)"),
     "--speed": ("speed_mps", float, "survey speed, m/s (default 50)"),
     "--bank": ("bank_deg", float, "bank in the turns, deg (default 25)"),
     "--line-duration": ("line_s", float, "nominal survey line duration, s (default 300)"),
@@ -206,11 +208,14 @@ def simulate_cmd(
     epilog=_examples(
         "gnssins init flight.toml --imu imu.txt --gnss rover.pos",
         "gnssins init drone.toml --imu imu.csv --gnss rover.pos --profile mems",
+        "gnssins init heli.toml --imu imu.npz --rover rover.obs --base base.obs",
     ),
 )
 @click.argument("config")
 @click.option("--imu", help="IMU file (default imu.txt)")
 @click.option("--gnss", help="GNSS solution (default gnss.pos)")
+@click.option("--rover", help="raw GNSS observations instead: a [gnss_raw] table (RTKLIB)")
+@click.option("--base", "base_station", help="with --rover: the base station's observations")
 @click.option(
     "--profile",
     type=click.Choice(("navigation", "tactical", "mems")),
@@ -232,16 +237,18 @@ def init(
     config: str,
     imu: str | None,
     gnss: str | None,
+    rover: str | None,
+    base_station: str | None,
     profile: str,
     lever_arm: tuple[float, float, float],
     force: bool,
     quiet: bool,
 ) -> None:
     """Write a commented processing configuration CONFIG with the defaults of an IMU
-    grade, pointing at the input files."""
+    grade, pointing at the input files (or at raw GNSS observations with --rover)."""
     from gnssins.template import write_template
 
-    p = write_template(config, profile, imu, gnss, force, lever_arm)
+    p = write_template(config, profile, imu, gnss, force, lever_arm, rover, base_station)
     if not quiet:
         click.echo(f"wrote {p} ({profile}-grade IMU); edit it, then: gnssins process {p}")
 

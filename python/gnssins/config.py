@@ -49,7 +49,8 @@ class InputSection(_Section):
     """Input files, relative to the config file."""
 
     imu: str
-    gnss: str
+    #: The GNSS solution; may be left out when a [gnss_raw] table makes it with RTKLIB.
+    gnss: str = ""
     #: auto: binary by content, else KF-GINS text; text: generic, laid out as [imu_text].
     #: umn_mat: a UMN UAV flight-data MATLAB file (gnssins.io.umn).
     imu_format: Literal["auto", "npz", "kfgins", "text", "umn_mat"] = "auto"
@@ -444,6 +445,24 @@ class SensorSection(_Section):
         return v
 
 
+class GnssRawSection(_Section):
+    """Raw GNSS observations that ``process`` turns into its GNSS solution with RTKLIB
+    (``gnssins gnss``; the .pos is cached in the output folder while inputs and options
+    are unchanged). Paths relative to the config."""
+
+    rover: str = Field(min_length=1)
+    base: str | None = None
+    nav: list[str] = Field(default_factory=list)
+    #: "rinex" (the base's RINEX header) or "LAT,LON,H" (deg, deg, m ellipsoidal).
+    base_position: str = "rinex"
+    mode: Literal["kinematic", "static", "single"] = "kinematic"
+    solution: Literal["combined", "forward", "backward"] = "combined"
+    elevation_mask_deg: float = Field(15.0, ge=0.0, lt=90.0)
+    systems: str = Field("GREC", pattern=r"^[GRECJSIgrecjsi]+$")
+    #: Any other RTKLIB option by its name, e.g. {"pos1-frequency" = "l1"}.
+    options: dict[str, str] = Field(default_factory=dict)
+
+
 #: Event-table formats of sensor products, and every format of ``gnssins export
 #: --format`` (scanners: "sbet", the full-rate trajectory at the sensor).
 TableFormat = Literal["csv", "metashape", "pix4d"]
@@ -486,6 +505,7 @@ class ProcessConfig(_Section):
     output: OutputSection = OutputSection()
     sensor: list[SensorSection] = Field(default_factory=list)
     export: ExportSection = ExportSection()
+    gnss_raw: GnssRawSection | None = None
 
     @field_validator("sensor")
     @classmethod
@@ -495,6 +515,12 @@ class ProcessConfig(_Section):
         if dup is not None:
             raise ValueError(f"two sensors are named {dup!r}")
         return v
+
+    @model_validator(mode="after")
+    def _gnss_from_somewhere(self) -> ProcessConfig:
+        if self.input is not None and not self.input.gnss and self.gnss_raw is None:
+            raise ValueError("[input] gnss: missing (a GNSS solution, or a [gnss_raw] table)")
+        return self
 
     @model_validator(mode="after")
     def _sensors_need_sbet(self) -> ProcessConfig:
@@ -638,7 +664,8 @@ def _describe(e: ValidationError) -> str:
             msg += f" (did you mean {close[0]}?)"
     elif err["type"] == "missing":
         msg = "missing"
-    return f"{where}: {msg}".strip()
+    msg = msg.removeprefix("Value error, ")
+    return f"{where}: {msg}" if where else msg
 
 
 def parse_config(text: str, source: str = "config") -> ProcessConfig:

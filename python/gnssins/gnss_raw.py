@@ -36,6 +36,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from gnssins.config import GnssRawSection
 from gnssins.errors import FileFormatError, InputError
 
 #: The Debian package that has rnx2rtkp and convbin.
@@ -494,3 +495,54 @@ def from_paths(
         nav=tuple(Path(p) for p in nav),
         **kw,
     )
+
+
+def from_section(section: GnssRawSection, base: Path) -> RawGnss:
+    """The :class:`RawGnss` of a ``[gnss_raw]`` table, paths relative to ``base``."""
+    return RawGnss(
+        rover=base / section.rover,
+        base=base / section.base if section.base else None,
+        nav=tuple(base / p for p in section.nav),
+        base_position=section.base_position,
+        mode=section.mode,
+        solution=section.solution,
+        elevation_mask_deg=section.elevation_mask_deg,
+        systems=section.systems,
+        options=dict(section.options),
+    )
+
+
+#: The cached solution and its record in an output folder.
+CACHE_POS = "gnss.pos"
+CACHE_JSON = "gnss_raw.json"
+
+
+def cached_or_run(s: RawGnss, folder: Path, work: Path) -> tuple[Path, GnssSummary, bool]:
+    """The GNSS solution of ``s``: the output folder's cached ``gnss.pos`` when its
+    ``gnss_raw.json`` has the same content hash, else a new RTKLIB run into ``work``.
+    Returns the .pos, its summary and whether it was reused."""
+    for p in [s.rover, *([s.base] if s.base else []), *s.nav]:
+        if not p.is_file():
+            raise FileFormatError(p, "no such file")
+    digest = content_hash(s)
+    cached, record = folder / CACHE_POS, folder / CACHE_JSON
+    if cached.is_file() and record.is_file():
+        try:
+            old = json.loads(record.read_text(encoding="utf-8"))
+        except json.JSONDecodeError:
+            old = {}
+        if old.get("hash") == digest:
+            summary = GnssSummary(**{**old["summary"], "pos": cached})
+            summary.gaps = [tuple(g) for g in summary.gaps]  # type: ignore[misc]
+            return cached, summary, True
+    pos = work / CACHE_POS
+    return pos, run_rtklib(s, pos), False
+
+
+def write_record(folder: Path, s: RawGnss, summary: GnssSummary) -> None:
+    """``gnss_raw.json``: the content hash and the summary, beside the cached .pos."""
+    from gnssins.io._util import atomic_file
+
+    with atomic_file(folder / CACHE_JSON) as t:
+        data = {"hash": content_hash(s), "summary": summary.to_json()}
+        t.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from gnssins import _core, report, sensor_export, withhold
+from gnssins import _core, gnss_raw, report, sensor_export, withhold
 from gnssins.compare import compare, read_any_trajectory
 from gnssins.config import ESTIMATE_LEFT, ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
@@ -102,6 +104,8 @@ class ProcessResult:
     config_dir: str | None = None
     #: Sensor products written (one line each), set by :func:`process_file`.
     sensor_products: tuple[str, ...] = ()
+    #: The RTKLIB summary of a ``[gnss_raw]`` run (:class:`gnssins.gnss_raw.GnssSummary`).
+    gnss_raw: dict[str, Any] | None = None
 
     def lever_arm_estimate(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The antenna lever arm estimated by the lever-arm block (m, body frame) and
@@ -412,6 +416,8 @@ def summary(result: ProcessResult) -> dict[str, Any]:
         out["config_dir"] = result.config_dir
     if result.sensor_products:
         out["sensor_products"] = list(result.sensor_products)
+    if result.gnss_raw is not None:
+        out["gnss_raw"] = {k: v for k, v in result.gnss_raw.items() if k != "options"}
     if result.reverse is not None:
         out["reverse_measurements"] = measurement_counts(result.reverse_innovations)
     if result.withheld:
@@ -601,6 +607,37 @@ def process_file(
     progress: Callable[[str, int, int], object] | None = None,
     reference: str | Path | None = None,
 ) -> tuple[ProcessResult, list[Path]]:
+    """Reads the config and its inputs, runs, writes the output folder (see
+    :func:`_process_file`); a ``[gnss_raw]`` table's RTKLIB run works in a temporary
+    folder."""
+    with tempfile.TemporaryDirectory(prefix="gnssins-gnss-") as work:
+        return _process_file(config_path, out_dir, progress, reference, Path(work))
+
+
+def _raw_gnss(
+    cfg: ProcessConfig, base: Path, out: Path, work: Path, notes: list[str]
+) -> tuple[ProcessConfig, tuple[gnss_raw.RawGnss, gnss_raw.GnssSummary, Path] | None]:
+    """With ``[gnss_raw]``: the GNSS solution from RTKLIB (or the output folder's cached
+    one), and the config reading it."""
+    if cfg.gnss_raw is None or cfg.input is None:
+        return cfg, None
+    settings = gnss_raw.from_section(cfg.gnss_raw, base)
+    pos, summary, reused = gnss_raw.cached_or_run(settings, out, work)
+    notes.append(
+        f"GNSS from RTKLIB {summary.version} ({summary.mode}): {summary.epochs} epochs, "
+        f"fix {100 * summary.shares['fix']:.1f} %" + ("; cached gnss.pos reused" if reused else "")
+    )
+    inputs = cfg.input.model_copy(update={"gnss": str(pos), "gnss_format": "rtklib"})
+    return cfg.model_copy(update={"input": inputs}), (settings, summary, pos)
+
+
+def _process_file(
+    config_path: str | Path,
+    out_dir: str | Path | None,
+    progress: Callable[[str, int, int], object] | None,
+    reference: str | Path | None,
+    work: Path,
+) -> tuple[ProcessResult, list[Path]]:
     """Reads the config and its inputs, runs, writes the output folder. ``progress`` as
     for :func:`run`, and also called as ``progress("reading" / "writing", 0, 1)`` and
     ``(..., 1, 1)`` around those steps. ``reference`` (a trajectory CSV, SBET or KF-GINS
@@ -620,6 +657,8 @@ def process_file(
     left = cfg.estimates()
     if left:
         raise FileFormatError(path, ESTIMATE_LEFT.format(left[0]))
+    out = Path(out_dir) if out_dir is not None else base / cfg.output.dir
+    cfg, raw = _raw_gnss(cfg, base, out, work, notes)
     rec = read_recording(cfg, path, notes)
     mount = cfg.imu_mounting
     imu = vehicle_imu(rec.imu, mount.rpy(), mount.misalignment_deg, mount.offset())
@@ -632,8 +671,12 @@ def process_file(
     ref = read_any_trajectory(reference) if reference is not None else None
     ref_name = Path(reference).name if reference is not None else ""
     timings["reading the inputs"] = time.perf_counter() - t0
-    out = Path(out_dir) if out_dir is not None else base / cfg.output.dir
     with atomic_dir(out) as tmp:
+        if raw is not None:
+            settings, raw_summary, pos = raw
+            shutil.copyfile(pos, tmp / gnss_raw.CACHE_POS)
+            raw_summary.pos = out / gnss_raw.CACHE_POS
+            gnss_raw.write_record(tmp, settings, raw_summary)
         binary = {}
         if cfg.output.sbet:
             binary = {"sbet": tmp / "trajectory.sbet", "smrmsg": tmp / "trajectory.smrmsg"}
@@ -672,6 +715,7 @@ def process_file(
             verdict=verdict,
             gps_week=gnss.week,
             config_dir=str(base),
+            gnss_raw=None if raw is None else raw[1].to_json(),
             sensor_products=tuple(sensor_export.describe(t) for t in tables),
         )
         write_products_into(result, cfg, tmp)
@@ -703,6 +747,9 @@ def process_file(
                 page.tables.append(report.comparison_table(comparison_stats, ref_name))
             if result.withheld:
                 page.tables.append(report.withheld_table(result.withheld))
+            if raw is not None:
+                page.tables.append(report.gnss_raw_table(raw[1]))
+                figures.append(report.gnss_raw_figure(tmp / gnss_raw.CACHE_POS))
             if tables:
                 page.tables.append(report.sensor_summary_table(tables))
                 figures += [report.sensor_figure(result, t) for t in tables]

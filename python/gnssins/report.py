@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure as MplFigure
 
     from gnssins.compare import Comparison
+    from gnssins.gnss_raw import GnssSummary
     from gnssins.process import ProcessResult
     from gnssins.sensor_export import SensorTable
 
@@ -585,6 +586,46 @@ def sensor_figure(result: ProcessResult, t: SensorTable) -> Figure:
         f"Sensor {t.sensor.name}",
         f"Events of {t.sensor.name} on the track (crosses: in a GNSS outage, where the "
         "solution is inertial only) and the sigmas of the exported positions and kappa.",
+        render(fig),
+    )
+
+
+def gnss_raw_table(g: GnssSummary) -> Table:
+    """What RTKLIB made of the raw GNSS: epochs, fix shares, ratio, gaps, base."""
+    rows = [[line] for line in g.lines()]
+    opts = ", ".join(f"{k}={v}" for k, v in g.options.items())
+    rows.append([f"options: {opts}"])
+    return Table("GNSS from raw observations (RTKLIB)", ("",), rows)
+
+
+def gnss_raw_figure(pos: Path) -> Figure:
+    """Fix state, satellites and ratio of an RTKLIB solution over time."""
+    from gnssins.gnss_raw import Q_NAMES, solution_columns
+
+    c = solution_columns(pos)
+    plt = pyplot()
+    t = (c["time"] - c["time"][0]).astype("timedelta64[ms]").astype(float) / 1000.0
+    fig, axes = plt.subplots(3, 1, figsize=(11, 7), sharex=True)
+    for q, name in Q_NAMES.items():
+        k = c["q"] == q
+        if k.any():
+            axes[0].plot(t[k], c["q"][k], ".", ms=3, label=name)
+    axes[0].set_ylabel("Q (1 fix ... 5 single)")
+    axes[0].invert_yaxis()
+    axes[0].legend(loc="best", fontsize="small")
+    axes[1].plot(t, c["ns"], lw=0.8)
+    axes[1].set_ylabel("satellites")
+    axes[2].semilogy(t, np.clip(c["ratio"], 0.1, None), ".", ms=2)
+    axes[2].set_ylabel("ratio")
+    axes[2].set_xlabel(f"time since {str(c['time'][0]).replace('T', ' ')} GPST (s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return Figure(
+        "gnss_raw",
+        "GNSS from RTKLIB",
+        "The RTKLIB solution the filter used: fix state per epoch, satellites, and the "
+        "ambiguity ratio test (fixed at 3 and above by default).",
         render(fig),
     )
 

@@ -267,9 +267,13 @@ def write_template(
     gnss: str | None = None,
     force: bool = False,
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    rover: str | None = None,
+    base_station: str | None = None,
 ) -> Path:
     """Writes the template to ``path`` (refuses to overwrite without ``force``); input paths
-    are written relative to the config's folder when they lie below it."""
+    are written relative to the config's folder when they lie below it. With ``rover``
+    (raw GNSS observations, and ``base_station``) the GNSS solution comes from a
+    ``[gnss_raw]`` table instead of ``gnss``."""
     p = Path(path)
     if p.exists() and not force:
         raise InputError(f"{p}: exists (use --force to overwrite)")
@@ -284,8 +288,34 @@ def write_template(
         except ValueError:
             return str(q)
 
+    if rover is not None and gnss is not None:
+        raise InputError("give --gnss (a solution) or --rover (raw observations), not both")
     text = render(profile, rel(imu, "imu.txt"), rel(gnss, "gnss.pos"), lever_arm_m)
+    if rover is not None:
+        text = text.replace(f"gnss = {_s(rel(gnss, 'gnss.pos'))}\n", "", 1)
+        text += gnss_raw_table(rel(rover, ""), rel(base_station, "") if base_station else None)
     parse_config(text, str(p))  # never write what would not load
     with atomic_file(p) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return p
+
+
+def gnss_raw_table(rover: str, base: str | None) -> str:
+    """The commented ``[gnss_raw]`` table of raw GNSS observations."""
+    base_line = f"base = {_s(base)}" if base else '# base = "base.obs"'
+    mode = "kinematic" if base else "single"
+    return f"""
+# GNSS from raw observations through RTKLIB (Debian's rtklib), cached in the output
+# folder while the files and options are unchanged (docs/configuration.md):
+[gnss_raw]
+# rover and base: RINEX 2/3, or receiver logs that convbin converts (u-blox .ubx)
+rover = {_s(rover)}
+{base_line}
+nav = []                       # RINEX navigation files; [] finds them beside the rover
+base_position = "rinex"        # the base's RINEX header, or "LAT,LON,H" (deg, deg, m)
+mode = "{mode}"  # kinematic | static | single (no base)
+solution = "combined"          # combined (forward + backward) | forward | backward
+elevation_mask_deg = 15.0
+systems = "GREC"               # GPS, GLONASS, Galileo, BeiDou (also J, S, I)
+options = {{}}                   # any other RTKLIB option, e.g. {{"pos1-frequency" = "l1"}}
+"""

@@ -8,7 +8,7 @@
 //! 45 deg. When GNSS is
 //! given, a window is static only if the GNSS antenna did not move faster than
 //! `gnss_speed_mps`: the median positions of the earlier and later GNSS epochs within
-//! 2 s of the window agree to within that speed and three sigma (medians: robust to
+//! 2 s (three GNSS intervals for solutions slower than 1 Hz) of the window agree to within that speed and three sigma (medians: robust to
 //! outliers). GNSS velocities, when given, must agree too: every one within half a window
 //! of the window is within `gnss_speed_mps` plus three sigma of zero per component (a
 //! standalone receiver's positions scatter by metres, its Doppler velocities by
@@ -104,6 +104,7 @@ pub fn detect_static(
     det: &StaticDetector,
 ) -> Vec<(f64, f64)> {
     let mut windows: Vec<Window> = Vec::new();
+    let half_span = gnss_half_span(gnss);
     let mut i = 1;
     while i < imu.len() {
         let t_start = imu[i - 1].time;
@@ -142,7 +143,9 @@ pub fn detect_static(
         windows.push(Window {
             start: t_start,
             end: t_end,
-            still: still && gnss_still(gnss, t_start, t_end, det) && velocity_still(gnss_vel, t_start, t_end, det),
+            still: still
+                && gnss_still(gnss, t_start, t_end, half_span, det)
+                && velocity_still(gnss_vel, t_start, t_end, det),
             mean_rate: mean_w,
         });
         i = j_end;
@@ -215,14 +218,32 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
+/// Half the span of GNSS epochs the rest test looks at around a window:
+/// [`GNSS_STILL_HALF_SPAN_S`], or three GNSS intervals (median) for solutions slower than
+/// 1 Hz (a
+/// geodetic receiver logging every 30 s), so that the span holds four epochs even at the
+/// first or last epoch.
+fn gnss_half_span(gnss: &[GnssPosition]) -> f64 {
+    if gnss.len() < 3 {
+        return GNSS_STILL_HALF_SPAN_S;
+    }
+    let mut dt: Vec<f64> = gnss.windows(2).map(|w| w[1].time - w[0].time).collect();
+    let interval = median(&mut dt);
+    if interval > 1.0 {
+        GNSS_STILL_HALF_SPAN_S.max(3.0 * interval)
+    } else {
+        GNSS_STILL_HALF_SPAN_S
+    }
+}
+
 /// Whether GNSS, if present around `[a, b]`, shows the antenna at rest: the median
-/// positions of the earlier and the later half of the epochs within 2 s of the window
+/// positions of the earlier and the later half of the epochs within `half_span` of the window
 /// differ by less than the speed threshold allows plus three sigma of the medians. Medians
 /// make the test robust to GNSS outliers.
-fn gnss_still(gnss: &[GnssPosition], a: f64, b: f64, det: &StaticDetector) -> bool {
+fn gnss_still(gnss: &[GnssPosition], a: f64, b: f64, half_span: f64, det: &StaticDetector) -> bool {
     let mid = 0.5 * (a + b);
-    let i0 = gnss.partition_point(|g| g.time < mid - GNSS_STILL_HALF_SPAN_S);
-    let i1 = gnss.partition_point(|g| g.time <= mid + GNSS_STILL_HALF_SPAN_S);
+    let i0 = gnss.partition_point(|g| g.time < mid - half_span);
+    let i1 = gnss.partition_point(|g| g.time <= mid + half_span);
     let n = i1.saturating_sub(i0);
     if n < 4 {
         // No GNSS here, but elsewhere in the record: a GNSS outage. Steady straight flight

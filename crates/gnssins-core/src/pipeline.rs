@@ -348,7 +348,9 @@ fn prepare(
         None => {
             let mut v = cfg.filter.static_intervals.clone();
             if let Some(det) = &cfg.detector {
-                v.extend(detect_static(imu, &inside, &vel, det));
+                // Every GNSS epoch, those just outside the IMU record too: at its edges
+                // they tell whether the antenna moved (a 30 s solution has few inside).
+                v.extend(detect_static(imu, gnss, &vel, det));
             }
             v.sort_by(|a, b| a.0.total_cmp(&b.0));
             v
