@@ -1,0 +1,238 @@
+"""Raw GNSS through RTKLIB on its own public test data (../shared/data/real/rtklib-test:
+two GSI receivers 3.3 km apart, RINEX 2.10, 2005-04-02, and a u-blox log; BSD-2), against
+rnx2rtkp run here by hand with the options written out below; end to end with a static
+IMU record at the rover; bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gnssins.io.gnss import read_rtklib_pos
+from gnssins.sim import SimConfig, simulate, write_simulation
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "rtklib-test"
+ROVER, BASE, NAV = DATA / "07590920.05o", DATA / "30400920.05o", DATA / "07590920.05n"
+UBX = DATA / "ubx_20080526.ubx"
+
+pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason="the shared real recordings are not here")
+
+# The options gnssins documents for its kinematic default on this 30 s GPS data.
+BY_HAND = """\
+pos1-posmode       =kinematic
+pos1-soltype       =combined
+pos1-frequency     =l1+l2
+pos1-elmask        =15
+pos1-navsys        =45
+pos2-armode        =fix-and-hold
+out-solformat      =llh
+out-outhead        =on
+out-timesys        =gpst
+out-outvel         =on
+pos1-dynamics      =off
+ant2-postype       =rinexhead
+"""
+
+
+def run(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "gnssins", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=cwd,
+    )
+
+
+def rows(pos):
+    return np.array(
+        [ln.split()[2:6] for ln in Path(pos).read_text().splitlines() if not ln.startswith("%")],
+        dtype=float,
+    )
+
+
+@pytest.fixture(scope="module")
+def kinematic(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rtk")
+    r = run("gnss", str(ROVER), "--base", str(BASE), "--nav", str(NAV), "--out", str(d / "k.pos"))
+    assert r.returncode == 0, r.stderr
+    return d, r.stdout
+
+
+def test_kinematic_equals_rnx2rtkp_by_hand(kinematic, tmp_path):
+    d, out = kinematic
+    assert shutil.which("rnx2rtkp"), "Debian's rtklib package is needed (.ci/run installs it)"
+    (tmp_path / "hand.conf").write_text(BY_HAND)
+    subprocess.run(
+        ["rnx2rtkp", "-k", "hand.conf", "-o", "hand.pos", str(ROVER), str(BASE), str(NAV)],
+        cwd=tmp_path,
+        capture_output=True,
+        check=True,
+        timeout=300,
+    )
+    ours, hand = rows(d / "k.pos"), rows(tmp_path / "hand.pos")
+    assert ours.shape == hand.shape and ours.shape[0] == 115
+    np.testing.assert_array_equal(ours, hand)  # lat, lon, height, Q as written
+    assert np.all(ours[:, 3] == 1)
+    # The summary names what it found.
+    assert "115 epochs" in out and "fix 100.0 %" in out and "ratio of fixed epochs" in out
+    assert "35.132066140" in out  # the base position from its RINEX header
+    # process reads it; the velocity columns are there, but without RTKLIB's dynamics
+    # (off for 30 s data) they are zero with zero sigma, which the reader leaves out.
+    g = read_rtklib_pos(d / "k.pos")
+    assert len(g) == 115 and g.week == 1316 and g.vel_neu_mps is None
+    assert "vn(m/s)" in (d / "k.pos").read_text()
+
+
+def test_static_within_a_centimetre_of_the_kinematic_mean(kinematic, tmp_path):
+    d, _ = kinematic
+    r = run(
+        "gnss",
+        str(ROVER),
+        "--base",
+        str(BASE),
+        "--mode",
+        "static",
+        "--out",
+        str(tmp_path / "s.pos"),
+    )
+    assert r.returncode == 0, r.stderr
+    k, s = read_rtklib_pos(d / "k.pos"), read_rtklib_pos(tmp_path / "s.pos")
+    r_n = 6_384_000.0
+    last = len(s) - 1  # the static solution of the whole session
+    dn = (s.lat_rad[last] - k.lat_rad.mean()) * r_n
+    de = (s.lon_rad[last] - k.lon_rad.mean()) * r_n * np.cos(k.lat_rad[0])
+    du = s.height_m[last] - k.height_m.mean()
+    assert np.sqrt(dn**2 + de**2 + du**2) < 0.01, (dn, de, du)
+
+
+def test_ublox_log_converted_and_processed_single_point(tmp_path):
+    r = run("gnss", str(UBX), "--mode", "single", "--out", str(tmp_path / "u.pos"))
+    assert r.returncode == 0, r.stderr
+    g = read_rtklib_pos(tmp_path / "u.pos")
+    assert "single 100.0 %" in r.stdout and f"{len(g)} epochs" in r.stdout
+    assert len(g) > 200 and "satellites min" in r.stdout
+    assert np.all(g.quality == 5)
+
+
+def test_process_runs_rtklib_then_the_filter(tmp_path):
+    # A static IMU record at the rover, at the test pair's time (GPS week 1316, from
+    # 00:00:30 GPST), the antenna at the IMU centre; [gnss_raw] names the pair.
+    k = tmp_path / "k.pos"
+    assert run("gnss", str(ROVER), "--base", str(BASE), "--out", str(k)).returncode == 0
+    ref = read_rtklib_pos(k)
+    cfg = SimConfig(
+        lat_deg=float(np.degrees(ref.lat_rad.mean())),
+        lon_deg=float(np.degrees(ref.lon_rad.mean())),
+        height_m=float(ref.height_m.mean()),
+        gps_week=1316,
+        start_tow_s=518430.0,
+        imu_rate_hz=100.0,
+        lever_arm_m=(0.0, 0.0, 0.0),
+        rest_s=3000.0,
+        duration_s=6600.0,
+        window_end_s=3000.0,
+    )
+    write_simulation(simulate(cfg), tmp_path / "sim", imu_format="npz", truth_rate_hz=1.0)
+    text = (tmp_path / "sim" / "process.toml").read_text().replace('gnss = "gnss.pos"\n', "")
+    text += f'\n[gnss_raw]\nrover = "{ROVER}"\nbase = "{BASE}"\n'
+    (tmp_path / "sim" / "raw.toml").write_text(text)
+    out = tmp_path / "out"
+    r = run("process", str(tmp_path / "sim" / "raw.toml"), "--out", str(out), "-q")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["gnss_raw"]["epochs"] == 115 and summary["gnss_raw"]["shares"]["fix"] == 1.0
+    np.testing.assert_array_equal(rows(out / "gnss.pos"), rows(k))
+    traj = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
+    r_n = 6_384_000.0
+    dn = (np.radians(traj[:, 1]) - ref.lat_rad.mean()) * r_n
+    de = (np.radians(traj[:, 2]) - ref.lon_rad.mean()) * r_n * np.cos(ref.lat_rad[0])
+    du = traj[:, 3] - ref.height_m.mean()
+    sd = traj[:, 10:13]
+    # On the RTKLIB coordinates within their sigma (the filter's, of a static mean).
+    assert np.abs(dn).max() < 3 * sd[:, 0].max() + 0.002
+    assert np.abs(de).max() < 3 * sd[:, 1].max() + 0.002
+    assert np.abs(du).max() < 3 * sd[:, 2].max() + 0.004
+    assert "GNSS from RTKLIB" in (out / "report.html").read_text()
+    # Again: the cached solution is reused (same files and options).
+    r = run("process", str(tmp_path / "sim" / "raw.toml"), "--out", str(out))
+    assert r.returncode == 0 and "cached gnss.pos reused" in r.stdout, r.stdout + r.stderr
+
+
+def shifted_day(src: Path, dst: Path) -> None:
+    """The base file with every epoch a day later: no epoch in common with the rover."""
+    lines = src.read_text().splitlines(keepends=True)
+    out = []
+    for ln in lines:
+        if ln.startswith(" 05  4  2 "):
+            ln = " 05  4  3 " + ln[10:]
+        out.append(ln.replace("  2005     4     2", "  2005     4     3"))
+    dst.write_text("".join(out))
+
+
+@pytest.mark.parametrize("case", ["no_common_epochs", "missing_nav", "no_base_position", "no_tool"])
+def test_bad_input_is_one_line_and_exit_1(tmp_path, case):
+    args = ["gnss", str(ROVER), "--base", str(BASE), "--out", str(tmp_path / "x.pos")]
+    env_path = None
+    if case == "no_common_epochs":
+        shifted_day(BASE, tmp_path / "base.05o")
+        args[3] = str(tmp_path / "base.05o")
+        expect = "have no common epochs"
+    elif case == "missing_nav":
+        args += ["--nav", str(tmp_path / "nope.05n")]
+        expect = "nope.05n: no such navigation file"
+    elif case == "no_base_position":
+        text = BASE.read_text().splitlines(keepends=True)
+        (tmp_path / "base.05o").write_text("".join(x for x in text if "APPROX POSITION" not in x))
+        args[3] = str(tmp_path / "base.05o")
+        expect = "no APPROX POSITION XYZ in the RINEX header"
+    else:
+        env_path = str(tmp_path)  # nothing on PATH
+        expect = "install Debian's rtklib package"
+    env = None if env_path is None else {**os.environ, "PATH": env_path}
+    r = subprocess.run(
+        [sys.executable, "-m", "gnssins", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert r.returncode == 1, r.stderr
+    assert expect in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "x.pos").exists()
+
+
+def test_the_options_gnssins_writes():
+    import datetime as dt
+
+    from gnssins.gnss_raw import RawGnss, RinexHeader, options_text
+
+    def header(interval):
+        t = dt.datetime(2026, 1, 1)
+        return RinexHeader(Path("r.obs"), 3.04, (1.0, 2.0, 3.0), t, t, interval)
+
+    fast = options_text(RawGnss(rover=Path("r"), base=Path("b"), systems="GE"), header(0.2))
+    assert fast["pos1-dynamics"] == "on" and fast["pos1-navsys"] == str(1 + 8)
+    assert fast["pos2-armode"] == "fix-and-hold" and fast["pos1-soltype"] == "combined"
+    slow = options_text(RawGnss(rover=Path("r"), base=Path("b")), header(30.0))
+    assert slow["pos1-dynamics"] == "off"
+    given = options_text(
+        RawGnss(
+            rover=Path("r"),
+            base=Path("b"),
+            base_position="48.2,16.37,220.5",
+            options={"pos1-elmask": "10", "pos1-frequency": "l1"},
+        ),
+        header(1.0),
+    )
+    assert given["ant2-postype"] == "llh" and given["ant2-pos3"] == "220.5000"
+    assert given["pos1-elmask"] == "10" and given["pos1-frequency"] == "l1"  # passed through
+    single = options_text(RawGnss(rover=Path("r"), mode="single"), header(1.0))
+    assert "ant2-postype" not in single and single["pos2-armode"] == "off"
