@@ -161,6 +161,8 @@ def test_process_runs_rtklib_then_the_filter(tmp_path):
     assert np.abs(de).max() < 3 * sd[:, 1].max() + 0.002
     assert np.abs(du).max() < 3 * sd[:, 2].max() + 0.004
     assert "GNSS from RTKLIB" in (out / "report.html").read_text()
+    resolved = (out / "config.resolved.toml").read_text()
+    assert "[gnss_raw]" in resolved and "gnssins-gnss-" not in resolved  # no temporary path
     # Again: the cached solution is reused (same files and options).
     r = run("process", str(tmp_path / "sim" / "raw.toml"), "--out", str(out))
     assert r.returncode == 0 and "cached gnss.pos reused" in r.stdout, r.stdout + r.stderr

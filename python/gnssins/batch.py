@@ -73,16 +73,20 @@ def inputs_digest(config_path: Path) -> str:
     h.update(version("gnssins").encode())
     h.update(config_path.read_bytes())
     base = config_path.resolve().parent
+    named: list[tuple[str, str]] = []
     if cfg.input is not None:
-        for key, value in sorted(cfg.input.model_dump().items()):
-            if not isinstance(value, str) or not value:
-                continue
-            p = base / value
-            if p.is_file():
-                h.update(key.encode())
-                with p.open("rb") as f:
-                    while chunk := f.read(_CHUNK):
-                        h.update(chunk)
+        named += sorted((k, v) for k, v in cfg.input.model_dump().items() if isinstance(v, str))
+    if cfg.gnss_raw is not None:
+        # The raw GNSS observations that RTKLIB turns into the solution.
+        r = cfg.gnss_raw
+        named += [("rover", r.rover), ("base", r.base or ""), *(("nav", n) for n in r.nav)]
+    for key, value in named:
+        p = base / value
+        if value and p.is_file():
+            h.update(key.encode())
+            with p.open("rb") as f:
+                while chunk := f.read(_CHUNK):
+                    h.update(chunk)
     return h.hexdigest()
 
 

@@ -532,9 +532,13 @@ def cached_or_run(s: RawGnss, folder: Path, work: Path) -> tuple[Path, GnssSumma
         except json.JSONDecodeError:
             old = {}
         if old.get("hash") == digest:
-            summary = GnssSummary(**{**old["summary"], "pos": cached})
-            summary.gaps = [tuple(g) for g in summary.gaps]  # type: ignore[misc]
-            return cached, summary, True
+            try:
+                summary = GnssSummary(**{**old["summary"], "pos": cached})
+            except (KeyError, TypeError):
+                pass  # a record of another layout: run RTKLIB again
+            else:
+                summary.gaps = [tuple(g) for g in summary.gaps]  # type: ignore[misc]
+                return cached, summary, True
     pos = work / CACHE_POS
     return pos, run_rtklib(s, pos), False
 

@@ -658,6 +658,9 @@ def _process_file(
     if left:
         raise FileFormatError(path, ESTIMATE_LEFT.format(left[0]))
     out = Path(out_dir) if out_dir is not None else base / cfg.output.dir
+    # The config as the user wrote it goes into config.resolved.toml; the one that reads
+    # the RTKLIB solution (a temporary file) into the run.
+    cfg_file = cfg
     cfg, raw = _raw_gnss(cfg, base, out, work, notes)
     rec = read_recording(cfg, path, notes)
     mount = cfg.imu_mounting
@@ -718,7 +721,7 @@ def _process_file(
             gnss_raw=None if raw is None else raw[1].to_json(),
             sensor_products=tuple(sensor_export.describe(t) for t in tables),
         )
-        write_products_into(result, cfg, tmp)
+        write_products_into(result, cfg_file, tmp)
         comparison, comparison_stats = None, None
         if ref is not None:
             try:
@@ -741,7 +744,7 @@ def _process_file(
                 + (f", reference {ref_name}" if ref_name else ""),
                 tables=[report.summary_table(summary(result))],
                 figures=figures,
-                texts={"Resolved configuration": cfg.to_toml()},
+                texts={"Resolved configuration": cfg_file.to_toml()},
             )
             if comparison_stats is not None:
                 page.tables.append(report.comparison_table(comparison_stats, ref_name))
