@@ -10,7 +10,8 @@ import sys
 import pytest
 
 from gnssins.config import ProcessConfig, load_config, parse_config
-from gnssins.template import IMU_PROFILES, expected, render
+from gnssins.errors import InputError
+from gnssins.template import IMU_PROFILES, expected, render, write_template
 from gnssins.units import DEG_PER_H
 
 
@@ -23,12 +24,14 @@ def test_template_is_the_profile(profile):
 def test_template_names_every_key():
     text = render()
     written = set(re.findall(r"^#? ?(\w+) =", text, flags=re.M))
-    # [input] is optional, [[sensor]] a list: their models are the annotation's argument.
+    # [input] and [gnss_raw] are optional, [[sensor]] a list: their models are the
+    # annotation's argument.
+    listed = ("input", "sensor", "gnss_raw")
     schema = {
         key
         for name, field in ProcessConfig.model_fields.items()
         for key in (
-            field.annotation.__args__[0] if name in ("input", "sensor") else field.annotation
+            field.annotation.__args__[0] if name in listed else field.annotation
         ).model_fields
     }
     assert schema <= written, schema - written
@@ -68,3 +71,18 @@ def test_init_command(tmp_path):
     assert load_config(cfg).imu == IMU_PROFILES["navigation"]
     bad = subprocess.run([*cmd, "--force", "--profile", "gold"], capture_output=True, text=True)
     assert bad.returncode == 1 and "'gold' is not one of" in bad.stderr
+
+
+def test_init_with_raw_gnss_writes_a_gnss_raw_table(tmp_path):
+    p = write_template(
+        tmp_path / "raw.toml",
+        imu="imu.npz",
+        rover=str(tmp_path / "r.obs"),
+        base_station=str(tmp_path / "b.obs"),
+    )
+    cfg = load_config(p)
+    assert cfg.input is not None and cfg.input.gnss == ""
+    assert cfg.gnss_raw is not None and cfg.gnss_raw.rover == "r.obs"
+    assert cfg.gnss_raw.base == "b.obs" and cfg.gnss_raw.mode == "kinematic"
+    with pytest.raises(InputError, match="not both"):
+        write_template(tmp_path / "x.toml", gnss="g.pos", rover="r.obs")

@@ -244,7 +244,15 @@ report = {str(o.report).lower()}                 # report.html + plots/*.png
 # gnss_frame = "EPSG:4979"       # the GNSS solution's frame (EPSG:7912: ITRF2014)
 # epoch_year = 2026.95           # for time-dependent datum transformations
 # formats = ["csv"]              # and "metashape", "pix4d" (cameras)
-"""
+""" + _commented(gnss_raw_table("rover.obs", "base.obs"))
+
+
+def _commented(table: str) -> str:
+    """A TOML table with its key lines commented out (its comment lines kept)."""
+    return "".join(
+        line if not line.strip() or line.startswith("#") else f"# {line}"
+        for line in table.splitlines(keepends=True)
+    )
 
 
 def expected(
@@ -293,7 +301,10 @@ def write_template(
     text = render(profile, rel(imu, "imu.txt"), rel(gnss, "gnss.pos"), lever_arm_m)
     if rover is not None:
         text = text.replace(f"gnss = {_s(rel(gnss, 'gnss.pos'))}\n", "", 1)
-        text += gnss_raw_table(rel(rover, ""), rel(base_station, "") if base_station else None)
+        text = text.replace(
+            _commented(gnss_raw_table("rover.obs", "base.obs")),
+            gnss_raw_table(rel(rover, ""), rel(base_station, "") if base_station else None),
+        )
     parse_config(text, str(p))  # never write what would not load
     with atomic_file(p) as tmp:
         tmp.write_text(text, encoding="utf-8")
@@ -305,8 +316,8 @@ def gnss_raw_table(rover: str, base: str | None) -> str:
     base_line = f"base = {_s(base)}" if base else '# base = "base.obs"'
     mode = "kinematic" if base else "single"
     return f"""
-# GNSS from raw observations through RTKLIB (Debian's rtklib), cached in the output
-# folder while the files and options are unchanged (docs/configuration.md):
+# GNSS from raw observations through RTKLIB (Debian's rtklib) instead of [input] gnss,
+# cached in the output folder while files and options are unchanged (gnssins init --rover):
 [gnss_raw]
 # rover and base: RINEX 2/3, or receiver logs that convbin converts (u-blox .ubx)
 rover = {_s(rover)}
