@@ -1,10 +1,12 @@
 """`make bench`, Python side: the same 2 h, 1000 Hz flight through the Python API —
 simulation (with the copy into numpy arrays), free-inertial mechanization including
 input validation and the Euler-angle output, reading the record as text, and the forward
-filter."""
+filter; and the start time of `gnssins --help`."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -15,8 +17,19 @@ from gnssins.process import run
 from gnssins.sim import filter_config
 
 
+def start_time(runs: int = 5) -> float:
+    """Best wall time (s) of `gnssins --help` in a fresh interpreter."""
+    best = float("inf")
+    for _ in range(runs):
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "gnssins", "--help"], capture_output=True, check=True)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
 def main() -> None:
     """Times simulate() and mechanize() on the default flight and prints the figures."""
+    print(f"gnssins --help start (best of 5)   {start_time():.3f} s")
     cfg = SimConfig()
     t = time.perf_counter()
     sim = simulate(cfg)

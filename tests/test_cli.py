@@ -154,3 +154,17 @@ def test_bad_config_file(tmp_path):
     p.write_text("{not json")
     r = run("simulate", "--out", str(tmp_path / "o"), "--config", str(p))
     assert r.returncode == 1 and "not valid JSON" in r.stderr
+
+
+def test_help_starts_without_the_heavy_imports():
+    # `gnssins --help` (and every command's) imports click and the command table only:
+    # numpy, pydantic, matplotlib, scipy, pyproj and dask load with the command that
+    # needs them. (The start time is measured by `make bench`, not asserted here.)
+    code = (
+        "import sys; from gnssins.cli import main; main(['--help']); "
+        "print(sorted(m for m in ('numpy', 'pydantic', 'matplotlib', 'scipy', 'pyproj', "
+        "'dask') if m in sys.modules))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "[]", r.stdout

@@ -13,7 +13,7 @@ import tomllib
 import pytest
 import tomli_w
 
-from gnssins.quality import EXIT_FAILED
+from gnssins.errors import EXIT_FAILED
 from gnssins.sim import SimConfig, simulate, write_simulation
 
 

@@ -5,12 +5,41 @@ body FRD; a vector in frame ``a`` is ``name_a``; ``c_ab`` maps ``b`` to ``a``. S
 inside (rad, m, m/s, s); degrees and other units only at the edges, named in the field.
 """
 
-from gnssins.errors import FileFormatError, GnssinsError, InputError
-from gnssins.io.trajectory import Trajectory
-from gnssins.nav import mechanize
-from gnssins.sim import SimConfig, SimResult, simulate, write_simulation
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gnssins.errors import FileFormatError, GnssinsError, InputError
+    from gnssins.io.trajectory import Trajectory
+    from gnssins.nav import mechanize
+    from gnssins.sim import SimConfig, SimResult, simulate, write_simulation
 
 __version__ = "0.1.0"
+
+#: The public names and their modules, imported on first use (PEP 562): ``gnssins --help``
+#: then starts without numpy, pydantic and the rest.
+_LAZY = {
+    "FileFormatError": "gnssins.errors",
+    "GnssinsError": "gnssins.errors",
+    "InputError": "gnssins.errors",
+    "SimConfig": "gnssins.sim",
+    "SimResult": "gnssins.sim",
+    "Trajectory": "gnssins.io.trajectory",
+    "mechanize": "gnssins.nav",
+    "simulate": "gnssins.sim",
+    "write_simulation": "gnssins.sim",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'gnssins' has no attribute {name!r}")
+
 
 __all__ = [
     "FileFormatError",

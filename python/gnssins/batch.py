@@ -270,7 +270,7 @@ def write_results(rows: list[dict[str, Any]], folder: str | Path) -> tuple[Path,
 
 def exit_status(rows: list[dict[str, Any]]) -> int:
     """1 if a flight failed, else 3 if a verdict failed, else 0."""
-    from gnssins.quality import EXIT_FAILED
+    from gnssins.errors import EXIT_FAILED
 
     if any(r["status"] == FAILED for r in rows):
         return 1

@@ -14,16 +14,8 @@ from typing import Any
 
 import click
 
-from gnssins.errors import FailedVerdictError, GnssinsError
-from gnssins.quality import EXIT_FAILED
-from gnssins.sim import (
-    IMU_FORMATS,
-    SimConfig,
-    load_sim_config,
-    profile_errors,
-    simulate,
-    write_simulation,
-)
+from gnssins.errors import EXIT_FAILED, FailedVerdictError, GnssinsError
+from gnssins.io import IMU_FORMATS
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 1
@@ -174,6 +166,8 @@ def simulate_cmd(
 ) -> None:
     """Simulate a helicopter survey flight: exact truth, IMU increments with sensor errors,
     GNSS positions; writes IMU, GNSS, truth and parameter files (and a process.toml)."""
+    from gnssins.sim import SimConfig, load_sim_config, profile_errors, simulate, write_simulation
+
     cfg = load_sim_config(config_file) if config_file else SimConfig()
     if imu_profile:
         for name, v in profile_errors(imu_profile).items():
@@ -652,6 +646,7 @@ def montecarlo_cmd(
     from rich.console import Console
 
     from gnssins.montecarlo import run_montecarlo, write_montecarlo
+    from gnssins.sim import SimConfig, profile_errors
 
     cfg = SimConfig(**_MC_DEFAULTS)
     if imu_profile:

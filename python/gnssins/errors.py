@@ -18,9 +18,13 @@ class FileFormatError(InputError):
         self.line = line
 
 
+#: Exit status of a run that wrote its products but whose verdict is "failed".
+EXIT_FAILED = 3
+
+
 class FailedVerdictError(GnssinsError):
     """A run that wrote its products but whose verdict is "failed" (its own exit
-    status, :data:`gnssins.quality.EXIT_FAILED`)."""
+    status, :data:`EXIT_FAILED`)."""
 
 
-__all__ = ["FailedVerdictError", "FileFormatError", "GnssinsError", "InputError"]
+__all__ = ["EXIT_FAILED", "FailedVerdictError", "FileFormatError", "GnssinsError", "InputError"]

@@ -40,7 +40,6 @@ UPSIDE_DOWN_DEG = 90.0
 CLOCK_LAG_S = 0.5
 CLOCK_CORRELATION = 0.5
 #: Process exit status of a failed verdict (after the products are written).
-EXIT_FAILED = 3
 
 LEVELS = ("pass", "doubtful", "failed")
 
@@ -143,4 +142,4 @@ def span_diagnosis(imu_t: tuple[float, float], gnss_t: tuple[float, float]) -> s
     return f"; {clock_diagnosis(d)}" if abs(d) > 1.0 else ""
 
 
-__all__ = ["EXIT_FAILED", "Verdict", "clock_check", "judge", "span_diagnosis"]
+__all__ = ["Verdict", "clock_check", "judge", "span_diagnosis"]

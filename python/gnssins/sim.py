@@ -29,6 +29,7 @@ from gnssins.config import (
     ProcessConfig,
 )
 from gnssins.errors import FileFormatError, InputError
+from gnssins.io import IMU_FORMATS
 from gnssins.io._util import atomic_dir, atomic_file
 from gnssins.io.events import write_events
 from gnssins.io.gnss import GnssPositions, write_kfgins_gnss, write_rtklib_pos
@@ -287,9 +288,6 @@ def simulate(config: SimConfig | None = None) -> SimResult:
         lines=d["lines"],
         events=Trajectory(state=d["events"]),
     )
-
-
-IMU_FORMATS = ("both", "text", "npz")
 
 
 def write_simulation(
