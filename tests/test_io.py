@@ -282,3 +282,61 @@ def test_generic_gnss_text(tmp_path):
     assert np.all(r.sd_neu_m == [0.02, 0.02, 0.05])
     with pytest.raises(FileFormatError, match=r"uses columns .* but the file has 7"):
         read_text_gnss(p, GnssTextLayout(**{**layout.__dict__, "sd_columns": (5, 6, 9)}))
+
+
+@pytest.mark.parametrize(
+    "source", ["simulated", "utc", "week_tow", "real_car", "rtklib_velocities"]
+)
+def test_rtklib_pos_read_at_once_equals_line_by_line(tmp_path, monkeypatch, source):
+    import dataclasses
+    from pathlib import Path
+
+    import gnssins.io.gnss as gnss_io
+
+    real = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+    cols = "latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)   sde(m)   sdu(m)\n"
+    head = "%  {}                  " + cols
+    p = tmp_path / "x.pos"
+    if source == "simulated":
+        from gnssins.sim import SimConfig, simulate
+
+        g = simulate(SimConfig(duration_s=600.0, rest_s=60.0, imu_rate_hz=100.0)).gnss
+        write_rtklib_pos(p, g, week=2400)
+    elif source == "utc":
+        p.write_text(
+            head.format("UTC")
+            + "2016/12/31 23:59:59.800 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
+            + "2017/01/01 00:00:00.200 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
+        )
+    elif source == "week_tow":
+        p.write_text(
+            "%  GPST          "
+            + cols
+            + "2400 604799.800 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
+            + "2401 0.200 48.2 16.37 180.0 2 9 0.01 0.01 0.02\n"
+        )
+    elif source == "real_car":
+        p = real / "rtklibexplorer-drive0708" / "gnss_1934_sf.pos"
+        if not p.is_file():
+            pytest.skip("the shared real recordings are not here")
+    else:
+        rtk = real / "rtklib-test"
+        if not rtk.is_dir():
+            pytest.skip("the shared real recordings are not here")
+        import subprocess
+        import sys
+
+        subprocess.run(
+            [sys.executable, "-m", "gnssins", "gnss", str(rtk / "07590920.05o"), "--base",
+             str(rtk / "30400920.05o"), "--out", str(p), "-q"],
+            check=True, timeout=300,
+        )  # fmt: skip
+    fast = read_rtklib_pos(p)
+    monkeypatch.setattr(gnss_io, "_pos_rows_at_once", lambda *a: None)
+    slow = read_rtklib_pos(p)
+    for f in dataclasses.fields(fast):
+        a, b = getattr(fast, f.name), getattr(slow, f.name)
+        if isinstance(a, np.ndarray):
+            np.testing.assert_array_equal(a, b, err_msg=f.name)
+        else:
+            assert a == b, f.name

@@ -217,6 +217,66 @@ def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
         raise FileFormatError(p, "no solution epochs")
     cols = _pos_column_map(header)
     need = max(cols[k] for k in ("lat", "lon", "height")) + 1
+    fast = _pos_rows_at_once(data, cols, utc, need)
+    if fast is not None:
+        times, values, week0 = fast
+    else:
+        times, values, week0 = _pos_rows_one_by_one(p, data, cols, utc, need)
+    bad = np.flatnonzero(~np.all(np.isfinite(values[:, :3]), axis=1))
+    if bad.size:
+        raise FileFormatError(p, "non-finite position", data[int(bad[0])][0])
+    return _pos_solution(p, data, times, values, week0)
+
+
+def _pos_rows_at_once(
+    data: list[tuple[int, list[str]]], cols: dict[str, int], utc: bool, need: int
+) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """Times (s of the first epoch's week), the (n, len(_POS_COLUMNS)) values and the
+    first week of .pos rows, converted by numpy at once; None when the rows are not all
+    alike and clean (the one-by-one reader then names the line at fault)."""
+    width = len(data[0][1])
+    if width < 2 + need or any(len(f) != width for _, f in data):
+        return None
+    calendar = "/" in data[0][1][0]
+    try:
+        numbers = np.array([f[2:] for _, f in data], dtype=float)
+        if calendar:
+            stamps = np.array(
+                [f"{f[0].replace('/', '-')}T{f[1]}" for _, f in data], dtype="datetime64[ns]"
+            )
+            if utc:
+                since = np.array([d for d, _ in LEAP_SECONDS], dtype="datetime64[ns]")
+                leaps = np.array([0, *(v for _, v in LEAP_SECONDS)], dtype=np.int64)
+                stamps = stamps + leaps[np.searchsorted(since, stamps, side="right")] * (
+                    np.timedelta64(1_000_000_000, "ns")
+                )
+            ns = (stamps - np.datetime64(GPS_EPOCH, "ns")).astype(np.int64)
+            week_ns = int(WEEK_S) * 1_000_000_000
+            weeks = ns // week_ns
+            # As datetime_to_gps: days, whole seconds and microseconds, summed in its order.
+            rest = ns - weeks * week_ns
+            day, rest = np.divmod(rest, 86_400 * 1_000_000_000)
+            sec, rest = np.divmod(rest, 1_000_000_000)
+            tow = day * 86_400.0 + sec + (rest // 1000) * 1e-6
+        else:
+            weeks = np.array([int(f[0]) for _, f in data], dtype=np.int64)
+            tow = np.array([f[1] for _, f in data], dtype=float)
+    except ValueError:
+        return None
+    if calendar and not all(len(f[1]) > 8 and f[1][8] == "." for _, f in data):
+        return None  # the one-by-one reader's format (hh:mm:ss.fff) is the contract
+    values = np.full((len(data), len(_POS_COLUMNS)), np.nan)
+    for k, name in enumerate(_POS_COLUMNS):
+        c = cols.get(name)
+        if c is not None and c < width - 2:
+            values[:, k] = numbers[:, c]
+    week0 = int(weeks[0])
+    return tow + (weeks - week0) * WEEK_S, values, week0
+
+
+def _pos_rows_one_by_one(
+    p: Path, data: list[tuple[int, list[str]]], cols: dict[str, int], utc: bool, need: int
+) -> tuple[np.ndarray, np.ndarray, int | None]:
     times = np.empty(len(data))
     values = np.full((len(data), len(_POS_COLUMNS)), np.nan)
     week0: int | None = None
@@ -248,6 +308,17 @@ def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
                 ) from None
         if not np.all(np.isfinite(values[j, :3])):
             raise FileFormatError(p, "non-finite position", lineno)
+    return times, values, week0
+
+
+def _pos_solution(
+    p: Path,
+    data: list[tuple[int, list[str]]],
+    times: np.ndarray,
+    values: np.ndarray,
+    week0: int | None,
+) -> GnssPositions:
+    """The checked solution of a .pos file's rows."""
     linenos = np.array([n for n, _ in data])
     check_increasing(p, times, linenos)
     sd = values[:, 5:8]
