@@ -49,6 +49,7 @@ def write_table(
     array: npt.NDArray[np.float64],
     formats: list[str],
     delimiter: str = " ",
+    header: str | None = None,
 ) -> None: ...
 def dcm_from_euler(roll: float, pitch: float, heading: float) -> npt.NDArray[np.float64]: ...
 def sbet_at_sensor(

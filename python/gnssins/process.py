@@ -25,7 +25,7 @@ from gnssins.config import ESTIMATE_LEFT, ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
 from gnssins.inputs import read_recording, vehicle_imu
-from gnssins.io._util import atomic_dir, atomic_file
+from gnssins.io._util import atomic_dir, atomic_file, write_csv
 from gnssins.io.export import write_kml, write_trajectory_ecef_csv, write_trajectory_utm_csv
 from gnssins.io.gnss import GnssPositions
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
@@ -310,15 +310,9 @@ def write_products_into(result: ProcessResult, config: ProcessConfig, folder: Pa
         _write_innovations(folder / "innovations_reverse.csv", result.reverse_innovations)
         sep = result.separation()
         assert sep is not None
-        with atomic_file(folder / "separation.csv") as t:
-            np.savetxt(
-                t,
-                np.column_stack([result.forward.time, sep]),
-                delimiter=",",
-                comments="",
-                header="time_s," + ",".join(COMPONENTS),
-                fmt="%.6f",
-            )
+        table = np.column_stack([result.forward.time, sep])
+        header = "time_s," + ",".join(COMPONENTS)
+        write_csv(folder / "separation.csv", table, ["%.6f"] * table.shape[1], header)
     e = result.imu_errors
     table = np.column_stack(
         [result.trajectory.time, e[:, 0:3] / MICRO_G, e[:, 3:6] / DEG_PER_H, e[:, 6:12] * 1e6]
@@ -329,8 +323,7 @@ def write_products_into(result: ProcessResult, config: ProcessConfig, folder: Pa
         "accel_scale_x_ppm,accel_scale_y_ppm,accel_scale_z_ppm,"
         "gyro_scale_x_ppm,gyro_scale_y_ppm,gyro_scale_z_ppm"
     )
-    with atomic_file(folder / "imu_errors.csv") as t:
-        np.savetxt(t, table, delimiter=",", header=header, comments="", fmt="%.6f")
+    write_csv(folder / "imu_errors.csv", table, ["%.6f"] * table.shape[1], header)
     _write_innovations(folder / "innovations.csv", result.innovations)
     _write_innovations(folder / "rejections.csv", result.rejections())
     with atomic_file(folder / "summary.json") as t:

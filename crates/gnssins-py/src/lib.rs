@@ -846,15 +846,17 @@ fn read_table<'py>(
 }
 
 /// Writes an (n, m) array as text, one row per line: `formats` one per column, `"f6"`
-/// (fixed, 6 decimals) or `"e15"` (scientific, 15 decimals); `delimiter` one character.
+/// (fixed, 6 decimals) or `"e15"` (scientific, 15 decimals); `delimiter` one character;
+/// `header` lines first (e.g. a CSV's column names).
 #[pyfunction]
-#[pyo3(signature = (path, array, formats, delimiter = " "))]
+#[pyo3(signature = (path, array, formats, delimiter = " ", header = None))]
 fn write_table(
     py: Python<'_>,
     path: PathBuf,
     array: PyReadonlyArray2<'_, f64>,
     formats: Vec<String>,
     delimiter: &str,
+    header: Option<String>,
 ) -> PyResult<()> {
     let shape = array.shape();
     if formats.len() != shape[1] {
@@ -880,7 +882,7 @@ fn write_table(
             &owned[..]
         }
     };
-    py.detach(|| text::write_table(&path, flat, &f, d))
+    py.detach(|| text::write_table(&path, flat, &f, d, header.as_deref()))
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
 }
 

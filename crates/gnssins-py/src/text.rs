@@ -245,13 +245,25 @@ impl Format {
     }
 }
 
-/// Writes a row-major table, one row per line, fields separated by `delimiter`.
+/// Writes a row-major table, one row per line, fields separated by `delimiter`, after the
+/// `header` lines (written as given, each ended by a line end).
 ///
 /// # Errors
 /// The I/O error, as text.
-pub fn write_table(path: &Path, values: &[f64], formats: &[Format], delimiter: char) -> Result<(), String> {
+pub fn write_table(
+    path: &Path,
+    values: &[f64],
+    formats: &[Format],
+    delimiter: char,
+    header: Option<&str>,
+) -> Result<(), String> {
     let file = File::create(path).map_err(|e| e.to_string())?;
     let mut w = BufWriter::with_capacity(1 << 20, file);
+    if let Some(h) = header {
+        for line in h.lines() {
+            writeln!(w, "{line}").map_err(|e| e.to_string())?;
+        }
+    }
     let cols = formats.len().max(1);
     for row in values.chunks_exact(cols) {
         for (k, (v, f)) in row.iter().zip(formats).enumerate() {
@@ -363,7 +375,7 @@ mod tests {
             0.0,
         ];
         let f = [Format::parse("f6").unwrap(), Format::Exp(15), Format::Exp(15)];
-        write_table(&p, &v, &f, ' ').unwrap();
+        write_table(&p, &v, &f, ' ', None).unwrap();
         let t = read_table(&p, &WS).unwrap();
         assert_eq!(t.columns, 3);
         for (a, b) in t.values.iter().zip(v) {

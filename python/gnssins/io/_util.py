@@ -34,6 +34,21 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[Path]:
             os.unlink(tmp)
 
 
+def write_csv(
+    path: str | os.PathLike[str], table: np.ndarray, formats: list[str], header: str
+) -> None:
+    """Writes a numeric table as comma-separated text after its ``header`` line(s), by the
+    core (a few times faster than ``np.savetxt``); ``formats`` printf-style per column,
+    ``"%.6f"`` or ``"%.3e"``. Atomic, as :func:`atomic_file`."""
+    core = []
+    for f in formats:
+        if not (f.startswith("%.") and f[-1] in "fe" and f[2:-1].isdigit()):
+            raise ValueError(f"write_csv: format {f!r} is not %.Nf or %.Ne")
+        core.append(f"{f[-1]}{f[2:-1]}")
+    with atomic_file(path) as tmp:
+        _core.write_table(tmp, np.ascontiguousarray(table, dtype=float), core, ",", header)
+
+
 @contextlib.contextmanager
 def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yields a temporary folder; on success its files move into ``path`` (created if

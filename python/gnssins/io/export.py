@@ -19,7 +19,7 @@ import numpy as np
 from pyproj import Transformer
 
 from gnssins import _core
-from gnssins.io._util import atomic_file
+from gnssins.io._util import atomic_file, write_csv
 from gnssins.io.trajectory import _SD_FMT, SD_COLUMNS, Trajectory
 from gnssins.units import DEG
 
@@ -81,8 +81,7 @@ def _write_table(
         names += SD_COLUMNS
         fmt += _SD_FMT
     header = (comment + "\n" if comment else "") + ",".join(names)
-    with atomic_file(path) as tmp:
-        np.savetxt(tmp, table, fmt=fmt, delimiter=",", header=header, comments="")
+    write_csv(path, table, fmt, header)
 
 
 def write_trajectory_ecef_csv(path: str | os.PathLike[str], traj: Trajectory) -> None:

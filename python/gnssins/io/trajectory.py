@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from gnssins.errors import FileFormatError
-from gnssins.io._util import atomic_file, check_increasing, parse_numeric_rows, read_lines
+from gnssins.io._util import check_increasing, parse_numeric_rows, read_lines, write_csv
 from gnssins.units import DEG
 
 COLUMNS = (
@@ -94,8 +94,7 @@ def write_trajectory_csv(path: str | os.PathLike[str], traj: Trajectory) -> None
         table = np.column_stack([table, sd])
         names += SD_COLUMNS
         fmt += _SD_FMT
-    with atomic_file(path) as tmp:
-        np.savetxt(tmp, table, fmt=fmt, delimiter=",", header=",".join(names), comments="")
+    write_csv(path, table, fmt, ",".join(names))
 
 
 def read_trajectory_csv(path: str | os.PathLike[str]) -> Trajectory:
