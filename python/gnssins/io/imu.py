@@ -287,7 +287,11 @@ def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
         raise FileFormatError(
             p, f"inconsistent shapes: time {t.shape}, dtheta {dth.shape}, dv {dv.shape}"
         )
-    imu = np.column_stack([t, dth, dv]).astype(float)
+    # One copy into the (n, 7) record (column_stack and astype made two: 0.4 GB each for
+    # 2 h at 1 kHz).
+    imu = np.empty((n, 7))
+    imu[:, 0], imu[:, 1:4], imu[:, 4:7] = t, dth, dv
+    del t, dth, dv
     bad = np.flatnonzero(~np.all(np.isfinite(imu), axis=1))
     if bad.size:
         raise FileFormatError(p, f"non-finite value in sample {int(bad[0])}")
