@@ -238,3 +238,31 @@ def test_the_options_gnssins_writes():
     assert given["pos1-elmask"] == "10" and given["pos1-frequency"] == "l1"  # passed through
     single = options_text(RawGnss(rover=Path("r"), mode="single"), header(1.0))
     assert "ant2-postype" not in single and single["pos2-armode"] == "off"
+
+
+def test_tune_reads_a_gnss_raw_config_through_rtklib(tmp_path):
+    from gnssins.config import load_config
+    from gnssins.errors import FileFormatError
+    from gnssins.inputs import read_recording
+    from gnssins.tune import _read
+
+    # A static IMU record at the rover's time; the config names only it and [gnss_raw].
+    write_simulation(
+        simulate(
+            SimConfig(
+                gps_week=1316, start_tow_s=518430.0, rest_s=600.0, duration_s=1800.0,
+                window_end_s=600.0, imu_rate_hz=50.0, lat_deg=35.16, lon_deg=139.61,
+            )
+        ),
+        tmp_path,
+        imu_format="text",
+    )  # fmt: skip
+    cfg_path = tmp_path / "raw.toml"
+    cfg_path.write_text(
+        f'[input]\nimu = "imu.txt"\n[gnss_raw]\nrover = "{ROVER}"\nbase = "{BASE}"\n'
+    )
+    cfg = load_config(cfg_path)
+    rec = _read(cfg, cfg_path)
+    assert len(rec.gnss) == 115 and rec.gnss.week == 1316
+    with pytest.raises(FileFormatError, match=r"\[input\] gnss: not set"):
+        read_recording(cfg, cfg_path)

@@ -120,6 +120,10 @@ def read_recording(
         raise FileFormatError(config_path, "[input]: missing (imu and gnss files)")
     i = cfg.input
     base = config_path.resolve().parent
+    if not i.gnss:
+        raise FileFormatError(
+            config_path, "[input] gnss: not set (with [gnss_raw], process and tune make it)"
+        )
     imu_path, gnss_path = base / i.imu, base / i.gnss
     ctx = ReadContext(cfg, notes if notes is not None else [])
     imu = IMU_READERS[i.imu_format](imu_path, ctx)

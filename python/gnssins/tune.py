@@ -18,6 +18,7 @@ import dataclasses
 import json
 import math
 import os
+import tempfile
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -968,6 +969,20 @@ def tune_noise(
     return out, list(t.changes.values())
 
 
+def _read(cfg: ProcessConfig, path: Path) -> Recording:
+    """The recording of a config; with ``[gnss_raw]`` its GNSS solution made by RTKLIB
+    first (in a temporary folder: the tuned config keeps the table)."""
+    from gnssins import gnss_raw
+
+    if cfg.gnss_raw is None or cfg.input is None:
+        return read_recording(cfg, path)
+    with tempfile.TemporaryDirectory(prefix="gnssins-gnss-") as work:
+        pos = Path(work) / gnss_raw.CACHE_POS
+        gnss_raw.run_rtklib(gnss_raw.from_section(cfg.gnss_raw, path.resolve().parent), pos)
+        inputs = cfg.input.model_copy(update={"gnss": str(pos), "gnss_format": "rtklib"})
+        return read_recording(cfg.model_copy(update={"input": inputs}), path)
+
+
 def tune(
     config_path: str | Path,
     workers: int = 1,
@@ -982,7 +997,7 @@ def tune(
     path = Path(config_path)
     cfg = load_config(path)
     tell("reading")
-    rec = read_recording(cfg, path)
+    rec = _read(cfg, path)
     kin = tune_rest.kinematics(rec.gnss, rec.gnss_velocity)
     t = Tuning(cfg, gnss_sd_from_file=rec.gnss.sd_from_file)
     t.notes.extend(rec.notes)
