@@ -97,6 +97,8 @@ class SensorTable:
     #: (m,) whether the event lies in a GNSS outage of the run.
     in_outage: np.ndarray
     frame: str
+    #: Whether the CRS is geographic: "easting, northing" are longitude, latitude (deg).
+    geographic: bool = False
 
 
 def map_frame(
@@ -170,6 +172,7 @@ def sensor_table(
         sd_opk_photogrammetric=poses.propagate(fp),
         in_outage=outage,
         frame=frame.describe(),
+        geographic=frame.geographic,
     )
 
 
@@ -191,13 +194,19 @@ def write_table(path: str | os.PathLike[str], t: SensorTable, fmt: TableFormat) 
     sd_enh, sd_opk = _sd_or_nan(t.sd_enh, m), _sd_or_nan(t.sd_opk, m)
     lines: list[str] = []
     ang = "%.9f"
+    # Map coordinates to 0.1 mm; a geographic CRS's degrees to 1e-9 deg (0.1 mm) too.
+    xy = "%.9f" if t.geographic else "%.4f"
+
+    def coords(i: int) -> list[str]:
+        return [xy % t.enh[i, 0], xy % t.enh[i, 1], f"{t.enh[i, 2]:.4f}"]
+
     if fmt == "csv":
         convention = t.sensor.axes if t.sensor.kind == "camera" else "sensor-axes (no camera)"
         lines += [_comment(t, convention), CSV_COLUMNS]
         for i in range(m):
             vals = [
                 f"{t.time[i]:.6f}",
-                *(f"{x:.4f}" for x in t.enh[i]),
+                *coords(i),
                 *(ang % (x / DEG) for x in t.opk[i]),
                 *(ang % (x / DEG) for x in t.euler[i]),
                 *(f"{x:.4f}" for x in sd_enh[i]),
@@ -213,7 +222,7 @@ def write_table(path: str | os.PathLike[str], t: SensorTable, fmt: TableFormat) 
                 "Omega_accuracy,Phi_accuracy,Kappa_accuracy"
             )
         for i in range(m):
-            head = [t.names[i], *(f"{x:.4f}" for x in t.enh[i])]
+            head = [t.names[i], *coords(i)]
             head += [ang % (x / DEG) for x in t.opk_photogrammetric[i]]
             if fmt == "metashape":
                 tail = [f"{x:.4f}" for x in sd_enh[i]] + [f"{x / DEG:.6f}" for x in sd_p[i]]
