@@ -2,7 +2,9 @@
 //! smrmsg error file (record layouts in `gnssins_core::sbet`). The smoothed solution
 //! arrives from the reverse pass in decreasing time; records are buffered in chunks and
 //! each chunk written at its place in the pre-sized file, so the file is in time order
-//! and the solution is never held in memory at the full rate.
+//! and the solution is never held in memory at the full rate. A writer thread per file
+//! does the writing (the kernel's page-cache work, about 2.8 s per GB on the development
+//! machine), so it overlaps the filter on another core; at most [`IN_FLIGHT`] chunks wait.
 
 use gnssins_core::filter::{SolutionSample, SolutionSink};
 use gnssins_core::sbet::{sbet_record, smrmsg_epochs, smrmsg_record, SBET_FIELDS, SMRMSG_FIELDS};
@@ -10,21 +12,66 @@ use gnssins_core::CoreError;
 use std::fs::File;
 use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, SyncSender};
+use std::thread::JoinHandle;
 
 /// Records per chunk written at once.
 const CHUNK: usize = 8192;
+/// Chunks handed to the writer thread and not yet written, at most.
+const IN_FLIGHT: usize = 8;
+
+/// A chunk of little-endian record bytes and its byte offset in the file.
+type Chunk = (u64, Vec<u8>);
+
+/// The thread that writes a file's chunks at their offsets, in the order sent.
+struct Writer {
+    tx: Option<SyncSender<Chunk>>,
+    handle: Option<JoinHandle<std::io::Result<()>>>,
+}
+
+impl Writer {
+    fn spawn(mut file: File) -> Self {
+        let (tx, rx) = sync_channel::<Chunk>(IN_FLIGHT);
+        let handle = std::thread::spawn(move || {
+            for (offset, bytes) in rx {
+                file.seek(SeekFrom::Start(offset))?;
+                file.write_all(&bytes)?;
+            }
+            file.flush()
+        });
+        Self {
+            tx: Some(tx),
+            handle: Some(handle),
+        }
+    }
+
+    /// Hands a chunk over; false when the thread has stopped (its error comes with
+    /// [`Writer::join`]).
+    fn send(&self, chunk: Chunk) -> bool {
+        self.tx.as_ref().is_some_and(|tx| tx.send(chunk).is_ok())
+    }
+
+    /// Waits until everything sent is written; the first I/O error, if any.
+    fn join(&mut self) -> std::io::Result<()> {
+        self.tx = None;
+        match self.handle.take() {
+            Some(h) => h
+                .join()
+                .unwrap_or_else(|_| Err(std::io::Error::other("the writer thread panicked"))),
+            None => Ok(()),
+        }
+    }
+}
 
 /// A file of `n` fixed-size records filled in increasing or decreasing record order.
 struct RecordFile<const W: usize> {
-    file: File,
+    writer: Writer,
     path: PathBuf,
     n: usize,
     descending: bool,
     /// Position of `buf[0]`.
     first: usize,
     buf: Vec<[f64; W]>,
-    /// Little-endian bytes of `buf` on a big-endian machine.
-    bytes: Vec<u8>,
     written: usize,
 }
 
@@ -32,13 +79,12 @@ impl<const W: usize> RecordFile<W> {
     fn create(path: &Path, n: usize, descending: bool) -> Result<Self, CoreError> {
         let file = File::create(path).map_err(|e| io_error(path, &e))?;
         Ok(Self {
-            file,
+            writer: Writer::spawn(file),
             path: path.to_path_buf(),
             n,
             descending,
             first: if descending { n.wrapping_sub(1) } else { 0 },
             buf: Vec::with_capacity(CHUNK),
-            bytes: Vec::new(),
             written: 0,
         })
     }
@@ -76,20 +122,17 @@ impl<const W: usize> RecordFile<W> {
         if self.descending {
             self.buf.reverse();
         }
-        let bytes: &[u8] = if cfg!(target_endian = "little") {
-            bytemuck::cast_slice(self.buf.as_flattened())
+        let bytes: Vec<u8> = if cfg!(target_endian = "little") {
+            bytemuck::cast_slice(self.buf.as_flattened()).to_vec()
         } else {
-            self.bytes.clear();
-            for v in self.buf.iter().flatten() {
-                self.bytes.extend_from_slice(&v.to_le_bytes());
-            }
-            &self.bytes
+            self.buf.iter().flatten().flat_map(|v| v.to_le_bytes()).collect()
         };
         let offset = (start * W * 8) as u64;
-        self.file
-            .seek(SeekFrom::Start(offset))
-            .and_then(|_| self.file.write_all(bytes))
-            .map_err(|e| io_error(&self.path, &e))?;
+        if !self.writer.send((offset, bytes)) {
+            let e = self.writer.join().err();
+            let e = e.unwrap_or_else(|| std::io::Error::other("the writer thread stopped"));
+            return Err(io_error(&self.path, &e));
+        }
         self.written += len;
         self.first = if self.descending {
             self.first.wrapping_sub(len)
@@ -102,6 +145,7 @@ impl<const W: usize> RecordFile<W> {
 
     fn finish(&mut self) -> Result<(), CoreError> {
         self.flush()?;
+        self.writer.join().map_err(|e| io_error(&self.path, &e))?;
         if self.written != self.n {
             return Err(CoreError::Output(format!(
                 "{}: {} of {} records written",
@@ -110,7 +154,7 @@ impl<const W: usize> RecordFile<W> {
                 self.n
             )));
         }
-        self.file.flush().map_err(|e| io_error(&self.path, &e))
+        Ok(())
     }
 }
 
