@@ -36,8 +36,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from gnssins.config import GnssRawSection
+from gnssins.config import GnssRawSection, ProcessConfig
 from gnssins.errors import FileFormatError, InputError
+from gnssins.io.gnss import Q_NAMES, gps_to_datetime, read_rtklib_pos
 
 #: The Debian package that has rnx2rtkp and convbin.
 DEBIAN_PACKAGE = "rtklib"
@@ -45,8 +46,6 @@ DEBIAN_PACKAGE = "rtklib"
 MIN_VERSION = (2, 4, 2)
 #: RTKLIB's navigation-system bits (pos1-navsys) per system letter.
 SYSTEM_BITS = {"G": 1, "S": 2, "R": 4, "E": 8, "J": 16, "C": 32, "I": 64}
-#: Quality flags of a .pos and their names.
-Q_NAMES = {1: "fix", 2: "float", 3: "sbas", 4: "dgps", 5: "single", 6: "ppp"}
 #: The longest RTKLIB run allowed (s).
 TIMEOUT_S = 3600.0
 #: A gap: an interval between solutions longer than this many median intervals.
@@ -397,50 +396,25 @@ def run_rtklib(s: RawGnss, out: str | Path) -> GnssSummary:
     return summary
 
 
-def solution_columns(pos: Path) -> dict[str, np.ndarray]:
-    """Time (datetime64), quality, satellites and ratio of a .pos file's solutions."""
-    from gnssins.io.gnss import _pos_column_map
-
-    header = None
-    stamps: list[str] = []
-    rows: list[list[str]] = []
-    with open(pos, encoding="ascii", errors="replace") as f:
-        for line in f:
-            if line.startswith("%"):
-                if "latitude(deg)" in line:
-                    header = line
-                continue
-            fields = line.split()
-            if len(fields) > 4:
-                stamps.append(f"{fields[0].replace('/', '-')}T{fields[1]}")
-                rows.append(fields[2:])
-    cols = _pos_column_map(header)
-
-    def col(name: str) -> np.ndarray:
-        k = cols.get(name)
-        if k is None:
-            return np.full(len(rows), np.nan)
-        return np.array([float(r[k]) if k < len(r) else np.nan for r in rows])
-
-    return {
-        "time": np.array(stamps, dtype="datetime64[ms]"),
-        "q": col("q"),
-        "ns": col("ns"),
-        "ratio": col("ratio"),
-    }
+def _stamp_text(week: int | None, t: float) -> str:
+    """GPST calendar time of a .pos epoch, to the millisecond."""
+    return gps_to_datetime(week or 0, t).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3]
 
 
 def summarize(pos: Path, options: dict[str, str], version: str, mode: str) -> GnssSummary:
-    """The summary of an RTKLIB .pos file."""
-    c = solution_columns(pos)
-    n = c["q"].size
-    if n == 0:
-        raise InputError(
-            f"RTKLIB produced no solution for {pos.name} (no common satellites, no usable "
-            "navigation data, or an elevation mask too high)"
-        )
-    shares = {name: float(np.mean(c["q"] == q)) for q, name in Q_NAMES.items()}
-    fixed = c["ratio"][(c["q"] == 1) & np.isfinite(c["ratio"])]
+    """The summary of an RTKLIB .pos file (read by the reader ``process`` uses)."""
+    with open(pos, encoding="ascii", errors="replace") as f:
+        if not any(line.strip() and not line.startswith("%") for line in f):
+            raise InputError(
+                f"RTKLIB produced no solution for {pos.name} (no common satellites, no usable "
+                "navigation data, or an elevation mask too high)"
+            )
+    g = read_rtklib_pos(pos)
+    n = len(g)
+    q = g.quality if g.quality is not None else np.zeros(n, dtype=int)
+    shares = {name: float(np.mean(q == k)) for k, name in Q_NAMES.items()}
+    ratio_all = g.ratio if g.ratio is not None else np.full(n, np.nan)
+    fixed = ratio_all[(q == 1) & np.isfinite(ratio_all)]
     ratio = (
         {
             "min": float(fixed.min()),
@@ -450,13 +424,13 @@ def summarize(pos: Path, options: dict[str, str], version: str, mode: str) -> Gn
         if fixed.size
         else {}
     )
-    t = c["time"]
+    t = g.time_s
     gaps: list[tuple[str, str, float]] = []
     if n > 2:
-        dts = np.diff(t).astype("timedelta64[ms]").astype(float) / 1000.0
+        dts = np.diff(t)
         med = float(np.median(dts))
         for i in np.flatnonzero(dts > GAP_FACTOR * med):
-            gaps.append((str(t[i]), str(t[i + 1]), float(dts[i])))
+            gaps.append((_stamp_text(g.week, t[i]), _stamp_text(g.week, t[i + 1]), float(dts[i])))
     ref = "none (single point)"
     with open(pos, encoding="ascii", errors="replace") as f:
         for line in f:
@@ -465,7 +439,7 @@ def summarize(pos: Path, options: dict[str, str], version: str, mode: str) -> Gn
                 break
             if not line.startswith("%"):
                 break
-    ns = c["ns"][np.isfinite(c["ns"])]
+    ns = g.satellites if g.satellites is not None else np.array([])
     return GnssSummary(
         pos=pos,
         version=version,
@@ -476,8 +450,8 @@ def summarize(pos: Path, options: dict[str, str], version: str, mode: str) -> Gn
         satellites={"min": float(ns.min()), "median": float(np.median(ns))} if ns.size else {},
         gaps=gaps,
         base_position=ref,
-        first=str(t[0]).replace("T", " "),
-        last=str(t[-1]).replace("T", " "),
+        first=_stamp_text(g.week, t[0]),
+        last=_stamp_text(g.week, t[-1]),
         options=options,
     )
 
@@ -510,6 +484,13 @@ def from_section(section: GnssRawSection, base: Path) -> RawGnss:
         systems=section.systems,
         options=dict(section.options),
     )
+
+
+def reading(cfg: ProcessConfig, pos: Path) -> ProcessConfig:
+    """The config that reads the RTKLIB solution ``pos`` as its ``[input] gnss``."""
+    assert cfg.input is not None
+    inputs = cfg.input.model_copy(update={"gnss": str(pos), "gnss_format": "rtklib"})
+    return cfg.model_copy(update={"input": inputs})
 
 
 #: The cached solution and its record in an output folder.

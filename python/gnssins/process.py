@@ -620,8 +620,7 @@ def _raw_gnss(
         f"GNSS from RTKLIB {summary.version} ({summary.mode}): {summary.epochs} epochs, "
         f"fix {100 * summary.shares['fix']:.1f} %" + ("; cached gnss.pos reused" if reused else "")
     )
-    inputs = cfg.input.model_copy(update={"gnss": str(pos), "gnss_format": "rtklib"})
-    return cfg.model_copy(update={"input": inputs}), (settings, summary, pos)
+    return gnss_raw.reading(cfg, pos), (settings, summary, pos)
 
 
 def _process_file(

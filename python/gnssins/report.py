@@ -600,24 +600,28 @@ def gnss_raw_table(g: GnssSummary) -> Table:
 
 def gnss_raw_figure(pos: Path) -> Figure:
     """Fix state, satellites and ratio of an RTKLIB solution over time."""
-    from gnssins.gnss_raw import Q_NAMES, solution_columns
+    from gnssins.io.gnss import Q_NAMES, gps_to_datetime, read_rtklib_pos
 
-    c = solution_columns(pos)
+    g = read_rtklib_pos(pos)
+    q = g.quality if g.quality is not None else np.zeros(len(g), dtype=int)
     plt = pyplot()
-    t = (c["time"] - c["time"][0]).astype("timedelta64[ms]").astype(float) / 1000.0
+    t = g.time_s - g.time_s[0]
     fig, axes = plt.subplots(3, 1, figsize=(11, 7), sharex=True)
-    for q, name in Q_NAMES.items():
-        k = c["q"] == q
-        if k.any():
-            axes[0].plot(t[k], c["q"][k], ".", ms=3, label=name)
+    for k, name in Q_NAMES.items():
+        on = q == k
+        if on.any():
+            axes[0].plot(t[on], q[on], ".", ms=3, label=name)
     axes[0].set_ylabel("Q (1 fix ... 5 single)")
     axes[0].invert_yaxis()
     axes[0].legend(loc="best", fontsize="small")
-    axes[1].plot(t, c["ns"], lw=0.8)
+    if g.satellites is not None:
+        axes[1].plot(t, g.satellites, lw=0.8)
     axes[1].set_ylabel("satellites")
-    axes[2].semilogy(t, np.clip(c["ratio"], 0.1, None), ".", ms=2)
+    if g.ratio is not None:
+        axes[2].semilogy(t, np.clip(g.ratio, 0.1, None), ".", ms=2)
     axes[2].set_ylabel("ratio")
-    axes[2].set_xlabel(f"time since {str(c['time'][0]).replace('T', ' ')} GPST (s)")
+    start = gps_to_datetime(g.week or 0, float(g.time_s[0]))
+    axes[2].set_xlabel(f"time since {start:%Y-%m-%d %H:%M:%S} GPST (s)")
     for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.tight_layout()

@@ -979,8 +979,7 @@ def _read(cfg: ProcessConfig, path: Path) -> Recording:
     with tempfile.TemporaryDirectory(prefix="gnssins-gnss-") as work:
         pos = Path(work) / gnss_raw.CACHE_POS
         gnss_raw.run_rtklib(gnss_raw.from_section(cfg.gnss_raw, path.resolve().parent), pos)
-        inputs = cfg.input.model_copy(update={"gnss": str(pos), "gnss_format": "rtklib"})
-        return read_recording(cfg.model_copy(update={"input": inputs}), path)
+        return read_recording(gnss_raw.reading(cfg, pos), path)
 
 
 def tune(

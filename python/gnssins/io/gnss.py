@@ -88,6 +88,9 @@ class GnssPositions:
     #: Whether ``sd_neu_m`` is the solution's own per-epoch sigma (False: one configured
     #: value for every epoch, the file having none).
     sd_from_file: bool = True
+    #: Satellites used and the ambiguity ratio test per epoch, when the file has them.
+    satellites: np.ndarray | None = None
+    ratio: np.ndarray | None = None
 
     def subset(self, keep: np.ndarray) -> GnssPositions:
         """The epochs where ``keep`` (a boolean mask) is true."""
@@ -107,6 +110,8 @@ class GnssPositions:
             vel_neu_mps=take(self.vel_neu_mps),
             vel_sd_neu_mps=take(self.vel_sd_neu_mps),
             sd_from_file=self.sd_from_file,
+            satellites=take(self.satellites),
+            ratio=take(self.ratio),
         )
 
     def __len__(self) -> int:
@@ -339,6 +344,7 @@ def _pos_solution(
     vel, vel_sd = present("vn", "ve", "vu"), present("sdvn", "sdve", "sdvu")
     if vel is not None and (vel_sd is None or np.any(vel_sd <= 0)):
         vel = vel_sd = None
+    ns, ratio = present("ns"), present("ratio")
     return GnssPositions(
         time_s=times,
         lat_rad=values[:, 0] * DEG,
@@ -350,6 +356,8 @@ def _pos_solution(
         cov_neu_m2=None if off is None else np.sign(off) * off**2,
         vel_neu_mps=vel,
         vel_sd_neu_mps=vel_sd,
+        satellites=None if ns is None else ns[:, 0],
+        ratio=None if ratio is None else ratio[:, 0],
     )
 
 
