@@ -156,16 +156,6 @@ def _attitude(s: np.ndarray, k: np.ndarray, u: np.ndarray) -> np.ndarray:
     return euler_of((c0 * Rotation.from_rotvec(rho)).as_matrix())
 
 
-def c_en(lat: np.ndarray, lon: np.ndarray) -> np.ndarray:
-    """(m, 3, 3) NED axes in ECEF (columns north, east, down) at latitudes, longitudes."""
-    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-    c = np.empty((np.size(lat), 3, 3))
-    c[:, 0, 0], c[:, 0, 1], c[:, 0, 2] = -sl * co, -so, -cl * co
-    c[:, 1, 0], c[:, 1, 1], c[:, 1, 2] = -sl * so, co, -cl * so
-    c[:, 2, 0], c[:, 2, 1], c[:, 2, 2] = cl, 0.0, -sl
-    return c
-
-
 @dataclass(frozen=True)
 class SensorPoses:
     """The sensor at m epochs (SI units)."""
@@ -214,30 +204,24 @@ def at_sensor(
     traj: Trajectory, lever_arm_m: Sequence[float], boresight_deg: Sequence[float]
 ) -> SensorPoses:
     """The sensor at the epochs of ``traj`` (e.g. from :func:`interpolate`): position
-    ``r + C_nb l`` (l: IMU centre to sensor, body axes) and attitude ``C_ns = C_nb R``."""
+    ``r + C_nb l`` (l: IMU centre to sensor, body axes) and attitude ``C_ns = C_nb R`` (in
+    the NED frame at the sensor), with the sigmas."""
     s = traj.state
     lever = np.asarray(lever_arm_m, dtype=float)
-    c_bs = boresight_matrix(boresight_deg)
+    # Position and attitude (relative to the NED frame at the sensor) by the core's
+    # per-record transformation, the one of a scanner's SBET (gnssins_core::sensor).
+    records = np.zeros((s.shape[0], 17))
+    records[:, 0:10] = s
+    bs = [x * DEG for x in boresight_deg]
+    at = _core.sbet_at_sensor(records, lever.tolist(), bs)
+    pos, euler = at[:, 1:4], at[:, 7:10]
+    c_ns = rotation(euler).as_matrix()
     c_nb = rotation(s[:, 7:10]).as_matrix()
 
     def offset(c: np.ndarray) -> np.ndarray:
         return c @ lever
 
     d = offset(c_nb)
-    m, n = _core.radii(np.ascontiguousarray(s[:, 1]))
-    h = s[:, 3]
-    pos = np.column_stack(
-        [
-            s[:, 1] + d[:, 0] / (m + h),
-            s[:, 2] + d[:, 1] / ((n + h) * np.cos(s[:, 1])),
-            h - d[:, 2],
-        ]
-    )
-    # Attitude relative to the NED frame at the sensor (it differs from the IMU's by the
-    # lever arm over the Earth radius, ~1e-7 rad per metre).
-    c_ns = np.einsum("mji,mjk->mik", c_en(pos[:, 0], pos[:, 1]), c_en(s[:, 1], s[:, 2])) @ (
-        c_nb @ c_bs
-    )
     sd_ned = None
     sd_euler = None if traj.sd is None else traj.sd[:, 6:9]
     if traj.sd is not None:
@@ -252,7 +236,7 @@ def at_sensor(
         time=s[:, 0].copy(),
         position=pos,
         c_ns=c_ns,
-        euler=euler_of(c_ns),
+        euler=euler,
         sd_ned=sd_ned,
         body_euler=s[:, 7:10].copy(),
         body_sd_euler=sd_euler,
