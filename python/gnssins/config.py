@@ -25,7 +25,7 @@ from pydantic import (
 
 from gnssins.errors import FileFormatError
 from gnssins.io.gnss import GnssTextLayout
-from gnssins.io.imu import ImuTextLayout
+from gnssins.io.imu import ImuTextLayout, nominal_interval
 from gnssins.units import DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MPS_PER_SQRT_H, PPM
 
 #: Highest rate of the CSV products with ``[output] decimation = "auto"`` (Hz).
@@ -318,6 +318,12 @@ class FilterSection(_Section):
     #: (a rest at the end, or a given attitude) and falls back to the forward solution
     #: otherwise; "on" requires it; "off" runs the forward pass only.
     smooth: Literal["auto", "on", "off"] = "auto"
+    #: Forward and reverse pass at once on two threads (same numbers as one after the
+    #: other, which ``false`` asks for: e.g. when every core already runs a flight).
+    concurrent_passes: bool = True
+    #: Memory (MB) for the pass states the smoother stores; beyond it they wait in an
+    #: anonymous temporary file in TMPDIR (about 135 bytes per IMU epoch with 15 states).
+    store_memory_mb: float = Field(256.0, ge=0)
 
     @field_validator("states")
     @classmethod
@@ -407,7 +413,7 @@ class OutputSection(_Section):
             return int(self.decimation)
         if imu_time.size < 2:
             return 1
-        rate = 1.0 / float(np.median(np.diff(imu_time)))
+        rate = 1.0 / nominal_interval(imu_time)
         return max(1, round(rate / (self.rate_hz or AUTO_OUTPUT_RATE_HZ)))
 
 
@@ -613,6 +619,8 @@ class ProcessConfig(_Section):
             # "auto" depends on the IMU rate: process.run resolves it.
             "decimation": self.output.decimation if isinstance(self.output.decimation, int) else 1,
             "smooth": f.smooth != "off",
+            "concurrent": f.concurrent_passes,
+            "store_memory_bytes": int(f.store_memory_mb * 1e6),
         }
 
     def to_toml(self) -> str:

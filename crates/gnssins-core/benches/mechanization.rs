@@ -159,6 +159,7 @@ fn bench_filter(
                 velocity_random_walk: errors.accel.random_walk,
                 angle_random_walk: errors.gyro.random_walk,
             }),
+            smoother: gnssins_core::smoother::SmootherSettings::default(),
         };
         let mut best = f64::INFINITY;
         for _ in 0..2 {
@@ -182,35 +183,49 @@ fn bench_filter(
         .expect("reverse");
         let t_b = t.elapsed().as_secs_f64();
         black_box(&b);
-        // The smoothed solution at every epoch into SBET records (not written to disk here).
-        let mut sink = RecordSum::default();
-        let t = Instant::now();
-        let s = process_smoothed(
-            &layout,
-            &pc,
-            black_box(imu),
-            &epochs,
-            Aiding::default(),
-            Some(&mut sink),
-            None,
-        )
-        .expect("smoothed");
-        let t_s = t.elapsed().as_secs_f64();
-        println!(
-            "reverse pass alone, output every {decimation:>2}: {t_b:.2} s; forward + reverse + smoothing with \
-             every epoch as an SBET record: {t_s:.2} s ({} records, {} output epochs)",
-            sink.records,
-            s.smoothed.len(),
-        );
+        // The smoothed solution at every epoch into SBET records (not written to disk here),
+        // the passes one after the other and at once.
+        for concurrent in [false, true] {
+            let mut sink = SplitSum::default();
+            let mut pc = pc.clone();
+            pc.smoother.concurrent = concurrent;
+            let t = Instant::now();
+            let s = process_smoothed(
+                &layout,
+                &pc,
+                black_box(imu),
+                &epochs,
+                Aiding::default(),
+                Some(&mut sink),
+                None,
+            )
+            .expect("smoothed");
+            let t_s = t.elapsed().as_secs_f64();
+            println!(
+                "reverse pass alone, output every {decimation:>2}: {t_b:.2} s; forward + reverse + smoothing with \
+                 every epoch as an SBET record, {}: {t_s:.2} s ({} records, {} output epochs, {:.0} MB via the \
+                 temporary file)",
+                if concurrent {
+                    "passes at once"
+                } else {
+                    "one after the other"
+                },
+                sink.0.load(std::sync::atomic::Ordering::Relaxed),
+                s.smoothed.len(),
+                s.spilled_bytes as f64 / 1e6,
+            );
+        }
     }
     out
 }
 
-/// Turns every smoothed epoch into its SBET record, as the file writer would.
+/// Turns every smoothed epoch into its SBET record, as the file writer would, and counts
+/// them into a shared total.
 #[derive(Default)]
 struct RecordSum {
     records: usize,
     sum: f64,
+    total: std::sync::Arc<std::sync::atomic::AtomicUsize>,
 }
 
 impl gnssins_core::filter::SolutionSink for RecordSum {
@@ -219,5 +234,27 @@ impl gnssins_core::filter::SolutionSink for RecordSum {
         self.sum += black_box(r)[1];
         self.records += 1;
         Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), gnssins_core::CoreError> {
+        self.total.fetch_add(self.records, std::sync::atomic::Ordering::Relaxed);
+        Ok(())
+    }
+}
+
+/// Both parts of the smoothed solution into [`RecordSum`]s; the records counted.
+#[derive(Default)]
+struct SplitSum(std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+impl gnssins_core::filter::SplitSolution for SplitSum {
+    fn split(
+        &mut self,
+        _m: usize,
+    ) -> Result<[Box<dyn gnssins_core::filter::SolutionSink + Send>; 2], gnssins_core::CoreError> {
+        let part = || RecordSum {
+            total: std::sync::Arc::clone(&self.0),
+            ..RecordSum::default()
+        };
+        Ok([Box::new(part()), Box::new(part())])
     }
 }

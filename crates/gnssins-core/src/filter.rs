@@ -318,15 +318,41 @@ pub struct SolutionSample<'a> {
     pub sd_euler: &'a Vector3<f64>,
 }
 
-/// Receives the final solution at every IMU epoch exactly once: in increasing index
-/// order for a forward solution, in decreasing order for the smoothed one (which the
-/// reverse pass produces).
+/// Receives the final solution at every epoch of its part of the record exactly once, in
+/// increasing or decreasing index order (see [`SplitSolution`]).
 pub trait SolutionSink {
     /// One epoch.
     ///
     /// # Errors
     /// [`CoreError::Output`] when the product cannot be written (ends the run).
     fn sample(&mut self, s: &SolutionSample<'_>) -> Result<(), CoreError>;
+
+    /// Whether the sample at `index` needs its Euler-angle sigmas (others may carry NaN
+    /// there); by default every sample.
+    fn wants_sigmas(&self, _index: usize) -> bool {
+        true
+    }
+
+    /// After the last sample of the part (e.g. to write what is buffered).
+    ///
+    /// # Errors
+    /// [`CoreError::Output`] when the product cannot be completed.
+    fn finish(&mut self) -> Result<(), CoreError> {
+        Ok(())
+    }
+}
+
+/// A product of the final solution at every IMU epoch, which the core hands over in two
+/// parts that may be written at the same time from two threads.
+pub trait SplitSolution {
+    /// Sinks for the `n` epochs split at `m`: the first receives epochs `m - 1` down to
+    /// `0` (decreasing), the second epochs `m` up to `n - 1` (increasing). A forward
+    /// solution is split at 0, the smoothed solution of passes run one after the other
+    /// at `n`.
+    ///
+    /// # Errors
+    /// [`CoreError::Output`] when the product cannot be prepared.
+    fn split(&mut self, m: usize) -> Result<[Box<dyn SolutionSink + Send>; 2], CoreError>;
 }
 
 /// Told how far a pass has come, about every 1 % of the record; an error ends the run

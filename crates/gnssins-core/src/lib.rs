@@ -55,5 +55,6 @@ pub mod sbet;
 pub mod sensor;
 pub mod sim;
 pub mod smoother;
+pub mod spill;
 
 pub use error::CoreError;

@@ -6,17 +6,18 @@ use crate::attitude::{dcm_from_quat, quat_from_euler};
 use crate::earth::{c_en, ecef_to_geodetic, geodetic_to_ecef, radii};
 use crate::error_model::StateLayout;
 use crate::filter::{
-    run, validate_gnss, Decimated, Epoch, FilterConfig, FilterOutput, InitialUncertainty, Inputs, Progress, Progressed,
-    SolutionSink, WithSolution,
+    run, validate_gnss, Decimated, Epoch, FilterConfig, FilterOutput, InitialUncertainty, InnovationRecord, Inputs,
+    Progress, Progressed, SolutionSink, SplitSolution, WithSolution,
 };
 use crate::imu::ImuSample;
 use crate::measurements::{GnssPosition, GnssVelocity, Heading};
 use crate::mechanization::Direction;
 use crate::mechanization::NavState;
 use crate::motion::{carry_attitude, motion_alignment, rest_drift, MeasuredDrift, MotionAlignment, MotionSettings};
-use crate::smoother::{Combiner, ForwardStore};
+use crate::smoother::{Control, Handover, Meeting, Merge, PassHalf, PassStore, SmootherSettings};
 use crate::CoreError;
 use nalgebra::Vector3;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// Largest gap (s) between the start of the record and the first static interval for a
 /// static alignment: two detector windows.
@@ -116,6 +117,8 @@ pub struct ProcessConfig {
     pub detector: Option<StaticDetector>,
     /// Initial attitude.
     pub attitude: AttitudeInit,
+    /// Scheduling and storage of the two passes of a smoothed run.
+    pub smoother: SmootherSettings,
 }
 
 /// Result of a forward run.
@@ -617,24 +620,68 @@ pub struct SmoothedOutput {
     pub reverse: ProcessOutput,
     /// The smoothed solution at the output epochs.
     pub smoothed: Vec<Epoch>,
+    /// The most bytes of stored pass states that waited in the temporary file.
+    pub spilled_bytes: usize,
 }
 
 /// Runs both passes and combines them ([`crate::smoother`]); the smoothed solution at
 /// every IMU epoch also goes to `solution`, when given, and both passes report to
 /// `progress`. Both passes are prepared (static periods, alignments) before either runs,
-/// so a record without a final rest is refused at once.
+/// so a record without a final rest is refused at once. With
+/// [`SmootherSettings::concurrent`] the passes run at once on two threads, each storing
+/// its half of the record and combining the other half with the other pass's store:
+/// the same numbers as one after the other.
 pub fn process_smoothed(
     layout: &StateLayout,
     cfg: &ProcessConfig,
     imu: &[ImuSample],
     gnss: &[GnssPosition],
     aiding: Aiding<'_>,
-    solution: Option<&mut dyn SolutionSink>,
+    solution: Option<&mut dyn SplitSolution>,
     progress: Option<&mut dyn Progress>,
 ) -> Result<SmoothedOutput, CoreError> {
     let pf = prepare(Direction::Forward, layout, cfg, imu, gnss, aiding, None)?;
     let pb = prepare(Direction::Backward, layout, cfg, imu, gnss, aiding, Some(&pf.intervals))?;
-    with_states!(layout.dim(), smoothed(layout, imu, pf, pb, solution, progress))
+    with_states!(
+        layout.dim(),
+        smoothed(layout, imu, pf, pb, cfg.smoother, solution, progress)
+    )
+}
+
+/// The epoch at which concurrent passes meet: the forward pass stores the epochs below
+/// it, the reverse pass those from it up (`n` for passes one after the other).
+fn meeting_index(n: usize, concurrent: bool) -> usize {
+    if concurrent && n >= 4 {
+        n / 2
+    } else {
+        n
+    }
+}
+
+/// What one pass thread brings back: its innovations and its sink.
+type PassResult<'a, const N: usize> = Result<(Vec<InnovationRecord>, PassHalf<'a, N>), CoreError>;
+
+/// Runs a pass on its own thread's sink; a failure tells the other pass at `meeting`.
+fn run_half<'a, const N: usize>(
+    p: &Prepared,
+    layout: &StateLayout,
+    imu: &[ImuSample],
+    mut sink: PassHalf<'a, N>,
+    meeting: &Meeting<N>,
+) -> PassResult<'a, N> {
+    match p.run::<N, _>(layout, imu, &mut sink, None) {
+        Ok(inn) => Ok((inn, sink)),
+        Err(e) => {
+            meeting.fail();
+            Err(e)
+        }
+    }
+}
+
+/// The result of a pass thread, a panic as an error.
+fn joined<'a, const N: usize>(h: std::thread::ScopedJoinHandle<'_, PassResult<'a, N>>) -> PassResult<'a, N> {
+    h.join()
+        .unwrap_or_else(|_| Err(CoreError::Output("a filter pass panicked".into())))
 }
 
 fn smoothed<const N: usize>(
@@ -642,45 +689,140 @@ fn smoothed<const N: usize>(
     imu: &[ImuSample],
     pf: Prepared,
     pb: Prepared,
-    solution: Option<&mut dyn SolutionSink>,
+    settings: SmootherSettings,
+    solution: Option<&mut dyn SplitSolution>,
     mut progress: Option<&mut dyn Progress>,
 ) -> Result<SmoothedOutput, CoreError> {
     let n = imu.len();
-    // Covariance changes: one per propagation slot and per measurement epoch (at most).
-    let span = imu[n - 1].time - imu[0].time;
-    let zero_updates: f64 = pf
-        .intervals
-        .iter()
-        .map(|(a, b)| (b - a) / pf.fcfg.zupt_interval_s + 1.0)
-        .sum();
-    let changes = (span / pf.fcfg.covariance_interval_s) as usize
-        + pf.inside.len()
-        + pf.vel.len()
-        + pf.heading.len()
-        + pf.fcfg.nhc.map_or(0, |c| (span / c.interval_s) as usize)
-        + zero_updates as usize
-        + 16;
-    let mut store = ForwardStore::<N>::new(n, changes.min(n), pf.fcfg.decimation);
-    let inn_f = pf.run::<N, _>(
-        layout,
-        imu,
-        &mut store,
-        progress.as_mut().map(|p| &mut **p as &mut dyn Progress),
-    )?;
-    let mut comb = Combiner::<N>::new(layout, &store, n, pb.fcfg.decimation, solution)?;
-    let inn_b = pb.run::<N, _>(layout, imu, &mut comb, progress)?;
-    if !comb.is_complete() {
-        return Err(CoreError::InvalidParameter {
-            name: "smoother",
-            reason: "the reverse pass did not cover the record".into(),
-        });
+    let m = meeting_index(n, settings.concurrent);
+    let (lower, upper) = match solution {
+        Some(s) => {
+            let [a, b] = s.split(m)?;
+            (Some(a), Some(b))
+        }
+        None => (None, None),
+    };
+    let stop = AtomicBool::new(false);
+    let (done_f, done_b) = (AtomicUsize::new(0), AtomicUsize::new(0));
+    let control_f = Control {
+        stop: &stop,
+        done: &done_f,
+    };
+    let control_b = Control {
+        stop: &stop,
+        done: &done_b,
+    };
+    let dec = pf.fcfg.decimation;
+    let meeting = Meeting::<N>::default();
+    let ((inn_f, fwd), (inn_b, rev)) = if m == n {
+        // One after the other: the forward pass stores every epoch, the reverse pass
+        // combines every epoch with it.
+        let store = PassStore::<N>::new(0, true, settings.memory_bytes);
+        let mut fwd = PassHalf::storing(layout, true, Decimated::new(n, dec), store, n, None, control_f);
+        let inn_f = pf.run::<N, _>(
+            layout,
+            imu,
+            &mut fwd,
+            progress.as_mut().map(|p| &mut **p as &mut dyn Progress),
+        )?;
+        let (own_f, store, _) = fwd.into_parts();
+        let store = store.expect("a pass without a hand-over keeps its store");
+        let merge = Merge::new(store, false, Decimated::new(n, dec), lower);
+        let mut rev = PassHalf::merging(layout, false, Decimated::new(n, dec), merge, control_b);
+        let inn_b = pb.run::<N, _>(layout, imu, &mut rev, progress)?;
+        let fwd = PassHalf::merging(
+            layout,
+            true,
+            own_f,
+            Merge::new(PassStore::new(n, true, 0), true, Decimated::new(0, dec), upper),
+            control_f,
+        );
+        ((inn_f, fwd), (inn_b, rev))
+    } else {
+        let half = settings.memory_bytes / 2;
+        let handover = |solution| Handover {
+            meeting: &meeting,
+            smoothed: Decimated::new(n, dec),
+            solution,
+        };
+        let fwd = PassHalf::storing(
+            layout,
+            true,
+            Decimated::new(n, dec),
+            PassStore::new(0, true, half),
+            m,
+            Some(handover(upper)),
+            control_f,
+        );
+        let rev = PassHalf::storing(
+            layout,
+            false,
+            Decimated::new(n, dec),
+            PassStore::new(n - 1, false, half),
+            m,
+            Some(handover(lower)),
+            control_b,
+        );
+        std::thread::scope(|scope| -> Result<_, CoreError> {
+            let (pf, pb, meeting) = (&pf, &pb, &meeting);
+            let hf = scope.spawn(move || run_half(pf, layout, imu, fwd, meeting));
+            let hb = scope.spawn(move || run_half(pb, layout, imu, rev, meeting));
+            let mut interrupted = None;
+            let mut shown = (usize::MAX, usize::MAX);
+            while !(hf.is_finished() && hb.is_finished()) {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+                let now = (done_f.load(Ordering::Relaxed), done_b.load(Ordering::Relaxed));
+                if let (Some(p), None) = (progress.as_deref_mut(), &interrupted) {
+                    if now != shown {
+                        shown = now;
+                        let r = p
+                            .advance(Direction::Forward, now.0, n)
+                            .and_then(|_| p.advance(Direction::Backward, now.1, n));
+                        if let Err(e) = r {
+                            stop.store(true, Ordering::Relaxed);
+                            meeting.fail();
+                            interrupted = Some(e);
+                        }
+                    }
+                }
+            }
+            let (a, b) = (joined(hf), joined(hb));
+            if let Some(e) = interrupted {
+                return Err(e);
+            }
+            if let Some(p) = progress {
+                p.advance(Direction::Forward, n, n)?;
+                p.advance(Direction::Backward, n, n)?;
+            }
+            // A pass's own error, not the other's "ended early".
+            match (a, b) {
+                (Ok(a), Ok(b)) => Ok((a, b)),
+                (Err(e), Ok(_)) | (Ok(_), Err(e)) => Err(e),
+                (Err(ea), Err(eb)) => Err(if ea.to_string().starts_with("stopped") { eb } else { ea }),
+            }
+        })?
+    };
+    let (own_f, _, merge_f) = fwd.into_parts();
+    let (own_b, _, merge_b) = rev.into_parts();
+    let mut spilled_bytes = 0;
+    let mut smoothed = Vec::new();
+    // The reverse pass's part (the epochs below the meeting) first, in time order.
+    for merge in [merge_b, merge_f] {
+        let mut merge = merge.ok_or_else(|| CoreError::Output("a pass did not reach the meeting".into()))?;
+        if !merge.is_complete() {
+            return Err(CoreError::InvalidParameter {
+                name: "smoother",
+                reason: "the passes did not cover the record".into(),
+            });
+        }
+        merge.finish_solution()?;
+        spilled_bytes += merge.peak_spilled_bytes();
+        smoothed.extend(merge.smoothed.into_epochs());
     }
-    let Combiner { reverse, smoothed, .. } = comb;
-    let (reverse, smoothed) = (reverse.into_epochs(), smoothed.into_epochs());
-    let forward = pf.finish(N, store.output.into_epochs(), inn_f);
     Ok(SmoothedOutput {
-        forward,
-        reverse: pb.finish(N, reverse, inn_b),
+        forward: pf.finish(N, own_f.into_epochs(), inn_f),
+        reverse: pb.finish(N, own_b.into_epochs(), inn_b),
         smoothed,
+        spilled_bytes,
     })
 }

@@ -29,8 +29,39 @@ use crate::blocks::ImuCorrection;
 use crate::error_model::{correct_nav_scaled, nav_error_scaled, BlockKind, LocalScale, StateLayout, ATT};
 use crate::filter::{euler_sd, Decimated, Epoch, EpochView, PassSink, SolutionSample, SolutionSink, MAX_STATES};
 use crate::mechanization::NavState;
+use crate::spill::SpillStack;
 use crate::CoreError;
-use nalgebra::{SMatrix, SVector, Vector3};
+use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Condvar, Mutex};
+
+/// Values of a stored epoch: time, latitude, longitude, height, `v_n`, `q_nb` (i, j, k, w),
+/// and the ordinal of the covariance it carries.
+const EPOCH_WIDTH: usize = 12;
+/// Values of a stored correction (five 3-vectors).
+const CORRECTION_WIDTH: usize = 15;
+/// Epochs between two looks at the stop flag and two progress counts.
+const PROGRESS_STEP: usize = 1 << 14;
+
+/// How the two passes of a smoothed run are scheduled and stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SmootherSettings {
+    /// Run the forward and the reverse pass at once on two threads (module docs); the
+    /// result is bit for bit the one of the passes run one after the other.
+    pub concurrent: bool,
+    /// Bytes of stored pass states kept in memory; the rest waits in an anonymous
+    /// temporary file ([`crate::spill`]).
+    pub memory_bytes: usize,
+}
+
+impl Default for SmootherSettings {
+    fn default() -> Self {
+        Self {
+            concurrent: true,
+            memory_bytes: 256 << 20,
+        }
+    }
+}
 
 fn correction_field(c: &ImuCorrection, kind: BlockKind) -> Vector3<f64> {
     match kind {
@@ -42,92 +73,228 @@ fn correction_field(c: &ImuCorrection, kind: BlockKind) -> Vector3<f64> {
     }
 }
 
-/// The forward pass as the smoother needs it: the navigation state at every IMU epoch,
-/// and per change of the covariance its upper triangle and the IMU error estimates.
-#[derive(Debug, Clone)]
-pub struct ForwardStore<const N: usize> {
-    states: Vec<NavState>,
-    /// Per epoch: index of the covariance (and correction) it carries.
-    cov_index: Vec<u32>,
-    /// Upper triangles of `P`, row by row, `N (N + 1) / 2` values each.
-    covariances: Vec<f64>,
-    corrections: Vec<ImuCorrection>,
-    last_version: Option<u64>,
-    /// The forward solution, decimated.
-    pub output: Decimated,
+/// The upper triangle of `p` mirrored: the form in which both passes' covariances enter
+/// the combination, stored or not, so that the result does not depend on which pass was
+/// stored.
+fn mirrored<const N: usize>(p: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+    let mut s = *p;
+    for r in 0..N {
+        for c in r + 1..N {
+            s[(c, r)] = p[(r, c)];
+        }
+    }
+    s
 }
 
-impl<const N: usize> ForwardStore<N> {
+/// One pass at one epoch as the combination sees it.
+struct Side<'a, const N: usize> {
+    state: &'a NavState,
+    /// Symmetric ([`mirrored`]).
+    p: &'a SMatrix<f64, N, N>,
+    correction: &'a ImuCorrection,
+    /// Changes whenever `p` changes.
+    key: u64,
+}
+
+/// One pass, stored epoch by epoch in the order it ran (a stack: the other pass, running
+/// the other way, takes the epochs back newest first): its navigation state at every
+/// epoch, and per change of the covariance its upper triangle and the IMU error
+/// estimates.
+#[derive(Debug)]
+pub struct PassStore<const N: usize> {
+    epochs: SpillStack,
+    changes: SpillStack,
+    /// Bytes the two stacks may hold in memory together.
+    memory_bytes: usize,
+    /// Index of the epoch stored first, and +1 (forward) or -1 (reverse) per epoch.
+    first_index: usize,
+    step: isize,
+    last_version: Option<u64>,
+    /// Changes stored so far (the ordinal of the newest).
+    ordinal: u64,
+    scratch: Vec<f64>,
+    /// The change loaded for [`PassStore::pop`]: its ordinal, covariance, correction.
+    loaded: Option<u64>,
+    p: SMatrix<f64, N, N>,
+    correction: ImuCorrection,
+    state: NavState,
+}
+
+impl<const N: usize> PassStore<N> {
     const TRIANGLE: usize = N * (N + 1) / 2;
 
-    /// For a record of `n` IMU epochs and about `changes` changes of the covariance
-    /// (room is reserved, so that growing never holds two copies); `output` keeps every
-    /// `decimation`-th epoch.
-    pub fn new(n: usize, changes: usize, decimation: usize) -> Self {
+    /// An empty store for a pass whose first stored epoch is `first_index`, running
+    /// forward in time (`forward`) or backward; about `memory_bytes` stay in memory.
+    pub fn new(first_index: usize, forward: bool, memory_bytes: usize) -> Self {
         Self {
-            states: Vec::with_capacity(n),
-            cov_index: Vec::with_capacity(n),
-            covariances: Vec::with_capacity(changes * Self::TRIANGLE),
-            corrections: Vec::with_capacity(changes),
+            epochs: SpillStack::new(EPOCH_WIDTH),
+            changes: SpillStack::new(Self::TRIANGLE + CORRECTION_WIDTH),
+            memory_bytes,
+            first_index,
+            step: if forward { 1 } else { -1 },
             last_version: None,
-            output: Decimated::new(n, decimation),
+            ordinal: 0,
+            scratch: vec![0.0; Self::TRIANGLE + CORRECTION_WIDTH],
+            loaded: None,
+            p: SMatrix::zeros(),
+            correction: ImuCorrection::default(),
+            state: NavState {
+                time: 0.0,
+                lat: 0.0,
+                lon: 0.0,
+                height: 0.0,
+                v_n: Vector3::zeros(),
+                q_nb: UnitQuaternion::identity(),
+            },
         }
     }
 
     /// Number of epochs stored.
     pub fn len(&self) -> usize {
-        self.states.len()
+        self.epochs.len()
     }
 
     /// Whether no epoch is stored.
     pub fn is_empty(&self) -> bool {
-        self.states.is_empty()
+        self.epochs.is_empty()
     }
 
     /// Number of distinct covariances stored.
     pub fn covariance_count(&self) -> usize {
-        self.corrections.len()
+        self.changes.len()
     }
 
-    fn covariance(&self, i: usize) -> SMatrix<f64, N, N> {
-        let v = &self.covariances[i * Self::TRIANGLE..(i + 1) * Self::TRIANGLE];
-        let mut p = SMatrix::<f64, N, N>::zeros();
-        let mut k = 0;
-        for r in 0..N {
-            for c in r..N {
-                p[(r, c)] = v[k];
-                p[(c, r)] = v[k];
-                k += 1;
-            }
-        }
-        p
+    /// The most bytes that waited in the temporary file.
+    pub fn peak_spilled_bytes(&self) -> usize {
+        self.epochs.peak_spilled_bytes() + self.changes.peak_spilled_bytes()
     }
-}
 
-impl<const N: usize> PassSink<N> for ForwardStore<N> {
-    fn epoch(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
-        if v.index != self.states.len() {
+    /// Whether a stack may take another chunk of `chunk_bytes` within the budget.
+    fn room(&self, chunk_bytes: usize) -> bool {
+        self.epochs.memory_bytes() + self.changes.memory_bytes() + chunk_bytes <= self.memory_bytes
+    }
+
+    /// Index of the epoch `len` epochs after the first.
+    fn index_at(&self, len: usize) -> Option<usize> {
+        self.first_index.checked_add_signed(self.step * len as isize)
+    }
+
+    /// Stores the epoch `v`, which must follow the one stored before it.
+    ///
+    /// # Errors
+    /// An epoch out of order; a failed write of the temporary file.
+    pub fn push(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
+        if self.index_at(self.len()) != Some(v.index) {
             return Err(CoreError::InvalidParameter {
                 name: "smoother",
-                reason: "the forward store takes the epochs of a forward pass in order".into(),
+                reason: format!("the pass store takes the epochs of one pass in order (got {})", v.index),
             });
         }
         if self.last_version != Some(v.p_version) {
             self.last_version = Some(v.p_version);
+            self.ordinal += 1;
+            let mut k = 0;
             for r in 0..N {
                 for c in r..N {
-                    self.covariances.push(v.p[(r, c)]);
+                    self.scratch[k] = v.p[(r, c)];
+                    k += 1;
                 }
             }
-            self.corrections.push(*v.correction);
+            let c = v.correction;
+            for f in [c.accel_bias, c.gyro_drift, c.accel_scale, c.gyro_scale, c.lever_arm] {
+                self.scratch[k..k + 3].copy_from_slice(f.as_slice());
+                k += 3;
+            }
+            let room = self.room(self.changes.chunk_bytes());
+            self.changes.push(&self.scratch, room)?;
         }
-        let i = u32::try_from(self.corrections.len() - 1).map_err(|_| CoreError::InvalidParameter {
-            name: "smoother",
-            reason: "too many covariance changes for one record".into(),
-        })?;
-        self.states.push(*v.state);
-        self.cov_index.push(i);
-        PassSink::<N>::epoch(&mut self.output, v)
+        let s = v.state;
+        let q = s.q_nb.coords;
+        let rec = [
+            s.time,
+            s.lat,
+            s.lon,
+            s.height,
+            s.v_n.x,
+            s.v_n.y,
+            s.v_n.z,
+            q.x,
+            q.y,
+            q.z,
+            q.w,
+            self.ordinal as f64,
+        ];
+        let room = self.room(self.epochs.chunk_bytes());
+        self.epochs.push(&rec, room)
+    }
+
+    /// Takes back the newest epoch, which must be `index`: afterwards [`PassStore::side`]
+    /// shows it.
+    ///
+    /// # Errors
+    /// An empty store or another epoch; a failed read of the temporary file.
+    fn pop(&mut self, index: usize) -> Result<(), CoreError> {
+        let newest = self.len().checked_sub(1).and_then(|l| self.index_at(l));
+        let mut rec = [0.0; EPOCH_WIDTH];
+        if newest != Some(index) || !self.epochs.pop(&mut rec)? {
+            return Err(CoreError::InvalidParameter {
+                name: "smoother",
+                reason: format!("the stored pass has no epoch {index} to combine"),
+            });
+        }
+        self.state = NavState {
+            time: rec[0],
+            lat: rec[1],
+            lon: rec[2],
+            height: rec[3],
+            v_n: Vector3::new(rec[4], rec[5], rec[6]),
+            q_nb: UnitQuaternion::new_unchecked(Quaternion::new(rec[10], rec[7], rec[8], rec[9])),
+        };
+        let ordinal = rec[11] as u64;
+        if self.loaded != Some(ordinal) {
+            let mut scratch = std::mem::take(&mut self.scratch);
+            let found = self.changes.pop(&mut scratch)?;
+            if !found || ordinal != self.changes.len() as u64 + 1 {
+                return Err(CoreError::InvalidParameter {
+                    name: "smoother",
+                    reason: format!("the stored pass lost its covariance of epoch {index}"),
+                });
+            }
+            let mut k = 0;
+            for r in 0..N {
+                for c in r..N {
+                    self.p[(r, c)] = scratch[k];
+                    self.p[(c, r)] = scratch[k];
+                    k += 1;
+                }
+            }
+            let f = |k: usize| Vector3::new(scratch[k], scratch[k + 1], scratch[k + 2]);
+            self.correction = ImuCorrection {
+                accel_bias: f(k),
+                gyro_drift: f(k + 3),
+                accel_scale: f(k + 6),
+                gyro_scale: f(k + 9),
+                lever_arm: f(k + 12),
+            };
+            self.scratch = scratch;
+            self.loaded = Some(ordinal);
+        }
+        Ok(())
+    }
+
+    fn side(&self) -> Side<'_, N> {
+        Side {
+            state: &self.state,
+            p: &self.p,
+            correction: &self.correction,
+            key: self.loaded.unwrap_or(0),
+        }
+    }
+}
+
+impl<const N: usize> PassSink<N> for PassStore<N> {
+    fn epoch(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
+        self.push(v)
     }
 }
 
@@ -135,21 +302,46 @@ impl<const N: usize> PassSink<N> for ForwardStore<N> {
 /// L L^T` and `W = L^-1 P_f`, the gain applied to `d` is `K d = P_f S^-1 d = W^T (L^-1 d)`
 /// and `P_s = P_f - P_f S^-1 P_f = P_f - W^T W` (only its diagonal and attitude block are
 /// needed): a Cholesky factorization and one triangular solve per change of either
-/// covariance, two triangular-sized products per epoch.
+/// covariance, two triangular-sized products per epoch. Nothing in it depends on the
+/// epoch it was computed at, so the result does not depend on the order of the epochs.
 struct Gain<const N: usize> {
-    forward_index: u32,
-    reverse_version: u64,
+    keys: (u64, u64),
     l: SMatrix<f64, N, N>,
     w: SMatrix<f64, N, N>,
-    /// Position scale at the forward state where the gain was computed.
-    scale: LocalScale,
     sd: [f64; MAX_STATES],
-    /// Euler-angle sigmas at the attitude of the epoch where the gain was computed (at
-    /// most one covariance interval away), as the filter's own output does.
-    sd_euler: Vector3<f64>,
+    p_att: nalgebra::Matrix3<f64>,
 }
 
 impl<const N: usize> Gain<N> {
+    fn new(f: &Side<'_, N>, b: &Side<'_, N>) -> Result<Self, CoreError> {
+        let s = f.p + b.p;
+        let Some(chol) = s.cholesky() else {
+            return Err(CoreError::InvalidParameter {
+                name: "smoother",
+                reason: format!(
+                    "forward plus reverse covariance is not positive definite at {} s",
+                    f.state.time
+                ),
+            });
+        };
+        let l = chol.l();
+        let mut w = *f.p;
+        l.solve_lower_triangular_unchecked_mut(&mut w);
+        let mut sd = [f64::NAN; MAX_STATES];
+        for (i, x) in sd.iter_mut().enumerate().take(N) {
+            *x = (f.p[(i, i)] - w.column(i).norm_squared()).max(0.0).sqrt();
+        }
+        let w_att = w.fixed_columns::<3>(ATT);
+        let p_att = f.p.fixed_view::<3, 3>(ATT, ATT) - w_att.tr_mul(&w_att);
+        Ok(Self {
+            keys: (f.key, b.key),
+            l,
+            w,
+            sd,
+            p_att,
+        })
+    }
+
     /// `K d`.
     fn apply(&self, d: &SVector<f64, N>) -> SVector<f64, N> {
         let mut y = *d;
@@ -158,151 +350,332 @@ impl<const N: usize> Gain<N> {
     }
 }
 
-/// The reverse pass's sink: keeps the reverse solution decimated and combines it with
-/// the [`ForwardStore`] at every epoch into the smoothed solution (kept decimated, and
-/// every epoch to an optional [`SolutionSink`]).
-pub struct Combiner<'a, 's, const N: usize> {
-    layout: &'a StateLayout,
-    forward: &'a ForwardStore<N>,
+/// The combining end of one pass: it takes that pass's epochs as they come, takes the
+/// other pass's epochs back from its [`PassStore`], and combines the two into the
+/// smoothed solution (kept decimated, and every epoch to an optional [`SolutionSink`]).
+pub struct Merge<const N: usize> {
+    stored: PassStore<N>,
+    /// Whether the live epochs are the forward pass's.
+    live_is_forward: bool,
+    live_key: Option<u64>,
+    live_p: SMatrix<f64, N, N>,
     gain: Option<Gain<N>>,
-    /// The reverse solution, decimated.
-    pub reverse: Decimated,
     /// The smoothed solution, decimated.
     pub smoothed: Decimated,
-    solution: Option<&'s mut dyn SolutionSink>,
-    /// Index of the next epoch expected (the reverse pass runs from the last down).
-    next: Option<usize>,
+    solution: Option<Box<dyn SolutionSink + Send>>,
 }
 
-impl<'a, 's, const N: usize> Combiner<'a, 's, N> {
-    /// Combines with `forward` (a whole forward pass over the same `n` epochs).
+impl<const N: usize> Merge<N> {
+    /// Combines the live pass (the forward one when `live_is_forward`) with `stored`;
+    /// `smoothed` keeps the decimated solution.
+    pub fn new(
+        stored: PassStore<N>,
+        live_is_forward: bool,
+        smoothed: Decimated,
+        solution: Option<Box<dyn SolutionSink + Send>>,
+    ) -> Self {
+        Self {
+            stored,
+            live_is_forward,
+            live_key: None,
+            live_p: SMatrix::zeros(),
+            gain: None,
+            smoothed,
+            solution,
+        }
+    }
+
+    /// Whether every stored epoch has been combined.
+    pub fn is_complete(&self) -> bool {
+        self.stored.is_empty()
+    }
+
+    /// The most bytes of the stored pass that waited in the temporary file.
+    pub fn peak_spilled_bytes(&self) -> usize {
+        self.stored.peak_spilled_bytes()
+    }
+
+    /// Finishes the solution sink ([`SolutionSink::finish`]), if there is one.
     ///
     /// # Errors
-    /// [`CoreError::InvalidParameter`] when the store does not hold `n` epochs or the layout
-    /// has a different size.
-    pub fn new(
-        layout: &'a StateLayout,
-        forward: &'a ForwardStore<N>,
-        n: usize,
-        decimation: usize,
-        solution: Option<&'s mut dyn SolutionSink>,
-    ) -> Result<Self, CoreError> {
-        if forward.len() != n || layout.dim() != N || n == 0 {
-            return Err(CoreError::InvalidParameter {
-                name: "smoother",
-                reason: "the forward pass does not cover the record".into(),
-            });
-        }
-        Ok(Self {
-            layout,
-            forward,
-            gain: None,
-            reverse: Decimated::new(n, decimation),
-            smoothed: Decimated::new(n, decimation),
-            solution,
-            next: Some(n - 1),
-        })
+    /// The sink's.
+    pub fn finish_solution(&mut self) -> Result<(), CoreError> {
+        self.solution.as_mut().map_or(Ok(()), |s| s.finish())
     }
 
-    /// Whether every epoch has been combined.
-    pub fn is_complete(&self) -> bool {
-        self.next.is_none()
-    }
-
-    fn gain(&mut self, i_f: u32, v: &EpochView<'_, N>, fwd_state: &NavState) -> Result<&Gain<N>, CoreError> {
-        let stale = self
-            .gain
-            .as_ref()
-            .is_none_or(|g| g.forward_index != i_f || g.reverse_version != v.p_version);
-        if stale {
-            let p_f = self.forward.covariance(i_f as usize);
-            let s = p_f + v.p;
-            let Some(chol) = ((s + s.transpose()) * 0.5).cholesky() else {
-                return Err(CoreError::InvalidParameter {
-                    name: "smoother",
-                    reason: format!(
-                        "forward plus reverse covariance is not positive definite at {} s",
-                        v.state.time
-                    ),
-                });
-            };
-            let l = chol.l();
-            let mut w = p_f;
-            l.solve_lower_triangular_unchecked_mut(&mut w);
-            let mut sd = [f64::NAN; MAX_STATES];
-            for (i, x) in sd.iter_mut().enumerate().take(N) {
-                *x = (p_f[(i, i)] - w.column(i).norm_squared()).max(0.0).sqrt();
-            }
-            let w_att = w.fixed_columns::<3>(ATT);
-            let p_att = p_f.fixed_view::<3, 3>(ATT, ATT) - w_att.tr_mul(&w_att);
-            self.gain = Some(Gain {
-                forward_index: i_f,
-                reverse_version: v.p_version,
-                l,
-                w,
-                scale: LocalScale::at(fwd_state),
-                sd,
-                sd_euler: euler_sd(&fwd_state.q_nb, &p_att),
-            });
-        }
-        Ok(self.gain.as_ref().expect("gain computed above"))
-    }
-}
-
-impl<const N: usize> PassSink<N> for Combiner<'_, '_, N> {
-    fn epoch(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
+    /// Combines the live epoch `v` with the stored one of the same index.
+    fn combine(&mut self, layout: &StateLayout, v: &EpochView<'_, N>) -> Result<(), CoreError> {
         let k = v.index;
-        if self.next != Some(k) {
-            return Err(CoreError::InvalidParameter {
-                name: "smoother",
-                reason: "the combiner takes the epochs of a reverse pass in order".into(),
-            });
-        }
-        self.next = k.checked_sub(1);
-        PassSink::<N>::epoch(&mut self.reverse, v)?;
+        self.stored.pop(k)?;
+        let wants_sigmas = self.solution.as_ref().is_some_and(|s| s.wants_sigmas(k));
         if !self.smoothed.keeps(k) && self.solution.is_none() {
             return Ok(());
         }
-        let forward = self.forward;
-        let ef = &forward.states[k];
-        let i_f = forward.cov_index[k];
-        let corr_f = forward.corrections[i_f as usize];
-        let layout = self.layout;
-        let (scale, sd, sd_euler) = {
-            let g = self.gain(i_f, v, ef)?;
-            (g.scale, g.sd, g.sd_euler)
+        if self.live_key != Some(v.p_version) {
+            self.live_key = Some(v.p_version);
+            self.live_p = mirrored(v.p);
+        }
+        let live = Side {
+            state: v.state,
+            p: &self.live_p,
+            correction: v.correction,
+            key: v.p_version,
         };
-        // x_f - x_b in the filter's error coordinates.
+        let stored = self.stored.side();
+        let (f, b) = if self.live_is_forward {
+            (live, stored)
+        } else {
+            (stored, live)
+        };
+        if self.gain.as_ref().is_none_or(|g| g.keys != (f.key, b.key)) {
+            self.gain = Some(Gain::new(&f, &b)?);
+        }
+        let g = self.gain.as_ref().expect("computed above");
+        // x_f - x_b in the filter's error coordinates, at the forward state's scale.
+        let scale = LocalScale::at(f.state);
         let mut d = SVector::<f64, N>::zeros();
         d.fixed_rows_mut::<9>(0)
-            .copy_from(&nav_error_scaled(ef, v.state, &scale));
-        for (o, b) in layout.blocks() {
-            let diff = correction_field(v.correction, b.kind()) - correction_field(&corr_f, b.kind());
+            .copy_from(&nav_error_scaled(f.state, b.state, &scale));
+        for (o, blk) in layout.blocks() {
+            let diff = correction_field(b.correction, blk.kind()) - correction_field(f.correction, blk.kind());
             d.fixed_rows_mut::<3>(o).copy_from(&diff);
         }
-        let c = self.gain.as_ref().expect("gain computed above").apply(&d);
-        let mut state = *ef;
+        let c = g.apply(&d);
+        let mut state = *f.state;
         correct_nav_scaled(&mut state, &c.fixed_rows::<9>(0).into_owned(), &scale);
-        let mut correction = corr_f;
+        let mut correction = *f.correction;
         layout.feed_back_imu(&c, &mut correction);
-        let epoch = Epoch {
-            state,
-            sd,
-            sd_euler,
-            correction,
+        let keep = self.smoothed.keeps(k);
+        // Euler-angle sigmas at the smoothed attitude, where they are used.
+        let sd_euler = if keep || wants_sigmas {
+            euler_sd(&state.q_nb, &g.p_att)
+        } else {
+            Vector3::repeat(f64::NAN)
         };
+        let sd = g.sd;
         if let Some(sink) = self.solution.as_deref_mut() {
             let (f_b, w_b) = v.body_rates(&correction);
             sink.sample(&SolutionSample {
                 index: k,
-                state: &epoch.state,
+                state: &state,
                 specific_force_b: f_b,
                 angular_rate_b: w_b,
-                sd: &epoch.sd,
-                sd_euler: &epoch.sd_euler,
+                sd: &sd,
+                sd_euler: &sd_euler,
             })?;
         }
-        self.smoothed.push(k, epoch);
+        if keep {
+            self.smoothed.push(
+                k,
+                Epoch {
+                    state,
+                    sd,
+                    sd_euler,
+                    correction,
+                },
+            );
+        }
         Ok(())
+    }
+}
+
+/// Where the two passes of a concurrent run hand their stores over: each pass stores its
+/// half of the record, then waits here for the other's half and combines its own second
+/// half with it.
+pub struct Meeting<const N: usize> {
+    slots: Mutex<Slots<N>>,
+    ready: Condvar,
+}
+
+struct Slots<const N: usize> {
+    forward: Option<PassStore<N>>,
+    reverse: Option<PassStore<N>>,
+    failed: bool,
+}
+
+impl<const N: usize> Default for Meeting<N> {
+    fn default() -> Self {
+        Self {
+            slots: Mutex::new(Slots {
+                forward: None,
+                reverse: None,
+                failed: false,
+            }),
+            ready: Condvar::new(),
+        }
+    }
+}
+
+impl<const N: usize> Meeting<N> {
+    /// Leaves `mine` (the forward pass's store when `forward`) and waits for the other.
+    fn exchange(&self, mine: PassStore<N>, forward: bool) -> Result<PassStore<N>, CoreError> {
+        let stopped = || CoreError::Output("stopped: the other pass ended early".into());
+        let mut s = self.slots.lock().map_err(|_| stopped())?;
+        if forward {
+            s.forward = Some(mine);
+        } else {
+            s.reverse = Some(mine);
+        }
+        self.ready.notify_all();
+        loop {
+            if s.failed {
+                return Err(stopped());
+            }
+            let other = if forward { s.reverse.take() } else { s.forward.take() };
+            if let Some(o) = other {
+                return Ok(o);
+            }
+            s = self.ready.wait(s).map_err(|_| stopped())?;
+        }
+    }
+
+    /// Tells a waiting pass that the other will not come.
+    pub fn fail(&self) {
+        if let Ok(mut s) = self.slots.lock() {
+            s.failed = true;
+        }
+        self.ready.notify_all();
+    }
+}
+
+/// What a pass thread shares with the thread that started it.
+#[derive(Clone, Copy)]
+pub struct Control<'a> {
+    /// Set to stop the pass (it ends with an error at its next look).
+    pub stop: &'a AtomicBool,
+    /// Epochs the pass has processed, updated now and then.
+    pub done: &'a AtomicUsize,
+}
+
+/// The combination a storing pass takes up at the meeting: where it meets the other pass,
+/// and where the smoothed solution goes.
+pub struct Handover<'a, const N: usize> {
+    /// The meeting.
+    pub meeting: &'a Meeting<N>,
+    /// Keeps the smoothed solution decimated.
+    pub smoothed: Decimated,
+    /// Every smoothed epoch.
+    pub solution: Option<Box<dyn SolutionSink + Send>>,
+}
+
+/// What a pass's sink does at an epoch (boxed parts: their matrices are large).
+enum Phase<const N: usize> {
+    /// Stores the epochs until `until` (exclusive, in the pass's direction), then hands
+    /// the store over at the [`Meeting`] (or keeps it, without one).
+    Store { store: Box<PassStore<N>>, until: usize },
+    /// Combines with the other pass.
+    Merge(Box<Merge<N>>),
+    /// Between the two (a failed hand-over).
+    Done,
+}
+
+/// The sink of one pass of a smoothed run: its own decimated output, the store of its
+/// first part and the combination of the rest (module docs).
+pub struct PassHalf<'a, const N: usize> {
+    layout: &'a StateLayout,
+    forward: bool,
+    /// The pass's own solution, decimated.
+    pub own: Decimated,
+    phase: Phase<N>,
+    handover: Option<Handover<'a, N>>,
+    control: Control<'a>,
+    count: usize,
+}
+
+impl<'a, const N: usize> PassHalf<'a, N> {
+    /// A pass (forward in time when `forward`) that stores its epochs up to `until`
+    /// (exclusive: forward the epochs below it, backward those from it up), then takes up
+    /// `handover` and combines the rest. Without a hand-over the pass only stores
+    /// (`until` is then the record's end).
+    pub fn storing(
+        layout: &'a StateLayout,
+        forward: bool,
+        own: Decimated,
+        store: PassStore<N>,
+        until: usize,
+        handover: Option<Handover<'a, N>>,
+        control: Control<'a>,
+    ) -> Self {
+        Self {
+            layout,
+            forward,
+            own,
+            phase: Phase::Store {
+                store: Box::new(store),
+                until,
+            },
+            handover,
+            control,
+            count: 0,
+        }
+    }
+
+    /// A pass that combines every epoch with `merge` at once.
+    pub fn merging(
+        layout: &'a StateLayout,
+        forward: bool,
+        own: Decimated,
+        merge: Merge<N>,
+        control: Control<'a>,
+    ) -> Self {
+        Self {
+            layout,
+            forward,
+            own,
+            phase: Phase::Merge(Box::new(merge)),
+            handover: None,
+            control,
+            count: 0,
+        }
+    }
+
+    /// The pass's own output, and its store (a pass without a hand-over) or its
+    /// combination.
+    pub fn into_parts(self) -> (Decimated, Option<PassStore<N>>, Option<Merge<N>>) {
+        match self.phase {
+            Phase::Store { store, .. } => (self.own, Some(*store), None),
+            Phase::Merge(m) => (self.own, None, Some(*m)),
+            Phase::Done => (self.own, None, None),
+        }
+    }
+
+    fn hand_over(&mut self) -> Result<(), CoreError> {
+        let Some(h) = self.handover.take() else {
+            return Ok(());
+        };
+        let Phase::Store { store, .. } = std::mem::replace(&mut self.phase, Phase::Done) else {
+            return Ok(());
+        };
+        let other = h.meeting.exchange(*store, self.forward)?;
+        self.phase = Phase::Merge(Box::new(Merge::new(other, self.forward, h.smoothed, h.solution)));
+        Ok(())
+    }
+}
+
+impl<const N: usize> PassSink<N> for PassHalf<'_, N> {
+    fn epoch(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
+        self.count += 1;
+        if self.count % PROGRESS_STEP == 0 {
+            self.control.done.store(self.count, Ordering::Relaxed);
+            if self.control.stop.load(Ordering::Relaxed) {
+                return Err(CoreError::Output("stopped".into()));
+            }
+        }
+        PassSink::<N>::epoch(&mut self.own, v)?;
+        if let Phase::Store { until, .. } = self.phase {
+            let stores = if self.forward {
+                v.index < until
+            } else {
+                v.index >= until
+            };
+            if !stores {
+                self.hand_over()?;
+            }
+        }
+        match &mut self.phase {
+            Phase::Store { store, .. } => store.push(v),
+            Phase::Merge(m) => m.combine(self.layout, v),
+            Phase::Done => Err(CoreError::Output("stopped: the other pass ended early".into())),
+        }
     }
 }

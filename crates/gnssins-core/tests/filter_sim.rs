@@ -8,9 +8,12 @@ use gnssins_core::earth::radii;
 use gnssins_core::error_model::{CoreNoise, StateLayout};
 use gnssins_core::filter::FilterConfig;
 use gnssins_core::measurements::GnssPosition;
+use gnssins_core::mechanization::NavState;
 use gnssins_core::pipeline::{process_forward, Aiding, AttitudeInit, ProcessConfig};
 use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
+use gnssins_core::smoother::SmootherSettings;
 use nalgebra::Vector3;
+use std::sync::{Arc, Mutex};
 
 const DEG_PER_H: f64 = std::f64::consts::PI / 180.0 / 3600.0;
 const MICRO_G: f64 = 9.806_65e-6;
@@ -174,6 +177,7 @@ fn process_config(s: &Setup, covariance_interval_s: f64) -> ProcessConfig {
             velocity_random_walk: s.accel.random_walk,
             angle_random_walk: s.gyro.random_walk,
         }),
+        smoother: SmootherSettings::default(),
     }
 }
 
@@ -346,15 +350,72 @@ fn smoothed_solution_beats_both_passes_and_is_honest() {
         None,
     )
     .unwrap();
-    println!("both passes and smoothing {:.2} s", t.elapsed().as_secs_f64());
-    // Every epoch reached the solution sink once, from the last down, and the decimated
-    // output holds the same epochs.
+    println!("both passes at once and smoothing {:.2} s", t.elapsed().as_secs_f64());
+    // Every epoch reached the solution sink once: the reverse pass's part from the
+    // meeting down, the forward pass's part from the meeting up.
     let n = sim.imu.len();
-    assert_eq!(every.0.len(), n);
-    assert!(every.0.iter().enumerate().all(|(i, (k, _))| *k == n - 1 - i));
+    let parts = every.parts();
+    let m = parts[0].len();
+    assert_eq!(m + parts[1].len(), n);
+    assert!(m > n / 4 && m < 3 * n / 4, "meeting at {m} of {n}");
+    assert!(parts[0].iter().enumerate().all(|(i, (k, _))| *k == m - 1 - i));
+    assert!(parts[1].iter().enumerate().all(|(i, (k, _))| *k == m + i));
     assert_eq!(out.smoothed.len(), n);
-    for (e, (k, s)) in out.smoothed.iter().rev().zip(&every.0).step_by(997) {
-        assert_eq!(e.state, *s, "epoch {k}");
+    let by_index = |k: usize| {
+        if k < m {
+            &parts[0][m - 1 - k].1
+        } else {
+            &parts[1][k - m].1
+        }
+    };
+    for (k, e) in out.smoothed.iter().enumerate().step_by(997) {
+        assert_eq!(e.state, *by_index(k), "epoch {k}");
+    }
+    // The passes one after the other, and with a tiny memory budget (nearly every stored
+    // state through the temporary file): bit for bit the same.
+    for (concurrent, memory_bytes) in [(false, 256 << 20), (true, 1 << 20), (false, 0)] {
+        let mut c = cfg.clone();
+        c.smoother = SmootherSettings {
+            concurrent,
+            memory_bytes,
+        };
+        let mut again = Collect::default();
+        let t = std::time::Instant::now();
+        let o = gnssins_core::pipeline::process_smoothed(
+            &layout,
+            &c,
+            &sim.imu,
+            &gnss,
+            Aiding::default(),
+            Some(&mut again),
+            None,
+        )
+        .unwrap();
+        println!(
+            "concurrent {concurrent}, {memory_bytes} bytes in memory: {:.2} s, {} bytes spilled",
+            t.elapsed().as_secs_f64(),
+            o.spilled_bytes
+        );
+        assert_eq!(o.spilled_bytes > 0, memory_bytes < 100 << 20);
+        assert_eq!(o.smoothed.len(), n);
+        for (a, b) in o.smoothed.iter().zip(&out.smoothed) {
+            assert_eq!(a.state, b.state);
+            assert_eq!(a.sd.map(f64::to_bits), b.sd.map(f64::to_bits));
+            assert_eq!(a.sd_euler, b.sd_euler);
+            assert_eq!(a.correction, b.correction);
+        }
+        for (a, b) in [(&o.forward, &out.forward), (&o.reverse, &out.reverse)] {
+            let bits = |e: &gnssins_core::filter::Epoch| e.sd.map(f64::to_bits);
+            assert!(a
+                .filter
+                .epochs
+                .iter()
+                .zip(&b.filter.epochs)
+                .all(|(x, y)| x.state == y.state && bits(x) == bits(y)));
+        }
+        let mut all: Vec<_> = again.parts().concat();
+        all.sort_by_key(|(k, _)| *k);
+        assert!(all.iter().enumerate().all(|(k, (i, s))| *i == k && s == by_index(k)));
     }
     let (t0, t1) = (sim.truth[0].time, sim.truth[sim.truth.len() - 1].time);
     let (rf, _) = score(&out.forward.filter.epochs, &sim, t0, t1);
@@ -381,14 +442,37 @@ fn smoothed_solution_beats_both_passes_and_is_honest() {
     }
 }
 
-/// Every epoch of a solution sink, in arrival order.
-#[derive(Default)]
-struct Collect(Vec<(usize, gnssins_core::mechanization::NavState)>);
+/// The epochs (index, state) one part of a solution received, in arrival order.
+type Received = Arc<Mutex<Vec<(usize, NavState)>>>;
 
-impl gnssins_core::filter::SolutionSink for Collect {
+/// Every epoch of a split solution, per part in arrival order.
+#[derive(Default)]
+struct Collect([Received; 2]);
+
+impl Collect {
+    fn parts(&self) -> [Vec<(usize, NavState)>; 2] {
+        [0, 1].map(|i| self.0[i].lock().unwrap().clone())
+    }
+}
+
+struct CollectPart(Received);
+
+impl gnssins_core::filter::SolutionSink for CollectPart {
     fn sample(&mut self, s: &gnssins_core::filter::SolutionSample<'_>) -> Result<(), gnssins_core::CoreError> {
-        self.0.push((s.index, *s.state));
+        self.0.lock().unwrap().push((s.index, *s.state));
         Ok(())
+    }
+}
+
+impl gnssins_core::filter::SplitSolution for Collect {
+    fn split(
+        &mut self,
+        _m: usize,
+    ) -> Result<[Box<dyn gnssins_core::filter::SolutionSink + Send>; 2], gnssins_core::CoreError> {
+        Ok([0, 1].map(|i| {
+            self.0[i].lock().unwrap().clear();
+            Box::new(CollectPart(Arc::clone(&self.0[i]))) as Box<dyn gnssins_core::filter::SolutionSink + Send>
+        }))
     }
 }
 

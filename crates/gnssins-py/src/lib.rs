@@ -8,7 +8,7 @@ use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
 use gnssins_core::blocks::{AccelBias, AccelScale, ErrorBlock, GaussMarkov, GyroDrift, GyroScale, LeverArm};
 use gnssins_core::error_model::{CoreNoise, StateLayout};
 use gnssins_core::filter::{Epoch, FilterConfig, MeasurementKind};
-use gnssins_core::filter::{Progress, SolutionSink};
+use gnssins_core::filter::{Progress, SolutionSink, SplitSolution};
 use gnssins_core::imu::{samples_from_rows, samples_view, IMU_ROW_LEN};
 use gnssins_core::measurements::nhc::NhcConfig;
 use gnssins_core::measurements::{GnssPosition, GnssVelocity, Heading};
@@ -17,6 +17,7 @@ use gnssins_core::motion::MotionSettings;
 use gnssins_core::pipeline::{
     process_forward_with, process_smoothed, Aiding, AttitudeInit, ProcessConfig, ProcessOutput,
 };
+use gnssins_core::smoother::SmootherSettings;
 use products::BinaryProducts;
 use std::borrow::Cow;
 use std::path::PathBuf;
@@ -334,6 +335,10 @@ struct FilterArgs {
     attitude_sd_rad: [f64; 3],
     decimation: usize,
     smooth: bool,
+    /// Forward and reverse pass at once on two threads.
+    concurrent: bool,
+    /// Bytes of stored pass states kept in memory (the rest in a temporary file).
+    store_memory_bytes: usize,
 }
 
 fn gauss_markov(p: [f64; 3]) -> GaussMarkov {
@@ -502,6 +507,10 @@ fn run_filter<'py>(
             imu_alone_in_gnss_gaps: c.detector_imu_alone_in_gnss_gaps,
         }),
         attitude,
+        smoother: SmootherSettings {
+            concurrent: c.concurrent,
+            memory_bytes: c.store_memory_bytes,
+        },
     };
     let names = layout.state_names();
     let smooth = c.smooth;
@@ -515,22 +524,29 @@ fn run_filter<'py>(
                 smrmsg_interval_s,
                 samples.len(),
                 samples.iter().map(|s| s.time),
-                smooth,
             )?),
         };
-        let sink = products.as_mut().map(|p| p as &mut dyn SolutionSink);
         let prog = reporter.as_mut().map(|p| p as &mut dyn Progress);
         let aiding = Aiding {
             gnss_vel: &vel,
             heading: &headings,
         };
         let result = if smooth {
+            let sink = products.as_mut().map(|p| p as &mut dyn SplitSolution);
             process_smoothed(&layout, &cfg, &samples, &gnss_epochs, aiding, sink, prog)
                 .map(|s| (s.forward, Some(s.reverse), Some(s.smoothed)))
         } else {
-            process_forward_with(&layout, &cfg, &samples, &gnss_epochs, aiding, sink, prog).map(|f| (f, None, None))
+            // The forward solution is the second part of a split at the first epoch.
+            let mut parts = products.as_mut().map(|p| p.split(0)).transpose()?;
+            let sink = parts.as_mut().map(|[_, upper]| &mut **upper as &mut dyn SolutionSink);
+            let r = process_forward_with(&layout, &cfg, &samples, &gnss_epochs, aiding, sink, prog);
+            r.and_then(|f| {
+                for p in parts.iter_mut().flatten() {
+                    p.finish()?;
+                }
+                Ok((f, None, None))
+            })
         };
-        let result = result.and_then(|r| products.as_mut().map_or(Ok(()), |p| p.finish()).map(|_| r));
         if result.is_err() {
             if let Some(p) = products {
                 p.remove();

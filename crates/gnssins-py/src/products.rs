@@ -1,18 +1,22 @@
 //! Full-rate binary products written while the filter runs: the SBET trajectory and its
-//! smrmsg error file (record layouts in `gnssins_core::sbet`). The smoothed solution
-//! arrives from the reverse pass in decreasing time; records are buffered in chunks and
-//! each chunk written at its place in the pre-sized file, so the file is in time order
-//! and the solution is never held in memory at the full rate. A writer thread per file
-//! does the writing (the kernel's page-cache work, about 2.8 s per GB on the development
+//! smrmsg error file (record layouts in `gnssins_core::sbet`). The core hands the solution
+//! over in two parts ([`SplitSolution`]): with concurrent passes the reverse pass
+//! delivers the epochs below the meeting in decreasing time while the forward pass
+//! delivers those above in increasing time. Records are buffered in chunks and each chunk
+//! written at its place in the file, so the file is in time order and the solution is
+//! never held in memory at the full rate. A writer thread per file and part does the
+//! writing (the kernel's page-cache work, about 2.8 s per GB on the development
 //! machine), so it overlaps the filter on another core; at most [`IN_FLIGHT`] chunks wait.
 
-use gnssins_core::filter::{SolutionSample, SolutionSink};
+use gnssins_core::filter::{SolutionSample, SolutionSink, SplitSolution};
 use gnssins_core::sbet::{sbet_record, smrmsg_epochs, smrmsg_record, SBET_FIELDS, SMRMSG_FIELDS};
 use gnssins_core::CoreError;
-use std::fs::File;
+use std::fs::{File, OpenOptions};
 use std::io::{Seek, SeekFrom, Write};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, SyncSender};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 
 /// Records per chunk written at once.
@@ -63,11 +67,12 @@ impl Writer {
     }
 }
 
-/// A file of `n` fixed-size records filled in increasing or decreasing record order.
+/// The records `range` of a file of fixed-size records, filled in increasing or
+/// decreasing record order.
 struct RecordFile<const W: usize> {
     writer: Writer,
     path: PathBuf,
-    n: usize,
+    range: Range<usize>,
     descending: bool,
     /// Position of `buf[0]`.
     first: usize,
@@ -76,14 +81,22 @@ struct RecordFile<const W: usize> {
 }
 
 impl<const W: usize> RecordFile<W> {
-    fn create(path: &Path, n: usize, descending: bool) -> Result<Self, CoreError> {
-        let file = File::create(path).map_err(|e| io_error(path, &e))?;
+    /// Writes into the existing file `path` (created by [`BinaryProducts::create`]).
+    fn open(path: &Path, range: Range<usize>, descending: bool) -> Result<Self, CoreError> {
+        let file = OpenOptions::new()
+            .write(true)
+            .open(path)
+            .map_err(|e| io_error(path, &e))?;
         Ok(Self {
             writer: Writer::spawn(file),
             path: path.to_path_buf(),
-            n,
+            first: if descending {
+                range.end.wrapping_sub(1)
+            } else {
+                range.start
+            },
+            range,
             descending,
-            first: if descending { n.wrapping_sub(1) } else { 0 },
             buf: Vec::with_capacity(CHUNK),
             written: 0,
         })
@@ -96,7 +109,7 @@ impl<const W: usize> RecordFile<W> {
         } else {
             self.first + self.buf.len()
         };
-        if position != expected || position >= self.n {
+        if position != expected || !self.range.contains(&position) {
             return Err(CoreError::Output(format!(
                 "{}: record {position} out of order (expected {expected})",
                 self.path.display()
@@ -146,12 +159,12 @@ impl<const W: usize> RecordFile<W> {
     fn finish(&mut self) -> Result<(), CoreError> {
         self.flush()?;
         self.writer.join().map_err(|e| io_error(&self.path, &e))?;
-        if self.written != self.n {
+        if self.written != self.range.len() {
             return Err(CoreError::Output(format!(
                 "{}: {} of {} records written",
                 self.path.display(),
                 self.written,
-                self.n
+                self.range.len()
             )));
         }
         Ok(())
@@ -162,68 +175,86 @@ fn io_error(path: &Path, e: &std::io::Error) -> CoreError {
     CoreError::Output(format!("{}: {e}", path.display()))
 }
 
-/// The SBET (every IMU epoch) and smrmsg (every `interval` s) files of one solution.
+/// The SBET (every IMU epoch) and smrmsg (every `interval` s) files of one solution,
+/// written in the two parts the core hands over ([`SplitSolution`]).
 pub struct BinaryProducts {
-    sbet: Option<RecordFile<SBET_FIELDS>>,
-    smrmsg: Option<RecordFile<SMRMSG_FIELDS>>,
+    sbet: Option<PathBuf>,
+    smrmsg: Option<PathBuf>,
+    n: usize,
     /// IMU epochs with an smrmsg record, increasing.
-    smrmsg_at: Vec<usize>,
-    /// Next entry of `smrmsg_at` expected.
-    cursor: usize,
-    descending: bool,
+    smrmsg_at: Arc<Vec<usize>>,
 }
 
 impl BinaryProducts {
-    /// Creates the files for a record of `n` epochs at `times`; the solution will arrive
-    /// in decreasing order when `descending` (smoothed) and increasing otherwise.
+    /// Creates (empties) the files for a record of `n` epochs at `times`.
     pub fn create(
         sbet: Option<&Path>,
         smrmsg: Option<&Path>,
         interval_s: f64,
         n: usize,
         times: impl Iterator<Item = f64>,
-        descending: bool,
     ) -> Result<Self, CoreError> {
-        let smrmsg_at = smrmsg_epochs(times, interval_s);
-        let mut out = Self {
-            sbet: None,
-            smrmsg: None,
-            cursor: if descending { smrmsg_at.len().wrapping_sub(1) } else { 0 },
-            smrmsg_at,
-            descending,
-        };
-        if let Some(p) = sbet {
-            out.sbet = Some(RecordFile::create(p, n, descending)?);
+        for p in [sbet, smrmsg].into_iter().flatten() {
+            File::create(p).map_err(|e| io_error(p, &e))?;
         }
-        if let Some(p) = smrmsg {
-            out.smrmsg = Some(RecordFile::create(p, out.smrmsg_at.len(), descending)?);
-        }
-        Ok(out)
-    }
-
-    /// Writes what is buffered and checks that every record was written.
-    pub fn finish(&mut self) -> Result<(), CoreError> {
-        if let Some(f) = &mut self.sbet {
-            f.finish()?;
-        }
-        if let Some(f) = &mut self.smrmsg {
-            f.finish()?;
-        }
-        Ok(())
+        Ok(Self {
+            sbet: sbet.map(Path::to_path_buf),
+            smrmsg: smrmsg.map(Path::to_path_buf),
+            n,
+            smrmsg_at: Arc::new(smrmsg_epochs(times, interval_s)),
+        })
     }
 
     /// Removes the files (after a failed run).
     pub fn remove(self) {
-        for p in [self.sbet.map(|f| f.path), self.smrmsg.map(|f| f.path)]
-            .into_iter()
-            .flatten()
-        {
+        for p in [self.sbet, self.smrmsg].into_iter().flatten() {
             let _ = std::fs::remove_file(p);
         }
     }
 }
 
-impl SolutionSink for BinaryProducts {
+impl SplitSolution for BinaryProducts {
+    fn split(&mut self, m: usize) -> Result<[Box<dyn SolutionSink + Send>; 2], CoreError> {
+        let m = m.min(self.n);
+        let j = self.smrmsg_at.partition_point(|&k| k < m);
+        let part = |epochs: Range<usize>, records: Range<usize>, descending: bool| -> Result<Part, CoreError> {
+            Ok(Part {
+                sbet: self
+                    .sbet
+                    .as_deref()
+                    .map(|p| RecordFile::open(p, epochs, descending))
+                    .transpose()?,
+                smrmsg: self
+                    .smrmsg
+                    .as_deref()
+                    .map(|p| RecordFile::open(p, records.clone(), descending))
+                    .transpose()?,
+                cursor: if descending {
+                    records.end.wrapping_sub(1)
+                } else {
+                    records.start
+                },
+                smrmsg_at: Arc::clone(&self.smrmsg_at),
+                descending,
+            })
+        };
+        let lower = part(0..m, 0..j, true)?;
+        let upper = part(m..self.n, j..self.smrmsg_at.len(), false)?;
+        Ok([Box::new(lower), Box::new(upper)])
+    }
+}
+
+/// The files' records of one part of the epochs.
+struct Part {
+    sbet: Option<RecordFile<SBET_FIELDS>>,
+    smrmsg: Option<RecordFile<SMRMSG_FIELDS>>,
+    smrmsg_at: Arc<Vec<usize>>,
+    /// Next entry of `smrmsg_at` expected.
+    cursor: usize,
+    descending: bool,
+}
+
+impl SolutionSink for Part {
     fn sample(&mut self, s: &SolutionSample<'_>) -> Result<(), CoreError> {
         if let Some(f) = &mut self.sbet {
             f.push(s.index, sbet_record(s))?;
@@ -237,6 +268,20 @@ impl SolutionSink for BinaryProducts {
             } else {
                 self.cursor + 1
             };
+        }
+        Ok(())
+    }
+
+    fn wants_sigmas(&self, index: usize) -> bool {
+        self.smrmsg.is_some() && self.smrmsg_at.get(self.cursor) == Some(&index)
+    }
+
+    fn finish(&mut self) -> Result<(), CoreError> {
+        if let Some(f) = &mut self.sbet {
+            f.finish()?;
+        }
+        if let Some(f) = &mut self.smrmsg {
+            f.finish()?;
         }
         Ok(())
     }
@@ -255,27 +300,36 @@ mod tests {
     }
 
     #[test]
-    fn records_land_in_order_whichever_way_they_arrive() {
+    fn two_parts_written_at_once_land_in_order() {
         let dir = std::env::temp_dir().join(format!("gnssins-products-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let n = 3 * CHUNK + 17;
-        for descending in [false, true] {
-            let path = dir.join(format!("r{descending}.bin"));
-            let mut f = RecordFile::<2>::create(&path, n, descending).unwrap();
-            let order: Vec<usize> = if descending {
-                (0..n).rev().collect()
-            } else {
-                (0..n).collect()
-            };
-            for k in order {
-                f.push(k, [k as f64, -(k as f64)]).unwrap();
-            }
-            f.finish().unwrap();
+        for m in [0, CHUNK + 5, n] {
+            let path = dir.join(format!("r{m}.bin"));
+            File::create(&path).unwrap();
+            let mut lower = RecordFile::<2>::open(&path, 0..m, true).unwrap();
+            let mut upper = RecordFile::<2>::open(&path, m..n, false).unwrap();
+            std::thread::scope(|s| {
+                s.spawn(|| {
+                    for k in (0..m).rev() {
+                        lower.push(k, [k as f64, -(k as f64)]).unwrap();
+                    }
+                    lower.finish().unwrap();
+                });
+                s.spawn(|| {
+                    for k in m..n {
+                        upper.push(k, [k as f64, -(k as f64)]).unwrap();
+                    }
+                    upper.finish().unwrap();
+                });
+            });
             let v = read(&path);
             assert_eq!(v.len(), 2 * n);
             assert!(v.chunks_exact(2).enumerate().all(|(k, r)| r == [k as f64, -(k as f64)]));
         }
-        let mut f = RecordFile::<1>::create(&dir.join("bad.bin"), 4, false).unwrap();
+        let path = dir.join("bad.bin");
+        File::create(&path).unwrap();
+        let mut f = RecordFile::<1>::open(&path, 0..4, false).unwrap();
         f.push(0, [0.0]).unwrap();
         assert!(f.push(2, [0.0]).is_err());
         assert!(f.finish().is_err());
