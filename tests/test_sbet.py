@@ -149,13 +149,25 @@ def test_smrmsg_of_a_trajectory_without_sigma_is_refused():
 
 
 def test_progress_is_reported_and_can_stop_the_run(flight, tmp_path):
-    calls: list[tuple[str, int, int]] = []
-    run(config(flight, 10), flight.imu, flight.gnss, progress=lambda *a: calls.append(a))
     n = flight.imu.shape[0]
+    # Passes one after the other: every 1 % of each, the reverse pass after the forward.
+    calls: list[tuple[str, int, int]] = []
+    cfg = config(flight, 10)
+    sequential = cfg.model_copy(
+        update={"filter": cfg.filter.model_copy(update={"concurrent_passes": False})}
+    )
+    run(sequential, flight.imu, flight.gnss, progress=lambda *a: calls.append(a))
     for stage in ("forward", "reverse"):
         done = [d for s, d, t in calls if s == stage]
         assert 99 <= len(done) <= 101 and done == sorted(done) and done[-1] == n
     assert [s for s, _, _ in calls].index("reverse") > [s for s, _, _ in calls].index("forward")
+    # At once (the default): both passes reported as they go, each to its end.
+    calls.clear()
+    run(cfg, flight.imu, flight.gnss, progress=lambda *a: calls.append(a))
+    for stage in ("forward", "reverse"):
+        done = [d for s, d, t in calls if s == stage]
+        assert len(done) >= 2 and done == sorted(done) and done[-1] == n
+        assert all(t == n for s, _, t in calls)
 
     class StopError(Exception):
         pass
@@ -168,6 +180,41 @@ def test_progress_is_reported_and_can_stop_the_run(flight, tmp_path):
     with pytest.raises(StopError):
         run(config(flight, 10), flight.imu, flight.gnss, sbet=sbet, progress=stop)
     assert not sbet.exists()
+
+
+def test_passes_at_once_equal_passes_one_after_the_other_bit_for_bit(flight, tmp_path):
+    """Concurrent passes (the default), sequential passes, and concurrent passes with a
+    store budget of 0.2 MB (nearly every stored pass state through the temporary file):
+    the same SBET and smrmsg bytes and the same arrays."""
+    base = config(flight, 7)
+
+    def with_filter(**kw):
+        return base.model_copy(update={"filter": base.filter.model_copy(update=kw)})
+
+    runs = {
+        "concurrent": base,
+        "sequential": with_filter(concurrent_passes=False),
+        "spilled": with_filter(store_memory_mb=0.2),
+    }
+    out = {}
+    for name, cfg in runs.items():
+        sbet, smrmsg = tmp_path / f"{name}.sbet", tmp_path / f"{name}.smrmsg"
+        r = run(cfg, flight.imu, flight.gnss, sbet=sbet, smrmsg=smrmsg)
+        assert r.smoothed
+        assert (r.spilled_bytes > 0) == (name == "spilled"), (name, r.spilled_bytes)
+        out[name] = (r, sbet.read_bytes(), smrmsg.read_bytes())
+    ref, sbet_ref, smrmsg_ref = out["concurrent"]
+    assert len(sbet_ref) == 136 * flight.imu.shape[0]
+    for name in ("sequential", "spilled"):
+        r, sbet, smrmsg = out[name]
+        assert sbet == sbet_ref and smrmsg == smrmsg_ref, name
+        for a, b in [
+            (r.trajectory, ref.trajectory),
+            (r.forward, ref.forward),
+            (r.reverse, ref.reverse),
+        ]:
+            np.testing.assert_array_equal(a.state, b.state)
+            np.testing.assert_array_equal(a.sd, b.sd)
 
 
 def test_output_rate_sets_the_decimation(flight):

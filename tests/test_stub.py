@@ -54,8 +54,10 @@ def test_python_config_defaults_are_the_cores():
         "zupt_interval_s",
         "zaru",
         "decimation",
+        "concurrent",
     ):
         assert ours[key] == core[key], key
+    assert ours["store_memory_bytes"] == core["store_memory_bytes"]
     assert ours["zaru_sd_radps"] == pytest.approx(core["zaru_sd_radps"], rel=1e-4)
     assert ours["detector"] == pytest.approx(core["detector"], rel=1e-3)
     assert ours["detector_imu_alone_in_gnss_gaps"] == core["detector_imu_alone_in_gnss_gaps"]

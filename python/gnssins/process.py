@@ -98,6 +98,8 @@ class ProcessResult:
     verdict: Verdict | None = None
     #: The configured antenna lever arm, body frame (m).
     lever_arm_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: Most bytes of stored pass states the smoother kept in its temporary file.
+    spilled_bytes: int = 0
     #: GPS week of the times (when the GNSS file tells it) and the folder of the config
     #: (for the relative paths of config.resolved.toml), set by :func:`process_file`.
     gps_week: int | None = None
@@ -276,6 +278,7 @@ def run(
         seconds=seconds,
         decimation=int(core_cfg["decimation"]),
         lever_arm_b=tuple(core_cfg["lever_arm_b_m"]),
+        spilled_bytes=int(d["spilled_bytes"]),
     )
 
 
@@ -385,6 +388,7 @@ def summary(result: ProcessResult) -> dict[str, Any]:
         "smoothing_note": result.smoothing_note,
         "states": result.state_names,
         "filter_seconds": result.seconds,
+        "smoother_spilled_bytes": result.spilled_bytes,
         "output_decimation": result.decimation,
         "input_notes": list(result.input_notes),
         "gnss_epochs_outside_imu": result.gnss_outside,

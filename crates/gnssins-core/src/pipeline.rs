@@ -707,10 +707,12 @@ fn smoothed<const N: usize>(
     let control_f = Control {
         stop: &stop,
         done: &done_f,
+        total: n,
     };
     let control_b = Control {
         stop: &stop,
         done: &done_b,
+        total: n,
     };
     let dec = pf.fcfg.decimation;
     let meeting = Meeting::<N>::default();

@@ -40,7 +40,7 @@ use std::sync::{Condvar, Mutex};
 const EPOCH_WIDTH: usize = 12;
 /// Values of a stored correction (five 3-vectors).
 const CORRECTION_WIDTH: usize = 15;
-/// Epochs between two looks at the stop flag and two progress counts.
+/// Most epochs between two looks at the stop flag and two progress counts.
 const PROGRESS_STEP: usize = 1 << 14;
 
 /// How the two passes of a smoothed run are scheduled and stored.
@@ -58,7 +58,7 @@ impl Default for SmootherSettings {
     fn default() -> Self {
         Self {
             concurrent: true,
-            memory_bytes: 256 << 20,
+            memory_bytes: 256_000_000,
         }
     }
 }
@@ -543,8 +543,17 @@ impl<const N: usize> Meeting<N> {
 pub struct Control<'a> {
     /// Set to stop the pass (it ends with an error at its next look).
     pub stop: &'a AtomicBool,
-    /// Epochs the pass has processed, updated now and then.
+    /// Epochs the pass has processed, updated every 1 % of a record of `total` epochs
+    /// (and at least every [`PROGRESS_STEP`]).
     pub done: &'a AtomicUsize,
+    /// Epochs in the record.
+    pub total: usize,
+}
+
+impl Control<'_> {
+    fn step(&self) -> usize {
+        (self.total / 100).clamp(1, PROGRESS_STEP)
+    }
 }
 
 /// The combination a storing pass takes up at the meeting: where it meets the other pass,
@@ -580,6 +589,8 @@ pub struct PassHalf<'a, const N: usize> {
     handover: Option<Handover<'a, N>>,
     control: Control<'a>,
     count: usize,
+    /// Count at which `done` is next updated.
+    next_mark: usize,
 }
 
 impl<'a, const N: usize> PassHalf<'a, N> {
@@ -605,6 +616,7 @@ impl<'a, const N: usize> PassHalf<'a, N> {
                 until,
             },
             handover,
+            next_mark: control.step(),
             control,
             count: 0,
         }
@@ -624,6 +636,7 @@ impl<'a, const N: usize> PassHalf<'a, N> {
             own,
             phase: Phase::Merge(Box::new(merge)),
             handover: None,
+            next_mark: control.step(),
             control,
             count: 0,
         }
@@ -655,7 +668,8 @@ impl<'a, const N: usize> PassHalf<'a, N> {
 impl<const N: usize> PassSink<N> for PassHalf<'_, N> {
     fn epoch(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
         self.count += 1;
-        if self.count % PROGRESS_STEP == 0 {
+        if self.count >= self.next_mark || self.count == self.control.total {
+            self.next_mark = self.count + self.control.step();
             self.control.done.store(self.count, Ordering::Relaxed);
             if self.control.stop.load(Ordering::Relaxed) {
                 return Err(CoreError::Output("stopped".into()));

@@ -385,9 +385,12 @@ fn rows_of(a: &PyReadonlyArray2<'_, f64>, cols: usize, name: &str) -> PyResult<V
 /// None; `heading` (j, 3): time, body heading (rad), sd (rad), or None; `config` a mapping with the fields of `gnssins.config.ProcessConfig.to_core()`.
 /// With `sbet` / `smrmsg` the final solution is written to those files at every IMU
 /// epoch / every `smrmsg_interval_s` (removed again if the run fails). `progress`, if
-/// given, is called as `progress(pass, done, total)` ("forward" / "reverse", IMU epochs)
-/// about every 1 % of each pass; an exception it raises stops the run and is raised.
-/// Returns a dict of arrays at the decimated output epochs (see the stub).
+/// given, is called as `progress(pass, done, total)` ("forward" / "reverse", IMU epochs):
+/// every 1 % of each pass when the passes run one after the other, every 20 ms or so for
+/// both when they run at once (`config["concurrent"]`); an exception it raises stops the
+/// run and is raised. Returns a dict of arrays at the decimated output epochs (see the
+/// stub) and `spilled_bytes`, the most bytes of pass states the smoother's temporary
+/// file held.
 #[pyfunction]
 #[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0, progress = None, heading = None))]
 #[allow(clippy::too_many_arguments)]
@@ -534,7 +537,7 @@ fn run_filter<'py>(
         let result = if smooth {
             let sink = products.as_mut().map(|p| p as &mut dyn SplitSolution);
             process_smoothed(&layout, &cfg, &samples, &gnss_epochs, aiding, sink, prog)
-                .map(|s| (s.forward, Some(s.reverse), Some(s.smoothed)))
+                .map(|s| (s.forward, Some(s.reverse), Some((s.smoothed, s.spilled_bytes))))
         } else {
             // The forward solution is the second part of a split at the first epoch.
             let mut parts = products.as_mut().map(|p| p.split(0)).transpose()?;
@@ -567,10 +570,12 @@ fn run_filter<'py>(
     } else {
         dict.set_item("reverse", py.None())?;
     }
-    if let Some(s) = &smoothed {
+    if let Some((s, spilled)) = &smoothed {
         dict.set_item("smoothed", epochs_dict(py, s, n)?)?;
+        dict.set_item("spilled_bytes", spilled)?;
     } else {
         dict.set_item("smoothed", py.None())?;
+        dict.set_item("spilled_bytes", 0)?;
     }
     dict.set_item("state_names", names)?;
     Ok(dict)
@@ -709,6 +714,9 @@ fn filter_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     out.set_item("zaru", f.zaru)?;
     out.set_item("zaru_sd_radps", f.zaru_sd_radps)?;
     out.set_item("decimation", f.decimation)?;
+    let sm = SmootherSettings::default();
+    out.set_item("concurrent", sm.concurrent)?;
+    out.set_item("store_memory_bytes", sm.memory_bytes)?;
     out.set_item(
         "detector",
         vec![

@@ -69,7 +69,7 @@ def bridge_gaps(
     largest, the first); refuses longer gaps, naming the line (or the sample) after the
     gap."""
     dt = np.diff(imu[:, 0])
-    nominal = float(np.median(dt))
+    nominal = nominal_interval(imu[:, 0])
     gaps = np.flatnonzero(dt > 1.5 * nominal)
     if gaps.size == 0:
         return imu
@@ -122,6 +122,24 @@ GYRO_UNITS = {
     "deg": (DEG, False),
 }
 ACCEL_UNITS = {"mps2": (1.0, True), "g": (STANDARD_GRAVITY, True), "mps": (1.0, False)}
+
+
+#: Intervals a median of a long record is taken over (evenly spread through it).
+_MEDIAN_SAMPLES = 1 << 17
+
+
+def spread_rows(n: int) -> np.ndarray:
+    """Indices 1..n-1 of about :data:`_MEDIAN_SAMPLES` rows spread evenly through a record
+    of ``n`` samples (all of them for a short one): a median over them describes the
+    record as well as one over every sample, at a fraction of the cost."""
+    return np.arange(1, n, max(1, (n - 1) // _MEDIAN_SAMPLES))
+
+
+def nominal_interval(t: np.ndarray) -> float:
+    """The record's nominal sample interval (s): the median interval, over the rows of
+    :func:`spread_rows`."""
+    k = spread_rows(t.shape[0])
+    return float(np.median(t[k] - t[k - 1]))
 
 
 def sample_intervals(t: np.ndarray) -> np.ndarray:
@@ -228,9 +246,10 @@ def plausibility(imu: np.ndarray) -> str | None:
     1 rad/s — values in g, degrees or rates where increments are expected fail these."""
     if imu.shape[0] < 2:
         return None
-    dt = sample_intervals(imu[:, 0])
-    f = np.median(np.linalg.norm(imu[:, 4:7], axis=1) / dt)
-    w = np.median(np.linalg.norm(imu[:, 1:4], axis=1) / dt)
+    k = spread_rows(imu.shape[0])
+    rows, dt_k = imu[k], imu[k, 0] - imu[k - 1, 0]
+    f = np.median(np.linalg.norm(rows[:, 4:7], axis=1) / dt_k)
+    w = np.median(np.linalg.norm(rows[:, 1:4], axis=1) / dt_k)
     if not 3.0 <= f <= 30.0:
         return (
             f"median specific force {f:.4g} m/s^2 is not near gravity (9.8): wrong "
@@ -242,7 +261,8 @@ def plausibility(imu: np.ndarray) -> str | None:
             "degrees given where radians are expected?"
         )
     # At rest (steady specific force over the first second) no gyro reads 0.1 rad/s.
-    head = slice(0, max(2, round(1.0 / float(np.median(dt)))))
+    head = slice(0, max(2, round(1.0 / float(np.median(dt_k)))))
+    dt = sample_intervals(imu[head, 0])
     f_head = imu[head, 4:7] / dt[head, None]
     w_head = np.median(np.linalg.norm(imu[head, 1:4], axis=1) / dt[head])
     if np.max(np.std(f_head, axis=0)) < 0.05 and w_head > 0.1:
@@ -266,34 +286,78 @@ def write_npz_imu(path: str | os.PathLike[str], imu: np.ndarray) -> None:
         )
 
 
+#: Rows copied per step when an .npz member is read into the record.
+_NPZ_CHUNK_ROWS = 1 << 18
+
+
+def _npz_member_into(
+    z: zipfile.ZipFile, name: str, out: np.ndarray | None
+) -> tuple[tuple[int, ...], np.ndarray | None]:
+    """Reads the .npy member ``name`` of ``z`` piece by piece into ``out`` (a view of
+    the record's columns; None: only the header is read) and returns its shape. Nothing
+    of the size of the member is allocated besides ``out``."""
+    with z.open(name + ".npy") as f:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
+        else:
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
+        if out is None:
+            return shape, None
+        if fortran or dtype.kind != "f" or dtype.hasobject:
+            raise ValueError(f"{name}: expected a C-ordered float array, found {dtype}")
+        width = int(np.prod(shape[1:], dtype=np.int64)) if len(shape) > 1 else 1
+        rows = shape[0]
+        buf = np.empty((min(_NPZ_CHUNK_ROWS, max(rows, 1)), width), dtype=dtype)
+        flat = out.reshape(rows, -1) if out.ndim > 1 else out.reshape(rows, 1)
+        for start in range(0, rows, _NPZ_CHUNK_ROWS):
+            m = min(_NPZ_CHUNK_ROWS, rows - start)
+            chunk = buf[:m]
+            view = memoryview(chunk).cast("B")
+            got = 0
+            while got < view.nbytes:
+                k = f.readinto(view[got:])
+                if not k:
+                    raise EOFError(f"{name}: {rows} rows announced, the data ends early")
+                got += k
+            flat[start : start + m] = chunk
+        return shape, out
+
+
 def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
-    """Reads the gnssins binary IMU format into an (n, 7) array."""
+    """Reads the gnssins binary IMU format into an (n, 7) array, each member copied
+    straight into its columns in pieces (no whole-member temporaries: the record is the
+    only allocation of its size), checked vectorised."""
     p = Path(path)
     if not p.is_file():
         raise FileFormatError(p, "no such file")
     try:
-        with np.load(p, allow_pickle=False) as z:
-            if "format" not in z or str(z["format"]) != NPZ_FORMAT:
+        with zipfile.ZipFile(p) as z:
+            names = {n.removesuffix(".npy") for n in z.namelist()}
+            if "format" not in names:
                 raise FileFormatError(p, f"not a {NPZ_FORMAT} file (missing or wrong 'format')")
+            with np.load(p, allow_pickle=False) as small:
+                if str(small["format"]) != NPZ_FORMAT:
+                    raise FileFormatError(p, f"not a {NPZ_FORMAT} file (missing or wrong 'format')")
             for key in ("time_s", "dtheta_rad", "dv_mps"):
-                if key not in z:
+                if key not in names:
                     raise FileFormatError(p, f"missing array {key!r}")
-            t, dth, dv = z["time_s"], z["dtheta_rad"], z["dv_mps"]
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+            shapes = {
+                k: _npz_member_into(z, k, None)[0] for k in ("time_s", "dtheta_rad", "dv_mps")
+            }
+            t, dth, dv = shapes["time_s"], shapes["dtheta_rad"], shapes["dv_mps"]
+            n = t[0] if len(t) == 1 else -1
+            if n < 0 or dth != (n, 3) or dv != (n, 3):
+                raise FileFormatError(p, f"inconsistent shapes: time {t}, dtheta {dth}, dv {dv}")
+            imu = np.empty((n, 7))
+            _npz_member_into(z, "time_s", imu[:, 0])
+            _npz_member_into(z, "dtheta_rad", imu[:, 1:4])
+            _npz_member_into(z, "dv_mps", imu[:, 4:7])
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as e:
         what = "truncated or damaged .npz file" if _looks_like_zip(p) else "not a numpy .npz file"
         raise FileFormatError(p, f"{what} ({e})") from None
-    n = t.shape[0] if t.ndim == 1 else -1
-    if n < 0 or dth.shape != (n, 3) or dv.shape != (n, 3):
-        raise FileFormatError(
-            p, f"inconsistent shapes: time {t.shape}, dtheta {dth.shape}, dv {dv.shape}"
-        )
-    # One copy into the (n, 7) record (column_stack and astype made two: 0.4 GB each for
-    # 2 h at 1 kHz).
-    imu = np.empty((n, 7))
-    imu[:, 0], imu[:, 1:4], imu[:, 4:7] = t, dth, dv
-    del t, dth, dv
-    bad = np.flatnonzero(~np.all(np.isfinite(imu), axis=1))
-    if bad.size:
+    if not np.isfinite(imu).all():
+        bad = np.flatnonzero(~np.all(np.isfinite(imu), axis=1))
         raise FileFormatError(p, f"non-finite value in sample {int(bad[0])}")
     if n < 2:
         raise FileFormatError(p, f"needs at least 2 samples, found {n}")
