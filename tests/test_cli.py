@@ -168,3 +168,20 @@ def test_help_starts_without_the_heavy_imports():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines()[-1] == "[]", r.stdout
+
+
+def test_the_command_line_turns_numpys_huge_pages_off_unless_the_user_chose():
+    # docs/architecture.md: NumPy's madvise(MADV_HUGEPAGE) makes a fresh large array slow
+    # to fill where the kernel compacts memory at the fault.
+    code = (
+        "import os, sys; os.environ.pop('NUMPY_MADVISE_HUGEPAGE', None) if sys.argv[1] == 'unset' "
+        "else os.environ.__setitem__('NUMPY_MADVISE_HUGEPAGE', '1'); "
+        "from gnssins.cli import main; main(['--help']); import numpy as np; "
+        "print(np._core.multiarray._get_madvise_hugepage())"
+    )
+    for env, expected in (("unset", "False"), ("user", "True")):
+        r = subprocess.run(
+            [sys.executable, "-c", code, env], capture_output=True, text=True, timeout=60
+        )
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.strip().splitlines()[-1] == expected, (env, r.stdout)

@@ -8,6 +8,7 @@ verdict on them is "failed" (:mod:`gnssins.quality`). Every command's ``--help``
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -911,8 +912,17 @@ def _summary_table(s: dict[str, Any], result: Any, files: list[Any]) -> Any:
     return t
 
 
+#: NumPy asks the kernel for transparent huge pages for every large array; where the
+#: kernel then compacts memory at the page fault (THP ``defrag = madvise``, the kernel's
+#: default) a fresh 0.4 GB IMU record took 1.1 s to fill on the development machine
+#: instead of 0.15 s. The command line turns that off before NumPy is first imported
+#: (a user's own choice in the environment is kept); docs/architecture.md.
+_NUMPY_HUGEPAGE = ("NUMPY_MADVISE_HUGEPAGE", "0")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gnssins`` console script."""
+    os.environ.setdefault(*_NUMPY_HUGEPAGE)
     args = list(sys.argv[1:] if argv is None else argv)
     if not args:
         click.echo(cli.get_help(click.Context(cli, info_name="gnssins")), err=True)

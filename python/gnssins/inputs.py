@@ -148,13 +148,14 @@ def vehicle_imu(
     rpy_deg: tuple[float, float, float],
     misalignment_deg: tuple[float, float, float],
     time_offset_s: float,
+    copy: bool = True,
 ) -> np.ndarray:
     """The sensor record in the vehicle body frame and GPS time: the mounting rotation
-    applied and ``time_offset_s`` added (a copy; the input is left as it is)."""
+    applied and ``time_offset_s`` added, in a copy (``copy``) or in ``imu`` itself (for a
+    record read for this run alone: no second copy of its size)."""
+    out = imu.copy() if copy else imu
     if any(rpy_deg) or any(misalignment_deg):
-        out = apply_mounting(imu, mounting_matrix(rpy_deg, misalignment_deg))
-    else:
-        out = imu.copy()
+        apply_mounting(out, mounting_matrix(rpy_deg, misalignment_deg), in_place=True)
     if time_offset_s:
         out[:, 0] += time_offset_s
     return out

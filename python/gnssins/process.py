@@ -660,7 +660,7 @@ def _process_file(
     cfg, raw = _raw_gnss(cfg, base, out, work, notes)
     rec = read_recording(cfg, path, notes)
     mount = cfg.imu_mounting
-    imu = vehicle_imu(rec.imu, mount.rpy(), mount.misalignment_deg, mount.offset())
+    imu = vehicle_imu(rec.imu, mount.rpy(), mount.misalignment_deg, mount.offset(), copy=False)
     gnss, vel, heading = rec.gnss, rec.gnss_velocity, rec.heading
     imu = within_gnss(imu, gnss, notes)
     windows = withhold_windows(cfg, gnss)

@@ -231,12 +231,16 @@ def mounting_matrix(
     return m @ r
 
 
-def apply_mounting(imu: np.ndarray, c_bs: np.ndarray) -> np.ndarray:
+def apply_mounting(imu: np.ndarray, c_bs: np.ndarray, in_place: bool = False) -> np.ndarray:
     """The increments of an (n, 7) sensor record in the vehicle body frame (a constant
-    rotation turns increments exactly)."""
-    out = np.array(imu, dtype=float, copy=True)
-    out[:, 1:4] = imu[:, 1:4] @ c_bs.T
-    out[:, 4:7] = imu[:, 4:7] @ c_bs.T
+    rotation turns increments exactly), in a copy or (``in_place``) in ``imu`` itself;
+    turned in pieces, so no temporary of the record's size is made."""
+    out = imu if in_place else np.array(imu, dtype=float, copy=True)
+    step = 1 << 18
+    for start in range(0, out.shape[0], step):
+        part = out[start : start + step]
+        part[:, 1:4] = part[:, 1:4] @ c_bs.T
+        part[:, 4:7] = part[:, 4:7] @ c_bs.T
     return out
 
 
