@@ -13,6 +13,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,7 @@ import numpy as np
 
 from gnssins import _core, gnss_raw, report, sensor_export, withhold
 from gnssins.compare import compare, read_any_trajectory
-from gnssins.config import ESTIMATE_LEFT, ProcessConfig, load_config
+from gnssins.config import ESTIMATE_LEFT, OutputSection, ProcessConfig, load_config
 from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
 from gnssins.inputs import read_recording, vehicle_imu
@@ -298,19 +299,35 @@ def write_products_into(result: ProcessResult, config: ProcessConfig, folder: Pa
     ``rejections.csv`` (of the forward pass), ``summary.json``,
     ``config.resolved.toml``, and as configured ``trajectory_ecef.csv``,
     ``trajectory_utm.csv`` and ``trajectory.kml`` into ``folder`` (the temporary folder of
-    an output; the SBET pair is written there by :func:`run`)."""
-    write_trajectory_csv(folder / "trajectory.csv", result.trajectory)
+    an output; the SBET pair is written there by :func:`run`). The numeric tables are
+    written by the core's writer, which releases the interpreter, on a second thread
+    while this one formats the innovation tables and the KML."""
     out = config.output
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        tables = pool.submit(_write_tables, result, out, folder)
+        if out.kml:
+            write_kml(folder / "trajectory.kml", result.trajectory)
+        if result.reverse is not None:
+            _write_innovations(folder / "innovations_reverse.csv", result.reverse_innovations)
+        _write_innovations(folder / "innovations.csv", result.innovations)
+        _write_innovations(folder / "rejections.csv", result.rejections())
+        tables.result()
+    with atomic_file(folder / "summary.json") as t:
+        t.write_text(json.dumps(summary(result), indent=2) + "\n", encoding="utf-8")
+    with atomic_file(folder / "config.resolved.toml") as t:
+        t.write_text(config.to_toml(), encoding="utf-8")
+
+
+def _write_tables(result: ProcessResult, out: OutputSection, folder: Path) -> None:
+    """The numeric CSV products of :func:`write_products_into`."""
+    write_trajectory_csv(folder / "trajectory.csv", result.trajectory)
     if "ecef" in out.frames:
         write_trajectory_ecef_csv(folder / "trajectory_ecef.csv", result.trajectory)
     if "utm" in out.frames:
         write_trajectory_utm_csv(folder / "trajectory_utm.csv", result.trajectory, out.utm_zone)
-    if out.kml:
-        write_kml(folder / "trajectory.kml", result.trajectory)
     write_trajectory_csv(folder / "forward.csv", result.forward)
     if result.reverse is not None:
         write_trajectory_csv(folder / "reverse.csv", result.reverse)
-        _write_innovations(folder / "innovations_reverse.csv", result.reverse_innovations)
         sep = result.separation()
         assert sep is not None
         table = np.column_stack([result.forward.time, sep])
@@ -327,12 +344,6 @@ def write_products_into(result: ProcessResult, config: ProcessConfig, folder: Pa
         "gyro_scale_x_ppm,gyro_scale_y_ppm,gyro_scale_z_ppm"
     )
     write_csv(folder / "imu_errors.csv", table, ["%.6f"] * table.shape[1], header)
-    _write_innovations(folder / "innovations.csv", result.innovations)
-    _write_innovations(folder / "rejections.csv", result.rejections())
-    with atomic_file(folder / "summary.json") as t:
-        t.write_text(json.dumps(summary(result), indent=2) + "\n", encoding="utf-8")
-    with atomic_file(folder / "config.resolved.toml") as t:
-        t.write_text(config.to_toml(), encoding="utf-8")
 
 
 def _write_innovations(path: Path, rows: np.ndarray) -> None:

@@ -298,16 +298,15 @@ impl<const N: usize> PassSink<N> for PassStore<N> {
     }
 }
 
-/// The combination for one pair of covariances, in factored form: with `S = P_f + P_b =
-/// L L^T` and `W = L^-1 P_f`, the gain applied to `d` is `K d = P_f S^-1 d = W^T (L^-1 d)`
-/// and `P_s = P_f - P_f S^-1 P_f = P_f - W^T W` (only its diagonal and attitude block are
-/// needed): a Cholesky factorization and one triangular solve per change of either
-/// covariance, two triangular-sized products per epoch. Nothing in it depends on the
-/// epoch it was computed at, so the result does not depend on the order of the epochs.
+/// The combination for one pair of covariances: with `S = P_f + P_b = L L^T` (Cholesky)
+/// and `W = L^-1 P_f`, the gain is `K = P_f S^-1 = W^T L^-1` and `P_s = P_f - P_f S^-1 P_f
+/// = P_f - W^T W` (only its diagonal and attitude block are needed). `K` is formed once
+/// per change of either covariance (a factorization and two triangular solves), so each
+/// epoch costs one matrix-vector product. Nothing in it depends on the epoch it was
+/// computed at, so the result does not depend on the order of the epochs.
 struct Gain<const N: usize> {
     keys: (u64, u64),
-    l: SMatrix<f64, N, N>,
-    w: SMatrix<f64, N, N>,
+    k: SMatrix<f64, N, N>,
     sd: [f64; MAX_STATES],
     p_att: nalgebra::Matrix3<f64>,
 }
@@ -333,10 +332,12 @@ impl<const N: usize> Gain<N> {
         }
         let w_att = w.fixed_columns::<3>(ATT);
         let p_att = f.p.fixed_view::<3, 3>(ATT, ATT) - w_att.tr_mul(&w_att);
+        // K^T = L^-T W.
+        let mut kt = w;
+        l.tr_solve_lower_triangular_unchecked_mut(&mut kt);
         Ok(Self {
             keys: (f.key, b.key),
-            l,
-            w,
+            k: kt.transpose(),
             sd,
             p_att,
         })
@@ -344,9 +345,7 @@ impl<const N: usize> Gain<N> {
 
     /// `K d`.
     fn apply(&self, d: &SVector<f64, N>) -> SVector<f64, N> {
-        let mut y = *d;
-        self.l.solve_lower_triangular_unchecked_mut(&mut y);
-        self.w.tr_mul(&y)
+        self.k * d
     }
 }
 

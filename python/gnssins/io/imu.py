@@ -21,6 +21,7 @@ import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -294,26 +295,39 @@ def write_npz_imu(path: str | os.PathLike[str], imu: np.ndarray) -> None:
 _NPZ_CHUNK_ROWS = 1 << 18
 
 
+@dataclass
+class _MemberCheck:
+    """What the piecewise read of an .npz member found: the first sample with a
+    non-finite value, and (for the time member) the first whose time does not increase."""
+
+    non_finite: int | None = None
+    not_increasing: int | None = None
+
+
+def _npz_header(f: Any) -> tuple[tuple[int, ...], bool, np.dtype[Any]]:
+    version = np.lib.format.read_magic(f)
+    if version == (1, 0):
+        return np.lib.format.read_array_header_1_0(f)
+    return np.lib.format.read_array_header_2_0(f)
+
+
 def _npz_member_into(
-    z: zipfile.ZipFile, name: str, out: np.ndarray | None
-) -> tuple[tuple[int, ...], np.ndarray | None]:
+    z: zipfile.ZipFile, name: str, out: np.ndarray, time: bool = False
+) -> _MemberCheck:
     """Reads the .npy member ``name`` of ``z`` piece by piece into ``out`` (a view of
-    the record's columns; None: only the header is read) and returns its shape. Nothing
-    of the size of the member is allocated besides ``out``."""
+    the record's columns), checking each piece while it is in cache: finite values, and
+    for the ``time`` member increasing times. Nothing of the size of the member is
+    allocated besides ``out``."""
+    found = _MemberCheck()
     with z.open(name + ".npy") as f:
-        version = np.lib.format.read_magic(f)
-        if version == (1, 0):
-            shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
-        else:
-            shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
-        if out is None:
-            return shape, None
+        shape, fortran, dtype = _npz_header(f)
         if fortran or dtype.kind != "f" or dtype.hasobject:
             raise ValueError(f"{name}: expected a C-ordered float array, found {dtype}")
-        width = int(np.prod(shape[1:], dtype=np.int64)) if len(shape) > 1 else 1
         rows = shape[0]
+        width = int(np.prod(shape[1:], dtype=np.int64)) if len(shape) > 1 else 1
         buf = np.empty((min(_NPZ_CHUNK_ROWS, max(rows, 1)), width), dtype=dtype)
         flat = out.reshape(rows, -1) if out.ndim > 1 else out.reshape(rows, 1)
+        last = -np.inf
         for start in range(0, rows, _NPZ_CHUNK_ROWS):
             m = min(_NPZ_CHUNK_ROWS, rows - start)
             chunk = buf[:m]
@@ -324,14 +338,22 @@ def _npz_member_into(
                 if not k:
                     raise EOFError(f"{name}: {rows} rows announced, the data ends early")
                 got += k
+            if found.non_finite is None and not np.isfinite(chunk).all():
+                found.non_finite = start + int(np.flatnonzero(~np.isfinite(chunk).all(axis=1))[0])
+            if time and found.not_increasing is None:
+                t = chunk[:, 0]
+                back = np.flatnonzero(np.diff(t, prepend=last) <= 0)
+                if back.size:
+                    found.not_increasing = start + int(back[0])
+                last = t[-1]
             flat[start : start + m] = chunk
-        return shape, out
+    return found
 
 
 def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
     """Reads the gnssins binary IMU format into an (n, 7) array, each member copied
-    straight into its columns in pieces (no whole-member temporaries: the record is the
-    only allocation of its size), checked vectorised."""
+    straight into its columns in pieces, each piece checked as it passes (no whole-member
+    temporaries: the record is the only allocation of its size)."""
     p = Path(path)
     if not p.is_file():
         raise FileFormatError(p, "no such file")
@@ -346,28 +368,30 @@ def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
             for key in ("time_s", "dtheta_rad", "dv_mps"):
                 if key not in names:
                     raise FileFormatError(p, f"missing array {key!r}")
-            shapes = {
-                k: _npz_member_into(z, k, None)[0] for k in ("time_s", "dtheta_rad", "dv_mps")
-            }
+            shapes = {}
+            for key in ("time_s", "dtheta_rad", "dv_mps"):
+                with z.open(key + ".npy") as f:
+                    shapes[key] = _npz_header(f)[0]
             t, dth, dv = shapes["time_s"], shapes["dtheta_rad"], shapes["dv_mps"]
             n = t[0] if len(t) == 1 else -1
             if n < 0 or dth != (n, 3) or dv != (n, 3):
                 raise FileFormatError(p, f"inconsistent shapes: time {t}, dtheta {dth}, dv {dv}")
             imu = np.empty((n, 7))
-            _npz_member_into(z, "time_s", imu[:, 0])
-            _npz_member_into(z, "dtheta_rad", imu[:, 1:4])
-            _npz_member_into(z, "dv_mps", imu[:, 4:7])
+            checks = [
+                _npz_member_into(z, "time_s", imu[:, 0], time=True),
+                _npz_member_into(z, "dtheta_rad", imu[:, 1:4]),
+                _npz_member_into(z, "dv_mps", imu[:, 4:7]),
+            ]
     except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as e:
         what = "truncated or damaged .npz file" if _looks_like_zip(p) else "not a numpy .npz file"
         raise FileFormatError(p, f"{what} ({e})") from None
-    if not np.isfinite(imu).all():
-        bad = np.flatnonzero(~np.all(np.isfinite(imu), axis=1))
-        raise FileFormatError(p, f"non-finite value in sample {int(bad[0])}")
+    bad = [c.non_finite for c in checks if c.non_finite is not None]
+    if bad:
+        raise FileFormatError(p, f"non-finite value in sample {min(bad)}")
     if n < 2:
         raise FileFormatError(p, f"needs at least 2 samples, found {n}")
-    d = np.flatnonzero(np.diff(imu[:, 0]) <= 0)
-    if d.size:
-        raise FileFormatError(p, f"time does not increase at sample {int(d[0]) + 1}")
+    if checks[0].not_increasing is not None:
+        raise FileFormatError(p, f"time does not increase at sample {checks[0].not_increasing}")
     return imu
 
 
