@@ -52,7 +52,7 @@ test: build lint cargo-test pytest
 bench: build
 	cargo bench -p gnssins-core --bench mechanization
 	$(PY) bench/bench_python.py
-	$(PY) bench/bench_smoothing.py
+	$(PY) bench/bench_flights.py
 	$(PY) bench/bench_tune.py
 	$(PY) bench/bench_batch.py
 

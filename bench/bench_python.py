@@ -58,7 +58,7 @@ def main() -> None:
             f"KF-GINS text IMU file ({size:.2f} GB): read {t_read:.2f} s "
             f"({n / t_read / 1e6:.2f} M lines/s); writing it took {t_write:.1f} s"
         )
-    # The forward filter alone (smoothing: bench_smoothing.py).
+    # The forward filter alone (whole runs with smoothing: bench_flights.py).
     for decimation in (1, 10):
         cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], decimation, smooth="off")
         t = time.perf_counter()
