@@ -2,7 +2,8 @@
 //!
 //! The numerical core of gnssins: WGS84 earth model, attitude parameterisations,
 //! strapdown mechanization in the local-level NED frame, and a flight simulator whose
-//! truth is exact. Pure Rust on fixed-size nalgebra types: no Python, no I/O, no printing.
+//! truth is exact. Pure Rust on fixed-size nalgebra types: no Python, no printing, and no
+//! I/O but the smoother's anonymous temporary file ([`spill`]).
 //!
 //! ## Conventions
 //!
