@@ -50,6 +50,7 @@ def write_table(
     formats: list[str],
     delimiter: str = " ",
     header: str | None = None,
+    labels: list[str] = ...,
 ) -> None: ...
 def dcm_from_euler(roll: float, pitch: float, heading: float) -> npt.NDArray[np.float64]: ...
 def sbet_at_sensor(

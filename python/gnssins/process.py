@@ -347,16 +347,11 @@ def _write_tables(result: ProcessResult, out: OutputSection, folder: Path) -> No
 
 
 def _write_innovations(path: Path, rows: np.ndarray) -> None:
+    """The innovation rows of a pass (time, kind, innovation, its sd, normalized,
+    accepted, forced, ...) as CSV, the measurement kind by name, by the core's writer."""
     header = "time_s,kind,nu_1,nu_2,nu_3,sd_1,sd_2,sd_3,normalized,accepted,forced"
-    lines = [header]
-    for r in rows:
-        kind = MEASUREMENT_KINDS[int(r[1])]
-        lines.append(
-            f"{r[0]:.6f},{kind},{r[2]:.6g},{r[3]:.6g},{r[4]:.6g},{r[5]:.6g},{r[6]:.6g},"
-            f"{r[7]:.6g},{r[8]:.4f},{int(r[9])},{int(r[10])}"
-        )
-    with atomic_file(path) as t:
-        t.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    formats = ["%.6f", "%s"] + ["%.6g"] * 6 + ["%.4f", "%.0f", "%.0f"]
+    write_csv(path, rows[:, :11].reshape(-1, 11), formats, header, list(MEASUREMENT_KINDS))
 
 
 def measurement_counts(inn: np.ndarray) -> dict[str, dict[str, int]]:

@@ -193,8 +193,8 @@ nhc_vertical_angle_sd_deg = {_f(f.nhc_vertical_angle_sd_deg)} #   and suspension
 detect_static = {str(f.detect_static).lower()}           # find rest periods from the IMU and GNSS
 static_intervals = []          # [[start, end], ...] GPS s, in addition
 smooth = {_s(f.smooth)}                # auto, on, off: reverse pass and smoothing
-concurrent_passes = {str(f.concurrent_passes).lower()}      # both passes at once on two threads (same numbers)
-store_memory_mb = {_f(f.store_memory_mb)}        # stored pass states in memory; the rest in a temporary file
+concurrent_passes = {str(f.concurrent_passes).lower()}      # both passes at once (same numbers)
+store_memory_mb = {_f(f.store_memory_mb)}        # pass states kept in memory, the rest in TMPDIR
 
 [static_detection]
 window_s = {_f(sd.window_s)}

@@ -870,10 +870,11 @@ fn read_table<'py>(
 }
 
 /// Writes an (n, m) array as text, one row per line: `formats` one per column, `"f6"`
-/// (fixed, 6 decimals) or `"e15"` (scientific, 15 decimals); `delimiter` one character;
+/// (fixed, 6 decimals), `"e15"` (scientific, 15 decimals), `"g6"` (as `%.6g`) or `"l"`
+/// (the value an index into `labels`, the label written); `delimiter` one character;
 /// `header` lines first (e.g. a CSV's column names).
 #[pyfunction]
-#[pyo3(signature = (path, array, formats, delimiter = " ", header = None))]
+#[pyo3(signature = (path, array, formats, delimiter = " ", header = None, labels = Vec::new()))]
 fn write_table(
     py: Python<'_>,
     path: PathBuf,
@@ -881,6 +882,7 @@ fn write_table(
     formats: Vec<String>,
     delimiter: &str,
     header: Option<String>,
+    labels: Vec<String>,
 ) -> PyResult<()> {
     let shape = array.shape();
     if formats.len() != shape[1] {
@@ -906,7 +908,7 @@ fn write_table(
             &owned[..]
         }
     };
-    py.detach(|| text::write_table(&path, flat, &f, d, header.as_deref()))
+    py.detach(|| text::write_table(&path, flat, &f, d, header.as_deref(), &labels))
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
 }
 

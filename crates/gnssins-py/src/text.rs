@@ -230,32 +230,77 @@ pub enum Format {
     Fixed(usize),
     /// Scientific with this many decimals.
     Exp(usize),
+    /// This many significant digits, fixed or scientific by the size, trailing zeros
+    /// dropped: C's (and Python's) `%.Ng`.
+    General(usize),
+    /// The value is an index into the table's labels; the label is written.
+    Label,
 }
 
 impl Format {
-    /// `"f6"` (fixed, 6 decimals) or `"e15"` (scientific, 15 decimals).
+    /// `"f6"` (fixed, 6 decimals), `"e15"` (scientific, 15 decimals), `"g6"` (6
+    /// significant digits, as `%.6g`) or `"l"` (a label by index).
     pub fn parse(text: &str) -> Option<Self> {
+        if text == "l" {
+            return Some(Self::Label);
+        }
         let (kind, digits) = text.split_at(1.min(text.len()));
         let n: usize = digits.parse().ok().filter(|n| *n <= 17)?;
         match kind {
             "f" => Some(Self::Fixed(n)),
             "e" => Some(Self::Exp(n)),
+            "g" if n >= 1 => Some(Self::General(n)),
             _ => None,
         }
     }
 }
 
+/// `v` as C's `%.{p}g` writes it (`p >= 1`): scientific when the decimal exponent `X`
+/// of `v` rounded to `p` digits is below -4 or at least `p`, else fixed with `p - 1 - X`
+/// decimals; trailing zeros and a trailing point dropped; the exponent signed, at least
+/// two digits.
+pub fn general(v: f64, p: usize) -> String {
+    if !v.is_finite() {
+        return if v.is_nan() {
+            "nan".into()
+        } else if v > 0.0 {
+            "inf".into()
+        } else {
+            "-inf".into()
+        };
+    }
+    let sci = format!("{v:.*e}", p - 1);
+    let (mantissa, exp) = sci.split_once('e').expect("Rust writes an exponent");
+    let x: i32 = exp.parse().expect("an integer exponent");
+    let trim = |t: &str| -> String {
+        if t.contains('.') {
+            t.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            t.to_string()
+        }
+    };
+    if x < -4 || x >= p as i32 {
+        let sign = if x < 0 { '-' } else { '+' };
+        format!("{}e{sign}{:02}", trim(mantissa), x.abs())
+    } else {
+        let decimals = (p as i32 - 1 - x).max(0) as usize;
+        trim(&format!("{v:.decimals$}"))
+    }
+}
+
 /// Writes a row-major table, one row per line, fields separated by `delimiter`, after the
-/// `header` lines (written as given, each ended by a line end).
+/// `header` lines (written as given, each ended by a line end); [`Format::Label`] columns
+/// hold indices into `labels`.
 ///
 /// # Errors
-/// The I/O error, as text.
+/// The I/O error, or a label index outside `labels`, as text.
 pub fn write_table(
     path: &Path,
     values: &[f64],
     formats: &[Format],
     delimiter: char,
     header: Option<&str>,
+    labels: &[String],
 ) -> Result<(), String> {
     let file = File::create(path).map_err(|e| e.to_string())?;
     let mut w = BufWriter::with_capacity(1 << 20, file);
@@ -265,7 +310,7 @@ pub fn write_table(
         }
     }
     let cols = formats.len().max(1);
-    for row in values.chunks_exact(cols) {
+    for (r, row) in values.chunks_exact(cols).enumerate() {
         for (k, (v, f)) in row.iter().zip(formats).enumerate() {
             if k > 0 {
                 write!(w, "{delimiter}").map_err(|e| e.to_string())?;
@@ -273,6 +318,14 @@ pub fn write_table(
             match f {
                 Format::Fixed(p) => write!(w, "{v:.p$}"),
                 Format::Exp(p) => write!(w, "{v:.p$e}"),
+                Format::General(p) => w.write_all(general(*v, *p).as_bytes()),
+                Format::Label => {
+                    let label = (v.fract() == 0.0 && *v >= 0.0)
+                        .then(|| labels.get(*v as usize))
+                        .flatten()
+                        .ok_or_else(|| format!("row {r}, column {}: no label {v}", k + 1))?;
+                    w.write_all(label.as_bytes())
+                }
             }
             .map_err(|e| e.to_string())?;
         }
@@ -284,6 +337,30 @@ pub fn write_table(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn general_format_is_cs() {
+        // Expected strings as C's printf("%.6g") / Python's f"{v:.6g}" give them.
+        for (v, p, want) in [
+            (0.0, 6, "0"),
+            (-0.0, 6, "-0"),
+            (1.0, 6, "1"),
+            (123456.0, 6, "123456"),
+            (1234567.0, 6, "1.23457e+06"),
+            (0.0001, 6, "0.0001"),
+            (0.00001234, 6, "1.234e-05"),
+            (-2.5e-12, 6, "-2.5e-12"),
+            (9.9999996, 6, "10"),
+            (999999.6, 6, "1e+06"),
+            (0.1 + 0.2, 6, "0.3"),
+            (1.5e300, 3, "1.5e+300"),
+            (f64::NAN, 6, "nan"),
+            (f64::NEG_INFINITY, 6, "-inf"),
+            (42.0, 1, "4e+01"),
+        ] {
+            assert_eq!(general(v, p), want, "{v} with {p} digits");
+        }
+    }
 
     fn table(text: &str, layout: &Layout<'_>) -> Result<Table, TableError> {
         let dir = std::env::temp_dir().join(format!("gnssins-text-{}", std::process::id()));
@@ -375,7 +452,7 @@ mod tests {
             0.0,
         ];
         let f = [Format::parse("f6").unwrap(), Format::Exp(15), Format::Exp(15)];
-        write_table(&p, &v, &f, ' ', None).unwrap();
+        write_table(&p, &v, &f, ' ', None, &[]).unwrap();
         let t = read_table(&p, &WS).unwrap();
         assert_eq!(t.columns, 3);
         for (a, b) in t.values.iter().zip(v) {
@@ -386,6 +463,14 @@ mod tests {
         }
         assert_eq!(Format::parse("x3"), None);
         assert_eq!(Format::parse("e99"), None);
+        assert_eq!(Format::parse("g0"), None);
+        // Labels by index; an index without a label is refused with its row and column.
+        let labels = ["a".to_string(), "bc".to_string()];
+        let f = [Format::Label, Format::General(3)];
+        write_table(&p, &[1.0, 0.5, 0.0, 1234.0], &f, ',', Some("k,v"), &labels).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "k,v\nbc,0.5\na,1.23e+03\n");
+        let e = write_table(&p, &[2.0, 0.0], &f, ',', None, &labels).unwrap_err();
+        assert!(e.contains("row 0, column 1"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

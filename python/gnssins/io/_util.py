@@ -35,18 +35,28 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[Path]:
 
 
 def write_csv(
-    path: str | os.PathLike[str], table: np.ndarray, formats: list[str], header: str
+    path: str | os.PathLike[str],
+    table: np.ndarray,
+    formats: list[str],
+    header: str,
+    labels: list[str] | None = None,
 ) -> None:
     """Writes a numeric table as comma-separated text after its ``header`` line(s), by the
     core (a few times faster than ``np.savetxt``); ``formats`` printf-style per column,
-    ``"%.6f"`` or ``"%.3e"``. Atomic, as :func:`atomic_file`."""
+    ``"%.6f"``, ``"%.3e"`` or ``"%.6g"``, or ``"%s"`` for a column of indices into
+    ``labels`` (the label is written). Atomic, as :func:`atomic_file`."""
     core = []
     for f in formats:
-        if not (f.startswith("%.") and f[-1] in "fe" and f[2:-1].isdigit()):
-            raise ValueError(f"write_csv: format {f!r} is not %.Nf or %.Ne")
+        if f == "%s":
+            core.append("l")
+            continue
+        if not (f.startswith("%.") and f[-1] in "feg" and f[2:-1].isdigit()):
+            raise ValueError(f"write_csv: format {f!r} is not %.Nf, %.Ne, %.Ng or %s")
         core.append(f"{f[-1]}{f[2:-1]}")
     with atomic_file(path) as tmp:
-        _core.write_table(tmp, np.ascontiguousarray(table, dtype=float), core, ",", header)
+        _core.write_table(
+            tmp, np.ascontiguousarray(table, dtype=float), core, ",", header, list(labels or [])
+        )
 
 
 @contextlib.contextmanager
