@@ -299,40 +299,61 @@ def write_products_into(result: ProcessResult, config: ProcessConfig, folder: Pa
     ``rejections.csv`` (of the forward pass), ``summary.json``,
     ``config.resolved.toml``, and as configured ``trajectory_ecef.csv``,
     ``trajectory_utm.csv`` and ``trajectory.kml`` into ``folder`` (the temporary folder of
-    an output; the SBET pair is written there by :func:`run`). The numeric tables are
-    written by the core's writer, which releases the interpreter, on a second thread
-    while this one formats the innovation tables and the KML."""
+    an output; the SBET pair is written there by :func:`run`). The tables are written
+    by the core's writer, which releases the interpreter, two at a time on worker threads
+    while this one writes the KML."""
     out = config.output
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        tables = pool.submit(_write_tables, result, out, folder)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        tables = [pool.submit(job) for job in _table_jobs(result, out, folder)]
         if out.kml:
             write_kml(folder / "trajectory.kml", result.trajectory)
-        if result.reverse is not None:
-            _write_innovations(folder / "innovations_reverse.csv", result.reverse_innovations)
-        _write_innovations(folder / "innovations.csv", result.innovations)
-        _write_innovations(folder / "rejections.csv", result.rejections())
-        tables.result()
+        for t in tables:
+            t.result()
     with atomic_file(folder / "summary.json") as t:
         t.write_text(json.dumps(summary(result), indent=2) + "\n", encoding="utf-8")
     with atomic_file(folder / "config.resolved.toml") as t:
         t.write_text(config.to_toml(), encoding="utf-8")
 
 
-def _write_tables(result: ProcessResult, out: OutputSection, folder: Path) -> None:
-    """The numeric CSV products of :func:`write_products_into`."""
-    write_trajectory_csv(folder / "trajectory.csv", result.trajectory)
+def _table_jobs(
+    result: ProcessResult, out: OutputSection, folder: Path
+) -> list[Callable[[], None]]:
+    """The CSV products of :func:`write_products_into`, one call each."""
+    traj = result.trajectory
+    jobs: list[Callable[[], None]] = [
+        lambda: write_trajectory_csv(folder / "trajectory.csv", traj),
+        lambda: write_trajectory_csv(folder / "forward.csv", result.forward),
+        lambda: _write_innovations(folder / "innovations.csv", result.innovations),
+        lambda: _write_innovations(folder / "rejections.csv", result.rejections()),
+        lambda: _write_imu_errors(folder / "imu_errors.csv", result),
+    ]
     if "ecef" in out.frames:
-        write_trajectory_ecef_csv(folder / "trajectory_ecef.csv", result.trajectory)
+        jobs.append(lambda: write_trajectory_ecef_csv(folder / "trajectory_ecef.csv", traj))
     if "utm" in out.frames:
-        write_trajectory_utm_csv(folder / "trajectory_utm.csv", result.trajectory, out.utm_zone)
-    write_trajectory_csv(folder / "forward.csv", result.forward)
+        jobs.append(
+            lambda: write_trajectory_utm_csv(folder / "trajectory_utm.csv", traj, out.utm_zone)
+        )
     if result.reverse is not None:
-        write_trajectory_csv(folder / "reverse.csv", result.reverse)
-        sep = result.separation()
-        assert sep is not None
-        table = np.column_stack([result.forward.time, sep])
-        header = "time_s," + ",".join(COMPONENTS)
-        write_csv(folder / "separation.csv", table, ["%.6f"] * table.shape[1], header)
+        reverse = result.reverse
+        jobs += [
+            lambda: write_trajectory_csv(folder / "reverse.csv", reverse),
+            lambda: _write_innovations(
+                folder / "innovations_reverse.csv", result.reverse_innovations
+            ),
+            lambda: _write_separation(folder / "separation.csv", result),
+        ]
+    return jobs
+
+
+def _write_separation(path: Path, result: ProcessResult) -> None:
+    sep = result.separation()
+    assert sep is not None
+    table = np.column_stack([result.forward.time, sep])
+    header = "time_s," + ",".join(COMPONENTS)
+    write_csv(path, table, ["%.6f"] * table.shape[1], header)
+
+
+def _write_imu_errors(path: Path, result: ProcessResult) -> None:
     e = result.imu_errors
     table = np.column_stack(
         [result.trajectory.time, e[:, 0:3] / MICRO_G, e[:, 3:6] / DEG_PER_H, e[:, 6:12] * 1e6]
@@ -343,7 +364,7 @@ def _write_tables(result: ProcessResult, out: OutputSection, folder: Path) -> No
         "accel_scale_x_ppm,accel_scale_y_ppm,accel_scale_z_ppm,"
         "gyro_scale_x_ppm,gyro_scale_y_ppm,gyro_scale_z_ppm"
     )
-    write_csv(folder / "imu_errors.csv", table, ["%.6f"] * table.shape[1], header)
+    write_csv(path, table, ["%.6f"] * table.shape[1], header)
 
 
 def _write_innovations(path: Path, rows: np.ndarray) -> None:
