@@ -20,7 +20,14 @@ from gnssins.io.gnss import (
     write_kfgins_gnss,
     write_rtklib_pos,
 )
-from gnssins.io.imu import read_imu, read_kfgins_imu, read_npz_imu, write_kfgins_imu, write_npz_imu
+from gnssins.io.imu import (
+    NPZ_FORMAT,
+    read_imu,
+    read_kfgins_imu,
+    read_npz_imu,
+    write_kfgins_imu,
+    write_npz_imu,
+)
 from gnssins.io.trajectory import Trajectory, read_trajectory_csv, write_trajectory_csv
 from gnssins.process import gnss_array
 from gnssins.units import DEG
@@ -60,6 +67,52 @@ def test_npz_imu_round_trip_is_exact(tmp_path):
     write_npz_imu(tmp_path / "imu.npz", a)
     assert np.array_equal(read_npz_imu(tmp_path / "imu.npz"), a)
     assert np.array_equal(read_imu(tmp_path / "imu.npz"), a)
+
+
+def test_npz_imu_core_and_python_paths_agree_and_check_alike(tmp_path):
+    """Stored members (as ``np.savez`` writes them) are read by the core, compressed or
+    float32 ones piecewise in Python: the same record, and the same refusals — a
+    non-finite value and a time that does not increase by sample, a flipped byte by the
+    zip CRC-32."""
+    a = imu_array()
+    n = a.shape[0]
+    members = {"time_s": a[:, 0], "dtheta_rad": a[:, 1:4], "dv_mps": a[:, 4:7]}
+
+    def save(name, compressed=False, **change):
+        arrays = {**members, **change}
+        p = tmp_path / name
+        (np.savez_compressed if compressed else np.savez)(p, format=NPZ_FORMAT, **arrays)
+        return p
+
+    stored, packed = save("s.npz"), save("c.npz", compressed=True)
+    assert np.array_equal(read_npz_imu(stored), a)
+    assert np.array_equal(read_npz_imu(packed), a)
+    single = {k: members[k].astype(np.float32) for k in ("dtheta_rad", "dv_mps")}
+    f32 = read_npz_imu(save("f.npz", **single))
+    assert np.array_equal(f32[:, 0], a[:, 0])
+    assert np.array_equal(f32[:, 1:], a[:, 1:].astype(np.float32).astype(float))
+    nan = a[:, 4:7].copy()
+    nan[n // 2, 1] = np.nan
+    back = a[:, 0].copy()
+    back[7] = back[6]
+    for compressed in (False, True):
+        with pytest.raises(FileFormatError, match=f"non-finite value in sample {n // 2}"):
+            read_npz_imu(save("n.npz", compressed, dv_mps=nan))
+        with pytest.raises(FileFormatError, match="time does not increase at sample 7"):
+            read_npz_imu(save("b.npz", compressed, time_s=back))
+    # A record long enough that the members are not read ahead whole by zipfile: the
+    # flipped byte is found by the core's CRC-32.
+    big = np.tile(a, (200, 1))
+    big[:, 0] = np.arange(big.shape[0]) * 0.01
+    write_npz_imu(stored, big)
+    assert np.array_equal(read_npz_imu(stored), big)
+    raw = bytearray(stored.read_bytes())
+    at = raw.rindex(big[big.shape[0] // 3, 5].tobytes())
+    raw[at] ^= 0x01
+    flipped = tmp_path / "flipped.npz"
+    flipped.write_bytes(bytes(raw))
+    with pytest.raises(FileFormatError, match=r"bad CRC-32 of dv_mps\.npy"):
+        read_npz_imu(flipped)
 
 
 @pytest.mark.parametrize(

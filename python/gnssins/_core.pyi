@@ -44,6 +44,11 @@ def read_table(
     comments: str = "#%",
     columns: int | None = None,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32], list[tuple[int, str]]]: ...
+def fill_npz_columns(
+    path: str | os.PathLike[str],
+    out: npt.NDArray[np.float64],
+    members: list[tuple[int, int, int, int, int, int, bool]],
+) -> tuple[int, int, int]: ...
 def write_table(
     path: str | os.PathLike[str],
     array: npt.NDArray[np.float64],

@@ -22,13 +22,16 @@ use products::BinaryProducts;
 use std::borrow::Cow;
 use std::path::PathBuf;
 
+mod npz;
 mod products;
 mod text;
 use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
 use gnssins_core::{earth, CoreError};
 use nalgebra::Vector3;
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray2, PyUntypedArrayMethods,
+};
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
@@ -912,6 +915,46 @@ fn write_table(
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
 }
 
+/// Fills the C-contiguous (n, m) float64 array `out` from stored members of the zip file
+/// `path`: `members` as (member start, member size, CRC-32, array offset in the member,
+/// first column, width, is the time column), each array little-endian float64 of n rows.
+/// Returns (index of the first member whose CRC-32 does not match or -1, first row with
+/// a non-finite value or -1, first row whose time does not increase or -1).
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn fill_npz_columns(
+    py: Python<'_>,
+    path: PathBuf,
+    mut out: PyReadwriteArray2<'_, f64>,
+    members: Vec<(u64, u64, u32, u64, usize, usize, bool)>,
+) -> PyResult<(i64, i64, i64)> {
+    let columns = out.shape()[1];
+    let slice = out
+        .as_slice_mut()
+        .map_err(|_| InputError::new_err("fill_npz_columns: out must be C-contiguous"))?;
+    let members: Vec<npz::Member> = members
+        .into_iter()
+        .map(|(start, size, crc, array_offset, column, width, time)| npz::Member {
+            start,
+            size,
+            crc,
+            array_offset,
+            column,
+            width,
+            time,
+        })
+        .collect();
+    let found = py
+        .detach(|| npz::fill_columns(&path, slice, columns, &members))
+        .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))?;
+    let index = |v: Option<usize>| v.map_or(-1, |k| k as i64);
+    Ok((
+        index(found.bad_crc),
+        index(found.non_finite),
+        index(found.not_increasing),
+    ))
+}
+
 /// The private extension module `gnssins._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -932,6 +975,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ecef_to_geodetic, m)?)?;
     m.add_function(wrap_pyfunction!(read_table, m)?)?;
     m.add_function(wrap_pyfunction!(write_table, m)?)?;
+    m.add_function(wrap_pyfunction!(fill_npz_columns, m)?)?;
     m.add_function(wrap_pyfunction!(dcm_from_euler, m)?)?;
     m.add_function(wrap_pyfunction!(sbet_at_sensor, m)?)?;
     Ok(())

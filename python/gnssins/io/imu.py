@@ -350,10 +350,44 @@ def _npz_member_into(
     return found
 
 
+#: The record's members in the .npz and the columns they fill.
+_NPZ_MEMBERS = ("time_s", "dtheta_rad", "dv_mps")
+_NPZ_COLUMNS = ((0, 1), (1, 3), (4, 3))
+
+
+def _stored_members(
+    p: Path, z: zipfile.ZipFile
+) -> list[tuple[int, int, int, int, int, int, bool]] | None:
+    """Where the core finds each member for :func:`gnssins._core.fill_npz_columns`: the
+    members as ``np.savez`` writes them (stored, little-endian float64, C order); None
+    when any is not (compressed, another dtype: the piecewise Python read takes those)."""
+    out = []
+    with open(p, "rb") as raw:
+        for name, (column, width) in zip(_NPZ_MEMBERS, _NPZ_COLUMNS, strict=True):
+            info = z.getinfo(name + ".npy")
+            if info.compress_type != zipfile.ZIP_STORED:
+                return None
+            with z.open(info) as f:
+                _, fortran, dtype = _npz_header(f)
+                array_offset = f.tell()
+            if fortran or dtype != np.dtype("<f8"):
+                return None
+            # The member's bytes follow its local header (30 bytes, name, extra field).
+            raw.seek(info.header_offset)
+            local = raw.read(30)
+            if len(local) < 30 or local[:4] != b"PK\x03\x04":
+                raise zipfile.BadZipFile(f"no local header of {name}.npy")
+            start = info.header_offset + 30 + int.from_bytes(local[26:28], "little")
+            start += int.from_bytes(local[28:30], "little")
+            out.append((start, info.file_size, info.CRC, array_offset, column, width, column == 0))
+    return out
+
+
 def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
     """Reads the gnssins binary IMU format into an (n, 7) array, each member copied
     straight into its columns in pieces, each piece checked as it passes (no whole-member
-    temporaries: the record is the only allocation of its size)."""
+    temporaries: the record is the only allocation of its size): by the core for members
+    as ``np.savez`` stores them (their CRC-32 checked too), else piecewise in Python."""
     p = Path(path)
     if not p.is_file():
         raise FileFormatError(p, "no such file")
@@ -369,7 +403,7 @@ def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
                 if key not in names:
                     raise FileFormatError(p, f"missing array {key!r}")
             shapes = {}
-            for key in ("time_s", "dtheta_rad", "dv_mps"):
+            for key in _NPZ_MEMBERS:
                 with z.open(key + ".npy") as f:
                     shapes[key] = _npz_header(f)[0]
             t, dth, dv = shapes["time_s"], shapes["dtheta_rad"], shapes["dv_mps"]
@@ -377,11 +411,22 @@ def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
             if n < 0 or dth != (n, 3) or dv != (n, 3):
                 raise FileFormatError(p, f"inconsistent shapes: time {t}, dtheta {dth}, dv {dv}")
             imu = np.empty((n, 7))
-            checks = [
-                _npz_member_into(z, "time_s", imu[:, 0], time=True),
-                _npz_member_into(z, "dtheta_rad", imu[:, 1:4]),
-                _npz_member_into(z, "dv_mps", imu[:, 4:7]),
-            ]
+            stored = _stored_members(p, z)
+            if stored is not None:
+                bad_crc, non_finite, back = _core.fill_npz_columns(p, imu, stored)
+                if bad_crc >= 0:
+                    raise zipfile.BadZipFile(f"bad CRC-32 of {_NPZ_MEMBERS[bad_crc]}.npy")
+                checks = [
+                    _MemberCheck(
+                        non_finite if non_finite >= 0 else None, back if back >= 0 else None
+                    )
+                ]
+            else:
+                checks = [
+                    _npz_member_into(z, "time_s", imu[:, 0], time=True),
+                    _npz_member_into(z, "dtheta_rad", imu[:, 1:4]),
+                    _npz_member_into(z, "dv_mps", imu[:, 4:7]),
+                ]
     except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as e:
         what = "truncated or damaged .npz file" if _looks_like_zip(p) else "not a numpy .npz file"
         raise FileFormatError(p, f"{what} ({e})") from None

@@ -1,0 +1,169 @@
+//! The stored (uncompressed) members of a gnssins `.npz` IMU file read straight into the
+//! columns of the (n, 7) record: one pass over each member's bytes that checks its zip
+//! CRC-32, decodes the little-endian `f64` values into their columns and checks them
+//! (finite; increasing times) while they are in cache. The Python reader finds the
+//! members and their offsets (`gnssins.io.imu`); compressed members take its own path.
+
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::Path;
+
+/// Bytes read at once (a multiple of 8 x 3).
+const CHUNK_BYTES: usize = 3 << 20;
+
+/// One member: where its bytes start in the file, how many there are, their CRC-32, where
+/// the array starts among them, and the record columns it fills (`width` from `column`).
+#[derive(Debug, Clone, Copy)]
+pub struct Member {
+    /// Offset of the member's first byte in the file.
+    pub start: u64,
+    /// Bytes of the member (the .npy header and the array).
+    pub size: u64,
+    /// The zip directory's CRC-32 of those bytes.
+    pub crc: u32,
+    /// Offset of the array's first value among the member's bytes.
+    pub array_offset: u64,
+    /// First record column filled.
+    pub column: usize,
+    /// Values per row.
+    pub width: usize,
+    /// Whether this is the time column (checked to increase).
+    pub time: bool,
+}
+
+/// What the read found.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Found {
+    /// Index of a member whose bytes do not match their CRC-32.
+    pub bad_crc: Option<usize>,
+    /// First row with a non-finite value.
+    pub non_finite: Option<usize>,
+    /// First row whose time does not increase.
+    pub not_increasing: Option<usize>,
+}
+
+/// Fills `out` (row-major, `columns` values per row) from the members of the file `path`.
+///
+/// # Errors
+/// The I/O error (a file shorter than a member says, for one), or a member whose array
+/// does not hold `rows x width` values, as text.
+pub fn fill_columns(path: &Path, out: &mut [f64], columns: usize, members: &[Member]) -> Result<Found, String> {
+    let rows = out.len() / columns.max(1);
+    let mut found = Found::default();
+    let mut file = File::open(path).map_err(|e| e.to_string())?;
+    let mut buf = vec![0u8; CHUNK_BYTES];
+    for (m_index, m) in members.iter().enumerate() {
+        let data = m
+            .size
+            .checked_sub(m.array_offset)
+            .ok_or("array offset past the member")?;
+        if data != (rows * m.width * 8) as u64 || m.column + m.width > columns {
+            return Err(format!(
+                "member {m_index}: {data} bytes of values for {rows} rows of {}",
+                m.width
+            ));
+        }
+        file.seek(SeekFrom::Start(m.start)).map_err(|e| e.to_string())?;
+        let mut crc = crc32fast::Hasher::new();
+        let mut header = vec![0u8; m.array_offset as usize];
+        file.read_exact(&mut header).map_err(|e| e.to_string())?;
+        crc.update(&header);
+        let row_bytes = m.width * 8;
+        let per_chunk = (CHUNK_BYTES / row_bytes).max(1);
+        let mut row = 0;
+        let mut last = f64::NEG_INFINITY;
+        while row < rows {
+            let take = per_chunk.min(rows - row);
+            let bytes = &mut buf[..take * row_bytes];
+            file.read_exact(bytes).map_err(|e| e.to_string())?;
+            crc.update(bytes);
+            for (r, chunk) in bytes.chunks_exact(row_bytes).enumerate() {
+                let k = row + r;
+                let dest = &mut out[k * columns + m.column..k * columns + m.column + m.width];
+                for (d, b) in dest.iter_mut().zip(chunk.chunks_exact(8)) {
+                    *d = f64::from_le_bytes(b.try_into().expect("8 bytes"));
+                }
+                if found.non_finite.is_none_or(|f| k < f) && dest.iter().any(|v| !v.is_finite()) {
+                    found.non_finite = Some(k);
+                }
+                if m.time {
+                    let increases = dest[0].partial_cmp(&last) == Some(std::cmp::Ordering::Greater);
+                    if found.not_increasing.is_none() && !increases {
+                        found.not_increasing = Some(k);
+                    }
+                    last = dest[0];
+                }
+            }
+            row += take;
+        }
+        if crc.finalize() != m.crc && found.bad_crc.is_none() {
+            found.bad_crc = Some(m_index);
+        }
+    }
+    Ok(found)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn members_fill_their_columns_and_are_checked() {
+        let dir = std::env::temp_dir().join(format!("gnssins-npz-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("m.bin");
+        let rows = 3 * (CHUNK_BYTES / 24) + 5;
+        // Two members: a time column (8-byte header) and a 2-wide block (no header).
+        let mut bytes = b"HEADER!!".to_vec();
+        let times: Vec<f64> = (0..rows).map(|k| k as f64 * 0.01).collect();
+        bytes.extend(times.iter().flat_map(|t| t.to_le_bytes()));
+        let second = bytes.len() as u64;
+        let pairs: Vec<f64> = (0..2 * rows).map(|k| -(k as f64)).collect();
+        bytes.extend(pairs.iter().flat_map(|v| v.to_le_bytes()));
+        std::fs::write(&path, &bytes).unwrap();
+        let crc = |b: &[u8]| {
+            let mut h = crc32fast::Hasher::new();
+            h.update(b);
+            h.finalize()
+        };
+        let members = [
+            Member {
+                start: 0,
+                size: second,
+                crc: crc(&bytes[..second as usize]),
+                array_offset: 8,
+                column: 0,
+                width: 1,
+                time: true,
+            },
+            Member {
+                start: second,
+                size: bytes.len() as u64 - second,
+                crc: crc(&bytes[second as usize..]),
+                array_offset: 0,
+                column: 1,
+                width: 2,
+                time: false,
+            },
+        ];
+        let mut out = vec![f64::NAN; rows * 3];
+        assert_eq!(fill_columns(&path, &mut out, 3, &members).unwrap(), Found::default());
+        for k in [0, 1, rows / 2, rows - 1] {
+            assert_eq!(out[3 * k..3 * k + 3], [times[k], pairs[2 * k], pairs[2 * k + 1]]);
+        }
+        // A wrong CRC, a NaN, a time that steps back.
+        let mut wrong = members;
+        wrong[1].crc ^= 1;
+        bytes[8 + 8 * 7..8 + 8 * 8].copy_from_slice(&0.0f64.to_le_bytes());
+        let nan_at = second as usize + 16 * (rows - 2);
+        bytes[nan_at..nan_at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let f = fill_columns(&path, &mut out, 3, &wrong).unwrap();
+        assert_eq!(f.bad_crc, Some(0));
+        assert_eq!(f.not_increasing, Some(7));
+        assert_eq!(f.non_finite, Some(rows - 2));
+        // A member that does not hold the rows.
+        assert!(fill_columns(&path, &mut out[..30], 3, &members).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
