@@ -606,19 +606,11 @@ impl<'a, const N: usize> PassHalf<'a, N> {
         handover: Option<Handover<'a, N>>,
         control: Control<'a>,
     ) -> Self {
-        Self {
-            layout,
-            forward,
-            own,
-            phase: Phase::Store {
-                store: Box::new(store),
-                until,
-            },
-            handover,
-            next_mark: control.step(),
-            control,
-            count: 0,
-        }
+        let phase = Phase::Store {
+            store: Box::new(store),
+            until,
+        };
+        Self::with_phase(layout, forward, own, phase, handover, control)
     }
 
     /// A pass that combines every epoch with `merge` at once.
@@ -629,12 +621,23 @@ impl<'a, const N: usize> PassHalf<'a, N> {
         merge: Merge<N>,
         control: Control<'a>,
     ) -> Self {
+        Self::with_phase(layout, forward, own, Phase::Merge(Box::new(merge)), None, control)
+    }
+
+    fn with_phase(
+        layout: &'a StateLayout,
+        forward: bool,
+        own: Decimated,
+        phase: Phase<N>,
+        handover: Option<Handover<'a, N>>,
+        control: Control<'a>,
+    ) -> Self {
         Self {
             layout,
             forward,
             own,
-            phase: Phase::Merge(Box::new(merge)),
-            handover: None,
+            phase,
+            handover,
             next_mark: control.step(),
             control,
             count: 0,
