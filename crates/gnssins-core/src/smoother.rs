@@ -14,11 +14,17 @@
 //! exactly like a filter feedback. `P_f` and `P_b` are the covariances the two passes carry
 //! at the epoch; `K` is recomputed whenever one of them changes.
 //!
-//! Memory: the forward pass ([`ForwardStore`]) keeps its navigation state at every IMU
-//! epoch and its covariance (upper triangle) and IMU error estimates once per change;
-//! the reverse pass then combines epoch by epoch as it goes ([`Combiner`]), so neither
-//! the reverse nor the smoothed solution is ever held at the full rate — the smoothed
-//! one streams to a [`SolutionSink`] (the SBET writer) and is kept only decimated.
+//! Memory and threads: a pass that runs first stores its navigation state at every IMU
+//! epoch and its covariance (upper triangle) and IMU error estimates once per change
+//! ([`PassStore`], a [`crate::spill::SpillStack`] that keeps a memory budget and moves
+//! the rest to a temporary file); the other pass combines epoch by epoch as it goes
+//! ([`Merge`]), so neither the second pass nor the smoothed solution is ever held at the
+//! full rate — the smoothed one streams to a [`SolutionSink`] (the SBET writer) and is
+//! kept only decimated. Run at once, the two passes meet in the middle of the record:
+//! each stores its first half, exchanges stores with the other at the [`Meeting`] and
+//! combines its second half ([`PassHalf`]); the combination does not depend on which
+//! pass was stored or on the order of the epochs, so both schedules give the same
+//! numbers bit for bit.
 //!
 //! The forward-minus-reverse separation has the covariance `P_f + P_b`, and
 //! `P_s = P_f P_b / (P_f + P_b) <= (P_f + P_b) / 4` for every scalar component, with
@@ -543,7 +549,7 @@ pub struct Control<'a> {
     /// Set to stop the pass (it ends with an error at its next look).
     pub stop: &'a AtomicBool,
     /// Epochs the pass has processed, updated every 1 % of a record of `total` epochs
-    /// (and at least every [`PROGRESS_STEP`]).
+    /// (and at least every 16 384 epochs).
     pub done: &'a AtomicUsize,
     /// Epochs in the record.
     pub total: usize,
