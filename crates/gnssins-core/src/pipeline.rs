@@ -14,7 +14,7 @@ use crate::measurements::{GnssPosition, GnssVelocity, Heading};
 use crate::mechanization::Direction;
 use crate::mechanization::NavState;
 use crate::motion::{carry_attitude, motion_alignment, rest_drift, MeasuredDrift, MotionAlignment, MotionSettings};
-use crate::smoother::{Control, Handover, Meeting, Merge, PassHalf, PassStore, SmootherSettings};
+use crate::smoother::{is_knock_on, Control, Handover, Meeting, Merge, PassHalf, PassStore, SmootherSettings};
 use crate::CoreError;
 use nalgebra::Vector3;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -716,9 +716,10 @@ fn smoothed<const N: usize>(
     };
     let dec = pf.fcfg.decimation;
     let meeting = Meeting::<N>::default();
-    let ((inn_f, fwd), (inn_b, rev)) = if m == n {
+    // The combinations, the reverse pass's part (the epochs below the meeting) first.
+    let (inn_f, own_f, inn_b, own_b, merges) = if m == n {
         // One after the other: the forward pass stores every epoch, the reverse pass
-        // combines every epoch with it.
+        // combines every epoch with it; the solution's upper part is empty.
         let store = PassStore::<N>::new(0, true, settings.memory_bytes);
         let mut fwd = PassHalf::storing(layout, true, Decimated::new(n, dec), store, n, None, control_f);
         let inn_f = pf.run::<N, _>(
@@ -732,14 +733,11 @@ fn smoothed<const N: usize>(
         let merge = Merge::new(store, false, Decimated::new(n, dec), lower);
         let mut rev = PassHalf::merging(layout, false, Decimated::new(n, dec), merge, control_b);
         let inn_b = pb.run::<N, _>(layout, imu, &mut rev, progress)?;
-        let fwd = PassHalf::merging(
-            layout,
-            true,
-            own_f,
-            Merge::new(PassStore::new(n, true, 0), true, Decimated::new(0, dec), upper),
-            control_f,
-        );
-        ((inn_f, fwd), (inn_b, rev))
+        if let Some(mut empty) = upper {
+            empty.finish()?;
+        }
+        let (own_b, _, merge_b) = rev.into_parts();
+        (inn_f, own_f, inn_b, own_b, vec![merge_b])
     } else {
         let half = settings.memory_bytes / 2;
         let handover = |solution| Handover {
@@ -765,7 +763,7 @@ fn smoothed<const N: usize>(
             Some(handover(lower)),
             control_b,
         );
-        std::thread::scope(|scope| -> Result<_, CoreError> {
+        let ((inn_f, fwd), (inn_b, rev)) = std::thread::scope(|scope| -> Result<_, CoreError> {
             let (pf, pb, meeting) = (&pf, &pb, &meeting);
             let hf = scope.spawn(move || run_half(pf, layout, imu, fwd, meeting));
             let hb = scope.spawn(move || run_half(pb, layout, imu, rev, meeting));
@@ -796,20 +794,20 @@ fn smoothed<const N: usize>(
                 p.advance(Direction::Forward, n, n)?;
                 p.advance(Direction::Backward, n, n)?;
             }
-            // A pass's own error, not the other's "ended early".
+            // A pass's own error, not the other's knock-on "ended early".
             match (a, b) {
                 (Ok(a), Ok(b)) => Ok((a, b)),
                 (Err(e), Ok(_)) | (Ok(_), Err(e)) => Err(e),
-                (Err(ea), Err(eb)) => Err(if ea.to_string().starts_with("stopped") { eb } else { ea }),
+                (Err(ea), Err(eb)) => Err(if is_knock_on(&ea) { eb } else { ea }),
             }
-        })?
+        })?;
+        let (own_f, _, merge_f) = fwd.into_parts();
+        let (own_b, _, merge_b) = rev.into_parts();
+        (inn_f, own_f, inn_b, own_b, vec![merge_b, merge_f])
     };
-    let (own_f, _, merge_f) = fwd.into_parts();
-    let (own_b, _, merge_b) = rev.into_parts();
     let mut spilled_bytes = 0;
     let mut smoothed = Vec::new();
-    // The reverse pass's part (the epochs below the meeting) first, in time order.
-    for merge in [merge_b, merge_f] {
+    for merge in merges {
         let mut merge = merge.ok_or_else(|| CoreError::Output("a pass did not reach the meeting".into()))?;
         if !merge.is_complete() {
             return Err(CoreError::InvalidParameter {

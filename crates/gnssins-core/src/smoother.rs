@@ -46,6 +46,15 @@ use std::sync::{Condvar, Mutex};
 const EPOCH_WIDTH: usize = 12;
 /// Values of a stored correction (five 3-vectors).
 const CORRECTION_WIDTH: usize = 15;
+/// The error of a pass that stopped because the other pass failed or the run was
+/// interrupted (not a failure of its own).
+const KNOCK_ON: &str = "stopped: the other pass ended early";
+
+/// Whether `e` is a pass's knock-on error ([`KNOCK_ON`]) rather than its own failure.
+pub fn is_knock_on(e: &CoreError) -> bool {
+    matches!(e, CoreError::Output(m) if m == KNOCK_ON)
+}
+
 /// Most epochs between two looks at the stop flag and two progress counts.
 const PROGRESS_STEP: usize = 1 << 14;
 
@@ -514,7 +523,7 @@ impl<const N: usize> Default for Meeting<N> {
 impl<const N: usize> Meeting<N> {
     /// Leaves `mine` (the forward pass's store when `forward`) and waits for the other.
     fn exchange(&self, mine: PassStore<N>, forward: bool) -> Result<PassStore<N>, CoreError> {
-        let stopped = || CoreError::Output("stopped: the other pass ended early".into());
+        let stopped = || CoreError::Output(KNOCK_ON.into());
         let mut s = self.slots.lock().map_err(|_| stopped())?;
         if forward {
             s.forward = Some(mine);
@@ -680,7 +689,7 @@ impl<const N: usize> PassSink<N> for PassHalf<'_, N> {
             self.next_mark = self.count + self.control.step();
             self.control.done.store(self.count, Ordering::Relaxed);
             if self.control.stop.load(Ordering::Relaxed) {
-                return Err(CoreError::Output("stopped".into()));
+                return Err(CoreError::Output(KNOCK_ON.into()));
             }
         }
         PassSink::<N>::epoch(&mut self.own, v)?;
@@ -697,7 +706,7 @@ impl<const N: usize> PassSink<N> for PassHalf<'_, N> {
         match &mut self.phase {
             Phase::Store { store, .. } => store.push(v),
             Phase::Merge(m) => m.combine(self.layout, v),
-            Phase::Done => Err(CoreError::Output("stopped: the other pass ended early".into())),
+            Phase::Done => Err(CoreError::Output(KNOCK_ON.into())),
         }
     }
 }

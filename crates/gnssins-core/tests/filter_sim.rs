@@ -535,3 +535,95 @@ fn lever_arm_block_finds_a_wrong_antenna_lever_arm() {
         "without the block: {r_ignored:?}"
     );
 }
+
+/// A split solution whose lower part fails at its 100th sample (a full disk, say).
+struct FailingLower;
+
+struct FailAt(usize);
+
+impl gnssins_core::filter::SolutionSink for FailAt {
+    fn sample(&mut self, _s: &gnssins_core::filter::SolutionSample<'_>) -> Result<(), gnssins_core::CoreError> {
+        if self.0 == 0 {
+            return Err(gnssins_core::CoreError::Output("disk full".into()));
+        }
+        self.0 -= 1;
+        Ok(())
+    }
+}
+
+impl gnssins_core::filter::SplitSolution for FailingLower {
+    fn split(
+        &mut self,
+        _m: usize,
+    ) -> Result<[Box<dyn gnssins_core::filter::SolutionSink + Send>; 2], gnssins_core::CoreError> {
+        Ok([Box::new(FailAt(100)), Box::new(FailAt(usize::MAX))])
+    }
+}
+
+#[test]
+fn a_failing_pass_ends_the_run_with_its_own_error_in_both_schedules() {
+    // The reverse pass's sink fails after the meeting: the forward pass, combining its
+    // own half or waiting, must be released and the run must report "disk full", not
+    // the forward pass's knock-on error.
+    let s = setup();
+    let sim = simulate(900.0, 300.0, 100.0, 4, &s);
+    let layout = StateLayout::new(vec![
+        Box::new(AccelBias(gm(&s.accel))),
+        Box::new(GyroDrift(gm(&s.gyro))),
+    ])
+    .unwrap();
+    let gnss = gnss_of(&sim);
+    for concurrent in [true, false] {
+        let mut cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
+        cfg.smoother.concurrent = concurrent;
+        let e = gnssins_core::pipeline::process_smoothed(
+            &layout,
+            &cfg,
+            &sim.imu,
+            &gnss,
+            Aiding::default(),
+            Some(&mut FailingLower),
+            None,
+        )
+        .unwrap_err();
+        assert_eq!(
+            e,
+            gnssins_core::CoreError::Output("disk full".into()),
+            "concurrent {concurrent}"
+        );
+        // An interruption (the progress callback refusing) stops both passes, wherever
+        // they are, with the callback's error.
+        let e = gnssins_core::pipeline::process_smoothed(
+            &layout,
+            &cfg,
+            &sim.imu,
+            &gnss,
+            Aiding::default(),
+            None,
+            Some(&mut Interrupt),
+        )
+        .unwrap_err();
+        assert_eq!(
+            e,
+            gnssins_core::CoreError::Output("interrupted".into()),
+            "concurrent {concurrent}"
+        );
+    }
+}
+
+/// Refuses to go on at the first report.
+struct Interrupt;
+
+impl gnssins_core::filter::Progress for Interrupt {
+    fn advance(
+        &mut self,
+        _d: gnssins_core::mechanization::Direction,
+        done: usize,
+        _total: usize,
+    ) -> Result<(), gnssins_core::CoreError> {
+        if done > 0 {
+            return Err(gnssins_core::CoreError::Output("interrupted".into()));
+        }
+        Ok(())
+    }
+}
