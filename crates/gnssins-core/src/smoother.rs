@@ -50,7 +50,8 @@ const CORRECTION_WIDTH: usize = 15;
 /// interrupted (not a failure of its own).
 const KNOCK_ON: &str = "stopped: the other pass ended early";
 
-/// Whether `e` is a pass's knock-on error ([`KNOCK_ON`]) rather than its own failure.
+/// Whether `e` is the error of a pass that stopped because the other pass failed or the
+/// run was interrupted, rather than a failure of its own.
 pub fn is_knock_on(e: &CoreError) -> bool {
     matches!(e, CoreError::Output(m) if m == KNOCK_ON)
 }
