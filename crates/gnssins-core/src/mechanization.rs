@@ -35,7 +35,8 @@ use nalgebra::{UnitQuaternion, Vector3};
 pub const INITIAL_TIME_TOLERANCE_S: f64 = 1e-6;
 
 /// Navigation state: geodetic position, NED velocity, attitude.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The default is all zeros with the identity attitude.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct NavState {
     /// GPS time (s).
     pub time: f64,
@@ -434,14 +435,7 @@ mod tests {
 
     #[test]
     fn bad_records_are_refused() {
-        let start = NavState {
-            time: 0.0,
-            lat: 0.0,
-            lon: 0.0,
-            height: 0.0,
-            v_n: Vector3::zeros(),
-            q_nb: UnitQuaternion::identity(),
-        };
+        let start = NavState::default();
         let s = |t: f64| ImuSample {
             time: t,
             dtheta_b: Vector3::zeros(),

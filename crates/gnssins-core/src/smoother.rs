@@ -154,14 +154,7 @@ impl<const N: usize> PassStore<N> {
             loaded: None,
             p: SMatrix::zeros(),
             correction: ImuCorrection::default(),
-            state: NavState {
-                time: 0.0,
-                lat: 0.0,
-                lon: 0.0,
-                height: 0.0,
-                v_n: Vector3::zeros(),
-                q_nb: UnitQuaternion::identity(),
-            },
+            state: NavState::default(),
         }
     }
 

@@ -96,11 +96,7 @@ fn fifteen_state_filter_on_a_short_flight() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(2400.0);
     let sim = simulate(duration, 600.0, 200.0, 1, &s);
-    let layout = StateLayout::new(vec![
-        Box::new(AccelBias(gm(&s.accel))),
-        Box::new(GyroDrift(gm(&s.gyro))),
-    ])
-    .unwrap();
+    let layout = bias_layout(&s);
     let gnss = gnss_of(&sim);
     let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
     let t = std::time::Instant::now();
@@ -179,6 +175,15 @@ fn process_config(s: &Setup, covariance_interval_s: f64) -> ProcessConfig {
         }),
         smoother: SmootherSettings::default(),
     }
+}
+
+/// The 15-state layout: accelerometer biases and gyro drifts of the setup's sensor.
+fn bias_layout(s: &Setup) -> StateLayout {
+    StateLayout::new(vec![
+        Box::new(AccelBias(gm(&s.accel))),
+        Box::new(GyroDrift(gm(&s.gyro))),
+    ])
+    .unwrap()
 }
 
 fn gnss_of(sim: &sim::Simulation) -> Vec<GnssPosition> {
@@ -331,11 +336,7 @@ fn backward_filter_is_as_good_as_forward() {
 fn smoothed_solution_beats_both_passes_and_is_honest() {
     let s = setup();
     let sim = simulate(2400.0, 600.0, 200.0, 1, &s);
-    let layout = StateLayout::new(vec![
-        Box::new(AccelBias(gm(&s.accel))),
-        Box::new(GyroDrift(gm(&s.gyro))),
-    ])
-    .unwrap();
+    let layout = bias_layout(&s);
     let gnss = gnss_of(&sim);
     let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
     let mut every = Collect::default();
@@ -567,11 +568,7 @@ fn a_failing_pass_ends_the_run_with_its_own_error_in_both_schedules() {
     // the forward pass's knock-on error.
     let s = setup();
     let sim = simulate(900.0, 300.0, 100.0, 4, &s);
-    let layout = StateLayout::new(vec![
-        Box::new(AccelBias(gm(&s.accel))),
-        Box::new(GyroDrift(gm(&s.gyro))),
-    ])
-    .unwrap();
+    let layout = bias_layout(&s);
     let gnss = gnss_of(&sim);
     for concurrent in [true, false] {
         let mut cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
