@@ -87,6 +87,11 @@ def test_npz_imu_core_and_python_paths_agree_and_check_alike(tmp_path):
     stored, packed = save("s.npz"), save("c.npz", compressed=True)
     assert np.array_equal(read_npz_imu(stored), a)
     assert np.array_equal(read_npz_imu(packed), a)
+    # Column-major and integer members (np.save keeps a Fortran-ordered array so).
+    fortran = read_npz_imu(save("o.npz", dtheta_rad=np.asfortranarray(a[:, 1:4])))
+    assert np.array_equal(fortran, a)
+    ints = np.arange(3 * n).reshape(n, 3)
+    assert np.array_equal(read_npz_imu(save("i.npz", dv_mps=ints))[:, 4:7], ints)
     single = {k: members[k].astype(np.float32) for k in ("dtheta_rad", "dv_mps")}
     f32 = read_npz_imu(save("f.npz", **single))
     assert np.array_equal(f32[:, 0], a[:, 0])

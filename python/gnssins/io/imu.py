@@ -321,8 +321,19 @@ def _npz_member_into(
     found = _MemberCheck()
     with z.open(name + ".npy") as f:
         shape, fortran, dtype = _npz_header(f)
-        if fortran or dtype.kind != "f" or dtype.hasobject:
-            raise ValueError(f"{name}: expected a C-ordered float array, found {dtype}")
+        if dtype.hasobject or dtype.kind not in "fiu":
+            raise ValueError(f"{name}: expected a numeric array, found {dtype}")
+        if fortran or dtype.kind != "f":
+            # Rare layouts (column-major, integers): the member whole, then checked.
+            with z.open(name + ".npy") as whole:
+                out[...] = np.lib.format.read_array(whole, allow_pickle=False).reshape(out.shape)
+            values = out.reshape(out.shape[0], -1)
+            bad = np.flatnonzero(~np.isfinite(values).all(axis=1))
+            found.non_finite = int(bad[0]) if bad.size else None
+            if time:
+                back = np.flatnonzero(np.diff(values[:, 0], prepend=-np.inf) <= 0)
+                found.not_increasing = int(back[0]) if back.size else None
+            return found
         rows = shape[0]
         width = int(np.prod(shape[1:], dtype=np.int64)) if len(shape) > 1 else 1
         buf = np.empty((min(_NPZ_CHUNK_ROWS, max(rows, 1)), width), dtype=dtype)
