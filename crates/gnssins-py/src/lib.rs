@@ -543,10 +543,9 @@ fn run_filter<'py>(
                 .map(|s| (s.forward, Some(s.reverse), Some((s.smoothed, s.spilled_bytes))))
         } else {
             // The forward solution is the second part of a split at the first epoch.
-            let mut parts = products.as_mut().map(|p| p.split(0)).transpose()?;
-            let sink = parts.as_mut().map(|[_, upper]| &mut **upper as &mut dyn SolutionSink);
-            let r = process_forward_with(&layout, &cfg, &samples, &gnss_epochs, aiding, sink, prog);
-            r.and_then(|f| {
+            products.as_mut().map(|p| p.split(0)).transpose().and_then(|mut parts| {
+                let sink = parts.as_mut().map(|[_, upper]| &mut **upper as &mut dyn SolutionSink);
+                let f = process_forward_with(&layout, &cfg, &samples, &gnss_epochs, aiding, sink, prog)?;
                 for p in parts.iter_mut().flatten() {
                     p.finish()?;
                 }
