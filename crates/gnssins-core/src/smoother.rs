@@ -168,11 +168,6 @@ impl<const N: usize> PassStore<N> {
         self.epochs.is_empty()
     }
 
-    /// Number of distinct covariances stored.
-    pub fn covariance_count(&self) -> usize {
-        self.changes.len()
-    }
-
     /// The most bytes that waited in the temporary file.
     pub fn peak_spilled_bytes(&self) -> usize {
         self.epochs.peak_spilled_bytes() + self.changes.peak_spilled_bytes()

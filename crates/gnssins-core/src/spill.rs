@@ -59,11 +59,6 @@ impl SpillStack {
         self.len == 0
     }
 
-    /// Values per record.
-    pub fn width(&self) -> usize {
-        self.width
-    }
-
     /// The most bytes the temporary file held.
     pub fn peak_spilled_bytes(&self) -> usize {
         self.peak_spilled * self.chunk_bytes()

@@ -217,16 +217,20 @@ impl SplitSolution for BinaryProducts {
     fn split(&mut self, m: usize) -> Result<[Box<dyn SolutionSink + Send>; 2], CoreError> {
         let m = m.min(self.n);
         let j = self.smrmsg_at.partition_point(|&k| k < m);
+        // A part without epochs (a forward solution's lower one, the upper one of passes
+        // run one after the other) opens no file and starts no writer thread.
         let part = |epochs: Range<usize>, records: Range<usize>, descending: bool| -> Result<Part, CoreError> {
             Ok(Part {
                 sbet: self
                     .sbet
                     .as_deref()
+                    .filter(|_| !epochs.is_empty())
                     .map(|p| RecordFile::open(p, epochs, descending))
                     .transpose()?,
                 smrmsg: self
                     .smrmsg
                     .as_deref()
+                    .filter(|_| !records.is_empty())
                     .map(|p| RecordFile::open(p, records.clone(), descending))
                     .transpose()?,
                 cursor: if descending {
