@@ -366,8 +366,22 @@ _NPZ_MEMBERS = ("time_s", "dtheta_rad", "dv_mps")
 _NPZ_COLUMNS = ((0, 1), (1, 3), (4, 3))
 
 
+#: A member's .npy header as read: shape, Fortran order, dtype, and where the array
+#: starts among the member's bytes.
+_Header = tuple[tuple[int, ...], bool, np.dtype[Any], int]
+
+
+def _npz_headers(z: zipfile.ZipFile) -> dict[str, _Header]:
+    """The .npy headers of the record's members, each read once."""
+    out = {}
+    for name in _NPZ_MEMBERS:
+        with z.open(name + ".npy") as f:
+            out[name] = (*_npz_header(f), f.tell())
+    return out
+
+
 def _stored_members(
-    p: Path, z: zipfile.ZipFile
+    p: Path, z: zipfile.ZipFile, headers: dict[str, _Header]
 ) -> list[tuple[int, int, int, int, int, int, bool]] | None:
     """Where the core finds each member for :func:`gnssins._core.fill_npz_columns`: the
     members as ``np.savez`` writes them (stored, little-endian float64, C order); None
@@ -376,12 +390,8 @@ def _stored_members(
     with open(p, "rb") as raw:
         for name, (column, width) in zip(_NPZ_MEMBERS, _NPZ_COLUMNS, strict=True):
             info = z.getinfo(name + ".npy")
-            if info.compress_type != zipfile.ZIP_STORED:
-                return None
-            with z.open(info) as f:
-                _, fortran, dtype = _npz_header(f)
-                array_offset = f.tell()
-            if fortran or dtype != np.dtype("<f8"):
+            _, fortran, dtype, array_offset = headers[name]
+            if info.compress_type != zipfile.ZIP_STORED or fortran or dtype != np.dtype("<f8"):
                 return None
             # The member's bytes follow its local header (30 bytes, name, extra field).
             raw.seek(info.header_offset)
@@ -410,19 +420,16 @@ def read_npz_imu(path: str | os.PathLike[str]) -> np.ndarray:
             with np.load(p, allow_pickle=False) as small:
                 if str(small["format"]) != NPZ_FORMAT:
                     raise FileFormatError(p, f"not a {NPZ_FORMAT} file (missing or wrong 'format')")
-            for key in ("time_s", "dtheta_rad", "dv_mps"):
+            for key in _NPZ_MEMBERS:
                 if key not in names:
                     raise FileFormatError(p, f"missing array {key!r}")
-            shapes = {}
-            for key in _NPZ_MEMBERS:
-                with z.open(key + ".npy") as f:
-                    shapes[key] = _npz_header(f)[0]
-            t, dth, dv = shapes["time_s"], shapes["dtheta_rad"], shapes["dv_mps"]
+            headers = _npz_headers(z)
+            t, dth, dv = (headers[k][0] for k in _NPZ_MEMBERS)
             n = t[0] if len(t) == 1 else -1
             if n < 0 or dth != (n, 3) or dv != (n, 3):
                 raise FileFormatError(p, f"inconsistent shapes: time {t}, dtheta {dth}, dv {dv}")
             imu = np.empty((n, 7))
-            stored = _stored_members(p, z)
+            stored = _stored_members(p, z, headers)
             if stored is not None:
                 bad_crc, non_finite, back = _core.fill_npz_columns(p, imu, stored)
                 if bad_crc >= 0:
