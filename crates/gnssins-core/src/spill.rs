@@ -59,6 +59,11 @@ impl SpillStack {
         self.len == 0
     }
 
+    /// Values per record (what [`SpillStack::push`] and [`SpillStack::pop`] take).
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
     /// The most bytes the temporary file held.
     pub fn peak_spilled_bytes(&self) -> usize {
         self.peak_spilled * self.chunk_bytes()
