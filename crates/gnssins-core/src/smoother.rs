@@ -102,6 +102,48 @@ fn mirrored<const N: usize>(p: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
     s
 }
 
+/// The Cholesky factor of `a + b` (both symmetric), `L` by rows, and the reciprocals of
+/// its diagonal; `None` unless `a + b` is positive definite.
+#[allow(clippy::type_complexity)]
+fn cholesky<const N: usize>(a: &SMatrix<f64, N, N>, b: &SMatrix<f64, N, N>) -> Option<([[f64; N]; N], [f64; N])> {
+    let mut l = [[0.0; N]; N];
+    let mut inv = [0.0; N];
+    for j in 0..N {
+        let mut d = a[(j, j)] + b[(j, j)];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if !(d > 0.0) {
+            return None;
+        }
+        let ljj = d.sqrt();
+        l[j][j] = ljj;
+        inv[j] = 1.0 / ljj;
+        for i in j + 1..N {
+            let mut v = a[(i, j)] + b[(i, j)];
+            for k in 0..j {
+                v -= l[i][k] * l[j][k];
+            }
+            l[i][j] = v * inv[j];
+        }
+    }
+    Some((l, inv))
+}
+
+/// `y += a x`.
+fn axpy<const N: usize>(y: &mut [f64; N], a: f64, x: &[f64; N]) {
+    for (y, x) in y.iter_mut().zip(x) {
+        *y += a * x;
+    }
+}
+
+/// `y *= a`.
+fn scale<const N: usize>(y: &mut [f64; N], a: f64) {
+    for y in y.iter_mut() {
+        *y *= a;
+    }
+}
+
 /// One pass at one epoch as the combination sees it.
 struct Side<'a, const N: usize> {
     state: &'a NavState,
@@ -317,8 +359,7 @@ struct Gain<const N: usize> {
 
 impl<const N: usize> Gain<N> {
     fn new(f: &Side<'_, N>, b: &Side<'_, N>) -> Result<Self, CoreError> {
-        let s = f.p + b.p;
-        let Some(chol) = s.cholesky() else {
+        let Some((l, inv)) = cholesky(f.p, b.p) else {
             return Err(CoreError::InvalidParameter {
                 name: "smoother",
                 reason: format!(
@@ -327,21 +368,44 @@ impl<const N: usize> Gain<N> {
                 ),
             });
         };
-        let l = chol.l();
-        let mut w = *f.p;
-        l.solve_lower_triangular_unchecked_mut(&mut w);
+        // Both substitutions take all N right-hand sides at once, a row at a time (the
+        // rows of W and of K^T as arrays: the inner loops run over contiguous memory).
+        // W = L^-1 P_f.
+        let mut w = [[0.0; N]; N];
+        for i in 0..N {
+            let mut row = [0.0; N];
+            for (c, x) in row.iter_mut().enumerate() {
+                *x = f.p[(i, c)];
+            }
+            for k in 0..i {
+                axpy(&mut row, -l[i][k], &w[k]);
+            }
+            scale(&mut row, inv[i]);
+            w[i] = row;
+        }
         let mut sd = [f64::NAN; MAX_STATES];
         for (i, x) in sd.iter_mut().enumerate().take(N) {
-            *x = (f.p[(i, i)] - w.column(i).norm_squared()).max(0.0).sqrt();
+            let ww: f64 = w.iter().map(|r| r[i] * r[i]).sum();
+            *x = (f.p[(i, i)] - ww).max(0.0).sqrt();
         }
-        let w_att = w.fixed_columns::<3>(ATT);
-        let p_att = f.p.fixed_view::<3, 3>(ATT, ATT) - w_att.tr_mul(&w_att);
-        // K^T = L^-T W.
-        let mut kt = w;
-        l.tr_solve_lower_triangular_unchecked_mut(&mut kt);
+        let p_att = nalgebra::Matrix3::from_fn(|r, c| {
+            let ww: f64 = w.iter().map(|row| row[ATT + r] * row[ATT + c]).sum();
+            f.p[(ATT + r, ATT + c)] - ww
+        });
+        // K^T = L^-T W, by rows from the last; K's column c is the row c of K^T.
+        let mut kt = [[0.0; N]; N];
+        for i in (0..N).rev() {
+            let mut row = w[i];
+            for j in i + 1..N {
+                axpy(&mut row, -l[j][i], &kt[j]);
+            }
+            scale(&mut row, inv[i]);
+            kt[i] = row;
+        }
+        let k = SMatrix::<f64, N, N>::from_fn(|r, c| kt[c][r]);
         Ok(Self {
             keys: (f.key, b.key),
-            k: kt.transpose(),
+            k,
             sd,
             p_att,
         })
