@@ -111,3 +111,29 @@ def test_partial_first_and_last_lines_are_left_out(tmp_path):
     (tmp_path / "mid.txt").write_text("\n".join(lines) + "\n")
     with pytest.raises(FileFormatError, match=r"mid\.txt, line 51: expected 7 fields"):
         read_imu(tmp_path / "mid.txt")
+
+
+def test_imu_and_gnss_read_together_report_as_one_after_the_other(tmp_path):
+    """The GNSS solution is read on a second thread while the IMU record is: the record's
+    notes come through, and with both files damaged the IMU's error is the one raised."""
+    from gnssins.config import load_config
+    from gnssins.inputs import read_recording
+
+    lines = (BAD / "imu.txt").read_text().splitlines()
+    head = lines[0][len(lines[0]) // 2 :]
+    (tmp_path / "cut.txt").write_text("\n".join([head, *lines[1:]]) + "\n")
+    (tmp_path / "gnss.pos").write_bytes((BAD / "gnss.pos").read_bytes())
+    (tmp_path / "bad.pos").write_bytes((BAD / "gnss_q_single.pos").read_bytes())
+    cfg_path = tmp_path / "a.toml"
+    cfg_path.write_text('[input]\nimu = "cut.txt"\ngnss = "gnss.pos"\n')
+    rec = read_recording(load_config(cfg_path), cfg_path)
+    assert rec.imu.shape[0] == len(lines) - 1 and rec.gnss.time_s.size > 0
+    assert len(rec.notes) == 1 and "line 1: partial first record" in rec.notes[0]
+    for imu, gnss, blamed in [
+        ("imu_nan.txt", "bad.pos", "imu_nan.txt"),
+        ("imu.txt", "bad.pos", "bad.pos"),
+    ]:
+        (tmp_path / imu).write_bytes((BAD / imu).read_bytes())
+        cfg_path.write_text(f'[input]\nimu = "{imu}"\ngnss = "{gnss}"\ngnss_max_q = 2\n')
+        with pytest.raises(FileFormatError, match=re.escape(blamed)):
+            read_recording(load_config(cfg_path), cfg_path)

@@ -11,6 +11,7 @@ one line in :data:`IMU_READERS` or :data:`GNSS_READERS` (and its name in the con
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -90,6 +91,8 @@ GNSS_READERS: dict[str, Callable[[Path, ReadContext], GnssPositions]] = {
     "text": lambda p, ctx: read_text_gnss(p, ctx.config.gnss_text.layout()),
     "umn_mat": lambda p, ctx: _umn(p, ctx).gnss,
 }
+#: The format whose one file holds both IMU and GNSS (its readers share a cache).
+_SHARED_FILE = "umn_mat"
 #: Formats whose positions carry an RTKLIB quality flag to select on.
 _QUALITY_FORMATS = ("auto", "rtklib", "kfgins", "text")
 
@@ -126,10 +129,20 @@ def read_recording(
         )
     imu_path, gnss_path = base / i.imu, base / i.gnss
     ctx = ReadContext(cfg, notes if notes is not None else [])
-    imu = IMU_READERS[i.imu_format](imu_path, ctx)
-    if i.imu_timetag:
-        imu[:, 0] = tick_times(imu_path, base / i.imu_timetag, cfg, imu[:, 0], ctx.notes)
-    gnss = GNSS_READERS[i.gnss_format](gnss_path, ctx)
+    if _SHARED_FILE in (i.imu_format, i.gnss_format):
+        imu = _read_imu(imu_path, base, ctx)
+        gnss = GNSS_READERS[i.gnss_format](gnss_path, ctx)
+    else:
+        # Two files: the GNSS solution is read on a second thread while the IMU record
+        # is (both readers spend their time in NumPy and the core, outside the GIL). Its
+        # notes follow the IMU's, as when read one after the other; an IMU error is
+        # raised first.
+        gnss_ctx = ReadContext(cfg, [])
+        with ThreadPoolExecutor(1) as pool:
+            pending = pool.submit(GNSS_READERS[i.gnss_format], gnss_path, gnss_ctx)
+            imu = _read_imu(imu_path, base, ctx)
+            gnss = pending.result()
+        ctx.notes.extend(gnss_ctx.notes)
     if i.gnss_format in _QUALITY_FORMATS:
         gnss = select_quality(gnss, i.gnss_max_q, gnss_path)
     vel = read_gnss_velocity(base / i.gnss_velocity) if i.gnss_velocity else None
@@ -141,6 +154,16 @@ def read_recording(
             )
     heading = read_heading(base / i.heading, i.heading_offset_deg) if i.heading else None
     return Recording(base, imu_path, gnss_path, imu, gnss, vel, heading, ctx.notes)
+
+
+def _read_imu(imu_path: Path, base: Path, ctx: ReadContext) -> np.ndarray:
+    """The IMU record through its reader, with the time tag applied."""
+    i = ctx.config.input
+    assert i is not None
+    imu = IMU_READERS[i.imu_format](imu_path, ctx)
+    if i.imu_timetag:
+        imu[:, 0] = tick_times(imu_path, base / i.imu_timetag, ctx.config, imu[:, 0], ctx.notes)
+    return imu
 
 
 def vehicle_imu(
