@@ -31,6 +31,7 @@
 
 use crate::blocks::{ErrorBlock, ImuCorrection};
 use crate::earth::{normal_gravity_from_sin, omega_en_n_from, omega_ie_n_from, radii_from_sin, OMEGA_IE};
+use crate::kalman::Kalman;
 use crate::mechanization::NavState;
 use crate::CoreError;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
@@ -364,6 +365,149 @@ pub fn discretize<const N: usize>(
     (phi, qd)
 }
 
+/// Whether `F` and `Q_c` have the structure [`StateLayout::dynamics`] gives them: below
+/// the core rows only the diagonal (every block is a diagonal first-order process driven
+/// by white noise, coupled into the core alone), and `Q_c` without terms between the core
+/// and the blocks or between block states.
+fn is_block_diagonal_below_core<const N: usize>(f: &SMatrix<f64, N, N>, qc: &SMatrix<f64, N, N>) -> bool {
+    (CORE_DIM..N).all(|i| (0..N).all(|j| i == j || (f[(i, j)] == 0.0 && qc[(i, j)] == 0.0 && qc[(j, i)] == 0.0)))
+}
+
+/// The time update of `kf` over `dt` with `F` and `Q_c` held over the interval: `x = Phi x`
+/// and `P = Phi P Phi^T + Q_d` with `Phi` and `Q_d` of [`discretize`]. When `F` and `Q_c`
+/// have the layout's structure (`F = [A B; 0 diag(d)]`, `Q_c = [Q_1 0; 0 diag(q)]`, `A`
+/// and `Q_1` the 9 x 9 core) the products are formed by blocks, the same series term by
+/// term:
+///
+/// * `Phi_11 = I + A T + A^2 T^2/2`, `Phi_12 = B T + (A B + B D) T^2/2`,
+///   `Phi_22 = diag(e)`, `e = 1 + d T + d^2 T^2/2`;
+/// * `Q_d,11 = Q_1 T + (A Q_1 + Q_1 A^T) T^2/2 + (A Q_1 A^T + B Q_2 B^T) T^3/3`,
+///   `Q_d,12 = B diag(q (T^2/2 + d T^3/3))`, `Q_d,22 = diag(q (T + d T^2 + d^2 T^3/3))`;
+/// * `P' = Phi P Phi^T + Q_d` with `Phi_21 = 0` and the diagonal `Phi_22`.
+///
+/// About a third of the dense arithmetic at 15 states. Otherwise the dense
+/// [`discretize`] and [`Kalman::predict`].
+pub fn propagate<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, qc: &SMatrix<f64, N, N>, dt: f64) {
+    if N < CORE_DIM || !is_block_diagonal_below_core(f, qc) {
+        let (phi, qd) = discretize(f, qc, dt);
+        kf.predict(&phi, &qd);
+        return;
+    }
+    const C: usize = CORE_DIM;
+    let (t, t2, t3) = (dt, 0.5 * dt * dt, dt * dt * dt / 3.0);
+    // Columns of F (core rows only) as arrays: fc[j][i] = F[i, j], i < 9.
+    let mut fc = [[0.0; C]; N];
+    for (j, col) in fc.iter_mut().enumerate() {
+        for (i, v) in col.iter_mut().enumerate() {
+            *v = f[(i, j)];
+        }
+    }
+    let d: [f64; N] = std::array::from_fn(|i| if i >= C { f[(i, i)] } else { 0.0 });
+    let q: [f64; N] = std::array::from_fn(|i| if i >= C { qc[(i, i)] } else { 0.0 });
+    // Phi, core rows, by columns: F[:, j] T + (F F)[:, j] T^2/2 (+ I; + B D for blocks).
+    let mut phic = [[0.0; C]; N];
+    for j in 0..N {
+        let mut ff = [0.0; C];
+        for l in 0..C {
+            axpy(&mut ff, f[(l, j)], &fc[l]);
+        }
+        if j >= C {
+            axpy(&mut ff, d[j], &fc[j]);
+        }
+        let col = &mut phic[j];
+        for i in 0..C {
+            col[i] = fc[j][i] * t + ff[i] * t2;
+        }
+        if j < C {
+            col[j] += 1.0;
+        }
+    }
+    let e: [f64; N] = std::array::from_fn(|i| 1.0 + d[i] * t + d[i] * d[i] * t2);
+    // Q_d, core block: A Q_1 (columns), then the series.
+    let mut aq = [[0.0; C]; C];
+    for (j, col) in aq.iter_mut().enumerate() {
+        for l in 0..C {
+            let v = qc[(l, j)];
+            if v != 0.0 {
+                axpy(col, v, &fc[l]);
+            }
+        }
+    }
+    let mut qd11 = [[0.0; C]; C];
+    for j in 0..C {
+        let mut col = [0.0; C];
+        // (A Q_1 A^T)[:, j] = sum_l (A Q_1)[:, l] A[j, l]; (B Q_2 B^T)[:, j] likewise.
+        for l in 0..C {
+            axpy(&mut col, f[(j, l)], &aq[l]);
+        }
+        for m in C..N {
+            axpy(&mut col, q[m] * f[(j, m)], &fc[m]);
+        }
+        for i in 0..C {
+            qd11[j][i] = qc[(i, j)] * t + (aq[j][i] + aq[i][j]) * t2 + col[i] * t3;
+        }
+    }
+    // G = Phi P: core rows by columns, block rows scaled.
+    let p = &kf.p;
+    let mut g = [[0.0; N]; N];
+    for (j, gj) in g.iter_mut().enumerate() {
+        let mut col = [0.0; C];
+        for l in 0..N {
+            axpy(&mut col, p[(l, j)], &phic[l]);
+        }
+        gj[..C].copy_from_slice(&col);
+        for m in C..N {
+            gj[m] = e[m] * p[(m, j)];
+        }
+    }
+    // P' = G Phi^T + Q_d: the core columns sum over all of G's columns, the block columns
+    // are G's scaled.
+    let mut out = SMatrix::<f64, N, N>::zeros();
+    for j in 0..N {
+        let mut col = [0.0; N];
+        if j < C {
+            for l in 0..N {
+                axpy(&mut col, phic[l][j], &g[l]);
+            }
+            for i in 0..C {
+                col[i] += qd11[j][i];
+            }
+            for m in C..N {
+                col[m] += f[(j, m)] * q[m] * (t2 + d[m] * t3);
+            }
+        } else {
+            for (o, v) in col.iter_mut().zip(&g[j]) {
+                *o = v * e[j];
+            }
+            for i in 0..C {
+                col[i] += fc[j][i] * q[j] * (t2 + d[j] * t3);
+            }
+            col[j] += q[j] * (t + 2.0 * d[j] * t2 + d[j] * d[j] * t3);
+        }
+        out.column_mut(j).copy_from_slice(&col);
+    }
+    // x = Phi x.
+    let x = kf.x;
+    let mut nx = SVector::<f64, N>::zeros();
+    for l in 0..N {
+        for i in 0..C {
+            nx[i] += phic[l][i] * x[l];
+        }
+    }
+    for m in C..N {
+        nx[m] = e[m] * x[m];
+    }
+    kf.x = nx;
+    kf.p = (out + out.transpose()) * 0.5;
+}
+
+/// `y += a x`.
+fn axpy<const L: usize>(y: &mut [f64; L], a: f64, x: &[f64; L]) {
+    for (y, x) in y.iter_mut().zip(x) {
+        *y += a * x;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -531,5 +675,56 @@ mod tests {
         }
         assert!((phi - phi_r).norm() < 1e-7 * phi_r.norm(), "{}", (phi - phi_r).norm());
         assert!((qd - qd_r).norm() < 1e-6 * qd_r.norm());
+    }
+
+    /// A random matrix with entries spread over decades.
+    fn spread<const N: usize>(seed: f64) -> SMatrix<f64, N, N> {
+        SMatrix::from_fn(|r, c| ((r * 37 + c * 11) as f64 * seed).sin() * 10f64.powi(((r + 2 * c) % 5) as i32 - 2))
+    }
+
+    fn propagate_against_dense<const N: usize>(structured: bool) {
+        // F and Q_c with the layout's structure: dense core, coupling, diagonal blocks.
+        let mut f = spread::<N>(0.77);
+        let mut qc = spread::<N>(0.31);
+        qc = qc * qc.transpose();
+        for i in CORE_DIM..N {
+            for j in 0..N {
+                if i != j {
+                    f[(i, j)] = 0.0;
+                    qc[(i, j)] = 0.0;
+                    qc[(j, i)] = 0.0;
+                }
+            }
+            f[(i, i)] = -1e-3 * i as f64;
+        }
+        if !structured {
+            f[(N - 1, 0)] = 0.3;
+        }
+        let a = spread::<N>(0.53);
+        let kf0 = Kalman::<N> {
+            x: SVector::from_fn(|i, _| (i as f64 * 0.7).cos()),
+            p: a * a.transpose() + SMatrix::identity(),
+        };
+        let (mut dense, mut fast) = (kf0, kf0);
+        let (phi, qd) = discretize(&f, &qc, 0.02);
+        dense.predict(&phi, &qd);
+        propagate(&mut fast, &f, &qc, 0.02);
+        let scale = dense.p.abs().max();
+        assert!(
+            (dense.p - fast.p).abs().max() <= 1e-14 * scale,
+            "{}",
+            (dense.p - fast.p).abs().max() / scale
+        );
+        assert!((dense.x - fast.x).abs().max() <= 1e-14 * dense.x.abs().max());
+        assert_eq!(fast.p, fast.p.transpose());
+    }
+
+    #[test]
+    fn propagation_by_blocks_equals_the_dense_products() {
+        propagate_against_dense::<9>(true);
+        propagate_against_dense::<15>(true);
+        propagate_against_dense::<24>(true);
+        // A block row coupled to the core (not the layout's structure): the dense path.
+        propagate_against_dense::<15>(false);
     }
 }

@@ -696,8 +696,7 @@ impl<const N: usize> Pass<'_, N> {
             let mut kinematic = f.fixed_rows_mut::<9>(0);
             kinematic *= -1.0;
         }
-        let (phi, qd) = crate::error_model::discretize(&f, &q, a.dt);
-        self.kf.predict(&phi, &qd);
+        crate::error_model::propagate(&mut self.kf, &f, &q, a.dt);
         self.cov = Accumulator::default();
         self.p_version += 1;
     }

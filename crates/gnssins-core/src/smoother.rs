@@ -110,8 +110,8 @@ fn cholesky<const N: usize>(a: &SMatrix<f64, N, N>, b: &SMatrix<f64, N, N>) -> O
     let mut inv = [0.0; N];
     for j in 0..N {
         let mut d = a[(j, j)] + b[(j, j)];
-        for k in 0..j {
-            d -= l[j][k] * l[j][k];
+        for x in &l[j][..j] {
+            d -= x * x;
         }
         if !(d > 0.0) {
             return None;
@@ -121,8 +121,8 @@ fn cholesky<const N: usize>(a: &SMatrix<f64, N, N>, b: &SMatrix<f64, N, N>) -> O
         inv[j] = 1.0 / ljj;
         for i in j + 1..N {
             let mut v = a[(i, j)] + b[(i, j)];
-            for k in 0..j {
-                v -= l[i][k] * l[j][k];
+            for (x, y) in l[i][..j].iter().zip(&l[j][..j]) {
+                v -= x * y;
             }
             l[i][j] = v * inv[j];
         }
@@ -761,5 +761,48 @@ impl<const N: usize> PassSink<N> for PassHalf<'_, N> {
             Phase::Merge(m) => m.combine(self.layout, v),
             Phase::Done => Err(CoreError::Output(KNOCK_ON.into())),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A symmetric positive definite matrix with variances over several decades.
+    fn spd(seed: f64) -> SMatrix<f64, 15, 15> {
+        let a = SMatrix::<f64, 15, 15>::from_fn(|r, c| ((r * 31 + c * 17) as f64 * seed).sin());
+        let d = SMatrix::<f64, 15, 15>::from_diagonal(&SVector::from_fn(|i, _| 10f64.powi(-(i as i32) / 3)));
+        d * (a * a.transpose() + SMatrix::identity() * 0.1) * d
+    }
+
+    #[test]
+    fn gain_is_the_two_filter_combination() {
+        let (pf, pb) = (spd(0.37), spd(0.91) * 3.0);
+        let state = NavState::default();
+        let correction = ImuCorrection::default();
+        let side = |p| Side {
+            state: &state,
+            p,
+            correction: &correction,
+            key: 1,
+        };
+        let g = Gain::new(&side(&pf), &side(&pb)).unwrap();
+        // K = P_f (P_f + P_b)^-1 and P_s = P_f - K P_f, by nalgebra's own inverse.
+        let k = pf * (pf + pb).try_inverse().unwrap();
+        let ps = pf - k * pf;
+        assert!(
+            (g.k - k).abs().max() <= 1e-10 * k.abs().max(),
+            "{}",
+            (g.k - k).abs().max()
+        );
+        for i in 0..15 {
+            assert!((g.sd[i] - ps[(i, i)].sqrt()).abs() <= 1e-9 * g.sd[i], "{i}");
+        }
+        let p_att = ps.fixed_view::<3, 3>(ATT, ATT);
+        assert!((g.p_att - p_att).abs().max() <= 1e-9 * p_att.abs().max());
+        // Not positive definite: refused with the epoch's time.
+        let bad = -pf - pb;
+        let e = Gain::new(&side(&pf), &side(&bad)).err().unwrap();
+        assert!(e.to_string().contains("not positive definite"), "{e}");
     }
 }
