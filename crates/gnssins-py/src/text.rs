@@ -288,6 +288,80 @@ pub fn general(v: f64, p: usize) -> String {
     }
 }
 
+/// `v` with `p` decimals, as `format!("{v:.p$}")` writes it (the exact binary value
+/// rounded half to even, the sign of negative values and of negative zero kept), into
+/// `out`; its length, or `None` where the fast path does not apply (non-finite values,
+/// more than 17 decimals, or `|v| 10^p` from 2^64 up): then the caller formats.
+///
+/// `|v| 10^p = m 5^p 2^(e + p)` for `v = m 2^e` is an exact integer in 128 bits, shifted
+/// and rounded exactly; its digits are those of an integer below 2^64.
+fn fixed_fast(v: f64, p: usize, out: &mut [u8; 48]) -> Option<usize> {
+    if !v.is_finite() || p > 17 {
+        return None;
+    }
+    let bits = v.to_bits();
+    let negative = bits >> 63 == 1;
+    let exp_bits = ((bits >> 52) & 0x7ff) as i32;
+    let frac = bits & ((1u64 << 52) - 1);
+    let (m, e) = if exp_bits == 0 {
+        (frac, -1074)
+    } else {
+        (frac | (1u64 << 52), exp_bits - 1075)
+    };
+    let a = u128::from(m) * 5u128.pow(p as u32);
+    let s = e + p as i32;
+    let n: u128 = if s >= 0 {
+        if s >= 64 || a.leading_zeros() < s as u32 + 64 {
+            return None;
+        }
+        a << s
+    } else {
+        let shift = (-s) as u32;
+        if shift >= 128 {
+            // Below 2^-35: rounds to zero.
+            0
+        } else {
+            let q = a >> shift;
+            let r = a & ((1u128 << shift) - 1);
+            let half = 1u128 << (shift - 1);
+            if r > half || (r == half && q & 1 == 1) {
+                q + 1
+            } else {
+                q
+            }
+        }
+    };
+    let n = u64::try_from(n).ok()?;
+    let scale = 10u64.pow(p as u32);
+    let (mut int, mut fr) = (n / scale, n % scale);
+    // Digits from the right end of `out`.
+    let mut pos = out.len();
+    for _ in 0..p {
+        pos -= 1;
+        out[pos] = b'0' + (fr % 10) as u8;
+        fr /= 10;
+    }
+    if p > 0 {
+        pos -= 1;
+        out[pos] = b'.';
+    }
+    loop {
+        pos -= 1;
+        out[pos] = b'0' + (int % 10) as u8;
+        int /= 10;
+        if int == 0 {
+            break;
+        }
+    }
+    if negative {
+        pos -= 1;
+        out[pos] = b'-';
+    }
+    let len = out.len() - pos;
+    out.copy_within(pos.., 0);
+    Some(len)
+}
+
 /// Writes a row-major table, one row per line, fields separated by `delimiter`, after the
 /// `header` lines (written as given, each ended by a line end); [`Format::Label`] columns
 /// hold indices into `labels`.
@@ -310,13 +384,17 @@ pub fn write_table(
         }
     }
     let cols = formats.len().max(1);
+    let mut digits = [0u8; 48];
     for (r, row) in values.chunks_exact(cols).enumerate() {
         for (k, (v, f)) in row.iter().zip(formats).enumerate() {
             if k > 0 {
                 write!(w, "{delimiter}").map_err(|e| e.to_string())?;
             }
             match f {
-                Format::Fixed(p) => write!(w, "{v:.p$}"),
+                Format::Fixed(p) => match fixed_fast(*v, *p, &mut digits) {
+                    Some(len) => w.write_all(&digits[..len]),
+                    None => write!(w, "{v:.p$}"),
+                },
                 Format::Exp(p) => write!(w, "{v:.p$e}"),
                 Format::General(p) => w.write_all(general(*v, *p).as_bytes()),
                 Format::Label => {
@@ -472,5 +550,45 @@ mod tests {
         let e = write_table(&p, &[2.0, 0.0], &f, ',', None, &labels).unwrap_err();
         assert!(e.contains("row 0, column 1"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn fixed_fast_path_writes_what_format_writes() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut out = [0u8; 48];
+        let mut fast = 0;
+        let mut check = |v: f64, p: usize| {
+            if let Some(len) = fixed_fast(v, p, &mut out) {
+                assert_eq!(
+                    std::str::from_utf8(&out[..len]).unwrap(),
+                    format!("{v:.p$}"),
+                    "{v:e} .{p}"
+                );
+                fast += 1;
+            }
+        };
+        // Ties at every precision (k + 1/2 ulps of the last decimal, exact in binary),
+        // signed zeros, tiny and large values, and values over 40 decades.
+        for p in 0..=17 {
+            for k in 0..200 {
+                check((k as f64 + 0.5) / 10f64.powi(p as i32), p);
+                check(-(k as f64 + 0.5) / 2f64.powi(p as i32), p);
+                check(k as f64 * 0.125, p);
+            }
+            for v in [
+                0.0, -0.0, 5e-324, -1e-300, 1e-5, 0.5, 1.5, 2.5, -2.5, 9.9999999, 1e15, 1.8e19, 3e30,
+            ] {
+                check(v, p);
+            }
+        }
+        for _ in 0..300_000 {
+            let v = rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-20..20));
+            check(v, rng.random_range(0..=17));
+            check(f64::from_bits(rng.random::<u64>()), rng.random_range(0..=12));
+        }
+        assert!(fast > 350_000, "{fast}");
+        assert_eq!(fixed_fast(f64::NAN, 3, &mut out), None);
+        assert_eq!(fixed_fast(1e300, 3, &mut out), None);
     }
 }
