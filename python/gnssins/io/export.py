@@ -16,7 +16,6 @@ import os
 from xml.sax.saxutils import escape
 
 import numpy as np
-from pyproj import Transformer
 
 from gnssins import _core
 from gnssins.io._util import atomic_file, write_csv
@@ -42,6 +41,8 @@ def utm_epsg(zone: int, north: bool) -> int:
 
 def to_utm(lat_rad: np.ndarray, lon_rad: np.ndarray, zone: int, north: bool) -> np.ndarray:
     """(n, 2) easting, northing (m) in the given WGS84 UTM zone."""
+    from pyproj import Transformer  # on first use: `process` without map products skips it
+
     t = Transformer.from_crs(4326, utm_epsg(zone, north), always_xy=True)
     e, n = t.transform(np.asarray(lon_rad) / DEG, np.asarray(lat_rad) / DEG)
     return np.column_stack([e, n])
