@@ -502,7 +502,7 @@ pub fn propagate<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, qc:
 }
 
 /// `y += a x`.
-fn axpy<const L: usize>(y: &mut [f64; L], a: f64, x: &[f64; L]) {
+pub(crate) fn axpy<const L: usize>(y: &mut [f64; L], a: f64, x: &[f64; L]) {
     for (y, x) in y.iter_mut().zip(x) {
         *y += a * x;
     }

@@ -32,7 +32,7 @@
 //! separation (in the RMS sense).
 
 use crate::blocks::ImuCorrection;
-use crate::error_model::{correct_nav_scaled, nav_error_scaled, BlockKind, LocalScale, StateLayout, ATT};
+use crate::error_model::{axpy, correct_nav_scaled, nav_error_scaled, BlockKind, LocalScale, StateLayout, ATT};
 use crate::filter::{euler_sd, Decimated, Epoch, EpochView, PassSink, SolutionSample, SolutionSink, MAX_STATES};
 use crate::mechanization::NavState;
 use crate::spill::SpillStack;
@@ -128,13 +128,6 @@ fn cholesky<const N: usize>(a: &SMatrix<f64, N, N>, b: &SMatrix<f64, N, N>) -> O
         }
     }
     Some((l, inv))
-}
-
-/// `y += a x`.
-fn axpy<const N: usize>(y: &mut [f64; N], a: f64, x: &[f64; N]) {
-    for (y, x) in y.iter_mut().zip(x) {
-        *y += a * x;
-    }
 }
 
 /// `y *= a`.

@@ -568,8 +568,9 @@ mod tests {
                 fast += 1;
             }
         };
-        // Ties at every precision (k + 1/2 ulps of the last decimal, exact in binary),
-        // signed zeros, tiny and large values, and values over 40 decades.
+        // Halves of the last decimal at every precision (over 10^p: next to ties; over
+        // 2^p: exact ties in binary), signed zeros, tiny and large values, and values over
+        // 40 decades.
         for p in 0..=17 {
             for k in 0..200 {
                 check((k as f64 + 0.5) / 10f64.powi(p as i32), p);
