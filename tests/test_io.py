@@ -343,7 +343,7 @@ def test_generic_gnss_text(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "source", ["simulated", "utc", "week_tow", "real_car", "rtklib_velocities"]
+    "source", ["simulated", "utc", "week_tow", "fractions", "real_car", "rtklib_velocities"]
 )
 def test_rtklib_pos_read_at_once_equals_line_by_line(tmp_path, monkeypatch, source):
     import dataclasses
@@ -372,6 +372,15 @@ def test_rtklib_pos_read_at_once_equals_line_by_line(tmp_path, monkeypatch, sour
             + cols
             + "2400 604799.800 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
             + "2401 0.200 48.2 16.37 180.0 2 9 0.01 0.01 0.02\n"
+        )
+    elif source == "fractions":
+X
+        # two digit months and days.
+        p.write_text(
+            head.format("GPST")
+            + "2024/2/29 23:59:59.999999 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
+            + "2024/03/1 00:00:00.000001 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
+            + "2024/03/01 00:00:00.5 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
         )
     elif source == "real_car":
         p = real / "rtklibexplorer-drive0708" / "gnss_1934_sf.pos"

@@ -43,6 +43,7 @@ def read_table(
     skip_lines: int = 0,
     comments: str = "#%",
     columns: int | None = None,
+    calendar: bool = False,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32], list[tuple[int, str]]]: ...
 def fill_npz_columns(
     path: str | os.PathLike[str],

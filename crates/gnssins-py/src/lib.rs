@@ -838,9 +838,11 @@ type TableArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<u32>>, V
 /// whitespace), `skip_lines` header lines, lines starting with a character of `comments`
 /// skipped, `columns` fields per line (None: as the first data line). Returns the (n, m)
 /// values, the 1-based line number of every row and the partial first / last records
-/// left out as (line, reason); raises `TableError(line, message)`.
+/// left out as (line, reason); raises `TableError(line, message)`. `calendar`: the first
+/// two fields are a date and time `yyyy/mm/dd hh:mm:ss.f`, read as three values (days
+/// since 1980-01-06, whole seconds of the day, microseconds).
 #[pyfunction]
-#[pyo3(signature = (path, delimiter = None, skip_lines = 0, comments = "#%", columns = None))]
+#[pyo3(signature = (path, delimiter = None, skip_lines = 0, comments = "#%", columns = None, calendar = false))]
 fn read_table<'py>(
     py: Python<'py>,
     path: PathBuf,
@@ -848,6 +850,7 @@ fn read_table<'py>(
     skip_lines: usize,
     comments: &str,
     columns: Option<usize>,
+    calendar: bool,
 ) -> PyResult<TableArrays<'py>> {
     let delimiter = match delimiter.as_deref() {
         None => None,
@@ -863,6 +866,7 @@ fn read_table<'py>(
         skip_lines,
         comments: comments.as_bytes(),
         columns,
+        calendar,
     };
     let table = py
         .detach(|| text::read_table(&path, &layout))

@@ -31,6 +31,11 @@ pub struct Layout<'a> {
     pub comments: &'a [u8],
     /// Expected number of fields; `None`: that of the first data line.
     pub columns: Option<usize>,
+    /// The first two fields are a calendar date and time of day, `yyyy/mm/dd
+    /// hh:mm:ss.f` (RTKLIB's solution files): they become three values, the days since
+    /// the start of GPS time (1980-01-06), the whole seconds of the day and the
+    /// microseconds (further decimals cut), so a date is exact to the microsecond.
+    pub calendar: bool,
 }
 
 impl Layout<'_> {
@@ -43,25 +48,88 @@ impl Layout<'_> {
     /// Parses the fields of a data line into `row` (cleared first).
     fn parse(&self, text: &str, row: &mut Vec<f64>) -> Result<(), String> {
         row.clear();
-        let mut push = |k: usize, field: &str| -> Result<(), String> {
+        match self.delimiter {
+            Some(d) => self.parse_fields(text.split(d as char), row),
+            None => self.parse_fields(text.split_ascii_whitespace(), row),
+        }
+    }
+
+    fn parse_fields<'t>(&self, fields: impl Iterator<Item = &'t str>, row: &mut Vec<f64>) -> Result<(), String> {
+        let mut fields = fields.map(str::trim).enumerate();
+        if self.calendar {
+            let date = fields.next().map_or("", |(_, f)| f);
+            let days =
+                days_since_gps_epoch(date).ok_or_else(|| format!("not a date (yyyy/mm/dd) in field 1: {date:?}"))?;
+            let time = fields.next().map_or("", |(_, f)| f);
+            let (seconds, micro) =
+                time_of_day(time).ok_or_else(|| format!("not a time (hh:mm:ss.f) in field 2: {time:?}"))?;
+            row.extend_from_slice(&[days as f64, seconds as f64, micro as f64]);
+        }
+        fields.try_for_each(|(k, field)| {
             let v: f64 = field
-                .trim()
                 .parse()
-                .map_err(|_| format!("not a number in field {}: {:?}", k + 1, field.trim()))?;
+                .map_err(|_| format!("not a number in field {}: {field:?}", k + 1))?;
             if !v.is_finite() {
-                return Err(format!("non-finite value in field {}: {:?}", k + 1, field.trim()));
+                return Err(format!("non-finite value in field {}: {field:?}", k + 1));
             }
             row.push(v);
             Ok(())
-        };
-        match self.delimiter {
-            Some(d) => text.split(d as char).enumerate().try_for_each(|(k, f)| push(k, f)),
-            None => text
-                .split_ascii_whitespace()
-                .enumerate()
-                .try_for_each(|(k, f)| push(k, f)),
-        }
+        })
     }
+}
+
+/// Days from 1980-01-06 to `yyyy/mm/dd` (proleptic Gregorian), `None` for anything else.
+fn days_since_gps_epoch(date: &str) -> Option<i64> {
+    let mut parts = date.split('/');
+    let mut next = |digits: std::ops::RangeInclusive<usize>| -> Option<i64> {
+        let p = parts.next()?;
+        (digits.contains(&p.len()) && p.bytes().all(|b| b.is_ascii_digit())).then(|| p.parse().ok())?
+    };
+    let (y, m, d) = (next(4..=4)?, next(1..=2)?, next(1..=2)?);
+    if parts.next().is_some() || !(1..=12).contains(&m) {
+        return None;
+    }
+    let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
+    let month_days = [31, if leap { 29 } else { 28 }, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
+    if d < 1 || d > month_days[(m - 1) as usize] {
+        return None;
+    }
+    Some(days_from_civil(y, m, d) - days_from_civil(1980, 1, 6))
+}
+
+/// Days from 1970-01-01 to a proleptic Gregorian date (the era-based count of
+/// H. Hinnant's "chrono-compatible low-level date algorithms").
+fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// Whole seconds of the day and microseconds (decimals beyond six cut) of `hh:mm:ss.f`,
+/// `None` for anything else (a fraction is required, as RTKLIB writes it).
+fn time_of_day(time: &str) -> Option<(i64, i64)> {
+    let b = time.as_bytes();
+    let two = |i: usize| -> Option<i64> {
+        let (h, l) = (*b.get(i)?, *b.get(i + 1)?);
+        (h.is_ascii_digit() && l.is_ascii_digit()).then(|| i64::from(h - b'0') * 10 + i64::from(l - b'0'))
+    };
+    let (hh, mm, ss) = (two(0)?, two(3)?, two(6)?);
+    let frac = b.get(9..)?;
+    if b[2] != b':' || b[5] != b':' || b[8] != b'.' || frac.is_empty() || !frac.iter().all(u8::is_ascii_digit) {
+        return None;
+    }
+    if hh > 23 || mm > 59 || ss > 59 {
+        return None;
+    }
+    let micro = frac
+        .iter()
+        .chain(std::iter::repeat(&b'0'))
+        .take(6)
+        .fold(0, |acc, &c| acc * 10 + i64::from(c - b'0'));
+    Some((hh * 3600 + mm * 60 + ss, micro))
 }
 
 /// Reads the numeric table at `path`.
@@ -455,6 +523,7 @@ mod tests {
         skip_lines: 0,
         comments: b"#%",
         columns: None,
+        calendar: false,
     };
 
     #[test]
@@ -487,6 +556,70 @@ mod tests {
         assert_eq!(table("", &WS).err().unwrap().1, "no data lines");
         let four = Layout { columns: Some(4), ..WS };
         assert_eq!(table("1 2 3\n", &four).err().unwrap().0, 1);
+    }
+
+    #[test]
+    fn calendar_stamps_become_days_seconds_and_microseconds() {
+        // Days since 1980-01-06 as Python's datetime.date subtraction gives them.
+        for (date, days) in [
+            ("1980/01/06", 0),
+            ("1980/01/05", -1),
+            ("2000/02/29", 7359),
+            ("2025/07/08", 16620),
+            ("2026/1/8", 16804),
+            ("2100/03/01", 43884),
+        ] {
+            assert_eq!(days_since_gps_epoch(date), Some(days), "{date}");
+        }
+        for bad in [
+            "2025/02/29",
+            "2100/02/29",
+            "2025/13/01",
+            "2025/00/10",
+            "2025/07/32",
+            "25/07/08",
+            "2025-07-08",
+            "2025/07/08/1",
+            "",
+        ] {
+            assert_eq!(days_since_gps_epoch(bad), None, "{bad}");
+        }
+        assert_eq!(time_of_day("00:00:03.2"), Some((3, 200_000)));
+        assert_eq!(time_of_day("23:59:59.1234567"), Some((86_399, 123_456)));
+        assert_eq!(time_of_day("12:34:56.000001"), Some((45_296, 1)));
+        for bad in [
+            "12:34:56",
+            "12:34:56.",
+            "24:00:00.0",
+            "12:60:00.0",
+            "12:00:60.0",
+            "1:00:00.00",
+            "12:34:5x.0",
+            "12-34-56.0",
+        ] {
+            assert_eq!(time_of_day(bad), None, "{bad}");
+        }
+        let pos = Layout {
+            calendar: true,
+            comments: b"%",
+            ..WS
+        };
+        let t = table(
+            "% header\n2025/07/08 19:34:12.250 40.1 -105.2\n2025/07/08 19:34:12.500 40.1 -105.2\n",
+            &pos,
+        )
+        .unwrap();
+        assert_eq!(t.columns, 5);
+        assert_eq!(t.values[..5], [16620.0, 70452.0, 250_000.0, 40.1, -105.2]);
+        assert_eq!(t.lines, vec![2, 3]);
+        let e = table(
+            "2025/07/08 19:34:12.250 1\n2025/07/08 19:34:12.500 1\n2025/07/08 19:34 1\n2025/07/08 19:34:13.0 1\n",
+            &pos,
+        );
+        assert_eq!(
+            e.err().unwrap(),
+            (3, "not a time (hh:mm:ss.f) in field 2: \"19:34\"".to_string())
+        );
     }
 
     #[test]

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gnssins import _core
 from gnssins.errors import FileFormatError
 from gnssins.io._util import (
     atomic_file,
@@ -198,8 +199,19 @@ def _pos_column_map(header: str | None) -> dict[str, int]:
 
 
 def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
-    """Reads an RTKLIB geodetic ``.pos`` file (calendar or week/tow GPST or UTC)."""
+    """Reads an RTKLIB geodetic ``.pos`` file (calendar or week/tow GPST or UTC): clean
+    files by the core's table reader at once, any other line by line (which names the
+    line at fault)."""
     p = Path(path)
+    lead = _pos_leading_lines(p)
+    if lead is not None:
+        header, first = lead
+        cols = _pos_column_map(header)
+        utc = header is not None and header.lstrip("%").split()[0] == "UTC"
+        fast = _pos_rows_at_once(p, cols, utc, "/" in first.split()[0])
+        if fast is not None:
+            times, values, week0, linenos = fast
+            return _pos_solution(p, linenos, times, values, week0)
     lines = read_lines(p)
     header = None
     utc = False
@@ -222,61 +234,78 @@ def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
         raise FileFormatError(p, "no solution epochs")
     cols = _pos_column_map(header)
     need = max(cols[k] for k in ("lat", "lon", "height")) + 1
-    fast = _pos_rows_at_once(data, cols, utc, need)
-    if fast is not None:
-        times, values, week0 = fast
-    else:
-        times, values, week0 = _pos_rows_one_by_one(p, data, cols, utc, need)
+    times, values, week0 = _pos_rows_one_by_one(p, data, cols, utc, need)
+    linenos = np.array([n for n, _ in data])
     bad = np.flatnonzero(~np.all(np.isfinite(values[:, :3]), axis=1))
     if bad.size:
-        raise FileFormatError(p, "non-finite position", data[int(bad[0])][0])
-    return _pos_solution(p, data, times, values, week0)
+        raise FileFormatError(p, "non-finite position", int(linenos[bad[0]]))
+    return _pos_solution(p, linenos, times, values, week0)
+
+
+def _pos_leading_lines(p: Path) -> tuple[str | None, str] | None:
+    """The column header (None without one) and the first data line of a .pos file, or
+    None when the leading comment block holds no data line, names ECEF columns or is not
+    text (the line-by-line reader then tells why)."""
+    header = None
+    try:
+        with p.open(encoding="utf-8", errors="strict") as f:
+            for line in f:
+                st = line.strip()
+                if not st:
+                    continue
+                if not st.startswith("%"):
+                    return header, st
+                if "x-ecef" in st.lower():
+                    return None
+                if "latitude(deg)" in st:
+                    header = st
+    except (OSError, UnicodeDecodeError):
+        return None
+    return None
 
 
 def _pos_rows_at_once(
-    data: list[tuple[int, list[str]]], cols: dict[str, int], utc: bool, need: int
-) -> tuple[np.ndarray, np.ndarray, int] | None:
-    """Times (s of the first epoch's week), the (n, len(_POS_COLUMNS)) values and the
-    first week of .pos rows, converted by numpy at once; None when the rows are not all
-    alike and clean (the one-by-one reader then names the line at fault)."""
-    width = len(data[0][1])
-    if width < 2 + need or any(len(f) != width for _, f in data):
-        return None
-    calendar = "/" in data[0][1][0]
+    p: Path, cols: dict[str, int], utc: bool, calendar: bool
+) -> tuple[np.ndarray, np.ndarray, int, np.ndarray] | None:
+    """Times (s of the first epoch's week), the (n, len(_POS_COLUMNS)) values, the first
+    week and the line numbers of a .pos file's rows, read by the core at once; None when
+    the rows are not all alike and clean (the line-by-line reader then names the line at
+    fault)."""
     try:
-        numbers = np.array([f[2:] for _, f in data], dtype=float)
-        if calendar:
-            stamps = np.array(
-                [f"{f[0].replace('/', '-')}T{f[1]}" for _, f in data], dtype="datetime64[ns]"
-            )
-            if utc:
-                since = np.array([d for d, _ in LEAP_SECONDS], dtype="datetime64[ns]")
-                leaps = np.array([0, *(v for _, v in LEAP_SECONDS)], dtype=np.int64)
-                stamps = stamps + leaps[np.searchsorted(since, stamps, side="right")] * (
-                    np.timedelta64(1_000_000_000, "ns")
-                )
-            ns = (stamps - np.datetime64(GPS_EPOCH, "ns")).astype(np.int64)
-            week_ns = int(WEEK_S) * 1_000_000_000
-            weeks = ns // week_ns
-            # As datetime_to_gps: days, whole seconds and microseconds, summed in its order.
-            rest = ns - weeks * week_ns
-            day, rest = np.divmod(rest, 86_400 * 1_000_000_000)
-            sec, rest = np.divmod(rest, 1_000_000_000)
-            tow = day * 86_400.0 + sec + (rest // 1000) * 1e-6
-        else:
-            weeks = np.array([int(f[0]) for _, f in data], dtype=np.int64)
-            tow = np.array([f[1] for _, f in data], dtype=float)
-    except ValueError:
+        table, linenos, dropped = _core.read_table(p, None, 0, "%", None, calendar)
+    except _core.TableError:
         return None
-    if calendar and not all(len(f[1]) > 8 and f[1][8] == "." for _, f in data):
-        return None  # the one-by-one reader's format (hh:mm:ss.fff) is the contract
-    values = np.full((len(data), len(_POS_COLUMNS)), np.nan)
+    stamp = 3 if calendar else 2
+    need = max(cols[k] for k in ("lat", "lon", "height")) + 1
+    if dropped or table.shape[1] < stamp + need:
+        return None
+    numbers = table[:, stamp:]
+    if calendar:
+        # Days since the GPS epoch, whole seconds of the day, microseconds: as
+        # datetime_to_gps, from the integer parts, summed in its order.
+        days = table[:, 0].astype(np.int64)
+        secs = days * 86_400 + table[:, 1].astype(np.int64)
+        if utc:
+            since = np.array(
+                [(d - GPS_EPOCH).days * 86_400 for d, _ in LEAP_SECONDS], dtype=np.int64
+            )
+            leaps = np.array([0, *(v for _, v in LEAP_SECONDS)], dtype=np.int64)
+            secs = secs + leaps[np.searchsorted(since, secs, side="right")]
+        weeks, rest = np.divmod(secs, int(WEEK_S))
+        day, sec = np.divmod(rest, 86_400)
+        tow = day * 86_400.0 + sec + table[:, 2] * 1e-6
+    else:
+        if not np.all(table[:, 0] == np.round(table[:, 0])):
+            return None
+        weeks = table[:, 0].astype(np.int64)
+        tow = table[:, 1]
+    values = np.full((table.shape[0], len(_POS_COLUMNS)), np.nan)
     for k, name in enumerate(_POS_COLUMNS):
         c = cols.get(name)
-        if c is not None and c < width - 2:
+        if c is not None and c < numbers.shape[1]:
             values[:, k] = numbers[:, c]
     week0 = int(weeks[0])
-    return tow + (weeks - week0) * WEEK_S, values, week0
+    return tow + (weeks - week0) * WEEK_S, values, week0, linenos.astype(np.int64)
 
 
 def _pos_rows_one_by_one(
@@ -318,13 +347,12 @@ def _pos_rows_one_by_one(
 
 def _pos_solution(
     p: Path,
-    data: list[tuple[int, list[str]]],
+    linenos: np.ndarray,
     times: np.ndarray,
     values: np.ndarray,
     week0: int | None,
 ) -> GnssPositions:
     """The checked solution of a .pos file's rows."""
-    linenos = np.array([n for n, _ in data])
     check_increasing(p, times, linenos)
     sd = values[:, 5:8]
     if np.any(np.isnan(sd)):
