@@ -374,7 +374,7 @@ def test_rtklib_pos_read_at_once_equals_line_by_line(tmp_path, monkeypatch, sour
             + "2401 0.200 48.2 16.37 180.0 2 9 0.01 0.01 0.02\n"
         )
     elif source == "fractions":
-X
+        # Microseconds; one and two digit months and days; a leap day.
         # two digit months and days.
         p.write_text(
             head.format("GPST")
