@@ -375,7 +375,6 @@ def test_rtklib_pos_read_at_once_equals_line_by_line(tmp_path, monkeypatch, sour
         )
     elif source == "fractions":
         # Microseconds; one and two digit months and days; a leap day.
-        # two digit months and days.
         p.write_text(
             head.format("GPST")
             + "2024/2/29 23:59:59.999999 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
