@@ -648,14 +648,9 @@ pub fn process_smoothed(
     )
 }
 
-/// The epoch at which concurrent passes meet: the forward pass stores the epochs below
-/// it, the reverse pass those from it up (`n` for passes one after the other).
-fn meeting_index(n: usize, concurrent: bool) -> usize {
-    if concurrent && n >= 4 {
-        n / 2
-    } else {
-        n
-    }
+/// Whether the passes run at once (a record of a few epochs runs them one after the other).
+fn runs_concurrently(n: usize, concurrent: bool) -> bool {
+    concurrent && n >= 4
 }
 
 /// What one pass thread brings back: its innovations and its sink.
@@ -694,14 +689,7 @@ fn smoothed<const N: usize>(
     mut progress: Option<&mut dyn Progress>,
 ) -> Result<SmoothedOutput, CoreError> {
     let n = imu.len();
-    let m = meeting_index(n, settings.concurrent);
-    let (lower, upper) = match solution {
-        Some(s) => {
-            let [a, b] = s.split(m)?;
-            (Some(a), Some(b))
-        }
-        None => (None, None),
-    };
+    let concurrent = runs_concurrently(n, settings.concurrent);
     let stop = AtomicBool::new(false);
     let (done_f, done_b) = (AtomicUsize::new(0), AtomicUsize::new(0));
     let control_f = Control {
@@ -715,11 +703,18 @@ fn smoothed<const N: usize>(
         total: n,
     };
     let dec = pf.fcfg.decimation;
-    let meeting = Meeting::<N>::default();
+    let meeting = Meeting::<N>::new(n, solution.is_some());
     // The combinations, the reverse pass's part (the epochs below the meeting) first.
-    let (inn_f, own_f, inn_b, own_b, merges) = if m == n {
+    let (inn_f, own_f, inn_b, own_b, merges) = if !concurrent {
         // One after the other: the forward pass stores every epoch, the reverse pass
         // combines every epoch with it; the solution's upper part is empty.
+        let (lower, upper) = match solution {
+            Some(s) => {
+                let [a, b] = s.split(n)?;
+                (Some(a), Some(b))
+            }
+            None => (None, None),
+        };
         let store = PassStore::<N>::new(0, true, settings.memory_bytes);
         let mut fwd = PassHalf::storing(layout, true, Decimated::new(n, dec), store, n, None, control_f);
         let inn_f = pf.run::<N, _>(
@@ -740,18 +735,17 @@ fn smoothed<const N: usize>(
         (inn_f, own_f, inn_b, own_b, vec![merge_b])
     } else {
         let half = settings.memory_bytes / 2;
-        let handover = |solution| Handover {
+        let handover = || Handover {
             meeting: &meeting,
             smoothed: Decimated::new(n, dec),
-            solution,
         };
         let fwd = PassHalf::storing(
             layout,
             true,
             Decimated::new(n, dec),
             PassStore::new(0, true, half),
-            m,
-            Some(handover(upper)),
+            0,
+            Some(handover()),
             control_f,
         );
         let rev = PassHalf::storing(
@@ -759,10 +753,11 @@ fn smoothed<const N: usize>(
             false,
             Decimated::new(n, dec),
             PassStore::new(n - 1, false, half),
-            m,
-            Some(handover(lower)),
+            n,
+            Some(handover()),
             control_b,
         );
+        let mut solution = solution;
         let ((inn_f, fwd), (inn_b, rev)) = std::thread::scope(|scope| -> Result<_, CoreError> {
             let (pf, pb, meeting) = (&pf, &pb, &meeting);
             let hf = scope.spawn(move || run_half(pf, layout, imu, fwd, meeting));
@@ -770,7 +765,18 @@ fn smoothed<const N: usize>(
             let mut interrupted = None;
             let mut shown = (usize::MAX, usize::MAX);
             while !(hf.is_finished() && hb.is_finished()) {
-                std::thread::sleep(std::time::Duration::from_millis(20));
+                // Sleeps 20 ms, or less when the passes meet: the solution sink is split
+                // there, on this thread.
+                if let Some(k) = meeting.split_request(std::time::Duration::from_millis(20)) {
+                    match solution.as_deref_mut().map(|s| s.split(k)) {
+                        Some(Ok(parts)) => meeting.provide(parts),
+                        Some(Err(e)) => {
+                            meeting.fail();
+                            interrupted.get_or_insert(e);
+                        }
+                        None => unreachable!("a split is asked only of a sink"),
+                    }
+                }
                 let now = (done_f.load(Ordering::Relaxed), done_b.load(Ordering::Relaxed));
                 if let (Some(p), None) = (progress.as_deref_mut(), &interrupted) {
                     if now != shown {

@@ -20,9 +20,9 @@
 //! the rest to a temporary file); the other pass combines epoch by epoch as it goes
 //! ([`Merge`]), so neither the second pass nor the smoothed solution is ever held at the
 //! full rate — the smoothed one streams to a [`SolutionSink`] (the SBET writer) and is
-//! kept only decimated. Run at once, the two passes meet in the middle of the record:
-//! each stores its first half, exchanges stores with the other at the [`Meeting`] and
-//! combines its second half ([`PassHalf`]); the combination does not depend on which
+//! kept only decimated. Run at once, the two passes meet where their speeds bring them
+//! together: each stores the epochs it claims from its end of the record, exchanges
+//! stores with the other at the [`Meeting`] and combines the rest ([`PassHalf`]); the combination does not depend on which
 //! pass was stored or on the order of the epochs, so both schedules give the same
 //! numbers bit for bit.
 //!
@@ -539,9 +539,17 @@ impl<const N: usize> Merge<N> {
     }
 }
 
-/// Where the two passes of a concurrent run hand their stores over: each pass stores its
-/// half of the record, then waits here for the other's half and combines its own second
-/// half with it.
+/// Epochs a concurrent pass claims at a time: the passes meet within this many epochs of
+/// where their speeds bring them together.
+pub const CLAIM_EPOCHS: usize = 16_384;
+
+/// Where the two passes of a concurrent run meet and hand their stores over. Each pass
+/// claims the epochs it stores in blocks of [`CLAIM_EPOCHS`] from its end of the record
+/// (the forward pass from the start up, the reverse pass from the end down) until the
+/// claims touch: that epoch is the meeting, wherever the passes' speeds put it. There each
+/// waits for the other's store and for its part of the solution sink (split at the
+/// meeting by the thread that started the passes, [`Meeting::split_request`]), then
+/// combines the rest of its pass with the other's store.
 pub struct Meeting<const N: usize> {
     slots: Mutex<Slots<N>>,
     ready: Condvar,
@@ -551,24 +559,76 @@ struct Slots<const N: usize> {
     forward: Option<PassStore<N>>,
     reverse: Option<PassStore<N>>,
     failed: bool,
+    /// The forward pass stores the epochs below `lo`, the reverse pass those from `hi` up.
+    lo: usize,
+    hi: usize,
+    /// The meeting epoch, once the claims touch.
+    met: Option<usize>,
+    split: Split,
+    /// The solution's parts: below the meeting (the reverse pass's), from it up.
+    parts: [Option<Box<dyn SolutionSink + Send>>; 2],
 }
 
-impl<const N: usize> Default for Meeting<N> {
-    fn default() -> Self {
+/// Where the split of the solution sink stands.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Split {
+    /// No sink: nothing to split.
+    None,
+    /// To be split at the meeting.
+    Wanted,
+    /// Asked of the starting thread.
+    Asked,
+    /// The parts are in the slots.
+    Done,
+}
+
+impl<const N: usize> Meeting<N> {
+    /// The meeting of passes over `n` epochs; `split`: a solution sink is to be split at
+    /// the meeting.
+    pub fn new(n: usize, split: bool) -> Self {
         Self {
             slots: Mutex::new(Slots {
                 forward: None,
                 reverse: None,
                 failed: false,
+                lo: 0,
+                hi: n,
+                met: None,
+                split: if split { Split::Wanted } else { Split::None },
+                parts: [None, None],
             }),
             ready: Condvar::new(),
         }
     }
-}
 
-impl<const N: usize> Meeting<N> {
-    /// Leaves `mine` (the forward pass's store when `forward`) and waits for the other.
-    fn exchange(&self, mine: PassStore<N>, forward: bool) -> Result<PassStore<N>, CoreError> {
+    /// For a pass at epoch `index`, just past what it has claimed: its new claim's end
+    /// (forward: the first epoch it does not store; reverse: the last it stores), or
+    /// `None` when the claims touch (the passes meet).
+    fn claim(&self, index: usize, forward: bool) -> Result<Option<usize>, CoreError> {
+        let mut s = self.slots.lock().map_err(|_| CoreError::Output(KNOCK_ON.into()))?;
+        if s.met.is_none() {
+            if forward && index < s.hi {
+                s.lo = s.hi.min(index + CLAIM_EPOCHS);
+                return Ok(Some(s.lo));
+            }
+            if !forward && index >= s.lo {
+                s.hi = s.lo.max((index + 1).saturating_sub(CLAIM_EPOCHS));
+                return Ok(Some(s.hi));
+            }
+            let k = if forward { s.hi } else { s.lo };
+            (s.lo, s.hi, s.met) = (k, k, Some(k));
+            self.ready.notify_all();
+        }
+        Ok(None)
+    }
+
+    /// Leaves `mine` (the forward pass's store when `forward`) and waits for the other's
+    /// store and for this pass's part of the solution sink.
+    fn exchange(
+        &self,
+        mine: PassStore<N>,
+        forward: bool,
+    ) -> Result<(PassStore<N>, Option<Box<dyn SolutionSink + Send>>), CoreError> {
         let stopped = || CoreError::Output(KNOCK_ON.into());
         let mut s = self.slots.lock().map_err(|_| stopped())?;
         if forward {
@@ -581,12 +641,42 @@ impl<const N: usize> Meeting<N> {
             if s.failed {
                 return Err(stopped());
             }
-            let other = if forward { s.reverse.take() } else { s.forward.take() };
-            if let Some(o) = other {
-                return Ok(o);
+            let other = if forward { &s.reverse } else { &s.forward };
+            if other.is_some() && matches!(s.split, Split::None | Split::Done) {
+                let part = s.parts[usize::from(forward)].take();
+                let other = if forward { s.reverse.take() } else { s.forward.take() };
+                return Ok((other.expect("checked above"), part));
             }
             s = self.ready.wait(s).map_err(|_| stopped())?;
         }
+    }
+
+    /// For the thread that started the passes: waits up to `timeout` and returns the
+    /// meeting epoch once, when the solution sink is to be split there (then hand the
+    /// parts over with [`Meeting::provide`]).
+    pub fn split_request(&self, timeout: std::time::Duration) -> Option<usize> {
+        let mut s = self.slots.lock().ok()?;
+        let asked = s.split == Split::Wanted && s.met.is_some();
+        if !(s.failed || asked) {
+            s = self.ready.wait_timeout(s, timeout).ok()?.0;
+        }
+        if s.split == Split::Wanted && !s.failed {
+            if let Some(k) = s.met {
+                s.split = Split::Asked;
+                return Some(k);
+            }
+        }
+        None
+    }
+
+    /// The solution sink's parts, below the meeting and from it up.
+    pub fn provide(&self, parts: [Box<dyn SolutionSink + Send>; 2]) {
+        if let Ok(mut s) = self.slots.lock() {
+            let [lower, upper] = parts;
+            s.parts = [Some(lower), Some(upper)];
+            s.split = Split::Done;
+        }
+        self.ready.notify_all();
     }
 
     /// Tells a waiting pass that the other will not come.
@@ -616,21 +706,20 @@ impl Control<'_> {
     }
 }
 
-/// The combination a storing pass takes up at the meeting: where it meets the other pass,
-/// and where the smoothed solution goes.
+/// The combination a storing pass takes up at the meeting: where it meets the other pass
+/// (and gets its part of the solution sink).
 pub struct Handover<'a, const N: usize> {
     /// The meeting.
     pub meeting: &'a Meeting<N>,
     /// Keeps the smoothed solution decimated.
     pub smoothed: Decimated,
-    /// Every smoothed epoch.
-    pub solution: Option<Box<dyn SolutionSink + Send>>,
 }
 
 /// What a pass's sink does at an epoch (boxed parts: their matrices are large).
 enum Phase<const N: usize> {
-    /// Stores the epochs until `until` (exclusive, in the pass's direction), then hands
-    /// the store over at the [`Meeting`] (or keeps it, without one).
+    /// Stores the epochs until `until` (exclusive, in the pass's direction), then claims
+    /// more at the [`Meeting`] or, the claims touching, hands the store over there (or
+    /// keeps it, without one).
     Store { store: Box<PassStore<N>>, until: usize },
     /// Combines with the other pass.
     Merge(Box<Merge<N>>),
@@ -655,9 +744,10 @@ pub struct PassHalf<'a, const N: usize> {
 
 impl<'a, const N: usize> PassHalf<'a, N> {
     /// A pass (forward in time when `forward`) that stores its epochs up to `until`
-    /// (exclusive: forward the epochs below it, backward those from it up), then takes up
-    /// `handover` and combines the rest. Without a hand-over the pass only stores
-    /// (`until` is then the record's end).
+    /// (exclusive: forward the epochs below it, backward those from it up), then claims
+    /// more at `handover`'s meeting until the passes meet, and combines the rest. Without a
+    /// hand-over the pass only stores (`until` is then the record's end; with one, the
+    /// start of the pass: the claims decide).
     pub fn storing(
         layout: &'a StateLayout,
         forward: bool,
@@ -722,8 +812,8 @@ impl<'a, const N: usize> PassHalf<'a, N> {
         let Phase::Store { store, .. } = std::mem::replace(&mut self.phase, Phase::Done) else {
             return Ok(());
         };
-        let other = h.meeting.exchange(*store, self.forward)?;
-        self.phase = Phase::Merge(Box::new(Merge::new(other, self.forward, h.smoothed, h.solution)));
+        let (other, part) = h.meeting.exchange(*store, self.forward)?;
+        self.phase = Phase::Merge(Box::new(Merge::new(other, self.forward, h.smoothed, part)));
         Ok(())
     }
 }
@@ -739,14 +829,18 @@ impl<const N: usize> PassSink<N> for PassHalf<'_, N> {
             }
         }
         PassSink::<N>::epoch(&mut self.own, v)?;
-        if let Phase::Store { until, .. } = self.phase {
+        if let Phase::Store { until, .. } = &mut self.phase {
             let stores = if self.forward {
-                v.index < until
+                v.index < *until
             } else {
-                v.index >= until
+                v.index >= *until
             };
             if !stores {
-                self.hand_over()?;
+                match self.handover.as_ref().map(|h| h.meeting.claim(v.index, self.forward)) {
+                    Some(Ok(Some(end))) => *until = end,
+                    Some(Err(e)) => return Err(e),
+                    _ => self.hand_over()?,
+                }
             }
         }
         match &mut self.phase {
@@ -759,6 +853,30 @@ impl<const N: usize> PassSink<N> for PassHalf<'_, N> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn claims_meet_where_the_passes_have_come() {
+        const C: usize = CLAIM_EPOCHS;
+        let n = 6 * C + 1000;
+        let m = Meeting::<9>::new(n, false);
+        // The forward pass runs three times as fast: four claims to the reverse pass's one.
+        for k in 0..4 {
+            assert_eq!(m.claim(k * C, true).unwrap(), Some((k + 1) * C));
+        }
+        assert_eq!(m.claim(n - 1, false).unwrap(), Some(n - C));
+        // Up to the reverse pass's claim: a whole claim, a short one, then the meeting.
+        assert_eq!(m.claim(4 * C, true).unwrap(), Some(5 * C));
+        assert_eq!(m.claim(5 * C, true).unwrap(), Some(n - C));
+        assert_eq!(m.claim(n - C, true).unwrap(), None);
+        assert_eq!(m.claim(n - C - 1, false).unwrap(), None);
+        assert_eq!(m.split_request(std::time::Duration::ZERO), None, "no sink to split");
+        // The reverse pass first: it takes what is left of a short record at once.
+        let m = Meeting::<9>::new(C / 2, true);
+        assert_eq!(m.claim(C / 2 - 1, false).unwrap(), Some(0));
+        assert_eq!(m.claim(0, true).unwrap(), None);
+        assert_eq!(m.split_request(std::time::Duration::ZERO), Some(0));
+        assert_eq!(m.split_request(std::time::Duration::ZERO), None, "asked once");
+    }
+
     use super::*;
 
     /// A symmetric positive definite matrix with variances over several decades.
