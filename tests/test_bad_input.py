@@ -83,6 +83,20 @@ def test_short_gaps_are_bridged_and_reported(tmp_path):
     assert len(report) == 1 and f"bridged 1 gap of up to {missing} IMU samples" in report[0]
 
 
+def test_gaps_found_in_chunks_are_those_of_a_whole_diff(monkeypatch):
+    import gnssins.io.imu as imu_io
+
+    rng = np.random.default_rng(5)
+    t = np.cumsum(np.where(rng.random(10_001) < 0.01, 0.03, 0.01))
+    want = np.flatnonzero(np.diff(t) > 0.015)
+    assert want.size > 50
+    for chunk in (1, 7, 1000, 10_000, 1 << 18):
+        monkeypatch.setattr(imu_io, "_INTERVAL_CHUNK", chunk)
+        np.testing.assert_array_equal(imu_io._intervals_above(t, 0.015), want)
+        assert imu_io._intervals_above(t[:1], 0.015).size == 0
+        np.testing.assert_array_equal(imu_io._intervals_above(t[:2] * 2, 0.015), [0])
+
+
 def test_many_gaps_make_one_note(tmp_path):
     lines = (BAD / "imu.txt").read_text().splitlines()
     kept = [s for i, s in enumerate(lines) if i < 5 or i % 10 != 0 or i > len(lines) - 5]

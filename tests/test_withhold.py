@@ -96,5 +96,6 @@ def test_imu_outside_the_gnss_span_is_cut():
     cut = within_gnss(sim.imu, g, notes)
     assert cut[0, 0] >= g.time_s[0] - 1.0 and cut[0, 0] - (g.time_s[0] - 1.0) < 0.05
     assert cut[-1, 0] == sim.imu[-1, 0]
+    assert np.shares_memory(cut, sim.imu)  # a slice, not a copy of the record
     assert len(notes) == 1 and "before the first GNSS epoch" in notes[0]
     assert within_gnss(sim.imu, sim.gnss, []) is sim.imu

@@ -594,8 +594,10 @@ def within_gnss(imu: np.ndarray, g: GnssPositions, notes: list[str]) -> np.ndarr
     if imu.shape[0] < 2 or len(g.time_s) == 0:
         return imu
     a, b = float(g.time_s[0]) - GNSS_SPAN_MARGIN_S, float(g.time_s[-1]) + GNSS_SPAN_MARGIN_S
-    keep = (imu[:, 0] >= a) & (imu[:, 0] <= b)
-    if keep.all() or keep.sum() < 2:
+    # The IMU times increase (every reader checks): the span is a slice, a view.
+    t = imu[:, 0]
+    i, j = int(np.searchsorted(t, a, side="left")), int(np.searchsorted(t, b, side="right"))
+    if (i == 0 and j == t.size) or j - i < 2:
         return imu
     before, after = float(a - imu[0, 0]), float(imu[-1, 0] - b)
     parts = [
@@ -604,7 +606,7 @@ def within_gnss(imu: np.ndarray, g: GnssPositions, notes: list[str]) -> np.ndarr
         if x > 0
     ]
     notes.append(f"IMU samples {' and '.join(parts)} GNSS epoch not processed")
-    return imu[keep]
+    return imu[i:j]
 
 
 def _accepted_gnss_times(result: ProcessResult) -> np.ndarray:

@@ -69,19 +69,20 @@ def bridge_gaps(
     neighbours, and says so in ``report`` (one line for all gaps: their count, the
     largest, the first); refuses longer gaps, naming the line (or the sample) after the
     gap."""
-    dt = np.diff(imu[:, 0])
-    nominal = nominal_interval(imu[:, 0])
-    gaps = np.flatnonzero(dt > 1.5 * nominal)
+    t = imu[:, 0]
+    nominal = nominal_interval(t)
+    gaps = _intervals_above(t, 1.5 * nominal)
     if gaps.size == 0:
         return imu
-    missing = np.rint(dt[gaps] / nominal).astype(int) - 1
+    intervals = t[gaps + 1] - t[gaps]
+    missing = np.rint(intervals / nominal).astype(int) - 1
     worst = int(np.argmax(missing))
     if missing[worst] > MAX_BRIDGED_SAMPLES:
         k = int(gaps[worst]) + 1
         where = f"line {int(lines[k])}" if lines is not None else f"sample {k}"
         raise FileFormatError(
             p,
-            f"gap of {dt[gaps[worst]]:.6g} s in the IMU record before {where} "
+            f"gap of {intervals[worst]:.6g} s in the IMU record before {where} "
             f"({missing[worst]} samples missing, at most {MAX_BRIDGED_SAMPLES} are bridged)",
         )
     pieces = []
@@ -105,6 +106,24 @@ def bridge_gaps(
         )
     pieces.append(imu[start:])
     return np.concatenate(pieces)
+
+
+#: Intervals compared at a time by :func:`_intervals_above` (a 2 MB buffer).
+_INTERVAL_CHUNK = 1 << 18
+
+
+def _intervals_above(t: np.ndarray, limit: float) -> np.ndarray:
+    """The indices ``i`` with ``t[i + 1] - t[i] > limit``, in chunks through one small
+    buffer (a whole ``np.diff`` of a 2 h 1 kHz record is 58 MB of fresh memory)."""
+    buf = np.empty(min(_INTERVAL_CHUNK, max(t.size - 1, 0)))
+    found = []
+    for a in range(0, t.size - 1, _INTERVAL_CHUNK):
+        b = min(a + _INTERVAL_CHUNK, t.size - 1)
+        d = np.subtract(t[a + 1 : b + 1], t[a:b], out=buf[: b - a])
+        k = np.flatnonzero(d > limit)
+        if k.size:
+            found.append(k + a)
+    return np.concatenate(found) if found else np.empty(0, dtype=np.intp)
 
 
 #: Body-frame unit vector of each axis letter (F/B forward/back, R/L right/left, D/U).
