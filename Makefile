@@ -23,8 +23,11 @@ $(STAMP): pyproject.toml Makefile
 
 venv: $(STAMP)
 
+# The bytecode compiled as pip compiles an installed wheel's (an environment with
+# PYTHONDONTWRITEBYTECODE would otherwise compile every module at every start: 0.05 s).
 build: venv
 	VIRTUAL_ENV=$(abspath $(VENV)) $(BIN)/maturin develop --release --quiet
+	$(BIN)/python -m compileall -q python/gnssins
 
 demo: build
 	$(BIN)/gnssins demo
