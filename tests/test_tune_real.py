@@ -5,6 +5,7 @@ as measured on 2026-12-15 against the hand-tuned examples (examples/)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -133,13 +134,24 @@ def test_uav_from_the_file_layout_alone(tmp_path):
     v = f.gnss.vel_neu_mps
     assert v is not None
     fast = f.gnss.time_s[np.hypot(v[:, 0], v[:, 1]) > 10.0]
-    c = compare(
-        read_trajectory_csv(tmp_path / "out" / "trajectory.csv"),
-        f.ekf,
-        segments=[("airborne", float(fast[0]), float(fast[-1]))],
-    ).report()["airborne"]
+    traj = read_trajectory_csv(tmp_path / "out" / "trajectory.csv")
+    airborne = [("airborne", float(fast[0]), float(fast[-1]))]
+    c = compare(traj, f.ekf, segments=airborne).report()["airborne"]
     print({k: round(x["rms"], 2) for k, x in c.items()})
-    # Against the onboard EKF while airborne, measured roll 1.34, pitch 0.62, heading
-    # 2.08 deg, 0.97 m horizontal (the example: 0.92, 0.42, 2.02 deg, 1.07 m).
+    # Against the onboard EKF while airborne, measured roll 1336, pitch 617, heading
+    # 2082 mgon (1.20, 0.56, 1.87 deg), 0.97 m horizontal (the example: 916, 421, 2017
+    # mgon, 1.07 m).
     assert c["roll_mgon"]["rms"] <= 1700.0 and c["pitch_mgon"]["rms"] <= 850.0
     assert c["heading_mgon"]["rms"] <= 2800.0 and c["horizontal_m"]["rms"] <= 1.5
+    # Most of the roll difference is the time offset itself: the EKF runs on the flight
+    # computer's clock, as the IMU does, and the tuner moved the IMU by +55.5 ms against
+    # that clock's fit to GPS time (at 20-30 deg/s of roll rate, 55 ms is 1-1.5 deg). On
+    # the IMU's clock (shifted by the same offset) the EKF is 997 / 535 / 1974 mgon away
+    # (its positions, tied to the GPS fixes, then 1.51 m).
+    st = f.ekf.state.copy()
+    st[:, 0] += got.imu_mounting.offset()
+    on_imu_clock = dataclasses.replace(f.ekf, state=st)
+    c = compare(traj, on_imu_clock, segments=airborne).report()["airborne"]
+    print({k: round(x["rms"], 2) for k, x in c.items()})
+    assert c["roll_mgon"]["rms"] <= 1150.0 and c["pitch_mgon"]["rms"] <= 650.0
+    assert c["heading_mgon"]["rms"] <= 2300.0
