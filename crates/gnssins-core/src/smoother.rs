@@ -603,9 +603,13 @@ impl<const N: usize> Meeting<N> {
 
     /// For a pass at epoch `index`, just past what it has claimed: its new claim's end
     /// (forward: the first epoch it does not store; reverse: the last it stores), or
-    /// `None` when the claims touch (the passes meet).
+    /// `None` when the claims touch (the passes meet); the knock-on error when the other
+    /// pass has failed.
     fn claim(&self, index: usize, forward: bool) -> Result<Option<usize>, CoreError> {
         let mut s = self.slots.lock().map_err(|_| CoreError::Output(KNOCK_ON.into()))?;
+        if s.failed {
+            return Err(CoreError::Output(KNOCK_ON.into()));
+        }
         if s.met.is_none() {
             if forward && index < s.hi {
                 s.lo = s.hi.min(index + CLAIM_EPOCHS);
@@ -656,8 +660,7 @@ impl<const N: usize> Meeting<N> {
     /// parts over with [`Meeting::provide`]).
     pub fn split_request(&self, timeout: std::time::Duration) -> Option<usize> {
         let mut s = self.slots.lock().ok()?;
-        let asked = s.split == Split::Wanted && s.met.is_some();
-        if !(s.failed || asked) {
+        if !(s.split == Split::Wanted && s.met.is_some()) {
             s = self.ready.wait_timeout(s, timeout).ok()?.0;
         }
         if s.split == Split::Wanted && !s.failed {
@@ -875,6 +878,12 @@ mod tests {
         assert_eq!(m.claim(0, true).unwrap(), None);
         assert_eq!(m.split_request(std::time::Duration::ZERO), Some(0));
         assert_eq!(m.split_request(std::time::Duration::ZERO), None, "asked once");
+        // A pass that fails stops the other at its next claim.
+        let m = Meeting::<9>::new(4 * C, true);
+        assert_eq!(m.claim(0, true).unwrap(), Some(C));
+        m.fail();
+        assert!(m.claim(C, true).is_err_and(|e| is_knock_on(&e)));
+        assert_eq!(m.split_request(std::time::Duration::ZERO), None);
     }
 
     use super::*;
