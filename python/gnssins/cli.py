@@ -267,17 +267,19 @@ def init(
 def process(config: str, out: str | None, reference: str | None, quiet: bool) -> None:
     """Run the GNSS/IMU Kalman filter as configured in CONFIG (TOML, see
     docs/configuration.md) and write the trajectory and its diagnostics."""
-    from rich.console import Console
-
     from gnssins.process import process_file, summary
 
-    err = Console(stderr=True)
-    if not quiet and err.is_terminal:
-        with _progress_bars(err) as tell:
-            result, files = process_file(config, out, tell, reference)
-    else:
+    if quiet:  # nothing to show: rich is not even imported
         result, files = process_file(config, out, reference=reference)
-    if not quiet:
+    else:
+        from rich.console import Console
+
+        err = Console(stderr=True)
+        if err.is_terminal:
+            with _progress_bars(err) as tell:
+                result, files = process_file(config, out, tell, reference)
+        else:
+            result, files = process_file(config, out, reference=reference)
         Console(soft_wrap=True).print(_summary_table(summary(result), result, files))
     v = result.verdict
     if v is not None and v.level == "failed":

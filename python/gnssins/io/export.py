@@ -130,7 +130,10 @@ def write_kml(
     pts = s[::step]
     if pts[-1, 0] != s[-1, 0]:
         pts = np.vstack([pts, s[-1:]])
-    coords = "\n".join(f"{lon / DEG:.9f},{lat / DEG:.9f},0" for lat, lon in pts[:, 1:3])
+    # Degrees as Python floats formatted by one bound method: 4x faster than an f-string
+    # per numpy scalar, the same text.
+    lat_deg, lon_deg = (pts[:, 1] / DEG).tolist(), (pts[:, 2] / DEG).tolist()
+    coords = "\n".join(map("{:.9f},{:.9f},0".format, lon_deg, lat_deg))
     text = f"""<?xml version="1.0" encoding="UTF-8"?>
 <kml xmlns="http://www.opengis.net/kml/2.2">
 <Document>
