@@ -409,7 +409,11 @@ pub fn propagate<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, qc:
     for j in 0..N {
         let mut ff = [0.0; C];
         for l in 0..C {
-            axpy(&mut ff, f[(l, j)], &fc[l]);
+            // The core dynamics are sparse (about 40 % zeros): skipped, the same sums.
+            let a = f[(l, j)];
+            if a != 0.0 {
+                axpy(&mut ff, a, &fc[l]);
+            }
         }
         if j >= C {
             axpy(&mut ff, d[j], &fc[j]);
@@ -438,7 +442,10 @@ pub fn propagate<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, qc:
         let mut col = [0.0; C];
         // (A Q_1 A^T)[:, j] = sum_l (A Q_1)[:, l] A[j, l]; (B Q_2 B^T)[:, j] likewise.
         for l in 0..C {
-            axpy(&mut col, f[(j, l)], &aq[l]);
+            let a = f[(j, l)];
+            if a != 0.0 {
+                axpy(&mut col, a, &aq[l]);
+            }
         }
         for m in C..N {
             axpy(&mut col, q[m] * f[(j, m)], &fc[m]);
@@ -460,22 +467,24 @@ pub fn propagate<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, qc:
             gj[m] = e[m] * p[(m, j)];
         }
     }
-    // P' = G Phi^T + Q_d: the core columns sum over all of G's columns, the block columns
-    // are G's scaled.
+    // P' = G Phi^T + Q_d: the core columns sum over all of G's columns (their core rows;
+    // the block rows are the block columns' core rows mirrored), the block columns are
+    // G's scaled.
     let mut out = SMatrix::<f64, N, N>::zeros();
-    for j in 0..N {
+    for j in 0..C {
+        let mut col = [0.0; C];
+        for (l, gl) in g.iter().enumerate() {
+            let core: &[f64; C] = gl[..C].try_into().expect("C <= N");
+            axpy(&mut col, phic[l][j], core);
+        }
+        for i in 0..C {
+            col[i] += qd11[j][i];
+        }
+        out.fixed_view_mut::<C, 1>(0, j).copy_from_slice(&col);
+    }
+    for j in C..N {
         let mut col = [0.0; N];
-        if j < C {
-            for l in 0..N {
-                axpy(&mut col, phic[l][j], &g[l]);
-            }
-            for i in 0..C {
-                col[i] += qd11[j][i];
-            }
-            for m in C..N {
-                col[m] += f[(j, m)] * q[m] * (t2 + d[m] * t3);
-            }
-        } else {
+        {
             for (o, v) in col.iter_mut().zip(&g[j]) {
                 *o = v * e[j];
             }
@@ -485,9 +494,21 @@ pub fn propagate<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, qc:
             col[j] += q[j] * (t + 2.0 * d[j] * t2 + d[j] * d[j] * t3);
         }
         out.column_mut(j).copy_from_slice(&col);
+        for i in 0..C {
+            out[(j, i)] = col[i];
+        }
     }
-    // x = Phi x.
+    // x = Phi x (nothing to do for the closed loop's x = 0).
     let x = kf.x;
+    if x.iter().any(|v| *v != 0.0) {
+        kf.x = transition(&phic, &e, &x);
+    }
+    kf.p = (out + out.transpose()) * 0.5;
+}
+
+/// `Phi x` for `Phi`'s core rows by columns and its block diagonal.
+fn transition<const N: usize>(phic: &[[f64; CORE_DIM]; N], e: &[f64; N], x: &SVector<f64, N>) -> SVector<f64, N> {
+    const C: usize = CORE_DIM;
     let mut nx = SVector::<f64, N>::zeros();
     for l in 0..N {
         for i in 0..C {
@@ -497,8 +518,7 @@ pub fn propagate<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, qc:
     for m in C..N {
         nx[m] = e[m] * x[m];
     }
-    kf.x = nx;
-    kf.p = (out + out.transpose()) * 0.5;
+    nx
 }
 
 /// `y += a x`.
