@@ -22,9 +22,9 @@
 //! full rate — the smoothed one streams to a [`SolutionSink`] (the SBET writer) and is
 //! kept only decimated. Run at once, the two passes meet where their speeds bring them
 //! together: each stores the epochs it claims from its end of the record, exchanges
-//! stores with the other at the [`Meeting`] and combines the rest ([`PassHalf`]); the combination does not depend on which
-//! pass was stored or on the order of the epochs, so both schedules give the same
-//! numbers bit for bit.
+//! stores with the other at the [`Meeting`] and combines the rest ([`PassHalf`]); the
+//! combination does not depend on which pass was stored or on the order of the epochs,
+//! so both schedules give the same numbers bit for bit.
 //!
 //! The forward-minus-reverse separation has the covariance `P_f + P_b`, and
 //! `P_s = P_f P_b / (P_f + P_b) <= (P_f + P_b) / 4` for every scalar component, with
@@ -659,17 +659,16 @@ impl<const N: usize> Meeting<N> {
     /// meeting epoch once, when the solution sink is to be split there (then hand the
     /// parts over with [`Meeting::provide`]).
     pub fn split_request(&self, timeout: std::time::Duration) -> Option<usize> {
+        let due = |s: &Slots<N>| s.split == Split::Wanted && !s.failed && s.met.is_some();
         let mut s = self.slots.lock().ok()?;
-        if !(s.split == Split::Wanted && s.met.is_some()) {
+        if !due(&s) {
             s = self.ready.wait_timeout(s, timeout).ok()?.0;
         }
-        if s.split == Split::Wanted && !s.failed {
-            if let Some(k) = s.met {
-                s.split = Split::Asked;
-                return Some(k);
-            }
+        if !due(&s) {
+            return None;
         }
-        None
+        s.split = Split::Asked;
+        s.met
     }
 
     /// The solution sink's parts, below the meeting and from it up.
@@ -856,6 +855,8 @@ impl<const N: usize> PassSink<N> for PassHalf<'_, N> {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
     fn claims_meet_where_the_passes_have_come() {
         const C: usize = CLAIM_EPOCHS;
@@ -885,8 +886,6 @@ mod tests {
         assert!(m.claim(C, true).is_err_and(|e| is_knock_on(&e)));
         assert_eq!(m.split_request(std::time::Duration::ZERO), None);
     }
-
-    use super::*;
 
     /// A symmetric positive definite matrix with variances over several decades.
     fn spd(seed: f64) -> SMatrix<f64, 15, 15> {
