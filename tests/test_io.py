@@ -247,6 +247,12 @@ def test_real_rtklib_file_reads():
             "does not increase",
         ),
         ("", "no solution epochs"),
+        (
+            "2026/01/08 00:00:00.200 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n"
+            "2026/01/08 00:00:00.400 48.2 16.37 180.0 1 9 0.01\n"
+            "2026/01/08 00:00:00.600 48.2 16.37 180.0 1 9 0.01 0.01 0.02\n",
+            "line 3: missing sdn/sde/sdu values",
+        ),
     ],
 )
 def test_rtklib_bad_input(tmp_path, body, message):

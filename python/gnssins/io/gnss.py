@@ -355,8 +355,11 @@ def _pos_solution(
     """The checked solution of a .pos file's rows."""
     check_increasing(p, times, linenos)
     sd = values[:, 5:8]
-    if np.any(np.isnan(sd)):
+    short = np.flatnonzero(np.any(np.isnan(sd), axis=1))
+    if short.size == sd.shape[0]:
         raise FileFormatError(p, "missing sdn/sde/sdu columns: per-epoch sigmas are required")
+    if short.size:  # a line cut short among whole ones
+        raise FileFormatError(p, "missing sdn/sde/sdu values", int(linenos[short[0]]))
     bad = np.flatnonzero(np.any(sd <= 0, axis=1))
     if bad.size:
         raise FileFormatError(p, "standard deviation must be positive", int(linenos[bad[0]]))
