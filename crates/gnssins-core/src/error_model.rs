@@ -484,15 +484,13 @@ pub fn propagate<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, qc:
     }
     for j in C..N {
         let mut col = [0.0; N];
-        {
-            for (o, v) in col.iter_mut().zip(&g[j]) {
-                *o = v * e[j];
-            }
-            for i in 0..C {
-                col[i] += fc[j][i] * q[j] * (t2 + d[j] * t3);
-            }
-            col[j] += q[j] * (t + 2.0 * d[j] * t2 + d[j] * d[j] * t3);
+        for (o, v) in col.iter_mut().zip(&g[j]) {
+            *o = v * e[j];
         }
+        for i in 0..C {
+            col[i] += fc[j][i] * q[j] * (t2 + d[j] * t3);
+        }
+        col[j] += q[j] * (t + 2.0 * d[j] * t2 + d[j] * d[j] * t3);
         out.column_mut(j).copy_from_slice(&col);
         for i in 0..C {
             out[(j, i)] = col[i];

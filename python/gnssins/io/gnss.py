@@ -198,6 +198,11 @@ def _pos_column_map(header: str | None) -> dict[str, int]:
     return found
 
 
+def _pos_fields_needed(cols: dict[str, int]) -> int:
+    """Fields after the time stamp a row needs: up to the position's last."""
+    return max(cols[k] for k in ("lat", "lon", "height")) + 1
+
+
 def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
     """Reads an RTKLIB geodetic ``.pos`` file (calendar or week/tow GPST or UTC): clean
     files by the core's table reader at once, any other line by line (which names the
@@ -233,7 +238,7 @@ def read_rtklib_pos(path: str | os.PathLike[str]) -> GnssPositions:
     if not data:
         raise FileFormatError(p, "no solution epochs")
     cols = _pos_column_map(header)
-    need = max(cols[k] for k in ("lat", "lon", "height")) + 1
+    need = _pos_fields_needed(cols)
     times, values, week0 = _pos_rows_one_by_one(p, data, cols, utc, need)
     linenos = np.array([n for n, _ in data])
     bad = np.flatnonzero(~np.all(np.isfinite(values[:, :3]), axis=1))
@@ -276,7 +281,7 @@ def _pos_rows_at_once(
     except _core.TableError:
         return None
     stamp = 3 if calendar else 2
-    need = max(cols[k] for k in ("lat", "lon", "height")) + 1
+    need = _pos_fields_needed(cols)
     if dropped or table.shape[1] < stamp + need:
         return None
     numbers = table[:, stamp:]
