@@ -312,6 +312,11 @@ class FilterSection(_Section):
     #: body's x axis and its path, sideways (slip) and vertically (suspension pitch), deg.
     nhc_lateral_angle_sd_deg: float = Field(0.0, ge=0)
     nhc_vertical_angle_sd_deg: float = Field(0.0, ge=0)
+    #: Vehicle dynamics: the tyre slip angle per m/s^2 of lateral acceleration and the
+    #: suspension pitch per m/s^2 of along-track acceleration (deg per m/s^2); the
+    #: constraint expects forward speed x angle instead of zero. 0: the plain constraint.
+    nhc_slip_deg_per_mps2: float = Field(0.0, ge=-5.0, le=5.0)
+    nhc_pitch_deg_per_mps2: float = Field(0.0, ge=-5.0, le=5.0)
     detect_static: bool = True
     static_intervals: list[tuple[float, float]] = Field(default_factory=list)
     #: Reverse pass and smoothing: "auto" smooths when the reverse pass can be aligned
@@ -592,6 +597,8 @@ class ProcessConfig(_Section):
                 *f.nhc_point_m,
                 f.nhc_lateral_angle_sd_deg * DEG,
                 f.nhc_vertical_angle_sd_deg * DEG,
+                f.nhc_slip_deg_per_mps2 * DEG,
+                f.nhc_pitch_deg_per_mps2 * DEG,
             ]
             if f.nhc
             else None,

@@ -575,6 +575,10 @@ struct Pass<'a, const N: usize> {
     prev: ImuSample,
     cov: Accumulator,
     zaru_window: Accumulator,
+    /// The mechanized velocity change and the (signed) time since the last constraint
+    /// event: the vehicle's acceleration over the interval, without the updates' jumps.
+    nhc_dv_n: Vector3<f64>,
+    nhc_dt: f64,
     drift_offset: Option<usize>,
     lever_offset: Option<usize>,
     rejected_run: usize,
@@ -601,6 +605,8 @@ impl<const N: usize> Pass<'_, N> {
             Direction::Forward => piece.time,
             Direction::Backward => start,
         };
+        self.nhc_dv_n += next.v_n - self.state.v_n;
+        self.nhc_dt += next.time - self.state.time;
         self.older = Some(self.state);
         self.state = next;
         self.cov.add(&piece, inc.dt);
@@ -650,10 +656,17 @@ impl<const N: usize> Pass<'_, N> {
                 self.update(&m, cfg.gate, MeasurementKind::Heading, log);
             }
             Event::Nhc => {
+                let accel_n = if self.nhc_dt != 0.0 {
+                    self.nhc_dv_n / self.nhc_dt
+                } else {
+                    Vector3::zeros()
+                };
+                self.nhc_dv_n = Vector3::zeros();
+                self.nhc_dt = 0.0;
                 if let Some(nhc) = &cfg.nhc {
                     if self.state.v_n.xy().norm() >= nhc.min_speed_mps {
                         let rate = self.corr.apply(raw, dt).dtheta_b / dt;
-                        let m = nhc::linearize::<N>(&self.state, &rate, nhc);
+                        let m = nhc::linearize::<N>(&self.state, &rate, &accel_n, nhc);
                         self.update(&m, cfg.gate, MeasurementKind::Nhc, log);
                     }
                 }
@@ -926,6 +939,8 @@ pub fn run<const N: usize, S: PassSink<N>>(
         prev: corr.apply(&imu[0], sample_dt(0)),
         cov: Accumulator::default(),
         zaru_window: Accumulator::default(),
+        nhc_dv_n: Vector3::zeros(),
+        nhc_dt: 0.0,
         drift_offset: layout.offset(BlockKind::GyroDrift),
         lever_offset: layout.offset(BlockKind::LeverArm),
         rejected_run: 0,

@@ -323,8 +323,8 @@ struct FilterArgs {
     static_intervals: Vec<(f64, f64)>,
     /// Non-holonomic constraints: None, or lateral sd, vertical sd (m/s), interval (s),
     /// slowest speed (m/s), the constrained point from the IMU x, y, z (m), lateral and
-    /// vertical angle sd (rad).
-    nhc: Option<[f64; 9]>,
+    /// vertical angle sd (rad), slip and suspension pitch per acceleration (rad per m/s^2).
+    nhc: Option<[f64; 11]>,
     detect_static: bool,
     detector: [f64; 7],
     /// Static detection in GNSS gaps by the IMU alone.
@@ -499,6 +499,7 @@ fn run_filter<'py>(
                 interval_s: n[2],
                 min_speed_mps: n[3],
                 point_b: Vector3::new(n[4], n[5], n[6]),
+                dynamics_rad_per_mps2: nalgebra::Vector2::new(n[9], n[10]),
             }),
             decimation: c.decimation,
         },

@@ -8,6 +8,18 @@
 //! (body frame) the constrained velocity is `c_bn v_n + omega_ib_b x point_b` (the earth
 //! rate part of `omega` neglected; its sensitivity to the gyro drift is left out of `H`).
 //!
+//! **Vehicle dynamics.** The body does not keep to its path exactly: under a lateral
+//! acceleration the tyres slip (slip angle `beta = k_slip a_y`), under an along-track one
+//! the suspension pitches the body (`theta = k_pitch a_x`; Groves 2013, Sec. 13.1.2 on
+//! the limits of the constraint). The expected constraint values are then
+//! `v_b,y = k_slip v_b,x a_y` and `v_b,z = k_pitch v_b,x a_x`, with `a_b = c_bn a_n` the
+//! vehicle's acceleration over the last constraint interval (the mechanized velocity
+//! change over its time, so without the updates' jumps). Left at zero, the plain
+//! constraint. The expected values' dependence on the error state is left out of `H`
+//! (it is second order: a coefficient of a few mrad per m/s^2 times a velocity error).
+//! Without this, a car accelerating out of a turn squats, the vertical constraint reads
+//! that pitch as an attitude error, and gravity leaks into the along-track velocity.
+//!
 //! **Noise.** Besides a velocity floor, the constraint is broken in proportion to the
 //! speed: the body leaves its path by an angle (tyre slip angle sideways, suspension pitch
 //! under braking and acceleration, some 0.35 deg per m/s^2 on the car recording), so the
@@ -35,13 +47,25 @@ pub struct NhcConfig {
     /// From the IMU to the point without lateral and vertical velocity (the middle of the
     /// rear axle), body frame (m).
     pub point_b: Vector3<f64>,
+    /// Tyre slip angle and suspension pitch per unit of lateral and along-track
+    /// acceleration (rad per m/s^2): module docs, "Vehicle dynamics".
+    pub dynamics_rad_per_mps2: Vector2<f64>,
 }
 
 /// Linearized constraint at `state`; `omega_ib_b` is the current compensated angular
-/// rate (rad/s).
-pub fn linearize<const N: usize>(state: &NavState, omega_ib_b: &Vector3<f64>, cfg: &NhcConfig) -> Linearized<2, N> {
+/// rate (rad/s), `accel_n` the vehicle's acceleration over the last constraint interval
+/// (navigation frame, m/s^2).
+pub fn linearize<const N: usize>(
+    state: &NavState,
+    omega_ib_b: &Vector3<f64>,
+    accel_n: &Vector3<f64>,
+    cfg: &NhcConfig,
+) -> Linearized<2, N> {
     let c_bn = dcm_from_quat(&state.q_nb).transpose();
     let v_b = c_bn * state.v_n + omega_ib_b.cross(&cfg.point_b);
+    let a_b = c_bn * accel_n;
+    let k = cfg.dynamics_rad_per_mps2;
+    let expected = Vector2::new(k.x * v_b.x * a_b.y, k.y * v_b.x * a_b.x);
     let h_eps = -(c_bn * skew(&state.v_n));
     let mut h = SMatrix::<f64, 2, N>::zeros();
     for (r, row) in [1usize, 2].into_iter().enumerate() {
@@ -51,7 +75,7 @@ pub fn linearize<const N: usize>(state: &NavState, omega_ib_b: &Vector3<f64>, cf
         }
     }
     Linearized {
-        z: Vector2::new(v_b.y, v_b.z),
+        z: Vector2::new(v_b.y, v_b.z) - expected,
         h,
         r: Matrix2::from_diagonal(&noise_variance(cfg, state.v_n.norm())),
     }

@@ -223,15 +223,18 @@ fn nhc_h_matches_numerical_derivative() {
         interval_s: 0.2,
         min_speed_mps: 1.0,
         point_b: Vector3::new(-1.2, 0.1, 0.4),
+        dynamics_rad_per_mps2: nalgebra::Vector2::zeros(),
     };
     let w = Vector3::new(0.02, -0.01, 0.3);
-    let m0 = nhc::linearize::<N>(&s, &w, &cfg);
-    let m1 = nhc::linearize::<N>(&perturb(&s, &dx()), &w, &cfg);
+    let a = Vector3::new(0.8, -1.5, 0.1);
+    let m0 = nhc::linearize::<N>(&s, &w, &a, &cfg);
+    let m1 = nhc::linearize::<N>(&perturb(&s, &dx()), &w, &a, &cfg);
     check(m0.z, m1.z, m0.h, 1e-6);
     // In a turn the constrained point's sideways velocity is the IMU's plus omega x l.
     let at_imu = nhc::linearize::<N>(
         &s,
         &w,
+        &a,
         &nhc::NhcConfig {
             point_b: Vector3::zeros(),
             ..cfg
@@ -239,6 +242,17 @@ fn nhc_h_matches_numerical_derivative() {
     );
     let rot = w.cross(&cfg.point_b);
     assert!((m0.z - at_imu.z - nalgebra::Vector2::new(rot.y, rot.z)).norm() < 1e-12);
+    // Slip and suspension pitch: the expected sideways and vertical velocities are the
+    // forward velocity times the coefficient times the lateral and along-track
+    // acceleration, all in the body frame; the Jacobian stays that of the plain constraint.
+    let k = nalgebra::Vector2::new(-0.004, 0.006);
+    let dynamic = nhc::linearize::<N>(&s, &w, &a, &nhc::NhcConfig { dynamics_rad_per_mps2: k, ..cfg });
+    let c_bn = crate::attitude::dcm_from_quat(&s.q_nb).transpose();
+    let (v_b, a_b) = (c_bn * s.v_n + rot, c_bn * a);
+    let want = nalgebra::Vector2::new(k.x * v_b.x * a_b.y, k.y * v_b.x * a_b.x);
+    assert!(want.norm() > 1e-3, "the case must exercise the terms: {want}");
+    assert!((m0.z - dynamic.z - want).norm() < 1e-12);
+    assert_eq!(m0.h, dynamic.h);
     // The noise grows with the speed: sd^2 + (|v| angle)^2 per axis.
     let v = s.v_n.norm();
     for (k, a) in [0.01, 0.02].into_iter().enumerate() {
