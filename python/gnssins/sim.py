@@ -58,7 +58,12 @@ class SimConfig:
     """Every simulation parameter, in the units named by the field (defaults documented
     in docs/simulator.md). Outage windows are in seconds from the start of the flight."""
 
-    # Flight profile.
+    # Flight profile; "car": a drive at the take-off height (docs/simulator.md), whose
+    # body slips and pitches by these angles per m/s^2 of lateral and along-track
+    # acceleration.
+    vehicle: str = "helicopter"
+    car_slip_deg_per_mps2: float = 0.0
+    car_pitch_deg_per_mps2: float = 0.0
     duration_s: float = 7200.0
     rest_s: float = 600.0
     speed_mps: float = 50.0
@@ -162,13 +167,17 @@ class SimConfig:
             raise InputError(f"events_hz: must lie in [0, 100], got {self.events_hz}")
         if len(self.lever_arm_m) != 3:
             raise InputError("lever_arm_m: needs three values (x forward, y right, z down)")
+        if self.vehicle not in ("helicopter", "car"):
+            raise InputError(f'vehicle: must be "helicopter" or "car", got {self.vehicle!r}')
 
     def to_core(self) -> dict[str, Any]:
         """The SI mapping the core's ``simulate`` takes."""
         self.validate()
         on = 1.0 if self.sensor_errors else 0.0
         end = self.duration_s if self.window_end_s is None else self.window_end_s
+        car = [self.car_slip_deg_per_mps2 * DEG, self.car_pitch_deg_per_mps2 * DEG]
         return {
+            "car": car if self.vehicle == "car" else None,
             "duration_s": self.duration_s,
             "rest_s": self.rest_s,
             "speed_mps": self.speed_mps,

@@ -101,6 +101,12 @@ LEVER_ARM_OBSERVABLE_SD_M = 0.05
 #: Re-estimated until the velocity is this close to x (rad), at most this often.
 MISALIGNMENT_TOLERANCE_RAD = 0.05 * math.pi / 180.0
 MISALIGNMENT_ITERATIONS = 3
+#: Output rate of the solution the vehicle-dynamics regression reads (Hz): its
+#: accelerations are velocity differences over this interval.
+DYNAMICS_RATE_HZ = 10.0
+#: Bounds of a slip or suspension-pitch coefficient the tuner adopts (deg per m/s^2):
+#: beyond them the regression has fitted something else (config bounds are wider).
+DYNAMICS_MAX_DEG_PER_MPS2 = 2.0
 
 
 # --------------------------------------------------------------------------------------
@@ -695,6 +701,89 @@ def _misalignment(t: Tuning) -> bool:
     return True
 
 
+def _dynamics_regression(cfg: ProcessConfig) -> tuple[float, float, str] | None:
+    """Tyre slip and suspension pitch (deg per m/s^2) by least squares on the smoothed
+    body-frame velocity without NHC above :data:`MISALIGNMENT_SPEED_MPS`, carried to the
+    constrained point: sideways ``v_y + w_z x_p = m v_x + k_slip v_x a_y``, vertically
+    ``v_z = m' v_x + k_pitch v_x a_x`` (``m``, ``m'`` what is left of the misalignment,
+    ``x_p`` the point's distance ahead, ``w_z`` the yaw rate, ``a_b = C_bn dv_n/dt`` as
+    the filter forms it); and the evidence. (A lever term beside the slip would be the
+    same regressor in turns at one speed.)"""
+    c = _set(cfg, "filter", "nhc", False)
+    out = c.output.model_copy(update={"rate_hz": DYNAMICS_RATE_HZ, "sbet": False, "report": False})
+    try:
+        res = _pass(c.model_copy(update={"output": out}))
+    except (GnssinsError, ValueError):
+        return None
+    s = res.trajectory.state
+    t = s[:, 0]
+    if len(t) < 3:
+        return None
+    v = tune_rest.body_velocity(s)
+    acc = np.gradient(s[:, 4:7], t, axis=0)
+    a = tune_rest.body_velocity(np.column_stack([s[:, :4], acc, s[:, 7:]]))
+    yaw_rate = np.gradient(np.unwrap(s[:, 9]), t)
+    fast = np.hypot(s[:, 4], s[:, 5]) > MISALIGNMENT_SPEED_MPS
+    if fast.sum() < 50:
+        return None
+    vx, ay, ax = v[fast, 0], a[fast, 1], a[fast, 0]
+    side = v[fast, 1] + yaw_rate[fast] * cfg.filter.nhc_point_m[0]
+    lat = np.column_stack([vx, vx * ay])
+    vert = np.column_stack([vx, vx * ax])
+    k_lat, *_ = np.linalg.lstsq(lat, side, rcond=None)
+    k_vert, *_ = np.linalg.lstsq(vert, v[fast, 2], rcond=None)
+
+    def sd(y: np.ndarray, x: np.ndarray, k: np.ndarray) -> tuple[float, float]:
+        without, *_ = np.linalg.lstsq(x[:, :1], y, rcond=None)
+        return float(np.std(y - x[:, :1] @ without)), float(np.std(y - x @ k))
+
+    s_lat, s_vert = sd(side, lat, k_lat), sd(v[fast, 2], vert, k_vert)
+    why = (
+        f"the smoothed body-frame velocity without NHC ({int(fast.sum())} epochs above "
+        f"{MISALIGNMENT_SPEED_MPS:g} m/s) on forward speed x acceleration: sideways sd "
+        f"{s_lat[0]:.3f} -> {s_lat[1]:.3f}, vertical {s_vert[0]:.3f} -> {s_vert[1]:.3f} m/s"
+    )
+    return float(np.degrees(k_lat[1])), float(np.degrees(k_vert[1])), why
+
+
+def _vehicle_dynamics(t: Tuning, ev: Evaluator) -> None:
+    """A ground vehicle's tyre slip and suspension pitch per acceleration (the NHC's
+    expected values, :mod:`gnssins` core ``measurements::nhc``): fitted by regression
+    (:func:`_dynamics_regression`), each kept where the innovation log-likelihood of the
+    forward pass rises with it."""
+    f = t.cfg.filter
+    if not f.nhc:
+        return
+    fit = _dynamics_regression(t.cfg)
+    if fit is None:
+        t.notes.append("slip and suspension pitch not tuned: too little motion above 3 m/s")
+        return
+    slip, pitch, why = fit
+    keys = ("nhc_slip_deg_per_mps2", "nhc_pitch_deg_per_mps2")
+    fitted = [float(f"{x:.4g}") if abs(x) <= DYNAMICS_MAX_DEG_PER_MPS2 else 0.0 for x in (slip, pitch)]
+    now = [getattr(f, k) for k in keys]
+    options = [(a, b) for a in {now[0], fitted[0]} for b in {now[1], fitted[1]}]
+    evs = ev.map(
+        [
+            t.cfg.model_copy(
+                update={"filter": f.model_copy(update=dict(zip(keys, o, strict=True)))}
+            )
+            for o in options
+        ]
+    )
+    lls = [e.loglik for e in evs]
+    base = lls[options.index((now[0], now[1]))]
+    best = int(np.argmax(lls))
+    for key, value, old in zip(keys, options[best], now, strict=True):
+        if value != old:
+            t.set(
+                "filter",
+                key,
+                value,
+                f"{why}; innovation log-likelihood {base:.1f} -> {lls[best]:.1f}",
+            )
+
+
 @dataclass(frozen=True)
 class Parameter:
     """A noise parameter searched on a log scale: where it lives, its bounds (in its
@@ -1037,6 +1126,8 @@ def tune(
             _time_offset_refine(t, ev)
         tell("misalignment")
         _misalignment(t)
+        tell("vehicle dynamics")
+        _vehicle_dynamics(t, ev)
         if lever:
             tell("lever arm")
             _lever_arm_fix(t, rec, cfg)

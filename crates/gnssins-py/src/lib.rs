@@ -25,7 +25,7 @@ use std::path::PathBuf;
 mod npz;
 mod products;
 mod text;
-use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
+use gnssins_core::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors, Vehicle};
 use gnssins_core::{earth, CoreError};
 use nalgebra::Vector3;
 use numpy::ndarray::Array2;
@@ -145,6 +145,9 @@ fn mechanize<'py>(
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 struct SimArgs {
+    /// A car's slip and suspension pitch per acceleration (rad per m/s^2); None: the
+    /// helicopter.
+    car: Option<[f64; 2]>,
     duration_s: f64,
     rest_s: f64,
     speed_mps: f64,
@@ -200,6 +203,13 @@ fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict
     let c = config;
     let cfg = sim::SimulationConfig {
         profile: SurveyProfileConfig {
+            vehicle: match c.car {
+                None => Vehicle::Helicopter,
+                Some([slip, pitch]) => Vehicle::Car {
+                    slip_rad_per_mps2: slip,
+                    pitch_rad_per_mps2: pitch,
+                },
+            },
             duration_s: c.duration_s,
             rest_s: c.rest_s,
             speed_mps: c.speed_mps,

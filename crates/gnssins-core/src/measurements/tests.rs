@@ -246,7 +246,15 @@ fn nhc_h_matches_numerical_derivative() {
     // forward velocity times the coefficient times the lateral and along-track
     // acceleration, all in the body frame; the Jacobian stays that of the plain constraint.
     let k = nalgebra::Vector2::new(-0.004, 0.006);
-    let dynamic = nhc::linearize::<N>(&s, &w, &a, &nhc::NhcConfig { dynamics_rad_per_mps2: k, ..cfg });
+    let dynamic = nhc::linearize::<N>(
+        &s,
+        &w,
+        &a,
+        &nhc::NhcConfig {
+            dynamics_rad_per_mps2: k,
+            ..cfg
+        },
+    );
     let c_bn = crate::attitude::dcm_from_quat(&s.q_nb).transpose();
     let (v_b, a_b) = (c_bn * s.v_n + rot, c_bn * a);
     let want = nalgebra::Vector2::new(k.x * v_b.x * a_b.y, k.y * v_b.x * a_b.x);

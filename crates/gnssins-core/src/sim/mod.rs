@@ -7,7 +7,7 @@ pub mod sensor;
 pub mod trajectory;
 
 pub use gnss::{GnssConfig, GnssEpoch};
-pub use profile::{SurveyProfile, SurveyProfileConfig};
+pub use profile::{SurveyProfile, SurveyProfileConfig, Vehicle};
 pub use sensor::{SensorErrorTruth, SensorErrors, TriadErrors};
 pub use trajectory::{ExactRecord, ImuGrid, Site, TruthState};
 

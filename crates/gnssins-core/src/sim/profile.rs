@@ -126,9 +126,29 @@ impl PiecewisePoly {
     }
 }
 
-/// Parameters of the helicopter survey flight (SI units).
+/// What moves: the helicopter of the paper, or a car on a flat road.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Vehicle {
+    /// The survey flight: coordinated turns, nose down while accelerating.
+    Helicopter,
+    /// A car at the take-off height: 180-degree turns at the lateral acceleration
+    /// `g tan(bank)`, a slow-down to half speed in the middle of every line; its body
+    /// slips by `slip` per m/s^2 of lateral acceleration (the body heading is the path's
+    /// minus `slip a_y`) and pitches by `pitch` per m/s^2 along the track (rad per m/s^2),
+    /// the effects [`crate::measurements::nhc`] models.
+    Car {
+        /// Tyre slip angle per lateral acceleration (rad per m/s^2).
+        slip_rad_per_mps2: f64,
+        /// Suspension pitch per along-track acceleration (rad per m/s^2).
+        pitch_rad_per_mps2: f64,
+    },
+}
+
+/// Parameters of the survey flight or drive (SI units).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SurveyProfileConfig {
+    /// The vehicle and its pattern.
+    pub vehicle: Vehicle,
     /// Length of the whole flight, rest periods included (s).
     pub duration_s: f64,
     /// Rest on the ground at the start and at the end (s).
@@ -153,6 +173,7 @@ pub struct SurveyProfileConfig {
 impl Default for SurveyProfileConfig {
     fn default() -> Self {
         Self {
+            vehicle: Vehicle::Helicopter,
             duration_s: 7200.0,
             rest_s: 600.0,
             speed_mps: 50.0,
@@ -195,6 +216,16 @@ const MIN_LINE_S: f64 = 10.0;
 /// Roll and pitch the helicopter settles to after landing, minus those before take-off
 /// (rad): the final rest differs from the first, as on a real apron.
 const LANDING_ATTITUDE_CHANGE_RAD: [f64; 2] = [-0.0105, -0.0087];
+/// The car: pull-away and stop (s), from and to rest after this pause (s).
+const CAR_SPEED_STEP_S: f64 = 8.0;
+const CAR_PAUSE_S: f64 = 2.0;
+/// The car's turn-in and turn-out (s).
+const CAR_TURN_IN_S: f64 = 3.0;
+/// The car's slow-down in the middle of a line: braking to half speed and speeding up
+/// again (s each), half speed held in between (s); only on lines long enough for it
+/// and a margin of the same length at either end.
+const CAR_SLOW_STEP_S: f64 = 5.0;
+const CAR_SLOW_HOLD_S: f64 = 4.0;
 
 /// Kinematics of the profile at one time, relative to the take-off point.
 #[derive(Debug, Clone, Copy)]
@@ -220,6 +251,8 @@ pub struct SurveyProfile {
     height: PiecewisePoly,
     roll_offset: PiecewisePoly,
     pitch_offset: PiecewisePoly,
+    /// Slip and suspension pitch per acceleration (rad per m/s^2): `Some` for a car.
+    car: Option<(f64, f64)>,
     /// The configuration it was built from.
     pub config: SurveyProfileConfig,
     /// Start and end of every straight survey line (s from the profile start).
@@ -239,11 +272,92 @@ impl SurveyProfile {
         if !(cfg.rest_s >= 0.0) {
             return bad("rest_s", format!("must not be negative, got {}", cfg.rest_s));
         }
-        if !(cfg.survey_height_m > HOVER_HEIGHT_M + 2.0 * CRUISE_CLIMB_RATE_MPS * CLIMB_STEP_S) {
-            return bad("survey_height_m", format!("must exceed {} m", HOVER_HEIGHT_M + 40.0));
-        }
         if !(cfg.line_s >= MIN_LINE_S) {
             return bad("line_s", format!("must be at least {MIN_LINE_S} s"));
+        }
+        match cfg.vehicle {
+            Vehicle::Helicopter => Self::flight(cfg),
+            Vehicle::Car {
+                slip_rad_per_mps2,
+                pitch_rad_per_mps2,
+            } => {
+                if !(slip_rad_per_mps2.abs() < 0.1 && pitch_rad_per_mps2.abs() < 0.1) {
+                    return bad("car", "slip and pitch must be below 0.1 rad per m/s^2".into());
+                }
+                Self::drive(cfg, (slip_rad_per_mps2, pitch_rad_per_mps2))
+            }
+        }
+    }
+
+    /// The car: rest, pull-away, lines joined by alternating 180-degree turns (each line
+    /// with a slow-down in its middle), stop, rest; at the take-off height, the parked
+    /// roll and pitch kept throughout (the IMU's tilt in the car).
+    fn drive(cfg: &SurveyProfileConfig, car: (f64, f64)) -> Result<Self, CoreError> {
+        let v = cfg.speed_mps;
+        let turn_rate = STANDARD_GRAVITY * cfg.bank_rad.tan() / v;
+        let turn_hold = std::f64::consts::PI / turn_rate - CAR_TURN_IN_S;
+        if turn_hold < 0.0 {
+            return Err(CoreError::InvalidParameter {
+                name: "bank",
+                reason: "turns too tight for the turn-in time".into(),
+            });
+        }
+        let turn_s = turn_hold + 2.0 * CAR_TURN_IN_S;
+        let ends = CAR_PAUSE_S + CAR_SPEED_STEP_S;
+        let survey = cfg.duration_s - 2.0 * cfg.rest_s - 2.0 * ends;
+        let n_lines = (((survey + turn_s) / (cfg.line_s + turn_s)).round() as usize).max(1);
+        let line = (survey - (n_lines as f64 - 1.0) * turn_s) / n_lines as f64;
+        if !(line >= MIN_LINE_S) {
+            let min = 2.0 * cfg.rest_s + 2.0 * ends + MIN_LINE_S;
+            return Err(CoreError::InvalidParameter {
+                name: "duration_s",
+                reason: format!("{} s is too short for this profile: at least {min} s", cfg.duration_s),
+            });
+        }
+        let slow_s = 2.0 * CAR_SLOW_STEP_S + CAR_SLOW_HOLD_S;
+        let mut speed = PiecewisePoly::constant(0.0).step(cfg.rest_s + CAR_PAUSE_S, CAR_SPEED_STEP_S, v)?;
+        let mut turn_rate_ch = PiecewisePoly::constant(0.0);
+        let mut lines = Vec::with_capacity(n_lines);
+        let mut t = cfg.rest_s + ends;
+        for i in 0..n_lines {
+            lines.push((t, t + line));
+            if line >= 3.0 * slow_s {
+                let a = t + 0.5 * (line - slow_s);
+                speed = speed.step(a, CAR_SLOW_STEP_S, -0.5 * v)?.step(
+                    a + CAR_SLOW_STEP_S + CAR_SLOW_HOLD_S,
+                    CAR_SLOW_STEP_S,
+                    0.5 * v,
+                )?;
+            }
+            t += line;
+            if i + 1 < n_lines {
+                let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+                turn_rate_ch = turn_rate_ch.step(t, CAR_TURN_IN_S, sign * turn_rate)?.step(
+                    t + turn_hold + CAR_TURN_IN_S,
+                    CAR_TURN_IN_S,
+                    -sign * turn_rate,
+                )?;
+                t += turn_s;
+            }
+        }
+        speed = speed.step(t, CAR_SPEED_STEP_S, -v)?;
+        Ok(Self {
+            heading: turn_rate_ch.integrate(0.0, cfg.initial_heading_rad),
+            height: PiecewisePoly::constant(0.0),
+            speed,
+            roll_offset: PiecewisePoly::constant(cfg.ground_roll_rad),
+            pitch_offset: PiecewisePoly::constant(cfg.ground_pitch_rad),
+            car: Some(car),
+            config: cfg.clone(),
+            lines,
+        })
+    }
+
+    /// The helicopter survey flight.
+    fn flight(cfg: &SurveyProfileConfig) -> Result<Self, CoreError> {
+        let bad = |name: &'static str, reason: String| Err(CoreError::InvalidParameter { name, reason });
+        if !(cfg.survey_height_m > HOVER_HEIGHT_M + 2.0 * CRUISE_CLIMB_RATE_MPS * CLIMB_STEP_S) {
+            return bad("survey_height_m", format!("must exceed {} m", HOVER_HEIGHT_M + 40.0));
         }
         let turn_rate = STANDARD_GRAVITY * cfg.bank_rad.tan() / cfg.speed_mps;
         // Heading change of a turn = rate * (hold + roll step) = pi.
@@ -335,6 +449,7 @@ impl SurveyProfile {
             speed,
             roll_offset,
             pitch_offset,
+            car: None,
             config: cfg.clone(),
             lines,
         })
@@ -352,6 +467,19 @@ impl SurveyProfile {
         let (sp, cp) = psi.sin_cos();
         let v_n = Vector3::new(v * cp, v * sp, -dh);
         let a_n = Vector3::new(dv * cp - v * dpsi * sp, dv * sp + v * dpsi * cp, -ddh);
+        if let Some((slip, squat)) = self.car {
+            // Body heading = path heading - slip a_y, pitch = parked + squat a_x, with
+            // a_y = v psi' and a_x = v' the path's lateral and along-track acceleration.
+            let a_y = v * dpsi;
+            let da_y = dv * dpsi + v * ddpsi;
+            return Kinematics {
+                v_n,
+                a_n,
+                height_rel: h,
+                euler: Vector3::new(r0, p0 + squat * dv, psi - slip * a_y),
+                euler_rate: Vector3::new(dr0, dp0 + squat * ddv, dpsi - slip * da_y),
+            };
+        }
         // Coordinated turn: tan(bank) = v psi' / g0. Nose down while accelerating:
         // tan(pitch) = -v' / g0.
         let x = v * dpsi / g0;
@@ -453,6 +581,60 @@ mod tests {
         assert!((p.kinematics(0.5 * (a + b)).v_n.z).abs() < 1e-12);
         let end = p.kinematics(cfg.duration_s - cfg.rest_s + 0.5);
         assert!(end.height_rel.abs() < 1e-9 && end.v_n.norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_car_slips_in_turns_and_squats_when_it_speeds_up() {
+        let (slip, squat) = (-0.004, 0.006);
+        let cfg = SurveyProfileConfig {
+            vehicle: Vehicle::Car {
+                slip_rad_per_mps2: slip,
+                pitch_rad_per_mps2: squat,
+            },
+            duration_s: 900.0,
+            rest_s: 60.0,
+            speed_mps: 15.0,
+            bank_rad: 0.25,
+            line_s: 90.0,
+            ground_roll_rad: 0.0,
+            ground_pitch_rad: 0.0,
+            ..Default::default()
+        };
+        let p = SurveyProfile::new(&cfg).unwrap();
+        assert!(p.lines.len() >= 4);
+        let mut seen = [false; 2];
+        for i in 0..9000 {
+            let k = p.kinematics(0.1 * i as f64);
+            assert_eq!(k.height_rel, 0.0);
+            // The body-frame velocity: with the path's along-track and lateral
+            // acceleration a_x = v', a_y = v psi' and the angles d = slip a_y,
+            // t = squat a_x, v_b = Ry(t)^T Rz(-d)^T (v, 0, 0): sideways v sin d, down
+            // v cos d sin t; the filter's expected values (forward speed x coefficient x
+            // body-frame acceleration) to first order.
+            let c_bn = crate::attitude::dcm_from_euler(&k.euler).transpose();
+            let v_b = c_bn * k.v_n;
+            let v = k.v_n.norm();
+            let u = if v > 0.0 { k.v_n / v } else { Vector3::x() };
+            let a = Vector3::new(k.a_n.dot(&u), u.x * k.a_n.y - u.y * k.a_n.x, 0.0);
+            let (d, t) = (slip * a.y, squat * a.x);
+            assert!((v_b.y - v * d.sin()).abs() < 1e-9, "t {}", 0.1 * i as f64);
+            assert!((v_b.z - v * d.cos() * t.sin()).abs() < 1e-9, "t {}", 0.1 * i as f64);
+            let a_b = c_bn * k.a_n;
+            assert!((v_b.y - slip * v_b.x * a_b.y).abs() <= 2e-4 * v, "t {}", 0.1 * i as f64);
+            assert!(
+                (v_b.z - squat * v_b.x * a_b.x).abs() <= 2e-4 * v,
+                "t {}",
+                0.1 * i as f64
+            );
+            seen[0] |= a.y.abs() > 2.0 && v > 10.0;
+            seen[1] |= a.x.abs() > 1.0 && v > 5.0;
+        }
+        assert!(
+            seen[0] && seen[1],
+            "{seen:?}: turns at 2 m/s^2 and slow-downs at 1 m/s^2 expected"
+        );
+        let end = p.kinematics(cfg.duration_s - 1.0);
+        assert!(end.v_n.norm() < 1e-12);
     }
 
     #[test]
