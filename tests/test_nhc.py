@@ -1,16 +1,23 @@
 """Non-holonomic constraints: the simulated helicopter never slips sideways (its vertical
 body velocity is not zero: it climbs level), so with the lateral constraint alone a MEMS
 solution through a 45 s GNSS outage drifts less; the updates run only while moving and
-outside rest periods."""
+outside rest periods. A simulated car whose body slips in turns and squats when it speeds
+up breaks the plain constraint: with the slip and pitch per acceleration in the model the
+forward solution through outages is accurate and honest again, and `gnssins tune` finds
+both coefficients."""
 
 from __future__ import annotations
+
+import dataclasses
+import re
 
 import numpy as np
 
 from gnssins.config import FilterSection, LeverArmSection, OutputSection, ProcessConfig
 from gnssins.process import run
-from gnssins.sim import SimConfig, profile_errors, simulate
-from gnssins.template import IMU_PROFILES
+from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
+from gnssins.template import IMU_PROFILES, write_template
+from gnssins.tune import tune
 
 from .test_motion import deviation
 
@@ -56,3 +63,87 @@ def test_lateral_constraint_bounds_the_drift_in_an_outage():
             assert len(upd) == 0
     print(f"max horizontal error in the outage: {worst[False]:.3f} m, with NHC {worst[True]:.3f} m")
     assert worst[True] <= 0.8 * worst[False]
+
+
+#: The simulated car's slip and suspension pitch (deg per m/s^2; the real car of
+#: shared/data/real: -0.15 and +0.35).
+SLIP, SQUAT = -0.25, 0.35
+CAR = SimConfig(
+    vehicle="car",
+    car_slip_deg_per_mps2=SLIP,
+    car_pitch_deg_per_mps2=SQUAT,
+    duration_s=1500.0,
+    rest_s=120.0,
+    speed_mps=15.0,
+    bank_deg=12.0,  # turns at 2.1 m/s^2
+    line_s=120.0,
+    ground_roll_deg=0.0,
+    ground_pitch_deg=0.0,
+    imu_rate_hz=100.0,
+    gnss_rate_hz=1.0,
+    seed=3,
+    lever_arm_m=(0.0, 0.0, -1.5),
+    **profile_errors("mems"),
+)
+
+
+def test_slip_and_squat_in_the_model_keep_a_car_on_track_through_outages():
+    # 30 s outages over the slow-down in the middle of every line (15 -> 7.5 -> 15 m/s).
+    t0 = CAR.start_tow_s
+    lines = simulate(CAR).lines
+    outages = [(0.5 * (a + b) - t0 - 15.0, 0.5 * (a + b) - t0 + 15.0) for a, b in lines]
+    sim = simulate(dataclasses.replace(CAR, outages_s=outages))
+    got = {}
+    for dynamics in (False, True):
+        f = FilterSection(
+            nhc=True,
+            nhc_lateral_sd_mps=0.05,
+            nhc_vertical_sd_mps=0.05,
+            nhc_slip_deg_per_mps2=SLIP if dynamics else 0.0,
+            nhc_pitch_deg_per_mps2=SQUAT if dynamics else 0.0,
+            smooth="off",
+        )
+        cfg = ProcessConfig(
+            imu=IMU_PROFILES["mems"],
+            lever_arm=LeverArmSection(antenna_m=sim.config.lever_arm_m),
+            filter=f,
+            output=OutputSection(decimation=10),
+        )
+        fwd = run(cfg, sim.imu, sim.gnss).forward
+        d = deviation(fwd, sim)
+        t = fwd.time - t0
+        m = np.zeros(len(t), bool)
+        for a, b in outages:
+            m |= (t >= a) & (t <= b)
+        z = d[m, 0:2] / fwd.sd[m, 0:2]
+        got[dynamics] = (
+            float(np.hypot(d[m, 0], d[m, 1]).max()),
+            float(np.sqrt(np.mean(z**2))),
+        )
+    print("outage max (m), rms(error / sigma) horizontal: plain", got[False], "dynamic", got[True])
+    # Measured: plain 4.39 m, 1.8 (the squat read as a pitch error leaks gravity along the
+    # track, and the sigma does not know it); with the coefficients 1.97 m, 1.01.
+    assert got[True][0] <= 0.6 * got[False][0]
+    assert 0.7 <= got[True][1] <= 1.3
+    assert got[False][1] > 1.4
+
+
+def test_tune_finds_the_slip_and_the_squat(tmp_path):
+    sim = simulate(CAR)
+    write_simulation(sim, tmp_path, imu_format="npz", truth_rate_hz=1.0)
+    write_template(
+        tmp_path / "init.toml", "mems", str(tmp_path / "imu.npz"), str(tmp_path / "gnss.pos")
+    )
+    text = (tmp_path / "init.toml").read_text()
+    text = re.sub(r"(?m)^antenna_m = .*$", f"antenna_m = {list(CAR.lever_arm_m)}", text)
+    (tmp_path / "car.toml").write_text(text)
+    result = tune(tmp_path / "car.toml", workers=2)
+    f = result.config.filter
+    why = {c.key: c.evidence for c in result.changes}
+    print(f.nhc_slip_deg_per_mps2, f.nhc_pitch_deg_per_mps2, why.get("nhc_pitch_deg_per_mps2"))
+    # Measured -0.2513 and 0.3496; NHC switched on by the tuner (a ground vehicle).
+    assert f.nhc
+    assert abs(f.nhc_slip_deg_per_mps2 - SLIP) <= 0.02
+    assert abs(f.nhc_pitch_deg_per_mps2 - SQUAT) <= 0.02
+    assert "log-likelihood" in why["nhc_slip_deg_per_mps2"]
+    assert "vertical" in why["nhc_pitch_deg_per_mps2"]

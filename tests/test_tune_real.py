@@ -1,7 +1,7 @@
 """`gnssins tune` on the real recordings (../shared/data/real; skipped without it), from
 configs that hold only what a user knows: the file layout, the time tag, the antenna
 lever arm, and "estimate" for the mounting and the time offset; no noise values. Bounds
-as measured on 2026-12-15 against the hand-tuned examples (examples/)."""
+as measured on 2026-12-15 and 2026-12-17 against the hand-tuned examples (examples/)."""
 
 from __future__ import annotations
 
@@ -89,12 +89,13 @@ def test_car_from_the_file_layout_alone(tmp_path):
     assert angle <= 1.0
     assert m.offset() == pytest.approx(e.offset(), abs=0.020)
     assert got.filter.nhc and got.static_detection.imu_alone_in_gnss_gaps
-    # 15 s outages every 60 s: smoothed measured 0.30 m (goal 0.45, the example 0.44);
-    # forward measured 2.62 m, RMS 0.61 m (the example 1.99 / 0.74 m: the goal of 2 m is
-    # not met; over six window offsets the tuned and the example's forward RMS are 0.96
-    # and 1.07 m, the forward max 2.6-6.2 and 2.0-7.3 m).
+    # 15 s outages every 60 s: smoothed measured 0.32 m (goal 0.45, the example 0.44);
+    # forward 1.49 m, RMS 0.45 m (the example 1.99 / 0.74 m; 2.62 / 0.61 m before the
+    # tuner fitted the slip and the suspension pitch per acceleration, -0.15 and +0.35
+    # deg per m/s^2). Over six window offsets the forward RMS is 0.86 m (the example 1.13).
+    assert got.filter.nhc_pitch_deg_per_mps2 == pytest.approx(0.35, abs=0.1)
     assert w["final"]["max_m"] <= 0.45
-    assert w["forward"]["max_m"] <= 3.0 and w["forward"]["rms_m"] <= 0.75
+    assert w["forward"]["max_m"] <= 2.0 and w["forward"]["rms_m"] <= 0.55
     assert s["quality"]["verdict"] in ("pass", "doubtful")
 
 

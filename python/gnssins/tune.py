@@ -760,7 +760,9 @@ def _vehicle_dynamics(t: Tuning, ev: Evaluator) -> None:
         return
     slip, pitch, why = fit
     keys = ("nhc_slip_deg_per_mps2", "nhc_pitch_deg_per_mps2")
-    fitted = [float(f"{x:.4g}") if abs(x) <= DYNAMICS_MAX_DEG_PER_MPS2 else 0.0 for x in (slip, pitch)]
+    fitted = [
+        float(f"{x:.4g}") if abs(x) <= DYNAMICS_MAX_DEG_PER_MPS2 else 0.0 for x in (slip, pitch)
+    ]
     now = [getattr(f, k) for k in keys]
     options = [(a, b) for a in {now[0], fitted[0]} for b in {now[1], fitted[1]}]
     evs = ev.map(

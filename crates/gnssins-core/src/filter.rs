@@ -31,6 +31,10 @@ use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 pub const MAX_STATES: usize = 24;
 /// Pieces of a sample shorter than this (s) are not mechanized separately.
 const MIN_PIECE_S: f64 = 1e-9;
+/// Time constant of the low-pass of the vehicle's acceleration that the constraints'
+/// slip and suspension pitch use (s): it lags the acceleration by this much and cuts the
+/// accelerometers' vibration noise by about `sqrt(2 tau / dt)`.
+pub const NHC_ACCEL_SMOOTHING_S: f64 = 0.05;
 
 /// Settings of the filter pass (SI units).
 #[derive(Debug, Clone, PartialEq)]
@@ -575,10 +579,10 @@ struct Pass<'a, const N: usize> {
     prev: ImuSample,
     cov: Accumulator,
     zaru_window: Accumulator,
-    /// The mechanized velocity change and the (signed) time since the last constraint
-    /// event: the vehicle's acceleration over the interval, without the updates' jumps.
-    nhc_dv_n: Vector3<f64>,
-    nhc_dt: f64,
+    /// The vehicle's acceleration for the constraints (with NHC only): the mechanized
+    /// velocity change per sample (so without the updates' jumps), low-passed over
+    /// [`NHC_ACCEL_SMOOTHING_S`].
+    accel_n: Vector3<f64>,
     drift_offset: Option<usize>,
     lever_offset: Option<usize>,
     rejected_run: usize,
@@ -605,8 +609,13 @@ impl<const N: usize> Pass<'_, N> {
             Direction::Forward => piece.time,
             Direction::Backward => start,
         };
-        self.nhc_dv_n += next.v_n - self.state.v_n;
-        self.nhc_dt += next.time - self.state.time;
+        if self.cfg.nhc.is_some() {
+            let dt = next.time - self.state.time;
+            if dt != 0.0 {
+                let w = (dt.abs() / NHC_ACCEL_SMOOTHING_S).min(1.0);
+                self.accel_n += ((next.v_n - self.state.v_n) / dt - self.accel_n) * w;
+            }
+        }
         self.older = Some(self.state);
         self.state = next;
         self.cov.add(&piece, inc.dt);
@@ -656,17 +665,10 @@ impl<const N: usize> Pass<'_, N> {
                 self.update(&m, cfg.gate, MeasurementKind::Heading, log);
             }
             Event::Nhc => {
-                let accel_n = if self.nhc_dt != 0.0 {
-                    self.nhc_dv_n / self.nhc_dt
-                } else {
-                    Vector3::zeros()
-                };
-                self.nhc_dv_n = Vector3::zeros();
-                self.nhc_dt = 0.0;
                 if let Some(nhc) = &cfg.nhc {
                     if self.state.v_n.xy().norm() >= nhc.min_speed_mps {
                         let rate = self.corr.apply(raw, dt).dtheta_b / dt;
-                        let m = nhc::linearize::<N>(&self.state, &rate, &accel_n, nhc);
+                        let m = nhc::linearize::<N>(&self.state, &rate, &self.accel_n, nhc);
                         self.update(&m, cfg.gate, MeasurementKind::Nhc, log);
                     }
                 }
@@ -939,8 +941,7 @@ pub fn run<const N: usize, S: PassSink<N>>(
         prev: corr.apply(&imu[0], sample_dt(0)),
         cov: Accumulator::default(),
         zaru_window: Accumulator::default(),
-        nhc_dv_n: Vector3::zeros(),
-        nhc_dt: 0.0,
+        accel_n: Vector3::zeros(),
         drift_offset: layout.offset(BlockKind::GyroDrift),
         lever_offset: layout.offset(BlockKind::LeverArm),
         rejected_run: 0,

@@ -12,9 +12,10 @@
 //! acceleration the tyres slip (slip angle `beta = k_slip a_y`), under an along-track one
 //! the suspension pitches the body (`theta = k_pitch a_x`; Groves 2013, Sec. 13.1.2 on
 //! the limits of the constraint). The expected constraint values are then
-//! `v_b,y = k_slip v_b,x a_y` and `v_b,z = k_pitch v_b,x a_x`, with `a_b = c_bn a_n` the
-//! vehicle's acceleration over the last constraint interval (the mechanized velocity
-//! change over its time, so without the updates' jumps). Left at zero, the plain
+//! `v_b,y = k_slip v_b,x a_y` and `v_b,z = k_pitch v_b,x a_x`, with `a_b = c_bn a_n` and
+//! `a_n` the vehicle's acceleration: the mechanized velocity change per sample (so without
+//! the updates' jumps), low-passed over [`crate::filter::NHC_ACCEL_SMOOTHING_S`]. Left at
+//! zero, the plain
 //! constraint. The expected values' dependence on the error state is left out of `H`
 //! (it is second order: a coefficient of a few mrad per m/s^2 times a velocity error).
 //! Without this, a car accelerating out of a turn squats, the vertical constraint reads
@@ -53,8 +54,7 @@ pub struct NhcConfig {
 }
 
 /// Linearized constraint at `state`; `omega_ib_b` is the current compensated angular
-/// rate (rad/s), `accel_n` the vehicle's acceleration over the last constraint interval
-/// (navigation frame, m/s^2).
+/// rate (rad/s), `accel_n` the vehicle's current acceleration (navigation frame, m/s^2).
 pub fn linearize<const N: usize>(
     state: &NavState,
     omega_ib_b: &Vector3<f64>,
