@@ -12,6 +12,7 @@ import dataclasses
 import re
 
 import numpy as np
+import pytest
 
 from gnssins.config import FilterSection, LeverArmSection, OutputSection, ProcessConfig
 from gnssins.process import run
@@ -128,8 +129,9 @@ def test_slip_and_squat_in_the_model_keep_a_car_on_track_through_outages():
     assert got[False][1] > 1.4
 
 
-def test_tune_finds_the_slip_and_the_squat(tmp_path):
-    sim = simulate(CAR)
+@pytest.mark.parametrize("slip", [SLIP, 0.0])
+def test_tune_finds_the_slip_and_the_squat(tmp_path, slip):
+    sim = simulate(dataclasses.replace(CAR, car_slip_deg_per_mps2=slip))
     write_simulation(sim, tmp_path, imu_format="npz", truth_rate_hz=1.0)
     write_template(
         tmp_path / "init.toml", "mems", str(tmp_path / "imu.npz"), str(tmp_path / "gnss.pos")
@@ -140,10 +142,16 @@ def test_tune_finds_the_slip_and_the_squat(tmp_path):
     result = tune(tmp_path / "car.toml", workers=2)
     f = result.config.filter
     why = {c.key: c.evidence for c in result.changes}
-    print(f.nhc_slip_deg_per_mps2, f.nhc_pitch_deg_per_mps2, why.get("nhc_pitch_deg_per_mps2"))
-    # Measured -0.2513 and 0.3496; NHC switched on by the tuner (a ground vehicle).
+    print(f.nhc_slip_deg_per_mps2, f.nhc_pitch_deg_per_mps2, why.get("nhc_slip_deg_per_mps2"))
+    print(result.notes)
+    # Measured -0.2513 (t -51) and 0.3496 (t 165); without slip 0.3497 and a slip of
+    # -0.001 (t -0.3) not adopted. NHC switched on by the tuner (a ground vehicle).
     assert f.nhc
-    assert abs(f.nhc_slip_deg_per_mps2 - SLIP) <= 0.02
     assert abs(f.nhc_pitch_deg_per_mps2 - SQUAT) <= 0.02
-    assert "log-likelihood" in why["nhc_slip_deg_per_mps2"]
-    assert "vertical" in why["nhc_pitch_deg_per_mps2"]
+    assert "vertical sd" in why["nhc_pitch_deg_per_mps2"]
+    if slip:
+        assert abs(f.nhc_slip_deg_per_mps2 - slip) <= 0.02
+        assert "log-likelihood" in why["nhc_slip_deg_per_mps2"]
+    else:
+        assert f.nhc_slip_deg_per_mps2 == 0.0
+        assert any(n.startswith("tyre slip not adopted") for n in result.notes)

@@ -107,6 +107,9 @@ DYNAMICS_RATE_HZ = 10.0
 #: Bounds of a slip or suspension-pitch coefficient the tuner adopts (deg per m/s^2):
 #: beyond them the regression has fitted something else (config bounds are wider).
 DYNAMICS_MAX_DEG_PER_MPS2 = 2.0
+#: Smallest |t| of a slip or suspension-pitch coefficient the tuner adopts (about the
+#: two-sided 99.7 % point).
+DYNAMICS_MIN_T = 3.0
 
 
 # --------------------------------------------------------------------------------------
@@ -701,14 +704,43 @@ def _misalignment(t: Tuning) -> bool:
     return True
 
 
-def _dynamics_regression(cfg: ProcessConfig) -> tuple[float, float, str] | None:
+@dataclass(frozen=True)
+class Coefficient:
+    """A slip or suspension-pitch coefficient fitted by :func:`_dynamics_regression`."""
+
+    #: deg per m/s^2.
+    value: float
+    #: Its t value: the estimate over its standard error, with the residuals' lag-one
+    #: autocorrelation counted (effective sample size ``n (1 - r) / (1 + r)``).
+    t: float
+    evidence: str
+
+
+def _regress(y: np.ndarray, x: np.ndarray) -> tuple[float, float, float, float]:
+    """Least squares ``y = x b``: the last coefficient, its t value (autocorrelated
+    residuals, :class:`Coefficient`), and the residual sd without and with the last
+    regressor."""
+    b, *_ = np.linalg.lstsq(x, y, rcond=None)
+    r = y - x @ b
+    without, *_ = np.linalg.lstsq(x[:, :-1], y, rcond=None)
+    lag1 = float(np.corrcoef(r[:-1], r[1:])[0, 1]) if np.std(r) > 0 else 0.0
+    lag1 = min(max(lag1, 0.0), 0.999)
+    n_eff = len(y) * (1.0 - lag1) / (1.0 + lag1)
+    dof = max(n_eff - x.shape[1], 1.0)
+    cov = np.linalg.pinv(x.T @ x) * len(y)  # per sample
+    se = math.sqrt(float(np.sum(r**2)) / len(y) * cov[-1, -1] / dof)
+    t = float(b[-1] / se) if se > 0 else math.inf
+    return float(b[-1]), t, float(np.std(y - x[:, :-1] @ without)), float(np.std(r))
+
+
+def _dynamics_regression(cfg: ProcessConfig) -> tuple[Coefficient, Coefficient] | None:
     """Tyre slip and suspension pitch (deg per m/s^2) by least squares on the smoothed
     body-frame velocity without NHC above :data:`MISALIGNMENT_SPEED_MPS`, carried to the
     constrained point: sideways ``v_y + w_z x_p = m v_x + k_slip v_x a_y``, vertically
     ``v_z = m' v_x + k_pitch v_x a_x`` (``m``, ``m'`` what is left of the misalignment,
     ``x_p`` the point's distance ahead, ``w_z`` the yaw rate, ``a_b = C_bn dv_n/dt`` as
-    the filter forms it); and the evidence. (A lever term beside the slip would be the
-    same regressor in turns at one speed.)"""
+    the filter forms it). (A lever term beside the slip would be the same regressor in
+    turns at one speed.)"""
     c = _set(cfg, "filter", "nhc", False)
     out = c.output.model_copy(update={"rate_hz": DYNAMICS_RATE_HZ, "sbet": False, "report": False})
     try:
@@ -728,29 +760,35 @@ def _dynamics_regression(cfg: ProcessConfig) -> tuple[float, float, str] | None:
         return None
     vx, ay, ax = v[fast, 0], a[fast, 1], a[fast, 0]
     side = v[fast, 1] + yaw_rate[fast] * cfg.filter.nhc_point_m[0]
-    lat = np.column_stack([vx, vx * ay])
-    vert = np.column_stack([vx, vx * ax])
-    k_lat, *_ = np.linalg.lstsq(lat, side, rcond=None)
-    k_vert, *_ = np.linalg.lstsq(vert, v[fast, 2], rcond=None)
-
-    def sd(y: np.ndarray, x: np.ndarray, k: np.ndarray) -> tuple[float, float]:
-        without, *_ = np.linalg.lstsq(x[:, :1], y, rcond=None)
-        return float(np.std(y - x[:, :1] @ without)), float(np.std(y - x @ k))
-
-    s_lat, s_vert = sd(side, lat, k_lat), sd(v[fast, 2], vert, k_vert)
-    why = (
+    head = (
         f"the smoothed body-frame velocity without NHC ({int(fast.sum())} epochs above "
-        f"{MISALIGNMENT_SPEED_MPS:g} m/s) on forward speed x acceleration: sideways sd "
-        f"{s_lat[0]:.3f} -> {s_lat[1]:.3f}, vertical {s_vert[0]:.3f} -> {s_vert[1]:.3f} m/s"
+        f"{MISALIGNMENT_SPEED_MPS:g} m/s) on forward speed x "
     )
-    return float(np.degrees(k_lat[1])), float(np.degrees(k_vert[1])), why
+    got = []
+    for y, x, what, axis in (
+        (side, np.column_stack([vx, vx * ay]), "lateral", "sideways"),
+        (v[fast, 2], np.column_stack([vx, vx * ax]), "along-track", "vertical"),
+    ):
+        k, tv, before, after = _regress(y, x)
+        value = math.degrees(k)
+        got.append(
+            Coefficient(
+                value,
+                tv,
+                f"{head}{what} acceleration: {value:+.3f} deg per m/s^2, t {tv:.1f}; {axis} "
+                f"sd {before:.3f} -> {after:.3f} m/s",
+            )
+        )
+    return got[0], got[1]
 
 
 def _vehicle_dynamics(t: Tuning, ev: Evaluator) -> None:
     """A ground vehicle's tyre slip and suspension pitch per acceleration (the NHC's
-    expected values, :mod:`gnssins` core ``measurements::nhc``): fitted by regression
-    (:func:`_dynamics_regression`), each kept where the innovation log-likelihood of the
-    forward pass rises with it."""
+    expected values, :mod:`gnssins` core ``measurements::nhc``), fitted by regression
+    (:func:`_dynamics_regression`). A coefficient is taken where the regression shows it
+    (|t| of at least :data:`DYNAMICS_MIN_T`, within :data:`DYNAMICS_MAX_DEG_PER_MPS2`) and
+    the forward log-likelihood does not fall by more than :data:`MIN_GAIN` with it (the
+    GNSS data one second ahead say little about it, but must not speak against it)."""
     f = t.cfg.filter
     if not f.nhc:
         return
@@ -758,13 +796,22 @@ def _vehicle_dynamics(t: Tuning, ev: Evaluator) -> None:
     if fit is None:
         t.notes.append("slip and suspension pitch not tuned: too little motion above 3 m/s")
         return
-    slip, pitch, why = fit
     keys = ("nhc_slip_deg_per_mps2", "nhc_pitch_deg_per_mps2")
-    fitted = [
-        float(f"{x:.4g}") if abs(x) <= DYNAMICS_MAX_DEG_PER_MPS2 else 0.0 for x in (slip, pitch)
-    ]
-    now = [getattr(f, k) for k in keys]
-    options = [(a, b) for a in {now[0], fitted[0]} for b in {now[1], fitted[1]}]
+    now = tuple(getattr(f, k) for k in keys)
+    shown = [abs(c.t) >= DYNAMICS_MIN_T and abs(c.value) <= DYNAMICS_MAX_DEG_PER_MPS2 for c in fit]
+    for name, c, ok in zip(("tyre slip", "suspension pitch"), fit, shown, strict=True):
+        if not ok:
+            t.notes.append(f"{name} not adopted: {c.evidence}")
+    fitted = tuple(
+        float(f"{c.value:.4g}") if ok else n for c, ok, n in zip(fit, shown, now, strict=True)
+    )
+    # Most changed coefficients first: the likelihood vetoes, it does not choose.
+    options = sorted(
+        {(a, b) for a in (now[0], fitted[0]) for b in (now[1], fitted[1])},
+        key=lambda o: -sum(x != y for x, y in zip(o, now, strict=True)),
+    )
+    if options == [now]:
+        return
     evs = ev.map(
         [
             t.cfg.model_copy(
@@ -773,17 +820,19 @@ def _vehicle_dynamics(t: Tuning, ev: Evaluator) -> None:
             for o in options
         ]
     )
-    lls = [e.loglik for e in evs]
-    base = lls[options.index((now[0], now[1]))]
-    best = int(np.argmax(lls))
-    for key, value, old in zip(keys, options[best], now, strict=True):
-        if value != old:
-            t.set(
-                "filter",
-                key,
-                value,
-                f"{why}; innovation log-likelihood {base:.1f} -> {lls[best]:.1f}",
-            )
+    base = evs[options.index(now)].loglik
+    for o, e in zip(options, evs, strict=True):
+        if e.loglik < base - MIN_GAIN:
+            continue
+        for key, value, old, c in zip(keys, o, now, fit, strict=True):
+            if value != old:
+                t.set(
+                    "filter",
+                    key,
+                    value,
+                    f"{c.evidence}; innovation log-likelihood {base:.1f} -> {e.loglik:.1f}",
+                )
+        return
 
 
 @dataclass(frozen=True)
