@@ -227,6 +227,22 @@ const CAR_TURN_IN_S: f64 = 3.0;
 const CAR_SLOW_STEP_S: f64 = 5.0;
 const CAR_SLOW_HOLD_S: f64 = 4.0;
 
+/// The `i`-th turn of a lawn-mower pattern (left after even lines, right after odd ones)
+/// added to the heading-rate channel `ch`: from `start` the rate ramps to `rate` over
+/// `ramp_s`, holds for `hold_s` and ramps back.
+fn alternating_turn(
+    ch: PiecewisePoly,
+    i: usize,
+    start: f64,
+    ramp_s: f64,
+    hold_s: f64,
+    rate: f64,
+) -> Result<PiecewisePoly, CoreError> {
+    let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+    ch.step(start, ramp_s, sign * rate)?
+        .step(start + hold_s + ramp_s, ramp_s, -sign * rate)
+}
+
 /// Kinematics of the profile at one time, relative to the take-off point.
 #[derive(Debug, Clone, Copy)]
 pub struct Kinematics {
@@ -331,12 +347,7 @@ impl SurveyProfile {
             }
             t += line;
             if i + 1 < n_lines {
-                let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
-                turn_rate_ch = turn_rate_ch.step(t, CAR_TURN_IN_S, sign * turn_rate)?.step(
-                    t + turn_hold + CAR_TURN_IN_S,
-                    CAR_TURN_IN_S,
-                    -sign * turn_rate,
-                )?;
+                turn_rate_ch = alternating_turn(turn_rate_ch, i, t, CAR_TURN_IN_S, turn_hold, turn_rate)?;
                 t += turn_s;
             }
         }
@@ -407,12 +418,7 @@ impl SurveyProfile {
             lines.push((t, t + line));
             t += line;
             if i + 1 < n_lines {
-                let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
-                turn_rate_ch = turn_rate_ch.step(t, TURN_ROLL_S, sign * turn_rate)?.step(
-                    t + turn_hold + TURN_ROLL_S,
-                    TURN_ROLL_S,
-                    -sign * turn_rate,
-                )?;
+                turn_rate_ch = alternating_turn(turn_rate_ch, i, t, TURN_ROLL_S, turn_hold, turn_rate)?;
                 t += turn_s;
             }
         }
