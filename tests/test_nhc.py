@@ -142,9 +142,9 @@ def test_tune_finds_the_slip_and_the_squat(tmp_path, slip):
     result = tune(tmp_path / "car.toml", workers=2)
     f = result.config.filter
     why = {c.key: c.evidence for c in result.changes}
-    print(f.nhc_slip_deg_per_mps2, f.nhc_pitch_deg_per_mps2, why.get("nhc_slip_deg_per_mps2"))
+    print(f.nhc_slip_deg_per_mps2, f.nhc_pitch_deg_per_mps2, why)
     print(result.notes)
-    # Measured -0.2513 (t -51) and 0.3496 (t 165); without slip 0.3497 and a slip of
+    # Measured -0.2513 (t -54) and 0.3496 (t 176); without slip 0.3497 and a slip of
     # -0.001 (t -0.3) not adopted. NHC switched on by the tuner (a ground vehicle).
     assert f.nhc
     assert abs(f.nhc_pitch_deg_per_mps2 - SQUAT) <= 0.02

@@ -22,7 +22,7 @@ from gnssins.io.imu import mounting_matrix, read_npz_imu, write_npz_imu
 from gnssins.io.trajectory import read_trajectory_csv
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
 from gnssins.template import write_template
-from gnssins.tune import HUBER_C, _vertex, loglik, tune, write_tuned
+from gnssins.tune import HUBER_C, _regress, _vertex, loglik, tune, write_tuned
 from gnssins.units import MGON
 
 #: The sensor's mounting in the vehicle and its clock error, to be found.
@@ -247,3 +247,34 @@ def test_parabola_vertex():
     u = np.array([0.0, 1.0, 3.0])
     assert _vertex(u, -((u - 1.7) ** 2) + 5.0) == pytest.approx(1.7, abs=1e-12)
     assert np.isnan(_vertex(u, (u - 1.7) ** 2))  # a minimum: no vertex to go to
+
+
+def test_regression_t_counts_serial_correlation():
+    """The slip / squat regression's t value (`tune._regress`) on series as smooth as a
+    vehicle's: AR(1) residuals (lag-one 0.9) and regressor (0.95). Under no effect t is
+    standard normal; ignoring the correlation it would be about 3.6 times wider."""
+    rng = np.random.default_rng(1)
+
+    def ar1(n: int, rho: float) -> np.ndarray:
+        e = rng.standard_normal(n) * np.sqrt(1.0 - rho**2)
+        e[0] /= np.sqrt(1.0 - rho**2)
+        out = np.empty(n)
+        acc = 0.0
+        for i in range(n):
+            acc = rho * acc + e[i]
+            out[i] = acc
+        return out
+
+    n = 2000
+    null, effect = [], []
+    for _ in range(200):
+        x = np.column_stack([10.0 + ar1(n, 0.99), ar1(n, 0.95)])
+        noise = ar1(n, 0.9)
+        null.append(_regress(0.3 * x[:, 0] + noise, x)[1])
+        effect.append(_regress(0.3 * x[:, 0] + 0.5 * x[:, 1] + noise, x)[1])
+    null_t, effect_t = np.array(null), np.array(effect)
+    print("t under no effect: sd", null_t.std(), "share |t| >= 3", np.mean(np.abs(null_t) >= 3))
+    assert 0.8 <= null_t.std() <= 1.2
+    assert np.mean(np.abs(null_t) >= 3.0) <= 0.02
+    # An effect of half the noise's sd on a unit regressor is shown every time.
+    assert np.all(effect_t >= 3.0)

@@ -710,25 +710,36 @@ class Coefficient:
 
     #: deg per m/s^2.
     value: float
-    #: Its t value: the estimate over its standard error, with the residuals' lag-one
-    #: autocorrelation counted (effective sample size ``n (1 - r) / (1 + r)``).
+    #: Its t value: the estimate over its standard error, serial correlation counted
+    #: (:func:`_regress`).
     t: float
     evidence: str
 
 
+def _lag1(x: np.ndarray) -> float:
+    """Lag-one autocorrelation of a series (0 for a constant one)."""
+    x = x - x.mean()
+    den = float(np.dot(x, x))
+    return float(np.dot(x[:-1], x[1:]) / den) if den > 0 else 0.0
+
+
 def _regress(y: np.ndarray, x: np.ndarray) -> tuple[float, float, float, float]:
-    """Least squares ``y = x b``: the last coefficient, its t value (autocorrelated
-    residuals, :class:`Coefficient`), and the residual sd without and with the last
-    regressor."""
+    """Least squares ``y = x b``: the last coefficient, its t value, and the residual sd
+    without and with the last regressor. The t value counts serial correlation: with
+    lag-one autocorrelations ``r_e`` of the residuals and ``r_x`` of the last regressor
+    (its part the others do not explain), the variance of an AR(1)-like series' estimate
+    grows by ``(1 + r_x r_e) / (1 - r_x r_e)`` (Bartlett 1935): the sample counts as
+    ``n (1 - r_x r_e) / (1 + r_x r_e)`` independent ones."""
     b, *_ = np.linalg.lstsq(x, y, rcond=None)
     r = y - x @ b
     without, *_ = np.linalg.lstsq(x[:, :-1], y, rcond=None)
-    lag1 = float(np.corrcoef(r[:-1], r[1:])[0, 1]) if np.std(r) > 0 else 0.0
-    lag1 = min(max(lag1, 0.0), 0.999)
-    n_eff = len(y) * (1.0 - lag1) / (1.0 + lag1)
-    dof = max(n_eff - x.shape[1], 1.0)
-    cov = np.linalg.pinv(x.T @ x) * len(y)  # per sample
-    se = math.sqrt(float(np.sum(r**2)) / len(y) * cov[-1, -1] / dof)
+    part, *_ = np.linalg.lstsq(x[:, :-1], x[:, -1], rcond=None)
+    xr = x[:, -1] - x[:, :-1] @ part
+    rho = min(max(_lag1(r) * _lag1(xr), 0.0), 0.999)
+    n_eff = len(y) * (1.0 - rho) / (1.0 + rho)
+    sxx = float(np.dot(xr, xr))
+    sigma2 = float(np.dot(r, r)) / max(len(y) - x.shape[1], 1)
+    se = math.sqrt(sigma2 / sxx * len(y) / n_eff) if sxx > 0 else math.inf
     t = float(b[-1] / se) if se > 0 else math.inf
     return float(b[-1]), t, float(np.std(y - x[:, :-1] @ without)), float(np.std(r))
 
