@@ -10,21 +10,19 @@
 //!
 //! **Vehicle dynamics.** The body does not keep to its path exactly: under a lateral
 //! acceleration the tyres slip (slip angle `beta = k_slip a_y`), under an along-track one
-//! the suspension pitches the body (`theta = k_pitch a_x`; Groves 2013, Sec. 13.1.2 on
-//! the limits of the constraint). The expected constraint values are then
-//! `v_b,y = k_slip v_b,x a_y` and `v_b,z = k_pitch v_b,x a_x`, with `a_b = c_bn a_n` and
-//! `a_n` the vehicle's acceleration: the mechanized velocity change per sample (so without
-//! the updates' jumps), low-passed over [`crate::filter::NHC_ACCEL_SMOOTHING_S`]. Left at
-//! zero, the plain
-//! constraint. The expected values' dependence on the error state is left out of `H`
-//! (it is second order: a coefficient of a few mrad per m/s^2 times a velocity error).
-//! Without this, a car accelerating out of a turn squats, the vertical constraint reads
+//! the suspension pitches the body (`theta = k_pitch a_x`, squat and dive). The expected
+//! constraint values are then `v_b,y = k_slip v_b,x a_y` and `v_b,z = k_pitch v_b,x a_x`
+//! (first order in the angles), with `a_b = c_bn a_n` and `a_n` the vehicle's
+//! acceleration: the mechanized velocity change per sample (so without the updates'
+//! jumps), low-passed over [`crate::filter::NHC_ACCEL_SMOOTHING_S`]. Left at zero, the
+//! plain constraint. The expected values' dependence on the error state is left out of
+//! `H` (it is second order: a coefficient of a few mrad per m/s^2 times an error).
+//! Without them a car accelerating out of a turn squats, the vertical constraint reads
 //! that pitch as an attitude error, and gravity leaks into the along-track velocity.
 //!
 //! **Noise.** Besides a velocity floor, the constraint is broken in proportion to the
-//! speed: the body leaves its path by an angle (tyre slip angle sideways, suspension pitch
-//! under braking and acceleration, some 0.35 deg per m/s^2 on the car recording), so the
-//! variance per axis is `sd^2 + (|v| angle_sd)^2`.
+//! speed: the body leaves its path by an angle at random (what the vehicle dynamics above
+//! do not model), so the variance per axis is `sd^2 + (|v| angle_sd)^2`.
 
 use crate::attitude::{dcm_from_quat, skew};
 use crate::error_model::{ATT, VEL};
