@@ -816,11 +816,7 @@ def _vehicle_dynamics(t: Tuning, ev: Evaluator) -> None:
     fitted = tuple(
         float(f"{c.value:.4g}") if ok else n for c, ok, n in zip(fit, shown, now, strict=True)
     )
-    # Most changed coefficients first: the likelihood vetoes, it does not choose.
-    options = sorted(
-        {(a, b) for a in (now[0], fitted[0]) for b in (now[1], fitted[1])},
-        key=lambda o: -sum(x != y for x, y in zip(o, now, strict=True)),
-    )
+    options = sorted({(a, b) for a in (now[0], fitted[0]) for b in (now[1], fitted[1])})
     if options == [now]:
         return
     evs = ev.map(
@@ -832,18 +828,22 @@ def _vehicle_dynamics(t: Tuning, ev: Evaluator) -> None:
         ]
     )
     base = evs[options.index(now)].loglik
-    for o, e in zip(options, evs, strict=True):
-        if e.loglik < base - MIN_GAIN:
-            continue
-        for key, value, old, c in zip(keys, o, now, fit, strict=True):
-            if value != old:
-                t.set(
-                    "filter",
-                    key,
-                    value,
-                    f"{c.evidence}; innovation log-likelihood {base:.1f} -> {e.loglik:.1f}",
-                )
-        return
+
+    def changed(o: tuple[float, float]) -> int:
+        return sum(x != y for x, y in zip(o, now, strict=True))
+
+    # The likelihood vetoes, it does not choose: the most coefficients changed, then the
+    # higher likelihood.
+    kept = [(changed(o), e.loglik, o) for o, e in zip(options, evs, strict=True)]
+    _, ll, best = max(k for k in kept if k[1] >= base - MIN_GAIN)
+    for key, value, old, c in zip(keys, best, now, fit, strict=True):
+        if value != old:
+            t.set(
+                "filter",
+                key,
+                value,
+                f"{c.evidence}; innovation log-likelihood {base:.1f} -> {ll:.1f}",
+            )
 
 
 @dataclass(frozen=True)
