@@ -123,7 +123,7 @@ def test_slip_and_squat_in_the_model_keep_a_car_on_track_through_outages():
         )
     print("outage max (m), rms(error / sigma) horizontal: plain", got[False], "dynamic", got[True])
     # Measured: plain 4.39 m, 1.8 (the squat read as a pitch error leaks gravity along the
-    # track, and the sigma does not know it); with the coefficients 1.97 m, 1.01.
+    # track, and the sigma does not know it); with the coefficients 1.96 m, 1.01.
     assert got[True][0] <= 0.6 * got[False][0]
     assert 0.7 <= got[True][1] <= 1.3
     assert got[False][1] > 1.4
