@@ -243,6 +243,38 @@ fn alternating_turn(
         .step(start + hold_s + ramp_s, ramp_s, -sign * rate)
 }
 
+/// The 180-degree turns at the lateral acceleration `g tan(bank)`: the turn rate, how
+/// long it is held between the ramps of `ramp_s` (heading change = rate x (hold + ramp)
+/// = pi) and the whole turn; refused when the ramps alone would turn further.
+fn turn_timing(cfg: &SurveyProfileConfig, ramp_s: f64, ramp: &str) -> Result<(f64, f64, f64), CoreError> {
+    let rate = STANDARD_GRAVITY * cfg.bank_rad.tan() / cfg.speed_mps;
+    let hold = std::f64::consts::PI / rate - ramp_s;
+    if hold < 0.0 {
+        return Err(CoreError::InvalidParameter {
+            name: "bank",
+            reason: format!("turns too tight for the {ramp} time"),
+        });
+    }
+    Ok((rate, hold, hold + 2.0 * ramp_s))
+}
+
+/// The number of lines and their length, near `line_s`, that fill the time the rests
+/// and `ends_s` (before the first line, after the last) leave, with turns of `turn_s`
+/// between them; refused when a line would be shorter than [`MIN_LINE_S`].
+fn line_layout(cfg: &SurveyProfileConfig, ends_s: [f64; 2], turn_s: f64) -> Result<(usize, f64), CoreError> {
+    let survey = cfg.duration_s - 2.0 * cfg.rest_s - ends_s[0] - ends_s[1];
+    let n = (((survey + turn_s) / (cfg.line_s + turn_s)).round() as usize).max(1);
+    let line = (survey - (n as f64 - 1.0) * turn_s) / n as f64;
+    if !(line >= MIN_LINE_S) {
+        let min = 2.0 * cfg.rest_s + ends_s[0] + ends_s[1] + MIN_LINE_S;
+        return Err(CoreError::InvalidParameter {
+            name: "duration_s",
+            reason: format!("{} s is too short for this profile: at least {min} s", cfg.duration_s),
+        });
+    }
+    Ok((n, line))
+}
+
 /// Kinematics of the profile at one time, relative to the take-off point.
 #[derive(Debug, Clone, Copy)]
 pub struct Kinematics {
@@ -310,26 +342,9 @@ impl SurveyProfile {
     /// roll and pitch kept throughout (the IMU's tilt in the car).
     fn drive(cfg: &SurveyProfileConfig, car: (f64, f64)) -> Result<Self, CoreError> {
         let v = cfg.speed_mps;
-        let turn_rate = STANDARD_GRAVITY * cfg.bank_rad.tan() / v;
-        let turn_hold = std::f64::consts::PI / turn_rate - CAR_TURN_IN_S;
-        if turn_hold < 0.0 {
-            return Err(CoreError::InvalidParameter {
-                name: "bank",
-                reason: "turns too tight for the turn-in time".into(),
-            });
-        }
-        let turn_s = turn_hold + 2.0 * CAR_TURN_IN_S;
+        let (turn_rate, turn_hold, turn_s) = turn_timing(cfg, CAR_TURN_IN_S, "turn-in")?;
         let ends = CAR_PAUSE_S + CAR_SPEED_STEP_S;
-        let survey = cfg.duration_s - 2.0 * cfg.rest_s - 2.0 * ends;
-        let n_lines = (((survey + turn_s) / (cfg.line_s + turn_s)).round() as usize).max(1);
-        let line = (survey - (n_lines as f64 - 1.0) * turn_s) / n_lines as f64;
-        if !(line >= MIN_LINE_S) {
-            let min = 2.0 * cfg.rest_s + 2.0 * ends + MIN_LINE_S;
-            return Err(CoreError::InvalidParameter {
-                name: "duration_s",
-                reason: format!("{} s is too short for this profile: at least {min} s", cfg.duration_s),
-            });
-        }
+        let (n_lines, line) = line_layout(cfg, [ends; 2], turn_s)?;
         let slow_s = 2.0 * CAR_SLOW_STEP_S + CAR_SLOW_HOLD_S;
         let mut speed = PiecewisePoly::constant(0.0).step(cfg.rest_s + CAR_PAUSE_S, CAR_SPEED_STEP_S, v)?;
         let mut turn_rate_ch = PiecewisePoly::constant(0.0);
@@ -370,13 +385,7 @@ impl SurveyProfile {
         if !(cfg.survey_height_m > HOVER_HEIGHT_M + 2.0 * CRUISE_CLIMB_RATE_MPS * CLIMB_STEP_S) {
             return bad("survey_height_m", format!("must exceed {} m", HOVER_HEIGHT_M + 40.0));
         }
-        let turn_rate = STANDARD_GRAVITY * cfg.bank_rad.tan() / cfg.speed_mps;
-        // Heading change of a turn = rate * (hold + roll step) = pi.
-        let turn_hold = std::f64::consts::PI / turn_rate - TURN_ROLL_S;
-        if turn_hold < 0.0 {
-            return bad("bank", "turns too tight for the roll-in time".into());
-        }
-        let turn_s = turn_hold + 2.0 * TURN_ROLL_S;
+        let (turn_rate, turn_hold, turn_s) = turn_timing(cfg, TURN_ROLL_S, "roll-in")?;
         let hover_climb_s = HOVER_HEIGHT_M / HOVER_CLIMB_RATE_MPS;
         let cruise_climb_s = (cfg.survey_height_m - HOVER_HEIGHT_M) / CRUISE_CLIMB_RATE_MPS;
         // Climb-out: acceleration and cruise climb, both finished before the first line.
@@ -384,16 +393,7 @@ impl SurveyProfile {
         // Descent: cruise descent, hover, vertical descent, touch-down, settling.
         let descent_s = cruise_climb_s + CLIMB_STEP_S + HOVER_BEFORE_LANDING_S + hover_climb_s + CLIMB_STEP_S;
         let landing_s = LANDING_S.max(descent_s.max(SPEED_STEP_S) + ATTITUDE_STEP_S + SETTLE_S);
-        let survey = cfg.duration_s - 2.0 * cfg.rest_s - takeoff_s - landing_s;
-        let n_lines = (((survey + turn_s) / (cfg.line_s + turn_s)).round() as usize).max(1);
-        let line = (survey - (n_lines as f64 - 1.0) * turn_s) / n_lines as f64;
-        if !(line >= MIN_LINE_S) {
-            let min = 2.0 * cfg.rest_s + takeoff_s + landing_s + MIN_LINE_S;
-            return bad(
-                "duration_s",
-                format!("{} s is too short for this profile: at least {min} s", cfg.duration_s),
-            );
-        }
+        let (n_lines, line) = line_layout(cfg, [takeoff_s, landing_s], turn_s)?;
 
         let t0 = cfg.rest_s;
         // Lift-off and hover climb, attitude from parked to flying trim.
