@@ -48,9 +48,17 @@ pub fn dcm_from_euler(euler: &Vector3<f64>) -> Matrix3<f64> {
 /// Wraps a heading (rad) into `[0, 2 pi)`.
 #[inline]
 pub fn wrap_heading(heading: f64) -> f64 {
-    let h = heading.rem_euclid(std::f64::consts::TAU);
-    // rem_euclid may return exactly TAU for tiny negative inputs.
-    if h >= std::f64::consts::TAU {
+    use std::f64::consts::TAU;
+    // Within one turn either side (every atan2 result) rem_euclid is this, without fmod.
+    let h = if (0.0..TAU).contains(&heading) {
+        heading
+    } else if (-TAU..0.0).contains(&heading) {
+        heading + TAU
+    } else {
+        heading.rem_euclid(TAU)
+    };
+    // Both may return exactly TAU for tiny negative inputs.
+    if h >= TAU {
         0.0
     } else {
         h
@@ -65,7 +73,8 @@ pub fn wrap_heading(heading: f64) -> f64 {
 /// roll is set to zero and the rotation about the vertical goes into heading, so that
 /// `dcm_from_euler(euler_from_dcm(c))` still reproduces `c`.
 pub fn euler_from_dcm(c_nb: &Matrix3<f64>) -> Vector3<f64> {
-    let cos_pitch = c_nb[(2, 1)].hypot(c_nb[(2, 2)]);
+    // The elements are at most 1 in size: no overflow for hypot to guard against.
+    let cos_pitch = (c_nb[(2, 1)] * c_nb[(2, 1)] + c_nb[(2, 2)] * c_nb[(2, 2)]).sqrt();
     let pitch = (-c_nb[(2, 0)]).atan2(cos_pitch);
     if cos_pitch < GIMBAL_LOCK_COS_PITCH {
         // c_nb = R_z(h) R_y(+-pi/2) R_x(r) depends on h -+ r only; with r = 0 the

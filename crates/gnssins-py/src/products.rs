@@ -15,7 +15,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{Seek, SeekFrom, Write};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{sync_channel, SyncSender};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
@@ -23,35 +23,57 @@ use std::thread::JoinHandle;
 const CHUNK: usize = 8192;
 /// Chunks handed to the writer thread and not yet written, at most.
 const IN_FLIGHT: usize = 8;
+/// Emptied buffers the writer thread keeps for reuse, at most (more are freed).
+const SPARE: usize = 2;
 
-/// A chunk of little-endian record bytes and its byte offset in the file.
-type Chunk = (u64, Vec<u8>);
+/// A chunk of records and the byte offset in the file of its first one.
+type Chunk<const W: usize> = (u64, Vec<[f64; W]>);
 
-/// The thread that writes a file's chunks at their offsets, in the order sent.
-struct Writer {
-    tx: Option<SyncSender<Chunk>>,
+/// The thread that writes a file's chunks at their offsets, in the order sent, and hands
+/// each emptied buffer back for the next chunk (so no chunk costs a fresh allocation and
+/// its page faults).
+struct Writer<const W: usize> {
+    tx: Option<SyncSender<Chunk<W>>>,
+    spare: Receiver<Vec<[f64; W]>>,
     handle: Option<JoinHandle<std::io::Result<()>>>,
 }
 
-impl Writer {
+impl<const W: usize> Writer<W> {
     fn spawn(mut file: File) -> Self {
-        let (tx, rx) = sync_channel::<Chunk>(IN_FLIGHT);
+        let (tx, rx) = sync_channel::<Chunk<W>>(IN_FLIGHT);
+        let (back, spare) = sync_channel::<Vec<[f64; W]>>(SPARE);
         let handle = std::thread::spawn(move || {
-            for (offset, bytes) in rx {
+            let mut le = Vec::new();
+            for (offset, mut records) in rx {
                 file.seek(SeekFrom::Start(offset))?;
-                file.write_all(&bytes)?;
+                if cfg!(target_endian = "little") {
+                    file.write_all(bytemuck::cast_slice(records.as_flattened()))?;
+                } else {
+                    le.clear();
+                    le.extend(records.iter().flatten().flat_map(|v| v.to_le_bytes()));
+                    file.write_all(&le)?;
+                }
+                records.clear();
+                // The producer may have finished and dropped its end: nothing to return.
+                let _ = back.try_send(records);
             }
             file.flush()
         });
         Self {
             tx: Some(tx),
+            spare,
             handle: Some(handle),
         }
     }
 
+    /// An empty buffer for the next chunk: one handed back, or a new one.
+    fn buffer(&self) -> Vec<[f64; W]> {
+        self.spare.try_recv().unwrap_or_else(|_| Vec::with_capacity(CHUNK))
+    }
+
     /// Hands a chunk over; false when the thread has stopped (its error comes with
     /// [`Writer::join`]).
-    fn send(&self, chunk: Chunk) -> bool {
+    fn send(&self, chunk: Chunk<W>) -> bool {
         self.tx.as_ref().is_some_and(|tx| tx.send(chunk).is_ok())
     }
 
@@ -70,7 +92,7 @@ impl Writer {
 /// The records `range` of a file of fixed-size records, filled in increasing or
 /// decreasing record order.
 struct RecordFile<const W: usize> {
-    writer: Writer,
+    writer: Writer<W>,
     path: PathBuf,
     range: Range<usize>,
     descending: bool,
@@ -135,13 +157,9 @@ impl<const W: usize> RecordFile<W> {
         if self.descending {
             self.buf.reverse();
         }
-        let bytes: Vec<u8> = if cfg!(target_endian = "little") {
-            bytemuck::cast_slice(self.buf.as_flattened()).to_vec()
-        } else {
-            self.buf.iter().flatten().flat_map(|v| v.to_le_bytes()).collect()
-        };
         let offset = (start * W * 8) as u64;
-        if !self.writer.send((offset, bytes)) {
+        let records = std::mem::replace(&mut self.buf, self.writer.buffer());
+        if !self.writer.send((offset, records)) {
             let e = self.writer.join().err();
             let e = e.unwrap_or_else(|| std::io::Error::other("the writer thread stopped"));
             return Err(io_error(&self.path, &e));
@@ -152,7 +170,6 @@ impl<const W: usize> RecordFile<W> {
         } else {
             self.first + len
         };
-        self.buf.clear();
         Ok(())
     }
 
