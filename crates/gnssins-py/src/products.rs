@@ -15,7 +15,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{Seek, SeekFrom, Write};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::mpsc::{sync_channel, SyncSender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
@@ -23,52 +23,36 @@ use std::thread::JoinHandle;
 const CHUNK: usize = 8192;
 /// Chunks handed to the writer thread and not yet written, at most.
 const IN_FLIGHT: usize = 8;
-/// Emptied buffers the writer thread keeps for reuse, at most (more are freed).
-const SPARE: usize = 2;
 
 /// A chunk of records and the byte offset in the file of its first one.
 type Chunk<const W: usize> = (u64, Vec<[f64; W]>);
 
-/// The thread that writes a file's chunks at their offsets, in the order sent, and hands
-/// each emptied buffer back for the next chunk (so no chunk costs a fresh allocation and
-/// its page faults).
+/// The thread that writes a file's chunks at their offsets, in the order sent (the
+/// records' bytes as they are in memory on a little-endian machine, no copy).
 struct Writer<const W: usize> {
     tx: Option<SyncSender<Chunk<W>>>,
-    spare: Receiver<Vec<[f64; W]>>,
     handle: Option<JoinHandle<std::io::Result<()>>>,
 }
 
 impl<const W: usize> Writer<W> {
     fn spawn(mut file: File) -> Self {
         let (tx, rx) = sync_channel::<Chunk<W>>(IN_FLIGHT);
-        let (back, spare) = sync_channel::<Vec<[f64; W]>>(SPARE);
         let handle = std::thread::spawn(move || {
-            let mut le = Vec::new();
-            for (offset, mut records) in rx {
+            for (offset, records) in rx {
                 file.seek(SeekFrom::Start(offset))?;
                 if cfg!(target_endian = "little") {
                     file.write_all(bytemuck::cast_slice(records.as_flattened()))?;
                 } else {
-                    le.clear();
-                    le.extend(records.iter().flatten().flat_map(|v| v.to_le_bytes()));
+                    let le: Vec<u8> = records.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
                     file.write_all(&le)?;
                 }
-                records.clear();
-                // The producer may have finished and dropped its end: nothing to return.
-                let _ = back.try_send(records);
             }
             file.flush()
         });
         Self {
             tx: Some(tx),
-            spare,
             handle: Some(handle),
         }
-    }
-
-    /// An empty buffer for the next chunk: one handed back, or a new one.
-    fn buffer(&self) -> Vec<[f64; W]> {
-        self.spare.try_recv().unwrap_or_else(|_| Vec::with_capacity(CHUNK))
     }
 
     /// Hands a chunk over; false when the thread has stopped (its error comes with
@@ -157,8 +141,10 @@ impl<const W: usize> RecordFile<W> {
         if self.descending {
             self.buf.reverse();
         }
+        // The chunk goes to the writer as it is and a new one takes its place (a buffer
+        // kept for reuse instead would pin the allocator's heap: 50 MB more at the peak).
         let offset = (start * W * 8) as u64;
-        let records = std::mem::replace(&mut self.buf, self.writer.buffer());
+        let records = std::mem::replace(&mut self.buf, Vec::with_capacity(CHUNK));
         if !self.writer.send((offset, records)) {
             let e = self.writer.join().err();
             let e = e.unwrap_or_else(|| std::io::Error::other("the writer thread stopped"));
