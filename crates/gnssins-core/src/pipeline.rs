@@ -14,7 +14,7 @@ use crate::measurements::{GnssPosition, GnssVelocity, Heading};
 use crate::mechanization::Direction;
 use crate::mechanization::NavState;
 use crate::motion::{carry_attitude, motion_alignment, rest_drift, MeasuredDrift, MotionAlignment, MotionSettings};
-use crate::smoother::{is_knock_on, Control, Handover, Meeting, Merge, PassHalf, PassStore, SmootherSettings};
+use crate::smoother::{is_knock_on, offload, Control, Handover, Meeting, Merge, PassHalf, PassStore, SmootherSettings};
 use crate::CoreError;
 use nalgebra::Vector3;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -664,7 +664,8 @@ fn run_half<'a, const N: usize>(
     mut sink: PassHalf<'a, N>,
     meeting: &Meeting<N>,
 ) -> PassResult<'a, N> {
-    match p.run::<N, _>(layout, imu, &mut sink, None) {
+    let run = p.run::<N, _>(layout, imu, &mut sink, None);
+    match run.and_then(|inn| sink.finish_offload().map(|_| inn)) {
         Ok(inn) => Ok((inn, sink)),
         Err(e) => {
             meeting.fail();
@@ -678,6 +679,17 @@ fn joined<'a, const N: usize>(h: std::thread::ScopedJoinHandle<'_, PassResult<'a
     h.join()
         .unwrap_or_else(|_| Err(CoreError::Output("a filter pass panicked".into())))
 }
+
+/// The combination a combining thread brings back (none without one), a panic as an error.
+fn combined<const N: usize>(h: Option<std::thread::ScopedJoinHandle<'_, CombinerResult<N>>>) -> CombinerResult<N> {
+    h.map_or(Ok(None), |h| {
+        h.join()
+            .unwrap_or_else(|_| Err(CoreError::Output("a combining thread panicked".into())))
+    })
+}
+
+/// What a combining thread brings back: the combination, if its pass reached the meeting.
+type CombinerResult<const N: usize> = Result<Option<Merge<N>>, CoreError>;
 
 fn smoothed<const N: usize>(
     layout: &StateLayout,
@@ -739,6 +751,13 @@ fn smoothed<const N: usize>(
             meeting: &meeting,
             smoothed: Decimated::new(n, dec),
         };
+        // With a solution sink every epoch costs a full combination: each pass hands its
+        // epochs to a combining thread from the meeting on (the pass that finishes first
+        // then leaves its core to the other's combination).
+        let (off_f, comb_f, off_b, comb_b) = match solution.is_some().then(|| (offload::<N>(), offload::<N>())) {
+            Some(((of, cf), (ob, cb))) => (Some(of), Some(cf), Some(ob), Some(cb)),
+            None => (None, None, None, None),
+        };
         let fwd = PassHalf::storing(
             layout,
             true,
@@ -747,7 +766,8 @@ fn smoothed<const N: usize>(
             0,
             Some(handover()),
             control_f,
-        );
+        )
+        .offloading(off_f);
         let rev = PassHalf::storing(
             layout,
             false,
@@ -756,10 +776,13 @@ fn smoothed<const N: usize>(
             n,
             Some(handover()),
             control_b,
-        );
+        )
+        .offloading(off_b);
         let mut solution = solution;
-        let ((inn_f, fwd), (inn_b, rev)) = std::thread::scope(|scope| -> Result<_, CoreError> {
+        let ((inn_f, fwd, comb_f), (inn_b, rev, comb_b)) = std::thread::scope(|scope| -> Result<_, CoreError> {
             let (pf, pb, meeting) = (&pf, &pb, &meeting);
+            let cf = comb_f.map(|c| scope.spawn(move || c.run(layout, meeting)));
+            let cb = comb_b.map(|c| scope.spawn(move || c.run(layout, meeting)));
             let hf = scope.spawn(move || run_half(pf, layout, imu, fwd, meeting));
             let hb = scope.spawn(move || run_half(pb, layout, imu, rev, meeting));
             let mut interrupted = None;
@@ -793,6 +816,7 @@ fn smoothed<const N: usize>(
                 }
             }
             let (a, b) = (joined(hf), joined(hb));
+            let (ca, cb) = (combined(cf), combined(cb));
             if let Some(e) = interrupted {
                 return Err(e);
             }
@@ -800,16 +824,20 @@ fn smoothed<const N: usize>(
                 p.advance(Direction::Forward, n, n)?;
                 p.advance(Direction::Backward, n, n)?;
             }
-            // A pass's own error, not the other's knock-on "ended early".
-            match (a, b) {
-                (Ok(a), Ok(b)) => Ok((a, b)),
-                (Err(e), Ok(_)) | (Ok(_), Err(e)) => Err(e),
-                (Err(ea), Err(eb)) => Err(if is_knock_on(&ea) { eb } else { ea }),
+            match (a, b, ca, cb) {
+                (Ok((ia, fa)), Ok((ib, fb)), Ok(ma), Ok(mb)) => Ok(((ia, fa, ma), (ib, fb, mb))),
+                // A thread's own error, not another's knock-on "ended early".
+                (a, b, ca, cb) => {
+                    let mut errors: Vec<CoreError> =
+                        [a.err(), b.err(), ca.err(), cb.err()].into_iter().flatten().collect();
+                    let own = errors.iter().position(|e| !is_knock_on(e)).unwrap_or(0);
+                    Err(errors.swap_remove(own))
+                }
             }
         })?;
         let (own_f, _, merge_f) = fwd.into_parts();
         let (own_b, _, merge_b) = rev.into_parts();
-        (inn_f, own_f, inn_b, own_b, vec![merge_b, merge_f])
+        (inn_f, own_f, inn_b, own_b, vec![merge_b.or(comb_b), merge_f.or(comb_f)])
     };
     let mut spilled_bytes = 0;
     let mut smoothed = Vec::new();

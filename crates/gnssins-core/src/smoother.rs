@@ -34,11 +34,13 @@
 use crate::blocks::ImuCorrection;
 use crate::error_model::{axpy, correct_nav_scaled, nav_error_scaled, BlockKind, LocalScale, StateLayout, ATT};
 use crate::filter::{euler_sd, Decimated, Epoch, EpochView, PassSink, SolutionSample, SolutionSink, MAX_STATES};
+use crate::imu::ImuSample;
 use crate::mechanization::NavState;
 use crate::spill::SpillStack;
 use crate::CoreError;
 use nalgebra::{Quaternion, SMatrix, SVector, UnitQuaternion, Vector3};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::{Condvar, Mutex};
 
 /// Values of a stored epoch: time, latitude, longitude, height, `v_n`, `q_nb` (i, j, k, w),
@@ -455,6 +457,12 @@ impl<const N: usize> Merge<N> {
         self.stored.peak_spilled_bytes()
     }
 
+    /// Whether the combination feeds a solution sink (every epoch then costs a full
+    /// combination, worth a thread of its own: [`offload`]).
+    pub fn has_solution(&self) -> bool {
+        self.solution.is_some()
+    }
+
     /// Finishes the solution sink ([`SolutionSink::finish`]), if there is one.
     ///
     /// # Errors
@@ -537,6 +545,188 @@ impl<const N: usize> Merge<N> {
         }
         Ok(())
     }
+}
+
+/// Live epochs handed to a combining thread at a time.
+const OFFLOAD_EPOCHS: usize = 4096;
+/// Batches on their way to a combining thread, at most.
+const OFFLOAD_IN_FLIGHT: usize = 4;
+
+/// A live epoch as the combining thread gets it; its covariance and IMU error estimates
+/// come once per change, in [`Batch::changes`].
+#[derive(Clone, Copy)]
+struct LiveEpoch {
+    index: usize,
+    state: NavState,
+    sample: ImuSample,
+    dt: f64,
+    version: u64,
+}
+
+/// A covariance of the live pass and the IMU error estimates that go with it.
+#[derive(Clone, Copy)]
+struct Change<const N: usize> {
+    version: u64,
+    p: SMatrix<f64, N, N>,
+    correction: ImuCorrection,
+}
+
+/// Consecutive live epochs and the changes of covariance among them, in order.
+struct Batch<const N: usize> {
+    epochs: Vec<LiveEpoch>,
+    changes: Vec<Change<N>>,
+}
+
+impl<const N: usize> Batch<N> {
+    fn new() -> Self {
+        Self {
+            epochs: Vec::with_capacity(OFFLOAD_EPOCHS),
+            changes: Vec::new(),
+        }
+    }
+}
+
+/// What a pass sends its combining thread: the combination once, at the meeting, then
+/// its live epochs.
+enum ToCombiner<const N: usize> {
+    Start(Box<Merge<N>>),
+    Epochs(Batch<N>),
+}
+
+/// The pass's end of a combining thread ([`offload`]).
+pub struct Offload<const N: usize> {
+    tx: SyncSender<ToCombiner<N>>,
+    /// Batches the combining thread has emptied, for reuse.
+    emptied: Receiver<Batch<N>>,
+    batch: Batch<N>,
+    last_version: Option<u64>,
+}
+
+impl<const N: usize> Offload<N> {
+    fn send(&self, m: ToCombiner<N>) -> Result<(), CoreError> {
+        // A combining thread that has hung up has failed: its error is the one reported.
+        self.tx.send(m).map_err(|_| CoreError::Output(KNOCK_ON.into()))
+    }
+
+    fn push(&mut self, v: &EpochView<'_, N>) -> Result<(), CoreError> {
+        if self.last_version != Some(v.p_version) {
+            self.last_version = Some(v.p_version);
+            self.batch.changes.push(Change {
+                version: v.p_version,
+                p: *v.p,
+                correction: *v.correction,
+            });
+        }
+        self.batch.epochs.push(LiveEpoch {
+            index: v.index,
+            state: *v.state,
+            sample: *v.sample,
+            dt: v.dt,
+            version: v.p_version,
+        });
+        if self.batch.epochs.len() == OFFLOAD_EPOCHS {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), CoreError> {
+        if self.batch.epochs.is_empty() {
+            return Ok(());
+        }
+        let next = self.emptied.try_recv().unwrap_or_else(|_| Batch::new());
+        let full = std::mem::replace(&mut self.batch, next);
+        self.send(ToCombiner::Epochs(full))
+    }
+}
+
+/// The combining thread's end ([`offload`]).
+pub struct Combiner<const N: usize> {
+    rx: Receiver<ToCombiner<N>>,
+    emptied: SyncSender<Batch<N>>,
+}
+
+impl<const N: usize> Combiner<N> {
+    /// Combines what the pass sends until it hangs up: the combination then, or `None`
+    /// when the pass never reached the meeting. On an error it tells `meeting`, so that
+    /// both passes stop.
+    ///
+    /// # Errors
+    /// The combination's ([`Merge`]).
+    pub fn run(self, layout: &StateLayout, meeting: &Meeting<N>) -> Result<Option<Merge<N>>, CoreError> {
+        let r = self.combine_all(layout);
+        if r.is_err() {
+            meeting.fail();
+        }
+        r
+    }
+
+    fn combine_all(self, layout: &StateLayout) -> Result<Option<Merge<N>>, CoreError> {
+        let mut merge = None;
+        let mut current: Option<Change<N>> = None;
+        for m in self.rx.iter() {
+            let mut batch = match m {
+                ToCombiner::Start(m) => {
+                    merge = Some(m);
+                    continue;
+                }
+                ToCombiner::Epochs(b) => b,
+            };
+            let m = merge
+                .as_deref_mut()
+                .ok_or_else(|| CoreError::Output("smoother: live epochs before the combination".into()))?;
+            let mut changes = batch.changes.iter();
+            for e in &batch.epochs {
+                if current.is_none_or(|c| c.version != e.version) {
+                    current = changes.next().copied();
+                }
+                let c = current
+                    .as_ref()
+                    .filter(|c| c.version == e.version)
+                    .ok_or_else(|| CoreError::Output(format!("smoother: no covariance for epoch {}", e.index)))?;
+                m.combine(
+                    layout,
+                    &EpochView {
+                        index: e.index,
+                        state: &e.state,
+                        correction: &c.correction,
+                        p: &c.p,
+                        p_version: e.version,
+                        sample: &e.sample,
+                        dt: e.dt,
+                    },
+                )?;
+            }
+            batch.epochs.clear();
+            batch.changes.clear();
+            // The pass may have finished: then the batch is not needed.
+            let _ = self.emptied.try_send(batch);
+        }
+        Ok(merge.map(|m| *m))
+    }
+}
+
+/// A pass's end and a combining thread's end: a pass given the first
+/// ([`PassHalf::offloading`]) sends the epochs it combines, from the meeting on, to the
+/// thread that runs the second ([`Combiner::run`]), so that the filter and the
+/// combination of one pass share the machine's cores — the pass that finishes first
+/// leaves its core to the other's combination. The epochs are combined exactly as
+/// the pass would have combined them itself.
+pub fn offload<const N: usize>() -> (Offload<N>, Combiner<N>) {
+    let (tx, rx) = sync_channel(OFFLOAD_IN_FLIGHT);
+    let (emptied_tx, emptied) = sync_channel(OFFLOAD_IN_FLIGHT + 1);
+    (
+        Offload {
+            tx,
+            emptied,
+            batch: Batch::new(),
+            last_version: None,
+        },
+        Combiner {
+            rx,
+            emptied: emptied_tx,
+        },
+    )
 }
 
 /// Epochs a concurrent pass claims at a time: the passes meet within this many epochs of
@@ -725,7 +915,9 @@ enum Phase<const N: usize> {
     Store { store: Box<PassStore<N>>, until: usize },
     /// Combines with the other pass.
     Merge(Box<Merge<N>>),
-    /// Between the two (a failed hand-over).
+    /// Sends the epochs to a combining thread.
+    Offloaded(Box<Offload<N>>),
+    /// Between the two (a failed hand-over), or offloaded and finished.
     Done,
 }
 
@@ -738,6 +930,8 @@ pub struct PassHalf<'a, const N: usize> {
     pub own: Decimated,
     phase: Phase<N>,
     handover: Option<Handover<'a, N>>,
+    /// Where the combination goes at the hand-over, when it feeds a solution sink.
+    offload: Option<Offload<N>>,
     control: Control<'a>,
     count: usize,
     /// Count at which `done` is next updated.
@@ -791,19 +985,43 @@ impl<'a, const N: usize> PassHalf<'a, N> {
             own,
             phase,
             handover,
+            offload: None,
             next_mark: control.step(),
             control,
             count: 0,
         }
     }
 
+    /// The same pass, combining on the thread of `offload`'s combiner from the hand-over
+    /// on, when the combination feeds a solution sink ([`offload`]); `None`: on its own.
+    pub fn offloading(mut self, offload: Option<Offload<N>>) -> Self {
+        self.offload = offload;
+        self
+    }
+
+    /// Sends the last epochs to the combining thread, if the pass has one, and lets it
+    /// finish (its [`Combiner::run`] returns the combination).
+    ///
+    /// # Errors
+    /// The knock-on error when the combining thread has failed.
+    pub fn finish_offload(&mut self) -> Result<(), CoreError> {
+        self.offload = None;
+        if !matches!(self.phase, Phase::Offloaded(_)) {
+            return Ok(());
+        }
+        let Phase::Offloaded(mut o) = std::mem::replace(&mut self.phase, Phase::Done) else {
+            unreachable!("matched above");
+        };
+        o.flush()
+    }
+
     /// The pass's own output, and its store (a pass without a hand-over) or its
-    /// combination.
+    /// combination (none when offloaded: the combining thread returns it).
     pub fn into_parts(self) -> (Decimated, Option<PassStore<N>>, Option<Merge<N>>) {
         match self.phase {
             Phase::Store { store, .. } => (self.own, Some(*store), None),
             Phase::Merge(m) => (self.own, None, Some(*m)),
-            Phase::Done => (self.own, None, None),
+            Phase::Offloaded(_) | Phase::Done => (self.own, None, None),
         }
     }
 
@@ -815,7 +1033,14 @@ impl<'a, const N: usize> PassHalf<'a, N> {
             return Ok(());
         };
         let (other, part) = h.meeting.exchange(*store, self.forward)?;
-        self.phase = Phase::Merge(Box::new(Merge::new(other, self.forward, h.smoothed, part)));
+        let merge = Box::new(Merge::new(other, self.forward, h.smoothed, part));
+        self.phase = match self.offload.take() {
+            Some(o) if merge.has_solution() => {
+                o.send(ToCombiner::Start(merge))?;
+                Phase::Offloaded(Box::new(o))
+            }
+            _ => Phase::Merge(merge),
+        };
         Ok(())
     }
 }
@@ -848,6 +1073,7 @@ impl<const N: usize> PassSink<N> for PassHalf<'_, N> {
         match &mut self.phase {
             Phase::Store { store, .. } => store.push(v),
             Phase::Merge(m) => m.combine(self.layout, v),
+            Phase::Offloaded(o) => o.push(v),
             Phase::Done => Err(CoreError::Output(KNOCK_ON.into())),
         }
     }
