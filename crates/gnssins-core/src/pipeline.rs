@@ -781,8 +781,8 @@ fn smoothed<const N: usize>(
         let mut solution = solution;
         let ((inn_f, fwd, comb_f), (inn_b, rev, comb_b)) = std::thread::scope(|scope| -> Result<_, CoreError> {
             let (pf, pb, meeting) = (&pf, &pb, &meeting);
-            let cf = comb_f.map(|c| scope.spawn(move || c.run(layout, meeting)));
-            let cb = comb_b.map(|c| scope.spawn(move || c.run(layout, meeting)));
+            let cf = comb_f.map(|c| scope.spawn(move || c.run(layout, imu, meeting)));
+            let cb = comb_b.map(|c| scope.spawn(move || c.run(layout, imu, meeting)));
             let hf = scope.spawn(move || run_half(pf, layout, imu, fwd, meeting));
             let hb = scope.spawn(move || run_half(pb, layout, imu, rev, meeting));
             let mut interrupted = None;

@@ -24,7 +24,10 @@
 //! together: each stores the epochs it claims from its end of the record, exchanges
 //! stores with the other at the [`Meeting`] and combines the rest ([`PassHalf`]); the
 //! combination does not depend on which pass was stored or on the order of the epochs,
-//! so both schedules give the same numbers bit for bit.
+//! so both schedules give the same numbers bit for bit. With a solution sink, a pass run
+//! at once with the other hands the epochs it combines to a combining thread
+//! ([`offload`]): the meeting leaves the faster pass less to combine, and its core then
+//! takes the slower pass's combination.
 //!
 //! The forward-minus-reverse separation has the covariance `P_f + P_b`, and
 //! `P_s = P_f P_b / (P_f + P_b) <= (P_f + P_b) / 4` for every scalar component, with
@@ -553,12 +556,12 @@ const OFFLOAD_EPOCHS: usize = 4096;
 const OFFLOAD_IN_FLIGHT: usize = 4;
 
 /// A live epoch as the combining thread gets it; its covariance and IMU error estimates
-/// come once per change, in [`Batch::changes`].
+/// come once per change, in [`Batch::changes`], its raw sample from the record (a pass
+/// shows the sample `index` at epoch `index`).
 #[derive(Clone, Copy)]
 struct LiveEpoch {
     index: usize,
     state: NavState,
-    sample: ImuSample,
     dt: f64,
     version: u64,
 }
@@ -620,7 +623,6 @@ impl<const N: usize> Offload<N> {
         self.batch.epochs.push(LiveEpoch {
             index: v.index,
             state: *v.state,
-            sample: *v.sample,
             dt: v.dt,
             version: v.p_version,
         });
@@ -653,15 +655,20 @@ impl<const N: usize> Combiner<N> {
     ///
     /// # Errors
     /// The combination's ([`Merge`]).
-    pub fn run(self, layout: &StateLayout, meeting: &Meeting<N>) -> Result<Option<Merge<N>>, CoreError> {
-        let r = self.combine_all(layout);
+    pub fn run(
+        self,
+        layout: &StateLayout,
+        imu: &[ImuSample],
+        meeting: &Meeting<N>,
+    ) -> Result<Option<Merge<N>>, CoreError> {
+        let r = self.combine_all(layout, imu);
         if r.is_err() {
             meeting.fail();
         }
         r
     }
 
-    fn combine_all(self, layout: &StateLayout) -> Result<Option<Merge<N>>, CoreError> {
+    fn combine_all(self, layout: &StateLayout, imu: &[ImuSample]) -> Result<Option<Merge<N>>, CoreError> {
         let mut merge = None;
         let mut current: Option<Change<N>> = None;
         for m in self.rx.iter() {
@@ -684,6 +691,9 @@ impl<const N: usize> Combiner<N> {
                     .as_ref()
                     .filter(|c| c.version == e.version)
                     .ok_or_else(|| CoreError::Output(format!("smoother: no covariance for epoch {}", e.index)))?;
+                let sample = imu
+                    .get(e.index)
+                    .ok_or_else(|| CoreError::Output(format!("smoother: no IMU sample {}", e.index)))?;
                 m.combine(
                     layout,
                     &EpochView {
@@ -692,7 +702,7 @@ impl<const N: usize> Combiner<N> {
                         correction: &c.correction,
                         p: &c.p,
                         p_version: e.version,
-                        sample: &e.sample,
+                        sample,
                         dt: e.dt,
                     },
                 )?;
