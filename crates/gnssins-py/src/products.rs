@@ -141,8 +141,9 @@ impl<const W: usize> RecordFile<W> {
         if self.descending {
             self.buf.reverse();
         }
-        // The chunk goes to the writer as it is and a new one takes its place (a buffer
-        // kept for reuse instead would pin the allocator's heap: 50 MB more at the peak).
+        // The chunk goes to the writer as it is and a new one takes its place (a pool of
+        // reused buffers instead showed 0.05 GB more peak RSS in two runs, about what the
+        // peak varies by from run to run).
         let offset = (start * W * 8) as u64;
         let records = std::mem::replace(&mut self.buf, Vec::with_capacity(CHUNK));
         if !self.writer.send((offset, records)) {
