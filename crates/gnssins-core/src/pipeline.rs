@@ -754,10 +754,8 @@ fn smoothed<const N: usize>(
         // With a solution sink every epoch costs a full combination: each pass hands its
         // epochs to a combining thread from the meeting on (the pass that finishes first
         // then leaves its core to the other's combination).
-        let (off_f, comb_f, off_b, comb_b) = match solution.is_some().then(|| (offload::<N>(), offload::<N>())) {
-            Some(((of, cf), (ob, cb))) => (Some(of), Some(cf), Some(ob), Some(cb)),
-            None => (None, None, None, None),
-        };
+        let (off_f, comb_f) = solution.is_some().then(offload::<N>).unzip();
+        let (off_b, comb_b) = solution.is_some().then(offload::<N>).unzip();
         let fwd = PassHalf::storing(
             layout,
             true,

@@ -1016,13 +1016,14 @@ impl<'a, const N: usize> PassHalf<'a, N> {
     /// The knock-on error when the combining thread has failed.
     pub fn finish_offload(&mut self) -> Result<(), CoreError> {
         self.offload = None;
-        if !matches!(self.phase, Phase::Offloaded(_)) {
-            return Ok(());
+        match std::mem::replace(&mut self.phase, Phase::Done) {
+            // Flushed, then dropped: the combining thread sees the pass hang up.
+            Phase::Offloaded(mut o) => o.flush(),
+            other => {
+                self.phase = other;
+                Ok(())
+            }
         }
-        let Phase::Offloaded(mut o) = std::mem::replace(&mut self.phase, Phase::Done) else {
-            unreachable!("matched above");
-        };
-        o.flush()
     }
 
     /// The pass's own output, and its store (a pass without a hand-over) or its
