@@ -95,3 +95,13 @@ def test_frame_tables_and_kml(tmp_path):
     assert 2 <= len(coords) <= 21
     lon, lat, _ = (float(x) for x in coords[-1].split(","))
     assert (lat, lon) == pytest.approx((t.state[-1, 1] / DEG, 16.37))
+
+
+def test_kml_name_is_escaped(tmp_path):
+    """A track name with XML's special characters comes back as written."""
+    name = 'Flight 3 <north> & "south"'
+    write_kml(tmp_path / "t.kml", traj(), name=name, max_points=5)
+    root = ET.parse(tmp_path / "t.kml").getroot()
+    ns = "{http://www.opengis.net/kml/2.2}"
+    assert root.find(f"{ns}Document/{ns}name").text == name
+    assert root.find(f".//{ns}Placemark/{ns}name").text == name

@@ -13,7 +13,7 @@ ECEF or UTM coordinates (pyproj, WGS84), and a KML track for Google Earth.
 from __future__ import annotations
 
 import os
-from xml.sax.saxutils import escape
+from html import escape as _html_escape
 
 import numpy as np
 
@@ -21,6 +21,14 @@ from gnssins import _core
 from gnssins.io._util import atomic_file, write_csv
 from gnssins.io.trajectory import _SD_FMT, SD_COLUMNS, Trajectory
 from gnssins.units import DEG
+
+
+def _escape(text: str) -> str:
+    """``&``, ``<`` and ``>`` as XML entities (quotes need none in element text). The
+    ``html`` module's function: ``xml.sax.saxutils`` imports ``urllib.request`` and with it
+    ``http.client`` and ``email`` (about 20 ms of every run's start)."""
+    return _html_escape(text, quote=False)
+
 
 _ATT = ("roll_deg", "pitch_deg", "heading_deg")
 
@@ -137,10 +145,10 @@ def write_kml(
     text = f"""<?xml version="1.0" encoding="UTF-8"?>
 <kml xmlns="http://www.opengis.net/kml/2.2">
 <Document>
-<name>{escape(name)}</name>
+<name>{_escape(name)}</name>
 <Style id="track"><LineStyle><color>ff0000ff</color><width>2</width></LineStyle></Style>
 <Placemark>
-<name>{escape(name)}</name>
+<name>{_escape(name)}</name>
 <description>{s.shape[0]} epochs, {s[0, 0]:.3f} .. {s[-1, 0]:.3f} s GPS</description>
 <styleUrl>#track</styleUrl>
 <LineString>
