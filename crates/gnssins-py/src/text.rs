@@ -356,19 +356,16 @@ pub fn general(v: f64, p: usize) -> String {
     }
 }
 
-/// `v` with `p` decimals, as `format!("{v:.p$}")` writes it (the exact binary value
-/// rounded half to even, the sign of negative values and of negative zero kept), into
-/// `out`; its length, or `None` where the fast path does not apply (non-finite values,
-/// more than 17 decimals, or `|v| 10^p` from 2^64 up): then the caller formats.
+/// `|v| 10^p` rounded to an integer (the exact binary value, half to even), or `None`
+/// for non-finite values, more than 17 decimals, or a result from 2^64 up.
 ///
 /// `|v| 10^p = m 5^p 2^(e + p)` for `v = m 2^e` is an exact integer in 128 bits, shifted
-/// and rounded exactly; its digits are those of an integer below 2^64.
-fn fixed_fast(v: f64, p: usize, out: &mut [u8; 48]) -> Option<usize> {
+/// and rounded exactly.
+fn scaled_integer(v: f64, p: usize) -> Option<u64> {
     if !v.is_finite() || p > 17 {
         return None;
     }
     let bits = v.to_bits();
-    let negative = bits >> 63 == 1;
     let exp_bits = ((bits >> 52) & 0x7ff) as i32;
     let frac = bits & ((1u64 << 52) - 1);
     let (m, e) = if exp_bits == 0 {
@@ -399,25 +396,27 @@ fn fixed_fast(v: f64, p: usize, out: &mut [u8; 48]) -> Option<usize> {
             }
         }
     };
-    let n = u64::try_from(n).ok()?;
-    let scale = 10u64.pow(p as u32);
-    let (mut int, mut fr) = (n / scale, n % scale);
-    // Digits from the right end of `out`.
+    u64::try_from(n).ok()
+}
+
+/// The decimal digits of `n` with a point before the last `decimals` of them (at least
+/// one digit before it) and `sign`, written at the right end of `out`; the start.
+fn digits_from_right(mut n: u64, decimals: usize, negative: bool, out: &mut [u8; 48]) -> usize {
     let mut pos = out.len();
-    for _ in 0..p {
+    for _ in 0..decimals {
         pos -= 1;
-        out[pos] = b'0' + (fr % 10) as u8;
-        fr /= 10;
+        out[pos] = b'0' + (n % 10) as u8;
+        n /= 10;
     }
-    if p > 0 {
+    if decimals > 0 {
         pos -= 1;
         out[pos] = b'.';
     }
     loop {
         pos -= 1;
-        out[pos] = b'0' + (int % 10) as u8;
-        int /= 10;
-        if int == 0 {
+        out[pos] = b'0' + (n % 10) as u8;
+        n /= 10;
+        if n == 0 {
             break;
         }
     }
@@ -425,9 +424,101 @@ fn fixed_fast(v: f64, p: usize, out: &mut [u8; 48]) -> Option<usize> {
         pos -= 1;
         out[pos] = b'-';
     }
+    pos
+}
+
+/// `v` with `p` decimals, as `format!("{v:.p$}")` writes it (the exact binary value
+/// rounded half to even, the sign of negative values and of negative zero kept), into
+/// `out`; its length, or `None` where the fast path does not apply (non-finite values,
+/// more than 17 decimals, or `|v| 10^p` from 2^64 up): then the caller formats.
+fn fixed_fast(v: f64, p: usize, out: &mut [u8; 48]) -> Option<usize> {
+    let n = scaled_integer(v, p)?;
+    let pos = digits_from_right(n, p, v.is_sign_negative(), out);
     let len = out.len() - pos;
     out.copy_within(pos.., 0);
     Some(len)
+}
+
+/// `v` as [`general`] writes it (C's `%.{p}g`), into `out`; its length, or `None` where
+/// the fast path does not apply (non-finite values; more than 17 significant digits;
+/// scientific values from `10^p` up or with more than 17 decimals of their digits, i.e.
+/// below about `10^(p-18)`): then the caller formats.
+///
+/// The `p` digits are `n = |v| 10^d` rounded exactly ([`scaled_integer`]) with `d = p - 1
+/// - X`, where `X` is the decimal exponent of `v` rounded to `p` digits: estimated from
+/// `log10` and corrected until `10^(p-1) <= n < 10^p`, and where `n = 10^(p-1)` one
+/// lower if the digits there stay below `10^p` (a value just below `10^X` rounded up).
+fn general_fast(v: f64, p: usize, out: &mut [u8; 48]) -> Option<usize> {
+    if !v.is_finite() || !(1..=17).contains(&p) {
+        return None;
+    }
+    let negative = v.is_sign_negative();
+    if v == 0.0 {
+        let text: &[u8] = if negative { b"-0" } else { b"0" };
+        out[..text.len()].copy_from_slice(text);
+        return Some(text.len());
+    }
+    let (low, high) = (10u64.pow(p as u32 - 1), 10u64.pow(p as u32));
+    let mut x = v.abs().log10().floor() as i32;
+    let mut n = 0;
+    for _ in 0..4 {
+        let d = usize::try_from(p as i32 - 1 - x).ok()?;
+        n = scaled_integer(v, d)?;
+        if n >= high {
+            x += 1;
+        } else if n < low {
+            x -= 1;
+        } else {
+            if n == low {
+                // Rounding may have lifted a value below 10^X to it: then its p digits
+                // one exponent down stay below 10^p.
+                let below = scaled_integer(v, d + 1)?;
+                if below < high {
+                    x -= 1;
+                    n = below;
+                }
+            }
+            break;
+        }
+    }
+    if !(low..high).contains(&n) {
+        return None;
+    }
+    // Trailing zeros of the digits are dropped in both styles.
+    let mut decimals = p - 1;
+    while decimals > 0 && n % 10 == 0 {
+        n /= 10;
+        decimals -= 1;
+    }
+    if x < -4 || x >= p as i32 {
+        let mut pos = digits_from_right(n, decimals, negative, out);
+        let mut len = out.len() - pos;
+        out.copy_within(pos.., 0);
+        out[len] = b'e';
+        out[len + 1] = if x < 0 { b'-' } else { b'+' };
+        len += 2;
+        let e = x.unsigned_abs();
+        pos = digits_from_right(u64::from(e), 0, false, out);
+        let digits = out.len() - pos;
+        if digits < 2 {
+            out[len] = b'0';
+            len += 1;
+        }
+        out.copy_within(pos.., len);
+        Some(len + digits)
+    } else {
+        // Fixed: the digits with X + 1 of them before the point (X >= 0), or after
+        // -X - 1 zeros behind it (X < 0).
+        let after = decimals as i32 - x;
+        let pos = if after > 0 {
+            digits_from_right(n, after as usize, negative, out)
+        } else {
+            digits_from_right(n * 10u64.pow((-after) as u32), 0, negative, out)
+        };
+        let len = out.len() - pos;
+        out.copy_within(pos.., 0);
+        Some(len)
+    }
 }
 
 /// Writes a row-major table, one row per line, fields separated by `delimiter`, after the
@@ -464,7 +555,10 @@ pub fn write_table(
                     None => write!(w, "{v:.p$}"),
                 },
                 Format::Exp(p) => write!(w, "{v:.p$e}"),
-                Format::General(p) => w.write_all(general(*v, *p).as_bytes()),
+                Format::General(p) => match general_fast(*v, *p, &mut digits) {
+                    Some(len) => w.write_all(&digits[..len]),
+                    None => w.write_all(general(*v, *p).as_bytes()),
+                },
                 Format::Label => {
                     let label = (v.fract() == 0.0 && *v >= 0.0)
                         .then(|| labels.get(*v as usize))
@@ -724,5 +818,52 @@ mod tests {
         assert!(fast > 350_000, "{fast}");
         assert_eq!(fixed_fast(f64::NAN, 3, &mut out), None);
         assert_eq!(fixed_fast(1e300, 3, &mut out), None);
+    }
+
+    #[test]
+    fn general_fast_path_writes_what_general_writes() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut out = [0u8; 48];
+        let mut fast = 0;
+        let mut check = |v: f64, p: usize| {
+            if let Some(len) = general_fast(v, p, &mut out) {
+                assert_eq!(std::str::from_utf8(&out[..len]).unwrap(), general(v, p), "{v:e} g{p}");
+                fast += 1;
+            }
+        };
+        for p in 1..=17 {
+            // Where the exponent changes by rounding (9.99.. up to 10^X), halves of the
+            // last digit (near ties in decimal, exact ties in binary), the switch to the
+            // scientific style at 1e-4 and 10^p, signed zeros.
+            for x in -8..=18 {
+                let ten = 10f64.powi(x);
+                for k in 1..=40 {
+                    let below = 1.0 - 0.5 * 10f64.powi(-(p as i32)) * (1.0 + (k as f64 - 20.0) * 1e-3);
+                    check(ten * below, p);
+                    check(-ten * (1.0 + (k as f64 + 0.5) * 10f64.powi(-(p as i32))), p);
+                    check((k as f64 + 0.5) * ten / 2f64.powi(p as i32), p);
+                }
+            }
+            for v in [
+                0.0, -0.0, 5e-324, 1e-300, 1e-5, 1e-4, 0.5, 1.5, 2.5, 100.0, 1e15, 1.8e19,
+            ] {
+                check(v, p);
+            }
+        }
+        for _ in 0..300_000 {
+            let v = rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-12..12));
+            check(v, rng.random_range(1..=17));
+            check(f64::from_bits(rng.random::<u64>()), rng.random_range(1..=12));
+        }
+        assert!(fast > 200_000, "{fast}");
+        // The innovation tables' values (6 digits, 1e-4 .. 1e5) all take the fast path.
+        for k in 0..10_000 {
+            let v = (k as f64 * 0.7317).sin() * 10f64.powi(k % 10 - 4);
+            assert!(general_fast(v, 6, &mut out).is_some(), "{v:e}");
+        }
+        for (v, p) in [(f64::NAN, 6), (1234567.0, 6), (1e-30, 6), (1.0, 18)] {
+            assert_eq!(general_fast(v, p, &mut out), None, "{v} g{p}");
+        }
     }
 }
