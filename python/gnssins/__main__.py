@@ -1,7 +1,5 @@
 """``python -m gnssins``: the command line."""
 
-import sys
+from gnssins.cli import console
 
-from gnssins.cli import main
-
-sys.exit(main())
+console()

@@ -8,10 +8,11 @@ verdict on them is "failed" (:mod:`gnssins.quality`). Every command's ``--help``
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import sys
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 import click
 
@@ -960,5 +961,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERNAL
 
 
+def console() -> NoReturn:
+    """The ``gnssins`` console script: :func:`main`, then the exit without the
+    interpreter's last garbage collection. That collection walks every object the
+    imports made (about 0.1 s after a long ``process``, measured 0.09-0.13 s against
+    0.04-0.06 s frozen); the objects are frozen out of it, everything else of the exit
+    (atexit handlers, module teardown, flushing) runs as usual."""
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
