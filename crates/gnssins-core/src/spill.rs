@@ -9,7 +9,7 @@
 //! whether the stack may take more memory ([`SpillStack::push`]), so several stacks can
 //! share one budget. The file (created in the system's temporary folder,
 //! `TMPDIR` on Unix, only when the budget is first exceeded) has no name and disappears
-//! with the store.
+//! with the store (closed on a thread of its own: freeing its cached pages takes time).
 
 use crate::CoreError;
 use std::collections::VecDeque;
@@ -173,6 +173,19 @@ impl SpillStack {
         }
         self.len -= 1;
         Ok(true)
+    }
+}
+
+impl Drop for SpillStack {
+    /// Closing the temporary file frees its pages of the page cache, about 0.1 s per GB
+    /// on the single core of the caller: that is left to a thread of its own, so the
+    /// caller goes on (inline when no thread can be started).
+    fn drop(&mut self) {
+        if let Some(file) = self.file.take() {
+            let _ = std::thread::Builder::new()
+                .name("spill-close".into())
+                .spawn(move || drop(file));
+        }
     }
 }
 
