@@ -576,15 +576,29 @@ fn run_filter<'py>(
     }
     let (forward, reverse, smoothed) = outcome.map_err(input_error)?;
     let n = forward.filter.n_states;
+    // The solutions' columns side by side (their fresh pages are most of the time).
+    let (fwd_c, rev_c, smo_c) = py.detach(|| {
+        std::thread::scope(|scope| {
+            let rev = reverse
+                .as_ref()
+                .map(|r| scope.spawn(|| EpochColumns::new(&r.filter.epochs, n)));
+            let smo = smoothed.as_ref().map(|(s, _)| scope.spawn(|| EpochColumns::new(s, n)));
+            let fwd = EpochColumns::new(&forward.filter.epochs, n);
+            let join = |h: std::thread::ScopedJoinHandle<'_, EpochColumns>| {
+                h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))
+            };
+            (fwd, rev.map(join), smo.map(join))
+        })
+    });
     let dict = PyDict::new(py);
-    dict.set_item("forward", pass_dict(py, &forward, n)?)?;
-    if let Some(r) = &reverse {
-        dict.set_item("reverse", pass_dict(py, r, n)?)?;
+    dict.set_item("forward", pass_dict(py, &forward, fwd_c)?)?;
+    if let (Some(r), Some(c)) = (&reverse, rev_c) {
+        dict.set_item("reverse", pass_dict(py, r, c)?)?;
     } else {
         dict.set_item("reverse", py.None())?;
     }
-    if let Some((s, spilled)) = &smoothed {
-        dict.set_item("smoothed", epochs_dict(py, s, n)?)?;
+    if let (Some((_, spilled)), Some(c)) = (&smoothed, smo_c) {
+        dict.set_item("smoothed", c.into_dict(py)?)?;
         dict.set_item("spilled_bytes", spilled)?;
     } else {
         dict.set_item("smoothed", py.None())?;
@@ -613,32 +627,48 @@ impl Progress for PyProgress {
     }
 }
 
-/// Arrays of a list of output epochs: `state` (m, 10), `sd` (m, n), `sd_euler` (m, 3),
-/// `correction` (m, 15): accelerometer bias, gyro drift, accelerometer and gyro scale
-/// factors, lever-arm correction.
-fn epochs_dict<'py>(py: Python<'py>, epochs: &[Epoch], n: usize) -> PyResult<Bound<'py, PyDict>> {
-    let m = epochs.len();
-    let (mut state, mut sd, mut sd_e, mut corr) = (
-        Vec::with_capacity(m * STATE_ROW_LEN),
-        Vec::with_capacity(m * n),
-        Vec::with_capacity(m * 3),
-        Vec::with_capacity(m * CORRECTION_COLUMNS),
-    );
-    for e in epochs {
-        push_state(&mut state, &e.state);
-        sd.extend_from_slice(&e.sd[..n]);
-        sd_e.extend_from_slice(e.sd_euler.as_slice());
-        let c = &e.correction;
-        for v in [c.accel_bias, c.gyro_drift, c.accel_scale, c.gyro_scale, c.lever_arm] {
-            corr.extend_from_slice(v.as_slice());
+/// The columns of a list of output epochs, row-major: `state` (m, 10), `sd` (m, n),
+/// `sd_euler` (m, 3), `correction` (m, 15): accelerometer bias, gyro drift, accelerometer
+/// and gyro scale factors, lever-arm correction.
+struct EpochColumns {
+    state: Vec<f64>,
+    sd: Vec<f64>,
+    sd_euler: Vec<f64>,
+    correction: Vec<f64>,
+    n: usize,
+}
+
+impl EpochColumns {
+    fn new(epochs: &[Epoch], n: usize) -> Self {
+        let m = epochs.len();
+        let mut c = Self {
+            state: Vec::with_capacity(m * STATE_ROW_LEN),
+            sd: Vec::with_capacity(m * n),
+            sd_euler: Vec::with_capacity(m * 3),
+            correction: Vec::with_capacity(m * CORRECTION_COLUMNS),
+            n,
+        };
+        for e in epochs {
+            push_state(&mut c.state, &e.state);
+            c.sd.extend_from_slice(&e.sd[..n]);
+            c.sd_euler.extend_from_slice(e.sd_euler.as_slice());
+            let k = &e.correction;
+            for v in [k.accel_bias, k.gyro_drift, k.accel_scale, k.gyro_scale, k.lever_arm] {
+                c.correction.extend_from_slice(v.as_slice());
+            }
         }
+        c
     }
-    let d = PyDict::new(py);
-    d.set_item("state", to_array2(py, state, STATE_ROW_LEN)?)?;
-    d.set_item("sd", to_array2(py, sd, n)?)?;
-    d.set_item("sd_euler", to_array2(py, sd_e, 3)?)?;
-    d.set_item("correction", to_array2(py, corr, CORRECTION_COLUMNS)?)?;
-    Ok(d)
+
+    /// The columns as NumPy arrays (moved, not copied) in a dict.
+    fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("state", to_array2(py, self.state, STATE_ROW_LEN)?)?;
+        d.set_item("sd", to_array2(py, self.sd, self.n)?)?;
+        d.set_item("sd_euler", to_array2(py, self.sd_euler, 3)?)?;
+        d.set_item("correction", to_array2(py, self.correction, CORRECTION_COLUMNS)?)?;
+        Ok(d)
+    }
 }
 
 /// Columns of the correction table: five 3-vectors.
@@ -649,9 +679,9 @@ const CORRECTION_COLUMNS: usize = 15;
 const INNOVATION_COLUMNS: usize = 12;
 
 /// A pass: its epochs' arrays plus innovations, static intervals, alignment.
-fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, n: usize) -> PyResult<Bound<'py, PyDict>> {
+fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, columns: EpochColumns) -> PyResult<Bound<'py, PyDict>> {
     let f = &out.filter;
-    let dict = epochs_dict(py, &f.epochs, n)?;
+    let dict = columns.into_dict(py)?;
     let mut innov = Vec::with_capacity(f.innovations.len() * INNOVATION_COLUMNS);
     for r in &f.innovations {
         let kind = match r.kind {
