@@ -103,53 +103,27 @@ pub fn detect_static(
     gnss_vel: &[GnssVelocity],
     det: &StaticDetector,
 ) -> Vec<(f64, f64)> {
-    let mut windows: Vec<Window> = Vec::new();
+    let bounds = window_bounds(imu, det.window_s);
     let half_span = gnss_half_span(gnss);
-    let mut i = 1;
-    while i < imu.len() {
-        let t_start = imu[i - 1].time;
-        let mut j = i;
-        while j < imu.len() && imu[j].time - t_start < det.window_s {
-            j += 1;
-        }
-        let j_end = j.min(imu.len());
-        if j_end - i < 2 {
-            break;
-        }
-        let s = &imu[i..j_end];
-        let t_end = s[s.len() - 1].time;
-        let span = t_end - t_start;
-        let (mut sum_f, mut sum_w) = (Vector3::zeros(), Vector3::zeros());
-        for (k, x) in s.iter().enumerate() {
-            let dt = x.time - if k == 0 { t_start } else { s[k - 1].time };
-            sum_f += x.dv_b / dt;
-            sum_w += x.dtheta_b / dt;
-        }
-        let nf = s.len() as f64;
-        let (mean_f, mean_w) = (sum_f / nf, sum_w / nf);
-        let (mut var_f, mut var_w) = (0.0, 0.0);
-        for (k, x) in s.iter().enumerate() {
-            let dt = x.time - if k == 0 { t_start } else { s[k - 1].time };
-            var_f += (x.dv_b / dt - mean_f).norm_squared();
-            var_w += (x.dtheta_b / dt - mean_w).norm_squared();
-        }
-        // A steady rotation has little spread about its mean: the mean rate itself must be
-        // the earth rate (within the same threshold).
-        let still = (var_f / nf).sqrt() < det.accel_sd_mps2
-            && (var_w / nf).sqrt() < det.gyro_sd_radps
-            && mean_w.norm() < OMEGA_IE + det.gyro_sd_radps
-            && (mean_f.norm() - GRAVITY_45_DEG_LAT).abs() < det.gravity_tolerance_mps2
-            && span > 0.0;
-        windows.push(Window {
-            start: t_start,
-            end: t_end,
-            still: still
-                && gnss_still(gnss, t_start, t_end, half_span, det)
-                && velocity_still(gnss_vel, t_start, t_end, det),
-            mean_rate: mean_w,
-        });
-        i = j_end;
-    }
+    let judge = |b: &[(usize, usize)]| -> Vec<Window> {
+        let mut rates = Vec::new();
+        b.iter()
+            .map(|&(i, j)| window_stats(imu, i, j, &mut rates, gnss, gnss_vel, half_span, det))
+            .collect()
+    };
+    // The windows are independent: a long record's in two halves side by side.
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let windows: Vec<Window> = if threads > 1 && imu.len() >= PARALLEL_MIN_SAMPLES {
+        let (lower, upper) = bounds.split_at(bounds.len() / 2);
+        std::thread::scope(|scope| {
+            let other = scope.spawn(|| judge(upper));
+            let mut w = judge(lower);
+            w.extend(other.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+            w
+        })
+    } else {
+        judge(&bounds)
+    };
     let mut out = Vec::new();
     let mut k = 0;
     while k < windows.len() {
@@ -169,6 +143,83 @@ pub fn detect_static(
         }
     }
     out
+}
+
+/// Records of at least this many samples are judged on two threads.
+const PARALLEL_MIN_SAMPLES: usize = 1 << 16;
+
+/// The detector windows `imu[i..j]` as index pairs: each starts at the sample after the
+/// previous one's last and spans less than `window_s` from the epoch before its first
+/// sample; the record's rest shorter than two samples is left out.
+fn window_bounds(imu: &[ImuSample], window_s: f64) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut i = 1;
+    while i < imu.len() {
+        let t_start = imu[i - 1].time;
+        let mut j = i;
+        while j < imu.len() && imu[j].time - t_start < window_s {
+            j += 1;
+        }
+        if j - i < 2 {
+            break;
+        }
+        out.push((i, j));
+        i = j;
+    }
+    out
+}
+
+/// The window `imu[i..j]` judged (module docs): the mean rates and their spread, checked
+/// by GNSS. `rates` is scratch for the sample rates, each computed once.
+#[allow(clippy::too_many_arguments)]
+fn window_stats(
+    imu: &[ImuSample],
+    i: usize,
+    j: usize,
+    rates: &mut Vec<(Vector3<f64>, Vector3<f64>)>,
+    gnss: &[GnssPosition],
+    gnss_vel: &[GnssVelocity],
+    half_span: f64,
+    det: &StaticDetector,
+) -> Window {
+    let t_start = imu[i - 1].time;
+    let s = &imu[i..j];
+    let t_end = s[s.len() - 1].time;
+    let span = t_end - t_start;
+    rates.clear();
+    let mut before = t_start;
+    for x in s {
+        let dt = x.time - before;
+        rates.push((x.dv_b / dt, x.dtheta_b / dt));
+        before = x.time;
+    }
+    let (mut sum_f, mut sum_w) = (Vector3::zeros(), Vector3::zeros());
+    for (f, w) in rates.iter() {
+        sum_f += f;
+        sum_w += w;
+    }
+    let nf = s.len() as f64;
+    let (mean_f, mean_w) = (sum_f / nf, sum_w / nf);
+    let (mut var_f, mut var_w) = (0.0, 0.0);
+    for (f, w) in rates.iter() {
+        var_f += (f - mean_f).norm_squared();
+        var_w += (w - mean_w).norm_squared();
+    }
+    // A steady rotation has little spread about its mean: the mean rate itself must be
+    // the earth rate (within the same threshold).
+    let still = (var_f / nf).sqrt() < det.accel_sd_mps2
+        && (var_w / nf).sqrt() < det.gyro_sd_radps
+        && mean_w.norm() < OMEGA_IE + det.gyro_sd_radps
+        && (mean_f.norm() - GRAVITY_45_DEG_LAT).abs() < det.gravity_tolerance_mps2
+        && span > 0.0;
+    Window {
+        start: t_start,
+        end: t_end,
+        still: still
+            && gnss_still(gnss, t_start, t_end, half_span, det)
+            && velocity_still(gnss_vel, t_start, t_end, det),
+        mean_rate: mean_w,
+    }
 }
 
 /// One detector window.
