@@ -779,10 +779,21 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// 300 000 values of random sign and digits over `decades` decades either side of 1
+    /// with a random precision from `p_min` to 17, and as many random bit patterns with
+    /// one from `p_min` to 12, each given to `check`.
+    fn random_cases(seed: u64, decades: i32, p_min: usize, check: &mut impl FnMut(f64, usize)) {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        for _ in 0..300_000 {
+            let v = rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-decades..decades));
+            check(v, rng.random_range(p_min..=17));
+            check(f64::from_bits(rng.random::<u64>()), rng.random_range(p_min..=12));
+        }
+    }
+
     #[test]
     fn fixed_fast_path_writes_what_format_writes() {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let mut out = [0u8; 48];
         let mut fast = 0;
         let mut check = |v: f64, p: usize| {
@@ -810,11 +821,7 @@ mod tests {
                 check(v, p);
             }
         }
-        for _ in 0..300_000 {
-            let v = rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-20..20));
-            check(v, rng.random_range(0..=17));
-            check(f64::from_bits(rng.random::<u64>()), rng.random_range(0..=12));
-        }
+        random_cases(7, 20, 0, &mut check);
         assert!(fast > 350_000, "{fast}");
         assert_eq!(fixed_fast(f64::NAN, 3, &mut out), None);
         assert_eq!(fixed_fast(1e300, 3, &mut out), None);
@@ -822,8 +829,6 @@ mod tests {
 
     #[test]
     fn general_fast_path_writes_what_general_writes() {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let mut out = [0u8; 48];
         let mut fast = 0;
         let mut check = |v: f64, p: usize| {
@@ -851,11 +856,7 @@ mod tests {
                 check(v, p);
             }
         }
-        for _ in 0..300_000 {
-            let v = rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-12..12));
-            check(v, rng.random_range(1..=17));
-            check(f64::from_bits(rng.random::<u64>()), rng.random_range(1..=12));
-        }
+        random_cases(11, 12, 1, &mut check);
         assert!(fast > 200_000, "{fast}");
         // The innovation tables' values (6 digits, 1e-4 .. 1e5) all take the fast path.
         for k in 0..10_000 {
