@@ -13,7 +13,10 @@ ECEF or UTM coordinates (pyproj, WGS84), and a KML track for Google Earth.
 from __future__ import annotations
 
 import os
-from html import escape as _html_escape
+
+# html's escape, not xml.sax.saxutils's: that imports urllib.request and with it
+# http.client and email (about 17 ms of every run's start).
+from html import escape
 
 import numpy as np
 
@@ -21,14 +24,6 @@ from gnssins import _core
 from gnssins.io._util import atomic_file, write_csv
 from gnssins.io.trajectory import _SD_FMT, SD_COLUMNS, Trajectory
 from gnssins.units import DEG
-
-
-def _escape(text: str) -> str:
-    """``&``, ``<`` and ``>`` as XML entities (quotes need none in element text). The
-    ``html`` module's function: ``xml.sax.saxutils`` imports ``urllib.request`` and with it
-    ``http.client`` and ``email`` (about 20 ms of every run's start)."""
-    return _html_escape(text, quote=False)
-
 
 _ATT = ("roll_deg", "pitch_deg", "heading_deg")
 
@@ -142,13 +137,15 @@ def write_kml(
     # per numpy scalar, the same text.
     lat_deg, lon_deg = (pts[:, 1] / DEG).tolist(), (pts[:, 2] / DEG).tolist()
     coords = "\n".join(map("{:.9f},{:.9f},0".format, lon_deg, lat_deg))
+    # ``&``, ``<`` and ``>`` as entities; quotes need none in element text.
+    title = escape(name, quote=False)
     text = f"""<?xml version="1.0" encoding="UTF-8"?>
 <kml xmlns="http://www.opengis.net/kml/2.2">
 <Document>
-<name>{_escape(name)}</name>
+<name>{title}</name>
 <Style id="track"><LineStyle><color>ff0000ff</color><width>2</width></LineStyle></Style>
 <Placemark>
-<name>{_escape(name)}</name>
+<name>{title}</name>
 <description>{s.shape[0]} epochs, {s[0, 0]:.3f} .. {s[-1, 0]:.3f} s GPS</description>
 <styleUrl>#track</styleUrl>
 <LineString>
