@@ -792,20 +792,42 @@ mod tests {
         }
     }
 
+    /// A fast path checked against its reference: [`Agreement::check`] asserts the same
+    /// text wherever the fast path applies and counts those values in `taken`.
+    struct Agreement {
+        fast: fn(f64, usize, &mut [u8; 48]) -> Option<usize>,
+        reference: fn(f64, usize) -> String,
+        out: [u8; 48],
+        taken: usize,
+    }
+
+    impl Agreement {
+        fn new(fast: fn(f64, usize, &mut [u8; 48]) -> Option<usize>, reference: fn(f64, usize) -> String) -> Self {
+            Self {
+                fast,
+                reference,
+                out: [0u8; 48],
+                taken: 0,
+            }
+        }
+
+        fn check(&mut self, v: f64, p: usize) {
+            if let Some(len) = (self.fast)(v, p, &mut self.out) {
+                assert_eq!(
+                    std::str::from_utf8(&self.out[..len]).unwrap(),
+                    (self.reference)(v, p),
+                    "{v:e} with {p}"
+                );
+                self.taken += 1;
+            }
+        }
+    }
+
     #[test]
     fn fixed_fast_path_writes_what_format_writes() {
         let mut out = [0u8; 48];
-        let mut fast = 0;
-        let mut check = |v: f64, p: usize| {
-            if let Some(len) = fixed_fast(v, p, &mut out) {
-                assert_eq!(
-                    std::str::from_utf8(&out[..len]).unwrap(),
-                    format!("{v:.p$}"),
-                    "{v:e} .{p}"
-                );
-                fast += 1;
-            }
-        };
+        let mut agreement = Agreement::new(fixed_fast, |v, p| format!("{v:.p$}"));
+        let mut check = |v: f64, p: usize| agreement.check(v, p);
         // Halves of the last decimal at every precision (over 10^p: next to ties; over
         // 2^p: exact ties in binary), signed zeros, tiny and large values, and values over
         // 40 decades.
@@ -822,7 +844,7 @@ mod tests {
             }
         }
         random_cases(7, 20, 0, &mut check);
-        assert!(fast > 350_000, "{fast}");
+        assert!(agreement.taken > 350_000, "{}", agreement.taken);
         assert_eq!(fixed_fast(f64::NAN, 3, &mut out), None);
         assert_eq!(fixed_fast(1e300, 3, &mut out), None);
     }
@@ -830,13 +852,8 @@ mod tests {
     #[test]
     fn general_fast_path_writes_what_general_writes() {
         let mut out = [0u8; 48];
-        let mut fast = 0;
-        let mut check = |v: f64, p: usize| {
-            if let Some(len) = general_fast(v, p, &mut out) {
-                assert_eq!(std::str::from_utf8(&out[..len]).unwrap(), general(v, p), "{v:e} g{p}");
-                fast += 1;
-            }
-        };
+        let mut agreement = Agreement::new(general_fast, general);
+        let mut check = |v: f64, p: usize| agreement.check(v, p);
         for p in 1..=17 {
             // Where the exponent changes by rounding (9.99.. up to 10^X), halves of the
             // last digit (near ties in decimal, exact ties in binary), the switch to the
@@ -857,7 +874,7 @@ mod tests {
             }
         }
         random_cases(11, 12, 1, &mut check);
-        assert!(fast > 200_000, "{fast}");
+        assert!(agreement.taken > 200_000, "{}", agreement.taken);
         // The innovation tables' values (6 digits, 1e-4 .. 1e5) all take the fast path.
         for k in 0..10_000 {
             let v = (k as f64 * 0.7317).sin() * 10f64.powi(k % 10 - 4);
