@@ -1,5 +1,5 @@
-"""`make bench`: the one table of whole runs. Three simulated flights (25 min at 200 Hz,
-2 h at 1 kHz, 10 h at 1 kHz; `gnssins simulate --imu-format npz`) go through
+"""`make bench`: the one table of whole runs. Five simulated flights (25 min at 200 Hz;
+1, 2, 5 and 10 h at 1 kHz; `gnssins simulate --imu-format npz`) go through
 `gnssins process` with their process.toml, report off (full-rate SBET, smrmsg and every
 other product): wall time, CPU time (user + system) and peak resident memory of the
 process, as the kernel accounts them for the child (`wait4`). Dirty pages are written out
@@ -7,7 +7,8 @@ process, as the kernel accounts them for the child (`wait4`). Dirty pages are wr
 2 h flight's input and output stages, timed on their own in a fresh interpreter.
 
 `GNSSINS_BENCH_FLIGHTS=25min,2h` picks flights (the 10 h one needs about 15 GB of disk
-and 2 minutes to simulate)."""
+and 2 minutes to simulate). The four at 1 kHz give the curve of peak memory against
+flight length: the line through them and how far any departs from it."""
 
 from __future__ import annotations
 
@@ -20,12 +21,16 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 BIN = Path(sys.executable).parent / "gnssins"
 
 #: name -> (duration s, rest s, IMU rate Hz)
 FLIGHTS = {
     "25min": (1500.0, 120.0, 200.0),
+    "1h": (3600.0, 600.0, 1000.0),
     "2h": (7200.0, 600.0, 1000.0),
+    "5h": (18000.0, 600.0, 1000.0),
     "10h": (36000.0, 600.0, 1000.0),
 }
 
@@ -135,11 +140,16 @@ def main() -> None:
             f"{r['rss_gb']:>13.2f}{r['filter']:>10.1f}{r['spilled_gb']:>12.2f}"
             f"{r['sbet_gb']:>9.2f}{t_sim:>12.0f}"
         )
-    hourly = [(d, r) for _, d, rate, _, r in rows if rate == 1000.0]
-    if len(hourly) == 2:
-        (d0, r0), (d1, r1) = hourly
-        slope = (r1["rss_gb"] - r0["rss_gb"]) / ((d1 - d0) / 3600.0)
-        print(f"peak RSS per further hour at 1 kHz: {slope:.3f} GB")
+    hourly = [(d / 3600.0, r["rss_gb"]) for _, d, rate, _, r in rows if rate == 1000.0]
+    if len(hourly) >= 2:
+        # The curve of peak RSS against flight length at 1 kHz: its least-squares line.
+        hours, rss = (np.array(v) for v in zip(*hourly, strict=True))
+        slope, offset = np.polyfit(hours, rss, 1)
+        worst = np.max(np.abs(rss - (offset + slope * hours)))
+        print(
+            f"peak RSS at 1 kHz: {offset:.3f} GB + {slope:.3f} GB per hour "
+            f"(largest departure from that line {worst:.3f} GB)"
+        )
     if stages is not None:
         print(
             f"2 h stages: imports {stages['import']:.2f} s, npz IMU read {stages['imu']:.2f} s, "
