@@ -381,15 +381,25 @@ impl<const N: usize> Gain<N> {
             scale(&mut row, inv[i]);
             w[i] = row;
         }
+        // The diagonal and the attitude block of W^T W, every element summed over the rows
+        // of W in order (as `Iterator::sum` does, from -0.0), all elements side by side.
+        let mut ww = [-0.0; N];
+        let mut ww_att = [[-0.0; 3]; 3];
+        for row in &w {
+            for (acc, x) in ww.iter_mut().zip(row) {
+                *acc += x * x;
+            }
+            for (r, acc) in ww_att.iter_mut().enumerate() {
+                for (c, a) in acc.iter_mut().enumerate() {
+                    *a += row[ATT + r] * row[ATT + c];
+                }
+            }
+        }
         let mut sd = [f64::NAN; MAX_STATES];
         for (i, x) in sd.iter_mut().enumerate().take(N) {
-            let ww: f64 = w.iter().map(|r| r[i] * r[i]).sum();
-            *x = (f.p[(i, i)] - ww).max(0.0).sqrt();
+            *x = (f.p[(i, i)] - ww[i]).max(0.0).sqrt();
         }
-        let p_att = nalgebra::Matrix3::from_fn(|r, c| {
-            let ww: f64 = w.iter().map(|row| row[ATT + r] * row[ATT + c]).sum();
-            f.p[(ATT + r, ATT + c)] - ww
-        });
+        let p_att = nalgebra::Matrix3::from_fn(|r, c| f.p[(ATT + r, ATT + c)] - ww_att[r][c]);
         // K^T = L^-T W, by rows from the last; K's column c is the row c of K^T.
         let mut kt = [[0.0; N]; N];
         for i in (0..N).rev() {
