@@ -217,3 +217,23 @@ def test_no_final_rest_falls_back_to_forward(tmp_path):
     r = run("process", str(cfg), "--out", str(tmp_path / "o2"))
     assert r.returncode == 1 and "no rest period at the end" in r.stderr
     assert not (tmp_path / "o2").exists()
+
+
+def test_a_record_shorter_than_one_claim_of_the_passes_ends(tmp_path):
+    """A record of fewer epochs than a pass claims at a time (16 384): the pass that claims
+    first stores all of it and hands it over at its end. Before that hand-over every such
+    run waited for ever; each run here has a time limit of its own."""
+    d = tmp_path / "data"
+    sim = simulate(SimConfig(duration_s=300.0, rest_s=40.0, imu_rate_hz=40.0, seed=3))
+    assert sim.imu.shape[0] < 16_384
+    write_simulation(sim, d, imu_format="npz", truth_rate_hz=1.0)
+    for k in range(3):
+        out = tmp_path / f"out{k}"
+        cmd = [sys.executable, "-m", "gnssins", "process", str(d / "process.toml")]
+        r = subprocess.run(
+            [*cmd, "--out", str(out), "--quiet"], capture_output=True, text=True, timeout=120
+        )
+        assert r.returncode == 0, r.stderr
+        s = json.loads((out / "summary.json").read_text())
+        assert s["solution"] == "smoothed"
+        assert (out / "trajectory.sbet").stat().st_size == sim.imu.shape[0] * 136

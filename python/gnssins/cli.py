@@ -16,7 +16,7 @@ from typing import Any, NoReturn
 
 import click
 
-from gnssins.errors import EXIT_FAILED, FailedVerdictError, GnssinsError
+from gnssins.errors import EXIT_FAILED, FailedVerdictError, GnssinsError, InternalError
 from gnssins.io import IMU_FORMATS
 
 EXIT_OK = 0
@@ -947,6 +947,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FailedVerdictError as e:
         print(f"{name}: {e}", file=sys.stderr)
         return EXIT_FAILED_VERDICT
+    except InternalError as e:  # a fault of gnssins' core (a panic), already one line
+        print(f"{name}: {e}", file=sys.stderr)
+        return EXIT_INTERNAL
     except GnssinsError as e:
         print(f"{name}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -5,7 +5,7 @@
 are defined by the compiled core so that its typed errors arrive as these classes.
 """
 
-from gnssins._core import GnssinsError, InputError
+from gnssins._core import GnssinsError, InputError, InternalError
 
 
 class FileFormatError(InputError):
@@ -27,4 +27,11 @@ class FailedVerdictError(GnssinsError):
     status, :data:`EXIT_FAILED`)."""
 
 
-__all__ = ["EXIT_FAILED", "FailedVerdictError", "FileFormatError", "GnssinsError", "InputError"]
+__all__ = [
+    "EXIT_FAILED",
+    "FailedVerdictError",
+    "FileFormatError",
+    "GnssinsError",
+    "InputError",
+    "InternalError",
+]

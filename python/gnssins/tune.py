@@ -29,12 +29,16 @@ import numpy as np
 
 from gnssins import _core, engine, tune_rest
 from gnssins.config import ESTIMATE, ImuSection, ProcessConfig, load_config, per_axis
-from gnssins.errors import GnssinsError, InputError
+from gnssins.errors import InputError
 from gnssins.inputs import Recording, read_recording, vehicle_imu
 from gnssins.io._util import atomic_file
 from gnssins.io.gnss import GnssPositions
 from gnssins.process import MEASUREMENT_KINDS, ProcessResult, run, within_gnss
 from gnssins.units import DEG
+
+#: What a candidate run may end with and still be only a refused candidate: bad input
+#: for that configuration. gnssins' own faults (``InternalError``) are raised as they are.
+CANDIDATE_REFUSED = (InputError, ValueError)
 
 #: Normalized innovations above this count linearly in the objective (Huber), so a few
 #: outliers do not decide the noise (sigma units).
@@ -201,7 +205,7 @@ def evaluate(cfg_data: dict[str, Any], rec: dict[str, Any] | None = None) -> Eva
     time offset resolved) on ``rec`` (default: this process's recording)."""
     try:
         res = _pass(ProcessConfig.model_validate(cfg_data), rec)
-    except (GnssinsError, ValueError) as e:
+    except CANDIDATE_REFUSED as e:
         return Evaluation(-math.inf, {}, str(e))
     # The transient of an in-motion alignment is no evidence about the noise (its start
     # is a heuristic: the course for the heading): larger noise would win by converging
@@ -654,7 +658,7 @@ def _body_velocity_angles(cfg: ProcessConfig) -> tuple[float, float, int] | None
     c = c.model_copy(update={"output": forward_only(c).output})
     try:
         res = _pass(c)
-    except (GnssinsError, ValueError):
+    except CANDIDATE_REFUSED:
         return None
     s = res.trajectory.state
     fast = np.hypot(s[:, 4], s[:, 5]) > MISALIGNMENT_SPEED_MPS
@@ -756,7 +760,7 @@ def _dynamics_regression(cfg: ProcessConfig) -> tuple[Coefficient, Coefficient] 
     out = c.output.model_copy(update={"rate_hz": DYNAMICS_RATE_HZ, "sbet": False, "report": False})
     try:
         res = _pass(c.model_copy(update={"output": out}))
-    except (GnssinsError, ValueError):
+    except CANDIDATE_REFUSED:
         return None
     s = res.trajectory.state
     t = s[:, 0]
@@ -1248,7 +1252,7 @@ def _lever_arm_fix(t: Tuning, rec: Recording, given: ProcessConfig) -> None:
     r = _arrays(rec)
     try:
         est = _pass(forward_only(t.cfg), r).lever_arm_estimate()
-    except (GnssinsError, ValueError) as e:
+    except CANDIDATE_REFUSED as e:
         raise InputError(f"tune: the lever-arm estimate failed ({e})") from None
     assert est is not None
     value, sd = est
@@ -1291,7 +1295,7 @@ def _consistency(cfg: ProcessConfig, rec: Recording) -> dict[str, Any] | None:
     r = _arrays(rec)
     try:
         res = _pass(c, r)
-    except (GnssinsError, ValueError):
+    except CANDIDATE_REFUSED:
         return None
     out: dict[str, Any] = {
         "gnss_rejected": int(np.sum((res.innovations[:, 1] == 0) & (res.innovations[:, 9] < 0.5)))

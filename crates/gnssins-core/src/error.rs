@@ -66,4 +66,7 @@ pub enum CoreError {
     /// Writing a product failed (reported by the caller's sink).
     #[error("{0}")]
     Output(String),
+    /// A fault of gnssins itself (a panic in a thread of the core), not of the input.
+    #[error("internal error: {0}")]
+    Internal(String),
 }

@@ -656,35 +656,39 @@ fn runs_concurrently(n: usize, concurrent: bool) -> bool {
 /// What one pass thread brings back: its innovations and its sink.
 type PassResult<'a, const N: usize> = Result<(Vec<InnovationRecord>, PassHalf<'a, N>), CoreError>;
 
-/// Runs a pass on its own thread's sink; a failure tells the other pass at `meeting`.
+/// Runs a pass on its own thread's sink ([`PassHalf::run`]: however it ends, the other
+/// pass at `meeting` is told).
 fn run_half<'a, const N: usize>(
     p: &Prepared,
     layout: &StateLayout,
     imu: &[ImuSample],
-    mut sink: PassHalf<'a, N>,
+    sink: PassHalf<'a, N>,
     meeting: &Meeting<N>,
 ) -> PassResult<'a, N> {
-    let run = p.run::<N, _>(layout, imu, &mut sink, None);
-    match run.and_then(|inn| sink.finish_offload().map(|_| inn)) {
-        Ok(inn) => Ok((inn, sink)),
-        Err(e) => {
-            meeting.fail();
-            Err(e)
-        }
-    }
+    sink.run(meeting, |s| p.run::<N, _>(layout, imu, s, None))
+}
+
+/// A thread's panic as gnssins' own error: what panicked and the panic's message.
+pub fn panic_error(what: &str, payload: &(dyn std::any::Any + Send)) -> CoreError {
+    let message = payload
+        .downcast_ref::<&str>()
+        .copied()
+        .or_else(|| payload.downcast_ref::<String>().map(String::as_str))
+        .unwrap_or("no message");
+    CoreError::Internal(format!("{what} panicked: {message}"))
 }
 
 /// The result of a pass thread, a panic as an error.
 fn joined<'a, const N: usize>(h: std::thread::ScopedJoinHandle<'_, PassResult<'a, N>>) -> PassResult<'a, N> {
     h.join()
-        .unwrap_or_else(|_| Err(CoreError::Output("a filter pass panicked".into())))
+        .unwrap_or_else(|p| Err(panic_error("a filter pass", p.as_ref())))
 }
 
 /// The combination a combining thread brings back (none without one), a panic as an error.
 fn combined<const N: usize>(h: Option<std::thread::ScopedJoinHandle<'_, CombinerResult<N>>>) -> CombinerResult<N> {
     h.map_or(Ok(None), |h| {
         h.join()
-            .unwrap_or_else(|_| Err(CoreError::Output("a combining thread panicked".into())))
+            .unwrap_or_else(|p| Err(panic_error("a combining thread", p.as_ref())))
     })
 }
 
@@ -779,6 +783,8 @@ fn smoothed<const N: usize>(
         let mut solution = solution;
         let ((inn_f, fwd, comb_f), (inn_b, rev, comb_b)) = std::thread::scope(|scope| -> Result<_, CoreError> {
             let (pf, pb, meeting) = (&pf, &pb, &meeting);
+            // A panic on this thread must not leave a pass waiting for its split.
+            let _release = meeting.release_on_panic(Some(&stop));
             let cf = comb_f.map(|c| scope.spawn(move || c.run(layout, imu, meeting)));
             let cb = comb_b.map(|c| scope.spawn(move || c.run(layout, imu, meeting)));
             let hf = scope.spawn(move || run_half(pf, layout, imu, fwd, meeting));

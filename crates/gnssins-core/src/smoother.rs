@@ -660,8 +660,8 @@ pub struct Combiner<const N: usize> {
 
 impl<const N: usize> Combiner<N> {
     /// Combines what the pass sends until it hangs up: the combination then, or `None`
-    /// when the pass never reached the meeting. On an error it tells `meeting`, so that
-    /// both passes stop.
+    /// when the pass never reached the meeting. On an error or a panic it tells
+    /// `meeting`, so that both passes stop.
     ///
     /// # Errors
     /// The combination's ([`Merge`]).
@@ -671,6 +671,7 @@ impl<const N: usize> Combiner<N> {
         imu: &[ImuSample],
         meeting: &Meeting<N>,
     ) -> Result<Option<Merge<N>>, CoreError> {
+        let _release = meeting.release_on_panic(None);
         let r = self.combine_all(layout, imu);
         if r.is_err() {
             meeting.fail();
@@ -891,12 +892,54 @@ impl<const N: usize> Meeting<N> {
         self.ready.notify_all();
     }
 
-    /// Tells a waiting pass that the other will not come.
-    pub fn fail(&self) {
-        if let Ok(mut s) = self.slots.lock() {
-            s.failed = true;
+    /// For a pass that has come to the end of its epochs still storing (its claims reached
+    /// the far end of the record before the other pass claimed any): the passes meet
+    /// there, unless they have met already, so that the other pass hands over at its first
+    /// epoch and the split is asked for.
+    fn reach_end(&self, forward: bool) -> Result<(), CoreError> {
+        let mut s = self.slots.lock().map_err(|_| CoreError::Output(KNOCK_ON.into()))?;
+        if s.failed {
+            return Err(CoreError::Output(KNOCK_ON.into()));
         }
+        if s.met.is_none() {
+            let k = if forward { s.hi } else { s.lo };
+            (s.lo, s.hi, s.met) = (k, k, Some(k));
+            self.ready.notify_all();
+        }
+        Ok(())
+    }
+
+    /// Tells a waiting pass that the other will not come (also when a thread panicked
+    /// holding the lock: the flag is set all the same).
+    pub fn fail(&self) {
+        let mut s = self.slots.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        s.failed = true;
+        drop(s);
         self.ready.notify_all();
+    }
+
+    /// A guard for a thread that takes part in the meeting: when the thread unwinds from a
+    /// panic it tells the meeting (and sets `stop`, when given), so that no other thread
+    /// waits for it.
+    pub fn release_on_panic<'a>(&'a self, stop: Option<&'a AtomicBool>) -> ReleaseOnPanic<'a, N> {
+        ReleaseOnPanic { meeting: self, stop }
+    }
+}
+
+/// Fails the [`Meeting`] when the thread that holds it panics ([`Meeting::release_on_panic`]).
+pub struct ReleaseOnPanic<'a, const N: usize> {
+    meeting: &'a Meeting<N>,
+    stop: Option<&'a AtomicBool>,
+}
+
+impl<const N: usize> Drop for ReleaseOnPanic<'_, N> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            if let Some(stop) = self.stop {
+                stop.store(true, Ordering::Relaxed);
+            }
+            self.meeting.fail();
+        }
     }
 }
 
@@ -1019,12 +1062,53 @@ impl<'a, const N: usize> PassHalf<'a, N> {
         self
     }
 
+    /// Runs a pass of a concurrent pair on this sink (`pass` shows it every epoch, in the
+    /// pass's order) and ends it (`finish`: a pass still storing hands over there): the
+    /// pass's result and the sink.
+    /// Whatever ends the pass — its own error, the other side's, a panic — is told to
+    /// `meeting`, so that no thread waits for this one.
+    ///
+    /// # Errors
+    /// The pass's error, or the knock-on error when the other side failed first.
+    pub fn run<T>(
+        mut self,
+        meeting: &Meeting<N>,
+        pass: impl FnOnce(&mut Self) -> Result<T, CoreError>,
+    ) -> Result<(T, Self), CoreError> {
+        let _release = meeting.release_on_panic(Some(self.control.stop));
+        match pass(&mut self).and_then(|t| self.finish().map(|_| t)) {
+            Ok(t) => Ok((t, self)),
+            Err(e) => {
+                meeting.fail();
+                Err(e)
+            }
+        }
+    }
+
+    /// Ends the pass after its last epoch: a pass still storing there (its claims reached
+    /// the far end of the record before the other pass claimed anything) meets the other
+    /// pass at that end and hands its store over, so that the other pass, waiting or yet
+    /// to come, combines every epoch with it; then the combining thread, if any, gets the
+    /// last epochs.
+    ///
+    /// # Errors
+    /// The knock-on error when the other pass or the combining thread has failed.
+    fn finish(&mut self) -> Result<(), CoreError> {
+        if matches!(self.phase, Phase::Store { .. }) {
+            if let Some(h) = &self.handover {
+                h.meeting.reach_end(self.forward)?;
+                self.hand_over()?;
+            }
+        }
+        self.finish_offload()
+    }
+
     /// Sends the last epochs to the combining thread, if the pass has one, and lets it
     /// finish (its [`Combiner::run`] returns the combination).
     ///
     /// # Errors
     /// The knock-on error when the combining thread has failed.
-    pub fn finish_offload(&mut self) -> Result<(), CoreError> {
+    fn finish_offload(&mut self) -> Result<(), CoreError> {
         self.offload = None;
         match std::mem::replace(&mut self.phase, Phase::Done) {
             // Flushed, then dropped: the combining thread sees the pass hang up.
@@ -1099,6 +1183,9 @@ impl<const N: usize> PassSink<N> for PassHalf<'_, N> {
         }
     }
 }
+
+#[cfg(test)]
+mod endings;
 
 #[cfg(test)]
 mod tests {

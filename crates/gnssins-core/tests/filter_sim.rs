@@ -624,3 +624,60 @@ impl gnssins_core::filter::Progress for Interrupt {
         Ok(())
     }
 }
+
+#[test]
+fn a_record_shorter_than_one_claim_is_smoothed_at_once_as_one_after_the_other() {
+    // 12 000 epochs, fewer than a pass claims at a time (smoother::CLAIM_EPOCHS): the pass
+    // that claims first stores the whole record and hands it over at its end. Before that
+    // hand-over existed, every such run waited for ever. Each run under a time limit of
+    // its own; concurrent runs, with and without a solution sink, against the passes one
+    // after the other, bit for bit.
+    let s = setup();
+    let sim = Arc::new(simulate(300.0, 40.0, 40.0, 5, &s));
+    assert!(sim.imu.len() < gnssins_core::smoother::CLAIM_EPOCHS);
+    let run = |concurrent: bool, with_sink: bool| {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let sim = Arc::clone(&sim);
+        let s = setup();
+        std::thread::spawn(move || {
+            let layout = bias_layout(&s);
+            let mut cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
+            cfg.smoother.concurrent = concurrent;
+            let mut every = Collect::default();
+            let sink = with_sink.then_some(&mut every as &mut dyn gnssins_core::filter::SplitSolution);
+            let out = gnssins_core::pipeline::process_smoothed(
+                &layout,
+                &cfg,
+                &sim.imu,
+                &gnss_of(&sim),
+                Aiding::default(),
+                sink,
+                None,
+            );
+            let _ = tx.send(out.map(|o| (o.smoothed, every.parts())));
+        });
+        rx.recv_timeout(std::time::Duration::from_secs(60))
+            .unwrap_or_else(|_| panic!("concurrent {concurrent}, sink {with_sink}: not ended within 60 s"))
+            .unwrap()
+    };
+    let (reference, _) = run(false, false);
+    assert_eq!(reference.len(), sim.imu.len());
+    for round in 0..3 {
+        for with_sink in [false, true] {
+            let (smoothed, parts) = run(true, with_sink);
+            assert_eq!(smoothed.len(), reference.len());
+            // (sd beyond the layout's states is NaN: compared by bits)
+            let bits = |e: &gnssins_core::filter::Epoch| e.sd.map(f64::to_bits);
+            assert!(
+                smoothed.iter().zip(&reference).all(|(a, b)| a.state == b.state
+                    && bits(a) == bits(b)
+                    && a.sd_euler == b.sd_euler
+                    && a.correction == b.correction),
+                "round {round}, sink {with_sink}"
+            );
+            if with_sink {
+                assert_eq!(parts[0].len() + parts[1].len(), sim.imu.len());
+            }
+        }
+    }
+}

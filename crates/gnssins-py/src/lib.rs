@@ -46,6 +46,12 @@ create_exception!(
 );
 create_exception!(
     _core,
+    InternalError,
+    GnssinsError,
+    "A fault of gnssins itself (a panic in a thread of the core), not of the input."
+);
+create_exception!(
+    _core,
     TableError,
     InputError,
     "A numeric text table that cannot be read; args (line, message), line 0 for the whole file."
@@ -59,7 +65,10 @@ const STATE_ROW_LEN: usize = 10;
 const GNSS_ROW_LEN: usize = 10;
 
 fn input_error(e: CoreError) -> PyErr {
-    InputError::new_err(e.to_string())
+    match e {
+        CoreError::Internal(_) => InternalError::new_err(e.to_string()),
+        e => InputError::new_err(e.to_string()),
+    }
 }
 
 fn to_array2(py: Python<'_>, data: Vec<f64>, cols: usize) -> PyResult<Bound<'_, PyArray2<f64>>> {
@@ -1005,6 +1014,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GnssinsError", m.py().get_type::<GnssinsError>())?;
     m.add("InputError", m.py().get_type::<InputError>())?;
     m.add("TableError", m.py().get_type::<TableError>())?;
+    m.add("InternalError", m.py().get_type::<InternalError>())?;
     m.add("WGS84_A", earth::WGS84_A)?;
     m.add("WGS84_F", earth::WGS84_F)?;
     m.add("OMEGA_IE", earth::OMEGA_IE)?;
