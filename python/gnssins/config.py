@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any, Literal, get_args
@@ -19,6 +20,7 @@ from pydantic import (
     ConfigDict,
     Field,
     ValidationError,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
@@ -41,8 +43,46 @@ ESTIMATE = "estimate"
 Estimate = Literal["estimate"]
 
 
+#: Bounds of values whose every setting beyond them is a mistake (a unit, a typo), so
+#: that no value reaches a later step it cannot work with.
+MAX_SD_M = 1000.0
+MAX_SD_SCALE = 1000.0
+MAX_TIME_OFFSET_S = 3600.0
+#: Shortest update interval of the zero-velocity and non-holonomic updates (s): 1 kHz.
+MIN_UPDATE_INTERVAL_S = 1e-3
+#: Shortest withheld-GNSS window (s), and the most windows a run may withhold.
+MIN_WITHHOLD_S = 0.1
+MAX_WITHHOLD_WINDOWS = 100_000
+#: The largest pass-store budget (MB) and rejection run the core is handed.
+MAX_STORE_MEMORY_MB = 1e7
+MAX_REJECTED_RUN = 1_000_000_000
+#: A span of record time longer than any recording (s): 30 days.
+MAX_SPAN_S = 30 * 86400.0
+
+
+def _has_bool(v: object) -> bool:
+    """Whether ``v`` is, or holds in a list, a boolean."""
+    if isinstance(v, bool):
+        return True
+    return isinstance(v, (list, tuple)) and any(_has_bool(x) for x in v)
+
+
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # No NaN or infinity anywhere: every number of a config is finite.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _booleans_only_for_switches(cls, v: object, info: ValidationInfo) -> object:
+        # TOML's true/false would otherwise pass as 1 and 0 for a number.
+        field = cls.model_fields.get(info.field_name or "")
+        if field is None:
+            return v
+        if field.annotation is bool and not isinstance(v, bool):
+            raise ValueError(f"{v!r}: true or false")
+        if field.annotation is not bool and _has_bool(v):
+            raise ValueError("true/false is not a value of this key")
+        return v
 
 
 class InputSection(_Section):
@@ -62,8 +102,8 @@ class InputSection(_Section):
     gnss_vel_sd_neu_mps: tuple[float, float, float] = (0.2, 0.2, 0.4)
     #: The GNSS sigma used is sqrt((gnss_sd_scale * sd)^2 + gnss_sd_floor_m^2) of the
     #: file's (or gnss_sd_neu_m's) sd, per component; gnssins tune fits both.
-    gnss_sd_scale: float = Field(1.0, gt=0)
-    gnss_sd_floor_m: float = Field(0.0, ge=0)
+    gnss_sd_scale: float = Field(1.0, gt=0, le=MAX_SD_SCALE)
+    gnss_sd_floor_m: float = Field(0.0, ge=0, le=MAX_SD_M)
     #: Worst RTKLIB quality flag used: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp.
     gnss_max_q: int = Field(6, ge=1, le=6)
     #: Optional RTKLIB time-tag file of a text IMU whose time column is a tick counter:
@@ -77,21 +117,52 @@ class InputSection(_Section):
     #: sd (deg) per line; aligns the heading in the first rest and updates it throughout.
     heading: str | None = None
     #: Azimuth of the antenna baseline minus the body heading (deg).
-    heading_offset_deg: float = 0.0
+    heading_offset_deg: float = Field(0.0, ge=-360.0, le=360.0)
     #: Simulated GNSS outages: epochs in these windows (s from the first GNSS epoch) are
     #: withheld from the filter and score the solution (gnssins.withhold) ...
-    withhold_gnss_windows_s: list[tuple[float, float]] = Field(default_factory=list)
-    #: ... or windows of withhold_gnss_duration_s every withhold_gnss_every_s (0: off),
-    #: the first withhold_gnss_offset_s after the first epoch.
-    withhold_gnss_every_s: float = Field(0.0, ge=0)
-    withhold_gnss_duration_s: float = Field(15.0, gt=0)
-    withhold_gnss_offset_s: float = Field(45.0, ge=0)
+    withhold_gnss_windows_s: list[tuple[float, float]] = Field(
+        default_factory=list, max_length=MAX_WITHHOLD_WINDOWS
+    )
+    #: ... or windows of withhold_gnss_duration_s every withhold_gnss_every_s (0: off;
+    #: else longer than the windows), the first withhold_gnss_offset_s after the first
+    #: epoch.
+    withhold_gnss_every_s: float = Field(0.0, ge=0, le=MAX_SPAN_S)
+    withhold_gnss_duration_s: float = Field(15.0, ge=MIN_WITHHOLD_S, le=MAX_SPAN_S)
+    withhold_gnss_offset_s: float = Field(45.0, ge=0, le=MAX_SPAN_S)
     #: Optional reference trajectory (CSV, SBET or KF-GINS .nav) compared with the final
     #: solution in comparison.json and the report.
     reference: str | None = None
     #: Optional event file (camera exposures: generic text, RTKLIB events .pos, or a
     #: u-blox .ubx log with TIM-TM2 marks): ``process`` exports every [[sensor]] at them.
     events: str | None = None
+
+    @field_validator("gnss_sd_neu_m", "gnss_vel_sd_neu_mps")
+    @classmethod
+    def _sigmas(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if not all(0 < x <= MAX_SD_M for x in v):
+            raise ValueError(f"sigmas must be positive and at most {MAX_SD_M:g}")
+        return v
+
+    @field_validator("withhold_gnss_windows_s")
+    @classmethod
+    def _windows(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        for a, b in v:
+            if not (0 <= a and b - a >= MIN_WITHHOLD_S and b <= MAX_SPAN_S):
+                raise ValueError(
+                    f"window [{a:g}, {b:g}]: start >= 0 and end at least {MIN_WITHHOLD_S:g} s "
+                    "after it (s from the first GNSS epoch)"
+                )
+        return v
+
+    @model_validator(mode="after")
+    def _repeating_windows(self) -> InputSection:
+        every, duration = self.withhold_gnss_every_s, self.withhold_gnss_duration_s
+        if every > 0 and every <= duration:
+            raise ValueError(
+                f"withhold_gnss_every_s = {every:g} must exceed withhold_gnss_duration_s = "
+                f"{duration:g} (else every GNSS epoch is withheld)"
+            )
+        return self
 
 
 class _TextTableSection(_Section):
@@ -209,6 +280,20 @@ class ImuMountingSection(_Section):
     misalignment_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     time_offset_s: float | Estimate = 0.0
 
+    @field_validator("rpy_deg", "misalignment_deg")
+    @classmethod
+    def _angles(cls, v: tuple[float, float, float] | str) -> tuple[float, float, float] | str:
+        if v != ESTIMATE and any(abs(x) > 360.0 for x in v):
+            raise ValueError(f"angles must be degrees within +-360, got {list(v)}")
+        return v
+
+    @field_validator("time_offset_s")
+    @classmethod
+    def _offset(cls, v: float | str) -> float | str:
+        if v != ESTIMATE and not abs(float(v)) <= MAX_TIME_OFFSET_S:
+            raise ValueError(f"{v} s: a time offset within +-{MAX_TIME_OFFSET_S:g} s")
+        return v
+
     def is_identity(self) -> bool:
         """No rotation."""
         return not any(self.rpy()) and not any(self.misalignment_deg)
@@ -244,14 +329,14 @@ class ImuSection(_Section):
     #: vehicle body axes), e.g. a car whose vibration rocks it about x and y.
     gyro_arw_deg_per_sqrt_h: float | tuple[float, float, float] = 0.002
     accel_vrw_mps_per_sqrt_h: float | tuple[float, float, float] = 0.005
-    gyro_bias_sd_deg_per_h: float = Field(0.003, gt=0)
-    accel_bias_sd_micro_g: float = Field(30.0, gt=0)
+    gyro_bias_sd_deg_per_h: float = Field(0.003, gt=0, le=1e6)
+    accel_bias_sd_micro_g: float = Field(30.0, gt=0, le=1e7)
     gyro_gm_beta_per_s: float = Field(3.494e-4, ge=0)
     gyro_gm_sigma2_rad2_per_s2: float = Field(8.56e-18, ge=0)
     accel_gm_beta_per_s: float = Field(5.3986e-4, ge=0)
     accel_gm_sigma2_m2_per_s4: float = Field(3.82e-10, ge=0)
-    gyro_scale_sd_ppm: float = Field(10.0, gt=0)
-    accel_scale_sd_ppm: float = Field(100.0, gt=0)
+    gyro_scale_sd_ppm: float = Field(10.0, gt=0, le=1e6)
+    accel_scale_sd_ppm: float = Field(100.0, gt=0, le=1e6)
 
     @field_validator("gyro_arw_deg_per_sqrt_h", "accel_vrw_mps_per_sqrt_h")
     @classmethod
@@ -292,26 +377,26 @@ class FilterSection(_Section):
 
     states: list[Block] = Field(default_factory=lambda: ["accel_bias", "gyro_drift"])
     covariance_interval_s: float = Field(0.02, gt=0, le=1.0)
-    innovation_gate: float = Field(5.0, gt=0)
-    max_rejected_run: int = Field(25, ge=0)
-    zupt_sd_mps: float = Field(0.002, gt=0)
-    zupt_interval_s: float = Field(0.2, gt=0)
+    innovation_gate: float = Field(5.0, gt=0, le=1e6)
+    max_rejected_run: int = Field(25, ge=0, le=MAX_REJECTED_RUN)
+    zupt_sd_mps: float = Field(0.002, gt=0, le=100.0)
+    zupt_interval_s: float = Field(0.2, ge=MIN_UPDATE_INTERVAL_S, le=MAX_SPAN_S)
     zaru: bool = True
-    zaru_sd_deg_per_s: float = Field(5.7296e-4, gt=0)  # 1e-5 rad/s
+    zaru_sd_deg_per_s: float = Field(5.7296e-4, gt=0, le=1e3)  # 1e-5 rad/s
     #: Non-holonomic constraints of a ground vehicle (no lateral, no vertical body
     #: velocity) while it moves faster than nhc_min_speed_mps; off by default.
     nhc: bool = False
-    nhc_lateral_sd_mps: float = Field(0.1, gt=0)
-    nhc_vertical_sd_mps: float = Field(0.1, gt=0)
-    nhc_interval_s: float = Field(0.2, gt=0)
-    nhc_min_speed_mps: float = Field(1.0, ge=0)
+    nhc_lateral_sd_mps: float = Field(0.1, gt=0, le=100.0)
+    nhc_vertical_sd_mps: float = Field(0.1, gt=0, le=100.0)
+    nhc_interval_s: float = Field(0.2, ge=MIN_UPDATE_INTERVAL_S, le=MAX_SPAN_S)
+    nhc_min_speed_mps: float = Field(1.0, ge=0, le=1000.0)
     #: From the IMU to the point without sideways and vertical velocity (the middle of the
     #: rear axle), body frame forward, right, down (m).
     nhc_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: The part of the constraint noise that grows with the speed: the angle between the
     #: body's x axis and its path, sideways (slip) and vertically (suspension pitch), deg.
-    nhc_lateral_angle_sd_deg: float = Field(0.0, ge=0)
-    nhc_vertical_angle_sd_deg: float = Field(0.0, ge=0)
+    nhc_lateral_angle_sd_deg: float = Field(0.0, ge=0, le=90.0)
+    nhc_vertical_angle_sd_deg: float = Field(0.0, ge=0, le=90.0)
     #: Vehicle dynamics: the tyre slip angle per m/s^2 of lateral acceleration and the
     #: suspension pitch per m/s^2 of along-track acceleration (deg per m/s^2); the
     #: constraint expects forward speed x angle instead of zero. 0: the plain constraint.
@@ -328,7 +413,7 @@ class FilterSection(_Section):
     concurrent_passes: bool = True
     #: Memory (MB) for the pass states the smoother stores; beyond it they wait in an
     #: anonymous temporary file in TMPDIR (about 135 bytes per IMU epoch with 15 states).
-    store_memory_mb: float = Field(256.0, ge=0)
+    store_memory_mb: float = Field(256.0, ge=0, le=MAX_STORE_MEMORY_MB)
 
     @field_validator("states")
     @classmethod
@@ -349,13 +434,13 @@ class FilterSection(_Section):
 class StaticDetectionSection(_Section):
     """Thresholds of the automatic static detection (see docs/algorithms.md)."""
 
-    window_s: float = Field(1.0, gt=0)
-    accel_sd_mps2: float = Field(0.05, gt=0)
-    gyro_sd_deg_per_s: float = Field(0.1146, gt=0)
-    gravity_tolerance_mps2: float = Field(0.1, gt=0)
-    gnss_speed_mps: float = Field(0.05, gt=0)
-    min_duration_s: float = Field(5.0, ge=0)
-    margin_s: float = Field(0.5, ge=0)
+    window_s: float = Field(1.0, gt=0, le=3600.0)
+    accel_sd_mps2: float = Field(0.05, gt=0, le=1e3)
+    gyro_sd_deg_per_s: float = Field(0.1146, gt=0, le=1e4)
+    gravity_tolerance_mps2: float = Field(0.1, gt=0, le=1e3)
+    gnss_speed_mps: float = Field(0.05, gt=0, le=1e3)
+    min_duration_s: float = Field(5.0, ge=0, le=MAX_SPAN_S)
+    margin_s: float = Field(0.5, ge=0, le=3600.0)
     #: In a GNSS outage, decide rest by the IMU alone (ground vehicles whose vibration
     #: tells a stop from a steady drive); otherwise nothing in an outage is a rest.
     imu_alone_in_gnss_gaps: bool = False
@@ -368,15 +453,15 @@ class AlignmentSection(_Section):
 
     mode: Literal["auto", "static", "in_motion", "given"] = "auto"
     #: auto: static when the predicted gyrocompass heading sigma is at most this (deg).
-    max_gyrocompass_sd_deg: float = Field(1.0, gt=0)
+    max_gyrocompass_sd_deg: float = Field(1.0, gt=0, le=180.0)
     #: In motion: every quarter of the window at least this fast (m/s) ...
-    motion_min_speed_mps: float = Field(5.0, gt=0)
+    motion_min_speed_mps: float = Field(5.0, gt=0, le=1000.0)
     #: ... over this window (s) ...
-    motion_window_s: float = Field(4.0, gt=0)
+    motion_window_s: float = Field(4.0, ge=0.1, le=3600.0)
     #: ... and within this many degrees of the window's course.
-    motion_max_course_change_deg: float = Field(3.0, gt=0)
+    motion_max_course_change_deg: float = Field(3.0, gt=0, le=180.0)
     #: Heading minus course over ground (side-slip, crab, mounting), 1 sigma (deg).
-    motion_heading_sd_deg: float = Field(2.0, gt=0)
+    motion_heading_sd_deg: float = Field(2.0, gt=0, le=180.0)
     attitude_deg: tuple[float, float, float] | None = None
     attitude_sd_deg: tuple[float, float, float] = (0.1, 0.1, 1.0)
 
@@ -391,10 +476,10 @@ class OutputSection(_Section):
     decimation: int | Literal["auto"] = "auto"
     #: Rate of the CSV rows (Hz, the nearest whole decimation of the IMU rate); 0: use
     #: ``decimation``.
-    rate_hz: float = Field(0.0, ge=0.0)
+    rate_hz: float = Field(0.0, ge=0.0, le=1e5)
     #: trajectory.sbet (every IMU epoch) and trajectory.smrmsg of the final solution.
     sbet: bool = True
-    smrmsg_interval_s: float = Field(1.0, ge=0.0)
+    smrmsg_interval_s: float = Field(1.0, ge=0.0, le=3600.0)
     #: Extra CSV frames of the final solution besides trajectory.csv (geodetic):
     #: trajectory_ecef.csv, trajectory_utm.csv.
     frames: list[Literal["ecef", "utm"]] = Field(default_factory=list)
@@ -408,8 +493,15 @@ class OutputSection(_Section):
     @field_validator("decimation")
     @classmethod
     def _positive(cls, v: int | str) -> int | str:
-        if isinstance(v, int) and v < 1:
+        if isinstance(v, int) and not 1 <= v <= MAX_REJECTED_RUN:
             raise ValueError("must be at least 1 (or 'auto')")
+        return v
+
+    @field_validator("rate_hz")
+    @classmethod
+    def _rate(cls, v: float) -> float:
+        if v != 0 and v < 1e-3:
+            raise ValueError(f"{v:g} Hz: 0 (use decimation) or at least 0.001 Hz")
         return v
 
     def decimation_for(self, imu_time: np.ndarray) -> int:
@@ -661,12 +753,18 @@ def _known_keys(path: list[str]) -> list[str]:
     return list(model.model_fields)
 
 
+#: How pydantic names the member of a union in an error's location.
+_UNION_MEMBER = re.compile(r"^(float|int|str|bool|literal\[.*\]|tuple\[.*\]|list\[.*\])$")
+
+
 def _describe(e: ValidationError) -> str:
     err = e.errors()[0]
     raw = list(err["loc"])
     table = len(raw) > 1 and isinstance(raw[1], int)
     # An array of tables ([[sensor]]): name the table by its number from 1.
     loc = [str(x) for i, x in enumerate(raw) if not (table and i == 1)]
+    # A union's member (time_offset_s.float, ...) is no part of the key's name.
+    loc = [x for x in loc if not _UNION_MEMBER.match(x)]
     where = f"[{loc[0]}] {'.'.join(loc[1:])}" if len(loc) > 1 else f"[{loc[0]}]" if loc else ""
     if table:
         where = f"[[{loc[0]}]] {int(raw[1]) + 1} {'.'.join(loc[1:])}".rstrip()
@@ -689,6 +787,8 @@ def parse_config(text: str, source: str = "config") -> ProcessConfig:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise FileFormatError(source, f"not valid TOML ({e})") from None
+    except RecursionError:
+        raise FileFormatError(source, "not valid TOML (arrays or tables nested too deep)") from None
     try:
         return ProcessConfig.model_validate(data)
     except ValidationError as e:
@@ -700,4 +800,12 @@ def load_config(path: str | Path) -> ProcessConfig:
     p = Path(path)
     if not p.is_file():
         raise FileFormatError(p, "no such file")
-    return parse_config(p.read_text(encoding="utf-8"), source=str(p))
+    raw = p.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise FileFormatError(
+            p, f"not UTF-8 text (byte {e.start}; TOML files are UTF-8)", line=line
+        ) from None
+    return parse_config(text, source=str(p))

@@ -22,7 +22,13 @@ import numpy as np
 
 from gnssins import _core, gnss_raw, report, sensor_export, withhold
 from gnssins.compare import compare, read_any_trajectory
-from gnssins.config import ESTIMATE_LEFT, OutputSection, ProcessConfig, load_config
+from gnssins.config import (
+    ESTIMATE_LEFT,
+    MAX_WITHHOLD_WINDOWS,
+    OutputSection,
+    ProcessConfig,
+    load_config,
+)
 from gnssins.deviation import COMPONENTS, state_deviation
 from gnssins.errors import FileFormatError, InputError
 from gnssins.inputs import read_recording, vehicle_imu
@@ -621,6 +627,12 @@ def withhold_windows(cfg: ProcessConfig, g: GnssPositions) -> list[tuple[float, 
     t0, t1 = float(g.time_s[0]), float(g.time_s[-1])
     out = [(t0 + a, t0 + b) for a, b in i.withhold_gnss_windows_s]
     if i.withhold_gnss_every_s > 0:
+        count = (t1 - t0 - i.withhold_gnss_offset_s) / i.withhold_gnss_every_s
+        if count > MAX_WITHHOLD_WINDOWS:
+            raise InputError(
+                f"[input] withhold_gnss_every_s = {i.withhold_gnss_every_s:g}: {count:.0f} "
+                f"windows over the {t1 - t0:.0f} s of GNSS, at most {MAX_WITHHOLD_WINDOWS}"
+            )
         out += withhold.repeating_windows(
             t0, t1, i.withhold_gnss_every_s, i.withhold_gnss_duration_s, i.withhold_gnss_offset_s
         )

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gnssins import _core
+from gnssins.errors import InputError
 from gnssins.io.gnss import GnssPositions
 from gnssins.io.trajectory import Trajectory
 
@@ -36,10 +37,21 @@ def repeating_windows(
 def split(
     g: GnssPositions, windows: list[tuple[float, float]]
 ) -> tuple[GnssPositions, GnssPositions]:
-    """The epochs the filter gets, and the withheld ones (inside a window)."""
-    inside = np.zeros(len(g.time_s), bool)
-    for a, b in windows:
-        inside |= (g.time_s >= a) & (g.time_s < b)
+    """The epochs the filter gets, and the withheld ones (inside a window); refuses
+    windows that leave the filter fewer than two epochs."""
+    # +1 at each window's start, -1 at its end: inside where the running count is > 0.
+    edges = np.concatenate([[a for a, _ in windows], [b for _, b in windows]])
+    steps = np.concatenate([np.ones(len(windows)), -np.ones(len(windows))])
+    order = np.argsort(edges, kind="stable")
+    depth = np.cumsum(steps[order])
+    k = np.searchsorted(edges[order], g.time_s, side="right")
+    inside = np.where(k > 0, depth[np.maximum(k - 1, 0)] > 0, False)
+    if np.count_nonzero(~inside) < 2:
+        raise InputError(
+            f"[input] withhold_gnss_*: the {len(windows)} windows withhold "
+            f"{np.count_nonzero(inside)} of the {inside.size} GNSS epochs; the filter needs "
+            "some left"
+        )
     return g.subset(~inside), g.subset(inside)
 
 
@@ -115,8 +127,14 @@ def score(
     t = withheld.time_s
     good &= (t >= traj.state[0, 0]) & (t <= traj.state[-1, 0])
     out = []
-    for a, b in windows:
-        m = good & (t >= a) & (t < b)
+    # Withheld epochs in time order: each window's are a slice.
+    lo = np.searchsorted(t, [a for a, _ in windows], side="left")
+    hi = np.searchsorted(t, [b for _, b in windows], side="left")
+    for (a, b), i, j in zip(windows, lo, hi, strict=True):
+        if j <= i:
+            continue
+        m = np.zeros(t.size, bool)
+        m[i:j] = good[i:j]
         if not np.any(m):
             continue
         lat, lon, h = antenna_north_east(traj, lever_arm_b, t[m])

@@ -470,12 +470,15 @@ fn schedule(cfg: &FilterConfig, input: &Inputs<'_>, t0: f64, t1: f64) -> Vec<(f6
             .map(|(i, g)| (g.time, Event::Heading(i))),
     );
     for &(a, b) in &cfg.static_intervals {
-        let mut t = a;
-        let mut first = true;
-        while t <= b {
+        // Only the interval's grid points within the record (those outside are dropped
+        // below): counted from its start, the first of them at or after `t0`.
+        let dt = cfg.zupt_interval_s;
+        let mut t = if a < t0 { a + ((t0 - a) / dt).floor() * dt } else { a };
+        let mut first = t == a;
+        while t <= b.min(t1) {
             ev.push((t, Event::Zero(first)));
             first = false;
-            t += cfg.zupt_interval_s;
+            t += dt;
         }
     }
     if let Some(nhc) = &cfg.nhc {
@@ -863,6 +866,46 @@ fn check_config(cfg: &FilterConfig) -> Result<(), CoreError> {
     if cfg.lever_arm_b.iter().any(|x| !x.is_finite()) {
         return bad("lever_arm", "must be finite");
     }
+    if cfg.static_intervals.iter().any(|&(a, b)| !(a.is_finite() && b.is_finite() && b >= a)) {
+        return bad("static_intervals", "every interval must be finite, its end not before its start");
+    }
+    Ok(())
+}
+
+/// The most updates a pass schedules (zero-velocity and non-holonomic ones): about 1 GB
+/// of schedule; a setting beyond it is refused before anything is allocated.
+pub const MAX_SCHEDULED_UPDATES: f64 = 5e7;
+
+/// Refuses settings whose updates over the record `t0 .. t1` would exceed
+/// [`MAX_SCHEDULED_UPDATES`], or whose interval is too short to advance the time at all.
+fn check_schedule(cfg: &FilterConfig, t0: f64, t1: f64) -> Result<(), CoreError> {
+    let span = |a: f64, b: f64| (b.min(t1) - a.max(t0)).max(0.0);
+    let steps = |span: f64, dt: f64| if t1 + dt > t1 { span / dt + 1.0 } else { f64::INFINITY };
+    let mut zero = 0.0;
+    for &(a, b) in &cfg.static_intervals {
+        let s = span(a, b);
+        if s > 0.0 || (a >= t0 && a <= t1) {
+            zero += steps(s, cfg.zupt_interval_s);
+        }
+    }
+    let refuse = |name: &'static str, dt: f64, n: f64| {
+        Err(CoreError::InvalidParameter {
+            name,
+            reason: format!(
+                "an update every {dt:e} s would schedule {n:.3e} updates over the record \
+                 (at most {MAX_SCHEDULED_UPDATES:e})"
+            ),
+        })
+    };
+    if zero > MAX_SCHEDULED_UPDATES {
+        return refuse("zupt_interval_s", cfg.zupt_interval_s, zero);
+    }
+    if let Some(nhc) = &cfg.nhc {
+        let n = steps(t1 - t0, nhc.interval_s);
+        if n > MAX_SCHEDULED_UPDATES {
+            return refuse("nhc_interval_s", nhc.interval_s, n);
+        }
+    }
     Ok(())
 }
 
@@ -947,6 +990,7 @@ pub fn run<const N: usize, S: PassSink<N>>(
         rejected_run: 0,
         p_version: 0,
     };
+    check_schedule(cfg, imu[0].time, imu[n - 1].time)?;
     let events = schedule(cfg, input, imu[0].time, imu[n - 1].time);
     // The covariance is propagated (besides at every measurement) after the samples that
     // contain a slot boundary of `covariance_interval_s` counted from the first epoch: the
@@ -1018,4 +1062,56 @@ pub fn run<const N: usize, S: PassSink<N>>(
         }
     }
     Ok(innovations)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> FilterConfig {
+        FilterConfig::with_defaults(CoreNoise::isotropic(1e-3, 1e-5), Vector3::zeros())
+    }
+
+    #[test]
+    fn a_schedule_beyond_its_bound_is_refused_before_it_is_made() {
+        let (t0, t1) = (345_600.0, 349_200.0);
+        let mut c = cfg();
+        c.static_intervals = vec![(t0, t0 + 60.0), (t1 - 60.0, t1)];
+        assert!(check_schedule(&c, t0, t1).is_ok());
+        // An interval that does not advance the time, or too many updates: refused.
+        for dt in [1e-300, 1e-12, 1e-6] {
+            c.zupt_interval_s = dt;
+            let e = check_schedule(&c, t0, t1).unwrap_err();
+            assert!(e.to_string().starts_with("zupt_interval_s:"), "{e}");
+        }
+        // A rest reaching far beyond the record counts only its part within it, and
+        // schedules only there.
+        c.zupt_interval_s = 0.2;
+        c.static_intervals = vec![(0.0, 1e12)];
+        assert!(check_schedule(&c, t0, t1).is_ok());
+        let input = Inputs {
+            gnss: &[],
+            gnss_vel: &[],
+            heading: &[],
+        };
+        let ev = schedule(&c, &input, t0, t1);
+        // One every 0.2 s of the hour (the last by the accumulated steps just past t1).
+        assert!((17_999..=18_000).contains(&ev.len()), "{}", ev.len());
+        assert!(ev.iter().all(|(t, _)| *t > t0 && *t <= t1));
+        // Not finite: refused by the configuration check.
+        c.static_intervals = vec![(t0, f64::INFINITY)];
+        assert!(check_config(&c).is_err());
+        // NHC every 1e-6 s over an hour: refused.
+        c.static_intervals.clear();
+        c.nhc = Some(NhcConfig {
+            sd_mps: nalgebra::Vector2::new(0.1, 0.1),
+            angle_sd_rad: nalgebra::Vector2::zeros(),
+            interval_s: 1e-6,
+            min_speed_mps: 1.0,
+            point_b: Vector3::zeros(),
+            dynamics_rad_per_mps2: nalgebra::Vector2::zeros(),
+        });
+        let e = check_schedule(&c, t0, t1).unwrap_err();
+        assert!(e.to_string().starts_with("nhc_interval_s:"), "{e}");
+    }
 }
