@@ -76,3 +76,18 @@ def test_a_config_not_in_utf8_or_nested_too_deep_is_one_line(tmp_path):
     p.write_text(BASE + "[filter]\nstatic_intervals = " + "[" * 1000 + "]" * 1000 + "\n")
     with pytest.raises(FileFormatError, match=r"deep\.toml: not valid TOML"):
         load_config(p)
+
+
+@pytest.mark.parametrize(
+    ("names", "message"),
+    [
+        (["trajectory"], r"sensor name 'trajectory': its file trajectory.csv would replace .*run"),
+        (["innovations"], r"its file innovations.csv would replace one of the run's"),
+        (["Trajectory"], r"its file Trajectory.csv would replace one of the run's"),
+        (["cam", "cam_metashape"], r"'cam_metashape': its file cam_metashape.csv .*sensor 'cam'"),
+    ],
+)
+def test_a_sensor_cannot_be_named_so_that_it_replaces_another_file(names, message):
+    text = BASE + "".join(f'[[sensor]]\nname = "{n}"\n' for n in names)
+    with pytest.raises(FileFormatError, match=message):
+        parse_config(text)

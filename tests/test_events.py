@@ -114,3 +114,105 @@ def test_bad_event_files_name_the_line(tmp_path, text, message):
     with pytest.raises(FileFormatError, match=message) as e:
         read_events(p)
     assert str(p) in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (",\n", "no events"),
+        ("345600.0\n , \n345601.0\n", None),
+        ("345660.5 a 345661.5 b\n", r"line 1: 4 fields: an event line holds a GPS time"),
+        ("345600.0 a\n345601.0 b\n345602.0 a\n", r"line 3: event name 'a' also on line 1"),
+        ("345600.0 2\n345601.0\n", r"line 2: event name '2' also on line 1"),
+        ("345600.0\n345601.0\n\u00e9 x\n", r"line 3: not a GPS time: '\u00e9'"),
+    ],
+)
+def test_event_text_refuses_extra_fields_and_duplicate_names(tmp_path, text, message):
+    p = tmp_path / "ev.txt"
+    p.write_text(text)
+    if message is None:
+        assert len(read_events(p)) == 2
+        return
+    with pytest.raises(FileFormatError, match=message):
+        read_events(p)
+
+
+def test_a_cut_last_event_line_is_left_out_with_a_note(tmp_path):
+    p = tmp_path / "ev.txt"
+    p.write_bytes(b"345660.5 a\r\n345661.5 b\r\n345662.")
+    notes: list[str] = []
+    ev = read_events(p, notes)
+    assert ev.names == ["a", "b"]
+    assert notes == ["ev.txt, line 3: partial last line (no line end), left out"]
+    # A whole last line without its line end is cut all the same (a logger cannot tell).
+    p.write_bytes(b"345660.5 a\n345661.5 b # comment")
+    notes.clear()
+    assert read_events(p, notes).names == ["a"] and len(notes) == 1
+    # With its line end: every event.
+    p.write_bytes(b"345660.5 a\n345661.5 b\n")
+    notes.clear()
+    assert read_events(p, notes).names == ["a", "b"] and notes == []
+
+
+def test_a_million_text_events_read_at_once(tmp_path):
+    # Plain files go by the byte counts (fast path), odd ones line by line: the same
+    # events either way.
+    t = 345_600.0 + 0.25 * np.arange(1_000_000)
+    p = tmp_path / "many.txt"
+    write_events(p, t, [f"IMG_{k:07d}" for k in range(t.size)])
+    ev = read_events(p)
+    np.testing.assert_allclose(ev.time_s, t, atol=1e-6)
+    assert ev.names[0] == "IMG_0000000" and ev.names[-1] == "IMG_0999999"
+    small = tmp_path / "odd.txt"
+    small.write_text("345600.0 a\r\n345601.0\t b\x0b\n345602.0\n")
+    assert read_events(small).names == ["a", "b", "3"]
+
+
+def test_ublox_marks_in_utc_damaged_or_beyond_range_are_handled(tmp_path):
+    def utc_mark(count, tow_ms, base):
+        m = UBXReader.parse(tm2(count, tow_ms, 0))
+        raw = bytearray(m.serialize())
+        flags = raw[7] & ~0x18 | (base << 3)
+        raw[7] = flags
+        return _fixed_checksum(raw)
+
+    good = tm2(1, 345_600_000, 0)
+    bad_sum = bytearray(tm2(2, 345_601_000, 0))
+    bad_sum[-1] ^= 0xFF
+    bad_len = bytearray(tm2(3, 345_602_000, 0))
+    bad_len[4] = 29
+    empty = _fixed_checksum(bytearray(b"\xb5\x62\x0d\x03\x00\x00\x00\x00"))
+    beyond = tm2(4, 345_603_000, 1_000_000)
+    blob = (
+        good
+        + bytes(bad_sum)
+        + b"$G\xff\xfe"
+        + bytes(bad_len)
+        + empty
+        + beyond
+        + utc_mark(5, 345_604_000, 2)
+        + tm2(6, 345_625_000, 0)[:20]
+    )
+    p = tmp_path / "marks.ubx"
+    p.write_bytes(blob)
+    notes: list[str] = []
+    ev = read_events(p, notes)
+    # The UTC mark 18 s later in GPS time (leap seconds of 2026).
+    np.testing.assert_allclose(ev.time_s, [345_600.0, 345_622.0], atol=1e-9)
+    assert ev.names == ["0-1", "0-5"]
+    assert "4 damaged TIM-TM2 messages" in notes[0] and "1 with a time beyond" in notes[0]
+    assert "1 time marks in UTC" in notes[1]
+    # Marks in the receiver's own time: refused with the reason.
+    p.write_bytes(good + utc_mark(7, 345_605_000, 0))
+    with pytest.raises(FileFormatError, match="receiver's local time, not GNSS time or UTC"):
+        read_events(p)
+
+
+def _fixed_checksum(raw: bytearray) -> bytes:
+    """``raw`` with its UBX checksum made right again."""
+    a = b = 0
+    for x in raw[2:-2]:
+        a = (a + x) & 0xFF
+        b = (b + a) & 0xFF
+    raw[-2], raw[-1] = a, b
+    return bytes(raw)

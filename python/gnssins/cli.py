@@ -340,6 +340,7 @@ def export_cmd(
     roll/pitch/heading in the map frame with sigmas, or a scanner's full-rate SBET."""
     from gnssins import sensor_export
 
+    notes: list[str] = []
     result = sensor_export.export(
         output_dir,
         sensor,
@@ -350,9 +351,12 @@ def export_cmd(
         crs=crs,
         heights=heights,
         geoid=geoid,
+        notes=notes,
     )
     if quiet:
         return
+    for n in notes:
+        click.echo(f"note: {n}")
     if isinstance(result, int):
         click.echo(f"{out}: {result} records at sensor {sensor} (and its .smrmsg)")
     else:

@@ -566,6 +566,45 @@ class GnssRawSection(_Section):
     options: dict[str, str] = Field(default_factory=dict)
 
 
+#: The files and folders a ``process`` run writes into its output folder (besides the
+#: sensors' own, :func:`sensor_files`); a sensor's file may not be one of them.
+RUN_FILES = (
+    "trajectory.sbet",
+    "trajectory.smrmsg",
+    "trajectory.csv",
+    "trajectory_ecef.csv",
+    "trajectory_utm.csv",
+    "trajectory.kml",
+    "forward.csv",
+    "reverse.csv",
+    "separation.csv",
+    "imu_errors.csv",
+    "innovations.csv",
+    "innovations_reverse.csv",
+    "rejections.csv",
+    "summary.json",
+    "comparison.json",
+    "config.resolved.toml",
+    "report.html",
+    "plots",
+    "gnss.pos",
+    "gnss_raw.json",
+)
+#: The file names of a sensor's products, ``{}`` its name (``gnssins.sensor_export``).
+SENSOR_FILE_PATTERNS = (
+    "{}.csv",
+    "{}_metashape.csv",
+    "{}_pix4d.csv",
+    "{}.sbet",
+    "{}.smrmsg",
+)
+
+
+def sensor_files(name: str) -> list[str]:
+    """Every file a sensor called ``name`` may write into a run's output folder."""
+    return [p.format(name) for p in SENSOR_FILE_PATTERNS]
+
+
 #: Event-table formats of sensor products, and every format of ``gnssins export
 #: --format`` (scanners: "sbet", the full-rate trajectory at the sensor).
 TableFormat = Literal["csv", "metashape", "pix4d"]
@@ -617,6 +656,16 @@ class ProcessConfig(_Section):
         dup = next((n for n in names if names.count(n) > 1), None)
         if dup is not None:
             raise ValueError(f"two sensors are named {dup!r}")
+        # Every sensor's files beside the run's own in one folder: none may be another's
+        # (compared without case, as some file systems do).
+        owner: dict[str, str] = {f.lower(): "the run" for f in RUN_FILES}
+        for x in v:
+            for f in sensor_files(x.name):
+                other = owner.setdefault(f.lower(), f"sensor {x.name!r}")
+                if other != f"sensor {x.name!r}":
+                    raise ValueError(
+                        f"sensor name {x.name!r}: its file {f} would replace one of {other}'s"
+                    )
         return v
 
     @model_validator(mode="after")

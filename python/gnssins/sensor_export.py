@@ -38,6 +38,7 @@ from gnssins.config import (
     ExportFormat,
     ExportSection,
     ProcessConfig,
+    SENSOR_FILE_PATTERNS,
     SensorSection,
     TableFormat,
     load_config,
@@ -65,13 +66,9 @@ CSV_COLUMNS = (
     "pitch_deg,heading_deg,sd_easting_m,sd_northing_m,sd_height_m,sd_omega_deg,sd_phi_deg,"
     "sd_kappa_deg"
 )
-#: File name of each format in an output folder (``process``).
-FILE_NAMES = {
-    "csv": "{}.csv",
-    "metashape": "{}_metashape.csv",
-    "pix4d": "{}_pix4d.csv",
-    "sbet": "{}.sbet",
-}
+#: File name of each format in an output folder (``process``; the scanner SBET's smrmsg
+#: beside it): the config's list, against which sensor names are checked.
+FILE_NAMES = dict(zip(("csv", "metashape", "pix4d", "sbet"), SENSOR_FILE_PATTERNS, strict=False))
 
 
 @dataclass(frozen=True)
@@ -338,13 +335,14 @@ def export(
     crs: str | None = None,
     heights: str | None = None,
     geoid: str | None = None,
+    notes: list[str] | None = None,
 ) -> SensorTable | int:
     """``gnssins export``: one sensor's products from a finished output folder. The
     sensor and the map frame come from ``config`` (default the folder's
     config.resolved.toml), the options override its ``[export]``; events from
     ``events`` or the config's ``[input] events``. Returns the table, or for
     ``fmt="sbet"`` the number of records written (``out`` and ``out`` with the suffix
-    .smrmsg)."""
+    .smrmsg). What the event reader left out is told in ``notes``."""
     d = Path(folder)
     cfg_path = Path(config) if config is not None else d / "config.resolved.toml"
     cfg = load_config(cfg_path)
@@ -363,7 +361,7 @@ def export(
         )
     run = read_folder(d)
     ev_path = _events_path(cfg, cfg_path, d, events)
-    ev = align_week(read_events(ev_path), run.week)
+    ev = align_week(read_events(ev_path, notes), run.week)
     settings = cfg.export.model_copy(
         update={
             k: v for k, v in (("crs", crs), ("heights", heights), ("geoid", geoid)) if v is not None
@@ -416,7 +414,7 @@ def process_products(
     sbet, msg = folder / "trajectory.sbet", folder / "trajectory.smrmsg"
     ev = None
     if cfg.input.events is not None:
-        ev = align_week(read_events(base / cfg.input.events), week)
+        ev = align_week(read_events(base / cfg.input.events, notes), week)
     tables: list[SensorTable] = []
     traj = read_sbet(sbet) if ev is not None else None
     for sensor in cfg.sensor:
