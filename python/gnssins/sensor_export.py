@@ -35,10 +35,10 @@ import numpy as np
 
 from gnssins import _core
 from gnssins.config import (
+    SENSOR_FILE_PATTERNS,
     ExportFormat,
     ExportSection,
     ProcessConfig,
-    SENSOR_FILE_PATTERNS,
     SensorSection,
     TableFormat,
     load_config,
