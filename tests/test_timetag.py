@@ -4,6 +4,7 @@ back to GPS time; bad files are refused with the file named; the car recording's
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import struct
 from pathlib import Path
@@ -101,6 +102,30 @@ def test_bad_tag_files_are_refused(tmp_path):
     a, lines = read_table(short, delimiter=",")
     with pytest.raises(FileFormatError, match=r"short\.csv: shorter"):
         fit_ticks(read_timetag(tag_path), short, lines, a[:, 3])
+
+
+@pytest.mark.parametrize("fraction", [float("nan"), float("inf"), 1e12, -0.5])
+def test_a_tag_whose_start_fraction_is_no_fraction_is_refused(tmp_path, fraction):
+    _, tag_path, _, _ = write_log(tmp_path, False)
+    b = bytearray(tag_path.read_bytes())
+    b[HEADER_LEN + 4 : HEADER_LEN + 12] = struct.pack("<d", fraction)
+    tag_path.write_bytes(bytes(b))
+    with pytest.raises(FileFormatError, match=r"imu\.csv\.tag: start time fraction .* 68-75"):
+        read_timetag(tag_path)
+
+
+def test_a_tag_whose_fit_is_nonsense_is_named(tmp_path):
+    """A clock running at twice the rate (the wrong tick unit), or records scattered by
+    hours (another log's tag): refused naming the tag file, not used."""
+    data, tag_path, _, _ = write_log(tmp_path, False)
+    tag = read_timetag(tag_path)
+    a, lines = read_table(data, delimiter=",")
+    with pytest.raises(FileFormatError, match=r"imu\.csv\.tag: .*clock rate -5\.00e-01"):
+        fit_ticks(tag, data, lines, 2.0 * a[:, 3])
+    rng = np.random.default_rng(1)
+    shuffled = dataclasses.replace(tag, ms=np.sort(rng.uniform(0, 6 * 3600e3, tag.ms.size)))
+    with pytest.raises(FileFormatError, match=r"imu\.csv\.tag: .*jitter .* not this log's tag"):
+        fit_ticks(shuffled, data, lines, a[:, 3])
 
 
 @pytest.mark.skipif(not CAR.is_dir(), reason="shared real data not present")

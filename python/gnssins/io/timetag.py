@@ -42,6 +42,14 @@ from gnssins.io.gnss import datetime_to_gps
 HEADER_LEN = 64
 MAGIC = b"TIMETAG RTKLIB"
 _UNIX = dt.datetime(1970, 1, 1)
+#: 1980-01-06 in seconds since 1970.
+GPS_START_UNIX_S = 315_964_800
+#: A fit of the ticks to the tag's GPS times is that of a wrong tag, or of a wrong tick
+#: unit, beyond these: a clock rate off by more than 1 % (crystals are off by ppm), or
+#: records scattered about the fitted clock by more than a second RMS (logging jitter
+#: is milliseconds).
+MAX_CLOCK_RATE = 0.01
+MAX_JITTER_MS = 1000.0
 
 
 @dataclass(frozen=True)
@@ -58,6 +66,8 @@ class TimeTag:
     #: Per write: ms since the start, byte position of the data file after it.
     ms: np.ndarray
     fpos: np.ndarray
+    #: The tag file (for messages about it).
+    path: Path | None = None
 
     def time_of(self, ms: np.ndarray) -> np.ndarray:
         """GPS seconds of week of records at these ms since the start."""
@@ -78,6 +88,12 @@ def read_timetag(path: str | os.PathLike[str]) -> TimeTag:
     version = version.strip()
     (tick_start,) = struct.unpack("<I", head[HEADER_LEN - 4 :])
     seconds, fraction = struct.unpack("<Id", b[HEADER_LEN : HEADER_LEN + 12])
+    if not 0.0 <= fraction < 1.0:
+        raise FileFormatError(
+            p, f"start time fraction {fraction!r} (bytes 68-75) is not within [0, 1) s"
+        )
+    if seconds < GPS_START_UNIX_S:
+        raise FileFormatError(p, f"start time {seconds} s since 1970 is before GPS time began")
     body = b[HEADER_LEN + 12 :]
     if len(body) % 8:
         raise FileFormatError(p, f"truncated: {len(body)} bytes of records, not a multiple of 8")
@@ -96,6 +112,7 @@ def read_timetag(path: str | os.PathLike[str]) -> TimeTag:
         tick_start_ms=int(tick_start),
         ms=rec[:, 0],
         fpos=rec[:, 1],
+        path=p,
     )
 
 
@@ -145,6 +162,15 @@ def fit_ticks(
     if tag.fpos[-1] > ends[-1] + int(lengths.max()) + 2:
         raise FileFormatError(
             p, f"shorter ({ends[-1]} bytes) than its tag file says ({tag.fpos[-1]} bytes)"
+        )
+    rate = best.c1 - 1.0
+    if not (abs(rate) <= MAX_CLOCK_RATE and best.rms_ms <= MAX_JITTER_MS):
+        raise FileFormatError(
+            tag.path or p,
+            f"its records do not fit the ticks of {p.name}: clock rate {rate:+.2e} (at most "
+            f"{MAX_CLOCK_RATE:g}), jitter {best.rms_ms:.4g} ms RMS (at most "
+            f"{MAX_JITTER_MS:g}): not this log's tag file, or the tick column's unit "
+            "([imu_text] time_scale_s) is wrong",
         )
     return best
 
