@@ -28,7 +28,9 @@ pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason="the shared real recor
 BY_HAND = """\
 pos1-posmode       =kinematic
 pos1-soltype       =combined
-pos1-frequency     =l1+l2
+pos1-frequency     =l1+2
+pos1-ionoopt       =brdc
+pos1-tropopt       =saas
 pos1-elmask        =15
 pos1-navsys        =45
 pos2-armode        =fix-and-hold
@@ -266,3 +268,80 @@ def test_tune_reads_a_gnss_raw_config_through_rtklib(tmp_path):
     assert len(rec.gnss) == 115 and rec.gnss.week == 1316
     with pytest.raises(FileFormatError, match=r"\[input\] gnss: not set"):
         read_recording(cfg, cfg_path)
+
+
+def test_every_option_gnssins_writes_is_one_the_installed_rtklib_takes(tmp_path):
+    """Each mode's options through Debian's rnx2rtkp: it says nothing of them (it prints
+    "invalid option value NAME" for a value it does not take, and goes on with its
+    default). gnssins refuses a run where it says so, in one line."""
+    import datetime as dt
+
+    from gnssins.errors import InputError
+    from gnssins.gnss_raw import RawGnss, RinexHeader, options_text, rtklib_messages
+
+    t = dt.datetime(2005, 4, 2)
+    header = RinexHeader(ROVER, 2.10, (1.0, 2.0, 3.0), t, t, 30.0)
+    for mode in ("kinematic", "static", "single"):
+        base = None if mode == "single" else BASE
+        opts = options_text(RawGnss(rover=ROVER, base=base, mode=mode), header)
+        conf = tmp_path / f"{mode}.conf"
+        conf.write_text("".join(f"{k:<18} ={v}\n" for k, v in opts.items()))
+        files = [ROVER, NAV] if base is None else [ROVER, BASE, NAV]
+        r = subprocess.run(
+            ["rnx2rtkp", "-k", str(conf), "-o", str(tmp_path / f"{mode}.pos"), *map(str, files)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert r.returncode == 0 and rtklib_messages(r.stderr) == [], (mode, r.stderr)
+    said = "processing : 2005/04/02\r\rinvalid option value pos1-frequency (/tmp/x/g.conf:3)\n"
+    assert rtklib_messages(said) == ["invalid option value pos1-frequency"]
+    r = run(
+        "gnss", str(ROVER), "--nav", str(NAV), "--mode", "single", "--out", str(tmp_path / "x.pos")
+    )
+    assert r.returncode == 0, r.stderr
+    # A value RTKLIB does not take (the spelling gnssins wrote until 2026-12-20): refused
+    # in one line, exit 1, no output.
+    from gnssins.gnss_raw import run_rtklib
+
+    with pytest.raises(InputError, match=r"^rnx2rtkp invalid option value pos1-frequency: "):
+        run_rtklib(
+            RawGnss(rover=ROVER, nav=[NAV], mode="single", options={"pos1-frequency": "l1+l2"}),
+            tmp_path / "y.pos",
+        )
+    assert not (tmp_path / "y.pos").exists()
+
+
+def test_single_point_models_the_ionosphere_and_troposphere(kinematic, tmp_path):
+    """RTKLIB's defaults are no ionosphere and no troposphere model: this receiver's
+    single-point mean was 13.6 m high and 1.0 m off horizontally against its RTK fix
+    (measured 2026-12-20). With broadcast ionosphere and Saastamoinen, as gnssins
+    writes: 0.26 m and 0.30 m."""
+    d, _ = kinematic
+    r = run(
+        "gnss", str(ROVER), "--nav", str(NAV), "--mode", "single", "--out", str(tmp_path / "s.pos")
+    )
+    assert r.returncode == 0, r.stderr
+    k, s = read_rtklib_pos(d / "k.pos"), read_rtklib_pos(tmp_path / "s.pos")
+    r_e = 6_384_000.0
+    dn = (s.lat_rad.mean() - k.lat_rad.mean()) * r_e
+    de = (s.lon_rad.mean() - k.lon_rad.mean()) * r_e * np.cos(k.lat_rad[0])
+    du = s.height_m.mean() - k.height_m.mean()
+    print(f"single-point mean minus RTK: north {dn:.2f}, east {de:.2f}, up {du:.2f} m")
+    assert np.hypot(dn, de) < 0.7 and abs(du) < 1.5
+
+
+@pytest.mark.parametrize(
+    ("old", "new"), [(" 05  4  2", " 05 13  2"), (" 05  4  2  0  0", " 05  4  2  0 61")]
+)
+def test_a_rinex_epoch_that_does_not_exist_names_its_line(tmp_path, old, new):
+    from gnssins.errors import FileFormatError
+    from gnssins.gnss_raw import read_rinex_header
+
+    lines = ROVER.read_text().splitlines(keepends=True)
+    k = next(i for i, x in enumerate(lines) if x.startswith(old))
+    lines[k] = new + lines[k][len(new) :]
+    bad = tmp_path / "bad.05o"
+    bad.write_text("".join(lines))
+    with pytest.raises(FileFormatError, match=rf"bad\.05o, line {k + 1}: epoch .*no such time"):
+        read_rinex_header(bad)

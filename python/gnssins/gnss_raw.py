@@ -158,14 +158,21 @@ def is_rinex_obs(path: Path) -> bool:
     return "RINEX VERSION / TYPE" in first and first[20:21] in ("O", "o")
 
 
-def _stamp(m: re.Match[str]) -> dt.datetime:
+def _stamp(m: re.Match[str], path: Path, line: int) -> dt.datetime:
+    """The epoch time of a RINEX epoch line; a date or time that does not exist (month
+    13, minute 61, seconds of 61 or more) refused naming the line."""
     y = int(m.group(1))
     if y < 100:
         y += 2000 if y < 80 else 1900
+    month, day, hour, minute = (int(m.group(k)) for k in (2, 3, 4, 5))
     sec = float(m.group(6))
-    return dt.datetime(y, int(m.group(2)), int(m.group(3)), int(m.group(4)), int(m.group(5))) + (
-        dt.timedelta(seconds=sec)
-    )
+    try:
+        if not 0.0 <= sec < 61.0:
+            raise ValueError(f"second {sec:g}")
+        return dt.datetime(y, month, day, hour, minute) + dt.timedelta(seconds=sec)
+    except (ValueError, OverflowError) as e:
+        stamp = m.group(0).strip()
+        raise FileFormatError(path, f"epoch {stamp!r}: no such time ({e})", line) from None
 
 
 def read_rinex_header(path: Path) -> RinexHeader:
@@ -174,6 +181,7 @@ def read_rinex_header(path: Path) -> RinexHeader:
     xyz = None
     epochs: list[dt.datetime] = []
     last = None
+    i = 0
     with open(path, encoding="ascii", errors="replace") as f:
         for i, line in enumerate(f, start=1):
             label = line[60:].strip()
@@ -191,10 +199,10 @@ def read_rinex_header(path: Path) -> RinexHeader:
             if label == "END OF HEADER":
                 break
         pattern = _EPOCH3 if version >= 3 else _EPOCH2
-        for line in f:
+        for k, line in enumerate(f, start=i + 1):
             m = pattern.match(line)
             if m:
-                last = _stamp(m)
+                last = _stamp(m, path, k)
                 if len(epochs) < 20:
                     epochs.append(last)
     if not epochs or last is None:
@@ -274,7 +282,13 @@ def options_text(s: RawGnss, rover: RinexHeader) -> dict[str, str]:
     o = {
         "pos1-posmode": s.mode,
         "pos1-soltype": s.solution,
-        "pos1-frequency": "l1+l2",
+        # RTKLIB 2.4.3's spelling (l1+l2 is refused and L1 alone used).
+        "pos1-frequency": "l1+2",
+        # Broadcast (Klobuchar) ionosphere and Saastamoinen troposphere: RTKLIB's defaults
+        # are none (a single-point solution metres off); in relative modes they model
+        # what the baseline does not cancel.
+        "pos1-ionoopt": "brdc",
+        "pos1-tropopt": "saas",
         "pos1-elmask": f"{s.elevation_mask_deg:g}",
         "pos1-navsys": str(bits),
         "pos2-armode": "fix-and-hold" if s.mode != "single" else "off",
@@ -385,15 +399,35 @@ def run_rtklib(s: RawGnss, out: str | Path) -> GnssSummary:
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT_S)
         except subprocess.TimeoutExpired:
             raise InputError(f"rnx2rtkp did not finish within {TIMEOUT_S:.0f} s") from None
+        said = rtklib_messages(r.stderr)
+        refused = [m for m in said if m.startswith("invalid option")]
+        if refused:
+            # RTKLIB goes on with its default for an option it does not take: refused here.
+            raise InputError(
+                f"rnx2rtkp {'; '.join(refused)}: not an option value this RTKLIB takes "
+                "([gnss_raw] options, or gnssins' own)"
+            )
         if r.returncode != 0 or not pos.is_file():
-            why = (r.stderr.strip().split("\r")[-1] or "no output")[-160:]
-            raise InputError(f"rnx2rtkp failed on {s.rover.name}: {why.strip()}")
+            why = (said[-1] if said else "no output")[-160:]
+            raise InputError(f"rnx2rtkp failed on {s.rover.name}: {why}")
         version = _version(pos)
         summary = summarize(pos, opts, version, s.mode)
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(pos), str(out))
     summary.pos = out
     return summary
+
+
+def rtklib_messages(stderr: str) -> list[str]:
+    """What an RTKLIB tool said, one message a line: its progress lines (``processing
+    ...``, overwritten in place by ``\\r``) left out, the temporary option file's name
+    dropped from ``invalid option value X (file:line)``."""
+    out = []
+    for m in re.split(r"[\r\n]+", stderr):
+        m = m.strip()
+        if m and not m.startswith("processing"):
+            out.append(re.sub(r"\s*\([^()]*:\d+\)$", "", m))
+    return out
 
 
 def _stamp_text(week: int | None, t: float) -> str:

@@ -37,6 +37,8 @@ from gnssins.units import DEG, WEEK_S
 
 #: Start of GPS time.
 GPS_EPOCH = dt.datetime(1980, 1, 6)
+#: The last GPS week before 2100: a later (or negative) week is a damaged time stamp.
+MAX_GPS_WEEK = 6260
 #: GPS - UTC (s) from each date on (IERS Bulletin C; 18 s since 2017-01-01).
 LEAP_SECONDS: tuple[tuple[dt.datetime, int], ...] = (
     (dt.datetime(1981, 7, 1), 1),
@@ -330,8 +332,10 @@ def _pos_rows_one_by_one(
                 week, tow = datetime_to_gps(stamp)
             else:
                 week, tow = int(f[0]), float(f[1])
-        except ValueError:
+        except (ValueError, OverflowError):
             raise FileFormatError(p, f"bad time stamp {f[0]} {f[1]!r}", lineno) from None
+        if not (0 <= week <= MAX_GPS_WEEK and 0.0 <= tow < WEEK_S):
+            raise FileFormatError(p, f"time stamp {f[0]} {f[1]}: no GPS time 1980-2100", lineno)
         if week0 is None:
             week0 = week
         times[j] = tow + (week - week0) * WEEK_S
@@ -358,6 +362,10 @@ def _pos_solution(
     week0: int | None,
 ) -> GnssPositions:
     """The checked solution of a .pos file's rows."""
+    if week0 is not None and not 0 <= week0 <= MAX_GPS_WEEK:
+        raise FileFormatError(
+            p, f"GPS week {week0}: no date between 1980 and 2100", int(linenos[0])
+        )
     check_increasing(p, times, linenos)
     sd = values[:, 5:8]
     short = np.flatnonzero(np.any(np.isnan(sd), axis=1))
