@@ -60,6 +60,10 @@ def flight(tmp_path_factory):
     text = re.sub(r"(?m)^antenna_m = .*$", f"antenna_m = {list(sim.config.lever_arm_m)}", text)
     text = re.sub(r"(?m)^gyro_arw_deg_per_sqrt_h = .*$", "gyro_arw_deg_per_sqrt_h = 0.15", text)
     text = re.sub(r"(?m)^accel_vrw_mps_per_sqrt_h = .*$", "accel_vrw_mps_per_sqrt_h = 0.15", text)
+    # A scanner and a camera with its events: tune fits the navigation, the sensors stay.
+    (d / "events.txt").write_text("".join(f"{345_900.0 + 10 * k:.1f} img{k}\n" for k in range(5)))
+    text = text.replace("[input]\n", '[input]\nevents = "events.txt"\n', 1)
+    text += '\n[[sensor]]\nname = "lidar"\nkind = "scanner"\n\n[[sensor]]\nname = "cam"\n'
     (d / "wrong.toml").write_text(text)
     return d
 
@@ -131,6 +135,10 @@ def test_tuned_config_records_its_evidence(flight, tuned):
     # Input paths still point at the files (written relative to the tuned config).
     data = tomllib.loads(text)
     assert (flight / data["input"]["imu"]).resolve() == (flight / "sensor.npz").resolve()
+    assert (flight / data["input"]["events"]).resolve() == (flight / "events.txt").resolve()
+    # A config with sensors is tuned (it was refused: "set [output] sbet = true"), and
+    # keeps them.
+    assert [(x.name, x.kind) for x in cfg.sensor] == [("lidar", "scanner"), ("cam", "camera")]
     # The rests set the detector and the white noise per axis.
     keys = {(c.section, c.key) for c in tuned.changes}
     assert ("static_detection", "accel_sd_mps2") in keys

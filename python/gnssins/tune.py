@@ -231,8 +231,13 @@ def forward_only(cfg: ProcessConfig) -> ProcessConfig:
     """The configuration for a tuning pass: forward only, arrays at 1 Hz at most, no
     products."""
     out = cfg.output.model_copy(update={"rate_hz": 1.0, "sbet": False, "report": False})
+    # No products, so no sensors (whose products need the SBET).
     return cfg.model_copy(
-        update={"filter": cfg.filter.model_copy(update={"smooth": "off"}), "output": out}
+        update={
+            "filter": cfg.filter.model_copy(update={"smooth": "off"}),
+            "output": out,
+            "sensor": [],
+        }
     )
 
 
@@ -655,7 +660,7 @@ def _body_velocity_angles(cfg: ProcessConfig) -> tuple[float, float, int] | None
     c = _set(cfg, "filter", "nhc", False)
     if c.imu_mounting.time_offset_s == ESTIMATE:
         c = _set(c, "imu_mounting", "time_offset_s", 0.0)
-    c = c.model_copy(update={"output": forward_only(c).output})
+    c = c.model_copy(update={"output": forward_only(c).output, "sensor": []})
     try:
         res = _pass(c)
     except CANDIDATE_REFUSED:
@@ -759,7 +764,7 @@ def _dynamics_regression(cfg: ProcessConfig) -> tuple[Coefficient, Coefficient] 
     c = _set(cfg, "filter", "nhc", False)
     out = c.output.model_copy(update={"rate_hz": DYNAMICS_RATE_HZ, "sbet": False, "report": False})
     try:
-        res = _pass(c.model_copy(update={"output": out}))
+        res = _pass(c.model_copy(update={"output": out, "sensor": []}))
     except CANDIDATE_REFUSED:
         return None
     s = res.trajectory.state
@@ -1291,7 +1296,7 @@ def _time_offset_refine(t: Tuning, ev: Evaluator) -> None:
 def _consistency(cfg: ProcessConfig, rec: Recording) -> dict[str, Any] | None:
     """The check, not the objective: forward and reverse with the tuned config, the
     rms(separation / sigma) per component and the GNSS epochs used."""
-    c = cfg.model_copy(update={"output": forward_only(cfg).output})
+    c = cfg.model_copy(update={"output": forward_only(cfg).output, "sensor": []})
     r = _arrays(rec)
     try:
         res = _pass(c, r)
@@ -1339,7 +1344,7 @@ def _rebase(cfg: ProcessConfig, src: Path, dst: Path) -> ProcessConfig:
 
     upd = {
         k: move(getattr(cfg.input, k))
-        for k in ("imu", "gnss", "imu_timetag", "gnss_velocity", "heading", "reference")
+        for k in ("imu", "gnss", "imu_timetag", "gnss_velocity", "heading", "reference", "events")
     }
     out = cfg.output.model_copy(update={"dir": move(cfg.output.dir)})
     return cfg.model_copy(update={"input": cfg.input.model_copy(update=upd), "output": out})
@@ -1357,6 +1362,8 @@ def tuned_toml(result: TuneResult, src: Path, dst: Path) -> str:
     ]
     lines += [f"# note: {n}" for n in result.notes]
     data = cfg.model_dump(exclude_none=True)
+    if not cfg.sensor:
+        del data["sensor"], data["export"]
     for section, values in data.items():
         if not isinstance(values, dict):
             continue
@@ -1366,6 +1373,12 @@ def tuned_toml(result: TuneResult, src: Path, dst: Path) -> str:
             if ch is not None:
                 lines.append(f"# was {toml_value(ch.old)}: {ch.evidence}")
             lines.append(f"{key} = {toml_value(value)}")
+    # Arrays of tables ([[sensor]]) after the tables: kept as they were.
+    for section, values in data.items():
+        if isinstance(values, list):
+            for table in values:
+                lines += ["", f"[[{section}]]"]
+                lines += [f"{key} = {toml_value(value)}" for key, value in table.items()]
     return "\n".join(lines) + "\n"
 
 
