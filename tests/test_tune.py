@@ -286,3 +286,43 @@ def test_regression_t_counts_serial_correlation():
     assert np.mean(np.abs(null_t) >= 3.0) <= 0.02
     # An effect of half the noise's sd on a unit regressor is shown every time.
     assert np.all(effect_t >= 3.0)
+
+
+def test_a_code_solution_whose_sigmas_are_too_large_is_scaled_down(tmp_path):
+    """Single-point-like GNSS (1 m noise, 1 Hz) whose file states five times its sigmas,
+    as RTKLIB's single-point solutions do: the scale goes down to the truth's 0.2 (it
+    was held at >= 1 for every solution with its own sigmas: 0.2012 measured on
+    2026-12-20, 19 s with 2 workers). A carrier-phase solution's floor stays 1."""
+    import dataclasses
+
+    from gnssins.io.gnss import read_rtklib_pos, write_rtklib_pos
+    from gnssins.tune import MIN_GNSS_SD_SCALE, gnss_sd_scale_low
+
+    d = tmp_path
+    sim = simulate(
+        SimConfig(
+            duration_s=900.0,
+            rest_s=90.0,
+            imu_rate_hz=100.0,
+            seed=21,
+            gnss_rate_hz=1.0,
+            gnss_sigma_horizontal_m=1.0,
+            gnss_sigma_vertical_m=2.0,
+            **profile_errors("tactical"),
+        )
+    )
+    write_simulation(sim, d, imu_format="npz", truth_rate_hz=1.0)
+    g = read_rtklib_pos(d / "gnss.pos")
+    stated = dataclasses.replace(g, sd_neu_m=5.0 * g.sd_neu_m)
+    assert gnss_sd_scale_low(stated) == 0.1
+    write_rtklib_pos(d / "gnss.pos", stated, g.week)
+    rtk = dataclasses.replace(g, sd_neu_m=np.full_like(g.sd_neu_m, 0.02))
+    assert gnss_sd_scale_low(rtk) == MIN_GNSS_SD_SCALE
+    write_template(d / "init.toml", "tactical", str(d / "imu.npz"), str(d / "gnss.pos"))
+    text = (d / "init.toml").read_text()
+    text = re.sub(r"(?m)^antenna_m = .*$", f"antenna_m = {list(sim.config.lever_arm_m)}", text)
+    (d / "code.toml").write_text(text)
+    result = tune(d / "code.toml", workers=2)
+    scale = result.config.input.gnss_sd_scale
+    print(f"tuned GNSS sigma scale {scale} (truth 0.2)")
+    assert 0.15 < scale < 0.27

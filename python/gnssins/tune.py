@@ -91,6 +91,23 @@ ALIGNMENT_SETTLE_S = 60.0
 #: per-epoch sigmas, and for one configured sigma (the file having none).
 MIN_GNSS_SD_SCALE = 1.0
 MIN_GNSS_SD_SCALE_CONFIGURED = 0.5
+#: ... and for the solution's own sigmas when they are those of a code solution
+#: (single point, DGPS: median horizontal sigma above CODE_SOLUTION_SD_M), which RTKLIB
+#: states several times too large (4-12 m against errors of about 1 m): the likelihood
+#: may then bring them down by a factor 10.
+MIN_GNSS_SD_SCALE_CODE = 0.1
+CODE_SOLUTION_SD_M = 1.0
+
+
+def gnss_sd_scale_low(gnss: GnssPositions) -> float:
+    """The lower bound of ``[input] gnss_sd_scale`` for this solution (see the bounds)."""
+    if not gnss.sd_from_file:
+        return MIN_GNSS_SD_SCALE_CONFIGURED
+    if float(np.median(gnss.sd_neu_m[:, :2])) > CODE_SOLUTION_SD_M:
+        return MIN_GNSS_SD_SCALE_CODE
+    return MIN_GNSS_SD_SCALE
+
+
 #: Speeds (m/s) above which the body-frame velocity tells a ground vehicle's
 #: misalignment.
 MISALIGNMENT_SPEED_MPS = 3.0
@@ -321,8 +338,8 @@ class Tuning:
     rest: tune_rest.RestFit | None = None
     #: The error model the noise search starts from (the grade's), its priors' centre.
     start_imu: ImuSection | None = None
-    #: Whether the GNSS sigmas are the solution's own (:class:`GnssPositions`).
-    gnss_sd_from_file: bool = True
+    #: The lower bound of the GNSS sigma scale (:func:`gnss_sd_scale_low`).
+    gnss_sd_low: float = MIN_GNSS_SD_SCALE
 
     def set(self, section: str, key: str, value: Any, evidence: str) -> None:
         """Sets a key, remembering the first old value."""
@@ -888,7 +905,7 @@ def _parameters(
     has_rest: bool,
     rest: tune_rest.RestFit | None = None,
     start: ImuSection | None = None,
-    gnss_sd_from_file: bool = True,
+    gnss_sd_low: float = MIN_GNSS_SD_SCALE,
 ) -> list[Parameter]:
     """The noise parameters this configuration has. White noise measured in the rests is
     a floor (within :data:`REST_NOISE_FLOOR`) and a prior (:data:`PRIOR_FACTOR`): motion
@@ -975,14 +992,14 @@ def _parameters(
                 **gm("accel_gm_beta_per_s"),
             )
         )
-    # A solution's own sigma is never scaled down, a configured one at most by 2: below
-    # that the one-epoch-ahead likelihood reads the time-correlated errors of the
-    # solution (which the filter follows epoch by epoch) as precision. The car's RTK at
-    # 4 Hz went to the old bound 0.5: 29 instead of 3 GNSS epochs rejected, forward max
-    # in 15 s outages 3.39 m instead of 2.38 m.
+    # A carrier-phase solution's own sigma is never scaled down, a configured one at most
+    # by 2: below that the one-epoch-ahead likelihood reads the time-correlated errors of
+    # the solution (which the filter follows epoch by epoch) as precision. The car's RTK
+    # at 4 Hz went to the old bound 0.5: 29 instead of 3 GNSS epochs rejected, forward
+    # max in 15 s outages 3.39 m instead of 2.38 m. A code solution's sigmas are too
+    # large several times over: down to a tenth (gnss_sd_scale_low).
     if cfg.input is not None:
-        low = MIN_GNSS_SD_SCALE if gnss_sd_from_file else MIN_GNSS_SD_SCALE_CONFIGURED
-        out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", low, 20.0))
+        out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", gnss_sd_low, 20.0))
         out.append(Parameter("GNSS sigma floor", "input", "gnss_sd_floor_m", 1e-4, 10.0))
     if f.nhc:
         out.append(Parameter("NHC lateral", "filter", "nhc_lateral_sd_mps", 1e-3, 3.0))
@@ -1033,9 +1050,7 @@ def _noise_sweep(
     (evaluated in parallel), then at the vertex of a parabola through the best and its
     neighbours in log value; the best is kept when it raises the innovation
     log-likelihood. Returns the evaluation of the configuration it leaves."""
-    params = _parameters(
-        t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest, t.start_imu, t.gnss_sd_from_file
-    )
+    params = _parameters(t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest, t.start_imu, t.gnss_sd_low)
     gain = family_gain(SWEEPS * len(params))
     for p in params:
         base = getattr(getattr(t.cfg, p.section), p.key)
@@ -1109,7 +1124,7 @@ def tune_noise(
     already applied (``cfg``'s are not used). For the Python API and the demo."""
     t = Tuning(
         cfg.model_copy(update={"imu_mounting": type(cfg.imu_mounting)()}),
-        gnss_sd_from_file=gnss.sd_from_file,
+        gnss_sd_low=gnss_sd_scale_low(gnss),
     )
     t.start_imu = cfg.imu
     ev = Evaluator({"imu": imu, "gnss": gnss, "vel": None, "heading": None}, workers)
@@ -1158,7 +1173,7 @@ def tune(
     tell("reading")
     rec = _read(cfg, path)
     kin = tune_rest.kinematics(rec.gnss, rec.gnss_velocity)
-    t = Tuning(cfg, gnss_sd_from_file=rec.gnss.sd_from_file)
+    t = Tuning(cfg, gnss_sd_low=gnss_sd_scale_low(rec.gnss))
     t.notes.extend(rec.notes)
     median_sd = float(np.median(rec.gnss.sd_neu_m[:, :2]))
     lever = _lever_arm_start(t, median_sd)
