@@ -377,7 +377,19 @@ def _pos_solution(
     if bad.size:
         raise FileFormatError(p, "standard deviation must be positive", int(linenos[bad[0]]))
     _check_lat_lon(p, values[:, 0], values[:, 1], linenos)
+    inf = np.argwhere(np.isinf(values))
+    if inf.size:
+        r, c = (int(x) for x in inf[0])
+        raise FileFormatError(p, f"non-finite value in column {_POS_COLUMNS[c]}", int(linenos[r]))
     q = values[:, _COL["q"]]
+    flags = q[np.isfinite(q)]
+    if np.any((flags != np.round(flags)) | (flags < 0) | (flags > 6)):
+        r = int(np.flatnonzero(np.isfinite(q) & ((q != np.round(q)) | (q < 0) | (q > 6)))[0])
+        raise FileFormatError(p, f"quality flag Q {q[r]:g}: RTKLIB's are 0-6", int(linenos[r]))
+    ns_col = values[:, _COL["ns"]]
+    if np.any(ns_col[np.isfinite(ns_col)] < 0):
+        r = int(np.flatnonzero(ns_col < 0)[0])
+        raise FileFormatError(p, "negative number of satellites", int(linenos[r]))
 
     def present(*names: str) -> np.ndarray | None:
         a = values[:, [_COL[n] for n in names]]

@@ -57,6 +57,9 @@ def _checked_record(p: Path, data: np.ndarray, lines: np.ndarray) -> np.ndarray:
     return data
 
 
+#: The largest angle (rad) or velocity (m/s) increment of one sample: beyond it a value
+#: is damage, not motion (and would overflow the checks' norms).
+MAX_INCREMENT = 1e3
 #: Longest gap bridged in an IMU record (missing samples); longer gaps are refused.
 MAX_BRIDGED_SAMPLES = 5
 
@@ -506,6 +509,15 @@ def read_imu(
         imu = read_text_imu(p, layout or ImuTextLayout(), report)
     else:
         raise FileFormatError(p, f"unknown IMU format {fmt!r} (auto, npz, kfgins, text)")
+    big = np.flatnonzero(np.any(np.abs(imu[:, 1:7]) > MAX_INCREMENT, axis=1))
+    if big.size:
+        k = int(big[0])
+        v = float(np.max(np.abs(imu[k, 1:7])))
+        raise FileFormatError(
+            p,
+            f"sample {k + 1}: an increment of {v:.4g} is no IMU's (at most {MAX_INCREMENT:g} "
+            "rad or m/s in one sample)",
+        )
     why = plausibility(imu)
     if why is not None:
         raise FileFormatError(p, why)
