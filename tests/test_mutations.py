@@ -31,6 +31,10 @@ from gnssins.io.gnss import GnssPositions, read_rtklib_pos, write_rtklib_pos
 from gnssins.io.imu import read_imu
 from gnssins.io.timetag import HEADER_LEN, fit_ticks, read_timetag
 
+# A numpy warning (overflow, invalid cast) is a reader working on a value it should
+# have refused: it counts as a defect.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 CASES = int(os.environ.get("GNSSINS_MUTATIONS", "40"))
 #: A case taking longer than this fails; one taking longer than HANG_S ends the run.
 CASE_LIMIT_S = 20.0

@@ -78,7 +78,8 @@ def bridge_gaps(
     if gaps.size == 0:
         return imu
     intervals = t[gaps + 1] - t[gaps]
-    missing = np.rint(intervals / nominal).astype(int) - 1
+    # (bounded before the cast: a damaged time stamp can make the ratio overflow)
+    missing = np.rint(np.minimum(intervals / nominal, 1e12)).astype(np.int64) - 1
     worst = int(np.argmax(missing))
     if missing[worst] > MAX_BRIDGED_SAMPLES:
         k = int(gaps[worst]) + 1
