@@ -866,8 +866,15 @@ fn check_config(cfg: &FilterConfig) -> Result<(), CoreError> {
     if cfg.lever_arm_b.iter().any(|x| !x.is_finite()) {
         return bad("lever_arm", "must be finite");
     }
-    if cfg.static_intervals.iter().any(|&(a, b)| !(a.is_finite() && b.is_finite() && b >= a)) {
-        return bad("static_intervals", "every interval must be finite, its end not before its start");
+    if cfg
+        .static_intervals
+        .iter()
+        .any(|&(a, b)| !(a.is_finite() && b.is_finite() && b >= a))
+    {
+        return bad(
+            "static_intervals",
+            "every interval must be finite, its end not before its start",
+        );
     }
     Ok(())
 }
