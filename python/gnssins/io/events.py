@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from gnssins.errors import FileFormatError
-from gnssins.io._util import check_increasing
+from gnssins.io._util import _is_float, check_increasing
 from gnssins.units import WEEK_S
 
 _UBX_SYNC = b"\xb5\x62"
@@ -110,7 +110,7 @@ def _read_text(p: Path, notes: list[str]) -> Events:
     try:
         t_arr = np.array(times, dtype=float)
     except ValueError:
-        k = next(k for k, x in enumerate(times) if not _is_number(x))
+        k = next(k for k, x in enumerate(times) if not _is_float(x))
         raise FileFormatError(p, f"not a GPS time: {times[k]!r}", linenos[k]) from None
     bad = np.flatnonzero(~(np.isfinite(t_arr) & (t_arr >= 0.0) & (t_arr < 2 * WEEK_S)))
     if bad.size:
@@ -155,14 +155,6 @@ def _line_fields(text: str) -> tuple[list[str], np.ndarray]:
     fields = [line.split("#", 1)[0].split() for line in text.splitlines()]
     count = np.fromiter(map(len, fields), dtype=np.int64, count=len(fields))
     return [x for f in fields for x in f], count
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def _read_rtklib(p: Path) -> Events:
