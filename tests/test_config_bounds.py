@@ -33,6 +33,9 @@ REFUSED = [
     ("output", "decimation", "1000000000000", r"\[output\] decimation"),
     ("imu_mounting", "misalignment_deg", "[1e300, 0, 0]", r"misalignment_deg: angles"),
     ("imu", "gyro_arw_deg_per_sqrt_h", "[true, 1, 1]", r"gyro_arw_deg_per_sqrt_h: true/false"),
+    # (a fresh mutation corpus: a sigma of NaN in every GNSS innovation, exit 3)
+    ("imu", "gyro_arw_deg_per_sqrt_h", "1e300", r"gyro_arw_deg_per_sqrt_h: must be within"),
+    ("imu", "accel_gm_sigma2_m2_per_s4", "1e300", r"accel_gm_sigma2_m2_per_s4"),
     ("alignment", "motion_window_s", "1e-300", r"\[alignment\] motion_window_s"),
 ]
 

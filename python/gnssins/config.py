@@ -56,6 +56,8 @@ MAX_WITHHOLD_WINDOWS = 100_000
 #: The largest pass-store budget (MB) and rejection run the core is handed.
 MAX_STORE_MEMORY_MB = 1e7
 MAX_REJECTED_RUN = 1_000_000_000
+#: The largest white noise (deg/sqrt(h), m/s/sqrt(h)) an IMU may be given.
+MAX_RANDOM_WALK = 1000.0
 #: A span of record time longer than any recording (s): 30 days.
 MAX_SPAN_S = 30 * 86400.0
 
@@ -331,10 +333,10 @@ class ImuSection(_Section):
     accel_vrw_mps_per_sqrt_h: float | tuple[float, float, float] = 0.005
     gyro_bias_sd_deg_per_h: float = Field(0.003, gt=0, le=1e6)
     accel_bias_sd_micro_g: float = Field(30.0, gt=0, le=1e7)
-    gyro_gm_beta_per_s: float = Field(3.494e-4, ge=0)
-    gyro_gm_sigma2_rad2_per_s2: float = Field(8.56e-18, ge=0)
-    accel_gm_beta_per_s: float = Field(5.3986e-4, ge=0)
-    accel_gm_sigma2_m2_per_s4: float = Field(3.82e-10, ge=0)
+    gyro_gm_beta_per_s: float = Field(3.494e-4, ge=0, le=10.0)
+    gyro_gm_sigma2_rad2_per_s2: float = Field(8.56e-18, ge=0, le=1e-2)
+    accel_gm_beta_per_s: float = Field(5.3986e-4, ge=0, le=10.0)
+    accel_gm_sigma2_m2_per_s4: float = Field(3.82e-10, ge=0, le=1e2)
     gyro_scale_sd_ppm: float = Field(10.0, gt=0, le=1e6)
     accel_scale_sd_ppm: float = Field(100.0, gt=0, le=1e6)
 
@@ -343,8 +345,8 @@ class ImuSection(_Section):
     def _not_negative(
         cls, v: float | tuple[float, float, float]
     ) -> float | tuple[float, float, float]:
-        if any(not math.isfinite(x) or x < 0 for x in per_axis(v)):
-            raise ValueError("must be finite and not negative (a number or [x, y, z])")
+        if any(not math.isfinite(x) or not 0 <= x <= MAX_RANDOM_WALK for x in per_axis(v)):
+            raise ValueError(f"must be within 0 .. {MAX_RANDOM_WALK:g} (a number or [x, y, z])")
         return v
 
 

@@ -253,7 +253,9 @@ def sigma_figure(result: ProcessResult, tl: _Timeline) -> Figure:
         tl.shade(ax, legend=ax is axes[0])
         for i, name in enumerate(names):
             ax.plot(x, sd[:, j + i] * scale, lw=0.9, label=name)
-        ax.set_yscale("log")
+        # Log scale only for sigmas there are (a failed run may have none finite).
+        if np.any(np.isfinite(sd[:, j : j + 3]) & (sd[:, j : j + 3] > 0)):
+            ax.set_yscale("log")
         ax.set_ylabel(label)
         ax.legend(loc="upper right", ncol=5, fontsize="small")
     _finish(axes, tl)
