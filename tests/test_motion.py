@@ -253,3 +253,42 @@ def test_a_large_gyro_drift_is_measured_in_the_starting_rest():
     assert abs(drift_z) * span / DEG > 10.0
     # What is left is the motion alignment's own heading error (its sigma 2 deg).
     assert np.abs(err).max() < 2.0 and np.all(np.abs(err) < 3.0 * sd)
+
+
+def test_a_slow_track_aligns_in_its_own_best_window():
+    """A MEMS IMU on a vehicle at 1.4 m/s (a walking pace) with a turn every minute:
+    nothing is 5 m/s fast for 4 s, so both passes align in the track's own best window
+    (the core's motion docs) and say so; the smoothed heading is then as good as on a
+    fast track (measured 2026-12-20: 0.09 deg RMS; position 5 mm) and honest."""
+    sim = simulate(
+        SimConfig(
+            vehicle="car",
+            duration_s=600.0,
+            rest_s=60.0,
+            speed_mps=1.4,
+            bank_deg=1.0,
+            line_s=60.0,
+            imu_rate_hz=100.0,
+            seed=3,
+            **profile_errors("mems"),
+        )
+    )
+    r = process("mems", sim, ["accel_bias", "gyro_drift"])
+    from gnssins.process import own_window_notes
+
+    for a in (r.alignment, r.reverse_alignment):
+        assert a is not None and a.method == "in_motion"
+        assert a.motion_speed_mps is not None and 1.2 < a.motion_speed_mps < 1.5
+    cfg = ProcessConfig(imu=IMU_PROFILES["mems"])
+    notes = own_window_notes(cfg, r)
+    assert len(notes) == 2 and "track's own best window" in notes[0], notes
+    d = deviation(r.trajectory, sim)
+    s = r.trajectory
+    assert s.sd is not None
+    hdg = rms(d[:, 8]) * MGON / DEG
+    pos = rms(np.linalg.norm(d[:, 0:3], axis=1))
+    ratio = rms(d[:, 8] * MGON / s.sd[:, 8])
+    print(
+        f"slow track: heading {hdg:.3f} deg RMS, position {pos:.4f} m, heading err/sd {ratio:.2f}"
+    )
+    assert hdg <= 0.3 and pos <= 0.02 and 0.5 <= ratio <= 1.5

@@ -495,6 +495,25 @@ def summary(result: ProcessResult) -> dict[str, Any]:
     return out
 
 
+def own_window_notes(cfg: ProcessConfig, result: ProcessResult) -> list[str]:
+    """A line per pass that aligned in the track's own best window (none as fast, long
+    and straight as ``[alignment]`` asks: the core's motion module docs)."""
+    a = cfg.alignment
+    out = []
+    for name, al in (("forward", result.alignment), ("reverse", result.reverse_alignment)):
+        if al is None or al.motion_window is None or al.motion_speed_mps is None:
+            continue
+        length = al.motion_window[1] - al.motion_window[0]
+        if al.motion_speed_mps < a.motion_min_speed_mps or length < a.motion_window_s - 1e-9:
+            out.append(
+                f"{name} pass aligned in motion in the track's own best window: "
+                f"{length:.1f} s at {al.motion_speed_mps:.2f} m/s from "
+                f"{al.motion_window[0]:.2f} s (none at motion_min_speed_mps = "
+                f"{a.motion_min_speed_mps:g} for motion_window_s = {a.motion_window_s:g})"
+            )
+    return out
+
+
 #: The heading of an in-motion alignment has converged once its sigma is within this
 #: factor of the median sigma of the pass while moving.
 CONVERGED_FACTOR = 2.0
@@ -742,6 +761,7 @@ def _process_file(
             )
         verdict = judge(result)
         clock_check(verdict, imu, gnss, vel)
+        notes.extend(own_window_notes(cfg, result))
         timings["filter (forward, reverse, smoothing)"] = result.seconds
         tell("writing", 0, 1)
         t0 = time.perf_counter()

@@ -9,6 +9,19 @@
 //! fixed-wing aircraft in still air); `heading_sd_rad` stands for the side-slip, crab and
 //! mounting the user allows, and the GNSS noise of the chord is added.
 //!
+//! **The track's own window.** A track that never has such a window (a walk at 1.4 m/s
+//! with tight turns, a slow vehicle, settings made for another vehicle) aligns in its own
+//! best one instead: among the windows of `window_s`, its half and its quarter (at least
+//! 1 s) whose four chords are all at least 0.5 m/s fast and within 15 deg (or the
+//! configured turn, if larger) of the course, the one whose heading is known best — the
+//! least `hypot(sd_chord, turn / sqrt 3)`, `sd_chord = sqrt 2 sd_pos / chord` the GNSS
+//! noise of the chord's direction and `turn / sqrt 3` the sigma of a heading anywhere
+//! within +-turn of it — and of the sigma the gyros add carrying it to the start of the
+//! pass (drift times the time, angle random walk), so that of two equal windows the
+//! nearer wins. Its heading sigma is `hypot(heading_sd_rad, sd_chord, turn / sqrt 3)`
+//! (the carry is added as for any window); the speed it had is reported with the
+//! alignment.
+//!
 //! **Roll and pitch from the specific force minus the GNSS acceleration.** Over the same
 //! window the mean specific force is `f_b = C_bn (a_n - g_n)`, with `a_n` from the
 //! velocities of the first and the last chord. With the heading known,
@@ -153,6 +166,91 @@ fn tilt_from(f: &Vector3<f64>, u: &Vector3<f64>) -> (f64, f64) {
     (roll, pitch)
 }
 
+/// A candidate window of the in-motion alignment: its start and length (s), the positions
+/// at its five quarter marks (NED, m), the slowest of its four chords (m/s) and the
+/// largest angle of a chord from the whole chord's course (rad).
+struct Window {
+    start: f64,
+    len: f64,
+    p: [Vector3<f64>; 5],
+    slowest: f64,
+    turn: f64,
+}
+
+/// The window of `len` s from `a` within `span`, if GNSS covers its quarter marks.
+fn measure_window(gnss: &[GnssPosition], a: f64, len: f64, span: (f64, f64)) -> Option<Window> {
+    let (b, quarter) = (a + len, len / 4.0);
+    if a < span.0 || b > span.1 {
+        return None;
+    }
+    let mut p = [Vector3::zeros(); 5];
+    for (k, pk) in p.iter_mut().enumerate() {
+        *pk = position_at(gnss, a + quarter * k as f64, quarter)?;
+    }
+    let psi = course(&(p[4] - p[0]));
+    let (mut slowest, mut turn) = (f64::INFINITY, 0.0f64);
+    for k in 0..4 {
+        let v = (p[k + 1] - p[k]) / quarter;
+        slowest = slowest.min(v.x.hypot(v.y));
+        turn = turn.max(angle_diff(course(&v), psi).abs());
+    }
+    Some(Window {
+        start: a,
+        len,
+        p,
+        slowest,
+        turn,
+    })
+}
+
+/// Slowest chord of a window the track's own best window may have (m/s): below it a
+/// walker's sway and the GNSS noise, not the course, set the chord's direction.
+pub const MIN_TRACK_SPEED_MPS: f64 = 0.5;
+/// Largest angle of a chord from the course in the track's own best window (rad, 15 deg).
+pub const MAX_TRACK_TURN_RAD: f64 = 0.261_799_387_799_149_4;
+/// Shortest window of the track's own best window (s).
+pub const MIN_TRACK_WINDOW_S: f64 = 1.0;
+
+/// The track's own best window when none meets the settings: of the windows of
+/// `window_s`, its half and its quarter (not below [`MIN_TRACK_WINDOW_S`]) whose chords
+/// are all at least [`MIN_TRACK_SPEED_MPS`] fast and within [`MAX_TRACK_TURN_RAD`] (or
+/// the configured turn, if larger) of the course, the one whose heading is known best:
+/// the least `hypot(GNSS noise of the chord, turn / sqrt 3, carry(middle))` — `carry` the
+/// heading sigma the gyros add from the window's middle to the start of the pass — the
+/// first of equals in the direction of the pass.
+fn best_window(
+    gnss: &[GnssPosition],
+    s: &MotionSettings,
+    span: (f64, f64),
+    starts: &dyn Fn(f64) -> Vec<f64>,
+    carry: &dyn Fn(f64) -> f64,
+) -> Option<Window> {
+    let max_turn = MAX_TRACK_TURN_RAD.max(s.max_course_change_rad);
+    let mut best: Option<(f64, Window)> = None;
+    for len in [s.window_s, s.window_s / 2.0, s.window_s / 4.0] {
+        if len < MIN_TRACK_WINDOW_S {
+            continue;
+        }
+        for a in starts(len) {
+            let Some(w) = measure_window(gnss, a, len, span) else {
+                continue;
+            };
+            if w.slowest < MIN_TRACK_SPEED_MPS || w.turn > max_turn {
+                continue;
+            }
+            let inside = gnss.iter().filter(|g| g.time >= a && g.time <= a + len);
+            let sd_pos = inside.map(|g| g.sd_neu.x.max(g.sd_neu.y)).fold(0.0, f64::max);
+            let chord = w.p[4] - w.p[0];
+            let chord_sd = sd_pos * std::f64::consts::SQRT_2 / chord.x.hypot(chord.y);
+            let score = chord_sd.hypot(w.turn / 3f64.sqrt()).hypot(carry(a + len / 2.0));
+            if best.as_ref().is_none_or(|(b, _)| score < *b) {
+                best = Some((score, w));
+            }
+        }
+    }
+    best.map(|(_, w)| w)
+}
+
 /// Finds the motion window nearest to the start of the pass (the end of the record when
 /// `backward`) and aligns there (module docs).
 ///
@@ -169,50 +267,54 @@ pub fn motion_alignment(
         name: "alignment",
         reason: format!(
             "in motion: the GNSS track never moves faster than {:.1} m/s along a straight line \
-             for {:.1} s{}",
+             for {:.1} s, nor at {MIN_TRACK_SPEED_MPS} m/s within {:.0} deg for {:.1} s or more{}",
             s.min_speed_mps,
             s.window_s,
+            MAX_TRACK_TURN_RAD.max(s.max_course_change_rad).to_degrees(),
+            (s.window_s / 4.0).max(MIN_TRACK_WINDOW_S).min(s.window_s),
             if backward { " (reverse pass, from the end)" } else { "" }
         ),
     };
     if gnss.len() < 2 || imu.len() < 3 || !(s.window_s > 0.0) {
         return Err(none());
     }
-    let quarter = s.window_s / 4.0;
     let (t0, t1) = (
         gnss[0].time.max(imu[0].time),
         gnss[gnss.len() - 1].time.min(imu[imu.len() - 1].time),
     );
-    // Candidate windows start at the GNSS epochs (end at them, backward).
-    let try_window = |a: f64| -> Option<(f64, [Vector3<f64>; 5])> {
-        let b = a + s.window_s;
-        if a < t0 || b > t1 {
-            return None;
+    let starts = |len: f64| -> Vec<f64> {
+        // Candidate windows start at the GNSS epochs (end at them, backward), in the
+        // direction of the pass.
+        if backward {
+            gnss.iter().rev().map(|g| g.time - len).collect()
+        } else {
+            gnss.iter().map(|g| g.time).collect()
         }
-        let mut p = [Vector3::zeros(); 5];
-        for (k, pk) in p.iter_mut().enumerate() {
-            *pk = position_at(gnss, a + quarter * k as f64, quarter)?;
-        }
-        let chord = p[4] - p[0];
-        let psi = course(&chord);
-        for k in 0..4 {
-            let v = (p[k + 1] - p[k]) / quarter;
-            if v.x.hypot(v.y) < s.min_speed_mps || angle_diff(course(&v), psi).abs() > s.max_course_change_rad {
-                return None;
-            }
-        }
-        Some((a, p))
     };
-    let found = if backward {
-        gnss.iter().rev().find_map(|g| try_window(g.time - s.window_s))
-    } else {
-        gnss.iter().find_map(|g| try_window(g.time))
+    let configured = starts(s.window_s).into_iter().find_map(|a| {
+        let w = measure_window(gnss, a, s.window_s, (t0, t1))?;
+        (w.slowest >= s.min_speed_mps && w.turn <= s.max_course_change_rad).then_some(w)
+    });
+    // The track's own best window when none is as fast and straight as configured (a
+    // walk, a slow vehicle): module docs.
+    let (w, own) = match configured {
+        Some(w) => (w, false),
+        None => {
+            let t_start = if backward { imu[imu.len() - 1].time } else { imu[0].time };
+            let carry = |t: f64| {
+                let dt = (t - t_start).abs();
+                (sensor.gyro_drift_sd * dt).hypot(sensor.angle_random_walk * dt.sqrt())
+            };
+            let w = best_window(gnss, s, (t0, t1), &starts, &carry).ok_or_else(none)?;
+            (w, true)
+        }
     };
-    let (a, p) = found.ok_or_else(none)?;
-    let b = a + s.window_s;
+    let (a, len, p) = (w.start, w.len, w.p);
+    let quarter = len / 4.0;
+    let b = a + len;
     let chord = p[4] - p[0];
     let psi = wrap_heading(course(&chord));
-    let speed = chord.x.hypot(chord.y) / s.window_s;
+    let speed = chord.x.hypot(chord.y) / len;
 
     // GNSS noise of the window: the sigma of the epochs inside.
     let inside: Vec<&GnssPosition> = gnss.iter().filter(|g| g.time >= a && g.time <= b).collect();
@@ -238,8 +340,12 @@ pub fn motion_alignment(
     let sd_v = sd_pos * std::f64::consts::SQRT_2 / quarter;
     let sd_acc = sd_v * std::f64::consts::SQRT_2 / (3.0 * quarter);
     let tilt_sd = ((sensor.accel_bias_sd.powi(2) + sd_acc.powi(2)).sqrt() / g).max(MOTION_TILT_SD_FLOOR_RAD);
-    let chord_sd = sd_pos * std::f64::consts::SQRT_2 / (speed * s.window_s);
-    let heading_sd = s.heading_sd_rad.hypot(chord_sd);
+    let chord_sd = sd_pos * std::f64::consts::SQRT_2 / (speed * len);
+    // In the track's own window, the chords' spread about the course too: the heading
+    // within the window is known no better (uniform within +-turn). (Within the
+    // configured turn, heading_sd_rad stands for it.)
+    let turn_sd = if own { w.turn / 3f64.sqrt() } else { 0.0 };
+    let heading_sd = s.heading_sd_rad.hypot(chord_sd).hypot(turn_sd);
     Ok(MotionAlignment {
         window: (a, b),
         speed_mps: speed,
@@ -404,6 +510,86 @@ mod tests {
             "{}",
             start.z
         );
+    }
+
+    /// A walk at `speed` m/s zig-zagging 50 deg every 3 s (courses 20, 70, 20, ...) with
+    /// 4 Hz RTK, and a level IMU at 100 Hz: no 4 s straight line anywhere.
+    fn zigzag(speed: f64) -> (Vec<ImuSample>, Vec<GnssPosition>) {
+        let (lat0, lon0) = (48.2f64.to_radians(), 16.37f64.to_radians());
+        let (m, n) = radii(lat0);
+        let mut pos = Vector3::zeros();
+        let mut gnss = Vec::new();
+        for k in 0..=480 {
+            let t = k as f64 * 0.25;
+            if k > 0 {
+                let leg = ((t - 0.125) / 3.0).floor() as i64;
+                let c = if leg % 2 == 0 { 20f64 } else { 70f64 }.to_radians();
+                pos += Vector3::new(c.cos(), c.sin(), 0.0) * speed * 0.25;
+            }
+            // Centimetre noise, deterministic.
+            let e = Vector3::new((k as f64 * 1.7).sin(), (k as f64 * 2.3).cos(), 0.0) * 0.01;
+            let p = pos + e;
+            gnss.push(GnssPosition {
+                time: t,
+                lat: lat0 + p.x / m,
+                lon: lon0 + p.y / (n * lat0.cos()),
+                height: 200.0,
+                sd_neu: Vector3::new(0.012, 0.012, 0.02),
+                cov_ne_ed_dn: Vector3::zeros(),
+            });
+        }
+        let imu = (0..=12_000)
+            .map(|k| ImuSample {
+                time: k as f64 * 0.01,
+                dtheta_b: Vector3::zeros(),
+                dv_b: Vector3::new(0.0, 0.0, -9.81 * 0.01),
+            })
+            .collect();
+        (imu, gnss)
+    }
+
+    #[test]
+    fn a_walk_aligns_in_its_own_best_window() {
+        let sensor = AlignmentSensor {
+            accel_bias_sd: 0.03,
+            gyro_drift_sd: 1e-4,
+            velocity_random_walk: 1e-3,
+            angle_random_walk: 1e-4,
+        };
+        let (imu, gnss) = zigzag(1.3);
+        let s = MotionSettings::default();
+        for backward in [false, true] {
+            let m = motion_alignment(&imu, &gnss, &sensor, &s, backward).unwrap();
+            let len = m.window.1 - m.window.0;
+            // A straight leg: the window lies within one 3 s leg, its heading that leg's.
+            let leg = (m.time() / 3.0).floor() as i64;
+            let truth = if leg % 2 == 0 { 20f64 } else { 70f64 }.to_radians();
+            let err = angle_diff(m.euler.z, truth);
+            println!(
+                "backward {backward}: window {:?} ({len} s), {:.2} m/s, heading error {:.3} deg, sd {:.3} deg",
+                m.window,
+                m.speed_mps,
+                err.to_degrees(),
+                m.sd_euler.z.to_degrees()
+            );
+            assert!((MIN_TRACK_WINDOW_S..=2.0).contains(&len), "{len}");
+            assert!((m.speed_mps - 1.3).abs() < 0.05, "{}", m.speed_mps);
+            assert!(err.abs() < 3.0 * m.sd_euler.z && m.sd_euler.z < 3f64.to_radians());
+        }
+        // Configured for it (1 m/s over 2 s): the configured search finds it, as before.
+        let slow = MotionSettings {
+            min_speed_mps: 1.0,
+            window_s: 2.0,
+            ..s
+        };
+        let m = motion_alignment(&imu, &gnss, &sensor, &slow, false).unwrap();
+        assert!((m.window.1 - m.window.0 - 2.0).abs() < 1e-9);
+        // Slower than a walk's chord can tell the course: refused, saying both searches.
+        let (imu, gnss) = zigzag(0.3);
+        let e = motion_alignment(&imu, &gnss, &sensor, &s, false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nor at 0.5 m/s within 15 deg for 1.0 s or more"), "{e}");
     }
 
     #[test]
