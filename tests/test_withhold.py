@@ -99,3 +99,49 @@ def test_imu_outside_the_gnss_span_is_cut():
     assert np.shares_memory(cut, sim.imu)  # a slice, not a copy of the record
     assert len(notes) == 1 and "before the first GNSS epoch" in notes[0]
     assert within_gnss(sim.imu, sim.gnss, []) is sim.imu
+
+
+def test_split_is_the_union_of_overlapping_windows_and_refuses_withholding_all():
+    from gnssins.errors import InputError
+    from gnssins.io.gnss import GnssPositions
+
+    n = 100
+    g = GnssPositions(
+        time_s=np.arange(n, dtype=float),
+        lat_rad=np.full(n, 0.84),
+        lon_rad=np.full(n, 0.28),
+        height_m=np.full(n, 300.0),
+        sd_neu_m=np.full((n, 3), 0.02),
+    )
+    # Overlapping and nested windows, unsorted: the epochs in any of them, by the old
+    # per-window masks.
+    windows = [(30.0, 50.0), (10.0, 20.0), (40.0, 60.0), (45.0, 47.0), (90.5, 90.7)]
+    inside = np.zeros(n, bool)
+    for a, b in windows:
+        inside |= (g.time_s >= a) & (g.time_s < b)
+    kept, withheld = split(g, windows)
+    np.testing.assert_array_equal(withheld.time_s, g.time_s[inside])
+    np.testing.assert_array_equal(kept.time_s, g.time_s[~inside])
+    with pytest.raises(InputError, match=r"withhold 99 of the 100 GNSS epochs"):
+        split(g, [(0.0, 99.0)])
+
+
+def test_a_pos_file_with_a_time_no_gnss_receiver_had_is_refused(tmp_path):
+    """A UTC .pos (or RTKLIB events) file stamped 9999-12-31: the leap seconds overflowed
+    Python's calendar (an OverflowError, exit 2); now one line naming the line."""
+    from gnssins.errors import FileFormatError
+    from gnssins.io.events import read_events
+    from gnssins.io.gnss import read_rtklib_pos
+
+    head = (
+        "% program   : RTKPOST ver.2.4.3\n"
+        "%  UTC                   latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)"
+        "   sde(m)   sdu(m)\n"
+    )
+    row = "   48.200000000   16.370000000   300.0000   1   8   0.0100   0.0100   0.0200\n"
+    p = tmp_path / "x_events.pos"
+    for stamp in ("9999/12/31 23:59:59.000", "2150/01/01 00:00:00.000"):
+        p.write_text(head + "2026/12/20 10:00:00.000" + row + stamp + row)
+        for read in (read_rtklib_pos, read_events):
+            with pytest.raises(FileFormatError, match=r"x_events\.pos, line 4: "):
+                read(p)

@@ -366,6 +366,10 @@ def _pos_solution(
         raise FileFormatError(
             p, f"GPS week {week0}: no date between 1980 and 2100", int(linenos[0])
         )
+    if week0 is not None:
+        late = np.flatnonzero(times >= (MAX_GPS_WEEK + 1 - week0) * WEEK_S)
+        if late.size:
+            raise FileFormatError(p, "a time stamp after 2100", int(linenos[late[0]]))
     check_increasing(p, times, linenos)
     sd = values[:, 5:8]
     short = np.flatnonzero(np.any(np.isnan(sd), axis=1))
