@@ -21,6 +21,7 @@ the trajectory is refused: nothing is extrapolated.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -179,12 +180,7 @@ class SensorPoses:
         """(m, k, 3) derivative of ``f(c_ns) -> (m, k)`` with respect to the body's roll,
         pitch, heading (numerical; angle differences wrapped)."""
         base = f(self.c_ns)
-        cols = []
-        for j in range(3):
-            e = self.body_euler.copy()
-            e[:, j] += _EPS
-            c = rotation(e).as_matrix() @ self._c_bs
-            cols.append(np.angle(np.exp(1j * (f(c) - base))) / _EPS)
+        cols = [np.angle(np.exp(1j * (f(c) - base))) / _EPS for c in self._perturbed]
         return np.stack(cols, axis=-1)
 
     def propagate(self, f: Callable[[np.ndarray], np.ndarray]) -> np.ndarray | None:
@@ -194,10 +190,18 @@ class SensorPoses:
         jac = self.jacobian(f)
         return np.sqrt(np.einsum("mkj,mj->mk", jac**2, self.body_sd_euler**2))
 
-    @property
-    def _c_bs(self) -> np.ndarray:
+    @functools.cached_property
+    def _perturbed(self) -> list[np.ndarray]:
+        """``c_ns`` with the body's roll, pitch, heading in turn moved by ``_EPS``: made
+        once for every propagation (the rotations are most of an export's time)."""
         c_nb = rotation(self.body_euler).as_matrix()
-        return np.einsum("mji,mjk->mik", c_nb, self.c_ns)
+        c_bs = np.einsum("mji,mjk->mik", c_nb, self.c_ns)
+        out = []
+        for j in range(3):
+            e = self.body_euler.copy()
+            e[:, j] += _EPS
+            out.append(rotation(e).as_matrix() @ c_bs)
+        return out
 
 
 def at_sensor(

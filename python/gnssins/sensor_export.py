@@ -193,39 +193,39 @@ def write_table(path: str | os.PathLike[str], t: SensorTable, fmt: TableFormat) 
     ang = "%.9f"
     # Map coordinates to 0.1 mm; a geographic CRS's degrees to 1e-9 deg (0.1 mm) too.
     xy = "%.9f" if t.geographic else "%.4f"
+    coords = [t.enh[:, 0], t.enh[:, 1], t.enh[:, 2]]
+    coords_fmt = [xy, xy, "%.4f"]
 
-    def coords(i: int) -> list[str]:
-        return [xy % t.enh[i, 0], xy % t.enh[i, 1], f"{t.enh[i, 2]:.4f}"]
+    def rows(columns: list[np.ndarray], formats: list[str]) -> list[str]:
+        # One %-format of a whole row at a time (1e6 events in seconds, not a minute).
+        row = ",".join(["%s", *formats])
+        values = np.column_stack(columns).tolist()
+        return [row % (n, *v) for n, v in zip(t.names, values, strict=True)]
 
     if fmt == "csv":
         convention = t.sensor.axes if t.sensor.kind == "camera" else "sensor-axes (no camera)"
         lines += [_comment(t, convention), CSV_COLUMNS]
-        for i in range(m):
-            vals = [
-                f"{t.time[i]:.6f}",
-                *coords(i),
-                *(ang % (x / DEG) for x in t.opk[i]),
-                *(ang % (x / DEG) for x in t.euler[i]),
-                *(f"{x:.4f}" for x in sd_enh[i]),
-                *(f"{x / DEG:.6f}" for x in sd_opk[i]),
-            ]
-            lines.append(",".join([t.names[i], *vals]))
+        columns = [t.time, *coords, *(t.opk / DEG).T, *(t.euler / DEG).T, *sd_enh.T]
+        columns += list((sd_opk / DEG).T)
+        lines += rows(columns, ["%.6f", *coords_fmt, *[ang] * 6, *["%.4f"] * 3, *["%.6f"] * 3])
     elif fmt in ("metashape", "pix4d"):
         sd_p = _sd_or_nan(t.sd_opk_photogrammetric, m)
         lines.append(_comment(t, "photogrammetric"))
+        head = [*coords, *(t.opk_photogrammetric / DEG).T]
+        head_fmt = [*coords_fmt, *[ang] * 3]
         if fmt == "metashape":
             lines.append(
                 "Label,X,Y,Z,Omega,Phi,Kappa,X_accuracy,Y_accuracy,Z_accuracy,"
                 "Omega_accuracy,Phi_accuracy,Kappa_accuracy"
             )
-        for i in range(m):
-            head = [t.names[i], *coords(i)]
-            head += [ang % (x / DEG) for x in t.opk_photogrammetric[i]]
-            if fmt == "metashape":
-                tail = [f"{x:.4f}" for x in sd_enh[i]] + [f"{x / DEG:.6f}" for x in sd_p[i]]
-            else:
-                tail = [f"{max(sd_enh[i, 0], sd_enh[i, 1]):.4f}", f"{sd_enh[i, 2]:.4f}"]
-            lines.append(",".join(head + tail))
+            tail = [*sd_enh.T, *(sd_p / DEG).T]
+            lines += rows([*head, *tail], [*head_fmt, *["%.4f"] * 3, *["%.6f"] * 3])
+        else:
+            # The larger horizontal sigma (as Python's max: the first unless the second
+            # is larger).
+            e, n = sd_enh[:, 0], sd_enh[:, 1]
+            horizontal = np.where(n > e, n, e)
+            lines += rows([*head, horizontal, sd_enh[:, 2]], [*head_fmt, "%.4f", "%.4f"])
     else:
         raise InputError(f"format {fmt!r}: csv, metashape or pix4d for event tables")
     with atomic_file(path) as tmp:
