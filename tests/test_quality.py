@@ -107,3 +107,24 @@ def test_tune_finds_and_names_the_utc_offset(dataset, tmp_path):
     # Processed with the offset found, the verdict passes.
     p = run("process", str(out), "--out", str(tmp_path / "o"), "--quiet")
     assert p.returncode == 0, p.stderr
+
+
+def test_a_yaw_rate_lag_is_told_only_where_the_correlation_tells_one():
+    """The lag of the best cross-correlation is a clock offset only where the yaw rate
+    and the course rate correlate (issue 31: a walk's -30 s "lag" at correlation 0.0 was
+    printed, and tune centred its time-offset scan there)."""
+    import numpy as np
+
+    from gnssins.tune_rest import LAG_CORRELATION, kinematics, yaw_rate_lag
+
+    sim = simulate(SimConfig(duration_s=900.0, rest_s=60.0, imu_rate_hz=50.0, seed=8))
+    kin = kinematics(sim.gnss, None)
+    late = sim.imu.copy()
+    late[:, 0] -= 7.0  # the IMU clock 7 s behind: +7 s corrects it
+    lag, corr = yaw_rate_lag(late, kin)
+    assert lag == pytest.approx(7.0, abs=0.15) and corr > 0.9
+    # Yaw rates that have nothing to do with the track: no lag told.
+    noise = sim.imu.copy()
+    noise[:, 3] = np.random.default_rng(1).normal(0.0, 1e-3, noise.shape[0])
+    lag, corr = yaw_rate_lag(noise, kin)
+    assert lag is None and corr < LAG_CORRELATION

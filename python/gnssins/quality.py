@@ -35,10 +35,9 @@ SEPARATION_DOUBTFUL = 2.5
 SEPARATION_FAILED = 5.0
 #: A rest attitude with |roll| or |pitch| above this (deg) is an axes or mounting mistake.
 UPSIDE_DOWN_DEG = 90.0
-#: A yaw-rate / course-rate lag beyond this (s) with at least this correlation is a
-#: clock offset.
+#: A yaw-rate / course-rate lag beyond this (s) is a clock offset (when the correlation
+#: tells a lag at all: tune_rest.LAG_CORRELATION).
 CLOCK_LAG_S = 0.5
-CLOCK_CORRELATION = 0.5
 #: Process exit status of a failed verdict (after the products are written).
 
 LEVELS = ("pass", "doubtful", "failed")
@@ -120,7 +119,7 @@ def clock_check(v: Verdict, imu: np.ndarray, gnss: GnssPositions, vel: np.ndarra
     kin = tune_rest.kinematics(gnss, vel)
     lag, corr = tune_rest.yaw_rate_lag(imu, kin)
     v.figures |= {"yaw_rate_lag_s": lag, "yaw_rate_lag_correlation": corr}
-    if abs(lag) > CLOCK_LAG_S and corr > CLOCK_CORRELATION:
+    if lag is not None and abs(lag) > CLOCK_LAG_S:
         v.worse(
             "failed",
             f"the IMU clock is {lag:+.1f} s off the GNSS clock (yaw rate against GNSS course "

@@ -476,8 +476,9 @@ def _time_offset(
         return None
     imu = _vehicle(t, rec)
     lag, corr = tune_rest.yaw_rate_lag(imu, kin)
-    centre = round(lag) if abs(lag) > OFFSET_SCAN_S else 0.0
-    if centre:
+    # Centred on the yaw-rate lag only where the correlation tells one.
+    centre = round(lag) if lag is not None and abs(lag) > OFFSET_SCAN_S else 0.0
+    if lag is not None and centre:
         t.notes.append(
             f"the IMU and GNSS clocks differ by about {lag:.1f} s (yaw rate against GNSS "
             f"course rate, correlation {corr:.2f}): {clock_diagnosis(lag)}"
@@ -487,7 +488,10 @@ def _time_offset(
     ll = _offset_logliks(t, ev, grid, step)
     k = int(np.argmax(ll))
     if not math.isfinite(ll[k]):
-        raise InputError("tune: no time offset within +-0.5 s lets the filter run")
+        raise InputError(
+            f"tune: no time offset within {centre - OFFSET_SCAN_S:+g}..{centre + OFFSET_SCAN_S:+g}"
+            " s lets the filter run"
+        )
     best = _golden(t, ev, grid[max(0, k - 1)], grid[min(len(grid) - 1, k + 1)], step)
     t.set(
         "imu_mounting",
@@ -495,7 +499,11 @@ def _time_offset(
         round(float(best), 4),
         f"innovation log-likelihood over {centre - OFFSET_SCAN_S:+.2f}.."
         f"{centre + OFFSET_SCAN_S:+.2f} s, refined to {OFFSET_TOLERANCE_S * 1000:g} ms "
-        f"(yaw-rate cross-correlation: {lag:+.1f} s)",
+        + (
+            f"(yaw-rate cross-correlation: {lag:+.1f} s)"
+            if lag is not None
+            else f"(the yaw-rate cross-correlation tells no lag: {corr:.2f})"
+        ),
     )
     return {"lag_s": lag, "lag_correlation": corr}
 

@@ -97,7 +97,10 @@ def evidence_table(r: TuneResult) -> report.Table:
         rows.append(
             (
                 "yaw-rate cross-correlation lag",
-                f"{r.clock['lag_s']:+.2f} s (correlation {r.clock['lag_correlation']:.2f})",
+                "none told"
+                if r.clock["lag_s"] is None
+                else f"{r.clock['lag_s']:+.2f} s"
+                + f" (correlation {r.clock['lag_correlation']:.2f})",
             )
         )
     if r.rest is not None:

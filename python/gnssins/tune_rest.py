@@ -439,15 +439,23 @@ def fit_rest(
     )
 
 
-def yaw_rate_lag(imu: np.ndarray, kin: Kinematics, max_lag_s: float = 30.0) -> tuple[float, float]:
+#: A yaw-rate / course-rate cross-correlation below this tells no lag: the best lag of a
+#: track without clear turns (a walk whose course the sway sets) is noise.
+LAG_CORRELATION = 0.5
+
+
+def yaw_rate_lag(
+    imu: np.ndarray, kin: Kinematics, max_lag_s: float = 30.0
+) -> tuple[float | None, float]:
     """The IMU time offset (s, added to the IMU time) at which the vertical-axis rate
     (body axes, down: the record's z) best matches the GNSS course rate, by
-    cross-correlation at 0.1 s over +-``max_lag_s``; and the correlation there."""
+    cross-correlation at 0.1 s over +-``max_lag_s``, and the correlation there; the lag
+    is None when that correlation is below :data:`LAG_CORRELATION` (no lag is told)."""
     step = 0.1
     t0, t1 = kin.time[0], kin.time[-1]
     grid = np.arange(t0, t1, step)
     if grid.size < 50:
-        return 0.0, 0.0
+        return None, 0.0
     g = np.interp(grid, kin.time, kin.course_rate)
     rate_z = imu[:, 3] / sample_intervals(imu[:, 0])
     # The IMU's rate smoothed to the GNSS derivative's 1 s span.
@@ -465,4 +473,4 @@ def yaw_rate_lag(imu: np.ndarray, kin: Kinematics, max_lag_s: float = 30.0) -> t
         r = float(np.corrcoef(x, y)[0, 1]) if x.std() > 0 and y.std() > 0 else 0.0
         if r > best_r:
             best, best_r = float(lag), r
-    return best, best_r
+    return (best if best_r >= LAG_CORRELATION else None), max(best_r, 0.0)
