@@ -214,6 +214,7 @@ mode = {_s(al.mode)}
 # auto: static if gyrocompassing predicts a heading sigma this small (deg)
 max_gyrocompass_sd_deg = {_f(al.max_gyrocompass_sd_deg)}
 # in motion: heading = course over ground once the track is this fast and straight
+# (a track never so fast, a walk: its own best window, noted by process)
 motion_min_speed_mps = {_f(al.motion_min_speed_mps)}
 motion_window_s = {_f(al.motion_window_s)}
 motion_max_course_change_deg = {_f(al.motion_max_course_change_deg)}
