@@ -26,6 +26,7 @@ from pydantic import (
 )
 
 from gnssins.errors import FileFormatError
+from gnssins.io._util import read_text
 from gnssins.io.gnss import GnssTextLayout
 from gnssins.io.imu import ImuTextLayout, nominal_interval
 from gnssins.units import DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MPS_PER_SQRT_H, PPM
@@ -849,14 +850,4 @@ def parse_config(text: str, source: str = "config") -> ProcessConfig:
 def load_config(path: str | Path) -> ProcessConfig:
     """Reads a configuration file."""
     p = Path(path)
-    if not p.is_file():
-        raise FileFormatError(p, "no such file")
-    raw = p.read_bytes()
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise FileFormatError(
-            p, f"not UTF-8 text (byte {e.start}; TOML files are UTF-8)", line=line
-        ) from None
-    return parse_config(text, source=str(p))
+    return parse_config(read_text(p, hint="; TOML files are UTF-8"), source=str(p))

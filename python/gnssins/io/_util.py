@@ -79,15 +79,24 @@ def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def read_lines(path: str | os.PathLike[str]) -> list[str]:
-    """All lines of a text file, or a one-line error naming it."""
+def read_text(path: str | os.PathLike[str], hint: str = "") -> str:
+    """A text file's contents (UTF-8), or a one-line error naming the file and the line
+    of the first byte that is not UTF-8 (``hint`` added to it)."""
     p = Path(path)
     if not p.is_file():
         raise FileFormatError(p, "no such file")
+    raw = p.read_bytes()
     try:
-        return p.read_text(encoding="utf-8", errors="strict").splitlines()
+        return raw.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise FileFormatError(p, f"not a text file ({e.reason} at byte {e.start})") from None
+        line = raw[: e.start].count(b"\n") + 1
+        why = f"not UTF-8 text ({e.reason} at byte {e.start}{hint})"
+        raise FileFormatError(p, why, line) from None
+
+
+def read_lines(path: str | os.PathLike[str]) -> list[str]:
+    """All lines of a text file, or a one-line error naming it (:func:`read_text`)."""
+    return read_text(path).splitlines()
 
 
 def parse_numeric_rows(

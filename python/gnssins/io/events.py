@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from gnssins.errors import FileFormatError
-from gnssins.io._util import _is_float, check_increasing
+from gnssins.io._util import _is_float, check_increasing, read_text
 from gnssins.units import WEEK_S
 
 _UBX_SYNC = b"\xb5\x62"
@@ -72,18 +72,12 @@ def read_events(path: str | os.PathLike[str], notes: list[str] | None = None) ->
 
 def _read_text(p: Path, notes: list[str]) -> Events:
     """One event a line: GPS seconds of week, then an optional name; nothing else."""
-    raw = p.read_bytes()
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise FileFormatError(p, f"not a text file ({e.reason} at byte {e.start})", line) from None
     # Commas separate as whitespace does.
-    text = text.replace(",", " ")
-    # A logger stopped mid-line: the last line without its line end is a partial record.
-    tail = text.splitlines()[-1] if text and not text.endswith(("\n", "\r")) else ""
-    if tail.split("#", 1)[0].strip():
-        text = text[: len(text) - len(tail)]
+    text = read_text(p).replace(",", " ")
+    # A logger stopped mid-line: what follows the last line end is a partial record.
+    cut = max(text.rfind("\n"), text.rfind("\r")) + 1
+    if text[cut:].split("#", 1)[0].strip():
+        text = text[:cut]
         n = len(text.splitlines()) + 1
         notes.append(f"{p.name}, line {n}: partial last line (no line end), left out")
     tokens, count = _line_fields(text)
