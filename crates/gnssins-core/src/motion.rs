@@ -238,8 +238,15 @@ fn best_window(
             if w.slowest < MIN_TRACK_SPEED_MPS || w.turn > max_turn {
                 continue;
             }
-            let inside = gnss.iter().filter(|g| g.time >= a && g.time <= a + len);
-            let sd_pos = inside.map(|g| g.sd_neu.x.max(g.sd_neu.y)).fold(0.0, f64::max);
+            // The epochs inside, a slice of the time-ordered solution (not a scan of all).
+            let (i, j) = (
+                gnss.partition_point(|g| g.time < a),
+                gnss.partition_point(|g| g.time <= a + len),
+            );
+            let sd_pos = gnss[i..j]
+                .iter()
+                .map(|g| g.sd_neu.x.max(g.sd_neu.y))
+                .fold(0.0, f64::max);
             let chord = w.p[4] - w.p[0];
             let chord_sd = sd_pos * std::f64::consts::SQRT_2 / chord.x.hypot(chord.y);
             let score = chord_sd.hypot(w.turn / 3f64.sqrt()).hypot(carry(a + len / 2.0));
