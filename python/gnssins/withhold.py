@@ -131,11 +131,9 @@ def score(
     lo = np.searchsorted(t, [a for a, _ in windows], side="left")
     hi = np.searchsorted(t, [b for _, b in windows], side="left")
     for (a, b), i, j in zip(windows, lo, hi, strict=True):
-        if j <= i:
-            continue
-        m = np.zeros(t.size, bool)
-        m[i:j] = good[i:j]
-        if not np.any(m):
+        # The scoring epochs of the window (indices into its slice, not a full mask).
+        m = i + np.flatnonzero(good[i:j])
+        if m.size == 0:
             continue
         lat, lon, h = antenna_north_east(traj, lever_arm_b, t[m])
         mm, nn = _core.radii(lat)
@@ -146,7 +144,7 @@ def score(
             WindowScore(
                 start_s=a,
                 end_s=b,
-                epochs=int(m.sum()),
+                epochs=int(m.size),
                 rms_m=float(np.sqrt(np.mean(d**2))),
                 max_m=float(d.max()),
             )
