@@ -244,18 +244,18 @@ def _forward_share(res: ProcessResult) -> float:
     return float(np.mean(np.abs(np.arctan2(v[:, 1], v[:, 0])) < math.pi / 4))
 
 
+def without_products(cfg: ProcessConfig, rate_hz: float = 1.0) -> ProcessConfig:
+    """The configuration with arrays at ``rate_hz`` at most and no products: no SBET, no
+    report, so no sensors either (their products need the SBET)."""
+    out = cfg.output.model_copy(update={"rate_hz": rate_hz, "sbet": False, "report": False})
+    return cfg.model_copy(update={"output": out, "sensor": []})
+
+
 def forward_only(cfg: ProcessConfig) -> ProcessConfig:
     """The configuration for a tuning pass: forward only, arrays at 1 Hz at most, no
     products."""
-    out = cfg.output.model_copy(update={"rate_hz": 1.0, "sbet": False, "report": False})
-    # No products, so no sensors (whose products need the SBET).
-    return cfg.model_copy(
-        update={
-            "filter": cfg.filter.model_copy(update={"smooth": "off"}),
-            "output": out,
-            "sensor": [],
-        }
-    )
+    c = without_products(cfg)
+    return c.model_copy(update={"filter": c.filter.model_copy(update={"smooth": "off"})})
 
 
 class Evaluator:
@@ -685,7 +685,7 @@ def _body_velocity_angles(cfg: ProcessConfig) -> tuple[float, float, int] | None
     c = _set(cfg, "filter", "nhc", False)
     if c.imu_mounting.time_offset_s == ESTIMATE:
         c = _set(c, "imu_mounting", "time_offset_s", 0.0)
-    c = c.model_copy(update={"output": forward_only(c).output, "sensor": []})
+    c = without_products(c)
     try:
         res = _pass(c)
     except CANDIDATE_REFUSED:
@@ -787,9 +787,8 @@ def _dynamics_regression(cfg: ProcessConfig) -> tuple[Coefficient, Coefficient] 
     the filter forms it). (A lever term beside the slip would be the same regressor in
     turns at one speed.)"""
     c = _set(cfg, "filter", "nhc", False)
-    out = c.output.model_copy(update={"rate_hz": DYNAMICS_RATE_HZ, "sbet": False, "report": False})
     try:
-        res = _pass(c.model_copy(update={"output": out, "sensor": []}))
+        res = _pass(without_products(c, DYNAMICS_RATE_HZ))
     except CANDIDATE_REFUSED:
         return None
     s = res.trajectory.state
@@ -1319,7 +1318,7 @@ def _time_offset_refine(t: Tuning, ev: Evaluator) -> None:
 def _consistency(cfg: ProcessConfig, rec: Recording) -> dict[str, Any] | None:
     """The check, not the objective: forward and reverse with the tuned config, the
     rms(separation / sigma) per component and the GNSS epochs used."""
-    c = cfg.model_copy(update={"output": forward_only(cfg).output, "sensor": []})
+    c = without_products(cfg)
     r = _arrays(rec)
     try:
         res = _pass(c, r)
