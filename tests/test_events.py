@@ -3,6 +3,8 @@ bad files refused with the file and line."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from pyubx2 import GET, UBXMessage, UBXReader
@@ -11,7 +13,11 @@ from gnssins.errors import FileFormatError
 from gnssins.io.events import read_events, write_events
 from gnssins.io.gnss import GnssPositions, write_rtklib_pos
 
-REAL_UBX = "../shared/data/real/rtklib-test/ubx_20080526.ubx"
+# Beside the checkout (not relative to the working directory), as the other real-data tests.
+REAL_UBX = Path(__file__).resolve().parents[2] / "shared/data/real/rtklib-test/ubx_20080526.ubx"
+needs_real_ubx = pytest.mark.skipif(
+    not REAL_UBX.is_file(), reason="the shared real recordings are not here"
+)
 
 
 def test_text_events_with_names_comments_and_commas(tmp_path):
@@ -71,6 +77,7 @@ def tm2(count, tow_ms, sub_ns, rising=1, valid=1, week=2400):
     ).serialize()
 
 
+@needs_real_ubx
 def test_ublox_time_marks_among_other_messages(tmp_path):
     # A real u-blox log (RTKLIB's test file, no time marks) with TIM-TM2 messages between
     # its messages; only new rising edges with a valid time count.
@@ -94,6 +101,7 @@ def test_ublox_time_marks_among_other_messages(tmp_path):
     assert ev.names == ["0-1", "0-2", "0-5"]
 
 
+@needs_real_ubx
 def test_ublox_log_without_time_marks_is_refused():
     with pytest.raises(FileFormatError, match="no TIM-TM2 time marks"):
         read_events(REAL_UBX)
