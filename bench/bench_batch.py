@@ -11,9 +11,9 @@ import time
 from pathlib import Path
 
 from gnssins import SimConfig, simulate, write_simulation
-from gnssins.batch import run_batch
+from gnssins.commands.batch import run_batch
 from gnssins.engine import client
-from gnssins.process import process_file
+from gnssins.run.process import process_file
 
 FLIGHTS = 16
 

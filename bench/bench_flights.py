@@ -40,7 +40,7 @@ t = time.perf_counter()
 from gnssins.config import load_config
 from gnssins.io.gnss import read_rtklib_pos
 from gnssins.io.imu import read_imu
-from gnssins.process import run, write_products
+from gnssins.run.process import run, write_products
 t_import = time.perf_counter() - t
 d = sys.argv[1]
 cfg = load_config(d + "/process.toml")

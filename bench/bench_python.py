@@ -13,7 +13,7 @@ from pathlib import Path
 
 from gnssins import SimConfig, mechanize, simulate
 from gnssins.io.imu import read_imu, write_kfgins_imu
-from gnssins.process import run
+from gnssins.run.process import run
 from gnssins.sim import filter_config
 
 

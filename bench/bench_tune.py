@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from gnssins import SimConfig, simulate, write_simulation
-from gnssins.template import write_template
+from gnssins.commands.init import write_template
 
 
 def main() -> None:

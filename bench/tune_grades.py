@@ -19,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gnssins.compare import compare
+from gnssins.commands.init import write_template
+from gnssins.config import IMU_PROFILES
 from gnssins.io.trajectory import read_trajectory_csv
+from gnssins.run.compare import compare
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
-from gnssins.template import IMU_PROFILES, write_template
-from gnssins.tune import tune, write_tuned
+from gnssins.tuning.tune import tune, write_tuned
 from gnssins.units import MGON
 
 RATES_HZ = {"navigation": 200.0, "tactical": 200.0, "mems": 100.0}

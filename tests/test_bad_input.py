@@ -131,7 +131,7 @@ def test_imu_and_gnss_read_together_report_as_one_after_the_other(tmp_path):
     """The GNSS solution is read on a second thread while the IMU record is: the record's
     notes come through, and with both files damaged the IMU's error is the one raised."""
     from gnssins.config import load_config
-    from gnssins.inputs import read_recording
+    from gnssins.run.inputs import read_recording
 
     lines = (BAD / "imu.txt").read_text().splitlines()
     head = lines[0][len(lines[0]) // 2 :]

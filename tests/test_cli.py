@@ -161,7 +161,7 @@ def test_help_starts_without_the_heavy_imports():
     # numpy, pydantic, matplotlib, scipy, pyproj and dask load with the command that
     # needs them. (The start time is measured by `make bench`, not asserted here.)
     code = (
-        "import sys; from gnssins.cli import main; main(['--help']); "
+        "import sys; from gnssins.commands.cli import main; main(['--help']); "
         "print(sorted(m for m in ('numpy', 'pydantic', 'matplotlib', 'scipy', 'pyproj', "
         "'dask') if m in sys.modules))"
     )
@@ -176,7 +176,7 @@ def test_the_command_line_turns_numpys_huge_pages_off_unless_the_user_chose():
     code = (
         "import os, sys; os.environ.pop('NUMPY_MADVISE_HUGEPAGE', None) if sys.argv[1] == 'unset' "
         "else os.environ.__setitem__('NUMPY_MADVISE_HUGEPAGE', '1'); "
-        "from gnssins.cli import main; main(['--help']); import numpy as np; "
+        "from gnssins.commands.cli import main; main(['--help']); import numpy as np; "
         "print(np._core.multiarray._get_madvise_hugepage())"
     )
     for env, expected in (("unset", "False"), ("user", "True")):

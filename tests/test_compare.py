@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from gnssins import _core
-from gnssins.compare import NAMES, compare, read_any_trajectory
 from gnssins.io.sbet import sbet_records, write_sbet
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
+from gnssins.run.compare import NAMES, compare, read_any_trajectory
 from gnssins.sim import SimConfig, simulate
 from gnssins.units import DEG, MGON
 

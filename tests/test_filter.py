@@ -10,8 +10,8 @@ import pytest
 
 from gnssins import _core
 from gnssins.config import FilterSection, LeverArmSection, OutputSection, ProcessConfig
-from gnssins.deviation import state_deviation, wrap_angle
-from gnssins.process import run
+from gnssins.run.deviation import state_deviation, wrap_angle
+from gnssins.run.process import run
 from gnssins.sim import SimConfig, SimResult, filter_config, simulate
 from gnssins.units import DEG_PER_H, MGON
 

@@ -216,7 +216,7 @@ def test_bad_input_is_one_line_and_exit_1(tmp_path, case):
 def test_the_options_gnssins_writes():
     import datetime as dt
 
-    from gnssins.gnss_raw import RawGnss, RinexHeader, options_text
+    from gnssins.gnss.raw import RawGnss, RinexHeader, options_text
 
     def header(interval):
         t = dt.datetime(2026, 1, 1)
@@ -245,8 +245,8 @@ def test_the_options_gnssins_writes():
 def test_tune_reads_a_gnss_raw_config_through_rtklib(tmp_path):
     from gnssins.config import load_config
     from gnssins.errors import FileFormatError
-    from gnssins.inputs import read_recording
-    from gnssins.tune import _read
+    from gnssins.run.inputs import read_recording
+    from gnssins.tuning.tune import _read
 
     # A static IMU record at the rover's time; the config names only it and [gnss_raw].
     write_simulation(
@@ -277,7 +277,7 @@ def test_every_option_gnssins_writes_is_one_the_installed_rtklib_takes(tmp_path)
     import datetime as dt
 
     from gnssins.errors import InputError
-    from gnssins.gnss_raw import RawGnss, RinexHeader, options_text, rtklib_messages
+    from gnssins.gnss.raw import RawGnss, RinexHeader, options_text, rtklib_messages
 
     t = dt.datetime(2005, 4, 2)
     header = RinexHeader(ROVER, 2.10, (1.0, 2.0, 3.0), t, t, 30.0)
@@ -302,7 +302,7 @@ def test_every_option_gnssins_writes_is_one_the_installed_rtklib_takes(tmp_path)
     assert r.returncode == 0, r.stderr
     # A value RTKLIB does not take (the spelling gnssins wrote until 2026-12-20): refused
     # in one line, exit 1, no output.
-    from gnssins.gnss_raw import run_rtklib
+    from gnssins.gnss.raw import run_rtklib
 
     with pytest.raises(InputError, match=r"^rnx2rtkp invalid option value pos1-frequency: "):
         run_rtklib(
@@ -336,7 +336,7 @@ def test_single_point_models_the_ionosphere_and_troposphere(kinematic, tmp_path)
 )
 def test_a_rinex_epoch_that_does_not_exist_names_its_line(tmp_path, old, new):
     from gnssins.errors import FileFormatError
-    from gnssins.gnss_raw import read_rinex_header
+    from gnssins.gnss.raw import read_rinex_header
 
     lines = ROVER.read_text().splitlines(keepends=True)
     k = next(i for i, x in enumerate(lines) if x.startswith(old))

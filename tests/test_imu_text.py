@@ -8,7 +8,7 @@ import pytest
 
 from gnssins.errors import FileFormatError
 from gnssins.io.imu import ImuTextLayout, axes_matrix, read_imu, read_text_imu
-from gnssins.process import run
+from gnssins.run.process import run
 from gnssins.sim import SimConfig, filter_config, simulate
 from gnssins.units import DEG, STANDARD_GRAVITY
 
@@ -113,7 +113,7 @@ def test_mounting_rotation_gives_the_vehicle_trajectory(flight, tmp_path):
     from gnssins import _core
     from gnssins.config import ImuMountingSection
     from gnssins.io.imu import apply_mounting, mounting_matrix, write_npz_imu
-    from gnssins.process import process_file
+    from gnssins.run.process import process_file
     from gnssins.sim import write_simulation
 
     c_bs = mounting_matrix((180.0, 0.0, 180.0), (0.0, -6.79, 5.35))

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from gnssins import FileFormatError
-from gnssins.inputs import gnss_velocity_from
 from gnssins.io.gnss import (
     GnssPositions,
     datetime_to_gps,
@@ -29,7 +28,8 @@ from gnssins.io.imu import (
     write_npz_imu,
 )
 from gnssins.io.trajectory import Trajectory, read_trajectory_csv, write_trajectory_csv
-from gnssins.process import gnss_array
+from gnssins.run.inputs import gnss_velocity_from
+from gnssins.run.process import gnss_array
 from gnssins.units import DEG
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
@@ -418,7 +418,7 @@ def test_innovation_tables_are_written_as_python_formats_them(tmp_path):
     """The core's `%.6g` and label columns give the bytes of Python's own formatting (the
     innovation writer was an f-string loop), over magnitudes from 1e-300 to 1e300, both
     signs, zeros of both signs, ties of the rounding and whole numbers."""
-    from gnssins.process import MEASUREMENT_KINDS, _write_innovations
+    from gnssins.run.process import MEASUREMENT_KINDS, _write_innovations
 
     rng = np.random.default_rng(3)
     n = 20000

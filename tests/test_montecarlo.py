@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from gnssins.montecarlo import nees_band
+from gnssins.commands.montecarlo import nees_band
 
 
 def test_the_band_is_the_chi_square_quantiles():

@@ -14,16 +14,16 @@ import numpy as np
 import pytest
 
 from gnssins.config import (
+    IMU_PROFILES,
     FilterSection,
     LeverArmSection,
     OutputSection,
     ProcessConfig,
     StaticDetectionSection,
 )
-from gnssins.deviation import state_deviation
-from gnssins.process import ProcessResult, run, summary
+from gnssins.run.deviation import state_deviation
+from gnssins.run.process import ProcessResult, run, summary
 from gnssins.sim import SimConfig, SimResult, profile_errors, simulate
-from gnssins.template import IMU_PROFILES
 from gnssins.units import DEG, MGON
 
 from .test_filter import rms
@@ -204,7 +204,7 @@ def test_dual_antenna_heading_aligns_a_mems_imu_at_rest():
 
 def test_heading_file_is_read_with_the_baseline_offset(tmp_path):
     from gnssins.errors import FileFormatError
-    from gnssins.inputs import read_heading
+    from gnssins.run.inputs import read_heading
 
     f = tmp_path / "heading.txt"
     f.write_text("# t heading sd\n100.0 90.5 0.2\n101.0 359.0 0.2\n", encoding="utf-8")
@@ -274,7 +274,7 @@ def test_a_slow_track_aligns_in_its_own_best_window():
         )
     )
     r = process("mems", sim, ["accel_bias", "gyro_drift"])
-    from gnssins.process import own_window_notes
+    from gnssins.run.process import own_window_notes
 
     for a in (r.alignment, r.reverse_alignment):
         assert a is not None and a.method == "in_motion"

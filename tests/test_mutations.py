@@ -232,7 +232,7 @@ def test_imu_text(tmp_path):
 def test_rinex_headers(tmp_path):
     if not DATA.is_dir():
         pytest.skip("the shared real recordings are not here")
-    from gnssins.gnss_raw import read_rinex_header
+    from gnssins.gnss.raw import read_rinex_header
 
     seed = b"".join((DATA / "07590920.05o").read_bytes().splitlines(keepends=True)[:80])
 
@@ -294,7 +294,7 @@ def small_flight(tmp_path_factory):
 def test_config(small_flight):
     """Mutated configs: the loader refuses or accepts; every accepted one (up to a
     tenth of the cases) is then processed, and ends in a clean answer too."""
-    from gnssins.process import process_file
+    from gnssins.run.process import process_file
 
     rng = random.Random(f"config-{CASES}")
     path = small_flight / "m.toml"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gnssins import InputError, mechanize
-from gnssins.deviation import state_deviation
+from gnssins.run.deviation import state_deviation
 from gnssins.sim import SimConfig, simulate
 
 

@@ -14,11 +14,17 @@ import re
 import numpy as np
 import pytest
 
-from gnssins.config import FilterSection, LeverArmSection, OutputSection, ProcessConfig
-from gnssins.process import run
+from gnssins.commands.init import write_template
+from gnssins.config import (
+    IMU_PROFILES,
+    FilterSection,
+    LeverArmSection,
+    OutputSection,
+    ProcessConfig,
+)
+from gnssins.run.process import run
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
-from gnssins.template import IMU_PROFILES, write_template
-from gnssins.tune import tune
+from gnssins.tuning.tune import tune
 
 from .test_motion import deviation
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from gnssins.config import parse_config
-from gnssins.noise import _basis, characterize, config_values, fit_allan, overlapping_allan
 from gnssins.sim import SimConfig, filter_config, simulate
+from gnssins.tuning.noise import _basis, characterize, config_values, fit_allan, overlapping_allan
 from gnssins.units import DEG_PER_H, MICRO_G
 
 HOURS = 12 * 3600.0  # about 140 correlation times: the fit scatters ~25 % per axis at 6 h
@@ -89,8 +89,8 @@ def test_parameters_are_recovered(fitted):
 
 def test_fitted_parameters_give_an_honest_filter(fitted):
     name, true, got = fitted
-    from gnssins.deviation import state_deviation
-    from gnssins.process import run
+    from gnssins.run.deviation import state_deviation
+    from gnssins.run.process import run
 
     sim = simulate(SimConfig(duration_s=2400, rest_s=300, imu_rate_hz=100, seed=11, **true))
     cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], 10, smooth="off")
@@ -170,7 +170,7 @@ def test_axes_that_differ_get_a_value_each():
     """A car rocking about x and y: the gyro white noise goes into the config per axis,
     the accelerometers' (alike) as one value; the snippet parses."""
     from gnssins.config import parse_config
-    from gnssins.noise import AxisNoise, toml_snippet
+    from gnssins.tuning.noise import AxisNoise, toml_snippet
     from gnssins.units import DEG_PER_SQRT_H, MPS_PER_SQRT_H
 
     def axis(sensor: str, name: str, white: float) -> AxisNoise:

@@ -11,8 +11,8 @@ import sys
 import numpy as np
 import pytest
 
-from gnssins.deviation import state_deviation
 from gnssins.io.trajectory import read_trajectory_csv
+from gnssins.run.deviation import state_deviation
 from gnssins.sim import SimConfig, simulate, write_simulation
 
 

@@ -115,7 +115,7 @@ def test_a_yaw_rate_lag_is_told_only_where_the_correlation_tells_one():
     printed, and tune centred its time-offset scan there)."""
     import numpy as np
 
-    from gnssins.tune_rest import LAG_CORRELATION, kinematics, yaw_rate_lag
+    from gnssins.run.kinematics import LAG_CORRELATION, kinematics, yaw_rate_lag
 
     sim = simulate(SimConfig(duration_s=900.0, rest_s=60.0, imu_rate_hz=50.0, seed=8))
     kin = kinematics(sim.gnss, None)

@@ -60,8 +60,8 @@ def test_car_drive_runs_with_few_rejections(tmp_path):
     assert s["separation"]["horizontal_m"]["rms"] <= 0.15
     assert any("imu_1934.csv.tag" in n for n in s["input_notes"])
     # The separation is within its sigma (forward and reverse are independent).
-    from gnssins.deviation import state_deviation
     from gnssins.io.trajectory import read_trajectory_csv
+    from gnssins.run.deviation import state_deviation
 
     f = read_trajectory_csv(tmp_path / "out" / "forward.csv")
     r = read_trajectory_csv(tmp_path / "out" / "reverse.csv")
@@ -122,9 +122,9 @@ def test_uav_flight_runs_and_its_attitude_agrees_with_the_onboard_ekf(tmp_path):
         assert np.all((rms > lo) & (rms < 1.5)), kind
     # Against the onboard EKF while airborne (GPS faster than 10 m/s): degree-level
     # agreement (1 deg = 1111 mgon). On the ground the heading differs by tens of degrees.
-    from gnssins.compare import compare
     from gnssins.io.trajectory import read_trajectory_csv
     from gnssins.io.umn import read_umn_mat
+    from gnssins.run.compare import compare
 
     f = read_umn_mat(UAV)
     v = f.gnss.vel_neu_mps

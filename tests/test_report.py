@@ -12,11 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gnssins.report import (
+from gnssins.io.gnss import gnss_outages
+from gnssins.run.report import (
+    MAX_POINTS,
     Figure,
     Report,
     Table,
-    gnss_outages,
+    envelope,
     local_north_east,
     pyplot,
     render,
@@ -172,9 +174,27 @@ def test_gnss_outages_are_the_long_gaps():
 
 
 def test_thin_keeps_at_most_the_limit():
-    for n in (1, 10, 39_999, 40_000, 40_001, 720_001):
+    for n in (1, 10, MAX_POINTS - 1, MAX_POINTS, MAX_POINTS + 1, 720_001):
         k = len(range(n)[thin(n)])
-        assert 1 <= k <= 40_000 and (n <= 40_000) == (k == n)
+        assert 1 <= k <= MAX_POINTS and (n <= MAX_POINTS) == (k == n)
+
+
+def test_the_envelope_keeps_the_spikes_and_the_band():
+    """A sawtooth with one spike up and one down, 720 001 points and NaNs: at most the
+    limit, in time order, every extreme kept; short series whole."""
+    n = 720_001
+    y = np.arange(n) % 200 / 200.0
+    y[123_457], y[654_321] = 50.0, -50.0
+    y[1000:3000] = np.nan
+    k = envelope(y)
+    assert k.size <= MAX_POINTS and np.all(np.diff(k) > 0) and k[0] == 0
+    assert {123_457, 654_321} <= set(k.tolist())
+    drawn = y[k]
+    assert np.nanmax(drawn) == 50.0 and np.nanmin(drawn) == -50.0
+    # The sawtooth's band: every run's lowest and highest.
+    assert np.sum(drawn == 0.0) > 100 and np.sum(drawn == 199 / 200) > 100
+    for m in (1, 10, MAX_POINTS):
+        assert np.array_equal(envelope(np.zeros(m)), np.arange(m))
 
 
 def test_plan_view_scale():

@@ -19,7 +19,7 @@ from gnssins.io.sbet import (
     write_smrmsg,
 )
 from gnssins.io.trajectory import Trajectory
-from gnssins.process import process_file, run
+from gnssins.run.process import process_file, run
 from gnssins.sim import SimConfig, filter_config, simulate, write_simulation
 
 

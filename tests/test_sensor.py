@@ -1,6 +1,6 @@
 """Products at a sensor against the simulator's exact truth, carried to the sensor here with
 the test's own geometry (ECEF through pyproj, rotation matrices written out below) — no
-code shared with gnssins.sensor / gnssins.mapframe.
+code shared with gnssins.products.sensor / gnssins.products.mapframe.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from gnssins.errors import InputError
 from gnssins.io.events import Events
 from gnssins.io.sbet import read_sbet_records
 from gnssins.io.trajectory import Trajectory
-from gnssins.mapframe import MapFrame
-from gnssins.sensor import interpolate
-from gnssins.sensor_export import sensor_table
+from gnssins.products.export import sensor_table
+from gnssins.products.mapframe import MapFrame
+from gnssins.products.sensor import interpolate
 from gnssins.sim import SimConfig, simulate, write_simulation
 
 D = np.pi / 180

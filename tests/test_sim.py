@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gnssins import InputError, _core
-from gnssins.deviation import state_deviation
+from gnssins.run.deviation import state_deviation
 from gnssins.sim import SimConfig, load_sim_config, simulate, write_simulation
 from gnssins.units import DEG, DEG_PER_H, MICRO_G
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from gnssins import _core
-from gnssins.deviation import state_deviation
-from gnssins.process import run
+from gnssins.run.deviation import state_deviation
+from gnssins.run.process import run
 from gnssins.sim import SimConfig, SimResult, filter_config, simulate
 from gnssins.units import MGON
 

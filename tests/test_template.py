@@ -9,9 +9,9 @@ import sys
 
 import pytest
 
-from gnssins.config import ProcessConfig, load_config, parse_config
+from gnssins.commands.init import expected, render, write_template
+from gnssins.config import IMU_PROFILES, ProcessConfig, load_config, parse_config
 from gnssins.errors import InputError
-from gnssins.template import IMU_PROFILES, expected, render, write_template
 from gnssins.units import DEG_PER_H
 
 

@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 import tomli_w
 
-from gnssins.compare import compare
+from gnssins.commands.init import write_template
 from gnssins.config import load_config
 from gnssins.io.imu import mounting_matrix, read_npz_imu, write_npz_imu
 from gnssins.io.trajectory import read_trajectory_csv
+from gnssins.run.compare import compare
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
-from gnssins.template import write_template
-from gnssins.tune import HUBER_C, _regress, _vertex, loglik, tune, write_tuned
+from gnssins.tuning.tune import HUBER_C, _regress, _vertex, loglik, tune, write_tuned
 from gnssins.units import MGON
 
 #: The sensor's mounting in the vehicle and its clock error, to be found.
@@ -296,7 +296,7 @@ def test_a_code_solution_whose_sigmas_are_too_large_is_scaled_down(tmp_path):
     import dataclasses
 
     from gnssins.io.gnss import read_rtklib_pos, write_rtklib_pos
-    from gnssins.tune import MIN_GNSS_SD_SCALE, gnss_sd_scale_low
+    from gnssins.tuning.tune import MIN_GNSS_SD_SCALE, gnss_sd_scale_low
 
     d = tmp_path
     sim = simulate(

@@ -127,9 +127,9 @@ def test_uav_from_the_file_layout_alone(tmp_path):
     # Measured 0 and 0 rejected, 1.36 m (the example: 0, 0, 1.42 m).
     assert g["rejected"] <= 5 and r["rejected"] <= 5
     assert s["separation"]["horizontal_m"]["rms"] <= 2.0
-    from gnssins.compare import compare
     from gnssins.io.trajectory import read_trajectory_csv
     from gnssins.io.umn import read_umn_mat
+    from gnssins.run.compare import compare
 
     f = read_umn_mat(UAV)
     v = f.gnss.vel_neu_mps

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from gnssins.io.trajectory import Trajectory
+from gnssins.run.withhold import repeating_windows, score, split, summary
 from gnssins.sim import SimConfig, simulate, write_simulation
-from gnssins.withhold import repeating_windows, score, split, summary
 
 
 def test_repeating_windows():
@@ -88,7 +88,7 @@ def test_process_withholds_and_scores(tmp_path):
 
 
 def test_imu_outside_the_gnss_span_is_cut():
-    from gnssins.process import within_gnss
+    from gnssins.run.process import within_gnss
 
     sim = simulate(SimConfig(duration_s=900.0, rest_s=100.0, imu_rate_hz=20.0, seed=1))
     g = sim.gnss.subset(sim.gnss.time_s > sim.gnss.time_s[0] + 20.0)

@@ -1,5 +1,5 @@
 """``python -m gnssins``: the command line."""
 
-from gnssins.cli import console
+from gnssins.commands.cli import console
 
 console()

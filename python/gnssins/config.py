@@ -122,7 +122,7 @@ class InputSection(_Section):
     #: Azimuth of the antenna baseline minus the body heading (deg).
     heading_offset_deg: float = Field(0.0, ge=-360.0, le=360.0)
     #: Simulated GNSS outages: epochs in these windows (s from the first GNSS epoch) are
-    #: withheld from the filter and score the solution (gnssins.withhold) ...
+    #: withheld from the filter and score the solution (gnssins.run.withhold) ...
     withhold_gnss_windows_s: list[tuple[float, float]] = Field(
         default_factory=list, max_length=MAX_WITHHOLD_WINDOWS
     )
@@ -593,7 +593,7 @@ RUN_FILES = (
     "gnss.pos",
     "gnss_raw.json",
 )
-#: The file names of a sensor's products, ``{}`` its name (``gnssins.sensor_export``).
+#: The file names of a sensor's products, ``{}`` its name (``gnssins.products.export``).
 SENSOR_FILE_PATTERNS = (
     "{}.csv",
     "{}_metashape.csv",
@@ -851,3 +851,47 @@ def load_config(path: str | Path) -> ProcessConfig:
     """Reads a configuration file."""
     p = Path(path)
     return parse_config(read_text(p, hint="; TOML files are UTF-8"), source=str(p))
+
+
+# IMU grades.
+
+
+def _gm(sd: float, tau_s: float) -> tuple[float, float]:
+    """(beta 1/s, sigma^2) of a first-order Gauss-Markov process with standard deviation
+    ``sd`` and correlation time ``tau_s``."""
+    return 1.0 / tau_s, sd * sd
+
+
+_TAC_G = _gm(0.3 * DEG_PER_H, 1000.0)
+_TAC_A = _gm(50.0 * MICRO_G, 1000.0)
+_MEMS_G = _gm(3.0 * DEG_PER_H, 300.0)
+_MEMS_A = _gm(200.0 * MICRO_G, 300.0)
+
+#: IMU error models by grade (user units). Navigation grade: the paper's values.
+IMU_PROFILES: dict[str, ImuSection] = {
+    "navigation": ImuSection(),
+    "tactical": ImuSection(
+        gyro_arw_deg_per_sqrt_h=0.05,
+        accel_vrw_mps_per_sqrt_h=0.05,
+        gyro_bias_sd_deg_per_h=1.0,
+        accel_bias_sd_micro_g=300.0,
+        gyro_gm_beta_per_s=_TAC_G[0],
+        gyro_gm_sigma2_rad2_per_s2=_TAC_G[1],
+        accel_gm_beta_per_s=_TAC_A[0],
+        accel_gm_sigma2_m2_per_s4=_TAC_A[1],
+        gyro_scale_sd_ppm=100.0,
+        accel_scale_sd_ppm=300.0,
+    ),
+    "mems": ImuSection(
+        gyro_arw_deg_per_sqrt_h=0.2,
+        accel_vrw_mps_per_sqrt_h=0.1,
+        gyro_bias_sd_deg_per_h=10.0,
+        accel_bias_sd_micro_g=3000.0,
+        gyro_gm_beta_per_s=_MEMS_G[0],
+        gyro_gm_sigma2_rad2_per_s2=_MEMS_G[1],
+        accel_gm_beta_per_s=_MEMS_A[0],
+        accel_gm_sigma2_m2_per_s4=_MEMS_A[1],
+        gyro_scale_sd_ppm=1000.0,
+        accel_scale_sd_ppm=1000.0,
+    ),
+}

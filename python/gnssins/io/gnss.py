@@ -532,3 +532,17 @@ def read_text_gnss(path: str | os.PathLike[str], layout: GnssTextLayout) -> Gnss
         sd_neu_m=sd,
         sd_from_file=layout.sd_columns is not None,
     )
+
+
+#: A gap between GNSS epochs longer than this many nominal intervals is an outage.
+OUTAGE_FACTOR = 2.5
+
+
+def gnss_outages(times: np.ndarray) -> list[tuple[float, float]]:
+    """Gaps between GNSS epochs longer than :data:`OUTAGE_FACTOR` nominal (median)
+    intervals, as (start, end) times."""
+    if times.size < 3:
+        return []
+    dt = np.diff(times)
+    big = np.flatnonzero(dt > OUTAGE_FACTOR * float(np.median(dt)))
+    return [(float(times[i]), float(times[i + 1])) for i in big]

@@ -5,7 +5,7 @@ SBET: 17 little-endian float64 per record, no header — time (GPS s), latitude,
 pitch, heading, wander angle (rad), body specific force x y z (m/s^2), body angular rate
 x y z (rad/s). smrmsg: 10 float64 per record — time, sd north, east, down (m), sd vn, ve,
 vd (m/s), sd roll, pitch, heading (arc minutes). gnssins writes both from the core while
-the filter runs (``gnssins.process.run(..., sbet=, smrmsg=)``); these functions read them
+the filter runs (``gnssins.run.process.run(..., sbet=, smrmsg=)``); these functions read them
 (e.g. a vendor's SBET as a reference) and write them from arrays.
 """
 

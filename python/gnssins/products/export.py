@@ -47,6 +47,7 @@ from gnssins.errors import FileFormatError, InputError
 from gnssins.io._util import atomic_file
 from gnssins.io.events import Events, read_events
 from gnssins.io.export import utm_epsg, utm_zone
+from gnssins.io.gnss import gnss_outages
 from gnssins.io.sbet import (
     ARCMIN,
     read_sbet,
@@ -56,8 +57,8 @@ from gnssins.io.sbet import (
     write_smrmsg,
 )
 from gnssins.io.trajectory import Trajectory
-from gnssins.mapframe import MapFrame, camera_to_map, decimal_year, omega_phi_kappa
-from gnssins.sensor import CAMERA_AXES, at_sensor, interpolate
+from gnssins.products.mapframe import MapFrame, camera_to_map, decimal_year, omega_phi_kappa
+from gnssins.products.sensor import CAMERA_AXES, at_sensor, interpolate
 from gnssins.units import DEG, MGON, WEEK_S
 
 #: The contract columns of the export CSV.
@@ -251,7 +252,7 @@ def write_scanner_sbet(
     t_msg, sd = smrmsg_sigmas(smrmsg_in)
     at = Trajectory(state=interpolate(Trajectory(state=rec[:, 0:10]), t_msg).state, sd=sd)
     poses = at_sensor(at, sensor.lever_arm_m, sensor.boresight_deg)
-    from gnssins.sensor import euler_of
+    from gnssins.products.sensor import euler_of
 
     sd_att = poses.propagate(lambda c: euler_of(c))
     m = msg.copy()
@@ -301,7 +302,6 @@ def read_folder(folder: str | os.PathLike[str]) -> FolderRun:
 
 
 def _outages(path: Path) -> list[tuple[float, float]]:
-    from gnssins.report import gnss_outages
 
     if not path.is_file():
         return []
@@ -406,7 +406,6 @@ def process_products(
     """``process``'s export: for every ``[[sensor]]`` the configured formats at the
     ``[input] events`` (cameras and scanners), and for scanners their SBET pair, into the
     output folder being written (``folder``, holding trajectory.sbet and .smrmsg)."""
-    from gnssins.report import gnss_outages
 
     if not cfg.sensor:
         return []

@@ -1,7 +1,7 @@
 """``gnssins tune``: fit the configuration to the recording it names.
 
 In order (docs/algorithms.md, "Tuning"): the mounting's axis permutation from the
-specific force at rest and the along-track acceleration (:mod:`gnssins.tune_rest`); the
+specific force at rest and the along-track acceleration (:mod:`gnssins.run.kinematics`); the
 IMU time offset by the innovation log-likelihood of the forward filter over +-0.5 s,
 refined to a few ms; the rest detector, turn-on biases and white noise per axis from the
 rests; the small misalignment of a ground vehicle from its body-frame velocity; then the
@@ -27,13 +27,22 @@ from typing import Any
 
 import numpy as np
 
-from gnssins import _core, engine, tune_rest
-from gnssins.config import ESTIMATE, ImuSection, ProcessConfig, load_config, per_axis
+from gnssins import _core, engine
+from gnssins.config import (
+    ESTIMATE,
+    IMU_PROFILES,
+    ImuSection,
+    ProcessConfig,
+    load_config,
+    per_axis,
+)
 from gnssins.errors import InputError
-from gnssins.inputs import Recording, read_recording, vehicle_imu
 from gnssins.io._util import atomic_file
 from gnssins.io.gnss import GnssPositions
-from gnssins.process import MEASUREMENT_KINDS, ProcessResult, run, within_gnss
+from gnssins.run import kinematics
+from gnssins.run.inputs import Recording, read_recording, vehicle_imu
+from gnssins.run.process import MEASUREMENT_KINDS, ProcessResult, run, within_gnss
+from gnssins.run.quality import clock_diagnosis
 from gnssins.units import DEG
 
 #: What a candidate run may end with and still be only a refused candidate: bad input
@@ -240,7 +249,7 @@ def _forward_share(res: ProcessResult) -> float:
     fast = np.hypot(st[:, 4], st[:, 5]) > MISALIGNMENT_SPEED_MPS
     if not np.any(fast):
         return math.nan
-    v = tune_rest.body_velocity(st[fast])
+    v = kinematics.body_velocity(st[fast])
     return float(np.mean(np.abs(np.arctan2(v[:, 1], v[:, 0])) < math.pi / 4))
 
 
@@ -335,7 +344,7 @@ class Tuning:
         return s
 
     #: What the rests measured, when there were rests.
-    rest: tune_rest.RestFit | None = None
+    rest: kinematics.RestFit | None = None
     #: The error model the noise search starts from (the grade's), its priors' centre.
     start_imu: ImuSection | None = None
     #: The lower bound of the GNSS sigma scale (:func:`gnss_sd_scale_low`).
@@ -362,8 +371,8 @@ class Tuning:
 
 
 def _mounting(
-    t: Tuning, ev: Evaluator, rec: Recording, kin: tune_rest.Kinematics
-) -> tune_rest.AxisFit:
+    t: Tuning, ev: Evaluator, rec: Recording, kin: kinematics.Kinematics
+) -> kinematics.AxisFit:
     """The axis permutation (when ``rpy_deg = "estimate"``): down from the specific force
     at rest; forward among the four axes left by a forward pass each, the one whose
     body-frame velocity points forward with the highest log-likelihood (the specific
@@ -371,12 +380,12 @@ def _mounting(
     well turned by 90 deg, and a helicopter's specific force stays along its rotor axis).
     A given mounting is checked the same way. Returns the evidence for the report."""
     cfg = t.cfg
-    win = tune_rest.windows(rec.imu, cfg.static_detection.window_s)
-    cls = tune_rest.classify(win, kin)
+    win = kinematics.windows(rec.imu, cfg.static_detection.window_s)
+    cls = kinematics.classify(win, kin)
     rest_f = None
     if cls is not None and cls[0].sum() >= 3:
         rest_f = np.mean(win.mean_f[cls[0]], axis=0)
-    fit = tune_rest.fit_axes(rec.imu, kin, rest_f)
+    fit = kinematics.fit_axes(rec.imu, kin, rest_f)
     if cfg.imu_mounting.rpy_deg != ESTIMATE:
         (e,) = ev.map([_probe(cfg)])
         if e.forward_share < 0.5:
@@ -385,7 +394,7 @@ def _mounting(
                 'the epochs: is the forward axis right? (rpy_deg = "estimate" finds it)'
             )
         return fit
-    cands = [c for c in tune_rest.AXIS_PERMUTATIONS if np.allclose(c[2], fit.c_bs[2])]
+    cands = [c for c in kinematics.AXIS_PERMUTATIONS if np.allclose(c[2], fit.c_bs[2])]
     rpys = [_rpy_of(c) for c in cands]
     # Each candidate with each error model it could have (the config's, the grades'
     # with the rests' noise and biases): one that diverges tells nothing.
@@ -400,7 +409,7 @@ def _mounting(
         max(flat[i * len(models) : (i + 1) * len(models)], key=lambda e: e.loglik)
         for i in range(len(rpys))
     ]
-    corr = [tune_rest.forward_correlation(rec.imu, kin, c) for c in cands]
+    corr = [kinematics.forward_correlation(rec.imu, kin, c) for c in cands]
     forward = [i for i, e in enumerate(evs) if e.forward_share >= 0.5] or list(range(len(evs)))
     best = max(forward, key=lambda i: evs[i].loglik)
     close = [i for i in forward if evs[i].loglik >= evs[best].loglik - MIN_GAIN]
@@ -422,7 +431,7 @@ def _mounting(
         fit,
         c_bs=cands[k],
         forward_correlation=corr[k],
-        lateral_slope=tune_rest.lateral_slope(rec.imu, kin, cands[k]),
+        lateral_slope=kinematics.lateral_slope(rec.imu, kin, cands[k]),
     )
     return fit
 
@@ -430,15 +439,14 @@ def _mounting(
 def _probe_models(
     cfg: ProcessConfig,
     imu: np.ndarray,
-    win: tune_rest.Windows,
+    win: kinematics.Windows,
     cls: tuple[np.ndarray, np.ndarray] | None,
 ) -> list[ImuSection]:
     """The error models a mounting candidate is tried with: the configuration's, and each
     grade of ``gnssins init`` with the rests' white noise (the largest axis: the axes are
     not known yet) and bias sigmas on top."""
-    from gnssins.template import IMU_PROFILES
 
-    fit = None if cls is None else tune_rest.fit_rest(imu, win, *cls, cfg.filter.zupt_interval_s)
+    fit = None if cls is None else kinematics.fit_rest(imu, win, *cls, cfg.filter.zupt_interval_s)
     out = [cfg.imu]
     for profile in IMU_PROFILES.values():
         upd = {k: v for k, (v, _) in _rest_imu(profile, fit).items()}
@@ -451,7 +459,7 @@ def _probe_models(
 
 def _rpy_of(c_bs: np.ndarray) -> tuple[float, float, float]:
     """Roll, pitch, yaw (deg, whole) of an axis permutation."""
-    r, p, y = (float(round(x)) + 0.0 for x in np.degrees(tune_rest.euler_from_dcm(c_bs)))
+    r, p, y = (float(round(x)) + 0.0 for x in np.degrees(kinematics.euler_from_dcm(c_bs)))
     return (r, p, y)
 
 
@@ -469,13 +477,13 @@ def _vehicle(t: Tuning, rec: Recording) -> np.ndarray:
 
 
 def _time_offset(
-    t: Tuning, ev: Evaluator, rec: Recording, kin: tune_rest.Kinematics
+    t: Tuning, ev: Evaluator, rec: Recording, kin: kinematics.Kinematics
 ) -> dict[str, Any] | None:
     """The IMU time offset by the likelihood (when ``time_offset_s = "estimate"``)."""
     if t.cfg.imu_mounting.time_offset_s != ESTIMATE:
         return None
     imu = _vehicle(t, rec)
-    lag, corr = tune_rest.yaw_rate_lag(imu, kin)
+    lag, corr = kinematics.yaw_rate_lag(imu, kin)
     # Centred on the yaw-rate lag only where the correlation tells one.
     centre = round(lag) if lag is not None and abs(lag) > OFFSET_SCAN_S else 0.0
     if lag is not None and centre:
@@ -536,23 +544,14 @@ def _golden(t: Tuning, ev: Evaluator, a: float, b: float, step: Profile) -> floa
     return c if fc > fd else d
 
 
-def clock_diagnosis(offset_s: float) -> str:
-    """What a gross clock difference most likely is."""
-    if abs(abs(offset_s) - 18.0) < 1.5:
-        return "UTC against GPS time (18 leap seconds since 2017)?"
-    if abs(abs(offset_s) - 604800.0) < 100.0:
-        return "a GPS week off?"
-    return "a different time base (local time, ms read as s, a logger delay)?"
-
-
-def _rest_parts(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_rest.RestFit | None:
+def _rest_parts(t: Tuning, rec: Recording, kin: kinematics.Kinematics) -> kinematics.RestFit | None:
     """Detector thresholds, turn-on bias sigmas, white noise per axis, ZUPT/ZARU sigmas
     from the rests (the IMU in vehicle axes)."""
     imu = _vehicle(t, rec)
     cfg = t.cfg
-    win = tune_rest.windows(imu, cfg.static_detection.window_s)
-    cls = tune_rest.classify(win, kin)
-    fit = None if cls is None else tune_rest.fit_rest(imu, win, *cls, cfg.filter.zupt_interval_s)
+    win = kinematics.windows(imu, cfg.static_detection.window_s)
+    cls = kinematics.classify(win, kin)
+    fit = None if cls is None else kinematics.fit_rest(imu, win, *cls, cfg.filter.zupt_interval_s)
     if fit is None:
         why = (
             "the GNSS speed is too noisy to tell rest"
@@ -589,7 +588,7 @@ def _rest_parts(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_re
             + ("tells" if fit.imu_alone else "does not tell")
             + " rest from motion (motion p5 over rest p95 "
             f"{fit.accel_p[1] / max(fit.accel_p[0], 1e-12):.1f}, needs "
-            f"{tune_rest.SEPARABLE_RATIO:g})",
+            f"{kinematics.SEPARABLE_RATIO:g})",
         )
     for key, (value, why) in _rest_imu(cfg.imu, fit).items():
         t.set("imu", key, value, why)
@@ -611,7 +610,7 @@ def _rest_parts(t: Tuning, rec: Recording, kin: tune_rest.Kinematics) -> tune_re
     return fit
 
 
-def _rest_imu(i: ImuSection, fit: tune_rest.RestFit | None) -> dict[str, tuple[Any, str]]:
+def _rest_imu(i: ImuSection, fit: kinematics.RestFit | None) -> dict[str, tuple[Any, str]]:
     """The [imu] keys the rests set on top of ``i``: white noise per axis, and turn-on
     bias sigmas where a sensor reads more at rest than ``i`` allows."""
     if fit is None:
@@ -637,12 +636,11 @@ def _rest_imu(i: ImuSection, fit: tune_rest.RestFit | None) -> dict[str, tuple[A
     return out
 
 
-def _grade(t: Tuning, ev: Evaluator, fit: tune_rest.RestFit | None) -> None:
+def _grade(t: Tuning, ev: Evaluator, fit: kinematics.RestFit | None) -> None:
     """The error model to start the noise search from: the configuration's, or that of
     an IMU grade of ``gnssins init`` (with what the rests measured on top), whichever
     gives the highest log-likelihood: the search's factors cover a grade's neighbours,
     not a navigation-grade model on a MEMS sensor."""
-    from gnssins.template import IMU_PROFILES
 
     names = ["as given", *IMU_PROFILES]
     sections = [t.cfg.imu]
@@ -664,7 +662,7 @@ def _grade(t: Tuning, ev: Evaluator, fit: tune_rest.RestFit | None) -> None:
         t.set("imu", key, value, why)
 
 
-def _ground(t: Tuning, axes: tune_rest.AxisFit) -> None:
+def _ground(t: Tuning, axes: kinematics.AxisFit) -> None:
     """A ground vehicle gets the non-holonomic constraints."""
     if axes.lateral_slope is None:
         return
@@ -694,7 +692,7 @@ def _body_velocity_angles(cfg: ProcessConfig) -> tuple[float, float, int] | None
     fast = np.hypot(s[:, 4], s[:, 5]) > MISALIGNMENT_SPEED_MPS
     if fast.sum() < 20:
         return None
-    v = tune_rest.body_velocity(s[fast])
+    v = kinematics.body_velocity(s[fast])
     yaw = np.arctan2(v[:, 1], v[:, 0])
     pitch = np.arctan2(-v[:, 2], np.hypot(v[:, 0], v[:, 1]))
     return float(np.median(yaw)), float(np.median(pitch)), int(fast.sum())
@@ -795,9 +793,9 @@ def _dynamics_regression(cfg: ProcessConfig) -> tuple[Coefficient, Coefficient] 
     t = s[:, 0]
     if len(t) < 3:
         return None
-    v = tune_rest.body_velocity(s)
+    v = kinematics.body_velocity(s)
     acc = np.gradient(s[:, 4:7], t, axis=0)
-    a = tune_rest.body_velocity(np.column_stack([s[:, :4], acc, s[:, 7:]]))
+    a = kinematics.body_velocity(np.column_stack([s[:, :4], acc, s[:, 7:]]))
     yaw_rate = np.gradient(np.unwrap(s[:, 9]), t)
     fast = np.hypot(s[:, 4], s[:, 5]) > MISALIGNMENT_SPEED_MPS
     if fast.sum() < 50:
@@ -910,7 +908,7 @@ class Parameter:
 def _parameters(
     cfg: ProcessConfig,
     has_rest: bool,
-    rest: tune_rest.RestFit | None = None,
+    rest: kinematics.RestFit | None = None,
     start: ImuSection | None = None,
     gnss_sd_low: float = MIN_GNSS_SD_SCALE,
 ) -> list[Parameter]:
@@ -1111,8 +1109,8 @@ class TuneResult:
     before: Evaluation
     after: Evaluation
     profiles: dict[str, list[Profile]]
-    axes: tune_rest.AxisFit | None
-    rest: tune_rest.RestFit | None
+    axes: kinematics.AxisFit | None
+    rest: kinematics.RestFit | None
     clock: dict[str, Any] | None
     evaluations: int
     seconds: float
@@ -1154,7 +1152,7 @@ def tune_noise(
 def _read(cfg: ProcessConfig, path: Path) -> Recording:
     """The recording of a config; with ``[gnss_raw]`` its GNSS solution made by RTKLIB
     first (in a temporary folder: the tuned config keeps the table)."""
-    from gnssins import gnss_raw
+    from gnssins.gnss import raw as gnss_raw
 
     if cfg.gnss_raw is None or cfg.input is None:
         return read_recording(cfg, path)
@@ -1179,7 +1177,7 @@ def tune(
     cfg = load_config(path)
     tell("reading")
     rec = _read(cfg, path)
-    kin = tune_rest.kinematics(rec.gnss, rec.gnss_velocity)
+    kin = kinematics.kinematics(rec.gnss, rec.gnss_velocity)
     t = Tuning(cfg, gnss_sd_low=gnss_sd_scale_low(rec.gnss))
     t.notes.extend(rec.notes)
     median_sd = float(np.median(rec.gnss.sd_neu_m[:, :2]))

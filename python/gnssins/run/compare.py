@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from gnssins.deviation import state_deviation
 from gnssins.errors import FileFormatError
 from gnssins.io._util import read_table
 from gnssins.io.sbet import read_sbet
 from gnssins.io.trajectory import Trajectory, read_trajectory_csv
+from gnssins.run.deviation import state_deviation
 from gnssins.units import DEG
 
 #: Names of the compared components, in the order of :meth:`Comparison.deviations`.

@@ -28,22 +28,24 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gnssins.io._util import atomic_file
+from gnssins.io.gnss import gnss_outages
 from gnssins.units import DEG_PER_H, MGON, MICRO_G, PPM
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure as MplFigure
 
-    from gnssins.compare import Comparison
-    from gnssins.gnss_raw import GnssSummary
-    from gnssins.process import ProcessResult
-    from gnssins.sensor_export import SensorTable
+    from gnssins.gnss.raw import GnssSummary
+    from gnssins.products.export import SensorTable
+    from gnssins.run.compare import Comparison
+    from gnssins.run.result import ProcessResult
 
-#: Most points drawn per series (longer series are thinned evenly; the statistics in
-#: the tables use every epoch).
-MAX_POINTS = 40_000
-#: A gap between GNSS epochs longer than this many nominal intervals is an outage.
-OUTAGE_FACTOR = 2.5
+#: Most points drawn per series (longer series are thinned to their envelope, see
+#: :func:`envelope`; the statistics in the tables use every epoch). A plot is 1100 pixels
+#: wide: a few points per pixel column draw what every epoch would.
+MAX_POINTS = 6_000
+#: Most points of the plan view's scatter (thinned evenly).
+MAX_TRACK_POINTS = 8_000
 #: Image resolution of the PNGs (dots per inch; the figures are 11 inch wide).
 DPI = 100
 _WGS84_A = 6_378_137.0
@@ -113,14 +115,47 @@ def thin(n: int, most: int = MAX_POINTS) -> slice:
     return slice(None, None, max(1, -(-n // most)))
 
 
-def gnss_outages(times: np.ndarray) -> list[tuple[float, float]]:
-    """Gaps between GNSS epochs longer than :data:`OUTAGE_FACTOR` nominal (median)
-    intervals, as (start, end) times."""
-    if times.size < 3:
-        return []
-    dt = np.diff(times)
-    big = np.flatnonzero(dt > OUTAGE_FACTOR * float(np.median(dt)))
-    return [(float(times[i]), float(times[i + 1])) for i in big]
+def envelope(y: np.ndarray, most: int = MAX_POINTS) -> np.ndarray:
+    """Indices of at most ``most`` points of ``y`` that draw as all of them do: of each of
+    ``most // 3`` equal runs its first, its lowest and its highest point, in time order,
+    so that a line keeps its spikes and the band of a sawtooth (a stride would alias
+    them). NaNs are left out of the extremes."""
+    n = y.size
+    if n <= most:
+        return np.arange(n)
+    step = -(-n // max(1, most // 3))
+    runs = -(-n // step)
+    b = np.full(runs * step, np.nan)
+    b[:n] = y
+    b = b.reshape(runs, step)
+    finite = np.isfinite(b)
+    start = np.arange(runs) * step
+    lo = start + np.where(finite, b, np.inf).argmin(axis=1)
+    hi = start + np.where(finite, b, -np.inf).argmax(axis=1)
+    k = np.unique(np.concatenate([start, lo, hi]))
+    return k[k < n]
+
+
+def _margins(fig: MplFigure, wspace: float = 0.2) -> None:
+    """Fixed margins in inches around the axes, room for the tick labels and the axis
+    labels of these plots: ``tight_layout`` measures them by drawing the figure once more,
+    which took a third of the report's time."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(
+        left=1.0 / w,
+        right=1.0 - 0.2 / w,
+        bottom=0.55 / h,
+        top=1.0 - 0.2 / h,
+        hspace=0.12,
+        wspace=wspace,
+    )
+
+
+def _line(ax: Axes, x: np.ndarray, y: np.ndarray, **kw: Any) -> Any:
+    """``ax.plot`` of the envelope of ``y`` over ``x`` (the same length)."""
+    k = envelope(y)
+    (line,) = ax.plot(x[k], y[k], **kw)
+    return line
 
 
 def local_north_east(lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +223,7 @@ def track_figure(result: ProcessResult) -> Figure:
     """Plan view of the final solution coloured by its horizontal sigma."""
     plt = pyplot()
     st, sd = result.trajectory.state, result.trajectory.sd
-    k = thin(len(st))
+    k = thin(len(st), MAX_TRACK_POINTS)
     north, east = local_north_east(st[k, 1], st[k, 2])
     fig, ax = plt.subplots(figsize=(11, 7))
     if sd is not None:
@@ -204,7 +239,7 @@ def track_figure(result: ProcessResult) -> Figure:
     ax.set_ylabel("north (m)")
     ax.legend(loc="best")
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    _margins(fig)
     return Figure(
         "track",
         "Track",
@@ -218,14 +253,13 @@ def height_figure(result: ProcessResult, tl: _Timeline) -> Figure:
     """Ellipsoidal height over time."""
     plt = pyplot()
     st = result.trajectory.state
-    k = thin(len(st))
     fig, ax = plt.subplots(figsize=(11, 4))
     tl.shade(ax, legend=True)
-    ax.plot(tl.x(st[k, 0]), st[k, 3], lw=0.9, color="tab:blue", label="height")
+    _line(ax, tl.x(st[:, 0]), st[:, 3], lw=0.9, color="tab:blue", label="height")
     ax.set_ylabel("ellipsoidal height (m)")
     ax.legend(loc="best")
     _finish([ax], tl)
-    fig.tight_layout()
+    _margins(fig)
     return Figure(
         "height",
         "Height profile",
@@ -240,9 +274,8 @@ def sigma_figure(result: ProcessResult, tl: _Timeline) -> Figure:
     plt = pyplot()
     traj = result.trajectory
     assert traj.sd is not None
-    k = thin(len(traj))
-    x = tl.x(traj.time[k])
-    sd = traj.sd[k]
+    x = tl.x(traj.time)
+    sd = traj.sd
     fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
     groups = (
         (0, 100.0, "position sigma (cm)", ("north", "east", "down")),
@@ -252,14 +285,14 @@ def sigma_figure(result: ProcessResult, tl: _Timeline) -> Figure:
     for ax, (j, scale, label, names) in zip(axes, groups, strict=True):
         tl.shade(ax, legend=ax is axes[0])
         for i, name in enumerate(names):
-            ax.plot(x, sd[:, j + i] * scale, lw=0.9, label=name)
+            _line(ax, x, sd[:, j + i] * scale, lw=0.9, label=name)
         # Log scale only for sigmas there are (a failed run may have none finite).
         if np.any(np.isfinite(sd[:, j : j + 3]) & (sd[:, j : j + 3] > 0)):
             ax.set_yscale("log")
         ax.set_ylabel(label)
         ax.legend(loc="upper right", ncol=5, fontsize="small")
     _finish(axes, tl)
-    fig.tight_layout()
+    _margins(fig)
     return Figure(
         "sigma",
         "Standard deviations",
@@ -278,23 +311,24 @@ def imu_error_figure(result: ProcessResult, tl: _Timeline) -> Figure | None:
     if not blocks:
         return None
     plt = pyplot()
-    t = result.trajectory.time
-    k = thin(t.size)
-    x = tl.x(t[k])
+    x = tl.x(result.trajectory.time)
     fig, axes = plt.subplots(len(blocks), 1, figsize=(11, 3.2 * len(blocks)), sharex=True)
     axes = np.atleast_1d(axes)
     for ax, (block, j) in zip(axes, blocks, strict=True):
         col, scale, unit, title = _BLOCKS[block]
         tl.shade(ax)
         for i, axis in enumerate("xyz"):
-            est = result.imu_errors[k, col + i] / scale
-            sig = result.state_sd[k, j + i] / scale
-            (line,) = ax.plot(x, est, lw=0.9, label=axis)
-            ax.fill_between(x, est - sig, est + sig, color=line.get_color(), alpha=0.15, lw=0)
+            est = result.imu_errors[:, col + i] / scale
+            sig = result.state_sd[:, j + i] / scale
+            k = envelope(est)
+            (line,) = ax.plot(x[k], est[k], lw=0.9, label=axis)
+            ax.fill_between(
+                x[k], est[k] - sig[k], est[k] + sig[k], color=line.get_color(), alpha=0.15, lw=0
+            )
         ax.set_ylabel(f"{title} ({unit})")
         ax.legend(loc="upper right", ncol=3, fontsize="small")
     _finish(list(axes), tl)
-    fig.tight_layout()
+    _margins(fig)
     return Figure(
         "imu_errors",
         "IMU errors",
@@ -338,7 +372,7 @@ def innovation_figure(result: ProcessResult, gate: float, tl: _Timeline) -> Figu
     for ax in axes:
         ax.legend(loc="upper right", ncol=5, fontsize="small")
     _finish(list(axes), tl)
-    fig.tight_layout()
+    _margins(fig)
     n_bad = int(np.sum(~ok))
     return Figure(
         "innovations",
@@ -357,9 +391,8 @@ def separation_figure(result: ProcessResult, tl: _Timeline) -> Figure | None:
     fwd_sd, rev_sd = result.forward.sd, result.reverse.sd
     assert fwd_sd is not None and rev_sd is not None
     plt = pyplot()
-    k = thin(sep.shape[0])
-    x = tl.x(result.forward.time[k])
-    band = 2.0 * np.sqrt(fwd_sd[k] ** 2 + rev_sd[k] ** 2)
+    x = tl.x(result.forward.time)
+    band = 2.0 * np.sqrt(fwd_sd**2 + rev_sd**2)
     fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
     names = (("north", "east", "down"), ("roll", "pitch", "heading"))
     # separation(): metres and mgon; the sigmas: metres and radians.
@@ -369,13 +402,14 @@ def separation_figure(result: ProcessResult, tl: _Timeline) -> Figure | None:
             ax = axes[i, c]
             tl.shade(ax)
             b = band[:, j0 + i] * sd_scale
-            ax.fill_between(x, -b, b, color="0.8", lw=0)
-            ax.plot(x, sep[k, j0 + i] * sep_scale, lw=0.8, color="tab:blue")
+            kb = envelope(b)
+            ax.fill_between(x[kb], -b[kb], b[kb], color="0.8", lw=0)
+            _line(ax, x, sep[:, j0 + i] * sep_scale, lw=0.8, color="tab:blue")
             ax.set_ylabel(f"{names[c][i]} ({unit})")
             ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel(tl.label())
-    fig.tight_layout()
+    _margins(fig, wspace=0.3)
     return Figure(
         "separation",
         "Forward minus reverse",
@@ -387,7 +421,7 @@ def separation_figure(result: ProcessResult, tl: _Timeline) -> Figure | None:
 
 def comparison_figure(c: Comparison, reference_name: str) -> Figure:
     """Deviations from a reference over time (the paper's Figs. 2-3)."""
-    from gnssins.compare import figure
+    from gnssins.run.compare import figure
 
     return Figure(
         "comparison",
@@ -419,7 +453,7 @@ def process_figures(
 
 
 def summary_table(s: dict[str, Any]) -> Table:
-    """The run's summary (from :func:`gnssins.process.summary`) as a table."""
+    """The run's summary (from :func:`gnssins.run.process.summary`) as a table."""
     m = s["measurements"]
     q = s.get("quality")
     rows = [["verdict", q["verdict"] + "".join(f"; {r}" for r in q["reasons"])]] if q else []
@@ -435,7 +469,7 @@ def summary_table(s: dict[str, Any]) -> Table:
         ["zero-velocity updates", f"{m['zupt']['used']} (zero angular rate {m['zaru']['used']})"],
         ["rest intervals (s)", ", ".join(f"{a:.1f}-{b:.1f}" for a, b in s["static_intervals_s"])],
     ]
-    from gnssins.process import alignment_text, lever_arm_text, measurements_text
+    from gnssins.run.result import alignment_text, lever_arm_text, measurements_text
 
     if "lever_arm" in s:
         rows.append(["antenna lever arm", lever_arm_text(s["lever_arm"])])
@@ -724,7 +758,6 @@ __all__ = [
     "Report",
     "Table",
     "comparison_table",
-    "gnss_outages",
     "local_north_east",
     "process_figures",
     "render",

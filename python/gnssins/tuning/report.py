@@ -1,7 +1,7 @@
 """The report of ``gnssins tune --report DIR``: the changed keys with their evidence, the
 innovation statistics before and after, the forward/reverse check, the evidence for the
 mounting and the time offset, and the likelihood profile of every fitted parameter
-(same page style as the process report, :mod:`gnssins.report`)."""
+(same page style as the process report, :mod:`gnssins.run.report`)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gnssins import report
-from gnssins.deviation import COMPONENTS
-from gnssins.tune import TuneResult, toml_value
+from gnssins.run import report
+from gnssins.run.deviation import COMPONENTS
+from gnssins.tuning.tune import TuneResult, toml_value
 
 
 def changes_table(r: TuneResult) -> report.Table:

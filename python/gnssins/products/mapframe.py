@@ -207,7 +207,7 @@ def rz(a: np.ndarray) -> np.ndarray:
 
 def camera_to_map(c_ns: np.ndarray, gamma: np.ndarray, axes: np.ndarray) -> np.ndarray:
     """(m, 3, 3) camera-to-map rotations: ``Rz(-gamma) C_enu_ned C_ns M`` (M: the camera
-    axes in the sensor frame, :data:`gnssins.sensor.CAMERA_AXES`)."""
+    axes in the sensor frame, :data:`gnssins.products.sensor.CAMERA_AXES`)."""
     return rz(-np.asarray(gamma)) @ C_ENU_NED @ c_ns @ axes
 
 

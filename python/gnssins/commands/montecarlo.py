@@ -42,8 +42,8 @@ RATE_HZ = 1.0
 def run_seed(sim_fields: dict[str, Any], seed: int, states: list[str]) -> dict[str, Any]:
     """One run on a worker: simulate with ``seed``, process with the true model, score
     against the truth. Returns the epochs, the NEES per group and rms(error / sigma)."""
-    from gnssins.compare import compare
-    from gnssins.process import run
+    from gnssins.run.compare import compare
+    from gnssins.run.process import run
     from gnssins.sim import filter_config, simulate
     from gnssins.units import MGON
 
@@ -156,7 +156,7 @@ def run_montecarlo(
 def write_montecarlo(mc: MonteCarlo, sim: SimConfig, out_dir: str | Path) -> list[Path]:
     """montecarlo.json (summary, per-run figures, the simulation), runs.csv and
     report.html into ``out_dir``, all or nothing."""
-    from gnssins import report
+    from gnssins.run import report
 
     out = Path(out_dir)
     with atomic_dir(out) as tmp:
@@ -191,7 +191,7 @@ def write_montecarlo(mc: MonteCarlo, sim: SimConfig, out_dir: str | Path) -> lis
 
 def summary_table(mc: MonteCarlo) -> Any:
     """The per-group figures as a report table."""
-    from gnssins.report import Table
+    from gnssins.run.report import Table
 
     rows = []
     for g, s in mc.summary.items():
@@ -223,7 +223,7 @@ def summary_table(mc: MonteCarlo) -> Any:
 
 def figures(mc: MonteCarlo) -> list[Any]:
     """The mean NEES over time with its band, and the runs' rms(error / sigma)."""
-    from gnssins.report import Figure, pyplot, render
+    from gnssins.run.report import Figure, pyplot, render
 
     plt = pyplot()
     fig, axes = plt.subplots(len(GROUPS), 1, figsize=(11, 8), sharex=True)

@@ -154,7 +154,7 @@ def run_flight(name: str, config: str, out: str, digest: str) -> dict[str, Any]:
     """One flight on a worker: ``process`` into a staging folder, the marker, the swap.
     Returns its row; a flight that cannot be processed returns a failed row with the
     one-line message (it is not retried: the same input fails the same way)."""
-    from gnssins.process import measurement_counts, process_file, separation_stats
+    from gnssins.run.process import measurement_counts, process_file, separation_stats
 
     t0 = time.perf_counter()
     target = Path(out)

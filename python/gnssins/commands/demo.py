@@ -24,13 +24,14 @@ from pathlib import Path
 import numpy as np
 
 from gnssins.config import ExportSection, ProcessConfig, SensorSection
-from gnssins.deviation import state_deviation, wrap_angle
 from gnssins.io._util import atomic_dir, atomic_file
 from gnssins.io.events import Events
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
-from gnssins.nav import mechanize
-from gnssins.process import ProcessResult, run, separation_stats, summary
-from gnssins.report import (
+from gnssins.products.export import SensorTable, map_frame, sensor_table, write_table
+from gnssins.run.deviation import state_deviation, wrap_angle
+from gnssins.run.nav import mechanize
+from gnssins.run.process import ProcessResult, run, separation_stats, summary
+from gnssins.run.report import (
     Figure,
     Report,
     Table,
@@ -42,7 +43,6 @@ from gnssins.report import (
     timing_table,
     write_report,
 )
-from gnssins.sensor_export import SensorTable, map_frame, sensor_table, write_table
 from gnssins.sim import SimConfig, SimResult, filter_config, simulate
 from gnssins.units import MGON
 
@@ -138,10 +138,10 @@ DEMO_TUNE_S = 1800.0
 def tuned_nine_state(
     cfg: SimConfig, sim: SimResult, decimation: int
 ) -> tuple[ProcessConfig, float, str]:
-    """The 9-state configuration with its noise tuned (:func:`gnssins.tune.tune_noise`)
+    """The 9-state configuration with its noise tuned (:func:`gnssins.tuning.tune.tune_noise`)
     on the first :data:`DEMO_TUNE_S` of the record, the seconds it took and what
     changed."""
-    from gnssins.tune import toml_value, tune_noise
+    from gnssins.tuning.tune import toml_value, tune_noise
 
     t0 = time.perf_counter()
     given = filter_config(cfg, [], decimation, smooth="off")

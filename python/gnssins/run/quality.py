@@ -36,7 +36,7 @@ SEPARATION_FAILED = 5.0
 #: A rest attitude with |roll| or |pitch| above this (deg) is an axes or mounting mistake.
 UPSIDE_DOWN_DEG = 90.0
 #: A yaw-rate / course-rate lag beyond this (s) is a clock offset (when the correlation
-#: tells a lag at all: tune_rest.LAG_CORRELATION).
+#: tells a lag at all: kinematics.LAG_CORRELATION).
 CLOCK_LAG_S = 0.5
 #: Process exit status of a failed verdict (after the products are written).
 
@@ -69,7 +69,7 @@ class Verdict:
 
 
 def judge(result: Any) -> Verdict:
-    """The verdict on a :class:`gnssins.process.ProcessResult` (without the clock check,
+    """The verdict on a :class:`gnssins.run.process.ProcessResult` (without the clock check,
     which needs the inputs: :func:`clock_check`)."""
     v = Verdict()
     inn = result.innovations
@@ -113,11 +113,10 @@ def clock_check(v: Verdict, imu: np.ndarray, gnss: GnssPositions, vel: np.ndarra
     """When the GNSS fits badly: a gross IMU/GNSS clock offset, named."""
     if v.level == "pass":
         return
-    from gnssins import tune_rest
-    from gnssins.tune import clock_diagnosis
+    from gnssins.run import kinematics
 
-    kin = tune_rest.kinematics(gnss, vel)
-    lag, corr = tune_rest.yaw_rate_lag(imu, kin)
+    kin = kinematics.kinematics(gnss, vel)
+    lag, corr = kinematics.yaw_rate_lag(imu, kin)
     v.figures |= {"yaw_rate_lag_s": lag, "yaw_rate_lag_correlation": corr}
     if lag is not None and abs(lag) > CLOCK_LAG_S:
         v.worse(
@@ -129,7 +128,6 @@ def clock_check(v: Verdict, imu: np.ndarray, gnss: GnssPositions, vel: np.ndarra
 
 def span_diagnosis(imu_t: tuple[float, float], gnss_t: tuple[float, float]) -> str:
     """Why the GNSS epochs may lie outside the IMU record: a week off, ms read as s."""
-    from gnssins.tune import clock_diagnosis
     from gnssins.units import WEEK_S
 
     d = 0.5 * (gnss_t[0] + gnss_t[1]) - 0.5 * (imu_t[0] + imu_t[1])
@@ -142,3 +140,12 @@ def span_diagnosis(imu_t: tuple[float, float], gnss_t: tuple[float, float]) -> s
 
 
 __all__ = ["Verdict", "clock_check", "judge", "span_diagnosis"]
+
+
+def clock_diagnosis(offset_s: float) -> str:
+    """What a gross clock difference most likely is."""
+    if abs(abs(offset_s) - 18.0) < 1.5:
+        return "UTC against GPS time (18 leap seconds since 2017)?"
+    if abs(abs(offset_s) - 604800.0) < 100.0:
+        return "a GPS week off?"
+    return "a different time base (local time, ms read as s, a logger delay)?"

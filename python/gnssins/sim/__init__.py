@@ -4,6 +4,9 @@ and the files of a simulated data set.
 The numerics live in the core (``gnssins._core.simulate``); this module converts units,
 validates, and writes files. Defaults are the paper's scenario: a 2 h helicopter survey
 flight, 10 min rest at each end, a navigation-grade IMU at 1000 Hz, GNSS at 5 Hz.
+
+May import: the foundation (``errors``, ``units``, ``config``, ``engine``), ``gnssins.io``
+and itself.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 
 from gnssins import _core
 from gnssins.config import (
+    IMU_PROFILES,
     FilterSection,
     ImuSection,
     InputSection,
@@ -444,7 +448,6 @@ PROFILE_FIELDS = (
 def profile_errors(profile: str, scale_factors: bool = False) -> dict[str, float]:
     """The sensor errors of an IMU profile (``navigation``, ``tactical``, ``mems``) as
     :class:`SimConfig` fields; scale-factor errors only with ``scale_factors``."""
-    from gnssins.template import IMU_PROFILES
 
     imu = IMU_PROFILES[profile]
     out = {name: float(getattr(imu, name)) for name in PROFILE_FIELDS}

@@ -12,52 +12,9 @@ import math
 import os
 from pathlib import Path
 
-from gnssins.config import ImuSection, ProcessConfig, parse_config
+from gnssins.config import IMU_PROFILES, ProcessConfig, parse_config
 from gnssins.errors import InputError
 from gnssins.io._util import atomic_file
-from gnssins.units import DEG_PER_H, MICRO_G
-
-
-def _gm(sd: float, tau_s: float) -> tuple[float, float]:
-    """(beta 1/s, sigma^2) of a first-order Gauss-Markov process with standard deviation
-    ``sd`` and correlation time ``tau_s``."""
-    return 1.0 / tau_s, sd * sd
-
-
-_TAC_G = _gm(0.3 * DEG_PER_H, 1000.0)
-_TAC_A = _gm(50.0 * MICRO_G, 1000.0)
-_MEMS_G = _gm(3.0 * DEG_PER_H, 300.0)
-_MEMS_A = _gm(200.0 * MICRO_G, 300.0)
-
-#: IMU error models by grade (user units). Navigation grade: the paper's values.
-IMU_PROFILES: dict[str, ImuSection] = {
-    "navigation": ImuSection(),
-    "tactical": ImuSection(
-        gyro_arw_deg_per_sqrt_h=0.05,
-        accel_vrw_mps_per_sqrt_h=0.05,
-        gyro_bias_sd_deg_per_h=1.0,
-        accel_bias_sd_micro_g=300.0,
-        gyro_gm_beta_per_s=_TAC_G[0],
-        gyro_gm_sigma2_rad2_per_s2=_TAC_G[1],
-        accel_gm_beta_per_s=_TAC_A[0],
-        accel_gm_sigma2_m2_per_s4=_TAC_A[1],
-        gyro_scale_sd_ppm=100.0,
-        accel_scale_sd_ppm=300.0,
-    ),
-    "mems": ImuSection(
-        gyro_arw_deg_per_sqrt_h=0.2,
-        accel_vrw_mps_per_sqrt_h=0.1,
-        gyro_bias_sd_deg_per_h=10.0,
-        accel_bias_sd_micro_g=3000.0,
-        gyro_gm_beta_per_s=_MEMS_G[0],
-        gyro_gm_sigma2_rad2_per_s2=_MEMS_G[1],
-        accel_gm_beta_per_s=_MEMS_A[0],
-        accel_gm_sigma2_m2_per_s4=_MEMS_A[1],
-        gyro_scale_sd_ppm=1000.0,
-        accel_scale_sd_ppm=1000.0,
-    ),
-}
-
 
 _ALIGNMENT_NOTE = {
     "tactical": "\n# A 1 deg/h gyro bias gyrocompasses to about 6 deg at mid latitudes: auto"

@@ -2,7 +2,7 @@
 
 Exit status: 0 success, 1 bad input (a one-line message naming the file, line or field;
 also for usage errors), 2 internal error, 3 (``process``) products written but the
-verdict on them is "failed" (:mod:`gnssins.quality`). Every command's ``--help`` has examples.
+verdict on them is "failed" (:mod:`gnssins.run.quality`). Every command's ``--help`` has examples.
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ def cli() -> None:
 def demo(out: str, duration: float, imu_rate: float, seed: int, quiet: bool) -> None:
     """The paper's experiment: simulate the 2 h helicopter survey flight, process it with
     the 9-state and the 15-state filter, print their deviations from the exact truth."""
-    from gnssins.demo import run_demo
+    from gnssins.commands.demo import run_demo
 
     report = run_demo(out_dir=out, duration_s=duration, imu_rate_hz=imu_rate, seed=seed)
     if not quiet:
@@ -242,7 +242,7 @@ def init(
 ) -> None:
     """Write a commented processing configuration CONFIG with the defaults of an IMU
     grade, pointing at the input files (or at raw GNSS observations with --rover)."""
-    from gnssins.template import write_template
+    from gnssins.commands.init import write_template
 
     p = write_template(config, profile, imu, gnss, force, lever_arm, rover, base_station)
     if not quiet:
@@ -268,7 +268,7 @@ def init(
 def process(config: str, out: str | None, reference: str | None, quiet: bool) -> None:
     """Run the GNSS/IMU Kalman filter as configured in CONFIG (TOML, see
     docs/configuration.md) and write the trajectory and its diagnostics."""
-    from gnssins.process import process_file, summary
+    from gnssins.run.process import process_file, summary
 
     if quiet:  # nothing to show: rich is not even imported
         result, files = process_file(config, out, reference=reference)
@@ -338,7 +338,7 @@ def export_cmd(
     """Products at a sensor from OUTPUT_DIR (a gnssins process output with its
     trajectory.sbet and .smrmsg): each event's position, omega-phi-kappa and
     roll/pitch/heading in the map frame with sigmas, or a scanner's full-rate SBET."""
-    from gnssins import sensor_export
+    from gnssins.products import export as sensor_export
 
     notes: list[str] = []
     result = sensor_export.export(
@@ -423,7 +423,7 @@ def gnss_cmd(
     """Process raw GNSS observations of ROVER (and a base) with RTKLIB into the .pos that
     gnssins process reads: RINEX 2/3, or a receiver log convbin converts (u-blox .ubx);
     kinematic, combined forward/backward and fix-and-hold unless told otherwise."""
-    from gnssins import gnss_raw
+    from gnssins.gnss import raw as gnss_raw
 
     options = {}
     for kv in extra:
@@ -487,7 +487,7 @@ def tune_cmd(
     from rich.console import Console
     from rich.table import Table
 
-    from gnssins.tune import tune, write_tuned
+    from gnssins.tuning.tune import tune, write_tuned
 
     err = Console(stderr=True)
     show = not quiet and err.is_terminal
@@ -495,12 +495,12 @@ def tune_cmd(
     result = tune(config, workers or os.cpu_count() or 1, tell, scheduler)
     write_tuned(result, Path(config), Path(out))
     if report_dir:
-        from gnssins.tune_report import write_tune_report
+        from gnssins.tuning.report import write_tune_report
 
         write_tune_report(report_dir, result, Path(config).name)
     if quiet:
         return
-    from gnssins.tune import toml_value
+    from gnssins.tuning.tune import toml_value
 
     t = Table(title=f"gnssins tune {config}: {len(result.changes)} keys set")
     for head in ("key", "was", "now", "evidence"):
@@ -567,7 +567,7 @@ def batch_cmd(
     from rich.console import Console
     from rich.table import Table
 
-    from gnssins.batch import COLUMNS, exit_status, run_batch, write_results
+    from gnssins.commands.batch import COLUMNS, exit_status, run_batch, write_results
 
     err = Console(stderr=True)
     show = not quiet and err.is_terminal
@@ -653,7 +653,7 @@ def montecarlo_cmd(
     report.html)."""
     from rich.console import Console
 
-    from gnssins.montecarlo import run_montecarlo, write_montecarlo
+    from gnssins.commands.montecarlo import run_montecarlo, write_montecarlo
     from gnssins.sim import SimConfig, profile_errors
 
     cfg = SimConfig(**_MC_DEFAULTS)
@@ -734,10 +734,10 @@ def imu_noise(
     from rich.console import Console
     from rich.table import Table
 
-    from gnssins import noise
     from gnssins.config import load_config
     from gnssins.io._util import atomic_file
     from gnssins.io.imu import read_imu
+    from gnssins.tuning import noise
 
     layout = load_config(config_file).imu_text.layout() if config_file else None
     imu = read_imu(imu_file, fmt, layout)
@@ -805,8 +805,8 @@ def compare_cmd(
     from rich.console import Console
     from rich.table import Table
 
-    from gnssins import compare as cmp
     from gnssins.errors import InputError
+    from gnssins.run import compare as cmp
 
     try:
         c = cmp.compare(
@@ -843,7 +843,7 @@ def compare_cmd(
 @contextlib.contextmanager
 def _progress_bars(console: Any) -> Iterator[Callable[[str, int, int], None]]:
     """Rich progress bars for reading, the forward pass, the reverse pass with the
-    smoothing, and writing; yields the callback for :func:`gnssins.process.process_file`."""
+    smoothing, and writing; yields the callback for :func:`gnssins.run.process.process_file`."""
     from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn
 
     labels = {
@@ -882,7 +882,7 @@ def _summary_table(s: dict[str, Any], result: Any, files: list[Any]) -> Any:
         "solution",
         s["solution"] + (f" ({s['smoothing_note']})" if s["smoothing_note"] else ""),
     )
-    from gnssins.process import alignment_text, lever_arm_text, measurements_text
+    from gnssins.run.result import alignment_text, lever_arm_text, measurements_text
 
     t.add_row("measurements", measurements_text(m))
     if "lever_arm" in s:
