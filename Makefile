@@ -8,8 +8,11 @@ PY     := $(BIN)/python
 STAMP  := $(VENV)/.deps-stamp
 
 # Python tools for building and checking; runtime dependencies come from pyproject.toml.
-DEV_DEPS := "maturin>=1.5,<2" "pytest>=8" "ruff>=0.6" "numpy>=1.24" "websocket-client>=1.6" \
-            "allantools>=2019.9"
+DEV_DEPS := "maturin>=1.5,<2" "pytest>=8" "pytest-xdist>=3.5" "ruff>=0.6" "numpy>=1.24" \
+            "websocket-client>=1.6" "allantools>=2019.9"
+# Parallel test workers (pytest-xdist): one per CPU; `make pytest PYTEST_WORKERS=0` runs
+# them in this process.
+PYTEST_WORKERS ?= auto
 
 .PHONY: all venv build demo test lint fmt cargo-test pytest bench clean
 
@@ -48,7 +51,7 @@ cargo-test:
 	cargo test --workspace
 
 pytest: build
-	$(BIN)/pytest
+	$(BIN)/pytest -n $(PYTEST_WORKERS)
 
 test: build lint cargo-test pytest
 

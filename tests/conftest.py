@@ -20,3 +20,9 @@ def short_sim() -> SimResult:
 def gnss_sim() -> SimResult:
     """Long enough a GNSS record for noise statistics: 2400 s, 12000 epochs."""
     return simulate(SimConfig(duration_s=2400.0, rest_s=60.0, imu_rate_hz=100.0, seed=9))
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tests marked ``long`` (half a minute and more) first, so that the parallel
+    workers of ``make test`` (pytest-xdist) do not end on one of them alone."""
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)

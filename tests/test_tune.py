@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import tomli_w
 
+from gnssins.commands.cli import main
 from gnssins.commands.init import write_template
 from gnssins.config import load_config
 from gnssins.io.imu import mounting_matrix, read_npz_imu, write_npz_imu
@@ -103,6 +104,7 @@ def accuracy(d, config, tmp):
     }
 
 
+@pytest.mark.long
 def test_mounting_and_clock_are_found(tuned):
     cfg = tuned.config.imu_mounting
     print(cfg, [c.evidence for c in tuned.changes if c.key in ("rpy_deg", "time_offset_s")])
@@ -145,19 +147,24 @@ def test_tuned_config_records_its_evidence(flight, tuned):
     assert isinstance(cfg.imu.gyro_arw_deg_per_sqrt_h, tuple)
 
 
-def test_the_cli_writes_the_config_and_the_report(flight, tmp_path):
-    r = gnssins(
-        "tune",
-        str(flight / "wrong.toml"),
-        "--out",
-        str(tmp_path / "t.toml"),
-        "--report",
-        str(tmp_path / "rep"),
-        "--workers",
-        "2",
-    )
-    assert r.returncode == 0, r.stderr
-    assert "rpy_deg" in r.stdout and "wrote" in r.stdout
+def test_the_cli_writes_the_config_and_the_report(flight, tuned, tmp_path, monkeypatch, capsys):
+    """The command around the tuning of the fixture (in this process, given the fixture's
+    result: ``tune`` itself runs from the command line in test_quality, test_tune_real
+    and the README)."""
+    seen = []
+
+    def fitted(config, workers, tell, scheduler):
+        seen.append((config, workers, scheduler))
+        return tuned
+
+    monkeypatch.setattr("gnssins.tuning.tune.tune", fitted)
+    args = ["tune", str(flight / "wrong.toml"), "--out", str(flight / "cli.toml")]
+    code = main([*args, "--report", str(tmp_path / "rep"), "--workers", "2"])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert seen == [(str(flight / "wrong.toml"), 2, None)]
+    assert "rpy_deg" in out.out and "wrote" in out.out
+    assert (flight / "cli.toml").read_text() == (flight / "tuned.toml").read_text()
     page = (tmp_path / "rep" / "report.html").read_text()
     assert "What the tuner set" in page and "Likelihood profiles" in page
     assert (tmp_path / "rep" / "plots" / "likelihood_profiles.png").is_file()
@@ -193,6 +200,7 @@ def test_process_estimates_the_lever_arm_with_its_block(flight, tmp_path):
     assert "antenna lever arm" in (tmp_path / "o" / "report.html").read_text()
 
 
+@pytest.mark.long
 def test_tune_estimates_the_lever_arm(flight, tmp_path):
     """`antenna_m = "estimate"`: the tuned config holds the lever arm within 3 sigma of
     the truth (the sigma of the evidence) and 10 cm, with the evidence, and no lever-arm
