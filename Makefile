@@ -51,7 +51,7 @@ cargo-test:
 	cargo test --workspace
 
 pytest: build
-	$(BIN)/pytest -n $(PYTEST_WORKERS)
+	$(BIN)/pytest -n $(PYTEST_WORKERS) --dist loadfile
 
 test: build lint cargo-test pytest
 

@@ -23,6 +23,12 @@ def gnss_sim() -> SimResult:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The tests marked ``long`` (half a minute and more) first, so that the parallel
-    workers of ``make test`` (pytest-xdist) do not end on one of them alone."""
-    items.sort(key=lambda item: item.get_closest_marker("long") is None)
+    """The tests marked ``long(seconds)`` first, the longest first (their files so too:
+    ``make test`` hands pytest-xdist's workers whole files, in this order), so that the
+    parallel run does not end on one of them alone."""
+
+    def seconds(item: pytest.Item) -> float:
+        m = item.get_closest_marker("long")
+        return -float(m.args[0]) if m is not None else 0.0
+
+    items.sort(key=seconds)

@@ -124,7 +124,7 @@ def test_ublox_log_converted_and_processed_single_point(tmp_path):
     assert np.all(g.quality == 5)
 
 
-@pytest.mark.long
+@pytest.mark.long(15)
 def test_process_runs_rtklib_then_the_filter(tmp_path):
     # A static IMU record at the rover, at the test pair's time (GPS week 1316, from
     # 00:00:30 GPST), the antenna at the IMU centre; [gnss_raw] names the pair.

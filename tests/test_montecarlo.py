@@ -21,7 +21,7 @@ def test_the_band_is_the_chi_square_quantiles():
     assert (lo * 50, hi * 50) == pytest.approx((117.98, 185.80), abs=0.05)
 
 
-@pytest.mark.long
+@pytest.mark.long(23)
 def test_fifty_runs_have_honest_sigmas(tmp_path):
     out = tmp_path / "mc"
     args = ("--runs", "50", "--workers", "2", "--out", str(out))

@@ -135,7 +135,7 @@ def test_slip_and_squat_in_the_model_keep_a_car_on_track_through_outages():
     assert got[False][1] > 1.4
 
 
-@pytest.mark.long
+@pytest.mark.long(43)
 @pytest.mark.parametrize("slip", [SLIP, 0.0])
 def test_tune_finds_the_slip_and_the_squat(tmp_path, slip):
     sim = simulate(dataclasses.replace(CAR, car_slip_deg_per_mps2=slip))

@@ -92,7 +92,7 @@ def test_a_week_off_is_named(dataset, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.long
+@pytest.mark.long(42)
 def test_tune_finds_and_names_the_utc_offset(dataset, tmp_path):
     shifted_gnss(dataset, "gnss_utc2.txt", -18.0)
     data = tomllib.loads((dataset / "process.toml").read_text())

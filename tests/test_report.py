@@ -155,7 +155,7 @@ def test_a_missing_reference_is_one_line_and_writes_nothing(processed, tmp_path)
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.long
+@pytest.mark.long(20)
 def test_demo_report_shows_nine_against_fifteen_states(tmp_path):
     d = tmp_path / "demo"
     r = run("demo", "--out", str(d), "--duration", "1500", "--imu-rate", "100", "--quiet")

@@ -47,7 +47,7 @@ def whole_flight_stats(traj, sim):
     }
 
 
-@pytest.mark.long
+@pytest.mark.long(25)
 def test_smoothed_accuracy_over_the_whole_flight(smoothed, flight):
     s = whole_flight_stats(smoothed.trajectory, flight)
     f = whole_flight_stats(smoothed.forward, flight)
@@ -119,7 +119,7 @@ def test_separation_bounds_the_error(smoothed, flight):
         assert rms(dev[:, k]) <= 0.6 * rms(sep[:, k]), k
 
 
-@pytest.mark.long
+@pytest.mark.long(24)
 def test_smoothing_through_a_gnss_outage(flight):
     line = flight.lines[3] - flight.config.start_tow_s
     start = line[0] + 100.0

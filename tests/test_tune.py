@@ -104,7 +104,7 @@ def accuracy(d, config, tmp):
     }
 
 
-@pytest.mark.long
+@pytest.mark.long(34)
 def test_mounting_and_clock_are_found(tuned):
     cfg = tuned.config.imu_mounting
     print(cfg, [c.evidence for c in tuned.changes if c.key in ("rpy_deg", "time_offset_s")])
@@ -200,7 +200,7 @@ def test_process_estimates_the_lever_arm_with_its_block(flight, tmp_path):
     assert "antenna lever arm" in (tmp_path / "o" / "report.html").read_text()
 
 
-@pytest.mark.long
+@pytest.mark.long(38)
 def test_tune_estimates_the_lever_arm(flight, tmp_path):
     """`antenna_m = "estimate"`: the tuned config holds the lever arm within 3 sigma of
     the truth (the sigma of the evidence) and 10 cm, with the evidence, and no lever-arm

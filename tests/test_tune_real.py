@@ -69,7 +69,7 @@ antenna_m = [0.0, -0.05, 0.0]
 """
 
 
-@pytest.mark.long
+@pytest.mark.long(36)
 @pytest.mark.skipif(not CAR.is_dir(), reason="shared real data not present")
 def test_car_from_the_file_layout_alone(tmp_path):
     cfg = tmp_path / "car.toml"
@@ -115,7 +115,7 @@ time_offset_s = "estimate"
 """
 
 
-@pytest.mark.long
+@pytest.mark.long(27)
 @pytest.mark.skipif(not UAV.is_file(), reason="shared real data not present")
 def test_uav_from_the_file_layout_alone(tmp_path):
     cfg = tmp_path / "uav.toml"

@@ -62,6 +62,11 @@ REFINE_S = 0.06
 FIRST_FACTORS = (1.0 / 16.0, 0.25, 4.0, 16.0)
 LATER_FACTORS = (0.5, 2.0**-0.5, 2.0**0.5, 2.0)
 SWEEPS = 2
+#: The covariance of a tuning pass is propagated at least this far apart (s; besides at
+#: every measurement): the propagation is most of a pass's time, and the likelihood
+#: hardly depends on it (docs/algorithms.md, "Tuning"). The tuned configuration keeps its
+#: own ``covariance_interval_s``.
+TUNING_COVARIANCE_INTERVAL_S = 0.05
 #: A mounting candidate within this of the best log-likelihood is as good: the 99 % point
 #: of the likelihood-ratio test with one degree of freedom (chi-square 6.63 / 2).
 MIN_GAIN = 3.32
@@ -262,9 +267,12 @@ def without_products(cfg: ProcessConfig, rate_hz: float = 1.0) -> ProcessConfig:
 
 def forward_only(cfg: ProcessConfig) -> ProcessConfig:
     """The configuration for a tuning pass: forward only, arrays at 1 Hz at most, no
-    products."""
+    products, the covariance propagated at least :data:`TUNING_COVARIANCE_INTERVAL_S`
+    apart."""
     c = without_products(cfg)
-    return c.model_copy(update={"filter": c.filter.model_copy(update={"smooth": "off"})})
+    dt = max(c.filter.covariance_interval_s, TUNING_COVARIANCE_INTERVAL_S)
+    f = {"smooth": "off", "covariance_interval_s": dt}
+    return c.model_copy(update={"filter": c.filter.model_copy(update=f)})
 
 
 class Evaluator:
