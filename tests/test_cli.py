@@ -109,18 +109,6 @@ def test_simulate_reruns_from_its_json(tmp_path):
     assert (read_imu(a / "imu.npz") == read_imu(b / "imu.npz")).all()
 
 
-def test_demo_prints_the_comparison_table(tmp_path):
-    r = run("demo", "--out", str(tmp_path / "d"), "--duration", "1500", "--imu-rate", "100")
-    assert r.returncode == 0, r.stderr
-    assert "9 fwd" in r.stdout and "15 smooth" in r.stdout and "alignment" in r.stdout
-    assert "forward minus reverse" in r.stdout
-    s = json.loads((tmp_path / "d" / "demo_summary.json").read_text())
-    nine, fifteen, _, smooth = s["deviations"]
-    assert nine["name"] == "9 fwd" and fifteen["horizontal_rms_m"] < nine["horizontal_rms_m"]
-    assert smooth["horizontal_rms_m"] < fifteen["horizontal_rms_m"]
-    assert (tmp_path / "d" / "smoothed_15state.csv").is_file()
-
-
 @pytest.mark.parametrize(
     ("args", "message"),
     [

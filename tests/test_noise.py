@@ -218,3 +218,22 @@ def test_overlapping_allan_equals_allantools(taus):
     np.testing.assert_allclose(t, t_ref, rtol=1e-15, atol=0)
     np.testing.assert_array_equal(count, np.asarray(n_ref).astype(np.uint64))
     np.testing.assert_allclose(adev, adev_ref, rtol=1e-12, atol=0)
+
+
+def test_imu_noise_reads_through_the_input_registry(tmp_path):
+    """`imu-noise --format` offers the registry's IMU formats of a file of their own and
+    reads through their readers (the record of `read_imu`); another format is refused."""
+    from gnssins.commands.cli import IMU_NOISE_FORMATS
+    from gnssins.errors import InputError
+    from gnssins.io.imu import read_imu, write_npz_imu
+    from gnssins.run.inputs import STANDALONE_IMU_FORMATS, read_imu_file
+
+    assert IMU_NOISE_FORMATS == STANDALONE_IMU_FORMATS
+    imu = np.column_stack([np.arange(100) * 0.01, np.full((100, 6), 1e-6)])
+    imu[:, 6] = -9.81 * 0.01  # at rest: the specific force up, in the down axis
+    write_npz_imu(tmp_path / "s.npz", imu)
+    for fmt in ("auto", "npz"):
+        got = read_imu_file(tmp_path / "s.npz", fmt)
+        assert np.array_equal(got, read_imu(tmp_path / "s.npz", "npz", None))
+    with pytest.raises(InputError, match="umn_mat"):
+        read_imu_file(tmp_path / "s.npz", "umn_mat")

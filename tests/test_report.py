@@ -5,6 +5,7 @@ the pieces: outage detection, thinning, the plan-view coordinates, the HTML."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -156,10 +157,18 @@ def test_a_missing_reference_is_one_line_and_writes_nothing(processed, tmp_path)
 
 
 @pytest.mark.long(20)
-def test_demo_report_shows_nine_against_fifteen_states(tmp_path):
+def test_demo_prints_and_reports_nine_against_fifteen_states(tmp_path):
+    """One demo run: the comparison table it prints, its summary and its report page."""
     d = tmp_path / "demo"
-    r = run("demo", "--out", str(d), "--duration", "1500", "--imu-rate", "100", "--quiet")
+    r = run("demo", "--out", str(d), "--duration", "1500", "--imu-rate", "100")
     assert r.returncode == 0, r.stderr
+    assert "9 fwd" in r.stdout and "15 smooth" in r.stdout and "alignment" in r.stdout
+    assert "forward minus reverse" in r.stdout
+    s = json.loads((d / "demo_summary.json").read_text())
+    nine, fifteen, _, smooth = s["deviations"]
+    assert nine["name"] == "9 fwd" and fifteen["horizontal_rms_m"] < nine["horizontal_rms_m"]
+    assert smooth["horizontal_rms_m"] < fifteen["horizontal_rms_m"]
+    assert (d / "smoothed_15state.csv").is_file()
     html = (d / "report.html").read_text(encoding="utf-8")
     assert "9-state vs 15-state" in html and "Deviation from truth after the alignment" in html
     plots = (PROCESS_PLOTS - {"Comparison with the reference"}) | {

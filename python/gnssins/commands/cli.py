@@ -27,6 +27,9 @@ EXIT_FAILED_VERDICT = EXIT_FAILED
 
 _CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 _POSITIVE = click.FloatRange(min=0.0, min_open=True)
+#: ``imu-noise --format``: the IMU formats of the input registry read from a file of
+#: their own (:data:`gnssins.run.inputs.STANDALONE_IMU_FORMATS`).
+IMU_NOISE_FORMATS = ("auto", "npz", "kfgins", "text")
 
 
 def _examples(*lines: str) -> str:
@@ -704,7 +707,9 @@ def montecarlo_cmd(
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(("auto", "npz", "kfgins", "text")),
+    # The input registry's (gnssins.run.inputs.STANDALONE_IMU_FORMATS), spelled out here
+    # for a --help without NumPy; tests/test_imu_text.py checks they agree.
+    type=click.Choice(IMU_NOISE_FORMATS),
     default="auto",
     show_default=True,
     help="IMU file format (text: laid out as [imu_text] of --config)",
@@ -736,11 +741,10 @@ def imu_noise(
 
     from gnssins.config import load_config
     from gnssins.io._util import atomic_file
-    from gnssins.io.imu import read_imu
+    from gnssins.run.inputs import read_imu_file
     from gnssins.tuning import noise
 
-    layout = load_config(config_file).imu_text.layout() if config_file else None
-    imu = read_imu(imu_file, fmt, layout)
+    imu = read_imu_file(imu_file, fmt, load_config(config_file) if config_file else None)
     axes = noise.characterize(imu, np.radians(lat_deg), height_m, rate_random_walk)
     snippet = noise.toml_snippet(axes)
     if plot_file:

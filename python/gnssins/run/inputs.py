@@ -1,4 +1,5 @@
-"""The one input path of ``process``, ``tune`` (and later ``batch``): the files a
+"""The one input path of ``process``, ``tune``, ``batch`` and ``imu-noise`` (one IMU file,
+:func:`read_imu_file`): the files a
 configuration names, read by the reader registered for their format, into a
 :class:`Recording` in the sensor's own axes and time; :func:`vehicle_imu` then applies
 the mounting and the time offset.
@@ -19,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from gnssins.config import ProcessConfig
-from gnssins.errors import FileFormatError
+from gnssins.errors import FileFormatError, InputError
 from gnssins.io._util import parse_numeric_rows, read_laid_out_table, read_lines
 from gnssins.io.gnss import (
     GnssPositions,
@@ -93,6 +94,8 @@ GNSS_READERS: dict[str, Callable[[Path, ReadContext], GnssPositions]] = {
 }
 #: The format whose one file holds both IMU and GNSS (its readers share a cache).
 _SHARED_FILE = "umn_mat"
+#: The IMU formats read from a file of their own (``gnssins imu-noise``'s choices).
+STANDALONE_IMU_FORMATS = tuple(k for k in IMU_READERS if k != _SHARED_FILE)
 #: Formats whose positions carry an RTKLIB quality flag to select on.
 _QUALITY_FORMATS = ("auto", "rtklib", "kfgins", "text")
 
@@ -154,6 +157,15 @@ def read_recording(
             )
     heading = read_heading(base / i.heading, i.heading_offset_deg) if i.heading else None
     return Recording(base, imu_path, gnss_path, imu, gnss, vel, heading, ctx.notes)
+
+
+def read_imu_file(path: Path, fmt: str, cfg: ProcessConfig | None = None) -> np.ndarray:
+    """One IMU file through the reader registered for ``fmt`` (one of
+    :data:`STANDALONE_IMU_FORMATS`), without a recording: ``gnssins imu-noise``'s static
+    record. ``cfg`` gives the ``[imu_text]`` layout of a text file."""
+    if fmt not in STANDALONE_IMU_FORMATS:
+        raise InputError(f"IMU format {fmt!r}: one of {', '.join(STANDALONE_IMU_FORMATS)}")
+    return IMU_READERS[fmt](Path(path), ReadContext(cfg or ProcessConfig(), []))
 
 
 def _read_imu(imu_path: Path, base: Path, ctx: ReadContext) -> np.ndarray:

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gnssins import _core
 from gnssins.io._util import atomic_file
 from gnssins.io.gnss import gnss_outages
 from gnssins.units import DEG_PER_H, MGON, MICRO_G, PPM
@@ -48,8 +49,6 @@ MAX_POINTS = 6_000
 MAX_TRACK_POINTS = 8_000
 #: Image resolution of the PNGs (dots per inch; the figures are 11 inch wide).
 DPI = 100
-_WGS84_A = 6_378_137.0
-_WGS84_E2 = 6.694_379_990_14e-3
 
 #: Columns of ``ProcessResult.imu_errors`` per error block, with the unit of the plots.
 _BLOCKS = {
@@ -161,10 +160,8 @@ def _line(ax: Axes, x: np.ndarray, y: np.ndarray, **kw: Any) -> Any:
 def local_north_east(lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """North and east (m) from the first point, with the WGS84 radii of curvature there
     (a plan view, not a map projection)."""
-    s = np.sin(lat[0])
-    w = np.sqrt(1.0 - _WGS84_E2 * s * s)
-    r_m = _WGS84_A * (1.0 - _WGS84_E2) / w**3
-    r_n = _WGS84_A / w
+    m, n = _core.radii(np.ascontiguousarray(lat[:1], dtype=float))
+    r_m, r_n = float(m[0]), float(n[0])
     return (lat - lat[0]) * r_m, np.unwrap(lon - lon[0]) * r_n * np.cos(lat[0])
 
 
