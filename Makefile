@@ -51,7 +51,7 @@ cargo-test:
 	cargo test --workspace
 
 pytest: build
-	$(BIN)/pytest -n $(PYTEST_WORKERS) --dist loadfile
+	$(BIN)/pytest -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
 test: build lint cargo-test pytest
 

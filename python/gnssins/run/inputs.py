@@ -1,8 +1,7 @@
-"""The one input path of ``process``, ``tune``, ``batch`` and ``imu-noise`` (one IMU file,
-:func:`read_imu_file`): the files a
-configuration names, read by the reader registered for their format, into a
-:class:`Recording` in the sensor's own axes and time; :func:`vehicle_imu` then applies
-the mounting and the time offset.
+"""The one input path of ``process``, ``tune``, ``batch`` and ``imu-noise`` (one IMU
+file, :func:`read_imu_file`): the files a configuration names, read by the reader
+registered for their format, into a :class:`Recording` in the sensor's own axes and
+time; :func:`vehicle_imu` then applies the mounting and the time offset.
 
 A new input format is a reader function (in its own module under :mod:`gnssins.io`) plus
 one line in :data:`IMU_READERS` or :data:`GNSS_READERS` (and its name in the config's
