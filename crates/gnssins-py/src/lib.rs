@@ -316,6 +316,50 @@ fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict
     Ok(d)
 }
 
+/// Non-holonomic constraints of `run_filter` by name (SI units).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct NhcArgs {
+    /// Lateral and vertical body velocity sd (m/s).
+    lateral_sd_mps: f64,
+    vertical_sd_mps: f64,
+    /// Interval of the constraint updates (s).
+    interval_s: f64,
+    /// Slowest speed at which the constraints apply (m/s).
+    min_speed_mps: f64,
+    /// The constrained point from the IMU centre, body axes (m).
+    point_b_m: [f64; 3],
+    /// Lateral and vertical angle sd (rad).
+    lateral_angle_sd_rad: f64,
+    vertical_angle_sd_rad: f64,
+    /// Slip and suspension pitch per acceleration (rad per m/s^2).
+    slip_rad_per_mps2: f64,
+    pitch_rad_per_mps2: f64,
+}
+
+/// Static detector thresholds of `run_filter` by name (SI units).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct DetectorArgs {
+    window_s: f64,
+    accel_sd_mps2: f64,
+    gyro_sd_radps: f64,
+    gravity_tolerance_mps2: f64,
+    gnss_speed_mps: f64,
+    min_duration_s: f64,
+    margin_s: f64,
+}
+
+/// In-motion alignment settings of `run_filter` by name (SI units).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct MotionArgs {
+    min_speed_mps: f64,
+    window_s: f64,
+    max_course_change_rad: f64,
+    heading_sd_rad: f64,
+}
+
 /// Filter settings of `run_filter`, SI units; the Python layer converts user units.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
@@ -340,18 +384,15 @@ struct FilterArgs {
     zaru: bool,
     zaru_sd_radps: f64,
     static_intervals: Vec<(f64, f64)>,
-    /// Non-holonomic constraints: None, or lateral sd, vertical sd (m/s), interval (s),
-    /// slowest speed (m/s), the constrained point from the IMU x, y, z (m), lateral and
-    /// vertical angle sd (rad), slip and suspension pitch per acceleration (rad per m/s^2).
-    nhc: Option<[f64; 11]>,
+    /// Non-holonomic constraints, or None.
+    nhc: Option<NhcArgs>,
     detect_static: bool,
-    detector: [f64; 7],
+    detector: DetectorArgs,
     /// Static detection in GNSS gaps by the IMU alone.
     detector_imu_alone_in_gnss_gaps: bool,
     alignment: String,
-    /// In motion: slowest speed (m/s), window (s), largest course change (rad), heading
-    /// minus course sd (rad).
-    motion: [f64; 4],
+    /// The in-motion alignment.
+    motion: MotionArgs,
     max_gyrocompass_sd_rad: f64,
     attitude_rad: [f64; 3],
     attitude_sd_rad: [f64; 3],
@@ -465,7 +506,7 @@ fn run_filter<'py>(
     };
     let layout = layout_from(&config)?;
     let c = &config;
-    let d = c.detector;
+    let d = &c.detector;
     let sensor = AlignmentSensor {
         accel_bias_sd: c.accel_bias[2].hypot(c.accel_bias[1].sqrt()),
         gyro_drift_sd: c.gyro_drift[2].hypot(c.gyro_drift[1].sqrt()),
@@ -474,10 +515,10 @@ fn run_filter<'py>(
         angle_random_walk: c.angle_random_walk.iter().copied().fold(0.0, f64::max),
     };
     let motion = MotionSettings {
-        min_speed_mps: c.motion[0],
-        window_s: c.motion[1],
-        max_course_change_rad: c.motion[2],
-        heading_sd_rad: c.motion[3],
+        min_speed_mps: c.motion.min_speed_mps,
+        window_s: c.motion.window_s,
+        max_course_change_rad: c.motion.max_course_change_rad,
+        heading_sd_rad: c.motion.heading_sd_rad,
     };
     let attitude = match c.alignment.as_str() {
         "static" => AttitudeInit::Static(sensor),
@@ -512,24 +553,24 @@ fn run_filter<'py>(
             zaru: c.zaru,
             zaru_sd_radps: c.zaru_sd_radps,
             static_intervals: c.static_intervals.clone(),
-            nhc: c.nhc.map(|n| NhcConfig {
-                sd_mps: nalgebra::Vector2::new(n[0], n[1]),
-                angle_sd_rad: nalgebra::Vector2::new(n[7], n[8]),
-                interval_s: n[2],
-                min_speed_mps: n[3],
-                point_b: Vector3::new(n[4], n[5], n[6]),
-                dynamics_rad_per_mps2: nalgebra::Vector2::new(n[9], n[10]),
+            nhc: c.nhc.as_ref().map(|n| NhcConfig {
+                sd_mps: nalgebra::Vector2::new(n.lateral_sd_mps, n.vertical_sd_mps),
+                angle_sd_rad: nalgebra::Vector2::new(n.lateral_angle_sd_rad, n.vertical_angle_sd_rad),
+                interval_s: n.interval_s,
+                min_speed_mps: n.min_speed_mps,
+                point_b: Vector3::from(n.point_b_m),
+                dynamics_rad_per_mps2: nalgebra::Vector2::new(n.slip_rad_per_mps2, n.pitch_rad_per_mps2),
             }),
             decimation: c.decimation,
         },
         detector: c.detect_static.then_some(StaticDetector {
-            window_s: d[0],
-            accel_sd_mps2: d[1],
-            gyro_sd_radps: d[2],
-            gravity_tolerance_mps2: d[3],
-            gnss_speed_mps: d[4],
-            min_duration_s: d[5],
-            margin_s: d[6],
+            window_s: d.window_s,
+            accel_sd_mps2: d.accel_sd_mps2,
+            gyro_sd_radps: d.gyro_sd_radps,
+            gravity_tolerance_mps2: d.gravity_tolerance_mps2,
+            gnss_speed_mps: d.gnss_speed_mps,
+            min_duration_s: d.min_duration_s,
+            margin_s: d.margin_s,
             imu_alone_in_gnss_gaps: c.detector_imu_alone_in_gnss_gaps,
         }),
         attitude,
@@ -769,18 +810,19 @@ fn filter_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let sm = SmootherSettings::default();
     out.set_item("concurrent", sm.concurrent)?;
     out.set_item("store_memory_bytes", sm.memory_bytes)?;
-    out.set_item(
-        "detector",
-        vec![
-            d.window_s,
-            d.accel_sd_mps2,
-            d.gyro_sd_radps,
-            d.gravity_tolerance_mps2,
-            d.gnss_speed_mps,
-            d.min_duration_s,
-            d.margin_s,
-        ],
-    )?;
+    let detector = PyDict::new(py);
+    for (name, v) in [
+        ("window_s", d.window_s),
+        ("accel_sd_mps2", d.accel_sd_mps2),
+        ("gyro_sd_radps", d.gyro_sd_radps),
+        ("gravity_tolerance_mps2", d.gravity_tolerance_mps2),
+        ("gnss_speed_mps", d.gnss_speed_mps),
+        ("min_duration_s", d.min_duration_s),
+        ("margin_s", d.margin_s),
+    ] {
+        detector.set_item(name, v)?;
+    }
+    out.set_item("detector", detector)?;
     out.set_item("detector_imu_alone_in_gnss_gaps", d.imu_alone_in_gnss_gaps)?;
     Ok(out)
 }
