@@ -145,3 +145,33 @@ def test_a_pos_file_with_a_time_no_gnss_receiver_had_is_refused(tmp_path):
         for read in (read_rtklib_pos, read_events):
             with pytest.raises(FileFormatError, match=r"x_events\.pos, line 4: "):
                 read(p)
+
+
+def test_withheld_epochs_in_a_gap_of_the_solution_are_not_scored():
+    """A solution with a gap (a bridged IMU gap) is scored on the withheld epochs around
+    it; those inside it have no solution to interpolate and are left out, no error."""
+    sim = simulate(
+        SimConfig(
+            duration_s=400.0,
+            rest_s=60.0,
+            imu_rate_hz=20.0,
+            seed=3,
+            gnss_sigma_horizontal_m=1e-6,
+            gnss_sigma_vertical_m=1e-6,
+            sensor_errors=False,
+        )
+    )
+    st = sim.truth.state
+    t0 = float(sim.gnss.time_s[0])
+    windows = [(t0 + 150.0, t0 + 170.0)]
+    _, withheld = split(sim.gnss, windows)
+    whole = score(Trajectory(state=st), withheld, windows, sim.config.lever_arm_m)
+    cut = (st[:, 0] > t0 + 158.0) & (st[:, 0] < t0 + 162.0)
+    gapped = score(Trajectory(state=st[~cut]), withheld, windows, sim.config.lever_arm_m)
+    # From the last solution epoch before the gap (an epoch there counts as in it) to the
+    # first after it.
+    kept = st[~cut, 0]
+    before, after = kept[kept <= t0 + 158.0][-1], kept[kept >= t0 + 162.0][0]
+    inside = np.sum((withheld.time_s >= before) & (withheld.time_s < after))
+    assert inside > 0 and gapped[0].epochs == whole[0].epochs - inside
+    assert gapped[0].max_m < 1e-3

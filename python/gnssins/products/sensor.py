@@ -76,6 +76,13 @@ def _refuse(names: Sequence[str], i: int, t: float, why: str) -> InputError:
     return InputError(f"event {names[i]} at {t:.6f} s: {why}")
 
 
+def in_gap(tk: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Whether each of ``t`` falls between two epochs of ``tk`` more than
+    :data:`GAP_FACTOR` median intervals apart (no solution to interpolate there)."""
+    k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
+    return (tk[k + 1] - tk[k]) > GAP_FACTOR * float(np.median(np.diff(tk)))
+
+
 def interpolate(
     traj: Trajectory, times: np.ndarray, names: Sequence[str] | None = None
 ) -> Trajectory:
@@ -94,8 +101,7 @@ def interpolate(
         )
     k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
     dt = tk[k + 1] - tk[k]
-    gap = GAP_FACTOR * float(np.median(np.diff(tk)))
-    for i in np.flatnonzero(dt > gap):
+    for i in np.flatnonzero(in_gap(tk, t)):
         raise _refuse(
             label,
             int(i),

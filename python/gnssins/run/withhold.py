@@ -20,6 +20,7 @@ from gnssins import _core
 from gnssins.errors import InputError
 from gnssins.io.gnss import GnssPositions
 from gnssins.io.trajectory import Trajectory
+from gnssins.products.sensor import at_sensor, in_gap, interpolate
 
 
 def repeating_windows(
@@ -58,49 +59,14 @@ def split(
 def antenna_north_east(
     traj: Trajectory, lever_arm_b: tuple[float, float, float], times: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The solution's antenna latitude, longitude (rad) and height at ``times``: the IMU
-    position interpolated by cubic Hermite with the velocities at the solution's epochs
-    (linear interpolation would cut the corners of a turn: 0.6 m at 50 m/s in a
-    25-degree bank between epochs 1 s apart), the attitude linearly (heading unwrapped),
-    the lever arm turned into north/east/down and added with the local radii."""
-    st = traj.state
-    t = st[:, 0]
-    k = np.clip(np.searchsorted(t, times, side="right") - 1, 0, max(t.size - 2, 0))
-    dt = t[k + 1] - t[k]
-    s = np.clip((times - t[k]) / np.where(dt > 0, dt, 1.0), 0.0, 1.0)
-    m0, n0 = _core.radii(np.ascontiguousarray(st[k, 1]))
-    h0 = st[k, 3]
-    # The next epoch in metres north, east, down of this one.
-    d = np.column_stack(
-        [
-            (st[k + 1, 1] - st[k, 1]) * (m0 + h0),
-            (st[k + 1, 2] - st[k, 2]) * (n0 + h0) * np.cos(st[k, 1]),
-            -(st[k + 1, 3] - st[k, 3]),
-        ]
-    )
-    h01 = s * s * (3.0 - 2.0 * s)
-    h10 = s * (1.0 - s) ** 2
-    h11 = s * s * (s - 1.0)
-    p = h01[:, None] * d + (dt * h10)[:, None] * st[k, 4:7] + (dt * h11)[:, None] * st[k + 1, 4:7]
-
-    def at(j: int, unwrap: bool = False) -> np.ndarray:
-        y = np.unwrap(st[:, j]) if unwrap else st[:, j]
-        return np.interp(times, t, y)
-
-    roll, pitch, head = at(7), at(8), at(9, True)
-    lever = np.asarray(lever_arm_b, float)
-    off = np.array(
-        [
-            np.asarray(_core.dcm_from_euler(r, q, y)) @ lever
-            for r, q, y in zip(roll, pitch, head, strict=True)
-        ]
-    ).reshape(-1, 3)
-    p = p + off
-    return (
-        st[k, 1] + p[:, 0] / (m0 + h0),
-        st[k, 2] + p[:, 1] / ((n0 + h0) * np.cos(st[k, 1])),
-        h0 - p[:, 2],
-    )
+    """The solution's antenna latitude, longitude (rad) and height at ``times``: the
+    solution interpolated as at a sensor's events (:func:`gnssins.products.sensor.
+    interpolate`: cubic Hermite position with the velocities, a cubic on the rotation
+    group for the attitude) and moved through the lever arm by the core's transform of a
+    sensor pose (:func:`gnssins.products.sensor.at_sensor`), the one geometry of the
+    sensor products."""
+    pose = at_sensor(interpolate(Trajectory(state=traj.state), times), lever_arm_b, (0, 0, 0))
+    return pose.position[:, 0], pose.position[:, 1], pose.position[:, 2]
 
 
 @dataclass(frozen=True)
@@ -120,12 +86,16 @@ def score(
     windows: list[tuple[float, float]],
     lever_arm_b: tuple[float, float, float],
 ) -> list[WindowScore]:
-    """Per window with scoring epochs (fixed, inside the solution's span)."""
+    """Per window with scoring epochs (fixed, inside the solution's span and not in a gap
+    of it)."""
     good = np.ones(len(withheld.time_s), bool)
     if withheld.quality is not None:
         good &= withheld.quality == 1
     t = withheld.time_s
     good &= (t >= traj.state[0, 0]) & (t <= traj.state[-1, 0])
+    if traj.state.shape[0] >= 2:
+        # Not in a gap of the solution (a bridged IMU gap): nothing to interpolate there.
+        good &= ~in_gap(traj.state[:, 0], t)
     out = []
     # Withheld epochs in time order: each window's are a slice.
     lo = np.searchsorted(t, [a for a, _ in windows], side="left")
