@@ -8,13 +8,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 import pytest
 
 from gnssins.io.trajectory import Trajectory
 from gnssins.run.withhold import repeating_windows, score, split, summary
-from gnssins.sim import SimConfig, simulate, write_simulation
+from gnssins.sim import SimConfig, SimResult, simulate, write_simulation
 
 
 def test_repeating_windows():
@@ -23,18 +24,18 @@ def test_repeating_windows():
     assert repeating_windows(0.0, 50.0, 60.0, 15.0, 45.0) == [(45.0, 50.0)]
 
 
-def test_truth_scores_zero_against_exact_antenna_positions():
-    sim = simulate(
+def exact_flight(**kw: Any) -> SimResult:
+    """A flight whose GNSS positions are the exact antenna positions (1 um noise) and
+    whose IMU has no errors."""
+    return simulate(
         SimConfig(
-            duration_s=900.0,
-            rest_s=100.0,
-            imu_rate_hz=100.0,
-            seed=2,
-            gnss_sigma_horizontal_m=1e-6,
-            gnss_sigma_vertical_m=1e-6,
-            sensor_errors=False,
+            **kw, gnss_sigma_horizontal_m=1e-6, gnss_sigma_vertical_m=1e-6, sensor_errors=False
         )
     )
+
+
+def test_truth_scores_zero_against_exact_antenna_positions():
+    sim = exact_flight(duration_s=900.0, rest_s=100.0, imu_rate_hz=100.0, seed=2)
     t0 = float(sim.gnss.time_s[0])
     windows = repeating_windows(t0, float(sim.gnss.time_s[-1]), 60.0, 15.0, 45.0)
     kept, withheld = split(sim.gnss, windows)
@@ -150,17 +151,7 @@ def test_a_pos_file_with_a_time_no_gnss_receiver_had_is_refused(tmp_path):
 def test_withheld_epochs_in_a_gap_of_the_solution_are_not_scored():
     """A solution with a gap (a bridged IMU gap) is scored on the withheld epochs around
     it; those inside it have no solution to interpolate and are left out, no error."""
-    sim = simulate(
-        SimConfig(
-            duration_s=400.0,
-            rest_s=60.0,
-            imu_rate_hz=20.0,
-            seed=3,
-            gnss_sigma_horizontal_m=1e-6,
-            gnss_sigma_vertical_m=1e-6,
-            sensor_errors=False,
-        )
-    )
+    sim = exact_flight(duration_s=400.0, rest_s=60.0, imu_rate_hz=20.0, seed=3)
     st = sim.truth.state
     t0 = float(sim.gnss.time_s[0])
     windows = [(t0 + 150.0, t0 + 170.0)]
