@@ -252,8 +252,10 @@ def tick_times(
 __all__ = [
     "GNSS_READERS",
     "IMU_READERS",
+    "STANDALONE_IMU_FORMATS",
     "ReadContext",
     "Recording",
+    "read_imu_file",
     "read_recording",
     "vehicle_imu",
 ]

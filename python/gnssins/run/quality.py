@@ -139,9 +139,6 @@ def span_diagnosis(imu_t: tuple[float, float], gnss_t: tuple[float, float]) -> s
     return f"; {clock_diagnosis(d)}" if abs(d) > 1.0 else ""
 
 
-__all__ = ["Verdict", "clock_check", "judge", "span_diagnosis"]
-
-
 def clock_diagnosis(offset_s: float) -> str:
     """What a gross clock difference most likely is."""
     if abs(abs(offset_s) - 18.0) < 1.5:
@@ -149,3 +146,6 @@ def clock_diagnosis(offset_s: float) -> str:
     if abs(abs(offset_s) - 604800.0) < 100.0:
         return "a GPS week off?"
     return "a different time base (local time, ms read as s, a logger delay)?"
+
+
+__all__ = ["Verdict", "clock_check", "clock_diagnosis", "judge", "span_diagnosis"]
