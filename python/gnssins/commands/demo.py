@@ -35,11 +35,11 @@ from gnssins.run.report import (
     Figure,
     Report,
     Table,
+    plot_envelope,
     process_figures,
     pyplot,
     render,
     summary_table,
-    thin,
     timing_table,
     write_report,
 )
@@ -355,14 +355,13 @@ def side_by_side_figure(results: dict[str, ProcessResult], sim: SimResult) -> Fi
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     for c, (name, r) in enumerate(results.items()):
         st = r.trajectory.state
-        k = thin(len(st))
-        dev = state_deviation(st[k], truth_at(sim, st[k, 0]))
-        x = st[k, 0] - st[0, 0]
+        dev = state_deviation(st, truth_at(sim, st[:, 0]))
+        x = st[:, 0] - st[0, 0]
         for j, comp in ((0, "north"), (1, "east"), (2, "up")):
             sign = -1.0 if comp == "up" else 1.0
-            axes[0, c].plot(x, sign * dev[:, j] * 100.0, lw=0.8, label=comp)
+            plot_envelope(axes[0, c], x, sign * dev[:, j] * 100.0, lw=0.8, label=comp)
         for j, comp in ((6, "roll"), (7, "pitch"), (8, "heading")):
-            axes[1, c].plot(x, dev[:, j], lw=0.8, label=comp)
+            plot_envelope(axes[1, c], x, dev[:, j], lw=0.8, label=comp)
         kind = "smoothed" if r.smoothed else "forward"
         axes[0, c].set_title(f"{name} filter, {kind}")
         axes[0, c].set_ylabel("position deviation (cm)")

@@ -76,11 +76,18 @@ def _refuse(names: Sequence[str], i: int, t: float, why: str) -> InputError:
     return InputError(f"event {names[i]} at {t:.6f} s: {why}")
 
 
-def in_gap(tk: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Whether each of ``t`` falls between two epochs of ``tk`` more than
-    :data:`GAP_FACTOR` median intervals apart (no solution to interpolate there)."""
+def _segments(tk: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each of ``t``: the epoch of ``tk`` that starts its interval, the interval's
+    length, and whether it is a gap (longer than :data:`GAP_FACTOR` median intervals)."""
     k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
-    return (tk[k + 1] - tk[k]) > GAP_FACTOR * float(np.median(np.diff(tk)))
+    dt = tk[k + 1] - tk[k]
+    return k, dt, dt > GAP_FACTOR * float(np.median(np.diff(tk)))
+
+
+def in_gap(tk: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Whether each of ``t`` falls in a gap of the epochs ``tk`` (no solution to
+    interpolate there)."""
+    return _segments(tk, t)[2]
 
 
 def interpolate(
@@ -99,9 +106,8 @@ def interpolate(
         raise _refuse(
             label, int(i), float(t[i]), f"outside the trajectory {tk[0]:.3f}-{tk[-1]:.3f} s"
         )
-    k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
-    dt = tk[k + 1] - tk[k]
-    for i in np.flatnonzero(in_gap(tk, t)):
+    k, dt, gap = _segments(tk, t)
+    for i in np.flatnonzero(gap):
         raise _refuse(
             label,
             int(i),

@@ -150,7 +150,7 @@ def _margins(fig: MplFigure, wspace: float = 0.2) -> None:
     )
 
 
-def _line(ax: Axes, x: np.ndarray, y: np.ndarray, **kw: Any) -> Any:
+def plot_envelope(ax: Axes, x: np.ndarray, y: np.ndarray, **kw: Any) -> Any:
     """``ax.plot`` of the envelope of ``y`` over ``x`` (the same length)."""
     k = envelope(y)
     (line,) = ax.plot(x[k], y[k], **kw)
@@ -252,7 +252,7 @@ def height_figure(result: ProcessResult, tl: _Timeline) -> Figure:
     st = result.trajectory.state
     fig, ax = plt.subplots(figsize=(11, 4))
     tl.shade(ax, legend=True)
-    _line(ax, tl.x(st[:, 0]), st[:, 3], lw=0.9, color="tab:blue", label="height")
+    plot_envelope(ax, tl.x(st[:, 0]), st[:, 3], lw=0.9, color="tab:blue", label="height")
     ax.set_ylabel("ellipsoidal height (m)")
     ax.legend(loc="best")
     _finish([ax], tl)
@@ -282,7 +282,7 @@ def sigma_figure(result: ProcessResult, tl: _Timeline) -> Figure:
     for ax, (j, scale, label, names) in zip(axes, groups, strict=True):
         tl.shade(ax, legend=ax is axes[0])
         for i, name in enumerate(names):
-            _line(ax, x, sd[:, j + i] * scale, lw=0.9, label=name)
+            plot_envelope(ax, x, sd[:, j + i] * scale, lw=0.9, label=name)
         # Log scale only for sigmas there are (a failed run may have none finite).
         if np.any(np.isfinite(sd[:, j : j + 3]) & (sd[:, j : j + 3] > 0)):
             ax.set_yscale("log")
@@ -401,7 +401,7 @@ def separation_figure(result: ProcessResult, tl: _Timeline) -> Figure | None:
             b = band[:, j0 + i] * sd_scale
             kb = envelope(b)
             ax.fill_between(x[kb], -b[kb], b[kb], color="0.8", lw=0)
-            _line(ax, x, sep[:, j0 + i] * sep_scale, lw=0.8, color="tab:blue")
+            plot_envelope(ax, x, sep[:, j0 + i] * sep_scale, lw=0.8, color="tab:blue")
             ax.set_ylabel(f"{names[c][i]} ({unit})")
             ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
@@ -582,7 +582,7 @@ def sensor_figure(result: ProcessResult, t: SensorTable) -> Figure:
     sigmas over time."""
     plt = pyplot()
     st = result.trajectory.state
-    k = thin(len(st))
+    k = thin(len(st), MAX_TRACK_POINTS)
     north, east = local_north_east(st[k, 1], st[k, 2])
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 5.5))
     ax.plot(east, north, color="0.75", lw=0.8, label="track")
@@ -756,6 +756,7 @@ __all__ = [
     "Table",
     "comparison_table",
     "local_north_east",
+    "plot_envelope",
     "process_figures",
     "render",
     "summary_table",
