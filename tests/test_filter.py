@@ -11,6 +11,7 @@ import pytest
 from gnssins import _core
 from gnssins.config import FilterSection, LeverArmSection, OutputSection, ProcessConfig
 from gnssins.run.deviation import state_deviation, wrap_angle
+from gnssins.run.measurements import kind_code
 from gnssins.run.process import run
 from gnssins.sim import SimConfig, SimResult, filter_config, simulate
 from gnssins.units import DEG_PER_H, MGON
@@ -164,7 +165,7 @@ def test_outliers_are_rejected_and_change_nothing(fifteen, flight):
         bad.imu,
         bad.gnss,
     )
-    inn = r.innovations[r.innovations[:, 1] == 0]
+    inn = r.innovations[r.innovations[:, 1] == kind_code("gnss_position")]
     size = np.linalg.norm(bad.gnss_error_neu, axis=1)
     big = bad.gnss.time_s[bad.gnss_outlier & (size > 1.0)]
     rejected = inn[inn[:, 9] < 0.5, 0]
@@ -308,7 +309,7 @@ def test_gnss_velocity_updates_are_consistent():
     vel = np.column_stack([t[1:-1], v + rng.normal(0, 0.02, v.shape), np.full((len(v), 3), 0.02)])
     cfg = filter_config(sim.config, ["accel_bias", "gyro_drift"], 1, smooth="off")
     r = run(cfg, sim.imu, sim.gnss, vel)
-    inn = r.innovations[(r.innovations[:, 1] == 1)]
+    inn = r.innovations[(r.innovations[:, 1] == kind_code("gnss_velocity"))]
     assert len(inn) == len(vel)
     used = inn[inn[:, 9] > 0.5]
     assert len(used) > 0.99 * len(inn)

@@ -418,7 +418,8 @@ def test_innovation_tables_are_written_as_python_formats_them(tmp_path):
     """The core's `%.6g` and label columns give the bytes of Python's own formatting (the
     innovation writer was an f-string loop), over magnitudes from 1e-300 to 1e300, both
     signs, zeros of both signs, ties of the rounding and whole numbers."""
-    from gnssins.run.process import MEASUREMENT_KINDS, _write_innovations
+    from gnssins.run.measurements import MEASUREMENT_KINDS
+    from gnssins.run.process import _write_innovations
 
     rng = np.random.default_rng(3)
     n = 20000

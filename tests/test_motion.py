@@ -22,6 +22,7 @@ from gnssins.config import (
     StaticDetectionSection,
 )
 from gnssins.run.deviation import state_deviation
+from gnssins.run.measurements import kind_code
 from gnssins.run.process import ProcessResult, run, summary
 from gnssins.sim import SimConfig, SimResult, profile_errors, simulate
 from gnssins.units import DEG, MGON
@@ -198,7 +199,7 @@ def test_dual_antenna_heading_aligns_a_mems_imu_at_rest():
         f"smoothed heading RMS {hdg:.4f} deg (without the antenna {hdg0:.4f}); err/sd {ratio:.2f}"
     )
     assert hdg < hdg0 and 0.6 <= ratio <= 1.5
-    inn = r.innovations[r.innovations[:, 1] == 4]
+    inn = r.innovations[r.innovations[:, 1] == kind_code("heading")]
     assert len(inn) >= 0.95 * len(heading) and np.mean(inn[:, 9]) > 0.99
 
 

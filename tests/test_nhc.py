@@ -22,6 +22,7 @@ from gnssins.config import (
     OutputSection,
     ProcessConfig,
 )
+from gnssins.run.measurements import kind_code
 from gnssins.run.process import run
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
 from gnssins.tuning.tune import tune
@@ -57,7 +58,7 @@ def test_lateral_constraint_bounds_the_drift_in_an_outage():
         t = r.forward.time - sim.config.start_tow_s
         m = (t >= OUTAGE[0]) & (t <= OUTAGE[1])
         worst[nhc] = float(np.hypot(d[m, 0], d[m, 1]).max())
-        upd = r.innovations[r.innovations[:, 1] == 5]
+        upd = r.innovations[r.innovations[:, 1] == kind_code("nhc")]
         if nhc:
             # Every 0.2 s while moving (> 1 m/s) outside the rests: about 1800 - 2 x 120 s
             # less the slow take-off and landing; all accepted.

@@ -20,9 +20,10 @@ use crate::attitude::dcm_from_quat;
 use crate::blocks::ImuCorrection;
 use crate::error_model::{BlockKind, CoreNoise, Nominal, StateLayout, ATT, POS, VEL};
 use crate::imu::ImuSample;
-use crate::kalman::{Kalman, Linearized, UpdateOutcome};
-use crate::measurements::nhc::{self, NhcConfig};
-use crate::measurements::{gnss_position, gnss_velocity, heading, zaru, zupt, GnssPosition, GnssVelocity, Heading};
+use crate::kalman::{Kalman, Linearized, LinearizedAny, UpdateOutcome};
+use crate::measurements::nhc::NhcConfig;
+pub use crate::measurements::Inputs;
+use crate::measurements::{sources, Aiding, Context, GnssPosition, GnssVelocity, Linearization, Window};
 use crate::mechanization::{compensate, step_backward, step_forward, Direction, NavState};
 use crate::CoreError;
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
@@ -114,34 +115,21 @@ pub struct InitialUncertainty {
     pub position_from_antenna: Option<Matrix3<f64>>,
 }
 
-/// Kind of a measurement in the innovation record.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MeasurementKind {
-    /// GNSS position.
-    GnssPosition,
-    /// GNSS velocity.
-    GnssVelocity,
-    /// Zero-velocity update.
-    Zupt,
-    /// Zero angular rate update.
-    Zaru,
-    /// Dual-antenna heading (the first innovation component; the others zero).
-    Heading,
-    /// Non-holonomic constraint (lateral, vertical body velocity; the third zero).
-    Nhc,
-}
-
-/// One measurement epoch as the filter saw it.
+/// One measurement epoch as the filter saw it (or one component of it, for a source
+/// gated per component); its components are in the [`Innovations`] that holds it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InnovationRecord {
     /// GPS time (s).
     pub time: f64,
-    /// Measurement kind.
-    pub kind: MeasurementKind,
-    /// Innovation (predicted minus measured), 3 components.
-    pub innovation: [f64; 3],
-    /// Standard deviation of each innovation component (`sqrt(S_ii)`).
-    pub innovation_sd: [f64; 3],
+    /// The source: its index in [`crate::measurements::sources`] (the name in
+    /// [`Innovations::names`]).
+    pub source: u16,
+    /// Number of components.
+    pub dim: u16,
+    /// The source's number for the component (a satellite's, say), 0 for none.
+    pub label: u32,
+    /// Where the components start in [`Innovations::values`] and [`Innovations::sd`].
+    pub start: usize,
     /// Normalized innovation `sqrt(nu^T S^-1 nu)`.
     pub normalized: f64,
     /// `ln det S` of the innovation covariance (for the log-likelihood).
@@ -150,6 +138,76 @@ pub struct InnovationRecord {
     pub accepted: bool,
     /// Applied although above the gate, after `max_rejected_run` rejections in a row.
     pub forced: bool,
+}
+
+/// The innovation record of a pass: every measurement epoch, accepted or not, in time
+/// order, each with any number of components.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Innovations {
+    /// Names of the sources, by [`InnovationRecord::source`].
+    pub names: Vec<&'static str>,
+    /// The epochs.
+    pub records: Vec<InnovationRecord>,
+    /// Innovations (predicted minus measured) of all records, one after the other.
+    pub values: Vec<f64>,
+    /// Standard deviation of each innovation component (`sqrt(S_ii)`), as `values`.
+    pub sd: Vec<f64>,
+}
+
+impl Innovations {
+    /// The innovation components of `r`.
+    pub fn innovation(&self, r: &InnovationRecord) -> &[f64] {
+        &self.values[r.start..r.start + r.dim as usize]
+    }
+
+    /// The standard deviations of the components of `r`.
+    pub fn innovation_sd(&self, r: &InnovationRecord) -> &[f64] {
+        &self.sd[r.start..r.start + r.dim as usize]
+    }
+
+    /// The name of the source of `r`.
+    pub fn name(&self, r: &InnovationRecord) -> &'static str {
+        self.names[r.source as usize]
+    }
+
+    /// Number of records.
+    pub fn len(&self) -> usize {
+        self.records.len()
+    }
+
+    /// Whether there is none.
+    pub fn is_empty(&self) -> bool {
+        self.records.is_empty()
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        time: f64,
+        source: usize,
+        label: u32,
+        nu: &[f64],
+        var: &[f64],
+        normalized: f64,
+        log_det_s: f64,
+        accepted: bool,
+        forced: bool,
+    ) {
+        let start = self.values.len();
+        self.values.extend_from_slice(nu);
+        self.sd.extend(var.iter().map(|v| v.max(0.0).sqrt()));
+        self.records.push(InnovationRecord {
+            time,
+            source: source as u16,
+            dim: nu.len() as u16,
+            label,
+            start,
+            normalized,
+            log_det_s,
+            accepted,
+            forced,
+        });
+    }
 }
 
 /// The solution at one output epoch.
@@ -173,7 +231,7 @@ pub struct FilterOutput {
     /// Solution at the output epochs.
     pub epochs: Vec<Epoch>,
     /// Every measurement epoch, accepted or not.
-    pub innovations: Vec<InnovationRecord>,
+    pub innovations: Innovations,
 }
 
 /// What a pass shows its [`PassSink`] at an IMU epoch, after everything up to that
@@ -446,58 +504,49 @@ impl<const N: usize> PassSink<N> for WithSolution<'_> {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Event {
-    Position(usize),
-    Velocity(usize),
-    Heading(usize),
-    Nhc,
-    /// Zero updates; `true` for the first of a static period.
-    Zero(bool),
-}
-
-/// Measurement epochs in time order within `(t0, t1]`.
-fn schedule(cfg: &FilterConfig, input: &Inputs<'_>, t0: f64, t1: f64) -> Vec<(f64, Event)> {
-    let (gnss, vel) = (input.gnss, input.gnss_vel);
-    let mut ev: Vec<(f64, Event)> = Vec::with_capacity(gnss.len() + vel.len() + input.heading.len());
-    ev.extend(gnss.iter().enumerate().map(|(i, g)| (g.time, Event::Position(i))));
-    ev.extend(vel.iter().enumerate().map(|(i, g)| (g.time, Event::Velocity(i))));
-    ev.extend(
-        input
-            .heading
-            .iter()
-            .enumerate()
-            .map(|(i, g)| (g.time, Event::Heading(i))),
-    );
-    for &(a, b) in &cfg.static_intervals {
-        // Only the interval's grid points within the record (those outside are dropped
-        // below): counted from its start, the first of them at or after `t0`.
-        let dt = cfg.zupt_interval_s;
-        let mut t = if a < t0 { a + ((t0 - a) / dt).floor() * dt } else { a };
-        let mut first = t == a;
-        while t <= b.min(t1) {
-            ev.push((t, Event::Zero(first)));
-            first = false;
-            t += dt;
-        }
+/// The epochs of all `sources` within `(t0, t1]` in time order, as (time, source, epoch
+/// of the source); at equal times in the order of the sources. A backward pass takes them
+/// from the end: there an epoch that [`Aiding::follows`] another at its time is put
+/// before it, so that it is still applied after it.
+fn schedule<const N: usize>(
+    sources: &mut [Box<dyn Aiding<N> + '_>],
+    direction: Direction,
+    t0: f64,
+    t1: f64,
+) -> Vec<(f64, u16, u32)> {
+    let mut ev: Vec<(f64, u16, u32)> = Vec::new();
+    for (k, src) in sources.iter_mut().enumerate() {
+        let times = src.epochs(t0, t1);
+        ev.reserve(times.len());
+        ev.extend(
+            times
+                .into_iter()
+                .enumerate()
+                .filter(|(_, t)| *t > t0 && *t <= t1)
+                .map(|(i, t)| (t, k as u16, i as u32)),
+        );
     }
-    if let Some(nhc) = &cfg.nhc {
-        if nhc.interval_s > 0.0 {
-            let still = |t: f64| cfg.static_intervals.iter().any(|&(a, b)| t >= a && t <= b);
-            let mut k = 1.0;
-            while t0 + k * nhc.interval_s <= t1 {
-                let t = t0 + k * nhc.interval_s;
-                if !still(t) {
-                    ev.push((t, Event::Nhc));
-                }
-                k += 1.0;
+    // Stable: at equal times in the order of the sources.
+    ev.sort_by(|a, b| a.0.total_cmp(&b.0));
+    if direction == Direction::Backward {
+        let leader: Vec<Option<u16>> = sources
+            .iter()
+            .map(|s| {
+                let name = s.follows()?;
+                sources.iter().position(|o| o.name() == name).map(|i| i as u16)
+            })
+            .collect();
+        let mut i = 0;
+        while i + 1 < ev.len() {
+            let (a, b) = (ev[i], ev[i + 1]);
+            if a.0 == b.0 && leader[b.1 as usize] == Some(a.1) {
+                ev.swap(i, i + 1);
+                i += 2;
+            } else {
+                i += 1;
             }
         }
     }
-    ev.retain(|(t, _)| *t > t0 && *t <= t1);
-    // Stable: at equal times positions before velocities before headings before zero
-    // updates.
-    ev.sort_by(|a, b| a.0.total_cmp(&b.0));
     ev
 }
 
@@ -581,13 +630,15 @@ struct Pass<'a, const N: usize> {
     older: Option<NavState>,
     prev: ImuSample,
     cov: Accumulator,
-    zaru_window: Accumulator,
-    /// The vehicle's acceleration for the constraints (with NHC only): the mechanized
-    /// velocity change per sample (so without the updates' jumps), low-passed over
+    /// The IMU increments since each source's previous epoch, for the sources in
+    /// `window_sources`.
+    windows: Vec<Window>,
+    window_sources: Vec<usize>,
+    /// The vehicle's acceleration (for a source that wants it): the mechanized velocity
+    /// change per sample (so without the updates' jumps), low-passed over
     /// [`NHC_ACCEL_SMOOTHING_S`].
     accel_n: Vector3<f64>,
-    drift_offset: Option<usize>,
-    lever_offset: Option<usize>,
+    wants_acceleration: bool,
     rejected_run: usize,
     /// Counts the changes of `P` (and of `corr`, which changes only with it).
     p_version: u64,
@@ -612,7 +663,7 @@ impl<const N: usize> Pass<'_, N> {
             Direction::Forward => piece.time,
             Direction::Backward => start,
         };
-        if self.cfg.nhc.is_some() {
+        if self.wants_acceleration {
             let dt = next.time - self.state.time;
             if dt != 0.0 {
                 let w = (dt.abs() / NHC_ACCEL_SMOOTHING_S).min(1.0);
@@ -622,7 +673,9 @@ impl<const N: usize> Pass<'_, N> {
         self.older = Some(self.state);
         self.state = next;
         self.cov.add(&piece, inc.dt);
-        self.zaru_window.add(&piece, inc.dt);
+        for &k in &self.window_sources {
+            self.windows[k].add(&piece.dv_b, &piece.dtheta_b, inc.dt);
+        }
         if self.direction == Direction::Forward {
             self.prev = piece;
         }
@@ -641,57 +694,44 @@ impl<const N: usize> Pass<'_, N> {
         self.advance(start, compensated);
     }
 
-    /// Applies the measurement of one event at the current state.
-    /// `raw` is the IMU sample being processed, `dt` its interval (for the angular rate a
-    /// velocity update needs).
-    fn handle(&mut self, ev: Event, raw: &ImuSample, dt: f64, input: &Inputs<'_>, log: &mut Vec<InnovationRecord>) {
-        let cfg = self.cfg;
-        match ev {
-            Event::Position(i) => {
-                let lever = cfg.lever_arm_b + self.corr.lever_arm;
-                let m = gnss_position::linearize::<N>(&self.state, &lever, &input.gnss[i], self.lever_offset);
-                if self.update(&m, cfg.gate, MeasurementKind::GnssPosition, log) {
-                    self.rejected_run = 0;
-                } else {
-                    self.rejected_run += 1;
-                }
-            }
-            Event::Velocity(i) => {
-                let rate = self.corr.apply(raw, dt).dtheta_b / dt;
-                let lever = cfg.lever_arm_b + self.corr.lever_arm;
-                let m =
-                    gnss_velocity::linearize::<N>(&self.state, &lever, &rate, &input.gnss_vel[i], self.lever_offset);
-                self.update(&m, cfg.gate, MeasurementKind::GnssVelocity, log);
-            }
-            Event::Heading(i) => {
-                let m = heading::linearize::<N>(&self.state, &input.heading[i]);
-                self.update(&m, cfg.gate, MeasurementKind::Heading, log);
-            }
-            Event::Nhc => {
-                if let Some(nhc) = &cfg.nhc {
-                    if self.state.v_n.xy().norm() >= nhc.min_speed_mps {
-                        let rate = self.corr.apply(raw, dt).dtheta_b / dt;
-                        let m = nhc::linearize::<N>(&self.state, &rate, &self.accel_n, nhc);
-                        self.update(&m, cfg.gate, MeasurementKind::Nhc, log);
-                    }
-                }
-            }
-            Event::Zero(first) => {
-                // Gated like GNSS: a wrongly detected static period cannot stop the solution.
-                let m = zupt::linearize::<N>(&self.state, cfg.zupt_sd_mps);
-                self.update(&m, cfg.gate, MeasurementKind::Zupt, log);
-                if cfg.zaru && !first && self.zaru_window.dt > 0.0 {
-                    let w = self.zaru_window.dtheta_b / self.zaru_window.dt;
-                    // The window's mean rate carries the angle random walk over the window:
-                    // for MEMS gyros far more than `zaru_sd_radps`.
-                    let sd = cfg
-                        .noise
-                        .angle_random_walk
-                        .map(|n| cfg.zaru_sd_radps.hypot(n / self.zaru_window.dt.sqrt()));
-                    let m = zaru::linearize::<N>(&self.state, &w, sd, self.drift_offset);
-                    self.update(&m, cfg.gate, MeasurementKind::Zaru, log);
-                }
-                self.zaru_window = Accumulator::default();
+    /// Applies epoch `epoch` of source `k` at the current state. `raw` is the IMU sample
+    /// being processed, `dt` its interval (for the angular rate a velocity update needs).
+    #[allow(clippy::too_many_arguments)]
+    fn handle(
+        &mut self,
+        sources: &mut [Box<dyn Aiding<N> + '_>],
+        k: usize,
+        epoch: usize,
+        raw: &ImuSample,
+        dt: f64,
+        log: &mut Innovations,
+    ) {
+        let src = &mut sources[k];
+        let ctx = Context {
+            state: &self.state,
+            layout: self.layout,
+            lever_arm_b: self.cfg.lever_arm_b + self.corr.lever_arm,
+            omega_ib_b: self.corr.apply(raw, dt).dtheta_b / dt,
+            accel_n: self.accel_n,
+            window: self.windows[k],
+        };
+        let m = src.linearize(epoch, &ctx);
+        if src.wants_window() {
+            self.windows[k] = Window::default();
+        }
+        let counts = src.counts_rejections();
+        let accepted = match &m {
+            None => return,
+            Some(Linearization::One(m)) => self.update(m, k, log),
+            Some(Linearization::Two(m)) => self.update(m, k, log),
+            Some(Linearization::Three(m)) => self.update(m, k, log),
+            Some(Linearization::Any(m)) => self.update_any(m, k, log),
+        };
+        if counts {
+            if accepted {
+                self.rejected_run = 0;
+            } else {
+                self.rejected_run += 1;
             }
         }
     }
@@ -719,36 +759,78 @@ impl<const N: usize> Pass<'_, N> {
         self.p_version += 1;
     }
 
-    fn update<const M: usize>(
-        &mut self,
-        m: &Linearized<M, N>,
-        gate: f64,
-        kind: MeasurementKind,
-        log: &mut Vec<InnovationRecord>,
-    ) -> bool {
+    /// The gate of the next update: infinite (forced) after `max_rejected_run`
+    /// rejections in a row.
+    fn gate(&self) -> (f64, bool) {
+        let gate = self.cfg.gate;
         let forced =
             gate.is_finite() && self.cfg.max_rejected_run > 0 && self.rejected_run >= self.cfg.max_rejected_run;
-        let o: UpdateOutcome<M> = self.kf.update(m, if forced { f64::INFINITY } else { gate });
-        let (mut nu, mut sd) = ([0.0; 3], [0.0; 3]);
-        for k in 0..M.min(3) {
-            nu[k] = o.innovation[k];
-            sd[k] = o.innovation_var[k].max(0.0).sqrt();
-        }
-        log.push(InnovationRecord {
-            time: self.state.time,
-            kind,
-            innovation: nu,
-            innovation_sd: sd,
-            normalized: o.normalized,
-            log_det_s: o.log_det_s,
-            accepted: o.accepted,
-            forced: forced && o.normalized > gate,
-        });
+        (if forced { f64::INFINITY } else { gate }, forced)
+    }
+
+    fn update<const M: usize>(&mut self, m: &Linearized<M, N>, source: usize, log: &mut Innovations) -> bool {
+        let (gate, forced) = self.gate();
+        let o: UpdateOutcome<M> = self.kf.update(m, gate);
+        log.push(
+            self.state.time,
+            source,
+            0,
+            o.innovation.as_slice(),
+            o.innovation_var.as_slice(),
+            o.normalized,
+            o.log_det_s,
+            o.accepted,
+            forced && o.normalized > self.cfg.gate,
+        );
         if o.accepted {
             self.feed_back();
             self.p_version += 1;
         }
         o.accepted
+    }
+
+    /// An update of any size: one record for a jointly gated epoch, one per component
+    /// (with its label) for one gated per component. True if anything was applied.
+    fn update_any(&mut self, m: &LinearizedAny<N>, source: usize, log: &mut Innovations) -> bool {
+        let (gate, forced) = self.gate();
+        let o = self.kf.update_any(m, gate);
+        let any = o.accepted.iter().any(|a| *a);
+        let nu = o.innovation.as_slice();
+        let var = o.innovation_var.as_slice();
+        if m.gating == crate::kalman::Gating::Joint {
+            let d = o.normalized[0];
+            log.push(
+                self.state.time,
+                source,
+                m.labels.first().copied().unwrap_or(0),
+                nu,
+                var,
+                d,
+                o.log_det_s[0],
+                any,
+                forced && d > self.cfg.gate,
+            );
+        } else {
+            for i in 0..nu.len() {
+                let d = o.normalized[i];
+                log.push(
+                    self.state.time,
+                    source,
+                    m.labels.get(i).copied().unwrap_or(0),
+                    &nu[i..=i],
+                    &var[i..=i],
+                    d,
+                    o.log_det_s[i],
+                    o.accepted[i],
+                    forced && d > self.cfg.gate,
+                );
+            }
+        }
+        if any {
+            self.feed_back();
+            self.p_version += 1;
+        }
+        any
     }
 
     /// Closed loop: corrects the nominal state and the IMU compensation, resets `x`.
@@ -773,17 +855,6 @@ impl<const N: usize> Pass<'_, N> {
             dt,
         })
     }
-}
-
-/// The measurement inputs of a pass.
-#[derive(Debug, Clone, Copy)]
-pub struct Inputs<'a> {
-    /// GNSS positions, increasing time.
-    pub gnss: &'a [GnssPosition],
-    /// GNSS velocities, increasing time.
-    pub gnss_vel: &'a [GnssVelocity],
-    /// Dual-antenna headings, increasing time.
-    pub heading: &'a [Heading],
 }
 
 /// Runs the filter over `imu` from `initial`, forward (from the first IMU epoch) or
@@ -931,7 +1002,7 @@ pub fn run<const N: usize, S: PassSink<N>>(
     initial: &NavState,
     init_sd: &InitialUncertainty,
     sink: &mut S,
-) -> Result<Vec<InnovationRecord>, CoreError> {
+) -> Result<Innovations, CoreError> {
     check_config(cfg)?;
     validate_gnss(input.gnss)?;
     crate::imu::check_record(imu)?;
@@ -990,15 +1061,19 @@ pub fn run<const N: usize, S: PassSink<N>>(
         older: None,
         prev: corr.apply(&imu[0], sample_dt(0)),
         cov: Accumulator::default(),
-        zaru_window: Accumulator::default(),
+        windows: Vec::new(),
+        window_sources: Vec::new(),
         accel_n: Vector3::zeros(),
-        drift_offset: layout.offset(BlockKind::GyroDrift),
-        lever_offset: layout.offset(BlockKind::LeverArm),
+        wants_acceleration: false,
         rejected_run: 0,
         p_version: 0,
     };
     check_schedule(cfg, imu[0].time, imu[n - 1].time)?;
-    let events = schedule(cfg, input, imu[0].time, imu[n - 1].time);
+    let mut sources = sources::<N>(cfg, input);
+    let events = schedule(&mut sources, direction, imu[0].time, imu[n - 1].time);
+    pass.windows = vec![Window::default(); sources.len()];
+    pass.window_sources = (0..sources.len()).filter(|&k| sources[k].wants_window()).collect();
+    pass.wants_acceleration = sources.iter().any(|s| s.wants_acceleration());
     // The covariance is propagated (besides at every measurement) after the samples that
     // contain a slot boundary of `covariance_interval_s` counted from the first epoch: the
     // same samples in both directions, so that a forward and a reverse pass change their
@@ -1006,7 +1081,12 @@ pub fn run<const N: usize, S: PassSink<N>>(
     // smoother recomputes its gain once per change, not twice.
     let slot = |k: usize| ((imu[k].time - imu[0].time) / cfg.covariance_interval_s + 1e-9).floor();
     let owns_grid_line = |k: usize| k >= 1 && slot(k) > slot(k - 1);
-    let mut innovations = Vec::with_capacity(events.len());
+    let mut innovations = Innovations {
+        names: sources.iter().map(|s| s.name()).collect(),
+        records: Vec::with_capacity(events.len()),
+        values: Vec::with_capacity(3 * events.len()),
+        sd: Vec::with_capacity(3 * events.len()),
+    };
     match direction {
         Direction::Forward => {
             pass.show(sink, 0, &imu[0], sample_dt(0))?;
@@ -1017,14 +1097,14 @@ pub fn run<const N: usize, S: PassSink<N>>(
                 let dt = raw.time - t_prev;
                 let mut t_done = t_prev;
                 while next_event < events.len() && events[next_event].0 <= raw.time {
-                    let (t_ev, ev) = events[next_event];
+                    let (t_ev, k, i) = events[next_event];
                     next_event += 1;
                     if t_ev - t_done > MIN_PIECE_S {
                         pass.advance_part(&raw, dt, t_done, t_ev);
                         t_done = t_ev;
                     }
                     pass.propagate();
-                    pass.handle(ev, &raw, dt, input, &mut innovations);
+                    pass.handle(&mut sources, k as usize, i as usize, &raw, dt, &mut innovations);
                 }
                 if raw.time - t_done > MIN_PIECE_S {
                     pass.advance_part(&raw, dt, t_done, raw.time);
@@ -1047,14 +1127,14 @@ pub fn run<const N: usize, S: PassSink<N>>(
                 pass.prev = pass.corr.apply(&imu[k - 1], sample_dt(k - 1));
                 let mut t_done = raw.time;
                 while next_event > 0 && events[next_event - 1].0 > t_prev {
-                    let (t_ev, ev) = events[next_event - 1];
+                    let (t_ev, k, i) = events[next_event - 1];
                     next_event -= 1;
                     if t_done - t_ev > MIN_PIECE_S {
                         pass.advance_part(&raw, dt, t_ev, t_done);
                         t_done = t_ev;
                     }
                     pass.propagate();
-                    pass.handle(ev, &raw, dt, input, &mut innovations);
+                    pass.handle(&mut sources, k as usize, i as usize, &raw, dt, &mut innovations);
                 }
                 if t_done - t_prev > MIN_PIECE_S {
                     pass.advance_part(&raw, dt, t_prev, t_done);
@@ -1065,7 +1145,7 @@ pub fn run<const N: usize, S: PassSink<N>>(
                 }
                 pass.show(sink, k - 1, &imu[k - 1], sample_dt(k - 1))?;
             }
-            innovations.reverse();
+            innovations.records.reverse();
         }
     }
     Ok(innovations)
@@ -1101,10 +1181,21 @@ mod tests {
             gnss_vel: &[],
             heading: &[],
         };
-        let ev = schedule(&c, &input, t0, t1);
-        // One every 0.2 s of the hour (the last by the accumulated steps just past t1).
-        assert!((17_999..=18_000).contains(&ev.len()), "{}", ev.len());
-        assert!(ev.iter().all(|(t, _)| *t > t0 && *t <= t1));
+        let mut src = sources::<9>(&c, &input);
+        let zupt = src.iter().position(|s| s.name() == "zupt").unwrap() as u16;
+        let ev = schedule(&mut src, Direction::Forward, t0, t1);
+        // One every 0.2 s of the hour (the last by the accumulated steps just past t1), a
+        // zero-velocity and a zero angular rate update each.
+        let n_zupt = ev.iter().filter(|e| e.1 == zupt).count();
+        assert!((17_999..=18_000).contains(&n_zupt), "{n_zupt}");
+        assert_eq!(ev.len(), 2 * n_zupt);
+        assert!(ev.iter().all(|(t, _, _)| *t > t0 && *t <= t1));
+        // Backward, each zero angular rate update stays after its zero-velocity update.
+        let back = schedule(&mut src, Direction::Backward, t0, t1);
+        assert!(back
+            .chunks(2)
+            .all(|p| p[0].0 == p[1].0 && p[1].1 == zupt && p[0].1 == zupt + 1));
+        drop(src);
         // Not finite: refused by the configuration check.
         c.static_intervals = vec![(t0, f64::INFINITY)];
         assert!(check_config(&c).is_err());

@@ -7,7 +7,7 @@
 //! `sqrt(nu^T S^-1 nu)` exceeds the gate (Groves 2013, Ch. 17, innovation-based outlier
 //! detection); the filter is then left untouched.
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{Const, DMatrix, DVector, Dyn, OMatrix, SMatrix, SVector};
 
 /// A linearized measurement with `M` components on an `N`-state error vector.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -18,6 +18,51 @@ pub struct Linearized<const M: usize, const N: usize> {
     pub h: SMatrix<f64, M, N>,
     /// Measurement noise covariance.
     pub r: SMatrix<f64, M, M>,
+}
+
+/// A linearized measurement of any number of components (known at run time) on an
+/// `N`-state error vector: the form of a measurement whose size changes from epoch to
+/// epoch (one row per tracked satellite). The fixed-size [`Linearized`] is the fast path of
+/// the sources of 1 to 3 components.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearizedAny<const N: usize> {
+    /// Measured minus predicted.
+    pub z: DVector<f64>,
+    /// Sensitivity of `z` to the error state (one row per component).
+    pub h: OMatrix<f64, Dyn, Const<N>>,
+    /// Measurement noise covariance.
+    pub r: DMatrix<f64>,
+    /// How the gate applies: to the whole epoch, or to each component on its own.
+    pub gating: Gating,
+    /// A number per component for the innovation record (a satellite's, say); empty for
+    /// none.
+    pub labels: Vec<u32>,
+}
+
+/// How the innovation gate applies to a measurement of several components.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Gating {
+    /// The whole epoch on `sqrt(nu^T S^-1 nu)`: accepted or rejected together.
+    Joint,
+    /// Each component on `|nu_i| / sqrt(S_ii)`: a bad component is left out and the
+    /// others are applied together.
+    PerComponent,
+}
+
+/// What an update of any size did: per component and for the applied part.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UpdateOutcomeAny {
+    /// Innovation `nu`.
+    pub innovation: DVector<f64>,
+    /// Diagonal of its covariance `S`.
+    pub innovation_var: DVector<f64>,
+    /// Whether each component was applied.
+    pub accepted: Vec<bool>,
+    /// `sqrt(nu^T S^-1 nu)` of the whole epoch (joint gating) or `|nu_i| / sqrt(S_ii)` of
+    /// each component (per-component gating): one value, or one per component.
+    pub normalized: Vec<f64>,
+    /// `ln det S` of the whole epoch, or `ln S_ii` per component, as `normalized`.
+    pub log_det_s: Vec<f64>,
 }
 
 /// What an update did.
@@ -101,6 +146,88 @@ impl<const N: usize> Kalman<N> {
     }
 }
 
+impl<const N: usize> Kalman<N> {
+    /// Measurement update of any size with gate `gate` ([`Gating`]): `S` is factored by
+    /// Cholesky; a non-positive-definite `S` (of the whole epoch, or of the accepted
+    /// components) rejects it. Costs an allocation per update: for measurements at GNSS
+    /// rates, not for the IMU loop.
+    pub fn update_any(&mut self, m: &LinearizedAny<N>, gate: f64) -> UpdateOutcomeAny {
+        let dim = m.z.len();
+        let nu = &m.z - &m.h * self.x;
+        let ph_t = self.p * m.h.transpose();
+        let s = &m.h * &ph_t + &m.r;
+        let s = (&s + s.transpose()) * 0.5;
+        let var = s.diagonal();
+        let mut out = UpdateOutcomeAny {
+            innovation: nu.clone(),
+            innovation_var: var.clone(),
+            accepted: vec![false; dim],
+            normalized: Vec::new(),
+            log_det_s: Vec::new(),
+        };
+        let keep: Vec<usize> = match m.gating {
+            Gating::Joint => {
+                let Some(chol) = s.clone().cholesky() else {
+                    out.normalized.push(f64::INFINITY);
+                    out.log_det_s.push(f64::NAN);
+                    return out;
+                };
+                let d = nu.dot(&chol.solve(&nu)).max(0.0).sqrt();
+                out.normalized.push(d);
+                out.log_det_s
+                    .push(2.0 * chol.l_dirty().diagonal().iter().map(|d| d.ln()).sum::<f64>());
+                if !(d <= gate) {
+                    return out;
+                }
+                (0..dim).collect()
+            }
+            Gating::PerComponent => {
+                let mut keep = Vec::with_capacity(dim);
+                for i in 0..dim {
+                    let d = if var[i] > 0.0 {
+                        nu[i].abs() / var[i].sqrt()
+                    } else {
+                        f64::INFINITY
+                    };
+                    out.normalized.push(d);
+                    out.log_det_s.push(if var[i] > 0.0 { var[i].ln() } else { f64::NAN });
+                    if d <= gate {
+                        keep.push(i);
+                    }
+                }
+                keep
+            }
+        };
+        if keep.is_empty() {
+            return out;
+        }
+        let (nu_k, h_k, r_k, s_k) = if keep.len() == dim {
+            (nu, m.h.clone(), m.r.clone(), s)
+        } else {
+            (
+                nu.select_rows(&keep),
+                m.h.select_rows(&keep),
+                m.r.select_rows(&keep).select_columns(&keep),
+                s.select_rows(&keep).select_columns(&keep),
+            )
+        };
+        let Some(chol) = s_k.cholesky() else {
+            return out;
+        };
+        let ph_t = self.p * h_k.transpose();
+        // K = P H^T S^-1, from S K^T = H P.
+        let k = chol.solve(&ph_t.transpose()).transpose();
+        self.x += &k * nu_k;
+        let i_kh = SMatrix::<f64, N, N>::identity() - &k * &h_k;
+        self.p = i_kh * self.p * i_kh.transpose() + &k * r_k * k.transpose();
+        self.symmetrize();
+        for i in keep {
+            out.accepted[i] = true;
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -163,5 +290,70 @@ mod tests {
         k.predict(&phi, &Matrix2::zeros());
         k.predict(&Matrix2::new(1.0, 0.0, 1.0, 1.0), &Matrix2::identity());
         assert!((k.p - Matrix2::new(2.0, 1.0, 1.0, 2.0)).norm() < 1e-15);
+    }
+
+    fn any_from<const M: usize, const N: usize>(m: &Linearized<M, N>, gating: Gating) -> LinearizedAny<N> {
+        LinearizedAny {
+            z: DVector::from_column_slice(m.z.as_slice()),
+            h: OMatrix::<f64, Dyn, Const<N>>::from_fn(M, |r, c| m.h[(r, c)]),
+            r: DMatrix::from_fn(M, M, |r, c| m.r[(r, c)]),
+            gating,
+            labels: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn an_update_of_any_size_is_the_fixed_size_update() {
+        let p0 = SMatrix::<f64, 3, 3>::new(4.0, 0.5, 0.1, 0.5, 2.0, -0.3, 0.1, -0.3, 1.0);
+        let m = Linearized::<2, 3> {
+            z: SVector::from([0.7, -1.2]),
+            h: SMatrix::from_row_slice(&[1.0, 0.0, 0.5, 0.0, 1.0, -0.2]),
+            r: SMatrix::from_row_slice(&[0.5, 0.1, 0.1, 0.8]),
+        };
+        let (mut a, mut b) = (
+            Kalman::<3> {
+                x: SVector::zeros(),
+                p: p0,
+            },
+            Kalman::<3> {
+                x: SVector::zeros(),
+                p: p0,
+            },
+        );
+        let fixed = a.update(&m, f64::INFINITY);
+        let any = b.update_any(&any_from(&m, Gating::Joint), f64::INFINITY);
+        assert!(fixed.accepted && any.accepted == vec![true, true]);
+        assert!((a.x - b.x).norm() < 1e-14 && (a.p - b.p).norm() < 1e-14);
+        assert!((fixed.normalized - any.normalized[0]).abs() < 1e-14);
+        assert!((fixed.log_det_s - any.log_det_s[0]).abs() < 1e-14);
+    }
+
+    #[test]
+    fn per_component_gating_leaves_out_the_bad_component_only() {
+        let p0 = SMatrix::<f64, 2, 2>::from_diagonal_element(1.0);
+        // Two independent states measured directly; the second measurement 20 sigma off.
+        let m = Linearized::<2, 2> {
+            z: SVector::from([0.5, 20.0 * 2f64.sqrt()]),
+            h: SMatrix::identity(),
+            r: SMatrix::identity(),
+        };
+        let mut k = Kalman::<2> {
+            x: SVector::zeros(),
+            p: p0,
+        };
+        let out = k.update_any(&any_from(&m, Gating::PerComponent), 5.0);
+        assert_eq!(out.accepted, vec![true, false]);
+        assert!((out.normalized[1] - 20.0).abs() < 1e-12);
+        // The first applied alone: the weighted mean 0.25, variance 0.5; the second untouched.
+        assert!((k.x[0] - 0.25).abs() < 1e-15 && k.x[1] == 0.0);
+        assert!((k.p[(0, 0)] - 0.5).abs() < 1e-15 && k.p[(1, 1)] == 1.0);
+        // Jointly gated the same epoch is rejected as a whole.
+        let mut j = Kalman::<2> {
+            x: SVector::zeros(),
+            p: p0,
+        };
+        let out = j.update_any(&any_from(&m, Gating::Joint), 5.0);
+        assert_eq!(out.accepted, vec![false, false]);
+        assert_eq!(j.x, SVector::<f64, 2>::zeros());
     }
 }

@@ -6,7 +6,7 @@ use crate::attitude::{dcm_from_quat, quat_from_euler};
 use crate::earth::{c_en, ecef_to_geodetic, geodetic_to_ecef, radii};
 use crate::error_model::StateLayout;
 use crate::filter::{
-    run, validate_gnss, Decimated, Epoch, FilterConfig, FilterOutput, InitialUncertainty, InnovationRecord, Inputs,
+    run, validate_gnss, Decimated, Epoch, FilterConfig, FilterOutput, InitialUncertainty, Innovations, Inputs,
     Progress, Progressed, SolutionSink, SplitSolution, WithSolution,
 };
 use crate::imu::ImuSample;
@@ -245,7 +245,7 @@ impl Prepared {
         imu: &[ImuSample],
         sink: &mut S,
         progress: Option<&mut dyn Progress>,
-    ) -> Result<Vec<crate::filter::InnovationRecord>, CoreError> {
+    ) -> Result<crate::filter::Innovations, CoreError> {
         let input = Inputs {
             gnss: &self.inside,
             gnss_vel: &self.vel,
@@ -278,12 +278,7 @@ impl Prepared {
         }
     }
 
-    fn finish(
-        self,
-        n_states: usize,
-        epochs: Vec<Epoch>,
-        innovations: Vec<crate::filter::InnovationRecord>,
-    ) -> ProcessOutput {
+    fn finish(self, n_states: usize, epochs: Vec<Epoch>, innovations: crate::filter::Innovations) -> ProcessOutput {
         // The refined alignment: the solution where the starting rest ends.
         let aligned = self.rest.and_then(|(a, b)| {
             if self.direction == Direction::Backward {
@@ -654,7 +649,7 @@ fn runs_concurrently(n: usize, concurrent: bool) -> bool {
 }
 
 /// What one pass thread brings back: its innovations and its sink.
-type PassResult<'a, const N: usize> = Result<(Vec<InnovationRecord>, PassHalf<'a, N>), CoreError>;
+type PassResult<'a, const N: usize> = Result<(Innovations, PassHalf<'a, N>), CoreError>;
 
 /// Runs a pass on its own thread's sink ([`PassHalf::run`]: however it ends, the other
 /// pass at `meeting` is told).

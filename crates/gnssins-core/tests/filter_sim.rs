@@ -145,7 +145,7 @@ fn fifteen_state_filter_on_a_short_flight() {
         rms[8] / MGON
     );
     println!("rms err/sd {:?}", nrms);
-    let rej = out.filter.innovations.iter().filter(|r| !r.accepted).count();
+    let rej = out.filter.innovations.records.iter().filter(|r| !r.accepted).count();
     println!("rejected {rej}");
     if let (Some(c), Some(a)) = (out.coarse, out.aligned) {
         println!("coarse {:?} sd {:?}", c.euler, c.sd_euler);

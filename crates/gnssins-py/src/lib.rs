@@ -7,7 +7,7 @@ use gnssins_core::alignment::{AlignmentSensor, StaticDetector};
 use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
 use gnssins_core::blocks::{AccelBias, AccelScale, ErrorBlock, GaussMarkov, GyroDrift, GyroScale, LeverArm};
 use gnssins_core::error_model::{CoreNoise, StateLayout};
-use gnssins_core::filter::{Epoch, FilterConfig, MeasurementKind};
+use gnssins_core::filter::{Epoch, FilterConfig};
 use gnssins_core::filter::{Progress, SolutionSink, SplitSolution};
 use gnssins_core::imu::{samples_from_rows, samples_view, IMU_ROW_LEN};
 use gnssins_core::measurements::nhc::NhcConfig;
@@ -724,8 +724,16 @@ impl EpochColumns {
 /// Columns of the correction table: five 3-vectors.
 const CORRECTION_COLUMNS: usize = 15;
 
-/// Columns of the innovation table: time, kind, innovation (3), its sd (3), normalized,
-/// accepted, forced, ln det S.
+/// Names of the core's aiding sources: the kind numbers of the innovation table index it.
+#[pyfunction]
+fn measurement_names() -> Vec<&'static str> {
+    gnssins_core::measurements::source_names()
+}
+
+/// Columns of the innovation table: time, kind (the source's index in
+/// [`measurement_names`]), innovation (3), its sd (3), normalized, accepted, forced,
+/// ln det S. Every registered source has at most three components; one of more would need
+/// the core's record in full (`Innovations`), not this table.
 const INNOVATION_COLUMNS: usize = 12;
 
 /// A pass: its epochs' arrays plus innovations, static intervals, alignment.
@@ -733,19 +741,16 @@ fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, columns: EpochColumns) -
     let f = &out.filter;
     let dict = columns.into_dict(py)?;
     let mut innov = Vec::with_capacity(f.innovations.len() * INNOVATION_COLUMNS);
-    for r in &f.innovations {
-        let kind = match r.kind {
-            MeasurementKind::GnssPosition => 0.0,
-            MeasurementKind::GnssVelocity => 1.0,
-            MeasurementKind::Zupt => 2.0,
-            MeasurementKind::Zaru => 3.0,
-            MeasurementKind::Heading => 4.0,
-            MeasurementKind::Nhc => 5.0,
-        };
+    for r in &f.innovations.records {
         innov.push(r.time);
-        innov.push(kind);
-        innov.extend_from_slice(&r.innovation);
-        innov.extend_from_slice(&r.innovation_sd);
+        innov.push(f64::from(r.source));
+        for part in [f.innovations.innovation(r), f.innovations.innovation_sd(r)] {
+            let mut three = [0.0; 3];
+            for (t, v) in three.iter_mut().zip(part) {
+                *t = *v;
+            }
+            innov.extend_from_slice(&three);
+        }
         innov.push(r.normalized);
         innov.push(if r.accepted { 1.0 } else { 0.0 });
         innov.push(if r.forced { 1.0 } else { 0.0 });
@@ -1060,6 +1065,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("WGS84_A", earth::WGS84_A)?;
     m.add("WGS84_F", earth::WGS84_F)?;
     m.add("OMEGA_IE", earth::OMEGA_IE)?;
+    m.add_function(wrap_pyfunction!(measurement_names, m)?)?;
     m.add_function(wrap_pyfunction!(mechanize, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(run_filter, m)?)?;

@@ -38,12 +38,9 @@ from gnssins.run import report, withhold
 from gnssins.run.compare import compare, read_any_trajectory
 from gnssins.run.deviation import COMPONENTS
 from gnssins.run.inputs import read_recording, vehicle_imu
+from gnssins.run.measurements import MEASUREMENT_KINDS, kind_code
 from gnssins.run.quality import clock_check, judge, span_diagnosis
-from gnssins.run.result import (
-    MEASUREMENT_KINDS,
-    Alignment,
-    ProcessResult,
-)
+from gnssins.run.result import Alignment, ProcessResult
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
 
 
@@ -314,7 +311,7 @@ def summary(result: ProcessResult) -> dict[str, Any]:
                 "reason": "normalized innovation above the gate",
             }
             for r in result.rejections()
-            if int(r[1]) in (0, 1)
+            if MEASUREMENT_KINDS[int(r[1])] in ("gnss_position", "gnss_velocity")
         ],
     }
     if result.gps_week is not None:
@@ -478,7 +475,7 @@ def within_gnss(imu: np.ndarray, g: GnssPositions, notes: list[str]) -> np.ndarr
 
 def _accepted_gnss_times(result: ProcessResult) -> np.ndarray:
     inn = result.innovations
-    return inn[(inn[:, 1] == 0) & (inn[:, 9] > 0.5), 0]
+    return inn[(inn[:, 1] == kind_code("gnss_position")) & (inn[:, 9] > 0.5), 0]
 
 
 def withhold_windows(cfg: ProcessConfig, g: GnssPositions) -> list[tuple[float, float]]:

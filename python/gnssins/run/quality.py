@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from gnssins.io.gnss import GnssPositions
+from gnssins.run.measurements import kind_code
 from gnssins.units import DEG
 
 #: Share of rejected GNSS positions above which a run is doubtful / failed.
@@ -73,7 +74,7 @@ def judge(result: Any) -> Verdict:
     which needs the inputs: :func:`clock_check`)."""
     v = Verdict()
     inn = result.innovations
-    g = inn[inn[:, 1] == 0]
+    g = inn[inn[:, 1] == kind_code("gnss_position")]
     if g.shape[0]:
         rejected = float(np.mean(g[:, 9] < 0.5))
         # Of the accepted updates: the rejected outliers are counted above.

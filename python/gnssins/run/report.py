@@ -30,6 +30,7 @@ import numpy as np
 from gnssins import _core
 from gnssins.io._util import atomic_file
 from gnssins.io.gnss import gnss_outages
+from gnssins.run.measurements import kind_code
 from gnssins.units import DEG_PER_H, MGON, MICRO_G, PPM
 
 if TYPE_CHECKING:
@@ -202,7 +203,7 @@ class _Timeline:
 
 def _timeline(result: ProcessResult) -> _Timeline:
     inn = result.innovations
-    gnss_t = inn[inn[:, 1] == 0, 0] if len(inn) else np.empty(0)
+    gnss_t = inn[inn[:, 1] == kind_code("gnss_position"), 0] if len(inn) else np.empty(0)
     return _Timeline(
         t0=float(result.trajectory.time[0]),
         static=[(float(a), float(b)) for a, b in result.static_intervals],
@@ -339,7 +340,7 @@ def imu_error_figure(result: ProcessResult, tl: _Timeline) -> Figure | None:
 def innovation_figure(result: ProcessResult, gate: float, tl: _Timeline) -> Figure | None:
     """GNSS position innovations and their normalized size, rejected epochs marked."""
     inn = result.innovations
-    g = inn[inn[:, 1] == 0] if len(inn) else inn
+    g = inn[inn[:, 1] == kind_code("gnss_position")] if len(inn) else inn
     if len(g) == 0:
         return None
     plt = pyplot()

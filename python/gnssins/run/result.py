@@ -13,9 +13,6 @@ from gnssins.run.deviation import state_deviation
 from gnssins.run.quality import Verdict
 from gnssins.units import MGON
 
-#: Codes of the measurement kinds in the core's innovation table.
-MEASUREMENT_KINDS = ("gnss_position", "gnss_velocity", "zupt", "zaru", "heading", "nhc")
-
 
 @dataclass(frozen=True)
 class Alignment:

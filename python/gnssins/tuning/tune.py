@@ -41,7 +41,8 @@ from gnssins.io._util import atomic_file
 from gnssins.io.gnss import GnssPositions
 from gnssins.run import kinematics
 from gnssins.run.inputs import Recording, read_recording, vehicle_imu
-from gnssins.run.process import MEASUREMENT_KINDS, ProcessResult, run, within_gnss
+from gnssins.run.measurements import MEASUREMENT_KINDS, kind_code
+from gnssins.run.process import ProcessResult, run, within_gnss
 from gnssins.run.quality import clock_diagnosis
 from gnssins.units import DEG
 
@@ -1331,7 +1332,12 @@ def _consistency(cfg: ProcessConfig, rec: Recording) -> dict[str, Any] | None:
     except CANDIDATE_REFUSED:
         return None
     out: dict[str, Any] = {
-        "gnss_rejected": int(np.sum((res.innovations[:, 1] == 0) & (res.innovations[:, 9] < 0.5)))
+        "gnss_rejected": int(
+            np.sum(
+                (res.innovations[:, 1] == kind_code("gnss_position"))
+                & (res.innovations[:, 9] < 0.5)
+            )
+        )
     }
     ratio = res.separation_ratio()
     sep = res.separation()

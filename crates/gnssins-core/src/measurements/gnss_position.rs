@@ -7,8 +7,10 @@
 //! predicted position also misses `c_nb dl`: its columns are `-c_nb`.
 //! `z` is the predicted minus the measured antenna position in NED metres.
 
+use super::{Aiding, Context, Linearization};
 use crate::attitude::{dcm_from_quat, skew};
 use crate::earth::radii_from_sin;
+use crate::error_model::BlockKind;
 use crate::error_model::{ATT, POS};
 use crate::kalman::Linearized;
 use crate::mechanization::NavState;
@@ -69,5 +71,39 @@ pub fn linearize<const N: usize>(
         z,
         h,
         r: epoch.covariance_ned(),
+    }
+}
+
+/// The GNSS positions of a pass as an aiding source.
+#[derive(Debug, Clone, Copy)]
+pub struct Source<'a> {
+    epochs: &'a [GnssPosition],
+}
+
+impl<'a> Source<'a> {
+    /// The source of `epochs` (increasing time).
+    pub fn new(epochs: &'a [GnssPosition]) -> Self {
+        Self { epochs }
+    }
+}
+
+impl<const N: usize> Aiding<N> for Source<'_> {
+    fn name(&self) -> &'static str {
+        "gnss_position"
+    }
+    fn epochs(&mut self, _t0: f64, _t1: f64) -> Vec<f64> {
+        self.epochs.iter().map(|e| e.time).collect()
+    }
+    fn linearize(&mut self, epoch: usize, ctx: &Context<'_>) -> Option<Linearization<N>> {
+        let lever = ctx.layout.offset(BlockKind::LeverArm);
+        Some(Linearization::Three(linearize::<N>(
+            ctx.state,
+            &ctx.lever_arm_b,
+            &self.epochs[epoch],
+            lever,
+        )))
+    }
+    fn counts_rejections(&self) -> bool {
+        true
     }
 }

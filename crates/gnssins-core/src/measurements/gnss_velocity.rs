@@ -7,8 +7,10 @@
 //! `dl = l_true - l_est`) the predicted velocity misses
 //! `(c_nb [omega_ib_b x] - [omega_in_n x] c_nb) dl`: its columns are minus that.
 
+use super::{Aiding, Context, Linearization};
 use crate::attitude::{dcm_from_quat, skew};
 use crate::earth::{omega_en_n_from, omega_ie_n_from, radii_from_sin};
+use crate::error_model::BlockKind;
 use crate::error_model::{ATT, VEL};
 use crate::kalman::Linearized;
 use crate::mechanization::NavState;
@@ -55,5 +57,37 @@ pub fn linearize<const N: usize>(
         z: v_ant - epoch.v_n,
         h,
         r: Matrix3::from_diagonal(&sd.component_mul(&sd)),
+    }
+}
+
+/// The GNSS velocities of a pass as an aiding source.
+#[derive(Debug, Clone, Copy)]
+pub struct Source<'a> {
+    epochs: &'a [GnssVelocity],
+}
+
+impl<'a> Source<'a> {
+    /// The source of `epochs` (increasing time).
+    pub fn new(epochs: &'a [GnssVelocity]) -> Self {
+        Self { epochs }
+    }
+}
+
+impl<const N: usize> Aiding<N> for Source<'_> {
+    fn name(&self) -> &'static str {
+        "gnss_velocity"
+    }
+    fn epochs(&mut self, _t0: f64, _t1: f64) -> Vec<f64> {
+        self.epochs.iter().map(|e| e.time).collect()
+    }
+    fn linearize(&mut self, epoch: usize, ctx: &Context<'_>) -> Option<Linearization<N>> {
+        let lever = ctx.layout.offset(BlockKind::LeverArm);
+        Some(Linearization::Three(linearize::<N>(
+            ctx.state,
+            &ctx.lever_arm_b,
+            &ctx.omega_ib_b,
+            &self.epochs[epoch],
+            lever,
+        )))
     }
 }

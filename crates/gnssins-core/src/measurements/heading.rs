@@ -6,6 +6,7 @@
 //! `d psi = (eps_1 c_11 c_31 + eps_2 c_21 c_31 - eps_3 (c_11^2 + c_21^2)) / (c_11^2 + c_21^2)`
 //! (-eps_D when level). `z` is wrapped to (-pi, pi].
 
+use super::{Aiding, Context, Linearization};
 use crate::attitude::dcm_from_quat;
 use crate::error_model::ATT;
 use crate::kalman::Linearized;
@@ -46,5 +47,30 @@ pub fn linearize<const N: usize>(state: &NavState, epoch: &Heading) -> Linearize
         z: SVector::<f64, 1>::new(wrapped(c21.atan2(c11) - epoch.heading)),
         h,
         r: SMatrix::<f64, 1, 1>::new(epoch.sd * epoch.sd),
+    }
+}
+
+/// The dual-antenna headings of a pass as an aiding source.
+#[derive(Debug, Clone, Copy)]
+pub struct Source<'a> {
+    epochs: &'a [Heading],
+}
+
+impl<'a> Source<'a> {
+    /// The source of `epochs` (increasing time).
+    pub fn new(epochs: &'a [Heading]) -> Self {
+        Self { epochs }
+    }
+}
+
+impl<const N: usize> Aiding<N> for Source<'_> {
+    fn name(&self) -> &'static str {
+        "heading"
+    }
+    fn epochs(&mut self, _t0: f64, _t1: f64) -> Vec<f64> {
+        self.epochs.iter().map(|e| e.time).collect()
+    }
+    fn linearize(&mut self, epoch: usize, ctx: &Context<'_>) -> Option<Linearization<N>> {
+        Some(Linearization::One(linearize::<N>(ctx.state, &self.epochs[epoch])))
     }
 }

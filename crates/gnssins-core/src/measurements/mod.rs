@@ -1,7 +1,9 @@
-//! Aiding measurements, one file each. Every one returns its linearized model
-//! `(z, H, R)` (see [`crate::kalman`]) for the error state of a
-//! [`StateLayout`](crate::error_model::StateLayout): a new
-//! aiding source is a new file, not an edit of the filter.
+//! Aiding measurements, one file each. Every source of aiding is one type that holds its
+//! own data, gives its epochs, and linearizes itself at each of them into `(z, H, R)` of
+//! any dimension (see [`crate::kalman`]) for the error state of a
+//! [`StateLayout`]; the filter takes the list [`sources`] builds and merges their epochs in
+//! time. A new aiding source is a new file and one line in [`sources`], not an edit of the
+//! filter.
 //!
 //! `z` is always *predicted minus measured*, so that `z = H x + v` with `x` the error
 //! state (estimate minus truth).
@@ -16,6 +18,139 @@ pub mod zupt;
 pub use gnss_position::GnssPosition;
 pub use gnss_velocity::GnssVelocity;
 pub use heading::Heading;
+
+use crate::error_model::StateLayout;
+use crate::filter::FilterConfig;
+use crate::kalman::{Linearized, LinearizedAny};
+use crate::mechanization::NavState;
+use nalgebra::Vector3;
+
+/// The measurement data of a pass, each in increasing time.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Inputs<'a> {
+    /// GNSS positions.
+    pub gnss: &'a [GnssPosition],
+    /// GNSS velocities.
+    pub gnss_vel: &'a [GnssVelocity],
+    /// Dual-antenna headings.
+    pub heading: &'a [Heading],
+}
+
+/// The registered aiding sources of a pass, in the order in which epochs at the same time
+/// are applied; a source's index in this list is its kind number in the innovation record.
+pub fn sources<'a, const N: usize>(cfg: &'a FilterConfig, input: &Inputs<'a>) -> Vec<Box<dyn Aiding<N> + 'a>> {
+    vec![
+        Box::new(gnss_position::Source::new(input.gnss)),
+        Box::new(gnss_velocity::Source::new(input.gnss_vel)),
+        Box::new(heading::Source::new(input.heading)),
+        Box::new(zupt::Source::new(cfg)),
+        Box::new(zaru::Source::new(cfg)),
+        Box::new(nhc::Source::new(cfg)),
+    ]
+}
+
+/// Names of the registered sources, in the order of [`sources`].
+pub fn source_names() -> Vec<&'static str> {
+    let cfg = FilterConfig::with_defaults(crate::error_model::CoreNoise::isotropic(0.0, 0.0), Vector3::zeros());
+    let names = sources::<{ crate::error_model::CORE_DIM }>(&cfg, &Inputs::default())
+        .iter()
+        .map(|s| s.name())
+        .collect();
+    names
+}
+
+/// IMU increments summed over a window of time.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Window {
+    /// Length (s).
+    pub dt: f64,
+    /// Compensated velocity increment, body frame (m/s).
+    pub dv_b: Vector3<f64>,
+    /// Compensated angle increment, body frame (rad).
+    pub dtheta_b: Vector3<f64>,
+}
+
+impl Window {
+    /// Adds a compensated sample (or piece) of interval `dt`.
+    #[inline]
+    pub fn add(&mut self, dv_b: &Vector3<f64>, dtheta_b: &Vector3<f64>, dt: f64) {
+        self.dt += dt;
+        self.dv_b += dv_b;
+        self.dtheta_b += dtheta_b;
+    }
+}
+
+/// What a source sees at one of its epochs: the pass's state there.
+#[derive(Debug, Clone, Copy)]
+pub struct Context<'a> {
+    /// Navigation state at the epoch (feedback applied).
+    pub state: &'a NavState,
+    /// The state layout (where the blocks are).
+    pub layout: &'a StateLayout,
+    /// The configured antenna lever arm plus its current estimated correction, body frame
+    /// (m).
+    pub lever_arm_b: Vector3<f64>,
+    /// Compensated angular rate of the IMU sample being processed, body frame (rad/s).
+    pub omega_ib_b: Vector3<f64>,
+    /// The vehicle's acceleration, navigation frame (m/s^2), for a source that
+    /// [`Aiding::wants_acceleration`]; zero otherwise.
+    pub accel_n: Vector3<f64>,
+    /// The compensated IMU increments since this source's previous epoch (or the start of
+    /// the pass), for a source that [`Aiding::wants_window`]; empty otherwise.
+    pub window: Window,
+}
+
+/// A linearized measurement: the fixed-size fast path for 1 to 3 components, or any size.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Linearization<const N: usize> {
+    /// One component.
+    One(Linearized<1, N>),
+    /// Two components.
+    Two(Linearized<2, N>),
+    /// Three components.
+    Three(Linearized<3, N>),
+    /// Any number of components, gated jointly or per component.
+    Any(LinearizedAny<N>),
+}
+
+/// A source of aiding measurements for an `N`-state filter.
+pub trait Aiding<const N: usize> {
+    /// The name of the measurement kind (`"gnss_position"`), in reports and files.
+    fn name(&self) -> &'static str;
+
+    /// Times of all the source's epochs (GPS s), increasing, as the pass from `t0` to `t1`
+    /// uses them; the filter applies those within `(t0, t1]`.
+    fn epochs(&mut self, t0: f64, t1: f64) -> Vec<f64>;
+
+    /// The measurement of epoch `epoch` (an index into [`Aiding::epochs`]) at `ctx`, or
+    /// `None` when it does not apply there.
+    fn linearize(&mut self, epoch: usize, ctx: &Context<'_>) -> Option<Linearization<N>>;
+
+    /// Whether this source's rejections count towards the filter's
+    /// `max_rejected_run` (after which the next update is applied whatever its
+    /// innovation); its acceptance resets the count.
+    fn counts_rejections(&self) -> bool {
+        false
+    }
+
+    /// The source whose epoch at the same time this source's epoch is applied right after,
+    /// in both directions (a reverse pass otherwise takes the epochs of one time in the
+    /// reverse order of the sources): the zero angular rate update after the
+    /// zero-velocity update.
+    fn follows(&self) -> Option<&'static str> {
+        None
+    }
+
+    /// Whether [`Context::window`] is wanted.
+    fn wants_window(&self) -> bool {
+        false
+    }
+
+    /// Whether [`Context::accel_n`] is wanted.
+    fn wants_acceleration(&self) -> bool {
+        false
+    }
+}
 
 #[cfg(test)]
 mod tests;

@@ -24,8 +24,10 @@
 //! speed: the body leaves its path by an angle at random (what the vehicle dynamics above
 //! do not model), so the variance per axis is `sd^2 + (|v| angle_sd)^2`.
 
+use super::{Aiding, Context, Linearization};
 use crate::attitude::{dcm_from_quat, skew};
 use crate::error_model::{ATT, VEL};
+use crate::filter::FilterConfig;
 use crate::kalman::Linearized;
 use crate::mechanization::NavState;
 use nalgebra::{Matrix2, SMatrix, Vector2, Vector3};
@@ -83,4 +85,56 @@ pub fn linearize<const N: usize>(
 pub fn noise_variance(cfg: &NhcConfig, speed: f64) -> Vector2<f64> {
     let a = cfg.angle_sd_rad * speed;
     cfg.sd_mps.component_mul(&cfg.sd_mps) + a.component_mul(&a)
+}
+
+/// The constraints as an aiding source: every `interval_s` from the start of the pass
+/// outside the static intervals, applied at `min_speed_mps` or faster.
+#[derive(Debug, Clone)]
+pub struct Source<'a> {
+    cfg: &'a FilterConfig,
+}
+
+impl<'a> Source<'a> {
+    /// The source of the settings `cfg.nhc` (none when off).
+    pub fn new(cfg: &'a FilterConfig) -> Self {
+        Self { cfg }
+    }
+}
+
+impl<const N: usize> Aiding<N> for Source<'_> {
+    fn name(&self) -> &'static str {
+        "nhc"
+    }
+    fn epochs(&mut self, t0: f64, t1: f64) -> Vec<f64> {
+        let mut out = Vec::new();
+        if let Some(nhc) = &self.cfg.nhc {
+            if nhc.interval_s > 0.0 {
+                let still = |t: f64| self.cfg.static_intervals.iter().any(|&(a, b)| t >= a && t <= b);
+                let mut k = 1.0;
+                while t0 + k * nhc.interval_s <= t1 {
+                    let t = t0 + k * nhc.interval_s;
+                    if !still(t) {
+                        out.push(t);
+                    }
+                    k += 1.0;
+                }
+            }
+        }
+        out
+    }
+    fn linearize(&mut self, _epoch: usize, ctx: &Context<'_>) -> Option<Linearization<N>> {
+        let nhc = self.cfg.nhc.as_ref()?;
+        if ctx.state.v_n.xy().norm() < nhc.min_speed_mps {
+            return None;
+        }
+        Some(Linearization::Two(linearize::<N>(
+            ctx.state,
+            &ctx.omega_ib_b,
+            &ctx.accel_n,
+            nhc,
+        )))
+    }
+    fn wants_acceleration(&self) -> bool {
+        self.cfg.nhc.is_some()
+    }
 }

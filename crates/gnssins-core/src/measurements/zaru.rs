@@ -6,9 +6,12 @@
 //! remaining drift `d`: `z = d + c_bn [omega_ie_n x] eps`, so
 //! `H = [0, 0, c_bn [omega_ie_n x], ..., I at the gyro-drift block]`.
 
+use super::{Aiding, Context, Linearization};
 use crate::attitude::{dcm_from_quat, skew};
 use crate::earth::omega_ie_n;
+use crate::error_model::BlockKind;
 use crate::error_model::ATT;
+use crate::filter::FilterConfig;
 use crate::kalman::Linearized;
 use crate::mechanization::NavState;
 use nalgebra::{Matrix3, SMatrix, Vector3};
@@ -33,5 +36,58 @@ pub fn linearize<const N: usize>(
         z: omega_ib_b - c_bn * w_ie,
         h,
         r: Matrix3::from_diagonal(&sd_radps.component_mul(&sd_radps)),
+    }
+}
+
+/// Zero angular rate updates in the static intervals (with the zero-velocity updates, at
+/// the same epochs, after them) as an aiding source: the mean rate over the window since
+/// the previous zero update, none at the first epoch of a static interval.
+#[derive(Debug, Clone)]
+pub struct Source<'a> {
+    cfg: &'a FilterConfig,
+    first: Vec<bool>,
+}
+
+impl<'a> Source<'a> {
+    /// The source of the static intervals and the settings of `cfg` (none unless
+    /// `cfg.zaru`).
+    pub fn new(cfg: &'a FilterConfig) -> Self {
+        Self { cfg, first: Vec::new() }
+    }
+}
+
+impl<const N: usize> Aiding<N> for Source<'_> {
+    fn name(&self) -> &'static str {
+        "zaru"
+    }
+    fn epochs(&mut self, t0: f64, t1: f64) -> Vec<f64> {
+        if !self.cfg.zaru {
+            return Vec::new();
+        }
+        let e = super::zupt::zero_epochs(self.cfg, t0, t1);
+        self.first = e.iter().map(|&(_, f)| f).collect();
+        e.into_iter().map(|(t, _)| t).collect()
+    }
+    fn linearize(&mut self, epoch: usize, ctx: &Context<'_>) -> Option<Linearization<N>> {
+        let w = &ctx.window;
+        if self.first[epoch] || !(w.dt > 0.0) {
+            return None;
+        }
+        // The window's mean rate carries the angle random walk over the window: for MEMS
+        // gyros far more than `zaru_sd_radps`.
+        let sd = self
+            .cfg
+            .noise
+            .angle_random_walk
+            .map(|n| self.cfg.zaru_sd_radps.hypot(n / w.dt.sqrt()));
+        let rate = w.dtheta_b / w.dt;
+        let drift = ctx.layout.offset(BlockKind::GyroDrift);
+        Some(Linearization::Three(linearize::<N>(ctx.state, &rate, sd, drift)))
+    }
+    fn follows(&self) -> Option<&'static str> {
+        Some("zupt")
+    }
+    fn wants_window(&self) -> bool {
+        true
     }
 }
