@@ -29,7 +29,7 @@
 //! (van Loan 1978; Groves 2013, Ch. 3). At T = 0.05 s they agree with a 1000-step
 //! integration to 1e-7 (`Phi`) and 1e-6 (`Q_d`) relative.
 
-use crate::blocks::{ErrorBlock, ImuCorrection};
+use crate::blocks::{ErrorBlock, ImuCorrection, MAX_BLOCK_DIM};
 use crate::earth::{normal_gravity_from_sin, omega_en_n_from, omega_ie_n_from, radii_from_sin, OMEGA_IE};
 use crate::kalman::Kalman;
 use crate::mechanization::NavState;
@@ -45,7 +45,7 @@ pub const VEL: usize = 3;
 /// Index of the attitude error.
 pub const ATT: usize = 6;
 
-/// Which IMU error a block models; used by measurements that see one directly.
+/// Which error a block models; used by measurements that see one directly.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BlockKind {
     /// Accelerometer bias (m/s^2).
@@ -56,6 +56,9 @@ pub enum BlockKind {
     AccelScale,
     /// Gyro scale factor.
     GyroScale,
+    /// A state of an aiding source (a barometer's bias), by the source's name for it: its
+    /// estimate is kept in [`ImuCorrection::extra`].
+    Aiding(&'static str),
     /// Antenna lever arm (m).
     LeverArm,
 }
@@ -102,9 +105,12 @@ pub struct Nominal {
     pub omega_ib_b: Vector3<f64>,
 }
 
-/// The state vector: 9 core states then the error blocks, 3 states each.
+/// The state vector: 9 core states then the error blocks, each of its own size.
 pub struct StateLayout {
     blocks: Vec<Box<dyn ErrorBlock>>,
+    /// First index of each block.
+    offsets: Vec<usize>,
+    dim: usize,
 }
 
 impl std::fmt::Debug for StateLayout {
@@ -113,34 +119,58 @@ impl std::fmt::Debug for StateLayout {
     }
 }
 
+/// The sizes of the state vector the filter is compiled for: a layout of another
+/// dimension runs at the next larger one, the states beyond its own inactive (no
+/// covariance, no dynamics, never measured).
+pub const CAPACITIES: [usize; 7] = [9, 12, 15, 18, 21, 24, 27];
+
 impl StateLayout {
     /// A layout of the core states followed by `blocks` in the given order.
     ///
     /// # Errors
-    /// [`CoreError::InvalidParameter`] if a kind appears twice.
+    /// [`CoreError::InvalidParameter`] if a kind appears twice, a block's size is not 1 to
+    /// [`MAX_BLOCK_DIM`], or the states exceed [`crate::filter::MAX_STATES`].
     pub fn new(blocks: Vec<Box<dyn ErrorBlock>>) -> Result<Self, CoreError> {
+        let bad = |reason: String| Err(CoreError::InvalidParameter { name: "states", reason });
+        let mut offsets = Vec::with_capacity(blocks.len());
+        let mut dim = CORE_DIM;
         for (i, b) in blocks.iter().enumerate() {
             if blocks[..i].iter().any(|o| o.kind() == b.kind()) {
-                return Err(CoreError::InvalidParameter {
-                    name: "states",
-                    reason: format!("block {} given twice", b.name()),
-                });
+                return bad(format!("block {} given twice", b.name()));
             }
+            if !(1..=MAX_BLOCK_DIM).contains(&b.dim()) {
+                return bad(format!(
+                    "block {} has {} states (1 to {MAX_BLOCK_DIM})",
+                    b.name(),
+                    b.dim()
+                ));
+            }
+            offsets.push(dim);
+            dim += b.dim();
         }
-        Ok(Self { blocks })
+        if dim > crate::filter::MAX_STATES {
+            return bad(format!(
+                "{dim} error states are more than the {} supported",
+                crate::filter::MAX_STATES
+            ));
+        }
+        Ok(Self { blocks, offsets, dim })
     }
 
     /// Total number of error states.
     pub fn dim(&self) -> usize {
-        CORE_DIM + 3 * self.blocks.len()
+        self.dim
+    }
+
+    /// The size of the state vector the filter runs this layout at: the smallest of
+    /// [`CAPACITIES`] that holds it.
+    pub fn capacity(&self) -> usize {
+        CAPACITIES.iter().copied().find(|&c| c >= self.dim).unwrap_or(self.dim)
     }
 
     /// The blocks with their first index.
     pub fn blocks(&self) -> impl Iterator<Item = (usize, &dyn ErrorBlock)> {
-        self.blocks
-            .iter()
-            .enumerate()
-            .map(|(i, b)| (CORE_DIM + 3 * i, b.as_ref()))
+        self.offsets.iter().copied().zip(self.blocks.iter().map(|b| b.as_ref()))
     }
 
     /// First index of the block of `kind`, if the layout has one.
@@ -157,24 +187,49 @@ impl StateLayout {
         .map(|s| s.to_string())
         .collect();
         for (_, b) in self.blocks() {
-            for axis in ["x", "y", "z"] {
-                v.push(format!("{}_{axis}", b.name()));
-            }
+            v.extend(b.state_names());
         }
         v
     }
 
-    /// Applies the estimated IMU errors of `x` to the compensation (closed loop).
+    /// The estimated errors of `x` fed back (closed loop): the IMU blocks' into the
+    /// compensation, the aiding sources' into [`ImuCorrection::extra`].
     pub fn feed_back_imu<const N: usize>(&self, x: &SVector<f64, N>, corr: &mut ImuCorrection) {
         for (o, b) in self.blocks() {
-            b.feed_back(&x.fixed_rows::<3>(o).into_owned(), corr);
+            let d = b.dim();
+            let mut dx = Vector3::zeros();
+            dx.rows_mut(0, d).copy_from(&x.rows(o, d));
+            if let BlockKind::Aiding(_) = b.kind() {
+                for (e, v) in corr.extra[o - CORE_DIM..o - CORE_DIM + d].iter_mut().zip(dx.iter()) {
+                    *e += v;
+                }
+            } else {
+                b.feed_back(&dx, corr);
+            }
+        }
+    }
+
+    /// The current estimate of the block at `offset` in `corr` (its first `dim` elements).
+    pub fn estimate(&self, corr: &ImuCorrection, offset: usize, kind: BlockKind) -> Vector3<f64> {
+        match kind {
+            BlockKind::AccelBias => corr.accel_bias,
+            BlockKind::GyroDrift => corr.gyro_drift,
+            BlockKind::AccelScale => corr.accel_scale,
+            BlockKind::GyroScale => corr.gyro_scale,
+            BlockKind::LeverArm => corr.lever_arm,
+            BlockKind::Aiding(_) => {
+                let e = &corr.extra[offset - CORE_DIM..];
+                let d = self.blocks().find(|(o, _)| *o == offset).map_or(0, |(_, b)| b.dim());
+                Vector3::from_fn(|i, _| if i < d { e[i] } else { 0.0 })
+            }
         }
     }
 
     /// Initial standard deviations of the block states, in layout order after the core.
     pub fn initial_block_sd<const N: usize>(&self, sd: &mut SVector<f64, N>) {
         for (o, b) in self.blocks() {
-            sd.fixed_rows_mut::<3>(o).copy_from(&b.initial_sd());
+            let d = b.dim();
+            sd.rows_mut(o, d).copy_from(&b.initial_sd().rows(0, d));
         }
     }
 
@@ -200,9 +255,13 @@ impl StateLayout {
             q.fixed_view_mut::<3, 3>(ATT, ATT).copy_from(&turn(arw2));
         }
         for (o, b) in self.blocks() {
-            f.fixed_view_mut::<9, 3>(0, o).copy_from(&b.coupling(nom));
-            f.fixed_view_mut::<3, 3>(o, o).copy_from(&b.dynamics());
-            q.fixed_view_mut::<3, 3>(o, o).set_diagonal(&b.noise_psd());
+            let d = b.dim();
+            f.view_mut((0, o), (9, d)).copy_from(&b.coupling(nom).columns(0, d));
+            f.view_mut((o, o), (d, d)).copy_from(&b.dynamics().view((0, 0), (d, d)));
+            let psd = b.noise_psd();
+            for i in 0..d {
+                q[(o + i, o + i)] = psd[i];
+            }
         }
         (f, q)
     }

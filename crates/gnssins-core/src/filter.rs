@@ -28,8 +28,9 @@ use crate::mechanization::{compensate, step_backward, step_forward, Direction, N
 use crate::CoreError;
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
-/// Largest supported number of error states (9 core + five 3-state blocks).
-pub const MAX_STATES: usize = 24;
+/// Largest supported number of error states (9 core + six 3-state blocks, or their
+/// equivalent): the largest of [`crate::error_model::CAPACITIES`].
+pub const MAX_STATES: usize = 27;
 /// Pieces of a sample shorter than this (s) are not mechanized separately.
 const MIN_PIECE_S: f64 = 1e-9;
 /// Time constant of the low-pass of the vehicle's acceleration that the constraints'
@@ -710,6 +711,7 @@ impl<const N: usize> Pass<'_, N> {
         let ctx = Context {
             state: &self.state,
             layout: self.layout,
+            correction: &self.corr,
             lever_arm_b: self.cfg.lever_arm_b + self.corr.lever_arm,
             omega_ib_b: self.corr.apply(raw, dt).dtheta_b / dt,
             accel_n: self.accel_n,
@@ -878,10 +880,10 @@ pub fn run_pass(
     let input = Inputs {
         gnss,
         gnss_vel,
-        heading: &[],
+        ..Inputs::default()
     };
     with_states!(
-        layout.dim(),
+        layout.capacity(),
         decimated_pass(direction, layout, cfg, imu, &input, initial, init_sd)
     )
 }
@@ -898,7 +900,7 @@ fn decimated_pass<const N: usize>(
     let mut sink = Decimated::new(imu.len(), cfg.decimation);
     let innovations = run::<N, _>(direction, layout, cfg, imu, input, initial, init_sd, &mut sink)?;
     Ok(FilterOutput {
-        n_states: N,
+        n_states: layout.dim(),
         epochs: sink.into_epochs(),
         innovations,
     })
@@ -1070,6 +1072,9 @@ pub fn run<const N: usize, S: PassSink<N>>(
     };
     check_schedule(cfg, imu[0].time, imu[n - 1].time)?;
     let mut sources = sources::<N>(cfg, input);
+    for s in &sources {
+        s.check()?;
+    }
     let events = schedule(&mut sources, direction, imu[0].time, imu[n - 1].time);
     pass.windows = vec![Window::default(); sources.len()];
     pass.window_sources = (0..sources.len()).filter(|&k| sources[k].wants_window()).collect();
@@ -1176,11 +1181,7 @@ mod tests {
         c.zupt_interval_s = 0.2;
         c.static_intervals = vec![(0.0, 1e12)];
         assert!(check_schedule(&c, t0, t1).is_ok());
-        let input = Inputs {
-            gnss: &[],
-            gnss_vel: &[],
-            heading: &[],
-        };
+        let input = Inputs::default();
         let mut src = sources::<9>(&c, &input);
         let zupt = src.iter().position(|s| s.name() == "zupt").unwrap() as u16;
         let ev = schedule(&mut src, Direction::Forward, t0, t1);

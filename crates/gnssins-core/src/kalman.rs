@@ -147,6 +147,25 @@ impl<const N: usize> Kalman<N> {
 }
 
 impl<const N: usize> Kalman<N> {
+    /// Adds state `i` (an unused one: its row and column zero) with estimate 0 and
+    /// standard deviation `sd`, uncorrelated with the others: a satellite's ambiguity when
+    /// it rises, say.
+    pub fn add_state(&mut self, i: usize, sd: f64) {
+        self.remove_state(i);
+        self.p[(i, i)] = sd * sd;
+    }
+
+    /// Removes state `i`: its estimate, row and column become zero, and the other states'
+    /// covariance is that of their marginal distribution (unchanged). The state then takes
+    /// no part in propagation or updates until it is added again.
+    pub fn remove_state(&mut self, i: usize) {
+        self.x[i] = 0.0;
+        self.p.row_mut(i).fill(0.0);
+        self.p.column_mut(i).fill(0.0);
+    }
+}
+
+impl<const N: usize> Kalman<N> {
     /// Measurement update of any size with gate `gate` ([`Gating`]): `S` is factored by
     /// Cholesky; a non-positive-definite `S` (of the whole epoch, or of the accepted
     /// components) rejects it. Costs an allocation per update: for measurements at GNSS
@@ -355,5 +374,31 @@ mod tests {
         let out = j.update_any(&any_from(&m, Gating::Joint), 5.0);
         assert_eq!(out.accepted, vec![false, false]);
         assert_eq!(j.x, SVector::<f64, 2>::zeros());
+    }
+
+    #[test]
+    fn a_state_added_is_estimated_and_a_state_removed_leaves_the_others_alone() {
+        // State 1 unused at first: an update of state 0 leaves it at zero.
+        let mut k = Kalman::<2>::new(&SVector::from([1.0, 0.0]));
+        let m0 = Linearized::<1, 2> {
+            z: SVector::from([0.5]),
+            h: SMatrix::from_row_slice(&[1.0, 1.0]),
+            r: SMatrix::from([[1.0]]),
+        };
+        k.update(&m0, f64::INFINITY);
+        assert!(k.x[1] == 0.0 && k.p.row(1).iter().all(|v| *v == 0.0) && (k.x[0] - 0.25).abs() < 1e-15);
+        // Added with sd 2, it shares the next update with state 0 as its variance says.
+        k.add_state(1, 2.0);
+        assert_eq!(k.p[(1, 1)], 4.0);
+        let p00 = k.p[(0, 0)];
+        k.update(&m0, f64::INFINITY);
+        let s = p00 + 4.0 + 1.0;
+        let nu = 0.5 - 0.25;
+        assert!((k.x[1] - 4.0 / s * nu).abs() < 1e-15);
+        assert!(k.p[(0, 1)] < 0.0);
+        // Removed: state 0 keeps its marginal variance.
+        let keep = k.p[(0, 0)];
+        k.remove_state(1);
+        assert!(k.x[1] == 0.0 && k.p[(0, 1)] == 0.0 && k.p[(1, 1)] == 0.0 && k.p[(0, 0)] == keep);
     }
 }

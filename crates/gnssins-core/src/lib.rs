@@ -19,8 +19,9 @@
 // Range checks are written `!(x > 0.0)` on purpose: unlike `x <= 0.0` they also refuse NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-/// Calls `f::<N>(args)` with the const `N` equal to the run-time number of error states
-/// `dim` (9, 12, 15, 18 or 21), or returns the error for any other number.
+/// Calls `f::<N>(args)` with the const `N` equal to the run-time size of the state vector
+/// `dim` (one of [`error_model::CAPACITIES`]: a layout's
+/// [`error_model::StateLayout::capacity`]), or returns the error for any other number.
 macro_rules! with_states {
     ($dim:expr, $f:ident($($arg:expr),* $(,)?)) => {
         match $dim {
@@ -30,6 +31,7 @@ macro_rules! with_states {
             18 => $f::<18>($($arg),*),
             21 => $f::<21>($($arg),*),
             24 => $f::<24>($($arg),*),
+            27 => $f::<27>($($arg),*),
             d => Err($crate::CoreError::InvalidParameter {
                 name: "states",
                 reason: format!("{d} error states are not supported"),

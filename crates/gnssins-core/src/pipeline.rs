@@ -10,6 +10,7 @@ use crate::filter::{
     Progress, Progressed, SolutionSink, SplitSolution, WithSolution,
 };
 use crate::imu::ImuSample;
+use crate::measurements::baro::BaroHeight;
 use crate::measurements::{GnssPosition, GnssVelocity, Heading};
 use crate::mechanization::Direction;
 use crate::mechanization::NavState;
@@ -34,6 +35,8 @@ pub struct Aiding<'a> {
     pub gnss_vel: &'a [GnssVelocity],
     /// Dual-antenna headings (body heading).
     pub heading: &'a [Heading],
+    /// Barometric heights.
+    pub baro: crate::measurements::baro::Input<'a>,
 }
 
 /// Refuses non-finite or decreasing heading epochs and non-positive sigmas.
@@ -179,7 +182,7 @@ pub fn process(
     aiding: Aiding<'_>,
 ) -> Result<ProcessOutput, CoreError> {
     let p = prepare(direction, layout, cfg, imu, gnss, aiding, None)?;
-    with_states!(layout.dim(), run_prepared(layout, imu, p, None, None))
+    with_states!(layout.capacity(), run_prepared(layout, imu, p, None, None))
 }
 
 /// The forward run of [`process_forward`], also handing every epoch to `solution` (when
@@ -194,7 +197,7 @@ pub fn process_forward_with(
     progress: Option<&mut dyn Progress>,
 ) -> Result<ProcessOutput, CoreError> {
     let p = prepare(Direction::Forward, layout, cfg, imu, gnss, aiding, None)?;
-    with_states!(layout.dim(), run_prepared(layout, imu, p, solution, progress))
+    with_states!(layout.capacity(), run_prepared(layout, imu, p, solution, progress))
 }
 
 /// Runs a prepared pass: its decimated output, and every epoch to `solution` when given.
@@ -217,7 +220,7 @@ fn run_prepared<const N: usize>(
             (sink.into_epochs(), innovations)
         }
     };
-    Ok(p.finish(N, epochs, innovations))
+    Ok(p.finish(layout.dim(), epochs, innovations))
 }
 
 /// Everything a pass needs, worked out before it runs.
@@ -226,6 +229,8 @@ struct Prepared {
     inside: Vec<GnssPosition>,
     vel: Vec<GnssVelocity>,
     heading: Vec<Heading>,
+    baro: Vec<BaroHeight>,
+    baro_interval_s: f64,
     intervals: Vec<(f64, f64)>,
     initial: NavState,
     init_sd: InitialUncertainty,
@@ -250,6 +255,10 @@ impl Prepared {
             gnss: &self.inside,
             gnss_vel: &self.vel,
             heading: &self.heading,
+            baro: crate::measurements::baro::Input {
+                epochs: &self.baro,
+                interval_s: self.baro_interval_s,
+            },
         };
         match progress {
             None => run::<N, S>(
@@ -598,6 +607,8 @@ fn prepare(
         inside,
         vel,
         heading,
+        baro: aiding.baro.epochs.to_vec(),
+        baro_interval_s: aiding.baro.interval_s,
         intervals,
         initial,
         init_sd,
@@ -638,7 +649,7 @@ pub fn process_smoothed(
     let pf = prepare(Direction::Forward, layout, cfg, imu, gnss, aiding, None)?;
     let pb = prepare(Direction::Backward, layout, cfg, imu, gnss, aiding, Some(&pf.intervals))?;
     with_states!(
-        layout.dim(),
+        layout.capacity(),
         smoothed(layout, imu, pf, pb, cfg.smoother, solution, progress)
     )
 }
@@ -853,8 +864,8 @@ fn smoothed<const N: usize>(
         smoothed.extend(merge.smoothed.into_epochs());
     }
     Ok(SmoothedOutput {
-        forward: pf.finish(N, own_f.into_epochs(), inn_f),
-        reverse: pb.finish(N, own_b.into_epochs(), inn_b),
+        forward: pf.finish(layout.dim(), own_f.into_epochs(), inn_f),
+        reverse: pb.finish(layout.dim(), own_b.into_epochs(), inn_b),
         smoothed,
         spilled_bytes,
     })

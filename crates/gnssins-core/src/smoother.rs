@@ -34,8 +34,8 @@
 //! equality when both passes are equally good: the smoothed error is at most half the
 //! separation (in the RMS sense).
 
-use crate::blocks::ImuCorrection;
-use crate::error_model::{axpy, correct_nav_scaled, nav_error_scaled, BlockKind, LocalScale, StateLayout, ATT};
+use crate::blocks::{ImuCorrection, MAX_EXTRA};
+use crate::error_model::{axpy, correct_nav_scaled, nav_error_scaled, LocalScale, StateLayout, ATT};
 use crate::filter::{euler_sd, Decimated, Epoch, EpochView, PassSink, SolutionSample, SolutionSink, MAX_STATES};
 use crate::imu::ImuSample;
 use crate::mechanization::NavState;
@@ -49,7 +49,8 @@ use std::sync::{Condvar, Mutex};
 /// Values of a stored epoch: time, latitude, longitude, height, `v_n`, `q_nb` (i, j, k, w),
 /// and the ordinal of the covariance it carries.
 const EPOCH_WIDTH: usize = 12;
-/// Values of a stored correction (five 3-vectors).
+/// Values of a stored correction's IMU part (five 3-vectors); its aiding sources' part
+/// follows ([`PassStore`]).
 const CORRECTION_WIDTH: usize = 15;
 /// The error of a pass that stopped because the other pass failed or the run was
 /// interrupted (not a failure of its own).
@@ -84,16 +85,6 @@ impl Default for SmootherSettings {
     }
 }
 
-fn correction_field(c: &ImuCorrection, kind: BlockKind) -> Vector3<f64> {
-    match kind {
-        BlockKind::AccelBias => c.accel_bias,
-        BlockKind::GyroDrift => c.gyro_drift,
-        BlockKind::AccelScale => c.accel_scale,
-        BlockKind::GyroScale => c.gyro_scale,
-        BlockKind::LeverArm => c.lever_arm,
-    }
-}
-
 /// The upper triangle of `p` mirrored: the form in which both passes' covariances enter
 /// the combination, stored or not, so that the result does not depend on which pass was
 /// stored.
@@ -108,12 +99,18 @@ fn mirrored<const N: usize>(p: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
 }
 
 /// The Cholesky factor of `a + b` (both symmetric), `L` by rows, and the reciprocals of
-/// its diagonal; `None` unless `a + b` is positive definite.
+/// its diagonal; `None` unless `a + b` is positive definite. A state without variance in
+/// both (an inactive one beyond the layout, [`crate::error_model::CAPACITIES`], whose row
+/// and column are zero) is left out: its row of `L` and its reciprocal are zero, so it
+/// gets no gain.
 #[allow(clippy::type_complexity)]
 fn cholesky<const N: usize>(a: &SMatrix<f64, N, N>, b: &SMatrix<f64, N, N>) -> Option<([[f64; N]; N], [f64; N])> {
     let mut l = [[0.0; N]; N];
     let mut inv = [0.0; N];
     for j in 0..N {
+        if a[(j, j)] == 0.0 && b[(j, j)] == 0.0 {
+            continue;
+        }
         let mut d = a[(j, j)] + b[(j, j)];
         for x in &l[j][..j] {
             d -= x * x;
@@ -178,19 +175,21 @@ pub struct PassStore<const N: usize> {
 
 impl<const N: usize> PassStore<N> {
     const TRIANGLE: usize = N * (N + 1) / 2;
+    /// The aiding sources' estimates stored per change: as many as states beyond the core.
+    const EXTRA: usize = N - crate::error_model::CORE_DIM;
 
     /// An empty store for a pass whose first stored epoch is `first_index`, running
     /// forward in time (`forward`) or backward; about `memory_bytes` stay in memory.
     pub fn new(first_index: usize, forward: bool, memory_bytes: usize) -> Self {
         Self {
             epochs: SpillStack::new(EPOCH_WIDTH),
-            changes: SpillStack::new(Self::TRIANGLE + CORRECTION_WIDTH),
+            changes: SpillStack::new(Self::TRIANGLE + CORRECTION_WIDTH + Self::EXTRA),
             memory_bytes,
             first_index,
             step: if forward { 1 } else { -1 },
             last_version: None,
             ordinal: 0,
-            scratch: vec![0.0; Self::TRIANGLE + CORRECTION_WIDTH],
+            scratch: vec![0.0; Self::TRIANGLE + CORRECTION_WIDTH + Self::EXTRA],
             loaded: None,
             p: SMatrix::zeros(),
             correction: ImuCorrection::default(),
@@ -249,6 +248,7 @@ impl<const N: usize> PassStore<N> {
                 self.scratch[k..k + 3].copy_from_slice(f.as_slice());
                 k += 3;
             }
+            self.scratch[k..k + Self::EXTRA].copy_from_slice(&c.extra[..Self::EXTRA]);
             let room = self.room(self.changes.chunk_bytes());
             self.changes.push(&self.scratch, room)?;
         }
@@ -313,12 +313,15 @@ impl<const N: usize> PassStore<N> {
                 }
             }
             let f = |k: usize| Vector3::new(scratch[k], scratch[k + 1], scratch[k + 2]);
+            let mut extra = [0.0; MAX_EXTRA];
+            extra[..Self::EXTRA].copy_from_slice(&scratch[k + 15..k + 15 + Self::EXTRA]);
             self.correction = ImuCorrection {
                 accel_bias: f(k),
                 gyro_drift: f(k + 3),
                 accel_scale: f(k + 6),
                 gyro_scale: f(k + 9),
                 lever_arm: f(k + 12),
+                extra,
             };
             self.scratch = scratch;
             self.loaded = Some(ordinal);
@@ -518,8 +521,9 @@ impl<const N: usize> Merge<N> {
         d.fixed_rows_mut::<9>(0)
             .copy_from(&nav_error_scaled(f.state, b.state, &scale));
         for (o, blk) in layout.blocks() {
-            let diff = correction_field(b.correction, blk.kind()) - correction_field(f.correction, blk.kind());
-            d.fixed_rows_mut::<3>(o).copy_from(&diff);
+            let diff = layout.estimate(b.correction, o, blk.kind()) - layout.estimate(f.correction, o, blk.kind());
+            let n = blk.dim();
+            d.rows_mut(o, n).copy_from(&diff.rows(0, n));
         }
         let c = g.apply(&d);
         let mut state = *f.state;

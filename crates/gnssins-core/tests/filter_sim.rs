@@ -681,3 +681,99 @@ fn a_record_shorter_than_one_claim_is_smoothed_at_once_as_one_after_the_other() 
         }
     }
 }
+
+/// A barometer (a 16-state layout: the 15 states and the barometer's bias, run at the
+/// capacity of 18) holds the height through a two-minute GNSS outage where the inertial
+/// vertical channel drifts, learns its bias from GNSS, and its sigmas stay honest; the
+/// smoothed solution (two passes over the padded states) keeps it.
+#[test]
+fn a_barometer_holds_the_height_through_a_gnss_outage() {
+    use gnssins_core::measurements::baro::{BaroBias, BaroHeight, Input};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let s = setup();
+    let sim = simulate(1500.0, 300.0, 100.0, 3, &s);
+    let t0 = sim.imu[0].time;
+    let (out_a, out_b) = (t0 + 700.0, t0 + 820.0);
+    let gnss: Vec<GnssPosition> = gnss_of(&sim)
+        .into_iter()
+        .filter(|g| g.time < out_a || g.time > out_b)
+        .collect();
+    // 10 Hz heights: the truth plus a bias of 35 m that drifts by 0.4 m over the flight,
+    // and 0.3 m of white noise.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let noise = Normal::new(0.0, 0.3).unwrap();
+    let bias = |t: f64| 35.0 + 0.4 * ((t - t0) / 1500.0);
+    let baro: Vec<BaroHeight> = sim
+        .truth
+        .iter()
+        .step_by(10)
+        .map(|tr| BaroHeight {
+            time: tr.time,
+            height: tr.height + bias(tr.time) + noise.sample(&mut rng),
+            sd: 0.3,
+        })
+        .collect();
+    let bias_model = GaussMarkov {
+        beta: 1.0 / 3600.0,
+        sigma2: 1.0,
+        turn_on_sd: 100.0,
+    };
+    let mut blocks: Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> =
+        vec![Box::new(AccelBias(gm(&s.accel))), Box::new(GyroDrift(gm(&s.gyro)))];
+    blocks.push(Box::new(BaroBias(bias_model)));
+    let with_baro = StateLayout::new(blocks).unwrap();
+    assert_eq!((with_baro.dim(), with_baro.capacity()), (16, 18));
+    assert_eq!(with_baro.state_names()[15], "baro_bias");
+    let cfg = process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S);
+    let aiding = Aiding {
+        baro: Input {
+            epochs: &baro,
+            interval_s: 0.5,
+        },
+        ..Aiding::default()
+    };
+    let plain = process_forward(&bias_layout(&s), &cfg, &sim.imu, &gnss, Aiding::default()).unwrap();
+    let aided = process_forward(&with_baro, &cfg, &sim.imu, &gnss, aiding).unwrap();
+    let (rms_plain, _) = score(&plain.filter.epochs, &sim, out_a, out_b);
+    let (rms_baro, nz_baro) = score(&aided.filter.epochs, &sim, out_a, out_b);
+    println!(
+        "outage down rms: plain {:.3} m, baro {:.3} m (err/sd {:.2})",
+        rms_plain[2], rms_baro[2], nz_baro[2]
+    );
+    assert!(
+        rms_baro[2] < 0.5 * rms_plain[2] && rms_baro[2] < 0.3,
+        "{rms_baro:?} {rms_plain:?}"
+    );
+    assert!(nz_baro[2] > 0.5 && nz_baro[2] < 1.6, "{nz_baro:?}");
+    // The bias learnt before the outage (from GNSS, whose heights have 4 cm of noise).
+    let at = |t: f64| {
+        let i = aided.filter.epochs.partition_point(|e| e.state.time < t);
+        aided.filter.epochs[i]
+    };
+    let e = at(out_a);
+    let b_est = e.correction.extra[15 - 9];
+    println!("bias {b_est:.3} m (true {:.3}), sd {:.3}", bias(out_a), e.sd[15]);
+    assert!(
+        (b_est - bias(out_a)).abs() < 3.0 * e.sd[15] && e.sd[15] < 0.1,
+        "{b_est} {}",
+        e.sd[15]
+    );
+    // The padded states stay inactive.
+    assert!(e.sd[16] == 0.0 && e.sd[17] == 0.0);
+    let baro_used = aided
+        .filter
+        .innovations
+        .records
+        .iter()
+        .filter(|r| aided.filter.innovations.name(r) == "baro");
+    assert!(baro_used.clone().count() > 2500 && baro_used.clone().all(|r| r.accepted && r.dim == 1));
+    // Smoothed: both passes over the padded layout combine, and the outage stays held.
+    let sm = gnssins_core::pipeline::process_smoothed(&with_baro, &cfg, &sim.imu, &gnss, aiding, None, None).unwrap();
+    let (rms_s, nz_s) = score(&sm.smoothed, &sim, out_a, out_b);
+    println!("smoothed outage down rms {:.3} m (err/sd {:.2})", rms_s[2], nz_s[2]);
+    assert!(
+        rms_s[2] <= rms_baro[2] && nz_s[2] > 0.4 && nz_s[2] < 1.6,
+        "{rms_s:?} {nz_s:?}"
+    );
+}

@@ -1,5 +1,7 @@
-//! IMU error blocks of the error state, and the antenna lever arm: one file per block,
-//! each 3 states in the body frame. A block says how its states drive the core errors (`coupling`), how they evolve
+//! Error blocks of the error state: the IMU errors and the antenna lever arm (one file per
+//! block, 3 states each in the body frame), and the states of aiding sources (a
+//! barometer's bias: [`crate::measurements::baro`]), 1 to [`MAX_BLOCK_DIM`] states each.
+//! A block says how its states drive the core errors (`coupling`), how they evolve
 //! (`dynamics`, `noise_psd`), how uncertain they start (`initial_sd`) and how an estimate
 //! is fed back into the compensation of the raw increments (`feed_back`).
 
@@ -19,19 +21,38 @@ use crate::error_model::{BlockKind, Nominal};
 use crate::imu::ImuSample;
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
-/// One 3-state block of IMU errors.
+/// Most states of one block.
+pub const MAX_BLOCK_DIM: usize = 3;
+
+/// One block of error states: its vectors and matrices are of the size of the largest
+/// block, [`MAX_BLOCK_DIM`], of which the block's first [`ErrorBlock::dim`] rows and
+/// columns are used.
 pub trait ErrorBlock: Send + Sync {
     /// Name used for the state names and in reports.
     fn name(&self) -> &'static str;
-    /// Which IMU error this is.
+    /// Which error this is.
     fn kind(&self) -> BlockKind;
+    /// Number of states, 1 to [`MAX_BLOCK_DIM`].
+    fn dim(&self) -> usize {
+        3
+    }
+    /// Names of the states: `<name>_x`, `_y`, `_z` for three, the name alone for one.
+    fn state_names(&self) -> Vec<String> {
+        match self.dim() {
+            1 => vec![self.name().to_string()],
+            3 => ["x", "y", "z"].iter().map(|a| format!("{}_{a}", self.name())).collect(),
+            d => (1..=d).map(|i| format!("{}_{i}", self.name())).collect(),
+        }
+    }
     /// Partial derivatives of the core error rates (position, velocity, attitude) with
     /// respect to this block's states.
     fn coupling(&self, nom: &Nominal) -> SMatrix<f64, 9, 3>;
     /// The stochastic model of each of the block's states.
     fn model(&self) -> &GaussMarkov;
-    /// Adds an estimated error to the compensation.
-    fn feed_back(&self, dx: &Vector3<f64>, corr: &mut ImuCorrection);
+    /// Adds an estimated error to the compensation of an IMU block. A block of an aiding
+    /// source ([`BlockKind::Aiding`]) has its estimate kept by the layout in
+    /// [`ImuCorrection::extra`] instead, and leaves this alone.
+    fn feed_back(&self, _dx: &Vector3<f64>, _corr: &mut ImuCorrection) {}
     /// The block's own dynamics matrix.
     fn dynamics(&self) -> Matrix3<f64> {
         self.model().dynamics()
@@ -96,7 +117,14 @@ pub struct ImuCorrection {
     /// Correction to the configured antenna lever arm (m, body frame); not applied to
     /// the samples.
     pub lever_arm: Vector3<f64>,
+    /// The estimates of the states of aiding sources' blocks ([`BlockKind::Aiding`]), at
+    /// their index in the state vector minus [`crate::error_model::CORE_DIM`]; zero
+    /// elsewhere.
+    pub extra: [f64; MAX_EXTRA],
 }
+
+/// Room for the estimates of the aiding sources' states in [`ImuCorrection::extra`].
+pub const MAX_EXTRA: usize = crate::filter::MAX_STATES - crate::error_model::CORE_DIM;
 
 impl ImuCorrection {
     /// The compensated sample: `(raw - bias dt) / (1 + scale)`, per axis, with `dt` the

@@ -8,6 +8,7 @@
 //! `z` is always *predicted minus measured*, so that `z = H x + v` with `x` the error
 //! state (estimate minus truth).
 
+pub mod baro;
 pub mod gnss_position;
 pub mod gnss_velocity;
 pub mod heading;
@@ -19,10 +20,12 @@ pub use gnss_position::GnssPosition;
 pub use gnss_velocity::GnssVelocity;
 pub use heading::Heading;
 
+use crate::blocks::ImuCorrection;
 use crate::error_model::StateLayout;
 use crate::filter::FilterConfig;
 use crate::kalman::{Linearized, LinearizedAny};
 use crate::mechanization::NavState;
+use crate::CoreError;
 use nalgebra::Vector3;
 
 /// The measurement data of a pass, each in increasing time.
@@ -34,6 +37,8 @@ pub struct Inputs<'a> {
     pub gnss_vel: &'a [GnssVelocity],
     /// Dual-antenna headings.
     pub heading: &'a [Heading],
+    /// Barometric heights.
+    pub baro: baro::Input<'a>,
 }
 
 /// The registered aiding sources of a pass, in the order in which epochs at the same time
@@ -46,6 +51,7 @@ pub fn sources<'a, const N: usize>(cfg: &'a FilterConfig, input: &Inputs<'a>) ->
         Box::new(zupt::Source::new(cfg)),
         Box::new(zaru::Source::new(cfg)),
         Box::new(nhc::Source::new(cfg)),
+        Box::new(baro::Source::new(input.baro)),
     ]
 }
 
@@ -87,6 +93,9 @@ pub struct Context<'a> {
     pub state: &'a NavState,
     /// The state layout (where the blocks are).
     pub layout: &'a StateLayout,
+    /// The error estimates in use (the IMU compensation, the aiding sources' states in
+    /// [`ImuCorrection::extra`]).
+    pub correction: &'a ImuCorrection,
     /// The configured antenna lever arm plus its current estimated correction, body frame
     /// (m).
     pub lever_arm_b: Vector3<f64>,
@@ -121,6 +130,15 @@ pub trait Aiding<const N: usize> {
     /// Times of all the source's epochs (GPS s), increasing, as the pass from `t0` to `t1`
     /// uses them; the filter applies those within `(t0, t1]`.
     fn epochs(&mut self, t0: f64, t1: f64) -> Vec<f64>;
+
+    /// Refuses bad data (non-finite values, non-positive sigmas, time not increasing),
+    /// before the pass starts.
+    ///
+    /// # Errors
+    /// [`CoreError`] naming the source and the epoch.
+    fn check(&self) -> Result<(), CoreError> {
+        Ok(())
+    }
 
     /// The measurement of epoch `epoch` (an index into [`Aiding::epochs`]) at `ctx`, or
     /// `None` when it does not apply there.

@@ -268,3 +268,25 @@ fn nhc_h_matches_numerical_derivative() {
         assert!((m0.r[(k, k)] - want).abs() < 1e-15, "axis {k}");
     }
 }
+
+#[test]
+fn baro_h_matches_numerical_derivative_and_its_bias() {
+    let s = truth();
+    let e = baro::BaroHeight {
+        time: s.time,
+        height: s.height + 30.0,
+        sd: 0.5,
+    };
+    // The bias state at index 12 (the drift's place in this N): z moves by -x_b.
+    let m0 = baro::linearize::<N>(&s, 29.0, &e, Some(DRIFT));
+    let m1 = baro::linearize::<N>(&perturb(&s, &dx()), 29.0, &e, Some(DRIFT));
+    let mut d_no_bias = dx();
+    d_no_bias.fixed_rows_mut::<3>(DRIFT).fill(0.0);
+    let predicted = (m0.h * d_no_bias)[0];
+    assert!((m1.z[0] - m0.z[0] - predicted).abs() < 1e-9);
+    assert_eq!(m0.z[0], -1.0);
+    // The bias estimate raised by x_b (the state's truth minus estimate) moves z by -x_b.
+    let m2 = baro::linearize::<N>(&s, 29.0 - 0.7, &e, Some(DRIFT));
+    assert!((m2.z[0] - m0.z[0] - m0.h[(0, DRIFT)] * 0.7).abs() < 1e-12);
+    assert_eq!(m0.r[(0, 0)], 0.25);
+}
