@@ -121,6 +121,9 @@ class InputSection(_Section):
     heading: str | None = None
     #: Azimuth of the antenna baseline minus the body heading (deg).
     heading_offset_deg: float = Field(0.0, ge=-360.0, le=360.0)
+    #: Optional barometer file: t (GPS s), pressure (Pa) or height (m), sd per line, or
+    #: laid out as [baro]; its heights update the vertical with a bias state of their own.
+    baro: str | None = None
     #: Simulated GNSS outages: epochs in these windows (s from the first GNSS epoch) are
     #: withheld from the filter and score the solution (gnssins.run.withhold) ...
     withhold_gnss_windows_s: list[tuple[float, float]] = Field(
@@ -186,6 +189,37 @@ class _TextTableSection(_Section):
     def reader_delimiter(self) -> str | None:
         """The reader's delimiter: None for runs of whitespace."""
         return None if self.delimiter == "whitespace" else self.delimiter
+
+
+class BaroSection(_TextTableSection):
+    """The barometer (``[input] baro``): the file's layout (columns count from 1; ``sd_column
+    = 0`` for ``sd`` on every epoch) and what its values are (``quantity = "auto"``:
+    pressure when they exceed 20 000, i.e. Pa; else heights in m), and its error model: a
+    white noise per epoch and a bias (the weather, the temperature, the geoid) with a
+    turn-on sigma and a Gauss-Markov drift."""
+
+    delimiter: str = "whitespace"
+    value_column: int = Field(2, ge=1)
+    sd_column: int = Field(3, ge=0)
+    #: Noise of every epoch where there is no sd column, in the value's unit.
+    sd: float = Field(0.5, gt=0)
+    quantity: Literal["auto", "pressure", "height"] = "auto"
+    pressure_unit: Literal["Pa", "hPa", "kPa"] = "Pa"
+    #: Least time between two updates (s): the pressure noise is correlated over a
+    #: fraction of a second.
+    interval_s: float = Field(0.5, ge=0, le=3600.0)
+    #: Sigma of the bias at the start (m): barometric minus ellipsoidal height.
+    bias_sd_m: float = Field(100.0, gt=0, le=1e4)
+    #: Sigma and correlation time of the bias's drift (m, s).
+    bias_drift_sd_m: float = Field(1.0, gt=0, le=1e3)
+    bias_drift_time_s: float = Field(3600.0, gt=0, le=1e7)
+
+    def to_core(self) -> dict[str, Any]:
+        """The core's barometer settings."""
+        return {
+            "interval_s": self.interval_s,
+            "bias": [1.0 / self.bias_drift_time_s, self.bias_drift_sd_m**2, self.bias_sd_m],
+        }
 
 
 class ImuTextSection(_TextTableSection):
@@ -651,6 +685,7 @@ class ProcessConfig(_Section):
     sensor: list[SensorSection] = Field(default_factory=list)
     export: ExportSection = ExportSection()
     gnss_raw: GnssRawSection | None = None
+    baro: BaroSection = BaroSection()
 
     @field_validator("sensor")
     @classmethod
@@ -772,6 +807,8 @@ class ProcessConfig(_Section):
             "smooth": f.smooth != "off",
             "concurrent": f.concurrent_passes,
             "store_memory_bytes": int(f.store_memory_mb * 1e6),
+            # Set by process.run when there are barometric heights.
+            "baro": None,
         }
 
     def to_toml(self) -> str:
@@ -781,6 +818,8 @@ class ProcessConfig(_Section):
         if not self.sensor:
             # No sensors: nothing to export ([[sensor]] and [export] can be added by hand).
             del data["sensor"], data["export"]
+        if self.input is None or self.input.baro is None:
+            del data["baro"]
         return tomli_w.dumps(data)
 
 

@@ -11,6 +11,7 @@ use gnssins_core::filter::{Epoch, FilterConfig};
 use gnssins_core::filter::{Progress, SolutionSink, SplitSolution};
 use gnssins_core::imu::{samples_from_rows, samples_view, IMU_ROW_LEN};
 use gnssins_core::measurements::nhc::NhcConfig;
+use gnssins_core::measurements::baro::{self, BaroBias, BaroHeight};
 use gnssins_core::measurements::{GnssPosition, GnssVelocity, Heading};
 use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
 use gnssins_core::motion::MotionSettings;
@@ -402,6 +403,18 @@ struct FilterArgs {
     concurrent: bool,
     /// Bytes of stored pass states kept in memory (the rest in a temporary file).
     store_memory_bytes: usize,
+    /// The barometer's settings when there are barometric heights, else None.
+    baro: Option<BaroArgs>,
+}
+
+/// Settings of the barometric height updates.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct BaroArgs {
+    /// Least time between two updates (s).
+    interval_s: f64,
+    /// The bias block's Gauss-Markov model: beta (1/s), sigma^2 (m^2), turn-on sd (m).
+    bias: [f64; 3],
 }
 
 fn gauss_markov(p: [f64; 3]) -> GaussMarkov {
@@ -427,6 +440,9 @@ fn layout_from(a: &FilterArgs) -> PyResult<StateLayout> {
                 )))
             }
         }
+    }
+    if let Some(b) = &a.baro {
+        blocks.push(Box::new(BaroBias(gauss_markov(b.bias))));
     }
     StateLayout::new(blocks).map_err(input_error)
 }
@@ -455,7 +471,7 @@ fn rows_of(a: &PyReadonlyArray2<'_, f64>, cols: usize, name: &str) -> PyResult<V
 /// stub) and `spilled_bytes`, the most bytes of pass states the smoother's temporary
 /// file held.
 #[pyfunction]
-#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0, progress = None, heading = None))]
+#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0, progress = None, heading = None, baro = None))]
 #[allow(clippy::too_many_arguments)]
 fn run_filter<'py>(
     py: Python<'py>,
@@ -468,6 +484,7 @@ fn run_filter<'py>(
     smrmsg_interval_s: f64,
     progress: Option<Py<PyAny>>,
     heading: Option<PyReadonlyArray2<'py, f64>>,
+    baro: Option<PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let samples = imu_samples(&imu)?;
     let g = rows_of(&gnss, GNSS_ROW_LEN, "gnss")?;
@@ -504,6 +521,23 @@ fn run_filter<'py>(
             .collect(),
         None => Vec::new(),
     };
+    let baro_epochs: Vec<BaroHeight> = match &baro {
+        Some(b) => rows_of(b, 3, "baro")?
+            .chunks_exact(3)
+            .map(|r| BaroHeight {
+                time: r[0],
+                height: r[1],
+                sd: r[2],
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    if baro_epochs.is_empty() != config.baro.is_none() {
+        return Err(InputError::new_err(
+            "baro: heights and the barometer's settings go together (both or neither)",
+        ));
+    }
+    let baro_interval_s = config.baro.as_ref().map_or(0.0, |b| b.interval_s);
     let layout = layout_from(&config)?;
     let c = &config;
     let d = &c.detector;
@@ -597,6 +631,10 @@ fn run_filter<'py>(
         let aiding = Aiding {
             gnss_vel: &vel,
             heading: &headings,
+            baro: baro::Input {
+                epochs: &baro_epochs,
+                interval_s: baro_interval_s,
+            },
         };
         let result = if smooth {
             let sink = products.as_mut().map(|p| p as &mut dyn SplitSolution);

@@ -63,6 +63,7 @@ _SIM_FLAGS: dict[str, tuple[str, type, str]] = {
     "--window-start": ("window_start_s", float, "simulate from this time, s from the start"),
     "--window-end": ("window_end_s", float, "simulate up to this time, s from the start"),
     "--events": ("events_hz", float, "camera events (exposures) at this rate while airborne, Hz"),
+    "--baro": ("baro_rate_hz", float, "a barometer at this rate, Hz (writes baro.txt)"),
 }
 
 

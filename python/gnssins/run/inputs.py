@@ -103,8 +103,8 @@ _QUALITY_FORMATS = ("auto", "rtklib", "kfgins", "text")
 class Recording:
     """The inputs of one run: the IMU record in the sensor's axes and time (after a time
     tag, before mounting and time offset), the GNSS solution (quality-selected),
-    optional GNSS velocities (k, 7) and dual-antenna headings (j, 3), and the notes of the
-    readers."""
+    optional GNSS velocities (k, 7), dual-antenna headings (j, 3) and barometric heights
+    (b, 3), and the notes of the readers."""
 
     base: Path
     imu_path: Path
@@ -114,6 +114,8 @@ class Recording:
     gnss_velocity: np.ndarray | None
     heading: np.ndarray | None
     notes: list[str]
+    #: Barometric heights (k, 3): time, height (m), sd (m).
+    baro: np.ndarray | None = None
 
 
 def read_recording(
@@ -155,7 +157,31 @@ def read_recording(
                 gnss_path, "use_gnss_velocity: the solution has no velocity columns"
             )
     heading = read_heading(base / i.heading, i.heading_offset_deg) if i.heading else None
-    return Recording(base, imu_path, gnss_path, imu, gnss, vel, heading, ctx.notes)
+    baro = read_baro_file(base / i.baro, cfg, ctx.notes) if i.baro else None
+    return Recording(base, imu_path, gnss_path, imu, gnss, vel, heading, ctx.notes, baro)
+
+
+def read_baro_file(path: Path, cfg: ProcessConfig, notes: list[str]) -> np.ndarray:
+    """The barometer file laid out as ``[baro]``: (k, 3) time, height (m), sd (m); a note
+    says what its values were."""
+    from gnssins.io.baro import read_baro
+
+    b = cfg.baro
+    a, quantity = read_baro(
+        path,
+        delimiter=b.reader_delimiter(),
+        skip_lines=b.skip_lines,
+        time_column=b.time_column,
+        time_scale_s=b.time_scale_s,
+        value_column=b.value_column,
+        sd_column=b.sd_column,
+        sd=b.sd,
+        quantity=b.quantity,
+        pressure_unit=b.pressure_unit,
+    )
+    what = "pressures (standard atmosphere)" if quantity == "pressure" else "heights"
+    notes.append(f"{path.name}: {len(a)} barometric {what}, median sd {np.median(a[:, 2]):.2f} m")
+    return a
 
 
 def read_imu_file(path: Path, fmt: str, cfg: ProcessConfig | None = None) -> np.ndarray:

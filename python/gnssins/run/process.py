@@ -103,6 +103,7 @@ def run(
     smrmsg: str | Path | None = None,
     progress: Callable[[str, int, int], object] | None = None,
     heading: np.ndarray | None = None,
+    baro: np.ndarray | None = None,
 ) -> ProcessResult:
     """Runs the filter on arrays: the forward pass and, unless ``[filter] smooth = "off"``,
     the reverse pass and the smoothed combination ("auto" falls back to the forward
@@ -110,7 +111,9 @@ def run(
 
     ``imu`` is (n, 7) as for :func:`gnssins.mechanize`; ``gnss_velocity`` optionally
     (k, 7): time, vn, ve, vd (m/s), sd north/east/down (m/s); ``heading`` optionally
-    (j, 3): time, body heading (rad), sd (rad) of a dual-antenna receiver. The arrays of the result
+    (j, 3): time, body heading (rad), sd (rad) of a dual-antenna receiver; ``baro``
+    optionally (b, 3): time, barometric height (m), sd (m), with the settings of
+    ``[baro]`` (a bias state joins the layout). The arrays of the result
     are at the ``[output] decimation``; with ``sbet`` / ``smrmsg`` the final solution is
     also written there at every IMU epoch / every ``smrmsg_interval_s`` while the filter
     runs (:mod:`gnssins.io.sbet`). ``progress(pass, done, total)`` is called about every
@@ -145,7 +148,10 @@ def run(
         "smrmsg_interval_s": config.output.smrmsg_interval_s,
         "progress": progress,
         "heading": None if heading is None else np.ascontiguousarray(heading, dtype=float),
+        "baro": None if baro is None or not len(baro) else np.ascontiguousarray(baro, dtype=float),
     }
+    if binary["baro"] is not None:
+        core_cfg["baro"] = config.baro.to_core()
     t0 = time.perf_counter()
     note = None
     try:
@@ -587,6 +593,7 @@ def _process_file(
             gnss_source=str(rec.gnss_path),
             progress=progress,
             heading=heading,
+            baro=rec.baro,
             **binary,
         )
         scores = None

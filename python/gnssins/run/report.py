@@ -31,6 +31,7 @@ from gnssins import _core
 from gnssins.io._util import atomic_file
 from gnssins.io.gnss import gnss_outages
 from gnssins.run.measurements import kind_code
+from gnssins.run.result import KIND_TEXT
 from gnssins.units import DEG_PER_H, MGON, MICRO_G, PPM
 
 if TYPE_CHECKING:
@@ -465,6 +466,11 @@ def summary_table(s: dict[str, Any]) -> Table:
         ],
         ["GNSS velocities", f"{m['gnss_velocity']['used']} used"],
         ["zero-velocity updates", f"{m['zupt']['used']} (zero angular rate {m['zaru']['used']})"],
+        *(
+            [KIND_TEXT.get(k, k), f"{c['used']} used, {c['rejected']} rejected"]
+            for k, c in m.items()
+            if k in ("heading", "nhc", "baro") and c["used"] + c["rejected"]
+        ),
         ["rest intervals (s)", ", ".join(f"{a:.1f}-{b:.1f}" for a, b in s["static_intervals_s"])],
     ]
     from gnssins.run.result import alignment_text, lever_arm_text, measurements_text

@@ -122,18 +122,26 @@ class ProcessResult:
         return np.sqrt(np.mean((sep / np.maximum(sd, 1e-15)) ** 2, axis=0))
 
 
+#: How the summary lines call the measurement kinds (others by their own name).
+KIND_TEXT = {
+    "gnss_velocity": "velocities",
+    "zupt": "zero-velocity updates",
+    "heading": "headings",
+    "nhc": "constraints",
+    "baro": "barometric heights",
+}
+
+
 def measurements_text(m: dict[str, dict[str, int]]) -> str:
     """One line of a pass's measurement counts (:func:`measurement_counts`): GNSS
-    positions, and the other kinds that were used or rejected."""
+    positions, and the other kinds (but the zero angular rate updates, which come with the
+    zero-velocity ones) that were used or rejected, in the core's order."""
     g = m["gnss_position"]
     parts = [f"GNSS {g['used']} used, {g['rejected']} rejected"]
-    for key, name in (
-        ("gnss_velocity", "velocities"),
-        ("zupt", "zero-velocity updates"),
-        ("heading", "headings"),
-        ("nhc", "constraints"),
-    ):
-        k = m[key]
+    for key, k in m.items():
+        if key in ("gnss_position", "zaru"):
+            continue
+        name = KIND_TEXT.get(key, key.replace("_", " "))
         if k["used"] or k["rejected"]:
             parts.append(
                 f"{k['used']} {name}" + (f" ({k['rejected']} rejected)" if k["rejected"] else "")

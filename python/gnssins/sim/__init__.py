@@ -25,6 +25,7 @@ import numpy as np
 from gnssins import _core
 from gnssins.config import (
     IMU_PROFILES,
+    BaroSection,
     FilterSection,
     ImuSection,
     InputSection,
@@ -35,6 +36,7 @@ from gnssins.config import (
 from gnssins.errors import FileFormatError, InputError
 from gnssins.io import IMU_FORMATS
 from gnssins.io._util import atomic_dir, atomic_file
+from gnssins.io.baro import height_pressure
 from gnssins.io.events import write_events
 from gnssins.io.gnss import GnssPositions, write_kfgins_gnss, write_rtklib_pos
 from gnssins.io.imu import write_kfgins_imu, write_npz_imu
@@ -114,6 +116,12 @@ class SimConfig:
     # at the given GPS times; the exact truth is simulated at each.
     events_hz: float = 0.0
     event_times_s: list[float] = field(default_factory=list)
+    # Barometer (0 Hz: none): pressures of the standard atmosphere at the true height
+    # plus a bias (its start, and a random walk) and white noise (docs/simulator.md).
+    baro_rate_hz: float = 0.0
+    baro_noise_pa: float = 3.0
+    baro_bias_m: float = 40.0
+    baro_drift_m_per_sqrt_h: float = 0.5
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "config") -> SimConfig:
@@ -266,6 +274,10 @@ class SimResult:
     lines: np.ndarray
     #: The exact truth at the events inside the record (``SimConfig.events``).
     events: Trajectory
+    #: (b, 3) barometer: time (GPS s), pressure (Pa), its sd (Pa); None without one.
+    baro: np.ndarray | None = None
+    #: (b,) the barometer's true bias (m) at each of its epochs.
+    baro_bias_m: np.ndarray | None = None
 
 
 def simulate(config: SimConfig | None = None) -> SimResult:
@@ -300,7 +312,26 @@ def simulate(config: SimConfig | None = None) -> SimResult:
         turn_on={k: d[k] for k in ("gyro_bias", "accel_bias_turn_on", "gyro_scale", "accel_scale")},
         lines=d["lines"],
         events=Trajectory(state=d["events"]),
+        **_baro(cfg, d["truth"]),
     )
+
+
+def _baro(cfg: SimConfig, truth: np.ndarray) -> dict[str, np.ndarray | None]:
+    """The barometer at ``baro_rate_hz`` from the truth (time in column 0, height in 3):
+    the height plus a bias (``baro_bias_m`` and a random walk of
+    ``baro_drift_m_per_sqrt_h``), as a pressure of the standard atmosphere with white noise
+    of ``baro_noise_pa``. Its own random stream, so that the rest of the data set does not
+    change with it."""
+    if cfg.baro_rate_hz <= 0:
+        return {"baro": None, "baro_bias_m": None}
+    step = max(1, round(cfg.imu_rate_hz / cfg.baro_rate_hz))
+    t, h = truth[::step, 0], truth[::step, 3]
+    rng = np.random.default_rng([int(cfg.seed), 0xBA40])
+    walk = cfg.baro_drift_m_per_sqrt_h * np.sqrt(np.diff(t, prepend=t[0]) / 3600.0)
+    bias = cfg.baro_bias_m + np.cumsum(walk * rng.standard_normal(t.size))
+    p = height_pressure(h + bias) + cfg.baro_noise_pa * rng.standard_normal(t.size)
+    table = np.column_stack([t, p, np.full(t.size, cfg.baro_noise_pa)])
+    return {"baro": table, "baro_bias_m": bias}
 
 
 def write_simulation(
@@ -345,6 +376,9 @@ def write_simulation(
                 gyro_drift_radps=result.gyro_drift,
             )
         _write_gnss_truth(tmp / "gnss_truth.csv", result)
+        if result.baro is not None:
+            with atomic_file(tmp / "baro.txt") as t:
+                np.savetxt(t, result.baro, fmt=["%.6f", "%.3f", "%.3f"], header="t_s p_pa sd_pa")
         events = result.events.state[:, 0]
         if events.size:
             write_events(tmp / "events.txt", events, [str(i + 1) for i in range(events.size)])
@@ -352,7 +386,10 @@ def write_simulation(
         # A processing configuration for this data set, with the sensor model it was made with.
         imu_name = "imu.npz" if imu_format in ("both", "npz") else "imu.txt"
         inputs = InputSection(
-            imu=imu_name, gnss="gnss.pos", events="events.txt" if events.size else None
+            imu=imu_name,
+            gnss="gnss.pos",
+            events="events.txt" if events.size else None,
+            baro="baro.txt" if result.baro is not None else None,
         )
         proc = filter_config(cfg, list(FilterSection().states), "auto", inputs)
         with atomic_file(tmp / "process.toml") as t:
@@ -370,6 +407,16 @@ def write_simulation(
                 "accel_bias_micro_g": (result.turn_on["accel_bias_turn_on"] / MICRO_G).tolist(),
                 "gyro_scale_ppm": (result.turn_on["gyro_scale"] / PPM).tolist(),
                 "accel_scale_ppm": (result.turn_on["accel_scale"] / PPM).tolist(),
+                **(
+                    {}
+                    if result.baro_bias_m is None
+                    else {
+                        "baro_bias_m_first_last": [
+                            float(result.baro_bias_m[0]),
+                            float(result.baro_bias_m[-1]),
+                        ]
+                    }
+                ),
             },
             "files": [*sorted(p.name for p in tmp.iterdir()), "simulation.json"],
             "created_unix_s": time.time(),
@@ -426,6 +473,11 @@ def filter_config(
         lever_arm=LeverArmSection(antenna_m=sim.lever_arm_m),
         filter=FilterSection(states=states, smooth=smooth),
         output=OutputSection(decimation=decimation),
+        # A random walk of q m/sqrt(h) is the drift model's density 2 sigma^2 / tau.
+        baro=BaroSection(
+            bias_drift_sd_m=max(sim.baro_drift_m_per_sqrt_h, 1e-3) / math.sqrt(2.0),
+            bias_drift_time_s=3600.0,
+        ),
     )
 
 

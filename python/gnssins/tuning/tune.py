@@ -166,15 +166,11 @@ class Evaluation:
     forward_share: float = math.nan
 
 
-#: Components of each measurement kind (NHC: lateral and vertical).
-_DIMS = {"gnss_position": 3, "gnss_velocity": 3, "zupt": 3, "zaru": 3, "heading": 1, "nhc": 2}
-
-
 #: The measurement kinds that are data (their likelihood is the objective); zero-velocity,
 #: zero-rate and non-holonomic updates are part of the model: their sigmas count by how
 #: well the model then predicts the data.
 DATA_KINDS = tuple(
-    MEASUREMENT_KINDS.index(k) for k in ("gnss_position", "gnss_velocity", "heading")
+    MEASUREMENT_KINDS.index(k) for k in ("gnss_position", "gnss_velocity", "heading", "baro")
 )
 
 
@@ -201,8 +197,11 @@ def innovation_stats(innovations: np.ndarray) -> dict[str, tuple[int, int, float
         rows = innovations[innovations[:, 1] == i]
         if rows.shape[0] == 0:
             continue
-        d = rows[:, 8][np.isfinite(rows[:, 8])]
-        rms = float(np.sqrt(np.mean(d**2) / _DIMS[kind])) if d.size else math.nan
+        ok = np.isfinite(rows[:, 8])
+        d = rows[ok, 8]
+        # The components of each row: those with a sigma (the table pads with zeros).
+        dims = np.count_nonzero(rows[ok, 5:8] > 0, axis=1)
+        rms = float(np.sqrt(np.sum(d**2) / max(int(np.sum(dims)), 1))) if d.size else math.nan
         out[kind] = (int(rows.shape[0]), int(np.sum(rows[:, 9] < 0.5)), rms)
     return out
 
@@ -212,14 +211,24 @@ _RECORDING: dict[str, Any] = {}
 
 
 def _init_worker(
-    imu: np.ndarray, gnss: GnssPositions, vel: np.ndarray | None, heading: np.ndarray | None
+    imu: np.ndarray,
+    gnss: GnssPositions,
+    vel: np.ndarray | None,
+    heading: np.ndarray | None,
+    baro: np.ndarray | None = None,
 ) -> None:
-    _RECORDING.update(imu=imu, gnss=gnss, vel=vel, heading=heading)
+    _RECORDING.update(imu=imu, gnss=gnss, vel=vel, heading=heading, baro=baro)
 
 
 def _arrays(rec: Recording) -> dict[str, Any]:
     """A recording's arrays as :func:`_pass` and the workers take them."""
-    return {"imu": rec.imu, "gnss": rec.gnss, "vel": rec.gnss_velocity, "heading": rec.heading}
+    return {
+        "imu": rec.imu,
+        "gnss": rec.gnss,
+        "vel": rec.gnss_velocity,
+        "heading": rec.heading,
+        "baro": rec.baro,
+    }
 
 
 def _pass(cfg: ProcessConfig, rec: dict[str, Any] | None = None) -> ProcessResult:
@@ -229,7 +238,7 @@ def _pass(cfg: ProcessConfig, rec: dict[str, Any] | None = None) -> ProcessResul
     m = cfg.imu_mounting
     imu = vehicle_imu(r["imu"], m.rpy(), m.misalignment_deg, m.offset())
     imu = within_gnss(imu, r["gnss"], [])
-    return run(cfg, imu, r["gnss"], r["vel"], heading=r["heading"])
+    return run(cfg, imu, r["gnss"], r["vel"], heading=r["heading"], baro=r.get("baro"))
 
 
 def evaluate(cfg_data: dict[str, Any], rec: dict[str, Any] | None = None) -> Evaluation:
