@@ -171,12 +171,9 @@ def test_simulate_writes_a_barometer_that_process_reads_from_its_config(tmp_path
 
     gnssins = [sys.executable, "-m", "gnssins"]
     sim = tmp_path / "sim"
-    subprocess.run(
-        [*gnssins, "simulate", "--out", str(sim), "--duration", "600", "--rest", "120"]
-        + ["--imu-rate", "100", "--baro", "5"],
-        check=True,
-        capture_output=True,
-    )
+    args = ["simulate", "--out", str(sim), "--duration", "600", "--rest", "120"]
+    args += ["--imu-rate", "100", "--baro", "5"]
+    subprocess.run([*gnssins, *args], check=True, capture_output=True)
     assert (sim / "baro.txt").is_file()
     assert 'baro = "baro.txt"' in (sim / "process.toml").read_text()
     out = tmp_path / "out"
