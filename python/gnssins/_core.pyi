@@ -34,6 +34,19 @@ def run_filter(
 ) -> dict[str, Any]: ...
 def filter_defaults() -> dict[str, Any]: ...
 def measurement_names() -> list[str]: ...
+def point_position_sd(
+    euler: npt.NDArray[np.float64],
+    sd_ned: npt.NDArray[np.float64],
+    sd_euler: npt.NDArray[np.float64],
+    lever_arm_m: list[float],
+) -> npt.NDArray[np.float64]: ...
+def attitude_sd(
+    left: npt.NDArray[np.float64],
+    euler: npt.NDArray[np.float64],
+    sd_euler: npt.NDArray[np.float64],
+    right: list[list[float]],
+    angles: str,
+) -> npt.NDArray[np.float64]: ...
 def radii(
     lat: npt.NDArray[np.float64],
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...

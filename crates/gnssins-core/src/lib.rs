@@ -48,6 +48,7 @@ pub mod earth;
 pub mod error;
 pub mod error_model;
 pub mod filter;
+pub mod geometry;
 pub mod imu;
 pub mod kalman;
 pub mod measurements;

@@ -3,7 +3,7 @@
 
 use crate::alignment::{coarse_align, detect_static, level_static, AlignmentSensor, CoarseAlignment, StaticDetector};
 use crate::attitude::{dcm_from_quat, quat_from_euler};
-use crate::earth::{c_en, ecef_to_geodetic, geodetic_to_ecef, radii};
+use crate::earth::radii;
 use crate::error_model::StateLayout;
 use crate::filter::{
     run, validate_gnss, Decimated, Epoch, FilterConfig, FilterOutput, InitialUncertainty, Innovations, Inputs,
@@ -507,9 +507,13 @@ fn prepare(
     // Position of the IMU from the first GNSS epoch through the lever arm; velocity zero
     // at rest, otherwise from the first GNSS epochs.
     let q_nb = quat_from_euler(&euler);
-    let r_ant = geodetic_to_ecef(first.lat, first.lon, first.height);
-    let r_imu = r_ant - c_en(first.lat, first.lon) * (dcm_from_quat(&q_nb) * cfg.filter.lever_arm_b);
-    let (mut lat, mut lon, mut height) = ecef_to_geodetic(&r_imu);
+    let (mut lat, mut lon, mut height) = crate::geometry::point_position(
+        first.lat,
+        first.lon,
+        first.height,
+        &dcm_from_quat(&q_nb),
+        &(-cfg.filter.lever_arm_b),
+    );
     let (mut v_n, mut v_sd) = (Vector3::zeros(), Vector3::repeat(STATIC_VELOCITY_SD_MPS));
     let mut pos_sd = first.sd_neu;
     if !at_rest {

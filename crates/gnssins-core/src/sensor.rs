@@ -2,16 +2,16 @@
 //! same platform: the per-record hot loop of a scanner's full-rate SBET.
 //!
 //! A sensor frame `s` sits at `lever_arm_b` (IMU centre to the sensor's origin, body
-//! axes) with `x_b = c_bs x_s` (the boresight). At the sensor: position `r + c_nb l`
-//! (the NED offset turned into latitude, longitude and height with the radii of
-//! curvature at the IMU), attitude `c_ns = c_en(sensor)^T c_en(imu) c_nb c_bs` (the
-//! local-level frame at the sensor, which differs from the IMU's by the lever arm over
-//! the Earth radius), velocity `v_n + c_nb (omega_ib_b x l)`, specific force and angular
-//! rate turned into `s` (the lever arm's centripetal and tangential accelerations are not
+//! axes) with `x_b = c_bs x_s` (the boresight). At the sensor, by the lever-arm geometry
+//! of [`crate::geometry`]: position `r + C_en c_nb l` (exact, in ECEF), attitude
+//! `c_ns = c_en(sensor)^T c_en(imu) c_nb c_bs` (the local-level frame at the sensor, which
+//! differs from the IMU's by the lever arm over the Earth radius), velocity
+//! `v_n + c_nb (omega_ib_b x l) - omega_in_n x (c_nb l)`, specific force and angular rate
+//! turned into `s` (the lever arm's centripetal and tangential accelerations are not
 //! added). docs/algorithms.md, "Products at a sensor".
 
 use crate::attitude::{dcm_from_euler, euler_from_dcm};
-use crate::earth::{c_en, radii};
+use crate::geometry::{point_frame, point_position, point_velocity};
 use crate::sbet::SBET_FIELDS;
 use nalgebra::{Matrix3, Vector3};
 
@@ -38,16 +38,12 @@ impl Mount {
 pub fn sbet_record_at_sensor(rec: &[f64; SBET_FIELDS], m: &Mount) -> [f64; SBET_FIELDS] {
     let (lat, lon, h) = (rec[1], rec[2], rec[3]);
     let c_nb = dcm_from_euler(&Vector3::new(rec[7], rec[8], rec[9]));
-    let d = c_nb * m.lever_arm_b;
-    let (rm, rn) = radii(lat);
-    let lat_s = lat + d.x / (rm + h);
-    let lon_s = lon + d.y / ((rn + h) * lat.cos());
-    let h_s = h - d.z;
-    let turn = c_en(lat_s, lon_s).transpose() * c_en(lat, lon);
-    let c_ns = turn * c_nb * m.c_bs;
+    let (lat_s, lon_s, h_s) = point_position(lat, lon, h, &c_nb, &m.lever_arm_b);
+    let c_ns = point_frame(lat, lon, lat_s, lon_s) * c_nb * m.c_bs;
     let e = euler_from_dcm(&c_ns);
     let w_b = Vector3::new(rec[14], rec[15], rec[16]);
-    let v = Vector3::new(rec[4], rec[5], rec[6]) + c_nb * w_b.cross(&m.lever_arm_b);
+    let v_n = Vector3::new(rec[4], rec[5], rec[6]);
+    let v = point_velocity(lat, h, &v_n, &c_nb, &w_b, &m.lever_arm_b).v_n;
     let c_sb = m.c_bs.transpose();
     let f_s = c_sb * Vector3::new(rec[11], rec[12], rec[13]);
     let w_s = c_sb * w_b;
@@ -73,7 +69,7 @@ pub fn sbet_at_sensor(records: &[f64], m: &Mount, out: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::earth::{ecef_to_geodetic, geodetic_to_ecef};
+    use crate::earth::{c_en, ecef_to_geodetic, geodetic_to_ecef, omega_ie_n, radii};
 
     fn record() -> [f64; SBET_FIELDS] {
         let mut r = [0.0; SBET_FIELDS];
@@ -115,12 +111,17 @@ mod tests {
 
     #[test]
     fn velocity_adds_the_rotation_of_the_lever_arm() {
+        // The body's rotation relative to the local-level frame: its rate in inertial
+        // space minus the frame's (earth and transport rate), Groves 2013 eq. 14.112.
         let r = record();
         let l = Vector3::new(0.0, 0.0, 2.0);
         let out = sbet_record_at_sensor(&r, &Mount::new(l, Vector3::zeros()));
         let c_nb = dcm_from_euler(&Vector3::new(r[7], r[8], r[9]));
         let w = Vector3::new(r[14], r[15], r[16]);
-        let dv = c_nb * w.cross(&l);
+        let (m, n) = radii(r[1]);
+        let w_en = Vector3::new(r[5] / (n + r[3]), -r[4] / (m + r[3]), -r[5] * r[1].tan() / (n + r[3]));
+        let w_in = omega_ie_n(r[1]) + w_en;
+        let dv = c_nb * w.cross(&l) - w_in.cross(&(c_nb * l));
         for k in 0..3 {
             assert!((out[4 + k] - r[4 + k] - dv[k]).abs() < 1e-12);
         }

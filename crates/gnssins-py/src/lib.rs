@@ -9,6 +9,7 @@ use gnssins_core::blocks::{AccelBias, AccelScale, ErrorBlock, GaussMarkov, GyroD
 use gnssins_core::error_model::{CoreNoise, StateLayout};
 use gnssins_core::filter::{Epoch, FilterConfig};
 use gnssins_core::filter::{Progress, SolutionSink, SplitSolution};
+use gnssins_core::geometry;
 use gnssins_core::imu::{samples_from_rows, samples_view, IMU_ROW_LEN};
 use gnssins_core::measurements::baro::{self, BaroBias, BaroHeight};
 use gnssins_core::measurements::nhc::NhcConfig;
@@ -965,6 +966,78 @@ fn sbet_at_sensor<'py>(
     to_array2(py, out, SBET_FIELDS)
 }
 
+/// Rows of an (m, k) array as `[f64; K]`, refusing another width.
+fn fixed_rows<const K: usize>(a: &PyReadonlyArray2<'_, f64>, name: &str) -> PyResult<Vec<[f64; K]>> {
+    Ok(rows_of(a, K, name)?
+        .chunks_exact(K)
+        .map(|r| r.try_into().expect("K values"))
+        .collect())
+}
+
+/// Sigma north, east, down (m) of a point at `lever_arm_m` on a body at (m, 3) roll,
+/// pitch, heading `euler` (rad) with the body's (m, 3) position sigmas `sd_ned` (m) and
+/// attitude sigmas `sd_euler` (rad) (`gnssins_core::geometry::point_position_sd`).
+#[pyfunction]
+fn point_position_sd<'py>(
+    py: Python<'py>,
+    euler: PyReadonlyArray2<'py, f64>,
+    sd_ned: PyReadonlyArray2<'py, f64>,
+    sd_euler: PyReadonlyArray2<'py, f64>,
+    lever_arm_m: [f64; 3],
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (e, p, s) = (
+        fixed_rows::<3>(&euler, "euler")?,
+        fixed_rows::<3>(&sd_ned, "sd_ned")?,
+        fixed_rows::<3>(&sd_euler, "sd_euler")?,
+    );
+    if p.len() != e.len() || s.len() != e.len() {
+        return Err(InputError::new_err("euler, sd_ned, sd_euler: different lengths"));
+    }
+    let l = Vector3::from(lever_arm_m);
+    let mut out = Vec::with_capacity(3 * e.len());
+    for ((e, p), s) in e.iter().zip(&p).zip(&s) {
+        let sd = geometry::point_position_sd(&Vector3::from(*e), &Vector3::from(*p), &Vector3::from(*s), &l);
+        out.extend_from_slice(sd.as_slice());
+    }
+    to_array2(py, out, 3)
+}
+
+/// Sigmas (rad) of the angles (`"rph"`: roll, pitch, heading; `"opk"`: omega, phi, kappa)
+/// of the attitudes `left_k c_nb(euler_k) right`: `left` (m, 9) row-major matrices,
+/// `euler` and `sd_euler` (m, 3) the body's roll, pitch, heading and their sigmas (rad),
+/// `right` (3, 3) (`gnssins_core::geometry::attitude_sd`).
+#[pyfunction]
+fn attitude_sd<'py>(
+    py: Python<'py>,
+    left: PyReadonlyArray2<'py, f64>,
+    euler: PyReadonlyArray2<'py, f64>,
+    sd_euler: PyReadonlyArray2<'py, f64>,
+    right: [[f64; 3]; 3],
+    angles: &str,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let kind = match angles {
+        "rph" => geometry::Angles::RollPitchHeading,
+        "opk" => geometry::Angles::OmegaPhiKappa,
+        other => return Err(InputError::new_err(format!("angles: {other:?} (rph or opk)"))),
+    };
+    let (l, e, s) = (
+        fixed_rows::<9>(&left, "left")?,
+        fixed_rows::<3>(&euler, "euler")?,
+        fixed_rows::<3>(&sd_euler, "sd_euler")?,
+    );
+    if l.len() != e.len() || s.len() != e.len() {
+        return Err(InputError::new_err("left, euler, sd_euler: different lengths"));
+    }
+    let r = nalgebra::Matrix3::from_fn(|i, j| right[i][j]);
+    let mut out = Vec::with_capacity(3 * e.len());
+    for ((l, e), s) in l.iter().zip(&e).zip(&s) {
+        let lm = nalgebra::Matrix3::from_row_slice(l);
+        let sd = geometry::attitude_sd(&lm, &Vector3::from(*e), &Vector3::from(*s), &r, kind);
+        out.extend_from_slice(sd.as_slice());
+    }
+    to_array2(py, out, 3)
+}
+
 /// Values (n, m), line numbers (n) and the partial records left out of a table read by
 /// `read_table`.
 type TableArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<u32>>, Vec<(u32, String)>);
@@ -1104,6 +1177,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("WGS84_F", earth::WGS84_F)?;
     m.add("OMEGA_IE", earth::OMEGA_IE)?;
     m.add_function(wrap_pyfunction!(measurement_names, m)?)?;
+    m.add_function(wrap_pyfunction!(point_position_sd, m)?)?;
+    m.add_function(wrap_pyfunction!(attitude_sd, m)?)?;
     m.add_function(wrap_pyfunction!(mechanize, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(run_filter, m)?)?;

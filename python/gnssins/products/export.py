@@ -57,7 +57,14 @@ from gnssins.io.sbet import (
     write_smrmsg,
 )
 from gnssins.io.trajectory import Trajectory
-from gnssins.products.mapframe import MapFrame, camera_to_map, decimal_year, omega_phi_kappa
+from gnssins.products.mapframe import (
+    C_ENU_NED,
+    MapFrame,
+    camera_to_map,
+    decimal_year,
+    omega_phi_kappa,
+    rz,
+)
 from gnssins.products.sensor import CAMERA_AXES, at_sensor, interpolate
 from gnssins.units import DEG, MGON, WEEK_S
 
@@ -146,6 +153,8 @@ def sensor_table(
         return lambda c: omega_phi_kappa(camera_to_map(c, gamma, m))
 
     f, fp = opk_of(axes), opk_of(CAMERA_AXES["photogrammetric"])
+    # camera_to_map: Rz(-gamma) C_ENU_NED c_ns M.
+    to_map = rz(-np.asarray(gamma)) @ C_ENU_NED
     sd_enh = None
     if poses.sd_ned is not None:
         c2, s2 = np.cos(gamma) ** 2, np.sin(gamma) ** 2
@@ -166,8 +175,8 @@ def sensor_table(
         opk_photogrammetric=fp(poses.c_ns),
         euler=poses.euler,
         sd_enh=sd_enh,
-        sd_opk=poses.propagate(f),
-        sd_opk_photogrammetric=poses.propagate(fp),
+        sd_opk=poses.attitude_sd(to_map, axes, "opk"),
+        sd_opk_photogrammetric=poses.attitude_sd(to_map, CAMERA_AXES["photogrammetric"], "opk"),
         in_outage=outage,
         frame=frame.describe(),
         geographic=frame.geographic,
@@ -252,9 +261,7 @@ def write_scanner_sbet(
     t_msg, sd = smrmsg_sigmas(smrmsg_in)
     at = Trajectory(state=interpolate(Trajectory(state=rec[:, 0:10]), t_msg).state, sd=sd)
     poses = at_sensor(at, sensor.lever_arm_m, sensor.boresight_deg)
-    from gnssins.products.sensor import euler_of
-
-    sd_att = poses.propagate(lambda c: euler_of(c))
+    sd_att = poses.attitude_sd()
     m = msg.copy()
     assert poses.sd_ned is not None and sd_att is not None
     m[:, 1:4] = poses.sd_ned

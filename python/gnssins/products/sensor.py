@@ -21,8 +21,7 @@ the trajectory is refused: nothing is extrapolated.
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -38,8 +37,6 @@ if TYPE_CHECKING:
 
 #: An interval longer than this many median steps of the trajectory is a gap.
 GAP_FACTOR = 5.0
-#: Step (rad) of the numerical derivatives of the angle conversions.
-_EPS = 1e-6
 #: Camera axes in the sensor frame s (columns: x_cam, y_cam, z_cam in s), DESIGN.md.
 CAMERA_AXES: dict[str, np.ndarray] = {
     # x right, y forward (image up), z up: the camera looks along -z.
@@ -188,32 +185,30 @@ class SensorPoses:
     body_euler: np.ndarray
     body_sd_euler: np.ndarray | None
 
-    def jacobian(self, f: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
-        """(m, k, 3) derivative of ``f(c_ns) -> (m, k)`` with respect to the body's roll,
-        pitch, heading (numerical; angle differences wrapped)."""
-        base = f(self.c_ns)
-        cols = [np.angle(np.exp(1j * (f(c) - base))) / _EPS for c in self._perturbed]
-        return np.stack(cols, axis=-1)
+    #: (m, 3, 3) the turn from the NED frame at the IMU to the one at the sensor, and
+    #: (3, 3) the boresight (sensor axes to body): ``c_ns = turn c_nb c_bs``.
+    turn: np.ndarray
+    c_bs: np.ndarray
 
-    def propagate(self, f: Callable[[np.ndarray], np.ndarray]) -> np.ndarray | None:
-        """(m, k) sd of ``f(c_ns)`` from the body's attitude sd (diagonal), or None."""
+    def attitude_sd(
+        self, left: np.ndarray | None = None, right: np.ndarray | None = None, angles: str = "rph"
+    ) -> np.ndarray | None:
+        """(m, 3) sd (rad) of the angles (``"rph"`` roll, pitch, heading; ``"opk"`` omega,
+        phi, kappa) of ``left c_ns right`` (``left`` (m, 3, 3) or (3, 3), ``right`` (3, 3);
+        default identities) from the body's attitude sd (independent), or None without
+        sigmas: by the core's analytic derivatives (``gnssins_core::geometry``)."""
         if self.body_sd_euler is None:
             return None
-        jac = self.jacobian(f)
-        return np.sqrt(np.einsum("mkj,mj->mk", jac**2, self.body_sd_euler**2))
-
-    @functools.cached_property
-    def _perturbed(self) -> list[np.ndarray]:
-        """``c_ns`` with the body's roll, pitch, heading in turn moved by ``_EPS``: made
-        once for every propagation (the rotations are most of an export's time)."""
-        c_nb = rotation(self.body_euler).as_matrix()
-        c_bs = np.einsum("mji,mjk->mik", c_nb, self.c_ns)
-        out = []
-        for j in range(3):
-            e = self.body_euler.copy()
-            e[:, j] += _EPS
-            out.append(rotation(e).as_matrix() @ c_bs)
-        return out
+        m = self.time.size
+        lt = self.turn if left is None else np.asarray(left) @ self.turn
+        rt = self.c_bs if right is None else self.c_bs @ np.asarray(right)
+        return _core.attitude_sd(
+            np.ascontiguousarray(np.broadcast_to(lt, (m, 3, 3)).reshape(m, 9)),
+            np.ascontiguousarray(self.body_euler),
+            np.ascontiguousarray(self.body_sd_euler),
+            rt.tolist(),
+            angles,
+        )
 
 
 def at_sensor(
@@ -233,21 +228,18 @@ def at_sensor(
     pos, euler = at[:, 1:4], at[:, 7:10]
     c_ns = rotation(euler).as_matrix()
     c_nb = rotation(s[:, 7:10]).as_matrix()
-
-    def offset(c: np.ndarray) -> np.ndarray:
-        return c @ lever
-
-    d = offset(c_nb)
+    c_bs = boresight_matrix(boresight_deg)
+    # c_ns = turn c_nb c_bs: the turn between the two local-level frames (orthonormal).
+    turn = c_ns @ c_bs.T @ np.transpose(c_nb, (0, 2, 1))
     sd_ned = None
     sd_euler = None if traj.sd is None else traj.sd[:, 6:9]
     if traj.sd is not None:
-        jac = np.empty((s.shape[0], 3, 3))
-        for j in range(3):
-            e = s[:, 7:10].copy()
-            e[:, j] += _EPS
-            jac[:, :, j] = (offset(rotation(e).as_matrix()) - d) / _EPS
-        turned = np.einsum("mkj,mj->mk", jac**2, traj.sd[:, 6:9] ** 2)
-        sd_ned = np.sqrt(traj.sd[:, 0:3] ** 2 + turned)
+        sd_ned = _core.point_position_sd(
+            np.ascontiguousarray(s[:, 7:10]),
+            np.ascontiguousarray(traj.sd[:, 0:3]),
+            np.ascontiguousarray(traj.sd[:, 6:9]),
+            lever.tolist(),
+        )
     return SensorPoses(
         time=s[:, 0].copy(),
         position=pos,
@@ -256,4 +248,6 @@ def at_sensor(
         sd_ned=sd_ned,
         body_euler=s[:, 7:10].copy(),
         body_sd_euler=sd_euler,
+        turn=turn,
+        c_bs=c_bs,
     )

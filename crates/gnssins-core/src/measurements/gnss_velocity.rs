@@ -9,9 +9,9 @@
 
 use super::{Aiding, Context, Linearization};
 use crate::attitude::{dcm_from_quat, skew};
-use crate::earth::{omega_en_n_from, omega_ie_n_from, radii_from_sin};
 use crate::error_model::BlockKind;
 use crate::error_model::{ATT, VEL};
+use crate::geometry::point_velocity;
 use crate::kalman::Linearized;
 use crate::mechanization::NavState;
 use nalgebra::{Matrix3, SMatrix, Vector3};
@@ -38,12 +38,8 @@ pub fn linearize<const N: usize>(
     lever_arm_offset: Option<usize>,
 ) -> Linearized<3, N> {
     let c_nb = dcm_from_quat(&state.q_nb);
-    let (sl, cl) = state.lat.sin_cos();
-    let (m, n) = radii_from_sin(sl);
-    let w_in = omega_ie_n_from(sl, cl) + omega_en_n_from(&state.v_n, m + state.height, n + state.height, sl / cl);
-    let l_n = c_nb * lever_arm_b;
-    let rot_n = c_nb * omega_ib_b.cross(lever_arm_b);
-    let v_ant = state.v_n + rot_n - w_in.cross(&l_n);
+    let p = point_velocity(state.lat, state.height, &state.v_n, &c_nb, omega_ib_b, lever_arm_b);
+    let (w_in, l_n, rot_n, v_ant) = (p.omega_in_n, p.l_n, p.rotation_n, p.v_n);
     let mut h = SMatrix::<f64, 3, N>::zeros();
     h.fixed_view_mut::<3, 3>(0, VEL).copy_from(&Matrix3::identity());
     h.fixed_view_mut::<3, 3>(0, ATT)

@@ -3,7 +3,7 @@
 
 use super::trajectory::TruthState;
 use crate::attitude::dcm_from_euler;
-use crate::earth::{c_en, ecef_to_geodetic, geodetic_to_ecef, radii};
+use crate::earth::radii;
 use crate::CoreError;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
@@ -52,8 +52,7 @@ pub struct GnssEpoch {
 /// Antenna position `(lat, lon, height)` of a truth state with lever arm `lever_arm_b`,
 /// exact through ECEF.
 pub fn antenna_position(s: &TruthState, lever_arm_b: &Vector3<f64>) -> (f64, f64, f64) {
-    let r_e = geodetic_to_ecef(s.lat, s.lon, s.height) + c_en(s.lat, s.lon) * (dcm_from_euler(&s.euler) * lever_arm_b);
-    ecef_to_geodetic(&r_e)
+    crate::geometry::point_position(s.lat, s.lon, s.height, &dcm_from_euler(&s.euler), lever_arm_b)
 }
 
 /// Simulates GNSS epochs at the truth states `truth` (already at the GNSS times).
