@@ -18,7 +18,7 @@ from pyproj import Proj, Transformer
 from gnssins.config import SensorSection
 from gnssins.errors import InputError
 from gnssins.io.events import Events
-from gnssins.io.sbet import read_sbet_records
+from gnssins.io.sbet import read_sbet_records, read_smrmsg_records
 from gnssins.io.trajectory import Trajectory
 from gnssins.products.export import sensor_table
 from gnssins.products.mapframe import MapFrame
@@ -386,7 +386,13 @@ def test_export_reads_a_finished_folder_with_another_frame(flight, tmp_path):
         str(tmp_path / "l.sbet"),
     )
     assert r.returncode == 0, r.stderr
+    # process wrote the scanner's pair from the passes' records (the core's sink), export
+    # from the files: the same geometry, so the same SBET; the smrmsg's sigmas went through
+    # the file's arc minutes once more.
     assert (tmp_path / "l.sbet").read_bytes() == (out / "lidar.sbet").read_bytes()
+    a = read_smrmsg_records(tmp_path / "l.smrmsg")
+    b = read_smrmsg_records(out / "lidar.smrmsg")
+    np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)
 
 
 def test_events_in_gnss_outages_are_flagged_in_summary_and_report(flight):

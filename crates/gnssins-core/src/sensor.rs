@@ -11,8 +11,8 @@
 //! added). docs/algorithms.md, "Products at a sensor".
 
 use crate::attitude::{dcm_from_euler, euler_from_dcm};
-use crate::geometry::{point_frame, point_position, point_velocity};
-use crate::sbet::SBET_FIELDS;
+use crate::geometry::{attitude_sd, point_frame, point_position, point_position_sd, point_velocity, Angles};
+use crate::sbet::{ARCMIN_PER_RAD, SBET_FIELDS, SMRMSG_FIELDS};
 use nalgebra::{Matrix3, Vector3};
 
 /// Where a sensor sits on the platform.
@@ -50,6 +50,28 @@ pub fn sbet_record_at_sensor(rec: &[f64; SBET_FIELDS], m: &Mount) -> [f64; SBET_
     [
         rec[0], lat_s, lon_s, h_s, v.x, v.y, v.z, e.x, e.y, e.z, 0.0, f_s.x, f_s.y, f_s.z, w_s.x, w_s.y, w_s.z,
     ]
+}
+
+/// The smrmsg record `msg` (of the SBET record `rec` at its time) at the sensor: the
+/// position's sigmas with the lever arm turned by the attitude's, the attitude's sigmas
+/// those of the sensor frame's roll, pitch, heading ([`crate::geometry`]); the velocity's
+/// sigmas as they are.
+pub fn smrmsg_record_at_sensor(
+    rec: &[f64; SBET_FIELDS],
+    msg: &[f64; SMRMSG_FIELDS],
+    m: &Mount,
+) -> [f64; SMRMSG_FIELDS] {
+    let euler = Vector3::new(rec[7], rec[8], rec[9]);
+    let sd_euler = Vector3::new(msg[7], msg[8], msg[9]) / ARCMIN_PER_RAD;
+    let sd_pos = point_position_sd(&euler, &Vector3::new(msg[1], msg[2], msg[3]), &sd_euler, &m.lever_arm_b);
+    let c_nb = dcm_from_euler(&euler);
+    let (lat_s, lon_s, _) = point_position(rec[1], rec[2], rec[3], &c_nb, &m.lever_arm_b);
+    let turn = point_frame(rec[1], rec[2], lat_s, lon_s);
+    let sd_att = attitude_sd(&turn, &euler, &sd_euler, &m.c_bs, Angles::RollPitchHeading) * ARCMIN_PER_RAD;
+    let mut out = *msg;
+    out[1..4].copy_from_slice(sd_pos.as_slice());
+    out[7..10].copy_from_slice(sd_att.as_slice());
+    out
 }
 
 /// Every record of an SBET (a flat slice of 17-field records) at the sensor, into `out`

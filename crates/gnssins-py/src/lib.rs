@@ -472,7 +472,7 @@ fn rows_of(a: &PyReadonlyArray2<'_, f64>, cols: usize, name: &str) -> PyResult<V
 /// stub) and `spilled_bytes`, the most bytes of pass states the smoother's temporary
 /// file held.
 #[pyfunction]
-#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0, progress = None, heading = None, baro = None))]
+#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0, progress = None, heading = None, baro = None, scanners = Vec::new()))]
 #[allow(clippy::too_many_arguments)]
 fn run_filter<'py>(
     py: Python<'py>,
@@ -486,7 +486,19 @@ fn run_filter<'py>(
     progress: Option<Py<PyAny>>,
     heading: Option<PyReadonlyArray2<'py, f64>>,
     baro: Option<PyReadonlyArray2<'py, f64>>,
+    scanners: Vec<(PathBuf, PathBuf, [f64; 3], [f64; 3])>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    if !scanners.is_empty() && (sbet.is_none() || smrmsg.is_none()) {
+        return Err(InputError::new_err("scanners: written with the SBET and smrmsg only"));
+    }
+    let scanner_files: Vec<products::Scanner> = scanners
+        .into_iter()
+        .map(|(sbet, smrmsg, lever, boresight)| products::Scanner {
+            sbet,
+            smrmsg,
+            mount: gnssins_core::sensor::Mount::new(Vector3::from(lever), Vector3::from(boresight)),
+        })
+        .collect();
     let samples = imu_samples(&imu)?;
     let g = rows_of(&gnss, GNSS_ROW_LEN, "gnss")?;
     let gnss_epochs: Vec<GnssPosition> = g
@@ -623,6 +635,7 @@ fn run_filter<'py>(
             _ => Some(BinaryProducts::create(
                 sbet.as_deref(),
                 smrmsg.as_deref(),
+                scanner_files,
                 smrmsg_interval_s,
                 samples.len(),
                 samples.iter().map(|s| s.time),

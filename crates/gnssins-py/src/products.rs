@@ -4,12 +4,16 @@
 //! delivers the epochs below the meeting in decreasing time while the forward pass
 //! delivers those above in increasing time. Records are buffered in chunks and each chunk
 //! written at its place in the file, so the file is in time order and the solution is
-//! never held in memory at the full rate. A writer thread per file and part does the
+//! never held in memory at the full rate. Each laser scanner's pair is written from the
+//! same records at the same time, carried to the scanner by the core's geometry
+//! (`gnssins_core::sensor`), so no product reads the trajectory back from its file. A
+//! writer thread per file and part does the
 //! writing (the kernel's page-cache work, about 2.8 s per GB on the development
 //! machine), so it overlaps the filter on another core; at most [`IN_FLIGHT`] chunks wait.
 
 use gnssins_core::filter::{SolutionSample, SolutionSink, SplitSolution};
 use gnssins_core::sbet::{sbet_record, smrmsg_epochs, smrmsg_record, SBET_FIELDS, SMRMSG_FIELDS};
+use gnssins_core::sensor::{sbet_record_at_sensor, smrmsg_record_at_sensor, Mount};
 use gnssins_core::CoreError;
 use std::fs::{File, OpenOptions};
 use std::io::{Seek, SeekFrom, Write};
@@ -179,11 +183,24 @@ fn io_error(path: &Path, e: &std::io::Error) -> CoreError {
     CoreError::Output(format!("{}: {e}", path.display()))
 }
 
-/// The SBET (every IMU epoch) and smrmsg (every `interval` s) files of one solution,
-/// written in the two parts the core hands over ([`SplitSolution`]).
+/// A laser scanner's SBET and smrmsg, written beside the IMU's.
+#[derive(Debug, Clone)]
+pub struct Scanner {
+    /// Its SBET file.
+    pub sbet: PathBuf,
+    /// Its smrmsg file.
+    pub smrmsg: PathBuf,
+    /// Where it sits on the platform.
+    pub mount: Mount,
+}
+
+/// The SBET (every IMU epoch) and smrmsg (every `interval` s) files of one solution, and
+/// those of its scanners, written in the two parts the core hands over
+/// ([`SplitSolution`]).
 pub struct BinaryProducts {
     sbet: Option<PathBuf>,
     smrmsg: Option<PathBuf>,
+    scanners: Vec<Scanner>,
     n: usize,
     /// IMU epochs with an smrmsg record, increasing.
     smrmsg_at: Arc<Vec<usize>>,
@@ -194,16 +211,20 @@ impl BinaryProducts {
     pub fn create(
         sbet: Option<&Path>,
         smrmsg: Option<&Path>,
+        scanners: Vec<Scanner>,
         interval_s: f64,
         n: usize,
         times: impl Iterator<Item = f64>,
     ) -> Result<Self, CoreError> {
-        for p in [sbet, smrmsg].into_iter().flatten() {
+        let own = [sbet, smrmsg].into_iter().flatten();
+        let theirs = scanners.iter().flat_map(|s| [s.sbet.as_path(), s.smrmsg.as_path()]);
+        for p in own.chain(theirs) {
             File::create(p).map_err(|e| io_error(p, &e))?;
         }
         Ok(Self {
             sbet: sbet.map(Path::to_path_buf),
             smrmsg: smrmsg.map(Path::to_path_buf),
+            scanners,
             n,
             smrmsg_at: Arc::new(smrmsg_epochs(times, interval_s)),
         })
@@ -211,7 +232,8 @@ impl BinaryProducts {
 
     /// Removes the files (after a failed run).
     pub fn remove(self) {
-        for p in [self.sbet, self.smrmsg].into_iter().flatten() {
+        let theirs = self.scanners.into_iter().flat_map(|s| [s.sbet, s.smrmsg]);
+        for p in [self.sbet, self.smrmsg].into_iter().flatten().chain(theirs) {
             let _ = std::fs::remove_file(p);
         }
     }
@@ -224,7 +246,20 @@ impl SplitSolution for BinaryProducts {
         // A part without epochs (a forward solution's lower one, the upper one of passes
         // run one after the other) opens no file and starts no writer thread.
         let part = |epochs: Range<usize>, records: Range<usize>, descending: bool| -> Result<Part, CoreError> {
+            let mut scanners = Vec::with_capacity(self.scanners.len());
+            if !epochs.is_empty() {
+                for s in &self.scanners {
+                    scanners.push(ScannerPart {
+                        sbet: RecordFile::open(&s.sbet, epochs.clone(), descending)?,
+                        smrmsg: (!records.is_empty())
+                            .then(|| RecordFile::open(&s.smrmsg, records.clone(), descending))
+                            .transpose()?,
+                        mount: s.mount,
+                    });
+                }
+            }
             Ok(Part {
+                scanners,
                 sbet: self
                     .sbet
                     .as_deref()
@@ -252,8 +287,16 @@ impl SplitSolution for BinaryProducts {
     }
 }
 
+/// A scanner's files in one part.
+struct ScannerPart {
+    sbet: RecordFile<SBET_FIELDS>,
+    smrmsg: Option<RecordFile<SMRMSG_FIELDS>>,
+    mount: Mount,
+}
+
 /// The files' records of one part of the epochs.
 struct Part {
+    scanners: Vec<ScannerPart>,
     sbet: Option<RecordFile<SBET_FIELDS>>,
     smrmsg: Option<RecordFile<SMRMSG_FIELDS>>,
     smrmsg_at: Arc<Vec<usize>>,
@@ -264,12 +307,22 @@ struct Part {
 
 impl SolutionSink for Part {
     fn sample(&mut self, s: &SolutionSample<'_>) -> Result<(), CoreError> {
+        let rec = sbet_record(s);
         if let Some(f) = &mut self.sbet {
-            f.push(s.index, sbet_record(s))?;
+            f.push(s.index, rec)?;
+        }
+        for sc in &mut self.scanners {
+            sc.sbet.push(s.index, sbet_record_at_sensor(&rec, &sc.mount))?;
         }
         if self.smrmsg_at.get(self.cursor) == Some(&s.index) {
+            let msg = smrmsg_record(s);
             if let Some(f) = &mut self.smrmsg {
-                f.push(self.cursor, smrmsg_record(s))?;
+                f.push(self.cursor, msg)?;
+            }
+            for sc in &mut self.scanners {
+                if let Some(f) = &mut sc.smrmsg {
+                    f.push(self.cursor, smrmsg_record_at_sensor(&rec, &msg, &sc.mount))?;
+                }
             }
             self.cursor = if self.descending {
                 self.cursor.wrapping_sub(1)
@@ -281,7 +334,7 @@ impl SolutionSink for Part {
     }
 
     fn wants_sigmas(&self, index: usize) -> bool {
-        self.smrmsg.is_some() && self.smrmsg_at.get(self.cursor) == Some(&index)
+        (self.smrmsg.is_some() || !self.scanners.is_empty()) && self.smrmsg_at.get(self.cursor) == Some(&index)
     }
 
     fn finish(&mut self) -> Result<(), CoreError> {
@@ -290,6 +343,12 @@ impl SolutionSink for Part {
         }
         if let Some(f) = &mut self.smrmsg {
             f.finish()?;
+        }
+        for sc in &mut self.scanners {
+            sc.sbet.finish()?;
+            if let Some(f) = &mut sc.smrmsg {
+                f.finish()?;
+            }
         }
         Ok(())
     }

@@ -402,6 +402,26 @@ def _events_path(
     return base / p
 
 
+def scanner_files(
+    cfg: ProcessConfig, folder: Path
+) -> list[tuple[Path, Path, list[float], list[float]]]:
+    """The SBET pairs ``process`` has the core write for its scanners while the passes run
+    (SBET path, smrmsg path, lever arm m, boresight rad)."""
+    out = []
+    for s in cfg.sensor:
+        if s.kind == "scanner":
+            sbet = folder / FILE_NAMES["sbet"].format(s.name)
+            out.append(
+                (
+                    sbet,
+                    sbet.with_suffix(".smrmsg"),
+                    list(s.lever_arm_m),
+                    [x * DEG for x in s.boresight_deg],
+                )
+            )
+    return out
+
+
 def process_products(
     cfg: ProcessConfig,
     base: Path,
@@ -411,8 +431,9 @@ def process_products(
     notes: list[str],
 ) -> list[SensorTable]:
     """``process``'s export: for every ``[[sensor]]`` the configured formats at the
-    ``[input] events`` (cameras and scanners), and for scanners their SBET pair, into the
-    output folder being written (``folder``, holding trajectory.sbet and .smrmsg)."""
+    ``[input] events`` (cameras and scanners) into the output folder being written
+    (``folder``, holding trajectory.sbet and .smrmsg, and the scanners' SBET pairs the
+    core wrote with them: :func:`scanner_files`)."""
 
     if not cfg.sensor:
         return []
@@ -424,11 +445,6 @@ def process_products(
     tables: list[SensorTable] = []
     traj = read_sbet(sbet) if ev is not None else None
     for sensor in cfg.sensor:
-        if sensor.kind == "scanner":
-            name = FILE_NAMES["sbet"].format(sensor.name)
-            write_scanner_sbet(
-                sbet, msg, sensor, folder / name, (folder / name).with_suffix(".smrmsg")
-            )
         if ev is None or traj is None:
             if sensor.kind == "camera":
                 notes.append(f"camera {sensor.name}: no [input] events, so no exterior orientation")

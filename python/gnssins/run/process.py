@@ -12,7 +12,7 @@ import json
 import shutil
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -104,6 +104,7 @@ def run(
     progress: Callable[[str, int, int], object] | None = None,
     heading: np.ndarray | None = None,
     baro: np.ndarray | None = None,
+    scanners: Sequence[tuple[Path, Path, Sequence[float], Sequence[float]]] = (),
 ) -> ProcessResult:
     """Runs the filter on arrays: the forward pass and, unless ``[filter] smooth = "off"``,
     the reverse pass and the smoothed combination ("auto" falls back to the forward
@@ -116,8 +117,10 @@ def run(
     ``[baro]`` (a bias state joins the layout). The arrays of the result
     are at the ``[output] decimation``; with ``sbet`` / ``smrmsg`` the final solution is
     also written there at every IMU epoch / every ``smrmsg_interval_s`` while the filter
-    runs (:mod:`gnssins.io.sbet`). ``progress(pass, done, total)`` is called about every
-    1 % of each pass ("forward", "reverse"); an exception it raises stops the run."""
+    runs (:mod:`gnssins.io.sbet`), and with them each of ``scanners`` (SBET path, smrmsg
+    path, lever arm m, boresight rad) carried to the scanner. ``progress(pass, done,
+    total)`` is called about every 1 % of each pass ("forward", "reverse"); an exception
+    it raises stops the run."""
     check_gnss(gnss, gnss_source)
     scale = (
         (1.0, 0.0)
@@ -148,6 +151,7 @@ def run(
         "smrmsg_interval_s": config.output.smrmsg_interval_s,
         "progress": progress,
         "heading": None if heading is None else np.ascontiguousarray(heading, dtype=float),
+        "scanners": [(a, b, list(map(float, c)), list(map(float, d))) for a, b, c, d in scanners],
         "baro": None if baro is None or not len(baro) else np.ascontiguousarray(baro, dtype=float),
     }
     if binary["baro"] is not None:
@@ -583,7 +587,12 @@ def _process_file(
             gnss_raw.write_record(tmp, settings, raw_summary)
         binary = {}
         if cfg.output.sbet:
-            binary = {"sbet": tmp / "trajectory.sbet", "smrmsg": tmp / "trajectory.smrmsg"}
+            binary = {
+                "sbet": tmp / "trajectory.sbet",
+                "smrmsg": tmp / "trajectory.smrmsg",
+                # Each scanner's pair from the same records, while the passes run.
+                "scanners": sensor_export.scanner_files(cfg, tmp),
+            }
         tell("reading", 1, 1)
         result = run(
             cfg,
