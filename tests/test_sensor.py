@@ -355,6 +355,18 @@ def test_bad_export_input_is_one_line_exit_1_and_no_file(flight, tmp_path, args,
     assert not target.exists()
 
 
+@pytest.mark.parametrize("fmt", ["csv", "sbet"])
+def test_an_export_into_a_folder_is_refused_naming_it(flight, tmp_path, fmt):
+    _, _, out = flight
+    folder = tmp_path / "products"
+    folder.mkdir()
+    sensor = "lidar" if fmt == "sbet" else "cam"
+    r = run("export", str(out), "--sensor", sensor, "--format", fmt, "--out", str(folder))
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert f"{folder}: is a folder" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert list(folder.iterdir()) == []
+
+
 def test_export_reads_a_finished_folder_with_another_frame(flight, tmp_path):
     sim, _, out = flight
     target = tmp_path / "eo.csv"

@@ -358,6 +358,9 @@ def export(
     except KeyError as e:
         raise InputError(f"{cfg_path}: {e.args[0]}") from None
     out_p = Path(out)
+    for target in (out_p, out_p.with_suffix(".smrmsg")) if fmt == "sbet" else (out_p,):
+        if target.is_dir():
+            raise InputError(f"{target}: is a folder (--out names the file to write)")
     if fmt == "sbet":
         return write_scanner_sbet(
             d / "trajectory.sbet",
