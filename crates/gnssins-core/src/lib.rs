@@ -49,6 +49,7 @@ pub mod error;
 pub mod error_model;
 pub mod filter;
 pub mod geometry;
+pub mod gnss;
 pub mod imu;
 pub mod kalman;
 pub mod measurements;

@@ -1,0 +1,7 @@
+//! Raw GNSS in the core: broadcast navigation messages and the satellites' positions and
+//! clocks computed from them (the base of tight coupling).
+
+pub mod ephemeris;
+pub mod rinex_nav;
+
+pub use ephemeris::{Constellation, Keplerian, SatelliteState};

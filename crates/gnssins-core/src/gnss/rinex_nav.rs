@@ -1,0 +1,294 @@
+//! RINEX 3 navigation files (RINEX 3.05, Table A8 GPS, A10 Galileo, A13 BeiDou): the
+//! Keplerian records of GPS, Galileo and BeiDou; the records of other systems (GLONASS,
+//! SBAS, QZSS, IRNSS) are counted and left for their own readers.
+//!
+//! Fields are 19 characters wide (the first line after the satellite and the epoch at
+//! column 23, continuation lines from column 4), Fortran `D` exponents accepted; a blank
+//! field is zero. A refusal names the line.
+
+use super::ephemeris::{Constellation, Keplerian, SystemTime, BDT_WEEK_OFFSET, WEEK_S};
+use crate::CoreError;
+
+/// What a navigation file gave.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NavFile {
+    /// The Keplerian ephemerides, in file order.
+    pub ephemerides: Vec<Keplerian>,
+    /// Records of other systems left out, by their RINEX letter.
+    pub skipped: Vec<(char, usize)>,
+    /// Klobuchar alpha and beta of the header's `GPSA` / `GPSB` lines, if any.
+    pub klobuchar: Option<([f64; 4], [f64; 4])>,
+}
+
+fn bad(line: usize, reason: impl Into<String>) -> CoreError {
+    CoreError::InvalidParameter {
+        name: "rinex_nav",
+        reason: format!("line {line}: {}", reason.into()),
+    }
+}
+
+/// A 19-character number at `start` of `s` (blank: 0).
+fn field(s: &str, start: usize, line: usize) -> Result<f64, CoreError> {
+    let end = (start + 19).min(s.len());
+    let text = s.get(start..end).unwrap_or("").trim();
+    if text.is_empty() {
+        return Ok(0.0);
+    }
+    let v: f64 = text
+        .replace(['D', 'd'], "E")
+        .parse()
+        .map_err(|_| bad(line, format!("{text:?} is not a number")))?;
+    if !v.is_finite() {
+        return Err(bad(line, format!("{text:?} is not finite")));
+    }
+    Ok(v)
+}
+
+/// Days from 1970-01-01 to the civil date (proleptic Gregorian; Hinnant's algorithm).
+fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// The calendar epoch of a record in its system's time as week and seconds of week.
+fn epoch(sys: Constellation, y: i64, mo: i64, d: i64, h: i64, mi: i64, s: f64) -> SystemTime {
+    // GPS week 0 began 1980-01-06; BeiDou week 0 on 2006-01-01 (GPS week 1356).
+    let gps0 = days_from_civil(1980, 1, 6);
+    let days = days_from_civil(y, mo, d) - gps0;
+    let mut week = days.div_euclid(7) as i32;
+    let mut sow = (days.rem_euclid(7) * 86_400 + h * 3600 + mi * 60) as f64 + s;
+    if sow >= WEEK_S {
+        sow -= WEEK_S;
+        week += 1;
+    }
+    if sys == Constellation::BeiDou {
+        // BDT calendar days from its own origin, a Sunday as GPS's.
+        week -= BDT_WEEK_OFFSET;
+    }
+    SystemTime { week, sow }
+}
+
+/// Reads a RINEX 3 navigation file's text.
+///
+/// # Errors
+/// A version below 3, a record cut short, a field that is not a number (naming the line).
+pub fn parse(text: &str) -> Result<NavFile, CoreError> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = NavFile::default();
+    let mut k = 0;
+    let mut alpha = None;
+    let mut beta = None;
+    // Header.
+    loop {
+        let Some(l) = lines.get(k) else {
+            return Err(bad(k, "no END OF HEADER"));
+        };
+        let label = l.get(60..).unwrap_or("").trim();
+        if k == 0 {
+            let version: f64 = l.get(0..9).unwrap_or("").trim().parse().unwrap_or(0.0);
+            if label != "RINEX VERSION / TYPE" || !(version >= 3.0) {
+                return Err(bad(1, "not a RINEX 3 navigation file (RINEX VERSION / TYPE)"));
+            }
+        }
+        if label == "IONOSPHERIC CORR" {
+            let v = [5, 17, 29, 41].map(|c| l.get(c..c + 12).unwrap_or("").trim().replace('D', "E"));
+            let nums: Option<Vec<f64>> = v.iter().map(|s| s.parse().ok()).collect();
+            let nums = nums.ok_or_else(|| bad(k + 1, "IONOSPHERIC CORR: not four numbers"))?;
+            let arr = [nums[0], nums[1], nums[2], nums[3]];
+            if l.starts_with("GPSA") {
+                alpha = Some(arr);
+            } else if l.starts_with("GPSB") {
+                beta = Some(arr);
+            }
+        }
+        k += 1;
+        if label == "END OF HEADER" {
+            break;
+        }
+    }
+    if let (Some(a), Some(b)) = (alpha, beta) {
+        out.klobuchar = Some((a, b));
+    }
+    while k < lines.len() {
+        let l = lines[k];
+        if l.trim().is_empty() {
+            k += 1;
+            continue;
+        }
+        let letter = l.chars().next().unwrap_or(' ');
+        let system = match letter {
+            'G' => Some(Constellation::Gps),
+            'E' => Some(Constellation::Galileo),
+            'C' => Some(Constellation::BeiDou),
+            _ => None,
+        };
+        // GLONASS and SBAS records have 3 continuation lines, the others 7.
+        let rest = if matches!(letter, 'R' | 'S') { 3 } else { 7 };
+        if k + rest >= lines.len() {
+            return Err(bad(k + 1, "record cut short"));
+        }
+        let Some(system) = system else {
+            match out.skipped.iter_mut().find(|(c, _)| *c == letter) {
+                Some((_, n)) => *n += 1,
+                None => out.skipped.push((letter, 1)),
+            }
+            k += rest + 1;
+            continue;
+        };
+        let line_no = k + 1;
+        let prn: u8 = l
+            .get(1..3)
+            .unwrap_or("")
+            .trim()
+            .parse()
+            .map_err(|_| bad(line_no, "no satellite number"))?;
+        let int = |a: usize, b: usize| -> Result<i64, CoreError> {
+            l.get(a..b)
+                .unwrap_or("")
+                .trim()
+                .parse()
+                .map_err(|_| bad(line_no, "the epoch is not a date"))
+        };
+        let (y, mo, d, h, mi) = (int(4, 8)?, int(9, 11)?, int(12, 14)?, int(15, 17)?, int(18, 20)?);
+        let s = int(21, 23)? as f64;
+        if !((1..=12).contains(&mo)
+            && (1..=31).contains(&d)
+            && (0..24).contains(&h)
+            && (0..60).contains(&mi)
+            && s < 61.0)
+        {
+            return Err(bad(line_no, "the epoch is not a date"));
+        }
+        let toc = epoch(system, y, mo, d, h, mi, s);
+        let mut v = [0.0; 31];
+        for (j, x) in v.iter_mut().enumerate().take(3) {
+            *x = field(l, 23 + 19 * j, line_no)?;
+        }
+        for row in 1..=7 {
+            let cl = lines[k + row];
+            for c in 0..4 {
+                let idx = 3 + 4 * (row - 1) + c;
+                if idx < v.len() {
+                    *v.get_mut(idx).expect("in range") = field(cl, 4 + 19 * c, k + row + 1)?;
+                }
+            }
+        }
+        let week = v[21] as i32;
+        let e = Keplerian {
+            system,
+            prn,
+            toc,
+            af: [v[0], v[1], v[2]],
+            iode: v[3],
+            crs: v[4],
+            delta_n: v[5],
+            m0: v[6],
+            cuc: v[7],
+            e: v[8],
+            cus: v[9],
+            sqrt_a: v[10],
+            toe: SystemTime { week, sow: v[11] },
+            cic: v[12],
+            omega0: v[13],
+            cis: v[14],
+            i0: v[15],
+            crc: v[16],
+            omega: v[17],
+            omega_dot: v[18],
+            idot: v[19],
+            data_sources: if system == Constellation::Galileo { v[20] } else { 0.0 },
+            health: v[24],
+            group_delay: match system {
+                Constellation::Gps => [v[25], 0.0],
+                Constellation::Galileo | Constellation::BeiDou => [v[25], v[26]],
+            },
+        };
+        if !(e.sqrt_a > 0.0 && (0.0..1.0).contains(&e.e)) {
+            return Err(bad(
+                line_no,
+                "sqrt(A) must be positive and the eccentricity within 0 .. 1",
+            ));
+        }
+        out.ephemerides.push(e);
+        k += rest + 1;
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEADER: &str = "     3.04           N: GNSS NAV DATA    M: MIXED            RINEX VERSION / TYPE
+GPSA   4.6570D-09  1.4900D-08 -5.9600D-08 -1.1920D-07       IONOSPHERIC CORR
+GPSB   8.1920D+04  8.1920D+04 -6.5540D+04 -5.2430D+05       IONOSPHERIC CORR
+                                                            END OF HEADER
+";
+    const G01: &str = "G01 2023 01 08 10 00 00 2.268739044666E-04-4.774847184308E-12 0.000000000000E+00
+     2.000000000000E+00 4.684375000000E+01 4.114099940205E-09-9.548443013955E-01
+     2.561137080193E-06 1.217794988770E-02 1.572072505951E-06 5.153651281357E+03
+     3.600000000000E+04 9.685754776001E-08-1.509330417236E+00 2.831220626831E-07
+     9.889942806558E-01 3.624375000000E+02 9.377089341753E-01-8.193912737927E-09
+     2.285809498855E-11 1.000000000000E+00 2.244000000000E+03 1.000000000000E+00
+     2.000000000000E+00 0.000000000000E+00 4.656612873077E-09 2.000000000000E+00
+     9.999000000000E+08 4.000000000000E+00
+";
+    const R01: &str = "R01 2023 01 08 09 45 00 1.000000000000E-05 0.000000000000E+00 3.510000000000E+04
+     1.0D+04 1.0D+00 0.0D+00 0.0D+00
+     1.0D+04 1.0D+00 0.0D+00 1.0D+00
+     1.0D+04 1.0D+00 0.0D+00 0.0D+00
+";
+
+    #[test]
+    fn a_mixed_file_gives_its_keplerian_records_and_counts_the_others() {
+        let f = parse(&format!("{HEADER}{R01}{G01}")).unwrap();
+        assert_eq!(f.skipped, vec![('R', 1)]);
+        assert_eq!(f.ephemerides.len(), 1);
+        let e = f.ephemerides[0];
+        assert_eq!((e.system, e.prn), (Constellation::Gps, 1));
+        // 2023-01-08 10:00 is Sunday of GPS week 2244, 36000 s.
+        assert_eq!(
+            e.toc,
+            SystemTime {
+                week: 2244,
+                sow: 36000.0
+            }
+        );
+        assert_eq!(
+            e.toe,
+            SystemTime {
+                week: 2244,
+                sow: 36000.0
+            }
+        );
+        assert_eq!(e.af, [2.268739044666e-4, -4.774847184308e-12, 0.0]);
+        assert_eq!(
+            (e.sqrt_a, e.e, e.idot),
+            (5.153651281357e3, 1.217794988770e-2, 2.285809498855e-11)
+        );
+        assert_eq!(e.group_delay[0], 4.656612873077e-9);
+        let (a, b) = f.klobuchar.unwrap();
+        assert_eq!((a[0], b[3]), (4.657e-9, -5.243e5));
+    }
+
+    #[test]
+    fn broken_records_are_refused_naming_their_line() {
+        let cut: String = G01.lines().take(5).map(|l| format!("{l}\n")).collect();
+        let e = parse(&format!("{HEADER}{cut}")).unwrap_err().to_string();
+        assert!(e.contains("line 5: record cut short"), "{e}");
+        let bad = G01.replace("5.153651281357E+03", "5.15365128x357E+03");
+        let e = parse(&format!("{HEADER}{bad}")).unwrap_err().to_string();
+        assert!(e.contains("line 7:") && e.contains("not a number"), "{e}");
+        let e = parse(&G01.replace("2023 01 08", "2023 13 08")).unwrap_err().to_string();
+        assert!(e.contains("line 1: not a RINEX 3"), "{e}");
+        let e = parse(&format!("{HEADER}{}", G01.replace("2023 01 08", "2023 13 08")))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 5: the epoch is not a date"), "{e}");
+    }
+}
