@@ -13,6 +13,7 @@ from gnssins.config import IMU_PROFILES, BaroSection, FilterSection, LeverArmSec
 from gnssins.errors import FileFormatError
 from gnssins.io.baro import height_pressure, pressure_height, read_baro
 from gnssins.io.gnss import GnssPositions
+from gnssins.run.inputs import read_baro_file
 from gnssins.run.process import run, summary
 from gnssins.sim import SimConfig, profile_errors, simulate
 
@@ -80,18 +81,9 @@ def test_the_vn310_pressure_column_reads_as_a_steady_height():
         sd=0.002,
         pressure_unit="kPa",
     )
-    a, what = read_baro(
-        VN310 / "vn310-imu.csv",
-        time_scale_s=b.time_scale_s,
-        delimiter=b.reader_delimiter(),
-        skip_lines=b.skip_lines,
-        time_column=b.time_column,
-        value_column=b.value_column,
-        sd_column=b.sd_column,
-        sd=b.sd,
-        quantity=b.quantity,
-        pressure_unit=b.pressure_unit,
-    )
+    notes: list[str] = []
+    a = read_baro_file(VN310 / "vn310-imu.csv", ProcessConfig(baro=b), notes)
+    what = "pressure" if "barometric pressures" in notes[0] else "height"
     gnss = np.loadtxt(VN310 / "vn310-gnss.csv", delimiter=",", skiprows=1, usecols=(16,))
     h, height = np.median(a[:, 1]), np.median(gnss)
     print(f"{len(a)} pressures: height {h:.2f} m, sd {np.std(a[:, 1]):.3f} m; GNSS {height:.2f} m")

@@ -7,7 +7,7 @@
 //! predicted position also misses `c_nb dl`: its columns are `-c_nb`.
 //! `z` is the predicted minus the measured antenna position in NED metres.
 
-use super::{Aiding, Context, Linearization};
+use super::{Aiding, Context, Linearization, Listed, Timed};
 use crate::attitude::{dcm_from_quat, skew};
 use crate::earth::radii_from_sin;
 use crate::error_model::BlockKind;
@@ -74,25 +74,19 @@ pub fn linearize<const N: usize>(
     }
 }
 
-/// The GNSS positions of a pass as an aiding source.
-#[derive(Debug, Clone, Copy)]
-pub struct Source<'a> {
-    epochs: &'a [GnssPosition],
-}
-
-impl<'a> Source<'a> {
-    /// The source of `epochs` (increasing time).
-    pub fn new(epochs: &'a [GnssPosition]) -> Self {
-        Self { epochs }
+impl Timed for GnssPosition {
+    fn time(&self) -> f64 {
+        self.time
     }
 }
 
-impl<const N: usize> Aiding<N> for Source<'_> {
+/// The GNSS positions of a pass as an aiding source.
+impl<const N: usize> Aiding<N> for Listed<'_, GnssPosition> {
     fn name(&self) -> &'static str {
         "gnss_position"
     }
     fn epochs(&mut self, _t0: f64, _t1: f64) -> Vec<f64> {
-        self.epochs.iter().map(|e| e.time).collect()
+        self.times()
     }
     fn linearize(&mut self, epoch: usize, ctx: &Context<'_>) -> Option<Linearization<N>> {
         let lever = ctx.layout.offset(BlockKind::LeverArm);

@@ -7,7 +7,7 @@
 //! `dl = l_true - l_est`) the predicted velocity misses
 //! `(c_nb [omega_ib_b x] - [omega_in_n x] c_nb) dl`: its columns are minus that.
 
-use super::{Aiding, Context, Linearization};
+use super::{Aiding, Context, Linearization, Listed, Timed};
 use crate::attitude::{dcm_from_quat, skew};
 use crate::error_model::BlockKind;
 use crate::error_model::{ATT, VEL};
@@ -56,25 +56,19 @@ pub fn linearize<const N: usize>(
     }
 }
 
-/// The GNSS velocities of a pass as an aiding source.
-#[derive(Debug, Clone, Copy)]
-pub struct Source<'a> {
-    epochs: &'a [GnssVelocity],
-}
-
-impl<'a> Source<'a> {
-    /// The source of `epochs` (increasing time).
-    pub fn new(epochs: &'a [GnssVelocity]) -> Self {
-        Self { epochs }
+impl Timed for GnssVelocity {
+    fn time(&self) -> f64 {
+        self.time
     }
 }
 
-impl<const N: usize> Aiding<N> for Source<'_> {
+/// The GNSS velocities of a pass as an aiding source.
+impl<const N: usize> Aiding<N> for Listed<'_, GnssVelocity> {
     fn name(&self) -> &'static str {
         "gnss_velocity"
     }
     fn epochs(&mut self, _t0: f64, _t1: f64) -> Vec<f64> {
-        self.epochs.iter().map(|e| e.time).collect()
+        self.times()
     }
     fn linearize(&mut self, epoch: usize, ctx: &Context<'_>) -> Option<Linearization<N>> {
         let lever = ctx.layout.offset(BlockKind::LeverArm);

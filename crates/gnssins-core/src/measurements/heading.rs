@@ -6,7 +6,7 @@
 //! `d psi = (eps_1 c_11 c_31 + eps_2 c_21 c_31 - eps_3 (c_11^2 + c_21^2)) / (c_11^2 + c_21^2)`
 //! (-eps_D when level). `z` is wrapped to (-pi, pi].
 
-use super::{Aiding, Context, Linearization};
+use super::{Aiding, Context, Linearization, Listed, Timed};
 use crate::attitude::dcm_from_quat;
 use crate::error_model::ATT;
 use crate::kalman::Linearized;
@@ -50,25 +50,19 @@ pub fn linearize<const N: usize>(state: &NavState, epoch: &Heading) -> Linearize
     }
 }
 
-/// The dual-antenna headings of a pass as an aiding source.
-#[derive(Debug, Clone, Copy)]
-pub struct Source<'a> {
-    epochs: &'a [Heading],
-}
-
-impl<'a> Source<'a> {
-    /// The source of `epochs` (increasing time).
-    pub fn new(epochs: &'a [Heading]) -> Self {
-        Self { epochs }
+impl Timed for Heading {
+    fn time(&self) -> f64 {
+        self.time
     }
 }
 
-impl<const N: usize> Aiding<N> for Source<'_> {
+/// The dual-antenna headings of a pass as an aiding source.
+impl<const N: usize> Aiding<N> for Listed<'_, Heading> {
     fn name(&self) -> &'static str {
         "heading"
     }
     fn epochs(&mut self, _t0: f64, _t1: f64) -> Vec<f64> {
-        self.epochs.iter().map(|e| e.time).collect()
+        self.times()
     }
     fn linearize(&mut self, epoch: usize, ctx: &Context<'_>) -> Option<Linearization<N>> {
         Some(Linearization::One(linearize::<N>(ctx.state, &self.epochs[epoch])))

@@ -45,9 +45,9 @@ pub struct Inputs<'a> {
 /// are applied; a source's index in this list is its kind number in the innovation record.
 pub fn sources<'a, const N: usize>(cfg: &'a FilterConfig, input: &Inputs<'a>) -> Vec<Box<dyn Aiding<N> + 'a>> {
     vec![
-        Box::new(gnss_position::Source::new(input.gnss)),
-        Box::new(gnss_velocity::Source::new(input.gnss_vel)),
-        Box::new(heading::Source::new(input.heading)),
+        Box::new(Listed::new(input.gnss)),
+        Box::new(Listed::new(input.gnss_vel)),
+        Box::new(Listed::new(input.heading)),
         Box::new(zupt::Source::new(cfg)),
         Box::new(zaru::Source::new(cfg)),
         Box::new(nhc::Source::new(cfg)),
@@ -63,6 +63,32 @@ pub fn source_names() -> Vec<&'static str> {
         .map(|s| s.name())
         .collect();
     names
+}
+
+/// A measurement with a time of its own.
+pub trait Timed {
+    /// GPS time (s).
+    fn time(&self) -> f64;
+}
+
+/// A source that is a list of measurements in increasing time (GNSS positions,
+/// velocities, headings): its epochs are theirs.
+#[derive(Debug, Clone, Copy)]
+pub struct Listed<'a, T> {
+    /// The measurements.
+    pub epochs: &'a [T],
+}
+
+impl<'a, T: Timed> Listed<'a, T> {
+    /// The source of `epochs` (increasing time).
+    pub fn new(epochs: &'a [T]) -> Self {
+        Self { epochs }
+    }
+
+    /// Their times.
+    pub fn times(&self) -> Vec<f64> {
+        self.epochs.iter().map(Timed::time).collect()
+    }
 }
 
 /// IMU increments summed over a window of time.
