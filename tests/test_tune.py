@@ -22,6 +22,7 @@ from gnssins.config import load_config
 from gnssins.io.imu import mounting_matrix, read_npz_imu, write_npz_imu
 from gnssins.io.trajectory import read_trajectory_csv
 from gnssins.run.compare import compare
+from gnssins.run.measurements import kind_code
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
 from gnssins.tuning.tune import HUBER_C, _regress, _vertex, loglik, tune, write_tuned
 from gnssins.units import MGON
@@ -251,7 +252,8 @@ def test_a_record_without_rest_tunes_the_rest(tmp_path):
 def test_loglik_is_the_prediction_error_decomposition():
     """-1/2 sum(ln det S + d^2) of the data kinds, d^2 linear beyond HUBER_C."""
     rows = np.zeros((4, 12))
-    rows[:, 1] = [0, 0, 2, 1]  # GNSS position, position, ZUPT (not data), GNSS velocity
+    kinds = ["gnss_position", "gnss_position", "zupt", "gnss_velocity"]  # ZUPT: not data
+    rows[:, 1] = [kind_code(k) for k in kinds]
     rows[:, 8] = [1.0, 2.0 * HUBER_C, 0.5, 2.0]
     rows[:, 11] = [np.log(4.0), np.log(9.0), 1.0, 0.0]
     huber = 2.0 * HUBER_C * (2.0 * HUBER_C) - HUBER_C**2

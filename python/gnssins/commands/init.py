@@ -74,6 +74,7 @@ use_gnss_velocity = false      # also use the GNSS velocities (updates, static t
 # imu_timetag = "imu.csv.tag"  # RTKLIB time tag of a text IMU with a tick time column
 # heading = "heading.txt"      # dual-antenna heading: t, heading (deg), sd (deg)
 heading_offset_deg = 0.0       # baseline azimuth minus body heading (deg)
+# baro = "baro.txt"            # barometer: t, pressure (Pa) or height (m), sd; layout: [baro]
 # reference = "ref.sbet"       # a reference trajectory (CSV, SBET, .nav) to compare with
 # events = "events.txt"        # exposure times (text, RTKLIB _events.pos, u-blox .ubx)
 # Simulated outages: GNSS withheld in windows (s from the first epoch) score the solution
@@ -206,6 +207,22 @@ report = {str(o.report).lower()}                 # report.html + plots/*.png
 # gnss_frame = "EPSG:4979"       # the GNSS solution's frame (EPSG:7912: ITRF2014)
 # epoch_year = 2026.95           # for time-dependent datum transformations
 # formats = ["csv"]              # and "metashape", "pix4d" (cameras)
+
+# The barometer of [input] baro: the file's layout and its error model.
+# [baro]
+# delimiter = "whitespace"       # or "," (CSV)
+# skip_lines = 0
+# time_column = 1                # columns count from 1
+# time_scale_s = 1.0
+# value_column = 2               # pressure or height
+# sd_column = 3                  # 0: sd for every epoch
+# sd = 0.5                       # in the value's unit
+# quantity = "auto"              # auto | pressure | height
+# pressure_unit = "Pa"           # Pa | hPa | kPa
+# interval_s = 0.5               # least time between two updates (s)
+# bias_sd_m = 100.0              # barometric minus ellipsoidal height at the start (m)
+# bias_drift_sd_m = 1.0          # its drift: sigma (m) and correlation time (s)
+# bias_drift_time_s = 3600.0
 """ + _commented(gnss_raw_table("rover.obs", "base.obs"))
 
 
