@@ -31,6 +31,9 @@ def run_filter(
     progress: Callable[[str, int, int], object] | None = None,
     heading: npt.NDArray[np.float64] | None = None,
     baro: npt.NDArray[np.float64] | None = None,
+    scanners: list[
+        tuple[str | os.PathLike[str], str | os.PathLike[str], list[float], list[float]]
+    ] = ...,
 ) -> dict[str, Any]: ...
 def filter_defaults() -> dict[str, Any]: ...
 def measurement_names() -> list[str]: ...
