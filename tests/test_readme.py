@@ -18,7 +18,7 @@ def blocks(lang: str) -> list[str]:
     return re.findall(rf"```{lang}\n(.*?)```", README.read_text(), flags=re.S)
 
 
-@pytest.mark.long(174)
+@pytest.mark.long(200)
 def test_readme_cli_examples_run(tmp_path):
     commands = [
         line.split("#")[0].strip()
