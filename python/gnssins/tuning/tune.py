@@ -67,7 +67,7 @@ SWEEPS = 2
 #: every measurement): the propagation is most of a pass's time, and the likelihood
 #: hardly depends on it (docs/algorithms.md, "Tuning"). The tuned configuration keeps its
 #: own ``covariance_interval_s``.
-TUNING_COVARIANCE_INTERVAL_S = 0.05
+TUNING_COVARIANCE_INTERVAL_S = 0.1
 #: A mounting candidate within this of the best log-likelihood is as good: the 99 % point
 #: of the likelihood-ratio test with one degree of freedom (chi-square 6.63 / 2).
 MIN_GAIN = 3.32
