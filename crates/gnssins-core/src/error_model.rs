@@ -29,7 +29,7 @@
 //! (van Loan 1978; Groves 2013, Ch. 3). At T = 0.05 s they agree with a 1000-step
 //! integration to 1e-7 (`Phi`) and 1e-6 (`Q_d`) relative.
 
-use crate::blocks::{ErrorBlock, ImuCorrection, MAX_BLOCK_DIM};
+use crate::blocks::{ErrorBlock, ImuCorrection, MAX_BLOCK_DIM, MAX_EXTRA};
 use crate::earth::{normal_gravity_from_sin, omega_en_n_from, omega_ie_n_from, radii_from_sin, OMEGA_IE};
 use crate::kalman::Kalman;
 use crate::mechanization::NavState;
@@ -110,6 +110,11 @@ pub struct StateLayout {
     blocks: Vec<Box<dyn ErrorBlock>>,
     /// First index of each block.
     offsets: Vec<usize>,
+    /// Of an aiding source's block, where its estimates start in `ImuCorrection::extra`.
+    extra: Vec<Option<usize>>,
+    /// Each block's kind and size (no dynamic call where the smoother needs them at every
+    /// epoch).
+    kinds: Vec<(BlockKind, usize)>,
     dim: usize,
 }
 
@@ -122,7 +127,7 @@ impl std::fmt::Debug for StateLayout {
 /// The sizes of the state vector the filter is compiled for: a layout of another
 /// dimension runs at the next larger one, the states beyond its own inactive (no
 /// covariance, no dynamics, never measured).
-pub const CAPACITIES: [usize; 7] = [9, 12, 15, 18, 21, 24, 27];
+pub const CAPACITIES: [usize; 6] = [9, 12, 15, 18, 21, 24];
 
 impl StateLayout {
     /// A layout of the core states followed by `blocks` in the given order.
@@ -133,6 +138,8 @@ impl StateLayout {
     pub fn new(blocks: Vec<Box<dyn ErrorBlock>>) -> Result<Self, CoreError> {
         let bad = |reason: String| Err(CoreError::InvalidParameter { name: "states", reason });
         let mut offsets = Vec::with_capacity(blocks.len());
+        let mut extra = Vec::with_capacity(blocks.len());
+        let mut slots = 0;
         let mut dim = CORE_DIM;
         for (i, b) in blocks.iter().enumerate() {
             if blocks[..i].iter().any(|o| o.kind() == b.kind()) {
@@ -147,6 +154,17 @@ impl StateLayout {
             }
             offsets.push(dim);
             dim += b.dim();
+            if let BlockKind::Aiding(_) = b.kind() {
+                extra.push(Some(slots));
+                slots += b.dim();
+            } else {
+                extra.push(None);
+            }
+        }
+        if slots > MAX_EXTRA {
+            return bad(format!(
+                "{slots} states of aiding sources are more than the {MAX_EXTRA} supported"
+            ));
         }
         if dim > crate::filter::MAX_STATES {
             return bad(format!(
@@ -154,7 +172,14 @@ impl StateLayout {
                 crate::filter::MAX_STATES
             ));
         }
-        Ok(Self { blocks, offsets, dim })
+        let kinds = blocks.iter().map(|b| (b.kind(), b.dim())).collect();
+        Ok(Self {
+            blocks,
+            offsets,
+            extra,
+            kinds,
+            dim,
+        })
     }
 
     /// Total number of error states.
@@ -168,9 +193,24 @@ impl StateLayout {
         CAPACITIES.iter().copied().find(|&c| c >= self.dim).unwrap_or(self.dim)
     }
 
+    /// The first index and the size of every block.
+    pub fn block_sizes(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.offsets.iter().copied().zip(self.kinds.iter().map(|k| k.1))
+    }
+
     /// The blocks with their first index.
     pub fn blocks(&self) -> impl Iterator<Item = (usize, &dyn ErrorBlock)> {
         self.offsets.iter().copied().zip(self.blocks.iter().map(|b| b.as_ref()))
+    }
+
+    /// Where the estimates of the aiding source's block `kind` start in
+    /// [`ImuCorrection::extra`], if the layout has it.
+    pub fn extra_slot(&self, kind: BlockKind) -> Option<usize> {
+        self.blocks
+            .iter()
+            .zip(&self.extra)
+            .find(|(b, _)| b.kind() == kind)
+            .and_then(|(_, s)| *s)
     }
 
     /// First index of the block of `kind`, if the layout has one.
@@ -195,32 +235,32 @@ impl StateLayout {
     /// The estimated errors of `x` fed back (closed loop): the IMU blocks' into the
     /// compensation, the aiding sources' into [`ImuCorrection::extra`].
     pub fn feed_back_imu<const N: usize>(&self, x: &SVector<f64, N>, corr: &mut ImuCorrection) {
-        for (o, b) in self.blocks() {
-            let d = b.dim();
-            let mut dx = Vector3::zeros();
-            dx.rows_mut(0, d).copy_from(&x.rows(o, d));
-            if let BlockKind::Aiding(_) = b.kind() {
-                for (e, v) in corr.extra[o - CORE_DIM..o - CORE_DIM + d].iter_mut().zip(dx.iter()) {
-                    *e += v;
+        for ((&o, b), slot) in self.offsets.iter().zip(&self.blocks).zip(&self.extra) {
+            match slot {
+                None => b.feed_back(&x.fixed_rows::<3>(o).into_owned(), corr),
+                Some(s) => {
+                    for i in 0..b.dim() {
+                        corr.extra[s + i] += x[o + i];
+                    }
                 }
-            } else {
-                b.feed_back(&dx, corr);
             }
         }
     }
 
-    /// The current estimate of the block at `offset` in `corr` (its first `dim` elements).
-    pub fn estimate(&self, corr: &ImuCorrection, offset: usize, kind: BlockKind) -> Vector3<f64> {
-        match kind {
-            BlockKind::AccelBias => corr.accel_bias,
-            BlockKind::GyroDrift => corr.gyro_drift,
-            BlockKind::AccelScale => corr.accel_scale,
-            BlockKind::GyroScale => corr.gyro_scale,
-            BlockKind::LeverArm => corr.lever_arm,
-            BlockKind::Aiding(_) => {
-                let e = &corr.extra[offset - CORE_DIM..];
-                let d = self.blocks().find(|(o, _)| *o == offset).map_or(0, |(_, b)| b.dim());
-                Vector3::from_fn(|i, _| if i < d { e[i] } else { 0.0 })
+    /// The current estimate of the layout's block number `index` in `corr` (its first
+    /// `dim` elements; zero beyond).
+    #[inline]
+    pub fn estimate(&self, corr: &ImuCorrection, index: usize) -> Vector3<f64> {
+        let (kind, d) = self.kinds[index];
+        match (kind, self.extra[index]) {
+            (BlockKind::AccelBias, _) => corr.accel_bias,
+            (BlockKind::GyroDrift, _) => corr.gyro_drift,
+            (BlockKind::AccelScale, _) => corr.accel_scale,
+            (BlockKind::GyroScale, _) => corr.gyro_scale,
+            (BlockKind::LeverArm, _) => corr.lever_arm,
+            (BlockKind::Aiding(_), s) => {
+                let s = s.unwrap_or(0);
+                Vector3::from_fn(|i, _| if i < d { corr.extra[s + i] } else { 0.0 })
             }
         }
     }
@@ -255,12 +295,21 @@ impl StateLayout {
             q.fixed_view_mut::<3, 3>(ATT, ATT).copy_from(&turn(arw2));
         }
         for (o, b) in self.blocks() {
-            let d = b.dim();
-            f.view_mut((0, o), (9, d)).copy_from(&b.coupling(nom).columns(0, d));
-            f.view_mut((o, o), (d, d)).copy_from(&b.dynamics().view((0, 0), (d, d)));
-            let psd = b.noise_psd();
-            for i in 0..d {
-                q[(o + i, o + i)] = psd[i];
+            match b.dim() {
+                // The IMU blocks: fixed-size copies (the propagation is the pass's hot path).
+                3 => {
+                    f.fixed_view_mut::<9, 3>(0, o).copy_from(&b.coupling(nom));
+                    f.fixed_view_mut::<3, 3>(o, o).copy_from(&b.dynamics());
+                    q.fixed_view_mut::<3, 3>(o, o).set_diagonal(&b.noise_psd());
+                }
+                d => {
+                    f.view_mut((0, o), (9, d)).copy_from(&b.coupling(nom).columns(0, d));
+                    f.view_mut((o, o), (d, d)).copy_from(&b.dynamics().view((0, 0), (d, d)));
+                    let psd = b.noise_psd();
+                    for i in 0..d {
+                        q[(o + i, o + i)] = psd[i];
+                    }
+                }
             }
         }
         (f, q)

@@ -28,9 +28,10 @@ use crate::mechanization::{compensate, step_backward, step_forward, Direction, N
 use crate::CoreError;
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
-/// Largest supported number of error states (9 core + six 3-state blocks, or their
-/// equivalent): the largest of [`crate::error_model::CAPACITIES`].
-pub const MAX_STATES: usize = 27;
+/// Largest supported number of error states (9 core + five 3-state blocks, or their
+/// equivalent): the largest of [`crate::error_model::CAPACITIES`]. The solution at every
+/// epoch carries this many sigmas: each further capacity makes every run's copies larger.
+pub const MAX_STATES: usize = 24;
 /// Pieces of a sample shorter than this (s) are not mechanized separately.
 const MIN_PIECE_S: f64 = 1e-9;
 /// Time constant of the low-pass of the vehicle's acceleration that the constraints'

@@ -175,8 +175,13 @@ pub struct PassStore<const N: usize> {
 
 impl<const N: usize> PassStore<N> {
     const TRIANGLE: usize = N * (N + 1) / 2;
-    /// The aiding sources' estimates stored per change: as many as states beyond the core.
-    const EXTRA: usize = N - crate::error_model::CORE_DIM;
+    /// The aiding sources' estimates stored per change: the room for them, or fewer where
+    /// the state vector cannot hold as many.
+    const EXTRA: usize = if N - crate::error_model::CORE_DIM < MAX_EXTRA {
+        N - crate::error_model::CORE_DIM
+    } else {
+        MAX_EXTRA
+    };
 
     /// An empty store for a pass whose first stored epoch is `first_index`, running
     /// forward in time (`forward`) or backward; about `memory_bytes` stay in memory.
@@ -520,10 +525,12 @@ impl<const N: usize> Merge<N> {
         let mut d = SVector::<f64, N>::zeros();
         d.fixed_rows_mut::<9>(0)
             .copy_from(&nav_error_scaled(f.state, b.state, &scale));
-        for (o, blk) in layout.blocks() {
-            let diff = layout.estimate(b.correction, o, blk.kind()) - layout.estimate(f.correction, o, blk.kind());
-            let n = blk.dim();
-            d.rows_mut(o, n).copy_from(&diff.rows(0, n));
+        for (i, (o, n)) in layout.block_sizes().enumerate() {
+            let diff = layout.estimate(b.correction, i) - layout.estimate(f.correction, i);
+            match n {
+                3 => d.fixed_rows_mut::<3>(o).copy_from(&diff),
+                n => d.rows_mut(o, n).copy_from(&diff.rows(0, n)),
+            }
         }
         let c = g.apply(&d);
         let mut state = *f.state;

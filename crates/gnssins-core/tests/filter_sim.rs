@@ -752,7 +752,7 @@ fn a_barometer_holds_the_height_through_a_gnss_outage() {
         aided.filter.epochs[i]
     };
     let e = at(out_a);
-    let b_est = e.correction.extra[15 - 9];
+    let b_est = e.correction.extra[with_baro.extra_slot(gnssins_core::measurements::baro::BIAS).unwrap()];
     println!("bias {b_est:.3} m (true {:.3}), sd {:.3}", bias(out_a), e.sd[15]);
     assert!(
         (b_est - bias(out_a)).abs() < 3.0 * e.sd[15] && e.sd[15] < 0.1,

@@ -117,14 +117,15 @@ pub struct ImuCorrection {
     /// Correction to the configured antenna lever arm (m, body frame); not applied to
     /// the samples.
     pub lever_arm: Vector3<f64>,
-    /// The estimates of the states of aiding sources' blocks ([`BlockKind::Aiding`]), at
-    /// their index in the state vector minus [`crate::error_model::CORE_DIM`]; zero
-    /// elsewhere.
+    /// The estimates of the states of aiding sources' blocks ([`BlockKind::Aiding`]), in
+    /// the order of the layout (`StateLayout::extra_slot`); zero beyond them.
     pub extra: [f64; MAX_EXTRA],
 }
 
-/// Room for the estimates of the aiding sources' states in [`ImuCorrection::extra`].
-pub const MAX_EXTRA: usize = crate::filter::MAX_STATES - crate::error_model::CORE_DIM;
+/// Room for the estimates of the aiding sources' states in [`ImuCorrection::extra`] (a
+/// barometer's bias, a receiver clock's bias and drift, offsets between constellations):
+/// small, as the compensation is copied with every epoch.
+pub const MAX_EXTRA: usize = 6;
 
 impl ImuCorrection {
     /// The compensated sample: `(raw - bias dt) / (1 + scale)`, per axis, with `dt` the

@@ -13,7 +13,7 @@
 
 use super::{Aiding, Context, Linearization};
 use crate::blocks::{ErrorBlock, GaussMarkov};
-use crate::error_model::{BlockKind, Nominal, CORE_DIM, POS};
+use crate::error_model::{BlockKind, Nominal, POS};
 use crate::kalman::Linearized;
 use crate::mechanization::NavState;
 use crate::CoreError;
@@ -148,7 +148,7 @@ impl<const N: usize> Aiding<N> for Source<'_> {
     }
     fn linearize(&mut self, epoch: usize, ctx: &Context<'_>) -> Option<Linearization<N>> {
         let o = ctx.layout.offset(BIAS);
-        let bias = o.map_or(0.0, |o| ctx.correction.extra[o - CORE_DIM]);
+        let bias = ctx.layout.extra_slot(BIAS).map_or(0.0, |s| ctx.correction.extra[s]);
         let e = &self.input.epochs[self.used[epoch]];
         Some(Linearization::One(linearize::<N>(ctx.state, bias, e, o)))
     }
