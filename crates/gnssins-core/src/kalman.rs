@@ -220,20 +220,25 @@ impl<const N: usize> Kalman<N> {
         if keep.is_empty() {
             return out;
         }
-        let (nu_k, h_k, r_k, s_k) = if keep.len() == dim {
-            (nu, m.h.clone(), m.r.clone(), s)
+        // The kept components: their rows of nu, H, R, S, and their columns of P H^T (no
+        // copy when all are kept).
+        let all = keep.len() == dim;
+        let nu_k = if all { nu } else { nu.select_rows(&keep) };
+        let s_k = if all {
+            s
         } else {
-            (
-                nu.select_rows(&keep),
-                m.h.select_rows(&keep),
-                m.r.select_rows(&keep).select_columns(&keep),
-                s.select_rows(&keep).select_columns(&keep),
-            )
+            s.select_rows(&keep).select_columns(&keep)
         };
+        let h_k = if all { m.h.clone() } else { m.h.select_rows(&keep) };
+        let r_k = if all {
+            m.r.clone()
+        } else {
+            m.r.select_rows(&keep).select_columns(&keep)
+        };
+        let ph_t = if all { ph_t } else { ph_t.select_columns(&keep) };
         let Some(chol) = s_k.cholesky() else {
             return out;
         };
-        let ph_t = self.p * h_k.transpose();
         // K = P H^T S^-1, from S K^T = H P.
         let k = chol.solve(&ph_t.transpose()).transpose();
         self.x += &k * nu_k;
