@@ -501,6 +501,52 @@ class AlignmentSection(_Section):
     motion_heading_sd_deg: float = Field(2.0, gt=0, le=180.0)
     attitude_deg: tuple[float, float, float] | None = None
     attitude_sd_deg: tuple[float, float, float] = (0.1, 0.1, 1.0)
+    #: A known antenna position at the first IMU epoch (a surveyed mark the vehicle
+    #: stands on): latitude, longitude (deg), ellipsoidal height (m). The forward pass
+    #: starts there instead of at the first GNSS epoch; with it, [input] gnss may be left
+    #: out (a run aided by GNSS velocity, barometer, heading or rests alone).
+    start_lat_lon_deg_height_m: tuple[float, float, float] | None = None
+    #: Its sigmas north, east, up (m).
+    start_sd_neu_m: tuple[float, float, float] = (0.02, 0.02, 0.03)
+    #: The same at the last IMU epoch, where the reverse pass starts (without GNSS and
+    #: without it, the run is forward only).
+    end_lat_lon_deg_height_m: tuple[float, float, float] | None = None
+    end_sd_neu_m: tuple[float, float, float] = (0.02, 0.02, 0.03)
+
+    @field_validator("start_lat_lon_deg_height_m", "end_lat_lon_deg_height_m")
+    @classmethod
+    def _mark(cls, v: tuple[float, float, float] | None) -> tuple[float, float, float] | None:
+        if v is not None and not (abs(v[0]) <= 90.0 and abs(v[1]) <= 360.0 and abs(v[2]) <= 1e5):
+            raise ValueError("latitude within +-90 deg, longitude within +-360 deg, height in m")
+        return v
+
+    @field_validator("start_sd_neu_m", "end_sd_neu_m")
+    @classmethod
+    def _mark_sd(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if not all(0 < x <= MAX_SD_M for x in v):
+            raise ValueError(f"sigmas must be positive and at most {MAX_SD_M:g}")
+        return v
+
+    def known_points(self) -> dict[str, dict[str, Any] | None]:
+        """The core's ``start_position`` and ``end_position`` (SI units), None where not
+        given."""
+
+        def point(
+            p: tuple[float, float, float] | None, sd: tuple[float, float, float]
+        ) -> dict[str, Any] | None:
+            if p is None:
+                return None
+            return {
+                "lat_rad": p[0] * DEG,
+                "lon_rad": p[1] * DEG,
+                "height_m": p[2],
+                "sd_neu_m": list(sd),
+            }
+
+        return {
+            "start_position": point(self.start_lat_lon_deg_height_m, self.start_sd_neu_m),
+            "end_position": point(self.end_lat_lon_deg_height_m, self.end_sd_neu_m),
+        }
 
 
 class OutputSection(_Section):
@@ -708,8 +754,12 @@ class ProcessConfig(_Section):
 
     @model_validator(mode="after")
     def _gnss_from_somewhere(self) -> ProcessConfig:
-        if self.input is not None and not self.input.gnss and self.gnss_raw is None:
-            raise ValueError("[input] gnss: missing (a GNSS solution, or a [gnss_raw] table)")
+        known = self.alignment.start_lat_lon_deg_height_m is not None
+        if self.input is not None and not self.input.gnss and self.gnss_raw is None and not known:
+            raise ValueError(
+                "[input] gnss: missing (a GNSS solution, a [gnss_raw] table, or a known start "
+                "point: [alignment] start_lat_lon_deg_height_m)"
+            )
         return self
 
     @model_validator(mode="after")
@@ -809,6 +859,7 @@ class ProcessConfig(_Section):
             "store_memory_bytes": int(f.store_memory_mb * 1e6),
             # Set by process.run when there are barometric heights.
             "baro": None,
+            **a.known_points(),
         }
 
     def to_toml(self) -> str:

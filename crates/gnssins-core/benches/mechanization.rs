@@ -160,6 +160,8 @@ fn bench_filter(
                 angle_random_walk: errors.gyro.random_walk,
             }),
             smoother: gnssins_core::smoother::SmootherSettings::default(),
+            start_position: None,
+            end_position: None,
         };
         let mut best = f64::INFINITY;
         for _ in 0..2 {

@@ -122,6 +122,49 @@ pub struct ProcessConfig {
     pub attitude: AttitudeInit,
     /// Scheduling and storage of the two passes of a smoothed run.
     pub smoother: SmootherSettings,
+    /// A known position of the antenna at the first IMU epoch (a surveyed point the
+    /// vehicle stands on): the forward pass starts there instead of at the first GNSS
+    /// epoch, and needs no GNSS position at all.
+    pub start_position: Option<KnownPosition>,
+    /// The same at the last IMU epoch, for the reverse pass.
+    pub end_position: Option<KnownPosition>,
+}
+
+/// A known antenna position (a control point) with its standard deviations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KnownPosition {
+    /// Latitude (rad).
+    pub lat: f64,
+    /// Longitude (rad).
+    pub lon: f64,
+    /// Ellipsoidal height (m).
+    pub height: f64,
+    /// Standard deviations north, east, up (m).
+    pub sd_neu: Vector3<f64>,
+}
+
+impl KnownPosition {
+    /// The point as a GNSS epoch at `time`, or the reason it cannot be one.
+    fn at(&self, time: f64, which: &'static str) -> Result<GnssPosition, CoreError> {
+        let fine = self.lat.abs() <= std::f64::consts::FRAC_PI_2
+            && self.lon.is_finite()
+            && self.height.is_finite()
+            && self.sd_neu.iter().all(|s| s.is_finite() && *s > 0.0);
+        if !fine {
+            return Err(CoreError::InvalidParameter {
+                name: which,
+                reason: "needs a latitude within +-90 deg, a finite longitude and height, and positive sigmas".into(),
+            });
+        }
+        Ok(GnssPosition {
+            time,
+            lat: self.lat,
+            lon: self.lon,
+            height: self.height,
+            sd_neu: self.sd_neu,
+            cov_ne_ed_dn: Vector3::zeros(),
+        })
+    }
 }
 
 /// Result of a forward run.
@@ -344,12 +387,27 @@ fn prepare(
         .filter(|g| g.time >= t0 && g.time <= t1)
         .collect();
     validate_heading(&heading)?;
-    if inside.is_empty() {
-        return Err(CoreError::InvalidParameter {
-            name: "gnss",
-            reason: format!("no GNSS epoch within the IMU time span {t0} .. {t1} s"),
-        });
-    }
+    // The start of the pass, the GNSS epoch nearest to it, or the known point there.
+    let t_start = if backward { t1 } else { t0 };
+    let known = if backward {
+        cfg.end_position.map(|p| p.at(t1, "end_position")).transpose()?
+    } else {
+        cfg.start_position.map(|p| p.at(t0, "start_position")).transpose()?
+    };
+    let first = match (known, backward) {
+        (Some(k), _) => k,
+        (None, false) if !inside.is_empty() => inside[0],
+        (None, true) if !inside.is_empty() => inside[inside.len() - 1],
+        (None, _) => {
+            return Err(CoreError::InvalidParameter {
+                name: "gnss",
+                reason: format!(
+                    "no GNSS epoch within the IMU time span {t0} .. {t1} s and no known {} position",
+                    if backward { "end" } else { "start" }
+                ),
+            })
+        }
+    };
     let intervals = match known_intervals {
         Some(known) => known.to_vec(),
         None => {
@@ -363,9 +421,7 @@ fn prepare(
             v
         }
     };
-    // Start of the pass, the GNSS epoch nearest to it, the rest period it starts in.
-    let t_start = if backward { t1 } else { t0 };
-    let first = if backward { inside[inside.len() - 1] } else { inside[0] };
+    // The rest period the pass starts in.
     let start_rest = |window: f64| {
         let near = |&&(a, b): &&(f64, f64)| {
             let gap = if backward { t1 - b } else { a - t0 };
@@ -441,6 +497,16 @@ fn prepare(
                 true,
             )
         }
+        AttitudeInit::InMotion(..) if inside.len() < 2 => {
+            return Err(CoreError::InvalidParameter {
+                name: "alignment",
+                reason: format!(
+                    "in motion: needs the GNSS track, and {} GNSS position(s) lie within the IMU record; \
+                     start in a rest (static alignment) or give the attitude",
+                    inside.len()
+                ),
+            })
+        }
         AttitudeInit::InMotion(sensor, settings) => {
             let m = motion_alignment(imu, &inside, &sensor, &settings, backward)?;
             let target = if backward { imu.len() - 1 } else { 0 };
@@ -504,8 +570,8 @@ fn prepare(
         AttitudeInit::Given { euler, sd } => (euler, sd, None, start_rest(1.0).is_some()),
     };
 
-    // Position of the IMU from the first GNSS epoch through the lever arm; velocity zero
-    // at rest, otherwise from the first GNSS epochs.
+    // Position of the IMU from the first GNSS epoch (or the known point) through the lever
+    // arm; velocity zero at rest, otherwise from the first GNSS epochs.
     let q_nb = quat_from_euler(&euler);
     let (mut lat, mut lon, mut height) = crate::geometry::point_position(
         first.lat,
@@ -525,7 +591,7 @@ fn prepare(
         }
         .ok_or_else(|| CoreError::InvalidParameter {
             name: "gnss",
-            reason: "moving start: needs two GNSS epochs at least 0.5 s apart".into(),
+            reason: "moving start: needs two GNSS epochs at least 0.5 s apart (without GNSS, start in a rest)".into(),
         })?;
         let (m, n) = radii(first.lat);
         let dt = second.time - first.time;

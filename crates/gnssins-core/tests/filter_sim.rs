@@ -174,6 +174,8 @@ fn process_config(s: &Setup, covariance_interval_s: f64) -> ProcessConfig {
             angle_random_walk: s.gyro.random_walk,
         }),
         smoother: SmootherSettings::default(),
+        start_position: None,
+        end_position: None,
     }
 }
 
@@ -776,4 +778,106 @@ fn a_barometer_holds_the_height_through_a_gnss_outage() {
         rms_s[2] <= rms_baro[2] && nz_s[2] > 0.4 && nz_s[2] < 1.6,
         "{rms_s:?} {nz_s:?}"
     );
+}
+
+/// A run without a single GNSS position: the passes start from known points (the antenna
+/// on a surveyed mark at the start and at the end), align statically in the rests, and are
+/// aided by GNSS velocities alone. The position stays within the velocity noise's drift,
+/// the sigmas honest, the smoothed solution tied to both marks; without a known point, or
+/// with an in-motion alignment, the run is refused by name.
+#[test]
+fn a_run_needs_no_gnss_position_from_known_points() {
+    use gnssins_core::measurements::GnssVelocity;
+    use gnssins_core::pipeline::{process_smoothed, KnownPosition};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    // The antenna at the IMU: its velocity is the IMU's.
+    let s = Setup {
+        lever: Vector3::zeros(),
+        ..setup()
+    };
+    let sim = simulate(1500.0, 300.0, 100.0, 4, &s);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let noise = Normal::new(0.0, 0.02).unwrap();
+    let vel: Vec<GnssVelocity> = sim
+        .truth
+        .iter()
+        .step_by(20)
+        .map(|tr| GnssVelocity {
+            time: tr.time,
+            v_n: tr.v_n + Vector3::from_fn(|_, _| noise.sample(&mut rng)),
+            sd_ned: Vector3::repeat(0.02),
+        })
+        .collect();
+    let mark = |tr: &sim::TruthState| KnownPosition {
+        lat: tr.lat,
+        lon: tr.lon,
+        height: tr.height,
+        sd_neu: Vector3::new(0.01, 0.01, 0.02),
+    };
+    let (first, last) = (sim.truth[0], sim.truth[sim.truth.len() - 1]);
+    let cfg = ProcessConfig {
+        start_position: Some(mark(&first)),
+        end_position: Some(mark(&last)),
+        ..process_config(&s, DEFAULT_COVARIANCE_INTERVAL_S)
+    };
+    let aiding = Aiding {
+        gnss_vel: &vel,
+        ..Aiding::default()
+    };
+    let layout = bias_layout(&s);
+    let fwd = process_forward(&layout, &cfg, &sim.imu, &[], aiding).unwrap();
+    assert_eq!(fwd.initial.lat, first.lat);
+    assert!(fwd
+        .filter
+        .innovations
+        .records
+        .iter()
+        .all(|r| fwd.filter.innovations.name(r) != "gnss_position"));
+    let (t0, t1) = (first.time, last.time);
+    let (rf, nf) = score(&fwd.filter.epochs, &sim, t0, t1);
+    println!("forward rms {rf:.3?}\n  err/sd {nf:.2?}");
+    // Velocities of 2 cm/s at 5 Hz over 25 min: decimetres of horizontal drift at most.
+    assert!(rf[0].hypot(rf[1]) < 0.5 && rf[2] < 0.5, "{rf:?}");
+    for (k, v) in nf.iter().enumerate().take(6) {
+        assert!(*v > 0.3 && *v < 1.6, "forward err/sd {k}: {v}");
+    }
+    let sm = process_smoothed(&layout, &cfg, &sim.imu, &[], aiding, None, None).unwrap();
+    let (rs, ns) = score(&sm.smoothed, &sim, t0, t1);
+    println!("smoothed rms {rs:.3?}\n  err/sd {ns:.2?}");
+    assert!(rs[0].hypot(rs[1]) < rf[0].hypot(rf[1]) && rs[2] < rf[2], "{rs:?}");
+    for (k, v) in ns.iter().enumerate().take(6) {
+        assert!(*v > 0.3 && *v < 1.6, "smoothed err/sd {k}: {v}");
+    }
+    // Refusals: no known start, a moving start, an in-motion alignment.
+    let refused = |cfg: &ProcessConfig| {
+        process_forward(&layout, cfg, &sim.imu, &[], aiding)
+            .unwrap_err()
+            .to_string()
+    };
+    let none = ProcessConfig {
+        start_position: None,
+        ..cfg.clone()
+    };
+    assert!(refused(&none).contains("no known start position"), "{}", refused(&none));
+    let AttitudeInit::Static(sensor) = cfg.attitude else {
+        unreachable!()
+    };
+    let moving = ProcessConfig {
+        attitude: AttitudeInit::InMotion(sensor, gnssins_core::motion::MotionSettings::default()),
+        ..cfg.clone()
+    };
+    assert!(
+        refused(&moving).contains("needs the GNSS track"),
+        "{}",
+        refused(&moving)
+    );
+    let bad = ProcessConfig {
+        start_position: Some(KnownPosition {
+            lat: 2.0,
+            ..mark(&first)
+        }),
+        ..cfg.clone()
+    };
+    assert!(refused(&bad).contains("start_position"), "{}", refused(&bad));
 }

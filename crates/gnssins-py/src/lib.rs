@@ -17,7 +17,7 @@ use gnssins_core::measurements::{GnssPosition, GnssVelocity, Heading};
 use gnssins_core::mechanization::{mechanize as core_mechanize, Direction, NavState};
 use gnssins_core::motion::MotionSettings;
 use gnssins_core::pipeline::{
-    process_forward_with, process_smoothed, Aiding, AttitudeInit, ProcessConfig, ProcessOutput,
+    process_forward_with, process_smoothed, Aiding, AttitudeInit, KnownPosition, ProcessConfig, ProcessOutput,
 };
 use gnssins_core::smoother::SmootherSettings;
 use products::BinaryProducts;
@@ -406,6 +406,31 @@ struct FilterArgs {
     store_memory_bytes: usize,
     /// The barometer's settings when there are barometric heights, else None.
     baro: Option<BaroArgs>,
+    /// A known antenna position at the first IMU epoch, or None.
+    start_position: Option<KnownArgs>,
+    /// ... and at the last, or None.
+    end_position: Option<KnownArgs>,
+}
+
+/// A known antenna position (a control point) of `run_filter`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct KnownArgs {
+    lat_rad: f64,
+    lon_rad: f64,
+    height_m: f64,
+    sd_neu_m: [f64; 3],
+}
+
+impl KnownArgs {
+    fn core(&self) -> KnownPosition {
+        KnownPosition {
+            lat: self.lat_rad,
+            lon: self.lon_rad,
+            height: self.height_m,
+            sd_neu: Vector3::from(self.sd_neu_m),
+        }
+    }
 }
 
 /// Settings of the barometric height updates.
@@ -625,6 +650,8 @@ fn run_filter<'py>(
             concurrent: c.concurrent,
             memory_bytes: c.store_memory_bytes,
         },
+        start_position: c.start_position.as_ref().map(KnownArgs::core),
+        end_position: c.end_position.as_ref().map(KnownArgs::core),
     };
     let names = layout.state_names();
     let smooth = c.smooth;

@@ -95,6 +95,12 @@ class GnssPositions:
     satellites: np.ndarray | None = None
     ratio: np.ndarray | None = None
 
+    @classmethod
+    def empty(cls) -> GnssPositions:
+        """A solution without epochs (a run from a known start point)."""
+        z = np.zeros(0)
+        return cls(time_s=z, lat_rad=z, lon_rad=z, height_m=z, sd_neu_m=np.zeros((0, 3)))
+
     def subset(self, keep: np.ndarray) -> GnssPositions:
         """The epochs where ``keep`` (a boolean mask) is true."""
 

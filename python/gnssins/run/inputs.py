@@ -108,7 +108,8 @@ class Recording:
 
     base: Path
     imu_path: Path
-    gnss_path: Path
+    #: None for a run without GNSS positions (from a known start point).
+    gnss_path: Path | None
     imu: np.ndarray
     gnss: GnssPositions
     gnss_velocity: np.ndarray | None
@@ -127,12 +128,15 @@ def read_recording(
         raise FileFormatError(config_path, "[input]: missing (imu and gnss files)")
     i = cfg.input
     base = config_path.resolve().parent
-    if not i.gnss:
-        raise FileFormatError(
-            config_path, "[input] gnss: not set (with [gnss_raw], process and tune make it)"
-        )
-    imu_path, gnss_path = base / i.imu, base / i.gnss
     ctx = ReadContext(cfg, notes if notes is not None else [])
+    if not i.gnss:
+        if cfg.alignment.start_lat_lon_deg_height_m is None:
+            raise FileFormatError(
+                config_path, "[input] gnss: not set (with [gnss_raw], process and tune make it)"
+            )
+        # No GNSS positions: the run starts from the known point.
+        return _without_gnss(cfg, base, _read_imu(base / i.imu, base, ctx), ctx)
+    imu_path, gnss_path = base / i.imu, base / i.gnss
     if _SHARED_FILE in (i.imu_format, i.gnss_format):
         imu = _read_imu(imu_path, base, ctx)
         gnss = GNSS_READERS[i.gnss_format](gnss_path, ctx)
@@ -156,9 +160,33 @@ def read_recording(
             raise FileFormatError(
                 gnss_path, "use_gnss_velocity: the solution has no velocity columns"
             )
+    heading, baro = _other_aiding(cfg, base, ctx)
+    return Recording(base, imu_path, gnss_path, imu, gnss, vel, heading, ctx.notes, baro)
+
+
+def _other_aiding(
+    cfg: ProcessConfig, base: Path, ctx: ReadContext
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The dual-antenna headings and barometric heights the config names, or None."""
+    i = cfg.input
+    assert i is not None
     heading = read_heading(base / i.heading, i.heading_offset_deg) if i.heading else None
     baro = read_baro_file(base / i.baro, cfg, ctx.notes) if i.baro else None
-    return Recording(base, imu_path, gnss_path, imu, gnss, vel, heading, ctx.notes, baro)
+    return heading, baro
+
+
+def _without_gnss(cfg: ProcessConfig, base: Path, imu: np.ndarray, ctx: ReadContext) -> Recording:
+    """The inputs of a run without GNSS positions: the IMU, the other aiding, an empty
+    solution."""
+    i = cfg.input
+    assert i is not None
+    if i.use_gnss_velocity:
+        raise InputError("[input] use_gnss_velocity: there is no GNSS solution ([input] gnss)")
+    vel = read_gnss_velocity(base / i.gnss_velocity) if i.gnss_velocity else None
+    heading, baro = _other_aiding(cfg, base, ctx)
+    return Recording(
+        base, base / i.imu, None, imu, GnssPositions.empty(), vel, heading, ctx.notes, baro
+    )
 
 
 def read_baro_file(path: Path, cfg: ProcessConfig, notes: list[str]) -> np.ndarray:

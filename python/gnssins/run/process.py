@@ -131,7 +131,7 @@ def run(
         )
     )
     g = gnss_array(gnss, *scale)
-    if imu.shape[0] >= 2 and (g[-1, 0] < imu[0, 0] or g[0, 0] > imu[-1, 0]):
+    if len(g) and imu.shape[0] >= 2 and (g[-1, 0] < imu[0, 0] or g[0, 0] > imu[-1, 0]):
         why = span_diagnosis((imu[0, 0], imu[-1, 0]), (g[0, 0], g[-1, 0]))
         raise InputError(
             f"{gnss_source}: GNSS epochs {g[0, 0]:.3f}..{g[-1, 0]:.3f} s lie outside the IMU "
@@ -492,6 +492,10 @@ def withhold_windows(cfg: ProcessConfig, g: GnssPositions) -> list[tuple[float, 
     """The GNSS windows to withhold (GPS s), from ``[input] withhold_gnss_*``."""
     assert cfg.input is not None
     i = cfg.input
+    if not len(g):
+        if i.withhold_gnss_windows_s or i.withhold_gnss_every_s > 0:
+            raise InputError("[input] withhold_gnss_*: there is no GNSS solution to withhold")
+        return []
     t0, t1 = float(g.time_s[0]), float(g.time_s[-1])
     out = [(t0 + a, t0 + b) for a, b in i.withhold_gnss_windows_s]
     if i.withhold_gnss_every_s > 0:
@@ -571,6 +575,9 @@ def _process_file(
     mount = cfg.imu_mounting
     imu = vehicle_imu(rec.imu, mount.rpy(), mount.misalignment_deg, mount.offset(), copy=False)
     gnss, vel, heading = rec.gnss, rec.gnss_velocity, rec.heading
+    if rec.gnss_path is None:
+        ends = "start and end" if cfg.alignment.end_lat_lon_deg_height_m else "start"
+        notes.append(f"no GNSS positions: the passes start from the known {ends} point")
     imu = within_gnss(imu, gnss, notes)
     windows = withhold_windows(cfg, gnss)
     withheld = None
@@ -599,7 +606,7 @@ def _process_file(
             imu,
             gnss,
             vel,
-            gnss_source=str(rec.gnss_path),
+            gnss_source=str(rec.gnss_path or "gnss"),
             progress=progress,
             heading=heading,
             baro=rec.baro,
@@ -652,7 +659,8 @@ def _process_file(
             timings["report plots"] = time.perf_counter() - t0
             page = report.Report(
                 title=f"gnssins: {path.name}",
-                subtitle=f"IMU {rec.imu_path.name}, GNSS {rec.gnss_path.name}"
+                subtitle=f"IMU {rec.imu_path.name}, "
+                + (f"GNSS {rec.gnss_path.name}" if rec.gnss_path else "no GNSS positions")
                 + (f", reference {ref_name}" if ref_name else ""),
                 tables=[report.summary_table(summary(result))],
                 figures=figures,

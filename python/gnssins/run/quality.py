@@ -112,7 +112,7 @@ def judge(result: Any) -> Verdict:
 
 def clock_check(v: Verdict, imu: np.ndarray, gnss: GnssPositions, vel: np.ndarray | None) -> None:
     """When the GNSS fits badly: a gross IMU/GNSS clock offset, named."""
-    if v.level == "pass":
+    if v.level == "pass" or len(gnss.time_s) < 3:
         return
     from gnssins.run import kinematics
 

@@ -1172,6 +1172,11 @@ def _read(cfg: ProcessConfig, path: Path) -> Recording:
     first (in a temporary folder: the tuned config keeps the table)."""
     from gnssins.gnss import raw as gnss_raw
 
+    if cfg.input is not None and not cfg.input.gnss and cfg.gnss_raw is None:
+        raise InputError(
+            f"{path}: [input] gnss: tune fits the model to the GNSS positions, and this run "
+            "has none (a known start point instead)"
+        )
     if cfg.gnss_raw is None or cfg.input is None:
         return read_recording(cfg, path)
     with tempfile.TemporaryDirectory(prefix="gnssins-gnss-") as work:
