@@ -20,7 +20,7 @@ from gnssins.errors import InputError
 from gnssins.io.events import Events
 from gnssins.io.sbet import read_sbet_records, read_smrmsg_records
 from gnssins.io.trajectory import Trajectory
-from gnssins.products.export import sensor_table
+from gnssins.products.export import FILE_NAMES, sensor_table
 from gnssins.products.mapframe import MapFrame
 from gnssins.products.sensor import interpolate
 from gnssins.sim import SimConfig, simulate, write_simulation
@@ -398,6 +398,14 @@ def test_export_reads_a_finished_folder_with_another_frame(flight, tmp_path):
         str(tmp_path / "l.sbet"),
     )
     assert r.returncode == 0, r.stderr
+    # process interpolated the events from the records the passes kept around them (no
+    # SBET read back), export from the whole files: the same table to the byte.
+    for name in ("cam", "lidar"):
+        again = tmp_path / f"{name}.csv"
+        assert run("export", str(out), "--sensor", name, "--out", str(again)).returncode == 0
+        own = out / FILE_NAMES["csv"].format(name)
+        assert again.read_bytes() == own.read_bytes()
+        assert len(own.read_text().splitlines()) == 2 + len(sim.events)
     # process wrote the scanner's pair from the passes' records (the core's sink), export
     # from the files: the same geometry, so the same SBET; the smrmsg's sigmas went through
     # the file's arc minutes once more.

@@ -497,7 +497,7 @@ fn rows_of(a: &PyReadonlyArray2<'_, f64>, cols: usize, name: &str) -> PyResult<V
 /// stub) and `spilled_bytes`, the most bytes of pass states the smoother's temporary
 /// file held.
 #[pyfunction]
-#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0, progress = None, heading = None, baro = None, scanners = Vec::new()))]
+#[pyo3(signature = (imu, gnss, gnss_velocity, config, sbet = None, smrmsg = None, smrmsg_interval_s = 1.0, progress = None, heading = None, baro = None, scanners = Vec::new(), events = Vec::new()))]
 #[allow(clippy::too_many_arguments)]
 fn run_filter<'py>(
     py: Python<'py>,
@@ -512,9 +512,12 @@ fn run_filter<'py>(
     heading: Option<PyReadonlyArray2<'py, f64>>,
     baro: Option<PyReadonlyArray2<'py, f64>>,
     scanners: Vec<(PathBuf, PathBuf, [f64; 3], [f64; 3])>,
+    events: Vec<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    if !scanners.is_empty() && (sbet.is_none() || smrmsg.is_none()) {
-        return Err(InputError::new_err("scanners: written with the SBET and smrmsg only"));
+    if (!scanners.is_empty() || !events.is_empty()) && (sbet.is_none() || smrmsg.is_none()) {
+        return Err(InputError::new_err(
+            "scanners, events: kept with the SBET and smrmsg only",
+        ));
     }
     let scanner_files: Vec<products::Scanner> = scanners
         .into_iter()
@@ -665,7 +668,8 @@ fn run_filter<'py>(
                 scanner_files,
                 smrmsg_interval_s,
                 samples.len(),
-                samples.iter().map(|s| s.time),
+                |k| samples[k].time,
+                &events,
             )?),
         };
         let prog = reporter.as_mut().map(|p| p as &mut dyn Progress);
@@ -696,14 +700,16 @@ fn run_filter<'py>(
             if let Some(p) = products {
                 p.remove();
             }
+            return result.map(|r| (r, None));
         }
-        result
+        let kept = products.filter(|_| !events.is_empty()).map(|p| p.event_records());
+        result.map(|r| (r, kept))
     });
     // An exception of the progress callback (e.g. KeyboardInterrupt) is raised as it was.
     if let Some(e) = reporter.and_then(|r| r.error) {
         return Err(e);
     }
-    let (forward, reverse, smoothed) = outcome.map_err(input_error)?;
+    let ((forward, reverse, smoothed), kept) = outcome.map_err(input_error)?;
     let n = forward.filter.n_states;
     // The solutions' columns side by side (their fresh pages are most of the time).
     let (fwd_c, rev_c, smo_c) = py.detach(|| {
@@ -734,6 +740,12 @@ fn run_filter<'py>(
         dict.set_item("spilled_bytes", 0)?;
     }
     dict.set_item("state_names", names)?;
+    if let Some(k) = kept {
+        let sbet: Vec<f64> = k.sbet.iter().flatten().copied().collect();
+        let msg: Vec<f64> = k.smrmsg.iter().flatten().copied().collect();
+        dict.set_item("event_sbet", to_array2(py, sbet, gnssins_core::sbet::SBET_FIELDS)?)?;
+        dict.set_item("event_smrmsg", to_array2(py, msg, gnssins_core::sbet::SMRMSG_FIELDS)?)?;
+    }
     Ok(dict)
 }
 

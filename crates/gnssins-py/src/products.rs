@@ -20,7 +20,7 @@ use std::io::{Seek, SeekFrom, Write};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, SyncSender};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
 /// Records per chunk written at once.
@@ -204,30 +204,123 @@ pub struct BinaryProducts {
     n: usize,
     /// IMU epochs with an smrmsg record, increasing.
     smrmsg_at: Arc<Vec<usize>>,
+    /// The SBET records (IMU epochs) and smrmsg records (their numbers) the events need,
+    /// increasing ([`EventRecords`]).
+    keep_sbet: Vec<usize>,
+    keep_smrmsg: Vec<usize>,
+    /// What the parts kept, handed over as each finishes.
+    kept: Arc<Mutex<EventRecords>>,
+}
+
+/// The records of the solution around event times (camera exposures), kept as the parts
+/// write them so that no product reads the SBET back: for each event the two SBET records
+/// that bracket it and one more on each side (the attitude's central differences), the
+/// two smrmsg records that bracket it, and the first and last record of each file (the
+/// trajectory's span). Exactly the records of the files: interpolating them gives what
+/// interpolating the files gives.
+#[derive(Debug, Clone, Default)]
+pub struct EventRecords {
+    /// SBET records in time order.
+    pub sbet: Vec<[f64; SBET_FIELDS]>,
+    /// smrmsg records in time order.
+    pub smrmsg: Vec<[f64; SMRMSG_FIELDS]>,
+    sbet_at: Vec<usize>,
+    smrmsg_at: Vec<usize>,
+}
+
+impl EventRecords {
+    fn absorb(&mut self, other: EventRecords) {
+        self.sbet_at.extend(other.sbet_at);
+        self.sbet.extend(other.sbet);
+        self.smrmsg_at.extend(other.smrmsg_at);
+        self.smrmsg.extend(other.smrmsg);
+    }
+
+    /// The records sorted by their place in the files.
+    fn sorted(mut self) -> Self {
+        fn order<const W: usize>(at: &mut [usize], recs: &mut Vec<[f64; W]>) {
+            let mut pairs: Vec<(usize, [f64; W])> = at.iter().copied().zip(recs.drain(..)).collect();
+            pairs.sort_by_key(|p| p.0);
+            for (k, (i, r)) in pairs.into_iter().enumerate() {
+                at[k] = i;
+                recs.push(r);
+            }
+        }
+        order(&mut self.sbet_at, &mut self.sbet);
+        order(&mut self.smrmsg_at, &mut self.smrmsg);
+        self
+    }
+}
+
+/// The positions `0..len` whose records interpolate `events` (times, any order; NaN left
+/// out): for each, the last position at or before it (within `0..len - 1`) and the next,
+/// `extra` more on each side, and the first and last position; sorted, each once.
+fn bracketing(len: usize, time: impl Fn(usize) -> f64, events: &[f64], extra: usize) -> Vec<usize> {
+    if len == 0 {
+        return Vec::new();
+    }
+    let mut out = vec![0, len - 1];
+    for &t in events.iter().filter(|t| t.is_finite()) {
+        // The first position after t, by bisection.
+        let (mut lo, mut hi) = (0, len);
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if time(mid) <= t {
+                lo = mid + 1;
+            } else {
+                hi = mid;
+            }
+        }
+        let k = lo.saturating_sub(1).min(len.saturating_sub(2));
+        out.extend(k.saturating_sub(extra)..=(k + 1 + extra).min(len - 1));
+    }
+    out.sort_unstable();
+    out.dedup();
+    out
 }
 
 impl BinaryProducts {
-    /// Creates (empties) the files for a record of `n` epochs at `times`.
+    /// Creates (empties) the files for a record of `n` epochs, epoch `k` at `time(k)`
+    /// (increasing), and keeps the records that `events` (times) need ([`EventRecords`]).
     pub fn create(
         sbet: Option<&Path>,
         smrmsg: Option<&Path>,
         scanners: Vec<Scanner>,
         interval_s: f64,
         n: usize,
-        times: impl Iterator<Item = f64>,
+        time: impl Fn(usize) -> f64,
+        events: &[f64],
     ) -> Result<Self, CoreError> {
         let own = [sbet, smrmsg].into_iter().flatten();
         let theirs = scanners.iter().flat_map(|s| [s.sbet.as_path(), s.smrmsg.as_path()]);
         for p in own.chain(theirs) {
             File::create(p).map_err(|e| io_error(p, &e))?;
         }
+        let smrmsg_at = smrmsg_epochs((0..n).map(&time), interval_s);
+        let (keep_sbet, keep_smrmsg) = if events.is_empty() {
+            (Vec::new(), Vec::new())
+        } else {
+            (
+                bracketing(n, &time, events, 1),
+                bracketing(smrmsg_at.len(), |j| time(smrmsg_at[j]), events, 0),
+            )
+        };
         Ok(Self {
             sbet: sbet.map(Path::to_path_buf),
             smrmsg: smrmsg.map(Path::to_path_buf),
             scanners,
             n,
-            smrmsg_at: Arc::new(smrmsg_epochs(times, interval_s)),
+            smrmsg_at: Arc::new(smrmsg_at),
+            keep_sbet,
+            keep_smrmsg,
+            kept: Arc::new(Mutex::new(EventRecords::default())),
         })
+    }
+
+    /// The records the events needed, in time order (after the run).
+    pub fn event_records(&self) -> EventRecords {
+        let mut kept = self.kept.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        std::mem::take(&mut *kept).sorted()
     }
 
     /// Removes the files (after a failed run).
@@ -246,6 +339,21 @@ impl SplitSolution for BinaryProducts {
         // A part without epochs (a forward solution's lower one, the upper one of passes
         // run one after the other) opens no file and starts no writer thread.
         let part = |epochs: Range<usize>, records: Range<usize>, descending: bool| -> Result<Part, CoreError> {
+            // The kept records of this part, in the order it meets them.
+            let wanted = |keep: &[usize], range: &Range<usize>| -> Vec<usize> {
+                let mut w: Vec<usize> = keep.iter().copied().filter(|k| range.contains(k)).collect();
+                if descending {
+                    w.reverse();
+                }
+                w
+            };
+            let keep = Keep {
+                sbet: wanted(&self.keep_sbet, &epochs),
+                smrmsg: wanted(&self.keep_smrmsg, &records),
+                cursor: [0, 0],
+                kept: EventRecords::default(),
+                shared: Arc::clone(&self.kept),
+            };
             let mut scanners = Vec::with_capacity(self.scanners.len());
             if !epochs.is_empty() {
                 for s in &self.scanners {
@@ -279,6 +387,7 @@ impl SplitSolution for BinaryProducts {
                 },
                 smrmsg_at: Arc::clone(&self.smrmsg_at),
                 descending,
+                keep,
             })
         };
         let lower = part(0..m, 0..j, true)?;
@@ -303,6 +412,17 @@ struct Part {
     /// Next entry of `smrmsg_at` expected.
     cursor: usize,
     descending: bool,
+    keep: Keep,
+}
+
+/// The records a part keeps for the events: wanted SBET epochs and smrmsg record numbers
+/// in the order the part meets them, the next of each, what it kept so far.
+struct Keep {
+    sbet: Vec<usize>,
+    smrmsg: Vec<usize>,
+    cursor: [usize; 2],
+    kept: EventRecords,
+    shared: Arc<Mutex<EventRecords>>,
 }
 
 impl SolutionSink for Part {
@@ -311,6 +431,12 @@ impl SolutionSink for Part {
         if let Some(f) = &mut self.sbet {
             f.push(s.index, rec)?;
         }
+        let k = &mut self.keep;
+        if k.sbet.get(k.cursor[0]) == Some(&s.index) {
+            k.kept.sbet.push(rec);
+            k.kept.sbet_at.push(s.index);
+            k.cursor[0] += 1;
+        }
         for sc in &mut self.scanners {
             sc.sbet.push(s.index, sbet_record_at_sensor(&rec, &sc.mount))?;
         }
@@ -318,6 +444,12 @@ impl SolutionSink for Part {
             let msg = smrmsg_record(s);
             if let Some(f) = &mut self.smrmsg {
                 f.push(self.cursor, msg)?;
+            }
+            let k = &mut self.keep;
+            if k.smrmsg.get(k.cursor[1]) == Some(&self.cursor) {
+                k.kept.smrmsg.push(msg);
+                k.kept.smrmsg_at.push(self.cursor);
+                k.cursor[1] += 1;
             }
             for sc in &mut self.scanners {
                 if let Some(f) = &mut sc.smrmsg {
@@ -334,10 +466,17 @@ impl SolutionSink for Part {
     }
 
     fn wants_sigmas(&self, index: usize) -> bool {
-        (self.smrmsg.is_some() || !self.scanners.is_empty()) && self.smrmsg_at.get(self.cursor) == Some(&index)
+        (self.smrmsg.is_some() || !self.scanners.is_empty() || !self.keep.smrmsg.is_empty())
+            && self.smrmsg_at.get(self.cursor) == Some(&index)
     }
 
     fn finish(&mut self) -> Result<(), CoreError> {
+        let kept = std::mem::take(&mut self.keep.kept);
+        self.keep
+            .shared
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .absorb(kept);
         if let Some(f) = &mut self.sbet {
             f.finish()?;
         }
@@ -401,5 +540,17 @@ mod tests {
         assert!(f.push(2, [0.0]).is_err());
         assert!(f.finish().is_err());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn events_keep_their_bracketing_records_and_the_ends() {
+        let t = |k: usize| 10.0 + k as f64;
+        // Between 12 and 13: 11..=14; exactly at 15: 14..=17; before and after the span:
+        // the first / last interval; NaN ignored; the ends always.
+        let k = bracketing(30, t, &[12.5, 25.0, f64::NAN, 1.0, 99.0], 1);
+        assert_eq!(k, vec![0, 1, 2, 14, 15, 16, 17, 27, 28, 29]);
+        assert_eq!(bracketing(30, t, &[12.5], 0), vec![0, 2, 3, 29]);
+        assert_eq!(bracketing(1, t, &[12.5], 1), vec![0]);
+        assert!(bracketing(0, t, &[12.5], 1).is_empty());
     }
 }

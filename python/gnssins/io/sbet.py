@@ -73,6 +73,19 @@ def read_sbet(
     heading taken as the true heading); with ``smrmsg`` its sigmas are interpolated to
     the SBET epochs."""
     r = read_sbet_records(path)
+    state = sbet_state(r)
+    sd = None
+    if smrmsg is not None:
+        m = read_smrmsg_records(smrmsg)
+        cols = [np.interp(r[:, 0], m[:, 0], m[:, j]) for j in range(1, SMRMSG_FIELDS)]
+        sd = np.column_stack(cols)
+        sd[:, 6:9] *= ARCMIN
+    return Trajectory(state=state, sd=sd)
+
+
+def sbet_state(r: np.ndarray) -> np.ndarray:
+    """(n, 10) core states of (n, 17) SBET records (the wander angle applied to the
+    velocity, the heading taken as the true heading)."""
     alpha = r[:, 10]
     ca, sa = np.cos(alpha), np.sin(alpha)
     # Wander frame x, y rotated by the wander angle from north, east.
@@ -81,14 +94,7 @@ def read_sbet(
     heading = r[:, 9].copy()
     out = np.abs(heading) > np.pi
     heading[out] = np.angle(np.exp(1j * heading[out]))
-    state = np.column_stack([r[:, 0:4], vn, ve, r[:, 6], r[:, 7], r[:, 8], heading])
-    sd = None
-    if smrmsg is not None:
-        m = read_smrmsg_records(smrmsg)
-        cols = [np.interp(r[:, 0], m[:, 0], m[:, j]) for j in range(1, SMRMSG_FIELDS)]
-        sd = np.column_stack(cols)
-        sd[:, 6:9] *= ARCMIN
-    return Trajectory(state=state, sd=sd)
+    return np.column_stack([r[:, 0:4], vn, ve, r[:, 6], r[:, 7], r[:, 8], heading])
 
 
 def sbet_records(

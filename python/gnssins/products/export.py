@@ -53,6 +53,7 @@ from gnssins.io.sbet import (
     read_sbet,
     read_sbet_records,
     read_smrmsg_records,
+    sbet_state,
     write_sbet,
     write_smrmsg,
 )
@@ -134,11 +135,13 @@ def sensor_table(
     frame: MapFrame,
     gnss_outages: Sequence[tuple[float, float]] = (),
     sigmas: tuple[np.ndarray, np.ndarray] | None = None,
+    step_s: float | None = None,
 ) -> SensorTable:
-    """The sensor at the events (interpolated from the full-rate ``traj``); the sigmas
-    from ``traj.sd`` or from ``sigmas`` = (times, (k, 9) sd) such as an smrmsg's
-    (:func:`smrmsg_sigmas`), linearly."""
-    at = interpolate(traj, events.time_s, events.names)
+    """The sensor at the events (interpolated from the full-rate ``traj``, or from its
+    records around them with ``step_s`` its median step); the sigmas from ``traj.sd`` or
+    from ``sigmas`` = (times, (k, 9) sd) such as an smrmsg's (:func:`smrmsg_sigmas`),
+    linearly."""
+    at = interpolate(traj, events.time_s, events.names, step_s)
     if sigmas is not None:
         st, sd = sigmas
         cols = [np.interp(events.time_s, st, sd[:, j]) for j in range(sd.shape[1])]
@@ -244,7 +247,11 @@ def write_table(path: str | os.PathLike[str], t: SensorTable, fmt: TableFormat) 
 
 def smrmsg_sigmas(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
     """The times and (k, 9) sigmas (SI: m, m/s, rad) of an smrmsg file."""
-    msg = read_smrmsg_records(path)
+    return smrmsg_sigmas_of(read_smrmsg_records(path))
+
+
+def smrmsg_sigmas_of(msg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The times and (k, 9) sigmas (SI) of (k, 10) smrmsg records."""
     sd = msg[:, 1:].copy()
     sd[:, 6:9] *= ARCMIN
     return msg[:, 0], sd
@@ -425,40 +432,59 @@ def scanner_files(
     return out
 
 
+def process_events(
+    cfg: ProcessConfig, base: Path, week: int | None, notes: list[str]
+) -> Events | None:
+    """The ``[input] events`` of a run with ``[[sensor]]`` products, in seconds of the run's
+    GPS week (read before the run: the passes keep the solution around them), or None."""
+    if not cfg.sensor or cfg.input is None or cfg.input.events is None:
+        return None
+    return align_week(read_events(base / cfg.input.events, notes), week)
+
+
+def event_trajectory(
+    records: tuple[np.ndarray, np.ndarray],
+) -> tuple[Trajectory, tuple[np.ndarray, np.ndarray]]:
+    """The solution around the events as the passes kept it (``run_filter``'s
+    ``event_sbet`` and ``event_smrmsg``: the SBET and smrmsg records that interpolate
+    them), as :func:`read_folder` reads the whole files."""
+    sbet, msg = records
+    return Trajectory(state=sbet_state(sbet)), smrmsg_sigmas_of(msg)
+
+
 def process_products(
     cfg: ProcessConfig,
     base: Path,
     folder: Path,
-    week: int | None,
+    events: Events | None,
+    records: tuple[np.ndarray, np.ndarray] | None,
+    step_s: float,
     gnss_times: np.ndarray,
     notes: list[str],
 ) -> list[SensorTable]:
     """``process``'s export: for every ``[[sensor]]`` the configured formats at the
-    ``[input] events`` (cameras and scanners) into the output folder being written
-    (``folder``, holding trajectory.sbet and .smrmsg, and the scanners' SBET pairs the
-    core wrote with them: :func:`scanner_files`)."""
-
+    ``events`` (cameras and scanners) into the output folder being written (``folder``),
+    from the solution around them the passes kept (``records``, :func:`event_trajectory`;
+    ``step_s`` the solution's median step, for the gap test), not from the SBET read
+    back."""
     if not cfg.sensor:
         return []
     assert cfg.input is not None
-    sbet, msg = folder / "trajectory.sbet", folder / "trajectory.smrmsg"
-    ev = None
-    if cfg.input.events is not None:
-        ev = align_week(read_events(base / cfg.input.events, notes), week)
     tables: list[SensorTable] = []
-    traj = read_sbet(sbet) if ev is not None else None
+    solution = None if events is None or records is None else event_trajectory(records)
     for sensor in cfg.sensor:
-        if ev is None or traj is None:
+        if events is None or solution is None:
             if sensor.kind == "camera":
                 notes.append(f"camera {sensor.name}: no [input] events, so no exterior orientation")
             continue
-        frame = map_frame(cfg.export, float(traj.state[0, 1]), float(traj.state[0, 2]), week)
+        traj, sigmas = solution
+        frame = map_frame(cfg.export, float(traj.state[0, 1]), float(traj.state[0, 2]), events.week)
         try:
             table = sensor_table(
-                traj, ev, sensor, frame, gnss_outages(gnss_times), smrmsg_sigmas(msg)
+                traj, events, sensor, frame, gnss_outages(gnss_times), sigmas, step_s
             )
         except InputError as e:
-            raise InputError(f"{base / cfg.input.events}: {e}") from None
+            raise InputError(f"{base / str(cfg.input.events)}: {e}") from None
         for fmt in cfg.export.formats:
             # Metashape and Pix4D take cameras only.
             if fmt == "csv" or sensor.kind == "camera":

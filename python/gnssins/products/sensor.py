@@ -73,12 +73,16 @@ def _refuse(names: Sequence[str], i: int, t: float, why: str) -> InputError:
     return InputError(f"event {names[i]} at {t:.6f} s: {why}")
 
 
-def _segments(tk: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _segments(
+    tk: np.ndarray, t: np.ndarray, step_s: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For each of ``t``: the epoch of ``tk`` that starts its interval, the interval's
-    length, and whether it is a gap (longer than :data:`GAP_FACTOR` median intervals)."""
+    length, and whether it is a gap (longer than :data:`GAP_FACTOR` median intervals, or
+    steps of ``step_s`` when ``tk`` are only some epochs of a trajectory)."""
     k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
     dt = tk[k + 1] - tk[k]
-    return k, dt, dt > GAP_FACTOR * float(np.median(np.diff(tk)))
+    step = float(np.median(np.diff(tk))) if step_s is None else step_s
+    return k, dt, dt > GAP_FACTOR * step
 
 
 def in_gap(tk: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -88,11 +92,16 @@ def in_gap(tk: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def interpolate(
-    traj: Trajectory, times: np.ndarray, names: Sequence[str] | None = None
+    traj: Trajectory,
+    times: np.ndarray,
+    names: Sequence[str] | None = None,
+    step_s: float | None = None,
 ) -> Trajectory:
     """The trajectory at ``times`` (GPS s), with its sigmas when it has them; refuses a
     time outside it or in a gap, naming the event (``names[i]``, default its number
-    from 1)."""
+    from 1). ``traj`` may hold only the epochs around the times (each interval with one
+    more epoch on either side, the first and the last epoch) when ``step_s`` gives the
+    whole trajectory's median step."""
     t = np.asarray(times, dtype=float)
     label = list(names) if names is not None else [str(i + 1) for i in range(t.size)]
     s = traj.state
@@ -103,7 +112,7 @@ def interpolate(
         raise _refuse(
             label, int(i), float(t[i]), f"outside the trajectory {tk[0]:.3f}-{tk[-1]:.3f} s"
         )
-    k, dt, gap = _segments(tk, t)
+    k, dt, gap = _segments(tk, t, step_s)
     for i in np.flatnonzero(gap):
         raise _refuse(
             label,

@@ -105,6 +105,7 @@ def run(
     heading: np.ndarray | None = None,
     baro: np.ndarray | None = None,
     scanners: Sequence[tuple[Path, Path, Sequence[float], Sequence[float]]] = (),
+    events: np.ndarray | None = None,
 ) -> ProcessResult:
     """Runs the filter on arrays: the forward pass and, unless ``[filter] smooth = "off"``,
     the reverse pass and the smoothed combination ("auto" falls back to the forward
@@ -118,7 +119,8 @@ def run(
     are at the ``[output] decimation``; with ``sbet`` / ``smrmsg`` the final solution is
     also written there at every IMU epoch / every ``smrmsg_interval_s`` while the filter
     runs (:mod:`gnssins.io.sbet`), and with them each of ``scanners`` (SBET path, smrmsg
-    path, lever arm m, boresight rad) carried to the scanner. ``progress(pass, done,
+    path, lever arm m, boresight rad) carried to the scanner, and the records around each
+    of ``events`` (GPS s) are kept in ``event_records``. ``progress(pass, done,
     total)`` is called about every 1 % of each pass ("forward", "reverse"); an exception
     it raises stops the run."""
     check_gnss(gnss, gnss_source)
@@ -152,6 +154,7 @@ def run(
         "progress": progress,
         "heading": None if heading is None else np.ascontiguousarray(heading, dtype=float),
         "scanners": [(a, b, list(map(float, c)), list(map(float, d))) for a, b, c, d in scanners],
+        "events": [] if events is None else [float(t) for t in events],
         "baro": None if baro is None or not len(baro) else np.ascontiguousarray(baro, dtype=float),
     }
     if binary["baro"] is not None:
@@ -189,6 +192,7 @@ def run(
         decimation=int(core_cfg["decimation"]),
         lever_arm_b=tuple(core_cfg["lever_arm_b_m"]),
         spilled_bytes=int(d["spilled_bytes"]),
+        event_records=(d["event_sbet"], d["event_smrmsg"]) if "event_sbet" in d else None,
     )
 
 
@@ -592,13 +596,16 @@ def _process_file(
             shutil.copyfile(pos, tmp / gnss_raw.CACHE_POS)
             raw_summary.pos = out / gnss_raw.CACHE_POS
             gnss_raw.write_record(tmp, settings, raw_summary)
-        binary = {}
+        binary: dict[str, Any] = {}
+        events = sensor_export.process_events(cfg, base, gnss.week, notes)
         if cfg.output.sbet:
             binary = {
                 "sbet": tmp / "trajectory.sbet",
                 "smrmsg": tmp / "trajectory.smrmsg",
-                # Each scanner's pair from the same records, while the passes run.
+                # Each scanner's pair from the same records, while the passes run, and the
+                # records the events need.
                 "scanners": sensor_export.scanner_files(cfg, tmp),
+                "events": None if events is None else events.time_s,
             }
         tell("reading", 1, 1)
         result = run(
@@ -628,7 +635,14 @@ def _process_file(
         tell("writing", 0, 1)
         t0 = time.perf_counter()
         tables = sensor_export.process_products(
-            cfg, base, tmp, gnss.week, _accepted_gnss_times(result), notes
+            cfg,
+            base,
+            tmp,
+            events,
+            result.event_records,
+            float(np.median(np.diff(imu[:, 0]))),
+            _accepted_gnss_times(result),
+            notes,
         )
         result = dataclasses.replace(
             result,

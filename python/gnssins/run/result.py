@@ -82,6 +82,9 @@ class ProcessResult:
     #: (for the relative paths of config.resolved.toml), set by :func:`process_file`.
     gps_week: int | None = None
     config_dir: str | None = None
+    #: The SBET and smrmsg records the ``events`` of :func:`run` need (the solution
+    #: around each event, from the passes: :func:`gnssins.products.export.EventSolution`).
+    event_records: tuple[np.ndarray, np.ndarray] | None = None
     #: Sensor products written (one line each), set by :func:`process_file`.
     sensor_products: tuple[str, ...] = ()
     #: The RTKLIB summary of a ``[gnss_raw]`` run (:class:`gnssins.gnss.raw.GnssSummary`).
