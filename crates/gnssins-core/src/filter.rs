@@ -644,6 +644,116 @@ struct Pass<'a, const N: usize> {
     rejected_run: usize,
     /// Counts the changes of `P` (and of `corr`, which changes only with it).
     p_version: u64,
+    /// The sources' states coming and going, in the order the pass meets them, the next
+    /// one, and which states are absent now (with their number).
+    transitions: Vec<Transition>,
+    next_transition: usize,
+    absent: Vec<bool>,
+    absent_count: usize,
+}
+
+/// A source's state added (with its prior sd) or removed at a span's edge
+/// ([`Aiding::state_spans`]), in the order of a pass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Transition {
+    time: f64,
+    /// Index in the state vector, and the state's slot in [`ImuCorrection::extra`].
+    index: usize,
+    slot: Option<usize>,
+    /// `Some(sd)`: added; `None`: removed.
+    add: Option<f64>,
+}
+
+impl Transition {
+    /// Whether the pass, at time `t`, has reached it: a state exists at the times within
+    /// its span, `start <= t <= end`, in both directions (added at the first such time
+    /// the pass meets, removed at the first beyond).
+    fn due(&self, t: f64, direction: Direction) -> bool {
+        match (direction, self.add) {
+            (Direction::Forward, Some(_)) => t >= self.time,
+            (Direction::Forward, None) => t > self.time,
+            (Direction::Backward, Some(_)) => t <= self.time,
+            (Direction::Backward, None) => t < self.time,
+        }
+    }
+}
+
+/// The sources' state spans as the transitions of a pass in `direction` (each state's
+/// add and remove in the order met; at one time the additions first), and the states
+/// with spans (absent outside them); refuses a span of a block the layout lacks, beyond
+/// its block, not in time order, touching another of its state, or without a positive sd.
+fn transitions<const N: usize>(
+    sources: &[Box<dyn Aiding<N> + '_>],
+    layout: &StateLayout,
+    direction: Direction,
+) -> Result<(Vec<Transition>, Vec<usize>), CoreError> {
+    let mut spans: Vec<(usize, Option<usize>, f64, f64, f64)> = Vec::new();
+    for s in sources {
+        for sp in s.state_spans() {
+            let bad = |reason: String| CoreError::InvalidParameter { name: s.name(), reason };
+            let (o, b) = layout
+                .blocks()
+                .find(|(_, b)| b.kind() == sp.block)
+                .ok_or_else(|| bad(format!("a state span of {:?}, a block the layout lacks", sp.block)))?;
+            if sp.state >= b.dim() {
+                return Err(bad(format!(
+                    "state {} of the {}-state block {}",
+                    sp.state,
+                    b.dim(),
+                    b.name()
+                )));
+            }
+            if !(sp.start.is_finite() && sp.end.is_finite() && sp.start <= sp.end && sp.sd.is_finite() && sp.sd > 0.0) {
+                return Err(bad(format!(
+                    "state span {} .. {} s with sd {}: finite times in order and a positive sd",
+                    sp.start, sp.end, sp.sd
+                )));
+            }
+            let slot = layout.extra_slot(sp.block).map(|e| e + sp.state);
+            spans.push((o + sp.state, slot, sp.start, sp.end, sp.sd));
+        }
+    }
+    spans.sort_by(|a, b| a.0.cmp(&b.0).then(a.2.total_cmp(&b.2)));
+    if let Some(w) = spans.windows(2).find(|w| w[0].0 == w[1].0 && !(w[0].3 < w[1].2)) {
+        return Err(CoreError::InvalidParameter {
+            name: "state_spans",
+            reason: format!(
+                "state {}: the spans {} .. {} and {} .. {} s overlap or touch",
+                w[0].0, w[0].2, w[0].3, w[1].2, w[1].3
+            ),
+        });
+    }
+    let mut out = Vec::with_capacity(2 * spans.len());
+    for &(index, slot, start, end, sd) in &spans {
+        let (first, last) = match direction {
+            Direction::Forward => (start, end),
+            Direction::Backward => (end, start),
+        };
+        out.push(Transition {
+            time: first,
+            index,
+            slot,
+            add: Some(sd),
+        });
+        out.push(Transition {
+            time: last,
+            index,
+            slot,
+            add: None,
+        });
+    }
+    out.sort_by(|a, b| {
+        let t = a.time.total_cmp(&b.time);
+        let t = if direction == Direction::Forward {
+            t
+        } else {
+            t.reverse()
+        };
+        t.then(b.add.is_some().cmp(&a.add.is_some()))
+    });
+    let mut with_spans: Vec<usize> = spans.iter().map(|s| s.0).collect();
+    with_spans.dedup();
+    Ok((out, with_spans))
 }
 
 impl<const N: usize> Pass<'_, N> {
@@ -750,7 +860,16 @@ impl<const N: usize> Pass<'_, N> {
             f_b: a.dv_b / a.dt,
             omega_ib_b: a.dtheta_b / a.dt,
         };
-        let (mut f, q) = self.layout.dynamics::<N>(&nom, &self.cfg.noise);
+        let (mut f, mut q) = self.layout.dynamics::<N>(&nom, &self.cfg.noise);
+        if self.absent_count > 0 {
+            // An absent state has no dynamics and no noise.
+            for i in (0..N).filter(|&i| self.absent[i]) {
+                f.row_mut(i).fill(0.0);
+                f.column_mut(i).fill(0.0);
+                q.row_mut(i).fill(0.0);
+                q.column_mut(i).fill(0.0);
+            }
+        }
         if self.direction == Direction::Backward {
             // In reverse time the kinematic error dynamics change sign; the blocks keep
             // theirs (a stationary Gauss-Markov process is the same backward in time).
@@ -759,6 +878,42 @@ impl<const N: usize> Pass<'_, N> {
         }
         crate::error_model::propagate(&mut self.kf, &f, &q, a.dt);
         self.cov = Accumulator::default();
+        self.p_version += 1;
+    }
+
+    /// Adds and removes the sources' states whose span edges the pass has reached at
+    /// time `t` ([`Transition::due`]); the covariance is propagated first under the
+    /// states as they were.
+    fn transitions_due(&mut self, t: f64) {
+        while let Some(tr) = self.transitions.get(self.next_transition).copied() {
+            if !tr.due(t, self.direction) {
+                break;
+            }
+            self.next_transition += 1;
+            self.propagate();
+            self.set_presence(tr.index, tr.slot, tr.add);
+        }
+    }
+
+    /// Adds state `index` with sd `add`, or removes it (`None`); its estimate restarts
+    /// at zero.
+    fn set_presence(&mut self, index: usize, slot: Option<usize>, add: Option<f64>) {
+        match add {
+            Some(sd) => self.kf.add_state(index, sd),
+            None => self.kf.remove_state(index),
+        }
+        if let Some(s) = slot {
+            self.corr.extra[s] = 0.0;
+        }
+        let absent = add.is_none();
+        if self.absent[index] != absent {
+            self.absent[index] = absent;
+            if absent {
+                self.absent_count += 1;
+            } else {
+                self.absent_count -= 1;
+            }
+        }
         self.p_version += 1;
     }
 
@@ -1006,6 +1161,26 @@ pub fn run<const N: usize, S: PassSink<N>>(
     init_sd: &InitialUncertainty,
     sink: &mut S,
 ) -> Result<Innovations, CoreError> {
+    run_with(direction, layout, cfg, imu, input, initial, init_sd, sink, Vec::new())
+}
+
+/// [`run`] with `extra_sources` after the registered ones ([`sources`]): a source
+/// outside the registration list (tests of the filter's machinery).
+///
+/// # Errors
+/// As [`run`].
+#[allow(clippy::too_many_arguments)]
+pub fn run_with<'a, const N: usize, S: PassSink<N>>(
+    direction: Direction,
+    layout: &StateLayout,
+    cfg: &'a FilterConfig,
+    imu: &[ImuSample],
+    input: &Inputs<'a>,
+    initial: &NavState,
+    init_sd: &InitialUncertainty,
+    sink: &mut S,
+    extra_sources: Vec<Box<dyn Aiding<N> + 'a>>,
+) -> Result<Innovations, CoreError> {
     check_config(cfg)?;
     validate_gnss(input.gnss)?;
     crate::imu::check_record(imu)?;
@@ -1070,12 +1245,25 @@ pub fn run<const N: usize, S: PassSink<N>>(
         wants_acceleration: false,
         rejected_run: 0,
         p_version: 0,
+        transitions: Vec::new(),
+        next_transition: 0,
+        absent: vec![false; N],
+        absent_count: 0,
     };
     check_schedule(cfg, imu[0].time, imu[n - 1].time)?;
     let mut sources = sources::<N>(cfg, input);
+    sources.extend(extra_sources);
     for s in &sources {
         s.check()?;
     }
+    let (changes, with_spans) = transitions(&sources, layout, direction)?;
+    // A state with spans exists only within them: absent until its first.
+    for &i in &with_spans {
+        let slot = changes.iter().find(|t| t.index == i).and_then(|t| t.slot);
+        pass.set_presence(i, slot, None);
+    }
+    pass.transitions = changes;
+    pass.transitions_due(pass.state.time);
     let events = schedule(&mut sources, direction, imu[0].time, imu[n - 1].time);
     pass.windows = vec![Window::default(); sources.len()];
     pass.window_sources = (0..sources.len()).filter(|&k| sources[k].wants_window()).collect();
@@ -1110,6 +1298,7 @@ pub fn run<const N: usize, S: PassSink<N>>(
                         t_done = t_ev;
                     }
                     pass.propagate();
+                    pass.transitions_due(t_ev);
                     pass.handle(&mut sources, k as usize, i as usize, &raw, dt, &mut innovations);
                 }
                 if raw.time - t_done > MIN_PIECE_S {
@@ -1117,6 +1306,7 @@ pub fn run<const N: usize, S: PassSink<N>>(
                 }
                 // An event within MIN_PIECE_S of the epoch leaves no piece: pin the epoch.
                 pass.state.time = raw.time;
+                pass.transitions_due(raw.time);
                 if owns_grid_line(k) {
                     pass.propagate();
                 }
@@ -1140,12 +1330,14 @@ pub fn run<const N: usize, S: PassSink<N>>(
                         t_done = t_ev;
                     }
                     pass.propagate();
+                    pass.transitions_due(t_ev);
                     pass.handle(&mut sources, k as usize, i as usize, &raw, dt, &mut innovations);
                 }
                 if t_done - t_prev > MIN_PIECE_S {
                     pass.advance_part(&raw, dt, t_prev, t_done);
                 }
                 pass.state.time = t_prev;
+                pass.transitions_due(t_prev);
                 if owns_grid_line(k) {
                     pass.propagate();
                 }

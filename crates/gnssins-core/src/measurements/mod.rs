@@ -28,6 +28,23 @@ use crate::mechanization::NavState;
 use crate::CoreError;
 use nalgebra::Vector3;
 
+/// A time span over which one state of a source's own block exists
+/// ([`Aiding::state_spans`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateSpan {
+    /// The block ([`crate::error_model::BlockKind::Aiding`]).
+    pub block: crate::error_model::BlockKind,
+    /// The state's index within the block.
+    pub state: usize,
+    /// First and last time of the span (s), `start <= end`; the spans of one state do not
+    /// touch.
+    pub start: f64,
+    /// Last time (s).
+    pub end: f64,
+    /// The state's standard deviation when it is added (the prior of a fresh ambiguity).
+    pub sd: f64,
+}
+
 /// The measurement data of a pass, each in increasing time.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Inputs<'a> {
@@ -177,6 +194,17 @@ pub trait Aiding<const N: usize> {
         false
     }
 
+    /// The times over which the source's own states exist, when they come and go during
+    /// the pass (a satellite's carrier-phase ambiguity from its rise to its setting or its
+    /// cycle slip): a state with spans exists only at the times within one of them, in
+    /// both directions alike (added with its prior sd and no correlation at the first time
+    /// in a span the pass meets, removed with its row and column at the first beyond it),
+    /// and takes no part in propagation or updates elsewhere. Default: none, every state
+    /// lives through the whole pass.
+    fn state_spans(&self) -> Vec<StateSpan> {
+        Vec::new()
+    }
+
     /// The source whose epoch at the same time this source's epoch is applied right after,
     /// in both directions (a reverse pass otherwise takes the epochs of one time in the
     /// reverse order of the sources): the zero angular rate update after the
@@ -196,5 +224,7 @@ pub trait Aiding<const N: usize> {
     }
 }
 
+#[cfg(test)]
+mod span_tests;
 #[cfg(test)]
 mod tests;
