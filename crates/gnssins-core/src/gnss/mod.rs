@@ -1,6 +1,7 @@
 //! Raw GNSS in the core: broadcast navigation messages and the satellites' positions and
 //! clocks computed from them (the base of tight coupling).
 
+pub mod atmosphere;
 pub mod ephemeris;
 pub mod rinex_nav;
 
