@@ -545,10 +545,11 @@ mod tests {
     #[test]
     fn events_keep_their_bracketing_records_and_the_ends() {
         let t = |k: usize| 10.0 + k as f64;
-        // Between 12 and 13: 11..=14; exactly at 15: 14..=17; before and after the span:
-        // the first / last interval; NaN ignored; the ends always.
+        // 12.5 s lies between positions 2 and 3: 1..=4; 25 s is position 15: 14..=17;
+        // before and after the span: the first / last interval; NaN ignored; the ends
+        // always.
         let k = bracketing(30, t, &[12.5, 25.0, f64::NAN, 1.0, 99.0], 1);
-        assert_eq!(k, vec![0, 1, 2, 14, 15, 16, 17, 27, 28, 29]);
+        assert_eq!(k, vec![0, 1, 2, 3, 4, 14, 15, 16, 17, 27, 28, 29]);
         assert_eq!(bracketing(30, t, &[12.5], 0), vec![0, 2, 3, 29]);
         assert_eq!(bracketing(1, t, &[12.5], 1), vec![0]);
         assert!(bracketing(0, t, &[12.5], 1).is_empty());
