@@ -180,6 +180,12 @@ motion_max_course_change_deg = {_f(al.motion_max_course_change_deg)}
 motion_heading_sd_deg = {_f(al.motion_heading_sd_deg)}
 # attitude_deg = [0.0, 0.0, 0.0] # roll, pitch, heading for mode = "given"
 attitude_sd_deg = {list(al.attitude_sd_deg)}
+# a known antenna position (surveyed mark) at the first / last IMU epoch: the pass starts
+# there; with a start point [input] gnss may be left out (lat, lon deg, ellipsoidal h m)
+# start_lat_lon_deg_height_m = [48.2, 16.37, 180.0]
+start_sd_neu_m = {list(al.start_sd_neu_m)}
+# end_lat_lon_deg_height_m = [48.2, 16.37, 180.0]
+end_sd_neu_m = {list(al.end_sd_neu_m)}
 
 [output]
 dir = {_s(o.dir)}
