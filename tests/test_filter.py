@@ -1,6 +1,7 @@
-"""Acceptance of the forward filter on the default simulated flight (2 h, 10 min rest at
-each end, navigation-grade IMU at 1000 Hz, GNSS at 5 Hz, fixed seed): accuracy against
-the exact truth, honesty of the filter's own sigma, alignment, outliers, an outage,
+"""Acceptance of the forward filter and of the smoothed solution on the default simulated
+flight (2 h, 10 min rest at each end, navigation-grade IMU at 1000 Hz, GNSS at 5 Hz,
+fixed seed): accuracy against the exact truth, honesty of the filter's own sigma,
+alignment (forward and reverse), outliers, an outage, the separation as a quality check,
 200 Hz input, and timing of measurements between IMU samples."""
 
 from __future__ import annotations
@@ -180,10 +181,17 @@ def test_outliers_are_rejected_and_change_nothing(fifteen, flight):
     assert np.max(np.linalg.norm(d[:, :3], axis=1)) <= 0.01
 
 
-def test_gnss_outage_in_a_survey_line(flight):
+@pytest.fixture(scope="module")
+def outage_flight(flight) -> tuple[SimResult, float]:
+    """The same flight with 60 s without GNSS in its fourth survey line (start s from the
+    record's start); the forward and the smoothed outage tests share it."""
     line = flight.lines[3] - flight.config.start_tow_s
-    start = line[0] + 100.0
-    sim = simulate(SimConfig(seed=SEED, outages_s=[(start, start + 60.0)]))
+    start = float(line[0] + 100.0)
+    return simulate(SimConfig(seed=SEED, outages_s=[(start, start + 60.0)])), start
+
+
+def test_gnss_outage_in_a_survey_line(outage_flight):
+    sim, start = outage_flight
     r = run(
         filter_config(sim.config, ["accel_bias", "gyro_drift"], DECIMATION, smooth="off"),
         sim.imu,
@@ -358,3 +366,92 @@ def test_given_attitude_and_static_intervals():
     after = st[:, 0] > sim.lines[1][0]
     assert rms(np.hypot(dev[after, 0], dev[after, 1])) < 0.012
     assert rms(dev[after, 8]) < 2.0
+
+
+# The smoothed solution of the same flight (moved here from test_smoother.py so that the
+# 2 h / 1 kHz simulations are made once for both: 14 s each).
+
+
+@pytest.fixture(scope="module")
+def smoothed(flight):
+    r = run(
+        filter_config(flight.config, ["accel_bias", "gyro_drift"], DECIMATION),
+        flight.imu,
+        flight.gnss,
+    )
+    assert r.smoothed and r.reverse is not None
+    return r
+
+
+def whole_flight_stats(traj, sim):
+    st = traj.state
+    tr = sim.truth.state[np.searchsorted(sim.truth.state[:, 0], st[:, 0] - 1e-9)]
+    d = state_deviation(st, tr)
+    return {
+        "horizontal": rms(np.hypot(d[:, 0], d[:, 1])),
+        "vertical": rms(d[:, 2]),
+        "roll": rms(d[:, 6]),
+        "pitch": rms(d[:, 7]),
+        "heading": rms(d[:, 8]),
+    }
+
+
+@pytest.mark.long(25)
+def test_smoothed_accuracy_over_the_whole_flight(smoothed, flight):
+    s = whole_flight_stats(smoothed.trajectory, flight)
+    f = whole_flight_stats(smoothed.forward, flight)
+    print("smoothed", s, "\nforward ", f)
+    assert s["horizontal"] <= 0.006 and s["vertical"] <= 0.006
+    assert s["roll"] <= 0.4 and s["pitch"] <= 0.4 and s["heading"] <= 0.6
+    for k in s:
+        assert s[k] * 1.5 <= f[k], k
+
+
+def test_smoothed_uncertainty_is_honest(smoothed, flight):
+    _, dev = deviations(smoothed, flight)
+    sd = smoothed.state_sd
+    eps = attitude_error_n(smoothed, flight)
+    ratios = {
+        "position": rms(dev[:, 0:3] / sd[:, 0:3]),
+        "velocity": rms(dev[:, 3:6] / sd[:, 3:6]),
+        "attitude": rms(eps / sd[:, 6:9]),
+        "euler": rms(dev[:, 6:9] / (smoothed.trajectory.sd[:, 6:9] / MGON)),
+    }
+    print(ratios)
+    for name, v in ratios.items():
+        assert 0.6 <= v <= 1.5, (name, v)
+
+
+def test_reverse_pass_aligns_in_the_final_rest(smoothed, flight):
+    ra = smoothed.reverse_alignment
+    assert ra is not None and ra.aligned_time is not None
+    end = flight.config.start_tow_s + flight.config.duration_s
+    assert end - ra.aligned_time == pytest.approx(600.0, abs=15.0)
+    true = flight.truth.state[
+        np.searchsorted(flight.truth.state[:, 0], ra.aligned_time - 1e-9), 7:10
+    ]
+    err = (ra.aligned_euler - true + np.pi) % (2 * np.pi) - np.pi
+    assert np.all(np.abs(err) <= 3 * ra.aligned_sd)
+
+
+def test_separation_bounds_the_error(smoothed, flight):
+    """The smoothed error is at most half the forward-minus-reverse separation (RMS):
+    P_s = P_f P_b / (P_f + P_b) <= (P_f + P_b) / 4 = var(separation) / 4."""
+    sep = smoothed.separation()
+    assert sep is not None
+    _, dev = deviations(smoothed, flight)
+    for k in (0, 1, 2, 6, 7, 8):
+        print(k, rms(dev[:, k]), rms(sep[:, k]) / 2)
+        assert rms(dev[:, k]) <= 0.6 * rms(sep[:, k]), k
+
+
+@pytest.mark.long(24)
+def test_smoothing_through_a_gnss_outage(outage_flight):
+    sim, start = outage_flight
+    r = run(filter_config(sim.config, ["accel_bias", "gyro_drift"], DECIMATION), sim.imu, sim.gnss)
+    st, dev = deviations(r, sim)
+    rel = st[:, 0] - sim.config.start_tow_s
+    inside = (rel >= start) & (rel <= start + 60.0)
+    worst = float(np.max(np.linalg.norm(dev[inside, :3], axis=1)))
+    print(f"60 s outage, smoothed: largest position error {worst:.3f} m")
+    assert worst < 0.10

@@ -15,6 +15,7 @@ import pytest
 import tomli_w
 
 from gnssins import _core
+from gnssins.commands.cli import main
 from gnssins.io.trajectory import read_trajectory_csv
 from gnssins.run.deviation import state_deviation
 from gnssins.sim import SimResult, write_simulation
@@ -123,7 +124,7 @@ def test_without_an_end_mark_the_run_is_forward_only_and_says_why(marks, tmp_pat
     ],
 )
 def test_a_run_without_gnss_is_refused_in_one_line_where_it_cannot_work(
-    marks, tmp_path, change, message
+    marks, tmp_path, capsys, change, message
 ):
     d, cfg = marks
     bad = {k: dict(v) if isinstance(v, dict) else v for k, v in cfg.items()}
@@ -132,14 +133,17 @@ def test_a_run_without_gnss_is_refused_in_one_line_where_it_cannot_work(
     if change == {"alignment": {"mode": "static"}}:
         del bad["alignment"]["start_lat_lon_deg_height_m"]
     out = tmp_path / "out"
-    r = gnssins("process", str(write(d, "bad.toml", bad)), "--out", str(out))
-    assert r.returncode != 0 and message in r.stderr, r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    # In process (the command's own entry point): a refusal costs no interpreter start.
+    status = main(["process", str(write(d, "bad.toml", bad)), "--out", str(out), "-q"])
+    err = capsys.readouterr().err
+    assert status != 0 and message in err, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not out.exists()
 
 
-def test_tune_refuses_a_run_without_gnss_positions(marks, tmp_path):
+def test_tune_refuses_a_run_without_gnss_positions(marks, tmp_path, capsys):
     d, cfg = marks
-    r = gnssins("tune", str(write(d, "tune.toml", cfg)), "--out", str(tmp_path / "t.toml"))
-    assert r.returncode == 1 and "tune fits the model to the GNSS positions" in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "t.toml").exists()
+    status = main(["tune", str(write(d, "tune.toml", cfg)), "--out", str(tmp_path / "t.toml")])
+    err = capsys.readouterr().err
+    assert status == 1 and "tune fits the model to the GNSS positions" in err, err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "t.toml").exists()

@@ -4,5 +4,7 @@
 pub mod atmosphere;
 pub mod ephemeris;
 pub mod rinex_nav;
+pub mod rinex_obs;
+pub mod spp;
 
 pub use ephemeris::{Constellation, Keplerian, SatelliteState};

@@ -56,7 +56,7 @@ fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
 }
 
 /// The calendar epoch of a record in its system's time as week and seconds of week.
-fn epoch(sys: Constellation, y: i64, mo: i64, d: i64, h: i64, mi: i64, s: f64) -> SystemTime {
+pub(crate) fn civil_epoch(sys: Constellation, y: i64, mo: i64, d: i64, h: i64, mi: i64, s: f64) -> SystemTime {
     // GPS week 0 began 1980-01-06; BeiDou week 0 on 2006-01-01 (GPS week 1356).
     let gps0 = days_from_civil(1980, 1, 6);
     let days = days_from_civil(y, mo, d) - gps0;
@@ -164,7 +164,7 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
         {
             return Err(bad(line_no, "the epoch is not a date"));
         }
-        let toc = epoch(system, y, mo, d, h, mi, s);
+        let toc = civil_epoch(system, y, mo, d, h, mi, s);
         let mut v = [0.0; 31];
         for (j, x) in v.iter_mut().enumerate().take(3) {
             *x = field(l, 23 + 19 * j, line_no)?;

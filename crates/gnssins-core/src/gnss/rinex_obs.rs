@@ -1,0 +1,374 @@
+//! RINEX 3 observation files (RINEX 3.05, section 5.2 and Table A2-A3): the header's
+//! observation types per system, its approximate position, and per epoch every
+//! satellite's observations (pseudorange `C`, carrier phase `L`, Doppler `D`, signal
+//! strength `S`) with their loss-of-lock and strength indicators.
+//!
+//! An epoch line is `> yyyy mm dd hh mm ss.sssssss  f nnn`; flags 0 (fine) and 1 (a power
+//! failure before it) carry observations; event records (flags 2-5, their `nnn` header
+//! lines) and cycle-slip records (flag 6, their `nnn` satellite lines) are skipped and
+//! counted. A satellite line is its system letter and number, then one field of 16
+//! characters per type of its system's list: `F14.3`, the loss-of-lock indicator, the
+//! signal strength (blank: not observed). Times are GPS time (the header's time system);
+//! a file in another time system is refused. A refusal names the line.
+
+use super::ephemeris::{Constellation, SystemTime};
+use super::rinex_nav::civil_epoch;
+use crate::CoreError;
+
+/// One observation type of a system (`C1C`, `L1C`, ...).
+pub type ObsCode = [u8; 3];
+
+/// What an observation file gave.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ObsFile {
+    /// The observation types of each system, in the order of the satellite lines.
+    pub types: Vec<(char, Vec<ObsCode>)>,
+    /// The header's approximate receiver position (ECEF, m), if given.
+    pub approx_position: Option<[f64; 3]>,
+    /// The epochs with observations, in file order.
+    pub epochs: Vec<ObsEpoch>,
+    /// Event and cycle-slip records skipped.
+    pub skipped_records: usize,
+}
+
+/// The observations of one epoch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObsEpoch {
+    /// Reception time (GPS).
+    pub time: SystemTime,
+    /// The epoch flag (0, or 1 after a power failure).
+    pub flag: u8,
+    /// Every satellite's observations.
+    pub satellites: Vec<SatObs>,
+}
+
+/// One satellite's observations at an epoch, by the index of its system's types.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SatObs {
+    /// The system letter (`G`, `E`, `C`, `R`, `J`, `S`, `I`).
+    pub system: char,
+    /// Satellite number.
+    pub prn: u8,
+    /// Per observation type: the value, its loss-of-lock indicator and signal strength.
+    pub values: Vec<Option<Observation>>,
+}
+
+/// One observed value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// Metres (C), cycles (L), Hz (D), dB-Hz (S).
+    pub value: f64,
+    /// Loss-of-lock indicator (bit 0: a cycle slip possible), 0 if blank.
+    pub lli: u8,
+    /// Signal strength 1-9, 0 if blank.
+    pub ssi: u8,
+}
+
+impl ObsFile {
+    /// The index of `code` in the types of `system`, if observed.
+    pub fn index(&self, system: char, code: &str) -> Option<usize> {
+        let (_, types) = self.types.iter().find(|(s, _)| *s == system)?;
+        types.iter().position(|t| t == code.as_bytes())
+    }
+}
+
+impl SatObs {
+    /// The constellation of a system this core computes orbits for.
+    pub fn constellation(&self) -> Option<Constellation> {
+        match self.system {
+            'G' => Some(Constellation::Gps),
+            'E' => Some(Constellation::Galileo),
+            'C' => Some(Constellation::BeiDou),
+            _ => None,
+        }
+    }
+}
+
+fn bad(line: usize, reason: impl Into<String>) -> CoreError {
+    CoreError::InvalidParameter {
+        name: "rinex_obs",
+        reason: format!("line {line}: {}", reason.into()),
+    }
+}
+
+/// Columns `a..b` of `s`, trimmed ("" where the line is shorter).
+fn cols(s: &str, a: usize, b: usize) -> &str {
+    s.get(a.min(s.len())..b.min(s.len())).unwrap_or("").trim()
+}
+
+fn number<T: std::str::FromStr>(s: &str, a: usize, b: usize, line: usize, what: &str) -> Result<T, CoreError> {
+    let text = cols(s, a, b);
+    text.parse()
+        .map_err(|_| bad(line, format!("{what}: {text:?} is not a number")))
+}
+
+/// Reads a RINEX 3 observation file's text.
+///
+/// # Errors
+/// A version below 3, a time system other than GPS, an observation type list cut short,
+/// an epoch or observation that is not a number, a satellite line of a system without
+/// types, a file without END OF HEADER (each naming the line).
+pub fn parse(text: &str) -> Result<ObsFile, CoreError> {
+    let mut out = ObsFile::default();
+    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
+    // Header.
+    let mut pending: Option<(char, usize)> = None;
+    let mut ended = false;
+    for (n, l) in lines.by_ref() {
+        let label = cols(l, 60, 80);
+        match label {
+            "RINEX VERSION / TYPE" => {
+                let v: f64 = number(l, 0, 9, n, "version")?;
+                if v < 3.0 {
+                    return Err(bad(n, format!("RINEX {v}: version 3 is read")));
+                }
+                if cols(l, 20, 21) != "O" {
+                    return Err(bad(n, "not an observation file"));
+                }
+            }
+            "APPROX POSITION XYZ" => {
+                let p = [0, 1, 2].map(|i| number::<f64>(l, 14 * i, 14 * i + 14, n, "approx position"));
+                if let [Ok(x), Ok(y), Ok(z)] = p {
+                    out.approx_position = Some([x, y, z]).filter(|p| p.iter().any(|v| *v != 0.0));
+                }
+            }
+            "SYS / # / OBS TYPES" => {
+                let (sys, count) = match pending {
+                    Some(p) => p,
+                    None => {
+                        let sys = l
+                            .chars()
+                            .next()
+                            .filter(|c| c.is_ascii_uppercase())
+                            .ok_or_else(|| bad(n, "no system letter"))?;
+                        let count: usize = number(l, 3, 6, n, "number of types")?;
+                        out.types.push((sys, Vec::with_capacity(count)));
+                        (sys, count)
+                    }
+                };
+                let types = &mut out.types.last_mut().expect("pushed above").1;
+                for k in 0..13 {
+                    if types.len() == count {
+                        break;
+                    }
+                    let t = cols(l, 7 + 4 * k, 10 + 4 * k);
+                    let code: ObsCode = t
+                        .as_bytes()
+                        .try_into()
+                        .map_err(|_| bad(n, format!("{sys}: observation type {t:?}")))?;
+                    types.push(code);
+                }
+                pending = (types.len() < count).then_some((sys, count));
+            }
+            "TIME OF FIRST OBS" => {
+                let system = cols(l, 48, 51);
+                if !(system.is_empty() || system == "GPS") {
+                    return Err(bad(n, format!("time system {system}: GPS time is read")));
+                }
+            }
+            "END OF HEADER" => {
+                ended = true;
+                break;
+            }
+            _ => {}
+        }
+    }
+    if !ended {
+        return Err(bad(text.lines().count(), "no END OF HEADER"));
+    }
+    if let Some((sys, count)) = pending {
+        return Err(bad(
+            0,
+            format!("{sys}: {count} observation types announced, fewer listed"),
+        ));
+    }
+    // Epochs.
+    while let Some((n, l)) = lines.next() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        if !l.starts_with('>') {
+            return Err(bad(n, "an epoch line (starting with '>') expected"));
+        }
+        let flag: u8 = number(l, 31, 32, n, "epoch flag")?;
+        let count: usize = number(l, 32, 35, n, "number of satellites")?;
+        if flag > 1 {
+            // Event (header lines follow) or cycle-slip records: skipped.
+            for _ in 0..count {
+                lines.next().ok_or_else(|| bad(n, "the record's lines are missing"))?;
+            }
+            out.skipped_records += 1;
+            continue;
+        }
+        let y: i64 = number(l, 2, 6, n, "year")?;
+        let mo: i64 = number(l, 7, 9, n, "month")?;
+        let d: i64 = number(l, 10, 12, n, "day")?;
+        let h: i64 = number(l, 13, 15, n, "hour")?;
+        let mi: i64 = number(l, 16, 18, n, "minute")?;
+        let s: f64 = number(l, 18, 29, n, "second")?;
+        if !((1..=12).contains(&mo)
+            && (1..=31).contains(&d)
+            && (0..24).contains(&h)
+            && (0..60).contains(&mi)
+            && (0.0..61.0).contains(&s))
+        {
+            return Err(bad(n, "the epoch's date or time is out of range"));
+        }
+        let mut satellites = Vec::with_capacity(count);
+        for _ in 0..count {
+            let (m, sl) = lines
+                .next()
+                .ok_or_else(|| bad(n, format!("{count} satellites announced, the file ends")))?;
+            let system = sl.chars().next().ok_or_else(|| bad(m, "an empty satellite line"))?;
+            let prn: u8 = number(sl, 1, 3, m, "satellite number")?;
+            let Some((_, types)) = out.types.iter().find(|(s, _)| *s == system) else {
+                return Err(bad(m, format!("system {system}: no observation types in the header")));
+            };
+            let mut values = Vec::with_capacity(types.len());
+            for k in 0..types.len() {
+                let a = 3 + 16 * k;
+                let v = cols(sl, a, a + 14);
+                if v.is_empty() {
+                    values.push(None);
+                    continue;
+                }
+                let value: f64 = v.parse().map_err(|_| bad(m, format!("{v:?} is not a number")))?;
+                if !value.is_finite() {
+                    return Err(bad(m, format!("{v:?} is not finite")));
+                }
+                let digit = |c: usize| cols(sl, c, c + 1).parse::<u8>().unwrap_or(0);
+                values.push(Some(Observation {
+                    value,
+                    lli: digit(a + 14),
+                    ssi: digit(a + 15),
+                }));
+            }
+            satellites.push(SatObs { system, prn, values });
+        }
+        out.epochs.push(ObsEpoch {
+            time: civil_epoch(Constellation::Gps, y, mo, d, h, mi, s),
+            flag,
+            satellites,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEADER: &str = "     3.04           O                   M                   RINEX VERSION / TYPE
+  4000000.0000  1000000.0000  4800000.0000                  APPROX POSITION XYZ
+G    4 C1C L1C D1C S1C                                      SYS / # / OBS TYPES
+E   14 C1X L1X D1X S1X C5X L5X D5X S5X C7X L7X D7X S7X C8X  SYS / # / OBS TYPES
+       L8X                                                  SYS / # / OBS TYPES
+  2023     1     8     9    59    0.5000000     GPS         TIME OF FIRST OBS
+                                                            END OF HEADER
+";
+
+    /// A satellite line: `F14.3`, loss of lock and strength per field (None: blank).
+    fn sat(id: &str, fields: &[Option<(f64, u8, u8)>]) -> String {
+        let mut l = id.to_string();
+        for f in fields {
+            match f {
+                None => l.push_str(&" ".repeat(16)),
+                Some((v, lli, ssi)) => {
+                    let d = |x: u8| if x == 0 { ' ' } else { char::from(b'0' + x) };
+                    l.push_str(&format!("{v:14.3}{}{}", d(*lli), d(*ssi)));
+                }
+            }
+        }
+        l.trim_end().to_string()
+    }
+
+    #[test]
+    fn epochs_satellites_and_their_fields_are_read() {
+        let mut e11 = vec![None; 14];
+        e11[0] = Some((23_000_000.456, 0, 0));
+        e11[1] = Some((120_000_000.123, 1, 0));
+        e11[13] = Some((99.125, 0, 0));
+        let text = format!(
+            "{HEADER}> 2023 01 08 10 00  0.0000000  0  2\n{}\n{}\n\
+             > 2023 01 08 10 00  0.5000000  3  1\n{:60}COMMENT\n\
+             > 2023 01 08 10 00  1.0000000  0  1\n{}\n",
+            sat(
+                "G05",
+                &[
+                    Some((21_000_000.123, 0, 7)),
+                    Some((110_355_000.556, 1, 1)),
+                    Some((-1234.5, 0, 0)),
+                    Some((45.0, 0, 0))
+                ]
+            ),
+            sat("E11", &e11),
+            "",
+            sat("G05", &[Some((21_000_001.0, 0, 0))]),
+        );
+        let f = parse(&text).unwrap();
+        assert_eq!(f.approx_position, Some([4e6, 1e6, 4.8e6]));
+        assert_eq!(f.types[1].1.len(), 14);
+        assert_eq!(f.index('E', "L8X"), Some(13));
+        assert_eq!(f.index('G', "L2W"), None);
+        assert_eq!((f.epochs.len(), f.skipped_records), (2, 1));
+        let e = &f.epochs[0];
+        // 2023-01-08 is the Sunday that starts GPS week 2244.
+        assert_eq!((e.time.week, e.time.sow), (2244, 36_000.0));
+        let g = &e.satellites[0];
+        assert_eq!((g.system, g.prn), ('G', 5));
+        let c = g.values[0].unwrap();
+        assert_eq!((c.value, c.lli, c.ssi), (21_000_000.123, 0, 7));
+        let l = g.values[1].unwrap();
+        assert_eq!((l.value, l.lli, l.ssi), (110_355_000.556, 1, 1));
+        assert_eq!(g.values[2].unwrap().value, -1234.5);
+        let s = &e.satellites[1];
+        assert_eq!(s.values[1].unwrap().lli, 1);
+        assert!(s.values[2].is_none() && s.values[12].is_none());
+        assert_eq!(s.values[13].unwrap().value, 99.125);
+        assert_eq!(f.epochs[1].time.sow, 36_001.0);
+        assert!(f.epochs[1].satellites[0].values[1].is_none());
+        // A line of the simulator's file: four decimals in the phase's field are its
+        // value and a loss-of-lock indicator of 0.
+        let real = "C01  39013869.978   205019216.0760         27.280          38.917";
+        let c = HEADER.replace(
+                "E   14 C1X L1X D1X S1X C5X L5X D5X S5X C7X L7X D7X S7X C8X  SYS / # / OBS TYPES\n       L8X                                                  SYS / # / OBS TYPES",
+                "C    4 C1X L1X D1X S1X                                      SYS / # / OBS TYPES"
+            ) + "> 2023 01 08 10 00  0.0000000  0  1\n" + real + "\n";
+        let f = parse(&c).unwrap();
+        let v: Vec<f64> = f.epochs[0].satellites[0]
+            .values
+            .iter()
+            .map(|o| o.unwrap().value)
+            .collect();
+        assert_eq!(v, vec![39_013_869.978, 205_019_216.076, 27.28, 38.917]);
+    }
+
+    #[test]
+    fn broken_files_are_refused_naming_the_line() {
+        let cases = [
+            (
+                format!("{HEADER}> 2023 01 08 10 00  0.0000000  0  2\nG05  21000000.123\n"),
+                "line 8: 2 satellites announced",
+            ),
+            (
+                format!("{HEADER}> 2023 01 08 10 00  0.0000000  0  1\nR05  21000000.123\n"),
+                "no observation types",
+            ),
+            (
+                format!("{HEADER}> 2023 01 08 10 00  0.0000000  0  1\nG05  21000x00.123\n"),
+                "line 9:",
+            ),
+            (format!("{HEADER}G05  21000000.123\n"), "epoch line"),
+            (
+                HEADER.replace("GPS         TIME", "GLO         TIME"),
+                "time system GLO",
+            ),
+            (HEADER.replace("END OF HEADER", "COMMENT"), "no END OF HEADER"),
+            (HEADER.replace("     3.04", "     2.11"), "version 3"),
+        ];
+        for (text, message) in cases {
+            let e = parse(&text).unwrap_err().to_string();
+            assert!(e.starts_with("rinex_obs: ") && e.contains(message), "{e}");
+        }
+    }
+}

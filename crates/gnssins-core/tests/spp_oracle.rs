@@ -1,0 +1,131 @@
+//! Single-point positions of the professional simulator's static receiver (Skydel,
+//! ../shared/data/gnss-oracle/skydel-static, 49 epochs) from its own observation and
+//! navigation files, against its known position, and against RTKLIB's `rnx2rtkp -p 0` on
+//! the same files where RTKLIB is installed. Skipped where the shared data is absent.
+
+use gnssins_core::gnss::ephemeris::Constellation;
+use gnssins_core::gnss::rinex_obs;
+use gnssins_core::gnss::spp::{solve, SppSettings};
+use gnssins_core::gnss::{rinex_nav, Keplerian};
+use nalgebra::Vector3;
+use std::path::{Path, PathBuf};
+
+fn oracle() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/gnss-oracle/skydel-static");
+    p.is_dir().then_some(p)
+}
+
+/// The receiver of the oracle run (its README), ECEF (m).
+const RECEIVER: [f64; 3] = [-481_819.313_497_24, 5_507_219.953_754_01, 3_170_373.735_383_64];
+const OBS: &str = "SkydelRINEX_S_20230080959_04H_02Z_MO.rnx";
+const NAV: [&str; 3] = [
+    "SkydelRINEX_S_20238959_7200S_GN.rnx",
+    "SkydelRINEX_S_20238959_600S_EN.rnx",
+    "SkydelRINEX_S_20238959_3600S_CN.rnx",
+];
+
+/// The 3-D error (m) of each epoch's position.
+fn ours(dir: &Path, systems: &[Constellation]) -> Vec<f64> {
+    let obs = rinex_obs::parse(&std::fs::read_to_string(dir.join(OBS)).unwrap()).unwrap();
+    let mut ephs: Vec<Keplerian> = Vec::new();
+    let mut klobuchar = None;
+    for n in NAV {
+        let f = rinex_nav::parse(&std::fs::read_to_string(dir.join(n)).unwrap()).unwrap();
+        klobuchar = klobuchar.or(f.klobuchar);
+        ephs.extend(f.ephemerides);
+    }
+    let s = SppSettings {
+        systems: systems.to_vec(),
+        klobuchar,
+        ..SppSettings::default()
+    };
+    let truth = Vector3::from(RECEIVER);
+    obs.epochs
+        .iter()
+        .map(|e| {
+            let sol = solve(e, &obs, &ephs, None, &s).unwrap();
+            (Vector3::from(sol.position) - truth).norm()
+        })
+        .collect()
+}
+
+/// RTKLIB's single-point errors on the same files (ECEF output), with its defaults of
+/// `-p 0` or (`atmosphere`) with the broadcast ionosphere and Saastamoinen troposphere
+/// this core uses; None without RTKLIB. (RTKLIB 2.4.3 reads no observation at all when the
+/// BeiDou navigation file is among its inputs: it gets GPS and Galileo's.)
+fn rtklib(dir: &Path, systems: &str, atmosphere: bool) -> Option<Vec<f64>> {
+    let tmp = std::env::temp_dir().join(format!("gnssins-spp-{}-{systems}-{atmosphere}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let (out, conf) = (tmp.join("out.pos"), tmp.join("opts.conf"));
+    std::fs::write(&conf, "pos1-ionoopt =brdc\npos1-tropopt =saas\n").unwrap();
+    let mut cmd = std::process::Command::new("rnx2rtkp");
+    if atmosphere {
+        cmd.arg("-k").arg(&conf);
+    }
+    let status = cmd
+        .args(["-p", "0", "-e", "-sys", systems, "-o"])
+        .arg(&out)
+        .arg(dir.join(OBS))
+        .args(NAV[..2].iter().map(|n| dir.join(n)))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .ok()?;
+    assert!(status.success());
+    let text = std::fs::read_to_string(&out).unwrap();
+    std::fs::remove_dir_all(&tmp).unwrap();
+    let truth = Vector3::from(RECEIVER);
+    Some(
+        text.lines()
+            .filter(|l| !l.starts_with('%') && !l.trim().is_empty())
+            .map(|l| {
+                // Week and seconds, or date and time; then x, y, z.
+                let f: Vec<f64> = l
+                    .split_whitespace()
+                    .skip(2)
+                    .take(3)
+                    .map(|v| v.parse().unwrap())
+                    .collect();
+                (Vector3::new(f[0], f[1], f[2]) - truth).norm()
+            })
+            .collect(),
+    )
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+#[test]
+fn single_epoch_positions_of_the_static_receiver() {
+    let Some(dir) = oracle() else {
+        eprintln!("skipped: no oracle data");
+        return;
+    };
+    for (systems, letters) in [
+        (vec![Constellation::Gps], "G"),
+        (vec![Constellation::Gps, Constellation::Galileo], "G,E"),
+    ] {
+        let e = ours(&dir, &systems);
+        assert_eq!(e.len(), 49);
+        let max = e.iter().copied().fold(0.0, f64::max);
+        println!("gnssins {letters}: rms {:.3} m, max {max:.3} m", rms(&e));
+        assert!(rms(&e) < 2.0 && max < 4.0);
+        for atmosphere in [false, true] {
+            match rtklib(&dir, letters, atmosphere) {
+                Some(r) => {
+                    let r_max = r.iter().copied().fold(0.0, f64::max);
+                    println!(
+                        "rnx2rtkp -p 0 {letters}{}: {} epochs, rms {:.3} m, max {r_max:.3} m",
+                        if atmosphere { " brdc+saas" } else { "" },
+                        r.len(),
+                        rms(&r)
+                    );
+                    assert_eq!(r.len(), 49);
+                    assert!(rms(&e) <= rms(&r), "{} {}", rms(&e), rms(&r));
+                }
+                None => eprintln!("rnx2rtkp not installed: no comparison"),
+            }
+        }
+    }
+}
