@@ -88,6 +88,13 @@ class _Section(BaseModel):
         return v
 
 
+def _positive_sigmas(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Three sigmas (m or m/s), each positive and at most :data:`MAX_SD_M`."""
+    if not all(0 < x <= MAX_SD_M for x in v):
+        raise ValueError(f"sigmas must be positive and at most {MAX_SD_M:g}")
+    return v
+
+
 class InputSection(_Section):
     """Input files, relative to the config file."""
 
@@ -142,12 +149,7 @@ class InputSection(_Section):
     #: u-blox .ubx log with TIM-TM2 marks): ``process`` exports every [[sensor]] at them.
     events: str | None = None
 
-    @field_validator("gnss_sd_neu_m", "gnss_vel_sd_neu_mps")
-    @classmethod
-    def _sigmas(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
-        if not all(0 < x <= MAX_SD_M for x in v):
-            raise ValueError(f"sigmas must be positive and at most {MAX_SD_M:g}")
-        return v
+    _sigmas = field_validator("gnss_sd_neu_m", "gnss_vel_sd_neu_mps")(_positive_sigmas)
 
     @field_validator("withhold_gnss_windows_s")
     @classmethod
@@ -520,12 +522,7 @@ class AlignmentSection(_Section):
             raise ValueError("latitude within +-90 deg, longitude within +-360 deg, height in m")
         return v
 
-    @field_validator("start_sd_neu_m", "end_sd_neu_m")
-    @classmethod
-    def _mark_sd(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
-        if not all(0 < x <= MAX_SD_M for x in v):
-            raise ValueError(f"sigmas must be positive and at most {MAX_SD_M:g}")
-        return v
+    _mark_sd = field_validator("start_sd_neu_m", "end_sd_neu_m")(_positive_sigmas)
 
     def known_points(self) -> dict[str, dict[str, Any] | None]:
         """The core's ``start_position`` and ``end_position`` (SI units), None where not

@@ -7,15 +7,10 @@ use gnssins_core::earth::ecef_to_geodetic;
 use gnssins_core::gnss::atmosphere::{klobuchar, look_angles, saastamoinen, scale_to, STANDARD_HUMIDITY};
 use gnssins_core::gnss::rinex_nav;
 use nalgebra::Vector3;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn oracle() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/gnss-oracle/skydel-static");
-    p.is_dir().then_some(p)
-}
-
-/// The receiver of the oracle run (its README), ECEF (m).
-const RECEIVER: [f64; 3] = [-481_819.313_497_24, 5_507_219.953_754_01, 3_170_373.735_383_64];
+mod common;
+use common::{oracle, sat_files, RECEIVER};
 
 /// Per epoch: GPS seconds of week, the satellite's ECEF position, the simulator's
 /// elevation, ionospheric and tropospheric corrections (m).
@@ -63,13 +58,7 @@ fn elevations_ionosphere_and_troposphere_match_the_simulator() {
     for (prefix, f) in [("L1CA_", 1_575.42e6), ("E1_", 1_575.42e6)] {
         let (mut worst_el, mut worst_iono, mut worst_tropo, mut n) = (0.0f64, 0.0f64, 0.0f64, 0);
         let mut sq_tropo = 0.0;
-        let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("sat_data"))
-            .unwrap()
-            .map(|e| e.unwrap().path())
-            .filter(|p| p.file_name().unwrap().to_str().unwrap().starts_with(prefix))
-            .collect();
-        files.sort();
-        for file in files {
+        for (_, file) in sat_files(&dir, prefix) {
             for (sow, sat, el_truth, iono, tropo) in rows(&file) {
                 let (az, el) = look_angles(&rx, lat, lon, &sat);
                 if el_truth < 0.0 {

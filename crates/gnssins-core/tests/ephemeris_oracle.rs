@@ -4,12 +4,9 @@
 
 use gnssins_core::gnss::ephemeris::{beidou_geo, max_age_s, select, Constellation, SystemTime, C_LIGHT};
 use gnssins_core::gnss::rinex_nav;
-use std::path::PathBuf;
 
-fn oracle() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/gnss-oracle/skydel-static");
-    p.is_dir().then_some(p)
-}
+mod common;
+use common::{oracle, sat_files};
 
 struct Truth {
     tow: f64,
@@ -53,15 +50,7 @@ fn compare(dir: &std::path::Path, nav: &str, prefix: &str, sys: Constellation) -
     let text = std::fs::read_to_string(dir.join(nav)).unwrap();
     let file = rinex_nav::parse(&text).unwrap();
     let (mut worst_pos, mut worst_clk, mut n) = (0.0f64, 0.0f64, 0);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("sat_data"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.file_name().unwrap().to_str().unwrap().starts_with(prefix))
-        .collect();
-    files.sort();
-    for f in files {
-        let name = f.file_stem().unwrap().to_str().unwrap().to_string();
-        let prn: u8 = name[prefix.len()..].parse().unwrap();
+    for (prn, f) in sat_files(dir, prefix) {
         if sys == Constellation::BeiDou && beidou_geo(prn) {
             // The oracle's geostationary truth is not that of its own broadcast records
             // (C01: clock 4.7e-9 s in the truth, af0 9.2e-4 s in the record; positions
@@ -89,7 +78,7 @@ fn compare(dir: &std::path::Path, nav: &str, prefix: &str, sys: Constellation) -
             sat_clk = sat_clk.max(clk);
             n += 1;
         }
-        println!("{name}: position {sat_pos:.4} m, clock {:.3} ns", sat_clk * 1e9);
+        println!("{prefix}{prn:02}: position {sat_pos:.4} m, clock {:.3} ns", sat_clk * 1e9);
         worst_pos = worst_pos.max(sat_pos);
         worst_clk = worst_clk.max(sat_clk);
     }

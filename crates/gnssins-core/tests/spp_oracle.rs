@@ -8,15 +8,10 @@ use gnssins_core::gnss::rinex_obs;
 use gnssins_core::gnss::spp::{solve, SppSettings};
 use gnssins_core::gnss::{rinex_nav, Keplerian};
 use nalgebra::Vector3;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn oracle() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/gnss-oracle/skydel-static");
-    p.is_dir().then_some(p)
-}
-
-/// The receiver of the oracle run (its README), ECEF (m).
-const RECEIVER: [f64; 3] = [-481_819.313_497_24, 5_507_219.953_754_01, 3_170_373.735_383_64];
+mod common;
+use common::{oracle, RECEIVER};
 const OBS: &str = "SkydelRINEX_S_20230080959_04H_02Z_MO.rnx";
 const NAV: [&str; 3] = [
     "SkydelRINEX_S_20238959_7200S_GN.rnx",
