@@ -78,7 +78,10 @@ fn compare(dir: &std::path::Path, nav: &str, prefix: &str, sys: Constellation) -
             sat_clk = sat_clk.max(clk);
             n += 1;
         }
-        println!("{prefix}{prn:02}: position {sat_pos:.4} m, clock {:.3} ns", sat_clk * 1e9);
+        println!(
+            "{prefix}{prn:02}: position {sat_pos:.4} m, clock {:.3} ns",
+            sat_clk * 1e9
+        );
         worst_pos = worst_pos.max(sat_pos);
         worst_clk = worst_clk.max(sat_clk);
     }
