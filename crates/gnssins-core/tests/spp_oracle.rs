@@ -52,7 +52,13 @@ fn rtklib(dir: &Path, systems: &str, atmosphere: bool) -> Option<Vec<f64>> {
     let tmp = std::env::temp_dir().join(format!("gnssins-spp-{}-{systems}-{atmosphere}", std::process::id()));
     std::fs::create_dir_all(&tmp).unwrap();
     let (out, conf) = (tmp.join("out.pos"), tmp.join("opts.conf"));
-    std::fs::write(&conf, "pos1-ionoopt =brdc\npos1-tropopt =saas\n").unwrap();
+    // The systems named again: RTKLIB's options file otherwise turns every one on.
+    let navsys = if systems.contains('E') { 9 } else { 1 };
+    std::fs::write(
+        &conf,
+        format!("pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys ={navsys}\n"),
+    )
+    .unwrap();
     let mut cmd = std::process::Command::new("rnx2rtkp");
     if atmosphere {
         cmd.arg("-k").arg(&conf);

@@ -1,0 +1,94 @@
+//! Single-point positions of a real static receiver (an Emlid Reach M2's u-blox log
+//! through convbin, ../shared/data/real/instinct-tckf, about 14 min) against RTKLIB's
+//! `rnx2rtkp -p 0` with the same systems and atmosphere: the scatter of the epochs about
+//! their mean (the receiver's position is not known).
+//! Skipped where the shared data or RTKLIB is absent.
+
+use gnssins_core::gnss::ephemeris::Constellation;
+use gnssins_core::gnss::spp::{solve, SppSettings};
+use gnssins_core::gnss::{rinex_nav, rinex_obs};
+use nalgebra::Vector3;
+use std::path::PathBuf;
+
+const OBS: &str = "reach-m2-01_raw_202306291111.23O";
+const NAV: &str = "reach-m2-01_raw_202306291111.nav";
+
+fn folder() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/real/instinct-tckf");
+    p.join(OBS).is_file().then_some(p)
+}
+
+/// rms of the 3-D distances from the mean, and the number of positions.
+fn scatter(p: &[Vector3<f64>]) -> (f64, usize) {
+    let mean = p.iter().sum::<Vector3<f64>>() / p.len() as f64;
+    let ss: f64 = p.iter().map(|x| (x - mean).norm_squared()).sum();
+    ((ss / p.len() as f64).sqrt(), p.len())
+}
+
+#[test]
+fn a_real_static_receiver_scatters_no_more_than_with_rtklib() {
+    let Some(dir) = folder() else {
+        eprintln!("skipped: no instinct-tckf data");
+        return;
+    };
+    let obs = rinex_obs::parse(&std::fs::read_to_string(dir.join(OBS)).unwrap()).unwrap();
+    let nav = rinex_nav::parse(&std::fs::read_to_string(dir.join(NAV)).unwrap()).unwrap();
+    let s = SppSettings {
+        systems: vec![Constellation::Gps],
+        klobuchar: nav.klobuchar,
+        ..SppSettings::default()
+    };
+    let mut ours = Vec::new();
+    let mut start = obs.approx_position;
+    for e in &obs.epochs {
+        if let Ok(sol) = solve(e, &obs, &nav.ephemerides, start, &s) {
+            start = Some(sol.position);
+            ours.push(Vector3::from(sol.position));
+        }
+    }
+    let (sc, n) = scatter(&ours);
+    println!("gnssins GPS: {n} of {} epochs, scatter {sc:.3} m", obs.epochs.len());
+    assert!(n as f64 > 0.95 * obs.epochs.len() as f64);
+    let tmp = std::env::temp_dir().join(format!("gnssins-spp-real-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let (out, conf) = (tmp.join("out.pos"), tmp.join("opts.conf"));
+    // GPS alone (RTKLIB's options file otherwise turns every system on), the broadcast
+    // ionosphere and Saastamoinen, as this core.
+    std::fs::write(&conf, "pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys =1\n").unwrap();
+    let Ok(status) = std::process::Command::new("rnx2rtkp")
+        .arg("-k")
+        .arg(&conf)
+        .args(["-p", "0", "-e", "-o"])
+        .arg(&out)
+        .arg(dir.join(OBS))
+        .arg(dir.join(NAV))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+    else {
+        eprintln!("rnx2rtkp not installed: no comparison");
+        return;
+    };
+    assert!(status.success());
+    let text = std::fs::read_to_string(&out).unwrap();
+    std::fs::remove_dir_all(&tmp).unwrap();
+    let theirs: Vec<Vector3<f64>> = text
+        .lines()
+        .filter(|l| !l.starts_with('%') && !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<f64> = l
+                .split_whitespace()
+                .skip(2)
+                .take(3)
+                .map(|v| v.parse().unwrap())
+                .collect();
+            Vector3::new(f[0], f[1], f[2])
+        })
+        .collect();
+    let (sr, nr) = scatter(&theirs);
+    let mean_gap =
+        (ours.iter().sum::<Vector3<f64>>() / n as f64 - theirs.iter().sum::<Vector3<f64>>() / nr as f64).norm();
+    println!("rnx2rtkp GPS brdc+saas: {nr} epochs, scatter {sr:.3} m; means {mean_gap:.3} m apart");
+    assert_eq!(nr, n);
+    assert!(sc <= sr, "{sc} {sr}");
+}
