@@ -456,6 +456,7 @@ def process_products(
     cfg: ProcessConfig,
     base: Path,
     folder: Path,
+    week: int | None,
     events: Events | None,
     records: tuple[np.ndarray, np.ndarray] | None,
     step_s: float,
@@ -463,7 +464,8 @@ def process_products(
     notes: list[str],
 ) -> list[SensorTable]:
     """``process``'s export: for every ``[[sensor]]`` the configured formats at the
-    ``events`` (cameras and scanners) into the output folder being written (``folder``),
+    ``events`` (cameras and scanners) into the output folder being written (``folder``; the
+    run's GPS week ``week`` dates the map frame),
     from the solution around them the passes kept (``records``, :func:`event_trajectory`;
     ``step_s`` the solution's median step, for the gap test), not from the SBET read
     back."""
@@ -478,7 +480,7 @@ def process_products(
                 notes.append(f"camera {sensor.name}: no [input] events, so no exterior orientation")
             continue
         traj, sigmas = solution
-        frame = map_frame(cfg.export, float(traj.state[0, 1]), float(traj.state[0, 2]), events.week)
+        frame = map_frame(cfg.export, float(traj.state[0, 1]), float(traj.state[0, 2]), week)
         try:
             table = sensor_table(
                 traj, events, sensor, frame, gnss_outages(gnss_times), sigmas, step_s

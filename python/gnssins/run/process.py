@@ -638,6 +638,7 @@ def _process_file(
             cfg,
             base,
             tmp,
+            gnss.week,
             events,
             result.event_records,
             float(np.median(np.diff(imu[:, 0]))),
