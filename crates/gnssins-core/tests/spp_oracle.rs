@@ -11,7 +11,7 @@ use nalgebra::Vector3;
 use std::path::Path;
 
 mod common;
-use common::{oracle, RECEIVER};
+use common::{oracle, rtklib_single, RECEIVER};
 const OBS: &str = "SkydelRINEX_S_20230080959_04H_02Z_MO.rnx";
 const NAV: [&str; 3] = [
     "SkydelRINEX_S_20238959_7200S_GN.rnx",
@@ -44,51 +44,26 @@ fn ours(dir: &Path, systems: &[Constellation]) -> Vec<f64> {
         .collect()
 }
 
-/// RTKLIB's single-point errors on the same files (ECEF output), with its defaults of
-/// `-p 0` or (`atmosphere`) with the broadcast ionosphere and Saastamoinen troposphere
-/// this core uses; None without RTKLIB. (RTKLIB 2.4.3 reads no observation at all when the
-/// BeiDou navigation file is among its inputs: it gets GPS and Galileo's.)
+/// RTKLIB's single-point errors on the same files, with its defaults of `-p 0` or
+/// (`atmosphere`) with the broadcast ionosphere and Saastamoinen troposphere this core
+/// uses; None without RTKLIB. (RTKLIB 2.4.3 reads no observation at all when the BeiDou
+/// navigation file is among its inputs: it gets GPS and Galileo's.)
 fn rtklib(dir: &Path, systems: &str, atmosphere: bool) -> Option<Vec<f64>> {
-    let tmp = std::env::temp_dir().join(format!("gnssins-spp-{}-{systems}-{atmosphere}", std::process::id()));
-    std::fs::create_dir_all(&tmp).unwrap();
-    let (out, conf) = (tmp.join("out.pos"), tmp.join("opts.conf"));
     // The systems named again: RTKLIB's options file otherwise turns every one on.
     let navsys = if systems.contains('E') { 9 } else { 1 };
-    std::fs::write(
-        &conf,
-        format!("pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys ={navsys}\n"),
-    )
-    .unwrap();
-    let mut cmd = std::process::Command::new("rnx2rtkp");
-    if atmosphere {
-        cmd.arg("-k").arg(&conf);
-    }
-    let status = cmd
-        .args(["-p", "0", "-e", "-sys", systems, "-o"])
-        .arg(&out)
-        .arg(dir.join(OBS))
-        .args(NAV[..2].iter().map(|n| dir.join(n)))
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .status()
-        .ok()?;
-    assert!(status.success());
-    let text = std::fs::read_to_string(&out).unwrap();
-    std::fs::remove_dir_all(&tmp).unwrap();
+    let options = format!("pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys ={navsys}\n");
+    let nav: Vec<_> = NAV[..2].iter().map(|n| dir.join(n)).collect();
+    let positions = rtklib_single(
+        &dir.join(OBS),
+        &nav,
+        &["-sys", systems],
+        atmosphere.then_some(options.as_str()),
+    )?;
     let truth = Vector3::from(RECEIVER);
     Some(
-        text.lines()
-            .filter(|l| !l.starts_with('%') && !l.trim().is_empty())
-            .map(|l| {
-                // Week and seconds, or date and time; then x, y, z.
-                let f: Vec<f64> = l
-                    .split_whitespace()
-                    .skip(2)
-                    .take(3)
-                    .map(|v| v.parse().unwrap())
-                    .collect();
-                (Vector3::new(f[0], f[1], f[2]) - truth).norm()
-            })
+        positions
+            .into_iter()
+            .map(|p| (Vector3::from(p) - truth).norm())
             .collect(),
     )
 }

@@ -10,6 +10,8 @@ use gnssins_core::gnss::{rinex_nav, rinex_obs};
 use nalgebra::Vector3;
 use std::path::PathBuf;
 
+mod common;
+
 const OBS: &str = "reach-m2-01_raw_202306291111.23O";
 const NAV: &str = "reach-m2-01_raw_202306291111.nav";
 
@@ -49,42 +51,14 @@ fn a_real_static_receiver_scatters_no_more_than_with_rtklib() {
     let (sc, n) = scatter(&ours);
     println!("gnssins GPS: {n} of {} epochs, scatter {sc:.3} m", obs.epochs.len());
     assert!(n as f64 > 0.95 * obs.epochs.len() as f64);
-    let tmp = std::env::temp_dir().join(format!("gnssins-spp-real-{}", std::process::id()));
-    std::fs::create_dir_all(&tmp).unwrap();
-    let (out, conf) = (tmp.join("out.pos"), tmp.join("opts.conf"));
     // GPS alone (RTKLIB's options file otherwise turns every system on), the broadcast
     // ionosphere and Saastamoinen, as this core.
-    std::fs::write(&conf, "pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys =1\n").unwrap();
-    let Ok(status) = std::process::Command::new("rnx2rtkp")
-        .arg("-k")
-        .arg(&conf)
-        .args(["-p", "0", "-e", "-o"])
-        .arg(&out)
-        .arg(dir.join(OBS))
-        .arg(dir.join(NAV))
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .status()
-    else {
+    let options = "pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys =1\n";
+    let Some(positions) = common::rtklib_single(&dir.join(OBS), &[dir.join(NAV)], &[], Some(options)) else {
         eprintln!("rnx2rtkp not installed: no comparison");
         return;
     };
-    assert!(status.success());
-    let text = std::fs::read_to_string(&out).unwrap();
-    std::fs::remove_dir_all(&tmp).unwrap();
-    let theirs: Vec<Vector3<f64>> = text
-        .lines()
-        .filter(|l| !l.starts_with('%') && !l.trim().is_empty())
-        .map(|l| {
-            let f: Vec<f64> = l
-                .split_whitespace()
-                .skip(2)
-                .take(3)
-                .map(|v| v.parse().unwrap())
-                .collect();
-            Vector3::new(f[0], f[1], f[2])
-        })
-        .collect();
+    let theirs: Vec<Vector3<f64>> = positions.into_iter().map(Vector3::from).collect();
     let (sr, nr) = scatter(&theirs);
     let mean_gap =
         (ours.iter().sum::<Vector3<f64>>() / n as f64 - theirs.iter().sum::<Vector3<f64>>() / nr as f64).norm();

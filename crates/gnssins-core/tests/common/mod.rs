@@ -29,3 +29,56 @@ pub fn sat_files(dir: &Path, prefix: &str) -> Vec<(u8, PathBuf)> {
     files.sort();
     files
 }
+
+/// RTKLIB's single-point positions (`rnx2rtkp -p 0`, ECEF) of `obs` with the navigation
+/// files `nav` and `extra_args` (e.g. `-sys G`), in the order of its output; with
+/// `options` (lines of an options file,
+/// such as `pos1-ionoopt =brdc`) given by `-k`. None where RTKLIB is not installed.
+pub fn rtklib_single(obs: &Path, nav: &[PathBuf], extra_args: &[&str], options: Option<&str>) -> Option<Vec<[f64; 3]>> {
+    let tmp = std::env::temp_dir().join(format!(
+        "gnssins-rtklib-{}-{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos())
+    ));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let (out, conf) = (tmp.join("out.pos"), tmp.join("opts.conf"));
+    let mut cmd = std::process::Command::new("rnx2rtkp");
+    if let Some(o) = options {
+        std::fs::write(&conf, o).unwrap();
+        cmd.arg("-k").arg(&conf);
+    }
+    let status = cmd
+        .args(["-p", "0", "-e"])
+        .args(extra_args)
+        .arg("-o")
+        .arg(&out)
+        .arg(obs)
+        .args(nav)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status();
+    let Ok(status) = status else {
+        std::fs::remove_dir_all(&tmp).unwrap();
+        return None;
+    };
+    assert!(status.success());
+    let text = std::fs::read_to_string(&out).unwrap();
+    std::fs::remove_dir_all(&tmp).unwrap();
+    Some(
+        text.lines()
+            .filter(|l| !l.starts_with('%') && !l.trim().is_empty())
+            .map(|l| {
+                // Week and seconds, or date and time; then x, y, z.
+                let f: Vec<f64> = l
+                    .split_whitespace()
+                    .skip(2)
+                    .take(3)
+                    .map(|v| v.parse().unwrap())
+                    .collect();
+                [f[0], f[1], f[2]]
+            })
+            .collect(),
+    )
+}
