@@ -28,8 +28,12 @@ venv: $(STAMP)
 
 # The bytecode compiled as pip compiles an installed wheel's (an environment with
 # PYTHONDONTWRITEBYTECODE would otherwise compile every module at every start: 0.05 s).
+# The extension builds in a target folder of its own: maturin hands pyo3's build script
+# a configuration file that cargo clippy and cargo test do not, and in a shared folder
+# each would rebuild pyo3 and relink the extension for the other (40 s a `make test`).
 build: venv
-	VIRTUAL_ENV=$(abspath $(VENV)) $(BIN)/maturin develop --release --quiet
+	VIRTUAL_ENV=$(abspath $(VENV)) $(BIN)/maturin develop --release --quiet \
+	  --target-dir target/extension
 	$(BIN)/python -m compileall -q python/gnssins
 
 demo: build

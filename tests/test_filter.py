@@ -187,7 +187,7 @@ def outage_flight(flight) -> tuple[SimResult, float]:
     record's start); the forward and the smoothed outage tests share it."""
     line = flight.lines[3] - flight.config.start_tow_s
     start = float(line[0] + 100.0)
-    return simulate(SimConfig(seed=SEED, outages_s=[(start, start + 60.0)])), start
+    return flight.with_outages([(start, start + 60.0)]), start
 
 
 def test_gnss_outage_in_a_survey_line(outage_flight):

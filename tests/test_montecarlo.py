@@ -5,12 +5,12 @@ its chi-square 95 % band (measured 2026-12-15: 2.79, 2.75, 3.00 in 2.36-3.72).""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from gnssins.commands.montecarlo import nees_band
+
+from .once import MONTECARLO, run_once
 
 
 def test_the_band_is_the_chi_square_quantiles():
@@ -22,18 +22,13 @@ def test_the_band_is_the_chi_square_quantiles():
 
 
 @pytest.mark.long(23)
-def test_fifty_runs_have_honest_sigmas(tmp_path):
-    out = tmp_path / "mc"
-    args = ("--runs", "50", "--workers", "2", "--out", str(out))
-    r = subprocess.run(
-        [sys.executable, "-m", "gnssins", "montecarlo", *args],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+def test_fifty_runs_have_honest_sigmas(tmp_path_factory):
+    """The README's run (shared with its test)."""
+    r = run_once(tmp_path_factory, MONTECARLO)
     assert r.returncode == 0, r.stderr
+    out = r.cwd / "mc"
     doc = json.loads((out / "montecarlo.json").read_text())
-    print(r.stdout)
+    print(json.dumps(doc["summary"]))
     assert doc["runs"] == 50 and len(doc["per_run"]) == 50
     assert doc["simulation"]["duration_s"] == 900.0 and doc["simulation"]["imu_rate_hz"] == 100.0
     assert len({p["seed"] for p in doc["per_run"]}) == 50

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from .once import SHARED, run_once
+
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
@@ -19,7 +21,7 @@ def blocks(lang: str) -> list[str]:
 
 
 @pytest.mark.long(200)
-def test_readme_cli_examples_run(tmp_path):
+def test_readme_cli_examples_run(tmp_path, tmp_path_factory):
     commands = [
         line.split("#")[0].strip()
         for block in blocks("sh")
@@ -37,6 +39,15 @@ def test_readme_cli_examples_run(tmp_path):
         # read what a skipped line would have written.
         if not shared.is_dir() and ("examples/" in c or any(o in args for o in skipped)):
             skipped += [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--out"]
+            continue
+        if tuple(args) in SHARED:
+            # Run once for the tests that check its products too; its outputs linked here
+            # (no later example writes into them).
+            once = run_once(tmp_path_factory, tuple(args))
+            assert once.returncode == 0, f"{c}: {once.stderr}"
+            for i, a in enumerate(args[:-1]):
+                if a in ("--out", "--report"):
+                    (tmp_path / args[i + 1]).symlink_to(once.cwd / args[i + 1])
             continue
         r = subprocess.run(
             [sys.executable, "-m", "gnssins", *args], cwd=tmp_path, capture_output=True, text=True

@@ -31,6 +31,7 @@ from gnssins.sim import SimConfig, simulate, write_simulation
 from gnssins.units import DEG
 
 from .browser import load_page
+from .once import DEMO, run_once
 
 #: The plots of a process run with a reference, by their alt text.
 PROCESS_PLOTS = {
@@ -157,10 +158,11 @@ def test_a_missing_reference_is_one_line_and_writes_nothing(processed, tmp_path)
 
 
 @pytest.mark.long(20)
-def test_demo_prints_and_reports_nine_against_fifteen_states(tmp_path):
-    """One demo run: the comparison table it prints, its summary and its report page."""
-    d = tmp_path / "demo"
-    r = run("demo", "--out", str(d), "--duration", "1500", "--imu-rate", "100")
+def test_demo_prints_and_reports_nine_against_fifteen_states(tmp_path, tmp_path_factory):
+    """One demo run (the README's, shared with its test): the comparison table it
+    prints, its summary and its report page."""
+    r = run_once(tmp_path_factory, DEMO)
+    d = r.cwd / "demo-out"
     assert r.returncode == 0, r.stderr
     assert "9 fwd" in r.stdout and "15 smooth" in r.stdout and "alignment" in r.stdout
     assert "forward minus reverse" in r.stdout

@@ -89,6 +89,29 @@ def test_outages_and_outliers():
     assert size.min() > 0.9 and size.max() < 10.2
 
 
+def test_outages_added_afterwards_are_those_simulated():
+    """SimResult.with_outages drops the epochs a simulation with the windows leaves out,
+    and keeps every other epoch's noise and outlier to the bit."""
+    base = dict(duration_s=400.0, rest_s=30.0, imu_rate_hz=50.0, outlier_fraction=0.02, seed=6)
+    windows = [(100.0, 130.0), (200.2, 200.6)]
+    a = simulate(SimConfig(**base)).with_outages(windows)
+    b = simulate(SimConfig(**base, outages_s=windows))
+    assert a.config == b.config
+    assert len(a.gnss.time_s) == len(b.gnss.time_s) < 2000 - 150
+    for x, y in [
+        (a.gnss.time_s, b.gnss.time_s),
+        (a.gnss.lat_rad, b.gnss.lat_rad),
+        (a.gnss.lon_rad, b.gnss.lon_rad),
+        (a.gnss.height_m, b.gnss.height_m),
+        (a.gnss.sd_neu_m, b.gnss.sd_neu_m),
+        (a.gnss_error_neu, b.gnss_error_neu),
+        (a.gnss_outlier, b.gnss_outlier),
+        (a.gnss_truth, b.gnss_truth),
+        (a.imu, b.imu),
+    ]:
+        assert np.array_equal(x, y)
+
+
 def test_same_seed_same_data_other_seed_other_data():
     base = dict(duration_s=400.0, rest_s=30.0, imu_rate_hz=50.0)
     a, b = simulate(SimConfig(**base, seed=4)), simulate(SimConfig(**base, seed=4))

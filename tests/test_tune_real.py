@@ -19,6 +19,8 @@ import tomli_w
 from gnssins.config import load_config
 from gnssins.io.imu import mounting_matrix
 
+from .once import CAR_TUNE, run_once
+
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "data" / "real"
 CAR = REAL / "rtklibexplorer-drive0708"
@@ -36,45 +38,31 @@ def tune_and_process(cfg: Path, tmp_path: Path, **inputs: object) -> tuple[Path,
     its [input]; the tuned config and the summary."""
     tuned = tmp_path / "tuned.toml"
     gnssins("tune", str(cfg), "--out", str(tuned), "--workers", "2", "--quiet")
+    return tuned, process_tuned(tuned, tmp_path, **inputs)
+
+
+def process_tuned(tuned: Path, tmp_path: Path, **inputs: object) -> dict:
+    """Processes the ``tuned`` config (its input paths read from its folder) with the
+    ``inputs`` keys set in its [input] into ``tmp_path``; the summary."""
     data = tomllib.loads(tuned.read_text())
+    for k, v in data["input"].items():
+        if k in ("imu", "gnss", "imu_timetag", "gnss_velocity", "heading", "reference"):
+            data["input"][k] = str((tuned.parent / v).resolve())
     data["input"].update(inputs)
     run = tmp_path / "run.toml"
     run.write_text(tomli_w.dumps(data))
     gnssins("process", str(run), "--out", str(tmp_path / "out"), "--quiet")
-    return tuned, json.loads((tmp_path / "out" / "summary.json").read_text())
-
-
-CAR_CONFIG = f"""
-[input]
-imu = "{CAR / "imu_1934.csv"}"
-imu_format = "text"
-imu_timetag = "{CAR / "imu_1934.csv.tag"}"
-gnss = "{CAR / "gnss_1934_sf.pos"}"
-
-[imu_text]
-delimiter = ","
-time_column = 7
-time_scale_s = 0.001
-accel_columns = [1, 2, 3]
-accel_unit = "g"
-gyro_columns = [4, 5, 6]
-gyro_unit = "deg_per_s"
-
-[imu_mounting]
-rpy_deg = "estimate"
-time_offset_s = "estimate"
-
-[lever_arm]
-antenna_m = [0.0, -0.05, 0.0]
-"""
+    return json.loads((tmp_path / "out" / "summary.json").read_text())
 
 
 @pytest.mark.long(36)
 @pytest.mark.skipif(not CAR.is_dir(), reason="shared real data not present")
-def test_car_from_the_file_layout_alone(tmp_path):
-    cfg = tmp_path / "car.toml"
-    cfg.write_text(CAR_CONFIG)
-    tuned, s = tune_and_process(cfg, tmp_path, withhold_gnss_every_s=60.0)
+def test_car_from_the_file_layout_alone(tmp_path, tmp_path_factory):
+    """examples/car-drive0708/tune.toml: the README's run, shared with its test."""
+    r = run_once(tmp_path_factory, CAR_TUNE)
+    assert r.returncode == 0, r.stderr
+    tuned = r.cwd / "car.tuned.toml"
+    s = process_tuned(tuned, tmp_path, withhold_gnss_every_s=60.0)
     got = load_config(tuned)
     example = load_config(ROOT / "examples" / "car-drive0708" / "process.toml")
     m, e = got.imu_mounting, example.imu_mounting

@@ -89,10 +89,12 @@ class MonteCarlo:
 def nees_band(runs: int, dof: int = DOF) -> tuple[float, float]:
     """The two-sided 95 % band of the mean of ``runs`` NEES values of ``dof`` degrees of
     freedom each."""
-    from scipy.stats import chi2
+    # The chi-square quantiles through scipy.special (scipy.stats takes a second to
+    # import): chdtri(n, p) is the point above which the probability is p.
+    from scipy.special import chdtri
 
     n = runs * dof
-    return float(chi2.ppf(0.025, n) / runs), float(chi2.ppf(0.975, n) / runs)
+    return float(chdtri(n, 0.975) / runs), float(chdtri(n, 0.025) / runs)
 
 
 def summarize(runs: list[dict[str, Any]], seconds: float) -> MonteCarlo:

@@ -16,7 +16,7 @@ import json
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -278,6 +278,26 @@ class SimResult:
     baro: np.ndarray | None = None
     #: (b,) the barometer's true bias (m) at each of its epochs.
     baro_bias_m: np.ndarray | None = None
+
+    def with_outages(self, windows_s: list[tuple[float, float]]) -> SimResult:
+        """The same flight with GNSS outages ``[start, end]`` (s from the record's start)
+        added: the epochs inside dropped. The same as simulating with them, to the bit,
+        since the simulator draws every epoch's noise, outage or not; the IMU and the
+        truth are shared, not simulated again."""
+        t = self.gnss.time_s
+        inside = np.zeros(len(t), dtype=bool)
+        for a, b in windows_s:
+            inside |= (t >= self.config.time0_s + a) & (t <= self.config.time0_s + b)
+        keep = ~inside
+        outages = [*self.config.outages_s, *((float(a), float(b)) for a, b in windows_s)]
+        return replace(
+            self,
+            config=replace(self.config, outages_s=outages),
+            gnss=self.gnss.subset(keep),
+            gnss_error_neu=self.gnss_error_neu[keep],
+            gnss_outlier=self.gnss_outlier[keep],
+            gnss_truth=self.gnss_truth[keep],
+        )
 
 
 def simulate(config: SimConfig | None = None) -> SimResult:

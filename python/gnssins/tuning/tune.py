@@ -82,9 +82,10 @@ FAMILY_LEVEL = 0.01
 
 def family_gain(tests: int) -> float:
     """The log-likelihood gain one of ``tests`` noise-search steps must exceed."""
-    from scipy.stats import chi2
+    # The chi-square quantile through scipy.special (scipy.stats takes a second to import).
+    from scipy.special import chdtri
 
-    return 0.5 * float(chi2.ppf(1.0 - FAMILY_LEVEL / max(tests, 1), 1))
+    return 0.5 * float(chdtri(1, FAMILY_LEVEL / max(tests, 1)))
 
 
 #: White noise never goes below this share of what the rests measured (the Allan
