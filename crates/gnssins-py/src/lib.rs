@@ -156,9 +156,10 @@ fn mechanize<'py>(
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 struct SimArgs {
-    /// A car's slip and suspension pitch per acceleration (rad per m/s^2); None: the
-    /// helicopter.
-    car: Option<[f64; 2]>,
+    /// "helicopter", "car", "pedestrian" or "multicopter".
+    vehicle: String,
+    /// A car's slip and suspension pitch per acceleration (rad per m/s^2).
+    car: [f64; 2],
     duration_s: f64,
     rest_s: f64,
     speed_mps: f64,
@@ -214,12 +215,15 @@ fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict
     let c = config;
     let cfg = sim::SimulationConfig {
         profile: SurveyProfileConfig {
-            vehicle: match c.car {
-                None => Vehicle::Helicopter,
-                Some([slip, pitch]) => Vehicle::Car {
-                    slip_rad_per_mps2: slip,
-                    pitch_rad_per_mps2: pitch,
+            vehicle: match c.vehicle.as_str() {
+                "helicopter" => Vehicle::Helicopter,
+                "car" => Vehicle::Car {
+                    slip_rad_per_mps2: c.car[0],
+                    pitch_rad_per_mps2: c.car[1],
                 },
+                "pedestrian" => Vehicle::Pedestrian,
+                "multicopter" => Vehicle::Multicopter,
+                other => return Err(InputError::new_err(format!("unknown vehicle {other:?}"))),
             },
             duration_s: c.duration_s,
             rest_s: c.rest_s,

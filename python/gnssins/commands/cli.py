@@ -30,6 +30,9 @@ _POSITIVE = click.FloatRange(min=0.0, min_open=True)
 #: ``imu-noise --format``: the IMU formats of the input registry read from a file of
 #: their own (:data:`gnssins.run.inputs.STANDALONE_IMU_FORMATS`).
 IMU_NOISE_FORMATS = ("auto", "npz", "kfgins", "text")
+#: ``simulate --vehicle``: :data:`gnssins.sim.VEHICLES`, spelled out here for a --help
+#: without NumPy (tests/test_sim.py checks they agree).
+SIM_VEHICLES = ("helicopter", "car", "pedestrian", "multicopter")
 
 
 def _examples(*lines: str) -> str:
@@ -102,15 +105,23 @@ def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
 
 @cli.command(
     "simulate",
-    short_help="simulate a helicopter survey flight with exact truth",
+    short_help="simulate a flight, a drive or a walk with exact truth",
     epilog=_examples(
         "gnssins simulate --out sim --duration 900 --rest 60 --imu-rate 200",
         "gnssins simulate --out sim2 --outage 300 360 --outlier-fraction 0.01 --imu-format npz",
         "gnssins simulate --out drone --imu-profile mems --heading 250 --duration 1800 --rest 120",
+        "gnssins simulate --out walk --vehicle pedestrian",
     ),
 )
 @click.option("--out", required=True, help="output folder")
 @click.option("--config", "config_file", help="JSON file of parameters (e.g. a simulation.json)")
+@click.option(
+    "--vehicle",
+    type=click.Choice(SIM_VEHICLES),
+    default=None,
+    help="what moves, with its own defaults (pattern, IMU grade and rate, GNSS); "
+    "default: the helicopter, or the --config file's",
+)
 @_sim_options
 @click.option(
     "--lever-arm",
@@ -160,6 +171,7 @@ def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
 def simulate_cmd(
     out: str,
     config_file: str | None,
+    vehicle: str | None,
     lever_arm: tuple[float, float, float] | None,
     outage: tuple[tuple[float, float], ...],
     error_free: bool,
@@ -170,11 +182,14 @@ def simulate_cmd(
     static_s: float | None,
     **fields: Any,
 ) -> None:
-    """Simulate a helicopter survey flight: exact truth, IMU increments with sensor errors,
-    GNSS positions; writes IMU, GNSS, truth and parameter files (and a process.toml)."""
+    """Simulate a helicopter survey flight (or, with --vehicle, a car, a hand-held walk or
+    a multicopter): exact truth, IMU increments with sensor errors, GNSS positions; writes
+    IMU, GNSS, truth and parameter files (and a process.toml)."""
     from gnssins.sim import SimConfig, load_sim_config, profile_errors, simulate, write_simulation
 
     cfg = load_sim_config(config_file) if config_file else SimConfig()
+    if vehicle:
+        cfg = SimConfig.for_vehicle(vehicle)
     if imu_profile:
         for name, v in profile_errors(imu_profile).items():
             setattr(cfg, name, v)

@@ -55,6 +55,61 @@ from gnssins.units import (
 #: whole 0.2 s grid then fall 37 % of an interval after an IMU sample, as on real systems
 #: whose clocks are not aligned.
 IMU_OFFSET_FRACTION = 0.37
+#: The vehicles the simulator moves (docs/simulator.md).
+VEHICLES = ("helicopter", "car", "pedestrian", "multicopter")
+#: What differs from :class:`SimConfig`'s defaults (the helicopter of the paper) for each
+#: vehicle, in :meth:`SimConfig.for_vehicle`: its pattern, its IMU's grade and rate, its
+#: GNSS and antenna. The walker: 1.3 m/s with 180-degree turns in about 3 s, a MEMS IMU
+#: at 166 Hz held tilted in the hand, RTK at 4 Hz 10 cm away; the multicopter: lines at
+#: 10 m/s, 40 m above the take-off point, a MEMS IMU at 200 Hz.
+VEHICLE_DEFAULTS: dict[str, dict[str, Any]] = {
+    "helicopter": {},
+    "car": dict(
+        duration_s=1500.0,
+        rest_s=120.0,
+        speed_mps=15.0,
+        bank_deg=12.0,
+        line_s=120.0,
+        ground_roll_deg=0.0,
+        ground_pitch_deg=0.0,
+        imu_rate_hz=100.0,
+        gnss_rate_hz=1.0,
+        lever_arm_m=(0.0, 0.0, -1.5),
+    ),
+    "pedestrian": dict(
+        duration_s=300.0,
+        rest_s=20.0,
+        speed_mps=1.3,
+        bank_deg=10.0,
+        line_s=25.0,
+        ground_roll_deg=3.0,
+        ground_pitch_deg=-12.0,
+        imu_rate_hz=166.0,
+        gnss_rate_hz=4.0,
+        gnss_sigma_horizontal_m=0.01,
+        gnss_sigma_vertical_m=0.02,
+        lever_arm_m=(0.05, 0.0, -0.08),
+    ),
+    "multicopter": dict(
+        duration_s=600.0,
+        rest_s=30.0,
+        speed_mps=10.0,
+        survey_height_m=40.0,
+        line_s=60.0,
+        ground_roll_deg=0.3,
+        ground_pitch_deg=-0.5,
+        imu_rate_hz=200.0,
+        gnss_rate_hz=5.0,
+        lever_arm_m=(0.0, 0.05, -0.15),
+    ),
+}
+#: The IMU grade of each vehicle's defaults (``gnssins init --profile``).
+VEHICLE_GRADE = {
+    "helicopter": None,
+    "car": "mems",
+    "pedestrian": "mems",
+    "multicopter": "mems",
+}
 #: Offset (s) of the simulated events after the whole seconds of the flight.
 EVENT_PHASE_S = 0.3141
 
@@ -64,9 +119,9 @@ class SimConfig:
     """Every simulation parameter, in the units named by the field (defaults documented
     in docs/simulator.md). Outage windows are in seconds from the start of the flight."""
 
-    # Flight profile; "car": a drive at the take-off height (docs/simulator.md), whose
-    # body slips and pitches by these angles per m/s^2 of lateral and along-track
-    # acceleration.
+    # Flight profile (VEHICLES; SimConfig.for_vehicle sets each one's own defaults);
+    # "car": a drive at the take-off height (docs/simulator.md), whose body slips and
+    # pitches by these angles per m/s^2 of lateral and along-track acceleration.
     vehicle: str = "helicopter"
     car_slip_deg_per_mps2: float = 0.0
     car_pitch_deg_per_mps2: float = 0.0
@@ -147,6 +202,16 @@ class SimConfig:
         d["event_times_s"] = list(self.event_times_s)
         return d
 
+    @classmethod
+    def for_vehicle(cls, vehicle: str, **fields: Any) -> SimConfig:
+        """The defaults of ``vehicle`` (:data:`VEHICLE_DEFAULTS`, with its IMU grade's
+        sensor errors), then ``fields``."""
+        if vehicle not in VEHICLES:
+            raise InputError(f"vehicle: must be one of {', '.join(VEHICLES)}, got {vehicle!r}")
+        grade = VEHICLE_GRADE[vehicle]
+        errors = profile_errors(grade) if grade else {}
+        return cls(vehicle=vehicle, **{**errors, **VEHICLE_DEFAULTS[vehicle], **fields})
+
     @property
     def time0_s(self) -> float:
         """GPS seconds of week at the start of the flight."""
@@ -179,8 +244,8 @@ class SimConfig:
             raise InputError(f"events_hz: must lie in [0, 100], got {self.events_hz}")
         if len(self.lever_arm_m) != 3:
             raise InputError("lever_arm_m: needs three values (x forward, y right, z down)")
-        if self.vehicle not in ("helicopter", "car"):
-            raise InputError(f'vehicle: must be "helicopter" or "car", got {self.vehicle!r}')
+        if self.vehicle not in VEHICLES:
+            raise InputError(f"vehicle: must be one of {', '.join(VEHICLES)}, got {self.vehicle!r}")
 
     def to_core(self) -> dict[str, Any]:
         """The SI mapping the core's ``simulate`` takes."""
@@ -189,7 +254,8 @@ class SimConfig:
         end = self.duration_s if self.window_end_s is None else self.window_end_s
         car = [self.car_slip_deg_per_mps2 * DEG, self.car_pitch_deg_per_mps2 * DEG]
         return {
-            "car": car if self.vehicle == "car" else None,
+            "vehicle": self.vehicle,
+            "car": car,
             "duration_s": self.duration_s,
             "rest_s": self.rest_s,
             "speed_mps": self.speed_mps,

@@ -126,7 +126,8 @@ impl PiecewisePoly {
     }
 }
 
-/// What moves: the helicopter of the paper, or a car on a flat road.
+/// What moves: the helicopter of the paper, a car on a flat road, a walker carrying the
+/// IMU in the hand, or a multicopter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Vehicle {
     /// The survey flight: coordinated turns, nose down while accelerating.
@@ -142,7 +143,109 @@ pub enum Vehicle {
         /// Suspension pitch per along-track acceleration (rad per m/s^2).
         pitch_rad_per_mps2: f64,
     },
+    /// A walk with the IMU in the hand, at the take-off height: lines at `speed_mps`
+    /// joined by tight 180-degree turns, a stop in the middle of each line long enough,
+    /// the step's bounce and sway and the hand's swing while walking ([`Gait`]) and the
+    /// hand's tremor throughout; the parked roll and pitch are the hand's tilt.
+    Pedestrian,
+    /// A multicopter: vertical climb to `survey_height_m`, lines at `speed_mps` (tilted
+    /// into its accelerations), at each line's end a stop, a climb or descent of
+    /// [`MULTICOPTER_STEP_HEIGHT_M`] and a 180-degree yaw in the hover, vertical descent.
+    Multicopter,
 }
+
+/// The walker's gait and hand (SI): amplitudes of the oscillations that ride on the
+/// walk's path, scaled by the speed over the walking speed (none standing), and of the
+/// hand's tremor, present throughout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gait {
+    /// Step frequency (Hz).
+    pub step_hz: f64,
+    /// Vertical bounce at the step frequency (m).
+    pub bounce_m: f64,
+    /// Side-to-side sway at half the step frequency (one cycle per two steps) (m).
+    pub sway_m: f64,
+    /// The hand's swing: roll and heading at half the step frequency, pitch at the step
+    /// frequency (rad).
+    pub swing_rad: [f64; 3],
+    /// Tremor frequency (Hz), its attitude (rad, each axis) and position (m, each axis)
+    /// amplitudes.
+    pub tremor_hz: f64,
+    /// Attitude amplitude of the tremor per axis (rad).
+    pub tremor_rad: f64,
+    /// Position amplitude of the tremor per axis (m).
+    pub tremor_m: f64,
+}
+
+/// Phases (rad) of the hand's swing (roll, pitch, heading) and of the tremor's attitude
+/// and position axes: the axes must not move in step.
+const SWING_PHASE: [f64; 3] = [0.7, 1.3, 2.0];
+const TREMOR_PHASE_ATTITUDE: [f64; 3] = [0.5, 2.6, 4.7];
+const TREMOR_PHASE_POSITION: [f64; 3] = [0.0, 2.1, 4.2];
+
+impl Gait {
+    /// The walk's kinematics `k` with the gait added at time `t`, `envelope` being the
+    /// speed over the walking speed and its first two derivatives: each oscillation is
+    /// `a e(t) sin(w t + p)`, differentiated exactly; the tremor's amplitude is constant.
+    fn apply(&self, mut k: Kinematics, t: f64, envelope: [f64; 3]) -> Kinematics {
+        let [e, de, dde] = envelope;
+        let w = 2.0 * std::f64::consts::PI * self.step_hz;
+        // Value, first and second derivative of a e(t) sin(om t + p).
+        let osc = |a: f64, om: f64, p: f64| {
+            let (s, c) = (om * t + p).sin_cos();
+            [
+                a * e * s,
+                a * (de * s + e * om * c),
+                a * (dde * s + 2.0 * de * om * c - e * om * om * s),
+            ]
+        };
+        let [z, dz, ddz] = osc(self.bounce_m, w, 0.0);
+        let [_, vl, al] = osc(self.sway_m, 0.5 * w, 0.0);
+        // The sway across the path: along (-sin psi, cos psi), psi the path's heading.
+        let (psi, dpsi) = (k.euler.z, k.euler_rate.z);
+        let (sp, cp) = psi.sin_cos();
+        k.v_n.x -= vl * sp;
+        k.v_n.y += vl * cp;
+        k.a_n.x -= al * sp + vl * dpsi * cp;
+        k.a_n.y += al * cp - vl * dpsi * sp;
+        k.height_rel += z;
+        k.v_n.z -= dz;
+        k.a_n.z -= ddz;
+        let om = [0.5 * w, w, 0.5 * w];
+        for i in 0..3 {
+            let [x, dx, _] = osc(self.swing_rad[i], om[i], SWING_PHASE[i]);
+            k.euler[i] += x;
+            k.euler_rate[i] += dx;
+        }
+        let wt = 2.0 * std::f64::consts::PI * self.tremor_hz;
+        for i in 0..3 {
+            let (s, c) = (wt * t + TREMOR_PHASE_ATTITUDE[i]).sin_cos();
+            k.euler[i] += self.tremor_rad * s;
+            k.euler_rate[i] += self.tremor_rad * wt * c;
+            let (s, c) = (wt * t + TREMOR_PHASE_POSITION[i]).sin_cos();
+            // North, east, down offsets of the hand.
+            k.v_n[i] += self.tremor_m * wt * c;
+            k.a_n[i] -= self.tremor_m * wt * wt * s;
+            if i == 2 {
+                k.height_rel -= self.tremor_m * s;
+            }
+        }
+        k
+    }
+}
+
+/// A hand-held walk: 1.9 steps per second, 2 cm of bounce, 2.5 cm of sway, the hand
+/// swinging 2 / 1.5 / 2.5 deg in roll / pitch / heading, a 7.3 Hz tremor of 0.01 deg and
+/// 0.05 mm.
+pub const HAND_HELD: Gait = Gait {
+    step_hz: 1.9,
+    bounce_m: 0.02,
+    sway_m: 0.025,
+    swing_rad: [0.034_906_585, 0.026_179_939, 0.043_633_231],
+    tremor_hz: 7.3,
+    tremor_rad: 1.745_329_252e-4,
+    tremor_m: 5e-5,
+};
 
 /// Parameters of the survey flight or drive (SI units).
 #[derive(Debug, Clone, PartialEq)]
@@ -227,6 +330,25 @@ const CAR_TURN_IN_S: f64 = 3.0;
 const CAR_SLOW_STEP_S: f64 = 5.0;
 const CAR_SLOW_HOLD_S: f64 = 4.0;
 
+/// The walker: from rest and back to it (s), the turn-in (s); the stop in the middle of
+/// a line: slowing down and walking off (s each), standing in between (s), only on lines
+/// long enough for it and a margin of the same length at either end.
+const WALK_SPEED_STEP_S: f64 = 2.0;
+const WALK_TURN_IN_S: f64 = 1.0;
+const WALK_STOP_STEP_S: f64 = 1.5;
+const WALK_STOP_HOLD_S: f64 = 3.0;
+/// The multicopter: climb and descent rate (m/s) and the step of its climb-rate channel
+/// (s); the acceleration to and from line speed (s), each hover (s), the yaw (s, its
+/// rate ramping up for half of it and down for the other half); the height it climbs at
+/// every other line's end and descends at the others (m).
+const MULTICOPTER_CLIMB_RATE_MPS: f64 = 2.0;
+const MULTICOPTER_CLIMB_STEP_S: f64 = 2.0;
+const MULTICOPTER_SPEED_STEP_S: f64 = 6.0;
+const MULTICOPTER_HOVER_S: f64 = 2.0;
+const MULTICOPTER_YAW_S: f64 = 4.0;
+/// The height a multicopter climbs or descends between two lines (m).
+pub const MULTICOPTER_STEP_HEIGHT_M: f64 = 10.0;
+
 /// The `i`-th turn of a lawn-mower pattern (left after even lines, right after odd ones)
 /// added to the heading-rate channel `ch`: from `start` the rate ramps to `rate` over
 /// `ramp_s`, holds for `hold_s` and ramps back.
@@ -299,8 +421,12 @@ pub struct SurveyProfile {
     height: PiecewisePoly,
     roll_offset: PiecewisePoly,
     pitch_offset: PiecewisePoly,
-    /// Slip and suspension pitch per acceleration (rad per m/s^2): `Some` for a car.
+    /// Slip and suspension pitch per acceleration (rad per m/s^2): `Some` for a car and a
+    /// walker (zero), whose attitude follows the path and the parked tilt, not the
+    /// accelerations.
     car: Option<(f64, f64)>,
+    /// The walker's gait and hand.
+    gait: Option<Gait>,
     /// The configuration it was built from.
     pub config: SurveyProfileConfig,
     /// Start and end of every straight survey line (s from the profile start).
@@ -334,7 +460,120 @@ impl SurveyProfile {
                 }
                 Self::drive(cfg, (slip_rad_per_mps2, pitch_rad_per_mps2))
             }
+            Vehicle::Pedestrian => Self::walk(cfg),
+            Vehicle::Multicopter => Self::multicopter(cfg),
         }
+    }
+
+    /// The walk: rest, walking off, lines joined by tight alternating 180-degree turns
+    /// (each line long enough with a stop in its middle), stop, rest; at the take-off
+    /// height with the gait of [`HAND_HELD`].
+    fn walk(cfg: &SurveyProfileConfig) -> Result<Self, CoreError> {
+        let v = cfg.speed_mps;
+        let (turn_rate, turn_hold, turn_s) = turn_timing(cfg, WALK_TURN_IN_S, "turn-in")?;
+        let (n_lines, line) = line_layout(cfg, [WALK_SPEED_STEP_S; 2], turn_s)?;
+        let stop_s = 2.0 * WALK_STOP_STEP_S + WALK_STOP_HOLD_S;
+        let mut speed = PiecewisePoly::constant(0.0).step(cfg.rest_s, WALK_SPEED_STEP_S, v)?;
+        let mut turn_rate_ch = PiecewisePoly::constant(0.0);
+        let mut lines = Vec::with_capacity(n_lines);
+        let mut t = cfg.rest_s + WALK_SPEED_STEP_S;
+        for i in 0..n_lines {
+            lines.push((t, t + line));
+            if line >= 3.0 * stop_s {
+                let a = t + 0.5 * (line - stop_s);
+                speed = speed.step(a, WALK_STOP_STEP_S, -v)?.step(
+                    a + WALK_STOP_STEP_S + WALK_STOP_HOLD_S,
+                    WALK_STOP_STEP_S,
+                    v,
+                )?;
+            }
+            t += line;
+            if i + 1 < n_lines {
+                turn_rate_ch = alternating_turn(turn_rate_ch, i, t, WALK_TURN_IN_S, turn_hold, turn_rate)?;
+                t += turn_s;
+            }
+        }
+        speed = speed.step(t, WALK_SPEED_STEP_S, -v)?;
+        Ok(Self {
+            heading: turn_rate_ch.integrate(0.0, cfg.initial_heading_rad),
+            height: PiecewisePoly::constant(0.0),
+            speed,
+            roll_offset: PiecewisePoly::constant(cfg.ground_roll_rad),
+            pitch_offset: PiecewisePoly::constant(cfg.ground_pitch_rad),
+            car: Some((0.0, 0.0)),
+            gait: Some(HAND_HELD),
+            config: cfg.clone(),
+            lines,
+        })
+    }
+
+    /// The multicopter: rest, vertical climb, hover, lines joined by stop, hover, climb
+    /// or descent, yaw, hover; after the last line a stop, hover, vertical descent, rest.
+    fn multicopter(cfg: &SurveyProfileConfig) -> Result<Self, CoreError> {
+        let bad = |name: &'static str, reason: String| Err(CoreError::InvalidParameter { name, reason });
+        let climb_step = MULTICOPTER_CLIMB_STEP_S;
+        if !(cfg.survey_height_m >= MULTICOPTER_CLIMB_RATE_MPS * climb_step) {
+            return bad(
+                "survey_height_m",
+                format!("must be at least {} m", MULTICOPTER_CLIMB_RATE_MPS * climb_step),
+            );
+        }
+        let (v, rate) = (cfg.speed_mps, MULTICOPTER_CLIMB_RATE_MPS);
+        let climb_s = cfg.survey_height_m / rate;
+        let step_climb_s = MULTICOPTER_STEP_HEIGHT_M / rate;
+        let (acc, hover) = (MULTICOPTER_SPEED_STEP_S, MULTICOPTER_HOVER_S);
+        // Before the first line: climb, hover, accelerate; after the last: the same back.
+        let ends = climb_s + climb_step + hover + acc;
+        let turn_s = acc + hover + step_climb_s + climb_step + MULTICOPTER_YAW_S + hover + acc;
+        let (n_lines, line) = line_layout(cfg, [ends; 2], turn_s)?;
+        let t0 = cfg.rest_s;
+        let mut climb =
+            PiecewisePoly::constant(0.0)
+                .step(t0, climb_step, rate)?
+                .step(t0 + climb_s, climb_step, -rate)?;
+        let mut t = t0 + climb_s + climb_step + hover;
+        let mut speed = PiecewisePoly::constant(0.0).step(t, acc, v)?;
+        t += acc;
+        let mut turn_rate_ch = PiecewisePoly::constant(0.0);
+        let mut lines = Vec::with_capacity(n_lines);
+        let half_yaw = 0.5 * MULTICOPTER_YAW_S;
+        for i in 0..n_lines {
+            lines.push((t, t + line));
+            t += line;
+            speed = speed.step(t, acc, -v)?;
+            t += acc + hover;
+            if i + 1 == n_lines {
+                break;
+            }
+            let up = if i % 2 == 0 { rate } else { -rate };
+            climb = climb.step(t, climb_step, up)?.step(t + step_climb_s, climb_step, -up)?;
+            t += step_climb_s + climb_step;
+            turn_rate_ch = alternating_turn(turn_rate_ch, i, t, half_yaw, 0.0, std::f64::consts::PI / half_yaw)?;
+            t += MULTICOPTER_YAW_S + hover;
+            speed = speed.step(t, acc, v)?;
+            t += acc;
+        }
+        // An odd number of climbs leaves the last line one step higher.
+        let top = cfg.survey_height_m
+            + if n_lines % 2 == 0 {
+                MULTICOPTER_STEP_HEIGHT_M
+            } else {
+                0.0
+            };
+        climb = climb
+            .step(t, climb_step, -rate)?
+            .step(t + top / rate, climb_step, rate)?;
+        Ok(Self {
+            heading: turn_rate_ch.integrate(0.0, cfg.initial_heading_rad),
+            height: climb.integrate(0.0, 0.0),
+            speed,
+            roll_offset: PiecewisePoly::constant(cfg.ground_roll_rad),
+            pitch_offset: PiecewisePoly::constant(cfg.ground_pitch_rad),
+            car: None,
+            gait: None,
+            config: cfg.clone(),
+            lines,
+        })
     }
 
     /// The car: rest, pull-away, lines joined by alternating 180-degree turns (each line
@@ -374,6 +613,7 @@ impl SurveyProfile {
             roll_offset: PiecewisePoly::constant(cfg.ground_roll_rad),
             pitch_offset: PiecewisePoly::constant(cfg.ground_pitch_rad),
             car: Some(car),
+            gait: None,
             config: cfg.clone(),
             lines,
         })
@@ -456,6 +696,7 @@ impl SurveyProfile {
             roll_offset,
             pitch_offset,
             car: None,
+            gait: None,
             config: cfg.clone(),
             lines,
         })
@@ -464,6 +705,20 @@ impl SurveyProfile {
     /// Kinematics at profile time `t` (s from the profile start).
     #[inline]
     pub fn kinematics(&self, t: f64) -> Kinematics {
+        let k = self.path_kinematics(t);
+        match self.gait {
+            None => k,
+            Some(g) => {
+                let [v, dv, ddv] = self.speed.eval(t);
+                let vn = self.config.speed_mps;
+                g.apply(k, t, [v / vn, dv / vn, ddv / vn])
+            }
+        }
+    }
+
+    /// Kinematics of the path and the vehicle's attitude law, without the gait.
+    #[inline]
+    fn path_kinematics(&self, t: f64) -> Kinematics {
         let g0 = STANDARD_GRAVITY;
         let [v, dv, ddv] = self.speed.eval(t);
         let [psi, dpsi, ddpsi] = self.heading.eval(t);
@@ -641,6 +896,113 @@ mod tests {
         );
         let end = p.kinematics(cfg.duration_s - 1.0);
         assert!(end.v_n.norm() < 1e-12);
+    }
+
+    fn walk_config() -> SurveyProfileConfig {
+        SurveyProfileConfig {
+            vehicle: Vehicle::Pedestrian,
+            duration_s: 300.0,
+            rest_s: 20.0,
+            speed_mps: 1.3,
+            bank_rad: 10f64.to_radians(),
+            line_s: 25.0,
+            ..Default::default()
+        }
+    }
+
+    fn copter_config() -> SurveyProfileConfig {
+        SurveyProfileConfig {
+            vehicle: Vehicle::Multicopter,
+            duration_s: 600.0,
+            rest_s: 30.0,
+            speed_mps: 10.0,
+            survey_height_m: 40.0,
+            line_s: 60.0,
+            ..Default::default()
+        }
+    }
+
+    /// Velocity against the central difference of position (height), acceleration
+    /// against that of velocity, Euler rates against that of the angles.
+    fn consistent(p: &SurveyProfile, t: f64) {
+        let h = 1e-5;
+        let (k, kp, km) = (p.kinematics(t), p.kinematics(t + h), p.kinematics(t - h));
+        let d = |a: f64, b: f64| (a - b) / (2.0 * h);
+        assert!((d(kp.height_rel, km.height_rel) + k.v_n.z).abs() < 1e-6, "t {t}");
+        for i in 0..3 {
+            assert!((d(kp.v_n[i], km.v_n[i]) - k.a_n[i]).abs() < 1e-5, "t {t} axis {i}");
+            assert!(
+                (d(kp.euler[i], km.euler[i]) - k.euler_rate[i]).abs() < 1e-6,
+                "t {t} axis {i}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_walk_stops_turns_tightly_and_bounces_only_while_walking() {
+        let cfg = walk_config();
+        let p = SurveyProfile::new(&cfg).unwrap();
+        assert!(p.lines.len() >= 8);
+        // The tremor alone moves the hand by at most sqrt(3) 0.05 mm x 2 pi 7.3 Hz.
+        let tremor = 3f64.sqrt() * HAND_HELD.tremor_m * 2.0 * std::f64::consts::PI * HAND_HELD.tremor_hz;
+        let (mut bounce, mut turn_rate) = (0.0f64, 0.0f64);
+        for i in 0..30_000 {
+            let t = 0.01 * i as f64;
+            let k = p.kinematics(t);
+            consistent(&p, t);
+            let rest = t < cfg.rest_s || t > cfg.duration_s - cfg.rest_s;
+            if rest {
+                assert!(k.v_n.norm() <= tremor + 1e-12, "t {t}");
+            }
+            bounce = bounce.max(k.a_n.z.abs());
+            turn_rate = turn_rate.max(p.path_kinematics(t).euler_rate.z.abs());
+        }
+        // Standing in the middle of every line: the tremor only.
+        for &(a, b) in &p.lines {
+            let k = p.kinematics(0.5 * (a + b));
+            assert!(k.v_n.norm() <= tremor + 1e-12, "line {a}..{b}");
+        }
+        // The bounce: 2 cm at 1.9 Hz, 2.85 m/s^2; the turns: 180 deg in about 3 s.
+        let w = 2.0 * std::f64::consts::PI * HAND_HELD.step_hz;
+        assert!(bounce > 0.9 * HAND_HELD.bounce_m * w * w && bounce < 1.2 * HAND_HELD.bounce_m * w * w);
+        let gap = p.lines[1].0 - p.lines[0].1;
+        assert!(
+            gap < 4.0 && turn_rate > std::f64::consts::PI / gap,
+            "{gap} s, {turn_rate} rad/s"
+        );
+        let end = p.kinematics(cfg.duration_s - 1.0);
+        assert!(end.v_n.norm() <= tremor && end.height_rel.abs() <= HAND_HELD.tremor_m);
+    }
+
+    #[test]
+    fn a_multicopter_hovers_yaws_and_climbs_between_its_lines() {
+        let cfg = copter_config();
+        let p = SurveyProfile::new(&cfg).unwrap();
+        assert!(p.lines.len() >= 5);
+        for i in 0..60_000 {
+            consistent(&p, 0.01 * i as f64);
+        }
+        // Each line at speed and at its height: 40 m, then 10 m up and down in turn.
+        for (i, &(a, b)) in p.lines.iter().enumerate() {
+            for t in [a, 0.5 * (a + b), b] {
+                let k = p.kinematics(t);
+                assert!((k.v_n.norm() - cfg.speed_mps).abs() < 1e-9, "line {i}");
+                let h = cfg.survey_height_m + if i % 2 == 1 { MULTICOPTER_STEP_HEIGHT_M } else { 0.0 };
+                assert!((k.height_rel - h).abs() < 1e-9, "line {i}: {} m", k.height_rel);
+            }
+            // Back along the line: the heading turned by 180 deg.
+            let psi = p.kinematics(a).euler.z - cfg.initial_heading_rad;
+            assert!((psi.abs() - if i % 2 == 1 { std::f64::consts::PI } else { 0.0 }).abs() < 1e-9);
+        }
+        // The yaw in the hover: standing still, level but for the parked tilt.
+        let (_, end0) = p.lines[0];
+        let turn = end0 + MULTICOPTER_SPEED_STEP_S + MULTICOPTER_HOVER_S + 5.0 + MULTICOPTER_CLIMB_STEP_S;
+        let k = p.kinematics(turn + 0.5 * MULTICOPTER_YAW_S);
+        assert!(k.v_n.norm() < 1e-12 && k.euler_rate.z.abs() > 0.5);
+        assert!((k.euler.x - cfg.ground_roll_rad).abs() < 1e-12);
+        // Landed again at the end.
+        let end = p.kinematics(cfg.duration_s - 1.0);
+        assert!(end.v_n.norm() < 1e-12 && end.height_rel.abs() < 1e-9);
     }
 
     #[test]
