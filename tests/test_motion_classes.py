@@ -6,17 +6,28 @@ test matrix that tuning from a wrong model is measured against."""
 
 from __future__ import annotations
 
+import json
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from gnssins.commands.cli import SIM_VEHICLES
+from gnssins.commands.init import write_template
+from gnssins.config import IMU_PROFILES, load_config
+from gnssins.io.imu import mounting_matrix, read_npz_imu, write_npz_imu
+from gnssins.run.kinematics import cadence, kinematics
 from gnssins.run.measurements import kind_code
-from gnssins.run.process import run
-from gnssins.sim import VEHICLES, SimConfig, SimResult, filter_config, simulate
+from gnssins.run.process import process_file, run
+from gnssins.sim import VEHICLES, SimConfig, SimResult, filter_config, simulate, write_simulation
+from gnssins.tuning.tune import tune, write_tuned
 
 from .test_filter import attitude_error_n, deviations, rms
 
 CLASSES = ("pedestrian", "multicopter")
+ROOT = Path(__file__).resolve().parents[1]
+CAR = ROOT.parent / "shared" / "data" / "real" / "rtklibexplorer-drive0708"
 
 
 def test_the_command_line_offers_every_vehicle():
@@ -71,3 +82,84 @@ def test_each_class_with_its_true_model_uses_all_gnss_with_honest_sigmas(true_mo
     assert horizontal <= 0.01
     for name, x in ratios.items():
         assert 0.6 <= x <= 1.4, (vehicle, name, x)
+
+
+@pytest.mark.parametrize("vehicle", ["pedestrian", "multicopter", "car", "helicopter"])
+def test_steps_tell_a_walker_from_the_other_classes(vehicle):
+    """The motion class "on foot" from the specific force's cadence while moving (the
+    GNSS says when): the walk's steps at 1.9 Hz, none in the others."""
+    fields = {"duration_s": 900.0, "rest_s": 60.0, "imu_rate_hz": 100.0}
+    sim = simulate(
+        SimConfig.for_vehicle(vehicle, seed=2, **(fields if vehicle == "helicopter" else {}))
+    )
+    c = cadence(sim.imu, kinematics(sim.gnss, None))
+    assert c is not None
+    print(vehicle, c.evidence())
+    assert c.on_foot == (vehicle == "pedestrian")
+    if c.on_foot:
+        assert c.step_hz == pytest.approx(1.9, abs=0.15) and c.peak_share > 0.9
+
+
+@pytest.mark.skipif(not CAR.is_dir(), reason="shared real data not present")
+def test_the_real_car_does_not_walk():
+    """The real car's body bounces on its springs at 1-2 Hz (57 % of the variance in the
+    band, measured), but not at one sharp cadence, and at 9 m/s."""
+    from gnssins.tuning.tune import _read
+
+    path = ROOT / "examples" / "car-drive0708" / "tune.toml"
+    rec = _read(load_config(path), path)
+    c = cadence(rec.imu, kinematics(rec.gnss, rec.gnss_velocity))
+    assert c is not None
+    print(c.evidence())
+    assert not c.on_foot and c.peak_share < 0.4
+
+
+def test_tune_finds_a_walk_on_foot_and_keeps_nhc_off(tmp_path):
+    """The walk in the sensor's axes (mounted 180/0/-90 deg) and clock (50 ms behind),
+    from `init --profile mems` with its white noise 3x too large, "estimate" for the
+    mounting and the time offset: tune names the class with its evidence, leaves the
+    non-holonomic constraints off, and the tuned run uses the GNSS, the rests and passes."""
+    sim = simulate(SimConfig.for_vehicle("pedestrian", seed=4))
+    write_simulation(sim, tmp_path, imu_format="npz", truth_rate_hz=10.0)
+    imu = read_npz_imu(tmp_path / "imu.npz")
+    c_bs = mounting_matrix((180.0, 0.0, -90.0))
+    sensor = imu.copy()
+    sensor[:, 1:4] = imu[:, 1:4] @ c_bs
+    sensor[:, 4:7] = imu[:, 4:7] @ c_bs
+    sensor[:, 0] -= 0.05
+    write_npz_imu(tmp_path / "sensor.npz", sensor)
+    write_template(
+        tmp_path / "init.toml", "mems", str(tmp_path / "sensor.npz"), str(tmp_path / "gnss.pos")
+    )
+    text = (tmp_path / "init.toml").read_text()
+    mems = IMU_PROFILES["mems"]
+    for key, value in {
+        "rpy_deg": '"estimate"',
+        "time_offset_s": '"estimate"',
+        "antenna_m": str(list(sim.config.lever_arm_m)),
+        "gyro_arw_deg_per_sqrt_h": str(3 * mems.gyro_arw_deg_per_sqrt_h),
+        "accel_vrw_mps_per_sqrt_h": str(3 * mems.accel_vrw_mps_per_sqrt_h),
+    }.items():
+        text = re.sub(rf"(?m)^{key} = .*$", f"{key} = {value}", text)
+    (tmp_path / "walk.toml").write_text(text)
+    result = tune(tmp_path / "walk.toml", workers=1)
+    write_tuned(result, tmp_path / "walk.toml", tmp_path / "tuned.toml")
+    notes = [n for n in result.notes if n.startswith("motion class")]
+    print(notes)
+    assert notes and notes[0].startswith("motion class: on foot")
+    got = load_config(tmp_path / "tuned.toml")
+    assert not got.filter.nhc
+    # Measured 50.0 ms for the clock, the mounting to 0.1 deg.
+    assert got.imu_mounting.offset() == pytest.approx(0.05, abs=0.005)
+    out = tmp_path / "out"
+    r, _ = process_file(tmp_path / "tuned.toml", out_dir=out, reference=tmp_path / "truth.csv")
+    s = json.loads((out / "summary.json").read_text())
+    g, rv = s["measurements"], s["reverse_measurements"]
+    print(g["gnss_position"], rv["gnss_position"], g["zupt"], r.verdict)
+    for m in (g, rv):
+        assert m["gnss_position"]["rejected"] <= 0.05 * m["gnss_position"]["used"]
+    assert g["zupt"]["used"] > 0
+    assert s["quality"]["verdict"] == "pass"
+    cmp = json.loads((out / "comparison.json").read_text())["all"]
+    # Measured 3.1 mm horizontal, heading 50 mgon (the true model on another seed: 32).
+    assert cmp["horizontal_m"]["rms"] <= 0.01 and cmp["heading_mgon"]["rms"] <= 100.0

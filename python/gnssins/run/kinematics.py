@@ -36,6 +36,21 @@ MIN_HORIZONTAL_ACCEL_MPS2 = 0.5
 #: A ground vehicle's lateral specific force follows its centripetal acceleration
 #: (slope 1); a banking aircraft's does not (slope near 0). Split at this slope.
 GROUND_SLOPE = 0.5
+#: Walking: the specific force's magnitude while moving (GNSS speed above WALK_MIN_SPEED_MPS)
+#: carries the steps, a cadence in WALK_BAND_HZ holding at least WALK_BAND_SHARE of its
+#: variance between 0.5 Hz and WALK_TOP_HZ, and its peak (+-WALK_PEAK_HALF_WIDTH_HZ) as
+#: much again, at a median speed below WALK_MAX_SPEED_MPS; spectra of WALK_WINDOW_S
+#: windows (Hann) averaged. Measured (2026-12-21): the simulated walk 1.00 / 1.00; the
+#: real car of shared/data (its body bouncing on the springs) 0.57 / 0.26 at 9.1 m/s, the
+#: real UAV 0.34 / 0.15, simulated cars, multicopters and helicopters 0.14-0.17 /
+#: 0.06-0.07 (the MEMS white noise spread over the band).
+WALK_MIN_SPEED_MPS = 0.5
+WALK_MAX_SPEED_MPS = 3.0
+WALK_BAND_HZ = (1.2, 2.8)
+WALK_TOP_HZ = 10.0
+WALK_BAND_SHARE = 0.5
+WALK_WINDOW_S = 8.0
+WALK_PEAK_HALF_WIDTH_HZ = 0.3
 #: Window statistics at rest and in motion are separable when the motion's 5th percentile
 #: is this many times the rest's 95th.
 SEPARABLE_RATIO = 1.5
@@ -207,6 +222,78 @@ def classify(win: Windows, kin: Kinematics) -> tuple[np.ndarray, np.ndarray] | N
     rest[[0, -1]] = False
     moving = covered & (speed_at(mid, kin) > max(MOTION_SPEED_MPS, 5.0 * kin.speed_sd))
     return rest, moving
+
+
+@dataclass(frozen=True)
+class Cadence:
+    """The step cadence of a record: the spectral peak of the specific force's magnitude
+    while moving (Hz), the shares of its variance in :data:`WALK_BAND_HZ` and at the
+    peak, the median speed while moving (m/s) and the seconds of motion it was found in."""
+
+    step_hz: float
+    band_share: float
+    peak_share: float
+    median_speed_mps: float
+    seconds: float
+
+    @property
+    def on_foot(self) -> bool:
+        """Steps: the band holds the variance, at a walker's speed."""
+        return (
+            self.band_share >= WALK_BAND_SHARE
+            and self.peak_share >= WALK_BAND_SHARE
+            and self.median_speed_mps < WALK_MAX_SPEED_MPS
+        )
+
+    def evidence(self) -> str:
+        """The figures, for a note."""
+        lo, hi = WALK_BAND_HZ
+        return (
+            f"{100 * self.band_share:.0f} % of the specific force's variance while moving in "
+            f"{lo:g}-{hi:g} Hz, {100 * self.peak_share:.0f} % at its peak {self.step_hz:.2f} "
+            "Hz, median speed "
+            f"{self.median_speed_mps:.2f} m/s over {self.seconds:.0f} s"
+        )
+
+
+def cadence(imu: np.ndarray, kin: Kinematics) -> Cadence | None:
+    """The step cadence of ``imu`` (increments; any axes: the magnitude is used) while
+    the GNSS kinematics ``kin`` say it moves; None without a window of motion or below
+    a 2 * WALK_TOP_HZ sample rate."""
+    dt = float(np.median(np.diff(imu[:, 0])))
+    n = round(WALK_WINDOW_S / dt)
+    if not dt > 0 or 1.0 / dt < 2.0 * WALK_TOP_HZ or imu.shape[0] < n:
+        return None
+    speed = speed_at(imu[:, 0], kin)
+    moving = speed > WALK_MIN_SPEED_MPS
+    f = np.linalg.norm(imu[:, 4:7], axis=1) / dt
+    freq = np.fft.rfftfreq(n, dt)
+    hann = np.hanning(n)
+    power = np.zeros(freq.size)
+    used = []
+    for a in range(0, imu.shape[0] - n + 1, n):
+        if not moving[a : a + n].all():
+            continue
+        x = f[a : a + n]
+        power += np.abs(np.fft.rfft((x - x.mean()) * hann)) ** 2
+        used.append(a)
+    if not used:
+        return None
+    lo, hi = WALK_BAND_HZ
+    band = (freq >= lo) & (freq <= hi)
+    total = float(power[(freq >= 0.5) & (freq <= WALK_TOP_HZ)].sum())
+    if not total > 0:
+        return None
+    peak = float(freq[band][np.argmax(power[band])])
+    near = np.abs(freq - peak) <= WALK_PEAK_HALF_WIDTH_HZ
+    idx = np.concatenate([np.arange(a, a + n) for a in used])
+    return Cadence(
+        step_hz=peak,
+        band_share=float(power[band].sum()) / total,
+        peak_share=float(power[near].sum()) / total,
+        median_speed_mps=float(np.median(speed[idx])),
+        seconds=len(used) * WALK_WINDOW_S,
+    )
 
 
 def speed_at(t: np.ndarray, kin: Kinematics) -> np.ndarray:

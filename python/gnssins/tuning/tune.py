@@ -681,10 +681,27 @@ def _grade(t: Tuning, ev: Evaluator, fit: kinematics.RestFit | None) -> None:
         t.set("imu", key, value, why)
 
 
-def _ground(t: Tuning, axes: kinematics.AxisFit) -> None:
-    """A ground vehicle gets the non-holonomic constraints."""
+def _ground(
+    t: Tuning, axes: kinematics.AxisFit, rec: Recording, kin: kinematics.Kinematics
+) -> None:
+    """The motion class with its evidence: on foot (steps in the specific force), wheeled
+    (a ground vehicle that does not walk) or airborne; the non-holonomic constraints for
+    wheeled vehicles only (a walker's hand swings and sways across the path)."""
+    steps = kinematics.cadence(rec.imu, kin)
+    if steps is not None and steps.on_foot:
+        t.notes.append(f"motion class: on foot ({steps.evidence()})")
+        if t.cfg.filter.nhc:
+            t.set("filter", "nhc", False, f"on foot, not on wheels: {steps.evidence()}")
+        return
     if axes.lateral_slope is None:
         return
+    cls = "wheeled" if axes.ground_vehicle else "airborne"
+    t.notes.append(
+        f"motion class: {cls} (lateral specific force {axes.lateral_slope:.2f} x the "
+        "centripetal acceleration in turns"
+        + ("" if steps is None else f"; no steps: {steps.evidence()}")
+        + ")"
+    )
     if axes.ground_vehicle and not t.cfg.filter.nhc:
         t.set(
             "filter",
@@ -1214,7 +1231,7 @@ def tune(
     try:
         tell("mounting")
         axes = _mounting(t, ev, rec, kin)
-        _ground(t, axes)
+        _ground(t, axes, rec, kin)
         tell("rests")
         rest = t.rest = _rest_parts(t, rec, kin)
         tell("misalignment")
