@@ -16,11 +16,12 @@ import pytest
 from gnssins.commands.cli import SIM_VEHICLES
 from gnssins.commands.init import write_template
 from gnssins.config import IMU_PROFILES, load_config
-from gnssins.io.imu import mounting_matrix, read_npz_imu, write_npz_imu
+from gnssins.io.imu import mounting_matrix
 from gnssins.run.kinematics import cadence, kinematics
 from gnssins.run.measurements import kind_code
 from gnssins.run.process import process_file, run
 from gnssins.sim import VEHICLES, SimConfig, SimResult, filter_config, simulate, write_simulation
+from gnssins.sim.logger import LAYOUT
 from gnssins.tuning.tune import tune, write_tuned
 
 from .test_filter import attitude_error_n, deviations, rms
@@ -115,32 +116,33 @@ def test_the_real_car_does_not_walk():
 
 
 def test_tune_finds_a_walk_on_foot_and_keeps_nhc_off(tmp_path):
-    """The walk in the sensor's axes (mounted 180/0/-90 deg) and clock (50 ms behind),
-    from `init --profile mems` with its white noise 3x too large, "estimate" for the
-    mounting and the time offset: tune names the class with its evidence, leaves the
-    non-holonomic constraints off, and the tuned run uses the GNSS, the rests and passes."""
+    """The walk as its logger writes it (the sensor's axes mounted 180/0/-90 deg, g and
+    deg/s, a ms tick with an RTKLIB tag: `simulate --imu-format logger`), from `init
+    --profile mems` with its white noise 3x too large, the layout, the tag, "estimate"
+    for the mounting and the time offset: tune names the class with its evidence, finds
+    the mounting and the latency, leaves the non-holonomic constraints off, and the tuned
+    run uses the GNSS and the rests and passes."""
     sim = simulate(SimConfig.for_vehicle("pedestrian", seed=4))
-    write_simulation(sim, tmp_path, imu_format="npz", truth_rate_hz=10.0)
-    imu = read_npz_imu(tmp_path / "imu.npz")
-    c_bs = mounting_matrix((180.0, 0.0, -90.0))
-    sensor = imu.copy()
-    sensor[:, 1:4] = imu[:, 1:4] @ c_bs
-    sensor[:, 4:7] = imu[:, 4:7] @ c_bs
-    sensor[:, 0] -= 0.05
-    write_npz_imu(tmp_path / "sensor.npz", sensor)
+    write_simulation(sim, tmp_path, imu_format="logger", truth_rate_hz=10.0)
+    meta = json.loads((tmp_path / "simulation.json").read_text())
     write_template(
-        tmp_path / "init.toml", "mems", str(tmp_path / "sensor.npz"), str(tmp_path / "gnss.pos")
+        tmp_path / "init.toml", "mems", str(tmp_path / "imu.csv"), str(tmp_path / "gnss.pos")
     )
     text = (tmp_path / "init.toml").read_text()
     mems = IMU_PROFILES["mems"]
     for key, value in {
+        "imu_format": '"text"',
+        "# imu_timetag": f'imu_timetag = "{tmp_path / "imu.csv.tag"}"',
         "rpy_deg": '"estimate"',
         "time_offset_s": '"estimate"',
         "antenna_m": str(list(sim.config.lever_arm_m)),
         "gyro_arw_deg_per_sqrt_h": str(3 * mems.gyro_arw_deg_per_sqrt_h),
         "accel_vrw_mps_per_sqrt_h": str(3 * mems.accel_vrw_mps_per_sqrt_h),
+        **{k: json.dumps(v) for k, v in LAYOUT.items()},
     }.items():
-        text = re.sub(rf"(?m)^{key} = .*$", f"{key} = {value}", text)
+        line = value if key.startswith("#") else f"{key} = {value}"
+        text, n = re.subn(rf"(?m)^{key} = .*$", line, text, count=1)
+        assert n == 1, key
     (tmp_path / "walk.toml").write_text(text)
     result = tune(tmp_path / "walk.toml", workers=1)
     write_tuned(result, tmp_path / "walk.toml", tmp_path / "tuned.toml")
@@ -149,8 +151,12 @@ def test_tune_finds_a_walk_on_foot_and_keeps_nhc_off(tmp_path):
     assert notes and notes[0].startswith("motion class: on foot")
     got = load_config(tmp_path / "tuned.toml")
     assert not got.filter.nhc
-    # Measured 50.0 ms for the clock, the mounting to 0.1 deg.
-    assert got.imu_mounting.offset() == pytest.approx(0.05, abs=0.005)
+    m = got.imu_mounting
+    d = mounting_matrix(m.rpy(), m.misalignment_deg) @ mounting_matrix((180.0, 0.0, -90.0)).T
+    angle = np.degrees(np.arccos(np.clip((np.trace(d) - 1.0) / 2.0, -1.0, 1.0)))
+    print(m, f"{angle:.2f} deg off", meta["logger_time_offset_s"])
+    assert angle <= 1.0
+    assert m.offset() == pytest.approx(meta["logger_time_offset_s"], abs=0.005)
     out = tmp_path / "out"
     r, _ = process_file(tmp_path / "tuned.toml", out_dir=out, reference=tmp_path / "truth.csv")
     s = json.loads((out / "summary.json").read_text())

@@ -7,4 +7,4 @@ itself.
 
 #: The IMU file formats ``gnssins simulate --imu-format`` writes (here, without numpy, for
 #: the command line's choices).
-IMU_FORMATS = ("both", "text", "npz")
+IMU_FORMATS = ("both", "text", "npz", "logger")

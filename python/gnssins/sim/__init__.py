@@ -27,7 +27,9 @@ from gnssins.config import (
     IMU_PROFILES,
     BaroSection,
     FilterSection,
+    ImuMountingSection,
     ImuSection,
+    ImuTextSection,
     InputSection,
     LeverArmSection,
     OutputSection,
@@ -444,6 +446,13 @@ def write_simulation(
             write_kfgins_imu(tmp / "imu.txt", result.imu)
         if imu_format in ("both", "npz"):
             write_npz_imu(tmp / "imu.npz", result.imu)
+        offset = 0.0
+        if imu_format == "logger":
+            from gnssins.sim.logger import Logger, logger_time_offset, write_logger
+
+            logger = Logger(seed=cfg.seed)
+            data, tag = write_logger(tmp / "imu.csv", result.imu, cfg.gps_week, logger)
+            offset = logger_time_offset(data, tag, result.imu)
         write_rtklib_pos(tmp / "gnss.pos", result.gnss, week=cfg.gps_week)
         write_kfgins_gnss(tmp / "gnss.txt", result.gnss)
         state = result.truth.state
@@ -470,7 +479,9 @@ def write_simulation(
             write_events(tmp / "events.txt", events, [str(i + 1) for i in range(events.size)])
             write_trajectory_csv(tmp / "events_truth.csv", result.events)
         # A processing configuration for this data set, with the sensor model it was made with.
-        imu_name = "imu.npz" if imu_format in ("both", "npz") else "imu.txt"
+        imu_name = {"both": "imu.npz", "npz": "imu.npz", "text": "imu.txt"}.get(
+            imu_format, "imu.csv"
+        )
         inputs = InputSection(
             imu=imu_name,
             gnss="gnss.pos",
@@ -478,12 +489,29 @@ def write_simulation(
             baro="baro.txt" if result.baro is not None else None,
         )
         proc = filter_config(cfg, list(FilterSection().states), "auto", inputs)
+        if imu_format == "logger":
+            # The logger's file as it reads: its layout, its tag, the sensor's mounting and
+            # the time offset its latency leaves.
+            from gnssins.sim.logger import LAYOUT
+
+            proc = proc.model_copy(
+                update={
+                    "input": inputs.model_copy(
+                        update={"imu_format": "text", "imu_timetag": "imu.csv.tag"}
+                    ),
+                    "imu_text": ImuTextSection(**LAYOUT),
+                    "imu_mounting": ImuMountingSection(
+                        rpy_deg=logger.rpy_deg, time_offset_s=round(offset, 6)
+                    ),
+                }
+            )
         with atomic_file(tmp / "process.toml") as t:
             t.write_text(proc.to_toml(), encoding="utf-8")
         meta = {
             "software": "gnssins",
             "config": cfg.to_dict(),
             "imu_time_offset_s": cfg.imu_offset(),
+            **({"logger_time_offset_s": offset} if imu_format == "logger" else {}),
             "samples": int(result.imu.shape[0]),
             "gnss_epochs": len(result.gnss),
             "gnss_outliers": int(result.gnss_outlier.sum()),

@@ -429,12 +429,20 @@ def _mounting(
         for i in range(len(rpys))
     ]
     corr = [kinematics.forward_correlation(rec.imu, kin, c) for c in cands]
-    forward = [i for i, e in enumerate(evs) if e.forward_share >= 0.5] or list(range(len(evs)))
+    # A solution that never goes faster than MISALIGNMENT_SPEED_MPS (a walk) cannot tell
+    # forward from sideways (a nan share): it is kept, the likelihood decides.
+    forward = [i for i, e in enumerate(evs) if not e.forward_share < 0.5] or list(range(len(evs)))
     best = max(forward, key=lambda i: evs[i].loglik)
     close = [i for i in forward if evs[i].loglik >= evs[best].loglik - MIN_GAIN]
     k = max(close, key=lambda i: corr[i])
     scores = "; ".join(
-        f"{list(r)}: log-likelihood {e.loglik:.1f}, forward {e.forward_share:.0%}, "
+        f"{list(r)}: log-likelihood {e.loglik:.1f}, forward "
+        + (
+            f"{e.forward_share:.0%}"
+            if not math.isnan(e.forward_share)
+            else f"untold (never above {MISALIGNMENT_SPEED_MPS:g} m/s)"
+        )
+        + ", "
         f"along-track correlation {c:+.2f}"
         for r, e, c in zip(rpys, evs, corr, strict=True)
     )
