@@ -76,23 +76,9 @@ def test_lateral_constraint_bounds_the_drift_in_an_outage():
 #: The simulated car's slip and suspension pitch (deg per m/s^2; the real car of
 #: shared/data/real: -0.15 and +0.35).
 SLIP, SQUAT = -0.25, 0.35
-CAR = SimConfig(
-    vehicle="car",
-    car_slip_deg_per_mps2=SLIP,
-    car_pitch_deg_per_mps2=SQUAT,
-    duration_s=1500.0,
-    rest_s=120.0,
-    speed_mps=15.0,
-    bank_deg=12.0,  # turns at 2.1 m/s^2
-    line_s=120.0,
-    ground_roll_deg=0.0,
-    ground_pitch_deg=0.0,
-    imu_rate_hz=100.0,
-    gnss_rate_hz=1.0,
-    seed=3,
-    lever_arm_m=(0.0, 0.0, -1.5),
-    **profile_errors("mems"),
-)
+CAR = SimConfig.for_vehicle(
+    "car", car_slip_deg_per_mps2=SLIP, car_pitch_deg_per_mps2=SQUAT, seed=3
+)  # 15 m/s, turns at 2.1 m/s^2, MEMS at 100 Hz, GNSS at 1 Hz (sim.VEHICLE_DEFAULTS)
 
 
 def test_slip_and_squat_in_the_model_keep_a_car_on_track_through_outages():

@@ -319,24 +319,41 @@ const MIN_LINE_S: f64 = 10.0;
 /// Roll and pitch the helicopter settles to after landing, minus those before take-off
 /// (rad): the final rest differs from the first, as on a real apron.
 const LANDING_ATTITUDE_CHANGE_RAD: [f64; 2] = [-0.0105, -0.0087];
-/// The car: pull-away and stop (s), from and to rest after this pause (s).
-const CAR_SPEED_STEP_S: f64 = 8.0;
-const CAR_PAUSE_S: f64 = 2.0;
-/// The car's turn-in and turn-out (s).
-const CAR_TURN_IN_S: f64 = 3.0;
-/// The car's slow-down in the middle of a line: braking to half speed and speeding up
-/// again (s each), half speed held in between (s); only on lines long enough for it
-/// and a margin of the same length at either end.
-const CAR_SLOW_STEP_S: f64 = 5.0;
-const CAR_SLOW_HOLD_S: f64 = 4.0;
+/// The timing of a pattern on the ground (s): a pause after the rest, speeding up from
+/// it and stopping into the final one, the turn-in and turn-out, and the slow-down in
+/// the middle of a line (by `slow_share` of the speed and up again, the lower speed held
+/// in between; only on lines long enough for it and a margin of the same length at
+/// either end).
+struct GroundTiming {
+    pause_s: f64,
+    speed_step_s: f64,
+    turn_in_s: f64,
+    slow_step_s: f64,
+    slow_hold_s: f64,
+    slow_share: f64,
+}
 
-/// The walker: from rest and back to it (s), the turn-in (s); the stop in the middle of
-/// a line: slowing down and walking off (s each), standing in between (s), only on lines
-/// long enough for it and a margin of the same length at either end.
-const WALK_SPEED_STEP_S: f64 = 2.0;
-const WALK_TURN_IN_S: f64 = 1.0;
-const WALK_STOP_STEP_S: f64 = 1.5;
-const WALK_STOP_HOLD_S: f64 = 3.0;
+/// The car: 2 s of pause, 8 s to speed, 3 s turn-in, braking to half speed over 5 s and
+/// holding it for 4 s.
+const CAR_TIMING: GroundTiming = GroundTiming {
+    pause_s: 2.0,
+    speed_step_s: 8.0,
+    turn_in_s: 3.0,
+    slow_step_s: 5.0,
+    slow_hold_s: 4.0,
+    slow_share: 0.5,
+};
+
+/// The walker: walking off and stopping in 2 s, 1 s turn-in, a stop in the middle of a
+/// line (1.5 s slowing down, 3 s standing, 1.5 s walking off).
+const WALK_TIMING: GroundTiming = GroundTiming {
+    pause_s: 0.0,
+    speed_step_s: 2.0,
+    turn_in_s: 1.0,
+    slow_step_s: 1.5,
+    slow_hold_s: 3.0,
+    slow_share: 1.0,
+};
 /// The multicopter: climb and descent rate (m/s) and the step of its climb-rate channel
 /// (s); the acceleration to and from line speed (s), each hover (s), the yaw (s, its
 /// rate ramping up for half of it and down for the other half); the height it climbs at
@@ -465,48 +482,6 @@ impl SurveyProfile {
         }
     }
 
-    /// The walk: rest, walking off, lines joined by tight alternating 180-degree turns
-    /// (each line long enough with a stop in its middle), stop, rest; at the take-off
-    /// height with the gait of [`HAND_HELD`].
-    fn walk(cfg: &SurveyProfileConfig) -> Result<Self, CoreError> {
-        let v = cfg.speed_mps;
-        let (turn_rate, turn_hold, turn_s) = turn_timing(cfg, WALK_TURN_IN_S, "turn-in")?;
-        let (n_lines, line) = line_layout(cfg, [WALK_SPEED_STEP_S; 2], turn_s)?;
-        let stop_s = 2.0 * WALK_STOP_STEP_S + WALK_STOP_HOLD_S;
-        let mut speed = PiecewisePoly::constant(0.0).step(cfg.rest_s, WALK_SPEED_STEP_S, v)?;
-        let mut turn_rate_ch = PiecewisePoly::constant(0.0);
-        let mut lines = Vec::with_capacity(n_lines);
-        let mut t = cfg.rest_s + WALK_SPEED_STEP_S;
-        for i in 0..n_lines {
-            lines.push((t, t + line));
-            if line >= 3.0 * stop_s {
-                let a = t + 0.5 * (line - stop_s);
-                speed = speed.step(a, WALK_STOP_STEP_S, -v)?.step(
-                    a + WALK_STOP_STEP_S + WALK_STOP_HOLD_S,
-                    WALK_STOP_STEP_S,
-                    v,
-                )?;
-            }
-            t += line;
-            if i + 1 < n_lines {
-                turn_rate_ch = alternating_turn(turn_rate_ch, i, t, WALK_TURN_IN_S, turn_hold, turn_rate)?;
-                t += turn_s;
-            }
-        }
-        speed = speed.step(t, WALK_SPEED_STEP_S, -v)?;
-        Ok(Self {
-            heading: turn_rate_ch.integrate(0.0, cfg.initial_heading_rad),
-            height: PiecewisePoly::constant(0.0),
-            speed,
-            roll_offset: PiecewisePoly::constant(cfg.ground_roll_rad),
-            pitch_offset: PiecewisePoly::constant(cfg.ground_pitch_rad),
-            car: Some((0.0, 0.0)),
-            gait: Some(HAND_HELD),
-            config: cfg.clone(),
-            lines,
-        })
-    }
-
     /// The multicopter: rest, vertical climb, hover, lines joined by stop, hover, climb
     /// or descent, yaw, hover; after the last line a stop, hover, vertical descent, rest.
     fn multicopter(cfg: &SurveyProfileConfig) -> Result<Self, CoreError> {
@@ -580,12 +555,32 @@ impl SurveyProfile {
     /// with a slow-down in its middle), stop, rest; at the take-off height, the parked
     /// roll and pitch kept throughout (the IMU's tilt in the car).
     fn drive(cfg: &SurveyProfileConfig, car: (f64, f64)) -> Result<Self, CoreError> {
+        Self::ground(cfg, &CAR_TIMING, car, None)
+    }
+
+    /// The walk: rest, walking off, lines joined by tight alternating 180-degree turns
+    /// (each line long enough with a stop in its middle), stop, rest; at the take-off
+    /// height with the gait of [`HAND_HELD`].
+    fn walk(cfg: &SurveyProfileConfig) -> Result<Self, CoreError> {
+        Self::ground(cfg, &WALK_TIMING, (0.0, 0.0), Some(HAND_HELD))
+    }
+
+    /// A pattern on the ground at the take-off height (the car's, the walker's): rest, a
+    /// pause, speeding up to `speed_mps`, lines joined by alternating 180-degree turns,
+    /// in the middle of each line long enough a slow-down by a share of the speed and
+    /// back, stop, rest; the parked roll and pitch kept throughout.
+    fn ground(
+        cfg: &SurveyProfileConfig,
+        timing: &GroundTiming,
+        car: (f64, f64),
+        gait: Option<Gait>,
+    ) -> Result<Self, CoreError> {
         let v = cfg.speed_mps;
-        let (turn_rate, turn_hold, turn_s) = turn_timing(cfg, CAR_TURN_IN_S, "turn-in")?;
-        let ends = CAR_PAUSE_S + CAR_SPEED_STEP_S;
+        let (turn_rate, turn_hold, turn_s) = turn_timing(cfg, timing.turn_in_s, "turn-in")?;
+        let ends = timing.pause_s + timing.speed_step_s;
         let (n_lines, line) = line_layout(cfg, [ends; 2], turn_s)?;
-        let slow_s = 2.0 * CAR_SLOW_STEP_S + CAR_SLOW_HOLD_S;
-        let mut speed = PiecewisePoly::constant(0.0).step(cfg.rest_s + CAR_PAUSE_S, CAR_SPEED_STEP_S, v)?;
+        let slow_s = 2.0 * timing.slow_step_s + timing.slow_hold_s;
+        let mut speed = PiecewisePoly::constant(0.0).step(cfg.rest_s + timing.pause_s, timing.speed_step_s, v)?;
         let mut turn_rate_ch = PiecewisePoly::constant(0.0);
         let mut lines = Vec::with_capacity(n_lines);
         let mut t = cfg.rest_s + ends;
@@ -593,19 +588,19 @@ impl SurveyProfile {
             lines.push((t, t + line));
             if line >= 3.0 * slow_s {
                 let a = t + 0.5 * (line - slow_s);
-                speed = speed.step(a, CAR_SLOW_STEP_S, -0.5 * v)?.step(
-                    a + CAR_SLOW_STEP_S + CAR_SLOW_HOLD_S,
-                    CAR_SLOW_STEP_S,
-                    0.5 * v,
+                speed = speed.step(a, timing.slow_step_s, -timing.slow_share * v)?.step(
+                    a + timing.slow_step_s + timing.slow_hold_s,
+                    timing.slow_step_s,
+                    timing.slow_share * v,
                 )?;
             }
             t += line;
             if i + 1 < n_lines {
-                turn_rate_ch = alternating_turn(turn_rate_ch, i, t, CAR_TURN_IN_S, turn_hold, turn_rate)?;
+                turn_rate_ch = alternating_turn(turn_rate_ch, i, t, timing.turn_in_s, turn_hold, turn_rate)?;
                 t += turn_s;
             }
         }
-        speed = speed.step(t, CAR_SPEED_STEP_S, -v)?;
+        speed = speed.step(t, timing.speed_step_s, -v)?;
         Ok(Self {
             heading: turn_rate_ch.integrate(0.0, cfg.initial_heading_rad),
             height: PiecewisePoly::constant(0.0),
@@ -613,7 +608,7 @@ impl SurveyProfile {
             roll_offset: PiecewisePoly::constant(cfg.ground_roll_rad),
             pitch_offset: PiecewisePoly::constant(cfg.ground_pitch_rad),
             car: Some(car),
-            gait: None,
+            gait,
             config: cfg.clone(),
             lines,
         })
