@@ -115,14 +115,18 @@ def test_the_real_car_does_not_walk():
     assert not c.on_foot and c.peak_share < 0.4
 
 
-def test_tune_finds_a_walk_on_foot_and_keeps_nhc_off(tmp_path):
-    """The walk as its logger writes it (the sensor's axes mounted 180/0/-90 deg, g and
-    deg/s, a ms tick with an RTKLIB tag: `simulate --imu-format logger`), from `init
-    --profile mems` with its white noise 3x too large, the layout, the tag, "estimate"
-    for the mounting and the time offset: tune names the class with its evidence, finds
-    the mounting and the latency, leaves the non-holonomic constraints off, and the tuned
-    run uses the GNSS and the rests and passes."""
-    sim = simulate(SimConfig.for_vehicle("pedestrian", seed=4))
+@pytest.mark.parametrize(
+    ("vehicle", "fields", "cls"),
+    [("pedestrian", {}, "on foot"), ("multicopter", {"duration_s": 360.0}, "airborne")],
+)
+def test_tune_finds_the_class_the_mounting_and_the_latency(tmp_path, vehicle, fields, cls):
+    """The walk and the multicopter as a logger writes them (the sensor's axes mounted
+    180/0/-90 deg, g and deg/s, a ms tick with an RTKLIB tag: `simulate --imu-format
+    logger`), from `init --profile mems` with its white noise 3x too large, the layout,
+    the tag, "estimate" for the mounting and the time offset: tune names the class with
+    its evidence, finds the mounting and the latency, leaves the non-holonomic
+    constraints off, and the tuned run uses the GNSS (and the rests) and passes."""
+    sim = simulate(SimConfig.for_vehicle(vehicle, seed=4, **fields))
     write_simulation(sim, tmp_path, imu_format="logger", truth_rate_hz=10.0)
     meta = json.loads((tmp_path / "simulation.json").read_text())
     write_template(
@@ -143,12 +147,12 @@ def test_tune_finds_a_walk_on_foot_and_keeps_nhc_off(tmp_path):
         line = value if key.startswith("#") else f"{key} = {value}"
         text, n = re.subn(rf"(?m)^{key} = .*$", line, text, count=1)
         assert n == 1, key
-    (tmp_path / "walk.toml").write_text(text)
-    result = tune(tmp_path / "walk.toml", workers=1)
-    write_tuned(result, tmp_path / "walk.toml", tmp_path / "tuned.toml")
+    (tmp_path / "init.toml").write_text(text)
+    result = tune(tmp_path / "init.toml", workers=1)
+    write_tuned(result, tmp_path / "init.toml", tmp_path / "tuned.toml")
     notes = [n for n in result.notes if n.startswith("motion class")]
     print(notes)
-    assert notes and notes[0].startswith("motion class: on foot")
+    assert notes and notes[0].startswith(f"motion class: {cls}")
     got = load_config(tmp_path / "tuned.toml")
     assert not got.filter.nhc
     m = got.imu_mounting
@@ -164,8 +168,11 @@ def test_tune_finds_a_walk_on_foot_and_keeps_nhc_off(tmp_path):
     print(g["gnss_position"], rv["gnss_position"], g["zupt"], r.verdict)
     for m in (g, rv):
         assert m["gnss_position"]["rejected"] <= 0.05 * m["gnss_position"]["used"]
-    assert g["zupt"]["used"] > 0
+    assert g["zupt"]["used"] > 0 or vehicle != "pedestrian"
     assert s["quality"]["verdict"] == "pass"
     cmp = json.loads((out / "comparison.json").read_text())["all"]
-    # Measured 3.1 mm horizontal, heading 50 mgon (the true model on another seed: 32).
+    print({k: round(v["rms"], 4) for k, v in cmp.items()})
+    # Measured: the walk 3.2 mm horizontal, heading 53 mgon (its true model 3.0 mm,
+    # 39 mgon); the multicopter over 360 s 4.8 mm, 61 mgon (over 600 s 5.0 mm, 36.0 mgon,
+    # its true model 5.0 mm, 36.5 mgon).
     assert cmp["horizontal_m"]["rms"] <= 0.01 and cmp["heading_mgon"]["rms"] <= 100.0

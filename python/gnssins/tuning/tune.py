@@ -101,6 +101,8 @@ PRIOR_FACTOR = 2.0
 #: by chance; a MEMS gyro 55x at a factor 4), and a grade's datasheet values are a fair
 #: guess.
 MODEL_PRIOR_FACTOR = 2.0
+#: A record without turns at speed is airborne when it rises this far above its start (m).
+AIRBORNE_RISE_M = 10.0
 #: After an in-motion alignment the objective starts this long after its window (s).
 ALIGNMENT_SETTLE_S = 60.0
 #: Lower bounds of [input] gnss_sd_scale (see _parameters): for the solution's own
@@ -702,6 +704,15 @@ def _ground(
             t.set("filter", "nhc", False, f"on foot, not on wheels: {steps.evidence()}")
         return
     if axes.lateral_slope is None:
+        # No turns at speed (a multicopter yaws on the spot): its height may tell.
+        rise = float(np.max(rec.gnss.height_m) - rec.gnss.height_m[0])
+        if rise > AIRBORNE_RISE_M:
+            t.notes.append(
+                f"motion class: airborne (rose {rise:.0f} m above its start; no turns at "
+                "speed to weigh the lateral specific force)"
+            )
+        else:
+            t.notes.append("motion class: not told (no steps, no turns at speed, no climb)")
         return
     cls = "wheeled" if axes.ground_vehicle else "airborne"
     t.notes.append(
