@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -176,3 +178,16 @@ def test_tune_finds_the_class_the_mounting_and_the_latency(tmp_path, vehicle, fi
     # 39 mgon); the multicopter over 360 s 4.8 mm, 61 mgon (over 600 s 5.0 mm, 36.0 mgon,
     # its true model 5.0 mm, 36.5 mgon).
     assert cmp["horizontal_m"]["rms"] <= 0.01 and cmp["heading_mgon"]["rms"] <= 100.0
+
+
+def test_a_vehicle_and_a_config_file_together_are_refused(tmp_path):
+    (tmp_path / "sim.json").write_text('{"vehicle": "car"}')
+    out = tmp_path / "out"
+    args = ["simulate", "--out", str(out), "--vehicle", "pedestrian", "--config"]
+    r = subprocess.run(
+        [sys.executable, "-m", "gnssins", *args, str(tmp_path / "sim.json")],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode != 0 and r.stderr.count("\n") == 1 and "--vehicle" in r.stderr
+    assert not out.exists()

@@ -72,7 +72,7 @@ def flight(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def tuned(flight):
-    result = tune(flight / "wrong.toml", workers=2)
+    result = tune(flight / "wrong.toml", workers=1)
     write_tuned(result, flight / "wrong.toml", flight / "tuned.toml")
     return result
 
@@ -210,7 +210,7 @@ def test_tune_estimates_the_lever_arm(flight, tmp_path):
     text = (flight / "wrong.toml").read_text()
     text = re.sub(r"(?m)^antenna_m = .*$", 'antenna_m = "estimate"', text)
     (flight / "tune-lever.toml").write_text(text)
-    result = tune(flight / "tune-lever.toml", workers=2)
+    result = tune(flight / "tune-lever.toml", workers=1)
     got = np.array(result.config.lever_arm.antenna())
     change = next(c for c in result.changes if c.key == "antenna_m")
     sd = np.array(
@@ -240,7 +240,7 @@ def test_a_record_without_rest_tunes_the_rest(tmp_path):
         )
     )
     write_simulation(sim, tmp_path, imu_format="npz", truth_rate_hz=None)
-    result = tune(tmp_path / "process.toml", workers=2)
+    result = tune(tmp_path / "process.toml", workers=1)
     print(result.notes)
     assert any("rest-based parts not tuned" in n for n in result.notes)
     assert not any(c.section == "static_detection" for c in result.changes)
@@ -332,7 +332,7 @@ def test_a_code_solution_whose_sigmas_are_too_large_is_scaled_down(tmp_path):
     text = (d / "init.toml").read_text()
     text = re.sub(r"(?m)^antenna_m = .*$", f"antenna_m = {list(sim.config.lever_arm_m)}", text)
     (d / "code.toml").write_text(text)
-    result = tune(d / "code.toml", workers=2)
+    result = tune(d / "code.toml", workers=1)
     scale = result.config.input.gnss_sd_scale
     print(f"tuned GNSS sigma scale {scale} (truth 0.2)")
     assert 0.15 < scale < 0.27

@@ -187,6 +187,8 @@ def simulate_cmd(
     IMU, GNSS, truth and parameter files (and a process.toml)."""
     from gnssins.sim import SimConfig, load_sim_config, profile_errors, simulate, write_simulation
 
+    if vehicle and config_file:
+        raise click.UsageError("--vehicle and --config: give one (the file names its vehicle)")
     cfg = load_sim_config(config_file) if config_file else SimConfig()
     if vehicle:
         cfg = SimConfig.for_vehicle(vehicle)

@@ -42,8 +42,9 @@ GROUND_SLOPE = 0.5
 #: much again, at a median speed below WALK_MAX_SPEED_MPS; spectra of WALK_WINDOW_S
 #: windows (Hann) averaged. Measured (2026-12-21): the simulated walk 1.00 / 1.00; the
 #: real car of shared/data (its body bouncing on the springs) 0.57 / 0.26 at 9.1 m/s, the
-#: real UAV 0.34 / 0.15, simulated cars, multicopters and helicopters 0.14-0.17 /
-#: 0.06-0.07 (the MEMS white noise spread over the band).
+#: real UAV 0.34 / 0.15, simulated MEMS cars, multicopters and a MEMS drone at 50 m/s
+#: 0.14-0.17 / 0.06-0.07 (the white noise spread over the band), the navigation-grade
+#: helicopter 0.01 / 0.02.
 WALK_MIN_SPEED_MPS = 0.5
 WALK_MAX_SPEED_MPS = 3.0
 WALK_BAND_HZ = (1.2, 2.8)
@@ -260,9 +261,13 @@ def cadence(imu: np.ndarray, kin: Kinematics) -> Cadence | None:
     """The step cadence of ``imu`` (increments; any axes: the magnitude is used) while
     the GNSS kinematics ``kin`` say it moves; None without a window of motion or below
     a 2 * WALK_TOP_HZ sample rate."""
+    if imu.shape[0] < 2:
+        return None
     dt = float(np.median(np.diff(imu[:, 0])))
+    if not dt > 0 or 1.0 / dt < 2.0 * WALK_TOP_HZ:
+        return None
     n = round(WALK_WINDOW_S / dt)
-    if not dt > 0 or 1.0 / dt < 2.0 * WALK_TOP_HZ or imu.shape[0] < n:
+    if imu.shape[0] < n:
         return None
     speed = speed_at(imu[:, 0], kin)
     moving = speed > WALK_MIN_SPEED_MPS
