@@ -37,7 +37,8 @@ def tune_and_process(cfg: Path, tmp_path: Path, **inputs: object) -> tuple[Path,
     """Tunes ``cfg``, then processes the tuned config with the ``inputs`` keys set in
     its [input]; the tuned config and the summary."""
     tuned = tmp_path / "tuned.toml"
-    gnssins("tune", str(cfg), "--out", str(tuned), "--workers", "2", "--quiet")
+    # In one process (the README's tunes run on a local cluster of two).
+    gnssins("tune", str(cfg), "--out", str(tuned), "--workers", "1", "--quiet")
     return tuned, process_tuned(tuned, tmp_path, **inputs)
 
 
