@@ -62,8 +62,10 @@ def run_once(factory: pytest.TempPathFactory, args: tuple[str, ...]) -> Run:
     with open(root / f"once-{key}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not done.is_file():
+            # A holder that died left the folder without its run.json: run again in it.
             cwd.mkdir(exist_ok=True)
-            (cwd / "examples").symlink_to(ROOT / "examples")
+            if not (cwd / "examples").is_symlink():
+                (cwd / "examples").symlink_to(ROOT / "examples")
             try:
                 r = subprocess.run(
                     [sys.executable, "-m", "gnssins", *args],
