@@ -5,7 +5,7 @@
 use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
 use gnssins_core::earth::radii;
 use gnssins_core::mechanization::{mechanize, Direction, NavState};
-use gnssins_core::sim::trajectory::simulate_exact;
+use gnssins_core::sim::trajectory::{simulate_exact, ExactRecord};
 use gnssins_core::sim::{ImuGrid, Site, SurveyProfile, SurveyProfileConfig, TruthState, Vehicle};
 
 const MGON_PER_RAD: f64 = 200_000.0 / std::f64::consts::PI;
@@ -48,15 +48,9 @@ fn max_errors(nav: &[NavState], truth: &[TruthState]) -> MaxErrors {
     e
 }
 
-fn run(rate_hz: f64) {
-    let profile = SurveyProfile::new(&SurveyProfileConfig::default()).unwrap();
-    let (first_line_start, first_line_end) = profile.lines[0];
-    let (second_line_start, _) = profile.lines[1];
-    let rest = profile.config.rest_s;
-    // 600 s from shortly before take-off, through the first line and the first turn.
-    let window = (rest - 40.0, rest + 560.0);
-    assert!(window.0 < rest && first_line_start > window.0 && second_line_start < window.1);
-    assert!(first_line_end < window.1);
+/// The exact record of `profile` at `rate_hz` over `window` (s from its start), taking
+/// off in Vienna (the simulator's default site and start time).
+fn exact_record(profile: &SurveyProfile, rate_hz: f64, window: (f64, f64)) -> ExactRecord {
     let site = Site {
         lat: 48.2f64.to_radians(),
         lon: 16.37f64.to_radians(),
@@ -68,7 +62,19 @@ fn run(rate_hz: f64) {
         offset_s: 0.37 / rate_hz,
         window,
     };
-    let rec = simulate_exact(&profile, &site, &grid, &[]).unwrap();
+    simulate_exact(profile, &site, &grid, &[]).unwrap()
+}
+
+fn run(rate_hz: f64) {
+    let profile = SurveyProfile::new(&SurveyProfileConfig::default()).unwrap();
+    let (first_line_start, first_line_end) = profile.lines[0];
+    let (second_line_start, _) = profile.lines[1];
+    let rest = profile.config.rest_s;
+    // 600 s from shortly before take-off, through the first line and the first turn.
+    let window = (rest - 40.0, rest + 560.0);
+    assert!(window.0 < rest && first_line_start > window.0 && second_line_start < window.1);
+    assert!(first_line_end < window.1);
+    let rec = exact_record(&profile, rate_hz, window);
     let mut fwd = Vec::new();
     mechanize(&rec.imu, &nav_state(&rec.truth[0]), Direction::Forward, &mut fwd).unwrap();
     let e = max_errors(&fwd, &rec.truth);
@@ -109,18 +115,7 @@ fn free_inertial_600_s_at_200_hz() {
 /// Free-inertial navigation on the exact increments of `vehicle` over its whole record.
 fn vehicle(vehicle: Vehicle, cfg: &SurveyProfileConfig, rate_hz: f64) -> MaxErrors {
     let profile = SurveyProfile::new(&SurveyProfileConfig { vehicle, ..cfg.clone() }).unwrap();
-    let grid = ImuGrid {
-        time0: 345_600.0,
-        rate_hz,
-        offset_s: 0.37 / rate_hz,
-        window: (0.0, profile.config.duration_s),
-    };
-    let site = Site {
-        lat: 48.2f64.to_radians(),
-        lon: 16.37f64.to_radians(),
-        height: 180.0,
-    };
-    let rec = simulate_exact(&profile, &site, &grid, &[]).unwrap();
+    let rec = exact_record(&profile, rate_hz, (0.0, profile.config.duration_s));
     let mut fwd = Vec::new();
     mechanize(&rec.imu, &nav_state(&rec.truth[0]), Direction::Forward, &mut fwd).unwrap();
     let e = max_errors(&fwd, &rec.truth);

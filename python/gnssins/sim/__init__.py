@@ -448,11 +448,10 @@ def write_simulation(
             write_npz_imu(tmp / "imu.npz", result.imu)
         offset = 0.0
         if imu_format == "logger":
-            from gnssins.sim.logger import Logger, logger_time_offset, write_logger
+            from gnssins.sim.logger import Logger, write_logger
 
             logger = Logger(seed=cfg.seed)
-            data, tag = write_logger(tmp / "imu.csv", result.imu, cfg.gps_week, logger)
-            offset = logger_time_offset(data, tag, result.imu)
+            _, _, offset = write_logger(tmp / "imu.csv", result.imu, cfg.gps_week, logger)
         write_rtklib_pos(tmp / "gnss.pos", result.gnss, week=cfg.gps_week)
         write_kfgins_gnss(tmp / "gnss.txt", result.gnss)
         state = result.truth.state

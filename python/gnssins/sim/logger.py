@@ -53,9 +53,12 @@ LAYOUT = {
 
 def write_logger(
     path: str | Path, imu: np.ndarray, week: int, logger: Logger = Logger()
-) -> tuple[Path, Path]:
+) -> tuple[Path, Path, float]:
     """Writes the IMU record ``imu`` (KF-GINS increments, vehicle axes FRD, GPS time of
-    ``week``) as ``path`` and its tag ``path.tag``; returns both."""
+    ``week``) as ``path`` and its tag ``path.tag``; returns both and the ``[imu_mounting]
+    time_offset_s`` that puts the file's samples, timed by the fit of their ticks to the
+    tag (as ``process`` reads them), back on ``imu``'s times: the mean latency and the
+    tick rounding, which a real user must estimate."""
     p = Path(path)
     rng = np.random.default_rng(logger.seed)
     t = imu[:, 0]
@@ -89,13 +92,6 @@ def write_logger(
         tmp.write_text("\n".join(lines) + "\n", encoding="ascii")
     with atomic_file(tag) as tmp:
         tmp.write_bytes(head + body)
-    return p, tag
-
-
-def logger_time_offset(data: Path, tag: Path, imu: np.ndarray) -> float:
-    """The ``[imu_mounting] time_offset_s`` that puts the logger file's samples, timed by
-    the fit of its ticks to its tag (as ``process`` reads it), back on ``imu``'s times: the
-    mean latency and the tick rounding, which a real user must estimate."""
-    a = np.loadtxt(data, delimiter=",", usecols=[6], dtype=np.int64)
-    fit = fit_ticks(read_timetag(tag), data, np.arange(1, a.size + 1), a.astype(float))
-    return -float(np.mean(fit(a.astype(float)) - imu[:, 0]))
+    ticks = tick.astype(float)
+    fit = fit_ticks(read_timetag(tag), p, np.arange(1, t.size + 1), ticks)
+    return p, tag, -float(np.mean(fit(ticks) - t))
