@@ -6,7 +6,7 @@ use gnssins_core::attitude::{euler_from_quat, quat_from_euler};
 use gnssins_core::earth::radii;
 use gnssins_core::mechanization::{mechanize, Direction, NavState};
 use gnssins_core::sim::trajectory::{simulate_exact, ExactRecord};
-use gnssins_core::sim::{ImuGrid, Site, SurveyProfile, SurveyProfileConfig, TruthState, Vehicle};
+use gnssins_core::sim::{ImuGrid, Site, SurveyProfile, SurveyProfileConfig, TruthState};
 
 const MGON_PER_RAD: f64 = 200_000.0 / std::f64::consts::PI;
 
@@ -112,9 +112,11 @@ fn free_inertial_600_s_at_200_hz() {
     run(200.0);
 }
 
-/// Free-inertial navigation on the exact increments of `vehicle` over its whole record.
-fn vehicle(vehicle: Vehicle, cfg: &SurveyProfileConfig, rate_hz: f64) -> MaxErrors {
-    let profile = SurveyProfile::new(&SurveyProfileConfig { vehicle, ..cfg.clone() }).unwrap();
+/// Free-inertial navigation on the exact increments of `cfg`'s vehicle over its whole
+/// record.
+fn vehicle(cfg: &SurveyProfileConfig, rate_hz: f64) -> MaxErrors {
+    let profile = SurveyProfile::new(cfg).unwrap();
+    let vehicle = cfg.vehicle;
     let rec = exact_record(&profile, rate_hz, (0.0, profile.config.duration_s));
     let mut fwd = Vec::new();
     mechanize(&rec.imu, &nav_state(&rec.truth[0]), Direction::Forward, &mut fwd).unwrap();
@@ -132,32 +134,16 @@ fn vehicle(vehicle: Vehicle, cfg: &SurveyProfileConfig, rate_hz: f64) -> MaxErro
 /// as the rate rises, so the kinematics and the increments agree.
 #[test]
 fn free_inertial_walk_and_multicopter() {
-    let walk = SurveyProfileConfig {
-        duration_s: 300.0,
-        rest_s: 20.0,
-        speed_mps: 1.3,
-        bank_rad: 10f64.to_radians(),
-        line_s: 25.0,
-        ground_roll_rad: 3f64.to_radians(),
-        ground_pitch_rad: -12f64.to_radians(),
-        ..SurveyProfileConfig::default()
-    };
+    let walk = SurveyProfileConfig::walk();
     // Measured 0.139 m, 9.5e-4 m/s, 4.9e-3 mgon at 166 Hz; 3.8e-3 m at 1000 Hz.
-    let slow = vehicle(Vehicle::Pedestrian, &walk, 166.0);
+    let slow = vehicle(&walk, 166.0);
     assert!(slow.position_m <= 0.2 && slow.velocity_mps <= 2e-3 && slow.attitude_mgon <= 0.01);
-    let fast = vehicle(Vehicle::Pedestrian, &walk, 1000.0);
+    let fast = vehicle(&walk, 1000.0);
     let order = (slow.position_m / fast.position_m).ln() / (1000.0f64 / 166.0).ln();
     println!("walk: position error falls with the rate to the power {order:.2}");
     assert!((1.8..2.2).contains(&order));
-    let copter = SurveyProfileConfig {
-        duration_s: 600.0,
-        rest_s: 30.0,
-        speed_mps: 10.0,
-        survey_height_m: 40.0,
-        line_s: 60.0,
-        ..SurveyProfileConfig::default()
-    };
+    let copter = SurveyProfileConfig::multicopter();
     // Measured 0.018 m, 6.5e-5 m/s, 8.6e-6 mgon.
-    let e = vehicle(Vehicle::Multicopter, &copter, 200.0);
+    let e = vehicle(&copter, 200.0);
     assert!(e.position_m <= 0.03 && e.velocity_mps <= 2e-4 && e.attitude_mgon <= 0.05);
 }

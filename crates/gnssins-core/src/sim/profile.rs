@@ -290,6 +290,41 @@ impl Default for SurveyProfileConfig {
     }
 }
 
+impl SurveyProfileConfig {
+    /// The hand-held walk of `gnssins.sim.VEHICLE_DEFAULTS["pedestrian"]`: 300 s with
+    /// 20 s rests, 1.3 m/s, turns at `g tan(10 deg)`, lines of 25 s, the hand tilted
+    /// 3 / -12 deg.
+    pub fn walk() -> Self {
+        Self {
+            vehicle: Vehicle::Pedestrian,
+            duration_s: 300.0,
+            rest_s: 20.0,
+            speed_mps: 1.3,
+            bank_rad: 10f64.to_radians(),
+            line_s: 25.0,
+            ground_roll_rad: 3f64.to_radians(),
+            ground_pitch_rad: -12f64.to_radians(),
+            ..Self::default()
+        }
+    }
+
+    /// The multicopter of `gnssins.sim.VEHICLE_DEFAULTS["multicopter"]`: 600 s with 30 s
+    /// rests, lines of 60 s at 10 m/s, 40 m up, the IMU tilted 0.3 / -0.5 deg.
+    pub fn multicopter() -> Self {
+        Self {
+            vehicle: Vehicle::Multicopter,
+            duration_s: 600.0,
+            rest_s: 30.0,
+            speed_mps: 10.0,
+            survey_height_m: 40.0,
+            line_s: 60.0,
+            ground_roll_rad: 0.3f64.to_radians(),
+            ground_pitch_rad: -0.5f64.to_radians(),
+            ..Self::default()
+        }
+    }
+}
+
 /// Lift-off: vertical climb to hover height (m) at this climb rate (m/s).
 const HOVER_HEIGHT_M: f64 = 20.0;
 const HOVER_CLIMB_RATE_MPS: f64 = 2.0;
@@ -893,30 +928,6 @@ mod tests {
         assert!(end.v_n.norm() < 1e-12);
     }
 
-    fn walk_config() -> SurveyProfileConfig {
-        SurveyProfileConfig {
-            vehicle: Vehicle::Pedestrian,
-            duration_s: 300.0,
-            rest_s: 20.0,
-            speed_mps: 1.3,
-            bank_rad: 10f64.to_radians(),
-            line_s: 25.0,
-            ..Default::default()
-        }
-    }
-
-    fn copter_config() -> SurveyProfileConfig {
-        SurveyProfileConfig {
-            vehicle: Vehicle::Multicopter,
-            duration_s: 600.0,
-            rest_s: 30.0,
-            speed_mps: 10.0,
-            survey_height_m: 40.0,
-            line_s: 60.0,
-            ..Default::default()
-        }
-    }
-
     /// Velocity against the central difference of position (height), acceleration
     /// against that of velocity, Euler rates against that of the angles.
     fn consistent(p: &SurveyProfile, t: f64) {
@@ -935,7 +946,7 @@ mod tests {
 
     #[test]
     fn a_walk_stops_turns_tightly_and_bounces_only_while_walking() {
-        let cfg = walk_config();
+        let cfg = SurveyProfileConfig::walk();
         let p = SurveyProfile::new(&cfg).unwrap();
         assert!(p.lines.len() >= 8);
         // The tremor alone moves the hand by at most sqrt(3) 0.05 mm x 2 pi 7.3 Hz.
@@ -971,7 +982,7 @@ mod tests {
 
     #[test]
     fn a_multicopter_hovers_yaws_and_climbs_between_its_lines() {
-        let cfg = copter_config();
+        let cfg = SurveyProfileConfig::multicopter();
         let p = SurveyProfile::new(&cfg).unwrap();
         assert!(p.lines.len() >= 5);
         for i in 0..60_000 {
