@@ -487,6 +487,14 @@ def gnss_cmd(
     "CPU count)",
 )
 @click.option("--scheduler", help="run the forward passes on the Dask cluster at this address")
+@click.option(
+    "--objective",
+    type=click.Choice(["bridging", "likelihood"]),
+    default="bridging",
+    show_default=True,
+    help="likelihood: the noise by the innovation log-likelihood alone; bridging: then "
+    "searched for the prediction of GNSS withheld in windows (cross-validation)",
+)
 @click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
 def tune_cmd(
     config: str,
@@ -494,6 +502,7 @@ def tune_cmd(
     report_dir: str | None,
     workers: int | None,
     scheduler: str | None,
+    objective: str,
     quiet: bool,
 ) -> None:
     """Fit CONFIG to the recording it names and write a complete configuration to OUT, each
@@ -501,7 +510,8 @@ def tune_cmd(
     [imu_mounting] rpy_deg = "estimate", the time offset where time_offset_s = "estimate",
     the antenna lever arm where [lever_arm] antenna_m = "estimate" (RTK-class GNSS), the
     rest detector, turn-on biases and white noise from the rests, the process and
-    measurement noise by the innovation log-likelihood (docs/algorithms.md, "Tuning")."""
+    measurement noise by the innovation log-likelihood, then for bridging GNSS withheld in
+    windows (docs/algorithms.md, "Tuning", "Tuning for bridging")."""
     import os
     from pathlib import Path
 
@@ -513,7 +523,7 @@ def tune_cmd(
     err = Console(stderr=True)
     show = not quiet and err.is_terminal
     tell = (lambda stage: err.print(f"[dim]tune: {stage}[/dim]")) if show else None
-    result = tune(config, workers or os.cpu_count() or 1, tell, scheduler)
+    result = tune(config, workers or os.cpu_count() or 1, tell, scheduler, objective)
     write_tuned(result, Path(config), Path(out))
     if report_dir:
         from gnssins.tuning.report import write_tune_report
@@ -521,7 +531,7 @@ def tune_cmd(
         write_tune_report(report_dir, result, Path(config).name)
     if quiet:
         return
-    from gnssins.tuning.tune import toml_value
+    from gnssins.tuning.tune import objectives_line, toml_value
 
     t = Table(title=f"gnssins tune {config}: {len(result.changes)} keys set")
     for head in ("key", "was", "now", "evidence"):
@@ -532,6 +542,9 @@ def tune_cmd(
     con.print(t)
     for n in result.notes:
         con.print(f"note: {n}")
+    both = objectives_line(result)
+    if both is not None:
+        con.print(both)
     g0, g1 = result.before.stats.get("gnss_position"), result.after.stats.get("gnss_position")
     if g0 and g1:
         con.print(

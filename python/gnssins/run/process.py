@@ -587,6 +587,8 @@ def _process_file(
     withheld = None
     if windows:
         gnss, withheld = withhold.split(gnss, windows)
+        # The receiver's velocity and heading are lost with its positions.
+        vel, heading = withhold.outside(vel, windows), withhold.outside(heading, windows)
     ref = read_any_trajectory(reference) if reference is not None else None
     ref_name = Path(reference).name if reference is not None else ""
     timings["reading the inputs"] = time.perf_counter() - t0

@@ -8,6 +8,7 @@ epochs and compared horizontally. Windows are ``[input] withhold_gnss_windows_s`
 (seconds from the first GNSS epoch) or repeat every ``withhold_gnss_every_s`` for
 ``withhold_gnss_duration_s`` (e.g. 15 s every 60 s), starting ``withhold_gnss_offset_s``
 after the first epoch. Only epochs with Q = 1 (fixed) score when the solution has Q flags.
+The receiver's velocity and heading in the windows are withheld with its positions.
 """
 
 from __future__ import annotations
@@ -35,25 +36,40 @@ def repeating_windows(
     return out
 
 
-def split(
-    g: GnssPositions, windows: list[tuple[float, float]]
-) -> tuple[GnssPositions, GnssPositions]:
-    """The epochs the filter gets, and the withheld ones (inside a window); refuses
-    windows that leave the filter fewer than two epochs."""
+def inside(times: np.ndarray, windows: list[tuple[float, float]]) -> np.ndarray:
+    """Which of ``times`` lie in one of the ``[a, b)`` windows (they may overlap)."""
+    if not windows:
+        return np.zeros(len(times), bool)
     # +1 at each window's start, -1 at its end: inside where the running count is > 0.
     edges = np.concatenate([[a for a, _ in windows], [b for _, b in windows]])
     steps = np.concatenate([np.ones(len(windows)), -np.ones(len(windows))])
     order = np.argsort(edges, kind="stable")
     depth = np.cumsum(steps[order])
-    k = np.searchsorted(edges[order], g.time_s, side="right")
-    inside = np.where(k > 0, depth[np.maximum(k - 1, 0)] > 0, False)
-    if np.count_nonzero(~inside) < 2:
+    k = np.searchsorted(edges[order], times, side="right")
+    return np.where(k > 0, depth[np.maximum(k - 1, 0)] > 0, False)
+
+
+def split(
+    g: GnssPositions, windows: list[tuple[float, float]]
+) -> tuple[GnssPositions, GnssPositions]:
+    """The epochs the filter gets, and the withheld ones (inside a window); refuses
+    windows that leave the filter fewer than two epochs."""
+    out = inside(g.time_s, windows)
+    if np.count_nonzero(~out) < 2:
         raise InputError(
             f"[input] withhold_gnss_*: the {len(windows)} windows withhold "
-            f"{np.count_nonzero(inside)} of the {inside.size} GNSS epochs; the filter needs "
+            f"{np.count_nonzero(out)} of the {out.size} GNSS epochs; the filter needs "
             "some left"
         )
-    return g.subset(~inside), g.subset(inside)
+    return g.subset(~out), g.subset(out)
+
+
+def outside(rows: np.ndarray | None, windows: list[tuple[float, float]]) -> np.ndarray | None:
+    """The rows (time in the first column: GNSS velocity, heading) outside the windows: the
+    receiver that lost its positions there lost them too."""
+    if rows is None or not windows:
+        return rows
+    return rows[~inside(rows[:, 0], windows)]
 
 
 def antenna_north_east(
@@ -80,12 +96,24 @@ class WindowScore:
     max_m: float
 
 
-def score(
+@dataclass(frozen=True)
+class Deviation:
+    """The solution's horizontal antenna deviation from the scoring epochs of one window:
+    their indices into the withheld epochs, north and east (m)."""
+
+    start_s: float
+    end_s: float
+    index: np.ndarray
+    north_m: np.ndarray
+    east_m: np.ndarray
+
+
+def deviations(
     traj: Trajectory,
     withheld: GnssPositions,
     windows: list[tuple[float, float]],
     lever_arm_b: tuple[float, float, float],
-) -> list[WindowScore]:
+) -> list[Deviation]:
     """Per window with scoring epochs (fixed, inside the solution's span and not in a gap
     of it)."""
     good = np.ones(len(withheld.time_s), bool)
@@ -109,12 +137,25 @@ def score(
         mm, nn = _core.radii(lat)
         dn = (lat - withheld.lat_rad[m]) * (mm + h)
         de = (lon - withheld.lon_rad[m]) * (nn + h) * np.cos(lat)
-        d = np.hypot(dn, de)
+        out.append(Deviation(a, b, m, dn, de))
+    return out
+
+
+def score(
+    traj: Trajectory,
+    withheld: GnssPositions,
+    windows: list[tuple[float, float]],
+    lever_arm_b: tuple[float, float, float],
+) -> list[WindowScore]:
+    """Per window with scoring epochs (:func:`deviations`): RMS and maximum."""
+    out = []
+    for w in deviations(traj, withheld, windows, lever_arm_b):
+        d = np.hypot(w.north_m, w.east_m)
         out.append(
             WindowScore(
-                start_s=a,
-                end_s=b,
-                epochs=int(m.size),
+                start_s=w.start_s,
+                end_s=w.end_s,
+                epochs=int(d.size),
                 rms_m=float(np.sqrt(np.mean(d**2))),
                 max_m=float(d.max()),
             )
@@ -139,4 +180,15 @@ def summary(scores: dict[str, list[WindowScore]]) -> dict[str, object]:
     return out
 
 
-__all__ = ["WindowScore", "antenna_north_east", "repeating_windows", "score", "split", "summary"]
+__all__ = [
+    "Deviation",
+    "WindowScore",
+    "antenna_north_east",
+    "deviations",
+    "inside",
+    "outside",
+    "repeating_windows",
+    "score",
+    "split",
+    "summary",
+]

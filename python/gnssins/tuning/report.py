@@ -1,5 +1,6 @@
 """The report of ``gnssins tune --report DIR``: the changed keys with their evidence, the
-innovation statistics before and after, the forward/reverse check, the evidence for the
+innovation statistics before and after, both objectives (the likelihood and the bridging
+of withheld GNSS), the forward/reverse check, the evidence for the
 mounting and the time offset, and the likelihood profile of every fitted parameter
 (same page style as the process report, :mod:`gnssins.run.report`)."""
 
@@ -64,6 +65,34 @@ def check_table(r: TuneResult) -> report.Table | None:
     return report.Table(
         "Check: forward against reverse with the tuned config, rms(separation / sigma)",
         ("component", "value"),
+        rows,
+    )
+
+
+def objectives_table(r: TuneResult) -> report.Table | None:
+    """Both objectives of the likelihood's noise and of the tuned (after the bridging
+    search), None when the bridging was not cross-validated."""
+    b = r.bridging
+    if b is None:
+        return None
+    lik, tuned = b["likelihood"], b["bridging"]
+    rows = [
+        ("innovation log-likelihood", f"{lik['loglik']:.1f}", f"{r.after.loglik:.1f}"),
+        *(
+            (what, f"{lik[key]:.3f}", f"{tuned[key]:.3f}")
+            for what, key in (
+                ("bridging: geometric mean of the windows' RMS (m)", "geometric_mean_rms_m"),
+                ("forward horizontal RMS in the windows (m)", "forward_rms_m"),
+                ("forward horizontal maximum (m)", "forward_max_m"),
+                ("rms(deviation / sigma) per horizontal component", "rms_over_sigma"),
+            )
+        ),
+    ]
+    lengths = "/".join(f"{x:g}" for x in b["lengths_s"])
+    return report.Table(
+        f"Objectives: {tuned['windows']} GNSS windows of {lengths} s withheld in turn "
+        "(cross-validation), the forward solution against them",
+        ("objective", "the likelihood's noise", "tuned"),
         rows,
     )
 
@@ -166,9 +195,7 @@ def write_tune_report(folder: str | os.PathLike[str], r: TuneResult, config_name
     """Writes ``report.html`` and its plots into ``folder``."""
     Path(folder).mkdir(parents=True, exist_ok=True)
     tables = [changes_table(r), innovations_table(r)]
-    check = check_table(r)
-    if check is not None:
-        tables.append(check)
+    tables += [t for t in (objectives_table(r), check_table(r)) if t is not None]
     tables.append(evidence_table(r))
     fig = profile_figure(r)
     page = report.Report(

@@ -44,6 +44,7 @@ from gnssins.run.inputs import Recording, read_recording, vehicle_imu
 from gnssins.run.measurements import MEASUREMENT_KINDS, kind_code
 from gnssins.run.process import ProcessResult, run, within_gnss
 from gnssins.run.quality import clock_diagnosis
+from gnssins.tuning import bridging
 from gnssins.units import DEG
 
 #: What a candidate run may end with and still be only a refused candidate: bad input
@@ -271,6 +272,20 @@ def _forward_share(res: ProcessResult) -> float:
     return float(np.mean(np.abs(np.arctan2(v[:, 1], v[:, 0])) < math.pi / 4))
 
 
+def evaluate_bridge(
+    cfg_data: dict[str, Any], windows: list[tuple[float, float]], rec: dict[str, Any] | None = None
+) -> bridging.Bridge:
+    """One pass of the bridging cross-validation (:mod:`gnssins.tuning.bridging`) of a
+    configuration's data, GNSS withheld in ``windows``, on ``rec`` (default: this
+    process's recording)."""
+    try:
+        return bridging.score_pass(
+            ProcessConfig.model_validate(cfg_data), _RECORDING if rec is None else rec, windows
+        )
+    except CANDIDATE_REFUSED as e:
+        return bridging.refused(len(windows), str(e))
+
+
 def without_products(cfg: ProcessConfig, rate_hz: float = 1.0) -> ProcessConfig:
     """The configuration with arrays at ``rate_hz`` at most and no products: no SBET, no
     report, so no sensors either (their products need the SBET)."""
@@ -316,6 +331,35 @@ class Evaluator:
         self.count += len(data)
         self.seconds += time.perf_counter() - t0
         return out
+
+    def bridge(
+        self, cfgs: list[ProcessConfig], folds: list[list[tuple[float, float]]]
+    ) -> list[bridging.Bridge]:
+        """The bridging scores of these configurations (a pass per fold each), in order."""
+        t0 = time.perf_counter()
+        out_cfg = [forward_only(c) for c in cfgs]
+        data = [
+            c.model_copy(
+                update={"output": c.output.model_copy(update={"rate_hz": bridging.RATE_HZ})}
+            ).model_dump()
+            for c in out_cfg
+        ]
+        tasks = [(d, w) for d in data for w in folds]
+        if self._client is None:
+            parts = [evaluate_bridge(d, w) for d, w in tasks]
+        else:
+            futures = self._client.map(
+                evaluate_bridge,
+                [d for d, _ in tasks],
+                [w for _, w in tasks],
+                rec=self._rec,
+                pure=False,
+            )
+            parts = self._client.gather(futures)
+        self.count += len(tasks)
+        self.seconds += time.perf_counter() - t0
+        n = len(folds)
+        return [bridging.combine(parts[k * n : (k + 1) * n]) for k in range(len(cfgs))]
 
     def close(self) -> None:
         """Lets the engine go (a local cluster stops)."""
@@ -1154,6 +1198,71 @@ def _noise_sweep(
     return current
 
 
+#: Trial factors of the bridging search, and how many steps a parameter may take in the
+#: direction of its first (each adopted only when significant).
+BRIDGE_FACTORS = (0.5, 2.0)
+BRIDGE_STEPS = 2
+#: Not searched for bridging: the rest's sigmas (a rest bridges itself) and the GNSS
+#: sigma floor (zero in most configurations: no factor moves it).
+BRIDGE_SKIP = ("zupt_sd_mps", "zaru_sd_deg_per_s", "gnss_sd_floor_m")
+#: The objectives of ``tune``: the likelihood alone, or the likelihood then bridging.
+OBJECTIVES = ("likelihood", "bridging")
+
+
+def _bridging(t: Tuning, ev: Evaluator, rec: Recording, loglik: float) -> dict[str, Any] | None:
+    """The bridging search (:mod:`gnssins.tuning.bridging`) from the likelihood's
+    configuration: each noise parameter at :data:`BRIDGE_FACTORS`, the better adopted
+    when its per-window gains are significant, then once more in its direction. Returns
+    both objectives of the likelihood's configuration and of the one it leaves."""
+    g = rec.gnss.time_s
+    folds = bridging.folds(float(g[0]), float(g[-1]))
+    n = sum(len(f) for f in folds)
+    lengths = "/".join(f"{x:g}" for x in bridging.LENGTHS_S)
+    if n < bridging.MIN_WINDOWS:
+        t.notes.append(
+            f"bridging not cross-validated: {g[-1] - g[0]:.0f} s of GNSS hold {n} windows of "
+            f"{lengths} s (at least {bridging.MIN_WINDOWS})"
+        )
+        return None
+    (cur,) = ev.bridge([t.cfg], folds)
+    if cur.error is not None or cur.windows < bridging.MIN_WINDOWS:
+        why = cur.error or f"{cur.windows} windows with fixed GNSS epochs to score"
+        t.notes.append(f"bridging not cross-validated: {why}")
+        return None
+    start = cur
+    params = _parameters(t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest, t.start_imu, t.gnss_sd_low)
+    for p in (p for p in params if p.key not in BRIDGE_SKIP):
+        factors: tuple[float, ...] = BRIDGE_FACTORS
+        for _ in range(BRIDGE_STEPS):
+            base = getattr(getattr(t.cfg, p.section), p.key)
+            # (factor, value) pairs that move it (a bound stops a factor).
+            trials = [(x, v) for x in factors if (v := _scaled(base, x, p)) != base]
+            if not trials:
+                break
+            cands = ev.bridge([_set(t.cfg, p.section, p.key, v) for _, v in trials], folds)
+            k = int(np.argmax([c.total for c in cands]))
+            gain_t = bridging.paired_t(cands[k], cur)
+            if not gain_t > bridging.MIN_T:
+                break
+            step = (
+                f"bridging across {cur.windows} withheld windows: geometric mean RMS "
+                f"{cur.geometric_mean_m:.3f} -> {cands[k].geometric_mean_m:.3f} m "
+                f"(t = {gain_t:.1f}), RMS {cur.rms_m:.2f} -> {cands[k].rms_m:.2f} m"
+            )
+            prev = t.changes.get((p.section, p.key))
+            if prev is not None:
+                step = f"{prev.evidence}; {step}"
+            t.set(p.section, p.key, trials[k][1], step)
+            cur = cands[k]
+            # On in the direction taken.
+            factors = (trials[k][0],)
+    return {
+        "lengths_s": list(bridging.LENGTHS_S),
+        "likelihood": {"loglik": loglik, **start.summary()},
+        "bridging": cur.summary(),
+    }
+
+
 @dataclass
 class TuneResult:
     """What ``tune`` found and how."""
@@ -1170,6 +1279,9 @@ class TuneResult:
     evaluations: int
     seconds: float
     consistency: dict[str, Any] | None = None
+    #: Both objectives of the likelihood's configuration and of the bridging search's
+    #: (:func:`_bridging`), None when not cross-validated.
+    bridging: dict[str, Any] | None = None
 
 
 def tune_noise(
@@ -1227,10 +1339,14 @@ def tune(
     workers: int = 1,
     progress: Callable[[str], object] | None = None,
     scheduler: str | None = None,
+    objective: str = "bridging",
 ) -> TuneResult:
     """Fits the configuration at ``config_path`` to its recording (module doc); the
     evaluations run on ``workers`` local processes or on the Dask cluster at
-    ``scheduler`` (:class:`Evaluator`)."""
+    ``scheduler`` (:class:`Evaluator`). With ``objective = "bridging"`` the noise found by
+    the likelihood is then searched for bridging (:func:`_bridging`)."""
+    if objective not in OBJECTIVES:
+        raise InputError(f"tune: objective {objective!r}: one of {', '.join(OBJECTIVES)}")
     tell = progress or (lambda stage: None)
     t_start = time.perf_counter()
     path = Path(config_path)
@@ -1279,6 +1395,11 @@ def tune(
         _misalignment(t)
         tell("vehicle dynamics")
         _vehicle_dynamics(t, ev)
+        bridge = None
+        if objective == "bridging":
+            tell("bridging")
+            (current,) = ev.map([t.cfg])
+            bridge = _bridging(t, ev, rec, current.loglik)
         if lever:
             tell("lever arm")
             _lever_arm_fix(t, rec, cfg)
@@ -1300,6 +1421,7 @@ def tune(
         evaluations=ev.count,
         seconds=time.perf_counter() - t_start,
         consistency=consistency,
+        bridging=bridge,
     )
 
 
@@ -1435,6 +1557,29 @@ def _rebase(cfg: ProcessConfig, src: Path, dst: Path) -> ProcessConfig:
     return cfg.model_copy(update={"input": cfg.input.model_copy(update=upd), "output": out})
 
 
+def objectives_line(result: TuneResult) -> str | None:
+    """Both objectives, of the likelihood's noise and of the bridging search's (None when
+    the bridging was not cross-validated)."""
+    b = result.bridging
+    if b is None:
+        return None
+
+    def one(x: dict[str, Any], loglik: float) -> str:
+        return (
+            f"log-likelihood {loglik:.1f}, bridging {x['geometric_mean_rms_m']:.3f} m "
+            f"(RMS {x['forward_rms_m']:.2f} m, max {x['forward_max_m']:.2f} m, "
+            f"rms(deviation/sigma) {x['rms_over_sigma']:.2f})"
+        )
+
+    lengths = "/".join(f"{x:g}" for x in b["lengths_s"])
+    return (
+        f"objectives over {b['bridging']['windows']} withheld windows of {lengths} s "
+        f"(bridging: the windows' geometric mean RMS of the forward solution): the "
+        f"likelihood's noise {one(b['likelihood'], b['likelihood']['loglik'])}; tuned "
+        f"{one(b['bridging'], result.after.loglik)}"
+    )
+
+
 def tuned_toml(result: TuneResult, src: Path, dst: Path) -> str:
     """The complete tuned config, each changed key commented with its old value and the
     evidence."""
@@ -1446,6 +1591,9 @@ def tuned_toml(result: TuneResult, src: Path, dst: Path) -> str:
         "# Keys the tuner set carry the old value and the evidence.",
     ]
     lines += [f"# note: {n}" for n in result.notes]
+    both = objectives_line(result)
+    if both is not None:
+        lines.append(f"# {both}")
     data = cfg.model_dump(exclude_none=True)
     if not cfg.sensor:
         del data["sensor"], data["export"]
