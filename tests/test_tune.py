@@ -154,8 +154,8 @@ def test_the_cli_writes_the_config_and_the_report(flight, tuned, tmp_path, monke
     and the README)."""
     seen = []
 
-    def fitted(config, workers, tell, scheduler):
-        seen.append((config, workers, scheduler))
+    def fitted(config, workers, tell, scheduler, objective):
+        seen.append((config, workers, scheduler, objective))
         return tuned
 
     monkeypatch.setattr("gnssins.tuning.tune.tune", fitted)
@@ -163,11 +163,13 @@ def test_the_cli_writes_the_config_and_the_report(flight, tuned, tmp_path, monke
     code = main([*args, "--report", str(tmp_path / "rep"), "--workers", "2"])
     out = capsys.readouterr()
     assert code == 0, out.err
-    assert seen == [(str(flight / "wrong.toml"), 2, None)]
+    assert seen == [(str(flight / "wrong.toml"), 2, None, "bridging")]
+    assert "objectives over" in out.out
     assert "rpy_deg" in out.out and "wrote" in out.out
     assert (flight / "cli.toml").read_text() == (flight / "tuned.toml").read_text()
     page = (tmp_path / "rep" / "report.html").read_text()
     assert "What the tuner set" in page and "Likelihood profiles" in page
+    assert "the likelihood&#x27;s noise" in page or "the likelihood's noise" in page
     assert (tmp_path / "rep" / "plots" / "likelihood_profiles.png").is_file()
 
 
