@@ -430,16 +430,56 @@ def _allan_1s(x: np.ndarray, n: int) -> np.ndarray:
     return np.sqrt(0.5 * np.mean(np.diff(means, axis=0) ** 2, axis=0))
 
 
-def _white_or_allan(white: np.ndarray, allan: np.ndarray, clusters: int) -> np.ndarray:
+#: Where the samples are not white, the white noise is the median periodogram of the rests
+#: in this band (Hz), over Hann segments of this length (s), half overlapping.
+WHITE_BAND_HZ = (0.5, 5.0)
+WHITE_SEGMENT_S = 2.0
+
+
+def _periodograms(x: np.ndarray, dt: float) -> np.ndarray:
+    """The one-sided periodogram values (unit^2 / Hz) of the columns of ``x`` in
+    :data:`WHITE_BAND_HZ` (below 0.4 of the sample rate) over Hann segments of
+    :data:`WHITE_SEGMENT_S`: (values, columns); none when ``x`` is shorter than one."""
+    n = round(WHITE_SEGMENT_S / dt)
+    if n < 8 or x.shape[0] < n:
+        return np.zeros((0, x.shape[1]))
+    segs = np.stack([x[k : k + n] for k in range(0, x.shape[0] - n + 1, n // 2)])
+    segs = segs - segs.mean(axis=1, keepdims=True)
+    hann = np.hanning(n)
+    spec = np.abs(np.fft.rfft(segs * hann[None, :, None], axis=1)) ** 2
+    spec *= 2.0 * dt / float(np.sum(hann**2))
+    fr = np.fft.rfftfreq(n, dt)
+    band = (fr >= WHITE_BAND_HZ[0]) & (fr <= min(WHITE_BAND_HZ[1], 0.4 / dt))
+    return spec[:, band, :].reshape(-1, x.shape[1])
+
+
+def _band_white(values: np.ndarray) -> np.ndarray:
+    """The white noise (per sqrt(s)) per column from periodogram values: a white PSD is
+    ``2 N^2`` one-sided and each value of it exponentially distributed, so the median is
+    ``ln 2`` of it; the median, unlike the mean, the Allan deviation or the samples' sd,
+    does not see a narrow-band signal (a hand's tremor, an engine's harmonics) in the
+    band."""
+    if values.shape[0] < 8:
+        return np.full(values.shape[1], np.nan)
+    return np.sqrt(np.median(values, axis=0) / math.log(2.0) / 2.0)
+
+
+def _white_or_band(
+    white: np.ndarray, allan: np.ndarray, band: np.ndarray, clusters: int
+) -> np.ndarray:
     """The random walk per axis (per sqrt(s)): from the samples' standard deviation
     (``white``: sd x sqrt(dt), exact for white noise and far more precise) where it agrees
     with the Allan deviation at 1 s (``allan``) within twice the latter's relative
     standard error ``1 / sqrt(2 (K - 1))`` over its K clusters (IEEE Std 952-1997, Annex
-    C); else the Allan deviation, which vibration or a sensor's internal filter do not
-    bias (the car's engine: samples 3-10x the Allan value). On a simulated tactical IMU's
-    67 s of rest the Allan deviation alone was 13 % low and 23 % high on two axes."""
+    C); else the band's median periodogram (:func:`_band_white`; the Allan deviation where
+    the rests are too short for it), which vibration above the band, a sensor's internal
+    filter or a tremor do not bias (the car's engine: samples 3-10x the Allan value; a
+    hand's tremor at 7.3 Hz, 0.46 deg/s: the Allan deviation at 1 s 3-5x the gyro's white
+    noise). On a simulated tactical IMU's 67 s of rest the Allan deviation alone was 13 %
+    low and 23 % high on two axes."""
     tol = 2.0 / math.sqrt(2.0 * max(clusters - 1, 1))
-    return np.where(np.abs(white / allan - 1.0) < tol, white, allan)
+    other = np.where(np.isfinite(band), band, allan)
+    return np.where(np.abs(white / allan - 1.0) < tol, white, other)
 
 
 def fit_rest(
@@ -478,6 +518,7 @@ def fit_rest(
     n1 = max(2, round(1.0 / dt))
     adev_w, adev_f, weight = np.zeros(3), np.zeros(3), 0.0
     var_w, var_f, clusters = np.zeros(3), np.zeros(3), 0
+    pw, pf = [], []
     nz = max(1, round(zupt_interval_s / dt))
     zv, zw = [], []
     for r in runs:
@@ -489,6 +530,8 @@ def fit_rest(
             adev_w, adev_f, weight = adev_w + k * aw**2, adev_f + k * af**2, weight + k
             var_w, var_f = var_w + k * rw.var(axis=0), var_f + k * rf.var(axis=0)
             clusters += k // n1
+        pw.append(_periodograms(rw, dt))
+        pf.append(_periodograms(rf, dt))
         m = rw.shape[0] // nz
         if m >= 2:
             # The velocity change and the mean rate over a zero-update interval, about
@@ -499,8 +542,18 @@ def fit_rest(
             zw.append(wz - wz.mean(axis=0))
     if weight == 0:
         return None
-    arw = _white_or_allan(np.sqrt(var_w / weight * dt), np.sqrt(adev_w / weight), clusters)
-    vrw = _white_or_allan(np.sqrt(var_f / weight * dt), np.sqrt(adev_f / weight), clusters)
+    arw = _white_or_band(
+        np.sqrt(var_w / weight * dt),
+        np.sqrt(adev_w / weight),
+        _band_white(np.concatenate(pw)),
+        clusters,
+    )
+    vrw = _white_or_band(
+        np.sqrt(var_f / weight * dt),
+        np.sqrt(adev_f / weight),
+        _band_white(np.concatenate(pf)),
+        clusters,
+    )
     zupt = float(np.sqrt(np.mean(np.concatenate(zv) ** 2))) if zv else 0.0
     # The filter's ZARU sigma is hypot(zaru_sd, N / sqrt(T)) per axis (zaru.rs): it adds
     # the angle random walk's share of the mean rate over T itself, so the key is what
