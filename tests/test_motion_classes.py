@@ -19,7 +19,7 @@ from gnssins.commands.cli import SIM_VEHICLES
 from gnssins.commands.init import write_template
 from gnssins.config import IMU_PROFILES, load_config
 from gnssins.io.imu import mounting_matrix
-from gnssins.run.kinematics import cadence, kinematics
+from gnssins.run.kinematics import _allan_1s, _band_white, _periodograms, cadence, kinematics
 from gnssins.run.measurements import kind_code
 from gnssins.run.process import process_file, run
 from gnssins.sim import VEHICLES, SimConfig, SimResult, filter_config, simulate, write_simulation
@@ -115,6 +115,37 @@ def test_the_real_car_does_not_walk():
     assert c is not None
     print(c.evidence())
     assert not c.on_foot and c.peak_share < 0.4
+
+
+def test_the_rest_noise_is_white_under_a_tremor():
+    """White noise of N per sqrt(s) at 166 Hz with a tremor (0.46 deg/s at 7.3 Hz, as in
+    the simulated walk) over 35 s of rest in seven runs: the band's median periodogram
+    finds N within its statistical error (about 4 % here), the Allan deviation at 1 s
+    does not; a narrow-band sway inside the band (0.02 deg/s at 1.3 Hz, twice the
+    noise's power over the band) moves the median by some per cent only."""
+
+    def estimates(sway_deg_per_s: float) -> tuple[np.ndarray, np.ndarray]:
+        rng = np.random.default_rng(3)
+        values, allan = [], []
+        for _ in range(7):
+            t = np.arange(round(5.0 / dt)) * dt
+            tremor = np.radians(0.46) * np.sin(2 * np.pi * 7.3 * t + rng.uniform(0, 6.3))
+            sway = np.radians(sway_deg_per_s) * np.sin(2 * np.pi * 1.3 * t)
+            white = n_true / np.sqrt(dt) * rng.standard_normal((t.size, 3))
+            x = white + (tremor + sway)[:, None]
+            values.append(_periodograms(x, dt))
+            allan.append(_allan_1s(x, round(1.0 / dt)))
+        return _band_white(np.concatenate(values)) / n_true, np.mean(allan, axis=0) / n_true
+
+    dt, n_true = 1.0 / 166.0, np.radians(0.2) / 60.0
+    band, allan = estimates(0.0)
+    swayed, _ = estimates(0.02)
+    print(band, allan, swayed)
+    # Measured 0.97-1.00 of N (the Allan deviation at 1 s 3.9-4.2x); with the sway
+    # 1.03-1.13.
+    assert np.allclose(band, 1.0, atol=0.08)
+    assert np.all(allan > 2.0)
+    assert np.allclose(swayed, 1.0, atol=0.15)
 
 
 @pytest.mark.parametrize(

@@ -433,7 +433,7 @@ def _allan_1s(x: np.ndarray, n: int) -> np.ndarray:
 #: Where the samples are not white, the white noise is the median periodogram of the rests
 #: in this band (Hz), over Hann segments of this length (s), half overlapping.
 WHITE_BAND_HZ = (0.5, 5.0)
-WHITE_SEGMENT_S = 2.0
+WHITE_SEGMENT_S = 4.0
 
 
 def _periodograms(x: np.ndarray, dt: float) -> np.ndarray:
