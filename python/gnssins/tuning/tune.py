@@ -414,6 +414,8 @@ class Tuning:
     start_imu: ImuSection | None = None
     #: The lower bound of the GNSS sigma scale (:func:`gnss_sd_scale_low`).
     gnss_sd_low: float = MIN_GNSS_SD_SCALE
+    #: The estimated time offset's sigma (s), from the likelihood's curvature.
+    time_offset_sd_s: float | None = None
 
     def set(self, section: str, key: str, value: Any, evidence: str) -> None:
         """Sets a key, remembering the first old value."""
@@ -1458,11 +1460,27 @@ def _lever_arm_fix(t: Tuning, rec: Recording, given: ProcessConfig) -> None:
     named in the notes (not observable in this motion: measure it)."""
     r = _arrays(rec)
     try:
-        est = _pass(forward_only(t.cfg), r).lever_arm_estimate()
+        res = _pass(forward_only(t.cfg), r)
     except CANDIDATE_REFUSED as e:
         raise InputError(f"tune: the lever-arm estimate failed ({e})") from None
+    est = res.lever_arm_estimate()
     assert est is not None
-    value, sd = est
+    value, sd_filter = est
+    # With the time offset estimated too, an offset error dt moves the antenna by the
+    # body-frame velocity times dt, as a lever arm does: its share of the lever arm's
+    # covariance is sd_t^2 E[v_b v_b^T] (the filter's sigma holds the offset fixed).
+    sd = np.asarray(sd_filter, float)
+    why = ""
+    if t.time_offset_sd_s is not None:
+        v = kinematics.body_velocity(res.forward.state)
+        second = np.einsum("ki,kj->ij", v, v) / max(v.shape[0], 1)
+        sd = np.sqrt(sd**2 + t.time_offset_sd_s**2 * np.diag(second))
+        why = (
+            " (the filter's "
+            + "/".join(f"{x:.3f}" for x in sd_filter)
+            + f" m and the time offset's {t.time_offset_sd_s * 1000:.2f} ms times the "
+            "body-frame velocity)"
+        )
     t.cfg = _set(t.cfg, "filter", "states", given.filter.states)
     t.cfg = _set(t.cfg, "lever_arm", "antenna_sd_m", given.lever_arm.antenna_sd_m)
     t.set(
@@ -1472,7 +1490,7 @@ def _lever_arm_fix(t: Tuning, rec: Recording, given: ProcessConfig) -> None:
         f"the lever-arm state block from 0 (prior sd {LEVER_ARM_PRIOR_SD_M:g} m) in every "
         "evaluation; forward pass with the tuned model, sd x/y/z "
         + "/".join(f"{x:.3f}" for x in sd)
-        + " m",
+        + f" m{why}",
     )
     weak = [a for a, x in zip("xyz", sd, strict=True) if x > LEVER_ARM_OBSERVABLE_SD_M]
     if weak:
@@ -1492,7 +1510,26 @@ def _time_offset_refine(t: Tuning, ev: Evaluator) -> None:
     evidence = ch.evidence if ch else "innovation log-likelihood"
     if "tuned noise" not in evidence:
         evidence += f"; again with the tuned noise within +-{REFINE_S * 1000:.0f} ms"
+    t.time_offset_sd_s = _offset_sd(t, ev, round(best, 4))
+    if t.time_offset_sd_s is not None:
+        evidence += f"; sd {t.time_offset_sd_s * 1000:.2f} ms (the likelihood's curvature)"
     t.set("imu_mounting", "time_offset_s", round(best, 4), evidence)
+
+
+#: Step (s) of the second difference that gives the time offset's sigma.
+OFFSET_SD_STEP_S = 0.002
+
+
+def _offset_sd(t: Tuning, ev: Evaluator, x0: float) -> float | None:
+    """The time offset's sigma from the log-likelihood's curvature at ``x0`` (a central
+    second difference over :data:`OFFSET_SD_STEP_S`): ``ln L = -1/2 ((x - x0) / sd)^2``
+    near its maximum. None where the likelihood is not curved down there."""
+    h = OFFSET_SD_STEP_S
+    lo, mid, hi = _offset_logliks(t, ev, (x0 - h, x0, x0 + h), t.step("time_offset_s"))
+    curvature = (lo + hi - 2.0 * mid) / h**2
+    if not (math.isfinite(curvature) and curvature < 0):
+        return None
+    return 1.0 / math.sqrt(-curvature)
 
 
 def _consistency(cfg: ProcessConfig, rec: Recording) -> dict[str, Any] | None:
