@@ -19,12 +19,15 @@ from gnssins.commands.cli import SIM_VEHICLES
 from gnssins.commands.init import write_template
 from gnssins.config import IMU_PROFILES, load_config
 from gnssins.io.imu import mounting_matrix
+from gnssins.io.trajectory import read_trajectory_csv
+from gnssins.run.compare import compare
 from gnssins.run.kinematics import _allan_1s, _band_white, _periodograms, cadence, kinematics
 from gnssins.run.measurements import kind_code
 from gnssins.run.process import process_file, run
 from gnssins.sim import VEHICLES, SimConfig, SimResult, filter_config, simulate, write_simulation
 from gnssins.sim.logger import LAYOUT
 from gnssins.tuning.tune import tune, write_tuned
+from gnssins.units import MGON
 
 from .test_filter import attitude_error_n, deviations, rms
 
@@ -203,12 +206,38 @@ def test_tune_finds_the_class_the_mounting_and_the_latency(tmp_path, vehicle, fi
         assert m["gnss_position"]["rejected"] <= 0.05 * m["gnss_position"]["used"]
     assert g["zupt"]["used"] > 0 or vehicle != "pedestrian"
     assert s["quality"]["verdict"] == "pass"
-    cmp = json.loads((out / "comparison.json").read_text())["all"]
-    print({k: round(v["rms"], 4) for k, v in cmp.items()})
-    # Measured: the walk 3.2 mm horizontal, heading 53 mgon (its true model 3.0 mm,
-    # 39 mgon); the multicopter over 360 s 4.8 mm, 61 mgon (over 600 s 5.0 mm, 36.0 mgon,
-    # its true model 5.0 mm, 36.5 mgon).
-    assert cmp["horizontal_m"]["rms"] <= 0.01 and cmp["heading_mgon"]["rms"] <= 100.0
+    tuned = against_truth(out, tmp_path / "truth.csv")
+    process_file(tmp_path / "process.toml", out_dir=tmp_path / "true")
+    true = against_truth(tmp_path / "true", tmp_path / "truth.csv")
+    print("tuned", tuned, "true model", true)
+    # Measured (2026-12-21): the walk 2.8 mm horizontal, heading 37.6 mgon, rms(error /
+    # sigma) 0.85 / 0.88 / 0.87 (its true model 3.0 mm, 39.2 mgon; 53 mgon before the
+    # rests' white noise came from the band's periodogram, which the tremor does not
+    # raise); the multicopter over 360 s 4.7 mm, 53.8 mgon, 0.95 / 0.94 / 1.22 (true
+    # model 4.7 mm, 53.1 mgon, 0.92 / 0.93 / 1.19).
+    for k in ("horizontal_m", "heading_mgon"):
+        assert tuned[k] <= 1.15 * true[k], k
+    for k in ("position", "velocity", "attitude"):
+        assert 0.8 <= tuned[k] <= 1.3, k
+
+
+def against_truth(out: Path, truth_csv: Path) -> dict[str, float]:
+    """The final trajectory of ``out`` against the truth: horizontal RMS (m), heading
+    RMS (mgon), rms(error / sigma) of position, velocity and attitude."""
+    traj = read_trajectory_csv(out / "trajectory.csv")
+    truth = read_trajectory_csv(truth_csv)
+    c = compare(traj, truth)
+    keep = (traj.time >= truth.time[0]) & (traj.time <= truth.time[-1])
+    assert traj.sd is not None
+    sd, dev = traj.sd[keep], c.deviations
+    st = c.stats()
+    return {
+        "horizontal_m": st["horizontal_m"]["rms"],
+        "heading_mgon": st["heading_mgon"]["rms"],
+        "position": rms(dev[:, 0:3] / sd[:, 0:3]),
+        "velocity": rms(dev[:, 4:7] / sd[:, 3:6]),
+        "attitude": rms(dev[:, 7:10] * MGON / sd[:, 6:9]),
+    }
 
 
 def test_a_vehicle_and_a_config_file_together_are_refused(tmp_path):

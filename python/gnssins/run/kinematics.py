@@ -431,16 +431,19 @@ def _allan_1s(x: np.ndarray, n: int) -> np.ndarray:
 
 
 #: Where the samples are not white, the white noise is the median periodogram of the rests
-#: in this band (Hz), over Hann segments of this length (s), half overlapping.
+#: in this band (Hz), over Hann segments of the first of these lengths (s), half
+#: overlapping, that gives at least WHITE_MIN_VALUES values (short rests: shorter
+#: segments, coarser bins).
 WHITE_BAND_HZ = (0.5, 5.0)
-WHITE_SEGMENT_S = 4.0
+WHITE_SEGMENTS_S = (4.0, 2.0, 1.0)
+WHITE_MIN_VALUES = 32
 
 
-def _periodograms(x: np.ndarray, dt: float) -> np.ndarray:
+def _periodograms(x: np.ndarray, dt: float, segment_s: float = WHITE_SEGMENTS_S[0]) -> np.ndarray:
     """The one-sided periodogram values (unit^2 / Hz) of the columns of ``x`` in
     :data:`WHITE_BAND_HZ` (below 0.4 of the sample rate) over Hann segments of
-    :data:`WHITE_SEGMENT_S`: (values, columns); none when ``x`` is shorter than one."""
-    n = round(WHITE_SEGMENT_S / dt)
+    ``segment_s``: (values, columns); none when ``x`` is shorter than one."""
+    n = round(segment_s / dt)
     if n < 8 or x.shape[0] < n:
         return np.zeros((0, x.shape[1]))
     segs = np.stack([x[k : k + n] for k in range(0, x.shape[0] - n + 1, n // 2)])
@@ -459,9 +462,20 @@ def _band_white(values: np.ndarray) -> np.ndarray:
     ``ln 2`` of it; the median, unlike the mean, the Allan deviation or the samples' sd,
     does not see a narrow-band signal (a hand's tremor, an engine's harmonics) in the
     band."""
-    if values.shape[0] < 8:
+    if values.shape[0] < WHITE_MIN_VALUES:
         return np.full(values.shape[1], np.nan)
     return np.sqrt(np.median(values, axis=0) / math.log(2.0) / 2.0)
+
+
+def _rests_white(runs: list[np.ndarray], dt: float) -> np.ndarray:
+    """:func:`_band_white` over the runs of rest, with the longest segments of
+    :data:`WHITE_SEGMENTS_S` that give enough values (NaN where none do)."""
+    out = np.full(runs[0].shape[1] if runs else 3, np.nan)
+    for seg in WHITE_SEGMENTS_S:
+        out = _band_white(np.concatenate([_periodograms(r, dt, seg) for r in runs]))
+        if np.all(np.isfinite(out)):
+            break
+    return out
 
 
 def _white_or_band(
@@ -530,8 +544,8 @@ def fit_rest(
             adev_w, adev_f, weight = adev_w + k * aw**2, adev_f + k * af**2, weight + k
             var_w, var_f = var_w + k * rw.var(axis=0), var_f + k * rf.var(axis=0)
             clusters += k // n1
-        pw.append(_periodograms(rw, dt))
-        pf.append(_periodograms(rf, dt))
+        pw.append(rw)
+        pf.append(rf)
         m = rw.shape[0] // nz
         if m >= 2:
             # The velocity change and the mean rate over a zero-update interval, about
@@ -543,16 +557,10 @@ def fit_rest(
     if weight == 0:
         return None
     arw = _white_or_band(
-        np.sqrt(var_w / weight * dt),
-        np.sqrt(adev_w / weight),
-        _band_white(np.concatenate(pw)),
-        clusters,
+        np.sqrt(var_w / weight * dt), np.sqrt(adev_w / weight), _rests_white(pw, dt), clusters
     )
     vrw = _white_or_band(
-        np.sqrt(var_f / weight * dt),
-        np.sqrt(adev_f / weight),
-        _band_white(np.concatenate(pf)),
-        clusters,
+        np.sqrt(var_f / weight * dt), np.sqrt(adev_f / weight), _rests_white(pf, dt), clusters
     )
     zupt = float(np.sqrt(np.mean(np.concatenate(zv) ** 2))) if zv else 0.0
     # The filter's ZARU sigma is hypot(zaru_sd, N / sqrt(T)) per axis (zaru.rs): it adds
