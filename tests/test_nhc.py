@@ -133,7 +133,9 @@ def test_tune_finds_the_slip_and_the_squat(tmp_path, slip):
     text = (tmp_path / "init.toml").read_text()
     text = re.sub(r"(?m)^antenna_m = .*$", f"antenna_m = {list(CAR.lever_arm_m)}", text)
     (tmp_path / "car.toml").write_text(text)
-    result = tune(tmp_path / "car.toml", workers=1)
+    # The likelihood alone: the slip and squat come before the bridging search (tested in
+    # test_bridging, and by the tunes of test_tune, test_motion_classes and the README).
+    result = tune(tmp_path / "car.toml", workers=1, objective="likelihood")
     f = result.config.filter
     why = {c.key: c.evidence for c in result.changes}
     print(f.nhc_slip_deg_per_mps2, f.nhc_pitch_deg_per_mps2, why)

@@ -100,7 +100,8 @@ def test_tune_finds_and_names_the_utc_offset(dataset, tmp_path):
     data["imu_mounting"]["time_offset_s"] = "estimate"
     (dataset / "utc_est.toml").write_text(tomli_w.dumps(data))
     out = tmp_path / "t.toml"
-    r = run("tune", str(dataset / "utc_est.toml"), "--out", str(out), "--workers", "1")
+    args = ("--workers", "1", "--objective", "likelihood")
+    r = run("tune", str(dataset / "utc_est.toml"), "--out", str(out), *args)
     assert r.returncode == 0, r.stderr
     assert "UTC against GPS time" in r.stdout
     text = out.read_text()
