@@ -692,7 +692,8 @@ def _rest_imu(i: ImuSection, fit: kinematics.RestFit | None) -> dict[str, tuple[
         return {}
     allan = (
         "white noise per axis in the rests (the samples' sd where it agrees with the Allan "
-        "deviation at 1 s, else the latter; then scaled by the likelihood)"
+        "deviation at 1 s, else the median periodogram in 0.5-5 Hz, which a narrow-band "
+        "tremor or vibration does not raise; then scaled by the likelihood)"
     )
     out: dict[str, tuple[Any, str]] = {
         "gyro_arw_deg_per_sqrt_h": (fit.gyro_arw_deg_per_sqrt_h, allan),
