@@ -32,9 +32,10 @@ from gnssins.sim.logger import LAYOUT
 from gnssins.tuning.tune import tune, write_tuned
 from gnssins.units import MGON
 
-#: What each class's run changes from its defaults (the helicopter: 20 min at 200 Hz).
+#: What each class's run changes from its defaults (the helicopter: 20 min at 200 Hz, as
+#: bench/tune_grades.py).
 FIELDS: dict[str, dict[str, float]] = {
-    "helicopter": {"duration_s": 1200.0, "imu_rate_hz": 200.0},
+    "helicopter": {"duration_s": 1200.0, "rest_s": 120.0, "imu_rate_hz": 200.0},
 }
 
 
