@@ -151,3 +151,78 @@ def test_mounting_rotation_gives_the_vehicle_trajectory(flight, tmp_path):
     da = a.trajectory.state - b.trajectory.state
     assert np.max(np.abs(da[:, 1:3])) * 6.4e6 < 1e-6
     assert np.max(np.abs(np.angle(np.exp(1j * da[:, 7:10])))) < 1e-9
+
+
+def test_a_steady_sampler_stamped_in_whole_ms_is_regularized(tmp_path):
+    """A 166 Hz sampler stamped by a ms tick (intervals of 6 and 7 ms, the simulated
+    logger's and the hand-held walk's) swinging at 18 deg/s, 1.9 Hz: the stamps are put
+    back on the sampler's clock and the increments are the rate over its true interval;
+    read as stamped, each increment was off by up to 16 %."""
+    rate_hz, amp, f = 166.0, np.radians(18.0), 1.9
+    k = np.arange(round(30.0 * rate_hz))
+    t = 1000.0 + k / rate_hz + 0.0003
+    w = amp * np.sin(2 * np.pi * f * t)
+    stamps = np.floor(t * 1000.0)
+    cols = np.column_stack(
+        [
+            stamps,
+            np.zeros_like(t),
+            w / DEG,
+            np.zeros_like(t),
+            np.zeros((t.size, 2)),
+            -np.ones_like(t),
+        ]
+    )
+    np.savetxt(tmp_path / "imu.csv", cols, delimiter=",", fmt="%.10g")
+    layout = ImuTextLayout(
+        time_column=1,
+        gyro_columns=(2, 3, 4),
+        accel_columns=(5, 6, 7),
+        gyro_unit="deg_per_s",
+        accel_unit="g",
+        time_scale=1e-3,
+    )
+    notes: list[str] = []
+    back = read_text_imu(tmp_path / "imu.csv", layout, notes)
+    assert any("about a steady 166.00 Hz clock: regularized" in n for n in notes), notes
+    # Whole-ms stamps (floored) read 0.5 ms early on average: a constant the time offset
+    # takes; what is left about it is the scatter.
+    err = back[:, 0] - t
+    err -= np.mean(err)
+    print(f"times {np.sqrt(np.mean(err**2)) * 1e3:.3f} ms RMS, {np.abs(err).max() * 1e3:.3f} max")
+    # Measured 0.014 ms RMS (0.35 ms at the first and last samples) against 0.29 ms.
+    assert np.sqrt(np.mean(err**2)) < 0.06e-3 and np.abs(err).max() < 1.0e-3
+    # The increment of each sample is the rate over its interval (mean rate ~ the rate at
+    # the stamp: the file's convention), against the exact rate x interval.
+    dt = np.diff(t, prepend=t[0] - 1 / rate_hz)
+    exact = w * dt
+    stamped = w * np.diff(stamps / 1000.0, prepend=stamps[0] / 1000.0 - 1 / rate_hz)
+    inner = np.arange(1, t.size)
+    e_new = np.sqrt(np.mean((back[inner, 2] - exact[inner]) ** 2))
+    e_old = np.sqrt(np.mean((stamped[inner] - exact[inner]) ** 2))
+    print(f"increments {e_new:.3g} rad RMS against {e_old:.3g} as stamped")
+    # Measured 5.8e-7 against 3.4e-5 rad.
+    assert e_new < 0.1 * e_old
+
+
+def test_stamps_that_wander_or_are_exact_are_kept():
+    from gnssins.io.imu import steady_times
+
+    rng = np.random.default_rng(1)
+    exact = 100.0 + np.arange(3000) * 0.01
+    assert steady_times(exact) is None
+    # A sampler whose intervals scatter by 10 %, independently: its times wander (a random
+    # walk) away from any steady clock.
+    wander = 100.0 + np.cumsum(0.01 * (1.0 + 0.1 * rng.standard_normal(3000)))
+    assert steady_times(wander) is None
+    # Jittered stamps with a gap of 2 s: each run regularized on its own, the gap kept.
+    true = np.concatenate([exact[:1500], exact[1500:] + 2.0])
+    stamped = true + rng.uniform(-0.0015, 0.0015, true.size)
+    steady = steady_times(stamped)
+    assert steady is not None
+    times, rms, worst = steady
+    print(f"{rms * 1e3:.2f} ms RMS, {worst * 1e3:.2f} max; left {np.std(times - true) * 1e3:.3f}")
+    assert rms == pytest.approx(0.0015 / np.sqrt(3), rel=0.1) and worst < 0.002
+    # (The runs' last and first samples keep their stamps: the window shrinks to them.)
+    assert times[1500] - times[1499] == pytest.approx(2.01, abs=0.004)
+    assert np.sqrt(np.mean((times - true)[10:-10] ** 2)) < 0.2e-3
