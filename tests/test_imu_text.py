@@ -184,7 +184,7 @@ def test_a_steady_sampler_stamped_in_whole_ms_is_regularized(tmp_path):
     )
     notes: list[str] = []
     back = read_text_imu(tmp_path / "imu.csv", layout, notes)
-    assert any("about a steady 166.00 Hz clock: regularized" in n for n in notes), notes
+    assert any("coarser than a steady 166.00 Hz sampler" in n for n in notes), notes
     # Whole-ms stamps (floored) read 0.5 ms early on average: a constant the time offset
     # takes; what is left about it is the scatter.
     err = back[:, 0] - t
@@ -215,14 +215,21 @@ def test_stamps_that_wander_or_are_exact_are_kept():
     # walk) away from any steady clock.
     wander = 100.0 + np.cumsum(0.01 * (1.0 + 0.1 * rng.standard_normal(3000)))
     assert steady_times(wander) is None
-    # Jittered stamps with a gap of 2 s: each run regularized on its own, the gap kept.
-    true = np.concatenate([exact[:1500], exact[1500:] + 2.0])
-    stamped = true + rng.uniform(-0.0015, 0.0015, true.size)
+    # Jittered stamps (exact floats): more scatter than their resolution explains; kept.
+    assert steady_times(exact + rng.uniform(-0.0015, 0.0015, exact.size)) is None
+    # (So are the car's: 8-11 ms at 100 Hz, 1.47 ms from a steady clock at a 1 ms step, a
+    # logger's jitter or a polled sensor's sampling, which the stamps cannot tell.)
+    # A steady sampler at 6.024 ms in whole ms with a gap of 2 s: each run regularized on
+    # its own, the gap kept.
+    true = 100.0 + np.arange(3000) / 166.0
+    true = np.concatenate([true[:1500], true[1500:] + 2.0])
+    stamped = np.floor(true * 1000.0) / 1000.0
     steady = steady_times(stamped)
     assert steady is not None
     times, rms, worst = steady
-    print(f"{rms * 1e3:.2f} ms RMS, {worst * 1e3:.2f} max; left {np.std(times - true) * 1e3:.3f}")
-    assert rms == pytest.approx(0.0015 / np.sqrt(3), rel=0.1) and worst < 0.002
+    left = times - true - np.mean(times - true)
+    print(f"{rms * 1e3:.2f} ms RMS, {worst * 1e3:.2f} max; left {np.std(left) * 1e3:.3f}")
+    assert rms == pytest.approx(0.001 / np.sqrt(12), rel=0.1) and worst <= 0.001
     # (The runs' last and first samples keep their stamps: the window shrinks to them.)
-    assert times[1500] - times[1499] == pytest.approx(2.01, abs=0.004)
-    assert np.sqrt(np.mean((times - true)[10:-10] ** 2)) < 0.2e-3
+    assert times[1500] - times[1499] == pytest.approx(2.0 + 1 / 166.0, abs=0.002)
+    assert np.sqrt(np.mean(left[10:-10] ** 2)) < 0.05e-3

@@ -10,7 +10,7 @@ each time stamp: an (n, 7) array ``[t (GPS s), dtheta x y z (rad), dv x y z (m/s
   sensor x points right, y forward, z up), turned into FRD increments. A rate sample is
   taken as the mean rate over the interval ending at its time stamp (the first sample's
   interval is that to the second); stamps of a clock coarser than the sampling (a logger's
-  ms tick at 166 Hz) or stamped with jitter are first regularized (:func:`steady_times`).
+  ms tick at 166 Hz) are first regularized (:func:`steady_times`).
 * gnssins binary (``.npz``, numpy's uncompressed zip of ``.npy`` arrays): ``time_s`` (n,),
   ``dtheta_rad`` (n, 3), ``dv_mps`` (n, 3) and ``format`` = ``"gnssins-imu-1"``; loads
   7.2 M samples in well under a second where text takes tens of seconds.
@@ -204,27 +204,34 @@ class ImuTextLayout:
     axes: str = "FRD"
 
 
-#: Sample times within this share of the sample interval of their 1 s moving average are
-#: a steady sampler's, stamped with jitter or in a coarse clock's steps, and regularized.
-STEADY_SHARE = 0.3
-#: ... the moving average over this long (s), at least STEADY_MIN_SAMPLES samples.
+#: The moving average that regularizes a steady sampler's stamps runs over this long (s),
+#: at least STEADY_MIN_SAMPLES samples.
 STEADY_WINDOW_S = 1.0
 STEADY_MIN_SAMPLES = 5
 
 
 def steady_times(t: np.ndarray) -> tuple[np.ndarray, float, float] | None:
-    """The sample times of a steady sampler whose stamps scatter (a logger's ms tick at
-    166 Hz: intervals of 6 and 7 ms; a logger stamping on receipt: 8-11 ms at 100 Hz),
-    regularized: each gap-free run's times replaced by their centred moving average over
-    :data:`STEADY_WINDOW_S` (exact for a steady clock and for a slowly changing rate,
-    the scatter averaged down), where no time lies more than :data:`STEADY_SHARE` of the
-    interval from it. With the RMS and largest scatter (s); None where the times are
-    steady already or not a steady sampler's (they are kept)."""
+    """The sample times of a steady sampler stamped by a clock coarser than its interval
+    (a logger's ms tick at 166 Hz: intervals of 6 and 7 ms for 6.024 ms), regularized:
+    where every stamp lies within one step of that clock (the resolution: the smallest
+    difference of two intervals) of the centred moving average of its gap-free run over
+    :data:`STEADY_WINDOW_S`, that average (exact for a steady clock and for a slowly
+    changing rate, the rounding averaged down). With the RMS and largest scatter (s).
+    None where the intervals are all one value (or differ by less than a thousandth of
+    the interval), or the stamps scatter by more than the resolution explains (a logger's
+    jitter, or a polled sensor's real sampling times: the stamps cannot tell which; the car
+    of shared/data, 8-11 ms at 100 Hz, 1.47 ms from a steady clock at a 1 ms step): they
+    are kept."""
     n = t.size
     d = np.diff(t)
     if n < 2 * STEADY_MIN_SAMPLES + 1:
         return None
     nominal = float(np.median(d))
+    values = np.unique(np.round(d[d <= 1.5 * nominal], 9))
+    # The clock's step; below a thousandth of the interval the stamps are exact enough.
+    step = float(np.min(np.diff(values))) if values.size >= 2 else 0.0
+    if step < 1e-3 * nominal:
+        return None
     half = max(STEADY_MIN_SAMPLES, round(0.5 * STEADY_WINDOW_S / nominal))
     out = t.astype(float, copy=True)
     bounds = np.concatenate([[0], np.flatnonzero(d > 1.5 * nominal) + 1, [n]])
@@ -240,7 +247,7 @@ def steady_times(t: np.ndarray) -> tuple[np.ndarray, float, float] | None:
         out[a:b] = t[a] + (c[k + w + 1] - c[k - w]) / (2 * w + 1)
     r = t - out
     worst = float(np.max(np.abs(r)))
-    if worst > STEADY_SHARE * nominal or worst < 1e-6 * nominal:
+    if worst > step + 1e-9:
         return None
     return out, float(np.sqrt(np.mean(r**2))), worst
 
@@ -268,10 +275,11 @@ def read_text_imu(
         t, rms, worst = steady
         if report is not None:
             report.append(
-                f"{p.name}: sample times scattered by {rms * 1000:.2f} ms RMS "
-                f"({worst * 1000:.2f} max) about a steady {1.0 / float(np.median(np.diff(t))):.2f}"
-                f" Hz clock: regularized (their {STEADY_WINDOW_S:g} s moving average), so that a "
-                "rate sample's interval is the sampler's, not the stamps'"
+                f"{p.name}: sample times in steps coarser than a steady "
+                f"{1.0 / float(np.median(np.diff(t))):.2f} Hz sampler ({rms * 1000:.2f} ms RMS, "
+                f"{worst * 1000:.2f} max about it): regularized (their {STEADY_WINDOW_S:g} s "
+                "moving average), so that a rate sample's interval is the sampler's, not the "
+                "clock's step"
             )
     dt = sample_intervals(t)
     # A rate sample after a gap stands for its own nominal interval, not for the gap.
