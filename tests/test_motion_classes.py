@@ -210,11 +210,12 @@ def test_tune_finds_the_class_the_mounting_and_the_latency(tmp_path, vehicle, fi
     process_file(tmp_path / "process.toml", out_dir=tmp_path / "true")
     true = against_truth(tmp_path / "true", tmp_path / "truth.csv")
     print("tuned", tuned, "true model", true)
-    # Measured (2026-12-21): the walk 2.8 mm horizontal, heading 37.6 mgon, rms(error /
-    # sigma) 0.85 / 0.88 / 0.87 (its true model 3.0 mm, 39.2 mgon; 53 mgon before the
+    # Measured (2026-12-21): the walk 2.8 mm horizontal, heading 30.1 mgon, rms(error /
+    # sigma) 0.86 / 0.95 / 0.86 (its true model 3.0 mm, 39.2 mgon; 53 mgon before the
     # rests' white noise came from the band's periodogram, which the tremor does not
-    # raise); the multicopter over 360 s 4.7 mm, 53.8 mgon, 0.95 / 0.94 / 1.22 (true
-    # model 4.7 mm, 53.1 mgon, 0.92 / 0.93 / 1.19).
+    # raise, 37.6 before the ms stamps were regularized); the multicopter over 360 s
+    # 4.7 mm, 53.8 mgon, 0.95 / 0.94 / 1.22 (true model 4.7 mm, 53.1 mgon, 0.92 / 0.93 /
+    # 1.19).
     for k in ("horizontal_m", "heading_mgon"):
         assert tuned[k] <= 1.15 * true[k], k
     for k in ("position", "velocity", "attitude"):
