@@ -19,17 +19,15 @@ from gnssins.commands.cli import SIM_VEHICLES
 from gnssins.commands.init import write_template
 from gnssins.config import IMU_PROFILES, load_config
 from gnssins.io.imu import mounting_matrix
-from gnssins.io.trajectory import read_trajectory_csv
-from gnssins.run.compare import compare
 from gnssins.run.kinematics import _allan_1s, _band_white, _periodograms, cadence, kinematics
 from gnssins.run.measurements import kind_code
 from gnssins.run.process import process_file, run
 from gnssins.sim import VEHICLES, SimConfig, SimResult, filter_config, simulate, write_simulation
 from gnssins.sim.logger import LAYOUT
 from gnssins.tuning.tune import tune, write_tuned
-from gnssins.units import MGON
 
 from .test_filter import attitude_error_n, deviations, rms
+from .truth import against_truth
 
 CLASSES = ("pedestrian", "multicopter")
 ROOT = Path(__file__).resolve().parents[1]
@@ -220,25 +218,6 @@ def test_tune_finds_the_class_the_mounting_and_the_latency(tmp_path, vehicle, fi
         assert tuned[k] <= 1.15 * true[k], k
     for k in ("position", "velocity", "attitude"):
         assert 0.8 <= tuned[k] <= 1.3, k
-
-
-def against_truth(out: Path, truth_csv: Path) -> dict[str, float]:
-    """The final trajectory of ``out`` against the truth: horizontal RMS (m), heading
-    RMS (mgon), rms(error / sigma) of position, velocity and attitude."""
-    traj = read_trajectory_csv(out / "trajectory.csv")
-    truth = read_trajectory_csv(truth_csv)
-    c = compare(traj, truth)
-    keep = (traj.time >= truth.time[0]) & (traj.time <= truth.time[-1])
-    assert traj.sd is not None
-    sd, dev = traj.sd[keep], c.deviations
-    st = c.stats()
-    return {
-        "horizontal_m": st["horizontal_m"]["rms"],
-        "heading_mgon": st["heading_mgon"]["rms"],
-        "position": rms(dev[:, 0:3] / sd[:, 0:3]),
-        "velocity": rms(dev[:, 4:7] / sd[:, 3:6]),
-        "attitude": rms(dev[:, 7:10] * MGON / sd[:, 6:9]),
-    }
 
 
 def test_a_vehicle_and_a_config_file_together_are_refused(tmp_path):

@@ -20,8 +20,6 @@ from gnssins.commands.cli import main
 from gnssins.commands.init import write_template
 from gnssins.config import load_config
 from gnssins.io.imu import mounting_matrix, read_npz_imu, write_npz_imu
-from gnssins.io.trajectory import read_trajectory_csv
-from gnssins.run.compare import compare
 from gnssins.run.measurements import kind_code
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
 from gnssins.tuning.tune import (
@@ -33,7 +31,8 @@ from gnssins.tuning.tune import (
     tune,
     write_tuned,
 )
-from gnssins.units import MGON
+
+from .truth import against_truth
 
 #: The sensor's mounting in the vehicle and its clock error, to be found.
 MOUNT_RPY = (0.0, 0.0, 90.0)
@@ -90,27 +89,7 @@ def accuracy(d, config, tmp):
     velocity and attitude against the truth after the first 200 s."""
     r = gnssins("process", str(config), "--out", str(tmp), "--quiet")
     assert r.returncode == 0, r.stderr
-    traj = read_trajectory_csv(tmp / "trajectory.csv")
-    truth = read_trajectory_csv(d / "truth.csv")
-    c = compare(traj, truth)
-    keep = (traj.time >= truth.time[0]) & (traj.time <= truth.time[-1])
-    assert traj.sd is not None
-    sd = traj.sd[keep]
-    late = c.time > c.time[0] + 200.0
-    dev = c.deviations[late]
-    sd = sd[late]
-
-    def rms(x: np.ndarray) -> float:
-        return float(np.sqrt(np.mean(x**2)))
-
-    st = c.stats(late)
-    return {
-        "horizontal_m": st["horizontal_m"]["rms"],
-        "heading_mgon": st["heading_mgon"]["rms"],
-        "position": rms(dev[:, 0:3] / sd[:, 0:3]),
-        "velocity": rms(dev[:, 4:7] / sd[:, 3:6]),
-        "attitude": rms(dev[:, 7:10] * MGON / sd[:, 6:9]),
-    }
+    return against_truth(tmp, d / "truth.csv", skip_s=200.0)
 
 
 @pytest.mark.long(34)

@@ -1214,7 +1214,8 @@ OBJECTIVES = ("likelihood", "bridging")
 
 def _bridging(t: Tuning, ev: Evaluator, rec: Recording, loglik: float) -> dict[str, Any] | None:
     """The bridging search (:mod:`gnssins.tuning.bridging`) from the likelihood's
-    configuration: each noise parameter at :data:`BRIDGE_FACTORS`, the better adopted
+    configuration: each noise parameter (a white noise's axes together) at
+    :data:`BRIDGE_FACTORS`, the better adopted
     when its per-window gains are significant, then once more in its direction. Returns
     both objectives of the likelihood's configuration and of the one it leaves."""
     g = rec.gnss.time_s
@@ -1233,8 +1234,14 @@ def _bridging(t: Tuning, ev: Evaluator, rec: Recording, loglik: float) -> dict[s
         t.notes.append(f"bridging not cross-validated: {why}")
         return None
     start = cur
-    params = _parameters(t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest, t.start_imu, t.gnss_sd_low)
-    for p in (p for p in params if p.key not in BRIDGE_SKIP):
+    # A per-axis white noise as one parameter, its axes scaled together: the likelihood
+    # has set their ratios, the bridging asks for the level (and a search per axis costs
+    # three times the passes).
+    params: dict[tuple[str, str], Parameter] = {}
+    for p in _parameters(t.cfg, t.cfg.filter.zupt_sd_mps > 0, t.rest, t.start_imu, t.gnss_sd_low):
+        if p.key not in BRIDGE_SKIP:
+            params.setdefault((p.section, p.key), dataclasses.replace(p, axis=None))
+    for p in params.values():
         factors: tuple[float, ...] = BRIDGE_FACTORS
         for _ in range(BRIDGE_STEPS):
             base = getattr(getattr(t.cfg, p.section), p.key)
