@@ -7,8 +7,9 @@ refined to a few ms; the rest detector, turn-on biases and white noise per axis 
 rests; the small misalignment of a ground vehicle from its body-frame velocity; then the
 process and measurement noise by maximising the (robust) innovation log-likelihood, one
 parameter at a time on log scales within physical bounds, many forward passes in
-parallel. The result is a complete config whose every changed key carries its old value
-and its evidence.
+parallel; then (``objective = "bridging"``, the default) that noise once more for the
+prediction of GNSS withheld in windows (:mod:`gnssins.tuning.bridging`). The result is a
+complete config whose every changed key carries its old value and its evidence.
 """
 
 from __future__ import annotations
