@@ -79,10 +79,12 @@ def test_car_from_the_file_layout_alone(tmp_path, tmp_path_factory):
     assert angle <= 1.0
     assert m.offset() == pytest.approx(e.offset(), abs=0.020)
     assert got.filter.nhc and got.static_detection.imu_alone_in_gnss_gaps
-    # 15 s outages every 60 s: smoothed measured 0.32 m (goal 0.45, the example 0.44);
-    # forward 1.49 m, RMS 0.45 m (the example 1.99 / 0.74 m; 2.62 / 0.61 m before the
-    # tuner fitted the slip and the suspension pitch per acceleration, -0.15 and +0.35
-    # deg per m/s^2). Over six window offsets the forward RMS is 0.86 m (the example 1.13).
+    # 15 s outages every 60 s: smoothed measured 0.37 m (goal 0.45, the example 0.44);
+    # forward 1.95 m, RMS 0.53 m (the example 1.99 / 0.74 m; 2.62 / 0.61 m before the
+    # tuner fitted the slip and the suspension pitch per acceleration, -0.17 and +0.35
+    # deg per m/s^2; 1.49 / 0.45 m before the rests' white noise came from the band's
+    # periodogram, 2026-12-21). Over six window offsets (0-50 s) the forward RMS is 0.98 m
+    # (0.92 before; the issue's goal 0.75 m).
     assert got.filter.nhc_pitch_deg_per_mps2 == pytest.approx(0.35, abs=0.1)
     assert w["final"]["max_m"] <= 0.45
     assert w["forward"]["max_m"] <= 2.0 and w["forward"]["rms_m"] <= 0.55
