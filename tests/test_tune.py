@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import tomli_w
 
-from gnssins.commands.cli import main
+from gnssins.commands.cli import TUNE_OBJECTIVES, main
 from gnssins.commands.init import write_template
 from gnssins.config import load_config
 from gnssins.io.imu import mounting_matrix, read_npz_imu, write_npz_imu
@@ -25,6 +25,7 @@ from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
 from gnssins.tuning.tune import (
     HUBER_C,
     LEVER_ARM_OBSERVABLE_SD_M,
+    OBJECTIVES,
     _regress,
     _vertex,
     loglik,
@@ -151,6 +152,7 @@ def test_the_cli_writes_the_config_and_the_report(flight, tuned, tmp_path, monke
     out = capsys.readouterr()
     assert code == 0, out.err
     assert seen == [(str(flight / "wrong.toml"), 2, None, "bridging")]
+    assert set(TUNE_OBJECTIVES) == set(OBJECTIVES)
     assert "objectives over" in out.out
     assert "rpy_deg" in out.out and "wrote" in out.out
     assert (flight / "cli.toml").read_text() == (flight / "tuned.toml").read_text()

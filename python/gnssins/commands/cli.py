@@ -33,6 +33,9 @@ IMU_NOISE_FORMATS = ("auto", "npz", "kfgins", "text")
 #: ``simulate --vehicle``: :data:`gnssins.sim.VEHICLES`, spelled out here for a --help
 #: without NumPy (tests/test_sim.py checks they agree).
 SIM_VEHICLES = ("helicopter", "car", "pedestrian", "multicopter")
+#: ``tune --objective``: :data:`gnssins.tuning.tune.OBJECTIVES`, likewise
+#: (tests/test_tune.py checks they agree).
+TUNE_OBJECTIVES = ("bridging", "likelihood")
 
 
 def _examples(*lines: str) -> str:
@@ -489,7 +492,7 @@ def gnss_cmd(
 @click.option("--scheduler", help="run the forward passes on the Dask cluster at this address")
 @click.option(
     "--objective",
-    type=click.Choice(["bridging", "likelihood"]),
+    type=click.Choice(TUNE_OBJECTIVES),
     default="bridging",
     show_default=True,
     help="likelihood: the noise by the innovation log-likelihood alone; bridging: then "
