@@ -124,20 +124,25 @@ def deviations(
     if traj.state.shape[0] >= 2:
         # Not in a gap of the solution (a bridged IMU gap): nothing to interpolate there.
         good &= ~in_gap(traj.state[:, 0], t)
-    out = []
     # Withheld epochs in time order: each window's are a slice.
     lo = np.searchsorted(t, [a for a, _ in windows], side="left")
     hi = np.searchsorted(t, [b for _, b in windows], side="left")
-    for (a, b), i, j in zip(windows, lo, hi, strict=True):
-        # The scoring epochs of the window (indices into its slice, not a full mask).
-        m = i + np.flatnonzero(good[i:j])
-        if m.size == 0:
-            continue
-        lat, lon, h = antenna_north_east(traj, lever_arm_b, t[m])
-        mm, nn = _core.radii(lat)
-        dn = (lat - withheld.lat_rad[m]) * (mm + h)
-        de = (lon - withheld.lon_rad[m]) * (nn + h) * np.cos(lat)
-        out.append(Deviation(a, b, m, dn, de))
+    # The scoring epochs of each window (indices into its slice, not a full mask) ...
+    picks = [i + np.flatnonzero(good[i:j]) for i, j in zip(lo, hi, strict=True)]
+    every = np.concatenate(picks) if picks else np.zeros(0, int)
+    if every.size == 0:
+        return []
+    # ... and the solution there in one interpolation (one spline through the solution,
+    # not one a window).
+    lat, lon, h = antenna_north_east(traj, lever_arm_b, t[every])
+    mm, nn = _core.radii(lat)
+    dn = (lat - withheld.lat_rad[every]) * (mm + h)
+    de = (lon - withheld.lon_rad[every]) * (nn + h) * np.cos(lat)
+    out = []
+    ends = np.cumsum([m.size for m in picks])
+    for (a, b), m, end in zip(windows, picks, ends, strict=True):
+        if m.size:
+            out.append(Deviation(a, b, m, dn[end - m.size : end], de[end - m.size : end]))
     return out
 
 
