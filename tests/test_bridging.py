@@ -17,7 +17,14 @@ from gnssins.run.process import run, within_gnss
 from gnssins.run.withhold import deviations, inside, outside, split
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
 from gnssins.tuning import bridging
-from gnssins.tuning.tune import Evaluator, Tuning, _arrays, _bridging, forward_only
+from gnssins.tuning.tune import (
+    Evaluator,
+    Tuning,
+    _arrays,
+    _bridging,
+    evaluate_bridge,
+    forward_only,
+)
 
 
 def test_folds_interleave_windows_of_every_length():
@@ -79,7 +86,7 @@ def test_the_score_is_the_deviation_from_the_withheld_epochs(flight):
     rec = read_recording(cfg, flight / "process.toml")
     g = rec.gnss
     windows = bridging.folds(float(g.time_s[0]), float(g.time_s[-1]))[0]
-    b = bridging.score_pass(cfg, _arrays(rec), windows)
+    b = evaluate_bridge(cfg.model_dump(), windows, _arrays(rec))
     assert b.error is None and b.windows == len(windows)
     assert b.epochs == int(np.count_nonzero(inside(g.time_s, windows)))
     # The same pass, then its deviation from the truth at the withheld epochs.

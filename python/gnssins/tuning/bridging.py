@@ -27,8 +27,8 @@ import numpy as np
 from gnssins.config import ProcessConfig
 from gnssins.io.gnss import GnssPositions
 from gnssins.run import withhold
-from gnssins.run.inputs import vehicle_imu
-from gnssins.run.process import gnss_array, run, within_gnss
+from gnssins.run.process import gnss_array
+from gnssins.run.result import ProcessResult
 
 #: Lengths of the withheld windows (s), taken in turn, one window per period (s) ...
 LENGTHS_S = (10.0, 20.0, 30.0)
@@ -115,6 +115,21 @@ class Bridge:
         }
 
 
+def withheld_recording(
+    rec: dict[str, Any], windows: list[tuple[float, float]]
+) -> tuple[dict[str, Any], GnssPositions]:
+    """The recording the filter gets (its GNSS positions, velocities and headings outside
+    ``windows``) and the withheld positions."""
+    kept, withheld = withhold.split(rec["gnss"], windows)
+    out = {
+        **rec,
+        "gnss": kept,
+        "vel": withhold.outside(rec["vel"], windows),
+        "heading": withhold.outside(rec["heading"], windows),
+    }
+    return out, withheld
+
+
 def refused(n_windows: int, error: str) -> Bridge:
     """The score of a candidate that did not run."""
     return Bridge(np.full(n_windows, np.nan), math.nan, math.nan, math.nan, 0, error)
@@ -142,24 +157,14 @@ def combine(parts: list[Bridge]) -> Bridge:
     )
 
 
-def score_pass(
-    cfg: ProcessConfig, rec: dict[str, Any], windows: list[tuple[float, float]]
+def score(
+    cfg: ProcessConfig,
+    res: ProcessResult,
+    withheld: GnssPositions,
+    windows: list[tuple[float, float]],
 ) -> Bridge:
-    """One forward pass of ``cfg`` (mounting and time offset resolved; a tuning pass's
-    settings) with GNSS withheld in ``windows``, scored at the withheld epochs."""
-    m = cfg.imu_mounting
-    imu = vehicle_imu(rec["imu"], m.rpy(), m.misalignment_deg, m.offset())
-    gnss: GnssPositions = rec["gnss"]
-    imu = within_gnss(imu, gnss, [])
-    kept, withheld = withhold.split(gnss, windows)
-    res = run(
-        cfg,
-        imu,
-        kept,
-        withhold.outside(rec["vel"], windows),
-        heading=withhold.outside(rec["heading"], windows),
-        baro=rec.get("baro"),
-    )
+    """The forward solution of ``res`` (a pass of ``cfg`` with the GNSS in ``windows``
+    withheld, :func:`withheld_recording`) scored at the withheld epochs."""
     traj = res.forward
     assert traj.sd is not None
     i = cfg.input
@@ -219,5 +224,6 @@ __all__ = [
     "folds",
     "paired_t",
     "refused",
-    "score_pass",
+    "score",
+    "withheld_recording",
 ]

@@ -279,10 +279,10 @@ def evaluate_bridge(
     """One pass of the bridging cross-validation (:mod:`gnssins.tuning.bridging`) of a
     configuration's data, GNSS withheld in ``windows``, on ``rec`` (default: this
     process's recording)."""
+    cfg = ProcessConfig.model_validate(cfg_data)
     try:
-        return bridging.score_pass(
-            ProcessConfig.model_validate(cfg_data), _RECORDING if rec is None else rec, windows
-        )
+        kept, withheld = bridging.withheld_recording(_RECORDING if rec is None else rec, windows)
+        return bridging.score(cfg, _pass(cfg, kept), withheld, windows)
     except CANDIDATE_REFUSED as e:
         return bridging.refused(len(windows), str(e))
 
