@@ -21,15 +21,16 @@ from gnssins.sim import SimConfig, simulate, write_simulation
 NAV = Path(__file__).parent / "data" / "nav" / "SkydelRINEX_S_20238959_7200S_GN.rnx"
 
 
-def _config(folder: Path, coupling: str, nav: str = NAV.name) -> Path:
+def _config(folder: Path, coupling: str, nav: str = NAV.name, carrier: bool = True) -> Path:
     """The simulation's process.toml with its GNSS from the raw observations."""
     text = (folder / "process.toml").read_text(encoding="utf-8")
     text = text.replace('gnss = "gnss.pos"\n', "")
     text += (
         f'\n[gnss_raw]\nrover = "rover.obs"\nnav = ["{nav}"]\nmode = "single"\n'
         f'elevation_mask_deg = 10.0\ncoupling = "{coupling}"\n'
+        f"carrier = {str(carrier).lower()}\n"
     )
-    path = folder / f"{coupling}.toml"
+    path = folder / f"{coupling}{'' if carrier else '-code'}.toml"
     path.write_text(text, encoding="utf-8")
     return path
 
@@ -60,16 +61,27 @@ def _errors(out: Path) -> tuple[float, float]:
 
 
 def test_tight_beats_loose_on_rtklib_single_points(flight: Path) -> None:
+    """Loose on RTKLIB's single points, tight on the code and Doppler alone, tight with
+    the carrier phases too: each better than the one before."""
     results = {}
-    for coupling in ("loose", "tight"):
-        out = flight / f"out-{coupling}"
-        process_file(_config(flight, coupling), out, reference=flight / "truth.csv")
-        results[coupling] = (_errors(out), out)
-    (hl, vl), _ = results["loose"]
-    (ht, vt), out = results["tight"]
-    print(f"horizontal loose {hl:.3f} m, tight {ht:.3f} m; velocity {vl:.5f} / {vt:.5f} m/s")
+    for coupling, carrier in (("loose", False), ("tight", False), ("tight", True)):
+        out = flight / f"out-{coupling}{'-carrier' if carrier else ''}"
+        process_file(
+            _config(flight, coupling, carrier=carrier), out, reference=flight / "truth.csv"
+        )
+        results[coupling, carrier] = (_errors(out), out)
+    (hl, vl), _ = results["loose", False]
+    (ht, vt), code = results["tight", False]
+    (hc, vc), out = results["tight", True]
+    print(
+        f"horizontal loose {hl:.3f} m, tight {ht:.3f} m, with the carrier {hc:.3f} m; "
+        f"velocity {vl:.5f} / {vt:.5f} / {vc:.5f} m/s"
+    )
     assert ht < hl and vt < vl
-    assert ht < 0.06
+    assert hc < ht and vc < vt
+    assert ht < 0.06 and hc < 0.035
+    used = json.loads((code / "summary.json").read_text())["measurements"]["gnss_carrier_delta"]
+    assert used == {"used": 0, "rejected": 0}
     summary = json.loads((out / "summary.json").read_text())
     g = summary["satellites"]["G"]
     print(g)
@@ -77,7 +89,11 @@ def test_tight_beats_loose_on_rtklib_single_points(flight: Path) -> None:
     for kind in ("gnss_pseudorange", "gnss_range_rate"):
         assert g[kind]["used"] > 8 * 4000
         assert g[kind]["rejected"] < 0.001 * g[kind]["used"]
+    # A difference per satellite and second in each pass, none refused (no slips).
+    assert g["gnss_carrier_delta"]["used"] > 8 * 700
+    assert g["gnss_carrier_delta"]["rejected"] < 0.001 * g["gnss_carrier_delta"]["used"]
     assert "rx_clock_bias" in summary["states"]
+    assert "carrier differences used" in (out / "report.html").read_text(encoding="utf-8")
     assert summary["measurements"]["gnss_position"]["used"] == 0
     assert any("tight coupling" in n for n in summary["input_notes"])
 

@@ -652,6 +652,11 @@ class GnssRawSection(_Section):
     #: Tight coupling: pseudorange and range-rate sigma at the zenith (over sin(el)).
     pseudorange_sd_m: float = Field(0.5, gt=0.0)
     range_rate_sd_mps: float = Field(0.05, gt=0.0)
+    #: Tight coupling: each satellite's carrier phase differenced over about a second
+    #: (where the observations have it), a displacement to millimetres; its sigma at the
+    #: zenith per epoch.
+    carrier: bool = True
+    carrier_sd_m: float = Field(0.003, gt=0.0)
     #: Tight coupling: the receiver's oscillator, "tcxo" (most receivers) or "ocxo".
     clock: Literal["tcxo", "ocxo"] = "tcxo"
 

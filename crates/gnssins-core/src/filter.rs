@@ -31,7 +31,7 @@ use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 /// Largest supported number of error states (9 core + five 3-state blocks, or their
 /// equivalent): the largest of [`crate::error_model::CAPACITIES`]. The solution at every
 /// epoch carries this many sigmas: each further capacity makes every run's copies larger.
-pub const MAX_STATES: usize = 24;
+pub const MAX_STATES: usize = 27;
 /// Pieces of a sample shorter than this (s) are not mechanized separately.
 const MIN_PIECE_S: f64 = 1e-9;
 /// Time constant of the low-pass of the vehicle's acceleration that the constraints'
@@ -650,6 +650,9 @@ struct Pass<'a, const N: usize> {
     next_transition: usize,
     absent: Vec<bool>,
     absent_count: usize,
+    /// The sources' epochs handled at the current time that still settle
+    /// ([`Aiding::settle`]).
+    unsettled: Vec<(usize, usize)>,
 }
 
 /// A source's state added (with its prior sd) or removed at a span's edge
@@ -819,18 +822,12 @@ impl<const N: usize> Pass<'_, N> {
         log: &mut Innovations,
     ) {
         let src = &mut sources[k];
-        let ctx = Context {
-            state: &self.state,
-            layout: self.layout,
-            correction: &self.corr,
-            lever_arm_b: self.cfg.lever_arm_b + self.corr.lever_arm,
-            omega_ib_b: self.corr.apply(raw, dt).dtheta_b / dt,
-            accel_n: self.accel_n,
-            window: self.windows[k],
-        };
-        let m = src.linearize(epoch, &ctx);
+        let m = src.linearize(epoch, &self.context(k, raw, dt));
         if src.wants_window() {
             self.windows[k] = Window::default();
+        }
+        if src.wants_settle() {
+            self.unsettled.push((k, epoch));
         }
         let counts = src.counts_rejections();
         let accepted = match &m {
@@ -845,6 +842,35 @@ impl<const N: usize> Pass<'_, N> {
                 self.rejected_run = 0;
             } else {
                 self.rejected_run += 1;
+            }
+        }
+    }
+
+    /// What source `k` sees at the current state ([`Context`]).
+    fn context(&self, k: usize, raw: &ImuSample, dt: f64) -> Context<'_> {
+        Context {
+            state: &self.state,
+            layout: self.layout,
+            correction: &self.corr,
+            lever_arm_b: self.cfg.lever_arm_b + self.corr.lever_arm,
+            omega_ib_b: self.corr.apply(raw, dt).dtheta_b / dt,
+            accel_n: self.accel_n,
+            window: self.windows[k],
+        }
+    }
+
+    /// After the last update at a time: the sources handled there that want it settle
+    /// ([`Aiding::settle`]), their copies of the error state made.
+    fn settle(&mut self, sources: &mut [Box<dyn Aiding<N> + '_>], raw: &ImuSample, dt: f64) {
+        while let Some((k, epoch)) = self.unsettled.pop() {
+            let snapshots = sources[k].settle(epoch, &self.context(k, raw, dt));
+            for s in snapshots {
+                let (Some(o), Some(slot)) = (self.layout.offset(s.block), self.layout.extra_slot(s.block)) else {
+                    continue;
+                };
+                self.kf.copy_into(o, &s.rows);
+                self.corr.extra[slot..slot + s.rows.len()].fill(0.0);
+                self.p_version += 1;
             }
         }
     }
@@ -1263,6 +1289,7 @@ pub fn run_with<'a, const N: usize, S: PassSink<N>>(
         next_transition: 0,
         absent: vec![false; N],
         absent_count: 0,
+        unsettled: Vec::new(),
     };
     check_schedule(cfg, imu[0].time, imu[n - 1].time)?;
     let mut sources = sources::<N>(cfg, input);
@@ -1327,6 +1354,9 @@ pub fn run_with<'a, const N: usize, S: PassSink<N>>(
                     pass.propagate();
                     pass.transitions_due(t_ev);
                     pass.handle(&mut sources, k as usize, i as usize, &raw, dt, &mut innovations);
+                    if events.get(next_event).is_none_or(|e| e.0 != t_ev) {
+                        pass.settle(&mut sources, &raw, dt);
+                    }
                 }
                 if raw.time - t_done > MIN_PIECE_S {
                     pass.advance_part(&raw, dt, t_done, raw.time);
@@ -1359,6 +1389,9 @@ pub fn run_with<'a, const N: usize, S: PassSink<N>>(
                     pass.propagate();
                     pass.transitions_due(t_ev);
                     pass.handle(&mut sources, k as usize, i as usize, &raw, dt, &mut innovations);
+                    if next_event == 0 || events[next_event - 1].0 != t_ev {
+                        pass.settle(&mut sources, &raw, dt);
+                    }
                 }
                 if t_done - t_prev > MIN_PIECE_S {
                     pass.advance_part(&raw, dt, t_prev, t_done);

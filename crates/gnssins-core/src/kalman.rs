@@ -37,6 +37,10 @@ pub struct LinearizedAny<const N: usize> {
     /// A number per component for the innovation record (a satellite's, say); empty for
     /// none.
     pub labels: Vec<u32>,
+    /// Components the source itself refuses before any gate (a carrier phase across a
+    /// cycle slip): recorded with their innovation, never applied. Per-component gating
+    /// only (a jointly gated epoch is one measurement); empty for none.
+    pub refused: Vec<bool>,
 }
 
 /// How the innovation gate applies to a measurement of several components.
@@ -163,6 +167,30 @@ impl<const N: usize> Kalman<N> {
         self.p.row_mut(i).fill(0.0);
         self.p.column_mut(i).fill(0.0);
     }
+
+    /// Stochastic cloning (Roumeliotis and Burdick 2002): states `at..at + rows.len()`
+    /// become the linear combinations `rows` of the others (`x_j = g_j x`), with their
+    /// full covariance: `P_jk = g_j P g_k^T`, `P_j. = g_j P`. The rows must not reach the
+    /// states they replace. A copy made now keeps, as the pass goes on, what the filter
+    /// knows of that combination now, and how it relates to the states to come: what a
+    /// measurement of a difference between two epochs needs.
+    pub fn copy_into(&mut self, at: usize, rows: &[SMatrix<f64, 1, N>]) {
+        let gp: Vec<SMatrix<f64, 1, N>> = rows.iter().map(|g| g * self.p).collect();
+        for (j, g) in rows.iter().enumerate() {
+            debug_assert!(
+                (0..rows.len()).all(|i| g[at + i] == 0.0),
+                "a copy reaches its own states"
+            );
+            self.x[at + j] = (g * self.x)[0];
+            self.p.row_mut(at + j).copy_from(&gp[j]);
+            self.p.column_mut(at + j).copy_from(&gp[j].transpose());
+        }
+        for (j, m) in gp.iter().enumerate() {
+            for (i, g) in rows.iter().enumerate() {
+                self.p[(at + j, at + i)] = (m * g.transpose())[0];
+            }
+        }
+    }
 }
 
 impl<const N: usize> Kalman<N> {
@@ -186,6 +214,10 @@ impl<const N: usize> Kalman<N> {
         };
         let keep: Vec<usize> = match m.gating {
             Gating::Joint => {
+                debug_assert!(
+                    m.refused.iter().all(|r| !r),
+                    "a jointly gated epoch refuses no component"
+                );
                 let Some(chol) = s.clone().cholesky() else {
                     out.normalized.push(f64::INFINITY);
                     out.log_det_s.push(f64::NAN);
@@ -210,7 +242,7 @@ impl<const N: usize> Kalman<N> {
                     };
                     out.normalized.push(d);
                     out.log_det_s.push(if var[i] > 0.0 { var[i].ln() } else { f64::NAN });
-                    if d <= gate {
+                    if d <= gate && !m.refused.get(i).copied().unwrap_or(false) {
                         keep.push(i);
                     }
                 }
@@ -323,6 +355,7 @@ mod tests {
             r: DMatrix::from_fn(M, M, |r, c| m.r[(r, c)]),
             gating,
             labels: Vec::new(),
+            refused: Vec::new(),
         }
     }
 
@@ -379,6 +412,34 @@ mod tests {
         let out = j.update_any(&any_from(&m, Gating::Joint), 5.0);
         assert_eq!(out.accepted, vec![false, false]);
         assert_eq!(j.x, SVector::<f64, 2>::zeros());
+    }
+
+    #[test]
+    fn a_copy_measured_against_its_original_later_sees_only_what_happened_between() {
+        // A random walk (state 0) copied into state 1, then walked on by a variance 1 and
+        // measured as the difference (noise 1): the difference is the walk alone,
+        // S = 1 + 1; the walk's posterior variance 0.5, the state's 4 + 0.5.
+        let mut k = Kalman::<2>::new(&SVector::from([2.0, 0.0]));
+        k.copy_into(1, &[SMatrix::from_row_slice(&[1.0, 0.0])]);
+        assert_eq!(k.p, SMatrix::<f64, 2, 2>::repeat(4.0));
+        k.predict(
+            &SMatrix::identity(),
+            &SMatrix::from_diagonal(&SVector::from([1.0, 0.0])),
+        );
+        let m = Linearized::<1, 2> {
+            z: SVector::from([0.3]),
+            h: SMatrix::from_row_slice(&[1.0, -1.0]),
+            r: SMatrix::from([[1.0]]),
+        };
+        let out = k.update(&m, f64::INFINITY);
+        assert!((out.innovation_var[0] - 2.0).abs() < 1e-12);
+        assert!((k.p[(0, 0)] - 4.5).abs() < 1e-12 && (k.p[(1, 1)] - 4.0).abs() < 1e-12);
+        // A combination: state 2 = state 0 + 2 state 1, its variance and covariances.
+        let mut c = Kalman::<3>::new(&SVector::from([1.0, 2.0, 0.0]));
+        c.x = SVector::from([0.5, 0.25, 0.0]);
+        c.copy_into(2, &[SMatrix::from_row_slice(&[1.0, 2.0, 0.0])]);
+        assert!((c.x[2] - 1.0).abs() < 1e-15);
+        assert!((c.p[(2, 2)] - 17.0).abs() < 1e-12 && c.p[(0, 2)] == 1.0 && c.p[(2, 1)] == 8.0);
     }
 
     #[test]

@@ -31,6 +31,7 @@ macro_rules! with_states {
             18 => $f::<18>($($arg),*),
             21 => $f::<21>($($arg),*),
             24 => $f::<24>($($arg),*),
+            27 => $f::<27>($($arg),*),
             d => Err($crate::CoreError::InvalidParameter {
                 name: "states",
                 reason: format!("{d} error states are not supported"),

@@ -132,6 +132,26 @@ fn cholesky<const N: usize>(a: &SMatrix<f64, N, N>, b: &SMatrix<f64, N, N>) -> O
     Some((l, inv))
 }
 
+/// The states of the blocks the combination leaves out ([`crate::blocks::ErrorBlock::combined`]).
+fn uncombined(layout: &StateLayout) -> Vec<usize> {
+    layout
+        .blocks()
+        .filter(|(_, b)| !b.combined())
+        .flat_map(|(o, b)| o..o + b.dim())
+        .collect()
+}
+
+/// `p` with the rows and columns `states` zero: the covariance of the others' marginal,
+/// in which the combination skips those states.
+fn without<const N: usize>(p: &SMatrix<f64, N, N>, states: &[usize]) -> SMatrix<f64, N, N> {
+    let mut q = *p;
+    for &i in states {
+        q.row_mut(i).fill(0.0);
+        q.column_mut(i).fill(0.0);
+    }
+    q
+}
+
 /// `y *= a`.
 fn scale<const N: usize>(y: &mut [f64; N], a: f64) {
     for y in y.iter_mut() {
@@ -517,7 +537,13 @@ impl<const N: usize> Merge<N> {
             (stored, live)
         };
         if self.gain.as_ref().is_none_or(|g| g.keys != (f.key, b.key)) {
-            self.gain = Some(Gain::new(&f, &b)?);
+            let apart = uncombined(layout);
+            self.gain = Some(if apart.is_empty() {
+                Gain::new(&f, &b)?
+            } else {
+                let (pf, pb) = (without(f.p, &apart), without(b.p, &apart));
+                Gain::new(&Side { p: &pf, ..f }, &Side { p: &pb, ..b })?
+            });
         }
         let g = self.gain.as_ref().expect("computed above");
         // x_f - x_b in the filter's error coordinates, at the forward state's scale.

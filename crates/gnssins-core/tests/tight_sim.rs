@@ -13,6 +13,7 @@ use gnssins_core::gnss::ephemeris::Constellation;
 use gnssins_core::gnss::observables::{prepare, RangeEpoch};
 use gnssins_core::gnss::rinex_nav::{self, NavFile};
 use gnssins_core::gnss::spp::{solve, SppSettings};
+use gnssins_core::measurements::carrier;
 use gnssins_core::measurements::ranging::{self, ReceiverClock};
 use gnssins_core::measurements::GnssPosition;
 use gnssins_core::pipeline::{process_forward, process_smoothed, Aiding, AttitudeInit, ProcessConfig};
@@ -113,7 +114,15 @@ fn flight(duration: f64, seed: u64, grade: &Grade) -> sim::Simulation {
     sim::simulate(&cfg).unwrap()
 }
 
+/// The carrier phase's noise at the zenith (m).
+const CARRIER_SD: f64 = 0.003;
+
 fn raw(sim: &sim::Simulation, nav: &NavFile, blockages: Vec<Blockage>) -> RawSimulation {
+    raw_with(sim, nav, blockages, 0.0)
+}
+
+/// With the carrier phase, and `slips_per_hour` unflagged cycle slips per satellite.
+fn raw_with(sim: &sim::Simulation, nav: &NavFile, blockages: Vec<Blockage>, slips_per_hour: f64) -> RawSimulation {
     let clock = clock();
     let cfg = RawConfig {
         systems: vec![Constellation::Gps],
@@ -121,6 +130,8 @@ fn raw(sim: &sim::Simulation, nav: &NavFile, blockages: Vec<Blockage>) -> RawSim
         cutoff: 10f64.to_radians(),
         pseudorange_sd_m: 0.5,
         range_rate_sd_mps: 0.05,
+        carrier_sd_m: Some(CARRIER_SD),
+        slips_per_hour,
         klobuchar: nav.klobuchar,
         troposphere: true,
         clock: ClockTruth {
@@ -152,13 +163,26 @@ fn gm(t: &TriadErrors) -> GaussMarkov {
     }
 }
 
-fn layout(grade: &Grade, tight: bool) -> StateLayout {
+/// How the filter is aided.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Coupling {
+    Loose,
+    Tight,
+    /// Tight with the carrier phases differenced between epochs.
+    Carrier,
+}
+
+fn layout(grade: &Grade, coupling: Coupling) -> StateLayout {
     let mut blocks: Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> = vec![
         Box::new(AccelBias(gm(&grade.accel))),
         Box::new(GyroDrift(gm(&grade.gyro))),
     ];
-    if tight {
+    if coupling != Coupling::Loose {
         blocks.push(Box::new(clock()));
+    }
+    if coupling == Coupling::Carrier {
+        blocks.push(Box::new(carrier::EpochCopy::position()));
+        blocks.push(Box::new(carrier::EpochCopy::clock()));
     }
     StateLayout::new(blocks).unwrap()
 }
@@ -278,7 +302,7 @@ impl Scored {
     }
 }
 
-fn aiding<'a>(nav: &NavFile, ranges: &'a [RangeEpoch], systems: &'a [Constellation]) -> Aiding<'a> {
+fn aiding<'a>(nav: &NavFile, ranges: &'a [RangeEpoch], systems: &'a [Constellation], coupling: Coupling) -> Aiding<'a> {
     Aiding {
         ranges: ranging::Input {
             epochs: ranges,
@@ -287,6 +311,7 @@ fn aiding<'a>(nav: &NavFile, ranges: &'a [RangeEpoch], systems: &'a [Constellati
                 klobuchar: nav.klobuchar,
                 pseudorange_sd_m: 0.5,
                 range_rate_sd_mps: 0.05,
+                carrier_sd_m: (coupling == Coupling::Carrier).then_some(CARRIER_SD),
                 ..Default::default()
             },
         },
@@ -294,23 +319,23 @@ fn aiding<'a>(nav: &NavFile, ranges: &'a [RangeEpoch], systems: &'a [Constellati
     }
 }
 
-/// What a grade's case measured.
+/// What a grade's case measured, per coupling (loose, tight, tight with the carrier).
 struct Case {
-    /// Horizontal RMS (m) and velocity RMS (m/s) after the alignment, loose then tight.
-    open: [(f64, f64); 2],
-    /// rms(error / sigma) of the tight filter's position, velocity and attitude.
-    honesty: [f64; 3],
-    /// The loose filter's.
-    loose_honesty: [f64; 3],
+    /// Horizontal RMS (m) and velocity RMS (m/s) after the alignment.
+    open: [(f64, f64); 3],
+    /// rms(error / sigma) of the position, velocity and attitude.
+    honesty: [[f64; 3]; 3],
     /// Per partial sky (3, then 2 satellites): their number and the horizontal RMS in
-    /// its window, loose then tight.
-    partial: Vec<(usize, f64, f64)>,
+    /// its window.
+    partial: Vec<(usize, [f64; 3])>,
 }
 
+const COUPLINGS: [Coupling; 3] = [Coupling::Loose, Coupling::Tight, Coupling::Carrier];
+
 /// Loose coupling on the single points of the raw observations against tight coupling
-/// on the raw observations themselves, forward, on a 15 min flight with an IMU of
-/// `grade`: an open sky, then (with `partial`) 60 s on a survey line with three
-/// satellites, or two, and the rest open.
+/// on the raw observations themselves (without and with the carrier phase), forward, on
+/// a 15 min flight with an IMU of `grade`: an open sky, then (with `partial`) 60 s on a
+/// survey line with three satellites, or two, and the rest open.
 fn case(name: &str, grade: &Grade, partial: bool) -> Case {
     let nav = nav();
     let sim = flight(900.0, 3, grade);
@@ -340,30 +365,35 @@ fn case(name: &str, grade: &Grade, partial: bool) -> Case {
         counts.iter().max().unwrap(),
         spp.len()
     );
-    let run = |positions: &[GnssPosition], ranges: Option<&[RangeEpoch]>| {
-        let aid = ranges.map_or_else(Aiding::default, |r| aiding(&nav, r, &systems));
-        let out = process_forward(&layout(grade, ranges.is_some()), &cfg, &sim.imu, positions, aid).unwrap();
+    let run = |positions: &[GnssPosition], ranges: &[RangeEpoch], coupling: Coupling| {
+        let aid = match coupling {
+            Coupling::Loose => Aiding::default(),
+            c => aiding(&nav, ranges, &systems, c),
+        };
+        let out = process_forward(&layout(grade, coupling), &cfg, &sim.imu, positions, aid).unwrap();
         let inn = &out.filter.innovations;
         let rejected = inn.records.iter().filter(|r| !r.accepted).count();
         (score(&out.filter.epochs, &sim.truth, from), rejected, inn.records.len())
     };
-    let (sl, rl, _) = run(&spp, None);
-    let (st, rt, nt) = run(&spp, Some(&ranges));
-    let mut out = Case {
-        open: [
-            (sl.rms(&[0, 1], from, t_end), sl.rms(&[3, 4, 5], from, t_end)),
-            (st.rms(&[0, 1], from, t_end), st.rms(&[3, 4, 5], from, t_end)),
-        ],
-        honesty: [st.nrms(&[0, 1, 2]), st.nrms(&[3, 4, 5]), st.nrms(&[6, 7, 8])],
-        loose_honesty: [sl.nrms(&[0, 1, 2]), sl.nrms(&[3, 4, 5]), sl.nrms(&[6, 7, 8])],
+    let runs = COUPLINGS.map(|c| run(&spp, &ranges, c));
+    let out = Case {
+        open: runs
+            .each_ref()
+            .map(|(s, _, _)| (s.rms(&[0, 1], from, t_end), s.rms(&[3, 4, 5], from, t_end))),
+        honesty: runs
+            .each_ref()
+            .map(|(s, _, _)| [s.nrms(&[0, 1, 2]), s.nrms(&[3, 4, 5]), s.nrms(&[6, 7, 8])]),
         partial: Vec::new(),
     };
-    println!(
-        "{name}, open sky: horizontal loose {:.3} m, tight {:.3} m; velocity loose {:.4} m/s, tight {:.4} m/s; \
-         tight rms(err/sd) {:.2} / {:.2} / {:.2} (loose {:.2} / {:.2} / {:.2}); rejected loose {rl}, tight {rt} of {nt}",
-        out.open[0].0, out.open[1].0, out.open[0].1, out.open[1].1, out.honesty[0], out.honesty[1], out.honesty[2],
-        out.loose_honesty[0], out.loose_honesty[1], out.loose_honesty[2]
-    );
+    for (k, c) in COUPLINGS.iter().enumerate() {
+        let ((h, v), n, (_, rejected, records)) = (out.open[k], out.honesty[k], &runs[k]);
+        println!(
+            "{name}, open sky, {c:?}: horizontal {h:.3} m, velocity {v:.4} m/s, rms(err/sd) {:.2} / {:.2} / {:.2}, \
+             rejected {rejected} of {records}",
+            n[0], n[1], n[2]
+        );
+    }
+    let mut out = out;
     if partial {
         let (a, b) = (TIME0 + 500.0, TIME0 + 560.0);
         // A slope on the right of the survey line (heading 200 deg) hides everything
@@ -396,33 +426,43 @@ fn case(name: &str, grade: &Grade, partial: bool) -> Case {
                 !spp.iter().any(|g| g.time > a && g.time < b),
                 "single points under a partial sky"
             );
-            let (sl, _, _) = run(&spp, None);
-            let (st, _, _) = run(&spp, Some(&ranges));
-            let (hl, ht) = (sl.rms(&[0, 1], a, b), st.rms(&[0, 1], a, b));
+            let runs = COUPLINGS.map(|c| run(&spp, &ranges, c).0);
+            let h = runs.each_ref().map(|s| s.rms(&[0, 1], a, b));
             println!(
-                "{name}, {keep} satellites for 60 s: horizontal loose {hl:.3} m, tight {ht:.3} m ({:.1}x); tight rms(err/sd) {:.2}",
-                hl / ht,
-                st.nrms(&[0, 1, 2])
+                "{name}, {keep} satellites for 60 s: horizontal loose {:.3} m, tight {:.3} m ({:.1}x), with the carrier \
+                 {:.3} m ({:.1}x); rms(err/sd) tight {:.2}, carrier {:.2}",
+                h[0],
+                h[1],
+                h[0] / h[1],
+                h[2],
+                h[0] / h[2],
+                runs[1].nrms(&[0, 1, 2]),
+                runs[2].nrms(&[0, 1, 2])
             );
-            out.partial.push((keep, hl, ht));
+            out.partial.push((keep, h));
         }
     }
     out
 }
 
-/// The tight filter against truth and the loose one on an open sky: at least as
-/// accurate, velocity better, sigmas honest. (The attitude's after a static alignment
-/// of the tactical IMU, its heading within 6 deg, is 2-3 sigma off for some 300 s in
-/// both filters, 1.49 and 1.44 over the record: as honest as the loose filter's there.)
+/// The tight filters against truth and the loose one on an open sky: at least as
+/// accurate, velocity better (the carrier's better still), sigmas honest. (The
+/// attitude's after a static alignment of the tactical IMU, its heading within 6 deg,
+/// is 2-3 sigma off for some 300 s in every filter, 1.49 and 1.44 over the record: as
+/// honest as the loose filter's there.)
 fn check_open(c: &Case) {
-    let ([(hl, vl), (ht, vt)], h) = (c.open, c.honesty);
+    let [(hl, vl), (ht, vt), (hc, vc)] = c.open;
     assert!(ht <= hl, "horizontal: tight {ht} m, loose {hl} m");
     assert!(vt < vl, "velocity: tight {vt} m/s, loose {vl} m/s");
-    for r in &h[..2] {
-        assert!((0.8..1.3).contains(r), "rms(err/sd) {h:?}");
+    assert!(hc <= 1.05 * ht, "horizontal: with the carrier {hc} m, tight {ht} m");
+    assert!(vc < 0.8 * vt, "velocity: with the carrier {vc} m/s, tight {vt} m/s");
+    for h in &c.honesty[1..] {
+        for r in &h[..2] {
+            assert!((0.8..1.3).contains(r), "rms(err/sd) {h:?}");
+        }
+        let att = (0.8..1.3f64.max(1.1 * c.honesty[0][2])).contains(&h[2]);
+        assert!(att, "attitude rms(err/sd) {} (loose {})", h[2], c.honesty[0][2]);
     }
-    let att = (0.8..1.3f64.max(1.1 * c.loose_honesty[2])).contains(&h[2]);
-    assert!(att, "attitude rms(err/sd) {} (loose {})", h[2], c.loose_honesty[2]);
 }
 
 #[test]
@@ -437,13 +477,15 @@ fn tight_coupling_navigation_grade_open_sky_and_smoothed() {
     let open = raw(&sim, &nav, Vec::new());
     let ranges = prepare(&open.obs, &nav.ephemerides, &systems);
     let spp = single_points(&open, &nav, 0.92);
+    // With the carrier phase: its copies of the previous epoch are left out of the
+    // combination, which keeps its meaning for the other states.
     let cfg = config(&grade, &sim);
     let sm = process_smoothed(
-        &layout(&grade, true),
+        &layout(&grade, Coupling::Carrier),
         &cfg,
         &sim.imu,
         &spp,
-        aiding(&nav, &ranges, &systems),
+        aiding(&nav, &ranges, &systems, Coupling::Carrier),
         None,
         None,
     )
@@ -485,22 +527,35 @@ fn tight_coupling_navigation_grade_open_sky_and_smoothed() {
 fn tight_coupling_tactical_grade_open_and_partial_sky() {
     // The tactical IMU drifts 0.9 m in the minute without GNSS; the tight filter's
     // three or two satellites, with a receiver clock that wanders by metres in that
-    // minute, take a fifth (3) to a half (2) off: not the fifth of the issue's goal.
+    // minute, take a fifth (3) to a half (2) off; with their carrier phases a quarter
+    // (3, 4.1x) and a third (2, 2.9x) remain: not the fifth of the issue's goal. (The
+    // two low satellites are both in the south-west: across that the ranges see nothing.)
     let c = case("tactical", &Grade::tactical(), true);
     check_open(&c);
-    for (keep, hl, ht) in c.partial {
+    for (keep, [hl, ht, hc]) in c.partial {
         assert!(ht < 0.9 * hl, "{keep} satellites: tight {ht} m, loose {hl} m");
+        let bound = if keep == 3 { hl / 3.5 } else { hl / 2.5 };
+        assert!(
+            hc <= bound && hc < ht,
+            "{keep} satellites: with the carrier {hc} m, tight {ht} m, loose {hl} m"
+        );
     }
 }
 
 #[test]
 fn tight_coupling_mems_grade_open_and_partial_sky() {
-    // Three satellites: a fourteenth of the free-inertial 8 m; two: a third.
+    // Three satellites: a fourteenth of the free-inertial 8 m; two: a third; with the
+    // carrier phases a fifteenth and a fourth (4.2x).
     let c = case("mems", &Grade::mems(), true);
     check_open(&c);
-    for (keep, hl, ht) in c.partial {
+    for (keep, [hl, ht, hc]) in c.partial {
         let bound = if keep == 3 { hl / 5.0 } else { hl / 2.5 };
         assert!(ht <= bound, "{keep} satellites: tight {ht} m, loose {hl} m");
+        let bound = if keep == 3 { hl / 5.0 } else { hl / 3.5 };
+        assert!(
+            hc <= bound && hc < ht,
+            "{keep} satellites: with the carrier {hc} m, tight {ht} m, loose {hl} m"
+        );
     }
 }
 
@@ -524,7 +579,7 @@ fn ranges_at_the_truth_and_their_jacobian() {
             ..Default::default()
         },
     };
-    let lay = layout(&grade, true);
+    let lay = layout(&grade, Coupling::Tight);
     let clock = lay.offset(ranging::CLOCK).unwrap();
     for (kind, sd) in [(0, 0.5), (1, 0.05)] {
         let mut src = if kind == 0 {
@@ -592,4 +647,87 @@ fn ranges_at_the_truth_and_their_jacobian() {
             "Jacobian off by {worst_h}"
         );
     }
+}
+
+/// Cycle slips that the receiver does not flag, a slip an hour per satellite... times
+/// sixty: each within a differenced span is found by the inertial prediction (its
+/// difference refused, recorded as rejected), hardly any other difference is refused,
+/// and the trajectory is as good as without them. On the MEMS IMU, whose prediction
+/// over a span is the worst of the three.
+#[test]
+fn unflagged_cycle_slips_are_found_by_the_inertial_prediction() {
+    let nav = nav();
+    let grade = Grade::mems();
+    let sim = flight(900.0, 3, &grade);
+    let cfg = config(&grade, &sim);
+    let (from, t_end) = (TIME0 + 150.0, sim.truth.last().unwrap().time);
+    let systems = [Constellation::Gps];
+    let run = |r: &RawSimulation| {
+        let ranges = prepare(&r.obs, &nav.ephemerides, &systems);
+        let out = process_forward(
+            &layout(&grade, Coupling::Carrier),
+            &cfg,
+            &sim.imu,
+            &single_points(r, &nav, 0.92),
+            aiding(&nav, &ranges, &systems, Coupling::Carrier),
+        )
+        .unwrap();
+        let s = score(&out.filter.epochs, &sim.truth, from);
+        (s.rms(&[0, 1], from, t_end), out.filter.innovations)
+    };
+    let clean = raw_with(&sim, &nav, Vec::new(), 0.0);
+    let slipped = raw_with(&sim, &nav, Vec::new(), 60.0);
+    assert!(
+        clean.slips.is_empty() && slipped.slips.len() > 50,
+        "{} slips",
+        slipped.slips.len()
+    );
+    let (h_clean, _) = run(&clean);
+    let (h_slipped, inn) = run(&slipped);
+    let carrier: Vec<_> = inn
+        .records
+        .iter()
+        .filter(|r| inn.name(r) == "gnss_carrier_delta")
+        .collect();
+    // The spans at 5 Hz: epochs 6 g to 6 g + 5; a slip at epoch k happened since k - 1.
+    let times: Vec<f64> = slipped.obs.epochs.iter().map(|e| e.time.sow).collect();
+    let (mut inside, mut found) = (0, 0);
+    let mut slipped_at = std::collections::HashSet::new();
+    for &(k, sys, prn, _) in &slipped.slips {
+        let hi = k / 6 * 6 + 5;
+        if k % 6 == 0 || hi >= times.len() {
+            continue;
+        }
+        let l = ranging::label(sys, prn);
+        slipped_at.insert((hi, l));
+        let Some(r) = carrier.iter().find(|r| r.time == times[hi] && r.label == l) else {
+            continue;
+        };
+        inside += 1;
+        found += usize::from(!r.accepted);
+    }
+    let refused = carrier.iter().filter(|r| !r.accepted).count();
+    let false_alarms = carrier
+        .iter()
+        .filter(|r| !r.accepted)
+        .filter(|r| {
+            let hi = times.partition_point(|t| *t < r.time);
+            !slipped_at.contains(&(hi, r.label))
+        })
+        .count();
+    println!(
+        "{} slips, {inside} within a differenced span, {found} found; {refused} of {} differences refused, \
+         {false_alarms} without a slip; horizontal {h_slipped:.3} m (without slips {h_clean:.3} m)",
+        slipped.slips.len(),
+        carrier.len()
+    );
+    assert!(inside > 30 && found == inside, "{found} of {inside} slips found");
+    assert!(
+        false_alarms * 200 < carrier.len(),
+        "{false_alarms} refused without a slip"
+    );
+    assert!(
+        h_slipped < 1.1 * h_clean,
+        "horizontal {h_slipped} m with slips, {h_clean} m without"
+    );
 }

@@ -4,6 +4,7 @@
 use gnssins_core::gnss::ephemeris::Constellation;
 use gnssins_core::gnss::observables::{prepare, RangeEpoch};
 use gnssins_core::gnss::{rinex_nav, rinex_obs, Keplerian};
+use gnssins_core::measurements::carrier::EpochCopy;
 use gnssins_core::measurements::ranging::{ReceiverClock, SystemOffsets};
 use gnssins_core::sim::raw::{simulate_raw, ClockTruth, RawConfig};
 use gnssins_core::sim::TruthState;
@@ -26,6 +27,8 @@ pub struct RangeArgs {
     elevation_mask_rad: f64,
     pseudorange_sd_m: f64,
     range_rate_sd_mps: f64,
+    /// Carrier phase sigma at the zenith (m), or None: the carrier phases not used.
+    carrier_sd_m: Option<f64>,
     /// "tcxo" or "ocxo".
     clock: String,
 }
@@ -42,6 +45,10 @@ pub struct RawSimArgs {
     cutoff_rad: f64,
     pseudorange_sd_m: f64,
     range_rate_sd_mps: f64,
+    /// Carrier phase noise at the zenith (m), or None: no carrier phase.
+    carrier_sd_m: Option<f64>,
+    /// Unflagged cycle slips per satellite and hour.
+    slips_per_hour: f64,
     clock: String,
     clock_bias_m: f64,
     clock_drift_mps: f64,
@@ -62,16 +69,22 @@ pub struct Loaded {
     pub elevation_mask: f64,
     /// Zenith sigmas (m, m/s).
     pub sd: (f64, f64),
+    /// The carrier phase's zenith sigma (m), if it is used.
+    pub carrier_sd_m: Option<f64>,
 }
 
 impl Loaded {
-    /// The blocks the ranges bring into the states: the clock, and an offset per further
-    /// constellation.
+    /// The blocks the ranges bring into the states: the clock, an offset per further
+    /// constellation, and with the carrier phase the copies of the previous epoch.
     pub fn blocks(&self) -> Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> {
         let mut v: Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> = vec![Box::new(self.clock)];
         if self.systems.len() > 1 {
             // Offsets between system times are nanoseconds, steady over hours.
             v.push(Box::new(SystemOffsets::new(self.systems.len() - 1, 1e-4, 30.0)));
+        }
+        if self.carrier_sd_m.is_some() {
+            v.push(Box::new(EpochCopy::position()));
+            v.push(Box::new(EpochCopy::clock()));
         }
         v
     }
@@ -149,6 +162,8 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
             a.obs.display()
         )));
     }
+    // Without a carrier phase in the file its copies would only take room.
+    let has_carrier = epochs.iter().any(|e| e.satellites.iter().any(|s| s.carrier_m.is_some()));
     Ok(Loaded {
         epochs,
         systems,
@@ -156,6 +171,7 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
         clock: clock_of(&a.clock)?,
         elevation_mask: a.elevation_mask_rad,
         sd: (a.pseudorange_sd_m, a.range_rate_sd_mps),
+        carrier_sd_m: a.carrier_sd_m.filter(|_| has_carrier),
     })
 }
 
@@ -180,6 +196,8 @@ pub fn simulate(
         cutoff: a.cutoff_rad,
         pseudorange_sd_m: a.pseudorange_sd_m,
         range_rate_sd_mps: a.range_rate_sd_mps,
+        carrier_sd_m: a.carrier_sd_m,
+        slips_per_hour: a.slips_per_hour,
         klobuchar,
         troposphere: true,
         clock: ClockTruth {

@@ -9,6 +9,11 @@ from gnssins import _core
 MEASUREMENT_KINDS: tuple[str, ...] = tuple(_core.measurement_names())
 
 
+#: The satellites' measurements of tight coupling, per satellite in the innovation table
+#: (its label in column 12).
+RANGE_KINDS: tuple[str, ...] = ("gnss_pseudorange", "gnss_range_rate", "gnss_carrier_delta")
+
+
 def kind_code(name: str) -> int:
     """The kind number of the measurement source `name` in the innovation table."""
     return MEASUREMENT_KINDS.index(name)

@@ -38,7 +38,7 @@ from gnssins.run import report, withhold
 from gnssins.run.compare import compare, read_any_trajectory
 from gnssins.run.deviation import COMPONENTS
 from gnssins.run.inputs import read_recording, vehicle_imu
-from gnssins.run.measurements import MEASUREMENT_KINDS, kind_code
+from gnssins.run.measurements import MEASUREMENT_KINDS, RANGE_KINDS, kind_code
 from gnssins.run.quality import clock_check, judge, span_diagnosis
 from gnssins.run.result import Alignment, ProcessResult
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
@@ -304,13 +304,10 @@ def measurement_counts(inn: np.ndarray) -> dict[str, dict[str, int]]:
     }
 
 
-#: The satellites' measurements of tight coupling.
-RANGE_KINDS = ("gnss_pseudorange", "gnss_range_rate")
-
-
 def satellite_counts(inn: np.ndarray) -> dict[str, dict[str, Any]]:
     """Per constellation (RINEX letter) of a pass's tightly coupled rows: the satellites
-    seen, and each kind's used and rejected measurements; empty without any."""
+    seen, and each kind's used and rejected measurements (a carrier phase difference
+    across a cycle slip counts as rejected); empty without any."""
     kinds = {MEASUREMENT_KINDS.index(k): k for k in RANGE_KINDS if k in MEASUREMENT_KINDS}
     rows = inn[np.isin(inn[:, 1], list(kinds))] if kinds else inn[:0]
     out: dict[str, dict[str, Any]] = {}

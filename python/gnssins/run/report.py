@@ -676,10 +676,10 @@ def gnss_raw_figure(pos: Path) -> Figure:
 
 def _satellite_rows(inn: np.ndarray) -> dict[str, np.ndarray]:
     """The tightly coupled rows of a pass's innovation table by kind."""
-    from gnssins.run.measurements import MEASUREMENT_KINDS
+    from gnssins.run.measurements import MEASUREMENT_KINDS, RANGE_KINDS
 
     out = {}
-    for kind in ("gnss_pseudorange", "gnss_range_rate"):
+    for kind in RANGE_KINDS:
         if kind in MEASUREMENT_KINDS:
             out[kind] = inn[inn[:, 1] == MEASUREMENT_KINDS.index(kind)]
     return out
@@ -689,35 +689,38 @@ def _satellite_name(label: float) -> str:
     return f"{chr(int(label) // 256)}{int(label) % 256:02d}"
 
 
+#: The columns of the satellite table per kind: its name there, unit, RMS digits.
+_SATELLITE_COLUMNS = {
+    "gnss_pseudorange": ("pseudoranges", "m", 3),
+    "gnss_range_rate": ("range rates", "m/s", 3),
+    "gnss_carrier_delta": ("carrier differences", "m", 4),
+}
+
+
 def satellite_table(inn: np.ndarray) -> Table | None:
-    """Per satellite of tight coupling: the pseudoranges and range rates used and
-    rejected, and the RMS of the used ones' innovations; None without any."""
+    """Per satellite of tight coupling: each kind's measurements used and rejected (for
+    the carrier phase differences, also those refused across a cycle slip), and the RMS
+    of the used ones' innovations; the carrier's columns only where it was used; None
+    without any."""
     rows_by = _satellite_rows(inn)
-    pr, rr = rows_by.get("gnss_pseudorange"), rows_by.get("gnss_range_rate")
-    if pr is None or rr is None or not len(pr):
+    pr = rows_by.get("gnss_pseudorange")
+    if pr is None or not len(pr):
         return None
+    kinds = [k for k in _SATELLITE_COLUMNS if len(rows_by.get(k, ()))]
     rows = []
     for label in np.unique(pr[:, 12]):
         cells = [_satellite_name(label)]
-        for r, unit in ((pr, "m"), (rr, "m/s")):
+        for k in kinds:
+            r, (_, unit, digits) = rows_by[k], _SATELLITE_COLUMNS[k]
             mine = r[r[:, 12] == label]
             used = mine[mine[:, 9] > 0.5]
             rms = float(np.sqrt(np.mean(used[:, 2] ** 2))) if len(used) else float("nan")
-            cells += [str(len(used)), str(len(mine) - len(used)), f"{rms:.3f} {unit}"]
+            cells += [str(len(used)), str(len(mine) - len(used)), f"{rms:.{digits}f} {unit}"]
         rows.append(cells)
-    return Table(
-        "Satellites (tight coupling, forward pass)",
-        (
-            "satellite",
-            "pseudoranges used",
-            "rejected",
-            "innovation RMS",
-            "range rates used",
-            "rejected",
-            "innovation RMS",
-        ),
-        rows,
-    )
+    columns = ["satellite"]
+    for k in kinds:
+        columns += [f"{_SATELLITE_COLUMNS[k][0]} used", "rejected", "innovation RMS"]
+    return Table("Satellites (tight coupling, forward pass)", tuple(columns), rows)
 
 
 def satellite_figure(inn: np.ndarray) -> Figure | None:

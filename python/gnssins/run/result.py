@@ -133,6 +133,9 @@ KIND_TEXT = {
     "heading": "headings",
     "nhc": "constraints",
     "baro": "barometric heights",
+    "gnss_pseudorange": "pseudoranges",
+    "gnss_range_rate": "range rates",
+    "gnss_carrier_delta": "carrier phase differences",
 }
 
 

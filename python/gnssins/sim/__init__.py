@@ -181,8 +181,8 @@ class SimConfig:
     baro_bias_m: float = 40.0
     baro_drift_m_per_sqrt_h: float = 0.5
     # Raw GNSS observations of the antenna (rover.obs, RINEX 3) against the orbits of
-    # these RINEX 3 navigation files (none: not simulated): pseudorange, Doppler and
-    # strength of each system's first signal, a receiver clock (tcxo or ocxo) from the
+    # these RINEX 3 navigation files (none: not simulated): pseudorange, carrier phase,
+    # Doppler and strength of each system's first signal, a receiver clock (tcxo or ocxo) from the
     # given bias and drift, the broadcast ionosphere and Saastamoinen troposphere, noise
     # over sin(el); sky blockages (start s, end s from the start, azimuth from, to, below
     # elevation, deg) take away a sector of the sky. docs/simulator.md.
@@ -191,6 +191,10 @@ class SimConfig:
     raw_cutoff_deg: float = 10.0
     raw_pseudorange_sd_m: float = 0.5
     raw_range_rate_sd_mps: float = 0.05
+    # The carrier phase's noise at the zenith (m; none: no carrier phase), and cycle
+    # slips per satellite and hour that the receiver does not flag.
+    raw_carrier_sd_m: float | None = 0.003
+    raw_slips_per_hour: float = 0.0
     raw_clock: str = "tcxo"
     raw_clock_bias_m: float = 250.0
     raw_clock_drift_mps: float = 40.0
@@ -335,6 +339,8 @@ class SimConfig:
             "cutoff_rad": self.raw_cutoff_deg * DEG,
             "pseudorange_sd_m": self.raw_pseudorange_sd_m,
             "range_rate_sd_mps": self.raw_range_rate_sd_mps,
+            "carrier_sd_m": self.raw_carrier_sd_m,
+            "slips_per_hour": self.raw_slips_per_hour,
             "clock": self.raw_clock,
             "clock_bias_m": self.raw_clock_bias_m,
             "clock_drift_mps": self.raw_clock_drift_mps,

@@ -71,6 +71,13 @@ pub trait ErrorBlock: Send + Sync {
     fn initial_sd(&self) -> Vector3<f64> {
         self.model().initial_sd()
     }
+    /// Whether the smoother combines the block's states of the two passes. Not for a
+    /// state whose meaning depends on the direction of the pass (a copy of the state at
+    /// the pass's previous epoch, earlier in the forward pass and later in the reverse):
+    /// it is left out of the combination, the other states combined on their marginals.
+    fn combined(&self) -> bool {
+        true
+    }
 }
 
 /// A sensor error made of an unknown turn-on constant `b0` (standard deviation
@@ -129,9 +136,10 @@ pub struct ImuCorrection {
 }
 
 /// Room for the estimates of the aiding sources' states in [`ImuCorrection::extra`] (a
-/// barometer's bias, a receiver clock's bias and drift, offsets between constellations):
+/// barometer's bias, a receiver clock's bias and drift, offsets between constellations,
+/// the carrier phase's copies of the previous epoch):
 /// small, as the compensation is copied with every epoch.
-pub const MAX_EXTRA: usize = 6;
+pub const MAX_EXTRA: usize = 9;
 
 impl ImuCorrection {
     /// The compensated sample: `(raw - bias dt) / (1 + scale)`, per axis, with `dt` the

@@ -1,6 +1,6 @@
 //! The satellites of each epoch of raw observations, ready for a receiver's ranges: per
-//! tracked satellite its pseudorange and range rate (from the Doppler) of its system's
-//! first signal, and the satellite's position, velocity and clock at the transmission
+//! tracked satellite its pseudorange, range rate (from the Doppler) and carrier phase of
+//! its system's first signal, and the satellite's position, velocity and clock at the transmission
 //! time from the broadcast ephemeris. What depends on the receiver's own position (the
 //! Earth's rotation during the signal's travel, the atmosphere's delays, the elevation)
 //! is left to whoever knows it: single-point positioning ([`super::spp`]) and the tightly
@@ -15,8 +15,8 @@ use super::ephemeris::{max_age_s, select, Constellation, Keplerian, SystemTime, 
 use super::rinex_obs::{ObsEpoch, ObsFile};
 
 /// The first signal of each system: the observation codes of its pseudorange, tried in
-/// order, and its carrier frequency (Hz). The Doppler and signal strength of a code are
-/// the same code with `D` and `S` for `C`.
+/// order, and its carrier frequency (Hz). The carrier phase, Doppler and signal strength
+/// of a code are the same code with `L`, `D` and `S` for `C`.
 pub fn first_signal(sys: Constellation) -> (&'static [&'static str], f64) {
     match sys {
         Constellation::Gps => (&["C1C"], 1_575.42e6),
@@ -47,6 +47,11 @@ pub struct SatRange {
     pub range_rate: Option<f64>,
     /// Signal strength (dB-Hz), if observed.
     pub cn0: Option<f64>,
+    /// Carrier phase times the wavelength (m), if observed.
+    pub carrier_m: Option<f64>,
+    /// Whether the receiver flagged a loss of lock since the previous epoch (the
+    /// carrier's LLI bit 0): its phase may have slipped.
+    pub slip: bool,
     /// Carrier frequency (Hz).
     pub frequency: f64,
 }
@@ -104,6 +109,10 @@ pub fn satellites(epoch: &ObsEpoch, obs: &ObsFile, ephs: &[Keplerian], systems: 
                 .map(|d| -wavelength * d.value)
                 .filter(|v| v.is_finite()),
             cn0: value(&with('S')).map(|s| s.value).filter(|v| *v > 0.0),
+            carrier_m: value(&with('L'))
+                .map(|l| wavelength * l.value)
+                .filter(|v| v.is_finite() && *v != 0.0),
+            slip: value(&with('L')).is_some_and(|l| l.lli & 1 == 1),
             frequency,
         });
     }

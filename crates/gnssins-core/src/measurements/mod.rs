@@ -9,6 +9,7 @@
 //! state (estimate minus truth).
 
 pub mod baro;
+pub mod carrier;
 pub mod gnss_position;
 pub mod gnss_velocity;
 pub mod heading;
@@ -74,6 +75,7 @@ pub fn sources<'a, const N: usize>(cfg: &'a FilterConfig, input: &Inputs<'a>) ->
         Box::new(baro::Source::new(input.baro)),
         Box::new(ranging::Source::pseudoranges(input.ranges)),
         Box::new(ranging::Source::range_rates(input.ranges)),
+        Box::new(carrier::Source::new(input.ranges)),
     ]
 }
 
@@ -157,6 +159,16 @@ pub struct Context<'a> {
     pub window: Window,
 }
 
+/// Copies of linear combinations of the error state into the first states of one of a
+/// source's blocks ([`Aiding::settle`], [`crate::kalman::Kalman::copy_into`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot<const N: usize> {
+    /// The block copied into.
+    pub block: crate::error_model::BlockKind,
+    /// One combination per state of the block, from its first.
+    pub rows: Vec<nalgebra::SMatrix<f64, 1, N>>,
+}
+
 /// A linearized measurement: the fixed-size fast path for 1 to 3 components, or any size.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Linearization<const N: usize> {
@@ -228,6 +240,20 @@ pub trait Aiding<const N: usize> {
         _lever_arm_b: &Vector3<f64>,
         _layout: &StateLayout,
     ) -> Vec<(crate::error_model::BlockKind, usize, f64)> {
+        Vec::new()
+    }
+
+    /// Whether [`Aiding::settle`] is wanted.
+    fn wants_settle(&self) -> bool {
+        false
+    }
+
+    /// Called once at each of the source's epochs after the last update of the pass at
+    /// its time (its state `ctx` final there), whether or not the source's own
+    /// measurement applied: what the source keeps of this epoch for its next (a carrier
+    /// phase to difference), and the copies of the error state it wants in its own states
+    /// ([`Snapshot`]), their estimates set to zero. Default: nothing.
+    fn settle(&mut self, _epoch: usize, _ctx: &Context<'_>) -> Vec<Snapshot<N>> {
         Vec::new()
     }
 

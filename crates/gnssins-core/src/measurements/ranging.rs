@@ -218,6 +218,9 @@ pub struct Settings<'a> {
     pub pseudorange_sd_m: f64,
     /// Range-rate standard deviation at the zenith (m/s).
     pub range_rate_sd_mps: f64,
+    /// Carrier phase standard deviation at the zenith (m), or None: the carrier phases
+    /// are not used ([`super::carrier`]).
+    pub carrier_sd_m: Option<f64>,
 }
 
 impl Default for Settings<'_> {
@@ -229,6 +232,7 @@ impl Default for Settings<'_> {
             troposphere: true,
             pseudorange_sd_m: 0.5,
             range_rate_sd_mps: 0.05,
+            carrier_sd_m: None,
         }
     }
 }
@@ -303,19 +307,21 @@ pub fn label(system: Constellation, prn: u8) -> u32 {
 
 /// The antenna at a pass's state: position (ECEF), velocity (ECEF), the local frame and
 /// the two error Jacobians.
-struct Antenna<const N: usize> {
+pub(crate) struct Antenna<const N: usize> {
     r: Vector3<f64>,
     v: Vector3<f64>,
     lat: f64,
     lon: f64,
     height: f64,
-    c_ne: Matrix3<f64>,
-    h_pos: SMatrix<f64, 3, N>,
+    /// ECEF to NED.
+    pub(crate) c_ne: Matrix3<f64>,
+    /// The antenna position's error (NED) in terms of the error state.
+    pub(crate) h_pos: SMatrix<f64, 3, N>,
     h_vel: SMatrix<f64, 3, N>,
 }
 
 impl<const N: usize> Antenna<N> {
-    fn at(ctx: &Context<'_>) -> Self {
+    pub(crate) fn at(ctx: &Context<'_>) -> Self {
         let s = ctx.state;
         let c_nb = dcm_from_quat(&s.q_nb);
         let lever = ctx.layout.offset(BlockKind::LeverArm);
@@ -336,26 +342,30 @@ impl<const N: usize> Antenna<N> {
 
     /// The antenna when the signals arrived: the epoch's time tag is the receiver
     /// clock's, `bias_m / c` late.
-    fn at_arrival(mut self, bias_m: f64) -> Self {
+    pub(crate) fn at_arrival(mut self, bias_m: f64) -> Self {
         self.r -= self.v * (bias_m / C_LIGHT);
         self
     }
 }
 
 /// One satellite seen from the antenna.
-struct Seen {
+pub(crate) struct Seen {
     /// Line of sight, ECEF, antenna to satellite.
-    e: Vector3<f64>,
+    pub(crate) e: Vector3<f64>,
     /// Geometric range (m), with the Earth's turn.
-    rho: f64,
+    pub(crate) rho: f64,
     /// Range rate without clocks (m/s).
     rate: f64,
-    el: f64,
-    /// Ionosphere plus troposphere (m).
-    delay: f64,
+    /// Elevation (rad).
+    pub(crate) el: f64,
+    /// The ionosphere's group delay (m): the code's delay, the carrier's advance.
+    pub(crate) iono: f64,
+    /// The troposphere's delay (m).
+    pub(crate) tropo: f64,
 }
 
-fn see<const N: usize>(a: &Antenna<N>, sat: &SatRange, sow: f64, s: &Settings<'_>) -> Seen {
+/// Satellite `sat` seen from the antenna `a` at `sow`.
+pub(crate) fn see<const N: usize>(a: &Antenna<N>, sat: &SatRange, sow: f64, s: &Settings<'_>) -> Seen {
     let rs = Vector3::from(sat.position);
     let vs = Vector3::from(sat.velocity);
     let w = sat.system.omega_e();
@@ -382,7 +392,8 @@ fn see<const N: usize>(a: &Antenna<N>, sat: &SatRange, sow: f64, s: &Settings<'_
         rho,
         rate,
         el,
-        delay: iono + tropo,
+        iono,
+        tropo,
     }
 }
 
@@ -479,7 +490,7 @@ impl<const N: usize> Aiding<N> for Source<'_> {
                 continue;
             }
             let predicted = match self.kind {
-                Kind::Pseudorange => seen.rho + est + offset - sat.clock_m + seen.delay,
+                Kind::Pseudorange => seen.rho + est + offset - sat.clock_m + seen.iono + seen.tropo,
                 // The offsets between systems are taken as constant over an epoch.
                 Kind::RangeRate => seen.rate + est - sat.clock_drift_mps,
             };
@@ -506,6 +517,7 @@ impl<const N: usize> Aiding<N> for Source<'_> {
             r: DMatrix::from_diagonal(&DVector::from_iterator(m, rows.iter().map(|r| r.2))),
             gating: Gating::PerComponent,
             labels: rows.iter().map(|r| r.3).collect(),
+            refused: Vec::new(),
         }))
     }
     fn initial_estimates(
@@ -571,7 +583,7 @@ fn initial_clock(
             if seen.el < s.elevation_mask {
                 continue;
             }
-            per_system[j].push(sat.pseudorange - (seen.rho - sat.clock_m + seen.delay));
+            per_system[j].push(sat.pseudorange - (seen.rho - sat.clock_m + seen.iono + seen.tropo));
             if let Some(r) = sat.range_rate {
                 drifts.push(r - (seen.rate - sat.clock_drift_mps));
             }

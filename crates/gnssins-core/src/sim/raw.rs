@@ -14,7 +14,11 @@
 //! and the Saastamoinen troposphere `T`, and white noise of standard deviation
 //! `sd / sin(el)`. The range rate is the central difference of the noise-free
 //! pseudorange's geometric part and satellite clock over +-5 ms plus the clock drift and
-//! its own noise; the Doppler is `-rate / lambda` (Hz).
+//! its own noise; the Doppler is `-rate / lambda` (Hz). The carrier phase (cycles) is
+//! `(rho + b - c (dt_s - TGD) - I + T + n_L) / lambda + N`, the ionosphere advancing it,
+//! with an integer ambiguity `N` new at each arc (a satellite tracked again after a gap,
+//! flagged with the loss-of-lock bit) and cycle slips that change it by 1 to 5 cycles
+//! unflagged.
 //!
 //! Satellites below the elevation cutoff are not tracked, and [`Blockage`] takes away
 //! more: a sector of the sky (a building, a slope) or all but the highest few satellites
@@ -30,13 +34,17 @@ use crate::gnss::observables::first_signal;
 use crate::gnss::rinex_obs::{ObsCode, ObsEpoch, ObsFile, Observation, SatObs};
 use crate::CoreError;
 use nalgebra::{Matrix2, Vector2, Vector3};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 /// Random-number stream of the raw observations (the positions' is
 /// [`super::gnss::STREAM_GNSS`]).
 pub const STREAM_RAW: u64 = 5;
+/// Random-number stream of the carrier phase's noise and ambiguities.
+pub const STREAM_CARRIER: u64 = 6;
+/// Of its cycle slips.
+pub const STREAM_SLIPS: u64 = 7;
 
 /// The receiver clock's truth: bias and drift at the first epoch and the densities of
 /// their white noises (the filter's [`crate::measurements::ranging::ReceiverClock`]
@@ -102,6 +110,11 @@ pub struct RawConfig {
     pub pseudorange_sd_m: f64,
     /// Range-rate noise at the zenith (m/s).
     pub range_rate_sd_mps: f64,
+    /// Carrier phase noise at the zenith (m), or None: no carrier phase recorded.
+    pub carrier_sd_m: Option<f64>,
+    /// Cycle slips per satellite and hour, none of them flagged by the receiver (the
+    /// hard case: the filter must find them).
+    pub slips_per_hour: f64,
     /// Broadcast Klobuchar alpha and beta (the ionosphere simulated), or None: none.
     pub klobuchar: Option<([f64; 4], [f64; 4])>,
     /// Whether the signals are delayed by the troposphere.
@@ -123,6 +136,8 @@ pub struct RawSimulation {
     pub obs: ObsFile,
     /// The receiver clock's true bias (m) and drift (m/s) at each epoch.
     pub clock: Vec<(f64, f64)>,
+    /// The cycle slips made: epoch index, system, satellite, cycles.
+    pub slips: Vec<(usize, Constellation, u8, i64)>,
 }
 
 /// A satellite seen at reception time `t` (system time) from the antenna at `r` (ECEF):
@@ -162,8 +177,14 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
         return bad("no constellation to simulate".into());
     }
     let c = &cfg.clock;
-    if !(cfg.pseudorange_sd_m >= 0.0 && cfg.range_rate_sd_mps >= 0.0 && c.bias_psd >= 0.0 && c.drift_psd >= 0.0) {
-        return bad("sigmas and densities must not be negative".into());
+    let carrier_ok = cfg.carrier_sd_m.is_none_or(|sd| sd >= 0.0) && cfg.slips_per_hour >= 0.0;
+    if !(cfg.pseudorange_sd_m >= 0.0
+        && cfg.range_rate_sd_mps >= 0.0
+        && c.bias_psd >= 0.0
+        && c.drift_psd >= 0.0
+        && carrier_ok)
+    {
+        return bad("sigmas, densities and slip rates must not be negative".into());
     }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     rng.set_stream(STREAM_RAW);
@@ -174,7 +195,8 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
         .map(|s| {
             let code = first_signal(*s).0[0].as_bytes();
             let with = |k: u8| [k, code[1], code[2]];
-            (s.letter(), vec![with(b'C'), with(b'D'), with(b'S')])
+            let kinds: &[u8] = if cfg.carrier_sd_m.is_some() { b"CLDS" } else { b"CDS" };
+            (s.letter(), kinds.iter().map(|&k| with(k)).collect())
         })
         .collect();
     let mut clock = Vector2::new(c.bias_m, c.drift_mps);
@@ -186,7 +208,15 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
             skipped_records: 0,
         },
         clock: Vec::with_capacity(truth.len()),
+        slips: Vec::new(),
     };
+    // Per satellite: the ambiguity of its arc (cycles) and the last epoch it was tracked.
+    let mut arcs: std::collections::HashMap<(Constellation, u8), (i64, usize)> = std::collections::HashMap::new();
+    // A stream of its own: the other observables are the same with or without it.
+    let mut carrier_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    carrier_rng.set_stream(STREAM_CARRIER);
+    let mut slip_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    slip_rng.set_stream(STREAM_SLIPS);
     let mut prn_list: Vec<(Constellation, u8)> = ephs.iter().map(|e| (e.system, e.prn)).collect();
     prn_list.sort();
     prn_list.dedup();
@@ -218,8 +248,9 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
         };
         let lag = clock.x / C_LIGHT;
         let r = r - v * lag;
-        // System, number, elevation, pseudorange, range rate, frequency.
-        let mut seen: Vec<(Constellation, u8, f64, f64, f64, f64)> = Vec::new();
+        // System, number, elevation, pseudorange, range rate, frequency, carrier model
+        // (m, without ambiguity and noise).
+        let mut seen: Vec<(Constellation, u8, f64, f64, f64, f64, f64)> = Vec::new();
         for &(sys, prn) in prn_list.iter().filter(|(sys, _)| cfg.systems.contains(sys)) {
             let tag = SystemTime::from_gps(&t, sys);
             let ts = SystemTime {
@@ -275,7 +306,8 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
             let sin_el = el.sin();
             let pr = rho + clock.x - sat_clock + iono + tropo + normal() * cfg.pseudorange_sd_m / sin_el;
             let rr = rate + clock.y + normal() * cfg.range_rate_sd_mps / sin_el;
-            seen.push((sys, prn, el, pr, rr, f));
+            let phase = rho + clock.x - sat_clock - iono + tropo;
+            seen.push((sys, prn, el, pr, rr, f, phase));
         }
         for b in &cfg.blockages {
             let (start, end) = b.window();
@@ -287,17 +319,38 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
             }
         }
         seen.sort_by_key(|x| (x.0, x.1));
-        let satellites = seen
-            .iter()
-            .map(|&(sys, prn, el, pr, rr, f)| {
-                let ob = |value: f64| Some(Observation { value, lli: 0, ssi: 0 });
-                SatObs {
-                    system: sys.letter(),
-                    prn,
-                    values: vec![ob(pr), ob(-rr * f / C_LIGHT), ob(30.0 + 20.0 * el.sin())],
+        let dt = if k > 0 { s.time - truth[k - 1].time } else { 0.0 };
+        let mut satellites = Vec::with_capacity(seen.len());
+        for &(sys, prn, el, pr, rr, f, phase) in &seen {
+            let ob = |value: f64, lli: u8| Some(Observation { value, lli, ssi: 0 });
+            let mut values = vec![ob(pr, 0)];
+            if let Some(sd) = cfg.carrier_sd_m {
+                let arc = arcs.get(&(sys, prn)).copied();
+                // A new arc (first tracked, or after a gap): a new ambiguity, flagged.
+                let (mut n, fresh) = match arc {
+                    Some((n, last)) if k > 0 && last == k - 1 => (n, false),
+                    _ => (carrier_rng.random_range(-1000..=1000), true),
+                };
+                if !fresh && slip_rng.random::<f64>() < cfg.slips_per_hour * dt / 3600.0 {
+                    let sign = if slip_rng.random::<bool>() { 1 } else { -1 };
+                    let size = slip_rng.random_range(1..=5) * sign;
+                    n += size;
+                    out.slips.push((k, sys, prn, size));
                 }
-            })
-            .collect();
+                arcs.insert((sys, prn), (n, k));
+                let lambda = C_LIGHT / f;
+                let noise: f64 = StandardNormal.sample(&mut carrier_rng);
+                let cycles = (phase + noise * sd / el.sin()) / lambda + n as f64;
+                values.push(ob(cycles, u8::from(fresh)));
+            }
+            values.push(ob(-rr * f / C_LIGHT, 0));
+            values.push(ob(30.0 + 20.0 * el.sin(), 0));
+            satellites.push(SatObs {
+                system: sys.letter(),
+                prn,
+                values,
+            });
+        }
         out.obs.epochs.push(ObsEpoch {
             time: t,
             flag: 0,
