@@ -2,8 +2,9 @@
 200 Hz (the default helicopter flight cut to 1500 s, 120 s rests), GNSS at 5 Hz from the
 raw observations of `tests/data/nav`'s GPS orbits with a 5 deg cutoff (9-11 satellites):
 loose on RTKLIB's single points of those observations, tight on the observations
-themselves; forward, reverse and smoothed, the filter's own time (`filter_seconds`),
-the best of three. Goal: tight at most 3x loose."""
+themselves, with their code and Doppler alone and with the carrier phases too; forward,
+reverse and smoothed, the filter's own time (`filter_seconds`), the best of three. Goal:
+tight at most 3x loose."""
 
 from __future__ import annotations
 
@@ -44,22 +45,26 @@ def main() -> None:
             f"{min(map(int, counts))}-{max(map(int, counts))} satellites"
         )
         seconds = {}
-        for coupling in ("loose", "tight"):
-            conf = d / f"{coupling}.toml"
+        for name, coupling, carrier in (
+            ("loose", "loose", False),
+            ("tight", "tight", False),
+            ("tight+carrier", "tight", True),
+        ):
+            conf = d / f"{name}.toml"
             conf.write_text(
                 text + f'\n[gnss_raw]\nrover = "rover.obs"\nnav = ["{NAV_FILE.name}"]\n'
                 f'mode = "single"\nelevation_mask_deg = 5.0\ncoupling = "{coupling}"\n'
+                f"carrier = {str(carrier).lower()}\n"
             )
             runs = []
             for k in range(3):
-                out = d / f"out-{coupling}-{k}"
+                out = d / f"out-{name}-{k}"
                 process_file(conf, out)
                 runs.append(json.loads((out / "summary.json").read_text())["filter_seconds"])
-            seconds[coupling] = min(runs)
-            print(
-                f"{coupling}: filter {min(runs):.2f} s (runs {', '.join(f'{s:.2f}' for s in runs)})"
-            )
-        print(f"tight / loose: {seconds['tight'] / seconds['loose']:.2f} (goal <= 3)")
+            seconds[name] = min(runs)
+            print(f"{name}: filter {min(runs):.2f} s (runs {', '.join(f'{s:.2f}' for s in runs)})")
+        for name in ("tight", "tight+carrier"):
+            print(f"{name} / loose: {seconds[name] / seconds['loose']:.2f} (goal <= 3)")
 
 
 if __name__ == "__main__":

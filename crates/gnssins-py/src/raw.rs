@@ -163,7 +163,9 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
         )));
     }
     // Without a carrier phase in the file its copies would only take room.
-    let has_carrier = epochs.iter().any(|e| e.satellites.iter().any(|s| s.carrier_m.is_some()));
+    let has_carrier = epochs
+        .iter()
+        .any(|e| e.satellites.iter().any(|s| s.carrier_m.is_some()));
     Ok(Loaded {
         epochs,
         systems,
