@@ -518,17 +518,12 @@ pub fn propagate<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, qc:
         return;
     }
     if let Some(chain) = chained_states(f, qc) {
-        let (p0, x0) = (kf.p, kf.x);
-        let mut held = *f;
-        for &i in chain.states() {
-            for &j in chain.states() {
-                if i != j {
-                    held[(i, j)] = 0.0;
-                }
-            }
-        }
-        propagate_blocks(kf, &held, qc, dt);
-        correct_chain(kf, &p0, &x0, f, qc, &chain, dt);
+        // The rest with the chain held: `propagate_blocks` reads no coupling between
+        // block states (it takes them as diagonal), so `F` goes as it is.
+        let before = chain.pick(&kf.p);
+        let x0 = chain.values(&kf.x);
+        propagate_blocks(kf, f, qc, dt);
+        correct_chain(kf, &before, &x0, f, qc, &chain, dt);
         return;
     }
     let (phi, qd) = discretize(f, qc, dt);
@@ -544,6 +539,24 @@ struct Chain {
 impl Chain {
     fn states(&self) -> &[usize] {
         &self.index[..self.len]
+    }
+
+    /// The chain's block of `a`, zero-padded to 3 x 3.
+    fn pick<const N: usize>(&self, a: &SMatrix<f64, N, N>) -> Matrix3<f64> {
+        let s = self.states();
+        Matrix3::from_fn(|r, c| {
+            if r < s.len() && c < s.len() {
+                a[(s[r], s[c])]
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// The chain's values of `x`, zero-padded.
+    fn values<const N: usize>(&self, x: &SVector<f64, N>) -> Vector3<f64> {
+        let s = self.states();
+        Vector3::from_fn(|r, _| if r < s.len() { x[s[r]] } else { 0.0 })
     }
 }
 
@@ -589,12 +602,12 @@ fn chained_states<const N: usize>(f: &SMatrix<f64, N, N>, qc: &SMatrix<f64, N, N
 }
 
 /// [`propagate`]'s correction of the chained states after the rest's propagation with
-/// them held: `p0`, `x0` the covariance and estimate before. (Zero-padded to 3 x 3: the
-/// padding's `Phi` is the identity and nothing reads it.)
+/// them held: `p_ss`, `x_s` the chain's covariance and estimate before. (Zero-padded to
+/// 3 x 3: the padding's `Phi` is the identity and nothing reads it.)
 fn correct_chain<const N: usize>(
     kf: &mut Kalman<N>,
-    p0: &SMatrix<f64, N, N>,
-    x0: &SVector<f64, N>,
+    p_ss: &Matrix3<f64>,
+    x_s: &Vector3<f64>,
     f: &SMatrix<f64, N, N>,
     qc: &SMatrix<f64, N, N>,
     chain: &Chain,
@@ -602,13 +615,12 @@ fn correct_chain<const N: usize>(
 ) {
     let s = chain.states();
     let m = s.len();
-    let pick = |a: &SMatrix<f64, N, N>| Matrix3::from_fn(|r, c| if r < m && c < m { a[(s[r], s[c])] } else { 0.0 });
-    let (fs, qs) = (pick(f), pick(qc));
+    let (fs, qs) = (chain.pick(f), chain.pick(qc));
     let ft = fs * dt;
     let phi = Matrix3::identity() + ft + ft * ft * 0.5;
     let fq = fs * qs;
     let qd = qs * dt + (fq + fq.transpose()) * (0.5 * dt * dt) + fq * fs.transpose() * (dt * dt * dt / 3.0);
-    let pss = phi * pick(p0) * phi.transpose() + qd;
+    let pss = phi * p_ss * phi.transpose() + qd;
     for r in (0..N).filter(|r| !s.contains(r)) {
         let row = Vector3::from_fn(|b, _| if b < m { kf.p[(r, s[b])] } else { 0.0 });
         let new = phi * row;
@@ -622,8 +634,8 @@ fn correct_chain<const N: usize>(
             kf.p[(i, j)] = 0.5 * (pss[(a, b)] + pss[(b, a)]);
         }
     }
-    if s.iter().any(|&i| x0[i] != 0.0) {
-        let x = phi * Vector3::from_fn(|b, _| if b < m { x0[s[b]] } else { 0.0 });
+    if x_s.iter().any(|v| *v != 0.0) {
+        let x = phi * x_s;
         for (a, &i) in s.iter().enumerate() {
             kf.x[i] = x[a];
         }
@@ -740,7 +752,15 @@ fn propagate_blocks<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, 
     if x.iter().any(|v| *v != 0.0) {
         kf.x = transition(&phic, &e, &x);
     }
-    kf.p = (out + out.transpose()) * 0.5;
+    // Symmetrized in place, as `(out + out^T) / 2` (the same numbers).
+    for j in 0..N {
+        for i in 0..j {
+            let v = (out[(i, j)] + out[(j, i)]) * 0.5;
+            out[(i, j)] = v;
+            out[(j, i)] = v;
+        }
+    }
+    kf.p = out;
 }
 
 /// `Phi x` for `Phi`'s core rows by columns and its block diagonal.

@@ -215,7 +215,7 @@ impl<'a> Source<'a> {
             if !s.systems.contains(&sat.system) {
                 continue;
             }
-            let seen = see(&a, sat, e.time.sow, s);
+            let seen = see(&a, sat, e.time.sow, s, true);
             if seen.el < s.elevation_mask {
                 continue;
             }
@@ -343,7 +343,13 @@ impl<const N: usize> Aiding<N> for Source<'_> {
         ) else {
             return Vec::new();
         };
-        if self.sd().is_none() || self.span(epoch).is_none() {
+        let Some((lo, hi)) = self.span(epoch).filter(|_| self.sd().is_some()) else {
+            return Vec::new();
+        };
+        // The second end of a span the pass meets closes its difference: nothing to keep.
+        let other = if epoch == lo { hi } else { lo };
+        if self.previous.as_ref().is_some_and(|p| p.epoch == other) {
+            self.previous = None;
             return Vec::new();
         }
         let bias = ctx.correction.extra[clock_slot];

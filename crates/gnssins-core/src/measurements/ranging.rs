@@ -364,8 +364,15 @@ pub(crate) struct Seen {
     pub(crate) tropo: f64,
 }
 
-/// Satellite `sat` seen from the antenna `a` at `sow`.
-pub(crate) fn see<const N: usize>(a: &Antenna<N>, sat: &SatRange, sow: f64, s: &Settings<'_>) -> Seen {
+/// Satellite `sat` seen from the antenna `a` at `sow`; the atmosphere's delays only
+/// `with_delays` (zero otherwise: a range rate does not need them).
+pub(crate) fn see<const N: usize>(
+    a: &Antenna<N>,
+    sat: &SatRange,
+    sow: f64,
+    s: &Settings<'_>,
+    with_delays: bool,
+) -> Seen {
     let rs = Vector3::from(sat.position);
     let vs = Vector3::from(sat.velocity);
     let w = sat.system.omega_e();
@@ -379,10 +386,10 @@ pub(crate) fn see<const N: usize>(a: &Antenna<N>, sat: &SatRange, sow: f64, s: &
     let e0 = (rs - a.r).normalize();
     let rate = e0.dot(&(vs - a.v)) + w / C_LIGHT * (vs.y * a.r.x + rs.y * a.v.x - vs.x * a.r.y - rs.x * a.v.y);
     let (az, el) = look_angles(&a.r, a.lat, a.lon, &p);
-    let iono = s.klobuchar.map_or(0.0, |(al, be)| {
+    let iono = s.klobuchar.filter(|_| with_delays).map_or(0.0, |(al, be)| {
         scale_to(klobuchar(&al, &be, a.lat, a.lon, az, el, sow), sat.frequency)
     });
-    let tropo = if s.troposphere && el > 0.0 {
+    let tropo = if with_delays && s.troposphere && el > 0.0 {
         saastamoinen(a.lat, a.height, el, STANDARD_HUMIDITY)
     } else {
         0.0
@@ -485,7 +492,7 @@ impl<const N: usize> Aiding<N> for Source<'_> {
                     None => continue,
                 },
             };
-            let seen = see(&a, sat, e.time.sow, s);
+            let seen = see(&a, sat, e.time.sow, s, self.kind == Kind::Pseudorange);
             if seen.el < s.elevation_mask {
                 continue;
             }
@@ -579,7 +586,7 @@ fn initial_clock(
             let Some(j) = s.systems.iter().position(|c| *c == sat.system) else {
                 continue;
             };
-            let seen = see(&a, sat, e.time.sow, s);
+            let seen = see(&a, sat, e.time.sow, s, true);
             if seen.el < s.elevation_mask {
                 continue;
             }
