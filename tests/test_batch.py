@@ -215,7 +215,8 @@ def test_a_killed_worker_s_flight_is_retried_elsewhere(cluster, tmp_path):
         if batch.poll() is None:
             batch.kill()
     assert batch.returncode == 0, stderr
-    assert cluster.procs[victim].poll() is not None
+    # SIGKILL is delivered asynchronously: the batch can end before the victim is gone.
+    assert cluster.procs[victim].wait(timeout=10) == -signal.SIGKILL
     got = rows(out)
     assert [got[f"long{i}"]["status"] for i in (1, 2)] == ["ok", "ok"]
     no_leftovers(out)
