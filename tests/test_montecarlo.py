@@ -5,6 +5,9 @@ its chi-square 95 % band (measured 2026-12-15: 2.79, 2.75, 3.00 in 2.36-3.72).""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -39,3 +42,53 @@ def test_fifty_runs_have_honest_sigmas(tmp_path_factory):
         assert 0.8 <= s["rms_err_over_sigma"]["mean"] <= 1.2, (group, s)
     assert (out / "report.html").is_file() and (out / "plots" / "nees.png").is_file()
     assert len((out / "runs.csv").read_text().splitlines()) == 51
+
+
+NAV = Path(__file__).parent / "data" / "nav" / "SkydelRINEX_S_20238959_7200S_GN.rnx"
+
+
+def _montecarlo(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gnssins", "montecarlo", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.long(10)
+def test_tight_coupling_with_the_carrier_has_honest_sigmas(tmp_path):
+    """Twelve seeds of a 15 min flight from 2023-01-08 10:10 GPST with raw observations
+    of tests/data/nav's GPS orbits, processed tightly coupled with the carrier phase
+    differences (the true model): every group's time-averaged NEES in its band
+    (measured 2026-12-21: 2.86, 2.46, 3.65 in 1.78-4.54; loosely coupled 2.80, 2.71,
+    3.82). (At 600 s every coupling's attitude is overconfident, loose too: 8.2, 7.0.)"""
+    (tmp_path / "tight.json").write_text(
+        json.dumps(
+            {
+                "duration_s": 900.0,
+                "rest_s": 120.0,
+                "imu_rate_hz": 100.0,
+                "gps_week": 2244,
+                "start_tow_s": 36_600.0,
+                "raw_nav": [str(NAV)],
+            }
+        )
+    )
+    args = ("--runs", "12", "--config", "tight.json", "--workers", "2", "-q")
+    r = _montecarlo(*args, "--coupling", "tight", "--out", "mc", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "mc" / "montecarlo.json").read_text())
+    print(json.dumps(doc["summary"]))
+    assert doc["runs"] == 12 and doc["simulation"]["raw_carrier_sd_m"] == 0.003
+    for group in ("position", "velocity", "attitude"):
+        s = doc["summary"][group]
+        lo, hi = s["band"]
+        assert lo <= s["mean_nees"] <= hi, (group, s)
+        assert 0.8 <= s["rms_err_over_sigma"]["mean"] <= 1.2, (group, s)
+    # Without raw observations there is nothing to couple tightly: one line, exit 1.
+    (tmp_path / "loose.json").write_text(json.dumps({"duration_s": 600.0}))
+    r = _montecarlo("--runs", "2", "--config", "loose.json", "--coupling", "tight", cwd=tmp_path)
+    assert r.returncode == 1 and "raw_nav" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "montecarlo-out").exists()

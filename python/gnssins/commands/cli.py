@@ -655,6 +655,7 @@ _MC_DEFAULTS = {"duration_s": 900.0, "rest_s": 120.0, "imu_rate_hz": 100.0}
     epilog=_examples(
         "gnssins montecarlo --runs 50 --out mc",
         "gnssins montecarlo --runs 200 --duration 1800 --imu-rate 200 --scheduler tcp://10.0.0.5:8786",
+        "gnssins montecarlo --runs 20 --config tight-sim.json --coupling tight",
     ),
 )
 @click.option("--runs", type=click.IntRange(min=2), required=True, help="number of seeds")
@@ -671,6 +672,19 @@ _MC_DEFAULTS = {"duration_s": 900.0, "rest_s": 120.0, "imu_rate_hz": 100.0}
     default=None,
     help="sensor errors of an IMU grade (default: the paper's)",
 )
+@click.option(
+    "--config",
+    "config_file",
+    help="JSON file of simulation parameters (as simulate's --config), under the flags",
+)
+@click.option(
+    "--coupling",
+    type=click.Choice(["loose", "tight"]),
+    default="loose",
+    show_default=True,
+    help="tight: each satellite's ranges and carrier phases of the simulated raw "
+    "observations (raw_nav in --config)",
+)
 @_sim_options
 @click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
 def montecarlo_cmd(
@@ -679,6 +693,8 @@ def montecarlo_cmd(
     workers: int | None,
     scheduler: str | None,
     imu_profile: str | None,
+    config_file: str | None,
+    coupling: str,
     quiet: bool,
     **fields: Any,
 ) -> None:
@@ -690,10 +706,18 @@ def montecarlo_cmd(
     report.html)."""
     from rich.console import Console
 
-    from gnssins.commands.montecarlo import run_montecarlo, write_montecarlo
-    from gnssins.sim import SimConfig, profile_errors
+    from pathlib import Path
 
-    cfg = SimConfig(**_MC_DEFAULTS)
+    from gnssins.commands.montecarlo import run_montecarlo, write_montecarlo
+    from gnssins.errors import InputError
+    from gnssins.sim import SimConfig, load_sim_config, profile_errors
+
+    cfg = load_sim_config(config_file) if config_file else SimConfig(**_MC_DEFAULTS)
+    # The workers may run elsewhere than here: the navigation files by absolute path.
+    for p in cfg.raw_nav:
+        if not Path(p).is_file():
+            raise InputError(f"raw_nav: {p}: no such navigation file")
+    cfg.raw_nav = [str(Path(p).resolve()) for p in cfg.raw_nav]
     if imu_profile:
         for name, v in profile_errors(imu_profile).items():
             setattr(cfg, name, v)
@@ -706,7 +730,7 @@ def montecarlo_cmd(
     tell = None
     if not quiet and err.is_terminal:
         tell = lambda done, total: err.print(f"[dim]run {done} of {total}[/dim]")  # noqa: E731
-    mc = run_montecarlo(cfg, runs, seed or 1, workers, scheduler, progress=tell)
+    mc = run_montecarlo(cfg, runs, seed or 1, workers, scheduler, progress=tell, coupling=coupling)
     write_montecarlo(mc, cfg, out)
     if quiet:
         return

@@ -39,9 +39,15 @@ DOF = 3
 RATE_HZ = 1.0
 
 
-def run_seed(sim_fields: dict[str, Any], seed: int, states: list[str]) -> dict[str, Any]:
-    """One run on a worker: simulate with ``seed``, process with the true model, score
-    against the truth. Returns the epochs, the NEES per group and rms(error / sigma)."""
+def run_seed(
+    sim_fields: dict[str, Any], seed: int, states: list[str], coupling: str = "loose"
+) -> dict[str, Any]:
+    """One run on a worker: simulate with ``seed``, process with the true model (loosely
+    coupled on the simulated positions, or tightly on the simulated raw observations),
+    score against the truth. Returns the epochs, the NEES per group and rms(error /
+    sigma)."""
+    import tempfile
+
     from gnssins.run.compare import compare
     from gnssins.run.process import run
     from gnssins.sim import filter_config, simulate
@@ -52,7 +58,15 @@ def run_seed(sim_fields: dict[str, Any], seed: int, states: list[str]) -> dict[s
     decimation = max(1, round(cfg.imu_rate_hz / RATE_HZ))
     try:
         sim = simulate(cfg)
-        result = run(filter_config(cfg, states, decimation), sim.imu, sim.gnss)
+        config = filter_config(cfg, states, decimation)
+        if coupling == "tight":
+            assert sim.raw_rinex is not None
+            with tempfile.TemporaryDirectory(prefix="gnssins-mc-") as tmp:
+                obs = Path(tmp) / "rover.obs"
+                obs.write_text(sim.raw_rinex, encoding="ascii")
+                result = run(config, sim.imu, sim.gnss, ranges=cfg.true_ranges(obs))
+        else:
+            result = run(config, sim.imu, sim.gnss)
     except GnssinsError as e:  # the same for every seed: the client says it once
         return {"seed": seed, "error": str(e)}
     traj = result.trajectory
@@ -130,18 +144,29 @@ def run_montecarlo(
     scheduler: str | None = None,
     states: list[str] | None = None,
     progress: Callable[[int, int], object] | None = None,
+    coupling: str = "loose",
 ) -> MonteCarlo:
     """``runs`` seeds from ``first_seed`` of ``sim`` on the engine (a local cluster of
-    ``workers`` processes or the cluster at ``scheduler``)."""
+    ``workers`` processes or the cluster at ``scheduler``), ``coupling`` "loose" or
+    "tight" (on the simulated raw observations: ``sim.raw_nav`` set, its files readable
+    by the workers)."""
     from distributed import as_completed
 
+    if coupling not in ("loose", "tight"):
+        raise InputError(f"coupling: loose or tight, got {coupling!r}")
+    if coupling == "tight" and not sim.raw_nav:
+        raise InputError(
+            "montecarlo --coupling tight: the simulation needs raw observations "
+            "(raw_nav in --config)"
+        )
     t0 = time.perf_counter()
     fields = sim.to_dict()
     blocks = ["accel_bias", "gyro_drift"] if states is None else states
     done: list[dict[str, Any]] = []
     with engine.client(workers, scheduler) as c:
         futures = [
-            c.submit(run_seed, fields, first_seed + k, blocks, pure=False) for k in range(runs)
+            c.submit(run_seed, fields, first_seed + k, blocks, coupling, pure=False)
+            for k in range(runs)
         ]
         for fut in as_completed(futures):
             r = fut.result()

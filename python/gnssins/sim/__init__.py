@@ -326,6 +326,23 @@ class SimConfig:
             **({"raw": self._raw_core()} if self.raw_nav else {}),
         }
 
+    def true_ranges(self, obs: str | Path) -> dict[str, Any]:
+        """The core's ``run_filter`` ``ranges`` for this simulation's raw observations
+        written to ``obs`` (:attr:`Simulation.raw_rinex`): the true sigmas, clock and
+        mask, the carrier phase where simulated (tight coupling with the true model)."""
+        if not self.raw_nav:
+            raise InputError("tight coupling needs raw observations: set raw_nav")
+        return {
+            "obs": str(obs),
+            "nav": list(self.raw_nav),
+            "systems": self.raw_systems,
+            "elevation_mask_rad": self.raw_cutoff_deg * DEG,
+            "pseudorange_sd_m": self.raw_pseudorange_sd_m,
+            "range_rate_sd_mps": self.raw_range_rate_sd_mps,
+            "carrier_sd_m": self.raw_carrier_sd_m,
+            "clock": self.raw_clock,
+        }
+
     def _raw_core(self) -> dict[str, Any]:
         for b in self.raw_blockages:
             if len(b) != 5:
