@@ -704,9 +704,9 @@ def montecarlo_cmd(
     on a Dask cluster, and report per state group the time-averaged NEES against its
     chi-square 95 % band and the runs' rms(error / sigma) (montecarlo.json, runs.csv,
     report.html)."""
-    from rich.console import Console
-
     from pathlib import Path
+
+    from rich.console import Console
 
     from gnssins.commands.montecarlo import run_montecarlo, write_montecarlo
     from gnssins.errors import InputError
