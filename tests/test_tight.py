@@ -152,3 +152,26 @@ def test_withheld_windows_are_refused_with_tight_coupling(flight: Path, tmp_path
     with pytest.raises(FileFormatError, match=r"withhold_gnss_\*: not with \[gnss_raw\] coupling"):
         process_file(path, tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_batch_runs_a_tight_config(flight: Path, tmp_path: Path) -> None:
+    """`gnssins batch` on a tight config (a local cluster of one worker): the flight's row
+    counts the satellites' measurements the filter used as its GNSS."""
+    import subprocess
+    import sys
+
+    conf = _config(flight, "tight")
+    args = ["batch", str(conf), "--out-root", str(tmp_path), "--workers", "1", "-q"]
+    r = subprocess.run(
+        [sys.executable, "-m", "gnssins", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    (row,) = json.loads((tmp_path / "results.json").read_text())
+    summary = json.loads((tmp_path / "tight" / "summary.json").read_text())
+    g = summary["satellites"]["G"]
+    kinds = ("gnss_pseudorange", "gnss_range_rate", "gnss_carrier_delta")
+    assert row["status"] == "ok" and row["gnss_used"] == sum(g[k]["used"] for k in kinds)
+    assert row["gnss_used"] > 2 * 8 * 4000

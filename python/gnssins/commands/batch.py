@@ -154,6 +154,7 @@ def run_flight(name: str, config: str, out: str, digest: str) -> dict[str, Any]:
     """One flight on a worker: ``process`` into a staging folder, the marker, the swap.
     Returns its row; a flight that cannot be processed returns a failed row with the
     one-line message (it is not retried: the same input fails the same way)."""
+    from gnssins.run.measurements import RANGE_KINDS
     from gnssins.run.process import measurement_counts, process_file, separation_stats
 
     t0 = time.perf_counter()
@@ -171,7 +172,13 @@ def run_flight(name: str, config: str, out: str, digest: str) -> dict[str, Any]:
         shutil.rmtree(stage, ignore_errors=True)
         msg = f"internal error: {type(e).__name__}: {e}"
         return row(name, FAILED, output=str(target), message=msg, wall_s=_wall(t0))
-    gnss = measurement_counts(result.innovations)["gnss_position"]
+    # The GNSS measurements the filter took: positions, or with tight coupling the
+    # satellites' pseudoranges, range rates and carrier phase differences.
+    counts = measurement_counts(result.innovations)
+    gnss = {
+        k: sum(counts[name][k] for name in ("gnss_position", *RANGE_KINDS) if name in counts)
+        for k in ("used", "rejected")
+    }
     sep = result.separation()
     sep_rms = "" if sep is None else round(separation_stats(sep)["horizontal_m"]["rms"], 4)
     v = result.verdict
