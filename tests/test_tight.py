@@ -93,7 +93,8 @@ def test_tight_beats_loose_on_rtklib_single_points(flight: Path) -> None:
     assert g["gnss_carrier_delta"]["used"] > 8 * 700
     assert g["gnss_carrier_delta"]["rejected"] < 0.001 * g["gnss_carrier_delta"]["used"]
     assert "rx_clock_bias" in summary["states"]
-    assert "carrier differences used" in (out / "report.html").read_text(encoding="utf-8")
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert "carrier differences used" in page and "Sky plot" in page
     assert summary["measurements"]["gnss_position"]["used"] == 0
     assert any("tight coupling" in n for n in summary["input_notes"])
 

@@ -771,6 +771,14 @@ fn run_filter<'py>(
         dict.set_item("spilled_bytes", 0)?;
     }
     dict.set_item("state_names", names)?;
+    if let (Some(r), Some(g)) = (&loaded, gnss_epochs.first()) {
+        // The satellites' directions for the report's sky plot, from the first position.
+        let sky: Vec<f64> = ranging::sky(&r.epochs, g.lat, g.lon, g.height)
+            .into_iter()
+            .flatten()
+            .collect();
+        dict.set_item("sky", to_array2(py, sky, 4)?)?;
+    }
     if let Some(k) = kept {
         let sbet: Vec<f64> = k.sbet.iter().flatten().copied().collect();
         let msg: Vec<f64> = k.smrmsg.iter().flatten().copied().collect();

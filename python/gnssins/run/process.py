@@ -198,6 +198,7 @@ def run(
         lever_arm_b=tuple(core_cfg["lever_arm_b_m"]),
         spilled_bytes=int(d["spilled_bytes"]),
         event_records=(d["event_sbet"], d["event_smrmsg"]) if "event_sbet" in d else None,
+        sky=d.get("sky"),
     )
 
 
@@ -740,6 +741,8 @@ def _process_file(
             sat_figure = report.satellite_figure(result.innovations)
             if sat_figure is not None:
                 figures.append(sat_figure)
+            if result.sky is not None and len(result.sky):
+                figures.append(report.sky_figure(result.sky, result.innovations))
             if tables:
                 page.tables.append(report.sensor_summary_table(tables))
                 figures += [report.sensor_figure(result, t) for t in tables]

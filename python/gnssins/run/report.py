@@ -754,6 +754,46 @@ def satellite_figure(inn: np.ndarray) -> Figure | None:
     )
 
 
+def sky_figure(sky: np.ndarray, inn: np.ndarray) -> Figure:
+    """The satellites' tracks over the sky (azimuth clockwise from north, elevation
+    from the rim at 0 to the centre at 90 deg), each named at its end; the epochs at which
+    the forward pass refused or rejected one of its measurements marked in red."""
+    plt = pyplot()
+    rows = _satellite_rows(inn)
+    bad = np.concatenate(
+        [r[r[:, 9] < 0.5][:, [0, 12]] for r in rows.values()] or [np.zeros((0, 2))]
+    )
+    fig = plt.figure(figsize=(7, 7))
+    ax = fig.add_subplot(projection="polar")
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    ax.set_rlim(90, 0)
+    ax.set_rticks([0, 15, 30, 45, 60, 75])
+    for label in np.unique(sky[:, 1]):
+        mine = sky[sky[:, 1] == label]
+        el = np.degrees(mine[:, 3])
+        (line,) = ax.plot(mine[:, 2], el, ".", ms=1.5)
+        ax.annotate(
+            _satellite_name(label),
+            (mine[-1, 2], el[-1]),
+            fontsize="x-small",
+            color=line.get_color(),
+        )
+        flagged = np.isin(mine[:, 0], bad[bad[:, 1] == label][:, 0])
+        if flagged.any():
+            ax.plot(mine[flagged, 2], el[flagged], "x", color="red", ms=4)
+    fig.tight_layout()
+    return Figure(
+        "sky",
+        "Sky plot",
+        "The tracked satellites' directions over the run, seen from the first GNSS position "
+        "(elevation 90 deg at the centre); red crosses where the forward pass rejected one "
+        "of the satellite's measurements (or refused its carrier phase difference across "
+        "a cycle slip).",
+        render(fig),
+    )
+
+
 def timing_table(timings: dict[str, float]) -> Table:
     """Wall-clock seconds per stage."""
     rows = [[k, f"{v:.2f}"] for k, v in timings.items()]

@@ -90,6 +90,10 @@ class ProcessResult:
     sensor_products: tuple[str, ...] = ()
     #: The RTKLIB summary of a ``[gnss_raw]`` run (:class:`gnssins.gnss.raw.GnssSummary`).
     gnss_raw: dict[str, Any] | None = None
+    #: Tight coupling: the satellites' directions from the first GNSS position, (k, 4):
+    #: GPS s, label (system letter's code times 256 plus the number), azimuth and
+    #: elevation (rad); None otherwise.
+    sky: np.ndarray | None = None
 
     def lever_arm_estimate(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The antenna lever arm estimated by the lever-arm block (m, body frame) and

@@ -305,6 +305,22 @@ pub fn label(system: Constellation, prn: u8) -> u32 {
     u32::from(system.letter()) * 256 + u32::from(prn)
 }
 
+/// Azimuth and elevation (rad) of every satellite of `epochs` seen from `lat`, `lon`,
+/// `height` (rad, rad, m): per epoch and satellite `[time, label, azimuth, elevation]`,
+/// for a sky plot (the antenna's own motion over a flight, kilometres against 20 000,
+/// turns the directions by a few hundredths of a degree).
+pub fn sky(epochs: &[RangeEpoch], lat: f64, lon: f64, height: f64) -> Vec<[f64; 4]> {
+    let r = geodetic_to_ecef(lat, lon, height);
+    let mut out = Vec::with_capacity(epochs.iter().map(|e| e.satellites.len()).sum());
+    for e in epochs {
+        for sat in &e.satellites {
+            let (az, el) = look_angles(&r, lat, lon, &Vector3::from(sat.position));
+            out.push([e.time.sow, f64::from(label(sat.system, sat.prn)), az, el]);
+        }
+    }
+    out
+}
+
 /// The antenna at a pass's state: position (ECEF), velocity (ECEF), the local frame and
 /// the two error Jacobians.
 pub(crate) struct Antenna<const N: usize> {
