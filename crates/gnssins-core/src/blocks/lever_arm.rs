@@ -12,8 +12,8 @@
 //! pitch.
 
 use super::{ErrorBlock, GaussMarkov, ImuCorrection};
-use crate::error_model::{BlockKind, Nominal};
-use nalgebra::{SMatrix, Vector3};
+use crate::error_model::BlockKind;
+use nalgebra::Vector3;
 
 /// Antenna lever-arm errors (m), per body axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,9 +36,6 @@ impl ErrorBlock for LeverArm {
     }
     fn kind(&self) -> BlockKind {
         BlockKind::LeverArm
-    }
-    fn coupling(&self, _nom: &Nominal) -> SMatrix<f64, 9, 3> {
-        SMatrix::<f64, 9, 3>::zeros()
     }
     fn model(&self) -> &GaussMarkov {
         &self.0

@@ -45,10 +45,17 @@ pub trait ErrorBlock: Send + Sync {
         }
     }
     /// Partial derivatives of the core error rates (position, velocity, attitude) with
-    /// respect to this block's states.
-    fn coupling(&self, nom: &Nominal) -> SMatrix<f64, 9, 3>;
-    /// The stochastic model of each of the block's states.
-    fn model(&self) -> &GaussMarkov;
+    /// respect to this block's states. Default: none (an aiding source's block, a lever
+    /// arm: they enter through the measurements).
+    fn coupling(&self, _nom: &Nominal) -> SMatrix<f64, 9, 3> {
+        SMatrix::zeros()
+    }
+    /// The stochastic model of each of the block's states. Default: [`NO_MODEL`], for a
+    /// block that gives its [`ErrorBlock::dynamics`], [`ErrorBlock::noise_psd`] and
+    /// [`ErrorBlock::initial_sd`] itself (a receiver clock).
+    fn model(&self) -> &GaussMarkov {
+        &NO_MODEL
+    }
     /// Adds an estimated error to the compensation of an IMU block. A block of an aiding
     /// source ([`BlockKind::Aiding`]) has its estimate kept by the layout in
     /// [`ImuCorrection::extra`] instead, and leaves this alone.
@@ -101,6 +108,14 @@ pub struct GaussMarkov {
     /// Standard deviation of the turn-on constant (unit); 0 for a pure Gauss-Markov error.
     pub turn_on_sd: f64,
 }
+
+/// The model of a block without a Gauss-Markov one ([`ErrorBlock::model`]'s default):
+/// no decay, no noise, zero at the start.
+pub const NO_MODEL: GaussMarkov = GaussMarkov {
+    beta: 0.0,
+    sigma2: 0.0,
+    turn_on_sd: 0.0,
+};
 
 impl GaussMarkov {
     pub(crate) fn dynamics(&self) -> Matrix3<f64> {

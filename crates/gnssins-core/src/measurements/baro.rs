@@ -13,7 +13,7 @@
 
 use super::{Aiding, Context, Linearization};
 use crate::blocks::{ErrorBlock, GaussMarkov};
-use crate::error_model::{BlockKind, Nominal, POS};
+use crate::error_model::{BlockKind, POS};
 use crate::kalman::Linearized;
 use crate::mechanization::NavState;
 use crate::CoreError;
@@ -47,9 +47,6 @@ impl ErrorBlock for BaroBias {
     }
     fn dim(&self) -> usize {
         1
-    }
-    fn coupling(&self, _nom: &Nominal) -> SMatrix<f64, 9, 3> {
-        SMatrix::zeros()
     }
     fn model(&self) -> &GaussMarkov {
         &self.0

@@ -48,8 +48,8 @@
 
 use super::ranging::{label, see, Antenna, Input, CLOCK};
 use super::{Aiding, Context, Linearization, Snapshot};
-use crate::blocks::{ErrorBlock, GaussMarkov};
-use crate::error_model::{BlockKind, Nominal};
+use crate::blocks::ErrorBlock;
+use crate::error_model::BlockKind;
 use crate::gnss::ephemeris::C_LIGHT;
 use crate::kalman::{Gating, LinearizedAny};
 use nalgebra::{DMatrix, DVector, Dyn, Matrix3, OMatrix, SMatrix, Vector3};
@@ -72,7 +72,6 @@ pub const SPAN_S: f64 = 1.0;
 pub struct EpochCopy {
     kind: BlockKind,
     dim: usize,
-    model: GaussMarkov,
 }
 
 impl EpochCopy {
@@ -87,15 +86,7 @@ impl EpochCopy {
     }
 
     fn new(kind: BlockKind, dim: usize) -> Self {
-        Self {
-            kind,
-            dim,
-            model: GaussMarkov {
-                beta: 0.0,
-                sigma2: 0.0,
-                turn_on_sd: 0.0,
-            },
-        }
+        Self { kind, dim }
     }
 }
 
@@ -117,12 +108,6 @@ impl ErrorBlock for EpochCopy {
             3 => ["n", "e", "d"].iter().map(|a| format!("{}_{a}", self.name())).collect(),
             _ => vec![self.name().to_string()],
         }
-    }
-    fn coupling(&self, _nom: &Nominal) -> SMatrix<f64, 9, 3> {
-        SMatrix::zeros()
-    }
-    fn model(&self) -> &GaussMarkov {
-        &self.model
     }
     fn dynamics(&self) -> Matrix3<f64> {
         Matrix3::zeros()

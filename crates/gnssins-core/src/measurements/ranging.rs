@@ -33,9 +33,9 @@
 
 use super::{gnss_position, gnss_velocity, Aiding, Context, Linearization};
 use crate::attitude::dcm_from_quat;
-use crate::blocks::{ErrorBlock, GaussMarkov};
+use crate::blocks::ErrorBlock;
 use crate::earth::{c_en, geodetic_to_ecef};
-use crate::error_model::{BlockKind, Nominal, StateLayout};
+use crate::error_model::{BlockKind, StateLayout};
 use crate::geometry::{point_position, point_velocity};
 use crate::gnss::atmosphere::{klobuchar, look_angles, saastamoinen, scale_to, STANDARD_HUMIDITY};
 use crate::gnss::ephemeris::{sagnac_rotate, Constellation, C_LIGHT};
@@ -64,8 +64,6 @@ pub struct ReceiverClock {
     pub bias_sd: f64,
     /// Of the drift (m/s).
     pub drift_sd: f64,
-    /// Unused (the trait's model); the clock is not a Gauss-Markov process.
-    model: GaussMarkov,
 }
 
 impl ReceiverClock {
@@ -76,11 +74,6 @@ impl ReceiverClock {
             drift_psd,
             bias_sd,
             drift_sd,
-            model: GaussMarkov {
-                beta: 0.0,
-                sigma2: 0.0,
-                turn_on_sd: 0.0,
-            },
         }
     }
 
@@ -123,12 +116,6 @@ impl ErrorBlock for ReceiverClock {
     fn state_names(&self) -> Vec<String> {
         vec!["rx_clock_bias".into(), "rx_clock_drift".into()]
     }
-    fn coupling(&self, _nom: &Nominal) -> SMatrix<f64, 9, 3> {
-        SMatrix::zeros()
-    }
-    fn model(&self) -> &GaussMarkov {
-        &self.model
-    }
     fn dynamics(&self) -> Matrix3<f64> {
         let mut f = Matrix3::zeros();
         f[(0, 1)] = 1.0;
@@ -156,22 +143,12 @@ pub struct SystemOffsets {
     pub psd: f64,
     /// Starting sigma (m).
     pub sd: f64,
-    model: GaussMarkov,
 }
 
 impl SystemOffsets {
     /// `count` offsets.
     pub fn new(count: usize, psd: f64, sd: f64) -> Self {
-        Self {
-            count,
-            psd,
-            sd,
-            model: GaussMarkov {
-                beta: 0.0,
-                sigma2: 0.0,
-                turn_on_sd: 0.0,
-            },
-        }
+        Self { count, psd, sd }
     }
 }
 
@@ -184,12 +161,6 @@ impl ErrorBlock for SystemOffsets {
     }
     fn dim(&self) -> usize {
         self.count
-    }
-    fn coupling(&self, _nom: &Nominal) -> SMatrix<f64, 9, 3> {
-        SMatrix::zeros()
-    }
-    fn model(&self) -> &GaussMarkov {
-        &self.model
     }
     fn dynamics(&self) -> Matrix3<f64> {
         Matrix3::zeros()

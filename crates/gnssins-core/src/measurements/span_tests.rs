@@ -7,12 +7,11 @@ use super::baro::BaroHeight;
 use super::*;
 use crate::alignment::StaticDetector;
 use crate::blocks::{AccelBias, ErrorBlock, GaussMarkov, GyroDrift};
-use crate::error_model::{BlockKind, CoreNoise, Nominal};
+use crate::error_model::{BlockKind, CoreNoise};
 use crate::filter::{run_with, Decimated, Epoch, FilterConfig, InitialUncertainty};
 use crate::mechanization::Direction;
 use crate::sim::{self, GnssConfig, ImuGrid, SensorErrors, Site, SurveyProfileConfig, TriadErrors};
 use crate::smoother::{Control, Merge, PassHalf, PassStore};
-use nalgebra::SMatrix;
 use std::sync::atomic::{AtomicBool, AtomicUsize};
 
 const OFFSET: BlockKind = BlockKind::Aiding("height_offset");
@@ -31,9 +30,6 @@ impl ErrorBlock for Offset {
     }
     fn dim(&self) -> usize {
         1
-    }
-    fn coupling(&self, _nom: &Nominal) -> SMatrix<f64, 9, 3> {
-        SMatrix::zeros()
     }
     fn model(&self) -> &GaussMarkov {
         &self.0
