@@ -46,13 +46,12 @@
 //! a slip in one refuses both (the median cannot tell which); one satellite alone gives
 //! no difference.
 
-use super::ranging::{label, see, Antenna, Input, CLOCK};
+use super::ranging::{label, median, per_satellite, see, Antenna, Input, CLOCK};
 use super::{Aiding, Context, Linearization, Snapshot};
 use crate::blocks::ErrorBlock;
 use crate::error_model::BlockKind;
 use crate::gnss::ephemeris::C_LIGHT;
-use crate::kalman::{Gating, LinearizedAny};
-use nalgebra::{DMatrix, DVector, Dyn, Matrix3, OMatrix, SMatrix, Vector3};
+use nalgebra::{Matrix3, SMatrix, Vector3};
 
 /// The kind of the block of the antenna position's copy.
 pub const PREVIOUS_POSITION: BlockKind = BlockKind::Aiding("carrier_previous_position");
@@ -294,30 +293,13 @@ impl<const N: usize> Aiding<N> for Source<'_> {
             return None;
         }
         let mut zs: Vec<f64> = rows.iter().map(|r| r.0).collect();
-        zs.sort_by(f64::total_cmp);
-        let m = rows.len();
-        let median = if m % 2 == 1 {
-            zs[m / 2]
-        } else {
-            0.5 * (zs[m / 2 - 1] + zs[m / 2])
-        };
+        let median = median(&mut zs)?;
         let wavelength = C_LIGHT / self.input.epochs[epoch].satellites[0].frequency;
         let refused = rows
             .iter()
             .map(|r| (r.0 - median).abs() > (5.0 * r.2.sqrt()).max(wavelength / 4.0))
             .collect();
-        let mut h = OMatrix::<f64, Dyn, nalgebra::Const<N>>::zeros(m);
-        for (i, r) in rows.iter().enumerate() {
-            h.row_mut(i).copy_from(&r.1);
-        }
-        Some(Linearization::Any(LinearizedAny {
-            z: DVector::from_iterator(m, rows.iter().map(|r| r.0)),
-            h,
-            r: DMatrix::from_diagonal(&DVector::from_iterator(m, rows.iter().map(|r| r.2))),
-            gating: Gating::PerComponent,
-            labels: rows.iter().map(|r| r.3).collect(),
-            refused,
-        }))
+        Some(per_satellite(&rows, refused))
     }
     fn settle(&mut self, epoch: usize, ctx: &Context<'_>) -> Vec<Snapshot<N>> {
         let (Some(clock), Some(clock_slot), Some(_), Some(_)) = (

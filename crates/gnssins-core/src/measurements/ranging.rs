@@ -500,19 +500,7 @@ impl<const N: usize> Aiding<N> for Source<'_> {
         if rows.is_empty() {
             return None;
         }
-        let m = rows.len();
-        let mut h = OMatrix::<f64, Dyn, nalgebra::Const<N>>::zeros(m);
-        for (i, r) in rows.iter().enumerate() {
-            h.row_mut(i).copy_from(&r.1);
-        }
-        Some(Linearization::Any(LinearizedAny {
-            z: DVector::from_iterator(m, rows.iter().map(|r| r.0)),
-            h,
-            r: DMatrix::from_diagonal(&DVector::from_iterator(m, rows.iter().map(|r| r.2))),
-            gating: Gating::PerComponent,
-            labels: rows.iter().map(|r| r.3).collect(),
-            refused: Vec::new(),
-        }))
+        Some(per_satellite(&rows, Vec::new()))
     }
     fn initial_estimates(
         &self,
@@ -601,7 +589,29 @@ fn initial_clock(
     out
 }
 
-fn median(v: &mut [f64]) -> Option<f64> {
+/// One row per satellite, `(z, H row, variance, label)`, as a measurement gated per
+/// satellite, `refused` those the source refuses itself.
+pub(crate) fn per_satellite<const N: usize>(
+    rows: &[(f64, SMatrix<f64, 1, N>, f64, u32)],
+    refused: Vec<bool>,
+) -> Linearization<N> {
+    let m = rows.len();
+    let mut h = OMatrix::<f64, Dyn, nalgebra::Const<N>>::zeros(m);
+    for (i, r) in rows.iter().enumerate() {
+        h.row_mut(i).copy_from(&r.1);
+    }
+    Linearization::Any(LinearizedAny {
+        z: DVector::from_iterator(m, rows.iter().map(|r| r.0)),
+        h,
+        r: DMatrix::from_diagonal(&DVector::from_iterator(m, rows.iter().map(|r| r.2))),
+        gating: Gating::PerComponent,
+        labels: rows.iter().map(|r| r.3).collect(),
+        refused,
+    })
+}
+
+/// The median of `v` (sorted in place), None for none.
+pub(crate) fn median(v: &mut [f64]) -> Option<f64> {
     if v.is_empty() {
         return None;
     }
