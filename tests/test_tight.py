@@ -176,3 +176,24 @@ def test_batch_runs_a_tight_config(flight: Path, tmp_path: Path) -> None:
     kinds = ("gnss_pseudorange", "gnss_range_rate", "gnss_carrier_delta")
     assert row["status"] == "ok" and row["gnss_used"] == sum(g[k]["used"] for k in kinds)
     assert row["gnss_used"] > 2 * 8 * 4000
+
+
+def test_rinex_2_observations_give_the_same_trajectory(flight: Path, tmp_path: Path) -> None:
+    """The rover's observations as RINEX 2.11 (convbin's conversion of the simulated
+    RINEX 3), and the navigation file as it is: turned back into RINEX 3 for the core,
+    the same trajectory to the last digit."""
+    import subprocess
+
+    folder = tmp_path / "data"
+    shutil.copytree(flight, folder, ignore=shutil.ignore_patterns("out-*"))
+    two = folder / "rover2.obs"
+    args = ["convbin", "-r", "rinex", "-v", "2.11", "-od", "-os", "-o", str(two)]
+    subprocess.run([*args, str(folder / "rover.obs")], capture_output=True, check=True, timeout=60)
+    assert two.read_text(encoding="ascii").startswith("     2.11")
+    three = _config(folder, "tight")
+    text = three.read_text(encoding="utf-8").replace('rover = "rover.obs"', 'rover = "rover2.obs"')
+    (folder / "two.toml").write_text(text, encoding="utf-8")
+    process_file(three, folder / "o3")
+    process_file(folder / "two.toml", folder / "o2")
+    a, b = ((folder / o / "trajectory.csv").read_bytes() for o in ("o3", "o2"))
+    assert a == b

@@ -66,3 +66,70 @@ fn a_real_static_receiver_scatters_no_more_than_with_rtklib() {
     assert_eq!(nr, n);
     assert!(sc <= sr, "{sc} {sr}");
 }
+
+/// RINEX 2: GSI's station 0759 (RTKLIB's test data, ../shared/data/real/rtklib-test,
+/// 2005-04-02, an hour at 30 s, GPS), its RINEX 2.10 observations turned into RINEX 3 by
+/// convbin (as `[gnss_raw] coupling = "tight"` does) and its RINEX 2.10 navigation file
+/// read by the core: the single points against `rnx2rtkp -p 0` on the RINEX 2 files
+/// themselves. Skipped where the data or convbin is absent.
+#[test]
+fn rinex_2_observations_and_navigation_give_rtklib_s_single_points() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/real/rtklib-test");
+    let (obs2, nav2) = (dir.join("07590920.05o"), dir.join("07590920.05n"));
+    if !obs2.is_file() {
+        eprintln!("skipped: no rtklib-test data");
+        return;
+    }
+    let tmp = std::env::temp_dir().join(format!("gnssins-rinex2-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let obs3 = tmp.join("rover.obs");
+    let converted = std::process::Command::new("convbin")
+        .args(["-r", "rinex", "-v", "3.04", "-od", "-os", "-o"])
+        .arg(&obs3)
+        .arg(&obs2)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status();
+    if !converted.is_ok_and(|s| s.success()) {
+        std::fs::remove_dir_all(&tmp).unwrap();
+        eprintln!("convbin not installed: skipped");
+        return;
+    }
+    let obs = rinex_obs::parse(&std::fs::read_to_string(&obs3).unwrap()).unwrap();
+    std::fs::remove_dir_all(&tmp).unwrap();
+    let nav = rinex_nav::parse(&std::fs::read_to_string(&nav2).unwrap()).unwrap();
+    assert!(nav.ephemerides.len() > 100 && nav.klobuchar.is_some());
+    let s = SppSettings {
+        systems: vec![Constellation::Gps],
+        klobuchar: nav.klobuchar,
+        ..SppSettings::default()
+    };
+    let mut ours = Vec::new();
+    let mut start = obs.approx_position;
+    for e in &obs.epochs {
+        if let Ok(sol) = solve(e, &obs, &nav.ephemerides, start, &s) {
+            start = Some(sol.position);
+            ours.push(Vector3::from(sol.position));
+        }
+    }
+    let (sc, n) = scatter(&ours);
+    println!(
+        "gnssins, RINEX 2: {n} of {} epochs, scatter {sc:.3} m",
+        obs.epochs.len()
+    );
+    assert!(n as f64 > 0.95 * obs.epochs.len() as f64);
+    let options = "pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys =1\n";
+    let Some(positions) = common::rtklib_single(&obs2, &[nav2], &[], Some(options)) else {
+        eprintln!("rnx2rtkp not installed: no comparison");
+        return;
+    };
+    let theirs: Vec<Vector3<f64>> = positions.into_iter().map(Vector3::from).collect();
+    let (sr, nr) = scatter(&theirs);
+    let mean_gap =
+        (ours.iter().sum::<Vector3<f64>>() / n as f64 - theirs.iter().sum::<Vector3<f64>>() / nr as f64).norm();
+    println!("rnx2rtkp, RINEX 2: {nr} epochs, scatter {sr:.3} m; means {mean_gap:.3} m apart");
+    // The same epochs (five of five satellites on one side refused by GDOP, as RTKLIB
+    // does); the scatter 1.674 m against RTKLIB's 1.602 m, the means 0.23 m apart.
+    assert_eq!(nr, n);
+    assert!(sc <= 1.05 * sr && mean_gap < 0.5, "{sc} {sr} {mean_gap}");
+}

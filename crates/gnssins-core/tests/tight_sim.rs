@@ -233,6 +233,7 @@ fn single_points(r: &RawSimulation, nav: &NavFile, sd_h: f64) -> Vec<GnssPositio
         elevation_mask: 10f64.to_radians(),
         klobuchar: nav.klobuchar,
         max_iterations: 10,
+        max_gdop: 30.0,
     };
     let mut start = None;
     let mut out = Vec::new();

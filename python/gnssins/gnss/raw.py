@@ -243,6 +243,20 @@ def _to_rinex(path: Path, work: Path, name: str) -> tuple[Path, list[Path]]:
     return obs, [nav] if nav.is_file() and nav.stat().st_size > 0 else []
 
 
+def _rinex2_to_3(path: Path, out: Path) -> Path:
+    """convbin's RINEX 3.04 of the RINEX 2 observations ``path``, written to ``out``."""
+    r = subprocess.run(
+        [tool("convbin"), "-r", "rinex", "-v", "3.04", "-od", "-os", "-o", str(out), str(path)],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    if r.returncode != 0 or not out.is_file() or out.stat().st_size == 0:
+        why = (r.stderr.strip().splitlines() or ["no observations"])[-1][-120:]
+        raise FileFormatError(path, f"RINEX 2, and convbin could not turn it into RINEX 3: {why}")
+    return out
+
+
 def _nav_beside(rover: Path) -> list[Path]:
     # 07590920.05o -> 07590920.05n / .05N / .05g; x.obs -> x.nav; RINEX 3 *_MO.rnx -> *_MN.rnx
     s = rover.name
@@ -493,11 +507,14 @@ def summarize(pos: Path, options: dict[str, str], version: str, mode: str) -> Gn
 
 def tight_ranges(section: GnssRawSection, base: Path, work: Path) -> dict[str, Any]:
     """The rover's observations for tight coupling (``[gnss_raw] coupling = "tight"``):
-    the core's ``run_filter`` ``ranges`` mapping, with the rover as RINEX (convbin's
-    conversion in ``work`` when it is a receiver log) and the navigation files as for
-    RTKLIB. The core reads RINEX 3 only (convbin writes 3.04)."""
+    the core's ``run_filter`` ``ranges`` mapping, with the rover as RINEX 3 (convbin's
+    conversion in ``work`` when it is a receiver log or RINEX 2: the core reads RINEX 3
+    observations, convbin writes 3.04) and the navigation files (RINEX 2 or 3) as for
+    RTKLIB."""
     s = from_section(section, base)
     rover, navs = _to_rinex(s.rover, work, "tight-rover")
+    if read_rinex_header(rover).version < 3.0:
+        rover = _rinex2_to_3(rover, work / "tight-rover.obs")
     for p in s.nav:
         if not p.is_file():
             raise FileFormatError(p, "no such navigation file")

@@ -1,10 +1,15 @@
-//! RINEX 3 navigation files (RINEX 3.05, Table A8 GPS, A10 Galileo, A13 BeiDou): the
-//! Keplerian records of GPS, Galileo and BeiDou; the records of other systems (GLONASS,
-//! SBAS, QZSS, IRNSS) are counted and left for their own readers.
+//! RINEX navigation files: RINEX 3 (RINEX 3.05, Table A8 GPS, A10 Galileo, A13 BeiDou)
+//! with the Keplerian records of GPS, Galileo and BeiDou, the records of other systems
+//! (GLONASS, SBAS, QZSS, IRNSS) counted and left for their own readers; and RINEX 2 GPS
+//! navigation files (RINEX 2.11, Table A4: type `N`), whose records are GPS's in the
+//! same order (a GLONASS `G` or SBAS `H` file of RINEX 2 has all its records counted).
 //!
-//! Fields are 19 characters wide (the first line after the satellite and the epoch at
-//! column 23, continuation lines from column 4), Fortran `D` exponents accepted; a blank
-//! field is zero. A refusal names the line.
+//! Fields are 19 characters wide (RINEX 3: the first line after the satellite and the
+//! epoch at column 23, continuation lines from column 4; RINEX 2: after the number and a
+//! two-digit-year epoch at column 22, continuation lines from column 3), Fortran `D`
+//! exponents accepted; a blank field is zero. The Klobuchar coefficients come from
+//! `IONOSPHERIC CORR` (RINEX 3) or `ION ALPHA` / `ION BETA` (RINEX 2). A refusal names
+//! the line.
 
 use super::ephemeris::{Constellation, Keplerian, SystemTime, BDT_WEEK_OFFSET, WEEK_S};
 use crate::CoreError;
@@ -100,16 +105,18 @@ pub(crate) fn civil_epoch(sys: Constellation, y: i64, mo: i64, d: i64, h: i64, m
     SystemTime { week, sow }
 }
 
-/// Reads a RINEX 3 navigation file's text.
+/// Reads a RINEX 3 or RINEX 2 navigation file's text.
 ///
 /// # Errors
-/// A version below 3, a record cut short, a field that is not a number (naming the line).
+/// A version below 2, a record cut short, a field that is not a number (naming the line).
 pub fn parse(text: &str) -> Result<NavFile, CoreError> {
     let lines: Vec<&str> = text.lines().collect();
     let mut out = NavFile::default();
     let mut k = 0;
     let mut alpha = None;
     let mut beta = None;
+    // RINEX 2: the letter of the file's one system (`N` GPS), else None.
+    let mut v2 = None;
     // Header.
     loop {
         let Some(l) = lines.get(k) else {
@@ -118,8 +125,22 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
         let label = l.get(60..).unwrap_or("").trim();
         if k == 0 {
             let version: f64 = l.get(0..9).unwrap_or("").trim().parse().unwrap_or(0.0);
-            if label != "RINEX VERSION / TYPE" || !(version >= 3.0) {
-                return Err(bad(1, "not a RINEX 3 navigation file (RINEX VERSION / TYPE)"));
+            if label != "RINEX VERSION / TYPE" || !(version >= 2.0) {
+                return Err(bad(1, "not a RINEX navigation file (RINEX VERSION / TYPE)"));
+            }
+            if version < 3.0 {
+                v2 = Some(l.get(20..21).unwrap_or(" ").chars().next().unwrap_or(' '));
+            }
+        }
+        if label == "ION ALPHA" || label == "ION BETA" {
+            let v = [2, 14, 26, 38].map(|c| l.get(c..c + 12).unwrap_or("").trim().replace(['D', 'd'], "E"));
+            let nums: Option<Vec<f64>> = v.iter().map(|s| s.parse().ok()).collect();
+            let nums = nums.ok_or_else(|| bad(k + 1, format!("{label}: not four numbers")))?;
+            let arr = Some([nums[0], nums[1], nums[2], nums[3]]);
+            if label == "ION ALPHA" {
+                alpha = arr;
+            } else {
+                beta = arr;
             }
         }
         if label == "IONOSPHERIC CORR" {
@@ -147,7 +168,14 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
             k += 1;
             continue;
         }
-        let letter = l.chars().next().unwrap_or(' ');
+        // RINEX 2 records are of the file's system: GPS (`N`), GLONASS (`G`), SBAS (`H`).
+        let letter = match v2 {
+            None => l.chars().next().unwrap_or(' '),
+            Some('N') => 'G',
+            Some('G') => 'R',
+            Some('H') => 'S',
+            Some(other) => other,
+        };
         let system = match letter {
             'G' => Some(Constellation::Gps),
             'E' => Some(Constellation::Galileo),
@@ -156,6 +184,12 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
         };
         // GLONASS and SBAS records have 3 continuation lines, the others 7.
         let rest = if matches!(letter, 'R' | 'S') { 3 } else { 7 };
+        // Where the satellite's number, the epoch's fields and the values begin.
+        let (prn_at, epoch_at, first, cont) = if v2.is_some() {
+            ((0, 2), [2, 5, 8, 11, 14, 17, 22], 22, 3)
+        } else {
+            ((1, 3), [4, 9, 12, 15, 18, 21, 24], 23, 4)
+        };
         if k + rest >= lines.len() {
             return Err(bad(k + 1, "record cut short"));
         }
@@ -169,20 +203,26 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
         };
         let line_no = k + 1;
         let prn: u8 = l
-            .get(1..3)
+            .get(prn_at.0..prn_at.1)
             .unwrap_or("")
             .trim()
             .parse()
             .map_err(|_| bad(line_no, "no satellite number"))?;
-        let int = |a: usize, b: usize| -> Result<i64, CoreError> {
-            l.get(a..b)
+        let number = |j: usize| -> Result<f64, CoreError> {
+            l.get(epoch_at[j]..epoch_at[j + 1] - usize::from(v2.is_none()))
                 .unwrap_or("")
                 .trim()
                 .parse()
                 .map_err(|_| bad(line_no, "the epoch is not a date"))
         };
-        let (y, mo, d, h, mi) = (int(4, 8)?, int(9, 11)?, int(12, 14)?, int(15, 17)?, int(18, 20)?);
-        let s = int(21, 23)? as f64;
+        let int = |j: usize| number(j).map(|v| v as i64);
+        let mut y = int(0)?;
+        if v2.is_some() {
+            // Two digits: 80-99 the 1900s, 00-79 the 2000s (RINEX 2.11, 6.5).
+            y += if y >= 80 { 1900 } else { 2000 };
+        }
+        let (mo, d, h, mi) = (int(1)?, int(2)?, int(3)?, int(4)?);
+        let s = if v2.is_some() { number(5)? } else { int(5)? as f64 };
         if !((1..=12).contains(&mo)
             && (1..=31).contains(&d)
             && (0..24).contains(&h)
@@ -194,14 +234,14 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
         let toc = civil_epoch(system, y, mo, d, h, mi, s);
         let mut v = [0.0; 31];
         for (j, x) in v.iter_mut().enumerate().take(3) {
-            *x = field(l, 23 + 19 * j, line_no)?;
+            *x = field(l, first + 19 * j, line_no)?;
         }
         for row in 1..=7 {
             let cl = lines[k + row];
             for c in 0..4 {
                 let idx = 3 + 4 * (row - 1) + c;
                 if idx < v.len() {
-                    *v.get_mut(idx).expect("in range") = field(cl, 4 + 19 * c, k + row + 1)?;
+                    *v.get_mut(idx).expect("in range") = field(cl, cont + 19 * c, k + row + 1)?;
                 }
             }
         }
@@ -250,6 +290,66 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A RINEX 2.10 GPS navigation file's header and first record (GSI's 0759, 2005-04-02,
+    /// as RTKLIB's test data has it).
+    const RINEX2: &str = "     2.10           N: GPS NAV DATA                         RINEX VERSION / TYPE
+    1.1180D-08  1.4900D-08 -5.9600D-08 -5.9600D-08          ION ALPHA
+    8.8060D+04  1.6380D+04 -1.9660D+05 -1.3110D+05          ION BETA
+                                                            END OF HEADER
+ 1 05  4  2  2  0  0.0 3.966595977540D-04 1.705302565820D-12 0.000000000000D+00
+    1.400000000000D+02-5.218750000000D+01 4.026596389650D-09 2.871534990340D+00
+   -2.676621079440D-06 5.957618006510D-03 4.174187779430D-06 5.153636478420D+03
+    5.256000000000D+05 1.061707735060D-07-2.493184817740D+00-9.313225746150D-08
+    9.833919144490D-01 3.093750000000D+02-1.650496813270D+00-7.889971342930D-09
+   -8.571785642400D-12 1.000000000000D+00 1.316000000000D+03 0.000000000000D+00
+    1.000000000000D+00 0.000000000000D+00-3.259629011150D-09 3.960000000000D+02
+    5.195760000000D+05
+";
+
+    #[test]
+    fn a_rinex_2_gps_record_reads_as_a_rinex_3_one() {
+        let f = parse(RINEX2).unwrap();
+        let (a, b) = f.klobuchar.unwrap();
+        assert_eq!(a, [1.118e-8, 1.49e-8, -5.96e-8, -5.96e-8]);
+        assert_eq!(b, [8.806e4, 1.638e4, -1.966e5, -1.311e5]);
+        let [e] = f.ephemerides.as_slice() else {
+            panic!("{} records", f.ephemerides.len())
+        };
+        assert_eq!((e.system, e.prn), (Constellation::Gps, 1));
+        // 2005-04-02 02:00 GPST: week 1316, Saturday 02:00 = 525 600 s, the toe's.
+        assert_eq!(
+            e.toc,
+            SystemTime {
+                week: 1316,
+                sow: 525_600.0
+            }
+        );
+        assert_eq!(
+            e.toe,
+            SystemTime {
+                week: 1316,
+                sow: 525_600.0
+            }
+        );
+        assert_eq!(e.af, [3.966595977540e-4, 1.705302565820e-12, 0.0]);
+        assert_eq!((e.iode, e.sqrt_a, e.e), (140.0, 5.153636478420e3, 5.957618006510e-3));
+        assert_eq!(
+            (e.omega_dot, e.idot, e.health),
+            (-7.889971342930e-9, -8.571785642400e-12, 0.0)
+        );
+        assert_eq!(e.group_delay, [-3.259629011150e-9, 0.0]);
+        // A RINEX 2 GLONASS file: its records counted, none read.
+        let glo = "     2.10           G: GLONASS NAV DATA                     RINEX VERSION / TYPE
+                                                            END OF HEADER
+ 1 05  4  2  0 15  0.0 1.000000000000D-04 0.000000000000D+00 0.000000000000D+00
+    1.000000000000D+04 0.000000000000D+00 0.000000000000D+00 0.000000000000D+00
+    1.000000000000D+04 0.000000000000D+00 0.000000000000D+00 1.000000000000D+00
+    1.000000000000D+04 0.000000000000D+00 0.000000000000D+00 0.000000000000D+00
+";
+        let g = parse(glo).unwrap();
+        assert!(g.ephemerides.is_empty() && g.skipped == vec![('R', 1)]);
+    }
 
     const HEADER: &str = "     3.04           N: GNSS NAV DATA    M: MIXED            RINEX VERSION / TYPE
 GPSA   4.6570D-09  1.4900D-08 -5.9600D-08 -1.1920D-07       IONOSPHERIC CORR
@@ -312,7 +412,7 @@ GPSB   8.1920D+04  8.1920D+04 -6.5540D+04 -5.2430D+05       IONOSPHERIC CORR
         let e = parse(&format!("{HEADER}{bad}")).unwrap_err().to_string();
         assert!(e.contains("line 7:") && e.contains("not a number"), "{e}");
         let e = parse(&G01.replace("2023 01 08", "2023 13 08")).unwrap_err().to_string();
-        assert!(e.contains("line 1: not a RINEX 3"), "{e}");
+        assert!(e.contains("line 1: not a RINEX navigation file"), "{e}");
         let e = parse(&format!("{HEADER}{}", G01.replace("2023 01 08", "2023 13 08")))
             .unwrap_err()
             .to_string();

@@ -33,6 +33,10 @@ pub struct SppSettings {
     pub klobuchar: Option<([f64; 4], [f64; 4])>,
     /// Most Gauss-Newton iterations.
     pub max_iterations: usize,
+    /// An epoch whose geometric dilution of precision exceeds this is refused (RTKLIB's
+    /// `pos1-maxgdop`, 30 by default there and here): five satellites on one side of the
+    /// sky put a position 25 m off with residuals of decimetres.
+    pub max_gdop: f64,
 }
 
 impl Default for SppSettings {
@@ -42,6 +46,7 @@ impl Default for SppSettings {
             elevation_mask: 15f64.to_radians(),
             klobuchar: None,
             max_iterations: 10,
+            max_gdop: 30.0,
         }
     }
 }
@@ -65,7 +70,7 @@ pub struct SppSolution {
 ///
 /// # Errors
 /// Fewer usable satellites than unknowns (three plus one clock per constellation seen),
-/// or no convergence within `max_iterations`.
+/// no convergence within `max_iterations`, or a geometry beyond `max_gdop`.
 pub fn solve(
     epoch: &ObsEpoch,
     obs: &ObsFile,
@@ -147,6 +152,20 @@ pub fn solve(
         }
         clocks = next;
         if dx.norm() < 1e-4 {
+            // GDOP from the unweighted geometry (as RTKLIB's).
+            let mut g = DMatrix::<f64>::zeros(rows.len(), unknowns);
+            for (i, r) in rows.iter().enumerate() {
+                for k in 0..3 {
+                    g[(i, k)] = r.4[k];
+                }
+                g[(i, 3 + systems.iter().position(|c| *c == r.0).expect("listed"))] = 1.0;
+            }
+            let gdop = (g.transpose() * &g)
+                .try_inverse()
+                .map_or(f64::INFINITY, |q| q.trace().sqrt());
+            if !(gdop <= s.max_gdop) {
+                return Err(refuse(format!("GDOP {gdop:.1} above {}", s.max_gdop)));
+            }
             return Ok(SppSolution {
                 time: epoch.time,
                 position: [x.x, x.y, x.z],
