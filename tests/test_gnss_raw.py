@@ -124,6 +124,56 @@ def test_ublox_log_converted_and_processed_single_point(tmp_path):
     assert np.all(g.quality == 5)
 
 
+def _rawx_log(path: Path) -> None:
+    """A u-blox log of ten RXM-RAWX epochs (written by pyubx2) with a dual-frequency
+    receiver's signals: GPS L1 C/A, L2C and L5, Galileo E1 and E5b, BeiDou B1I and B2I,
+    GLONASS G1 (the values are placeholders: only the signals matter here)."""
+    from pyubx2 import GET, UBXMessage
+
+    signals = [(0, 5, 0), (0, 5, 3), (0, 13, 6), (2, 11, 0), (2, 11, 5), (3, 20, 0), (3, 20, 2)]
+    signals.append((6, 3, 0))
+    out = bytearray()
+    for k in range(10):
+        kw: dict = dict(rcvTow=36600.0 + k, week=2244, leapS=18, numMeas=len(signals), version=1)
+        for i, (gnss, sv, sig) in enumerate(signals, start=1):
+            n = f"{i:02d}"
+            kw |= {f"prMes_{n}": 2.2e7 + 1e3 * i, f"cpMes_{n}": 1.1e8 + 1e3 * i}
+            kw |= {f"doMes_{n}": -500.0, f"gnssId_{n}": gnss, f"svId_{n}": sv, f"sigId_{n}": sig}
+            kw |= {f"locktime_{n}": 5000, f"cno_{n}": 45, f"prValid_{n}": 1, f"cpValid_{n}": 1}
+        out += UBXMessage("RXM", "RXM-RAWX", GET, **kw).serialize()
+    path.write_bytes(bytes(out))
+
+
+def test_signals_convbin_drops_from_a_ublox_log_are_named(tmp_path):
+    """The signals of a log's RXM-RAWX messages against convbin's RINEX: those it left out
+    in one note; none for the 2008 log (RXM-RAW, GPS L1 only)."""
+    from gnssins.gnss.raw import _to_rinex, convbin_losses, ubx_signals
+
+    log = tmp_path / "dual.ubx"
+    _rawx_log(log)
+    assert {(s, b) for s, b, _ in ubx_signals(log)} == {
+        ("G", "1"),
+        ("G", "2"),
+        ("G", "5"),
+        ("E", "1"),
+        ("E", "7"),
+        ("C", "2"),
+        ("C", "7"),
+        ("R", "1"),
+    }
+    obs, _ = _to_rinex(log, tmp_path, "dual")
+    note = convbin_losses(log, obs)
+    print(note)
+    # Debian's convbin (2.4.3) keeps one signal per system of these: L1, E1, B1I, G1.
+    assert note is not None and "\n" not in note and note.startswith("dual.ubx: convbin")
+    for lost in ("G L2C", "G L5", "E E5b", "C B2I"):
+        assert lost in note
+    for kept in ("G L1", "E E1,", "C B1I", "R G1"):
+        assert kept not in note
+    old, _ = _to_rinex(UBX, tmp_path, "old")
+    assert convbin_losses(UBX, old) is None
+
+
 @pytest.mark.long(15)
 def test_process_runs_rtklib_then_the_filter(tmp_path):
     # A static IMU record at the rover, at the test pair's time (GPS week 1316, from

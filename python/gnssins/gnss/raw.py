@@ -107,6 +107,8 @@ class GnssSummary:
     first: str
     last: str
     options: dict[str, str]
+    #: What convbin's conversions of receiver logs left out (:func:`convbin_losses`).
+    notes: list[str] = dataclasses.field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-friendly mapping."""
@@ -133,7 +135,7 @@ class GnssSummary:
             else "no gaps"
         )
         out.append(f"{gaps}; base position {self.base_position}; RTKLIB {self.version}")
-        return out
+        return out + self.notes
 
 
 def tool(name: str) -> str:
@@ -255,6 +257,111 @@ def _rinex2_to_3(path: Path, out: Path) -> Path:
         why = (r.stderr.strip().splitlines() or ["no observations"])[-1][-120:]
         raise FileFormatError(path, f"RINEX 2, and convbin could not turn it into RINEX 3: {why}")
     return out
+
+
+#: UBX-RXM-RAWX (class 0x02, id 0x15) and the older RXM-RAW (0x02 0x10, GPS L1 only).
+_RAWX = b"\xb5\x62\x02\x15"
+_RAW = b"\xb5\x62\x02\x10"
+#: A RAWX measurement's system (gnssId) as its RINEX letter and its signal (sigId) as
+#: RINEX's band digit and name (u-blox's interface description, RXM-RAWX, and RINEX
+#: 3.04's observation codes).
+_UBX_SIGNALS: dict[int, tuple[str, dict[int, tuple[str, str]]]] = {
+    0: (
+        "G",
+        {0: ("1", "L1 C/A"), 3: ("2", "L2C"), 4: ("2", "L2C"), 6: ("5", "L5"), 7: ("5", "L5")},
+    ),
+    1: ("S", {0: ("1", "L1")}),
+    2: (
+        "E",
+        {
+            0: ("1", "E1"),
+            1: ("1", "E1"),
+            3: ("5", "E5a"),
+            4: ("5", "E5a"),
+            5: ("7", "E5b"),
+            6: ("7", "E5b"),
+        },
+    ),
+    3: (
+        "C",
+        {
+            0: ("2", "B1I"),
+            1: ("2", "B1I"),
+            2: ("7", "B2I"),
+            3: ("7", "B2I"),
+            5: ("1", "B1C"),
+            6: ("1", "B1C"),
+            7: ("5", "B2a"),
+        },
+    ),
+    5: (
+        "J",
+        {0: ("1", "L1 C/A"), 1: ("1", "L1S"), 4: ("2", "L2C"), 5: ("2", "L2C"), 8: ("5", "L5")},
+    ),
+    6: ("R", {0: ("1", "G1"), 2: ("2", "G2")}),
+}
+
+
+def ubx_signals(log: Path, limit: int = 200) -> set[tuple[str, str, str]]:
+    """The signals of a u-blox log's raw measurements, as (RINEX letter, band digit,
+    name): from its first ``limit`` RXM-RAWX messages (found by their header, decoded by
+    pyubx2, damaged ones skipped), or GPS L1 for the older RXM-RAW; empty for none."""
+    from pyubx2 import VALCKSUM, UBXReader
+    from pyubx2.exceptions import UBXMessageError, UBXParseError, UBXTypeError
+
+    data = log.read_bytes()
+    out: set[tuple[str, str, str]] = set()
+    if data.find(_RAW) >= 0:
+        out.add(("G", "1", "L1 C/A"))
+    k, seen = data.find(_RAWX), 0
+    while k >= 0 and seen < limit:
+        length = int.from_bytes(data[k + 4 : k + 6], "little")
+        frame = data[k : k + 8 + length]
+        try:
+            msg = UBXReader.parse(frame, validate=VALCKSUM)
+            for i in range(1, int(msg.numMeas) + 1):
+                sys, signals = _UBX_SIGNALS.get(int(getattr(msg, f"gnssId_{i:02d}")), ("", {}))
+                band = signals.get(int(getattr(msg, f"sigId_{i:02d}")))
+                if sys and band:
+                    out.add((sys, *band))
+            seen += 1
+        except (UBXParseError, UBXMessageError, UBXTypeError, AttributeError):
+            pass
+        k = data.find(_RAWX, k + 1)
+    return out
+
+
+def rinex_bands(path: Path) -> set[tuple[str, str]]:
+    """The (RINEX letter, band digit) of a RINEX 3 observation file's header types."""
+    out: set[tuple[str, str]] = set()
+    sys = ""
+    with open(path, encoding="ascii", errors="replace") as f:
+        for line in f:
+            label = line[60:].strip()
+            if label == "END OF HEADER":
+                break
+            if label == "SYS / # / OBS TYPES":
+                sys = line[0] if line[0] != " " else sys
+                out |= {(sys, code[1]) for code in line[7:60].split() if len(code) == 3}
+    return out
+
+
+def convbin_losses(log: Path, rinex: Path) -> str | None:
+    """One note naming the signals of the u-blox log ``log`` that convbin's RINEX
+    ``rinex`` does not have (Debian's convbin kept only GPS L1/L2 and Galileo E1 of a
+    recent dual-frequency log); None when it has them all, or for another log format."""
+    if log.suffix.lower() != ".ubx":
+        return None
+    kept = rinex_bands(rinex)
+    lost = sorted(
+        {f"{sys} {name}" for sys, band, name in ubx_signals(log) if (sys, band) not in kept}
+    )
+    if not lost:
+        return None
+    return (
+        f"{log.name}: convbin's RINEX lacks signals the log has ({', '.join(lost)}): "
+        "not used; a newer convbin (RTKLIB demo5) converts them"
+    )
 
 
 def _nav_beside(rover: Path) -> list[Path]:
@@ -387,12 +494,14 @@ def run_rtklib(s: RawGnss, out: str | Path) -> GnssSummary:
         work = Path(tmp)
         rover, navs = _to_rinex(s.rover, work, "rover")
         rover_h = read_rinex_header(rover)
+        notes = [n for n in [convbin_losses(s.rover, rover)] if n]
         files = [rover]
         base_h = None
         if s.mode != "single":
             assert s.base is not None
             base, base_navs = _to_rinex(s.base, work, "base")
             base_h = read_rinex_header(base)
+            notes += [n for n in [convbin_losses(s.base, base)] if n]
             _check_overlap(rover_h, base_h)
             if s.base_position == "rinex" and base_h.approx_xyz is None:
                 raise FileFormatError(
@@ -427,6 +536,7 @@ def run_rtklib(s: RawGnss, out: str | Path) -> GnssSummary:
             raise InputError(f"rnx2rtkp failed on {s.rover.name}: {why}")
         version = _version(pos)
         summary = summarize(pos, opts, version, s.mode)
+        summary.notes = notes
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(pos), str(out))
     summary.pos = out

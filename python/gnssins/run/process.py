@@ -571,6 +571,7 @@ def _raw_gnss(
         f"GNSS from RTKLIB {summary.version} ({summary.mode}): {summary.epochs} epochs, "
         f"fix {100 * summary.shares['fix']:.1f} %" + ("; cached gnss.pos reused" if reused else "")
     )
+    notes += summary.notes
     return gnss_raw.reading(cfg, pos), (settings, summary, pos)
 
 
