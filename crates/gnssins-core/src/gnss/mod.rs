@@ -3,6 +3,7 @@
 
 pub mod atmosphere;
 pub mod ephemeris;
+pub mod glonass;
 pub mod observables;
 pub mod rinex_nav;
 pub mod rinex_obs;

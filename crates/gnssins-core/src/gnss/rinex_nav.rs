@@ -1,8 +1,9 @@
 //! RINEX navigation files: RINEX 3 (RINEX 3.05, Table A8 GPS, A10 Galileo, A13 BeiDou)
 //! with the Keplerian records of GPS, Galileo and BeiDou, the records of other systems
-//! (GLONASS, SBAS, QZSS, IRNSS) counted and left for their own readers; and RINEX 2 GPS
-//! navigation files (RINEX 2.11, Table A4: type `N`), whose records are GPS's in the
-//! same order (a GLONASS `G` or SBAS `H` file of RINEX 2 has all its records counted).
+//! (SBAS, QZSS, IRNSS) counted and left for their own readers, and GLONASS's state
+//! vectors ([`super::glonass`]); and RINEX 2 navigation files of GPS (RINEX 2.11, Table
+//! A4: type `N`) and GLONASS (`G`), whose records have the same fields in the same order
+//! (an SBAS `H` file has all its records counted).
 //!
 //! Fields are 19 characters wide (RINEX 3: the first line after the satellite and the
 //! epoch at column 23, continuation lines from column 4; RINEX 2: after the number and a
@@ -12,6 +13,7 @@
 //! the line.
 
 use super::ephemeris::{Constellation, Keplerian, SystemTime, BDT_WEEK_OFFSET, WEEK_S};
+use super::glonass::{self, GlonassEphemeris};
 use crate::CoreError;
 
 /// What a navigation file gave.
@@ -19,6 +21,8 @@ use crate::CoreError;
 pub struct NavFile {
     /// The Keplerian ephemerides, in file order.
     pub ephemerides: Vec<Keplerian>,
+    /// The GLONASS ephemerides, in file order.
+    pub glonass: Vec<GlonassEphemeris>,
     /// Records of other systems left out, by their RINEX letter.
     pub skipped: Vec<(char, usize)>,
     /// Klobuchar alpha and beta of the header's `GPSA` / `GPSB` lines, if any.
@@ -103,6 +107,66 @@ pub(crate) fn civil_epoch(sys: Constellation, y: i64, mo: i64, d: i64, h: i64, m
         week -= BDT_WEEK_OFFSET;
     }
     SystemTime { week, sow }
+}
+
+/// A GLONASS record (its four lines, the first at line `line_no`): the epoch (UTC(SU))
+/// to GPS time, km to m.
+fn glonass_record(l: &[&str], line_no: usize, v2: bool) -> Result<GlonassEphemeris, CoreError> {
+    let (prn_at, epoch_at, first, cont): ((usize, usize), [usize; 7], usize, usize) = if v2 {
+        ((0, 2), [2, 5, 8, 11, 14, 17, 22], 22, 3)
+    } else {
+        ((1, 3), [4, 9, 12, 15, 18, 21, 24], 23, 4)
+    };
+    let slot: u8 = l[0]
+        .get(prn_at.0..prn_at.1)
+        .unwrap_or("")
+        .trim()
+        .parse()
+        .map_err(|_| bad(line_no, "no satellite number"))?;
+    let number = |j: usize| -> Result<f64, CoreError> {
+        l[0].get(epoch_at[j]..epoch_at[j + 1] - usize::from(!v2))
+            .unwrap_or("")
+            .trim()
+            .parse()
+            .map_err(|_| bad(line_no, "the epoch is not a date"))
+    };
+    let mut y = number(0)? as i64;
+    if v2 {
+        y += if y >= 80 { 1900 } else { 2000 };
+    }
+    let (mo, d, h, mi, sec) = (
+        number(1)? as i64,
+        number(2)? as i64,
+        number(3)? as i64,
+        number(4)? as i64,
+        number(5)?,
+    );
+    if !((1..=12).contains(&mo) && (1..=31).contains(&d) && (0..24).contains(&h) && (0..60).contains(&mi) && sec < 61.0)
+    {
+        return Err(bad(line_no, "the epoch is not a date"));
+    }
+    let utc = civil_epoch(Constellation::Gps, y, mo, d, h, mi, sec);
+    let toe = glonass::after(&utc, glonass::gps_minus_utc(days_from_civil(y, mo, d)));
+    let f = |row: usize, c: usize| {
+        let (s, at) = if row == 0 {
+            (l[0], first + 19 * c)
+        } else {
+            (l[row], cont + 19 * c)
+        };
+        field(s, at, line_no + row)
+    };
+    let km = |row: usize, c: usize| f(row, c).map(|v| v * 1e3);
+    Ok(GlonassEphemeris {
+        slot,
+        toe,
+        clock_bias: f(0, 0)?,
+        gamma: f(0, 1)?,
+        position: [km(1, 0)?, km(2, 0)?, km(3, 0)?],
+        velocity: [km(1, 1)?, km(2, 1)?, km(3, 1)?],
+        acceleration: [km(1, 2)?, km(2, 2)?, km(3, 2)?],
+        health: f(1, 3)?,
+        channel: f(2, 3)? as i8,
+    })
 }
 
 /// Reads a RINEX 3 or RINEX 2 navigation file's text.
@@ -192,6 +256,12 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
         };
         if k + rest >= lines.len() {
             return Err(bad(k + 1, "record cut short"));
+        }
+        if letter == 'R' {
+            out.glonass
+                .push(glonass_record(&lines[k..=k + 3], k + 1, v2.is_some())?);
+            k += rest + 1;
+            continue;
         }
         let Some(system) = system else {
             match out.skipped.iter_mut().find(|(c, _)| *c == letter) {
@@ -348,7 +418,20 @@ mod tests {
     1.000000000000D+04 0.000000000000D+00 0.000000000000D+00 0.000000000000D+00
 ";
         let g = parse(glo).unwrap();
-        assert!(g.ephemerides.is_empty() && g.skipped == vec![('R', 1)]);
+        assert!(g.ephemerides.is_empty() && g.skipped.is_empty());
+        let r = g.glonass[0];
+        // 2005-04-02 00:15 UTC is 00:15:13 GPST (13 leap seconds then), Saturday.
+        assert_eq!(
+            (r.slot, r.toe),
+            (
+                1,
+                SystemTime {
+                    week: 1316,
+                    sow: 6.0 * 86_400.0 + 900.0 + 13.0
+                }
+            )
+        );
+        assert_eq!((r.position[0], r.channel, r.clock_bias), (1.0e7, 1, 1.0e-4));
     }
 
     const HEADER: &str = "     3.04           N: GNSS NAV DATA    M: MIXED            RINEX VERSION / TYPE
@@ -365,16 +448,32 @@ GPSB   8.1920D+04  8.1920D+04 -6.5540D+04 -5.2430D+05       IONOSPHERIC CORR
      2.000000000000E+00 0.000000000000E+00 4.656612873077E-09 2.000000000000E+00
      9.999000000000E+08 4.000000000000E+00
 ";
-    const R01: &str = "R01 2023 01 08 09 45 00 1.000000000000E-05 0.000000000000E+00 3.510000000000E+04
-     1.0D+04 1.0D+00 0.0D+00 0.0D+00
-     1.0D+04 1.0D+00 0.0D+00 1.0D+00
-     1.0D+04 1.0D+00 0.0D+00 0.0D+00
+    /// The Skydel file's R01 (RINEX 3.03).
+    const R01: &str = "R01 2023 01 08 09 45 00 2.088118344545E-05 0.000000000000E+00 3.423000000000E+04
+     8.191641601562E+03-1.688965797424E+00 3.725290298462E-09 0.000000000000E+00
+     1.738382373047E+04-1.560025215149E+00 2.793967723846E-09 1.000000000000E+00
+    -1.677872900391E+04-2.440091133118E+00-9.313225746155E-10 0.000000000000E+00
 ";
 
     #[test]
     fn a_mixed_file_gives_its_keplerian_records_and_counts_the_others() {
         let f = parse(&format!("{HEADER}{R01}{G01}")).unwrap();
-        assert_eq!(f.skipped, vec![('R', 1)]);
+        assert!(f.skipped.is_empty() && f.glonass.len() == 1);
+        let r = f.glonass[0];
+        // 09:45 UTC is 09:45:18 GPST: Sunday, 35 118 s of week 2244.
+        assert_eq!((r.slot, r.channel, r.health), (1, 1, 0.0));
+        assert_eq!(
+            r.toe,
+            SystemTime {
+                week: 2244,
+                sow: 35_118.0
+            }
+        );
+        assert_eq!(
+            (r.clock_bias, r.position[0], r.velocity[2]),
+            (2.088118344545e-5, 8.191641601562e6, -2.440091133118e3)
+        );
+        assert_eq!(r.acceleration[1], 2.793967723846e-9 * 1e3);
         assert_eq!(f.ephemerides.len(), 1);
         let e = f.ephemerides[0];
         assert_eq!((e.system, e.prn), (Constellation::Gps, 1));
