@@ -28,7 +28,7 @@ use crate::mechanization::{compensate, step_backward, step_forward, Direction, N
 use crate::CoreError;
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
-/// Largest supported number of error states (9 core + five 3-state blocks, or their
+/// Largest supported number of error states (9 core + six 3-state blocks, or their
 /// equivalent): the largest of [`crate::error_model::CAPACITIES`]. The solution at every
 /// epoch carries this many sigmas: each further capacity makes every run's copies larger.
 pub const MAX_STATES: usize = 27;

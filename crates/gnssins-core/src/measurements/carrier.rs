@@ -41,8 +41,9 @@
 //! `max(5 sd, lambda / 4)` from the median of the epoch's innovations (a quarter cycle,
 //! 5 cm at L1: far beyond the noise and the inertial prediction's error over an epoch,
 //! well below the smallest slip of a cycle) has slipped: its difference is refused
-//! ([`crate::kalman::LinearizedAny::refused`]) and recorded as such. A slip the receiver
-//! flags (loss of lock, RINEX LLI bit 0) refuses the difference too. With two satellites
+//! ([`crate::kalman::LinearizedAny::refused`]) and recorded as such. A satellite the
+//! receiver flags (loss of lock, RINEX LLI bit 0) or does not track at any epoch after
+//! the span's first up to its last gives no difference. With two satellites
 //! a slip in one refuses both (the median cannot tell which); one satellite alone gives
 //! no difference.
 
@@ -133,8 +134,6 @@ struct Then {
     /// Line of sight, ECEF.
     e: Vector3<f64>,
     el: f64,
-    /// Whether the receiver flagged a loss of lock at that epoch.
-    slip: bool,
 }
 
 /// The pass's previous epoch.
@@ -187,6 +186,18 @@ impl<'a> Source<'a> {
         self.input.settings.carrier_sd_m
     }
 
+    /// Whether satellite `label` kept lock from epoch `lo` to `hi`: it has a carrier
+    /// phase at every epoch after `lo` up to `hi` without the loss-of-lock flag (a
+    /// receiver flags the first epoch after it lost lock, which may lie inside the span).
+    fn tracked(&self, label_: u32, lo: usize, hi: usize) -> bool {
+        self.input.epochs[lo + 1..=hi].iter().all(|e| {
+            e.satellites
+                .iter()
+                .find(|s| label(s.system, s.prn) == label_)
+                .is_some_and(|s| s.carrier_m.is_some() && !s.slip)
+        })
+    }
+
     /// The satellites of epoch `epoch` with a carrier phase above the mask, at `ctx`:
     /// each with its model and line of sight; and the antenna.
     fn look<const N: usize>(&self, epoch: usize, ctx: &Context<'_>, bias: f64) -> (Antenna<N>, Vec<Then>) {
@@ -209,7 +220,6 @@ impl<'a> Source<'a> {
                 model: seen.rho - sat.clock_m - seen.iono + seen.tropo,
                 e: seen.e,
                 el: seen.el,
-                slip: sat.slip,
             });
         }
         (a, out)
@@ -266,14 +276,12 @@ impl<const N: usize> Aiding<N> for Source<'_> {
         let moved =
             prev.c_ne.transpose() * Vector3::new(extra[copy_r_slot], extra[copy_r_slot + 1], extra[copy_r_slot + 2]);
         let bias_then = prev.bias + extra[copy_b_slot];
-        // The slip flag of the later epoch of the two marks a loss of lock between them.
-        let later_is_now = t > prev.time;
         let mut rows: Vec<(f64, SMatrix<f64, 1, N>, f64, u32)> = Vec::with_capacity(now.len());
         for s in &now {
             let Some(p) = prev.sats.iter().find(|p| p.label == s.label) else {
                 continue;
             };
-            if (later_is_now && s.slip) || (!later_is_now && p.slip) {
+            if !self.tracked(s.label, lo, hi) {
                 continue;
             }
             let predicted = (s.model + bias) - (p.model - p.e.dot(&moved) + bias_then);
