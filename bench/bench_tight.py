@@ -15,6 +15,11 @@ from pathlib import Path
 from gnssins import SimConfig, simulate, write_simulation
 from gnssins.run.process import process_file
 
+#: [gnss_raw] observables without and with the carrier phase.
+OBSERVABLES = {
+    False: '["pseudorange", "doppler"]',
+    True: '["pseudorange", "doppler", "carrier_tdcp"]',
+}
 NAV = Path(__file__).resolve().parents[1] / "tests" / "data" / "nav"
 NAV_FILE = NAV / "SkydelRINEX_S_20238959_7200S_GN.rnx"
 
@@ -54,7 +59,7 @@ def main() -> None:
             conf.write_text(
                 text + f'\n[gnss_raw]\nrover = "rover.obs"\nnav = ["{NAV_FILE.name}"]\n'
                 f'mode = "single"\nelevation_mask_deg = 5.0\ncoupling = "{coupling}"\n'
-                f"carrier = {str(carrier).lower()}\n"
+                f"observables = {OBSERVABLES[carrier]}\n"
             )
             runs = []
             for k in range(3):

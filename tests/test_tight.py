@@ -18,6 +18,11 @@ from gnssins.errors import InputError
 from gnssins.run.process import process_file
 from gnssins.sim import SimConfig, simulate, write_simulation
 
+#: [gnss_raw] observables without and with the carrier phase.
+OBSERVABLES = {
+    False: '["pseudorange", "doppler"]',
+    True: '["pseudorange", "doppler", "carrier_tdcp"]',
+}
 NAV = Path(__file__).parent / "data" / "nav" / "SkydelRINEX_S_20238959_7200S_GN.rnx"
 
 
@@ -28,7 +33,7 @@ def _config(folder: Path, coupling: str, nav: str = NAV.name, carrier: bool = Tr
     text += (
         f'\n[gnss_raw]\nrover = "rover.obs"\nnav = ["{nav}"]\nmode = "single"\n'
         f'elevation_mask_deg = 10.0\ncoupling = "{coupling}"\n'
-        f"carrier = {str(carrier).lower()}\n"
+        f"observables = {OBSERVABLES[carrier]}\n"
     )
     path = folder / f"{coupling}{'' if carrier else '-code'}.toml"
     path.write_text(text, encoding="utf-8")
@@ -197,3 +202,24 @@ def test_rinex_2_observations_give_the_same_trajectory(flight: Path, tmp_path: P
     process_file(folder / "two.toml", folder / "o2")
     a, b = ((folder / o / "trajectory.csv").read_bytes() for o in ("o3", "o2"))
     assert a == b
+
+
+def test_observables_choose_what_is_used(flight: Path, tmp_path: Path) -> None:
+    """`[gnss_raw] observables`: the pseudoranges alone use no Doppler and no carrier;
+    without the pseudoranges a config is refused in one line naming the key."""
+    from gnssins.config import load_config
+
+    folder = tmp_path / "data"
+    shutil.copytree(flight, folder, ignore=shutil.ignore_patterns("out-*"))
+    base = _config(folder, "tight").read_text(encoding="utf-8")
+    alone = folder / "alone.toml"
+    alone.write_text(base.replace(OBSERVABLES[True], '["pseudorange"]'), encoding="utf-8")
+    process_file(alone, folder / "o")
+    g = json.loads((folder / "o" / "summary.json").read_text())["satellites"]["G"]
+    assert g["gnss_pseudorange"]["used"] > 8 * 4000
+    assert g["gnss_range_rate"]["used"] == g["gnss_carrier_delta"]["used"] == 0
+    bad = folder / "bad.toml"
+    bad.write_text(base.replace(OBSERVABLES[True], '["doppler"]'), encoding="utf-8")
+    with pytest.raises(InputError, match="observables") as e:
+        load_config(bad)
+    assert "\n" not in str(e.value) and "pseudorange" in str(e.value)

@@ -652,11 +652,22 @@ class GnssRawSection(_Section):
     #: Tight coupling: pseudorange and range-rate sigma at the zenith (over sin(el)).
     pseudorange_sd_m: float = Field(0.5, gt=0.0)
     range_rate_sd_mps: float = Field(0.05, gt=0.0)
-    #: Tight coupling: each satellite's carrier phase differenced over about a second
-    #: (where the observations have it), a displacement to millimetres; its sigma at the
-    #: zenith per epoch.
-    carrier: bool = True
+    #: Tight coupling: what is used of each satellite, its pseudorange (always), its
+    #: Doppler, its carrier phase differenced over about a second (where the observations
+    #: have it: a displacement to millimetres).
+    observables: list[Literal["pseudorange", "doppler", "carrier_tdcp"]] = Field(
+        default_factory=lambda: ["pseudorange", "doppler", "carrier_tdcp"], min_length=1
+    )
+    #: Tight coupling: the carrier phase's sigma at the zenith per epoch (over sin(el)).
     carrier_sd_m: float = Field(0.003, gt=0.0)
+
+    @field_validator("observables")
+    @classmethod
+    def _pseudorange_first(cls, v: list[str]) -> list[str]:
+        if "pseudorange" not in v:
+            raise ValueError('tight coupling needs the pseudoranges: add "pseudorange"')
+        return v
+
     #: Tight coupling: the receiver's oscillator, "tcxo" (most receivers) or "ocxo".
     clock: Literal["tcxo", "ocxo"] = "tcxo"
 

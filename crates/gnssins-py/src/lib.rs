@@ -709,6 +709,7 @@ fn run_filter<'py>(
                     pseudorange_sd_m: r.sd.0,
                     range_rate_sd_mps: r.sd.1,
                     carrier_sd_m: r.carrier_sd_m,
+                    range_rates: r.doppler,
                 },
             }),
         };

@@ -29,6 +29,8 @@ pub struct RangeArgs {
     range_rate_sd_mps: f64,
     /// Carrier phase sigma at the zenith (m), or None: the carrier phases not used.
     carrier_sd_m: Option<f64>,
+    /// Whether the Dopplers are used.
+    doppler: bool,
     /// "tcxo" or "ocxo".
     clock: String,
 }
@@ -71,6 +73,8 @@ pub struct Loaded {
     pub sd: (f64, f64),
     /// The carrier phase's zenith sigma (m), if it is used.
     pub carrier_sd_m: Option<f64>,
+    /// Whether the Dopplers are used.
+    pub doppler: bool,
 }
 
 impl Loaded {
@@ -174,6 +178,7 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
         elevation_mask: a.elevation_mask_rad,
         sd: (a.pseudorange_sd_m, a.range_rate_sd_mps),
         carrier_sd_m: a.carrier_sd_m.filter(|_| has_carrier),
+        doppler: a.doppler,
     })
 }
 

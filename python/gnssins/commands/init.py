@@ -320,7 +320,7 @@ options = {{}}                   # any other RTKLIB option, e.g. {{"pos1-frequen
 coupling = "loose"             # loose | tight
 pseudorange_sd_m = 0.5         # tight: sigmas at the zenith (over sin(el))
 range_rate_sd_mps = 0.05
-carrier = true                 # tight: carrier phases differenced over about 1 s
+observables = ["pseudorange", "doppler", "carrier_tdcp"]   # tight: what is used
 carrier_sd_m = 0.003           # tight: carrier phase sigma at the zenith (over sin(el))
 clock = "tcxo"                 # tight: the receiver's oscillator, tcxo | ocxo
 """

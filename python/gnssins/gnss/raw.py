@@ -638,7 +638,8 @@ def tight_ranges(section: GnssRawSection, base: Path, work: Path) -> dict[str, A
         "elevation_mask_rad": math.radians(section.elevation_mask_deg),
         "pseudorange_sd_m": section.pseudorange_sd_m,
         "range_rate_sd_mps": section.range_rate_sd_mps,
-        "carrier_sd_m": section.carrier_sd_m if section.carrier else None,
+        "carrier_sd_m": section.carrier_sd_m if "carrier_tdcp" in section.observables else None,
+        "doppler": "doppler" in section.observables,
         "clock": section.clock,
     }
 

@@ -340,6 +340,7 @@ class SimConfig:
             "pseudorange_sd_m": self.raw_pseudorange_sd_m,
             "range_rate_sd_mps": self.raw_range_rate_sd_mps,
             "carrier_sd_m": self.raw_carrier_sd_m,
+            "doppler": True,
             "clock": self.raw_clock,
         }
 

@@ -192,6 +192,8 @@ pub struct Settings<'a> {
     /// Carrier phase standard deviation at the zenith (m), or None: the carrier phases
     /// are not used ([`super::carrier`]).
     pub carrier_sd_m: Option<f64>,
+    /// Whether the range rates (Dopplers) are used.
+    pub range_rates: bool,
 }
 
 impl Default for Settings<'_> {
@@ -204,6 +206,7 @@ impl Default for Settings<'_> {
             pseudorange_sd_m: 0.5,
             range_rate_sd_mps: 0.05,
             carrier_sd_m: None,
+            range_rates: true,
         }
     }
 }
@@ -452,6 +455,9 @@ impl<const N: usize> Aiding<N> for Source<'_> {
         self.input.check()
     }
     fn epochs(&mut self, _t0: f64, _t1: f64) -> Vec<f64> {
+        if self.kind == Kind::RangeRate && !self.input.settings.range_rates {
+            return Vec::new();
+        }
         self.input.epochs.iter().map(|e| e.time.sow).collect()
     }
     fn follows(&self) -> Option<&'static str> {
