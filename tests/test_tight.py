@@ -223,3 +223,40 @@ def test_observables_choose_what_is_used(flight: Path, tmp_path: Path) -> None:
     with pytest.raises(InputError, match="observables") as e:
         load_config(bad)
     assert "\n" not in str(e.value) and "pseudorange" in str(e.value)
+
+
+def test_simulate_raw_gnss_and_a_sky_mask_from_the_command_line(tmp_path: Path) -> None:
+    """`gnssins simulate --raw-gnss NAV --sky-mask MASK` (DESIGN.md's contract): the
+    flight at the navigation file's hours, rover.obs beside it, the mask's blockages (one
+    for a window, one for the whole flight); a bad mask line refused naming it."""
+    import subprocess
+    import sys
+
+    mask = tmp_path / "mask.txt"
+    mask.write_text("240 180 75 380 440\n# a building\n90 120 30\n", encoding="utf-8")
+    args = [sys.executable, "-m", "gnssins", "simulate", "--duration", "400", "--rest", "60"]
+    args += ["--imu-rate", "50", "--raw-gnss", str(NAV), "--quiet"]
+    r = subprocess.run(
+        [*args, "--out", str(tmp_path / "s"), "--sky-mask", str(mask)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    c = json.loads((tmp_path / "s" / "simulation.json").read_text())["config"]
+    assert (c["gps_week"], c["start_tow_s"]) == (2244, 36_600.0)
+    assert c["raw_blockages"] == [
+        [380.0, 440.0, 240.0, 180.0, 75.0],
+        [0.0, 400.0, 90.0, 120.0, 30.0],
+    ]
+    obs = (tmp_path / "s" / "rover.obs").read_text(encoding="ascii")
+    assert obs.startswith("     3.04") and "G    4 C1C L1C D1C S1C" in obs
+    mask.write_text("240 180 75\n90 x 30\n", encoding="utf-8")
+    r = subprocess.run(
+        [*args, "--out", str(tmp_path / "t"), "--sky-mask", str(mask)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 1 and "mask.txt" in r.stderr and "line 2" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "t").exists()

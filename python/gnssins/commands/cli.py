@@ -100,6 +100,46 @@ def demo(out: str, duration: float, imu_rate: float, seed: int, quiet: bool) -> 
         click.echo(f"\nfiles written to {out}/")
 
 
+def _raw_gnss_options(cfg: Any, navs: tuple[str, ...], mask: str | None, timed: bool) -> None:
+    """simulate's --raw-gnss and --sky-mask into ``cfg``: the navigation files, the flight
+    10 min after the first file's first record (unless a --config gave the time), the
+    blockages of the mask file (refused naming its line)."""
+    import datetime as dt
+    from pathlib import Path
+
+    from gnssins.errors import FileFormatError, InputError
+    from gnssins.gnss.raw import nav_first_epoch
+    from gnssins.io.gnss import GPS_EPOCH
+
+    for p in navs:
+        if not Path(p).is_file():
+            raise InputError(f"--raw-gnss: {p}: no such navigation file")
+    cfg.raw_nav = [str(Path(p).resolve()) for p in navs]
+    if not timed:
+        d = nav_first_epoch(Path(navs[0])) + dt.timedelta(minutes=10) - GPS_EPOCH
+        cfg.gps_week, cfg.start_tow_s = d.days // 7, float((d.days % 7) * 86400 + d.seconds)
+    if mask:
+        path = Path(mask)
+        if not path.is_file():
+            raise InputError(f"--sky-mask: {mask}: no such file")
+        blocks = []
+        for k, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+            text = line.split("#")[0].strip()
+            if not text:
+                continue
+            try:
+                v = [float(x) for x in text.split()]
+            except ValueError:
+                raise FileFormatError(path, f"not numbers: {text!r}", k) from None
+            if len(v) not in (3, 5):
+                raise FileFormatError(
+                    path, "az_from_deg az_to_deg min_elevation_deg [t_from_s t_to_s]", k
+                )
+            t0, t1 = (v[3], v[4]) if len(v) == 5 else (0.0, cfg.duration_s)
+            blocks.append((t0, t1, v[0], v[1], v[2]))
+        cfg.raw_blockages = blocks
+
+
 def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
     for flag, (name, typ, text) in reversed(list(_SIM_FLAGS.items())):
         f = click.option(flag, name, type=typ, default=None, help=text)(f)
@@ -114,6 +154,7 @@ def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
         "gnssins simulate --out sim2 --outage 300 360 --outlier-fraction 0.01 --imu-format npz",
         "gnssins simulate --out drone --imu-profile mems --heading 250 --duration 1800 --rest 120",
         "gnssins simulate --out walk --vehicle pedestrian",
+        "gnssins simulate --out raw --raw-gnss brdc.rnx --sky-mask slope.txt",
     ),
 )
 @click.option("--out", required=True, help="output folder")
@@ -156,6 +197,19 @@ def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
     default=None,
     help="only a rest of this many seconds (a static record for gnssins imu-noise)",
 )
+@click.option(
+    "--raw-gnss",
+    "raw_gnss",
+    multiple=True,
+    metavar="NAV.rnx",
+    help="also the antenna's raw observations (rover.obs, RINEX 3) against the orbits of "
+    "this navigation file (repeatable), at its hours unless --config says when",
+)
+@click.option(
+    "--sky-mask",
+    help="with --raw-gnss: blockages, a line each: az_from_deg az_to_deg "
+    "min_elevation_deg [t_from_s t_to_s]",
+)
 @click.option("--quiet", "-q", is_flag=True, help="print nothing but errors")
 @click.option(
     "--imu-format",
@@ -183,6 +237,8 @@ def simulate_cmd(
     truth_rate: float,
     quiet: bool,
     static_s: float | None,
+    raw_gnss: tuple[str, ...],
+    sky_mask: str | None,
     **fields: Any,
 ) -> None:
     """Simulate a helicopter survey flight (or, with --vehicle, a car, a hand-held walk or
@@ -207,6 +263,10 @@ def simulate_cmd(
         cfg.outages_s = [(a, b) for a, b in outage]
     if error_free:
         cfg.sensor_errors = False
+    if raw_gnss:
+        _raw_gnss_options(cfg, raw_gnss, sky_mask, timed=config_file is not None)
+    elif sky_mask:
+        raise click.UsageError("--sky-mask goes with --raw-gnss")
     if static_s is not None:
         # A rest that long, then a short flight that is not simulated.
         cfg.rest_s, cfg.duration_s, cfg.window_start_s = static_s, 2 * static_s + 600.0, 0.0

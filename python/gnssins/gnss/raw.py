@@ -364,6 +364,42 @@ def convbin_losses(log: Path, rinex: Path) -> str | None:
     )
 
 
+#: The first line of a GPS, Galileo or BeiDou record of a RINEX 3 navigation file, and
+#: of a RINEX 2 GPS one.
+_NAV3 = re.compile(r"^([GEC])\d\d (\d{4}) (\d\d) (\d\d) (\d\d) (\d\d) (\d\d)")
+_NAV2 = re.compile(r"^[ \d]\d ([ \d]\d) ([ \d]\d) ([ \d]\d) ([ \d]\d) ([ \d]\d) ([ \d]\d\.\d)")
+
+
+def nav_first_epoch(path: Path) -> dt.datetime:
+    """The earliest clock epoch of a navigation file's GPS, Galileo or BeiDou records
+    (RINEX 3, or RINEX 2 GPS), in its system's calendar time; refused naming the file
+    when it has none."""
+    first: dt.datetime | None = None
+    body = False
+    with open(path, encoding="ascii", errors="replace") as f:
+        for line in f:
+            if not body:
+                body = line[60:].strip() == "END OF HEADER"
+                continue
+            m = _NAV3.match(line)
+            if m:
+                y, mo, d, h, mi, sec = (int(g) for g in m.groups()[1:])
+            else:
+                m2 = _NAV2.match(line)
+                if not m2:
+                    continue
+                y2, mo, d, h, mi = (int(g) for g in m2.groups()[:5])
+                y, sec = y2 + (2000 if y2 < 80 else 1900), int(float(m2.group(6)))
+            try:
+                t = dt.datetime(y, mo, d, h, mi, sec)
+            except ValueError:
+                continue
+            first = t if first is None or t < first else first
+    if first is None:
+        raise FileFormatError(path, "no GPS, Galileo or BeiDou record: not a navigation file")
+    return first
+
+
 def _nav_beside(rover: Path) -> list[Path]:
     # 07590920.05o -> 07590920.05n / .05N / .05g; x.obs -> x.nav; RINEX 3 *_MO.rnx -> *_MN.rnx
     s = rover.name
