@@ -417,34 +417,42 @@ def test_rtklib_pos_read_at_once_equals_line_by_line(tmp_path, monkeypatch, sour
 def test_innovation_tables_are_written_as_python_formats_them(tmp_path):
     """The core's `%.6g` and label columns give the bytes of Python's own formatting (the
     innovation writer was an f-string loop), over magnitudes from 1e-300 to 1e300, both
-    signs, zeros of both signs, ties of the rounding and whole numbers."""
+    signs, zeros of both signs, ties of the rounding and whole numbers; a line per
+    component present (its sd positive), the satellite by name."""
     from gnssins.run.measurements import MEASUREMENT_KINDS
-    from gnssins.run.process import _write_innovations
+    from gnssins.run.process import INNOVATION_HEADER, _write_innovations
 
     rng = np.random.default_rng(3)
     n = 20000
-    rows = np.zeros((n, 12))
+    rows = np.zeros((n, 13))
     rows[:, 0] = 345600.0 + np.sort(rng.uniform(0, 7200, n))
     rows[:, 1] = rng.integers(0, len(MEASUREMENT_KINDS), n)
-    mags = 10.0 ** rng.uniform(-300, 300, (n, 6))
-    rows[:, 2:8] = mags * rng.choice([-1.0, 1.0], (n, 6))
-    nu = rows[:, 2:8]
-    whole = rng.random((n, 6)) < 0.1
+    mags = 10.0 ** rng.uniform(-300, 300, (n, 3))
+    rows[:, 2:5] = mags * rng.choice([-1.0, 1.0], (n, 3))
+    nu = rows[:, 2:5]
+    whole = rng.random((n, 3)) < 0.1
     nu[whole] = np.round(rng.normal(0.0, 1000.0, int(whole.sum())))
     special = [0.0, -0.0, 0.5, 2.5, 9.9999996, 999999.5, 123456.5, 1e-5, 0.0001, 1e16, 7.0]
     rows[: len(special), 2] = special
+    # Components present: one, two or three (the rest sd 0), or none at all.
+    count = rng.integers(0, 4, n)
+    rows[:, 5:8] = 10.0 ** rng.uniform(-300, 300, (n, 3)) * (np.arange(3) < count[:, None])
     rows[:, 8] = rng.exponential(1.0, n)
     rows[:, 9] = rng.integers(0, 2, n)
     rows[:, 10] = rng.integers(0, 2, n)
+    sats = rng.random(n) < 0.3
+    rows[sats, 12] = ord("G") * 256 + rng.integers(1, 33, int(sats.sum()))
     path = tmp_path / "inn.csv"
     _write_innovations(path, rows)
-    lines = ["time_s,kind,nu_1,nu_2,nu_3,sd_1,sd_2,sd_3,normalized,accepted,forced"]
+    lines = [INNOVATION_HEADER]
     for r in rows:
-        lines.append(
-            f"{r[0]:.6f},{MEASUREMENT_KINDS[int(r[1])]},{r[2]:.6g},{r[3]:.6g},{r[4]:.6g},"
-            f"{r[5]:.6g},{r[6]:.6g},{r[7]:.6g},{r[8]:.4f},{int(r[9])},{int(r[10])}"
-        )
+        sat = f"G{int(r[12]) % 256:02d}" if r[12] else ""
+        for k in [k for k in range(3) if r[5 + k] > 0] or [0]:
+            lines.append(
+                f"{r[0]:.6f},{MEASUREMENT_KINDS[int(r[1])]},{sat},{r[2 + k]:.6g},"
+                f"{r[5 + k]:.6g},{r[8]:.4f},{int(r[9])},{int(r[10])},{k + 1}"
+            )
     assert path.read_text() == "\n".join(lines) + "\n"
     empty = tmp_path / "empty.csv"
-    _write_innovations(empty, np.zeros((0, 12)))
+    _write_innovations(empty, np.zeros((0, 13)))
     assert empty.read_text() == lines[0] + "\n"

@@ -50,7 +50,7 @@ def test_process_a_simulated_data_set(dataset, tmp_path):
         out / "innovations_reverse.csv", delimiter=",", names=True, dtype=None, encoding=None
     )
     s_rev = json.loads((out / "summary.json").read_text())["reverse_measurements"]
-    m = rev["kind"] == "gnss_position"
+    m = (rev["kind"] == "gnss_position") & (rev["component"] == 1)
     assert int(np.sum(m & (rev["accepted"] == 1))) == s_rev["gnss_position"]["used"] > 4000
     assert {"summary.json", "config.resolved.toml", "imu_errors.csv"} <= names
     assert {"trajectory.sbet", "trajectory.smrmsg"} <= names

@@ -46,8 +46,11 @@ def residual_ratios(out: Path, kind: str) -> np.ndarray:
         out / "innovations.csv", delimiter=",", names=True, dtype=None, encoding=None
     )
     m = inn["kind"] == kind
-    z = np.column_stack([inn[f"nu_{k}"][m] / inn[f"sd_{k}"][m] for k in (1, 2, 3)])
-    return np.sqrt(np.mean(z**2, axis=0))
+    z = [
+        inn["nu"][m & (inn["component"] == k)] / inn["sd"][m & (inn["component"] == k)]
+        for k in (1, 2, 3)
+    ]
+    return np.array([np.sqrt(np.mean(c**2)) for c in z])
 
 
 def test_car_drive_runs_with_few_rejections(tmp_path):

@@ -98,6 +98,13 @@ def test_tight_beats_loose_on_rtklib_single_points(flight: Path) -> None:
     assert g["gnss_carrier_delta"]["used"] > 8 * 700
     assert g["gnss_carrier_delta"]["rejected"] < 0.001 * g["gnss_carrier_delta"]["used"]
     assert "rx_clock_bias" in summary["states"]
+    # innovations.csv: a line per satellite and observable (DESIGN.md's columns first).
+    lines = (out / "innovations.csv").read_text(encoding="utf-8").splitlines()
+    assert lines[0].startswith("time_s,kind,satellite,nu,sd,normalized,accepted")
+    rows = [line.split(",") for line in lines[1:]]
+    sats = {r[2] for r in rows if r[1] == "gnss_carrier_delta"}
+    assert len(sats) == g["satellites"] and all(s[0] == "G" and len(s) == 3 for s in sats)
+    assert sum(r[1] == "gnss_pseudorange" for r in rows) == g["gnss_pseudorange"]["used"]
     page = (out / "report.html").read_text(encoding="utf-8")
     assert "carrier differences used" in page and "Sky plot" in page
     assert summary["measurements"]["gnss_position"]["used"] == 0

@@ -319,10 +319,16 @@ def _outages(path: Path) -> list[tuple[float, float]]:
 
     if not path.is_file():
         return []
+    lines = path.read_text(encoding="utf-8").splitlines()
+    if not lines:
+        return []
+    col = {name: i for i, name in enumerate(lines[0].split(","))}
+    kind, accepted, comp = col.get("kind", 1), col.get("accepted", 6), col.get("component")
     times = []
-    for line in path.read_text(encoding="utf-8").splitlines()[1:]:
+    for line in lines[1:]:
         f = line.split(",")
-        if len(f) > 9 and f[1] == "gnss_position" and f[9] == "1":
+        first = comp is None or f[comp] == "1"
+        if len(f) == len(col) and f[kind] == "gnss_position" and f[accepted] == "1" and first:
             times.append(float(f[0]))
     return gnss_outages(np.array(times))
 

@@ -286,12 +286,43 @@ def _write_imu_errors(path: Path, result: ProcessResult) -> None:
     write_csv(path, table, ["%.6f"] * table.shape[1], header)
 
 
+#: innovations.csv's columns (DESIGN.md: one row per satellite and observable, and per
+#: component of the other measurements).
+INNOVATION_HEADER = "time_s,kind,satellite,nu,sd,normalized,accepted,forced,component"
+
+
 def _write_innovations(path: Path, rows: np.ndarray) -> None:
-    """The innovation rows of a pass (time, kind, innovation, its sd, normalized,
-    accepted, forced, ...) as CSV, the measurement kind by name, by the core's writer."""
-    header = "time_s,kind,nu_1,nu_2,nu_3,sd_1,sd_2,sd_3,normalized,accepted,forced"
-    formats = ["%.6f", "%s"] + ["%.6g"] * 6 + ["%.4f", "%.0f", "%.0f"]
-    write_csv(path, rows[:, :11].reshape(-1, 11), formats, header, list(MEASUREMENT_KINDS))
+    """The innovation rows of a pass (time, kind, innovation (3), its sd (3),
+    normalized, accepted, forced, ln det S, label) as CSV by the core's writer: a line
+    per component that is there (its sd positive; a record without one keeps its first),
+    the measurement kind by name, the satellite (``G05``; empty for none), the
+    normalized innovation and the verdict of the record the component belongs to."""
+    rows = np.asarray(rows, dtype=float)
+    if rows.ndim != 2:
+        rows = rows.reshape(-1, 13)
+    present = rows[:, 5:8] > 0.0
+    present[~present.any(axis=1), 0] = True
+    idx, comp = np.nonzero(present)
+    labels = rows[:, 12].astype(np.int64) if rows.shape[1] > 12 else np.zeros(len(rows), np.int64)
+    names = sorted({int(v) for v in labels if v > 0})
+    where = {v: len(MEASUREMENT_KINDS) + 1 + i for i, v in enumerate(names)}
+    sat = np.array([where.get(int(v), len(MEASUREMENT_KINDS)) for v in labels], dtype=float)
+    table = np.column_stack(
+        [
+            rows[idx, 0],
+            rows[idx, 1],
+            sat[idx],
+            rows[idx, 2 + comp],
+            rows[idx, 5 + comp],
+            rows[idx, 8],
+            rows[idx, 9],
+            rows[idx, 10],
+            comp + 1.0,
+        ]
+    )
+    text = [*MEASUREMENT_KINDS, "", *(f"{chr(v // 256)}{v % 256:02d}" for v in names)]
+    formats = ["%.6f", "%s", "%s", "%.6g", "%.6g", "%.4f", "%.0f", "%.0f", "%.0f"]
+    write_csv(path, table.reshape(-1, 9), formats, INNOVATION_HEADER, text)
 
 
 def measurement_counts(inn: np.ndarray) -> dict[str, dict[str, int]]:
