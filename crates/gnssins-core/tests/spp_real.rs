@@ -8,7 +8,7 @@ use gnssins_core::gnss::ephemeris::Constellation;
 use gnssins_core::gnss::spp::{solve, SppSettings};
 use gnssins_core::gnss::{rinex_nav, rinex_obs};
 use nalgebra::Vector3;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 mod common;
 
@@ -18,6 +18,40 @@ const NAV: &str = "reach-m2-01_raw_202306291111.nav";
 fn folder() -> Option<PathBuf> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/real/instinct-tckf");
     p.join(OBS).is_file().then_some(p)
+}
+
+/// The GPS single points of every epoch that has one, with the broadcast ionosphere.
+fn gps_single_points(obs: &rinex_obs::ObsFile, nav: &rinex_nav::NavFile) -> Vec<Vector3<f64>> {
+    let s = SppSettings {
+        systems: vec![Constellation::Gps],
+        klobuchar: nav.klobuchar,
+        ..SppSettings::default()
+    };
+    let mut out = Vec::new();
+    let mut start = obs.approx_position;
+    for e in &obs.epochs {
+        if let Ok(sol) = solve(e, obs, &nav.ephemerides, start, &s) {
+            start = Some(sol.position);
+            out.push(Vector3::from(sol.position));
+        }
+    }
+    out
+}
+
+/// `rnx2rtkp -p 0` on `obs` and `nav` with GPS alone (RTKLIB's options file otherwise
+/// turns every system on), the broadcast ionosphere and Saastamoinen, as this core: its
+/// scatter, its number of positions and the distance between its mean and that of
+/// `ours`; None (said) without RTKLIB.
+fn against_rtklib(obs: &Path, nav: &Path, ours: &[Vector3<f64>]) -> Option<(f64, usize, f64)> {
+    let options = "pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys =1\n";
+    let Some(positions) = common::rtklib_single(obs, &[nav.to_path_buf()], &[], Some(options)) else {
+        eprintln!("rnx2rtkp not installed: no comparison");
+        return None;
+    };
+    let theirs: Vec<Vector3<f64>> = positions.into_iter().map(Vector3::from).collect();
+    let (sr, nr) = scatter(&theirs);
+    let mean = |p: &[Vector3<f64>]| p.iter().sum::<Vector3<f64>>() / p.len() as f64;
+    Some((sr, nr, (mean(ours) - mean(&theirs)).norm()))
 }
 
 /// rms of the 3-D distances from the mean, and the number of positions.
@@ -35,33 +69,13 @@ fn a_real_static_receiver_scatters_no_more_than_with_rtklib() {
     };
     let obs = rinex_obs::parse(&std::fs::read_to_string(dir.join(OBS)).unwrap()).unwrap();
     let nav = rinex_nav::parse(&std::fs::read_to_string(dir.join(NAV)).unwrap()).unwrap();
-    let s = SppSettings {
-        systems: vec![Constellation::Gps],
-        klobuchar: nav.klobuchar,
-        ..SppSettings::default()
-    };
-    let mut ours = Vec::new();
-    let mut start = obs.approx_position;
-    for e in &obs.epochs {
-        if let Ok(sol) = solve(e, &obs, &nav.ephemerides, start, &s) {
-            start = Some(sol.position);
-            ours.push(Vector3::from(sol.position));
-        }
-    }
+    let ours = gps_single_points(&obs, &nav);
     let (sc, n) = scatter(&ours);
     println!("gnssins GPS: {n} of {} epochs, scatter {sc:.3} m", obs.epochs.len());
     assert!(n as f64 > 0.95 * obs.epochs.len() as f64);
-    // GPS alone (RTKLIB's options file otherwise turns every system on), the broadcast
-    // ionosphere and Saastamoinen, as this core.
-    let options = "pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys =1\n";
-    let Some(positions) = common::rtklib_single(&dir.join(OBS), &[dir.join(NAV)], &[], Some(options)) else {
-        eprintln!("rnx2rtkp not installed: no comparison");
+    let Some((sr, nr, mean_gap)) = against_rtklib(&dir.join(OBS), &dir.join(NAV), &ours) else {
         return;
     };
-    let theirs: Vec<Vector3<f64>> = positions.into_iter().map(Vector3::from).collect();
-    let (sr, nr) = scatter(&theirs);
-    let mean_gap =
-        (ours.iter().sum::<Vector3<f64>>() / n as f64 - theirs.iter().sum::<Vector3<f64>>() / nr as f64).norm();
     println!("rnx2rtkp GPS brdc+saas: {nr} epochs, scatter {sr:.3} m; means {mean_gap:.3} m apart");
     assert_eq!(nr, n);
     assert!(sc <= sr, "{sc} {sr}");
@@ -99,34 +113,16 @@ fn rinex_2_observations_and_navigation_give_rtklib_s_single_points() {
     std::fs::remove_dir_all(&tmp).unwrap();
     let nav = rinex_nav::parse(&std::fs::read_to_string(&nav2).unwrap()).unwrap();
     assert!(nav.ephemerides.len() > 100 && nav.klobuchar.is_some());
-    let s = SppSettings {
-        systems: vec![Constellation::Gps],
-        klobuchar: nav.klobuchar,
-        ..SppSettings::default()
-    };
-    let mut ours = Vec::new();
-    let mut start = obs.approx_position;
-    for e in &obs.epochs {
-        if let Ok(sol) = solve(e, &obs, &nav.ephemerides, start, &s) {
-            start = Some(sol.position);
-            ours.push(Vector3::from(sol.position));
-        }
-    }
+    let ours = gps_single_points(&obs, &nav);
     let (sc, n) = scatter(&ours);
     println!(
         "gnssins, RINEX 2: {n} of {} epochs, scatter {sc:.3} m",
         obs.epochs.len()
     );
     assert!(n as f64 > 0.95 * obs.epochs.len() as f64);
-    let options = "pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys =1\n";
-    let Some(positions) = common::rtklib_single(&obs2, &[nav2], &[], Some(options)) else {
-        eprintln!("rnx2rtkp not installed: no comparison");
+    let Some((sr, nr, mean_gap)) = against_rtklib(&obs2, &nav2, &ours) else {
         return;
     };
-    let theirs: Vec<Vector3<f64>> = positions.into_iter().map(Vector3::from).collect();
-    let (sr, nr) = scatter(&theirs);
-    let mean_gap =
-        (ours.iter().sum::<Vector3<f64>>() / n as f64 - theirs.iter().sum::<Vector3<f64>>() / nr as f64).norm();
     println!("rnx2rtkp, RINEX 2: {nr} epochs, scatter {sr:.3} m; means {mean_gap:.3} m apart");
     // The same epochs (five of five satellites on one side refused by GDOP, as RTKLIB
     // does); the scatter 1.674 m against RTKLIB's 1.602 m, the means 0.23 m apart.

@@ -109,42 +109,65 @@ pub(crate) fn civil_epoch(sys: Constellation, y: i64, mo: i64, d: i64, h: i64, m
     SystemTime { week, sow }
 }
 
-/// A GLONASS record (its four lines, the first at line `line_no`): the epoch (UTC(SU))
-/// to GPS time, km to m.
-fn glonass_record(l: &[&str], line_no: usize, v2: bool) -> Result<GlonassEphemeris, CoreError> {
+/// The first line of a record: the satellite's number, its epoch (year, month, day,
+/// hour, minute, second: RINEX 3's `G01 2023 01 08 10 00 00`, RINEX 2's two-digit year
+/// ` 1 05  4  2  2  0  0.0`), and where its values and those of its continuation lines
+/// begin.
+struct Head {
+    prn: u8,
+    epoch: (i64, i64, i64, i64, i64, f64),
+    first: usize,
+    cont: usize,
+}
+
+fn head(l: &str, line_no: usize, v2: bool) -> Result<Head, CoreError> {
     let (prn_at, epoch_at, first, cont): ((usize, usize), [usize; 7], usize, usize) = if v2 {
         ((0, 2), [2, 5, 8, 11, 14, 17, 22], 22, 3)
     } else {
         ((1, 3), [4, 9, 12, 15, 18, 21, 24], 23, 4)
     };
-    let slot: u8 = l[0]
+    let prn: u8 = l
         .get(prn_at.0..prn_at.1)
         .unwrap_or("")
         .trim()
         .parse()
         .map_err(|_| bad(line_no, "no satellite number"))?;
     let number = |j: usize| -> Result<f64, CoreError> {
-        l[0].get(epoch_at[j]..epoch_at[j + 1] - usize::from(!v2))
+        l.get(epoch_at[j]..epoch_at[j + 1] - usize::from(!v2))
             .unwrap_or("")
             .trim()
             .parse()
             .map_err(|_| bad(line_no, "the epoch is not a date"))
     };
-    let mut y = number(0)? as i64;
+    let int = |j: usize| number(j).map(|v| v as i64);
+    let mut y = int(0)?;
     if v2 {
+        // Two digits: 80-99 the 1900s, 00-79 the 2000s (RINEX 2.11, 6.5).
         y += if y >= 80 { 1900 } else { 2000 };
     }
-    let (mo, d, h, mi, sec) = (
-        number(1)? as i64,
-        number(2)? as i64,
-        number(3)? as i64,
-        number(4)? as i64,
-        number(5)?,
-    );
+    let (mo, d, h, mi) = (int(1)?, int(2)?, int(3)?, int(4)?);
+    let sec = if v2 { number(5)? } else { int(5)? as f64 };
     if !((1..=12).contains(&mo) && (1..=31).contains(&d) && (0..24).contains(&h) && (0..60).contains(&mi) && sec < 61.0)
     {
         return Err(bad(line_no, "the epoch is not a date"));
     }
+    Ok(Head {
+        prn,
+        epoch: (y, mo, d, h, mi, sec),
+        first,
+        cont,
+    })
+}
+
+/// A GLONASS record (its four lines, the first at line `line_no`): the epoch (UTC(SU))
+/// to GPS time, km to m.
+fn glonass_record(l: &[&str], line_no: usize, v2: bool) -> Result<GlonassEphemeris, CoreError> {
+    let Head {
+        prn: slot,
+        epoch: (y, mo, d, h, mi, sec),
+        first,
+        cont,
+    } = head(l[0], line_no, v2)?;
     let utc = civil_epoch(Constellation::Gps, y, mo, d, h, mi, sec);
     let toe = glonass::after(&utc, glonass::gps_minus_utc(days_from_civil(y, mo, d)));
     let f = |row: usize, c: usize| {
@@ -248,12 +271,6 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
         };
         // GLONASS and SBAS records have 3 continuation lines, the others 7.
         let rest = if matches!(letter, 'R' | 'S') { 3 } else { 7 };
-        // Where the satellite's number, the epoch's fields and the values begin.
-        let (prn_at, epoch_at, first, cont) = if v2.is_some() {
-            ((0, 2), [2, 5, 8, 11, 14, 17, 22], 22, 3)
-        } else {
-            ((1, 3), [4, 9, 12, 15, 18, 21, 24], 23, 4)
-        };
         if k + rest >= lines.len() {
             return Err(bad(k + 1, "record cut short"));
         }
@@ -272,35 +289,12 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
             continue;
         };
         let line_no = k + 1;
-        let prn: u8 = l
-            .get(prn_at.0..prn_at.1)
-            .unwrap_or("")
-            .trim()
-            .parse()
-            .map_err(|_| bad(line_no, "no satellite number"))?;
-        let number = |j: usize| -> Result<f64, CoreError> {
-            l.get(epoch_at[j]..epoch_at[j + 1] - usize::from(v2.is_none()))
-                .unwrap_or("")
-                .trim()
-                .parse()
-                .map_err(|_| bad(line_no, "the epoch is not a date"))
-        };
-        let int = |j: usize| number(j).map(|v| v as i64);
-        let mut y = int(0)?;
-        if v2.is_some() {
-            // Two digits: 80-99 the 1900s, 00-79 the 2000s (RINEX 2.11, 6.5).
-            y += if y >= 80 { 1900 } else { 2000 };
-        }
-        let (mo, d, h, mi) = (int(1)?, int(2)?, int(3)?, int(4)?);
-        let s = if v2.is_some() { number(5)? } else { int(5)? as f64 };
-        if !((1..=12).contains(&mo)
-            && (1..=31).contains(&d)
-            && (0..24).contains(&h)
-            && (0..60).contains(&mi)
-            && s < 61.0)
-        {
-            return Err(bad(line_no, "the epoch is not a date"));
-        }
+        let Head {
+            prn,
+            epoch: (y, mo, d, h, mi, s),
+            first,
+            cont,
+        } = head(l, line_no, v2.is_some())?;
         let toc = civil_epoch(system, y, mo, d, h, mi, s);
         let mut v = [0.0; 31];
         for (j, x) in v.iter_mut().enumerate().take(3) {
