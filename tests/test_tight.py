@@ -267,3 +267,40 @@ def test_simulate_raw_gnss_and_a_sky_mask_from_the_command_line(tmp_path: Path) 
     )
     assert r.returncode == 1 and "mask.txt" in r.stderr and "line 2" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "t").exists()
+
+
+def test_a_simulated_base_station_gives_rtklib_a_fixed_solution(tmp_path: Path) -> None:
+    """`gnssins simulate --raw-gnss NAV --base-offset E N U` (DESIGN.md's contract): a
+    base station's observations (its true position in the header, a clock of its own)
+    beside the rover's; RTKLIB's kinematic solution of the pair fixes its ambiguities and
+    lands on the antenna's truth to centimetres (measured 2026-12-21: 86 % fixed, 1.5 cm
+    horizontal RMS, 2.6 cm up)."""
+    import subprocess
+    import sys
+
+    from gnssins.io.gnss import read_rtklib_pos
+
+    out = tmp_path / "s"
+    args = ["simulate", "--duration", "600", "--rest", "60", "--imu-rate", "50", "--quiet"]
+    args += ["--raw-gnss", str(NAV), "--base-offset", "500", "300", "0", "--out", str(out)]
+    r = subprocess.run([sys.executable, "-m", "gnssins", *args], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    head = (out / "base.obs").read_text(encoding="ascii").split("END OF HEADER")[0]
+    xyz = next(line for line in head.splitlines() if "APPROX POSITION XYZ" in line)
+    assert np.linalg.norm([float(v) for v in xyz.split()[:3]]) > 6.3e6
+    args = ["gnss", "rover.obs", "--base", "base.obs", "--nav", NAV.name, "--out", "rtk.pos"]
+    r = subprocess.run(
+        [sys.executable, "-m", "gnssins", *args], cwd=out, capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    g = read_rtklib_pos(out / "rtk.pos")
+    t = np.genfromtxt(out / "gnss_truth.csv", delimiter=",", names=True)
+    i = np.searchsorted(t["time_s"], g.time_s - 1e-6)
+    assert np.all(np.abs(t["time_s"][i] - g.time_s) < 1e-3)
+    lat = np.radians(t["lat_deg"][i])
+    dn = (g.lat_rad - lat) * 6_378_137.0
+    de = (g.lon_rad - np.radians(t["lon_deg"][i])) * 6_378_137.0 * np.cos(lat)
+    fixed = g.quality == 1
+    h = np.sqrt(np.mean((dn**2 + de**2)[fixed]))
+    print(f"fixed {fixed.mean():.3f}, horizontal RMS {h:.4f} m")
+    assert fixed.mean() > 0.7 and h < 0.03

@@ -319,6 +319,10 @@ fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict
         let (text, clock) = py.detach(|| raw::simulate(&s.gnss_truth, c.lever_arm_b_m, c.seed, r))?;
         d.set_item("raw_rinex", text)?;
         d.set_item("raw_clock", to_array2(py, clock, 2)?)?;
+        if let Some((text, xyz)) = py.detach(|| raw::simulate_base(&s.gnss_truth, c.lever_arm_b_m, c.seed, r))? {
+            d.set_item("raw_base_rinex", text)?;
+            d.set_item("raw_base_xyz", xyz.to_vec())?;
+        }
     }
     let st = &s.sensor_truth;
     for (name, v) in [

@@ -55,6 +55,9 @@ pub struct RawSimArgs {
     clock_bias_m: f64,
     clock_drift_mps: f64,
     blockages: Vec<(f64, f64, f64, f64, f64)>,
+    /// A base station this far east, north and up of the first antenna position (m), or
+    /// None.
+    base_offset_enu_m: Option<[f64; 3]>,
 }
 
 /// The prepared ranges and what the filter needs with them.
@@ -182,6 +185,51 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
     })
 }
 
+/// The base station of `a` (its `base_offset_enu_m` from the first antenna position of
+/// `truth`): its RINEX 3 text (the base's true position in the header, a receiver clock
+/// of its own, noise of its own) and its position (ECEF, m); None without an offset.
+///
+/// # Errors
+/// As [`simulate`].
+pub fn simulate_base(
+    truth: &[TruthState],
+    lever_arm_b: [f64; 3],
+    seed: u64,
+    a: &RawSimArgs,
+) -> PyResult<Option<(String, [f64; 3])>> {
+    let (Some(off), Some(first)) = (a.base_offset_enu_m, truth.first()) else {
+        return Ok(None);
+    };
+    let c_nb = gnssins_core::attitude::dcm_from_euler(&first.euler);
+    let (lat, lon, h) =
+        gnssins_core::geometry::point_position(first.lat, first.lon, first.height, &c_nb, &Vector3::from(lever_arm_b));
+    let (m, n) = gnssins_core::earth::radii(lat);
+    let base = TruthState {
+        time: first.time,
+        lat: lat + off[1] / (m + h),
+        lon: lon + off[0] / ((n + h) * lat.cos()),
+        height: h + off[2],
+        v_n: Vector3::zeros(),
+        euler: Vector3::zeros(),
+        omega_ib_b: Vector3::zeros(),
+    };
+    let still: Vec<TruthState> = truth.iter().map(|t| TruthState { time: t.time, ..base }).collect();
+    let b = RawSimArgs {
+        nav: a.nav.clone(),
+        systems: a.systems.clone(),
+        clock: a.clock.clone(),
+        // Another receiver's clock: its own bias and drift.
+        clock_bias_m: -0.6 * a.clock_bias_m,
+        clock_drift_mps: -0.4 * a.clock_drift_mps,
+        blockages: Vec::new(),
+        base_offset_enu_m: None,
+        ..*a
+    };
+    let position = *gnssins_core::earth::geodetic_to_ecef(base.lat, base.lon, base.height).as_ref();
+    let (text, _) = simulate_at(&still, [0.0; 3], seed.wrapping_add(1), &b, Some(position))?;
+    Ok(Some((text, position)))
+}
+
 /// The RINEX 3 text of the raw observations of the truth at the GNSS epochs, and the
 /// receiver clock's true bias and drift per epoch.
 ///
@@ -193,6 +241,16 @@ pub fn simulate(
     lever_arm_b: [f64; 3],
     seed: u64,
     a: &RawSimArgs,
+) -> PyResult<(String, Vec<f64>)> {
+    simulate_at(truth, lever_arm_b, seed, a, None)
+}
+
+fn simulate_at(
+    truth: &[TruthState],
+    lever_arm_b: [f64; 3],
+    seed: u64,
+    a: &RawSimArgs,
+    approx_position: Option<[f64; 3]>,
 ) -> PyResult<(String, Vec<f64>)> {
     let (ephs, klobuchar) = navigation(&a.nav)?;
     let clock = clock_of(&a.clock)?;
@@ -229,7 +287,8 @@ pub fn simulate(
         lever_arm_b: Vector3::from(lever_arm_b),
         seed,
     };
-    let out = simulate_raw(truth, &ephs, &cfg).map_err(|e| InputError::new_err(e.to_string()))?;
+    let mut out = simulate_raw(truth, &ephs, &cfg).map_err(|e| InputError::new_err(e.to_string()))?;
+    out.obs.approx_position = approx_position;
     if out.obs.epochs.iter().all(|e| e.satellites.is_empty()) {
         return Err(InputError::new_err(format!(
             "raw GNSS: no satellite of the navigation files at the simulated times (GPS week {week}): set gps_week and start_tow_s within their ephemerides' hours"

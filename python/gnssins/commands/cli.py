@@ -206,6 +206,15 @@ def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
     "this navigation file (repeatable), at its hours unless --config says when",
 )
 @click.option(
+    "--base-offset",
+    nargs=3,
+    type=float,
+    default=None,
+    metavar="E N U",
+    help="with --raw-gnss: a base station's observations too (base.obs), this far east, "
+    "north, up of the first antenna position, m",
+)
+@click.option(
     "--sky-mask",
     help="with --raw-gnss: blockages, a line each: az_from_deg az_to_deg "
     "min_elevation_deg [t_from_s t_to_s]",
@@ -239,6 +248,7 @@ def simulate_cmd(
     static_s: float | None,
     raw_gnss: tuple[str, ...],
     sky_mask: str | None,
+    base_offset: tuple[float, float, float] | None,
     **fields: Any,
 ) -> None:
     """Simulate a helicopter survey flight (or, with --vehicle, a car, a hand-held walk or
@@ -265,8 +275,10 @@ def simulate_cmd(
         cfg.sensor_errors = False
     if raw_gnss:
         _raw_gnss_options(cfg, raw_gnss, sky_mask, timed=config_file is not None)
-    elif sky_mask:
-        raise click.UsageError("--sky-mask goes with --raw-gnss")
+        if base_offset:
+            cfg.raw_base_offset_m = tuple(base_offset)
+    elif sky_mask or base_offset:
+        raise click.UsageError("--sky-mask and --base-offset go with --raw-gnss")
     if static_s is not None:
         # A rest that long, then a short flight that is not simulated.
         cfg.rest_s, cfg.duration_s, cfg.window_start_s = static_s, 2 * static_s + 600.0, 0.0

@@ -199,6 +199,10 @@ class SimConfig:
     raw_clock_bias_m: float = 250.0
     raw_clock_drift_mps: float = 40.0
     raw_blockages: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    # A base station (base.obs, its true position in the header) this far east, north
+    # and up of the first antenna position (m), with a receiver clock of its own; None:
+    # none.
+    raw_base_offset_m: tuple[float, float, float] | None = None
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "config") -> SimConfig:
@@ -218,6 +222,8 @@ class SimConfig:
             d["raw_nav"] = [str(x) for x in d["raw_nav"]]
         if "raw_blockages" in d:
             d["raw_blockages"] = [tuple(float(x) for x in b) for b in d["raw_blockages"]]
+        if d.get("raw_base_offset_m") is not None:
+            d["raw_base_offset_m"] = tuple(float(x) for x in d["raw_base_offset_m"])
         return cls(**d)
 
     def to_dict(self) -> dict[str, Any]:
@@ -366,6 +372,11 @@ class SimConfig:
                 (self.time0_s + a, self.time0_s + b, f * DEG, t * DEG, e * DEG)
                 for a, b, f, t, e in self.raw_blockages
             ],
+            "base_offset_enu_m": (
+                None
+                if self.raw_base_offset_m is None
+                else [float(v) for v in self.raw_base_offset_m]
+            ),
         }
 
     def events(self) -> list[float]:
@@ -417,6 +428,10 @@ class SimResult:
     raw_rinex: str | None = None
     #: (m, 2) the receiver clock's true bias (m) and drift (m/s) at each GNSS epoch.
     raw_clock: np.ndarray | None = None
+    #: The base station's RINEX 3 text (``raw_base_offset_m``) and its true position
+    #: (ECEF, m), None without.
+    raw_base_rinex: str | None = None
+    raw_base_xyz: tuple[float, float, float] | None = None
 
     def with_outages(self, windows_s: list[tuple[float, float]]) -> SimResult:
         """The same flight with GNSS outages ``[start, end]`` (s from the record's start)
@@ -473,6 +488,8 @@ def simulate(config: SimConfig | None = None) -> SimResult:
         events=Trajectory(state=d["events"]),
         raw_rinex=d.get("raw_rinex"),
         raw_clock=d.get("raw_clock"),
+        raw_base_rinex=d.get("raw_base_rinex"),
+        raw_base_xyz=tuple(d["raw_base_xyz"]) if "raw_base_xyz" in d else None,
         **_baro(cfg, d["truth"]),
     )
 
@@ -551,6 +568,9 @@ def write_simulation(
         if result.raw_rinex is not None:
             with atomic_file(tmp / "rover.obs") as t:
                 t.write_text(result.raw_rinex, encoding="ascii")
+            if result.raw_base_rinex is not None:
+                with atomic_file(tmp / "base.obs") as t:
+                    t.write_text(result.raw_base_rinex, encoding="ascii")
             for p in cfg.raw_nav:
                 shutil.copyfile(p, tmp / Path(p).name)
         events = result.events.state[:, 0]
