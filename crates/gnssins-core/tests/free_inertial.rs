@@ -8,18 +8,10 @@ use gnssins_core::mechanization::{mechanize, Direction, NavState};
 use gnssins_core::sim::trajectory::{simulate_exact, ExactRecord};
 use gnssins_core::sim::{ImuGrid, Site, SurveyProfile, SurveyProfileConfig, TruthState};
 
-const MGON_PER_RAD: f64 = 200_000.0 / std::f64::consts::PI;
+mod common;
+use common::truth_nav;
 
-fn nav_state(t: &TruthState) -> NavState {
-    NavState {
-        time: t.time,
-        lat: t.lat,
-        lon: t.lon,
-        height: t.height,
-        v_n: t.v_n,
-        q_nb: quat_from_euler(&t.euler),
-    }
-}
+const MGON_PER_RAD: f64 = 200_000.0 / std::f64::consts::PI;
 
 struct MaxErrors {
     position_m: f64,
@@ -76,7 +68,7 @@ fn run(rate_hz: f64) {
     assert!(first_line_end < window.1);
     let rec = exact_record(&profile, rate_hz, window);
     let mut fwd = Vec::new();
-    mechanize(&rec.imu, &nav_state(&rec.truth[0]), Direction::Forward, &mut fwd).unwrap();
+    mechanize(&rec.imu, &truth_nav(&rec.truth[0]), Direction::Forward, &mut fwd).unwrap();
     let e = max_errors(&fwd, &rec.truth);
     println!(
         "{rate_hz} Hz forward: position {:.2e} m, velocity {:.2e} m/s, attitude {:.2e} mgon",
@@ -87,7 +79,7 @@ fn run(rate_hz: f64) {
     let mut bwd = Vec::new();
     mechanize(
         &rec.imu,
-        &nav_state(rec.truth.last().unwrap()),
+        &truth_nav(rec.truth.last().unwrap()),
         Direction::Backward,
         &mut bwd,
     )
@@ -119,7 +111,7 @@ fn vehicle(cfg: &SurveyProfileConfig, rate_hz: f64) -> MaxErrors {
     let vehicle = cfg.vehicle;
     let rec = exact_record(&profile, rate_hz, (0.0, profile.config.duration_s));
     let mut fwd = Vec::new();
-    mechanize(&rec.imu, &nav_state(&rec.truth[0]), Direction::Forward, &mut fwd).unwrap();
+    mechanize(&rec.imu, &truth_nav(&rec.truth[0]), Direction::Forward, &mut fwd).unwrap();
     let e = max_errors(&fwd, &rec.truth);
     println!(
         "{vehicle:?} at {rate_hz} Hz over {} s: position {:.2e} m, velocity {:.2e} m/s, attitude {:.2e} mgon",
