@@ -463,6 +463,9 @@ pub struct Merge<const N: usize> {
     live_key: Option<u64>,
     live_p: SMatrix<f64, N, N>,
     gain: Option<Gain<N>>,
+    /// The states the combination leaves out ([`uncombined`]), found at the first
+    /// combination.
+    apart: Option<Vec<usize>>,
     /// The smoothed solution, decimated.
     pub smoothed: Decimated,
     solution: Option<Box<dyn SolutionSink + Send>>,
@@ -481,6 +484,7 @@ impl<const N: usize> Merge<N> {
             stored,
             live_is_forward,
             live_key: None,
+            apart: None,
             live_p: SMatrix::zeros(),
             gain: None,
             smoothed,
@@ -537,11 +541,11 @@ impl<const N: usize> Merge<N> {
             (stored, live)
         };
         if self.gain.as_ref().is_none_or(|g| g.keys != (f.key, b.key)) {
-            let apart = uncombined(layout);
+            let apart = self.apart.get_or_insert_with(|| uncombined(layout));
             self.gain = Some(if apart.is_empty() {
                 Gain::new(&f, &b)?
             } else {
-                let (pf, pb) = (without(f.p, &apart), without(b.p, &apart));
+                let (pf, pb) = (without(f.p, apart), without(b.p, apart));
                 Gain::new(&Side { p: &pf, ..f }, &Side { p: &pb, ..b })?
             });
         }

@@ -304,9 +304,11 @@ def _write_innovations(path: Path, rows: np.ndarray) -> None:
     present[~present.any(axis=1), 0] = True
     idx, comp = np.nonzero(present)
     labels = rows[:, 12].astype(np.int64) if rows.shape[1] > 12 else np.zeros(len(rows), np.int64)
-    names = sorted({int(v) for v in labels if v > 0})
-    where = {v: len(MEASUREMENT_KINDS) + 1 + i for i, v in enumerate(names)}
-    sat = np.array([where.get(int(v), len(MEASUREMENT_KINDS)) for v in labels], dtype=float)
+    names = [int(v) for v in np.unique(labels[labels > 0])]
+    # The satellite column indexes the labels after the kinds: "" then the names.
+    first = len(MEASUREMENT_KINDS)
+    found = first + 1 + np.searchsorted(np.array(names, dtype=np.int64), labels)
+    sat = np.where(labels > 0, found, first).astype(float)
     table = np.column_stack(
         [
             rows[idx, 0],

@@ -162,12 +162,7 @@ impl<'a> Source<'a> {
     /// The carrier phases of `input` (none when its settings leave the carrier out).
     pub fn new(input: Input<'a>) -> Self {
         let mut dt: Vec<f64> = input.epochs.windows(2).map(|w| w[1].time.sow - w[0].time.sow).collect();
-        let typical = if dt.is_empty() {
-            SPAN_S
-        } else {
-            let m = dt.len() / 2;
-            *dt.select_nth_unstable_by(m, f64::total_cmp).1
-        };
+        let typical = median(&mut dt).unwrap_or(SPAN_S);
         Self {
             input,
             previous: None,

@@ -222,8 +222,9 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
     prn_list.dedup();
     let h = 5e-3;
     for (k, s) in truth.iter().enumerate() {
+        // The interval since the previous epoch (0 at the first).
+        let dt = if k > 0 { s.time - truth[k - 1].time } else { 0.0 };
         if k > 0 {
-            let dt = s.time - truth[k - 1].time;
             // The exact discretization of the bias-drift model.
             let q = Matrix2::new(
                 c.bias_psd * dt + c.drift_psd * dt.powi(3) / 3.0,
@@ -319,7 +320,6 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
             }
         }
         seen.sort_by_key(|x| (x.0, x.1));
-        let dt = if k > 0 { s.time - truth[k - 1].time } else { 0.0 };
         let mut satellites = Vec::with_capacity(seen.len());
         for &(sys, prn, el, pr, rr, f, phase) in &seen {
             let ob = |value: f64, lli: u8| Some(Observation { value, lli, ssi: 0 });
