@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from gnssins.errors import FileFormatError
-from gnssins.io.imu import MAX_BRIDGED_SAMPLES, read_imu
+from gnssins.io.imu import MAX_BRIDGED_SAMPLES, ImuTextLayout, read_imu
 
 BAD = Path(__file__).parent / "data" / "bad"
 
@@ -78,9 +78,29 @@ def test_short_gaps_are_bridged_and_reported(tmp_path):
     full = read_imu(BAD / "imu.txt")
     assert imu.shape == full.shape
     np.testing.assert_allclose(imu[:, 0], full[:, 0], atol=1e-9)
-    # At rest the bridged samples carry the neighbours' rate: the same increments.
-    np.testing.assert_allclose(imu[:, 1:], full[:, 1:], rtol=1e-9, atol=1e-15)
+    # At rest the bridged samples carry the neighbours' rate: the same increments (to the
+    # time stamps' rounding: their spacing comes from the stamps).
+    np.testing.assert_allclose(imu[:, 1:], full[:, 1:], rtol=1e-8, atol=1e-15)
     assert len(report) == 1 and f"bridged 1 gap of up to {missing} IMU samples" in report[0]
+
+
+def test_a_gap_of_no_whole_number_of_intervals_keeps_every_rate(tmp_path):
+    """A logger's 0.285 s gap at 50 Hz (14.26 intervals, the VN-310 record of
+    shared/data): the bridged samples share the time before the sample after the gap, so
+    every increment over its own interval is the rate at rest; a gap beyond 5 samples is
+    bridged only within [input] imu_bridge_max_s, and refused naming the key otherwise."""
+    rate_f, rate_w = np.array([0.3, -0.6, -9.78]), np.array([1e-4, -2e-4, 5e-5])
+    t = np.concatenate([np.arange(100) * 0.02, 99 * 0.02 + 0.285 + np.arange(100) * 0.02])
+    rows = [f"{x:.6f},{','.join(f'{v:g}' for v in (*rate_w, *rate_f))}" for x in t]
+    path = tmp_path / "imu.csv"
+    path.write_text("\n".join(rows) + "\n")
+    with pytest.raises(FileFormatError, match=r"13 samples missing.*imu_bridge_max_s"):
+        read_imu(path, "text", ImuTextLayout())
+    imu = read_imu(path, "text", ImuTextLayout(), bridge_max_s=0.5)
+    dt = np.diff(imu[:, 0])
+    assert imu.shape[0] == 213 and dt.max() < 1.03 * 0.02
+    np.testing.assert_allclose(imu[1:, 4:] / dt[:, None], np.tile(rate_f, (212, 1)), rtol=1e-6)
+    np.testing.assert_allclose(imu[1:, 1:4] / dt[:, None], np.tile(rate_w, (212, 1)), rtol=1e-6)
 
 
 def test_gaps_found_in_chunks_are_those_of_a_whole_diff(monkeypatch):

@@ -86,3 +86,10 @@ def sbet_at_sensor(
 def allan_deviation(
     y: npt.NDArray[np.float64], rate_hz: float, factors: list[int]
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.uint64]]: ...
+def write_rinex_obs(
+    types: list[tuple[str, list[str]]],
+    epochs: list[tuple[int, float, list[tuple[str, int, list[tuple[float, int, int] | None]]]]],
+    approx_position: tuple[float, float, float] | None,
+    program: str,
+    marker: str,
+) -> str: ...

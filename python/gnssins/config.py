@@ -116,6 +116,10 @@ class InputSection(_Section):
     gnss_sd_floor_m: float = Field(0.0, ge=0, le=MAX_SD_M)
     #: Worst RTKLIB quality flag used: 1 fix, 2 float, 3 sbas, 4 dgps, 5 single, 6 ppp.
     gnss_max_q: int = Field(6, ge=1, le=6)
+    #: Longest IMU gap bridged (s) with the neighbours' mean rate; 0: at most
+    #: MAX_BRIDGED_SAMPLES samples (gnssins.io.imu.bridge_gaps). For a record known to be
+    #: quiet in its gaps (a logger that drops a burst at rest); longer gaps are refused.
+    imu_bridge_max_s: float = Field(0.0, ge=0, le=10.0)
     #: Optional RTKLIB time-tag file of a text IMU whose time column is a tick counter:
     #: the ticks are mapped to GPS time through it (gnssins.io.timetag).
     imu_timetag: str | None = None

@@ -210,11 +210,16 @@ pub const MIN_TRACK_SPEED_MPS: f64 = 0.5;
 pub const MAX_TRACK_TURN_RAD: f64 = 0.261_799_387_799_149_4;
 /// Shortest window of the track's own best window (s).
 pub const MIN_TRACK_WINDOW_S: f64 = 1.0;
+/// Largest heading sigma the GNSS noise of a chord may give in the track's own best
+/// window (rad, 20 deg): beyond it the chord is the positions' scatter, not a course (a
+/// receiver at rest with metre-level single points).
+pub const MAX_TRACK_NOISE_RAD: f64 = 0.349_065_850_398_865_9;
 
 /// The track's own best window when none meets the settings: of the windows of
 /// `window_s`, its half and its quarter (not below [`MIN_TRACK_WINDOW_S`]) whose chords
 /// are all at least [`MIN_TRACK_SPEED_MPS`] fast and within [`MAX_TRACK_TURN_RAD`] (or
-/// the configured turn, if larger) of the course, the one whose heading is known best:
+/// the configured turn, if larger) of the course, and whose chord's GNSS noise is within
+/// [`MAX_TRACK_NOISE_RAD`], the one whose heading is known best:
 /// the least `hypot(GNSS noise of the chord, turn / sqrt 3, carry(middle))` — `carry` the
 /// heading sigma the gyros add from the window's middle to the start of the pass — the
 /// first of equals in the direction of the pass.
@@ -249,6 +254,9 @@ fn best_window(
                 .fold(0.0, f64::max);
             let chord = w.p[4] - w.p[0];
             let chord_sd = sd_pos * std::f64::consts::SQRT_2 / chord.x.hypot(chord.y);
+            if !(chord_sd <= MAX_TRACK_NOISE_RAD) {
+                continue;
+            }
             let score = chord_sd.hypot(w.turn / 3f64.sqrt()).hypot(carry(a + len / 2.0));
             if best.as_ref().is_none_or(|(b, _)| score < *b) {
                 best = Some((score, w));

@@ -449,11 +449,19 @@ fn prepare<'a>(
             motion,
             max_gyrocompass_sd,
         } => {
-            let good = start_rest(window)
+            let gyrocompass = start_rest(window)
                 .filter(|(a, b)| b - a >= MIN_ALIGNMENT_S)
-                .and_then(|r| coarse_align(imu, r, first.lat, &sensor).ok())
-                .is_some_and(|c| c.sd_euler.z <= max_gyrocompass_sd);
-            if good {
+                .and_then(|r| coarse_align(imu, r, first.lat, &sensor).ok());
+            // Static where the gyros gyrocompass well enough, and also where they do not
+            // but the track gives no better heading: no window in motion (a receiver
+            // that never moves beyond its GNSS noise), or one whose heading is known
+            // worse than the gyrocompass's (the slower, honest start).
+            let static_ = gyrocompass.as_ref().is_some_and(|c| {
+                c.sd_euler.z <= max_gyrocompass_sd
+                    || motion_alignment(imu, &inside, &sensor, &motion, backward)
+                        .map_or(true, |m| m.sd_euler.z >= c.sd_euler.z)
+            });
+            if static_ {
                 AttitudeInit::Static(sensor)
             } else {
                 AttitudeInit::InMotion(sensor, motion)

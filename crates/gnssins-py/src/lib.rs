@@ -1292,5 +1292,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fill_npz_columns, m)?)?;
     m.add_function(wrap_pyfunction!(dcm_from_euler, m)?)?;
     m.add_function(wrap_pyfunction!(sbet_at_sensor, m)?)?;
+    m.add_function(wrap_pyfunction!(raw::write_rinex_obs, m)?)?;
     Ok(())
 }

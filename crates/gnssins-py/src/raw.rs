@@ -295,5 +295,61 @@ fn simulate_at(
         )));
     }
     let clock_rows = out.clock.iter().flat_map(|(b, d)| [*b, *d]).collect();
-    Ok((rinex_obs::write(&out.obs, "gnssins simulate"), clock_rows))
+    Ok((rinex_obs::write(&out.obs, "gnssins simulate", "SIMULATED"), clock_rows))
+}
+
+/// One satellite's observations at an epoch: system letter, number, and per observation
+/// type of its system the value with its loss-of-lock and strength digits (None: not
+/// observed).
+pub type SatRow = (char, u8, Vec<Option<(f64, u8, u8)>>);
+
+/// The RINEX 3.04 text of a receiver's observations, from the observation types of each
+/// system (`("G", ["C1C", "L1C", ...])`), the approximate position (ECEF, m) and the
+/// epochs as GPS week, seconds of week and satellites; `program` and `marker` name the
+/// writer and the station in the header.
+///
+/// # Errors
+/// An observation type that is not three characters.
+#[pyfunction]
+#[pyo3(signature = (types, epochs, approx_position, program, marker))]
+pub fn write_rinex_obs(
+    types: Vec<(char, Vec<String>)>,
+    epochs: Vec<(i32, f64, Vec<SatRow>)>,
+    approx_position: Option<[f64; 3]>,
+    program: &str,
+    marker: &str,
+) -> PyResult<String> {
+    let code = |c: &String| -> PyResult<rinex_obs::ObsCode> {
+        <[u8; 3]>::try_from(c.as_bytes())
+            .map_err(|_| InputError::new_err(format!("observation type {c:?} is not 3 characters")))
+    };
+    let types = types
+        .into_iter()
+        .map(|(sys, codes)| Ok((sys, codes.iter().map(code).collect::<PyResult<Vec<_>>>()?)))
+        .collect::<PyResult<Vec<_>>>()?;
+    let epochs = epochs
+        .into_iter()
+        .map(|(week, sow, sats)| rinex_obs::ObsEpoch {
+            time: gnssins_core::gnss::ephemeris::SystemTime { week, sow },
+            flag: 0,
+            satellites: sats
+                .into_iter()
+                .map(|(system, prn, values)| rinex_obs::SatObs {
+                    system,
+                    prn,
+                    values: values
+                        .into_iter()
+                        .map(|v| v.map(|(value, lli, ssi)| rinex_obs::Observation { value, lli, ssi }))
+                        .collect(),
+                })
+                .collect(),
+        })
+        .collect();
+    let obs = rinex_obs::ObsFile {
+        types,
+        approx_position,
+        epochs,
+        skipped_records: 0,
+    };
+    Ok(rinex_obs::write(&obs, program, marker))
 }

@@ -72,6 +72,7 @@ gnss_sd_floor_m = 0.0
 use_gnss_velocity = false      # also use the GNSS velocities (updates, static test)
 # gnss_velocity = "vel.txt"    # or a file: t, vn, ve, vd, sd_n, sd_e, sd_d (m/s)
 # imu_timetag = "imu.csv.tag"  # RTKLIB time tag of a text IMU with a tick time column
+imu_bridge_max_s = 0.0         # longest IMU gap bridged (s; 0: 5 samples), for quiet gaps
 # heading = "heading.txt"      # dual-antenna heading: t, heading (deg), sd (deg)
 heading_offset_deg = 0.0       # baseline azimuth minus body heading (deg)
 # baro = "baro.txt"            # barometer: t, pressure (Pa) or height (m), sd; layout: [baro]

@@ -2,7 +2,8 @@
 engine (Debian's ``rtklib`` package: ``rnx2rtkp``, ``convbin``), to the ``.pos`` that
 ``process`` reads.
 
-* Inputs: RINEX 2/3 observation files (recognised by their header), or a receiver log
+* Inputs: RINEX 2/3 observation files (recognised by their header), a VectorNav
+  raw-measurement CSV (:mod:`gnssins.gnss.vectornav`, by its header), or a receiver log
   that ``convbin`` turns into RINEX (u-blox ``.ubx`` first; ``convbin`` knows the format
   by the file's extension). Navigation files: ``--nav`` (RINEX nav, any number), else the
   ones convbin wrote, else a RINEX nav beside the rover with the same name (``.05n``,
@@ -38,6 +39,7 @@ import numpy as np
 
 from gnssins.config import GnssRawSection, ProcessConfig
 from gnssins.errors import FileFormatError, InputError
+from gnssins.gnss import vectornav
 from gnssins.io.gnss import Q_NAMES, gps_to_datetime, read_rtklib_pos
 
 #: The Debian package that has rnx2rtkp and convbin.
@@ -229,6 +231,8 @@ def _to_rinex(path: Path, work: Path, name: str) -> tuple[Path, list[Path]]:
         raise FileFormatError(path, "no such file")
     if is_rinex_obs(path):
         return path, []
+    if vectornav.is_rawmeas_csv(path):
+        return vectornav.write_rinex(path, work / f"{name}.obs"), []
     convbin = tool("convbin")
     obs, nav = work / f"{name}.obs", work / f"{name}.nav"
     r = subprocess.run(

@@ -45,11 +45,13 @@ def write_kfgins_imu(path: str | os.PathLike[str], imu: np.ndarray) -> None:
         _core.write_table(tmp, imu, _KFGINS_FORMATS)
 
 
-def read_kfgins_imu(path: str | os.PathLike[str], report: list[str] | None = None) -> np.ndarray:
+def read_kfgins_imu(
+    path: str | os.PathLike[str], report: list[str] | None = None, bridge_max_s: float = 0.0
+) -> np.ndarray:
     """Reads a KF-GINS IMU text file into an (n, 7) array; blank lines and lines starting
     with ``#`` or ``%`` are skipped; short gaps are bridged (:func:`bridge_gaps`)."""
     data, lines = read_table(path, columns=IMU_COLUMNS, notes=report)
-    return bridge_gaps(path, _checked_record(Path(path), data, lines), lines, report)
+    return bridge_gaps(path, _checked_record(Path(path), data, lines), lines, report, bridge_max_s)
 
 
 def _checked_record(p: Path, data: np.ndarray, lines: np.ndarray) -> np.ndarray:
@@ -67,13 +69,18 @@ MAX_BRIDGED_SAMPLES = 5
 
 
 def bridge_gaps(
-    p: object, imu: np.ndarray, lines: np.ndarray | None = None, report: list[str] | None = None
+    p: object,
+    imu: np.ndarray,
+    lines: np.ndarray | None = None,
+    report: list[str] | None = None,
+    bridge_max_s: float = 0.0,
 ) -> np.ndarray:
     """Fills gaps of up to :data:`MAX_BRIDGED_SAMPLES` missing samples (an interval above
-    1.5 nominal ones) with samples at the nominal rate carrying the mean rate of the two
-    neighbours, and says so in ``report`` (one line for all gaps: their count, the
-    largest, the first); refuses longer gaps, naming the line (or the sample) after the
-    gap."""
+    1.5 nominal ones), or as many as ``bridge_max_s`` holds (``[input] imu_bridge_max_s``:
+    a record known to be quiet in its gaps), with samples at the nominal rate carrying the
+    mean rate of the two neighbours, and says so in ``report`` (one line for all gaps:
+    their count, the largest, the first); refuses longer gaps, naming the line (or the
+    sample) after the gap."""
     t = imu[:, 0]
     nominal = nominal_interval(t)
     gaps = _intervals_above(t, 1.5 * nominal)
@@ -83,13 +90,15 @@ def bridge_gaps(
     # (bounded before the cast: a damaged time stamp can make the ratio overflow)
     missing = np.rint(np.minimum(intervals / nominal, 1e12)).astype(np.int64) - 1
     worst = int(np.argmax(missing))
-    if missing[worst] > MAX_BRIDGED_SAMPLES:
+    most = max(MAX_BRIDGED_SAMPLES, int(bridge_max_s / nominal + 1e-9))
+    if missing[worst] > most:
         k = int(gaps[worst]) + 1
         where = f"line {int(lines[k])}" if lines is not None else f"sample {k}"
         raise FileFormatError(
             p,
             f"gap of {intervals[worst]:.6g} s in the IMU record before {where} "
-            f"({missing[worst]} samples missing, at most {MAX_BRIDGED_SAMPLES} are bridged)",
+            f"({missing[worst]} samples missing, at most {most} are bridged; "
+            "[input] imu_bridge_max_s bridges longer gaps)",
         )
     pieces = []
     start = 0
@@ -98,9 +107,13 @@ def bridge_gaps(
         before, after = imu[g], imu[g + 1]
         d_before = imu[g, 0] - imu[g - 1, 0] if g > 0 else nominal
         rate = 0.5 * (before[1:] / d_before + after[1:] / nominal)
+        # The sample after the gap covers the nominal interval before it; the missing ones
+        # share the rest evenly (a gap of 14.26 intervals: 13 samples 1.02 intervals
+        # apart), so that every sample's increment spans its own interval.
+        spacing = (after[0] - before[0] - nominal) / m
         fill = np.empty((m, IMU_COLUMNS))
-        fill[:, 0] = before[0] + nominal * np.arange(1, m + 1)
-        fill[:, 1:] = rate * nominal
+        fill[:, 0] = before[0] + spacing * np.arange(1, m + 1)
+        fill[:, 1:] = rate * spacing
         pieces.append(fill)
         start = g + 1
     if report is not None:
@@ -253,7 +266,10 @@ def steady_times(t: np.ndarray) -> tuple[np.ndarray, float, float] | None:
 
 
 def read_text_imu(
-    path: str | os.PathLike[str], layout: ImuTextLayout, report: list[str] | None = None
+    path: str | os.PathLike[str],
+    layout: ImuTextLayout,
+    report: list[str] | None = None,
+    bridge_max_s: float = 0.0,
 ) -> np.ndarray:
     """Reads a generic IMU text file into FRD increments, (n, 7); short gaps are bridged
     (:func:`bridge_gaps`)."""
@@ -296,7 +312,7 @@ def read_text_imu(
         if is_rate:
             v *= dt[:, None]
         out[:, dst] = v @ c_bs.T
-    return bridge_gaps(p, out, lines, report)
+    return bridge_gaps(p, out, lines, report, bridge_max_s)
 
 
 def mounting_matrix(
@@ -555,20 +571,22 @@ def read_imu(
     fmt: str = "auto",
     layout: ImuTextLayout | None = None,
     report: list[str] | None = None,
+    bridge_max_s: float = 0.0,
 ) -> np.ndarray:
     """Reads an IMU file: ``fmt`` "npz", "kfgins", "text" (with ``layout``) or "auto"
-    (binary by content, else KF-GINS text). Bridges short gaps (listed in ``report``),
+    (binary by content, else KF-GINS text). Bridges short gaps (listed in ``report``; up
+    to ``bridge_max_s`` as :func:`bridge_gaps` says),
     refuses long ones and records whose magnitudes do not fit their units
     (:func:`plausibility`)."""
     p = Path(path)
     if fmt == "auto":
         fmt = "npz" if _looks_like_zip(p) else "kfgins"
     if fmt == "npz":
-        imu = bridge_gaps(p, read_npz_imu(p), None, report)
+        imu = bridge_gaps(p, read_npz_imu(p), None, report, bridge_max_s)
     elif fmt == "kfgins":
-        imu = read_kfgins_imu(p, report)
+        imu = read_kfgins_imu(p, report, bridge_max_s)
     elif fmt == "text":
-        imu = read_text_imu(p, layout or ImuTextLayout(), report)
+        imu = read_text_imu(p, layout or ImuTextLayout(), report, bridge_max_s)
     else:
         raise FileFormatError(p, f"unknown IMU format {fmt!r} (auto, npz, kfgins, text)")
     big = np.flatnonzero(np.any(np.abs(imu[:, 1:7]) > MAX_INCREMENT, axis=1))

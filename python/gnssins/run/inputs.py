@@ -61,7 +61,9 @@ def _umn(path: Path, ctx: ReadContext) -> Any:
 
 def _imu_file(fmt: str) -> Callable[[Path, ReadContext], np.ndarray]:
     def read(path: Path, ctx: ReadContext) -> np.ndarray:
-        return read_imu(path, fmt, ctx.config.imu_text.layout(), ctx.notes)
+        i = ctx.config.input
+        bridge = i.imu_bridge_max_s if i is not None else 0.0
+        return read_imu(path, fmt, ctx.config.imu_text.layout(), ctx.notes, bridge)
 
     return read
 

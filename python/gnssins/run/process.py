@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import shutil
 import tempfile
 import time
@@ -448,10 +449,25 @@ def summary(result: ProcessResult) -> dict[str, Any]:
 
 def own_window_notes(cfg: ProcessConfig, result: ProcessResult) -> list[str]:
     """A line per pass that aligned in the track's own best window (none as fast, long
-    and straight as ``[alignment]`` asks: the core's motion module docs)."""
+    and straight as ``[alignment]`` asks: the core's motion module docs), or that aligned
+    static in ``mode = "auto"`` although gyrocompassing gives a heading sigma above
+    ``max_gyrocompass_sd_deg`` (the track gave no better heading)."""
     a = cfg.alignment
     out = []
     for name, al in (("forward", result.alignment), ("reverse", result.reverse_alignment)):
+        if (
+            al is not None
+            and a.mode == "auto"
+            and al.method == "static"
+            and al.coarse_sd is not None
+            and al.coarse_sd[2] > math.radians(a.max_gyrocompass_sd_deg)
+        ):
+            out.append(
+                f"{name} pass aligned static (gyrocompassing: heading sd "
+                f"{math.degrees(al.coarse_sd[2]):.1f} deg, above max_gyrocompass_sd_deg = "
+                f"{a.max_gyrocompass_sd_deg:g}): the GNSS track gives no better heading (it "
+                "does not move beyond its noise)"
+            )
         if al is None or al.motion_window is None or al.motion_speed_mps is None:
             continue
         length = al.motion_window[1] - al.motion_window[0]

@@ -259,11 +259,11 @@ fn header_line(out: &mut String, text: &str, label: &str) {
     out.push_str(&format!("{text:<60}{label:<20}\n"));
 }
 
-/// The RINEX 3.04 text of `obs` (GPS time): a header with the types of each system and
-/// the approximate position, then every epoch (`F14.3` values, loss-of-lock and strength
+/// The RINEX 3.04 text of `obs` (GPS time): a header with the program and marker names,
+/// the types of each system and the approximate position, then every epoch (`F14.3` values, loss-of-lock and strength
 /// digits, blank where not observed). [`parse`] reads it back to the same values, to the
 /// 1e-3 of the format.
-pub fn write(obs: &ObsFile, program: &str) -> String {
+pub fn write(obs: &ObsFile, program: &str, marker: &str) -> String {
     let mut out = String::new();
     header_line(
         &mut out,
@@ -275,7 +275,7 @@ pub fn write(obs: &ObsFile, program: &str) -> String {
         &format!("{:<20}{:<20}{:<20}", program, "gnssins", ""),
         "PGM / RUN BY / DATE",
     );
-    header_line(&mut out, "SIMULATED", "MARKER NAME");
+    header_line(&mut out, marker, "MARKER NAME");
     let p = obs.approx_position.unwrap_or([0.0; 3]);
     header_line(
         &mut out,
@@ -453,7 +453,7 @@ E   14 C1X L1X D1X S1X C5X L5X D5X S5X C7X L7X D7X S7X C8X  SYS / # / OBS TYPES
             epochs,
             skipped_records: 0,
         };
-        let back = parse(&write(&obs, "test")).unwrap();
+        let back = parse(&write(&obs, "test", "TEST")).unwrap();
         assert_eq!(back.types, obs.types);
         assert_eq!(back.approx_position, obs.approx_position);
         assert_eq!(back.epochs.len(), 3);
