@@ -92,4 +92,5 @@ def write_rinex_obs(
     approx_position: tuple[float, float, float] | None,
     program: str,
     marker: str,
+    comments: list[str],
 ) -> str: ...

@@ -295,7 +295,7 @@ fn simulate_at(
         )));
     }
     let clock_rows = out.clock.iter().flat_map(|(b, d)| [*b, *d]).collect();
-    Ok((rinex_obs::write(&out.obs, "gnssins simulate", "SIMULATED"), clock_rows))
+    Ok((rinex_obs::write(&out.obs, "gnssins simulate", "SIMULATED", &[]), clock_rows))
 }
 
 /// One satellite's observations at an epoch: system letter, number, and per observation
@@ -306,18 +306,19 @@ pub type SatRow = (char, u8, Vec<Option<(f64, u8, u8)>>);
 /// The RINEX 3.04 text of a receiver's observations, from the observation types of each
 /// system (`("G", ["C1C", "L1C", ...])`), the approximate position (ECEF, m) and the
 /// epochs as GPS week, seconds of week and satellites; `program` and `marker` name the
-/// writer and the station in the header.
+/// writer and the station in the header, `comments` its COMMENT lines.
 ///
 /// # Errors
 /// An observation type that is not three characters.
 #[pyfunction]
-#[pyo3(signature = (types, epochs, approx_position, program, marker))]
+#[pyo3(signature = (types, epochs, approx_position, program, marker, comments))]
 pub fn write_rinex_obs(
     types: Vec<(char, Vec<String>)>,
     epochs: Vec<(i32, f64, Vec<SatRow>)>,
     approx_position: Option<[f64; 3]>,
     program: &str,
     marker: &str,
+    comments: Vec<String>,
 ) -> PyResult<String> {
     let code = |c: &String| -> PyResult<rinex_obs::ObsCode> {
         <[u8; 3]>::try_from(c.as_bytes())
@@ -351,5 +352,5 @@ pub fn write_rinex_obs(
         epochs,
         skipped_records: 0,
     };
-    Ok(rinex_obs::write(&obs, program, marker))
+    Ok(rinex_obs::write(&obs, program, marker, &comments))
 }

@@ -12,7 +12,10 @@ bracketed group per signal, ``[sys|svId|freq|chan|slot|cno|9 flags|pr|cp|dp]``:
   instinct-tckf record has Galileo E5b as 7, the numbering INSTINCT's reader knows has 5),
   so the band of each system's ``freq`` code is the carrier frequency that the file's own
   phase-to-range ratios give (their median; the phase is the range in cycles to a few
-  parts in 10^6), matched to the system's carriers within :data:`BAND_TOLERANCE`;
+  parts in 10^6), matched to the system's carriers within :data:`BAND_TOLERANCE`; where
+  no signal of a code has a phase, the band is the documented one for L1, L2 and L5
+  (:data:`DOCUMENTED_BANDS`), and other signals are left out (their count in a COMMENT
+  line of the header);
 * ``chan``: the tracking channel, RINEX's attribute letter (:data:`ATTRIBUTES`);
 * the flags, in order: searching, tracking, time valid, code lock, phase lock, half-cycle
   ambiguity, half cycle subtracted, phase slip, pseudorange smoothed;
@@ -68,6 +71,10 @@ CARRIERS_MHZ: dict[str, dict[str, float]] = {
     "C": {"2": 1561.098, "1": 1575.42, "5": 1176.45, "7": 1207.14, "8": 1191.795, "6": 1268.52},
     "J": {"1": 1575.42, "2": 1227.60, "5": 1176.45, "6": 1278.75},
 }
+#: The band of a frequency code whose signals have no carrier phase to tell it: the codes
+#: of L1, L2 and L5, on which VectorNav's numbering and its recordings agree (BeiDou's
+#: code 1 is B1I, RINEX band 2).
+DOCUMENTED_BANDS = {1: "1", 2: "2", 3: "5"}
 #: A phase-to-range ratio within this fraction of a carrier is that band (the nearest
 #: distinct carriers, Galileo's E5b and E5, are 1.3 % apart; GLONASS's slots 0.035 %).
 BAND_TOLERANCE = 2e-3
@@ -189,6 +196,11 @@ def write_rinex(path: Path, out: Path) -> Path:
                 path, f"system {system} frequency code {freq}: a carrier of {mhz:.3f} MHz"
             )
         bands[(system, freq)] = band
+    for _, _, sigs in epochs:
+        for sys, _sv, freq, *_ in sigs:
+            key = (SYSTEMS.get(sys, ""), freq)
+            if key[0] and key not in bands and freq in DOCUMENTED_BANDS:
+                bands[key] = "2" if key == ("C", 1) else DOCUMENTED_BANDS[freq]
     # The signals each system has, by band and attribute, in a fixed order.
     signals: dict[str, list[str]] = defaultdict(list)
     for _, _, sigs in epochs:
@@ -202,11 +214,13 @@ def write_rinex(path: Path, out: Path) -> Path:
         raise FileFormatError(path, "no signal with a carrier phase to tell its band")
     types = {s: [k + c for c in sorted(codes) for k in "CLDS"] for s, codes in signals.items()}
     rows: list[tuple[int, float, list[tuple[str, int, list[tuple[float, int, int] | None]]]]] = []
+    left_out: dict[tuple[int, int], int] = defaultdict(int)
     for week, tow, sigs in epochs:
         sats: dict[tuple[str, int], list[tuple[float, int, int] | None]] = {}
         for sys, sv, freq, chan, _slot, cno, flags, pr, cp, dp in sigs:
             system = SYSTEMS.get(sys)
             if system is None or (system, freq) not in bands or chan not in ATTRIBUTES:
+                left_out[(sys, freq)] += 1
                 continue
             code = bands[(system, freq)] + ATTRIBUTES[chan]
             # RINEX numbers SBAS from PRN 100 and QZSS from PRN 192.
@@ -223,8 +237,12 @@ def write_rinex(path: Path, out: Path) -> Path:
                 if have:
                     values[types[system].index(kind + code)] = (value, flag, ssi)
         rows.append((week, tow, [(s, n, v) for (s, n), v in sorted(sats.items()) if any(v)]))
+    comments = [f"from {path.name[:54]}"] + [
+        f"left out: {n} signals of sys {k} frequency code {f} (no band)"
+        for (k, f), n in sorted(left_out.items())
+    ]
     text = _core.write_rinex_obs(
-        sorted(types.items()), rows, None, "gnssins (VectorNav)", f"VECTORNAV {prefix}"
+        sorted(types.items()), rows, None, "gnssins (VectorNav)", f"VECTORNAV {prefix}", comments
     )
     with atomic_file(out) as tmp:
         tmp.write_text(text, encoding="ascii")

@@ -260,10 +260,10 @@ fn header_line(out: &mut String, text: &str, label: &str) {
 }
 
 /// The RINEX 3.04 text of `obs` (GPS time): a header with the program and marker names,
-/// the types of each system and the approximate position, then every epoch (`F14.3` values, loss-of-lock and strength
+/// `comments` (a line each, cut at 60 characters), the types of each system and the approximate position, then every epoch (`F14.3` values, loss-of-lock and strength
 /// digits, blank where not observed). [`parse`] reads it back to the same values, to the
 /// 1e-3 of the format.
-pub fn write(obs: &ObsFile, program: &str, marker: &str) -> String {
+pub fn write(obs: &ObsFile, program: &str, marker: &str, comments: &[String]) -> String {
     let mut out = String::new();
     header_line(
         &mut out,
@@ -275,6 +275,9 @@ pub fn write(obs: &ObsFile, program: &str, marker: &str) -> String {
         &format!("{:<20}{:<20}{:<20}", program, "gnssins", ""),
         "PGM / RUN BY / DATE",
     );
+    for c in comments {
+        header_line(&mut out, &c.chars().take(60).collect::<String>(), "COMMENT");
+    }
     header_line(&mut out, marker, "MARKER NAME");
     let p = obs.approx_position.unwrap_or([0.0; 3]);
     header_line(
@@ -453,7 +456,7 @@ E   14 C1X L1X D1X S1X C5X L5X D5X S5X C7X L7X D7X S7X C8X  SYS / # / OBS TYPES
             epochs,
             skipped_records: 0,
         };
-        let back = parse(&write(&obs, "test", "TEST")).unwrap();
+        let back = parse(&write(&obs, "test", "TEST", &["a comment".to_string()])).unwrap();
         assert_eq!(back.types, obs.types);
         assert_eq!(back.approx_position, obs.approx_position);
         assert_eq!(back.epochs.len(), 3);
