@@ -304,3 +304,66 @@ def test_a_simulated_base_station_gives_rtklib_a_fixed_solution(tmp_path: Path) 
     h = np.sqrt(np.mean((dn**2 + de**2)[fixed]))
     print(f"fixed {fixed.mean():.3f}, horizontal RMS {h:.4f} m")
     assert fixed.mean() > 0.7 and h < 0.03
+
+
+def _c1c(obs: str) -> dict[tuple[float, str], float]:
+    """Every satellite's C1C of a simulated rover.obs (the first field), by epoch and name."""
+    out: dict[tuple[float, str], float] = {}
+    t = 0.0
+    for line in obs.split("END OF HEADER", 1)[1].splitlines()[1:]:
+        if line.startswith(">"):
+            f = line[2:].split()
+            t = int(f[3]) * 3600 + int(f[4]) * 60 + float(f[5])
+        else:
+            out[(t, line[:3])] = float(line[3:17])
+    return out
+
+
+def test_multipath_and_the_ionosphere_s_error_are_in_the_observations_and_their_truth(
+    tmp_path: Path,
+) -> None:
+    """SimConfig.raw_multipath_sd_m / raw_multipath_time_s / raw_iono_error: the
+    pseudoranges of the same flight with and without them differ by exactly the multipath
+    and the extra ionosphere rover_errors.csv gives (to RINEX's millimetre); the
+    multipath's size over sin(el) and its correlation over an epoch are the configured
+    ones; the noise columns are the configured white noise (DESIGN.md: the truth of every
+    observation's errors beside them)."""
+    base = {
+        "duration_s": 600.0,
+        "rest_s": 60.0,
+        "imu_rate_hz": 50.0,
+        "gps_week": 2244,
+        "start_tow_s": 36_600.0,
+        "raw_nav": [str(NAV)],
+        "seed": 5,
+    }
+    plain = simulate(SimConfig(**base))
+    mp = simulate(
+        SimConfig(**base, raw_multipath_sd_m=0.8, raw_multipath_time_s=30.0, raw_iono_error=0.3)
+    )
+    write_simulation(mp, tmp_path / "mp", imu_format="npz")
+    e = np.genfromtxt(tmp_path / "mp" / "rover_errors.csv", delimiter=",", names=True, dtype=None)
+    assert len(e) > 20_000 and e.dtype.names[:3] == ("time_s", "satellite", "elevation_deg")
+    a, b = _c1c(plain.raw_rinex or ""), _c1c(mp.raw_rinex or "")
+    assert a.keys() == b.keys() and len(a) == len(e)
+    # The extra ionosphere is 0.3 of the broadcast one the row gives (1.3 times it).
+    keys = [(float(t) % 86_400.0, str(s)) for t, s in zip(e["time_s"], e["satellite"], strict=True)]
+    diff = np.array([b[k] - a[k] for k in keys])
+    want = e["multipath_m"] + e["iono_m"] * (0.3 / 1.3)
+    assert np.max(np.abs(diff - want)) < 1.5e-3
+    sin_el = np.sin(np.radians(e["elevation_deg"]))
+    assert abs(np.std(e["multipath_m"] * sin_el) / 0.8 - 1.0) < 0.15
+    assert abs(np.std(e["pseudorange_noise_m"] * sin_el) / 0.5 - 1.0) < 0.03
+    assert abs(np.std(e["carrier_noise_m"] * sin_el) / 0.003 - 1.0) < 0.03
+    # Correlation over one 0.2 s epoch of one satellite's multipath: exp(-0.2 / 30).
+    g05 = e[e["satellite"] == e["satellite"][0]]
+    z = g05["multipath_m"] * np.sin(np.radians(g05["elevation_deg"]))
+    step = np.corrcoef(z[:-1], z[1:])[0, 1]
+    assert abs(step - np.exp(-0.2 / 30.0)) < 2e-3
+    # The receiver clock is the simulation's own truth at each epoch.
+    assert mp.raw_clock is not None
+    times = np.unique(e["time_s"])
+    assert times.size == len(mp.raw_clock)
+    k = np.searchsorted(times, e["time_s"])
+    np.testing.assert_allclose(e["clock_bias_m"], mp.raw_clock[k, 0], atol=1e-6)
+    np.testing.assert_allclose(e["clock_drift_mps"], mp.raw_clock[k, 1], atol=1e-6)

@@ -132,7 +132,10 @@ fn raw_with(sim: &sim::Simulation, nav: &NavFile, blockages: Vec<Blockage>, slip
         range_rate_sd_mps: 0.05,
         carrier_sd_m: Some(CARRIER_SD),
         slips_per_hour,
+        multipath_sd_m: 0.0,
+        multipath_time_s: 60.0,
         klobuchar: nav.klobuchar,
+        iono_error: 0.0,
         troposphere: true,
         clock: ClockTruth {
             bias_m: 250.0,

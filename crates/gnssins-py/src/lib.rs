@@ -316,9 +316,10 @@ fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict
     let lines: Vec<f64> = s.profile.lines.iter().flat_map(|(a, b)| [t0 + a, t0 + b]).collect();
     d.set_item("lines", to_array2(py, lines, 2)?)?;
     if let Some(r) = &c.raw {
-        let (text, clock) = py.detach(|| raw::simulate(&s.gnss_truth, c.lever_arm_b_m, c.seed, r))?;
-        d.set_item("raw_rinex", text)?;
-        d.set_item("raw_clock", to_array2(py, clock, 2)?)?;
+        let out = py.detach(|| raw::simulate(&s.gnss_truth, c.lever_arm_b_m, c.seed, r))?;
+        d.set_item("raw_rinex", out.rinex)?;
+        d.set_item("raw_clock", to_array2(py, out.clock, 2)?)?;
+        d.set_item("raw_errors", to_array2(py, out.errors, raw::ERROR_COLUMNS)?)?;
         if let Some((text, xyz)) = py.detach(|| raw::simulate_base(&s.gnss_truth, c.lever_arm_b_m, c.seed, r))? {
             d.set_item("raw_base_rinex", text)?;
             d.set_item("raw_base_xyz", xyz.to_vec())?;

@@ -51,6 +51,11 @@ pub struct RawSimArgs {
     carrier_sd_m: Option<f64>,
     /// Unflagged cycle slips per satellite and hour.
     slips_per_hour: f64,
+    /// Code multipath at the zenith (m) and its correlation time (s).
+    multipath_sd_m: f64,
+    multipath_time_s: f64,
+    /// The ionosphere simulated is 1 + this times the broadcast model's.
+    iono_error: f64,
     clock: String,
     clock_bias_m: f64,
     clock_drift_mps: f64,
@@ -226,22 +231,31 @@ pub fn simulate_base(
         ..*a
     };
     let position = *gnssins_core::earth::geodetic_to_ecef(base.lat, base.lon, base.height).as_ref();
-    let (text, _) = simulate_at(&still, [0.0; 3], seed.wrapping_add(1), &b, Some(position))?;
-    Ok(Some((text, position)))
+    let base = simulate_at(&still, [0.0; 3], seed.wrapping_add(1), &b, Some(position))?;
+    Ok(Some((base.rinex, position)))
 }
 
-/// The RINEX 3 text of the raw observations of the truth at the GNSS epochs, and the
-/// receiver clock's true bias and drift per epoch.
+/// A simulation's raw observations and their truth.
+pub struct RawText {
+    /// The RINEX 3 text.
+    pub rinex: String,
+    /// The receiver clock's true bias and drift per epoch, row by row.
+    pub clock: Vec<f64>,
+    /// Every observation's error terms, [`ERROR_COLUMNS`] a row.
+    pub errors: Vec<f64>,
+}
+
+/// Columns of [`RawText::errors`]: time (s), satellite label, elevation (rad), receiver
+/// clock bias (m) and drift (m/s), ionosphere, troposphere, multipath, pseudorange noise
+/// (m), range-rate noise (m/s), carrier noise (m; NaN without a phase).
+pub const ERROR_COLUMNS: usize = 11;
+
+/// The raw observations of the truth at the GNSS epochs and their truth.
 ///
 /// # Errors
 /// A navigation file that cannot be read, settings the simulator refuses, no ephemeris
 /// for the simulated times.
-pub fn simulate(
-    truth: &[TruthState],
-    lever_arm_b: [f64; 3],
-    seed: u64,
-    a: &RawSimArgs,
-) -> PyResult<(String, Vec<f64>)> {
+pub fn simulate(truth: &[TruthState], lever_arm_b: [f64; 3], seed: u64, a: &RawSimArgs) -> PyResult<RawText> {
     simulate_at(truth, lever_arm_b, seed, a, None)
 }
 
@@ -251,7 +265,7 @@ fn simulate_at(
     seed: u64,
     a: &RawSimArgs,
     approx_position: Option<[f64; 3]>,
-) -> PyResult<(String, Vec<f64>)> {
+) -> PyResult<RawText> {
     let (ephs, klobuchar) = navigation(&a.nav)?;
     let clock = clock_of(&a.clock)?;
     let week = a.week;
@@ -263,7 +277,10 @@ fn simulate_at(
         range_rate_sd_mps: a.range_rate_sd_mps,
         carrier_sd_m: a.carrier_sd_m,
         slips_per_hour: a.slips_per_hour,
+        multipath_sd_m: a.multipath_sd_m,
+        multipath_time_s: a.multipath_time_s,
         klobuchar,
+        iono_error: a.iono_error,
         troposphere: true,
         clock: ClockTruth {
             bias_m: a.clock_bias_m,
@@ -294,8 +311,30 @@ fn simulate_at(
             "raw GNSS: no satellite of the navigation files at the simulated times (GPS week {week}): set gps_week and start_tow_s within their ephemerides' hours"
         )));
     }
-    let clock_rows = out.clock.iter().flat_map(|(b, d)| [*b, *d]).collect();
-    Ok((rinex_obs::write(&out.obs, "gnssins simulate", "SIMULATED", &[]), clock_rows))
+    let errors = out
+        .errors
+        .iter()
+        .flat_map(|e| {
+            [
+                truth[e.epoch].time,
+                f64::from(gnssins_core::measurements::ranging::label(e.system, e.prn)),
+                e.elevation,
+                out.clock[e.epoch].0,
+                out.clock[e.epoch].1,
+                e.iono_m,
+                e.tropo_m,
+                e.multipath_m,
+                e.pseudorange_noise_m,
+                e.range_rate_noise_mps,
+                e.carrier_noise_m.unwrap_or(f64::NAN),
+            ]
+        })
+        .collect();
+    Ok(RawText {
+        rinex: rinex_obs::write(&out.obs, "gnssins simulate", "SIMULATED", &[]),
+        clock: out.clock.iter().flat_map(|(b, d)| [*b, *d]).collect(),
+        errors,
+    })
 }
 
 /// One satellite's observations at an epoch: system letter, number, and per observation

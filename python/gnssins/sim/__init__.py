@@ -195,6 +195,12 @@ class SimConfig:
     # slips per satellite and hour that the receiver does not flag.
     raw_carrier_sd_m: float | None = 0.003
     raw_slips_per_hour: float = 0.0
+    # Errors the filter's models lack: code multipath per satellite (m at the zenith, over
+    # sin(el); a Gauss-Markov process of the correlation time, s) and an ionosphere this
+    # fraction off the broadcast model's (0.3: 30 % more delay).
+    raw_multipath_sd_m: float = 0.0
+    raw_multipath_time_s: float = 60.0
+    raw_iono_error: float = 0.0
     raw_clock: str = "tcxo"
     raw_clock_bias_m: float = 250.0
     raw_clock_drift_mps: float = 40.0
@@ -365,6 +371,9 @@ class SimConfig:
             "range_rate_sd_mps": self.raw_range_rate_sd_mps,
             "carrier_sd_m": self.raw_carrier_sd_m,
             "slips_per_hour": self.raw_slips_per_hour,
+            "multipath_sd_m": self.raw_multipath_sd_m,
+            "multipath_time_s": self.raw_multipath_time_s,
+            "iono_error": self.raw_iono_error,
             "clock": self.raw_clock,
             "clock_bias_m": self.raw_clock_bias_m,
             "clock_drift_mps": self.raw_clock_drift_mps,
@@ -428,6 +437,9 @@ class SimResult:
     raw_rinex: str | None = None
     #: (m, 2) the receiver clock's true bias (m) and drift (m/s) at each GNSS epoch.
     raw_clock: np.ndarray | None = None
+    #: (k, 11) every raw observation's error terms (:data:`RAW_ERROR_HEADER`; the label a
+    #: satellite's letter code times 256 plus its number, the elevation in rad).
+    raw_errors: np.ndarray | None = None
     #: The base station's RINEX 3 text (``raw_base_offset_m``) and its true position
     #: (ECEF, m), None without.
     raw_base_rinex: str | None = None
@@ -488,6 +500,7 @@ def simulate(config: SimConfig | None = None) -> SimResult:
         events=Trajectory(state=d["events"]),
         raw_rinex=d.get("raw_rinex"),
         raw_clock=d.get("raw_clock"),
+        raw_errors=d.get("raw_errors"),
         raw_base_rinex=d.get("raw_base_rinex"),
         raw_base_xyz=tuple(d["raw_base_xyz"]) if "raw_base_xyz" in d else None,
         **_baro(cfg, d["truth"]),
@@ -525,7 +538,8 @@ def write_simulation(
     ``None`` for every IMU epoch), ``truth.npz`` (truth and sensor errors at every IMU
     epoch), ``gnss_truth.csv`` (true antenna position and the errors added per epoch),
     ``simulation.json`` (every parameter, the errors drawn, the files); with ``raw_nav``
-    ``rover.obs`` (the raw observations, RINEX 3) and a copy of each navigation file; with
+    ``rover.obs`` (the raw observations, RINEX 3), ``rover_errors.csv`` (every
+    observation's error terms and the receiver clock) and a copy of each navigation file; with
     events
     ``events.txt`` (the event file) and ``events_truth.csv`` (the truth at the IMU centre at
     each event).
@@ -568,6 +582,8 @@ def write_simulation(
         if result.raw_rinex is not None:
             with atomic_file(tmp / "rover.obs") as t:
                 t.write_text(result.raw_rinex, encoding="ascii")
+            if result.raw_errors is not None:
+                _write_raw_errors(tmp / "rover_errors.csv", result)
             if result.raw_base_rinex is not None:
                 with atomic_file(tmp / "base.obs") as t:
                     t.write_text(result.raw_base_rinex, encoding="ascii")
@@ -638,6 +654,39 @@ def write_simulation(
             t.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
         names = sorted(p.name for p in tmp.iterdir())
     return [Path(out_dir) / n for n in names]
+
+
+#: The columns of ``rover_errors.csv``: a line per epoch and satellite.
+RAW_ERROR_HEADER = (
+    "time_s,satellite,elevation_deg,clock_bias_m,clock_drift_mps,iono_m,tropo_m,multipath_m,"
+    "pseudorange_noise_m,range_rate_noise_mps,carrier_noise_m"
+)
+
+
+def _write_raw_errors(path: Path, r: SimResult) -> None:
+    """Every raw observation's error terms (:data:`RAW_ERROR_HEADER`): the pseudorange is
+    the range plus the clocks plus iono + tropo + multipath + noise; the carrier phase (m)
+    the same with -iono, no multipath, and its own noise (empty without a phase)."""
+    e = r.raw_errors
+    assert e is not None
+    label = e[:, 1].astype(np.int64)
+    letters = np.array([chr(c) for c in range(128)])[label // 256]
+    columns = [
+        np.char.mod("%.3f", e[:, 0]),
+        np.char.add(letters, np.char.zfill((label % 256).astype(str), 2)),
+        np.char.mod("%.4f", e[:, 2] / DEG),
+        *(np.char.mod("%.6f", e[:, k]) for k in range(3, 10)),
+        np.where(np.isfinite(e[:, 10]), np.char.mod("%.6f", e[:, 10]), ""),
+    ]
+    with atomic_file(path) as t:
+        np.savetxt(
+            t,
+            np.column_stack(columns),
+            fmt="%s",
+            delimiter=",",
+            header=RAW_ERROR_HEADER,
+            comments="",
+        )
 
 
 def _write_gnss_truth(path: Path, r: SimResult) -> None:

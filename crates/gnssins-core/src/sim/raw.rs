@@ -20,6 +20,13 @@
 //! flagged with the loss-of-lock bit) and cycle slips that change it by 1 to 5 cycles
 //! unflagged.
 //!
+//! Where asked, two errors the filter's models do not have: code multipath, per satellite
+//! a first-order Gauss-Markov process of standard deviation `sd_mp / sin(el)` and
+//! correlation time `tau_mp` (new at each arc; on the pseudorange alone: the carrier's
+//! multipath is a few millimetres), and an ionosphere `(1 + e) I` off the broadcast
+//! model by the fraction `e`. Every observation's error terms are kept beside it
+//! ([`ObsErrors`]).
+//!
 //! Satellites below the elevation cutoff are not tracked, and [`Blockage`] takes away
 //! more: a sector of the sky (a building, a slope) or all but the highest few satellites
 //! (a partial sky), each for a time window.
@@ -45,6 +52,8 @@ pub const STREAM_RAW: u64 = 5;
 pub const STREAM_CARRIER: u64 = 6;
 /// Of its cycle slips.
 pub const STREAM_SLIPS: u64 = 7;
+/// Of the code multipath.
+pub const STREAM_MULTIPATH: u64 = 8;
 
 /// The receiver clock's truth: bias and drift at the first epoch and the densities of
 /// their white noises (the filter's [`crate::measurements::ranging::ReceiverClock`]
@@ -115,8 +124,14 @@ pub struct RawConfig {
     /// Cycle slips per satellite and hour, none of them flagged by the receiver (the
     /// hard case: the filter must find them).
     pub slips_per_hour: f64,
+    /// Code multipath at the zenith (m, over sin(el)); 0: none.
+    pub multipath_sd_m: f64,
+    /// Its correlation time (s).
+    pub multipath_time_s: f64,
     /// Broadcast Klobuchar alpha and beta (the ionosphere simulated), or None: none.
     pub klobuchar: Option<([f64; 4], [f64; 4])>,
+    /// The ionosphere simulated is `1 + iono_error` times the broadcast model's.
+    pub iono_error: f64,
     /// Whether the signals are delayed by the troposphere.
     pub troposphere: bool,
     /// The receiver clock.
@@ -138,6 +153,35 @@ pub struct RawSimulation {
     pub clock: Vec<(f64, f64)>,
     /// The cycle slips made: epoch index, system, satellite, cycles.
     pub slips: Vec<(usize, Constellation, u8, i64)>,
+    /// Every observation's error terms, epoch by epoch, in the order of its satellites.
+    pub errors: Vec<ObsErrors>,
+}
+
+/// The error terms of one satellite's observations at one epoch (m, m/s): the
+/// pseudorange is the range plus clocks plus `iono + tropo + multipath + noise`, the
+/// carrier phase (m) the same with `-iono`, no multipath and its own noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObsErrors {
+    /// Epoch index.
+    pub epoch: usize,
+    /// System.
+    pub system: Constellation,
+    /// Satellite number.
+    pub prn: u8,
+    /// Elevation (rad).
+    pub elevation: f64,
+    /// Ionospheric code delay (m).
+    pub iono_m: f64,
+    /// Tropospheric delay (m).
+    pub tropo_m: f64,
+    /// Code multipath (m).
+    pub multipath_m: f64,
+    /// Pseudorange white noise (m).
+    pub pseudorange_noise_m: f64,
+    /// Range-rate white noise (m/s).
+    pub range_rate_noise_mps: f64,
+    /// Carrier phase white noise (m), where a phase is recorded.
+    pub carrier_noise_m: Option<f64>,
 }
 
 /// A satellite seen at reception time `t` (system time) from the antenna at `r` (ECEF):
@@ -178,13 +222,19 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
     }
     let c = &cfg.clock;
     let carrier_ok = cfg.carrier_sd_m.is_none_or(|sd| sd >= 0.0) && cfg.slips_per_hour >= 0.0;
-    if !(cfg.pseudorange_sd_m >= 0.0
+    let multipath_ok = cfg.multipath_sd_m >= 0.0 && cfg.multipath_time_s > 0.0 && cfg.iono_error > -1.0;
+    if !(multipath_ok
+        && cfg.pseudorange_sd_m >= 0.0
         && cfg.range_rate_sd_mps >= 0.0
         && c.bias_psd >= 0.0
         && c.drift_psd >= 0.0
         && carrier_ok)
     {
-        return bad("sigmas, densities and slip rates must not be negative".into());
+        return bad(
+            "sigmas, densities and slip rates must not be negative, the multipath's time positive, \
+             the ionosphere's error above -1"
+                .into(),
+        );
     }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     rng.set_stream(STREAM_RAW);
@@ -209,6 +259,7 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
         },
         clock: Vec::with_capacity(truth.len()),
         slips: Vec::new(),
+        errors: Vec::new(),
     };
     // Per satellite: the ambiguity of its arc (cycles) and the last epoch it was tracked.
     let mut arcs: std::collections::HashMap<(Constellation, u8), (i64, usize)> = std::collections::HashMap::new();
@@ -217,6 +268,10 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
     carrier_rng.set_stream(STREAM_CARRIER);
     let mut slip_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     slip_rng.set_stream(STREAM_SLIPS);
+    let mut multipath_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    multipath_rng.set_stream(STREAM_MULTIPATH);
+    // Per satellite: its multipath's unit-variance state and the last epoch tracked.
+    let mut multipath: std::collections::HashMap<(Constellation, u8), (f64, usize)> = std::collections::HashMap::new();
     let mut prn_list: Vec<(Constellation, u8)> = ephs.iter().map(|e| (e.system, e.prn)).collect();
     prn_list.sort();
     prn_list.dedup();
@@ -252,6 +307,7 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
         // System, number, elevation, pseudorange, range rate, frequency, carrier model
         // (m, without ambiguity and noise).
         let mut seen: Vec<(Constellation, u8, f64, f64, f64, f64, f64)> = Vec::new();
+        let mut terms: Vec<ObsErrors> = Vec::new();
         for &(sys, prn) in prn_list.iter().filter(|(sys, _)| cfg.systems.contains(sys)) {
             let tag = SystemTime::from_gps(&t, sys);
             let ts = SystemTime {
@@ -298,17 +354,45 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
             let (_, f) = first_signal(sys);
             let iono = cfg
                 .klobuchar
-                .map_or(0.0, |(a, b)| scale_to(klobuchar(&a, &b, lat, lon, az, el, s.time), f));
+                .map_or(0.0, |(a, b)| scale_to(klobuchar(&a, &b, lat, lon, az, el, s.time), f))
+                * (1.0 + cfg.iono_error);
             let tropo = if cfg.troposphere {
                 saastamoinen(lat, height, el, STANDARD_HUMIDITY)
             } else {
                 0.0
             };
             let sin_el = el.sin();
-            let pr = rho + clock.x - sat_clock + iono + tropo + normal() * cfg.pseudorange_sd_m / sin_el;
-            let rr = rate + clock.y + normal() * cfg.range_rate_sd_mps / sin_el;
+            // Drawn for every satellite seen, multipath or not: the other streams stay.
+            let w: f64 = StandardNormal.sample(&mut multipath_rng);
+            let z = match multipath.get(&(sys, prn)) {
+                Some(&(z, last)) if k > 0 && last == k - 1 => {
+                    let phi = (-dt / cfg.multipath_time_s).exp();
+                    phi * z + (1.0 - phi * phi).sqrt() * w
+                }
+                _ => w,
+            };
+            multipath.insert((sys, prn), (z, k));
+            let mp = z * cfg.multipath_sd_m / sin_el;
+            let (n_pr, n_rr) = (
+                normal() * cfg.pseudorange_sd_m / sin_el,
+                normal() * cfg.range_rate_sd_mps / sin_el,
+            );
+            let pr = rho + clock.x - sat_clock + iono + tropo + mp + n_pr;
+            let rr = rate + clock.y + n_rr;
             let phase = rho + clock.x - sat_clock - iono + tropo;
             seen.push((sys, prn, el, pr, rr, f, phase));
+            terms.push(ObsErrors {
+                epoch: k,
+                system: sys,
+                prn,
+                elevation: el,
+                iono_m: iono,
+                tropo_m: tropo,
+                multipath_m: mp,
+                pseudorange_noise_m: n_pr,
+                range_rate_noise_mps: n_rr,
+                carrier_noise_m: None,
+            });
         }
         for b in &cfg.blockages {
             let (start, end) = b.window();
@@ -320,8 +404,11 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
             }
         }
         seen.sort_by_key(|x| (x.0, x.1));
+        // The error terms of the satellites kept, in their order.
+        terms.retain(|t| seen.iter().any(|x| (x.0, x.1) == (t.system, t.prn)));
+        terms.sort_by_key(|t| (t.system, t.prn));
         let mut satellites = Vec::with_capacity(seen.len());
-        for &(sys, prn, el, pr, rr, f, phase) in &seen {
+        for (j, &(sys, prn, el, pr, rr, f, phase)) in seen.iter().enumerate() {
             let ob = |value: f64, lli: u8| Some(Observation { value, lli, ssi: 0 });
             let mut values = vec![ob(pr, 0)];
             if let Some(sd) = cfg.carrier_sd_m {
@@ -340,6 +427,7 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
                 arcs.insert((sys, prn), (n, k));
                 let lambda = C_LIGHT / f;
                 let noise: f64 = StandardNormal.sample(&mut carrier_rng);
+                terms[j].carrier_noise_m = Some(noise * sd / el.sin());
                 let cycles = (phase + noise * sd / el.sin()) / lambda + n as f64;
                 values.push(ob(cycles, u8::from(fresh)));
             }
@@ -351,6 +439,7 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
                 values,
             });
         }
+        out.errors.append(&mut terms);
         out.obs.epochs.push(ObsEpoch {
             time: t,
             flag: 0,
