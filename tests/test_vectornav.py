@@ -42,9 +42,8 @@ def write_csv(path: Path, epochs: list[tuple[float, list[str]]], repeat: int = 2
     for tow, groups in epochs:
         # A logger writes a row per message: each measurement epoch on several rows.
         for k in range(repeat):
-            lines.append(
-                f"{k * 0.1:.1f},2,2268,{tow + k * 0.1:.3f},{tow:.3f},2268,{len(groups)},{''.join(groups)}"
-            )
+            stamp = f"{k * 0.1:.1f},2,2268,{tow + k * 0.1:.3f}"
+            lines.append(f"{stamp},{tow:.3f},2268,{len(groups)},{''.join(groups)}")
     path.write_text("\n".join(lines) + "\n")
     return path
 
