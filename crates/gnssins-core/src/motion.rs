@@ -608,6 +608,33 @@ mod tests {
     }
 
     #[test]
+    fn single_points_scattering_at_rest_give_no_course() {
+        // A receiver at rest whose 5 Hz single points scatter 0.8 m with a stated sigma of
+        // 2 m (the VN-310 of examples/vn310-static): chords of metres in a second, faster
+        // than 0.5 m/s, but each within its noise, no course.
+        let sensor = AlignmentSensor {
+            accel_bias_sd: 0.003,
+            gyro_drift_sd: 5e-6,
+            velocity_random_walk: 1e-3,
+            angle_random_walk: 1e-5,
+        };
+        let (imu, mut gnss) = zigzag(0.0);
+        for (k, g) in gnss.iter_mut().enumerate() {
+            let (m, _) = radii(g.lat);
+            g.lat += 0.8 * (k as f64 * 0.37).sin() / m;
+            g.sd_neu = Vector3::new(2.0, 2.0, 4.0);
+        }
+        let e = motion_alignment(&imu, &gnss, &sensor, &MotionSettings::default(), false).unwrap_err();
+        assert!(e.to_string().contains("never moves faster"), "{e}");
+        // The same scatter with RTK's centimetre sigma would be a course: the limit is the
+        // noise's, not the speed's.
+        for g in gnss.iter_mut() {
+            g.sd_neu = Vector3::new(0.012, 0.012, 0.02);
+        }
+        assert!(motion_alignment(&imu, &gnss, &sensor, &MotionSettings::default(), false).is_ok());
+    }
+
+    #[test]
     fn tilt_from_recovers_roll_and_pitch_under_acceleration() {
         let g = 9.8;
         for &(roll, pitch, heading) in &[(0.1, -0.05, 0.3), (-0.3, 0.2, 2.5), (0.0, 0.0, -1.0)] {
