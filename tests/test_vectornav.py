@@ -76,7 +76,9 @@ def test_raw_measurements_become_rinex_3_with_their_bands_flags_and_numbers(tmp_
         "G": ["C1C", "L1C", "D1C", "S1C", "C2L", "L2L", "D2L", "S2L"],
         "S": ["C1C", "L1C", "D1C", "S1C"],
     }
-    assert any("left out: 2 signals of sys 0 frequency code 4" in ln for ln in text[:10])
+    assert any(
+        "left out: 2 signals of sys 0 code 4, band or channel unknown" in ln for ln in text[:10]
+    )
     epochs = [i for i, ln in enumerate(text) if ln.startswith(">")]
     assert len(epochs) == 2 and text[epochs[0]].startswith("> 2023 06 29 11 13  0.7940000  0  3")
     sats = {ln[:3]: ln for ln in text[epochs[1] + 1 :]}
@@ -111,6 +113,15 @@ def test_broken_raw_measurements_are_refused_naming_the_line(tmp_path):
     )
     with pytest.raises(FileFormatError, match=r"system G frequency code 4: a carrier of 1400\.0"):
         vectornav.write_rinex(odd, tmp_path / "o.obs")
+    # A record cut short is the logger's last one, or damage.
+    lines = write_csv(tmp_path / "cut.csv", [epoch(385980.794), epoch(385980.994)], 1)
+    text = lines.read_text().splitlines()
+    cut = tmp_path / "cut.csv"
+    cut.write_text("\n".join([*text, text[1][:30]]) + "\n")
+    assert vectornav.read_rawmeas(cut)[0][-1][1] == 385980.994
+    cut.write_text("\n".join([text[0], text[1][:30], text[2]]) + "\n")
+    with pytest.raises(FileFormatError, match=r"cut\.csv, line 2: 8 fields expected"):
+        vectornav.write_rinex(cut, tmp_path / "o.obs")
     assert not (tmp_path / "o.obs").exists()
 
 

@@ -156,9 +156,13 @@ def read_rawmeas(path: Path) -> tuple[list[tuple[int, float, list[Signal]]], str
         except ValueError as e:
             raise FileFormatError(path, f"header: {e}", 1) from None
         epochs: dict[tuple[int, float], list[Signal]] = {}
+        short: int | None = None
         for line, row in enumerate(rows, start=2):
+            if short is not None:
+                raise FileFormatError(path, f"{len(header)} fields expected", short)
             if not row or len(row) <= max(i_sat, i_tow, i_week):
-                # A logger's last record may be cut short.
+                # A logger's last record may be cut short; any other is damage.
+                short = line
                 continue
             if not row[i_tow].strip():
                 continue
@@ -211,7 +215,7 @@ def write_rinex(path: Path, out: Path) -> Path:
                 if code not in signals[key[0]]:
                     signals[key[0]].append(code)
     if not signals:
-        raise FileFormatError(path, "no signal with a carrier phase to tell its band")
+        raise FileFormatError(path, "no signal of a known band and channel")
     types = {s: [k + c for c in sorted(codes) for k in "CLDS"] for s, codes in signals.items()}
     rows: list[tuple[int, float, list[tuple[str, int, list[tuple[float, int, int] | None]]]]] = []
     left_out: dict[tuple[int, int], int] = defaultdict(int)
@@ -238,7 +242,7 @@ def write_rinex(path: Path, out: Path) -> Path:
                     values[types[system].index(kind + code)] = (value, flag, ssi)
         rows.append((week, tow, [(s, n, v) for (s, n), v in sorted(sats.items()) if any(v)]))
     comments = [f"from {path.name[:54]}"] + [
-        f"left out: {n} signals of sys {k} frequency code {f} (no band)"
+        f"left out: {n} signals of sys {k} code {f}, band or channel unknown"
         for (k, f), n in sorted(left_out.items())
     ]
     text = _core.write_rinex_obs(
