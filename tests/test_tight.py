@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -34,6 +35,8 @@ def _config(folder: Path, coupling: str, nav: str = NAV.name, carrier: bool = Tr
         f'\n[gnss_raw]\nrover = "rover.obs"\nnav = ["{nav}"]\nmode = "single"\n'
         f'elevation_mask_deg = 10.0\ncoupling = "{coupling}"\n'
         f"observables = {OBSERVABLES[carrier]}\n"
+        # The simulation's codes have white errors alone: their true model.
+        "range_error_sd_m = 0.0\n"
     )
     path = folder / f"{coupling}{'' if carrier else '-code'}.toml"
     path.write_text(text, encoding="utf-8")
@@ -319,8 +322,74 @@ def _c1c(obs: str) -> dict[tuple[float, str], float]:
     return out
 
 
+#: The simulated flight of the multipath tests (10 min at 50 Hz, navigation grade).
+MULTIPATH_FLIGHT = {
+    "duration_s": 600.0,
+    "rest_s": 60.0,
+    "imu_rate_hz": 50.0,
+    "gps_week": 2244,
+    "start_tow_s": 36_600.0,
+    "raw_nav": [str(NAV)],
+    "seed": 5,
+}
+#: The errors the filter's white code model lacks: 0.8 m multipath (30 s) and an
+#: ionosphere 30 % off the broadcast one.
+MULTIPATH = {"raw_multipath_sd_m": 0.8, "raw_multipath_time_s": 30.0, "raw_iono_error": 0.3}
+
+
+@pytest.fixture(scope="module")
+def multipath_flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any]:
+    sim = simulate(SimConfig(**MULTIPATH_FLIGHT, **MULTIPATH))
+    folder = tmp_path_factory.mktemp("multipath") / "data"
+    write_simulation(sim, folder, imu_format="npz")
+    shutil.copyfile(NAV, folder / NAV.name)
+    return folder, sim
+
+
+def _normalized(out: Path, truth: Path) -> tuple[np.ndarray, np.ndarray]:
+    """RMS error (m) and rms(error / sigma) north, east, down of a run's trajectory."""
+    t = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
+    r = np.genfromtxt(truth, delimiter=",", names=True)
+    lat = np.radians(np.interp(t["time_s"], r["time_s"], r["lat_deg"]))
+    lon = np.radians(np.interp(t["time_s"], r["time_s"], r["lon_deg"]))
+    h = np.interp(t["time_s"], r["time_s"], r["height_m"])
+    err = np.column_stack(
+        [
+            (np.radians(t["lat_deg"]) - lat) * 6_378_137.0,
+            (np.radians(t["lon_deg"]) - lon) * 6_378_137.0 * np.cos(lat),
+            -(t["height_m"] - h),
+        ]
+    )
+    sd = np.column_stack([t["sd_north_m"], t["sd_east_m"], t["sd_down_m"]])
+    return np.sqrt(np.mean(err**2, axis=0)), np.sqrt(np.mean((err / sd) ** 2, axis=0))
+
+
+def test_the_codes_correlated_error_keeps_the_sigmas_honest(multipath_flight) -> None:
+    """With multipath and an ionosphere error the filter's white code model lacks, the
+    tight solution's sigmas are its precision alone without the range-error block
+    (range_error_sd_m = 0: rms(error / sigma) far above 1); with it ([1.2, 1.2, 2.4] m,
+    300 s: the multipath's 0.8 m at the zenith over the satellites' elevations, twice that
+    in the vertical as the default has it, the ionosphere's error nearly constant) they
+    cover the error, and the error is smaller too."""
+    folder, _ = multipath_flight
+    found = {}
+    for sd in ("0.0", "[1.2, 1.2, 2.4]"):
+        conf = _config(folder, "tight")
+        text = conf.read_text().replace("range_error_sd_m = 0.0", f"range_error_sd_m = {sd}")
+        conf.write_text(text + "range_error_time_s = 300.0\n")
+        out = folder / f"out-range-error-{len(found)}"
+        process_file(conf, out)
+        found[sd] = _normalized(out, folder / "truth.csv")
+        rms, z = found[sd]
+        print(f"range_error_sd_m {sd}: RMS {rms.round(3)} m, rms(err/sd) {z.round(2)}")
+    (err_white, z_white), (err, z) = found["0.0"], found["[1.2, 1.2, 2.4]"]
+    assert np.max(z_white) > 5.0
+    assert np.all(z < 1.5) and np.all(z > 0.3)
+    assert np.linalg.norm(err) < np.linalg.norm(err_white)
+
+
 def test_multipath_and_the_ionosphere_s_error_are_in_the_observations_and_their_truth(
-    tmp_path: Path,
+    multipath_flight, tmp_path: Path
 ) -> None:
     """SimConfig.raw_multipath_sd_m / raw_multipath_time_s / raw_iono_error: the
     pseudoranges of the same flight with and without them differ by exactly the multipath
@@ -328,21 +397,9 @@ def test_multipath_and_the_ionosphere_s_error_are_in_the_observations_and_their_
     multipath's size over sin(el) and its correlation over an epoch are the configured
     ones; the noise columns are the configured white noise (DESIGN.md: the truth of every
     observation's errors beside them)."""
-    base = {
-        "duration_s": 600.0,
-        "rest_s": 60.0,
-        "imu_rate_hz": 50.0,
-        "gps_week": 2244,
-        "start_tow_s": 36_600.0,
-        "raw_nav": [str(NAV)],
-        "seed": 5,
-    }
-    plain = simulate(SimConfig(**base))
-    mp = simulate(
-        SimConfig(**base, raw_multipath_sd_m=0.8, raw_multipath_time_s=30.0, raw_iono_error=0.3)
-    )
-    write_simulation(mp, tmp_path / "mp", imu_format="npz")
-    e = np.genfromtxt(tmp_path / "mp" / "rover_errors.csv", delimiter=",", names=True, dtype=None)
+    folder, mp = multipath_flight
+    plain = simulate(SimConfig(**MULTIPATH_FLIGHT))
+    e = np.genfromtxt(folder / "rover_errors.csv", delimiter=",", names=True, dtype=None)
     assert len(e) > 20_000 and e.dtype.names[:3] == ("time_s", "satellite", "elevation_deg")
     a, b = _c1c(plain.raw_rinex or ""), _c1c(mp.raw_rinex or "")
     assert a.keys() == b.keys() and len(a) == len(e)

@@ -162,6 +162,10 @@ def test_the_real_vn310_at_rest_scatters_far_less_than_rtklib_single_points(tmp_
     for name in ("forward", "trajectory"):
         t = np.genfromtxt(out / f"{name}.csv", delimiter=",", names=True)
         results[name] = scatter(t["lat_deg"], t["lon_deg"], t["height_m"])
+    # The codes' correlated error (range_error_sd_m, on by default) keeps the smoothed
+    # sigma at what single points can know absolutely: RTKLIB's mean of the same codes
+    # lies within three of it on each axis (without the block: 3-9 cm, 7-11 sigma off).
+    sd = np.median([t["sd_north_m"], t["sd_east_m"], t["sd_down_m"]], axis=1)
     print(f"RTKLIB single: horizontal {h_spp:.3f} m, vertical {v_spp:.3f} m")
     for name, (h, v, mean) in results.items():
         gap = (mean - mean_spp) * [111_200.0, 111_200.0 * np.cos(np.radians(mean[0])), 1.0]
@@ -170,3 +174,6 @@ def test_the_real_vn310_at_rest_scatters_far_less_than_rtklib_single_points(tmp_
         # Both are code solutions of the same observations: their means agree to a few
         # of the single points' scatter.
         assert np.linalg.norm(gap) < 2.0 * np.hypot(h_spp, v_spp)
+        if name == "trajectory":
+            print(f"smoothed sigma north / east / down {sd.round(3)} m")
+            assert np.all(np.abs(gap * [1.0, 1.0, -1.0]) < 3.0 * sd) and np.all(sd < 1.5)

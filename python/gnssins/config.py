@@ -674,6 +674,24 @@ class GnssRawSection(_Section):
 
     #: Tight coupling: the receiver's oscillator, "tcxo" (most receivers) or "ocxo".
     clock: Literal["tcxo", "ocxo"] = "tcxo"
+    #: Tight coupling: the code's errors correlated over minutes (multipath, atmosphere
+    #: residuals, orbits), modelled as an offset of the position the pseudoranges see:
+    #: its stationary sigma per axis (m; 0: not modelled, the codes' errors white) and
+    #: correlation time (s). docs/algorithms.md, "What the range model leaves out".
+    #: One number for all axes or [north, east, down]; the default's vertical is twice
+    #: the horizontal, as the atmosphere's errors and the geometry put it.
+    range_error_sd_m: float | tuple[float, float, float] = (1.0, 1.0, 2.0)
+    range_error_time_s: float = Field(300.0, gt=0.0, le=86400.0)
+
+    @field_validator("range_error_sd_m")
+    @classmethod
+    def _range_error(
+        cls, v: float | tuple[float, float, float]
+    ) -> float | tuple[float, float, float]:
+        a = per_axis(v)
+        if any(not math.isfinite(x) or not 0.0 <= x <= 1000.0 for x in a) or (0.0 in a and any(a)):
+            raise ValueError("0 (not modelled), or sigmas within 0 .. 1000 m, all positive")
+        return v
 
 
 #: The files and folders a ``process`` run writes into its output folder (besides the

@@ -5,7 +5,7 @@ use gnssins_core::gnss::ephemeris::Constellation;
 use gnssins_core::gnss::observables::{prepare, RangeEpoch};
 use gnssins_core::gnss::{rinex_nav, rinex_obs, Keplerian};
 use gnssins_core::measurements::carrier::EpochCopy;
-use gnssins_core::measurements::ranging::{ReceiverClock, SystemOffsets};
+use gnssins_core::measurements::ranging::{RangeError, ReceiverClock, SystemOffsets};
 use gnssins_core::sim::raw::{simulate_raw, ClockTruth, RawConfig};
 use gnssins_core::sim::TruthState;
 use nalgebra::Vector3;
@@ -33,6 +33,10 @@ pub struct RangeArgs {
     doppler: bool,
     /// "tcxo" or "ocxo".
     clock: String,
+    /// The code's correlated error north, east, down (m), or None: not modelled.
+    range_error_sd_m: Option<[f64; 3]>,
+    /// Its correlation time (s).
+    range_error_time_s: f64,
 }
 
 /// Raw observations of a simulation, by name (SI units).
@@ -83,11 +87,14 @@ pub struct Loaded {
     pub carrier_sd_m: Option<f64>,
     /// Whether the Dopplers are used.
     pub doppler: bool,
+    /// The code's correlated error block, if modelled.
+    pub range_error: Option<RangeError>,
 }
 
 impl Loaded {
     /// The blocks the ranges bring into the states: the clock, an offset per further
-    /// constellation, and with the carrier phase the copies of the previous epoch.
+    /// constellation, with the carrier phase the copies of the previous epoch, and the
+    /// code's correlated error where it is modelled.
     pub fn blocks(&self) -> Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> {
         let mut v: Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> = vec![Box::new(self.clock)];
         if self.systems.len() > 1 {
@@ -97,6 +104,9 @@ impl Loaded {
         if self.carrier_sd_m.is_some() {
             v.push(Box::new(EpochCopy::position()));
             v.push(Box::new(EpochCopy::clock()));
+        }
+        if let Some(r) = self.range_error {
+            v.push(Box::new(r));
         }
         v
     }
@@ -187,6 +197,18 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
         sd: (a.pseudorange_sd_m, a.range_rate_sd_mps),
         carrier_sd_m: a.carrier_sd_m.filter(|_| has_carrier),
         doppler: a.doppler,
+        range_error: match a.range_error_sd_m {
+            None => None,
+            Some(sd) if sd.iter().all(|s| *s > 0.0) && a.range_error_time_s > 0.0 => {
+                Some(RangeError::new(sd, a.range_error_time_s))
+            }
+            Some(sd) => {
+                return Err(InputError::new_err(format!(
+                    "range_error_sd_m {sd:?} and range_error_time_s {} must be positive",
+                    a.range_error_time_s
+                )))
+            }
+        },
     })
 }
 

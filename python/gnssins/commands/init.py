@@ -324,4 +324,6 @@ range_rate_sd_mps = 0.05
 observables = ["pseudorange", "doppler", "carrier_tdcp"]   # tight: what is used
 carrier_sd_m = 0.003           # tight: carrier phase sigma at the zenith (over sin(el))
 clock = "tcxo"                 # tight: the receiver's oscillator, tcxo | ocxo
+range_error_sd_m = [1.0, 1.0, 2.0]  # tight: the codes' error correlated over minutes
+range_error_time_s = 300.0     #   (m, north east down; 0: none) and its correlation time (s)
 """

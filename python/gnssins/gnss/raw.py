@@ -37,7 +37,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from gnssins.config import GnssRawSection, ProcessConfig
+from gnssins.config import GnssRawSection, ProcessConfig, per_axis
 from gnssins.errors import FileFormatError, InputError
 from gnssins.gnss import vectornav
 from gnssins.io.gnss import Q_NAMES, gps_to_datetime, read_rtklib_pos
@@ -681,6 +681,10 @@ def tight_ranges(section: GnssRawSection, base: Path, work: Path) -> dict[str, A
         "carrier_sd_m": section.carrier_sd_m if "carrier_tdcp" in section.observables else None,
         "doppler": "doppler" in section.observables,
         "clock": section.clock,
+        "range_error_sd_m": list(per_axis(section.range_error_sd_m))
+        if any(per_axis(section.range_error_sd_m))
+        else None,
+        "range_error_time_s": section.range_error_time_s,
     }
 
 

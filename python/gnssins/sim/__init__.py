@@ -354,6 +354,8 @@ class SimConfig:
             "carrier_sd_m": self.raw_carrier_sd_m,
             "doppler": True,
             "clock": self.raw_clock,
+            "range_error_sd_m": None,
+            "range_error_time_s": 60.0,
         }
 
     def _raw_core(self) -> dict[str, Any]:

@@ -30,6 +30,14 @@
 //!
 //! Noise: a satellite at elevation `el` has the standard deviation `sd_zenith / sin(el)`
 //! for both kinds; satellites below the elevation mask are not used.
+//!
+//! The code's errors correlated over minutes (multipath, the ionosphere's and
+//! troposphere's departures from their models, orbit and clock errors) do not average
+//! away as white noise does. Where the layout has a [`RangeError`] block they are
+//! modelled as the offset `beta` (NED, m) of the position the codes see from the antenna's:
+//! each pseudorange predicted `... - e_n . beta`, its row `+e_n` in `beta`'s states, a
+//! first-order Gauss-Markov process per axis. The carrier phase and the Doppler do not see
+//! it.
 
 use super::{gnss_position, gnss_velocity, Aiding, Context, Linearization};
 use crate::attitude::dcm_from_quat;
@@ -170,6 +178,62 @@ impl ErrorBlock for SystemOffsets {
     }
     fn initial_sd(&self) -> Vector3<f64> {
         Vector3::repeat(self.sd)
+    }
+}
+
+/// The kind of the block of the code's correlated error.
+pub const RANGE_ERROR: BlockKind = BlockKind::Aiding("range_error");
+
+/// The code's correlated error as an offset of the position the pseudoranges see (NED,
+/// m; module docs): per axis a first-order Gauss-Markov process of stationary sigma
+/// `sd` and correlation time `1 / beta`, starting at zero within that sigma.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeError {
+    /// Stationary sigma north, east, down (m).
+    pub sd: Vector3<f64>,
+    /// Inverse correlation time (1/s).
+    pub beta: f64,
+}
+
+impl RangeError {
+    /// Stationary sigmas `sd` (north, east, down, m) and correlation time `time_s` (s).
+    pub fn new(sd: [f64; 3], time_s: f64) -> Self {
+        Self {
+            sd: Vector3::from(sd),
+            beta: 1.0 / time_s,
+        }
+    }
+}
+
+impl ErrorBlock for RangeError {
+    fn name(&self) -> &'static str {
+        "range_error"
+    }
+    fn kind(&self) -> BlockKind {
+        RANGE_ERROR
+    }
+    fn state_names(&self) -> Vec<String> {
+        ["north", "east", "down"]
+            .iter()
+            .map(|a| format!("range_error_{a}"))
+            .collect()
+    }
+    fn dynamics(&self) -> Matrix3<f64> {
+        Matrix3::from_diagonal_element(-self.beta)
+    }
+    fn noise_psd(&self) -> Vector3<f64> {
+        self.sd.component_mul(&self.sd) * (2.0 * self.beta)
+    }
+    fn initial_sd(&self) -> Vector3<f64> {
+        self.sd
+    }
+    fn advance_estimate(&self, est: &mut [f64], dt: f64) {
+        // The estimate decays as the truth's mean does, in either direction of time (a
+        // stationary Gauss-Markov process is the same backward).
+        let decay = (-self.beta * dt.abs()).exp();
+        for v in est.iter_mut() {
+            *v *= decay;
+        }
     }
 }
 
@@ -469,6 +533,21 @@ impl<const N: usize> Aiding<N> for Source<'_> {
         let e = &self.input.epochs[epoch];
         let s = &self.input.settings;
         let a = Antenna::<N>::at(ctx).at_arrival(ctx.correction.extra[slot]);
+        // The code's correlated error: its states and estimate (pseudoranges only).
+        let beta = match self.kind {
+            Kind::Pseudorange => ctx.layout.offset(RANGE_ERROR).zip(ctx.layout.extra_slot(RANGE_ERROR)),
+            Kind::RangeRate => None,
+        }
+        .map(|(o, s)| {
+            (
+                o,
+                Vector3::new(
+                    ctx.correction.extra[s],
+                    ctx.correction.extra[s + 1],
+                    ctx.correction.extra[s + 2],
+                ),
+            )
+        });
         let (col, est, jac, sd0) = match self.kind {
             Kind::Pseudorange => (clock, ctx.correction.extra[slot], &a.h_pos, s.pseudorange_sd_m),
             Kind::RangeRate => (clock + 1, ctx.correction.extra[slot + 1], &a.h_vel, s.range_rate_sd_mps),
@@ -489,16 +568,24 @@ impl<const N: usize> Aiding<N> for Source<'_> {
             if seen.el < s.elevation_mask {
                 continue;
             }
+            let e_n = a.c_ne * seen.e;
             let predicted = match self.kind {
-                Kind::Pseudorange => seen.rho + est + offset - sat.clock_m + seen.iono + seen.tropo,
+                Kind::Pseudorange => {
+                    seen.rho + est + offset - sat.clock_m + seen.iono + seen.tropo
+                        - beta.map_or(0.0, |(_, b)| e_n.dot(&b))
+                }
                 // The offsets between systems are taken as constant over an epoch.
                 Kind::RangeRate => seen.rate + est - sat.clock_drift_mps,
             };
-            let e_n = a.c_ne * seen.e;
             let mut h = -(e_n.transpose() * jac);
             h[(0, col)] = -1.0;
             if let (Kind::Pseudorange, Some(c)) = (self.kind, offset_col) {
                 h[(0, c)] = -1.0;
+            }
+            if let Some((o, _)) = beta {
+                for i in 0..3 {
+                    h[(0, o + i)] = e_n[i];
+                }
             }
             let sd = sd0 / seen.el.sin();
             rows.push((predicted - measured, h, sd * sd, label(sat.system, sat.prn)));
