@@ -677,7 +677,7 @@ class GnssRawSection(_Section):
     #: Tight coupling: the code's errors correlated over minutes (multipath, atmosphere
     #: residuals, orbits), modelled as an offset of the position the pseudoranges see:
     #: its stationary sigma per axis (m; 0: not modelled, the codes' errors white) and
-    #: correlation time (s). docs/algorithms.md, "What the range model leaves out".
+    #: correlation time (s). docs/algorithms.md, "The codes' correlated error".
     #: One number for all axes or [north, east, down]; the default's vertical is twice
     #: the horizontal, as the atmosphere's errors and the geometry put it.
     range_error_sd_m: float | tuple[float, float, float] = (1.0, 1.0, 2.0)

@@ -167,9 +167,11 @@ impl StateLayout {
             ));
         }
         if dim > crate::filter::MAX_STATES {
+            let names: Vec<String> = blocks.iter().map(|b| format!("{} {}", b.name(), b.dim())).collect();
             return bad(format!(
-                "{dim} error states are more than the {} supported",
-                crate::filter::MAX_STATES
+                "{dim} error states are more than the {} supported (9 core, {}): leave a block out",
+                crate::filter::MAX_STATES,
+                names.join(", ")
             ));
         }
         let kinds = blocks.iter().map(|b| (b.kind(), b.dim())).collect();
