@@ -424,3 +424,38 @@ def test_multipath_and_the_ionosphere_s_error_are_in_the_observations_and_their_
     k = np.searchsorted(times, e["time_s"])
     np.testing.assert_allclose(e["clock_bias_m"], mp.raw_clock[k, 0], atol=1e-6)
     np.testing.assert_allclose(e["clock_drift_mps"], mp.raw_clock[k, 1], atol=1e-6)
+
+
+def test_c_n0_weighting_follows_the_signal_strength(tmp_path: Path) -> None:
+    """Noise by the strength recorded (SimConfig.raw_weighting = "cn0": 10^((50 - S) / 20)
+    times the zenith sigma, S = 30 + 20 sin(el)): weighted by C/N0 with that reference
+    (``weighting = "cn0"``, the true model) the pseudoranges' normalized innovations have
+    an RMS of 1 and the solution's sigmas are honest; weighted by elevation (low
+    satellites 1.6x noisier at 30 deg than 1 / sin(el) says) they are not."""
+    cfg = SimConfig(**{**MULTIPATH_FLIGHT, "duration_s": 400.0}, raw_weighting="cn0")
+    folder = tmp_path / "data"
+    write_simulation(simulate(cfg), folder, imu_format="npz")
+    shutil.copyfile(NAV, folder / NAV.name)
+    found = {}
+    for weighting in ("elevation", "cn0"):
+        conf = _config(folder, "tight")
+        conf.write_text(
+            conf.read_text() + f'weighting = "{weighting}"\ncn0_reference_dbhz = 50.0\n'
+        )
+        out = folder / f"out-{weighting}"
+        process_file(conf, out)
+        inn = np.genfromtxt(out / "innovations.csv", delimiter=",", names=True, dtype=None)
+        pr = inn[(inn["kind"] == "gnss_pseudorange") & (inn["accepted"] == 1)]
+        rms, z = _normalized(out, folder / "truth.csv")
+        found[weighting] = (float(np.sqrt(np.mean(pr["normalized"] ** 2))), rms, z)
+        print(weighting, found[weighting])
+    nis_el, _, _ = found["elevation"]
+    nis, rms, z = found["cn0"]
+    # Thousands of innovations: the weighting's own test.
+    assert abs(nis - 1.0) < 0.1 and nis_el > 1.15
+    # One 400 s realization: its vertical error is one slow excursion (0.13 m at the start
+    # against a 0.05 m sigma, falling to 0.06 m; the same by elevation on elevation noise,
+    # rms(err/sd) 1.97 there), so the position is bounded at 2.5 sigma, the horizontal
+    # held to the band.
+    assert np.all(rms < [0.1, 0.1, 0.2]) and np.all(z < 2.5)
+    assert 0.6 < z[0] < 1.4 and 0.6 < z[1] < 1.4

@@ -129,6 +129,7 @@ fn raw_with(sim: &sim::Simulation, nav: &NavFile, blockages: Vec<Blockage>, slip
         week: WEEK,
         cutoff: 10f64.to_radians(),
         pseudorange_sd_m: 0.5,
+        noise_weighting: Default::default(),
         range_rate_sd_mps: 0.05,
         carrier_sd_m: Some(CARRIER_SD),
         slips_per_hour,

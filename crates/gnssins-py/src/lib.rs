@@ -715,6 +715,7 @@ fn run_filter<'py>(
                     range_rate_sd_mps: r.sd.1,
                     carrier_sd_m: r.carrier_sd_m,
                     range_rates: r.doppler,
+                    weighting: r.weighting,
                 },
             }),
         };

@@ -5,7 +5,7 @@ use gnssins_core::gnss::ephemeris::Constellation;
 use gnssins_core::gnss::observables::{prepare, RangeEpoch};
 use gnssins_core::gnss::{rinex_nav, rinex_obs, Keplerian};
 use gnssins_core::measurements::carrier::EpochCopy;
-use gnssins_core::measurements::ranging::{RangeError, ReceiverClock, SystemOffsets};
+use gnssins_core::measurements::ranging::{RangeError, ReceiverClock, SystemOffsets, Weighting};
 use gnssins_core::sim::raw::{simulate_raw, ClockTruth, RawConfig};
 use gnssins_core::sim::TruthState;
 use nalgebra::Vector3;
@@ -37,6 +37,10 @@ pub struct RangeArgs {
     range_error_sd_m: Option<[f64; 3]>,
     /// Its correlation time (s).
     range_error_time_s: f64,
+    /// "elevation" or "cn0".
+    weighting: String,
+    /// With "cn0": the C/N0 (dB-Hz) at which the sigmas are the zenith sigmas.
+    cn0_reference_dbhz: f64,
 }
 
 /// Raw observations of a simulation, by name (SI units).
@@ -55,6 +59,9 @@ pub struct RawSimArgs {
     carrier_sd_m: Option<f64>,
     /// Unflagged cycle slips per satellite and hour.
     slips_per_hour: f64,
+    /// "elevation", or "cn0": the noise by the strength recorded, the zenith sigmas at
+    /// its zenith value ([`SIM_CN0_REFERENCE_DBHZ`]).
+    noise_weighting: String,
     /// Code multipath at the zenith (m) and its correlation time (s).
     multipath_sd_m: f64,
     multipath_time_s: f64,
@@ -89,6 +96,23 @@ pub struct Loaded {
     pub doppler: bool,
     /// The code's correlated error block, if modelled.
     pub range_error: Option<RangeError>,
+    /// How the satellites' sigmas follow from the zenith sigmas.
+    pub weighting: Weighting,
+}
+
+/// The simulator's signal strength at the zenith (dB-Hz): its reference for noise by
+/// strength.
+pub const SIM_CN0_REFERENCE_DBHZ: f64 = 50.0;
+
+fn weighting_of(name: &str, reference_dbhz: f64) -> PyResult<Weighting> {
+    match name {
+        "elevation" => Ok(Weighting::Elevation),
+        "cn0" if reference_dbhz > 0.0 && reference_dbhz < 100.0 => Ok(Weighting::Cn0 { reference_dbhz }),
+        "cn0" => Err(InputError::new_err(format!(
+            "cn0_reference_dbhz {reference_dbhz}: within 0 .. 100 dB-Hz"
+        ))),
+        other => Err(InputError::new_err(format!("weighting {other:?}: elevation or cn0"))),
+    }
 }
 
 impl Loaded {
@@ -197,6 +221,7 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
         sd: (a.pseudorange_sd_m, a.range_rate_sd_mps),
         carrier_sd_m: a.carrier_sd_m.filter(|_| has_carrier),
         doppler: a.doppler,
+        weighting: weighting_of(&a.weighting, a.cn0_reference_dbhz)?,
         range_error: match a.range_error_sd_m {
             None => None,
             Some(sd) if sd.iter().all(|s| *s > 0.0) && a.range_error_time_s > 0.0 => {
@@ -250,6 +275,7 @@ pub fn simulate_base(
         clock_drift_mps: -0.4 * a.clock_drift_mps,
         blockages: Vec::new(),
         base_offset_enu_m: None,
+        noise_weighting: a.noise_weighting.clone(),
         ..*a
     };
     let position = *gnssins_core::earth::geodetic_to_ecef(base.lat, base.lon, base.height).as_ref();
@@ -296,6 +322,7 @@ fn simulate_at(
         week,
         cutoff: a.cutoff_rad,
         pseudorange_sd_m: a.pseudorange_sd_m,
+        noise_weighting: weighting_of(&a.noise_weighting, SIM_CN0_REFERENCE_DBHZ)?,
         range_rate_sd_mps: a.range_rate_sd_mps,
         carrier_sd_m: a.carrier_sd_m,
         slips_per_hour: a.slips_per_hour,

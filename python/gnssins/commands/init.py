@@ -326,4 +326,6 @@ carrier_sd_m = 0.003           # tight: carrier phase sigma at the zenith (over 
 clock = "tcxo"                 # tight: the receiver's oscillator, tcxo | ocxo
 range_error_sd_m = [1.0, 1.0, 2.0]  # tight: the codes' error correlated over minutes
 range_error_time_s = 300.0     #   (m, north east down; 0: none) and its correlation time (s)
+weighting = "elevation"        # tight: sigmas by elevation, or by C/N0 ("cn0": the S values)
+cn0_reference_dbhz = 45.0      #   the C/N0 at which a sigma is its zenith value
 """

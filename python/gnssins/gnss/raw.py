@@ -685,6 +685,8 @@ def tight_ranges(section: GnssRawSection, base: Path, work: Path) -> dict[str, A
         if any(per_axis(section.range_error_sd_m))
         else None,
         "range_error_time_s": section.range_error_time_s,
+        "weighting": section.weighting,
+        "cn0_reference_dbhz": section.cn0_reference_dbhz,
     }
 
 

@@ -199,6 +199,9 @@ class SimConfig:
     # sin(el); a Gauss-Markov process of the correlation time, s) and an ionosphere this
     # fraction off the broadcast model's (0.3: 30 % more delay).
     raw_multipath_sd_m: float = 0.0
+    # The white noises by elevation (over sin(el)) or by the strength recorded ("cn0":
+    # 10^((50 - S) / 20) times the zenith sigmas, S = 30 + 20 sin(el) dB-Hz).
+    raw_weighting: str = "elevation"
     raw_multipath_time_s: float = 60.0
     raw_iono_error: float = 0.0
     raw_clock: str = "tcxo"
@@ -356,6 +359,9 @@ class SimConfig:
             "clock": self.raw_clock,
             "range_error_sd_m": None,
             "range_error_time_s": 60.0,
+            "weighting": self.raw_weighting,
+            # The simulator's strength at the zenith: its noise's reference.
+            "cn0_reference_dbhz": 50.0,
         }
 
     def _raw_core(self) -> dict[str, Any]:
@@ -374,6 +380,7 @@ class SimConfig:
             "carrier_sd_m": self.raw_carrier_sd_m,
             "slips_per_hour": self.raw_slips_per_hour,
             "multipath_sd_m": self.raw_multipath_sd_m,
+            "noise_weighting": self.raw_weighting,
             "multipath_time_s": self.raw_multipath_time_s,
             "iono_error": self.raw_iono_error,
             "clock": self.raw_clock,

@@ -133,7 +133,8 @@ struct Then {
     model: f64,
     /// Line of sight, ECEF.
     e: Vector3<f64>,
-    el: f64,
+    /// The factor on the zenith sigma ([`super::ranging::Weighting::factor`]).
+    weight: f64,
 }
 
 /// The pass's previous epoch.
@@ -214,7 +215,7 @@ impl<'a> Source<'a> {
                 phase,
                 model: seen.rho - sat.clock_m - seen.iono + seen.tropo,
                 e: seen.e,
-                el: seen.el,
+                weight: s.weighting.factor(seen.el, sat.cn0),
             });
         }
         (a, out)
@@ -289,7 +290,7 @@ impl<const N: usize> Aiding<N> for Source<'_> {
                 h[(0, copy_r + i)] = -e_then[i];
             }
             h[(0, copy_b)] = 1.0;
-            let var = sd * sd * (1.0 / s.el.sin().powi(2) + 1.0 / p.el.sin().powi(2));
+            let var = sd * sd * (s.weight * s.weight + p.weight * p.weight);
             rows.push((z, h, var, s.label));
         }
         if rows.len() < 2 {

@@ -29,7 +29,10 @@
 //! ([`crate::kalman::Gating::PerComponent`]): a bad satellite is left out, not its epoch.
 //!
 //! Noise: a satellite at elevation `el` has the standard deviation `sd_zenith / sin(el)`
-//! for both kinds; satellites below the elevation mask are not used.
+//! for both kinds, or with [`Weighting::Cn0`] `sd_zenith 10^((C_ref - C/N0) / 20)` from its
+//! signal's carrier-to-noise density (the sigma-epsilon model, Hartinger and Brunner
+//! 1999: variance proportional to `10^(-C/N0 / 10)`); satellites below the elevation mask
+//! are not used.
 //!
 //! The code's errors correlated over minutes (multipath, the ionosphere's and
 //! troposphere's departures from their models, orbit and clock errors) do not average
@@ -237,6 +240,32 @@ impl ErrorBlock for RangeError {
     }
 }
 
+/// How a satellite's sigma follows from the zenith sigma of its kind (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Weighting {
+    /// `1 / sin(el)`.
+    #[default]
+    Elevation,
+    /// `10^((reference_dbhz - C/N0) / 20)`, and `1 / sin(el)` for a satellite without a
+    /// recorded C/N0.
+    Cn0 {
+        /// The C/N0 (dB-Hz) at which the sigma is the zenith sigma.
+        reference_dbhz: f64,
+    },
+}
+
+impl Weighting {
+    /// The factor on the zenith sigma of a satellite at elevation `el` (rad) with the
+    /// C/N0 `cn0` (dB-Hz), if recorded.
+    #[inline]
+    pub fn factor(&self, el: f64, cn0: Option<f64>) -> f64 {
+        match (*self, cn0) {
+            (Self::Cn0 { reference_dbhz }, Some(c)) => 10f64.powf((reference_dbhz - c) / 20.0),
+            _ => 1.0 / el.sin(),
+        }
+    }
+}
+
 /// How the ranges are used.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings<'a> {
@@ -258,6 +287,8 @@ pub struct Settings<'a> {
     pub carrier_sd_m: Option<f64>,
     /// Whether the range rates (Dopplers) are used.
     pub range_rates: bool,
+    /// How each satellite's sigma follows from the zenith sigmas.
+    pub weighting: Weighting,
 }
 
 impl Default for Settings<'_> {
@@ -271,6 +302,7 @@ impl Default for Settings<'_> {
             range_rate_sd_mps: 0.05,
             carrier_sd_m: None,
             range_rates: true,
+            weighting: Weighting::Elevation,
         }
     }
 }
@@ -587,7 +619,7 @@ impl<const N: usize> Aiding<N> for Source<'_> {
                     h[(0, o + i)] = e_n[i];
                 }
             }
-            let sd = sd0 / seen.el.sin();
+            let sd = sd0 * s.weighting.factor(seen.el, sat.cn0);
             rows.push((predicted - measured, h, sd * sd, label(sat.system, sat.prn)));
         }
         if rows.is_empty() {
@@ -715,4 +747,22 @@ pub(crate) fn median(v: &mut [f64]) -> Option<f64> {
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Weighting;
+
+    #[test]
+    fn weights_by_strength_or_elevation() {
+        let w = Weighting::Cn0 { reference_dbhz: 45.0 };
+        let el = 30f64.to_radians();
+        // At the reference the zenith sigma; 20 dB weaker ten times it; 6 dB stronger half.
+        assert!((w.factor(el, Some(45.0)) - 1.0).abs() < 1e-12);
+        assert!((w.factor(el, Some(25.0)) - 10.0).abs() < 1e-12);
+        assert!((w.factor(el, Some(51.0)) - 10f64.powf(-0.3)).abs() < 1e-12);
+        // Without a strength, and by elevation: 1 / sin(el).
+        assert!((w.factor(el, None) - 2.0).abs() < 1e-12);
+        assert!((Weighting::Elevation.factor(el, Some(25.0)) - 2.0).abs() < 1e-12);
+    }
 }

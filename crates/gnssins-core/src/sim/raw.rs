@@ -12,7 +12,8 @@
 //! (a random walk integrating a random-walk drift, [`ClockTruth`]), the satellite clock
 //! `dt_s` at `t_tx`, the broadcast Klobuchar ionosphere `I` at the signal's frequency
 //! and the Saastamoinen troposphere `T`, and white noise of standard deviation
-//! `sd / sin(el)`. The range rate is the central difference of the noise-free
+//! `sd / sin(el)` (or by the signal strength, [`RawConfig::noise_weighting`]). The
+//! strength recorded is `30 + 20 sin(el)` dB-Hz. The range rate is the central difference of the noise-free
 //! pseudorange's geometric part and satellite clock over +-5 ms plus the clock drift and
 //! its own noise; the Doppler is `-rate / lambda` (Hz). The carrier phase (cycles) is
 //! `(rho + b - c (dt_s - TGD) - I + T + n_L) / lambda + N`, the ionosphere advancing it,
@@ -39,6 +40,7 @@ use crate::gnss::atmosphere::{klobuchar, look_angles, saastamoinen, scale_to, ST
 use crate::gnss::ephemeris::{max_age_s, sagnac_rotate, select, Constellation, Keplerian, SystemTime, C_LIGHT};
 use crate::gnss::observables::first_signal;
 use crate::gnss::rinex_obs::{ObsCode, ObsEpoch, ObsFile, Observation, SatObs};
+use crate::measurements::ranging::Weighting;
 use crate::CoreError;
 use nalgebra::{Matrix2, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
@@ -117,6 +119,9 @@ pub struct RawConfig {
     pub cutoff: f64,
     /// Pseudorange noise at the zenith (m).
     pub pseudorange_sd_m: f64,
+    /// How the white noises follow from the zenith sigmas: by elevation, or by the
+    /// strength recorded (the filter's [`Weighting`] with the same reference).
+    pub noise_weighting: Weighting,
     /// Range-rate noise at the zenith (m/s).
     pub range_rate_sd_mps: f64,
     /// Carrier phase noise at the zenith (m), or None: no carrier phase recorded.
@@ -203,6 +208,11 @@ fn geometry(e: &Keplerian, t: &SystemTime, r: &Vector3<f64>) -> (f64, f64, Vecto
         tau = (p - r).norm() / C_LIGHT;
     }
     ((p - r).norm(), C_LIGHT * clock, p)
+}
+
+/// The signal strength recorded for a satellite at `sin(el)` (dB-Hz).
+fn strength(sin_el: f64) -> f64 {
+    30.0 + 20.0 * sin_el
 }
 
 /// Simulates the observations at the truth states `truth` (at the receiver's epochs) with
@@ -362,6 +372,12 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
                 0.0
             };
             let sin_el = el.sin();
+            let cn0 = strength(sin_el);
+            // A unit normal `n` as the white noise of zenith sigma `sd`.
+            let white = |n: f64, sd: f64| match cfg.noise_weighting {
+                Weighting::Elevation => n * sd / sin_el,
+                w => n * sd * w.factor(el, Some(cn0)),
+            };
             // Drawn for every satellite seen, multipath or not: the other streams stay.
             let w: f64 = StandardNormal.sample(&mut multipath_rng);
             let z = match multipath.get(&(sys, prn)) {
@@ -374,8 +390,8 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
             multipath.insert((sys, prn), (z, k));
             let mp = z * cfg.multipath_sd_m / sin_el;
             let (n_pr, n_rr) = (
-                normal() * cfg.pseudorange_sd_m / sin_el,
-                normal() * cfg.range_rate_sd_mps / sin_el,
+                white(normal(), cfg.pseudorange_sd_m),
+                white(normal(), cfg.range_rate_sd_mps),
             );
             let pr = rho + clock.x - sat_clock + iono + tropo + mp + n_pr;
             let rr = rate + clock.y + n_rr;
@@ -427,12 +443,16 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
                 arcs.insert((sys, prn), (n, k));
                 let lambda = C_LIGHT / f;
                 let noise: f64 = StandardNormal.sample(&mut carrier_rng);
-                terms[j].carrier_noise_m = Some(noise * sd / el.sin());
-                let cycles = (phase + noise * sd / el.sin()) / lambda + n as f64;
+                let n_cp = match cfg.noise_weighting {
+                    Weighting::Elevation => noise * sd / el.sin(),
+                    w => noise * sd * w.factor(el, Some(strength(el.sin()))),
+                };
+                terms[j].carrier_noise_m = Some(n_cp);
+                let cycles = (phase + n_cp) / lambda + n as f64;
                 values.push(ob(cycles, u8::from(fresh)));
             }
             values.push(ob(-rr * f / C_LIGHT, 0));
-            values.push(ob(30.0 + 20.0 * el.sin(), 0));
+            values.push(ob(strength(el.sin()), 0));
             satellites.push(SatObs {
                 system: sys.letter(),
                 prn,
