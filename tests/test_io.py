@@ -424,7 +424,7 @@ def test_innovation_tables_are_written_as_python_formats_them(tmp_path):
 
     rng = np.random.default_rng(3)
     n = 20000
-    rows = np.zeros((n, 13))
+    rows = np.zeros((n, 15))
     rows[:, 0] = 345600.0 + np.sort(rng.uniform(0, 7200, n))
     rows[:, 1] = rng.integers(0, len(MEASUREMENT_KINDS), n)
     mags = 10.0 ** rng.uniform(-300, 300, (n, 3))
@@ -454,5 +454,5 @@ def test_innovation_tables_are_written_as_python_formats_them(tmp_path):
             )
     assert path.read_text() == "\n".join(lines) + "\n"
     empty = tmp_path / "empty.csv"
-    _write_innovations(empty, np.zeros((0, 13)))
+    _write_innovations(empty, np.zeros((0, 15)))
     assert empty.read_text() == lines[0] + "\n"

@@ -15,9 +15,13 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gnssins.config import load_config
 from gnssins.errors import InputError
 from gnssins.run.process import process_file
-from gnssins.sim import SimConfig, simulate, write_simulation
+from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
+
+#: The white-noise keys of [imu] (3x off in the tune test).
+WHITE_NOISE = ("gyro_arw_deg_per_sqrt_h", "accel_vrw_mps_per_sqrt_h")
 
 #: [gnss_raw] observables without and with the carrier phase.
 OBSERVABLES = {
@@ -146,13 +150,65 @@ def test_epochs_with_blank_padded_fields_are_read(flight: Path, tmp_path: Path) 
     assert (b.first, b.last, b.interval_s) == (a.first, a.last, a.interval_s)
 
 
-def test_tune_refuses_tight_coupling(flight: Path) -> None:
-    """tune's passes are loosely coupled: a tight config is refused in one line, not tuned
-    for another filter than the one it runs (before RTKLIB runs)."""
-    from gnssins.tuning.tune import tune
+def test_tune_fits_a_tight_config_to_its_ranges(tmp_path: Path) -> None:
+    """tune on a tight config: its passes take the satellites' ranges with the
+    candidate's sigmas; from a tactical flight's config with the pseudorange, range-rate
+    and carrier sigmas 3x too large and the IMU white noise 3x too small, the likelihood
+    brings the sigmas back to within 15 % of the simulated ones, the tuned solution is
+    no worse than the true model's by more than a tenth and its sigmas as honest; bridging,
+    which cannot withhold ranges, is said to be left out."""
+    from gnssins.tuning.tune import tune, write_tuned
 
-    with pytest.raises(InputError, match=r'coupling = "tight": tune fits the loosely coupled'):
-        tune(_config(flight, "tight"))
+    cfg = SimConfig(
+        duration_s=420.0,
+        rest_s=60.0,
+        imu_rate_hz=50.0,
+        gps_week=2244,
+        start_tow_s=36_600.0,
+        raw_nav=[str(NAV)],
+        seed=8,
+        **profile_errors("tactical"),
+    )
+    folder = tmp_path / "data"
+    write_simulation(simulate(cfg), folder, imu_format="npz")
+    shutil.copyfile(NAV, folder / NAV.name)
+    true = _config(folder, "tight")
+    out_true = folder / "out-true"
+    process_file(true, out_true)
+    lines = []
+    for line in true.read_text().splitlines():
+        key, _, value = line.partition(" = ")
+        if key in WHITE_NOISE:
+            line = f"{key} = {float(value) / 3.0!r}"
+        lines.append(line)
+    wrong = "\n".join(lines) + "\n"
+    wrong += "pseudorange_sd_m = 1.5\nrange_rate_sd_mps = 0.15\ncarrier_sd_m = 0.009\n"
+    (folder / "wrong.toml").write_text(wrong)
+    result = tune(folder / "wrong.toml", workers=1)
+    write_tuned(result, folder / "wrong.toml", folder / "tuned.toml")
+    tuned = load_config(folder / "tuned.toml").gnss_raw
+    assert tuned is not None
+    print({k: getattr(tuned, k) for k in ("pseudorange_sd_m", "range_rate_sd_mps", "carrier_sd_m")})
+    # Each within 15 % (3-5 % measured). The likelihood takes an epoch's satellites by
+    # their sequential terms: summed as if apart (their marginal variances, the rows
+    # sharing the clock and the carrier's copies) the carrier's came out 1.53x.
+    assert abs(tuned.pseudorange_sd_m / 0.5 - 1.0) < 0.15
+    assert abs(tuned.range_rate_sd_mps / 0.05 - 1.0) < 0.15
+    assert abs(tuned.carrier_sd_m / 0.003 - 1.0) < 0.15
+    assert any("bridging: not with tight coupling" in n for n in result.notes)
+    out = folder / "out-tuned"
+    process_file(folder / "tuned.toml", out)
+    (rms_true, z_true), (rms, z) = (
+        _normalized(out_true, folder / "truth.csv"),
+        _normalized(out, folder / "truth.csv"),
+    )
+    print(
+        f"true model RMS {rms_true.round(3)} m, rms(err/sd) {z_true.round(2)}; "
+        f"tuned {rms.round(3)} m, {z.round(2)}"
+    )
+    assert np.linalg.norm(rms) < 1.1 * np.linalg.norm(rms_true) + 0.005
+    # As honest as the true model is on this flight (one realization).
+    assert np.all(np.abs(z / z_true - 1.0) < 0.25) and np.all(z < 1.6)
 
 
 def test_withheld_windows_are_refused_with_tight_coupling(flight: Path, tmp_path: Path) -> None:

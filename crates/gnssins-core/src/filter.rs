@@ -136,6 +136,11 @@ pub struct InnovationRecord {
     pub normalized: f64,
     /// `ln det S` of the innovation covariance (for the log-likelihood).
     pub log_det_s: f64,
+    /// The record's exact terms of its epoch's log-likelihood: `normalized` and
+    /// `log_det_s` themselves, or for a component of an epoch gated per component, those
+    /// of its innovation given the epoch's components before it
+    /// ([`crate::kalman::UpdateOutcomeAny::sequential`]).
+    pub sequential: (f64, f64),
     /// Whether it was applied (false: rejected by the gate).
     pub accepted: bool,
     /// Applied although above the gate, after `max_rejected_run` rejections in a row.
@@ -192,6 +197,7 @@ impl Innovations {
         var: &[f64],
         normalized: f64,
         log_det_s: f64,
+        sequential: (f64, f64),
         accepted: bool,
         forced: bool,
     ) {
@@ -206,6 +212,7 @@ impl Innovations {
             start,
             normalized,
             log_det_s,
+            sequential,
             accepted,
             forced,
         });
@@ -977,6 +984,7 @@ impl<const N: usize> Pass<'_, N> {
             o.innovation_var.as_slice(),
             o.normalized,
             o.log_det_s,
+            (o.normalized, o.log_det_s),
             o.accepted,
             forced && o.normalized > self.cfg.gate,
         );
@@ -1005,6 +1013,7 @@ impl<const N: usize> Pass<'_, N> {
                 var,
                 d,
                 o.log_det_s[0],
+                o.sequential[0],
                 any,
                 forced && d > self.cfg.gate,
             );
@@ -1019,6 +1028,7 @@ impl<const N: usize> Pass<'_, N> {
                     &var[i..=i],
                     d,
                     o.log_det_s[i],
+                    o.sequential[i],
                     o.accepted[i],
                     forced && d > self.cfg.gate,
                 );

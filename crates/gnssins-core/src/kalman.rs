@@ -67,6 +67,13 @@ pub struct UpdateOutcomeAny {
     pub normalized: Vec<f64>,
     /// `ln det S` of the whole epoch, or `ln S_ii` per component, as `normalized`.
     pub log_det_s: Vec<f64>,
+    /// The epoch's exact likelihood terms, as `normalized`: for a jointly gated epoch its
+    /// `normalized` and `log_det_s`; per component, each component's innovation given
+    /// the ones before it (`S = L L^T`: `|(L^-1 nu)_i|` and `ln L_ii^2`), whose sums are
+    /// `nu^T S^-1 nu` and `ln det S` of the whole epoch (the marginal values, with the
+    /// components correlated through the state, are not). NaN when `S` is not positive
+    /// definite.
+    pub sequential: Vec<(f64, f64)>,
 }
 
 /// What an update did.
@@ -211,7 +218,11 @@ impl<const N: usize> Kalman<N> {
             accepted: vec![false; dim],
             normalized: Vec::new(),
             log_det_s: Vec::new(),
+            sequential: Vec::new(),
         };
+        // The whole epoch's factor, of a per-component epoch (its sequential terms, and the
+        // gain's when every component is kept).
+        let mut full = None;
         let keep: Vec<usize> = match m.gating {
             Gating::Joint => {
                 debug_assert!(
@@ -221,12 +232,14 @@ impl<const N: usize> Kalman<N> {
                 let Some(chol) = s.clone().cholesky() else {
                     out.normalized.push(f64::INFINITY);
                     out.log_det_s.push(f64::NAN);
+                    out.sequential.push((f64::INFINITY, f64::NAN));
                     return out;
                 };
                 let d = nu.dot(&chol.solve(&nu)).max(0.0).sqrt();
+                let log_det = 2.0 * chol.l_dirty().diagonal().iter().map(|d| d.ln()).sum::<f64>();
                 out.normalized.push(d);
-                out.log_det_s
-                    .push(2.0 * chol.l_dirty().diagonal().iter().map(|d| d.ln()).sum::<f64>());
+                out.log_det_s.push(log_det);
+                out.sequential.push((d, log_det));
                 if !(d <= gate) {
                     return out;
                 }
@@ -245,6 +258,16 @@ impl<const N: usize> Kalman<N> {
                     if d <= gate && !m.refused.get(i).copied().unwrap_or(false) {
                         keep.push(i);
                     }
+                }
+                match s.clone().cholesky() {
+                    Some(chol) => {
+                        let l = chol.l_dirty();
+                        let w = l.solve_lower_triangular(&nu).unwrap_or_else(|| nu.clone() * f64::NAN);
+                        out.sequential
+                            .extend((0..dim).map(|i| (w[i].abs(), 2.0 * l[(i, i)].ln())));
+                        full = Some(chol);
+                    }
+                    None => out.sequential.extend((0..dim).map(|_| (f64::INFINITY, f64::NAN))),
                 }
                 keep
             }
@@ -268,7 +291,11 @@ impl<const N: usize> Kalman<N> {
             m.r.select_rows(&keep).select_columns(&keep)
         };
         let ph_t = if all { ph_t } else { ph_t.select_columns(&keep) };
-        let Some(chol) = s_k.cholesky() else {
+        let factor = match (all, full) {
+            (true, Some(chol)) => Some(chol),
+            _ => s_k.cholesky(),
+        };
+        let Some(chol) = factor else {
             return out;
         };
         // K = P H^T S^-1, from S K^T = H P.
@@ -383,6 +410,40 @@ mod tests {
         assert!((a.x - b.x).norm() < 1e-14 && (a.p - b.p).norm() < 1e-14);
         assert!((fixed.normalized - any.normalized[0]).abs() < 1e-14);
         assert!((fixed.log_det_s - any.log_det_s[0]).abs() < 1e-14);
+    }
+
+    #[test]
+    fn per_component_terms_sum_to_the_epoch_s_likelihood() {
+        // Two measurements correlated through a shared state (a clock): their marginal
+        // terms do not sum to the epoch's likelihood, the sequential ones do, and the
+        // update is the joint one.
+        let p0 = SMatrix::<f64, 3, 3>::new(4.0, 0.5, 0.1, 0.5, 2.0, -0.3, 0.1, -0.3, 9.0);
+        let m = Linearized::<2, 3> {
+            z: SVector::from([0.7, -1.2]),
+            h: SMatrix::from_row_slice(&[1.0, 0.0, 1.0, 0.0, 1.0, 1.0]),
+            r: SMatrix::from_row_slice(&[0.5, 0.0, 0.0, 0.8]),
+        };
+        let (mut a, mut b) = (
+            Kalman::<3> {
+                x: SVector::zeros(),
+                p: p0,
+            },
+            Kalman::<3> {
+                x: SVector::zeros(),
+                p: p0,
+            },
+        );
+        let joint = a.update(&m, f64::INFINITY);
+        let per = b.update_any(&any_from(&m, Gating::PerComponent), f64::INFINITY);
+        let sq: f64 = per.sequential.iter().map(|(d, _)| d * d).sum();
+        let logdet: f64 = per.sequential.iter().map(|(_, l)| l).sum();
+        assert!((sq - joint.normalized.powi(2)).abs() < 1e-12, "{sq}");
+        assert!((logdet - joint.log_det_s).abs() < 1e-12, "{logdet}");
+        let marginal: f64 = per.normalized.iter().map(|d| d * d).sum();
+        assert!((marginal - sq).abs() > 0.05, "{marginal} {sq}");
+        // The first component's term is its marginal one.
+        assert!((per.sequential[0].0 - per.normalized[0]).abs() < 1e-12);
+        assert!((a.x - b.x).norm() < 1e-14 && (a.p - b.p).norm() < 1e-12);
     }
 
     #[test]

@@ -870,10 +870,12 @@ fn measurement_names() -> Vec<&'static str> {
 /// Columns of the innovation table: time, kind (the source's index in
 /// [`measurement_names`]), innovation (3), its sd (3), normalized, accepted, forced,
 /// ln det S, label (a satellite's: its system letter's code times 256 plus its number; 0
-/// for none). Every registered source has at most three components in a row (the
+/// for none), and the record's exact log-likelihood terms (`InnovationRecord::sequential`:
+/// a normalized innovation and a log variance; those of each satellite given the epoch's
+/// others before it). Every registered source has at most three components in a row (the
 /// satellites' ranges one row per satellite); one of more would need the core's record in
 /// full (`Innovations`), not this table.
-const INNOVATION_COLUMNS: usize = 13;
+const INNOVATION_COLUMNS: usize = 15;
 
 /// A pass: its epochs' arrays plus innovations, static intervals, alignment.
 fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, columns: EpochColumns) -> PyResult<Bound<'py, PyDict>> {
@@ -895,6 +897,8 @@ fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, columns: EpochColumns) -
         innov.push(if r.forced { 1.0 } else { 0.0 });
         innov.push(r.log_det_s);
         innov.push(f64::from(r.label));
+        innov.push(r.sequential.0);
+        innov.push(r.sequential.1);
     }
     dict.set_item("innovations", to_array2(py, innov, INNOVATION_COLUMNS)?)?;
     let st: Vec<f64> = out.static_intervals.iter().flat_map(|(a, b)| [*a, *b]).collect();

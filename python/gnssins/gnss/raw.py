@@ -657,10 +657,15 @@ def summarize(pos: Path, options: dict[str, str], version: str, mode: str) -> Gn
 
 def tight_ranges(section: GnssRawSection, base: Path, work: Path) -> dict[str, Any]:
     """The rover's observations for tight coupling (``[gnss_raw] coupling = "tight"``):
-    the core's ``run_filter`` ``ranges`` mapping, with the rover as RINEX 3 (convbin's
-    conversion in ``work`` when it is a receiver log or RINEX 2: the core reads RINEX 3
-    observations, convbin writes 3.04) and the navigation files (RINEX 2 or 3) as for
-    RTKLIB."""
+    the core's ``run_filter`` ``ranges`` mapping (:func:`tight_settings` of
+    :func:`tight_files`)."""
+    return tight_settings(section, *tight_files(section, base, work))
+
+
+def tight_files(section: GnssRawSection, base: Path, work: Path) -> tuple[Path, list[Path]]:
+    """The rover as RINEX 3 (convbin's conversion in ``work`` when it is a receiver log or
+    RINEX 2, gnssins' own of a VectorNav CSV: the core reads RINEX 3 observations) and
+    the navigation files (RINEX 2 or 3) as for RTKLIB."""
     s = from_section(section, base)
     rover, navs = _to_rinex(s.rover, work, "tight-rover")
     if read_rinex_header(rover).version < 3.0:
@@ -671,8 +676,15 @@ def tight_ranges(section: GnssRawSection, base: Path, work: Path) -> dict[str, A
     nav = list(s.nav) or navs or _nav_beside(s.rover)
     if not nav:
         raise InputError(f"{s.rover}: no navigation file: name one in [gnss_raw] nav")
+    return rover, nav
+
+
+def tight_settings(section: GnssRawSection, obs: Path, nav: Sequence[Path]) -> dict[str, Any]:
+    """The core's ``ranges`` mapping of the RINEX 3 observations ``obs`` and the
+    navigation files ``nav`` with the settings of ``section`` (what ``tune`` varies)."""
+    range_error = per_axis(section.range_error_sd_m)
     return {
-        "obs": str(rover),
+        "obs": str(obs),
         "nav": [str(p) for p in nav],
         "systems": section.systems,
         "elevation_mask_rad": math.radians(section.elevation_mask_deg),
@@ -681,9 +693,7 @@ def tight_ranges(section: GnssRawSection, base: Path, work: Path) -> dict[str, A
         "carrier_sd_m": section.carrier_sd_m if "carrier_tdcp" in section.observables else None,
         "doppler": "doppler" in section.observables,
         "clock": section.clock,
-        "range_error_sd_m": list(per_axis(section.range_error_sd_m))
-        if any(per_axis(section.range_error_sd_m))
-        else None,
+        "range_error_sd_m": list(range_error) if any(range_error) else None,
         "range_error_time_s": section.range_error_time_s,
         "weighting": section.weighting,
         "cn0_reference_dbhz": section.cn0_reference_dbhz,

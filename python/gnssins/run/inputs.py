@@ -119,6 +119,9 @@ class Recording:
     notes: list[str]
     #: Barometric heights (k, 3): time, height (m), sd (m).
     baro: np.ndarray | None = None
+    #: Tight coupling: the rover's RINEX 3 observations and the navigation files
+    #: (:func:`gnssins.gnss.raw.tight_files`), for ``tune``'s passes.
+    ranges_files: tuple[Path, list[Path]] | None = None
 
 
 def read_recording(

@@ -10,7 +10,7 @@ MEASUREMENT_KINDS: tuple[str, ...] = tuple(_core.measurement_names())
 
 
 #: The satellites' measurements of tight coupling, per satellite in the innovation table
-#: (its label in column 12).
+#: (its label in column 12; columns 13 and 14 its exact log-likelihood terms).
 RANGE_KINDS: tuple[str, ...] = ("gnss_pseudorange", "gnss_range_rate", "gnss_carrier_delta")
 
 

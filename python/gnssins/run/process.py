@@ -189,7 +189,7 @@ def run(
         state_names=list(d["state_names"]),
         imu_errors=final["correction"],
         innovations=fwd["innovations"],
-        reverse_innovations=np.zeros((0, 13)) if rev is None else rev["innovations"],
+        reverse_innovations=np.zeros((0, 15)) if rev is None else rev["innovations"],
         static_intervals=fwd["static_intervals"],
         alignment=_alignment(fwd),
         reverse_alignment=None if rev is None else _alignment(rev),
@@ -300,7 +300,7 @@ def _write_innovations(path: Path, rows: np.ndarray) -> None:
     normalized innovation and the verdict of the record the component belongs to."""
     rows = np.asarray(rows, dtype=float)
     if rows.ndim != 2:
-        rows = rows.reshape(-1, 13)
+        rows = rows.reshape(-1, 15)
     present = rows[:, 5:8] > 0.0
     present[~present.any(axis=1), 0] = True
     idx, comp = np.nonzero(present)

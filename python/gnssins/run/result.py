@@ -55,11 +55,14 @@ class ProcessResult:
     #: (m, 15) error estimates of ``trajectory``: accel bias (m/s^2), gyro drift
     #: (rad/s), accel and gyro scale factors, the correction to ``lever_arm_b`` (m).
     imu_errors: np.ndarray
-    #: (k, 13) of the forward pass: time, kind, innovation (3), innovation sd (3),
+    #: (k, 15) of the forward pass: time, kind, innovation (3), innovation sd (3),
     #: normalized, accepted, forced, ln det S (the innovation covariance), label (a
-    #: satellite's: its system letter's code times 256 plus its number; 0 for none).
+    #: satellite's: its system letter's code times 256 plus its number; 0 for none), and
+    #: the record's exact log-likelihood terms: a normalized innovation and a log
+    #: variance (for a satellite those given the epoch's satellites before it; they sum
+    #: to the epoch's ``nu^T S^-1 nu`` and ``ln det S``, the marginal ones do not).
     innovations: np.ndarray
-    #: The same of the reverse pass, when it ran ((0, 13) otherwise).
+    #: The same of the reverse pass, when it ran ((0, 15) otherwise).
     reverse_innovations: np.ndarray
     static_intervals: np.ndarray
     alignment: Alignment

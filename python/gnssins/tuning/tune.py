@@ -42,7 +42,7 @@ from gnssins.io._util import atomic_file
 from gnssins.io.gnss import GnssPositions
 from gnssins.run import kinematics
 from gnssins.run.inputs import Recording, read_recording, vehicle_imu
-from gnssins.run.measurements import MEASUREMENT_KINDS, kind_code
+from gnssins.run.measurements import MEASUREMENT_KINDS, RANGE_KINDS, kind_code
 from gnssins.run.process import ProcessResult, run, within_gnss
 from gnssins.run.quality import clock_diagnosis
 from gnssins.tuning import bridging
@@ -175,7 +175,8 @@ class Evaluation:
 #: zero-rate and non-holonomic updates are part of the model: their sigmas count by how
 #: well the model then predicts the data.
 DATA_KINDS = tuple(
-    MEASUREMENT_KINDS.index(k) for k in ("gnss_position", "gnss_velocity", "heading", "baro")
+    MEASUREMENT_KINDS.index(k)
+    for k in ("gnss_position", "gnss_velocity", "heading", "baro", *RANGE_KINDS)
 )
 
 
@@ -183,9 +184,12 @@ def loglik(innovations: np.ndarray) -> float:
     """The robust innovation log-likelihood of a pass (prediction-error decomposition):
     ``-1/2 sum (ln det S + rho(nu^T S^-1 nu))``, ``rho`` quadratic up to
     :data:`HUBER_C` and linear beyond (in the normalized innovation), over every update of
-    the :data:`DATA_KINDS` the filter made or rejected."""
-    d = innovations[:, 8]
-    logdet = innovations[:, 11]
+    the :data:`DATA_KINDS` the filter made or rejected. An epoch of satellites (one row
+    each) counts by its rows' sequential terms (each satellite given the ones before
+    it): their sum is the epoch's likelihood, the marginal rows' is not (the satellites
+    share the clock and the position's uncertainty)."""
+    d = innovations[:, 13]
+    logdet = innovations[:, 14]
     ok = np.isfinite(d) & np.isfinite(logdet) & np.isin(innovations[:, 1], DATA_KINDS)
     return float(-0.5 * np.sum(logdet[ok] + _huber(d[ok])))
 
@@ -221,29 +225,44 @@ def _init_worker(
     vel: np.ndarray | None,
     heading: np.ndarray | None,
     baro: np.ndarray | None = None,
+    ranges_files: tuple[Path, list[Path]] | None = None,
 ) -> None:
-    _RECORDING.update(imu=imu, gnss=gnss, vel=vel, heading=heading, baro=baro)
+    _RECORDING.update(
+        imu=imu, gnss=gnss, vel=vel, heading=heading, baro=baro, ranges_files=ranges_files
+    )
 
 
 def _arrays(rec: Recording) -> dict[str, Any]:
-    """A recording's arrays as :func:`_pass` and the workers take them."""
+    """A recording's arrays as :func:`_pass` and the workers take them (with tight
+    coupling the paths of its observation files: the workers read them)."""
     return {
         "imu": rec.imu,
         "gnss": rec.gnss,
         "vel": rec.gnss_velocity,
         "heading": rec.heading,
         "baro": rec.baro,
+        "ranges_files": rec.ranges_files,
     }
 
 
 def _pass(cfg: ProcessConfig, rec: dict[str, Any] | None = None) -> ProcessResult:
     """The filter on a recording (default this worker's; sensor axes and clock) with the
-    configuration's mounting and time offset, as ``process`` runs it."""
+    configuration's mounting and time offset, as ``process`` runs it: with tight
+    coupling on the recording's observations with the candidate's ``[gnss_raw]``
+    sigmas."""
     r = _RECORDING if rec is None else rec
     m = cfg.imu_mounting
     imu = vehicle_imu(r["imu"], m.rpy(), m.misalignment_deg, m.offset())
     imu = within_gnss(imu, r["gnss"], [])
-    return run(cfg, imu, r["gnss"], r["vel"], heading=r["heading"], baro=r.get("baro"))
+    files = r.get("ranges_files")
+    ranges = None
+    if files is not None and cfg.gnss_raw is not None and cfg.gnss_raw.coupling == "tight":
+        from gnssins.gnss import raw as gnss_raw
+
+        ranges = gnss_raw.tight_settings(cfg.gnss_raw, *files)
+    return run(
+        cfg, imu, r["gnss"], r["vel"], heading=r["heading"], baro=r.get("baro"), ranges=ranges
+    )
 
 
 def evaluate(cfg_data: dict[str, Any], rec: dict[str, Any] | None = None) -> Evaluation:
@@ -1106,7 +1125,16 @@ def _parameters(
     # at 4 Hz went to the old bound 0.5: 29 instead of 3 GNSS epochs rejected, forward
     # max in 15 s outages 3.39 m instead of 2.38 m. A code solution's sigmas are too
     # large several times over: down to a tenth (gnss_sd_scale_low).
-    if cfg.input is not None:
+    raw = cfg.gnss_raw
+    if raw is not None and raw.coupling == "tight":
+        # Tight: the positions only align and start the passes; the ranges' sigmas are
+        # the measurement noise.
+        out.append(Parameter("pseudorange sigma", "gnss_raw", "pseudorange_sd_m", 0.02, 20.0))
+        if "doppler" in raw.observables:
+            out.append(Parameter("range-rate sigma", "gnss_raw", "range_rate_sd_mps", 1e-3, 5.0))
+        if "carrier_tdcp" in raw.observables:
+            out.append(Parameter("carrier sigma", "gnss_raw", "carrier_sd_m", 1e-4, 0.1))
+    elif cfg.input is not None:
         out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", gnss_sd_low, 20.0))
         out.append(Parameter("GNSS sigma floor", "input", "gnss_sd_floor_m", 1e-4, 10.0))
     if f.nhc:
@@ -1327,9 +1355,10 @@ def tune_noise(
     return out, list(t.changes.values())
 
 
-def _read(cfg: ProcessConfig, path: Path) -> Recording:
+def _read(cfg: ProcessConfig, path: Path, work: Path | None = None) -> Recording:
     """The recording of a config; with ``[gnss_raw]`` its GNSS solution made by RTKLIB
-    first (in a temporary folder: the tuned config keeps the table)."""
+    first (in a temporary folder: the tuned config keeps the table); with tight coupling
+    also its observations as RINEX 3 in ``work``, which must outlive the tuning."""
     from gnssins.gnss import raw as gnss_raw
 
     if cfg.input is not None and not cfg.input.gnss and cfg.gnss_raw is None:
@@ -1339,17 +1368,18 @@ def _read(cfg: ProcessConfig, path: Path) -> Recording:
         )
     if cfg.gnss_raw is None or cfg.input is None:
         return read_recording(cfg, path)
+    base = path.resolve().parent
+    files = None
     if cfg.gnss_raw.coupling == "tight":
-        # Its passes would run loosely coupled on RTKLIB's positions: a noise model fitted
-        # to another filter than the one the config runs.
-        raise InputError(
-            f'{path}: [gnss_raw] coupling = "tight": tune fits the loosely coupled filter '
-            'only so far; tune a copy with coupling = "loose"'
-        )
-    with tempfile.TemporaryDirectory(prefix="gnssins-gnss-") as work:
-        pos = Path(work) / gnss_raw.CACHE_POS
-        gnss_raw.run_rtklib(gnss_raw.from_section(cfg.gnss_raw, path.resolve().parent), pos)
-        return read_recording(gnss_raw.reading(cfg, pos), path)
+        if work is None:
+            raise InputError(f'{path}: [gnss_raw] coupling = "tight": tune reads it itself')
+        files = gnss_raw.tight_files(cfg.gnss_raw, base, work)
+    with tempfile.TemporaryDirectory(prefix="gnssins-gnss-") as tmp:
+        pos = Path(tmp) / gnss_raw.CACHE_POS
+        gnss_raw.run_rtklib(gnss_raw.from_section(cfg.gnss_raw, base), pos)
+        rec = read_recording(gnss_raw.reading(cfg, pos), path)
+    rec.ranges_files = files
+    return rec
 
 
 def tune(
@@ -1370,7 +1400,23 @@ def tune(
     path = Path(config_path)
     cfg = load_config(path)
     tell("reading")
-    rec = _read(cfg, path)
+    with tempfile.TemporaryDirectory(prefix="gnssins-tune-") as work:
+        return _tune(cfg, path, Path(work), workers, tell, scheduler, objective, t_start)
+
+
+def _tune(
+    cfg: ProcessConfig,
+    path: Path,
+    work: Path,
+    workers: int,
+    tell: Callable[[str], object],
+    scheduler: str | None,
+    objective: str,
+    t_start: float,
+) -> TuneResult:
+    """:func:`tune` with ``work``, a folder that lives as long as the tuning (a tight
+    config's observations as RINEX 3)."""
+    rec = _read(cfg, path, work)
     kin = kinematics.kinematics(rec.gnss, rec.gnss_velocity)
     t = Tuning(cfg, gnss_sd_low=gnss_sd_scale_low(rec.gnss))
     t.notes.extend(rec.notes)
@@ -1414,7 +1460,12 @@ def tune(
         tell("vehicle dynamics")
         _vehicle_dynamics(t, ev)
         bridge = None
-        if objective == "bridging":
+        if objective == "bridging" and rec.ranges_files is not None:
+            t.notes.append(
+                "bridging: not with tight coupling (its passes take each satellite's ranges, "
+                "which GNSS withheld in windows would not take away): the likelihood alone"
+            )
+        elif objective == "bridging":
             tell("bridging")
             (current,) = ev.map([t.cfg])
             bridge = _bridging(t, ev, rec, current.loglik)
@@ -1557,12 +1608,11 @@ def _consistency(cfg: ProcessConfig, rec: Recording) -> dict[str, Any] | None:
         res = _pass(c, r)
     except CANDIDATE_REFUSED:
         return None
+    # The GNSS the filter takes: the positions, or with tight coupling the ranges.
+    kinds = [kind_code(k) for k in ("gnss_position", *RANGE_KINDS)]
     out: dict[str, Any] = {
         "gnss_rejected": int(
-            np.sum(
-                (res.innovations[:, 1] == kind_code("gnss_position"))
-                & (res.innovations[:, 9] < 0.5)
-            )
+            np.sum(np.isin(res.innovations[:, 1], kinds) & (res.innovations[:, 9] < 0.5))
         )
     }
     ratio = res.separation_ratio()
@@ -1591,23 +1641,32 @@ def toml_value(v: Any) -> str:
 
 
 def _rebase(cfg: ProcessConfig, src: Path, dst: Path) -> ProcessConfig:
-    """Input paths (and the output folder) relative to ``dst``'s folder instead of
-    ``src``'s."""
+    """Input paths (``[input]``'s and ``[gnss_raw]``'s) and the output folder relative to
+    ``dst``'s folder instead of ``src``'s."""
     if cfg.input is None:
         return cfg
     a, b = src.resolve().parent, dst.resolve().parent
 
     def move(p: str | None) -> str | None:
-        if p is None:
-            return None
+        # An empty path ([input] gnss of a [gnss_raw] config) stays empty.
+        if not p:
+            return p
         return os.path.relpath(a / p, b)
 
-    upd = {
-        k: move(getattr(cfg.input, k))
-        for k in ("imu", "gnss", "imu_timetag", "gnss_velocity", "heading", "reference", "events")
-    }
+    keys = ("imu", "gnss", "imu_timetag", "gnss_velocity", "heading", "baro", "reference")
+    upd = {k: move(getattr(cfg.input, k)) for k in (*keys, "events")}
     out = cfg.output.model_copy(update={"dir": move(cfg.output.dir)})
-    return cfg.model_copy(update={"input": cfg.input.model_copy(update=upd), "output": out})
+    update: dict[str, Any] = {"input": cfg.input.model_copy(update=upd), "output": out}
+    raw = cfg.gnss_raw
+    if raw is not None:
+        update["gnss_raw"] = raw.model_copy(
+            update={
+                "rover": move(raw.rover),
+                "base": move(raw.base),
+                "nav": [move(p) for p in raw.nav],
+            }
+        )
+    return cfg.model_copy(update=update)
 
 
 def objectives_line(result: TuneResult) -> str | None:
