@@ -515,3 +515,20 @@ def test_c_n0_weighting_follows_the_signal_strength(tmp_path: Path) -> None:
     # held to the band.
     assert np.all(rms < [0.1, 0.1, 0.2]) and np.all(z < 2.5)
     assert 0.6 < z[0] < 1.4 and 0.6 < z[1] < 1.4
+
+
+def test_a_tuned_config_written_elsewhere_keeps_its_raw_gnss_paths(flight: Path, tmp_path: Path):
+    """The tuned TOML in another folder: [gnss_raw]'s rover and navigation files, and the
+    [input] paths, relative to it; an empty [input] gnss stays empty."""
+    from gnssins.tuning.tune import _rebase
+
+    src = _config(flight, "tight")
+    cfg = load_config(src)
+    dst = tmp_path / "elsewhere" / "tuned.toml"
+    dst.parent.mkdir()
+    moved = _rebase(cfg, src, dst)
+    assert moved.input is not None and moved.gnss_raw is not None
+    assert moved.input.gnss == ""
+    assert (dst.parent / moved.gnss_raw.rover).resolve() == (flight / "rover.obs").resolve()
+    assert (dst.parent / moved.gnss_raw.nav[0]).resolve() == (flight / NAV.name).resolve()
+    assert (dst.parent / moved.input.imu).resolve() == (flight / cfg.input.imu).resolve()
