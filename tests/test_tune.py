@@ -250,12 +250,17 @@ def test_a_record_without_rest_tunes_the_rest(tmp_path):
 
 
 def test_loglik_is_the_prediction_error_decomposition():
-    """-1/2 sum(ln det S + d^2) of the data kinds, d^2 linear beyond HUBER_C."""
-    rows = np.zeros((4, 12))
+    """-1/2 sum(ln det S + d^2) of the data kinds, d^2 linear beyond HUBER_C, from the
+    rows' exact terms (columns 13-14: a jointly gated record's own normalized innovation
+    and ln det S; a satellite's given the epoch's others), not their marginal ones."""
+    rows = np.zeros((4, 15))
     kinds = ["gnss_position", "gnss_position", "zupt", "gnss_velocity"]  # ZUPT: not data
     rows[:, 1] = [kind_code(k) for k in kinds]
-    rows[:, 8] = [1.0, 2.0 * HUBER_C, 0.5, 2.0]
-    rows[:, 11] = [np.log(4.0), np.log(9.0), 1.0, 0.0]
+    rows[:, 13] = [1.0, 2.0 * HUBER_C, 0.5, 2.0]
+    rows[:, 14] = [np.log(4.0), np.log(9.0), 1.0, 0.0]
+    # The marginal columns do not count.
+    rows[:, 8] = 99.0
+    rows[:, 11] = -99.0
     huber = 2.0 * HUBER_C * (2.0 * HUBER_C) - HUBER_C**2
     expected = -0.5 * ((np.log(4.0) + 1.0) + (np.log(9.0) + huber) + (0.0 + 4.0))
     assert loglik(rows) == pytest.approx(expected, rel=1e-12)
