@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gnssins.config import load_config
+from gnssins.config import load_config, per_axis
 from gnssins.errors import InputError
 from gnssins.run.process import process_file
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
@@ -442,6 +442,35 @@ def test_the_codes_correlated_error_keeps_the_sigmas_honest(multipath_flight) ->
     assert np.max(z_white) > 5.0
     assert np.all(z < 1.5) and np.all(z > 0.3)
     assert np.linalg.norm(err) < np.linalg.norm(err_white)
+
+
+def test_tune_fits_the_codes_correlated_error(multipath_flight) -> None:
+    """tune on the multipath flight from the default range-error model ([1, 1, 2] m,
+    300 s): the likelihood raises its sigma and the pseudoranges' (the per-satellite
+    multipath, 30 s, is not the position-domain offset the block is: both take a share);
+    the tuned solution is more accurate than the default's and its sigmas cover its
+    error (horizontally with room: 0.4 / 0.3 measured, the vertical 0.95)."""
+    from gnssins.tuning.tune import tune, write_tuned
+
+    folder, _ = multipath_flight
+    conf = _config(folder, "tight")
+    conf.write_text(conf.read_text().replace("range_error_sd_m = 0.0\n", ""))
+    default = load_config(conf).gnss_raw
+    assert default is not None and default.range_error_sd_m == (1.0, 1.0, 2.0)
+    result = tune(conf, workers=1)
+    write_tuned(result, conf, folder / "tuned-range-error.toml")
+    tuned = load_config(folder / "tuned-range-error.toml").gnss_raw
+    assert tuned is not None
+    print(tuned.range_error_sd_m, tuned.range_error_time_s, tuned.pseudorange_sd_m)
+    assert per_axis(tuned.range_error_sd_m)[0] > 1.0 and tuned.pseudorange_sd_m > 0.5
+    found = {}
+    for name, c in (("default", conf), ("tuned", folder / "tuned-range-error.toml")):
+        process_file(c, folder / f"out-{name}")
+        found[name] = _normalized(folder / f"out-{name}", folder / "truth.csv")
+        print(name, [a.round(3) for a in found[name]])
+    (rms_default, _), (rms, z) = found["default"], found["tuned"]
+    assert np.linalg.norm(rms) < np.linalg.norm(rms_default)
+    assert np.all(z < 1.3)
 
 
 def test_multipath_and_the_ionosphere_s_error_are_in_the_observations_and_their_truth(

@@ -1134,6 +1134,11 @@ def _parameters(
             out.append(Parameter("range-rate sigma", "gnss_raw", "range_rate_sd_mps", 1e-3, 5.0))
         if "carrier_tdcp" in raw.observables:
             out.append(Parameter("carrier sigma", "gnss_raw", "carrier_sd_m", 1e-4, 0.1))
+        if any(per_axis(raw.range_error_sd_m)):
+            # The codes' correlated error, where modelled (0 stays the user's choice):
+            # its sigma (every axis by one factor) and correlation time.
+            out.append(Parameter("range error sigma", "gnss_raw", "range_error_sd_m", 0.01, 100.0))
+            out.append(Parameter("range error time", "gnss_raw", "range_error_time_s", 5.0, 3600.0))
     elif cfg.input is not None:
         out.append(Parameter("GNSS sigma scale", "input", "gnss_sd_scale", gnss_sd_low, 20.0))
         out.append(Parameter("GNSS sigma floor", "input", "gnss_sd_floor_m", 1e-4, 10.0))
