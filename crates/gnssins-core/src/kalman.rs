@@ -386,6 +386,23 @@ mod tests {
         }
     }
 
+    /// The fixed-size update of `m` and the one of any size with `gating`, each from `p0`
+    /// without a gate: the filters after them and their outcomes.
+    fn both(
+        p0: SMatrix<f64, 3, 3>,
+        m: &Linearized<2, 3>,
+        gating: Gating,
+    ) -> (Kalman<3>, UpdateOutcome<2>, Kalman<3>, UpdateOutcomeAny) {
+        let mut a = Kalman::<3> {
+            x: SVector::zeros(),
+            p: p0,
+        };
+        let mut b = a;
+        let fixed = a.update(m, f64::INFINITY);
+        let any = b.update_any(&any_from(m, gating), f64::INFINITY);
+        (a, fixed, b, any)
+    }
+
     #[test]
     fn an_update_of_any_size_is_the_fixed_size_update() {
         let p0 = SMatrix::<f64, 3, 3>::new(4.0, 0.5, 0.1, 0.5, 2.0, -0.3, 0.1, -0.3, 1.0);
@@ -394,18 +411,7 @@ mod tests {
             h: SMatrix::from_row_slice(&[1.0, 0.0, 0.5, 0.0, 1.0, -0.2]),
             r: SMatrix::from_row_slice(&[0.5, 0.1, 0.1, 0.8]),
         };
-        let (mut a, mut b) = (
-            Kalman::<3> {
-                x: SVector::zeros(),
-                p: p0,
-            },
-            Kalman::<3> {
-                x: SVector::zeros(),
-                p: p0,
-            },
-        );
-        let fixed = a.update(&m, f64::INFINITY);
-        let any = b.update_any(&any_from(&m, Gating::Joint), f64::INFINITY);
+        let (a, fixed, b, any) = both(p0, &m, Gating::Joint);
         assert!(fixed.accepted && any.accepted == vec![true, true]);
         assert!((a.x - b.x).norm() < 1e-14 && (a.p - b.p).norm() < 1e-14);
         assert!((fixed.normalized - any.normalized[0]).abs() < 1e-14);
@@ -423,18 +429,7 @@ mod tests {
             h: SMatrix::from_row_slice(&[1.0, 0.0, 1.0, 0.0, 1.0, 1.0]),
             r: SMatrix::from_row_slice(&[0.5, 0.0, 0.0, 0.8]),
         };
-        let (mut a, mut b) = (
-            Kalman::<3> {
-                x: SVector::zeros(),
-                p: p0,
-            },
-            Kalman::<3> {
-                x: SVector::zeros(),
-                p: p0,
-            },
-        );
-        let joint = a.update(&m, f64::INFINITY);
-        let per = b.update_any(&any_from(&m, Gating::PerComponent), f64::INFINITY);
+        let (a, joint, b, per) = both(p0, &m, Gating::PerComponent);
         let sq: f64 = per.sequential.iter().map(|(d, _)| d * d).sum();
         let logdet: f64 = per.sequential.iter().map(|(_, l)| l).sum();
         assert!((sq - joint.normalized.powi(2)).abs() < 1e-12, "{sq}");
