@@ -420,8 +420,15 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
             }
         }
         seen.sort_by_key(|x| (x.0, x.1));
-        // The error terms of the satellites kept, in their order.
-        terms.retain(|t| seen.iter().any(|x| (x.0, x.1) == (t.system, t.prn)));
+        // The error terms of the satellites kept, in their order; one taken away here
+        // starts its multipath afresh when it is tracked again (a new arc).
+        terms.retain(|t| {
+            let kept = seen.iter().any(|x| (x.0, x.1) == (t.system, t.prn));
+            if !kept {
+                multipath.remove(&(t.system, t.prn));
+            }
+            kept
+        });
         terms.sort_by_key(|t| (t.system, t.prn));
         let mut satellites = Vec::with_capacity(seen.len());
         for (j, &(sys, prn, el, pr, rr, f, phase)) in seen.iter().enumerate() {
