@@ -39,7 +39,7 @@ from gnssins.run import report, withhold
 from gnssins.run.compare import compare, read_any_trajectory
 from gnssins.run.deviation import COMPONENTS
 from gnssins.run.inputs import read_recording, vehicle_imu
-from gnssins.run.measurements import MEASUREMENT_KINDS, RANGE_KINDS, kind_code
+from gnssins.run.measurements import MEASUREMENT_KINDS, RANGE_KINDS, kind_code, satellite_name
 from gnssins.run.quality import clock_check, judge, span_diagnosis
 from gnssins.run.result import Alignment, ProcessResult
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G
@@ -323,7 +323,7 @@ def _write_innovations(path: Path, rows: np.ndarray) -> None:
             comp + 1.0,
         ]
     )
-    text = [*MEASUREMENT_KINDS, "", *(f"{chr(v // 256)}{v % 256:02d}" for v in names)]
+    text = [*MEASUREMENT_KINDS, "", *(satellite_name(v) for v in names)]
     formats = ["%.6f", "%s", "%s", "%.6g", "%.6g", "%.4f", "%.0f", "%.0f", "%.0f"]
     write_csv(path, table.reshape(-1, 9), formats, INNOVATION_HEADER, text)
 

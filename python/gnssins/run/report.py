@@ -30,7 +30,7 @@ import numpy as np
 from gnssins import _core
 from gnssins.io._util import atomic_file
 from gnssins.io.gnss import gnss_outages
-from gnssins.run.measurements import kind_code
+from gnssins.run.measurements import kind_code, satellite_name
 from gnssins.run.result import KIND_TEXT
 from gnssins.units import DEG_PER_H, MGON, MICRO_G, PPM
 
@@ -685,10 +685,6 @@ def _satellite_rows(inn: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def _satellite_name(label: float) -> str:
-    return f"{chr(int(label) // 256)}{int(label) % 256:02d}"
-
-
 #: The columns of the satellite table per kind: its name there, unit, RMS digits.
 _SATELLITE_COLUMNS = {
     "gnss_pseudorange": ("pseudoranges", "m", 3),
@@ -709,7 +705,7 @@ def satellite_table(inn: np.ndarray) -> Table | None:
     kinds = [k for k in _SATELLITE_COLUMNS if len(rows_by.get(k, ()))]
     rows = []
     for label in np.unique(pr[:, 12]):
-        cells = [_satellite_name(label)]
+        cells = [satellite_name(label)]
         for k in kinds:
             r, (_, unit, digits) = rows_by[k], _SATELLITE_COLUMNS[k]
             mine = r[r[:, 12] == label]
@@ -738,7 +734,7 @@ def satellite_figure(inn: np.ndarray) -> Figure | None:
     axes[0].set_ylabel("satellites used")
     for label in np.unique(pr[:, 12]):
         mine = used[used[:, 12] == label]
-        axes[1].plot(mine[:, 0] - t0, mine[:, 2], ".", ms=1, label=_satellite_name(label))
+        axes[1].plot(mine[:, 0] - t0, mine[:, 2], ".", ms=1, label=satellite_name(label))
     axes[1].set_ylabel("pseudorange innovation (m)")
     axes[1].set_xlabel("time since the first epoch (s)")
     axes[1].legend(loc="upper right", fontsize="x-small", ncol=6, markerscale=6)
@@ -774,7 +770,7 @@ def sky_figure(sky: np.ndarray, inn: np.ndarray) -> Figure:
         el = np.degrees(mine[:, 3])
         (line,) = ax.plot(mine[:, 2], el, ".", ms=1.5)
         ax.annotate(
-            _satellite_name(label),
+            satellite_name(label),
             (mine[-1, 2], el[-1]),
             fontsize="x-small",
             color=line.get_color(),

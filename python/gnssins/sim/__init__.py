@@ -44,6 +44,7 @@ from gnssins.io.events import write_events
 from gnssins.io.gnss import GnssPositions, write_kfgins_gnss, write_rtklib_pos
 from gnssins.io.imu import write_kfgins_imu, write_npz_imu
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
+from gnssins.run.measurements import satellite_name
 from gnssins.units import (
     DEG,
     DEG_PER_H,
@@ -678,11 +679,10 @@ def _write_raw_errors(path: Path, r: SimResult) -> None:
     the same with -iono, no multipath, and its own noise (empty without a phase)."""
     e = r.raw_errors
     assert e is not None
-    label = e[:, 1].astype(np.int64)
-    letters = np.array([chr(c) for c in range(128)])[label // 256]
+    labels, which = np.unique(e[:, 1], return_inverse=True)
     columns = [
         np.char.mod("%.3f", e[:, 0]),
-        np.char.add(letters, np.char.zfill((label % 256).astype(str), 2)),
+        np.array([satellite_name(v) for v in labels])[which],
         np.char.mod("%.4f", e[:, 2] / DEG),
         *(np.char.mod("%.6f", e[:, k]) for k in range(3, 10)),
         np.where(np.isfinite(e[:, 10]), np.char.mod("%.6f", e[:, 10]), ""),
