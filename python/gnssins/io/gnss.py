@@ -552,3 +552,11 @@ def gnss_outages(times: np.ndarray) -> list[tuple[float, float]]:
     dt = np.diff(times)
     big = np.flatnonzero(dt > OUTAGE_FACTOR * float(np.median(dt)))
     return [(float(times[i]), float(times[i + 1])) for i in big]
+
+
+def satellite_name(label: float) -> str:
+    """A satellite's name (``G05``) from its label, as the core numbers satellites (the
+    innovation table, the simulator's error truth): its system letter's code times 256
+    plus its number."""
+    v = int(label)
+    return f"{chr(v // 256)}{v % 256:02d}"

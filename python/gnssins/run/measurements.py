@@ -17,10 +17,3 @@ RANGE_KINDS: tuple[str, ...] = ("gnss_pseudorange", "gnss_range_rate", "gnss_car
 def kind_code(name: str) -> int:
     """The kind number of the measurement source `name` in the innovation table."""
     return MEASUREMENT_KINDS.index(name)
-
-
-def satellite_name(label: float) -> str:
-    """A satellite's name (``G05``) from its label in the innovation table: its system
-    letter's code times 256 plus its number."""
-    v = int(label)
-    return f"{chr(v // 256)}{v % 256:02d}"

@@ -32,14 +32,14 @@ from gnssins.errors import FileFormatError, InputError
 from gnssins.gnss import raw as gnss_raw
 from gnssins.io._util import atomic_dir, atomic_file, write_csv
 from gnssins.io.export import write_kml, write_trajectory_ecef_csv, write_trajectory_utm_csv
-from gnssins.io.gnss import GnssPositions
+from gnssins.io.gnss import GnssPositions, satellite_name
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
 from gnssins.products import export as sensor_export
 from gnssins.run import report, withhold
 from gnssins.run.compare import compare, read_any_trajectory
 from gnssins.run.deviation import COMPONENTS
 from gnssins.run.inputs import read_recording, vehicle_imu
-from gnssins.run.measurements import MEASUREMENT_KINDS, RANGE_KINDS, kind_code, satellite_name
+from gnssins.run.measurements import MEASUREMENT_KINDS, RANGE_KINDS, kind_code
 from gnssins.run.quality import clock_check, judge, span_diagnosis
 from gnssins.run.result import Alignment, ProcessResult
 from gnssins.units import DEG, DEG_PER_H, MGON, MICRO_G

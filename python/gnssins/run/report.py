@@ -29,8 +29,8 @@ import numpy as np
 
 from gnssins import _core
 from gnssins.io._util import atomic_file
-from gnssins.io.gnss import gnss_outages
-from gnssins.run.measurements import kind_code, satellite_name
+from gnssins.io.gnss import gnss_outages, satellite_name
+from gnssins.run.measurements import kind_code
 from gnssins.run.result import KIND_TEXT
 from gnssins.units import DEG_PER_H, MGON, MICRO_G, PPM
 

@@ -41,10 +41,9 @@ from gnssins.io import IMU_FORMATS
 from gnssins.io._util import atomic_dir, atomic_file
 from gnssins.io.baro import height_pressure
 from gnssins.io.events import write_events
-from gnssins.io.gnss import GnssPositions, write_kfgins_gnss, write_rtklib_pos
+from gnssins.io.gnss import GnssPositions, satellite_name, write_kfgins_gnss, write_rtklib_pos
 from gnssins.io.imu import write_kfgins_imu, write_npz_imu
 from gnssins.io.trajectory import Trajectory, write_trajectory_csv
-from gnssins.run.measurements import satellite_name
 from gnssins.units import (
     DEG,
     DEG_PER_H,
