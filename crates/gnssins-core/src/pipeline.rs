@@ -442,7 +442,9 @@ fn prepare<'a>(
 
     // Detector window length: the starting rest may begin this far into the record.
     let window = cfg.detector.map(|d| d.window_s).unwrap_or(1.0);
-    // Auto: static when the gyros can gyrocompass well enough in a starting rest.
+    // Auto: static when the gyros can gyrocompass well enough in a starting rest. The
+    // motion window auto weighed, kept for the in-motion alignment it then chooses.
+    let mut weighed: Option<MotionAlignment> = None;
     let attitude = match cfg.attitude {
         AttitudeInit::Auto {
             sensor,
@@ -457,9 +459,16 @@ fn prepare<'a>(
             // that never moves beyond its GNSS noise), or one whose heading is known
             // worse than the gyrocompass's (the slower, honest start).
             let static_ = gyrocompass.as_ref().is_some_and(|c| {
-                c.sd_euler.z <= max_gyrocompass_sd
-                    || motion_alignment(imu, &inside, &sensor, &motion, backward)
-                        .map_or(true, |m| m.sd_euler.z >= c.sd_euler.z)
+                if c.sd_euler.z <= max_gyrocompass_sd {
+                    return true;
+                }
+                match motion_alignment(imu, &inside, &sensor, &motion, backward) {
+                    Ok(m) => {
+                        weighed = Some(m);
+                        m.sd_euler.z >= c.sd_euler.z
+                    }
+                    Err(_) => true,
+                }
             });
             if static_ {
                 AttitudeInit::Static(sensor)
@@ -522,7 +531,10 @@ fn prepare<'a>(
             })
         }
         AttitudeInit::InMotion(sensor, settings) => {
-            let m = motion_alignment(imu, &inside, &sensor, &settings, backward)?;
+            let m = match weighed {
+                Some(m) => m,
+                None => motion_alignment(imu, &inside, &sensor, &settings, backward)?,
+            };
             let target = if backward { imu.len() - 1 } else { 0 };
             let carry = |drift: &MeasuredDrift| {
                 carry_attitude(imu, &m.euler, &m.sd_euler, m.time(), target, first.lat, &sensor, drift)

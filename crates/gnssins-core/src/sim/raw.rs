@@ -215,6 +215,15 @@ fn strength(sin_el: f64) -> f64 {
     30.0 + 20.0 * sin_el
 }
 
+/// A unit normal `n` as the white noise of zenith sigma `sd` of a satellite at elevation
+/// `el` (rad): over `sin(el)`, or by the strength recorded for it.
+fn white_noise(weighting: Weighting, n: f64, sd: f64, el: f64) -> f64 {
+    match weighting {
+        Weighting::Elevation => n * sd / el.sin(),
+        w => n * sd * w.factor(el, Some(strength(el.sin()))),
+    }
+}
+
 /// Simulates the observations at the truth states `truth` (at the receiver's epochs) with
 /// the ephemerides `ephs`.
 ///
@@ -372,12 +381,7 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
                 0.0
             };
             let sin_el = el.sin();
-            let cn0 = strength(sin_el);
-            // A unit normal `n` as the white noise of zenith sigma `sd`.
-            let white = |n: f64, sd: f64| match cfg.noise_weighting {
-                Weighting::Elevation => n * sd / sin_el,
-                w => n * sd * w.factor(el, Some(cn0)),
-            };
+            let white = |n: f64, sd: f64| white_noise(cfg.noise_weighting, n, sd, el);
             // Drawn for every satellite seen, multipath or not: the other streams stay.
             let w: f64 = StandardNormal.sample(&mut multipath_rng);
             let z = match multipath.get(&(sys, prn)) {
@@ -450,10 +454,7 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
                 arcs.insert((sys, prn), (n, k));
                 let lambda = C_LIGHT / f;
                 let noise: f64 = StandardNormal.sample(&mut carrier_rng);
-                let n_cp = match cfg.noise_weighting {
-                    Weighting::Elevation => noise * sd / el.sin(),
-                    w => noise * sd * w.factor(el, Some(strength(el.sin()))),
-                };
+                let n_cp = white_noise(cfg.noise_weighting, noise, sd, el);
                 terms[j].carrier_noise_m = Some(n_cp);
                 let cycles = (phase + n_cp) / lambda + n as f64;
                 values.push(ob(cycles, u8::from(fresh)));
