@@ -20,6 +20,8 @@ from gnssins.errors import InputError
 from gnssins.run.process import process_file
 from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
 
+from .truth import position_per_axis
+
 #: The white-noise keys of [imu] (3x off in the tune test).
 WHITE_NOISE = ("gyro_arw_deg_per_sqrt_h", "accel_vrw_mps_per_sqrt_h")
 
@@ -199,8 +201,8 @@ def test_tune_fits_a_tight_config_to_its_ranges(tmp_path: Path) -> None:
     out = folder / "out-tuned"
     process_file(folder / "tuned.toml", out)
     (rms_true, z_true), (rms, z) = (
-        _normalized(out_true, folder / "truth.csv"),
-        _normalized(out, folder / "truth.csv"),
+        position_per_axis(out_true, folder / "truth.csv"),
+        position_per_axis(out, folder / "truth.csv"),
     )
     print(
         f"true model RMS {rms_true.round(3)} m, rms(err/sd) {z_true.round(2)}; "
@@ -402,24 +404,6 @@ def multipath_flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, An
     return folder, sim
 
 
-def _normalized(out: Path, truth: Path) -> tuple[np.ndarray, np.ndarray]:
-    """RMS error (m) and rms(error / sigma) north, east, down of a run's trajectory."""
-    t = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
-    r = np.genfromtxt(truth, delimiter=",", names=True)
-    lat = np.radians(np.interp(t["time_s"], r["time_s"], r["lat_deg"]))
-    lon = np.radians(np.interp(t["time_s"], r["time_s"], r["lon_deg"]))
-    h = np.interp(t["time_s"], r["time_s"], r["height_m"])
-    err = np.column_stack(
-        [
-            (np.radians(t["lat_deg"]) - lat) * 6_378_137.0,
-            (np.radians(t["lon_deg"]) - lon) * 6_378_137.0 * np.cos(lat),
-            -(t["height_m"] - h),
-        ]
-    )
-    sd = np.column_stack([t["sd_north_m"], t["sd_east_m"], t["sd_down_m"]])
-    return np.sqrt(np.mean(err**2, axis=0)), np.sqrt(np.mean((err / sd) ** 2, axis=0))
-
-
 def test_the_codes_correlated_error_keeps_the_sigmas_honest(multipath_flight) -> None:
     """With multipath and an ionosphere error the filter's white code model lacks, the
     tight solution's sigmas are its precision alone without the range-error block
@@ -435,7 +419,7 @@ def test_the_codes_correlated_error_keeps_the_sigmas_honest(multipath_flight) ->
         conf.write_text(text + "range_error_time_s = 300.0\n")
         out = folder / f"out-range-error-{len(found)}"
         process_file(conf, out)
-        found[sd] = _normalized(out, folder / "truth.csv")
+        found[sd] = position_per_axis(out, folder / "truth.csv")
         rms, z = found[sd]
         print(f"range_error_sd_m {sd}: RMS {rms.round(3)} m, rms(err/sd) {z.round(2)}")
     (err_white, z_white), (err, z) = found["0.0"], found["[1.2, 1.2, 2.4]"]
@@ -466,7 +450,7 @@ def test_tune_fits_the_codes_correlated_error(multipath_flight) -> None:
     found = {}
     for name, c in (("default", conf), ("tuned", folder / "tuned-range-error.toml")):
         process_file(c, folder / f"out-{name}")
-        found[name] = _normalized(folder / f"out-{name}", folder / "truth.csv")
+        found[name] = position_per_axis(folder / f"out-{name}", folder / "truth.csv")
         print(name, [a.round(3) for a in found[name]])
     (rms_default, _), (rms, z) = found["default"], found["tuned"]
     assert np.linalg.norm(rms) < np.linalg.norm(rms_default)
@@ -531,7 +515,7 @@ def test_c_n0_weighting_follows_the_signal_strength(tmp_path: Path) -> None:
         process_file(conf, out)
         inn = np.genfromtxt(out / "innovations.csv", delimiter=",", names=True, dtype=None)
         pr = inn[(inn["kind"] == "gnss_pseudorange") & (inn["accepted"] == 1)]
-        rms, z = _normalized(out, folder / "truth.csv")
+        rms, z = position_per_axis(out, folder / "truth.csv")
         found[weighting] = (float(np.sqrt(np.mean(pr["normalized"] ** 2))), rms, z)
         print(weighting, found[weighting])
     nis_el, _, _ = found["elevation"]
