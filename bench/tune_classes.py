@@ -8,7 +8,7 @@ tuned config and the true model: GNSS used in both passes, forward against rever
 (largest rms(separation / sigma)), horizontal and heading RMS against the exact truth
 and rms(error / sigma) of position, velocity and attitude.
 
-    python bench/tune_classes.py [helicopter car pedestrian multicopter]
+    python bench/tune_classes.py [helicopter fixed-wing car pedestrian multicopter]
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
 """The simulator's motion classes beyond the helicopter and the car (docs/simulator.md):
 a hand-held walk (MEMS at 166 Hz, the step's bounce and sway, the hand's swing and
-tremor, stops, tight turns) and a multicopter (MEMS at 200 Hz, hovers, yaws on the spot,
-climbs, 10 m/s lines), each processed with its true error model: the baseline of the
-test matrix that tuning from a wrong model is measured against."""
+tremor, stops, tight turns), a multicopter (MEMS at 200 Hz, hovers, yaws on the spot,
+climbs, 10 m/s lines) and a fixed wing (tactical at 200 Hz, a take-off roll, climb,
+60 m/s lines 500 m up, approach, roll-out), each processed with its true error model:
+the baseline of the test matrix that tuning from a wrong model is measured against."""
 
 from __future__ import annotations
 
@@ -22,14 +23,22 @@ from gnssins.io.imu import mounting_matrix
 from gnssins.run.kinematics import _allan_1s, _band_white, _periodograms, cadence, kinematics
 from gnssins.run.measurements import kind_code
 from gnssins.run.process import process_file, run
-from gnssins.sim import VEHICLES, SimConfig, SimResult, filter_config, simulate, write_simulation
+from gnssins.sim import (
+    VEHICLE_GRADE,
+    VEHICLES,
+    SimConfig,
+    SimResult,
+    filter_config,
+    simulate,
+    write_simulation,
+)
 from gnssins.sim.logger import LAYOUT
 from gnssins.tuning.tune import tune, write_tuned
 
 from .test_filter import attitude_error_n, deviations, rms
 from .truth import against_truth
 
-CLASSES = ("pedestrian", "multicopter")
+CLASSES = ("pedestrian", "multicopter", "fixed-wing")
 ROOT = Path(__file__).resolve().parents[1]
 CAR = ROOT.parent / "shared" / "data" / "real" / "rtklibexplorer-drive0708"
 
@@ -59,6 +68,14 @@ def test_each_class_is_what_it_says(true_model_run):
         f = np.diff(st[:, 6]) * sim.config.imu_rate_hz  # d(v_down)/dt
         assert np.percentile(np.abs(f[moving[1:]]), 99) > 2.0
         assert np.abs(up).max() < 0.03
+    elif vehicle == "fixed-wing":
+        # On its wheels at the start (the take-off roll), then at 60 m/s 500 m up; the
+        # lowest speed aloft is the lift-off's.
+        assert sim.config.imu_rate_hz == 200.0 and 59.9 < speed.max() <= 60.0 + 1e-9
+        roll = moving & (np.abs(up) < 1e-6) & (st[:, 0] < sim.lines[0, 0])
+        assert np.any(roll & (speed > 25.0))
+        assert up.max() == pytest.approx(500.0, abs=0.01)
+        assert speed[up > 1.0].min() >= 30.0 - 1e-6
     else:
         assert sim.config.imu_rate_hz == 200.0 and 9.9 < speed.max() <= 10.0 + 1e-9
         # Hovering aloft (standing still 40 m up) and climbing between its lines.
@@ -88,7 +105,9 @@ def test_each_class_with_its_true_model_uses_all_gnss_with_honest_sigmas(true_mo
         assert 0.6 <= x <= 1.4, (vehicle, name, x)
 
 
-@pytest.mark.parametrize("vehicle", ["pedestrian", "multicopter", "car", "helicopter"])
+@pytest.mark.parametrize(
+    "vehicle", ["pedestrian", "multicopter", "car", "helicopter", "fixed-wing"]
+)
 def test_steps_tell_a_walker_from_the_other_classes(vehicle):
     """The motion class "on foot" from the specific force's cadence while moving (the
     GNSS says when): the walk's steps at 1.9 Hz, none in the others."""
@@ -151,31 +170,38 @@ def test_the_rest_noise_is_white_under_a_tremor():
 
 @pytest.mark.parametrize(
     ("vehicle", "fields", "cls"),
-    [("pedestrian", {}, "on foot"), ("multicopter", {"duration_s": 360.0}, "airborne")],
+    [
+        ("pedestrian", {}, "on foot"),
+        ("multicopter", {"duration_s": 360.0}, "airborne"),
+        ("fixed-wing", {}, "airborne"),
+    ],
 )
 def test_tune_finds_the_class_the_mounting_and_the_latency(tmp_path, vehicle, fields, cls):
-    """The walk and the multicopter as a logger writes them (the sensor's axes mounted
-    180/0/-90 deg, g and deg/s, a ms tick with an RTKLIB tag: `simulate --imu-format
-    logger`), from `init --profile mems` with its white noise 3x too large, the layout,
-    the tag, "estimate" for the mounting and the time offset: tune names the class with
-    its evidence, finds the mounting and the latency, leaves the non-holonomic
-    constraints off, and the tuned run uses the GNSS (and the rests) and passes."""
+    """The walk, the multicopter and the fixed wing as a logger writes them (the sensor's
+    axes mounted 180/0/-90 deg, g and deg/s, a ms tick with an RTKLIB tag: `simulate
+    --imu-format logger`), from `init --profile GRADE` (the class's) with its white noise
+    3x too large, the layout, the tag, "estimate" for the mounting and the time offset:
+    tune names the class with its evidence, finds the mounting and the latency, leaves the
+    non-holonomic constraints off, and the tuned run uses the GNSS (and the rests) and
+    passes."""
     sim = simulate(SimConfig.for_vehicle(vehicle, seed=4, **fields))
     write_simulation(sim, tmp_path, imu_format="logger", truth_rate_hz=10.0)
     meta = json.loads((tmp_path / "simulation.json").read_text())
+    grade = VEHICLE_GRADE[vehicle]
+    assert grade is not None
     write_template(
-        tmp_path / "init.toml", "mems", str(tmp_path / "imu.csv"), str(tmp_path / "gnss.pos")
+        tmp_path / "init.toml", grade, str(tmp_path / "imu.csv"), str(tmp_path / "gnss.pos")
     )
     text = (tmp_path / "init.toml").read_text()
-    mems = IMU_PROFILES["mems"]
+    profile = IMU_PROFILES[grade]
     for key, value in {
         "imu_format": '"text"',
         "# imu_timetag": f'imu_timetag = "{tmp_path / "imu.csv.tag"}"',
         "rpy_deg": '"estimate"',
         "time_offset_s": '"estimate"',
         "antenna_m": str(list(sim.config.lever_arm_m)),
-        "gyro_arw_deg_per_sqrt_h": str(3 * mems.gyro_arw_deg_per_sqrt_h),
-        "accel_vrw_mps_per_sqrt_h": str(3 * mems.accel_vrw_mps_per_sqrt_h),
+        "gyro_arw_deg_per_sqrt_h": str(3 * profile.gyro_arw_deg_per_sqrt_h),
+        "accel_vrw_mps_per_sqrt_h": str(3 * profile.accel_vrw_mps_per_sqrt_h),
         **{k: json.dumps(v) for k, v in LAYOUT.items()},
     }.items():
         line = value if key.startswith("#") else f"{key} = {value}"
@@ -185,7 +211,7 @@ def test_tune_finds_the_class_the_mounting_and_the_latency(tmp_path, vehicle, fi
     result = tune(tmp_path / "init.toml", workers=1)
     write_tuned(result, tmp_path / "init.toml", tmp_path / "tuned.toml")
     notes = [n for n in result.notes if n.startswith("motion class")]
-    print(notes)
+    print(notes, f"tuned in {result.seconds:.0f} s")
     assert notes and notes[0].startswith(f"motion class: {cls}")
     got = load_config(tmp_path / "tuned.toml")
     assert not got.filter.nhc
@@ -213,7 +239,8 @@ def test_tune_finds_the_class_the_mounting_and_the_latency(tmp_path, vehicle, fi
     # rests' white noise came from the band's periodogram, which the tremor does not
     # raise, 37.6 before the ms stamps were regularized); the multicopter over 360 s
     # 4.7 mm, 53.8 mgon, 0.95 / 0.94 / 1.22 (true model 4.7 mm, 53.1 mgon, 0.92 / 0.93 /
-    # 1.19).
+    # 1.19); the fixed wing 5.8 mm, 14.0 mgon, 1.04 / 0.96 / 1.19 (true model 5.9 mm,
+    # 14.3 mgon, 1.00 / 1.00 / 1.24).
     for k in ("horizontal_m", "heading_mgon"):
         assert tuned[k] <= 1.15 * true[k], k
     for k in ("position", "velocity", "attitude"):

@@ -139,3 +139,19 @@ fn free_inertial_walk_and_multicopter() {
     let e = vehicle(&copter, 200.0);
     assert!(e.position_m <= 0.03 && e.velocity_mps <= 2e-4 && e.attitude_mgon <= 0.05);
 }
+
+/// The fixed wing (take-off roll, rotation, climb along its path, banked turns, approach,
+/// roll-out) on free-inertial navigation over its whole record, closing in on the truth
+/// at the second order as the others (a speed rounded below zero after the roll-out once
+/// turned its flight path by 180 deg: 3.4 m at any rate).
+#[test]
+fn free_inertial_fixed_wing() {
+    let cfg = SurveyProfileConfig::fixed_wing();
+    // Measured 3.4e-3 m, 7.4e-6 m/s, 2.7e-6 mgon at 200 Hz; 1.4e-4 m at 1000 Hz.
+    let slow = vehicle(&cfg, 200.0);
+    assert!(slow.position_m <= 0.01 && slow.velocity_mps <= 1e-4 && slow.attitude_mgon <= 0.01);
+    let fast = vehicle(&cfg, 1000.0);
+    let order = (slow.position_m / fast.position_m).ln() / 5f64.ln();
+    println!("fixed wing: position error falls with the rate to the power {order:.2}");
+    assert!((1.8..2.2).contains(&order));
+}

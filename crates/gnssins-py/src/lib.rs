@@ -158,7 +158,7 @@ fn mechanize<'py>(
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 struct SimArgs {
-    /// "helicopter", "car", "pedestrian" or "multicopter".
+    /// "helicopter", "fixed-wing", "car", "pedestrian" or "multicopter".
     vehicle: String,
     /// A car's slip and suspension pitch per acceleration (rad per m/s^2).
     car: [f64; 2],
@@ -228,6 +228,7 @@ fn simulate<'py>(py: Python<'py>, config: SimArgs) -> PyResult<Bound<'py, PyDict
                 },
                 "pedestrian" => Vehicle::Pedestrian,
                 "multicopter" => Vehicle::Multicopter,
+                "fixed-wing" => Vehicle::FixedWing,
                 other => return Err(InputError::new_err(format!("unknown vehicle {other:?}"))),
             },
             duration_s: c.duration_s,

@@ -32,7 +32,7 @@ _POSITIVE = click.FloatRange(min=0.0, min_open=True)
 IMU_NOISE_FORMATS = ("auto", "npz", "kfgins", "text")
 #: ``simulate --vehicle``: :data:`gnssins.sim.VEHICLES`, spelled out here for a --help
 #: without NumPy (tests/test_sim.py checks they agree).
-SIM_VEHICLES = ("helicopter", "car", "pedestrian", "multicopter")
+SIM_VEHICLES = ("helicopter", "fixed-wing", "car", "pedestrian", "multicopter")
 #: ``tune --objective``: :data:`gnssins.tuning.tune.OBJECTIVES`, likewise
 #: (tests/test_tune.py checks they agree).
 TUNE_OBJECTIVES = ("bridging", "likelihood")
@@ -251,9 +251,10 @@ def simulate_cmd(
     base_offset: tuple[float, float, float] | None,
     **fields: Any,
 ) -> None:
-    """Simulate a helicopter survey flight (or, with --vehicle, a car, a hand-held walk or
-    a multicopter): exact truth, IMU increments with sensor errors, GNSS positions; writes
-    IMU, GNSS, truth and parameter files (and a process.toml)."""
+    """Simulate a helicopter survey flight (or, with --vehicle, a fixed-wing aircraft, a
+    car, a hand-held walk or a multicopter): exact truth, IMU increments with sensor
+    errors, GNSS positions; writes IMU, GNSS, truth and parameter files (and a
+    process.toml)."""
     from gnssins.sim import SimConfig, load_sim_config, profile_errors, simulate, write_simulation
 
     if vehicle and config_file:

@@ -59,14 +59,29 @@ from gnssins.units import (
 #: whose clocks are not aligned.
 IMU_OFFSET_FRACTION = 0.37
 #: The vehicles the simulator moves (docs/simulator.md).
-VEHICLES = ("helicopter", "car", "pedestrian", "multicopter")
+VEHICLES = ("helicopter", "fixed-wing", "car", "pedestrian", "multicopter")
 #: What differs from :class:`SimConfig`'s defaults (the helicopter of the paper) for each
 #: vehicle, in :meth:`SimConfig.for_vehicle`: its pattern, its IMU's grade and rate, its
 #: GNSS and antenna. The walker: 1.3 m/s with 180-degree turns in about 3 s, a MEMS IMU
 #: at 166 Hz held tilted in the hand, RTK at 4 Hz 10 cm away; the multicopter: lines at
-#: 10 m/s, 40 m above the take-off point, a MEMS IMU at 200 Hz.
+#: 10 m/s, 40 m above the take-off point, a MEMS IMU at 200 Hz; the fixed wing: a survey
+#: aircraft's lines at 60 m/s 500 m up from a runway, a tactical IMU at 200 Hz, GNSS at
+#: 2 Hz.
 VEHICLE_DEFAULTS: dict[str, dict[str, Any]] = {
     "helicopter": {},
+    "fixed-wing": dict(
+        duration_s=1200.0,
+        rest_s=120.0,
+        speed_mps=60.0,
+        bank_deg=20.0,
+        survey_height_m=500.0,
+        line_s=150.0,
+        ground_roll_deg=0.3,
+        ground_pitch_deg=1.0,
+        imu_rate_hz=200.0,
+        gnss_rate_hz=2.0,
+        lever_arm_m=(0.1, 0.0, -1.3),
+    ),
     "car": dict(
         duration_s=1500.0,
         rest_s=120.0,
@@ -109,6 +124,7 @@ VEHICLE_DEFAULTS: dict[str, dict[str, Any]] = {
 #: The IMU grade of each vehicle's defaults (``gnssins init --profile``).
 VEHICLE_GRADE = {
     "helicopter": None,
+    "fixed-wing": "tactical",
     "car": "mems",
     "pedestrian": "mems",
     "multicopter": "mems",

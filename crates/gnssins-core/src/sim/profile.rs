@@ -126,8 +126,8 @@ impl PiecewisePoly {
     }
 }
 
-/// What moves: the helicopter of the paper, a car on a flat road, a walker carrying the
-/// IMU in the hand, or a multicopter.
+/// What moves: the helicopter of the paper, a fixed-wing aircraft, a car on a flat road,
+/// a walker carrying the IMU in the hand, or a multicopter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Vehicle {
     /// The survey flight: coordinated turns, nose down while accelerating.
@@ -152,6 +152,15 @@ pub enum Vehicle {
     /// into its accelerations), at each line's end a stop, a climb or descent of
     /// [`MULTICOPTER_STEP_HEIGHT_M`] and a 180-degree yaw in the hover, vertical descent.
     Multicopter,
+    /// A fixed-wing survey aircraft: a take-off roll on the runway to `speed_mps`,
+    /// lift-off halfway through it (rotation to [`WING_TRIM_RAD`] above the flight
+    /// path), climb to `survey_height_m`, lines joined by coordinated 180-degree turns,
+    /// an approach slowing to [`WING_APPROACH_SHARE`] of the speed, touch-down, roll-out
+    /// and rest. Its heading is the path's and its pitch is the flight path's angle plus
+    /// the trim, so, unlike a rotorcraft, it does not tilt into its accelerations; in a
+    /// turn the bank `phi` moves the trim's share of the velocity sideways in the body
+    /// (a slip of `asin(sin trim sin phi)`, 1 deg at 20 deg of bank).
+    FixedWing,
 }
 
 /// The walker's gait and hand (SI): amplitudes of the oscillations that ride on the
@@ -308,6 +317,23 @@ impl SurveyProfileConfig {
         }
     }
 
+    /// The fixed wing of `gnssins.sim.VEHICLE_DEFAULTS["fixed-wing"]`: 1200 s with 120 s
+    /// rests, lines of 150 s at 60 m/s, 500 m up, banking 20 deg, parked at 0.3 / 1 deg.
+    pub fn fixed_wing() -> Self {
+        Self {
+            vehicle: Vehicle::FixedWing,
+            duration_s: 1200.0,
+            rest_s: 120.0,
+            speed_mps: 60.0,
+            bank_rad: 20f64.to_radians(),
+            survey_height_m: 500.0,
+            line_s: 150.0,
+            ground_roll_rad: 0.3f64.to_radians(),
+            ground_pitch_rad: 1f64.to_radians(),
+            ..Self::default()
+        }
+    }
+
     /// The multicopter of `gnssins.sim.VEHICLE_DEFAULTS["multicopter"]`: 600 s with 30 s
     /// rests, lines of 60 s at 10 m/s, 40 m up, the IMU tilted 0.3 / -0.5 deg.
     pub fn multicopter() -> Self {
@@ -401,6 +427,29 @@ const MULTICOPTER_YAW_S: f64 = 4.0;
 /// The height a multicopter climbs or descends between two lines (m).
 pub const MULTICOPTER_STEP_HEIGHT_M: f64 = 10.0;
 
+/// The fixed wing: the take-off roll from rest to `speed_mps` (s), lifting off halfway
+/// through it; the rotation to trim before lift-off and the lowering of the nose after
+/// touch-down (s); climb and descent rates (m/s) and the steps of the climb-rate channel
+/// (s); the slow-down to the approach speed (s), started with the descent; the roll-out
+/// from the approach speed to rest (s); the level flight between the climb's end (or the
+/// end of the take-off roll) and the first line (s).
+const WING_ROLL_S: f64 = 40.0;
+const WING_ROTATION_S: f64 = 4.0;
+const WING_CLIMB_RATE_MPS: f64 = 4.0;
+const WING_DESCENT_RATE_MPS: f64 = 3.0;
+const WING_CLIMB_STEP_S: f64 = 8.0;
+const WING_SLOW_S: f64 = 60.0;
+const WING_ROLLOUT_S: f64 = 30.0;
+const WING_LEVEL_S: f64 = 10.0;
+/// The fixed wing's pitch above its flight path in the air (its trim angle of attack,
+/// rad), 3 deg.
+pub const WING_TRIM_RAD: f64 = 0.052_359_878;
+/// The fixed wing's approach and touch-down speed as a share of `speed_mps`.
+pub const WING_APPROACH_SHARE: f64 = 0.6;
+/// The fixed wing's lowest survey height (m): the climb and the descent each need more
+/// than their two steps.
+const WING_MIN_HEIGHT_M: f64 = 50.0;
+
 /// The `i`-th turn of a lawn-mower pattern (left after even lines, right after odd ones)
 /// added to the heading-rate channel `ch`: from `start` the rate ramps to `rate` over
 /// `ramp_s`, holds for `hold_s` and ramps back.
@@ -464,6 +513,19 @@ pub struct Kinematics {
     pub euler_rate: Vector3<f64>,
 }
 
+/// How a vehicle's attitude follows its path, besides the attitude offsets' channels.
+#[derive(Debug, Clone, Copy)]
+enum AttitudeLaw {
+    /// A rotorcraft: banked by the coordinated turn, nose down while accelerating.
+    Rotor,
+    /// On the ground (a car, a walker): heading along the path, minus the slip per
+    /// lateral acceleration, and pitched by the suspension per along-track acceleration
+    /// (rad per m/s^2; zero for a walker).
+    Ground { slip: f64, squat: f64 },
+    /// A fixed wing: banked by the coordinated turn, the nose along the flight path.
+    Wing,
+}
+
 /// The helicopter survey flight: rest, lift-off, climb and acceleration, straight lines
 /// joined by alternating 180-degree turns, deceleration and descent, landing, rest.
 #[derive(Debug, Clone)]
@@ -473,10 +535,8 @@ pub struct SurveyProfile {
     height: PiecewisePoly,
     roll_offset: PiecewisePoly,
     pitch_offset: PiecewisePoly,
-    /// Slip and suspension pitch per acceleration (rad per m/s^2): `Some` for a car and a
-    /// walker (zero), whose attitude follows the path and the parked tilt, not the
-    /// accelerations.
-    car: Option<(f64, f64)>,
+    /// How the body's attitude follows the path.
+    attitude: AttitudeLaw,
     /// The walker's gait and hand.
     gait: Option<Gait>,
     /// The configuration it was built from.
@@ -514,6 +574,7 @@ impl SurveyProfile {
             }
             Vehicle::Pedestrian => Self::walk(cfg),
             Vehicle::Multicopter => Self::multicopter(cfg),
+            Vehicle::FixedWing => Self::fixed_wing(cfg),
         }
     }
 
@@ -579,7 +640,91 @@ impl SurveyProfile {
             speed,
             roll_offset: PiecewisePoly::constant(cfg.ground_roll_rad),
             pitch_offset: PiecewisePoly::constant(cfg.ground_pitch_rad),
-            car: None,
+            attitude: AttitudeLaw::Rotor,
+            gait: None,
+            config: cfg.clone(),
+            lines,
+        })
+    }
+
+    /// The fixed wing: rest on the runway, the take-off roll with rotation and lift-off,
+    /// the climb, lines joined by alternating coordinated 180-degree turns, the approach
+    /// (slowing down while descending), touch-down, roll-out, rest. Roll and pitch are the
+    /// parked ones on the ground, level (and trimmed) in the air.
+    fn fixed_wing(cfg: &SurveyProfileConfig) -> Result<Self, CoreError> {
+        if !(cfg.survey_height_m >= WING_MIN_HEIGHT_M) {
+            return Err(CoreError::InvalidParameter {
+                name: "survey_height_m",
+                reason: format!("must be at least {WING_MIN_HEIGHT_M} m for a fixed wing"),
+            });
+        }
+        let (v, step) = (cfg.speed_mps, WING_CLIMB_STEP_S);
+        let (turn_rate, turn_hold, turn_s) = turn_timing(cfg, TURN_ROLL_S, "roll-in")?;
+        let climb_s = cfg.survey_height_m / WING_CLIMB_RATE_MPS;
+        let descent_s = cfg.survey_height_m / WING_DESCENT_RATE_MPS;
+        // From the end of the rest: lift-off halfway through the roll, the first line once
+        // the climb and the roll are over.
+        let lift_s = 0.5 * WING_ROLL_S;
+        let takeoff_s = WING_ROLL_S.max(lift_s + climb_s + step) + WING_LEVEL_S;
+        // From the end of the last line: the descent (late enough to finish the slow-down
+        // before touch-down), touch-down, the roll-out or the lowering of the nose.
+        let descent_start_s = (WING_SLOW_S - descent_s - step).max(0.0);
+        let touch_s = descent_start_s + descent_s + step;
+        let landing_s = touch_s + WING_ROLLOUT_S.max(WING_ROTATION_S) + SETTLE_S;
+        let (n_lines, line) = line_layout(cfg, [takeoff_s, landing_s], turn_s)?;
+
+        let t0 = cfg.rest_s;
+        let lift = t0 + lift_s;
+        let mut speed = PiecewisePoly::constant(0.0).step(t0, WING_ROLL_S, v)?;
+        let mut climb = PiecewisePoly::constant(0.0)
+            .step(lift, step, WING_CLIMB_RATE_MPS)?
+            .step(lift + climb_s, step, -WING_CLIMB_RATE_MPS)?;
+        let rotate = lift - WING_ROTATION_S;
+        let mut roll_offset =
+            PiecewisePoly::constant(cfg.ground_roll_rad).step(rotate, WING_ROTATION_S, -cfg.ground_roll_rad)?;
+        let mut pitch_offset = PiecewisePoly::constant(cfg.ground_pitch_rad).step(
+            rotate,
+            WING_ROTATION_S,
+            WING_TRIM_RAD - cfg.ground_pitch_rad,
+        )?;
+        let mut turn_rate_ch = PiecewisePoly::constant(0.0);
+        let mut lines = Vec::with_capacity(n_lines);
+        let mut t = t0 + takeoff_s;
+        for i in 0..n_lines {
+            lines.push((t, t + line));
+            t += line;
+            if i + 1 < n_lines {
+                turn_rate_ch = alternating_turn(turn_rate_ch, i, t, TURN_ROLL_S, turn_hold, turn_rate)?;
+                t += turn_s;
+            }
+        }
+        let share = WING_APPROACH_SHARE;
+        speed = speed.step(t, WING_SLOW_S, -(1.0 - share) * v)?;
+        let down = t + descent_start_s;
+        climb = climb
+            .step(down, step, -WING_DESCENT_RATE_MPS)?
+            .step(down + descent_s, step, WING_DESCENT_RATE_MPS)?;
+        let touch = t + touch_s;
+        // To rest exactly: a speed a rounding below zero would turn the flight path.
+        let touch_speed = speed.eval(touch)[0];
+        speed = speed.step(touch, WING_ROLLOUT_S, -touch_speed)?;
+        roll_offset = roll_offset.step(
+            touch,
+            WING_ROTATION_S,
+            cfg.ground_roll_rad + LANDING_ATTITUDE_CHANGE_RAD[0],
+        )?;
+        pitch_offset = pitch_offset.step(
+            touch,
+            WING_ROTATION_S,
+            cfg.ground_pitch_rad + LANDING_ATTITUDE_CHANGE_RAD[1] - WING_TRIM_RAD,
+        )?;
+        Ok(Self {
+            heading: turn_rate_ch.integrate(0.0, cfg.initial_heading_rad),
+            height: climb.integrate(0.0, 0.0),
+            speed,
+            roll_offset,
+            pitch_offset,
+            attitude: AttitudeLaw::Wing,
             gait: None,
             config: cfg.clone(),
             lines,
@@ -642,7 +787,10 @@ impl SurveyProfile {
             speed,
             roll_offset: PiecewisePoly::constant(cfg.ground_roll_rad),
             pitch_offset: PiecewisePoly::constant(cfg.ground_pitch_rad),
-            car: Some(car),
+            attitude: AttitudeLaw::Ground {
+                slip: car.0,
+                squat: car.1,
+            },
             gait,
             config: cfg.clone(),
             lines,
@@ -725,7 +873,7 @@ impl SurveyProfile {
             speed,
             roll_offset,
             pitch_offset,
-            car: None,
+            attitude: AttitudeLaw::Rotor,
             gait: None,
             config: cfg.clone(),
             lines,
@@ -758,7 +906,7 @@ impl SurveyProfile {
         let (sp, cp) = psi.sin_cos();
         let v_n = Vector3::new(v * cp, v * sp, -dh);
         let a_n = Vector3::new(dv * cp - v * dpsi * sp, dv * sp + v * dpsi * cp, -ddh);
-        if let Some((slip, squat)) = self.car {
+        if let AttitudeLaw::Ground { slip, squat } = self.attitude {
             // Body heading = path heading - slip a_y, pitch = parked + squat a_x, with
             // a_y = v psi' and a_x = v' the path's lateral and along-track acceleration.
             let a_y = v * dpsi;
@@ -771,14 +919,23 @@ impl SurveyProfile {
                 euler_rate: Vector3::new(dr0, dp0 + squat * ddv, dpsi - slip * da_y),
             };
         }
-        // Coordinated turn: tan(bank) = v psi' / g0. Nose down while accelerating:
-        // tan(pitch) = -v' / g0.
+        // Coordinated turn: tan(bank) = v psi' / g0.
         let x = v * dpsi / g0;
         let roll = r0 + x.atan();
         let droll = dr0 + (dv * dpsi + v * ddpsi) / g0 / (1.0 + x * x);
-        let y = dv / g0;
-        let pitch = p0 - y.atan();
-        let dpitch = dp0 - ddv / g0 / (1.0 + y * y);
+        let (pitch, dpitch) = if let AttitudeLaw::Wing = self.attitude {
+            // The nose along the flight path: tan(gamma) = h' / v, the speed positive
+            // whenever the height changes (none on the ground).
+            if dh == 0.0 && ddh == 0.0 {
+                (p0, dp0)
+            } else {
+                (p0 + dh.atan2(v), dp0 + (ddh * v - dh * dv) / (v * v + dh * dh))
+            }
+        } else {
+            // Nose down while accelerating: tan(pitch) = -v' / g0.
+            let y = dv / g0;
+            (p0 - y.atan(), dp0 - ddv / g0 / (1.0 + y * y))
+        };
         Kinematics {
             v_n,
             a_n,
@@ -1009,6 +1166,63 @@ mod tests {
         // Landed again at the end.
         let end = p.kinematics(cfg.duration_s - 1.0);
         assert!(end.v_n.norm() < 1e-12 && end.height_rel.abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_fixed_wing_rolls_lifts_off_along_its_path_and_lands() {
+        let cfg = SurveyProfileConfig::fixed_wing();
+        let p = SurveyProfile::new(&cfg).unwrap();
+        assert!(p.lines.len() >= 3);
+        let (mut rolled, mut lift) = (false, None);
+        for i in 0..120_000 {
+            let t = 0.01 * i as f64;
+            consistent(&p, t);
+            let k = p.kinematics(t);
+            let v = k.v_n.xy().norm();
+            let aloft = k.height_rel > 1e-6;
+            if aloft {
+                // Flying: never below the lift-off speed (half the speed), the nose at
+                // trim above the flight path, which the velocity points along.
+                assert!(v >= 0.5 * cfg.speed_mps - 1e-9, "t {t}: {v} m/s");
+                let gamma = (-k.v_n.z).atan2(v);
+                assert!((k.euler.y - WING_TRIM_RAD - gamma).abs() < 1e-9, "t {t}");
+                // The velocity in the body: the trim below the nose, and in a turn
+                // sideways by its share the bank turns out of the body's x-z plane.
+                let c_bn = crate::attitude::dcm_from_euler(&k.euler).transpose();
+                let v_b = c_bn * k.v_n;
+                let speed = k.v_n.norm();
+                let side = speed * WING_TRIM_RAD.sin() * k.euler.x.sin();
+                assert!((v_b.y - side).abs() < 1e-9 * speed, "t {t}: sideways {}", v_b.y);
+                assert!((v_b.z - speed * WING_TRIM_RAD.sin() * k.euler.x.cos()).abs() < 1e-9 * speed);
+                lift.get_or_insert(t);
+            } else if v > 1.0 && t <= cfg.rest_s + 0.5 * WING_ROLL_S {
+                // The take-off roll: on the wheels, at the parked attitude but for the
+                // rotation just before lift-off.
+                rolled = true;
+                assert!(k.v_n.z == 0.0 && k.euler.x.abs() <= cfg.ground_roll_rad.abs() + 1e-12);
+            }
+        }
+        // Lift-off halfway through the roll, at half the speed (the first micrometre of
+        // height a few tenths of a second later: the climb rate rises as u^4).
+        let lift = lift.unwrap() - cfg.rest_s - 0.5 * WING_ROLL_S;
+        assert!(rolled && (0.0..0.5).contains(&lift), "{lift}");
+        // Each line level at its height and speed; mid-turn at the configured bank.
+        for &(a, b) in &p.lines {
+            let k = p.kinematics(0.5 * (a + b));
+            assert!((k.height_rel - cfg.survey_height_m).abs() < 1e-9);
+            assert!((k.v_n.norm() - cfg.speed_mps).abs() < 1e-9 && k.v_n.z == 0.0);
+            assert!((k.euler.y - WING_TRIM_RAD).abs() < 1e-12);
+        }
+        let k = p.kinematics(0.5 * (p.lines[0].1 + p.lines[1].0));
+        assert!(
+            (k.euler.x - cfg.bank_rad).abs() < 1e-6,
+            "bank {}",
+            k.euler.x.to_degrees()
+        );
+        // Landed and stopped for the final rest.
+        let end = p.kinematics(cfg.duration_s - cfg.rest_s + 0.5);
+        assert!(end.v_n.norm() < 1e-12 && end.height_rel.abs() < 1e-9);
+        assert!((end.euler.y - cfg.ground_pitch_rad - LANDING_ATTITUDE_CHANGE_RAD[1]).abs() < 1e-12);
     }
 
     #[test]
