@@ -22,7 +22,7 @@ from gnssins.config import IMU_PROFILES, load_config
 from gnssins.io.imu import mounting_matrix
 from gnssins.run.kinematics import _allan_1s, _band_white, _periodograms, cadence, kinematics
 from gnssins.run.measurements import kind_code
-from gnssins.run.process import process_file, run
+from gnssins.run.process import own_window_notes, process_file, run
 from gnssins.sim import (
     VEHICLE_GRADE,
     VEHICLES,
@@ -212,6 +212,19 @@ def test_tune_finds_the_class_the_mounting_and_the_latency(tmp_path, vehicle, fi
     write_tuned(result, tmp_path / "init.toml", tmp_path / "tuned.toml")
     notes = [n for n in result.notes if n.startswith("motion class")]
     print(notes, f"tuned in {result.seconds:.0f} s")
+    aligned = {c.key: c for c in result.changes if c.section == "alignment"}
+    for c in aligned.values():
+        print(c)
+    # The in-motion alignment's settings from the recording: the walk's 5 m/s become the
+    # speed its own best window had, and the heading's sigma is the heading minus course
+    # the tuned solution shows (the hand's 2.5 deg swing: RMS 1.9 deg, measured) with a
+    # heading anywhere within the 3 deg turn (1.7 deg); 2.56 deg, 1.73 for the others.
+    assert ("motion_min_speed_mps" in aligned) == (vehicle == "pedestrian")
+    if vehicle == "pedestrian":
+        assert aligned["motion_min_speed_mps"].new < 1.4
+        assert "own best window" in aligned["motion_min_speed_mps"].evidence
+    sd = aligned["motion_heading_sd_deg"].new
+    assert (2.2 <= sd <= 3.2) if vehicle == "pedestrian" else (1.7 <= sd <= 2.0)
     assert notes and notes[0].startswith(f"motion class: {cls}")
     got = load_config(tmp_path / "tuned.toml")
     assert not got.filter.nhc
@@ -223,6 +236,7 @@ def test_tune_finds_the_class_the_mounting_and_the_latency(tmp_path, vehicle, fi
     assert m.offset() == pytest.approx(meta["logger_time_offset_s"], abs=0.005)
     out = tmp_path / "out"
     r, _ = process_file(tmp_path / "tuned.toml", out_dir=out, reference=tmp_path / "truth.csv")
+    assert not own_window_notes(got, r)
     s = json.loads((out / "summary.json").read_text())
     g, rv = s["measurements"], s["reverse_measurements"]
     print(g["gnss_position"], rv["gnss_position"], g["zupt"], r.verdict)

@@ -92,6 +92,14 @@ pub struct MotionAlignment {
     pub window: (f64, f64),
     /// Horizontal speed over the window (m/s).
     pub speed_mps: f64,
+    /// Speed of its slowest quarter (m/s) and the largest angle of a quarter's chord from
+    /// the window's course (rad): what `min_speed_mps` and `max_course_change_rad` were
+    /// held against (for the track's own window, the values it had).
+    pub slowest_mps: f64,
+    /// See `slowest_mps`.
+    pub turn_rad: f64,
+    /// Whether no window met the settings and this is the track's own best one.
+    pub own: bool,
     /// `[roll, pitch, heading]` (rad) at the middle of the window.
     pub euler: Vector3<f64>,
     /// Their standard deviations (rad).
@@ -364,6 +372,9 @@ pub fn motion_alignment(
     Ok(MotionAlignment {
         window: (a, b),
         speed_mps: speed,
+        slowest_mps: w.slowest,
+        turn_rad: w.turn,
+        own,
         euler: Vector3::new(roll, pitch, psi),
         sd_euler: Vector3::new(tilt_sd, tilt_sd, heading_sd),
     })

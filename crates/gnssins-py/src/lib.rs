@@ -931,6 +931,9 @@ fn pass_dict<'py>(py: Python<'py>, out: &ProcessOutput, columns: EpochColumns) -
         let md = PyDict::new(py);
         md.set_item("window", m.window)?;
         md.set_item("speed_mps", m.speed_mps)?;
+        md.set_item("slowest_mps", m.slowest_mps)?;
+        md.set_item("turn_rad", m.turn_rad)?;
+        md.set_item("own", m.own)?;
         md.set_item("euler", PyArray1::from_slice(py, m.euler.as_slice()))?;
         md.set_item("sd_euler", PyArray1::from_slice(py, m.sd_euler.as_slice()))?;
         dict.set_item("motion", md)?;

@@ -53,6 +53,9 @@ def _alignment(p: dict[str, Any]) -> Alignment:
         motion_speed_mps=None if motion is None else float(motion["speed_mps"]),
         motion_euler=None if motion is None else motion["euler"],
         motion_sd=None if motion is None else motion["sd_euler"],
+        motion_slowest_mps=None if motion is None else float(motion["slowest_mps"]),
+        motion_turn_rad=None if motion is None else float(motion["turn_rad"]),
+        motion_own=motion is not None and bool(motion["own"]),
         coarse_euler=None if coarse is None else coarse["euler"],
         coarse_sd=None if coarse is None else coarse["sd_euler"],
         interval=None if coarse is None else tuple(coarse["interval"]),
@@ -471,7 +474,7 @@ def own_window_notes(cfg: ProcessConfig, result: ProcessResult) -> list[str]:
         if al is None or al.motion_window is None or al.motion_speed_mps is None:
             continue
         length = al.motion_window[1] - al.motion_window[0]
-        if al.motion_speed_mps < a.motion_min_speed_mps or length < a.motion_window_s - 1e-9:
+        if al.motion_own:
             out.append(
                 f"{name} pass aligned in motion in the track's own best window: "
                 f"{length:.1f} s at {al.motion_speed_mps:.2f} m/s from "

@@ -33,6 +33,12 @@ class Alignment:
     motion_speed_mps: float | None = None
     motion_euler: np.ndarray | None = None
     motion_sd: np.ndarray | None = None
+    #: The window's slowest quarter (m/s) and its quarters' largest angle from its
+    #: course (rad), and whether it was the track's own best window (none met the
+    #: ``[alignment]`` settings).
+    motion_slowest_mps: float | None = None
+    motion_turn_rad: float | None = None
+    motion_own: bool = False
 
 
 @dataclass(frozen=True)

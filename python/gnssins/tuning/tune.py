@@ -8,14 +8,17 @@ rests; the small misalignment of a ground vehicle from its body-frame velocity; 
 process and measurement noise by maximising the (robust) innovation log-likelihood, one
 parameter at a time on log scales within physical bounds, many forward passes in
 parallel; then (``objective = "bridging"``, the default) that noise once more for the
-prediction of GNSS withheld in windows (:mod:`gnssins.tuning.bridging`). The result is a
-complete config whose every changed key carries its old value and its evidence.
+prediction of GNSS withheld in windows (:mod:`gnssins.tuning.bridging`); the antenna
+lever arm; the in-motion alignment's window and heading sigma from the tuned solution's
+track. The result is a complete config whose every changed key carries its old value and
+its evidence.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import json
 import math
 import os
@@ -151,6 +154,12 @@ DYNAMICS_MAX_DEG_PER_MPS2 = 2.0
 #: Smallest |t| of a slip or suspension-pitch coefficient the tuner adopts (about the
 #: two-sided 99.7 % point).
 DYNAMICS_MIN_T = 3.0
+
+#: Output rate (Hz) of the solution whose heading minus course sets the in-motion
+#: alignment's heading sigma (a walker's hand swings at about 1 Hz).
+HEADING_COURSE_RATE_HZ = 10.0
+#: At least this much motion (s) must qualify for that statistic.
+HEADING_COURSE_MIN_S = 30.0
 
 
 # --------------------------------------------------------------------------------------
@@ -1477,6 +1486,8 @@ def _tune(
         if lever:
             tell("lever arm")
             _lever_arm_fix(t, rec, cfg)
+        tell("alignment")
+        _alignment_settings(t, rec)
         (after,) = ev.map([t.cfg])
         tell("consistency")
         consistency = _consistency(t.cfg, rec)
@@ -1496,6 +1507,96 @@ def _tune(
         seconds=time.perf_counter() - t_start,
         consistency=consistency,
         bridging=bridge,
+    )
+
+
+def _alignment_settings(t: Tuning, rec: Recording) -> None:
+    """The in-motion alignment's settings from the recording (docs/algorithms.md,
+    "Tuning"), where a pass of the tuned config aligns in motion: when a pass had to
+    take the track's own best window (none as fast, long and straight as configured),
+    the slowest quarter's speed, the shortest window and the largest turn of the
+    windows the passes took, so that the tuned config asks for what the track has; and
+    the heading's sigma: the RMS of the tuned solution's heading minus its course over
+    ground where it moves as the alignment asks (side-slip, crab, the hand's swing, what
+    is left of the mounting), at least the solution's own heading sigma there, and with
+    the spread of a heading within the allowed turn, `turn / sqrt 3`."""
+    a = t.cfg.alignment
+    if a.mode not in ("auto", "in_motion"):
+        return
+    try:
+        res = _pass(without_products(t.cfg, HEADING_COURSE_RATE_HZ), _arrays(rec))
+    except CANDIDATE_REFUSED:
+        return
+    moved = [
+        (name, al)
+        for name, al in (("forward", res.alignment), ("reverse", res.reverse_alignment))
+        if al is not None and al.method == "in_motion" and al.motion_window is not None
+    ]
+    if not moved:
+        return
+    own = [(n, al) for n, al in moved if al.motion_own]
+    min_speed, window, turn = (
+        a.motion_min_speed_mps,
+        a.motion_window_s,
+        a.motion_max_course_change_deg,
+    )
+    if own:
+        spans = [al.motion_window[1] - al.motion_window[0] for _, al in own]
+        slowest = [al.motion_slowest_mps or 0.0 for _, al in own]
+        turns = [math.degrees(al.motion_turn_rad or 0.0) for _, al in own]
+        windows = "; ".join(
+            f"{n} {span:.2f} s from {al.motion_window[0]:.2f} s, slowest quarter "
+            f"{v:.2f} m/s, within {x:.1f} deg"
+            for (n, al), span, v, x in zip(own, spans, slowest, turns, strict=True)
+        )
+        why = (
+            f"the track's own best window ({windows}): none is {min_speed:g} m/s fast for "
+            f"{window:g} s within {turn:g} deg"
+        )
+        # Rounded so that the windows taken meet them (down, down, up).
+        min_speed = max(math.floor(100.0 * min(slowest)) / 100.0, 0.01)
+        window = max(math.floor(100.0 * min(spans)) / 100.0, 0.1)
+        turn = max(turn, math.ceil(10.0 * max(turns)) / 10.0)
+        t.set("alignment", "motion_min_speed_mps", min_speed, why)
+        t.set("alignment", "motion_window_s", window, why)
+        t.set("alignment", "motion_max_course_change_deg", turn, why)
+    # Heading minus the course of the chord over a window centred on it, where the
+    # solution moves as the alignment asks: each quarter of the window at least the
+    # minimum speed and within the allowed turn of the chord's course (the core's motion
+    # window, held against the solution's antenna-free track).
+    traj = res.trajectory
+    st, sd = traj.state, traj.sd
+    dt = float(np.median(np.diff(st[:, 0]))) if st.shape[0] > 1 else math.inf
+    q = round(0.25 * window / dt) if math.isfinite(dt) else 0
+    if sd is None or q < 1 or st.shape[0] <= 4 * q:
+        return
+    m, n = _core.radii(np.ascontiguousarray(st[:, 1]))
+    north = (st[:, 1] - st[0, 1]) * (m + st[:, 3])
+    east = (st[:, 2] - st[0, 2]) * (n + st[:, 3]) * np.cos(st[:, 1])
+    marks = [np.arange(j * q, st.shape[0] - (4 - j) * q) for j in range(5)]
+    dn, de = north[marks[4]] - north[marks[0]], east[marks[4]] - east[marks[0]]
+    course = np.arctan2(de, dn)
+    ok = np.ones(course.size, dtype=bool)
+    for i, j in itertools.pairwise(marks):
+        qn, qe = north[j] - north[i], east[j] - east[i]
+        ok &= np.hypot(qn, qe) >= min_speed * q * dt
+        ok &= np.abs(np.angle(np.exp(1j * (np.arctan2(qe, qn) - course)))) <= math.radians(turn)
+    if ok.sum() * dt < HEADING_COURSE_MIN_S:
+        return
+    mid = marks[2][ok]
+    diff = np.angle(np.exp(1j * (st[mid, 9] - course[ok])))
+    rms = float(np.sqrt(np.mean(diff**2)))
+    own_sd = float(np.median(sd[mid, 8]))
+    sigma = math.degrees(math.hypot(max(rms, own_sd), math.radians(turn) / math.sqrt(3.0)))
+    t.set(
+        "alignment",
+        "motion_heading_sd_deg",
+        sigma,
+        f"heading minus course over ground (of {window:g} s chords) of the tuned solution "
+        f"over {ok.sum() * dt:.0f} s at {min_speed:g} m/s or more within {turn:g} deg: mean "
+        f"{math.degrees(float(np.mean(diff))):.2f}, RMS {math.degrees(rms):.2f} deg (its own "
+        f"heading sd {math.degrees(own_sd):.2f} deg), with a heading anywhere within the "
+        f"turn ({turn:g} deg / sqrt 3)",
     )
 
 
