@@ -20,7 +20,9 @@ from gnssins.units import DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MPS_PER_SQRT_
 
 #: Normal gravity at 45 deg latitude (m/s^2), the core's static-detector reference.
 GRAVITY_45 = _core.normal_gravity(45.0 * DEG, 0.0)
-#: A GNSS window is at rest below this speed plus twice the speed's own sigma (m/s) ...
+#: A GNSS window is at rest where every velocity component of every GNSS epoch within a
+#: window of its middle is within this speed (m/s) plus three of the component's sigmas
+#: of zero (the core's static detector's test) ...
 REST_SPEED_MPS = 0.05
 #: ... and in motion above this speed (m/s).
 MOTION_SPEED_MPS = 1.0
@@ -98,9 +100,10 @@ AXIS_PERMUTATIONS = _signed_axes()
 
 @dataclass(frozen=True)
 class Kinematics:
-    """GNSS kinematics at the GNSS epochs: NED velocity (m/s), its 1-sigma per component,
-    horizontal speed, along- and cross-track acceleration (m/s^2, cross positive to the
-    right), and the course rate (rad/s)."""
+    """GNSS kinematics at the GNSS epochs: NED velocity (m/s), the horizontal speed's
+    1-sigma (m/s), horizontal speed, along- and cross-track acceleration (m/s^2, cross
+    positive to the right), the course rate (rad/s), and the velocity's 1-sigma per
+    component north, east, down (m/s; medians over the record)."""
 
     time: np.ndarray
     vel_ned: np.ndarray
@@ -109,6 +112,7 @@ class Kinematics:
     along: np.ndarray
     cross: np.ndarray
     course_rate: np.ndarray
+    vel_sd_ned: np.ndarray
 
 
 def _ned_positions(g: GnssPositions) -> np.ndarray:
@@ -123,13 +127,19 @@ def _ned_positions(g: GnssPositions) -> np.ndarray:
     )
 
 
-def _smooth_derivative(t: np.ndarray, x: np.ndarray, span_s: float) -> np.ndarray:
-    """d x / d t by differences over about ``span_s`` (x: (n,) or (n, k))."""
+def _difference_span(t: np.ndarray, span_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The epochs each epoch's derivative over about ``span_s`` differences, and the
+    time between them (inf where there is none)."""
     dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
     k = max(1, round(0.5 * span_s / dt))
     i0 = np.clip(np.arange(t.size) - k, 0, t.size - 1)
     i1 = np.clip(np.arange(t.size) + k, 0, t.size - 1)
-    span = np.where(t[i1] > t[i0], t[i1] - t[i0], np.inf)
+    return i0, i1, np.where(t[i1] > t[i0], t[i1] - t[i0], np.inf)
+
+
+def _smooth_derivative(t: np.ndarray, x: np.ndarray, span_s: float) -> np.ndarray:
+    """d x / d t by differences over about ``span_s`` (x: (n,) or (n, k))."""
+    i0, i1, span = _difference_span(t, span_s)
     d = x[i1] - x[i0]
     return d / (span[:, None] if d.ndim == 2 else span)
 
@@ -144,11 +154,17 @@ def kinematics(g: GnssPositions, vel: np.ndarray | None) -> Kinematics:
     if vel is not None and vel.shape[0] == t.size and np.allclose(vel[:, 0], t):
         v = vel[:, 1:4]
         sd = float(np.median(np.hypot(vel[:, 4], vel[:, 5])))
+        sd_ned = np.median(vel[:, 4:7], axis=0)
     else:
         v = _smooth_derivative(t, _ned_positions(g), 1.0)
         dt = min(1.0, float(np.median(np.diff(t)))) if t.size > 1 else 1.0
         sd = float(np.median(np.hypot(g.sd_neu_m[:, 0], g.sd_neu_m[:, 1]))) * np.sqrt(2.0)
         sd /= max(dt, 1.0)
+        # A difference of two positions over the span: sqrt 2 sigma / span per component.
+        _, _, span = _difference_span(t, 1.0)
+        finite = span[np.isfinite(span)]
+        typical = float(np.median(finite)) if finite.size else 1.0
+        sd_ned = np.sqrt(2.0) * np.median(g.sd_neu_m[:, :3], axis=0) / typical
     a = _smooth_derivative(t, v, 1.0)
     speed = np.hypot(v[:, 0], v[:, 1])
     u = v[:, :2] / np.maximum(speed, 1e-9)[:, None]
@@ -157,7 +173,7 @@ def kinematics(g: GnssPositions, vel: np.ndarray | None) -> Kinematics:
     # The course is noise at low speed: its rate counts where the speed is well known.
     steady = speed > max(COURSE_MIN_SPEED_MPS, 10.0 * sd)
     course_rate = np.where(steady, cross / np.maximum(speed, 1e-9), 0.0)
-    return Kinematics(t, v, sd, speed, along, cross, course_rate)
+    return Kinematics(t, v, sd, speed, along, cross, course_rate, np.asarray(sd_ned, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -204,14 +220,19 @@ def classify(win: Windows, kin: Kinematics) -> tuple[np.ndarray, np.ndarray] | N
     k = np.clip(np.searchsorted(kin.time, mid), 1, kin.time.size - 1)
     gap = np.minimum(np.abs(kin.time[k] - mid), np.abs(kin.time[k - 1] - mid))
     covered = gap < max(1.0, win.window_s)
-    # The fastest GNSS speed within a window of the window's middle: a window between a
-    # stop and a start is not at rest.
-    speed = np.linalg.norm(kin.vel_ned, axis=1)
+    # Every GNSS epoch within a window of the window's middle still (each component
+    # within REST_SPEED_MPS and three sigma of zero): a window between a stop and a start
+    # is not at rest. The test is the core static detector's; the largest of the three
+    # components over the epochs, rather than the 3-D speed against the horizontal
+    # speed's sigma, which a multicopter's rests at 5 Hz failed 98 % of the time (the
+    # vertical twice as noisy, the largest of 11 magnitudes).
+    limit = REST_SPEED_MPS + 3.0 * kin.vel_sd_ned
+    excess = np.max(np.abs(kin.vel_ned) / limit, axis=1)
     lo = np.searchsorted(kin.time, mid - win.window_s)
     hi = np.searchsorted(kin.time, mid + win.window_s, side="right")
-    peak = np.maximum.reduceat(np.append(speed, 0.0), np.minimum(lo, speed.size))
-    peak = np.where(hi > lo, peak, np.interp(mid, kin.time, speed))
-    rest = covered & (peak < REST_SPEED_MPS + 2.0 * kin.speed_sd)
+    peak = np.maximum.reduceat(np.append(excess, 0.0), np.minimum(lo, excess.size))
+    peak = np.where(hi > lo, peak, np.interp(mid, kin.time, excess))
+    rest = covered & (peak <= 1.0)
     # Still by the IMU too: not turned on the spot (by hand, a turntable): a window whose
     # spread or mean rate is far above the typical window at rest is not a rest.
     if rest.sum() >= 3:
