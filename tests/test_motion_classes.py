@@ -20,7 +20,15 @@ from gnssins.commands.cli import SIM_VEHICLES
 from gnssins.commands.init import write_template
 from gnssins.config import IMU_PROFILES, load_config
 from gnssins.io.imu import mounting_matrix
-from gnssins.run.kinematics import _allan_1s, _band_white, _periodograms, cadence, kinematics
+from gnssins.run.kinematics import (
+    _allan_1s,
+    _band_white,
+    _periodograms,
+    cadence,
+    classify,
+    kinematics,
+    windows,
+)
 from gnssins.run.measurements import kind_code
 from gnssins.run.process import own_window_notes, process_file, run
 from gnssins.sim import (
@@ -121,6 +129,25 @@ def test_steps_tell_a_walker_from_the_other_classes(vehicle):
     assert c.on_foot == (vehicle == "pedestrian")
     if c.on_foot:
         assert c.step_hz == pytest.approx(1.9, abs=0.15) and c.peak_share > 0.9
+
+
+def test_tune_finds_the_rests_of_a_multicopter_at_5_hz():
+    """The rests by the GNSS velocity (tune's rest-based parts): every component within
+    0.05 m/s and three of its sigmas, as the core's detector asks. The multicopter's
+    30 s rests at each end, GNSS at 5 Hz with 2 / 4 cm (the vertical speed twice as
+    noisy): the 3-D speed against the horizontal speed's sigma found 9 rest windows of
+    1 s, no rest of 5 s; now most of each rest is found, and no window in flight."""
+    sim = simulate(SimConfig.for_vehicle("multicopter", seed=7))
+    win = windows(sim.imu, 1.0)
+    rest, moving = classify(win, kinematics(sim.gnss, None))
+    mid = 0.5 * (win.start + win.end) - sim.imu[0, 0]
+    rests = (mid < sim.config.rest_s) | (mid > sim.config.duration_s - sim.config.rest_s)
+    print(rest.sum(), "rest windows,", rest[rests].mean(), "of the rests'")
+    # Measured 50 of the 60 rest windows (0.83); the settling at either end of a rest
+    # and the GNSS windows at the record's ends take the others.
+    assert rest[rests].mean() >= 0.75
+    assert not np.any(rest & ~rests & (mid > 5.0))
+    assert moving[~rests].mean() > 0.7
 
 
 @pytest.mark.skipif(not CAR.is_dir(), reason="shared real data not present")
