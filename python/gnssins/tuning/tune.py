@@ -178,6 +178,8 @@ class Evaluation:
     #: Share of the epochs above MISALIGNMENT_SPEED_MPS whose body-frame velocity points
     #: within 45 deg of +x (NaN without such epochs): the vehicle moves forward.
     forward_share: float = math.nan
+    #: GPS time (s) from which the innovations counted (-inf: all).
+    t_cut: float = -math.inf
 
 
 #: The measurement kinds that are data (their likelihood is the objective); zero-velocity,
@@ -274,9 +276,12 @@ def _pass(cfg: ProcessConfig, rec: dict[str, Any] | None = None) -> ProcessResul
     )
 
 
-def evaluate(cfg_data: dict[str, Any], rec: dict[str, Any] | None = None) -> Evaluation:
+def evaluate(
+    cfg_data: dict[str, Any], rec: dict[str, Any] | None = None, t_cut: float | None = None
+) -> Evaluation:
     """The forward pass of a configuration (a validated config's data, mounting and
-    time offset resolved) on ``rec`` (default: this process's recording)."""
+    time offset resolved) on ``rec`` (default: this process's recording), its
+    likelihood over the innovations from ``t_cut`` (default: its own alignment's)."""
     try:
         res = _pass(ProcessConfig.model_validate(cfg_data), rec)
     except CANDIDATE_REFUSED as e:
@@ -284,12 +289,13 @@ def evaluate(cfg_data: dict[str, Any], rec: dict[str, Any] | None = None) -> Eva
     # The transient of an in-motion alignment is no evidence about the noise (its start
     # is a heuristic: the course for the heading): larger noise would win by converging
     # faster, and leave the heading noisier ever after.
-    a = res.alignment
-    t_cut = -math.inf
-    if a.method == "in_motion" and a.motion_window is not None:
-        t_cut = a.motion_window[1] + ALIGNMENT_SETTLE_S
+    if t_cut is None:
+        a = res.alignment
+        t_cut = -math.inf
+        if a.method == "in_motion" and a.motion_window is not None:
+            t_cut = a.motion_window[1] + ALIGNMENT_SETTLE_S
     inn = res.innovations[res.innovations[:, 0] >= t_cut]
-    return Evaluation(loglik(inn), innovation_stats(inn), None, _forward_share(res))
+    return Evaluation(loglik(inn), innovation_stats(inn), None, _forward_share(res), t_cut)
 
 
 def _forward_share(res: ProcessResult) -> float:
@@ -340,6 +346,9 @@ class Evaluator:
     def __init__(self, rec: dict[str, Any], workers: int, scheduler: str | None = None) -> None:
         self.count = 0
         self.seconds = 0.0
+        #: Where every evaluation's likelihood starts (GPS s; None: each its own
+        #: alignment's), so that candidates are weighed on the same innovations.
+        self.t_cut: float | None = None
         _init_worker(**rec)
         self._stack = contextlib.ExitStack()
         self._client: Any = None
@@ -353,9 +362,9 @@ class Evaluator:
         t0 = time.perf_counter()
         data = [forward_only(c).model_dump() for c in cfgs]
         if self._client is None or len(data) == 1:
-            out = [evaluate(d) for d in data]
+            out = [evaluate(d, t_cut=self.t_cut) for d in data]
         else:
-            futures = self._client.map(evaluate, data, rec=self._rec, pure=False)
+            futures = self._client.map(evaluate, data, rec=self._rec, t_cut=self.t_cut, pure=False)
             out = self._client.gather(futures)
         self.count += len(data)
         self.seconds += time.perf_counter() - t0
@@ -1168,7 +1177,7 @@ def _scaled(value: Any, factor: float, p: Parameter) -> Any:
         return float(min(max(x * k, p.low), p.high))
 
     if p.axis is not None:
-        return tuple(one(x) if k == p.axis else float(x) for k, x in enumerate(per_axis(value)))
+        return tuple(one(x) if i == p.axis else float(x) for i, x in enumerate(per_axis(value)))
     if isinstance(value, tuple):
         return tuple(one(x) for x in value)
     return one(float(value))
@@ -1359,6 +1368,7 @@ def tune_noise(
             raise InputError(
                 f"tune: the filter does not run with the values given ({current.error})"
             )
+        ev.t_cut = current.t_cut
         median_sd = float(np.median(gnss.sd_neu_m[:, :2]))
         for k in range(sweeps):
             factors = FIRST_FACTORS if k == 0 else LATER_FACTORS
@@ -1459,6 +1469,11 @@ def _tune(
             raise InputError(
                 f"tune: the filter does not run with the values found ({before.error})"
             )
+        # From here every candidate counts the same innovations: where the alignment's
+        # window depends on the candidate (the track's own best window weighs the
+        # gyros' drift), its own cut would move with it, and a likelihood over fewer
+        # epochs is not a worse model (a walk's grade gyro model lost 190 by 16 epochs).
+        ev.t_cut = before.t_cut
         tell("noise")
         current = _noise_sweep(t, ev, before, FIRST_FACTORS, median_sd)
         if _misalignment(t):
