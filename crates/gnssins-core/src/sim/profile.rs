@@ -466,6 +466,57 @@ fn alternating_turn(
         .step(start + hold_s + ramp_s, ramp_s, -sign * rate)
 }
 
+/// A flight's survey lines: the heading-rate channel of their turns, each line's start
+/// and end, and the end of the last one (s).
+struct FlightLines {
+    turn_rate: PiecewisePoly,
+    lines: Vec<(f64, f64)>,
+    end: f64,
+}
+
+/// The lines of a flight from `first`: `n` lines of `line` s joined by alternating
+/// coordinated turns ([`turn_timing`]'s rate, hold and whole turn, [`TURN_ROLL_S`] roll-in).
+fn flight_lines(
+    first: f64,
+    n: usize,
+    line: f64,
+    (rate, hold, turn_s): (f64, f64, f64),
+) -> Result<FlightLines, CoreError> {
+    let mut turn_rate = PiecewisePoly::constant(0.0);
+    let mut lines = Vec::with_capacity(n);
+    let mut t = first;
+    for i in 0..n {
+        lines.push((t, t + line));
+        t += line;
+        if i + 1 < n {
+            turn_rate = alternating_turn(turn_rate, i, t, TURN_ROLL_S, hold, rate)?;
+            t += turn_s;
+        }
+    }
+    Ok(FlightLines {
+        turn_rate,
+        lines,
+        end: t,
+    })
+}
+
+/// The roll and pitch offsets stepped at `touch` over `duration` from `from` (roll,
+/// pitch: the flying ones) to the parked attitude after landing (the parked one plus
+/// [`LANDING_ATTITUDE_CHANGE_RAD`]).
+fn settle(
+    cfg: &SurveyProfileConfig,
+    (roll, pitch): (PiecewisePoly, PiecewisePoly),
+    touch: f64,
+    duration: f64,
+    from: [f64; 2],
+) -> Result<(PiecewisePoly, PiecewisePoly), CoreError> {
+    let parked = [cfg.ground_roll_rad, cfg.ground_pitch_rad];
+    Ok((
+        roll.step(touch, duration, parked[0] + LANDING_ATTITUDE_CHANGE_RAD[0] - from[0])?,
+        pitch.step(touch, duration, parked[1] + LANDING_ATTITUDE_CHANGE_RAD[1] - from[1])?,
+    ))
+}
+
 /// The 180-degree turns at the lateral acceleration `g tan(bank)`: the turn rate, how
 /// long it is held between the ramps of `ramp_s` (heading change = rate x (hold + ramp)
 /// = pi) and the whole turn; refused when the ramps alone would turn further.
@@ -680,24 +731,18 @@ impl SurveyProfile {
             .step(lift, step, WING_CLIMB_RATE_MPS)?
             .step(lift + climb_s, step, -WING_CLIMB_RATE_MPS)?;
         let rotate = lift - WING_ROTATION_S;
-        let mut roll_offset =
+        let roll_offset =
             PiecewisePoly::constant(cfg.ground_roll_rad).step(rotate, WING_ROTATION_S, -cfg.ground_roll_rad)?;
-        let mut pitch_offset = PiecewisePoly::constant(cfg.ground_pitch_rad).step(
+        let pitch_offset = PiecewisePoly::constant(cfg.ground_pitch_rad).step(
             rotate,
             WING_ROTATION_S,
             WING_TRIM_RAD - cfg.ground_pitch_rad,
         )?;
-        let mut turn_rate_ch = PiecewisePoly::constant(0.0);
-        let mut lines = Vec::with_capacity(n_lines);
-        let mut t = t0 + takeoff_s;
-        for i in 0..n_lines {
-            lines.push((t, t + line));
-            t += line;
-            if i + 1 < n_lines {
-                turn_rate_ch = alternating_turn(turn_rate_ch, i, t, TURN_ROLL_S, turn_hold, turn_rate)?;
-                t += turn_s;
-            }
-        }
+        let FlightLines {
+            turn_rate: turn_rate_ch,
+            lines,
+            end: t,
+        } = flight_lines(t0 + takeoff_s, n_lines, line, (turn_rate, turn_hold, turn_s))?;
         let share = WING_APPROACH_SHARE;
         speed = speed.step(t, WING_SLOW_S, -(1.0 - share) * v)?;
         let down = t + descent_start_s;
@@ -708,15 +753,12 @@ impl SurveyProfile {
         // To rest exactly: a speed a rounding below zero would turn the flight path.
         let touch_speed = speed.eval(touch)[0];
         speed = speed.step(touch, WING_ROLLOUT_S, -touch_speed)?;
-        roll_offset = roll_offset.step(
+        let (roll_offset, pitch_offset) = settle(
+            cfg,
+            (roll_offset, pitch_offset),
             touch,
             WING_ROTATION_S,
-            cfg.ground_roll_rad + LANDING_ATTITUDE_CHANGE_RAD[0],
-        )?;
-        pitch_offset = pitch_offset.step(
-            touch,
-            WING_ROTATION_S,
-            cfg.ground_pitch_rad + LANDING_ATTITUDE_CHANGE_RAD[1] - WING_TRIM_RAD,
+            [0.0, WING_TRIM_RAD],
         )?;
         Ok(Self {
             heading: turn_rate_ch.integrate(0.0, cfg.initial_heading_rad),
@@ -823,25 +865,18 @@ impl SurveyProfile {
             .step(accel_start, CLIMB_STEP_S, CRUISE_CLIMB_RATE_MPS)?
             .step(accel_start + cruise_climb_s, CLIMB_STEP_S, -CRUISE_CLIMB_RATE_MPS)?;
         let mut speed = PiecewisePoly::constant(0.0).step(accel_start, SPEED_STEP_S, cfg.speed_mps)?;
-        let mut roll_offset =
+        let roll_offset =
             PiecewisePoly::constant(cfg.ground_roll_rad).step(t0, ATTITUDE_STEP_S, -cfg.ground_roll_rad)?;
-        let mut pitch_offset =
+        let pitch_offset =
             PiecewisePoly::constant(cfg.ground_pitch_rad).step(t0, ATTITUDE_STEP_S, -cfg.ground_pitch_rad)?;
 
         // Lines and turns, alternating left and right: a lawn-mower pattern.
-        let mut turn_rate_ch = PiecewisePoly::constant(0.0);
-        let mut lines = Vec::with_capacity(n_lines);
-        let mut t = first_line;
-        for i in 0..n_lines {
-            lines.push((t, t + line));
-            t += line;
-            if i + 1 < n_lines {
-                turn_rate_ch = alternating_turn(turn_rate_ch, i, t, TURN_ROLL_S, turn_hold, turn_rate)?;
-                t += turn_s;
-            }
-        }
+        let FlightLines {
+            turn_rate: turn_rate_ch,
+            lines,
+            end: td,
+        } = flight_lines(first_line, n_lines, line, (turn_rate, turn_hold, turn_s))?;
         // Deceleration, descent, hover descent, touch-down, settle.
-        let td = t;
         speed = speed.step(td, SPEED_STEP_S, -cfg.speed_mps)?;
         climb = climb.step(td, CLIMB_STEP_S, -CRUISE_CLIMB_RATE_MPS)?.step(
             td + cruise_climb_s,
@@ -856,15 +891,12 @@ impl SurveyProfile {
         )?;
         let touch_down = hover_down + hover_climb_s + CLIMB_STEP_S;
         debug_assert!(touch_down + ATTITUDE_STEP_S <= td + landing_s);
-        roll_offset = roll_offset.step(
+        let (roll_offset, pitch_offset) = settle(
+            cfg,
+            (roll_offset, pitch_offset),
             touch_down,
             ATTITUDE_STEP_S,
-            cfg.ground_roll_rad + LANDING_ATTITUDE_CHANGE_RAD[0],
-        )?;
-        pitch_offset = pitch_offset.step(
-            touch_down,
-            ATTITUDE_STEP_S,
-            cfg.ground_pitch_rad + LANDING_ATTITUDE_CHANGE_RAD[1],
+            [0.0, 0.0],
         )?;
 
         Ok(Self {
