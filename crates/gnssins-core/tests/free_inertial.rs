@@ -120,19 +120,27 @@ fn vehicle(cfg: &SurveyProfileConfig, rate_hz: f64) -> MaxErrors {
     e
 }
 
+/// Free-inertial navigation of `cfg`'s vehicle at `slow` and `fast` Hz: the errors at
+/// `slow`, and the power of the rate by which the position error falls between the two.
+fn order_of_convergence(cfg: &SurveyProfileConfig, slow: f64, fast: f64) -> (MaxErrors, f64) {
+    let (a, b) = (vehicle(cfg, slow), vehicle(cfg, fast));
+    let order = (a.position_m / b.position_m).ln() / (fast / slow).ln();
+    println!(
+        "{:?}: position error falls with the rate to the power {order:.2}",
+        cfg.vehicle
+    );
+    (a, order)
+}
+
 /// The walk (its rests, the gait's oscillations, the hand's 7.3 Hz tremor) and the
 /// multicopter (hovers, yaws, climbs) on free-inertial navigation over their whole
 /// records: on the truth, and closing in on it at the second order of the mechanization
 /// as the rate rises, so the kinematics and the increments agree.
 #[test]
 fn free_inertial_walk_and_multicopter() {
-    let walk = SurveyProfileConfig::walk();
     // Measured 0.139 m, 9.5e-4 m/s, 4.9e-3 mgon at 166 Hz; 3.8e-3 m at 1000 Hz.
-    let slow = vehicle(&walk, 166.0);
+    let (slow, order) = order_of_convergence(&SurveyProfileConfig::walk(), 166.0, 1000.0);
     assert!(slow.position_m <= 0.2 && slow.velocity_mps <= 2e-3 && slow.attitude_mgon <= 0.01);
-    let fast = vehicle(&walk, 1000.0);
-    let order = (slow.position_m / fast.position_m).ln() / (1000.0f64 / 166.0).ln();
-    println!("walk: position error falls with the rate to the power {order:.2}");
     assert!((1.8..2.2).contains(&order));
     let copter = SurveyProfileConfig::multicopter();
     // Measured 0.018 m, 6.5e-5 m/s, 8.6e-6 mgon.
@@ -146,12 +154,8 @@ fn free_inertial_walk_and_multicopter() {
 /// turned its flight path by 180 deg: 3.4 m at any rate).
 #[test]
 fn free_inertial_fixed_wing() {
-    let cfg = SurveyProfileConfig::fixed_wing();
     // Measured 3.4e-3 m, 7.4e-6 m/s, 2.7e-6 mgon at 200 Hz; 1.4e-4 m at 1000 Hz.
-    let slow = vehicle(&cfg, 200.0);
+    let (slow, order) = order_of_convergence(&SurveyProfileConfig::fixed_wing(), 200.0, 1000.0);
     assert!(slow.position_m <= 0.01 && slow.velocity_mps <= 1e-4 && slow.attitude_mgon <= 0.01);
-    let fast = vehicle(&cfg, 1000.0);
-    let order = (slow.position_m / fast.position_m).ln() / 5f64.ln();
-    println!("fixed wing: position error falls with the rate to the power {order:.2}");
     assert!((1.8..2.2).contains(&order));
 }
