@@ -1,9 +1,13 @@
 """The acceptance matrix of `tune` per motion class (not part of `make bench`: about 5 min):
 for each simulated class its record as a logger writes it (`simulate --vehicle NAME
 --imu-format logger`: the sensor mounted 180/0/-90 deg, g and deg/s, a ms tick with an
-RTKLIB tag), the config of `gnssins init --profile GRADE` with the white noise 3x off
-(gyro 3x too large, accelerometer 3x too small), the layout, the tag and "estimate" for
-the mounting and the time offset; then `tune` and `process`. Printed per class for the
+RTKLIB tag; the helicopter's navigation-grade IMU as its own time-stamped increments,
+`--imu-format text`: a logger's ms tick and tag leave timing errors of a fraction of a
+ms, which at navigation grade are several attitude sigmas the filter does not model, its
+true model's attitude rms(error/sigma) 3.7 instead of 1), the config of `gnssins init
+--profile GRADE` with the white noise 3x off (gyro 3x too large, accelerometer 3x too
+small), the layout, the tag and "estimate" for the mounting and the time offset; then
+`tune` and `process`. Printed per class for the
 tuned config and the true model: GNSS used in both passes, forward against reverse
 (largest rms(separation / sigma)), horizontal and heading RMS against the exact truth
 and rms(error / sigma) of position, velocity and attitude.
@@ -37,23 +41,32 @@ from gnssins.units import MGON
 FIELDS: dict[str, dict[str, float]] = {
     "helicopter": {"duration_s": 1200.0, "rest_s": 120.0, "imu_rate_hz": 200.0},
 }
+#: The classes whose IMU is written with its own time stamps instead of a logger's.
+STAMPED = ("helicopter",)
 
 
-def init_config(d: Path, grade: str, lever_arm: tuple[float, float, float]) -> Path:
-    """``init --profile grade`` with the white noise 3x off, the logger layout and tag,
-    "estimate" for the mounting and the time offset."""
-    write_template(d / "init.toml", grade, str(d / "imu.csv"), str(d / "gnss.pos"))
+def init_config(
+    d: Path, grade: str, lever_arm: tuple[float, float, float], logger: bool = True
+) -> Path:
+    """``init --profile grade`` with the white noise 3x off, "estimate" for the mounting
+    and the time offset, and the logger layout and tag (else the simulator's own
+    time-stamped increments, ``imu.txt``)."""
+    imu = d / ("imu.csv" if logger else "imu.txt")
+    write_template(d / "init.toml", grade, str(imu), str(d / "gnss.pos"))
     text = (d / "init.toml").read_text()
     i = IMU_PROFILES[grade]
-    for key, value in {
+    layout = {
         "imu_format": '"text"',
         "# imu_timetag": f'imu_timetag = "{d / "imu.csv.tag"}"',
+        **{k: json.dumps(v) for k, v in LAYOUT.items()},
+    }
+    for key, value in {
         "rpy_deg": '"estimate"',
         "time_offset_s": '"estimate"',
         "antenna_m": str(list(lever_arm)),
         "gyro_arw_deg_per_sqrt_h": f"{3 * i.gyro_arw_deg_per_sqrt_h:.6g}",
         "accel_vrw_mps_per_sqrt_h": f"{i.accel_vrw_mps_per_sqrt_h / 3:.6g}",
-        **{k: json.dumps(v) for k, v in LAYOUT.items()},
+        **(layout if logger else {}),
     }.items():
         line = value if key.startswith("#") else f"{key} = {value}"
         text, n = re.subn(rf"(?m)^{key} = .*$", line, text, count=1)
@@ -96,13 +109,14 @@ def score(config: Path, truth_csv: Path, out: Path) -> str:
 
 def main(classes: list[str]) -> None:
     for vehicle in classes:
-        grade = VEHICLE_GRADE[vehicle] or "tactical"
+        grade = VEHICLE_GRADE[vehicle] or "navigation"
         with tempfile.TemporaryDirectory() as tmp:
             d = Path(tmp)
             cfg = SimConfig.for_vehicle(vehicle, seed=7, **FIELDS.get(vehicle, {}))
             sim = run_simulation(cfg)
-            write_simulation(sim, d, imu_format="logger", truth_rate_hz=10.0)
-            wrong = init_config(d, grade, cfg.lever_arm_m)
+            logger = vehicle not in STAMPED
+            write_simulation(sim, d, imu_format="logger" if logger else "text", truth_rate_hz=10.0)
+            wrong = init_config(d, grade, cfg.lever_arm_m, logger)
             result = tune(wrong, workers=2)
             write_tuned(result, wrong, d / "tuned.toml")
             meta = json.loads((d / "simulation.json").read_text())
@@ -110,8 +124,8 @@ def main(classes: list[str]) -> None:
             print(
                 f"{vehicle} ({grade}, {cfg.duration_s:g} s at {cfg.imu_rate_hz:g} Hz), tuned "
                 f"in {result.seconds:.0f} s: mounting {m.rpy()} + {m.misalignment_deg}, "
-                f"time offset {m.offset() * 1000:.1f} ms (tag latency "
-                f"{meta['logger_time_offset_s'] * 1000:.1f} ms)"
+                f"time offset {m.offset() * 1000:.1f} ms (true "
+                f"{meta.get('logger_time_offset_s', 0.0) * 1000:.1f} ms)"
             )
             for n in result.notes:
                 if n.startswith(("motion class", "bridging", "objectives")):
