@@ -1,5 +1,6 @@
 //! Kalman filter predict and update on fixed-size matrices: Joseph-form covariance
-//! update, Cholesky solves, innovation gating.
+//! update (for an update of any size its equal for the optimal gain, a downdate
+//! `P - W W^T`), Cholesky solves, innovation gating.
 //!
 //! Measurement convention: `z = H x + v`, `v ~ N(0, R)`, with `x` the error state
 //! (estimate minus truth). The innovation is `nu = z - H x`, its covariance
@@ -284,12 +285,6 @@ impl<const N: usize> Kalman<N> {
         } else {
             s.select_rows(&keep).select_columns(&keep)
         };
-        let h_k = if all { m.h.clone() } else { m.h.select_rows(&keep) };
-        let r_k = if all {
-            m.r.clone()
-        } else {
-            m.r.select_rows(&keep).select_columns(&keep)
-        };
         let ph_t = if all { ph_t } else { ph_t.select_columns(&keep) };
         let factor = match (all, full) {
             (true, Some(chol)) => Some(chol),
@@ -298,12 +293,26 @@ impl<const N: usize> Kalman<N> {
         let Some(chol) = factor else {
             return out;
         };
-        // K = P H^T S^-1, from S K^T = H P.
-        let k = chol.solve(&ph_t.transpose()).transpose();
-        self.x += &k * nu_k;
-        let i_kh = SMatrix::<f64, N, N>::identity() - &k * &h_k;
-        self.p = i_kh * self.p * i_kh.transpose() + &k * r_k * k.transpose();
-        self.symmetrize();
+        // With the gain K = P H^T S^-1 the Joseph form is P - K S K^T = P - W W^T,
+        // W = P H^T L^-T (S = L L^T): a downdate of rank m (the components kept), N^2 m
+        // products instead of the Joseph form's 2 N^3, symmetric as it is formed; and
+        // K nu = W (L^-1 nu).
+        let l = chol.l();
+        let (Some(wt), Some(v)) = (
+            l.solve_lower_triangular(&ph_t.transpose()),
+            l.solve_lower_triangular(&nu_k),
+        ) else {
+            return out;
+        };
+        self.x += wt.transpose() * v;
+        for j in 0..N {
+            let cj = wt.column(j);
+            for i in 0..=j {
+                let d = self.p[(i, j)] - wt.column(i).dot(&cj);
+                self.p[(i, j)] = d;
+                self.p[(j, i)] = d;
+            }
+        }
         for i in keep {
             out.accepted[i] = true;
         }
