@@ -515,25 +515,65 @@ fn is_block_diagonal_below_core<const N: usize>(f: &SMatrix<f64, N, N>, qc: &SMa
 /// goes the way above with `S` held (`Phi_RS = 0`), and `P'_RS = (Phi_R P_RS) Phi_S^T`,
 /// `P'_SS = Phi_S P_SS Phi_S^T + Q_d,S`.
 pub fn propagate<const N: usize>(kf: &mut Kalman<N>, f: &SMatrix<f64, N, N>, qc: &SMatrix<f64, N, N>, dt: f64) {
-    if N >= CORE_DIM && is_block_diagonal_below_core(f, qc) {
-        propagate_blocks(kf, f, qc, dt);
-        return;
+    propagate_as(kf, f, qc, dt, &Structure::of(f, qc));
+}
+
+/// Which way [`propagate`] goes for `F` and `Q_c` of a zero pattern: found by
+/// [`Structure::of`], the same for every `F` and `Q_c` of that pattern (a pass's, while
+/// its states neither come nor go), so that a pass finds it once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Structure {
+    /// Every block a diagonal first-order process: [`propagate`]'s products by blocks.
+    Blocks,
+    /// The same with chained block states (a receiver clock).
+    Chained(Chain),
+    /// Neither: the dense products.
+    Dense,
+}
+
+impl Structure {
+    /// The structure of `F` and `Q_c` ([`propagate`]).
+    pub fn of<const N: usize>(f: &SMatrix<f64, N, N>, qc: &SMatrix<f64, N, N>) -> Self {
+        if N >= CORE_DIM && is_block_diagonal_below_core(f, qc) {
+            Self::Blocks
+        } else if let Some(chain) = chained_states(f, qc) {
+            Self::Chained(chain)
+        } else {
+            Self::Dense
+        }
     }
-    if let Some(chain) = chained_states(f, qc) {
-        // The rest with the chain held: `propagate_blocks` reads no coupling between
-        // block states (it takes them as diagonal), so `F` goes as it is.
-        let before = chain.pick(&kf.p);
-        let x0 = chain.values(&kf.x);
-        propagate_blocks(kf, f, qc, dt);
-        correct_chain(kf, &before, &x0, f, qc, &chain, dt);
-        return;
+}
+
+/// [`propagate`] with the structure of `F` and `Q_c` given (it must be theirs,
+/// [`Structure::of`]: checked in debug builds).
+pub fn propagate_as<const N: usize>(
+    kf: &mut Kalman<N>,
+    f: &SMatrix<f64, N, N>,
+    qc: &SMatrix<f64, N, N>,
+    dt: f64,
+    structure: &Structure,
+) {
+    debug_assert_eq!(*structure, Structure::of(f, qc), "the structure of another F");
+    match structure {
+        Structure::Blocks => propagate_blocks(kf, f, qc, dt),
+        Structure::Chained(chain) => {
+            // The rest with the chain held: `propagate_blocks` reads no coupling between
+            // block states (it takes them as diagonal), so `F` goes as it is.
+            let before = chain.pick(&kf.p);
+            let x0 = chain.values(&kf.x);
+            propagate_blocks(kf, f, qc, dt);
+            correct_chain(kf, &before, &x0, f, qc, chain, dt);
+        }
+        Structure::Dense => {
+            let (phi, qd) = discretize(f, qc, dt);
+            kf.predict(&phi, &qd);
+        }
     }
-    let (phi, qd) = discretize(f, qc, dt);
-    kf.predict(&phi, &qd);
 }
 
 /// The chained block states of [`propagate`]: at most three (a clock's two), by index.
-struct Chain {
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chain {
     index: [usize; 3],
     len: usize,
 }

@@ -657,6 +657,9 @@ struct Pass<'a, const N: usize> {
     next_transition: usize,
     absent: Vec<bool>,
     absent_count: usize,
+    /// The zero pattern of the pass's `F` and `Q_c` while no state comes or goes
+    /// ([`crate::error_model::Structure`]), found at the first propagation after a change.
+    structure: Option<crate::error_model::Structure>,
     /// The sources' epochs handled at the current time that still settle
     /// ([`Aiding::settle`]).
     unsettled: Vec<(usize, usize)>,
@@ -918,7 +921,10 @@ impl<const N: usize> Pass<'_, N> {
                 }
             }
         }
-        crate::error_model::propagate(&mut self.kf, &f, &q, a.dt);
+        let structure = *self
+            .structure
+            .get_or_insert_with(|| crate::error_model::Structure::of(&f, &q));
+        crate::error_model::propagate_as(&mut self.kf, &f, &q, a.dt, &structure);
         let signed_dt = match self.direction {
             Direction::Forward => a.dt,
             Direction::Backward => -a.dt,
@@ -955,6 +961,7 @@ impl<const N: usize> Pass<'_, N> {
         let absent = add.is_none();
         if self.absent[index] != absent {
             self.absent[index] = absent;
+            self.structure = None;
             if absent {
                 self.absent_count += 1;
             } else {
@@ -1299,6 +1306,7 @@ pub fn run_with<'a, const N: usize, S: PassSink<N>>(
         next_transition: 0,
         absent: vec![false; N],
         absent_count: 0,
+        structure: None,
         unsettled: Vec::new(),
     };
     check_schedule(cfg, imu[0].time, imu[n - 1].time)?;
