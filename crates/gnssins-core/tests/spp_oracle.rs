@@ -4,41 +4,39 @@
 //! the same files where RTKLIB is installed. Skipped where the shared data is absent.
 
 use gnssins_core::gnss::ephemeris::Constellation;
+use gnssins_core::gnss::rinex_nav;
 use gnssins_core::gnss::rinex_obs;
 use gnssins_core::gnss::spp::{solve, SppSettings};
-use gnssins_core::gnss::{rinex_nav, Keplerian};
 use nalgebra::Vector3;
 use std::path::Path;
 
 mod common;
 use common::{oracle, rtklib_single, RECEIVER};
 const OBS: &str = "SkydelRINEX_S_20230080959_04H_02Z_MO.rnx";
-const NAV: [&str; 3] = [
+const NAV: [&str; 4] = [
     "SkydelRINEX_S_20238959_7200S_GN.rnx",
     "SkydelRINEX_S_20238959_600S_EN.rnx",
+    "SkydelRINEX_S_20238959_1800S_RN.rnx",
     "SkydelRINEX_S_20238959_3600S_CN.rnx",
 ];
 
 /// The 3-D error (m) of each epoch's position.
 fn ours(dir: &Path, systems: &[Constellation]) -> Vec<f64> {
     let obs = rinex_obs::parse(&std::fs::read_to_string(dir.join(OBS)).unwrap()).unwrap();
-    let mut ephs: Vec<Keplerian> = Vec::new();
-    let mut klobuchar = None;
+    let mut nav = rinex_nav::NavFile::default();
     for n in NAV {
-        let f = rinex_nav::parse(&std::fs::read_to_string(dir.join(n)).unwrap()).unwrap();
-        klobuchar = klobuchar.or(f.klobuchar);
-        ephs.extend(f.ephemerides);
+        nav.merge(rinex_nav::parse(&std::fs::read_to_string(dir.join(n)).unwrap()).unwrap());
     }
     let s = SppSettings {
         systems: systems.to_vec(),
-        klobuchar,
+        klobuchar: nav.klobuchar,
         ..SppSettings::default()
     };
     let truth = Vector3::from(RECEIVER);
     obs.epochs
         .iter()
         .map(|e| {
-            let sol = solve(e, &obs, &ephs, None, &s).unwrap();
+            let sol = solve(e, &obs, &nav, None, &s).unwrap();
             (Vector3::from(sol.position) - truth).norm()
         })
         .collect()
@@ -47,18 +45,21 @@ fn ours(dir: &Path, systems: &[Constellation]) -> Vec<f64> {
 /// RTKLIB's single-point errors on the same files, with its defaults of `-p 0` or
 /// (`atmosphere`) with the broadcast ionosphere and Saastamoinen troposphere this core
 /// uses; None without RTKLIB. (RTKLIB 2.4.3 reads no observation at all when the BeiDou
-/// navigation file is among its inputs: it gets GPS and Galileo's.)
+/// navigation file is among its inputs: it gets GPS, Galileo and GLONASS's.)
 fn rtklib(dir: &Path, systems: &str, atmosphere: bool) -> Option<Vec<f64>> {
-    // The systems named again: RTKLIB's options file otherwise turns every one on.
-    let navsys = if systems.contains('E') { 9 } else { 1 };
-    let options = format!("pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys ={navsys}\n");
-    let nav: Vec<_> = NAV[..2].iter().map(|n| dir.join(n)).collect();
-    let positions = rtklib_single(
-        &dir.join(OBS),
-        &nav,
-        &["-sys", systems],
-        atmosphere.then_some(options.as_str()),
-    )?;
+    // The systems by the options file's mask alone: with `-sys` beside it, any letters
+    // gave the same 13 satellites an epoch (GPS and GLONASS).
+    let navsys: u32 = [('G', 1), ('R', 4), ('E', 8)]
+        .iter()
+        .filter(|(c, _)| systems.contains(*c))
+        .map(|(_, bit)| bit)
+        .sum();
+    let mut options = format!("pos1-navsys ={navsys}\n");
+    if atmosphere {
+        options.push_str("pos1-ionoopt =brdc\npos1-tropopt =saas\n");
+    }
+    let nav: Vec<_> = NAV[..3].iter().map(|n| dir.join(n)).collect();
+    let positions = rtklib_single(&dir.join(OBS), &nav, &[], Some(options.as_str()))?;
     let truth = Vector3::from(RECEIVER);
     Some(
         positions
@@ -81,6 +82,11 @@ fn single_epoch_positions_of_the_static_receiver() {
     for (systems, letters) in [
         (vec![Constellation::Gps], "G"),
         (vec![Constellation::Gps, Constellation::Galileo], "G,E"),
+        (vec![Constellation::Gps, Constellation::Glonass], "G,R"),
+        (
+            vec![Constellation::Gps, Constellation::Galileo, Constellation::Glonass],
+            "G,E,R",
+        ),
     ] {
         let e = ours(&dir, &systems);
         assert_eq!(e.len(), 49);

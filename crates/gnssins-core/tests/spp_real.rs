@@ -20,17 +20,18 @@ fn folder() -> Option<PathBuf> {
     p.join(OBS).is_file().then_some(p)
 }
 
-/// The GPS single points of every epoch that has one, with the broadcast ionosphere.
-fn gps_single_points(obs: &rinex_obs::ObsFile, nav: &rinex_nav::NavFile) -> Vec<Vector3<f64>> {
+/// The single points of `systems` of every epoch that has one, with the broadcast
+/// ionosphere.
+fn single_points(obs: &rinex_obs::ObsFile, nav: &rinex_nav::NavFile, systems: &[Constellation]) -> Vec<Vector3<f64>> {
     let s = SppSettings {
-        systems: vec![Constellation::Gps],
+        systems: systems.to_vec(),
         klobuchar: nav.klobuchar,
         ..SppSettings::default()
     };
     let mut out = Vec::new();
     let mut start = obs.approx_position;
     for e in &obs.epochs {
-        if let Ok(sol) = solve(e, obs, &nav.ephemerides, start, &s) {
+        if let Ok(sol) = solve(e, obs, nav, start, &s) {
             start = Some(sol.position);
             out.push(Vector3::from(sol.position));
         }
@@ -38,13 +39,13 @@ fn gps_single_points(obs: &rinex_obs::ObsFile, nav: &rinex_nav::NavFile) -> Vec<
     out
 }
 
-/// `rnx2rtkp -p 0` on `obs` and `nav` with GPS alone (RTKLIB's options file otherwise
-/// turns every system on), the broadcast ionosphere and Saastamoinen, as this core: its
-/// scatter, its number of positions and the distance between its mean and that of
-/// `ours`; None (said) without RTKLIB.
-fn against_rtklib(obs: &Path, nav: &Path, ours: &[Vector3<f64>]) -> Option<(f64, usize, f64)> {
-    let options = "pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys =1\n";
-    let Some(positions) = common::rtklib_single(obs, &[nav.to_path_buf()], &[], Some(options)) else {
+/// `rnx2rtkp -p 0` on `obs` and `nav` with the systems of the mask `navsys` (1 GPS, 4
+/// GLONASS; RTKLIB's options file otherwise turns every system on), the broadcast
+/// ionosphere and Saastamoinen, as this core: its scatter, its number of positions and
+/// the distance between its mean and that of `ours`; None (said) without RTKLIB.
+fn against_rtklib(obs: &Path, nav: &Path, ours: &[Vector3<f64>], navsys: u32) -> Option<(f64, usize, f64)> {
+    let options = format!("pos1-ionoopt =brdc\npos1-tropopt =saas\npos1-navsys ={navsys}\n");
+    let Some(positions) = common::rtklib_single(obs, &[nav.to_path_buf()], &[], Some(&options)) else {
         eprintln!("rnx2rtkp not installed: no comparison");
         return None;
     };
@@ -69,16 +70,21 @@ fn a_real_static_receiver_scatters_no_more_than_with_rtklib() {
     };
     let obs = rinex_obs::parse(&std::fs::read_to_string(dir.join(OBS)).unwrap()).unwrap();
     let nav = rinex_nav::parse(&std::fs::read_to_string(dir.join(NAV)).unwrap()).unwrap();
-    let ours = gps_single_points(&obs, &nav);
-    let (sc, n) = scatter(&ours);
-    println!("gnssins GPS: {n} of {} epochs, scatter {sc:.3} m", obs.epochs.len());
-    assert!(n as f64 > 0.95 * obs.epochs.len() as f64);
-    let Some((sr, nr, mean_gap)) = against_rtklib(&dir.join(OBS), &dir.join(NAV), &ours) else {
-        return;
-    };
-    println!("rnx2rtkp GPS brdc+saas: {nr} epochs, scatter {sr:.3} m; means {mean_gap:.3} m apart");
-    assert_eq!(nr, n);
-    assert!(sc <= sr, "{sc} {sr}");
+    for (systems, name, navsys) in [
+        (vec![Constellation::Gps], "GPS", 1),
+        (vec![Constellation::Gps, Constellation::Glonass], "GPS+GLONASS", 5),
+    ] {
+        let ours = single_points(&obs, &nav, &systems);
+        let (sc, n) = scatter(&ours);
+        println!("gnssins {name}: {n} of {} epochs, scatter {sc:.3} m", obs.epochs.len());
+        assert!(n as f64 > 0.95 * obs.epochs.len() as f64);
+        let Some((sr, nr, mean_gap)) = against_rtklib(&dir.join(OBS), &dir.join(NAV), &ours, navsys) else {
+            return;
+        };
+        println!("rnx2rtkp {name} brdc+saas: {nr} epochs, scatter {sr:.3} m; means {mean_gap:.3} m apart");
+        assert_eq!(nr, n);
+        assert!(sc <= sr, "{sc} {sr}");
+    }
 }
 
 /// RINEX 2: GSI's station 0759 (RTKLIB's test data, ../shared/data/real/rtklib-test,
@@ -113,19 +119,19 @@ fn rinex_2_observations_and_navigation_give_rtklib_s_single_points() {
     std::fs::remove_dir_all(&tmp).unwrap();
     let nav = rinex_nav::parse(&std::fs::read_to_string(&nav2).unwrap()).unwrap();
     assert!(nav.ephemerides.len() > 100 && nav.klobuchar.is_some());
-    let ours = gps_single_points(&obs, &nav);
+    let ours = single_points(&obs, &nav, &[Constellation::Gps]);
     let (sc, n) = scatter(&ours);
     println!(
         "gnssins, RINEX 2: {n} of {} epochs, scatter {sc:.3} m",
         obs.epochs.len()
     );
     assert!(n as f64 > 0.95 * obs.epochs.len() as f64);
-    let Some((sr, nr, mean_gap)) = against_rtklib(&obs2, &nav2, &ours) else {
+    let Some((sr, nr, mean_gap)) = against_rtklib(&obs2, &nav2, &ours, 1) else {
         return;
     };
     println!("rnx2rtkp, RINEX 2: {nr} epochs, scatter {sr:.3} m; means {mean_gap:.3} m apart");
     // The same epochs (five of five satellites on one side refused by GDOP, as RTKLIB
-    // does); the scatter 1.674 m against RTKLIB's 1.602 m, the means 0.23 m apart.
+    // does); the scatter 1.576 m against RTKLIB's 1.602 m, the means 0.11 m apart.
     assert_eq!(nr, n);
     assert!(sc <= 1.05 * sr && mean_gap < 0.5, "{sc} {sr} {mean_gap}");
 }

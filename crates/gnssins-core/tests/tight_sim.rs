@@ -148,7 +148,7 @@ fn raw_with(sim: &sim::Simulation, nav: &NavFile, blockages: Vec<Blockage>, slip
         lever_arm_b: Vector3::from(LEVER),
         seed: 11,
     };
-    simulate_raw(&sim.gnss_truth, &nav.ephemerides, &cfg).unwrap()
+    simulate_raw(&sim.gnss_truth, nav, &cfg).unwrap()
 }
 
 fn clock() -> ReceiverClock {
@@ -242,7 +242,7 @@ fn single_points(r: &RawSimulation, nav: &NavFile, sd_h: f64) -> Vec<GnssPositio
     let mut start = None;
     let mut out = Vec::new();
     for e in &r.obs.epochs {
-        let Ok(sol) = solve(e, &r.obs, &nav.ephemerides, start, &s) else {
+        let Ok(sol) = solve(e, &r.obs, nav, start, &s) else {
             continue;
         };
         start = Some(sol.position);
@@ -350,7 +350,7 @@ fn case(name: &str, grade: &Grade, partial: bool) -> Case {
     let systems = [Constellation::Gps];
     let open = raw(&sim, &nav, Vec::new());
     let counts: Vec<usize> = open.obs.epochs.iter().map(|e| e.satellites.len()).collect();
-    let ranges = prepare(&open.obs, &nav.ephemerides, &systems);
+    let ranges = prepare(&open.obs, &nav, &systems);
     // The single-point positions' own error, for the loose filter's sigma.
     let spp_rms = {
         let spp = single_points(&open, &nav, 1.0);
@@ -425,7 +425,7 @@ fn case(name: &str, grade: &Grade, partial: bool) -> Case {
                 inside.iter().all(|n| *n == keep),
                 "satellites under the slope {inside:?}"
             );
-            let ranges = prepare(&part.obs, &nav.ephemerides, &systems);
+            let ranges = prepare(&part.obs, &nav, &systems);
             let spp = single_points(&part, &nav, spp_rms);
             assert!(
                 !spp.iter().any(|g| g.time > a && g.time < b),
@@ -495,7 +495,7 @@ fn tight_coupling_navigation_grade_open_sky_and_smoothed() {
     let (from, t_end) = (TIME0 + 150.0, sim.truth.last().unwrap().time);
     let systems = [Constellation::Gps];
     let open = raw(&sim, &nav, Vec::new());
-    let ranges = prepare(&open.obs, &nav.ephemerides, &systems);
+    let ranges = prepare(&open.obs, &nav, &systems);
     let spp = single_points(&open, &nav, 0.92);
     let cfg = config(&grade, &sim);
     // Tight on code and Doppler, then with the carrier phase too, whose copies of the
@@ -618,7 +618,7 @@ fn ranges_at_the_truth_and_their_jacobian() {
     let sim = flight(600.0, 3, &grade);
     let open = raw(&sim, &nav, Vec::new());
     let systems = [Constellation::Gps];
-    let ranges = prepare(&open.obs, &nav.ephemerides, &systems);
+    let ranges = prepare(&open.obs, &nav, &systems);
     let input = ranging::Input {
         epochs: &ranges,
         settings: ranging::Settings {
@@ -711,7 +711,7 @@ fn unflagged_cycle_slips_are_found_by_the_inertial_prediction() {
     let (from, t_end) = (TIME0 + 150.0, sim.truth.last().unwrap().time);
     let systems = [Constellation::Gps];
     let run = |r: &RawSimulation| {
-        let ranges = prepare(&r.obs, &nav.ephemerides, &systems);
+        let ranges = prepare(&r.obs, &nav, &systems);
         let out = process_forward(
             &layout(&grade, Coupling::Carrier),
             &cfg,

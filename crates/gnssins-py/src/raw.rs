@@ -3,7 +3,7 @@
 
 use gnssins_core::gnss::ephemeris::Constellation;
 use gnssins_core::gnss::observables::{prepare, RangeEpoch};
-use gnssins_core::gnss::{rinex_nav, rinex_obs, Keplerian};
+use gnssins_core::gnss::{rinex_nav, rinex_obs};
 use gnssins_core::measurements::carrier::EpochCopy;
 use gnssins_core::measurements::ranging::{RangeError, ReceiverClock, SystemOffsets, Weighting};
 use gnssins_core::sim::raw::{simulate_raw, ClockTruth, RawConfig};
@@ -138,21 +138,18 @@ impl Loaded {
 
 fn systems_of(text: &str) -> PyResult<Vec<Constellation>> {
     let mut out = Vec::new();
-    for c in text.chars() {
-        let s = match c.to_ascii_uppercase() {
-            'G' => Constellation::Gps,
-            'E' => Constellation::Galileo,
-            'C' => Constellation::BeiDou,
-            // GLONASS and the regional systems are not in the core's orbits yet.
-            _ => continue,
-        };
+    // The regional systems (QZSS, IRNSS, SBAS) are not in the core's orbits.
+    for s in text
+        .chars()
+        .filter_map(|c| Constellation::from_letter(c.to_ascii_uppercase()))
+    {
         if !out.contains(&s) {
             out.push(s);
         }
     }
     if out.is_empty() {
         return Err(InputError::new_err(format!(
-            "systems {text:?}: tight coupling needs GPS (G), Galileo (E) or BeiDou (C)"
+            "systems {text:?}: tight coupling needs GPS (G), Galileo (E), BeiDou (C) or GLONASS (R)"
         )));
     }
     Ok(out)
@@ -173,21 +170,20 @@ fn read(path: &Path) -> PyResult<String> {
 /// The broadcast Klobuchar alpha and beta, if a navigation file has them.
 type Klobuchar = Option<([f64; 4], [f64; 4])>;
 
-/// The ephemerides and Klobuchar coefficients of `nav`.
-fn navigation(nav: &[PathBuf]) -> PyResult<(Vec<Keplerian>, Klobuchar)> {
-    let mut ephs = Vec::new();
-    let mut klobuchar = None;
+/// The navigation files `nav` as one (their ephemerides, the first Klobuchar
+/// coefficients).
+fn navigation(nav: &[PathBuf]) -> PyResult<rinex_nav::NavFile> {
+    let mut all = rinex_nav::NavFile::default();
     for p in nav {
         let f = rinex_nav::parse(&read(p)?).map_err(|e| InputError::new_err(format!("{}: {e}", p.display())))?;
-        klobuchar = klobuchar.or(f.klobuchar);
-        ephs.extend(f.ephemerides);
+        all.merge(f);
     }
-    if ephs.is_empty() {
+    if all.is_empty() {
         return Err(InputError::new_err(
-            "nav: no GPS, Galileo or BeiDou ephemeris in the navigation files",
+            "nav: no GPS, Galileo, BeiDou or GLONASS ephemeris in the navigation files",
         ));
     }
-    Ok((ephs, klobuchar))
+    Ok(all)
 }
 
 /// Reads and prepares the ranges of `a`.
@@ -196,9 +192,10 @@ fn navigation(nav: &[PathBuf]) -> PyResult<(Vec<Keplerian>, Klobuchar)> {
 /// A file that cannot be read or parsed (naming it), no usable satellite.
 pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
     let systems = systems_of(&a.systems)?;
-    let (ephs, klobuchar) = navigation(&a.nav)?;
+    let nav = navigation(&a.nav)?;
+    let klobuchar = nav.klobuchar;
     let obs = rinex_obs::parse(&read(&a.obs)?).map_err(|e| InputError::new_err(format!("{}: {e}", a.obs.display())))?;
-    let epochs: Vec<RangeEpoch> = prepare(&obs, &ephs, &systems)
+    let epochs: Vec<RangeEpoch> = prepare(&obs, &nav, &systems)
         .into_iter()
         .filter(|e| !e.satellites.is_empty())
         .collect();
@@ -314,7 +311,8 @@ fn simulate_at(
     a: &RawSimArgs,
     approx_position: Option<[f64; 3]>,
 ) -> PyResult<RawText> {
-    let (ephs, klobuchar) = navigation(&a.nav)?;
+    let nav = navigation(&a.nav)?;
+    let klobuchar = nav.klobuchar;
     let clock = clock_of(&a.clock)?;
     let week = a.week;
     let cfg = RawConfig {
@@ -353,7 +351,7 @@ fn simulate_at(
         lever_arm_b: Vector3::from(lever_arm_b),
         seed,
     };
-    let mut out = simulate_raw(truth, &ephs, &cfg).map_err(|e| InputError::new_err(e.to_string()))?;
+    let mut out = simulate_raw(truth, &nav, &cfg).map_err(|e| InputError::new_err(e.to_string()))?;
     out.obs.approx_position = approx_position;
     if out.obs.epochs.iter().all(|e| e.satellites.is_empty()) {
         return Err(InputError::new_err(format!(
@@ -439,6 +437,7 @@ pub fn write_rinex_obs(
         approx_position,
         epochs,
         skipped_records: 0,
+        glonass_channels: Vec::new(),
     };
     Ok(rinex_obs::write(&obs, program, marker, &comments))
 }

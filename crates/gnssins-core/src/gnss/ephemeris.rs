@@ -21,7 +21,8 @@ pub const BDT_WEEK_OFFSET: i32 = 1356;
 /// BDT = GPST - 14 s.
 pub const BDT_MINUS_GPST_S: f64 = -14.0;
 
-/// A constellation with Keplerian broadcast orbits.
+/// A global constellation: GPS, Galileo and BeiDou with Keplerian broadcast orbits,
+/// GLONASS with its state vectors ([`super::glonass`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Constellation {
     /// GPS.
@@ -30,6 +31,8 @@ pub enum Constellation {
     Galileo,
     /// BeiDou.
     BeiDou,
+    /// GLONASS.
+    Glonass,
 }
 
 impl Constellation {
@@ -39,6 +42,17 @@ impl Constellation {
             Self::Gps => 'G',
             Self::Galileo => 'E',
             Self::BeiDou => 'C',
+            Self::Glonass => 'R',
+        }
+    }
+    /// The constellation of a RINEX system letter, None for the regional systems.
+    pub fn from_letter(letter: char) -> Option<Self> {
+        match letter {
+            'G' => Some(Self::Gps),
+            'E' => Some(Self::Galileo),
+            'C' => Some(Self::BeiDou),
+            'R' => Some(Self::Glonass),
+            _ => None,
         }
     }
     /// Gravitational constant of the system's orbit model (m^3/s^2).
@@ -46,6 +60,7 @@ impl Constellation {
         match self {
             Self::Gps => 3.986_005e14,
             Self::Galileo | Self::BeiDou => 3.986_004_418e14,
+            Self::Glonass => super::glonass::MU,
         }
     }
     /// Earth rotation rate of the system's orbit model (rad/s).
@@ -53,6 +68,7 @@ impl Constellation {
         match self {
             Self::Gps | Self::Galileo => 7.292_115_146_7e-5,
             Self::BeiDou => 7.292_115e-5,
+            Self::Glonass => super::glonass::OMEGA_E,
         }
     }
     /// The relativistic clock constant `F = -2 sqrt(mu) / c^2` (s/m^0.5).
@@ -76,10 +92,11 @@ impl SystemTime {
         f64::from(self.week - other.week) * WEEK_S + (self.sow - other.sow)
     }
 
-    /// This GPS time in the system's time scale.
+    /// This GPS time in the system's time scale (GLONASS's ephemerides are read into
+    /// GPS time, [`super::glonass`]).
     pub fn from_gps(gps: &SystemTime, sys: Constellation) -> SystemTime {
         match sys {
-            Constellation::Gps | Constellation::Galileo => *gps,
+            Constellation::Gps | Constellation::Galileo | Constellation::Glonass => *gps,
             Constellation::BeiDou => {
                 let mut t = SystemTime {
                     week: gps.week - BDT_WEEK_OFFSET,
@@ -144,6 +161,9 @@ pub struct Keplerian {
     /// Group delays (s): GPS TGD; Galileo BGD E1/E5a, BGD E1/E5b; BeiDou TGD1 (B1/B3),
     /// TGD2 (B2/B3).
     pub group_delay: [f64; 2],
+    /// The signal-in-space accuracy the message gives (m): GPS URA, Galileo SISA,
+    /// BeiDou URA.
+    pub accuracy_m: f64,
     /// Health (0: healthy).
     pub health: f64,
     /// Galileo: the data sources field (bit 0 I/NAV E1-B, bit 1 F/NAV, bit 9 E5b); else 0.
@@ -260,7 +280,7 @@ impl Keplerian {
         match self.system {
             Constellation::Gps => self.group_delay[0],
             Constellation::Galileo => self.group_delay[1],
-            Constellation::BeiDou => self.group_delay[0],
+            Constellation::BeiDou | Constellation::Glonass => self.group_delay[0],
         }
     }
 }
@@ -290,12 +310,13 @@ pub fn select<'a>(
 }
 
 /// How long an ephemeris is used on either side of its reference time (s), as RTKLIB's
-/// `MAXDTOE*`: GPS 2 h, Galileo 4 h, BeiDou 6 h.
+/// `MAXDTOE*`: GPS 2 h, Galileo 4 h, BeiDou 6 h, GLONASS 30 min.
 pub fn max_age_s(system: Constellation) -> f64 {
     match system {
         Constellation::Gps => 7200.0,
         Constellation::Galileo => 14_400.0,
         Constellation::BeiDou => 21_600.0,
+        Constellation::Glonass => super::glonass::MAX_AGE_S,
     }
 }
 
@@ -334,6 +355,7 @@ mod tests {
             omega_dot: 4.585190991609e-9,
             idot: 6.482412875659e-10,
             group_delay: [-4.7e-9, -1e-8],
+            accuracy_m: 2.0,
             health: 0.0,
             data_sources: 0.0,
         }

@@ -2,6 +2,7 @@
 //! clocks computed from them (the base of tight coupling).
 
 pub mod atmosphere;
+pub mod broadcast;
 pub mod ephemeris;
 pub mod glonass;
 pub mod observables;

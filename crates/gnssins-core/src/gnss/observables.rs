@@ -1,7 +1,7 @@
 //! The satellites of each epoch of raw observations, ready for a receiver's ranges: per
 //! tracked satellite its pseudorange, range rate (from the Doppler) and carrier phase of
 //! its system's first signal, and the satellite's position, velocity and clock at the transmission
-//! time from the broadcast ephemeris. What depends on the receiver's own position (the
+//! time from the broadcast ephemeris ([`super::broadcast`]). What depends on the receiver's own position (the
 //! Earth's rotation during the signal's travel, the atmosphere's delays, the elevation)
 //! is left to whoever knows it: single-point positioning ([`super::spp`]) and the tightly
 //! coupled filter's ranges ([`crate::measurements::ranging`]).
@@ -11,17 +11,21 @@
 //! not the receiver's position. The range rate is `-lambda D` with `D` the Doppler (Hz,
 //! positive for an approaching satellite, RINEX 3.05 5.7).
 
-use super::ephemeris::{max_age_s, select, Constellation, Keplerian, SystemTime, C_LIGHT};
+use super::ephemeris::{Constellation, SystemTime, C_LIGHT};
+use super::glonass::G1_BASE_HZ;
+use super::rinex_nav::NavFile;
 use super::rinex_obs::{ObsEpoch, ObsFile};
 
 /// The first signal of each system: the observation codes of its pseudorange, tried in
-/// order, and its carrier frequency (Hz). The carrier phase, Doppler and signal strength
-/// of a code are the same code with `L`, `D` and `S` for `C`.
+/// order, and its carrier frequency (Hz; GLONASS's G1 of channel 0, each satellite's own
+/// from its ephemeris, [`super::broadcast::Orbit::frequency`]). The carrier phase,
+/// Doppler and signal strength of a code are the same code with `L`, `D` and `S` for `C`.
 pub fn first_signal(sys: Constellation) -> (&'static [&'static str], f64) {
     match sys {
         Constellation::Gps => (&["C1C"], 1_575.42e6),
         Constellation::Galileo => (&["C1C", "C1X"], 1_575.42e6),
         Constellation::BeiDou => (&["C2I", "C2X"], 1_561.098e6),
+        Constellation::Glonass => (&["C1C", "C1P"], G1_BASE_HZ),
     }
 }
 
@@ -54,6 +58,9 @@ pub struct SatRange {
     pub slip: bool,
     /// Carrier frequency (Hz).
     pub frequency: f64,
+    /// The broadcast orbit and clock's error along the range (m, one sigma,
+    /// [`super::broadcast::Orbit::accuracy_m`]).
+    pub ephemeris_sd_m: f64,
 }
 
 /// The satellites of one epoch.
@@ -67,13 +74,13 @@ pub struct RangeEpoch {
 
 /// The satellites of `epoch` of the systems `systems`: those with a pseudorange of the
 /// first signal between 10 000 and 60 000 km and a healthy ephemeris within its age.
-pub fn satellites(epoch: &ObsEpoch, obs: &ObsFile, ephs: &[Keplerian], systems: &[Constellation]) -> RangeEpoch {
+pub fn satellites(epoch: &ObsEpoch, obs: &ObsFile, nav: &NavFile, systems: &[Constellation]) -> RangeEpoch {
     let mut out = Vec::new();
     for so in &epoch.satellites {
         let Some(sys) = so.constellation().filter(|c| systems.contains(c)) else {
             continue;
         };
-        let (codes, frequency) = first_signal(sys);
+        let (codes, _) = first_signal(sys);
         let value = |code: &str| {
             obs.index(so.system, code)
                 .and_then(|i| so.values.get(i).copied().flatten())
@@ -86,23 +93,23 @@ pub fn satellites(epoch: &ObsEpoch, obs: &ObsFile, ephs: &[Keplerian], systems: 
             continue;
         };
         let with = |kind: char| format!("{kind}{}", &code[1..]);
-        let t_rx = SystemTime::from_gps(&epoch.time, sys);
-        let Some(e) = select(ephs, sys, so.prn, &t_rx, max_age_s(sys)) else {
+        let Some(orbit) = nav.orbit(sys, so.prn, &epoch.time) else {
             continue;
         };
-        let shift = |t: &SystemTime, dt: f64| SystemTime {
-            week: t.week,
-            sow: t.sow - dt,
+        let before = |dt: f64| SystemTime {
+            week: epoch.time.week,
+            sow: epoch.time.sow - dt,
         };
-        let approx = e.state(&shift(&t_rx, p / C_LIGHT));
-        let st = e.state(&shift(&t_rx, p / C_LIGHT + approx.clock_s));
+        let approx = orbit.state(&before(p / C_LIGHT));
+        let st = orbit.state(&before(p / C_LIGHT + approx.clock_s));
+        let frequency = orbit.frequency();
         let wavelength = C_LIGHT / frequency;
         out.push(SatRange {
             system: sys,
             prn: so.prn,
             position: st.position,
             velocity: st.velocity,
-            clock_m: C_LIGHT * (st.clock_s - e.first_signal_group_delay()),
+            clock_m: C_LIGHT * (st.clock_s - orbit.group_delay()),
             clock_drift_mps: C_LIGHT * st.clock_drift,
             pseudorange: p,
             range_rate: value(&with('D'))
@@ -114,6 +121,7 @@ pub fn satellites(epoch: &ObsEpoch, obs: &ObsFile, ephs: &[Keplerian], systems: 
                 .filter(|v| v.is_finite() && *v != 0.0),
             slip: value(&with('L')).is_some_and(|l| l.lli & 1 == 1),
             frequency,
+            ephemeris_sd_m: orbit.accuracy_m(),
         });
     }
     RangeEpoch {
@@ -123,6 +131,6 @@ pub fn satellites(epoch: &ObsEpoch, obs: &ObsFile, ephs: &[Keplerian], systems: 
 }
 
 /// The satellites of every epoch of `obs`, in file order.
-pub fn prepare(obs: &ObsFile, ephs: &[Keplerian], systems: &[Constellation]) -> Vec<RangeEpoch> {
-    obs.epochs.iter().map(|e| satellites(e, obs, ephs, systems)).collect()
+pub fn prepare(obs: &ObsFile, nav: &NavFile, systems: &[Constellation]) -> Vec<RangeEpoch> {
+    obs.epochs.iter().map(|e| satellites(e, obs, nav, systems)).collect()
 }

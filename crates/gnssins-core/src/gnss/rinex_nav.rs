@@ -263,12 +263,7 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
             Some('H') => 'S',
             Some(other) => other,
         };
-        let system = match letter {
-            'G' => Some(Constellation::Gps),
-            'E' => Some(Constellation::Galileo),
-            'C' => Some(Constellation::BeiDou),
-            _ => None,
-        };
+        let system = Constellation::from_letter(letter);
         // GLONASS and SBAS records have 3 continuation lines, the others 7.
         let rest = if matches!(letter, 'R' | 'S') { 3 } else { 7 };
         if k + rest >= lines.len() {
@@ -333,9 +328,11 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
             omega_dot: v[18],
             idot: v[19],
             data_sources: if system == Constellation::Galileo { v[20] } else { 0.0 },
+            accuracy_m: v[23],
             health: v[24],
             group_delay: match system {
-                Constellation::Gps => [v[25], 0.0],
+                // GLONASS's records are read above.
+                Constellation::Gps | Constellation::Glonass => [v[25], 0.0],
                 Constellation::Galileo | Constellation::BeiDou => [v[25], v[26]],
             },
         };

@@ -29,6 +29,8 @@ pub struct ObsFile {
     pub epochs: Vec<ObsEpoch>,
     /// Event and cycle-slip records skipped.
     pub skipped_records: usize,
+    /// GLONASS slots and their FDMA channels from `GLONASS SLOT / FRQ #`, if given.
+    pub glonass_channels: Vec<(u8, i8)>,
 }
 
 /// The observations of one epoch.
@@ -75,12 +77,7 @@ impl ObsFile {
 impl SatObs {
     /// The constellation of a system this core computes orbits for.
     pub fn constellation(&self) -> Option<Constellation> {
-        match self.system {
-            'G' => Some(Constellation::Gps),
-            'E' => Some(Constellation::Galileo),
-            'C' => Some(Constellation::BeiDou),
-            _ => None,
-        }
+        Constellation::from_letter(self.system)
     }
 }
 
@@ -159,6 +156,18 @@ pub fn parse(text: &str) -> Result<ObsFile, CoreError> {
                     types.push(code);
                 }
                 pending = (types.len() < count).then_some((sys, count));
+            }
+            "GLONASS SLOT / FRQ #" => {
+                // Up to 8 entries of `A1,I2,1X,I2,1X` from column 4 a line.
+                for k in 0..8 {
+                    let slot = cols(l, 5 + 7 * k, 7 + 7 * k);
+                    if cols(l, 4 + 7 * k, 5 + 7 * k) != "R" || slot.is_empty() {
+                        break;
+                    }
+                    let slot: u8 = number(l, 5 + 7 * k, 7 + 7 * k, n, "GLONASS slot")?;
+                    let channel: i8 = number(l, 8 + 7 * k, 10 + 7 * k, n, "GLONASS channel")?;
+                    out.glonass_channels.push((slot, channel));
+                }
             }
             "TIME OF FIRST OBS" => {
                 let system = cols(l, 48, 51);
@@ -307,6 +316,23 @@ pub fn write(obs: &ObsFile, program: &str, marker: &str, comments: &[String]) ->
             "TIME OF FIRST OBS",
         );
     }
+    if obs.types.iter().any(|(s, _)| *s == 'R') {
+        // RINEX 3.04 asks for both with GLONASS: the channels, and no phase bias.
+        let n = obs.glonass_channels.len();
+        for (k, chunk) in obs.glonass_channels.chunks(8).enumerate() {
+            let head = if k == 0 { format!("{n:3} ") } else { " ".repeat(4) };
+            let body: String = chunk.iter().map(|(s, c)| format!("R{s:02} {c:2} ")).collect();
+            header_line(&mut out, &format!("{head}{body}"), "GLONASS SLOT / FRQ #");
+        }
+        if n == 0 {
+            header_line(&mut out, "  0", "GLONASS SLOT / FRQ #");
+        }
+        header_line(
+            &mut out,
+            " C1C    0.000 C1P    0.000 C2C    0.000 C2P    0.000",
+            "GLONASS COD/PHS/BIS",
+        );
+    }
     header_line(&mut out, "", "END OF HEADER");
     for e in &obs.epochs {
         let (y, mo, d, h, mi, s) = gps_civil(&e.time);
@@ -428,6 +454,7 @@ E   14 C1X L1X D1X S1X C5X L5X D5X S5X C7X L7X D7X S7X C8X  SYS / # / OBS TYPES
         let types = vec![
             ('G', vec![*b"C1C", *b"L1C", *b"D1C", *b"S1C"]),
             ('E', (0..15).map(|k| [b'C', b'1' + (k % 8) as u8, b'X']).collect()),
+            ('R', vec![*b"C1C", *b"L1C", *b"D1C", *b"S1C"]),
         ];
         let epochs: Vec<ObsEpoch> = [(2244, 36_600.2), (2244, 86_399.9999999), (2245, 0.0)]
             .iter()
@@ -455,9 +482,12 @@ E   14 C1X L1X D1X S1X C5X L5X D5X S5X C7X L7X D7X S7X C8X  SYS / # / OBS TYPES
             approx_position: Some([4_194_423.0, 1_162_702.5, 4_647_245.25]),
             epochs,
             skipped_records: 0,
+            // Two lines of them, channels of both signs.
+            glonass_channels: (1..=10).map(|s: u8| (s, s as i8 - 7)).collect(),
         };
         let back = parse(&write(&obs, "test", "TEST", &["a comment".to_string()])).unwrap();
         assert_eq!(back.types, obs.types);
+        assert_eq!(back.glonass_channels, obs.glonass_channels);
         assert_eq!(back.approx_position, obs.approx_position);
         assert_eq!(back.epochs.len(), 3);
         for (a, b) in back.epochs.iter().zip(&obs.epochs) {

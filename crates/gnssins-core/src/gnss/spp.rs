@@ -4,23 +4,31 @@
 //! from the broadcast ionosphere and a standard troposphere ([`super::atmosphere`]).
 //!
 //! Per satellite with a pseudorange `P` of its system's first signal (GPS L1 C/A `C1C`,
-//! Galileo E1 `C1C`/`C1X`, BeiDou B1I `C2I`/`C2X`): the transmission time
+//! Galileo E1 `C1C`/`C1X`, BeiDou B1I `C2I`/`C2X`, GLONASS G1 `C1C`/`C1P` on the
+//! satellite's own channel, [`super::broadcast`]): the transmission time
 //! `t_tx = t_rx - P / c - dt_sat` (the satellite clock from the ephemeris at
 //! `t_rx - P / c`), the satellite at `t_tx`, turned by the Earth's rotation during the
 //! travel time, the predicted pseudorange
 //! `rho + c dt_rx(system) - c (dt_sat - TGD) + I + T`, and its variance (as RTKLIB's
-//! `varerr` with its default factors) `0.3^2 + (0.3 / sin el)^2 + (0.5 I)^2 +
-//! (0.3 / (sin el + 0.1))^2` m^2. Satellites below the elevation mask are left out once
-//! the position is known to within a kilometre; the iteration starts at the Earth's
-//! centre unless given a start.
+//! `varerr` with its default factors) `f^2 (0.3^2 + (0.3 / sin el)^2) + (0.5 I)^2 +
+//! (0.3 / (sin el + 0.1))^2 + s_eph^2` m^2, with `f` 1.5 for GLONASS and 1 for the
+//! others, and `s_eph` the broadcast orbit and clock's accuracy
+//! ([`super::broadcast::Orbit::accuracy_m`]; RTKLIB's `vare`).
+//! Satellites below the elevation mask are left out once the position is known to
+//! within a kilometre; the iteration starts at the Earth's centre unless given a start.
 
 use super::atmosphere::{klobuchar, look_angles, saastamoinen, scale_to, STANDARD_HUMIDITY};
-use super::ephemeris::{sagnac_rotate, Constellation, Keplerian, SystemTime, C_LIGHT};
+use super::ephemeris::{sagnac_rotate, Constellation, SystemTime, C_LIGHT};
 use super::observables::satellites;
+use super::rinex_nav::NavFile;
 use super::rinex_obs::{ObsEpoch, ObsFile};
 use crate::earth::ecef_to_geodetic;
 use crate::CoreError;
 use nalgebra::{DMatrix, DVector, Vector3};
+
+/// GLONASS's code sigma over the other systems' (RTKLIB's `EFACT_GLO`): its wider
+/// chips and the receivers' channel delays.
+pub const GLONASS_FACTOR: f64 = 1.5;
 
 /// Settings of [`solve`].
 #[derive(Debug, Clone, PartialEq)]
@@ -74,11 +82,11 @@ pub struct SppSolution {
 pub fn solve(
     epoch: &ObsEpoch,
     obs: &ObsFile,
-    ephs: &[Keplerian],
+    nav: &NavFile,
     start: Option<[f64; 3]>,
     s: &SppSettings,
 ) -> Result<SppSolution, CoreError> {
-    let sats = satellites(epoch, obs, ephs, &s.systems).satellites;
+    let sats = satellites(epoch, obs, nav, &s.systems).satellites;
     let refuse = |reason: String| CoreError::InvalidParameter {
         name: "spp",
         reason: format!("epoch {} {:.3} s: {reason}", epoch.time.week, epoch.time.sow),
@@ -116,7 +124,15 @@ pub fn solve(
             let clock = clocks.iter().find(|c| c.0 == r.system).map_or(0.0, |c| c.1);
             let predicted = rho + clock - r.clock_m + iono + tropo;
             let sin_el = el.sin();
-            let var = 0.09 + 0.09 / (sin_el * sin_el) + (0.5 * iono).powi(2) + (0.3 / (sin_el + 0.1)).powi(2);
+            let code = if r.system == Constellation::Glonass {
+                GLONASS_FACTOR * GLONASS_FACTOR
+            } else {
+                1.0
+            };
+            let var = code * (0.09 + 0.09 / (sin_el * sin_el))
+                + (0.5 * iono).powi(2)
+                + (0.3 / (sin_el + 0.1)).powi(2)
+                + r.ephemeris_sd_m * r.ephemeris_sd_m;
             rows.push((r.system, r.prn, el, r.pseudorange - predicted, -los / rho, var));
         }
         let mut systems: Vec<Constellation> = rows.iter().map(|r| r.0).collect();

@@ -37,8 +37,10 @@ use crate::attitude::dcm_from_euler;
 use crate::earth::{c_en, geodetic_to_ecef};
 use crate::geometry::{point_position, point_velocity};
 use crate::gnss::atmosphere::{klobuchar, look_angles, saastamoinen, scale_to, STANDARD_HUMIDITY};
-use crate::gnss::ephemeris::{max_age_s, sagnac_rotate, select, Constellation, Keplerian, SystemTime, C_LIGHT};
+use crate::gnss::broadcast::Orbit;
+use crate::gnss::ephemeris::{sagnac_rotate, Constellation, SystemTime, C_LIGHT};
 use crate::gnss::observables::first_signal;
+use crate::gnss::rinex_nav::NavFile;
 use crate::gnss::rinex_obs::{ObsCode, ObsEpoch, ObsFile, Observation, SatObs};
 use crate::measurements::ranging::Weighting;
 use crate::CoreError;
@@ -189,11 +191,11 @@ pub struct ObsErrors {
     pub carrier_noise_m: Option<f64>,
 }
 
-/// A satellite seen at reception time `t` (system time) from the antenna at `r` (ECEF):
+/// A satellite seen at reception time `t` (GPS time) from the antenna at `r` (ECEF):
 /// the range `rho`, the satellite clock less its group delay `c (dt_s - TGD)` (m), and
 /// the satellite's position at transmission in the frame at reception.
-fn geometry(e: &Keplerian, t: &SystemTime, r: &Vector3<f64>) -> (f64, f64, Vector3<f64>) {
-    let w = e.system.omega_e();
+fn geometry(e: &Orbit<'_>, t: &SystemTime, r: &Vector3<f64>) -> (f64, f64, Vector3<f64>) {
+    let w = e.system().omega_e();
     let mut tau = 0.075;
     let mut p = Vector3::zeros();
     let mut clock = 0.0;
@@ -203,11 +205,23 @@ fn geometry(e: &Keplerian, t: &SystemTime, r: &Vector3<f64>) -> (f64, f64, Vecto
             sow: t.sow - tau,
         };
         let st = e.state(&tx);
-        clock = st.clock_s - e.first_signal_group_delay();
+        clock = st.clock_s - e.group_delay();
         p = Vector3::from(sagnac_rotate(&st.position, tau, w));
         tau = (p - r).norm() / C_LIGHT;
     }
     ((p - r).norm(), C_LIGHT * clock, p)
+}
+
+/// Each GLONASS slot's channel, from its first ephemeris in `nav`, for the header.
+fn glonass_channels(nav: &NavFile) -> Vec<(u8, i8)> {
+    let mut v: Vec<(u8, i8)> = Vec::new();
+    for g in &nav.glonass {
+        if !v.iter().any(|(s, _)| *s == g.slot) {
+            v.push((g.slot, g.channel));
+        }
+    }
+    v.sort_unstable();
+    v
 }
 
 /// The signal strength recorded for a satellite at `sin(el)` (dB-Hz).
@@ -225,11 +239,11 @@ fn white_noise(weighting: Weighting, n: f64, sd: f64, el: f64) -> f64 {
 }
 
 /// Simulates the observations at the truth states `truth` (at the receiver's epochs) with
-/// the ephemerides `ephs`.
+/// the ephemerides of `nav`.
 ///
 /// # Errors
 /// [`CoreError::InvalidParameter`] for negative sigmas or densities, or no system.
-pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -> Result<RawSimulation, CoreError> {
+pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Result<RawSimulation, CoreError> {
     let bad = |reason: String| {
         Err(CoreError::InvalidParameter {
             name: "raw_gnss",
@@ -275,6 +289,11 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
             approx_position: None,
             epochs: Vec::with_capacity(truth.len()),
             skipped_records: 0,
+            glonass_channels: if cfg.systems.contains(&Constellation::Glonass) {
+                glonass_channels(nav)
+            } else {
+                Vec::new()
+            },
         },
         clock: Vec::with_capacity(truth.len()),
         slips: Vec::new(),
@@ -291,9 +310,7 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
     multipath_rng.set_stream(STREAM_MULTIPATH);
     // Per satellite: its multipath's unit-variance state and the last epoch tracked.
     let mut multipath: std::collections::HashMap<(Constellation, u8), (f64, usize)> = std::collections::HashMap::new();
-    let mut prn_list: Vec<(Constellation, u8)> = ephs.iter().map(|e| (e.system, e.prn)).collect();
-    prn_list.sort();
-    prn_list.dedup();
+    let prn_list = nav.satellites();
     let h = 5e-3;
     for (k, s) in truth.iter().enumerate() {
         // The interval since the previous epoch (0 at the first).
@@ -328,15 +345,14 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
         let mut seen: Vec<(Constellation, u8, f64, f64, f64, f64, f64)> = Vec::new();
         let mut terms: Vec<ObsErrors> = Vec::new();
         for &(sys, prn) in prn_list.iter().filter(|(sys, _)| cfg.systems.contains(sys)) {
-            let tag = SystemTime::from_gps(&t, sys);
             let ts = SystemTime {
-                week: tag.week,
-                sow: tag.sow - lag,
+                week: t.week,
+                sow: t.sow - lag,
             };
-            let Some(e) = select(ephs, sys, prn, &ts, max_age_s(sys)) else {
+            let Some(e) = nav.orbit(sys, prn, &ts) else {
                 continue;
             };
-            let (rho, sat_clock, p) = geometry(e, &ts, &r);
+            let (rho, sat_clock, p) = geometry(&e, &ts, &r);
             let (az, el) = look_angles(&r, lat, lon, &p);
             if el < cfg.cutoff {
                 continue;
@@ -366,11 +382,11 @@ pub fn simulate_raw(truth: &[TruthState], ephs: &[Keplerian], cfg: &RawConfig) -
                     week: ts.week,
                     sow: ts.sow + dt,
                 };
-                let (rho, clk, _) = geometry(e, &tt, &(r + v * dt));
+                let (rho, clk, _) = geometry(&e, &tt, &(r + v * dt));
                 rho - clk
             };
             let rate = (at(h) - at(-h)) / (2.0 * h);
-            let (_, f) = first_signal(sys);
+            let f = e.frequency();
             let iono = cfg
                 .klobuchar
                 .map_or(0.0, |(a, b)| scale_to(klobuchar(&a, &b, lat, lon, az, el, s.time), f))
