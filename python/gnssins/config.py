@@ -650,7 +650,7 @@ class GnssRawSection(_Section):
     options: dict[str, str] = Field(default_factory=dict)
     #: "loose": the filter takes RTKLIB's positions; "tight": each satellite's
     #: pseudorange and range rate (Doppler) of the rover's RINEX 3 observations, with
-    #: the receiver clock as states (GPS, Galileo, BeiDou of ``systems``); RTKLIB's
+    #: the receiver clock as states (GPS, GLONASS, Galileo, BeiDou of ``systems``); RTKLIB's
     #: positions then only align and start the passes.
     coupling: Literal["loose", "tight"] = "loose"
     #: Tight coupling: pseudorange and range-rate sigma at the zenith (over sin(el)).

@@ -131,7 +131,7 @@ fn rinex_2_observations_and_navigation_give_rtklib_s_single_points() {
     };
     println!("rnx2rtkp, RINEX 2: {nr} epochs, scatter {sr:.3} m; means {mean_gap:.3} m apart");
     // The same epochs (five of five satellites on one side refused by GDOP, as RTKLIB
-    // does); the scatter 1.576 m against RTKLIB's 1.602 m, the means 0.11 m apart.
+    // does); the scatter 1.674 m against RTKLIB's 1.602 m, the means 0.23 m apart.
     assert_eq!(nr, n);
     assert!(sc <= 1.05 * sr && mean_gap < 0.5, "{sc} {sr} {mean_gap}");
 }

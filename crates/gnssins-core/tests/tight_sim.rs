@@ -33,11 +33,19 @@ const TIME0: f64 = 36_600.0;
 const LEVER: [f64; 3] = [0.3, -0.1, -1.2];
 
 fn nav() -> NavFile {
-    let p = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../tests/data/nav/SkydelRINEX_S_20238959_7200S_GN.rnx"
-    );
+    nav_file("SkydelRINEX_S_20238959_7200S_GN.rnx")
+}
+
+fn nav_file(name: &str) -> NavFile {
+    let p = format!("{}/../../tests/data/nav/{name}", env!("CARGO_MANIFEST_DIR"));
     rinex_nav::parse(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// GPS and GLONASS: the same run's GLONASS ephemerides beside the GPS ones.
+fn nav_with_glonass() -> NavFile {
+    let mut n = nav();
+    n.merge(nav_file("SkydelRINEX_S_20238959_1800S_RN.rnx"));
+    n
 }
 
 /// An IMU grade: gyro and accelerometer errors (no scale factors).
@@ -123,9 +131,20 @@ fn raw(sim: &sim::Simulation, nav: &NavFile, blockages: Vec<Blockage>) -> RawSim
 
 /// With the carrier phase, and `slips_per_hour` unflagged cycle slips per satellite.
 fn raw_with(sim: &sim::Simulation, nav: &NavFile, blockages: Vec<Blockage>, slips_per_hour: f64) -> RawSimulation {
+    raw_of(sim, nav, &[Constellation::Gps], blockages, slips_per_hour)
+}
+
+/// Of the constellations `systems`.
+fn raw_of(
+    sim: &sim::Simulation,
+    nav: &NavFile,
+    systems: &[Constellation],
+    blockages: Vec<Blockage>,
+    slips_per_hour: f64,
+) -> RawSimulation {
     let clock = clock();
     let cfg = RawConfig {
-        systems: vec![Constellation::Gps],
+        systems: systems.to_vec(),
         week: WEEK,
         cutoff: 10f64.to_radians(),
         pseudorange_sd_m: 0.5,
@@ -778,4 +797,92 @@ fn unflagged_cycle_slips_are_found_by_the_inertial_prediction() {
         h_slipped < 1.1 * h_clean,
         "horizontal {h_slipped} m with slips, {h_clean} m without"
     );
+}
+
+/// GLONASS beside GPS, tightly coupled (code and Doppler, tactical IMU, open sky): the
+/// satellites' own FDMA carriers in the Dopplers, the offset of GLONASS's time as a state
+/// of its own; against GPS alone on the same flight.
+#[test]
+fn glonass_satellites_aid_the_filter_beside_gps() {
+    let grade = Grade::tactical();
+    let nav = nav_with_glonass();
+    let sim = flight(600.0, 5, &grade);
+    let cfg = config(&grade, &sim);
+    let (from, t_end) = (TIME0 + 150.0, sim.truth.last().unwrap().time);
+    let both = [Constellation::Gps, Constellation::Glonass];
+    let raw = raw_of(&sim, &nav, &both, Vec::new(), 0.0);
+    let obs = &raw.obs;
+    // The header carries every slot's channel (RINEX 3.04's GLONASS SLOT / FRQ #).
+    assert_eq!(obs.glonass_channels.len(), 24);
+    // GPS single points align and start the passes, as in the product.
+    let spp = single_points(&raw, &nav, 1.0);
+    let run = |systems: &[Constellation]| {
+        let ranges = prepare(obs, &nav, systems);
+        let seen: Vec<usize> = ranges
+            .iter()
+            .map(|e| {
+                e.satellites
+                    .iter()
+                    .filter(|s| s.system == Constellation::Glonass)
+                    .count()
+            })
+            .collect();
+        let mut blocks: Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> = vec![
+            Box::new(AccelBias(gm(&grade.accel))),
+            Box::new(GyroDrift(gm(&grade.gyro))),
+            Box::new(clock()),
+        ];
+        if systems.len() > 1 {
+            blocks.push(Box::new(ranging::SystemOffsets::new(1, 1e-4, 30.0)));
+        }
+        let layout = StateLayout::new(blocks).unwrap();
+        let out = process_forward(
+            &layout,
+            &cfg,
+            &sim.imu,
+            &spp,
+            aiding(&nav, &ranges, systems, Coupling::Tight),
+        )
+        .unwrap();
+        let inn = &out.filter.innovations;
+        // Rows of GLONASS pseudoranges (labels 'R' * 256 + slot), used and rejected.
+        let pr = inn.names.iter().position(|n| *n == "gnss_pseudorange").unwrap() as u16;
+        let glonass = |accepted: bool| {
+            inn.records
+                .iter()
+                .filter(|r| r.source == pr && r.accepted == accepted && r.label / 256 == u32::from(b'R'))
+                .count()
+        };
+        let s = score(&out.filter.epochs, &sim.truth, from);
+        let h = s.rms(&[0, 1], from, t_end);
+        let v = s.rms(&[3, 4, 5], from, t_end);
+        let nrms = [[0, 1, 2], [3, 4, 5]].map(|g| s.nrms(&g));
+        println!(
+            "{} systems: {}..{} GLONASS satellites an epoch, their pseudoranges used {} / rejected {}; \
+             horizontal {h:.3} m, velocity {v:.4} m/s, rms(err/sd) {:.2} / {:.2}",
+            systems.len(),
+            seen.iter().min().unwrap(),
+            seen.iter().max().unwrap(),
+            glonass(true),
+            glonass(false),
+            nrms[0],
+            nrms[1]
+        );
+        (h, v, nrms, glonass(true), glonass(false), *seen.iter().min().unwrap())
+    };
+    let (h1, v1, _, used1, _, _) = run(&[Constellation::Gps]);
+    let (h2, v2, n2, used2, rejected2, fewest) = run(&both);
+    assert_eq!(used1, 0);
+    assert!(fewest >= 4, "{fewest} GLONASS satellites");
+    assert!(
+        used2 > 0 && rejected2 * 100 <= used2,
+        "{used2} used, {rejected2} rejected"
+    );
+    assert!(
+        h2 < h1 && v2 < v1,
+        "GPS + GLONASS {h2} m, {v2} m/s; GPS {h1} m, {v1} m/s"
+    );
+    for r in n2 {
+        assert!((0.8..1.3).contains(&r), "rms(err/sd) {n2:?}");
+    }
 }

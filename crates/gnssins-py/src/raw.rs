@@ -205,6 +205,11 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
             a.obs.display()
         )));
     }
+    // A system named but not in the file would only add an offset state nothing sees.
+    let systems: Vec<Constellation> = systems
+        .into_iter()
+        .filter(|s| epochs.iter().any(|e| e.satellites.iter().any(|x| x.system == *s)))
+        .collect();
     // Without a carrier phase in the file its copies would only take room.
     let has_carrier = epochs
         .iter()

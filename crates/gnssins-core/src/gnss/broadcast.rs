@@ -5,10 +5,14 @@
 //! and a carrier of its own per satellite (FDMA: `1602 + 0.5625 k` MHz for the channel
 //! `k` its ephemeris gives).
 //!
-//! The orbit and clock's error a range sees is taken as the message's own accuracy (GPS
-//! URA, Galileo SISA, BeiDou URA) where it gives a plausible one, and as 5 m for GLONASS,
-//! whose RINEX 3 records carry none (RTKLIB's `ERREPH_GLO`), or where the message's is
-//! missing.
+//! The broadcast orbit and clock's error along a range, for the single point's weights
+//! ([`Orbit::ephemeris_sd_m`]): 5 m for GLONASS, as RTKLIB's `ERREPH_GLO` (against the
+//! Skydel oracle's truth its broadcast orbits are off by up to 2.4 m, its clocks by up to
+//! 1 m); none for the Keplerian systems, whose broadcast errors (decimetres) are below the
+//! codes' own. Their messages' accuracy (URA, SISA) is a class bound of 2 m or more:
+//! taken as a sigma, as RTKLIB does, it weighs every satellite nearly alike whatever its
+//! elevation, and the real Reach M2's GPS single points (`tests/spp_real.rs`) scattered
+//! 4.38 m instead of 3.57 m.
 //!
 //! GLONASS's broadcast clock `-tau_n + gamma_n (t - t_b)` holds no group delay for a G1
 //! user (RTKLIB's `geph2clk` takes none either); the offset of the receiver's GLONASS
@@ -20,8 +24,8 @@ use super::glonass::{self, GlonassEphemeris};
 use super::observables::first_signal;
 use super::rinex_nav::NavFile;
 
-/// The orbit and clock error (m) taken where the message gives no accuracy.
-pub const UNKNOWN_ACCURACY_M: f64 = 5.0;
+/// GLONASS's broadcast orbit and clock error along a range (m, RTKLIB's `ERREPH_GLO`).
+pub const GLONASS_EPHEMERIS_SD_M: f64 = 5.0;
 
 /// One satellite's broadcast orbit.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,13 +61,11 @@ impl Orbit<'_> {
         }
     }
 
-    /// The orbit and clock's error along a range (m, one sigma): the message's accuracy,
-    /// or [`UNKNOWN_ACCURACY_M`] where it gives none within 0-100 m (a Galileo SISA
-    /// of "no accuracy prediction" is 9.999e8 m in RINEX).
-    pub fn accuracy_m(&self) -> f64 {
+    /// The broadcast orbit and clock's error along a range (m, one sigma; module docs).
+    pub fn ephemeris_sd_m(&self) -> f64 {
         match self {
-            Self::Keplerian(e) if e.accuracy_m > 0.0 && e.accuracy_m <= 100.0 => e.accuracy_m,
-            _ => UNKNOWN_ACCURACY_M,
+            Self::Keplerian(_) => 0.0,
+            Self::Glonass(_) => GLONASS_EPHEMERIS_SD_M,
         }
     }
 

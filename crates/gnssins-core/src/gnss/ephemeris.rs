@@ -161,9 +161,6 @@ pub struct Keplerian {
     /// Group delays (s): GPS TGD; Galileo BGD E1/E5a, BGD E1/E5b; BeiDou TGD1 (B1/B3),
     /// TGD2 (B2/B3).
     pub group_delay: [f64; 2],
-    /// The signal-in-space accuracy the message gives (m): GPS URA, Galileo SISA,
-    /// BeiDou URA.
-    pub accuracy_m: f64,
     /// Health (0: healthy).
     pub health: f64,
     /// Galileo: the data sources field (bit 0 I/NAV E1-B, bit 1 F/NAV, bit 9 E5b); else 0.
@@ -355,7 +352,6 @@ mod tests {
             omega_dot: 4.585190991609e-9,
             idot: 6.482412875659e-10,
             group_delay: [-4.7e-9, -1e-8],
-            accuracy_m: 2.0,
             health: 0.0,
             data_sources: 0.0,
         }

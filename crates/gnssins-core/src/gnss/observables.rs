@@ -59,7 +59,7 @@ pub struct SatRange {
     /// Carrier frequency (Hz).
     pub frequency: f64,
     /// The broadcast orbit and clock's error along the range (m, one sigma,
-    /// [`super::broadcast::Orbit::accuracy_m`]).
+    /// [`super::broadcast::Orbit::ephemeris_sd_m`]).
     pub ephemeris_sd_m: f64,
 }
 
@@ -121,7 +121,7 @@ pub fn satellites(epoch: &ObsEpoch, obs: &ObsFile, nav: &NavFile, systems: &[Con
                 .filter(|v| v.is_finite() && *v != 0.0),
             slip: value(&with('L')).is_some_and(|l| l.lli & 1 == 1),
             frequency,
-            ephemeris_sd_m: orbit.accuracy_m(),
+            ephemeris_sd_m: orbit.ephemeris_sd_m(),
         });
     }
     RangeEpoch {

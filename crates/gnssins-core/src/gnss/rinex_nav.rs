@@ -328,7 +328,6 @@ pub fn parse(text: &str) -> Result<NavFile, CoreError> {
             omega_dot: v[18],
             idot: v[19],
             data_sources: if system == Constellation::Galileo { v[20] } else { 0.0 },
-            accuracy_m: v[23],
             health: v[24],
             group_delay: match system {
                 // GLONASS's records are read above.

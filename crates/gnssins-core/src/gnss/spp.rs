@@ -12,8 +12,8 @@
 //! `rho + c dt_rx(system) - c (dt_sat - TGD) + I + T`, and its variance (as RTKLIB's
 //! `varerr` with its default factors) `f^2 (0.3^2 + (0.3 / sin el)^2) + (0.5 I)^2 +
 //! (0.3 / (sin el + 0.1))^2 + s_eph^2` m^2, with `f` 1.5 for GLONASS and 1 for the
-//! others, and `s_eph` the broadcast orbit and clock's accuracy
-//! ([`super::broadcast::Orbit::accuracy_m`]; RTKLIB's `vare`).
+//! others, and `s_eph` the broadcast orbit and clock's error, 5 m for GLONASS and none
+//! for the others ([`super::broadcast::Orbit::ephemeris_sd_m`]; RTKLIB's `vare`).
 //! Satellites below the elevation mask are left out once the position is known to
 //! within a kilometre; the iteration starts at the Earth's centre unless given a start.
 

@@ -32,7 +32,8 @@
 //! for both kinds, or with [`Weighting::Cn0`] `sd_zenith 10^((C_ref - C/N0) / 20)` from its
 //! signal's carrier-to-noise density (the sigma-epsilon model, Hartinger and Brunner
 //! 1999: variance proportional to `10^(-C/N0 / 10)`); satellites below the elevation mask
-//! are not used.
+//! are not used. A GLONASS pseudorange's sigma is 1.5 times that ([`GLONASS_FACTOR`], as
+//! in single points: the receivers' delays differ by FDMA channel); its Doppler's is not.
 //!
 //! The code's errors correlated over minutes (multipath, the ionosphere's and
 //! troposphere's departures from their models, orbit and clock errors) do not average
@@ -51,6 +52,7 @@ use crate::geometry::{point_position, point_velocity};
 use crate::gnss::atmosphere::{klobuchar, look_angles, saastamoinen, scale_to, STANDARD_HUMIDITY};
 use crate::gnss::ephemeris::{sagnac_rotate, Constellation, C_LIGHT};
 use crate::gnss::observables::{RangeEpoch, SatRange};
+use crate::gnss::spp::GLONASS_FACTOR;
 use crate::kalman::{Gating, LinearizedAny};
 use crate::mechanization::NavState;
 use crate::CoreError;
@@ -143,12 +145,13 @@ impl ErrorBlock for ReceiverClock {
     }
 }
 
-/// The time offsets (m) of the second and third constellation used against the first
-/// (in [`Settings::systems`]' order): random walks of density `psd` (m^2/s), starting
-/// within `sd` of their first estimates.
+/// The time offsets (m) of the further constellations used against the first (in
+/// [`Settings::systems`]' order; for GLONASS also the receiver's delay of its FDMA
+/// channels against the others' signals): random walks of density `psd` (m^2/s),
+/// starting within `sd` of their first estimates.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SystemOffsets {
-    /// Number of offsets, 1 or 2.
+    /// Number of offsets, 1 to 3.
     pub count: usize,
     /// Random-walk density (m^2/s).
     pub psd: f64,
@@ -333,8 +336,8 @@ impl Input<'_> {
         if self.epochs.is_empty() {
             return Ok(());
         }
-        if s.systems.is_empty() || s.systems.len() > 3 {
-            return bad(format!("needs 1 to 3 constellations, got {}", s.systems.len()));
+        if s.systems.is_empty() || s.systems.len() > 4 {
+            return bad(format!("needs 1 to 4 constellations, got {}", s.systems.len()));
         }
         if !(s.pseudorange_sd_m > 0.0 && s.range_rate_sd_mps > 0.0) {
             return bad("the pseudorange and range-rate sigmas must be positive".into());
@@ -619,7 +622,11 @@ impl<const N: usize> Aiding<N> for Source<'_> {
                     h[(0, o + i)] = e_n[i];
                 }
             }
-            let sd = sd0 * s.weighting.factor(seen.el, sat.cn0);
+            let system = match (self.kind, sat.system) {
+                (Kind::Pseudorange, Constellation::Glonass) => GLONASS_FACTOR,
+                _ => 1.0,
+            };
+            let sd = sd0 * system * s.weighting.factor(seen.el, sat.cn0);
             rows.push((predicted - measured, h, sd * sd, label(sat.system, sat.prn)));
         }
         if rows.is_empty() {
