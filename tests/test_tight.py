@@ -328,6 +328,14 @@ def test_simulate_raw_gnss_and_a_sky_mask_from_the_command_line(tmp_path: Path) 
     )
     assert r.returncode == 1 and "mask.txt" in r.stderr and "line 2" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "t").exists()
+    r = subprocess.run(
+        [*args, "--out", str(tmp_path / "u"), "--raw-systems", "GX"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 1 and "--raw-systems 'GX': X is not G, R, E or C" in r.stderr, r.stderr
+    assert not (tmp_path / "u").exists()
 
 
 def test_a_simulated_base_station_gives_rtklib_a_fixed_solution(tmp_path: Path) -> None:
@@ -545,3 +553,46 @@ def test_a_tuned_config_written_elsewhere_keeps_its_raw_gnss_paths(flight: Path,
     assert (dst.parent / moved.gnss_raw.rover).resolve() == (flight / "rover.obs").resolve()
     assert (dst.parent / moved.gnss_raw.nav[0]).resolve() == (flight / NAV.name).resolve()
     assert (dst.parent / moved.input.imu).resolve() == (flight / cfg.input.imu).resolve()
+
+
+def test_glonass_beside_gps_in_the_product(tmp_path: Path) -> None:
+    """A flight's GPS and GLONASS observations (``raw_systems = "GR"``, the same Skydel
+    run's GLONASS ephemerides beside the GPS ones) written as RINEX 3 with the slots'
+    channels in the header, RTKLIB's single points of them, and the tight filter with
+    both: every GLONASS satellite on its own carrier, its time's offset a state, the
+    counts per constellation in summary.json."""
+    glonass = NAV.parent / "SkydelRINEX_S_20238959_1800S_RN.rnx"
+    cfg = SimConfig(
+        duration_s=400.0,
+        rest_s=60.0,
+        imu_rate_hz=100.0,
+        gps_week=2244,
+        start_tow_s=36_600.0,
+        raw_nav=[str(NAV), str(glonass)],
+        raw_systems="GR",
+        seed=5,
+    )
+    folder = tmp_path / "data"
+    write_simulation(simulate(cfg), folder, imu_format="npz")
+    for n in (NAV, glonass):
+        shutil.copyfile(n, folder / n.name)
+    header = (folder / "rover.obs").read_text(encoding="ascii").split("END OF HEADER")[0]
+    assert "R    4 C1C L1C D1C S1C" in header and " 24 R01  1 R02 -4" in header
+    conf = _config(folder, "tight", carrier=False)
+    conf.write_text(
+        conf.read_text().replace(f'nav = ["{NAV.name}"]', f'nav = ["{NAV.name}", "{glonass.name}"]')
+        + 'systems = "GR"\n'
+    )
+    out = folder / "out"
+    process_file(conf, out, reference=folder / "truth.csv")
+    summary = json.loads((out / "summary.json").read_text())
+    sats = summary["satellites"]
+    print({k: v["gnss_pseudorange"] for k, v in sats.items()})
+    assert set(sats) == {"G", "R"} and sats["R"]["satellites"] >= 7
+    for kind in ("gnss_pseudorange", "gnss_range_rate"):
+        assert sats["R"][kind]["used"] > 7 * 1000
+        assert sats["R"][kind]["rejected"] < 0.001 * sats["R"][kind]["used"]
+    assert "system_offset" in summary["states"]
+    horizontal, velocity = _errors(out)
+    print(f"GPS + GLONASS: horizontal {horizontal:.3f} m, velocity {velocity:.4f} m/s")
+    assert horizontal < 0.06 and velocity < 0.005

@@ -215,6 +215,13 @@ def _sim_options(f: Callable[..., None]) -> Callable[..., None]:
     "north, up of the first antenna position, m",
 )
 @click.option(
+    "--raw-systems",
+    metavar="LETTERS",
+    default=None,
+    help="with --raw-gnss: the constellations simulated by RINEX letter, G R E C "
+    "(default G); each needs its ephemerides in the navigation files",
+)
+@click.option(
     "--sky-mask",
     help="with --raw-gnss: blockages, a line each: az_from_deg az_to_deg "
     "min_elevation_deg [t_from_s t_to_s]",
@@ -247,6 +254,7 @@ def simulate_cmd(
     quiet: bool,
     static_s: float | None,
     raw_gnss: tuple[str, ...],
+    raw_systems: str | None,
     sky_mask: str | None,
     base_offset: tuple[float, float, float] | None,
     **fields: Any,
@@ -278,8 +286,15 @@ def simulate_cmd(
         _raw_gnss_options(cfg, raw_gnss, sky_mask, timed=config_file is not None)
         if base_offset:
             cfg.raw_base_offset_m = tuple(base_offset)
-    elif sky_mask or base_offset:
-        raise click.UsageError("--sky-mask and --base-offset go with --raw-gnss")
+        if raw_systems is not None:
+            letters = raw_systems.upper()
+            bad = [c for c in letters if c not in "GREC"]
+            if bad or not letters:
+                what = f"{bad[0]} is not G, R, E or C" if bad else "no constellation"
+                raise click.UsageError(f"--raw-systems {raw_systems!r}: {what}")
+            cfg.raw_systems = letters
+    elif sky_mask or base_offset or raw_systems:
+        raise click.UsageError("--sky-mask, --base-offset and --raw-systems go with --raw-gnss")
     if static_s is not None:
         # A rest that long, then a short flight that is not simulated.
         cfg.rest_s, cfg.duration_s, cfg.window_start_s = static_s, 2 * static_s + 600.0, 0.0
