@@ -177,3 +177,44 @@ def test_the_real_vn310_at_rest_scatters_far_less_than_rtklib_single_points(tmp_
         if name == "trajectory":
             print(f"smoothed sigma north / east / down {sd.round(3)} m")
             assert np.all(np.abs(gap * [1.0, 1.0, -1.0]) < 3.0 * sd) and np.all(sd < 1.5)
+
+
+@pytest.mark.skipif(not VN310.is_dir(), reason="the shared real recordings are not here")
+def test_a_real_receiver_s_glonass_satellites_aid_the_vn310_at_rest(tmp_path):
+    """The same 33 s of the VN-310's IMU with the Reach M2's raw observations beside it
+    (examples/vn310-reach-static: GPS, GLONASS, Galileo, BeiDou at 10 Hz): every
+    constellation's pseudoranges used, GLONASS's each on its satellite's own carrier; the
+    solution scatters far less than RTKLIB's single points of the same observations, and
+    its mean lies within half their scatter of theirs (GLONASS's codes, metres off per
+    satellite on this receiver, weighted as in single points: without their broadcast
+    error term the two means were 1.23 m apart)."""
+    out = tmp_path / "out"
+    example = ROOT / "examples" / "vn310-reach-static" / "process.toml"
+    r = subprocess.run(
+        [sys.executable, "-m", "gnssins", "process", str(example), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    sats = s["satellites"]
+    print({k: (v["satellites"], v["gnss_pseudorange"]) for k, v in sats.items()})
+    assert set(sats) == {"G", "R", "E", "C"}
+    glonass = sats["R"]["gnss_pseudorange"]
+    assert sats["R"]["satellites"] >= 6 and glonass["used"] > 2000
+    assert glonass["rejected"] <= 0.02 * glonass["used"]
+    spp = read_rtklib_pos(out / "gnss.pos")
+    t = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
+    during = (spp.time_s >= t["time_s"][0]) & (spp.time_s <= t["time_s"][-1])
+    h_spp, v_spp, mean_spp = scatter(
+        np.degrees(spp.lat_rad[during]), np.degrees(spp.lon_rad[during]), spp.height_m[during]
+    )
+    h, v, mean = scatter(t["lat_deg"], t["lon_deg"], t["height_m"])
+    gap = (mean - mean_spp) * [111_200.0, 111_200.0 * np.cos(np.radians(mean[0])), 1.0]
+    print(
+        f"RTKLIB single: horizontal {h_spp:.3f} m, vertical {v_spp:.3f} m; smoothed "
+        f"{h:.4f} / {v:.4f} m, mean - RTKLIB's {gap.round(3)} m"
+    )
+    assert h < 0.25 * h_spp and v < 0.25 * v_spp
+    assert np.linalg.norm(gap) < 0.5 * np.hypot(h_spp, v_spp)

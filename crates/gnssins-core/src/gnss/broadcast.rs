@@ -5,8 +5,8 @@
 //! and a carrier of its own per satellite (FDMA: `1602 + 0.5625 k` MHz for the channel
 //! `k` its ephemeris gives).
 //!
-//! The broadcast orbit and clock's error along a range, for the single point's weights
-//! ([`Orbit::ephemeris_sd_m`]): 5 m for GLONASS, as RTKLIB's `ERREPH_GLO` (against the
+//! The broadcast orbit and clock's error along a range, for the codes' weights in single
+//! points and in the tight filter ([`Orbit::ephemeris_sd_m`]): 5 m for GLONASS, as RTKLIB's `ERREPH_GLO` (against the
 //! Skydel oracle's truth its broadcast orbits are off by up to 2.4 m, its clocks by up to
 //! 1 m); none for the Keplerian systems, whose broadcast errors (decimetres) are below the
 //! codes' own. Their messages' accuracy (URA, SISA) is a class bound of 2 m or more:

@@ -33,7 +33,10 @@
 //! signal's carrier-to-noise density (the sigma-epsilon model, Hartinger and Brunner
 //! 1999: variance proportional to `10^(-C/N0 / 10)`); satellites below the elevation mask
 //! are not used. A GLONASS pseudorange's sigma is 1.5 times that ([`GLONASS_FACTOR`], as
-//! in single points: the receivers' delays differ by FDMA channel); its Doppler's is not.
+//! in single points: the receivers' delays differ by FDMA channel), and every
+//! pseudorange's takes the broadcast orbit and clock's error in quadrature
+//! ([`SatRange::ephemeris_sd_m`]: 5 m for GLONASS, none for the others); the Dopplers'
+//! take neither.
 //!
 //! The code's errors correlated over minutes (multipath, the ionosphere's and
 //! troposphere's departures from their models, orbit and clock errors) do not average
@@ -627,6 +630,12 @@ impl<const N: usize> Aiding<N> for Source<'_> {
                 _ => 1.0,
             };
             let sd = sd0 * system * s.weighting.factor(seen.el, sat.cn0);
+            // The broadcast orbit and clock's error: the code's alone (the Doppler sees its
+            // rate, millimetres per second; the carrier's difference not at all).
+            let sd = match self.kind {
+                Kind::Pseudorange => sd.hypot(sat.ephemeris_sd_m),
+                Kind::RangeRate => sd,
+            };
             rows.push((predicted - measured, h, sd * sd, label(sat.system, sat.prn)));
         }
         if rows.is_empty() {
