@@ -136,20 +136,25 @@ def scatter(
     return float(np.sqrt(n.var() + e.var())), float(h.std()), mean
 
 
+def process_example(example: Path, out: Path) -> dict:
+    """`gnssins process EXAMPLE --out OUT` as a user runs it; its summary.json."""
+    r = subprocess.run(
+        [sys.executable, "-m", "gnssins", "process", str(example), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    return json.loads((out / "summary.json").read_text())
+
+
 @pytest.mark.skipif(not VN310.is_dir(), reason="the shared real recordings are not here")
 def test_the_real_vn310_at_rest_scatters_far_less_than_rtklib_single_points(tmp_path):
     """33 s at rest, 14-16 GPS and Galileo satellites at 5 Hz: the tightly coupled
     solution (forward and smoothed) against RTKLIB's single points of the same RINEX (the
     run's own gnss.pos: same mask, systems, ionosphere and troposphere)."""
     out = tmp_path / "out"
-    r = subprocess.run(
-        [sys.executable, "-m", "gnssins", "process", str(EXAMPLE), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert r.returncode == 0, r.stderr
-    s = json.loads((out / "summary.json").read_text())
+    s = process_example(EXAMPLE, out)
     m = s["measurements"]
     assert s["alignment"]["method"] == "static" and m["zupt"]["rejected"] == 0
     pr = m["gnss_pseudorange"]
@@ -189,15 +194,7 @@ def test_a_real_receiver_s_glonass_satellites_aid_the_vn310_at_rest(tmp_path):
     satellite on this receiver, weighted as in single points: without their broadcast
     error term the two means were 1.23 m apart)."""
     out = tmp_path / "out"
-    example = ROOT / "examples" / "vn310-reach-static" / "process.toml"
-    r = subprocess.run(
-        [sys.executable, "-m", "gnssins", "process", str(example), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert r.returncode == 0, r.stderr
-    s = json.loads((out / "summary.json").read_text())
+    s = process_example(ROOT / "examples" / "vn310-reach-static" / "process.toml", out)
     sats = s["satellites"]
     print({k: (v["satellites"], v["gnss_pseudorange"]) for k, v in sats.items()})
     assert set(sats) == {"G", "R", "E", "C"}
