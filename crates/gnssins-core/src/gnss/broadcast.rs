@@ -6,10 +6,10 @@
 //! `k` its ephemeris gives).
 //!
 //! The broadcast orbit and clock's error along a range, for the codes' weights in single
-//! points and in the tight filter ([`Orbit::ephemeris_sd_m`]): 5 m for GLONASS, as RTKLIB's `ERREPH_GLO` (against the
-//! Skydel oracle's truth its broadcast orbits are off by up to 2.4 m, its clocks by up to
-//! 1 m); none for the Keplerian systems, whose broadcast errors (decimetres) are below the
-//! codes' own. Their messages' accuracy (URA, SISA) is a class bound of 2 m or more:
+//! points and in the tight filter ([`Orbit::ephemeris_sd_m`]): 5 m for GLONASS, as
+//! RTKLIB's `ERREPH_GLO` (against the Skydel oracle's truth its broadcast orbits are off
+//! by up to 2.4 m, its clocks by up to 1 m); none for the Keplerian systems, whose
+//! broadcast errors (decimetres) are below the codes' own. Their messages' accuracy (URA, SISA) is a class bound of 2 m or more:
 //! taken as a sigma, as RTKLIB does, it weighs every satellite nearly alike whatever its
 //! elevation, and the real Reach M2's GPS single points (`tests/spp_real.rs`) scattered
 //! 4.38 m instead of 3.57 m.

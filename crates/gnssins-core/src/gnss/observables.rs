@@ -1,9 +1,9 @@
 //! The satellites of each epoch of raw observations, ready for a receiver's ranges: per
 //! tracked satellite its pseudorange, range rate (from the Doppler) and carrier phase of
-//! its system's first signal, and the satellite's position, velocity and clock at the transmission
-//! time from the broadcast ephemeris ([`super::broadcast`]). What depends on the receiver's own position (the
-//! Earth's rotation during the signal's travel, the atmosphere's delays, the elevation)
-//! is left to whoever knows it: single-point positioning ([`super::spp`]) and the tightly
+//! its system's first signal, and the satellite's position, velocity and clock at the
+//! transmission time from the broadcast ephemeris ([`super::broadcast`]). What depends on
+//! the receiver's own position (the Earth's rotation during the signal's travel, the
+//! atmosphere's delays, the elevation) is left to whoever knows it: single-point positioning ([`super::spp`]) and the tightly
 //! coupled filter's ranges ([`crate::measurements::ranging`]).
 //!
 //! The transmission time is `t_tx = t_rx - P / c - dt_sat` with the satellite clock
