@@ -204,11 +204,20 @@ def test_a_killed_worker_s_flight_is_retried_elsewhere(cluster, tmp_path):
             t0 = time.monotonic()
             while victim is None:
                 assert time.monotonic() - t0 < START_S, "no flight started"
-                busy = [a for a, keys in c.processing().items() if keys]
+                busy = [(a, keys) for a, keys in c.processing().items() if keys]
                 if busy:
-                    victim = c.scheduler_info()["workers"][busy[0]]["name"]
+                    victim = c.scheduler_info()["workers"][busy[0][0]]["name"]
+                    # The key is gnssins-flight-<name>-<digest>.
+                    name = busy[0][1][0].split("-")[2]
                 time.sleep(0.05)
-            time.sleep(1.0)  # well inside the flight
+            # Inside the flight: once its products are being written in their staging
+            # folder, and before the flight is done (a flight that ends before the kill
+            # leaves the scheduler to recompute a lost result after the batch, which is
+            # not what this tests).
+            while not any(out.glob(f"..{name}.batch-*")):
+                assert time.monotonic() - t0 < START_S, "the flight wrote nothing"
+                time.sleep(0.02)
+            assert not (out / name).exists(), "the flight ended before the kill"
             os.kill(cluster.procs[victim].pid, signal.SIGKILL)
         _, stderr = batch.communicate(timeout=BATCH_S)
     finally:
