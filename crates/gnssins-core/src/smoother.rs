@@ -722,7 +722,8 @@ impl<const N: usize> Combiner<N> {
 
     fn combine_all(self, layout: &StateLayout, imu: &[ImuSample]) -> Result<Option<Merge<N>>, CoreError> {
         let mut merge = None;
-        let mut current: Option<Change<N>> = None;
+        // The change the last batch ended with: its first epochs may still be under it.
+        let mut carried: Option<Change<N>> = None;
         for m in self.rx.iter() {
             let mut batch = match m {
                 ToCombiner::Start(m) => {
@@ -734,13 +735,15 @@ impl<const N: usize> Combiner<N> {
             let m = merge
                 .as_deref_mut()
                 .ok_or_else(|| CoreError::Output("smoother: live epochs before the combination".into()))?;
+            // The batch's changes by reference: a covariance is copied once per batch, not
+            // once per change.
             let mut changes = batch.changes.iter();
+            let mut current = carried.as_ref();
             for e in &batch.epochs {
                 if current.is_none_or(|c| c.version != e.version) {
-                    current = changes.next().copied();
+                    current = changes.next();
                 }
                 let c = current
-                    .as_ref()
                     .filter(|c| c.version == e.version)
                     .ok_or_else(|| CoreError::Output(format!("smoother: no covariance for epoch {}", e.index)))?;
                 let sample = imu
@@ -759,6 +762,8 @@ impl<const N: usize> Combiner<N> {
                     },
                 )?;
             }
+            let last = current.copied();
+            carried = last;
             batch.epochs.clear();
             batch.changes.clear();
             // The pass may have finished: then the batch is not needed.
