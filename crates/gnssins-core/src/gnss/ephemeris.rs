@@ -71,6 +71,14 @@ impl Constellation {
             Self::Glonass => super::glonass::OMEGA_E,
         }
     }
+    /// The system's code sigma over GPS's (RTKLIB's `EFACT_*`): 1.5 for GLONASS (its wider
+    /// chips and the receivers' delays by FDMA channel), 1 for the others.
+    pub fn code_sd_factor(self) -> f64 {
+        match self {
+            Self::Glonass => 1.5,
+            Self::Gps | Self::Galileo | Self::BeiDou => 1.0,
+        }
+    }
     /// The relativistic clock constant `F = -2 sqrt(mu) / c^2` (s/m^0.5).
     pub fn relativistic_f(self) -> f64 {
         -2.0 * self.mu().sqrt() / (C_LIGHT * C_LIGHT)

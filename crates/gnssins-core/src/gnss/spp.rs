@@ -12,7 +12,7 @@
 //! `rho + c dt_rx(system) - c (dt_sat - TGD) + I + T`, and its variance (as RTKLIB's
 //! `varerr` with its default factors) `f^2 (0.3^2 + (0.3 / sin el)^2) + (0.5 I)^2 +
 //! (0.3 / (sin el + 0.1))^2 + s_eph^2` m^2, with `f` 1.5 for GLONASS and 1 for the
-//! others, and `s_eph` the broadcast orbit and clock's error, 5 m for GLONASS and none
+//! others ([`Constellation::code_sd_factor`]), and `s_eph` the broadcast orbit and clock's error, 5 m for GLONASS and none
 //! for the others ([`super::broadcast::Orbit::ephemeris_sd_m`]; RTKLIB's `vare`).
 //! Satellites below the elevation mask are left out once the position is known to
 //! within a kilometre; the iteration starts at the Earth's centre unless given a start.
@@ -25,10 +25,6 @@ use super::rinex_obs::{ObsEpoch, ObsFile};
 use crate::earth::ecef_to_geodetic;
 use crate::CoreError;
 use nalgebra::{DMatrix, DVector, Vector3};
-
-/// GLONASS's code sigma over the other systems' (RTKLIB's `EFACT_GLO`): its wider
-/// chips and the receivers' channel delays.
-pub const GLONASS_FACTOR: f64 = 1.5;
 
 /// Settings of [`solve`].
 #[derive(Debug, Clone, PartialEq)]
@@ -124,11 +120,7 @@ pub fn solve(
             let clock = clocks.iter().find(|c| c.0 == r.system).map_or(0.0, |c| c.1);
             let predicted = rho + clock - r.clock_m + iono + tropo;
             let sin_el = el.sin();
-            let code = if r.system == Constellation::Glonass {
-                GLONASS_FACTOR * GLONASS_FACTOR
-            } else {
-                1.0
-            };
+            let code = r.system.code_sd_factor().powi(2);
             let var = code * (0.09 + 0.09 / (sin_el * sin_el))
                 + (0.5 * iono).powi(2)
                 + (0.3 / (sin_el + 0.1)).powi(2)

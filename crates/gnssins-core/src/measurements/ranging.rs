@@ -32,11 +32,11 @@
 //! for both kinds, or with [`Weighting::Cn0`] `sd_zenith 10^((C_ref - C/N0) / 20)` from its
 //! signal's carrier-to-noise density (the sigma-epsilon model, Hartinger and Brunner
 //! 1999: variance proportional to `10^(-C/N0 / 10)`); satellites below the elevation mask
-//! are not used. A GLONASS pseudorange's sigma is 1.5 times that ([`GLONASS_FACTOR`], as
-//! in single points: the receivers' delays differ by FDMA channel), and every
-//! pseudorange's takes the broadcast orbit and clock's error in quadrature
-//! ([`SatRange::ephemeris_sd_m`]: 5 m for GLONASS, none for the others); the Dopplers'
-//! take neither.
+//! are not used. A GLONASS pseudorange's sigma is 1.5 times that
+//! ([`Constellation::code_sd_factor`], as in single points: the receivers' delays differ
+//! by FDMA channel), and every pseudorange's takes the broadcast orbit and clock's error
+//! in quadrature ([`SatRange::ephemeris_sd_m`]: 5 m for GLONASS, none for the others);
+//! the Dopplers' take neither.
 //!
 //! The code's errors correlated over minutes (multipath, the ionosphere's and
 //! troposphere's departures from their models, orbit and clock errors) do not average
@@ -55,7 +55,6 @@ use crate::geometry::{point_position, point_velocity};
 use crate::gnss::atmosphere::{klobuchar, look_angles, saastamoinen, scale_to, STANDARD_HUMIDITY};
 use crate::gnss::ephemeris::{sagnac_rotate, Constellation, C_LIGHT};
 use crate::gnss::observables::{RangeEpoch, SatRange};
-use crate::gnss::spp::GLONASS_FACTOR;
 use crate::kalman::{Gating, LinearizedAny};
 use crate::mechanization::NavState;
 use crate::CoreError;
@@ -625,9 +624,9 @@ impl<const N: usize> Aiding<N> for Source<'_> {
                     h[(0, o + i)] = e_n[i];
                 }
             }
-            let system = match (self.kind, sat.system) {
-                (Kind::Pseudorange, Constellation::Glonass) => GLONASS_FACTOR,
-                _ => 1.0,
+            let system = match self.kind {
+                Kind::Pseudorange => sat.system.code_sd_factor(),
+                Kind::RangeRate => 1.0,
             };
             let sd = sd0 * system * s.weighting.factor(seen.el, sat.cn0);
             // The broadcast orbit and clock's error: the code's alone (the Doppler sees its
