@@ -131,16 +131,17 @@ fn raw(sim: &sim::Simulation, nav: &NavFile, blockages: Vec<Blockage>) -> RawSim
 
 /// With the carrier phase, and `slips_per_hour` unflagged cycle slips per satellite.
 fn raw_with(sim: &sim::Simulation, nav: &NavFile, blockages: Vec<Blockage>, slips_per_hour: f64) -> RawSimulation {
-    raw_of(sim, nav, &[Constellation::Gps], blockages, slips_per_hour)
+    raw_of(sim, nav, &[Constellation::Gps], blockages, slips_per_hour, 11)
 }
 
-/// Of the constellations `systems`.
+/// Of the constellations `systems`, the noise drawn from `seed`.
 fn raw_of(
     sim: &sim::Simulation,
     nav: &NavFile,
     systems: &[Constellation],
     blockages: Vec<Blockage>,
     slips_per_hour: f64,
+    seed: u64,
 ) -> RawSimulation {
     let clock = clock();
     let cfg = RawConfig {
@@ -165,7 +166,7 @@ fn raw_of(
         },
         blockages,
         lever_arm_b: Vector3::from(LEVER),
-        seed: 11,
+        seed,
     };
     simulate_raw(&sim.gnss_truth, nav, &cfg).unwrap()
 }
@@ -316,6 +317,31 @@ impl Scored {
         }
         (sq / n.max(1) as f64).sqrt()
     }
+    /// The sum over the epochs in `(a, b)` of the squared error over sigma of the
+    /// components `idx`, averaged over the components, and the number of epochs.
+    fn window_nsq(&self, idx: &[usize], a: f64, b: f64) -> (f64, usize) {
+        let (mut sq, mut n) = (0.0, 0usize);
+        for ((t, e), s) in self.time.iter().zip(&self.err).zip(&self.sd) {
+            if *t > a && *t < b {
+                sq += idx.iter().map(|&i| (e[i] / s[i]).powi(2)).sum::<f64>() / idx.len() as f64;
+                n += 1;
+            }
+        }
+        (sq, n)
+    }
+    /// The horizontal RMS over the epochs in `(a, b)` along the unit vector `u` (north,
+    /// east) and across it.
+    fn split_rms(&self, u: nalgebra::Vector2<f64>, a: f64, b: f64) -> (f64, f64) {
+        let (mut x, mut y, mut n) = (0.0, 0.0, 0usize);
+        for (t, e) in self.time.iter().zip(&self.err) {
+            if *t > a && *t < b {
+                x += (e[0] * u.x + e[1] * u.y).powi(2);
+                y += (e[1] * u.x - e[0] * u.y).powi(2);
+                n += 1;
+            }
+        }
+        ((x / n as f64).sqrt(), (y / n as f64).sqrt())
+    }
     /// rms(error / sigma) of the components `idx`, over all epochs.
     fn nrms(&self, idx: &[usize]) -> f64 {
         let mut sq = 0.0;
@@ -349,18 +375,14 @@ struct Case {
     open: [(f64, f64); 3],
     /// rms(error / sigma) of the position, velocity and attitude.
     honesty: [[f64; 3]; 3],
-    /// Per partial sky (3, then 2 satellites): their number and the horizontal RMS in
-    /// its window.
-    partial: Vec<(usize, [f64; 3])>,
 }
 
 const COUPLINGS: [Coupling; 3] = [Coupling::Loose, Coupling::Tight, Coupling::Carrier];
 
 /// Loose coupling on the single points of the raw observations against tight coupling
 /// on the raw observations themselves (without and with the carrier phase), forward, on
-/// a 15 min flight with an IMU of `grade`: an open sky, then (with `partial`) 60 s on a
-/// survey line with three satellites, or two, and the rest open.
-fn case(name: &str, grade: &Grade, partial: bool) -> Case {
+/// a 15 min flight with an IMU of `grade` under an open sky.
+fn case(name: &str, grade: &Grade) -> Case {
     let nav = nav();
     let sim = flight(900.0, 3, grade);
     let cfg = config(grade, &sim);
@@ -407,7 +429,6 @@ fn case(name: &str, grade: &Grade, partial: bool) -> Case {
         honesty: runs
             .each_ref()
             .map(|(s, _, _)| [s.nrms(&[0, 1, 2]), s.nrms(&[3, 4, 5]), s.nrms(&[6, 7, 8])]),
-        partial: Vec::new(),
     };
     for (k, c) in COUPLINGS.iter().enumerate() {
         let ((h, v), n, (_, rejected, records)) = (out.open[k], out.honesty[k], &runs[k]);
@@ -416,55 +437,6 @@ fn case(name: &str, grade: &Grade, partial: bool) -> Case {
              rejected {rejected} of {records}",
             n[0], n[1], n[2]
         );
-    }
-    let mut out = out;
-    if partial {
-        let (a, b) = (TIME0 + 500.0, TIME0 + 560.0);
-        // A slope on the right of the survey line (heading 200 deg) hides everything
-        // below 75 deg but a sector in the south-west: 34 and 11 deg high there, and one
-        // satellite at 82 deg (G05, G20, G13), or two with a narrower sector.
-        let deg = |d: f64| d.to_radians();
-        for (keep, az_to) in [(3, 180.0), (2, 210.0)] {
-            let slope = Blockage::Sector {
-                start: a,
-                end: b,
-                az_from: deg(240.0),
-                az_to: deg(az_to),
-                below: deg(75.0),
-            };
-            let part = raw(&sim, &nav, vec![slope]);
-            let inside: Vec<usize> = part
-                .obs
-                .epochs
-                .iter()
-                .filter(|e| e.time.sow > a && e.time.sow < b)
-                .map(|e| e.satellites.len())
-                .collect();
-            assert!(
-                inside.iter().all(|n| *n == keep),
-                "satellites under the slope {inside:?}"
-            );
-            let ranges = prepare(&part.obs, &nav, &systems);
-            let spp = single_points(&part, &nav, spp_rms);
-            assert!(
-                !spp.iter().any(|g| g.time > a && g.time < b),
-                "single points under a partial sky"
-            );
-            let runs = COUPLINGS.map(|c| run(&spp, &ranges, c).0);
-            let h = runs.each_ref().map(|s| s.rms(&[0, 1], a, b));
-            println!(
-                "{name}, {keep} satellites for 60 s: horizontal loose {:.3} m, tight {:.3} m ({:.1}x), with the carrier \
-                 {:.3} m ({:.1}x); rms(err/sd) tight {:.2}, carrier {:.2}",
-                h[0],
-                h[1],
-                h[0] / h[1],
-                h[2],
-                h[0] / h[2],
-                runs[1].nrms(&[0, 1, 2]),
-                runs[2].nrms(&[0, 1, 2])
-            );
-            out.partial.push((keep, h));
-        }
     }
     out
 }
@@ -507,7 +479,7 @@ fn check_open(c: &Case) {
 #[test]
 fn tight_coupling_navigation_grade_open_sky_and_smoothed() {
     let grade = Grade::navigation();
-    check_open(&case("navigation", &grade, false));
+    check_open(&case("navigation", &grade));
     // Smoothed: both passes with the ranges (the reverse one runs the clock backward).
     let nav = nav();
     let sim = flight(900.0, 3, &grade);
@@ -587,43 +559,231 @@ fn tight_coupling_navigation_grade_open_sky_and_smoothed() {
     );
 }
 
-#[test]
-fn tight_coupling_tactical_grade_open_and_partial_sky() {
-    // The tactical IMU drifts 0.9 m in the minute without GNSS; the tight filter's
-    // three or two satellites, with a receiver clock that wanders by metres in that
-    // minute, take a fifth (3) to a half (2) off; with their carrier phases a third
-    // remains with three (3.0x), and with two as much as without (1.1x; 2.9x with the
-    // carrier noise drawn otherwise): not the fifth of the issue's goal. The two low
-    // satellites are both in the south-west: across that line nothing is measured, and
-    // the error there grows as the inertial navigation's, within its sigma.
-    let c = case("tactical", &Grade::tactical(), true);
-    check_open(&c);
-    for (keep, [hl, ht, hc]) in c.partial {
-        assert!(ht < 0.9 * hl, "{keep} satellites: tight {ht} m, loose {hl} m");
-        let bound = if keep == 3 { hl / 2.5 } else { hl };
-        assert!(
-            hc <= bound,
-            "{keep} satellites: with the carrier {hc} m, tight {ht} m, loose {hl} m"
+/// The partial skies of the 60 s window `(a, b)`, each with its name and the number of
+/// satellites it leaves. A slope on the right of the survey line (heading 200 deg) hides
+/// everything below 75 deg but a sector in the south-west: 34 and 10 deg high there and
+/// one satellite at 82 deg (G05, G20, G13), or two with a narrower sector (G05, G13). A
+/// street canyon leaves the highest three (G13, G14, G15 at 82, 64 and 51 deg), or two.
+fn partial_skies(a: f64, b: f64) -> [(&'static str, usize, Blockage); 4] {
+    let deg = |d: f64| d.to_radians();
+    let slope = |az_to: f64| Blockage::Sector {
+        start: a,
+        end: b,
+        az_from: deg(240.0),
+        az_to: deg(az_to),
+        below: deg(75.0),
+    };
+    let canyon = |keep| Blockage::Keep { start: a, end: b, keep };
+    [
+        ("slope", 3, slope(180.0)),
+        ("canyon", 3, canyon(3)),
+        ("slope", 2, slope(210.0)),
+        ("canyon", 2, canyon(2)),
+    ]
+}
+
+/// The horizontal direction (north, east) that the satellites of `epoch` decide, seen
+/// from `at`, with a receiver clock to determine beside the position: with two, the
+/// difference of their lines of sight (the sum measures the clock with the position
+/// along it, which a crystal clock's wandering drift leaves open); with three, the
+/// horizontal part of the one direction no difference measures (the normal of the plane
+/// through the three lines of sight's ends), which is the one they leave open.
+fn sky_direction(epoch: &RangeEpoch, at: &sim::TruthState) -> nalgebra::Vector2<f64> {
+    use gnssins_core::earth::geodetic_to_ecef;
+    let r = geodetic_to_ecef(at.lat, at.lon, at.height);
+    let (sl, cl, so, co) = (at.lat.sin(), at.lat.cos(), at.lon.sin(), at.lon.cos());
+    let los: Vec<Vector3<f64>> = epoch
+        .satellites
+        .iter()
+        .map(|s| {
+            let d = (Vector3::from(s.position) - r).normalize();
+            Vector3::new(
+                -sl * co * d.x - sl * so * d.y + cl * d.z,
+                -so * d.x + co * d.y,
+                -(cl * co * d.x + cl * so * d.y + sl * d.z),
+            )
+        })
+        .collect();
+    let d = match los.len() {
+        2 => los[0] - los[1],
+        3 => (los[1] - los[0]).cross(&(los[2] - los[0])),
+        n => panic!("{n} satellites"),
+    };
+    nalgebra::Vector2::new(d.x, d.y).normalize()
+}
+
+/// What the partial skies measured over the realizations, per coupling (loose, tight,
+/// tight with the carrier), in their order in [`partial_skies`].
+struct PartialSky {
+    name: &'static str,
+    satellites: usize,
+    /// Horizontal RMS in the window over all realizations (m).
+    rms: [f64; 3],
+    /// Its parts along and across the direction of [`sky_direction`] (m).
+    along: [f64; 3],
+    across: [f64; 3],
+    /// The smallest ratio of the loose filter's horizontal RMS to the carrier's in one
+    /// realization.
+    worst_carrier_ratio: f64,
+    /// rms(error / sigma) of the horizontal position in the window.
+    honesty: [f64; 3],
+}
+
+/// Realizations of the partial skies.
+const PARTIAL_REALIZATIONS: u64 = 8;
+
+/// 60 s of a partial sky in a 15 min flight, forward, over [`PARTIAL_REALIZATIONS`]
+/// realizations of the IMU's errors and the observations' noise: one realization says
+/// little, the error of a minute without GNSS being one draw of the IMU's biases (the
+/// loose filter's error in the window ranged 0.9-2.9 m with the tactical IMU). Loose
+/// coupling has no single point there; it runs once per realization, the observations
+/// outside the window being the same under every sky.
+fn partial_sky(name: &str, grade: &Grade) -> Vec<PartialSky> {
+    let nav = nav();
+    let systems = [Constellation::Gps];
+    let (a, b) = (TIME0 + 500.0, TIME0 + 560.0);
+    let skies = partial_skies(a, b);
+    let mut sq = [[0.0f64; 3]; 4];
+    let (mut along, mut across) = ([[0.0f64; 3]; 4], [[0.0f64; 3]; 4]);
+    let mut nsq = [[0.0f64; 3]; 4];
+    let mut count = 0usize;
+    let mut worst = [f64::INFINITY; 4];
+    for r in 0..PARTIAL_REALIZATIONS {
+        let sim = flight(900.0, 3 + r, grade);
+        let cfg = config(grade, &sim);
+        let run = |positions: &[GnssPosition], ranges: &[RangeEpoch], coupling: Coupling| {
+            let aid = match coupling {
+                Coupling::Loose => Aiding::default(),
+                c => aiding(&nav, ranges, &systems, c),
+            };
+            let out = process_forward(&layout(grade, coupling), &cfg, &sim.imu, positions, aid).unwrap();
+            score(&out.filter.epochs, &sim.truth, a)
+        };
+        let mut loose = None;
+        for (k, (sky, keep, blockage)) in skies.iter().enumerate() {
+            let part = raw_of(&sim, &nav, &systems, vec![*blockage], 0.0, 103 + r);
+            let inside = part.obs.epochs.iter().filter(|e| e.time.sow > a && e.time.sow < b);
+            assert!(
+                inside.clone().all(|e| e.satellites.len() == *keep),
+                "{sky}: satellites {:?}",
+                inside.map(|e| e.satellites.len()).collect::<Vec<_>>()
+            );
+            let ranges = prepare(&part.obs, &nav, &systems);
+            let mid = ranges.partition_point(|e| e.time.sow < a + 30.0);
+            let at = sim.gnss_truth.partition_point(|x| x.time < ranges[mid].time.sow - 1e-9);
+            let u = sky_direction(&ranges[mid], &sim.gnss_truth[at]);
+            // The single points' sigma: their error under the open sky (`case`).
+            let spp = single_points(&part, &nav, 0.92);
+            assert!(!spp.iter().any(|g| g.time > a && g.time < b), "{sky}: single points");
+            let loose = loose.get_or_insert_with(|| run(&spp, &ranges, Coupling::Loose));
+            let tight = [Coupling::Tight, Coupling::Carrier].map(|c| run(&spp, &ranges, c));
+            let runs = [&*loose, &tight[0], &tight[1]];
+            let h = runs.map(|s| s.rms(&[0, 1], a, b));
+            for c in 0..3 {
+                sq[k][c] += h[c] * h[c];
+                let (x, y) = runs[c].split_rms(u, a, b);
+                along[k][c] += x * x;
+                across[k][c] += y * y;
+                nsq[k][c] += runs[c].window_nsq(&[0, 1], a, b).0;
+            }
+            if k == 0 {
+                count += runs[0].window_nsq(&[0, 1], a, b).1;
+            }
+            worst[k] = worst[k].min(h[0] / h[2]);
+        }
+    }
+    let n = PARTIAL_REALIZATIONS as f64;
+    let out: Vec<PartialSky> = skies
+        .iter()
+        .enumerate()
+        .map(|(k, (sky, keep, _))| PartialSky {
+            name: sky,
+            satellites: *keep,
+            rms: sq[k].map(|x| (x / n).sqrt()),
+            along: along[k].map(|x| (x / n).sqrt()),
+            across: across[k].map(|x| (x / n).sqrt()),
+            worst_carrier_ratio: worst[k],
+            honesty: nsq[k].map(|x| (x / count as f64).sqrt()),
+        })
+        .collect();
+    for p in &out {
+        let [hl, ht, hc] = p.rms;
+        println!(
+            "{name}, {} {} satellites, 60 s, {PARTIAL_REALIZATIONS} realizations: horizontal loose {hl:.3} m, tight \
+             {ht:.3} m ({:.1}x), with the carrier {hc:.3} m ({:.1}x, the worst realization {:.1}x); window rms(err/sd) \
+             {:.2} / {:.2} / {:.2}",
+            p.name,
+            p.satellites,
+            hl / ht,
+            hl / hc,
+            p.worst_carrier_ratio,
+            p.honesty[0],
+            p.honesty[1],
+            p.honesty[2]
         );
+        let (what, al, ac) = (
+            if p.satellites == 2 { "measured" } else { "left open" },
+            p.along,
+            p.across,
+        );
+        println!(
+            "    along the direction {what}: {:.3} / {:.3} / {:.3} m; across it: {:.3} / {:.3} / {:.3} m",
+            al[0], al[1], al[2], ac[0], ac[1], ac[2]
+        );
+    }
+    out
+}
+
+/// The partial skies against the loose filter, horizontal RMS over the realizations:
+/// with three satellites and their carrier phases at most a fifth of its error, on code
+/// and Doppler alone at most `1 / tight3` of it. With two, along the direction they
+/// measure at most a fifth with the carrier (and `1 / tight2` without), and across it
+/// at most `1 / across2` (with the carrier). Sigmas honest in the window.
+fn check_partial(p: &[PartialSky], tight3: f64, tight2: f64, across2: f64) {
+    for s in p {
+        let [hl, ht, hc] = s.rms;
+        let what = format!("{} {} satellites", s.name, s.satellites);
+        if s.satellites == 3 {
+            assert!(ht <= hl / tight3, "{what}: tight {ht} m, loose {hl} m");
+            assert!(hc <= hl / 5.0, "{what}: with the carrier {hc} m, loose {hl} m");
+        } else {
+            let ([al, at, ac], [xl, _, xc]) = (s.along, s.across);
+            assert!(at <= al / tight2 && ac <= al / 5.0, "{what}: along {:?} m", s.along);
+            assert!(xc <= xl / across2, "{what}: across {:?} m", s.across);
+        }
+        for r in s.honesty {
+            assert!((0.6..1.3).contains(&r), "{what}: window rms(err/sd) {:?}", s.honesty);
+        }
     }
 }
 
 #[test]
-fn tight_coupling_mems_grade_open_and_partial_sky() {
-    // Three satellites: a fourteenth of the free-inertial 8 m; two: a third; with the
-    // carrier phases a thirtieth and 2.5x (15x and 4.2x with the carrier noise drawn
-    // otherwise: two satellites on one side of the sky).
-    let c = case("mems", &Grade::mems(), true);
-    check_open(&c);
-    for (keep, [hl, ht, hc]) in c.partial {
-        let bound = if keep == 3 { hl / 5.0 } else { hl / 2.5 };
-        assert!(ht <= bound, "{keep} satellites: tight {ht} m, loose {hl} m");
-        let bound = if keep == 3 { hl / 5.0 } else { hl / 2.0 };
-        assert!(
-            hc <= bound,
-            "{keep} satellites: with the carrier {hc} m, tight {ht} m, loose {hl} m"
-        );
-    }
+fn tight_coupling_tactical_grade_open_sky() {
+    check_open(&case("tactical", &Grade::tactical()));
+}
+
+#[test]
+fn tight_coupling_tactical_grade_partial_sky() {
+    // The loose filter drifts 1.9 m in the minute (RMS over the realizations). Three
+    // satellites: 2.6x and 2.8x on code and Doppler (slope, canyon), 5.8x and 5.0x with
+    // the carrier, the error left along the one direction they do not measure. Two: along
+    // the line they measure 3.8x and 5.7x (8.7x and 15x with the carrier), across it 1.6x
+    // and 1.8x (1.9x and 2.6x): there the position goes with the clock, so overall 2.1x
+    // (2.7x and 2.9x with the carrier), not the fifth.
+    check_partial(&partial_sky("tactical", &Grade::tactical()), 2.5, 3.5, 1.8);
+}
+
+#[test]
+fn tight_coupling_mems_grade_open_sky() {
+    check_open(&case("mems", &Grade::mems()));
+}
+
+#[test]
+fn tight_coupling_mems_grade_partial_sky() {
+    // The loose filter drifts 7.1 m. Three satellites: 4.8x and 4.0x on code and
+    // Doppler, 15x and 9.1x with the carrier. Two: along their line 5.5x and 15x (17x and
+    // 57x with the carrier), across it 2.2x and 1.6x with the carrier.
+    check_partial(&partial_sky("mems", &Grade::mems()), 3.5, 5.0, 1.5);
 }
 
 /// The ranges' model at the true state and clock: residuals of the simulated noise's
@@ -810,7 +970,7 @@ fn glonass_satellites_aid_the_filter_beside_gps() {
     let cfg = config(&grade, &sim);
     let (from, t_end) = (TIME0 + 150.0, sim.truth.last().unwrap().time);
     let both = [Constellation::Gps, Constellation::Glonass];
-    let raw = raw_of(&sim, &nav, &both, Vec::new(), 0.0);
+    let raw = raw_of(&sim, &nav, &both, Vec::new(), 0.0, 11);
     let obs = &raw.obs;
     // The header carries every slot's channel (RINEX 3.04's GLONASS SLOT / FRQ #).
     assert_eq!(obs.glonass_channels.len(), 24);
