@@ -636,8 +636,8 @@ const PARTIAL_REALIZATIONS: u64 = 8;
 /// realizations of the IMU's errors and the observations' noise: one realization says
 /// little, the error of a minute without GNSS being one draw of the IMU's biases (the
 /// loose filter's error in the window ranged 0.9-2.9 m with the tactical IMU). Loose
-/// coupling has no single point there; it runs once per realization, the observations
-/// outside the window being the same under every sky.
+/// coupling has no single point there; it runs once per realization: its forward pass
+/// in the window depends on the single points before it alone, the same under every sky.
 fn partial_sky(name: &str, grade: &Grade) -> Vec<PartialSky> {
     let nav = nav();
     let systems = [Constellation::Gps];
@@ -660,6 +660,7 @@ fn partial_sky(name: &str, grade: &Grade) -> Vec<PartialSky> {
             score(&out.filter.epochs, &sim.truth, a)
         };
         let mut loose = None;
+        let mut first_spp = None;
         for (k, (sky, keep, blockage)) in skies.iter().enumerate() {
             let part = raw_of(&sim, &nav, &systems, vec![*blockage], 0.0, 103 + r);
             let inside = part.obs.epochs.iter().filter(|e| e.time.sow > a && e.time.sow < b);
@@ -675,6 +676,11 @@ fn partial_sky(name: &str, grade: &Grade) -> Vec<PartialSky> {
             // The single points' sigma: their error under the open sky (`case`).
             let spp = single_points(&part, &nav, 0.92);
             assert!(!spp.iter().any(|g| g.time > a && g.time < b), "{sky}: single points");
+            let before: Vec<GnssPosition> = spp.iter().filter(|g| g.time < a).copied().collect();
+            assert!(
+                *first_spp.get_or_insert_with(|| before.clone()) == before,
+                "{sky}: the single points before the window differ from the first sky's"
+            );
             let loose = loose.get_or_insert_with(|| run(&spp, &ranges, Coupling::Loose));
             let tight = [Coupling::Tight, Coupling::Carrier].map(|c| run(&spp, &ranges, c));
             let runs = [&*loose, &tight[0], &tight[1]];
