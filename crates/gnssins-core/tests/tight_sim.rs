@@ -649,7 +649,12 @@ fn partial_sky(name: &str, grade: &Grade) -> Vec<PartialSky> {
     let mut count = 0usize;
     let mut worst = [f64::INFINITY; 4];
     for r in 0..PARTIAL_REALIZATIONS {
-        let sim = flight(900.0, 3 + r, grade);
+        // The flight to the window's end: what follows cannot change a forward pass in it.
+        let mut sim = flight(900.0, 3 + r, grade);
+        let end = b + 1.0;
+        sim.imu.truncate(sim.imu.partition_point(|s| s.time < end));
+        sim.gnss_truth
+            .truncate(sim.gnss_truth.partition_point(|s| s.time < end));
         let cfg = config(grade, &sim);
         let run = |positions: &[GnssPosition], ranges: &[RangeEpoch], coupling: Coupling| {
             let aid = match coupling {
