@@ -18,7 +18,8 @@ import pytest
 from gnssins.config import load_config, per_axis
 from gnssins.errors import InputError
 from gnssins.run.process import process_file
-from gnssins.sim import SimConfig, profile_errors, simulate, write_simulation
+from gnssins.io.gnss import satellite_name
+from gnssins.sim import RAW_ERROR_HEADER, SimConfig, profile_errors, simulate, write_simulation
 
 from .truth import position_per_axis
 
@@ -553,6 +554,55 @@ def test_a_tuned_config_written_elsewhere_keeps_its_raw_gnss_paths(flight: Path,
     assert (dst.parent / moved.gnss_raw.rover).resolve() == (flight / "rover.obs").resolve()
     assert (dst.parent / moved.gnss_raw.nav[0]).resolve() == (flight / NAV.name).resolve()
     assert (dst.parent / moved.input.imu).resolve() == (flight / cfg.input.imu).resolve()
+
+
+def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> None:
+    """SimConfig.raw_ephemeris_error_time_s: per satellite a Gauss-Markov error along the
+    range of the sigma the filter weighs its system by (GLONASS 5 m, GPS 0), on the
+    pseudorange exactly as rover_errors.csv gives it (against the same flight without it,
+    whose other errors are the same), of that correlation over an epoch."""
+    glonass = NAV.parent / "SkydelRINEX_S_20238959_1800S_RN.rnx"
+    flight = {
+        "duration_s": 400.0,
+        "rest_s": 60.0,
+        "imu_rate_hz": 50.0,
+        "gps_week": 2244,
+        "start_tow_s": 36_600.0,
+        "raw_nav": [str(NAV), str(glonass)],
+        "raw_systems": "GR",
+        "seed": 5,
+    }
+    plain = simulate(SimConfig(**flight))
+    tau = 20.0
+    sim = simulate(SimConfig(**flight, raw_ephemeris_error_time_s=tau))
+    with pytest.raises(InputError, match="positive"):
+        simulate(SimConfig(**flight, raw_ephemeris_error_time_s=0.0))
+    assert sim.raw_errors is not None and plain.raw_errors is not None
+    names = RAW_ERROR_HEADER.split(",")
+    col = {n: k for k, n in enumerate(names)}
+    e = sim.raw_errors
+    eph = e[:, col["ephemeris_m"]]
+    system = (e[:, col["satellite"]] // 256).astype(int)
+    gps, glo = system == ord("G"), system == ord("R")
+    assert gps.sum() > 10_000 and glo.sum() > 10_000
+    assert np.all(eph[gps] == 0.0) and np.all(plain.raw_errors[:, col["ephemeris_m"]] == 0.0)
+    print(f"GLONASS broadcast error: sd {np.std(eph[glo]):.2f} m")
+    assert abs(np.std(eph[glo]) / 5.0 - 1.0) < 0.25
+    a, b = _c1c(plain.raw_rinex or ""), _c1c(sim.raw_rinex or "")
+    assert a.keys() == b.keys() and len(a) == len(e)
+    keys = [
+        (float(t) % 86_400.0, satellite_name(int(s)))
+        for t, s in zip(e[:, col["time_s"]], e[:, col["satellite"]], strict=True)
+    ]
+    diff = np.array([b[k] - a[k] for k in keys])
+    assert np.max(np.abs(diff - eph)) < 1.5e-3
+    # Each satellite's change from epoch to epoch (0.2 s): 5 m sqrt(2 (1 - exp(-0.2 / tau))).
+    steps = np.concatenate(
+        [np.diff(eph[e[:, col["satellite"]] == sat]) for sat in np.unique(e[glo][:, col["satellite"]])]
+    )
+    want = 5.0 * np.sqrt(2.0 * (1.0 - np.exp(-0.2 / tau)))
+    print(f"its change per epoch: sd {np.std(steps):.4f} m ({want:.4f} m)")
+    assert abs(np.std(steps) / want - 1.0) < 0.03
 
 
 def test_glonass_beside_gps_in_the_product(tmp_path: Path) -> None:

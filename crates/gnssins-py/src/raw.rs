@@ -67,6 +67,8 @@ pub struct RawSimArgs {
     multipath_time_s: f64,
     /// The ionosphere simulated is 1 + this times the broadcast model's.
     iono_error: f64,
+    /// The broadcast orbits' error's correlation time (s), or None: none.
+    ephemeris_error_time_s: Option<f64>,
     clock: String,
     clock_bias_m: f64,
     clock_drift_mps: f64,
@@ -296,9 +298,10 @@ pub struct RawText {
 }
 
 /// Columns of [`RawText::errors`]: time (s), satellite label, elevation (rad), receiver
-/// clock bias (m) and drift (m/s), ionosphere, troposphere, multipath, pseudorange noise
-/// (m), range-rate noise (m/s), carrier noise (m; NaN without a phase).
-pub const ERROR_COLUMNS: usize = 11;
+/// clock bias (m) and drift (m/s), ionosphere, troposphere, multipath, broadcast orbit
+/// and clock, pseudorange noise (m), range-rate noise (m/s), carrier noise (m; NaN
+/// without a phase).
+pub const ERROR_COLUMNS: usize = 12;
 
 /// The raw observations of the truth at the GNSS epochs and their truth.
 ///
@@ -333,6 +336,7 @@ fn simulate_at(
         multipath_time_s: a.multipath_time_s,
         klobuchar,
         iono_error: a.iono_error,
+        ephemeris_error_time_s: a.ephemeris_error_time_s,
         troposphere: true,
         clock: ClockTruth {
             bias_m: a.clock_bias_m,
@@ -376,6 +380,7 @@ fn simulate_at(
                 e.iono_m,
                 e.tropo_m,
                 e.multipath_m,
+                e.ephemeris_m,
                 e.pseudorange_noise_m,
                 e.range_rate_noise_mps,
                 e.carrier_noise_m.unwrap_or(f64::NAN),

@@ -220,6 +220,10 @@ class SimConfig:
     raw_weighting: str = "elevation"
     raw_multipath_time_s: float = 60.0
     raw_iono_error: float = 0.0
+    # The broadcast orbits' and clocks' error along each range, per satellite a
+    # Gauss-Markov process of this correlation time (s; none: exact orbits) and the sigma
+    # the filter weighs its system by (GLONASS 5 m, the others 0).
+    raw_ephemeris_error_time_s: float | None = None
     raw_clock: str = "tcxo"
     raw_clock_bias_m: float = 250.0
     raw_clock_drift_mps: float = 40.0
@@ -399,6 +403,7 @@ class SimConfig:
             "noise_weighting": self.raw_weighting,
             "multipath_time_s": self.raw_multipath_time_s,
             "iono_error": self.raw_iono_error,
+            "ephemeris_error_time_s": self.raw_ephemeris_error_time_s,
             "clock": self.raw_clock,
             "clock_bias_m": self.raw_clock_bias_m,
             "clock_drift_mps": self.raw_clock_drift_mps,
@@ -684,14 +689,15 @@ def write_simulation(
 #: The columns of ``rover_errors.csv``: a line per epoch and satellite.
 RAW_ERROR_HEADER = (
     "time_s,satellite,elevation_deg,clock_bias_m,clock_drift_mps,iono_m,tropo_m,multipath_m,"
-    "pseudorange_noise_m,range_rate_noise_mps,carrier_noise_m"
+    "ephemeris_m,pseudorange_noise_m,range_rate_noise_mps,carrier_noise_m"
 )
 
 
 def _write_raw_errors(path: Path, r: SimResult) -> None:
     """Every raw observation's error terms (:data:`RAW_ERROR_HEADER`): the pseudorange is
-    the range plus the clocks plus iono + tropo + multipath + noise; the carrier phase (m)
-    the same with -iono, no multipath, and its own noise (empty without a phase)."""
+    the range plus the clocks plus iono + tropo + multipath + ephemeris + noise; the
+    carrier phase (m) the same with -iono, no multipath, and its own noise (empty without
+    a phase)."""
     e = r.raw_errors
     assert e is not None
     labels, which = np.unique(e[:, 1], return_inverse=True)
@@ -699,8 +705,8 @@ def _write_raw_errors(path: Path, r: SimResult) -> None:
         np.char.mod("%.3f", e[:, 0]),
         np.array([satellite_name(v) for v in labels])[which],
         np.char.mod("%.4f", e[:, 2] / DEG),
-        *(np.char.mod("%.6f", e[:, k]) for k in range(3, 10)),
-        np.where(np.isfinite(e[:, 10]), np.char.mod("%.6f", e[:, 10]), ""),
+        *(np.char.mod("%.6f", e[:, k]) for k in range(3, 11)),
+        np.where(np.isfinite(e[:, 11]), np.char.mod("%.6f", e[:, 11]), ""),
     ]
     with atomic_file(path) as t:
         np.savetxt(

@@ -25,7 +25,12 @@
 //! a first-order Gauss-Markov process of standard deviation `sd_mp / sin(el)` and
 //! correlation time `tau_mp` (new at each arc; on the pseudorange alone: the carrier's
 //! multipath is a few millimetres), and an ionosphere `(1 + e) I` off the broadcast
-//! model by the fraction `e`. Every observation's error terms are kept beside it
+//! model by the fraction `e`; and the broadcast orbit and clock's error along each range,
+//! per satellite a first-order Gauss-Markov process of the standard deviation its
+//! system's broadcast model is known to ([`Orbit::ephemeris_sd_m`]: 5 m for GLONASS, 0
+//! for the Keplerian systems, as the filter weighs them) and correlation time
+//! `tau_eph`, on the pseudorange and the carrier phase alike (the satellite's, not the
+//! arc's: it goes on through a gap). Every observation's error terms are kept beside it
 //! ([`ObsErrors`]).
 //!
 //! Satellites below the elevation cutoff are not tracked, and [`Blockage`] takes away
@@ -58,6 +63,8 @@ pub const STREAM_CARRIER: u64 = 6;
 pub const STREAM_SLIPS: u64 = 7;
 /// Of the code multipath.
 pub const STREAM_MULTIPATH: u64 = 8;
+/// Of the broadcast orbits' error.
+pub const STREAM_EPHEMERIS: u64 = 9;
 
 /// The receiver clock's truth: bias and drift at the first epoch and the densities of
 /// their white noises (the filter's [`crate::measurements::ranging::ReceiverClock`]
@@ -139,6 +146,9 @@ pub struct RawConfig {
     pub klobuchar: Option<([f64; 4], [f64; 4])>,
     /// The ionosphere simulated is `1 + iono_error` times the broadcast model's.
     pub iono_error: f64,
+    /// The correlation time (s) of the broadcast orbits' error, or None: the broadcast
+    /// orbits and clocks are exact.
+    pub ephemeris_error_time_s: Option<f64>,
     /// Whether the signals are delayed by the troposphere.
     pub troposphere: bool,
     /// The receiver clock.
@@ -165,8 +175,8 @@ pub struct RawSimulation {
 }
 
 /// The error terms of one satellite's observations at one epoch (m, m/s): the
-/// pseudorange is the range plus clocks plus `iono + tropo + multipath + noise`, the
-/// carrier phase (m) the same with `-iono`, no multipath and its own noise.
+/// pseudorange is the range plus clocks plus `iono + tropo + multipath + ephemeris +
+/// noise`, the carrier phase (m) the same with `-iono`, no multipath and its own noise.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObsErrors {
     /// Epoch index.
@@ -183,6 +193,9 @@ pub struct ObsErrors {
     pub tropo_m: f64,
     /// Code multipath (m).
     pub multipath_m: f64,
+    /// The broadcast orbit and clock's error along the range (m), on the code and the
+    /// carrier phase.
+    pub ephemeris_m: f64,
     /// Pseudorange white noise (m).
     pub pseudorange_noise_m: f64,
     /// Range-rate white noise (m/s).
@@ -255,7 +268,10 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
     }
     let c = &cfg.clock;
     let carrier_ok = cfg.carrier_sd_m.is_none_or(|sd| sd >= 0.0) && cfg.slips_per_hour >= 0.0;
-    let multipath_ok = cfg.multipath_sd_m >= 0.0 && cfg.multipath_time_s > 0.0 && cfg.iono_error > -1.0;
+    let multipath_ok = cfg.multipath_sd_m >= 0.0
+        && cfg.multipath_time_s > 0.0
+        && cfg.iono_error > -1.0
+        && cfg.ephemeris_error_time_s.is_none_or(|t| t > 0.0);
     if !(multipath_ok
         && cfg.pseudorange_sd_m >= 0.0
         && cfg.range_rate_sd_mps >= 0.0
@@ -264,8 +280,8 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
         && carrier_ok)
     {
         return bad(
-            "sigmas, densities and slip rates must not be negative, the multipath's time positive, \
-             the ionosphere's error above -1"
+            "sigmas, densities and slip rates must not be negative, the multipath's and the orbits' \
+             error times positive, the ionosphere's error above -1"
                 .into(),
         );
     }
@@ -311,10 +327,27 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
     // Per satellite: its multipath's unit-variance state and the last epoch tracked.
     let mut multipath: std::collections::HashMap<(Constellation, u8), (f64, usize)> = std::collections::HashMap::new();
     let prn_list = nav.satellites();
+    let mut ephemeris_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    ephemeris_rng.set_stream(STREAM_EPHEMERIS);
+    // Per satellite of the systems simulated, in `prn_list`'s order: its orbit error's
+    // unit-variance state, drawn for every satellite at every epoch whether seen or not.
+    let mut ephemeris: Vec<f64> = Vec::new();
     let h = 5e-3;
     for (k, s) in truth.iter().enumerate() {
         // The interval since the previous epoch (0 at the first).
         let dt = if k > 0 { s.time - truth[k - 1].time } else { 0.0 };
+        if let Some(tau) = cfg.ephemeris_error_time_s {
+            let phi = (-dt / tau).exp();
+            ephemeris.resize(prn_list.len(), f64::NAN);
+            for z in &mut ephemeris {
+                let w: f64 = StandardNormal.sample(&mut ephemeris_rng);
+                *z = if z.is_nan() {
+                    w
+                } else {
+                    phi * *z + (1.0 - phi * phi).sqrt() * w
+                };
+            }
+        }
         if k > 0 {
             // The exact discretization of the bias-drift model.
             let q = Matrix2::new(
@@ -344,7 +377,10 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
         // (m, without ambiguity and noise).
         let mut seen: Vec<(Constellation, u8, f64, f64, f64, f64, f64)> = Vec::new();
         let mut terms: Vec<ObsErrors> = Vec::new();
-        for &(sys, prn) in prn_list.iter().filter(|(sys, _)| cfg.systems.contains(sys)) {
+        for (j, &(sys, prn)) in prn_list.iter().enumerate() {
+            if !cfg.systems.contains(&sys) {
+                continue;
+            }
             let ts = SystemTime {
                 week: t.week,
                 sow: t.sow - lag,
@@ -413,9 +449,12 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
                 white(normal(), cfg.pseudorange_sd_m),
                 white(normal(), cfg.range_rate_sd_mps),
             );
-            let pr = rho + clock.x - sat_clock + iono + tropo + mp + n_pr;
+            // The broadcast error's rate (its change over a correlation time of minutes)
+            // is left out of the range rate.
+            let eph = ephemeris.get(j).map_or(0.0, |z| z * e.ephemeris_sd_m());
+            let pr = rho + clock.x - sat_clock + iono + tropo + mp + eph + n_pr;
             let rr = rate + clock.y + n_rr;
-            let phase = rho + clock.x - sat_clock - iono + tropo;
+            let phase = rho + clock.x - sat_clock - iono + tropo + eph;
             seen.push((sys, prn, el, pr, rr, f, phase));
             terms.push(ObsErrors {
                 epoch: k,
@@ -425,6 +464,7 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
                 iono_m: iono,
                 tropo_m: tropo,
                 multipath_m: mp,
+                ephemeris_m: eph,
                 pseudorange_noise_m: n_pr,
                 range_rate_noise_mps: n_rr,
                 carrier_noise_m: None,
