@@ -17,8 +17,8 @@ import pytest
 
 from gnssins.config import load_config, per_axis
 from gnssins.errors import InputError
-from gnssins.run.process import process_file
 from gnssins.io.gnss import satellite_name
+from gnssins.run.process import process_file
 from gnssins.sim import RAW_ERROR_HEADER, SimConfig, profile_errors, simulate, write_simulation
 
 from .truth import position_per_axis
@@ -597,9 +597,8 @@ def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> 
     diff = np.array([b[k] - a[k] for k in keys])
     assert np.max(np.abs(diff - eph)) < 1.5e-3
     # Each satellite's change from epoch to epoch (0.2 s): 5 m sqrt(2 (1 - exp(-0.2 / tau))).
-    steps = np.concatenate(
-        [np.diff(eph[e[:, col["satellite"]] == sat]) for sat in np.unique(e[glo][:, col["satellite"]])]
-    )
+    label = e[:, col["satellite"]]
+    steps = np.concatenate([np.diff(eph[label == sat]) for sat in np.unique(label[glo])])
     want = 5.0 * np.sqrt(2.0 * (1.0 - np.exp(-0.2 / tau)))
     print(f"its change per epoch: sd {np.std(steps):.4f} m ({want:.4f} m)")
     assert abs(np.std(steps) / want - 1.0) < 0.03
