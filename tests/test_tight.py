@@ -560,7 +560,8 @@ def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> 
     """SimConfig.raw_ephemeris_error_time_s: per satellite a Gauss-Markov error along the
     range of the sigma the filter weighs its system by (GLONASS 5 m, GPS 0), on the
     pseudorange exactly as rover_errors.csv gives it (against the same flight without it,
-    whose other errors are the same), of that correlation over an epoch."""
+    whose other errors are the same), the same on the base station's (the satellites'
+    error, which differencing cancels), of that correlation over an epoch."""
     glonass = NAV.parent / "SkydelRINEX_S_20238959_1800S_RN.rnx"
     flight = {
         "duration_s": 400.0,
@@ -572,6 +573,8 @@ def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> 
         "raw_systems": "GR",
         "seed": 5,
     }
+    # With a base station, whose receiver has noise of its own but sees the same orbits.
+    flight["raw_base_offset_m"] = (300.0, -200.0, 5.0)
     plain = simulate(SimConfig(**flight))
     tau = 20.0
     sim = simulate(SimConfig(**flight, raw_ephemeris_error_time_s=tau))
@@ -596,6 +599,10 @@ def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> 
     ]
     diff = np.array([b[k] - a[k] for k in keys])
     assert np.max(np.abs(diff - eph)) < 1.5e-3
+    base_a, base_b = _c1c(plain.raw_base_rinex or ""), _c1c(sim.raw_base_rinex or "")
+    both = [(k, x) for k, x in zip(keys, eph, strict=True) if k in base_a]
+    assert len(both) > 0.9 * len(keys)
+    assert max(abs(base_b[k] - base_a[k] - x) for k, x in both) < 1.5e-3
     # Each satellite's change from epoch to epoch (0.2 s): 5 m sqrt(2 (1 - exp(-0.2 / tau))).
     label = e[:, col["satellite"]]
     steps = np.concatenate([np.diff(eph[label == sat]) for sat in np.unique(label[glo])])

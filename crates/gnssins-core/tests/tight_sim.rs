@@ -157,7 +157,7 @@ fn raw_of(
         multipath_time_s: 60.0,
         klobuchar: nav.klobuchar,
         iono_error: 0.0,
-        ephemeris_error_time_s: None,
+        ephemeris_error: None,
         troposphere: true,
         clock: ClockTruth {
             bias_m: 250.0,

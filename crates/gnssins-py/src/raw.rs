@@ -283,7 +283,8 @@ pub fn simulate_base(
         ..*a
     };
     let position = *gnssins_core::earth::geodetic_to_ecef(base.lat, base.lon, base.height).as_ref();
-    let base = simulate_at(&still, [0.0; 3], seed.wrapping_add(1), &b, Some(position))?;
+    // Noise of its own; the satellites' orbit errors are the rover's.
+    let base = simulate_at(&still, [0.0; 3], [seed.wrapping_add(1), seed], &b, Some(position))?;
     Ok(Some((base.rinex, position)))
 }
 
@@ -309,13 +310,14 @@ pub const ERROR_COLUMNS: usize = 12;
 /// A navigation file that cannot be read, settings the simulator refuses, no ephemeris
 /// for the simulated times.
 pub fn simulate(truth: &[TruthState], lever_arm_b: [f64; 3], seed: u64, a: &RawSimArgs) -> PyResult<RawText> {
-    simulate_at(truth, lever_arm_b, seed, a, None)
+    simulate_at(truth, lever_arm_b, [seed, seed], a, None)
 }
 
+/// With the seeds of the receiver's noise and of the satellites' orbit errors.
 fn simulate_at(
     truth: &[TruthState],
     lever_arm_b: [f64; 3],
-    seed: u64,
+    [seed, orbit_seed]: [u64; 2],
     a: &RawSimArgs,
     approx_position: Option<[f64; 3]>,
 ) -> PyResult<RawText> {
@@ -336,7 +338,12 @@ fn simulate_at(
         multipath_time_s: a.multipath_time_s,
         klobuchar,
         iono_error: a.iono_error,
-        ephemeris_error_time_s: a.ephemeris_error_time_s,
+        ephemeris_error: a
+            .ephemeris_error_time_s
+            .map(|time_s| gnssins_core::sim::raw::EphemerisError {
+                time_s,
+                seed: orbit_seed,
+            }),
         troposphere: true,
         clock: ClockTruth {
             bias_m: a.clock_bias_m,

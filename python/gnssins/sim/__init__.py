@@ -467,7 +467,7 @@ class SimResult:
     raw_rinex: str | None = None
     #: (m, 2) the receiver clock's true bias (m) and drift (m/s) at each GNSS epoch.
     raw_clock: np.ndarray | None = None
-    #: (k, 11) every raw observation's error terms (:data:`RAW_ERROR_HEADER`; the label a
+    #: (k, 12) every raw observation's error terms (:data:`RAW_ERROR_HEADER`; the label a
     #: satellite's letter code times 256 plus its number, the elevation in rad).
     raw_errors: np.ndarray | None = None
     #: The base station's RINEX 3 text (``raw_base_offset_m``) and its true position

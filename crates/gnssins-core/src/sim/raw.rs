@@ -117,6 +117,17 @@ impl Blockage {
     }
 }
 
+/// The broadcast orbits' and clocks' simulated error (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EphemerisError {
+    /// Correlation time (s).
+    pub time_s: f64,
+    /// Seed of the satellites' errors: the satellites', not a receiver's, so receivers
+    /// simulated at the same epochs with the same seed here (a rover and its base) see
+    /// the same errors.
+    pub seed: u64,
+}
+
 /// What to simulate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RawConfig {
@@ -146,9 +157,8 @@ pub struct RawConfig {
     pub klobuchar: Option<([f64; 4], [f64; 4])>,
     /// The ionosphere simulated is `1 + iono_error` times the broadcast model's.
     pub iono_error: f64,
-    /// The correlation time (s) of the broadcast orbits' error, or None: the broadcast
-    /// orbits and clocks are exact.
-    pub ephemeris_error_time_s: Option<f64>,
+    /// The broadcast orbits' error, or None: the broadcast orbits and clocks are exact.
+    pub ephemeris_error: Option<EphemerisError>,
     /// Whether the signals are delayed by the troposphere.
     pub troposphere: bool,
     /// The receiver clock.
@@ -271,7 +281,7 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
     let multipath_ok = cfg.multipath_sd_m >= 0.0
         && cfg.multipath_time_s > 0.0
         && cfg.iono_error > -1.0
-        && cfg.ephemeris_error_time_s.is_none_or(|t| t > 0.0);
+        && cfg.ephemeris_error.is_none_or(|e| e.time_s > 0.0);
     if !(multipath_ok
         && cfg.pseudorange_sd_m >= 0.0
         && cfg.range_rate_sd_mps >= 0.0
@@ -327,7 +337,7 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
     // Per satellite: its multipath's unit-variance state and the last epoch tracked.
     let mut multipath: std::collections::HashMap<(Constellation, u8), (f64, usize)> = std::collections::HashMap::new();
     let prn_list = nav.satellites();
-    let mut ephemeris_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut ephemeris_rng = ChaCha8Rng::seed_from_u64(cfg.ephemeris_error.map_or(0, |e| e.seed));
     ephemeris_rng.set_stream(STREAM_EPHEMERIS);
     // Per satellite of the systems simulated, in `prn_list`'s order: its orbit error's
     // unit-variance state, drawn for every satellite at every epoch whether seen or not.
@@ -336,8 +346,8 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
     for (k, s) in truth.iter().enumerate() {
         // The interval since the previous epoch (0 at the first).
         let dt = if k > 0 { s.time - truth[k - 1].time } else { 0.0 };
-        if let Some(tau) = cfg.ephemeris_error_time_s {
-            let phi = (-dt / tau).exp();
+        if let Some(err) = cfg.ephemeris_error {
+            let phi = (-dt / err.time_s).exp();
             ephemeris.resize(prn_list.len(), f64::NAN);
             for z in &mut ephemeris {
                 let w: f64 = StandardNormal.sample(&mut ephemeris_rng);
