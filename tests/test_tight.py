@@ -578,7 +578,7 @@ def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> 
     plain = simulate(SimConfig(**flight))
     tau = 20.0
     sim = simulate(SimConfig(**flight, raw_ephemeris_error_time_s=tau))
-    with pytest.raises(InputError, match="positive"):
+    with pytest.raises(InputError, match="raw_ephemeris_error_time_s: must be positive"):
         simulate(SimConfig(**flight, raw_ephemeris_error_time_s=0.0))
     assert sim.raw_errors is not None and plain.raw_errors is not None
     names = RAW_ERROR_HEADER.split(",")

@@ -307,6 +307,9 @@ class SimConfig:
             raise InputError("lever_arm_m: needs three values (x forward, y right, z down)")
         if self.vehicle not in VEHICLES:
             raise InputError(f"vehicle: must be one of {', '.join(VEHICLES)}, got {self.vehicle!r}")
+        tau = self.raw_ephemeris_error_time_s
+        if tau is not None and not tau > 0.0:
+            raise InputError(f"raw_ephemeris_error_time_s: must be positive (or null), got {tau}")
 
     def to_core(self) -> dict[str, Any]:
         """The SI mapping the core's ``simulate`` takes."""
