@@ -8,6 +8,7 @@ sky) are in crates/gnssins-core/tests/tight_sim.rs."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -556,12 +557,26 @@ def test_a_tuned_config_written_elsewhere_keeps_its_raw_gnss_paths(flight: Path,
     assert (dst.parent / moved.input.imu).resolve() == (flight / cfg.input.imu).resolve()
 
 
+def _d1c(obs: str) -> dict[tuple[float, str], float]:
+    """Every satellite's D1C (Hz) of a simulated rover.obs with carrier phases (the third
+    field), by epoch and name."""
+    out: dict[tuple[float, str], float] = {}
+    t = 0.0
+    for line in obs.split("END OF HEADER", 1)[1].splitlines()[1:]:
+        if line.startswith(">"):
+            f = line[2:].split()
+            t = int(f[3]) * 3600 + int(f[4]) * 60 + float(f[5])
+        else:
+            out[(t, line[:3])] = float(line[35:49])
+    return out
+
+
 def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> None:
-    """SimConfig.raw_ephemeris_error_time_s: per satellite a Gauss-Markov error along the
-    range of the sigma the filter weighs its system by (GLONASS 5 m, GPS 0), on the
-    pseudorange exactly as rover_errors.csv gives it (against the same flight without it,
-    whose other errors are the same), the same on the base station's (the satellites'
-    error, which differencing cancels), of that correlation over an epoch."""
+    """SimConfig.raw_ephemeris_error_period_s: per satellite a sinusoid of that period
+    along the range, of the sigma the filter weighs its system by (GLONASS 5 m, GPS 0), on
+    the pseudorange exactly as rover_errors.csv gives it and its rate on the Doppler
+    (against the same flight without it, whose other errors are the same), the same on the
+    base station's codes (the satellites' error, which differencing cancels)."""
     glonass = NAV.parent / "SkydelRINEX_S_20238959_1800S_RN.rnx"
     flight = {
         "duration_s": 400.0,
@@ -571,44 +586,55 @@ def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> 
         "start_tow_s": 36_600.0,
         "raw_nav": [str(NAV), str(glonass)],
         "raw_systems": "GR",
+        # A base station: noise of its own, the same orbits.
+        "raw_base_offset_m": (300.0, -200.0, 5.0),
         "seed": 5,
     }
-    # With a base station, whose receiver has noise of its own but sees the same orbits.
-    flight["raw_base_offset_m"] = (300.0, -200.0, 5.0)
     plain = simulate(SimConfig(**flight))
-    tau = 20.0
-    sim = simulate(SimConfig(**flight, raw_ephemeris_error_time_s=tau))
-    with pytest.raises(InputError, match="raw_ephemeris_error_time_s: must be positive"):
-        simulate(SimConfig(**flight, raw_ephemeris_error_time_s=0.0))
+    period = 120.0
+    sim = simulate(SimConfig(**flight, raw_ephemeris_error_period_s=period))
+    with pytest.raises(InputError, match="raw_ephemeris_error_period_s: must be positive"):
+        simulate(SimConfig(**flight, raw_ephemeris_error_period_s=0.0))
     assert sim.raw_errors is not None and plain.raw_errors is not None
-    names = RAW_ERROR_HEADER.split(",")
-    col = {n: k for k, n in enumerate(names)}
+    col = {n: k for k, n in enumerate(RAW_ERROR_HEADER.split(","))}
     e = sim.raw_errors
-    eph = e[:, col["ephemeris_m"]]
-    system = (e[:, col["satellite"]] // 256).astype(int)
-    gps, glo = system == ord("G"), system == ord("R")
+    eph, t, label = e[:, col["ephemeris_m"]], e[:, col["time_s"]], e[:, col["satellite"]]
+    gps, glo = label // 256 == ord("G"), label // 256 == ord("R")
     assert gps.sum() > 10_000 and glo.sum() > 10_000
     assert np.all(eph[gps] == 0.0) and np.all(plain.raw_errors[:, col["ephemeris_m"]] == 0.0)
-    print(f"GLONASS broadcast error: sd {np.std(eph[glo]):.2f} m")
-    assert abs(np.std(eph[glo]) / 5.0 - 1.0) < 0.25
+    # Per GLONASS satellite exactly a sinusoid of the period; its rate for the Doppler.
+    w = 2.0 * np.pi / period
+    rate = np.zeros_like(eph)
+    for sat in np.unique(label[glo]):
+        m = label == sat
+        basis = np.column_stack([np.cos(w * t[m]), np.sin(w * t[m])])
+        (a, b), *_ = np.linalg.lstsq(basis, eph[m], rcond=None)
+        assert np.max(np.abs(basis @ [a, b] - eph[m])) < 1e-6
+        rate[m] = w * (b * np.cos(w * t[m]) - a * np.sin(w * t[m]))
+    rms = float(np.sqrt(np.mean(eph[glo] ** 2)))
+    print(f"GLONASS broadcast error: RMS {rms:.2f} m over {np.unique(label[glo]).size} satellites")
+    assert 0.65 < rms / 5.0 < 1.35
+    keys = [(float(x) % 86_400.0, satellite_name(int(s))) for x, s in zip(t, label, strict=True)]
     a, b = _c1c(plain.raw_rinex or ""), _c1c(sim.raw_rinex or "")
     assert a.keys() == b.keys() and len(a) == len(e)
-    keys = [
-        (float(t) % 86_400.0, satellite_name(int(s)))
-        for t, s in zip(e[:, col["time_s"]], e[:, col["satellite"]], strict=True)
-    ]
-    diff = np.array([b[k] - a[k] for k in keys])
-    assert np.max(np.abs(diff - eph)) < 1.5e-3
+    assert max(abs(b[k] - a[k] - x) for k, x in zip(keys, eph, strict=True)) < 1.5e-3
     base_a, base_b = _c1c(plain.raw_base_rinex or ""), _c1c(sim.raw_base_rinex or "")
     both = [(k, x) for k, x in zip(keys, eph, strict=True) if k in base_a]
     assert len(both) > 0.9 * len(keys)
     assert max(abs(base_b[k] - base_a[k] - x) for k, x in both) < 1.5e-3
-    # Each satellite's change from epoch to epoch (0.2 s): 5 m sqrt(2 (1 - exp(-0.2 / tau))).
-    label = e[:, col["satellite"]]
-    steps = np.concatenate([np.diff(eph[label == sat]) for sat in np.unique(label[glo])])
-    want = 5.0 * np.sqrt(2.0 * (1.0 - np.exp(-0.2 / tau)))
-    print(f"its change per epoch: sd {np.std(steps):.4f} m ({want:.4f} m)")
-    assert abs(np.std(steps) / want - 1.0) < 0.03
+    # The Doppler (Hz, -rate / lambda) on each slot's own G1 carrier.
+    header = (sim.raw_rinex or "").split("END OF HEADER")[0]
+    slots = "".join(x[:60] for x in header.splitlines() if "GLONASS SLOT / FRQ #" in x)
+    channel = {f"R{int(n):02d}": int(k) for n, k in re.findall(r"R(\d\d)\s+(-?\d+)", slots)}
+    da, db = _d1c(plain.raw_rinex or ""), _d1c(sim.raw_rinex or "")
+    worst = 0.0
+    for k, r in zip(keys, rate, strict=True):
+        if k[1].startswith("R"):
+            lam = 299_792_458.0 / (1602e6 + 0.5625e6 * channel[k[1]])
+            worst = max(worst, abs(-(db[k] - da[k]) * lam - r))
+    top = float(np.max(np.abs(rate)))
+    print(f"the Doppler's rate off by at most {worst:.1e} m/s (the rate up to {top:.2f})")
+    assert worst < 1e-3
 
 
 def test_glonass_beside_gps_in_the_product(tmp_path: Path) -> None:

@@ -67,8 +67,8 @@ pub struct RawSimArgs {
     multipath_time_s: f64,
     /// The ionosphere simulated is 1 + this times the broadcast model's.
     iono_error: f64,
-    /// The broadcast orbits' error's correlation time (s), or None: none.
-    ephemeris_error_time_s: Option<f64>,
+    /// The broadcast orbits' error's period (s), or None: none.
+    ephemeris_error_period_s: Option<f64>,
     clock: String,
     clock_bias_m: f64,
     clock_drift_mps: f64,
@@ -339,9 +339,9 @@ fn simulate_at(
         klobuchar,
         iono_error: a.iono_error,
         ephemeris_error: a
-            .ephemeris_error_time_s
-            .map(|time_s| gnssins_core::sim::raw::EphemerisError {
-                time_s,
+            .ephemeris_error_period_s
+            .map(|period_s| gnssins_core::sim::raw::EphemerisError {
+                period_s,
                 seed: orbit_seed,
             }),
         troposphere: true,

@@ -220,10 +220,10 @@ class SimConfig:
     raw_weighting: str = "elevation"
     raw_multipath_time_s: float = 60.0
     raw_iono_error: float = 0.0
-    # The broadcast orbits' and clocks' error along each range, per satellite a
-    # Gauss-Markov process of this correlation time (s; none: exact orbits) and the sigma
+    # The broadcast orbits' and clocks' error along each range, per satellite a sinusoid
+    # of this period (s; none: exact orbits), a random amplitude and phase, and the sigma
     # the filter weighs its system by (GLONASS 5 m, the others 0).
-    raw_ephemeris_error_time_s: float | None = None
+    raw_ephemeris_error_period_s: float | None = None
     raw_clock: str = "tcxo"
     raw_clock_bias_m: float = 250.0
     raw_clock_drift_mps: float = 40.0
@@ -307,9 +307,9 @@ class SimConfig:
             raise InputError("lever_arm_m: needs three values (x forward, y right, z down)")
         if self.vehicle not in VEHICLES:
             raise InputError(f"vehicle: must be one of {', '.join(VEHICLES)}, got {self.vehicle!r}")
-        tau = self.raw_ephemeris_error_time_s
+        tau = self.raw_ephemeris_error_period_s
         if tau is not None and not tau > 0.0:
-            raise InputError(f"raw_ephemeris_error_time_s: must be positive (or null), got {tau}")
+            raise InputError(f"raw_ephemeris_error_period_s: must be positive (or null), got {tau}")
 
     def to_core(self) -> dict[str, Any]:
         """The SI mapping the core's ``simulate`` takes."""
@@ -406,7 +406,7 @@ class SimConfig:
             "noise_weighting": self.raw_weighting,
             "multipath_time_s": self.raw_multipath_time_s,
             "iono_error": self.raw_iono_error,
-            "ephemeris_error_time_s": self.raw_ephemeris_error_time_s,
+            "ephemeris_error_period_s": self.raw_ephemeris_error_period_s,
             "clock": self.raw_clock,
             "clock_bias_m": self.raw_clock_bias_m,
             "clock_drift_mps": self.raw_clock_drift_mps,

@@ -26,12 +26,14 @@
 //! correlation time `tau_mp` (new at each arc; on the pseudorange alone: the carrier's
 //! multipath is a few millimetres), and an ionosphere `(1 + e) I` off the broadcast
 //! model by the fraction `e`; and the broadcast orbit and clock's error along each range,
-//! per satellite a first-order Gauss-Markov process of the standard deviation its
-//! system's broadcast model is known to ([`Orbit::ephemeris_sd_m`]: 5 m for GLONASS, 0
-//! for the Keplerian systems, as the filter weighs them) and correlation time
-//! `tau_eph`, on the pseudorange and the carrier phase alike (the satellite's, not the
-//! arc's: it goes on through a gap). Every observation's error terms are kept beside it
-//! ([`ObsErrors`]).
+//! per satellite `s_eph (a cos(w t) + b sin(w t))` with `a`, `b` standard normal drawn
+//! once, `s_eph` the sigma its system's broadcast model is known to
+//! ([`Orbit::ephemeris_sd_m`]: 5 m for GLONASS, 0 for the Keplerian systems, as the filter
+//! weighs them) and `w = 2 pi / T_eph`: smooth, as an orbit's error is (its largest term is
+//! once per revolution), with a variance of `s_eph^2` over satellites and time. It is on
+//! the pseudorange and the carrier phase alike and its rate on the range rate; it is the
+//! satellite's, not the arc's or the receiver's ([`EphemerisError::seed`]). Every
+//! observation's error terms are kept beside it ([`ObsErrors`]).
 //!
 //! Satellites below the elevation cutoff are not tracked, and [`Blockage`] takes away
 //! more: a sector of the sky (a building, a slope) or all but the highest few satellites
@@ -120,8 +122,8 @@ impl Blockage {
 /// The broadcast orbits' and clocks' simulated error (module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EphemerisError {
-    /// Correlation time (s).
-    pub time_s: f64,
+    /// Period `T_eph` (s).
+    pub period_s: f64,
     /// Seed of the satellites' errors: the satellites', not a receiver's, so receivers
     /// simulated at the same epochs with the same seed here (a rover and its base) see
     /// the same errors.
@@ -204,7 +206,7 @@ pub struct ObsErrors {
     /// Code multipath (m).
     pub multipath_m: f64,
     /// The broadcast orbit and clock's error along the range (m), on the code and the
-    /// carrier phase.
+    /// carrier phase (its rate on the range rate).
     pub ephemeris_m: f64,
     /// Pseudorange white noise (m).
     pub pseudorange_noise_m: f64,
@@ -281,7 +283,7 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
     let multipath_ok = cfg.multipath_sd_m >= 0.0
         && cfg.multipath_time_s > 0.0
         && cfg.iono_error > -1.0
-        && cfg.ephemeris_error.is_none_or(|e| e.time_s > 0.0);
+        && cfg.ephemeris_error.is_none_or(|e| e.period_s > 0.0);
     if !(multipath_ok
         && cfg.pseudorange_sd_m >= 0.0
         && cfg.range_rate_sd_mps >= 0.0
@@ -290,8 +292,8 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
         && carrier_ok)
     {
         return bad(
-            "sigmas, densities and slip rates must not be negative, the multipath's and the orbits' \
-             error times positive, the ionosphere's error above -1"
+            "sigmas, densities and slip rates must not be negative, the multipath's time and the \
+             orbits' error period positive, the ionosphere's error above -1"
                 .into(),
         );
     }
@@ -337,27 +339,18 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
     // Per satellite: its multipath's unit-variance state and the last epoch tracked.
     let mut multipath: std::collections::HashMap<(Constellation, u8), (f64, usize)> = std::collections::HashMap::new();
     let prn_list = nav.satellites();
-    let mut ephemeris_rng = ChaCha8Rng::seed_from_u64(cfg.ephemeris_error.map_or(0, |e| e.seed));
-    ephemeris_rng.set_stream(STREAM_EPHEMERIS);
-    // Per satellite of the systems simulated, in `prn_list`'s order: its orbit error's
-    // unit-variance state, drawn for every satellite at every epoch whether seen or not.
-    let mut ephemeris: Vec<f64> = Vec::new();
+    // Per satellite of the navigation files, in `prn_list`'s order: its orbit error's
+    // cosine and sine amplitudes (unit variance), drawn once.
+    let ephemeris: Vec<(f64, f64)> = cfg.ephemeris_error.map_or(Vec::new(), |err| {
+        let mut r = ChaCha8Rng::seed_from_u64(err.seed);
+        r.set_stream(STREAM_EPHEMERIS);
+        let mut draw = move || -> f64 { StandardNormal.sample(&mut r) };
+        prn_list.iter().map(|_| (draw(), draw())).collect()
+    });
     let h = 5e-3;
     for (k, s) in truth.iter().enumerate() {
         // The interval since the previous epoch (0 at the first).
         let dt = if k > 0 { s.time - truth[k - 1].time } else { 0.0 };
-        if let Some(err) = cfg.ephemeris_error {
-            let phi = (-dt / err.time_s).exp();
-            ephemeris.resize(prn_list.len(), f64::NAN);
-            for z in &mut ephemeris {
-                let w: f64 = StandardNormal.sample(&mut ephemeris_rng);
-                *z = if z.is_nan() {
-                    w
-                } else {
-                    phi * *z + (1.0 - phi * phi).sqrt() * w
-                };
-            }
-        }
         if k > 0 {
             // The exact discretization of the bias-drift model.
             let q = Matrix2::new(
@@ -459,11 +452,19 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
                 white(normal(), cfg.pseudorange_sd_m),
                 white(normal(), cfg.range_rate_sd_mps),
             );
-            // The broadcast error's rate (its change over a correlation time of minutes)
-            // is left out of the range rate.
-            let eph = ephemeris.get(j).map_or(0.0, |z| z * e.ephemeris_sd_m());
+            // The broadcast error and its rate at the signal's transmission (the satellite's
+            // time, within 0.1 s of the reception: the error moves mm/s).
+            let (eph, eph_rate) = match (cfg.ephemeris_error, ephemeris.get(j)) {
+                (Some(err), Some(&(a, b))) => {
+                    let w = 2.0 * std::f64::consts::PI / err.period_s;
+                    let (sin, cos) = (w * s.time).sin_cos();
+                    let sd = e.ephemeris_sd_m();
+                    (sd * (a * cos + b * sin), sd * w * (b * cos - a * sin))
+                }
+                _ => (0.0, 0.0),
+            };
             let pr = rho + clock.x - sat_clock + iono + tropo + mp + eph + n_pr;
-            let rr = rate + clock.y + n_rr;
+            let rr = rate + clock.y + eph_rate + n_rr;
             let phase = rho + clock.x - sat_clock - iono + tropo + eph;
             seen.push((sys, prn, el, pr, rr, f, phase));
             terms.push(ObsErrors {
