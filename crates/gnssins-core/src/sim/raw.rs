@@ -452,8 +452,8 @@ pub fn simulate_raw(truth: &[TruthState], nav: &NavFile, cfg: &RawConfig) -> Res
                 white(normal(), cfg.pseudorange_sd_m),
                 white(normal(), cfg.range_rate_sd_mps),
             );
-            // The broadcast error and its rate at the signal's transmission (the satellite's
-            // time, within 0.1 s of the reception: the error moves mm/s).
+            // The broadcast error and its rate at the epoch's time (the signal left the
+            // satellite some 0.07 s before, in which an orbit's error moves by micrometres).
             let (eph, eph_rate) = match (cfg.ephemeris_error, ephemeris.get(j)) {
                 (Some(err), Some(&(a, b))) => {
                     let w = 2.0 * std::f64::consts::PI / err.period_s;
