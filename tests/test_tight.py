@@ -377,8 +377,10 @@ def test_a_simulated_base_station_gives_rtklib_a_fixed_solution(tmp_path: Path) 
     assert fixed.mean() > 0.7 and h < 0.03
 
 
-def _c1c(obs: str) -> dict[tuple[float, str], float]:
-    """Every satellite's C1C of a simulated rover.obs (the first field), by epoch and name."""
+def _c1c(obs: str, field: int = 0) -> dict[tuple[float, str], float]:
+    """Every satellite's C1C of a simulated rover.obs (the first field), or its field
+    ``field`` (2: D1C, Hz, where the file has carrier phases), by epoch and name."""
+    start = 3 + 16 * field
     out: dict[tuple[float, str], float] = {}
     t = 0.0
     for line in obs.split("END OF HEADER", 1)[1].splitlines()[1:]:
@@ -386,7 +388,7 @@ def _c1c(obs: str) -> dict[tuple[float, str], float]:
             f = line[2:].split()
             t = int(f[3]) * 3600 + int(f[4]) * 60 + float(f[5])
         else:
-            out[(t, line[:3])] = float(line[3:17])
+            out[(t, line[:3])] = float(line[start : start + 14])
     return out
 
 
@@ -557,20 +559,6 @@ def test_a_tuned_config_written_elsewhere_keeps_its_raw_gnss_paths(flight: Path,
     assert (dst.parent / moved.input.imu).resolve() == (flight / cfg.input.imu).resolve()
 
 
-def _d1c(obs: str) -> dict[tuple[float, str], float]:
-    """Every satellite's D1C (Hz) of a simulated rover.obs with carrier phases (the third
-    field), by epoch and name."""
-    out: dict[tuple[float, str], float] = {}
-    t = 0.0
-    for line in obs.split("END OF HEADER", 1)[1].splitlines()[1:]:
-        if line.startswith(">"):
-            f = line[2:].split()
-            t = int(f[3]) * 3600 + int(f[4]) * 60 + float(f[5])
-        else:
-            out[(t, line[:3])] = float(line[35:49])
-    return out
-
-
 def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> None:
     """SimConfig.raw_ephemeris_error_period_s: per satellite a sinusoid of that period
     along the range, of the sigma the filter weighs its system by (GLONASS 5 m, GPS 0), on
@@ -626,7 +614,7 @@ def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> 
     header = (sim.raw_rinex or "").split("END OF HEADER")[0]
     slots = "".join(x[:60] for x in header.splitlines() if "GLONASS SLOT / FRQ #" in x)
     channel = {f"R{int(n):02d}": int(k) for n, k in re.findall(r"R(\d\d)\s+(-?\d+)", slots)}
-    da, db = _d1c(plain.raw_rinex or ""), _d1c(sim.raw_rinex or "")
+    da, db = _c1c(plain.raw_rinex or "", 2), _c1c(sim.raw_rinex or "", 2)
     worst = 0.0
     for k, r in zip(keys, rate, strict=True):
         if k[1].startswith("R"):
