@@ -590,20 +590,13 @@ fn partial_skies(a: f64, b: f64) -> [(&'static str, usize, Blockage); 4] {
 /// horizontal part of the one direction no difference measures (the normal of the plane
 /// through the three lines of sight's ends), which is the one they leave open.
 fn sky_direction(epoch: &RangeEpoch, at: &sim::TruthState) -> nalgebra::Vector2<f64> {
-    use gnssins_core::earth::geodetic_to_ecef;
+    use gnssins_core::earth::{c_en, geodetic_to_ecef};
     let r = geodetic_to_ecef(at.lat, at.lon, at.height);
-    let (sl, cl, so, co) = (at.lat.sin(), at.lat.cos(), at.lon.sin(), at.lon.cos());
+    let c_ne = c_en(at.lat, at.lon).transpose();
     let los: Vec<Vector3<f64>> = epoch
         .satellites
         .iter()
-        .map(|s| {
-            let d = (Vector3::from(s.position) - r).normalize();
-            Vector3::new(
-                -sl * co * d.x - sl * so * d.y + cl * d.z,
-                -so * d.x + co * d.y,
-                -(cl * co * d.x + cl * so * d.y + sl * d.z),
-            )
-        })
+        .map(|s| c_ne * (Vector3::from(s.position) - r).normalize())
         .collect();
     let d = match los.len() {
         2 => los[0] - los[1],
