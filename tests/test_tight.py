@@ -666,3 +666,52 @@ def test_glonass_beside_gps_in_the_product(tmp_path: Path) -> None:
     horizontal, velocity = _errors(out)
     print(f"GPS + GLONASS: horizontal {horizontal:.3f} m, velocity {velocity:.4f} m/s")
     assert horizontal < 0.06 and velocity < 0.005
+
+
+def test_glonass_broadcast_errors_are_states_in_the_product(tmp_path: Path) -> None:
+    """The GLONASS flight with the broadcast orbits' error simulated (5 m per satellite,
+    slow as an orbit's): by default ([gnss_raw] broadcast_error_time_s = 3600) each
+    satellite's error is a state over its message, and the sigmas cover the error; white
+    (0), 7-8 satellites' pseudoranges average it down as it does not."""
+    glonass = NAV.parent / "SkydelRINEX_S_20238959_1800S_RN.rnx"
+    cfg = SimConfig(
+        duration_s=400.0,
+        rest_s=60.0,
+        imu_rate_hz=100.0,
+        gps_week=2244,
+        start_tow_s=36_600.0,
+        raw_nav=[str(NAV), str(glonass)],
+        raw_systems="GR",
+        raw_ephemeris_error_period_s=40544.0,
+        seed=5,
+    )
+    folder = tmp_path / "data"
+    write_simulation(simulate(cfg), folder, imu_format="npz")
+    for n in (NAV, glonass):
+        shutil.copyfile(n, folder / n.name)
+    found = {}
+    for time_s in ("3600.0", "0.0"):
+        conf = _config(folder, "tight", carrier=False)
+        conf.write_text(
+            conf.read_text().replace(
+                f'nav = ["{NAV.name}"]', f'nav = ["{NAV.name}", "{glonass.name}"]'
+            )
+            + f'systems = "GR"\nbroadcast_error_time_s = {time_s}\n'
+        )
+        out = folder / f"out-{time_s}"
+        process_file(conf, out)
+        summary = json.loads((out / "summary.json").read_text())
+        states = [s for s in summary["states"] if s.startswith("broadcast_error_")]
+        rms, z = position_per_axis(out, folder / "truth.csv")
+        found[time_s] = (states, rms, z)
+        print(
+            f"broadcast_error_time_s {time_s}: {len(states)} states, RMS {rms.round(3)} m, "
+            f"rms(err/sd) {z.round(2)}"
+        )
+    (states, err, z), (white_states, err_white, z_white) = found["3600.0"], found["0.0"]
+    # Measured: 7 states, RMS 0.031 / 0.025 / 0.047 m, rms(err/sd) 0.87 / 1.12 / 0.96;
+    # white 0.332 / 0.021 / 0.722 m, 9.43 / 0.91 / 15.64.
+    assert 6 <= len(states) <= 9 and not white_states
+    assert np.all(z > 0.6) and np.all(z < 1.4)
+    assert np.max(z_white) > 3.0
+    assert np.linalg.norm(err) < 0.5 * np.linalg.norm(err_white)

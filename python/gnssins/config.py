@@ -682,6 +682,11 @@ class GnssRawSection(_Section):
     #: the horizontal, as the atmosphere's errors and the geometry put it.
     range_error_sd_m: float | tuple[float, float, float] = (1.0, 1.0, 2.0)
     range_error_time_s: float = Field(300.0, gt=0.0, le=86400.0)
+    #: Tight coupling: the broadcast orbit and clock's error of each satellite of a
+    #: system whose messages are metres off (GLONASS, 5 m), a state of its own over each
+    #: message: its correlation time (s; 0: none, the error white in the pseudoranges'
+    #: sigmas). docs/algorithms.md, "GLONASS".
+    broadcast_error_time_s: float = Field(3600.0, ge=0.0, le=86400.0)
     #: Tight coupling: each satellite's sigma from the zenith sigmas by its elevation
     #: (over sin(el)) or by its signal's C/N0 (the receiver's S observations:
     #: ``sd 10^((cn0_reference_dbhz - C/N0) / 20)``; by elevation where a satellite has

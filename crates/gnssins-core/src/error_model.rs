@@ -127,7 +127,7 @@ impl std::fmt::Debug for StateLayout {
 /// The sizes of the state vector the filter is compiled for: a layout of another
 /// dimension runs at the next larger one, the states beyond its own inactive (no
 /// covariance, no dynamics, never measured).
-pub const CAPACITIES: [usize; 7] = [9, 12, 15, 18, 21, 24, 27];
+pub const CAPACITIES: [usize; 10] = [9, 12, 15, 18, 21, 24, 27, 30, 33, 36];
 
 impl StateLayout {
     /// A layout of the core states followed by `blocks` in the given order.

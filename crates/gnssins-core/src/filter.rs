@@ -28,10 +28,13 @@ use crate::mechanization::{compensate, step_backward, step_forward, Direction, N
 use crate::CoreError;
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
-/// Largest supported number of error states (9 core + six 3-state blocks, or their
-/// equivalent): the largest of [`crate::error_model::CAPACITIES`]. The solution at every
-/// epoch carries this many sigmas: each further capacity makes every run's copies larger.
-pub const MAX_STATES: usize = 27;
+/// Largest supported number of error states (9 core + nine 3-state blocks, or their
+/// equivalent: a multi-constellation tight run with the carrier phase and the GLONASS
+/// satellites' broadcast errors): the largest of [`crate::error_model::CAPACITIES`]. The
+/// solution at every epoch carries this many sigmas: each further capacity makes every
+/// run's copies larger (27 to 36 changed a 1 h flight's filter time by under 0.1 s and
+/// its peak memory from 0.61 to 0.64 GB, `bench/bench_flights.py`).
+pub const MAX_STATES: usize = 36;
 /// Pieces of a sample shorter than this (s) are not mechanized separately.
 const MIN_PIECE_S: f64 = 1e-9;
 /// Time constant of the low-pass of the vehicle's acceleration that the constraints'
@@ -284,11 +287,21 @@ pub trait PassSink<const N: usize> {
 
 /// Standard deviations of the error states and of the Euler angles, computed once per
 /// change of the covariance.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SdCache {
     key: Option<u64>,
     sd: [f64; MAX_STATES],
     sd_euler: Vector3<f64>,
+}
+
+impl Default for SdCache {
+    fn default() -> Self {
+        Self {
+            key: None,
+            sd: [f64::NAN; MAX_STATES],
+            sd_euler: Vector3::zeros(),
+        }
+    }
 }
 
 impl SdCache {

@@ -32,6 +32,9 @@ macro_rules! with_states {
             21 => $f::<21>($($arg),*),
             24 => $f::<24>($($arg),*),
             27 => $f::<27>($($arg),*),
+            30 => $f::<30>($($arg),*),
+            33 => $f::<33>($($arg),*),
+            36 => $f::<36>($($arg),*),
             d => Err($crate::CoreError::InvalidParameter {
                 name: "states",
                 reason: format!("{d} error states are not supported"),

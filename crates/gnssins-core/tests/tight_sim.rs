@@ -143,8 +143,24 @@ fn raw_of(
     slips_per_hour: f64,
     seed: u64,
 ) -> RawSimulation {
+    simulate_raw(
+        &sim.gnss_truth,
+        nav,
+        &raw_config(nav, systems, blockages, slips_per_hour, seed),
+    )
+    .unwrap()
+}
+
+/// The simulator's settings of [`raw_of`].
+fn raw_config(
+    nav: &NavFile,
+    systems: &[Constellation],
+    blockages: Vec<Blockage>,
+    slips_per_hour: f64,
+    seed: u64,
+) -> RawConfig {
     let clock = clock();
-    let cfg = RawConfig {
+    RawConfig {
         systems: systems.to_vec(),
         week: WEEK,
         cutoff: 10f64.to_radians(),
@@ -168,8 +184,7 @@ fn raw_of(
         blockages,
         lever_arm_b: Vector3::from(LEVER),
         seed,
-    };
-    simulate_raw(&sim.gnss_truth, nav, &cfg).unwrap()
+    }
 }
 
 fn clock() -> ReceiverClock {
@@ -964,90 +979,173 @@ fn unflagged_cycle_slips_are_found_by_the_inertial_prediction() {
     );
 }
 
+/// What a GPS + GLONASS run measured: horizontal RMS (m), velocity RMS (m/s),
+/// rms(err/sd) of the position and the velocity, GLONASS pseudoranges used and rejected,
+/// and the fewest GLONASS satellites an epoch.
+struct GlonassRun {
+    h: f64,
+    v: f64,
+    nrms: [f64; 2],
+    used: usize,
+    rejected: usize,
+    fewest: usize,
+}
+
+/// The tactical flight of the GLONASS tests tightly coupled (code and Doppler) on `raw`'s
+/// satellites of `systems`, their broadcast errors states of the correlation time
+/// `broadcast` (s) or white.
+fn glonass_run(
+    sim: &sim::Simulation,
+    nav: &NavFile,
+    raw: &RawSimulation,
+    systems: &[Constellation],
+    broadcast: Option<f64>,
+) -> GlonassRun {
+    let grade = Grade::tactical();
+    let cfg = config(&grade, sim);
+    let (from, t_end) = (TIME0 + 150.0, sim.truth.last().unwrap().time);
+    // GPS single points align and start the passes, as in the product.
+    let spp = single_points(raw, nav, 1.0);
+    let ranges = prepare(&raw.obs, nav, systems);
+    let seen: Vec<usize> = ranges
+        .iter()
+        .map(|e| {
+            e.satellites
+                .iter()
+                .filter(|s| s.system == Constellation::Glonass)
+                .count()
+        })
+        .collect();
+    let mut blocks: Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> = vec![
+        Box::new(AccelBias(gm(&grade.accel))),
+        Box::new(GyroDrift(gm(&grade.gyro))),
+        Box::new(clock()),
+    ];
+    if systems.len() > 1 {
+        blocks.push(Box::new(ranging::SystemOffsets::new(1, 1e-4, 30.0)));
+    }
+    let mut aid = aiding(nav, &ranges, systems, Coupling::Tight);
+    if let Some(t) = broadcast {
+        let slots = ranging::BROADCAST_SLOTS;
+        aid.ranges.settings.broadcast_errors = Some(ranging::BroadcastStates { time_s: t, slots });
+        let arcs = ranging::BroadcastArcs::of(&ranges, systems, slots);
+        // Every GLONASS satellite's stretch has a state: no more overlap than there are.
+        assert!(arcs.arcs.iter().all(|a| a.slot.is_some()), "{} states", arcs.slots);
+        println!("{} stretches in {} states", arcs.arcs.len(), arcs.slots);
+        for b in arcs.blocks(t) {
+            blocks.push(Box::new(b));
+        }
+    }
+    let layout = StateLayout::new(blocks).unwrap();
+    let out = process_forward(&layout, &cfg, &sim.imu, &spp, aid).unwrap();
+    let inn = &out.filter.innovations;
+    // Rows of GLONASS pseudoranges (labels 'R' * 256 + slot), used and rejected.
+    let pr = inn.names.iter().position(|n| *n == "gnss_pseudorange").unwrap() as u16;
+    let glonass = |accepted: bool| {
+        inn.records
+            .iter()
+            .filter(|r| r.source == pr && r.accepted == accepted && r.label / 256 == u32::from(b'R'))
+            .count()
+    };
+    let s = score(&out.filter.epochs, &sim.truth, from);
+    let r = GlonassRun {
+        h: s.rms(&[0, 1], from, t_end),
+        v: s.rms(&[3, 4, 5], from, t_end),
+        nrms: [[0, 1, 2], [3, 4, 5]].map(|g| s.nrms(&g)),
+        used: glonass(true),
+        rejected: glonass(false),
+        fewest: *seen.iter().min().unwrap(),
+    };
+    println!(
+        "{} systems{}: {}..{} GLONASS satellites an epoch, their pseudoranges used {} / rejected {}; \
+         horizontal {:.3} m, velocity {:.4} m/s, rms(err/sd) {:.2} / {:.2}",
+        systems.len(),
+        broadcast.map_or(String::new(), |t| format!(", broadcast errors as states ({t} s)")),
+        r.fewest,
+        seen.iter().max().unwrap(),
+        r.used,
+        r.rejected,
+        r.h,
+        r.v,
+        r.nrms[0],
+        r.nrms[1]
+    );
+    r
+}
+
 /// GLONASS beside GPS, tightly coupled (code and Doppler, tactical IMU, open sky): the
 /// satellites' own FDMA carriers in the Dopplers, the offset of GLONASS's time as a state
 /// of its own; against GPS alone on the same flight.
 #[test]
 fn glonass_satellites_aid_the_filter_beside_gps() {
-    let grade = Grade::tactical();
     let nav = nav_with_glonass();
-    let sim = flight(600.0, 5, &grade);
-    let cfg = config(&grade, &sim);
-    let (from, t_end) = (TIME0 + 150.0, sim.truth.last().unwrap().time);
+    let sim = flight(600.0, 5, &Grade::tactical());
     let both = [Constellation::Gps, Constellation::Glonass];
     let raw = raw_of(&sim, &nav, &both, Vec::new(), 0.0, 11);
-    let obs = &raw.obs;
     // The header carries every slot's channel (RINEX 3.04's GLONASS SLOT / FRQ #).
-    assert_eq!(obs.glonass_channels.len(), 24);
-    // GPS single points align and start the passes, as in the product.
-    let spp = single_points(&raw, &nav, 1.0);
-    let run = |systems: &[Constellation]| {
-        let ranges = prepare(obs, &nav, systems);
-        let seen: Vec<usize> = ranges
-            .iter()
-            .map(|e| {
-                e.satellites
-                    .iter()
-                    .filter(|s| s.system == Constellation::Glonass)
-                    .count()
-            })
-            .collect();
-        let mut blocks: Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> = vec![
-            Box::new(AccelBias(gm(&grade.accel))),
-            Box::new(GyroDrift(gm(&grade.gyro))),
-            Box::new(clock()),
-        ];
-        if systems.len() > 1 {
-            blocks.push(Box::new(ranging::SystemOffsets::new(1, 1e-4, 30.0)));
+    assert_eq!(raw.obs.glonass_channels.len(), 24);
+    let gps = glonass_run(&sim, &nav, &raw, &[Constellation::Gps], None);
+    let r = glonass_run(&sim, &nav, &raw, &both, None);
+    assert_eq!(gps.used, 0);
+    assert!(r.fewest >= 4, "{} GLONASS satellites", r.fewest);
+    assert!(
+        r.used > 0 && r.rejected * 100 <= r.used,
+        "{} used, {} rejected",
+        r.used,
+        r.rejected
+    );
+    assert!(
+        r.h < gps.h && r.v < gps.v,
+        "GPS + GLONASS {} m, {} m/s; GPS {} m, {} m/s",
+        r.h,
+        r.v,
+        gps.h,
+        gps.v
+    );
+    for x in r.nrms {
+        assert!((0.8..1.3).contains(&x), "rms(err/sd) {:?}", r.nrms);
+    }
+}
+
+/// GLONASS's broadcast orbit and clock errors in the observations (5 m per satellite,
+/// slow as an orbit's error): white in the filter they average away over the epochs as
+/// they do not; as a state per satellite the sigmas stay honest.
+#[test]
+fn glonass_broadcast_errors_as_states_keep_the_sigmas_honest() {
+    let nav = nav_with_glonass();
+    let sim = flight(600.0, 5, &Grade::tactical());
+    let both = [Constellation::Gps, Constellation::Glonass];
+    let gps = glonass_run(
+        &sim,
+        &nav,
+        &raw_of(&sim, &nav, &[Constellation::Gps], Vec::new(), 0.0, 11),
+        &[Constellation::Gps],
+        None,
+    );
+    // Three draws of the satellites' errors (GLONASS's orbital period, 11 h 15 min).
+    for orbit_seed in [21, 22, 23] {
+        let mut rc = raw_config(&nav, &both, Vec::new(), 0.0, 11);
+        rc.ephemeris_error = Some(gnssins_core::sim::raw::EphemerisError {
+            period_s: 40544.0,
+            seed: orbit_seed,
+        });
+        let raw = simulate_raw(&sim.gnss_truth, &nav, &rc).unwrap();
+        let white = glonass_run(&sim, &nav, &raw, &both, None);
+        let states = glonass_run(&sim, &nav, &raw, &both, Some(3600.0));
+        // Measured (draws 21, 22, 23): white 0.151 / 0.490 / 0.222 m, rms(err/sd) 2.24 /
+        // 4.21 / 1.50; as states (one hour) 0.111 / 0.111 / 0.109 m, 1.07 / 1.05 / 1.04
+        // (1800 s and 14400 s within 0.003 m and 0.03); GPS alone 0.132 m, 1.05.
+        assert!(white.nrms[0] > 1.3, "white: rms(err/sd) {:?}", white.nrms);
+        for x in states.nrms {
+            assert!((0.8..1.3).contains(&x), "as states: rms(err/sd) {:?}", states.nrms);
         }
-        let layout = StateLayout::new(blocks).unwrap();
-        let out = process_forward(
-            &layout,
-            &cfg,
-            &sim.imu,
-            &spp,
-            aiding(&nav, &ranges, systems, Coupling::Tight),
-        )
-        .unwrap();
-        let inn = &out.filter.innovations;
-        // Rows of GLONASS pseudoranges (labels 'R' * 256 + slot), used and rejected.
-        let pr = inn.names.iter().position(|n| *n == "gnss_pseudorange").unwrap() as u16;
-        let glonass = |accepted: bool| {
-            inn.records
-                .iter()
-                .filter(|r| r.source == pr && r.accepted == accepted && r.label / 256 == u32::from(b'R'))
-                .count()
-        };
-        let s = score(&out.filter.epochs, &sim.truth, from);
-        let h = s.rms(&[0, 1], from, t_end);
-        let v = s.rms(&[3, 4, 5], from, t_end);
-        let nrms = [[0, 1, 2], [3, 4, 5]].map(|g| s.nrms(&g));
-        println!(
-            "{} systems: {}..{} GLONASS satellites an epoch, their pseudoranges used {} / rejected {}; \
-             horizontal {h:.3} m, velocity {v:.4} m/s, rms(err/sd) {:.2} / {:.2}",
-            systems.len(),
-            seen.iter().min().unwrap(),
-            seen.iter().max().unwrap(),
-            glonass(true),
-            glonass(false),
-            nrms[0],
-            nrms[1]
+        assert!(
+            states.h < white.h && states.h < gps.h,
+            "as states {} m, white {} m, GPS alone {} m",
+            states.h,
+            white.h,
+            gps.h
         );
-        (h, v, nrms, glonass(true), glonass(false), *seen.iter().min().unwrap())
-    };
-    let (h1, v1, _, used1, _, _) = run(&[Constellation::Gps]);
-    let (h2, v2, n2, used2, rejected2, fewest) = run(&both);
-    assert_eq!(used1, 0);
-    assert!(fewest >= 4, "{fewest} GLONASS satellites");
-    assert!(
-        used2 > 0 && rejected2 * 100 <= used2,
-        "{used2} used, {rejected2} rejected"
-    );
-    assert!(
-        h2 < h1 && v2 < v1,
-        "GPS + GLONASS {h2} m, {v2} m/s; GPS {h1} m, {v1} m/s"
-    );
-    for r in n2 {
-        assert!((0.8..1.3).contains(&r), "rms(err/sd) {n2:?}");
+        assert!(states.rejected * 100 <= states.used);
     }
 }

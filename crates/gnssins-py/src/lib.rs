@@ -471,7 +471,7 @@ fn gauss_markov(p: [f64; 3]) -> GaussMarkov {
     }
 }
 
-fn layout_from(a: &FilterArgs, ranges: Option<&raw::Loaded>) -> PyResult<StateLayout> {
+fn layout_from(a: &FilterArgs, ranges: Option<&mut raw::Loaded>) -> PyResult<StateLayout> {
     let mut blocks: Vec<Box<dyn ErrorBlock>> = Vec::new();
     for name in &a.states {
         match name.as_str() {
@@ -492,6 +492,16 @@ fn layout_from(a: &FilterArgs, ranges: Option<&raw::Loaded>) -> PyResult<StateLa
     }
     if let Some(r) = ranges {
         blocks.extend(r.blocks());
+        // The satellites' broadcast errors take what room is left.
+        let dim: usize = gnssins_core::error_model::CORE_DIM + blocks.iter().map(|b| b.dim()).sum::<usize>();
+        let extra: usize = blocks
+            .iter()
+            .filter(|b| matches!(b.kind(), gnssins_core::error_model::BlockKind::Aiding(_)))
+            .map(|b| b.dim())
+            .sum();
+        let room = (gnssins_core::filter::MAX_STATES.saturating_sub(dim))
+            .min(gnssins_core::blocks::MAX_EXTRA.saturating_sub(extra));
+        blocks.extend(r.broadcast_blocks(room));
     }
     StateLayout::new(blocks).map_err(input_error)
 }
@@ -603,8 +613,8 @@ fn run_filter<'py>(
         ));
     }
     let baro_interval_s = config.baro.as_ref().map_or(0.0, |b| b.interval_s);
-    let loaded = ranges.as_ref().map(|r| py.detach(|| raw::load(r))).transpose()?;
-    let layout = layout_from(&config, loaded.as_ref())?;
+    let mut loaded = ranges.as_ref().map(|r| py.detach(|| raw::load(r))).transpose()?;
+    let layout = layout_from(&config, loaded.as_mut())?;
     let c = &config;
     let d = &c.detector;
     let sensor = AlignmentSensor {
@@ -717,6 +727,7 @@ fn run_filter<'py>(
                     carrier_sd_m: r.carrier_sd_m,
                     range_rates: r.doppler,
                     weighting: r.weighting,
+                    broadcast_errors: r.broadcast,
                 },
             }),
         };

@@ -5,7 +5,9 @@ use gnssins_core::gnss::ephemeris::Constellation;
 use gnssins_core::gnss::observables::{prepare, RangeEpoch};
 use gnssins_core::gnss::{rinex_nav, rinex_obs};
 use gnssins_core::measurements::carrier::EpochCopy;
-use gnssins_core::measurements::ranging::{RangeError, ReceiverClock, SystemOffsets, Weighting};
+use gnssins_core::measurements::ranging::{
+    BroadcastArcs, BroadcastStates, RangeError, ReceiverClock, SystemOffsets, Weighting,
+};
 use gnssins_core::sim::raw::{simulate_raw, ClockTruth, RawConfig};
 use gnssins_core::sim::TruthState;
 use nalgebra::Vector3;
@@ -37,6 +39,9 @@ pub struct RangeArgs {
     range_error_sd_m: Option<[f64; 3]>,
     /// Its correlation time (s).
     range_error_time_s: f64,
+    /// The correlation time (s) of a state per satellite for its broadcast orbit and clock
+    /// error, or None: that error white.
+    broadcast_error_time_s: Option<f64>,
     /// "elevation" or "cn0".
     weighting: String,
     /// With "cn0": the C/N0 (dB-Hz) at which the sigmas are the zenith sigmas.
@@ -98,6 +103,10 @@ pub struct Loaded {
     pub doppler: bool,
     /// The code's correlated error block, if modelled.
     pub range_error: Option<RangeError>,
+    /// The correlation time (s) of the satellites' broadcast error states, or None.
+    pub broadcast_error_time_s: Option<f64>,
+    /// Those states as the layout holds them ([`Loaded::broadcast_blocks`]).
+    pub broadcast: Option<BroadcastStates>,
     /// How the satellites' sigmas follow from the zenith sigmas.
     pub weighting: Weighting,
 }
@@ -120,7 +129,8 @@ fn weighting_of(name: &str, reference_dbhz: f64) -> PyResult<Weighting> {
 impl Loaded {
     /// The blocks the ranges bring into the states: the clock, an offset per further
     /// constellation, with the carrier phase the copies of the previous epoch, and the
-    /// code's correlated error where it is modelled.
+    /// code's correlated error where it is modelled (the satellites' broadcast errors:
+    /// [`Loaded::broadcast_blocks`]).
     pub fn blocks(&self) -> Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> {
         let mut v: Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> = vec![Box::new(self.clock)];
         if self.systems.len() > 1 {
@@ -135,6 +145,26 @@ impl Loaded {
             v.push(Box::new(r));
         }
         v
+    }
+
+    /// The blocks of the satellites' broadcast errors where they are states, with at
+    /// most `room` states (what the layout has left), and those states kept for the
+    /// filter's settings ([`Loaded::broadcast`]).
+    pub fn broadcast_blocks(&mut self, room: usize) -> Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> {
+        let Some(time_s) = self.broadcast_error_time_s.filter(|_| room > 0) else {
+            self.broadcast = None;
+            return Vec::new();
+        };
+        let arcs = BroadcastArcs::of(&self.epochs, &self.systems, room);
+        // Taking as many again assigns the same (the source's own stretches).
+        self.broadcast = (arcs.slots > 0).then_some(BroadcastStates {
+            time_s,
+            slots: arcs.slots,
+        });
+        arcs.blocks(time_s)
+            .into_iter()
+            .map(|b| Box::new(b) as Box<dyn gnssins_core::blocks::ErrorBlock>)
+            .collect()
     }
 }
 
@@ -226,6 +256,15 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
         carrier_sd_m: a.carrier_sd_m.filter(|_| has_carrier),
         doppler: a.doppler,
         weighting: weighting_of(&a.weighting, a.cn0_reference_dbhz)?,
+        broadcast_error_time_s: match a.broadcast_error_time_s {
+            Some(t) if !(t.is_finite() && t > 0.0) => {
+                return Err(InputError::new_err(format!(
+                    "broadcast_error_time_s {t}: a positive number of seconds"
+                )))
+            }
+            t => t,
+        },
+        broadcast: None,
         range_error: match a.range_error_sd_m {
             None => None,
             Some(sd) if sd.iter().all(|s| *s > 0.0) && a.range_error_time_s > 0.0 => {

@@ -315,7 +315,7 @@ solution = "combined"          # combined (forward + backward) | forward | backw
 elevation_mask_deg = 15.0
 systems = "GREC"               # GPS, GLONASS, Galileo, BeiDou (also J, S, I)
 options = {{}}                   # any other RTKLIB option, e.g. {{"pos1-frequency" = "l1"}}
-# tight: each satellite's pseudorange and Doppler in the filter (RINEX 3; G, E, C of
+# tight: each satellite's pseudorange and Doppler in the filter (RINEX 3; G, R, E, C of
 # systems), RTKLIB's positions only align and start it; for mode = "single" and a
 # partial sky (docs/configuration.md)
 coupling = "loose"             # loose | tight
@@ -326,6 +326,7 @@ carrier_sd_m = 0.003           # tight: carrier phase sigma at the zenith (over 
 clock = "tcxo"                 # tight: the receiver's oscillator, tcxo | ocxo
 range_error_sd_m = [1.0, 1.0, 2.0]  # tight: the codes' error correlated over minutes
 range_error_time_s = 300.0     #   (m, north east down; 0: none) and its correlation time (s)
+broadcast_error_time_s = 3600.0  # tight: each GLONASS satellite's orbit error a state (s; 0: white)
 weighting = "elevation"        # tight: sigmas by elevation, or by C/N0 ("cn0": the S values)
 cn0_reference_dbhz = 45.0      #   the C/N0 at which a sigma is its zenith value
 """

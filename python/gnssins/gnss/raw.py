@@ -695,6 +695,7 @@ def tight_settings(section: GnssRawSection, obs: Path, nav: Sequence[Path]) -> d
         "clock": section.clock,
         "range_error_sd_m": list(range_error) if any(range_error) else None,
         "range_error_time_s": section.range_error_time_s,
+        "broadcast_error_time_s": section.broadcast_error_time_s or None,
         "weighting": section.weighting,
         "cn0_reference_dbhz": section.cn0_reference_dbhz,
     }

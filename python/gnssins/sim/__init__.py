@@ -382,6 +382,9 @@ class SimConfig:
             "clock": self.raw_clock,
             "range_error_sd_m": None,
             "range_error_time_s": 60.0,
+            # The true model: the broadcast orbits' error a state per satellite where it
+            # is simulated, as slow as the simulator's sinusoid of the orbit's period.
+            "broadcast_error_time_s": 3600.0 if self.raw_ephemeris_error_period_s else None,
             "weighting": self.raw_weighting,
             # The simulator's strength at the zenith: its noise's reference.
             "cn0_reference_dbhz": 50.0,

@@ -152,9 +152,9 @@ pub struct ImuCorrection {
 
 /// Room for the estimates of the aiding sources' states in [`ImuCorrection::extra`] (a
 /// barometer's bias, a receiver clock's bias and drift, offsets between constellations,
-/// the carrier phase's copies of the previous epoch, the code's correlated error):
-/// small, as the compensation is copied with every epoch.
-pub const MAX_EXTRA: usize = 12;
+/// the carrier phase's copies of the previous epoch, the code's correlated error, the
+/// satellites' broadcast errors): small, as the compensation is copied with every epoch.
+pub const MAX_EXTRA: usize = 21;
 
 impl ImuCorrection {
     /// The compensated sample: `(raw - bias dt) / (1 + scale)`, per axis, with `dt` the

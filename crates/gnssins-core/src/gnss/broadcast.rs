@@ -69,6 +69,16 @@ impl Orbit<'_> {
         }
     }
 
+    /// The ephemeris's reference time (s since week 0 of its system's time): a new value
+    /// is a new message, whose errors are its own.
+    pub fn reference_time_s(&self) -> f64 {
+        let t = match self {
+            Self::Keplerian(e) => e.toe,
+            Self::Glonass(g) => g.toe,
+        };
+        f64::from(t.week) * 604_800.0 + t.sow
+    }
+
     /// The first signal's carrier frequency (Hz).
     pub fn frequency(&self) -> f64 {
         match self {

@@ -61,6 +61,9 @@ pub struct SatRange {
     /// The broadcast orbit and clock's error along the range (m, one sigma,
     /// [`super::broadcast::Orbit::ephemeris_sd_m`]).
     pub ephemeris_sd_m: f64,
+    /// The ephemeris's reference time ([`super::broadcast::Orbit::reference_time_s`]): a
+    /// change is a new message.
+    pub ephemeris_time_s: f64,
 }
 
 /// The satellites of one epoch.
@@ -122,6 +125,7 @@ pub fn satellites(epoch: &ObsEpoch, obs: &ObsFile, nav: &NavFile, systems: &[Con
             slip: value(&with('L')).is_some_and(|l| l.lli & 1 == 1),
             frequency,
             ephemeris_sd_m: orbit.ephemeris_sd_m(),
+            ephemeris_time_s: orbit.reference_time_s(),
         });
     }
     RangeEpoch {

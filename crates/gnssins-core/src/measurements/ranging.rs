@@ -38,6 +38,23 @@
 //! in quadrature ([`SatRange::ephemeris_sd_m`]: 5 m for GLONASS, none for the others);
 //! the Dopplers' take neither.
 //!
+//! That broadcast error is the satellite's, the same in each of its pseudoranges for as
+//! long as its message is used: white, it would average away over the epochs and the
+//! satellites as it does not. With [`Settings::broadcast_errors`] it is a state of
+//! its own instead ([`BroadcastErrors`]): per satellite and message a stretch of epochs
+//! ([`BroadcastArcs`]: a new message, or a gap of more than [`ARC_GAP_S`], starts a new
+//! one), over which one of up to [`BROADCAST_SLOTS`] states exists
+//! ([`super::Aiding::state_spans`]; fewer where the layout has no room for more,
+//! [`BroadcastStates::slots`]), added with the error's sigma, a first-order Gauss-Markov
+//! process of that stationary sigma and the given correlation time. The
+//! satellite's pseudorange is then predicted `... + s_k` (its row `-1` in the state,
+//! truth minus estimate as every block's) with the code's sigma alone. The stretches take
+//! the states in the order they start, each the first one free (a greedy colouring of
+//! intervals, which needs no more states than stretches overlap); one that finds none
+//! keeps the white sigma. The Doppler sees the error's rate (about 1 mm/s against its
+//! 5 cm/s) and the carrier's difference between epochs its change over one (below 1 mm):
+//! neither is modelled.
+//!
 //! The code's errors correlated over minutes (multipath, the ionosphere's and
 //! troposphere's departures from their models, orbit and clock errors) do not average
 //! away as white noise does. Where the layout has a [`RangeError`] block they are
@@ -46,7 +63,7 @@
 //! first-order Gauss-Markov process per axis. The carrier phase and the Doppler do not see
 //! it.
 
-use super::{gnss_position, gnss_velocity, Aiding, Context, Linearization};
+use super::{gnss_position, gnss_velocity, Aiding, Context, Linearization, StateSpan};
 use crate::attitude::dcm_from_quat;
 use crate::blocks::ErrorBlock;
 use crate::earth::{c_en, geodetic_to_ecef};
@@ -245,6 +262,206 @@ impl ErrorBlock for RangeError {
     }
 }
 
+/// The kinds of the blocks of the satellites' broadcast errors, three states each.
+pub const BROADCAST: [BlockKind; 3] = [
+    BlockKind::Aiding("broadcast_errors_a"),
+    BlockKind::Aiding("broadcast_errors_b"),
+    BlockKind::Aiding("broadcast_errors_c"),
+];
+
+/// The most satellites' broadcast errors that are states at one time.
+pub const BROADCAST_SLOTS: usize = 9;
+
+/// A satellite not seen for longer than this (s) starts a new stretch, its error a new
+/// state.
+pub const ARC_GAP_S: f64 = 30.0;
+
+/// Up to three of the satellites' broadcast orbit and clock errors (m, module docs), each
+/// a first-order Gauss-Markov process of stationary sigma `sd` and correlation time
+/// `1 / beta`, the states of block `index` of [`BROADCAST`]; they exist over the
+/// stretches of [`BroadcastArcs`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BroadcastErrors {
+    /// Which of [`BROADCAST`].
+    pub index: usize,
+    /// Number of states, 1 to 3.
+    pub dim: usize,
+    /// Stationary sigma (m).
+    pub sd: f64,
+    /// Inverse correlation time (1/s).
+    pub beta: f64,
+}
+
+impl ErrorBlock for BroadcastErrors {
+    fn name(&self) -> &'static str {
+        match BROADCAST[self.index] {
+            BlockKind::Aiding(n) => n,
+            _ => unreachable!("BROADCAST holds aiding blocks"),
+        }
+    }
+    fn kind(&self) -> BlockKind {
+        BROADCAST[self.index]
+    }
+    fn dim(&self) -> usize {
+        self.dim
+    }
+    fn state_names(&self) -> Vec<String> {
+        (0..self.dim)
+            .map(|i| format!("broadcast_error_{}", 3 * self.index + i + 1))
+            .collect()
+    }
+    fn dynamics(&self) -> Matrix3<f64> {
+        Matrix3::from_diagonal_element(-self.beta)
+    }
+    fn noise_psd(&self) -> Vector3<f64> {
+        Vector3::repeat(2.0 * self.beta * self.sd * self.sd)
+    }
+    fn initial_sd(&self) -> Vector3<f64> {
+        Vector3::repeat(self.sd)
+    }
+    fn advance_estimate(&self, est: &mut [f64], dt: f64) {
+        // As the code's correlated error's: the mean decays in either direction of time.
+        let decay = (-self.beta * dt.abs()).exp();
+        for v in est.iter_mut() {
+            *v *= decay;
+        }
+    }
+}
+
+/// One satellite's stretch of epochs under one broadcast message.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arc {
+    /// The satellite's system.
+    pub system: Constellation,
+    /// Its number.
+    pub prn: u8,
+    /// The message's reference time ([`SatRange::ephemeris_time_s`]).
+    pub ephemeris_time_s: f64,
+    /// Time of its first epoch (s).
+    pub start: f64,
+    /// Of its last (s).
+    pub end: f64,
+    /// The sigma of its error (m).
+    pub sd: f64,
+    /// Its state, `3 * block + index in the block`, or None when every state was taken.
+    pub slot: Option<usize>,
+}
+
+/// The stretches of the satellites with a broadcast error of their own in a pass's epochs
+/// (module docs), and which of them each epoch's satellites belong to.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BroadcastArcs {
+    /// The stretches, in the order they start.
+    pub arcs: Vec<Arc>,
+    /// Per epoch, where its satellites start in `of`.
+    first: Vec<usize>,
+    /// Per epoch and satellite, the index of its stretch (`u32::MAX`: none).
+    of: Vec<u32>,
+    /// The states the stretches take.
+    pub slots: usize,
+}
+
+impl BroadcastArcs {
+    /// The stretches of the satellites of `systems` in `epochs` whose
+    /// [`SatRange::ephemeris_sd_m`] is positive, their states assigned out of at most
+    /// `slots` (and [`BROADCAST_SLOTS`]).
+    pub fn of(epochs: &[RangeEpoch], systems: &[Constellation], slots: usize) -> Self {
+        let mut out = Self::default();
+        // Per satellite seen so far: (system, number, its open stretch).
+        let mut open: Vec<(Constellation, u8, usize)> = Vec::new();
+        for e in epochs {
+            let t = e.time.sow;
+            out.first.push(out.of.len());
+            for sat in &e.satellites {
+                if !(sat.ephemeris_sd_m > 0.0 && systems.contains(&sat.system)) {
+                    out.of.push(u32::MAX);
+                    continue;
+                }
+                let k = open.iter().position(|o| o.0 == sat.system && o.1 == sat.prn);
+                let current = k.map(|k| open[k].2).filter(|&a| {
+                    let arc = &out.arcs[a];
+                    arc.ephemeris_time_s == sat.ephemeris_time_s && t - arc.end <= ARC_GAP_S
+                });
+                let a = match current {
+                    Some(a) => a,
+                    None => {
+                        out.arcs.push(Arc {
+                            system: sat.system,
+                            prn: sat.prn,
+                            ephemeris_time_s: sat.ephemeris_time_s,
+                            start: t,
+                            end: t,
+                            sd: sat.ephemeris_sd_m,
+                            slot: None,
+                        });
+                        let a = out.arcs.len() - 1;
+                        match k {
+                            Some(k) => open[k].2 = a,
+                            None => open.push((sat.system, sat.prn, a)),
+                        }
+                        a
+                    }
+                };
+                out.arcs[a].end = t;
+                out.of.push(a as u32);
+            }
+        }
+        // The last time each state is taken until.
+        let mut taken: Vec<f64> = Vec::new();
+        for arc in &mut out.arcs {
+            arc.slot = match taken.iter().position(|&end| end < arc.start) {
+                Some(k) => Some(k),
+                None if taken.len() < slots.min(BROADCAST_SLOTS) => {
+                    taken.push(f64::NEG_INFINITY);
+                    Some(taken.len() - 1)
+                }
+                None => None,
+            };
+            if let Some(k) = arc.slot {
+                taken[k] = arc.end;
+            }
+        }
+        out.slots = taken.len();
+        out
+    }
+
+    /// The blocks that hold the stretches' states, with the correlation time `time_s`
+    /// (s).
+    pub fn blocks(&self, time_s: f64) -> Vec<BroadcastErrors> {
+        let sd = self.arcs.iter().map(|a| a.sd).fold(0.0, f64::max);
+        (0..self.slots.div_ceil(3))
+            .map(|index| BroadcastErrors {
+                index,
+                dim: (self.slots - 3 * index).min(3),
+                sd,
+                beta: 1.0 / time_s,
+            })
+            .collect()
+    }
+
+    /// The spans of the stretches' states.
+    pub fn spans(&self) -> Vec<StateSpan> {
+        self.arcs
+            .iter()
+            .filter_map(|a| {
+                a.slot.map(|k| StateSpan {
+                    block: BROADCAST[k / 3],
+                    state: k % 3,
+                    start: a.start,
+                    end: a.end,
+                    sd: a.sd,
+                })
+            })
+            .collect()
+    }
+
+    /// The stretch of satellite `sat` (its index in the epoch) of epoch `epoch`.
+    pub fn arc(&self, epoch: usize, sat: usize) -> Option<&Arc> {
+        let i = *self.first.get(epoch)? + sat;
+        self.of.get(i).and_then(|&a| self.arcs.get(a as usize))
+    }
+}
+
 /// How a satellite's sigma follows from the zenith sigma of its kind (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum Weighting {
@@ -294,6 +511,19 @@ pub struct Settings<'a> {
     pub range_rates: bool,
     /// How each satellite's sigma follows from the zenith sigmas.
     pub weighting: Weighting,
+    /// The satellites' broadcast errors as states, or None: white, in their
+    /// pseudoranges' sigmas (module docs).
+    pub broadcast_errors: Option<BroadcastStates>,
+}
+
+/// The satellites' broadcast errors as states (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BroadcastStates {
+    /// Their correlation time (s).
+    pub time_s: f64,
+    /// The most states they take at one time, at most [`BROADCAST_SLOTS`]: the states
+    /// of the layout's blocks of [`BroadcastArcs::blocks`].
+    pub slots: usize,
 }
 
 impl Default for Settings<'_> {
@@ -308,6 +538,7 @@ impl Default for Settings<'_> {
             carrier_sd_m: None,
             range_rates: true,
             weighting: Weighting::Elevation,
+            broadcast_errors: None,
         }
     }
 }
@@ -343,6 +574,14 @@ impl Input<'_> {
         }
         if !(s.pseudorange_sd_m > 0.0 && s.range_rate_sd_mps > 0.0) {
             return bad("the pseudorange and range-rate sigmas must be positive".into());
+        }
+        if let Some(b) = s.broadcast_errors {
+            if !(b.time_s.is_finite() && b.time_s > 0.0 && b.slots <= BROADCAST_SLOTS) {
+                return bad(format!(
+                    "broadcast errors' correlation time {} s and {} states: a positive time, at most {BROADCAST_SLOTS} states",
+                    b.time_s, b.slots
+                ));
+            }
         }
         if !(0.0..std::f64::consts::FRAC_PI_2).contains(&s.elevation_mask) {
             return bad(format!("elevation mask {} rad is not in [0, pi/2)", s.elevation_mask));
@@ -525,14 +764,21 @@ enum Kind {
 pub struct Source<'a> {
     input: Input<'a>,
     kind: Kind,
+    /// The satellites' stretches with a broadcast error state (pseudoranges only).
+    arcs: Option<BroadcastArcs>,
 }
 
 impl<'a> Source<'a> {
     /// The pseudoranges of `input`.
     pub fn pseudoranges(input: Input<'a>) -> Self {
+        let arcs = input
+            .settings
+            .broadcast_errors
+            .map(|b| BroadcastArcs::of(input.epochs, input.settings.systems, b.slots));
         Self {
             input,
             kind: Kind::Pseudorange,
+            arcs,
         }
     }
 
@@ -541,6 +787,7 @@ impl<'a> Source<'a> {
         Self {
             input,
             kind: Kind::RangeRate,
+            arcs: None,
         }
     }
 }
@@ -590,7 +837,7 @@ impl<const N: usize> Aiding<N> for Source<'_> {
             Kind::RangeRate => (clock + 1, ctx.correction.extra[slot + 1], &a.h_vel, s.range_rate_sd_mps),
         };
         let mut rows: Vec<(f64, SMatrix<f64, 1, N>, f64, u32)> = Vec::with_capacity(e.satellites.len());
-        for sat in &e.satellites {
+        for (j, sat) in e.satellites.iter().enumerate() {
             let Some((offset, offset_col)) = system_offset(ctx, s.systems, sat.system) else {
                 continue;
             };
@@ -614,8 +861,21 @@ impl<const N: usize> Aiding<N> for Source<'_> {
                 // The offsets between systems are taken as constant over an epoch.
                 Kind::RangeRate => seen.rate + est - sat.clock_drift_mps,
             };
+            // The satellite's broadcast error, where it is a state: its column and estimate.
+            let broadcast = self
+                .arcs
+                .as_ref()
+                .and_then(|arcs| arcs.arc(epoch, j)?.slot)
+                .and_then(|k| {
+                    let kind = BROADCAST[k / 3];
+                    Some((ctx.layout.offset(kind)? + k % 3, ctx.layout.extra_slot(kind)? + k % 3))
+                });
+            let predicted = predicted + broadcast.map_or(0.0, |(_, x)| ctx.correction.extra[x]);
             let mut h = -(e_n.transpose() * jac);
             h[(0, col)] = -1.0;
+            if let Some((c, _)) = broadcast {
+                h[(0, c)] = -1.0;
+            }
             if let (Kind::Pseudorange, Some(c)) = (self.kind, offset_col) {
                 h[(0, c)] = -1.0;
             }
@@ -632,8 +892,8 @@ impl<const N: usize> Aiding<N> for Source<'_> {
             // The broadcast orbit and clock's error: the code's alone (the Doppler sees its
             // rate, millimetres per second; the carrier's difference not at all).
             let sd = match self.kind {
-                Kind::Pseudorange => sd.hypot(sat.ephemeris_sd_m),
-                Kind::RangeRate => sd,
+                Kind::Pseudorange if broadcast.is_none() => sd.hypot(sat.ephemeris_sd_m),
+                _ => sd,
             };
             rows.push((predicted - measured, h, sd * sd, label(sat.system, sat.prn)));
         }
@@ -641,6 +901,9 @@ impl<const N: usize> Aiding<N> for Source<'_> {
             return None;
         }
         Some(per_satellite(&rows, Vec::new()))
+    }
+    fn state_spans(&self) -> Vec<StateSpan> {
+        self.arcs.as_ref().map_or_else(Vec::new, BroadcastArcs::spans)
     }
     fn initial_estimates(
         &self,
@@ -766,7 +1029,98 @@ pub(crate) fn median(v: &mut [f64]) -> Option<f64> {
 
 #[cfg(test)]
 mod tests {
-    use super::Weighting;
+    use super::{BroadcastArcs, BroadcastErrors, Weighting, ARC_GAP_S, BROADCAST};
+    use crate::blocks::ErrorBlock;
+    use crate::gnss::ephemeris::{Constellation, SystemTime};
+    use crate::gnss::observables::{RangeEpoch, SatRange};
+
+    fn sat(system: Constellation, prn: u8, ephemeris_time_s: f64) -> SatRange {
+        SatRange {
+            system,
+            prn,
+            position: [2e7, 0.0, 0.0],
+            velocity: [0.0; 3],
+            clock_m: 0.0,
+            clock_drift_mps: 0.0,
+            pseudorange: 2.1e7,
+            range_rate: None,
+            cn0: None,
+            carrier_m: None,
+            slip: false,
+            frequency: 1.6e9,
+            ephemeris_sd_m: if system == Constellation::Glonass { 5.0 } else { 0.0 },
+            ephemeris_time_s,
+        }
+    }
+
+    /// Epochs at 1 Hz from 0 to 99 s: G01 throughout; R01 throughout, its message new at
+    /// 50 s; R02 over 0-20 s and 60-99 s (a gap); R03 over 10-30 s.
+    fn epochs() -> Vec<RangeEpoch> {
+        (0..100)
+            .map(|k| {
+                let t = f64::from(k);
+                let mut satellites = vec![
+                    sat(Constellation::Gps, 1, 0.0),
+                    sat(Constellation::Glonass, 1, if t < 50.0 { 0.0 } else { 1800.0 }),
+                ];
+                if t <= 20.0 || t >= 60.0 {
+                    satellites.push(sat(Constellation::Glonass, 2, 0.0));
+                }
+                if (10.0..=30.0).contains(&t) {
+                    satellites.push(sat(Constellation::Glonass, 3, 0.0));
+                }
+                RangeEpoch {
+                    time: SystemTime { week: 2300, sow: t },
+                    satellites,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn stretches_split_at_new_messages_and_gaps_and_share_the_states() {
+        const { assert!(40.0 > ARC_GAP_S) };
+        let eps = epochs();
+        let systems = [Constellation::Gps, Constellation::Glonass];
+        let a = BroadcastArcs::of(&eps, &systems, 9);
+        let got: Vec<(u8, f64, f64, Option<usize>)> = a.arcs.iter().map(|x| (x.prn, x.start, x.end, x.slot)).collect();
+        // In the order they start; each takes the first state free (strictly after the
+        // end of the stretch before in it): R03 a third, R01's second message the first
+        // (its first message ended the second before), R02 after its gap the second.
+        assert_eq!(
+            got,
+            vec![
+                (1, 0.0, 49.0, Some(0)),
+                (2, 0.0, 20.0, Some(1)),
+                (3, 10.0, 30.0, Some(2)),
+                (1, 50.0, 99.0, Some(0)),
+                (2, 60.0, 99.0, Some(1)),
+            ]
+        );
+        assert_eq!(a.slots, 3);
+        // GPS has no broadcast error of its own; every GLONASS row has its stretch.
+        assert_eq!(a.arc(0, 0), None);
+        assert_eq!(a.arc(55, 1).map(|x| (x.prn, x.start)), Some((1, 50.0)));
+        assert_eq!(a.arc(15, 3).map(|x| x.prn), Some(3));
+        let spans = a.spans();
+        assert_eq!(spans.len(), 5);
+        assert_eq!((spans[3].block, spans[3].state, spans[3].sd), (BROADCAST[0], 0, 5.0));
+        // With room for two states the third stretch stays white.
+        let two = BroadcastArcs::of(&eps, &systems, 2);
+        let slots: Vec<Option<usize>> = two.arcs.iter().map(|x| x.slot).collect();
+        assert_eq!(slots, vec![Some(0), Some(1), None, Some(0), Some(1)]);
+        assert_eq!(two.spans().len(), 4);
+        // Without GLONASS among the systems used: none.
+        assert!(BroadcastArcs::of(&eps, &[Constellation::Gps], 9).arcs.is_empty());
+        // Blocks of three states each, the last with what remains.
+        let mut seven = a.clone();
+        seven.slots = 7;
+        let b: Vec<BroadcastErrors> = seven.blocks(3600.0);
+        assert_eq!(b.iter().map(|x| x.dim).collect::<Vec<_>>(), vec![3, 3, 1]);
+        assert_eq!(b[2].state_names(), vec!["broadcast_error_7"]);
+        assert_eq!(b[1].kind(), BROADCAST[1]);
+        assert!((b[0].noise_psd()[0] - 2.0 * 25.0 / 3600.0).abs() < 1e-15);
+    }
 
     #[test]
     fn weights_by_strength_or_elevation() {
