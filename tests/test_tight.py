@@ -625,34 +625,54 @@ def test_the_broadcast_orbits_error_is_in_the_observations_and_their_truth() -> 
     assert worst < 1e-3
 
 
-def test_glonass_beside_gps_in_the_product(tmp_path: Path) -> None:
-    """A flight's GPS and GLONASS observations (``raw_systems = "GR"``, the same Skydel
-    run's GLONASS ephemerides beside the GPS ones) written as RINEX 3 with the slots'
-    channels in the header, RTKLIB's single points of them, and the tight filter with
-    both: every GLONASS satellite on its own carrier, its time's offset a state, the
-    counts per constellation in summary.json."""
-    glonass = NAV.parent / "SkydelRINEX_S_20238959_1800S_RN.rnx"
+#: The same Skydel run's GLONASS ephemerides beside NAV's GPS ones.
+GLONASS_NAV = NAV.parent / "SkydelRINEX_S_20238959_1800S_RN.rnx"
+
+
+def _glonass_flight(folder: Path, **settings: Any) -> Path:
+    """400 s of GPS and GLONASS observations (``raw_systems = "GR"``, and ``settings``)
+    written into ``folder`` with both navigation files."""
     cfg = SimConfig(
         duration_s=400.0,
         rest_s=60.0,
         imu_rate_hz=100.0,
         gps_week=2244,
         start_tow_s=36_600.0,
-        raw_nav=[str(NAV), str(glonass)],
+        raw_nav=[str(NAV), str(GLONASS_NAV)],
         raw_systems="GR",
         seed=5,
+        **settings,
     )
-    folder = tmp_path / "data"
     write_simulation(simulate(cfg), folder, imu_format="npz")
-    for n in (NAV, glonass):
+    for n in (NAV, GLONASS_NAV):
         shutil.copyfile(n, folder / n.name)
-    header = (folder / "rover.obs").read_text(encoding="ascii").split("END OF HEADER")[0]
-    assert "R    4 C1C L1C D1C S1C" in header and " 24 R01  1 R02 -4" in header
+    return folder
+
+
+def _glonass_config(folder: Path, lines: str = "") -> Path:
+    """The tight code-only config of :func:`_glonass_flight`'s folder with both systems,
+    ``lines`` added to its [gnss_raw]."""
     conf = _config(folder, "tight", carrier=False)
     conf.write_text(
-        conf.read_text().replace(f'nav = ["{NAV.name}"]', f'nav = ["{NAV.name}", "{glonass.name}"]')
+        conf.read_text().replace(
+            f'nav = ["{NAV.name}"]', f'nav = ["{NAV.name}", "{GLONASS_NAV.name}"]'
+        )
         + 'systems = "GR"\n'
+        + lines
     )
+    return conf
+
+
+def test_glonass_beside_gps_in_the_product(tmp_path: Path) -> None:
+    """A flight's GPS and GLONASS observations (``raw_systems = "GR"``, the same Skydel
+    run's GLONASS ephemerides beside the GPS ones) written as RINEX 3 with the slots'
+    channels in the header, RTKLIB's single points of them, and the tight filter with
+    both: every GLONASS satellite on its own carrier, its time's offset a state, the
+    counts per constellation in summary.json."""
+    folder = _glonass_flight(tmp_path / "data")
+    header = (folder / "rover.obs").read_text(encoding="ascii").split("END OF HEADER")[0]
+    assert "R    4 C1C L1C D1C S1C" in header and " 24 R01  1 R02 -4" in header
+    conf = _glonass_config(folder)
     out = folder / "out"
     process_file(conf, out, reference=folder / "truth.csv")
     summary = json.loads((out / "summary.json").read_text())
@@ -673,31 +693,10 @@ def test_glonass_broadcast_errors_are_states_in_the_product(tmp_path: Path) -> N
     slow as an orbit's): by default ([gnss_raw] broadcast_error_time_s = 3600) each
     satellite's error is a state over its message, and the sigmas cover the error; white
     (0), 7-8 satellites' pseudoranges average it down as it does not."""
-    glonass = NAV.parent / "SkydelRINEX_S_20238959_1800S_RN.rnx"
-    cfg = SimConfig(
-        duration_s=400.0,
-        rest_s=60.0,
-        imu_rate_hz=100.0,
-        gps_week=2244,
-        start_tow_s=36_600.0,
-        raw_nav=[str(NAV), str(glonass)],
-        raw_systems="GR",
-        raw_ephemeris_error_period_s=40544.0,
-        seed=5,
-    )
-    folder = tmp_path / "data"
-    write_simulation(simulate(cfg), folder, imu_format="npz")
-    for n in (NAV, glonass):
-        shutil.copyfile(n, folder / n.name)
+    folder = _glonass_flight(tmp_path / "data", raw_ephemeris_error_period_s=40544.0)
     found = {}
     for time_s in ("3600.0", "0.0"):
-        conf = _config(folder, "tight", carrier=False)
-        conf.write_text(
-            conf.read_text().replace(
-                f'nav = ["{NAV.name}"]', f'nav = ["{NAV.name}", "{glonass.name}"]'
-            )
-            + f'systems = "GR"\nbroadcast_error_time_s = {time_s}\n'
-        )
+        conf = _glonass_config(folder, f"broadcast_error_time_s = {time_s}\n")
         out = folder / f"out-{time_s}"
         process_file(conf, out)
         summary = json.loads((out / "summary.json").read_text())
