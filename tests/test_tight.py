@@ -649,10 +649,10 @@ def _glonass_flight(folder: Path, **settings: Any) -> Path:
     return folder
 
 
-def _glonass_config(folder: Path, lines: str = "") -> Path:
-    """The tight code-only config of :func:`_glonass_flight`'s folder with both systems,
-    ``lines`` added to its [gnss_raw]."""
-    conf = _config(folder, "tight", carrier=False)
+def _glonass_config(folder: Path, lines: str = "", carrier: bool = False) -> Path:
+    """The tight config (code only, or with the ``carrier``) of :func:`_glonass_flight`'s
+    folder with both systems, ``lines`` added to its [gnss_raw]."""
+    conf = _config(folder, "tight", carrier=carrier)
     conf.write_text(
         conf.read_text().replace(
             f'nav = ["{NAV.name}"]', f'nav = ["{NAV.name}", "{GLONASS_NAV.name}"]'
@@ -714,3 +714,24 @@ def test_glonass_broadcast_errors_are_states_in_the_product(tmp_path: Path) -> N
     assert np.all(z > 0.6) and np.all(z < 1.4)
     assert np.max(z_white) > 3.0
     assert np.linalg.norm(err) < 0.5 * np.linalg.norm(err_white)
+    # Every IMU block and the carrier's copies leave room for 5 of the 7 at a time
+    # (31 states of 36): the stretches without one stay white, and the run says so. (With
+    # a lever-arm block the clock's first estimate had made every tight run panic.)
+    conf = _glonass_config(folder, carrier=True)
+    text = conf.read_text()
+    full, n = re.subn(
+        r"^states = \[[^\]]*\]",
+        'states = ["accel_bias", "gyro_drift", "accel_scale", "gyro_scale", "lever_arm"]',
+        text,
+        flags=re.M,
+    )
+    assert n == 1
+    conf.write_text(full)
+    process_file(conf, folder / "out-full")
+    summary = json.loads((folder / "out-full" / "summary.json").read_text())
+    assert [s for s in summary["states"] if s.startswith("broadcast_error_")] == [
+        f"broadcast_error_{k}" for k in range(1, 6)
+    ]
+    (note,) = [n for n in summary["input_notes"] if "broadcast error" in n]
+    print(note)
+    assert "weighed white: the states had room for 5 at a time" in note

@@ -790,6 +790,7 @@ fn run_filter<'py>(
         dict.set_item("spilled_bytes", 0)?;
     }
     dict.set_item("state_names", names)?;
+    dict.set_item("notes", loaded.as_ref().map_or_else(Vec::new, |r| r.notes.clone()))?;
     if let (Some(r), Some(g)) = (&loaded, gnss_epochs.first()) {
         // The satellites' directions for the report's sky plot, from the first position.
         let sky: Vec<f64> = ranging::sky(&r.epochs, g.lat, g.lon, g.height)

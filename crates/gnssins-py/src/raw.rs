@@ -107,6 +107,8 @@ pub struct Loaded {
     pub broadcast_error_time_s: Option<f64>,
     /// Those states as the layout holds them ([`Loaded::broadcast_blocks`]).
     pub broadcast: Option<BroadcastStates>,
+    /// What the user is told of the ranges' use (stretches left without a state).
+    pub notes: Vec<String>,
     /// How the satellites' sigmas follow from the zenith sigmas.
     pub weighting: Weighting,
 }
@@ -151,11 +153,20 @@ impl Loaded {
     /// most `room` states (what the layout has left), and those states kept for the
     /// filter's settings ([`Loaded::broadcast`]).
     pub fn broadcast_blocks(&mut self, room: usize) -> Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> {
-        let Some(time_s) = self.broadcast_error_time_s.filter(|_| room > 0) else {
+        let Some(time_s) = self.broadcast_error_time_s else {
             self.broadcast = None;
             return Vec::new();
         };
         let arcs = BroadcastArcs::of(&self.epochs, &self.systems, room);
+        let white = arcs.arcs.iter().filter(|a| a.slot.is_none()).count();
+        if white > 0 {
+            self.notes.push(format!(
+                "{white} of {} satellite stretches with a broadcast error of their own weighed white: \
+                 the states had room for {} at a time",
+                arcs.arcs.len(),
+                arcs.slots
+            ));
+        }
         // Taking as many again assigns the same (the source's own stretches).
         self.broadcast = (arcs.slots > 0).then_some(BroadcastStates {
             time_s,
@@ -265,6 +276,7 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
             t => t,
         },
         broadcast: None,
+        notes: Vec::new(),
         range_error: match a.range_error_sd_m {
             None => None,
             Some(sd) if sd.iter().all(|s| *s > 0.0) && a.range_error_time_s > 0.0 => {

@@ -203,6 +203,7 @@ def run(
         spilled_bytes=int(d["spilled_bytes"]),
         event_records=(d["event_sbet"], d["event_smrmsg"]) if "event_sbet" in d else None,
         sky=d.get("sky"),
+        input_notes=tuple(d.get("notes", ())),
     )
 
 
@@ -719,6 +720,7 @@ def _process_file(
             ranges=ranges,
             **binary,
         )
+        notes.extend(result.input_notes)
         scores = None
         if withheld is not None:
             lever = cfg.lever_arm.antenna()

@@ -652,6 +652,12 @@ pub(crate) struct Antenna<const N: usize> {
 
 impl<const N: usize> Antenna<N> {
     pub(crate) fn at(ctx: &Context<'_>) -> Self {
+        Self::located(ctx, true)
+    }
+
+    /// Where it is, without the Jacobians (left zero): at any `N`, whatever the layout's
+    /// blocks (a lever-arm block lies beyond the core states).
+    fn located(ctx: &Context<'_>, jacobians: bool) -> Self {
         let s = ctx.state;
         let c_nb = dcm_from_quat(&s.q_nb);
         let lever = ctx.layout.offset(BlockKind::LeverArm);
@@ -665,8 +671,16 @@ impl<const N: usize> Antenna<N> {
             lon,
             height,
             c_ne: c_en_imu.transpose(),
-            h_pos: gnss_position::jacobian(&c_nb, &pv.l_n, lever),
-            h_vel: gnss_velocity::jacobian(&pv, &c_nb, &ctx.omega_ib_b, lever),
+            h_pos: if jacobians {
+                gnss_position::jacobian(&c_nb, &pv.l_n, lever)
+            } else {
+                SMatrix::zeros()
+            },
+            h_vel: if jacobians {
+                gnss_velocity::jacobian(&pv, &c_nb, &ctx.omega_ib_b, lever)
+            } else {
+                SMatrix::zeros()
+            },
         }
     }
 
@@ -954,12 +968,13 @@ fn initial_clock(
     let mut per_system: Vec<Vec<f64>> = vec![Vec::new(); s.systems.len()];
     let mut drifts = Vec::new();
     // Twice: the second time with the antenna where the first bias says the signals
-    // arrived. (Its Jacobians are not needed; the smallest capacity does.)
+    // arrived. (Its Jacobians are not needed: the smallest capacity does, without them,
+    // whose columns would not hold a lever-arm block's.)
     let mut bias = 0.0;
     for _ in 0..2 {
         per_system.iter_mut().for_each(Vec::clear);
         drifts.clear();
-        let a = Antenna::<{ crate::error_model::CORE_DIM }>::at(&ctx).at_arrival(bias);
+        let a = Antenna::<{ crate::error_model::CORE_DIM }>::located(&ctx, false).at_arrival(bias);
         for sat in &e.satellites {
             let Some(j) = s.systems.iter().position(|c| *c == sat.system) else {
                 continue;
