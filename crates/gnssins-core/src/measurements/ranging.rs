@@ -65,7 +65,7 @@
 
 use super::{gnss_position, gnss_velocity, Aiding, Context, Linearization, StateSpan};
 use crate::attitude::dcm_from_quat;
-use crate::blocks::ErrorBlock;
+use crate::blocks::{ErrorBlock, GaussMarkov};
 use crate::earth::{c_en, geodetic_to_ecef};
 use crate::error_model::{BlockKind, StateLayout};
 use crate::geometry::{point_position, point_velocity};
@@ -253,12 +253,7 @@ impl ErrorBlock for RangeError {
         self.sd
     }
     fn advance_estimate(&self, est: &mut [f64], dt: f64) {
-        // The estimate decays as the truth's mean does, in either direction of time (a
-        // stationary Gauss-Markov process is the same backward).
-        let decay = (-self.beta * dt.abs()).exp();
-        for v in est.iter_mut() {
-            *v *= decay;
-        }
+        decay_mean(est, self.beta, dt);
     }
 }
 
@@ -276,20 +271,27 @@ pub const BROADCAST_SLOTS: usize = 9;
 /// state.
 pub const ARC_GAP_S: f64 = 30.0;
 
+/// The estimate `est` of first-order Gauss-Markov states of inverse correlation time
+/// `beta` moved over `dt`: it decays as the truth's mean does, in either direction of
+/// time (a stationary Gauss-Markov process is the same backward).
+fn decay_mean(est: &mut [f64], beta: f64, dt: f64) {
+    let decay = (-beta * dt.abs()).exp();
+    for v in est.iter_mut() {
+        *v *= decay;
+    }
+}
+
 /// Up to three of the satellites' broadcast orbit and clock errors (m, module docs), each
-/// a first-order Gauss-Markov process of stationary sigma `sd` and correlation time
-/// `1 / beta`, the states of block `index` of [`BROADCAST`]; they exist over the
-/// stretches of [`BroadcastArcs`].
+/// a first-order Gauss-Markov process (no turn-on part), the states of block `index` of
+/// [`BROADCAST`]; they exist over the stretches of [`BroadcastArcs`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BroadcastErrors {
     /// Which of [`BROADCAST`].
     pub index: usize,
     /// Number of states, 1 to 3.
     pub dim: usize,
-    /// Stationary sigma (m).
-    pub sd: f64,
-    /// Inverse correlation time (1/s).
-    pub beta: f64,
+    /// Their stationary variance (m^2) and inverse correlation time (1/s).
+    pub model: GaussMarkov,
 }
 
 impl ErrorBlock for BroadcastErrors {
@@ -310,21 +312,11 @@ impl ErrorBlock for BroadcastErrors {
             .map(|i| format!("broadcast_error_{}", 3 * self.index + i + 1))
             .collect()
     }
-    fn dynamics(&self) -> Matrix3<f64> {
-        Matrix3::from_diagonal_element(-self.beta)
-    }
-    fn noise_psd(&self) -> Vector3<f64> {
-        Vector3::repeat(2.0 * self.beta * self.sd * self.sd)
-    }
-    fn initial_sd(&self) -> Vector3<f64> {
-        Vector3::repeat(self.sd)
+    fn model(&self) -> &GaussMarkov {
+        &self.model
     }
     fn advance_estimate(&self, est: &mut [f64], dt: f64) {
-        // As the code's correlated error's: the mean decays in either direction of time.
-        let decay = (-self.beta * dt.abs()).exp();
-        for v in est.iter_mut() {
-            *v *= decay;
-        }
+        decay_mean(est, self.model.beta, dt);
     }
 }
 
@@ -433,8 +425,11 @@ impl BroadcastArcs {
             .map(|index| BroadcastErrors {
                 index,
                 dim: (self.slots - 3 * index).min(3),
-                sd,
-                beta: 1.0 / time_s,
+                model: GaussMarkov {
+                    beta: 1.0 / time_s,
+                    sigma2: sd * sd,
+                    turn_on_sd: 0.0,
+                },
             })
             .collect()
     }
