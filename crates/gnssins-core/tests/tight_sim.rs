@@ -1024,15 +1024,19 @@ fn glonass_run(
     if systems.len() > 1 {
         blocks.push(Box::new(ranging::SystemOffsets::new(1, 1e-4, 30.0)));
     }
+    let arcs = broadcast.map(|t| {
+        (
+            t,
+            ranging::BroadcastArcs::of(&ranges, systems, ranging::BROADCAST_SLOTS),
+        )
+    });
     let mut aid = aiding(nav, &ranges, systems, Coupling::Tight);
-    if let Some(t) = broadcast {
-        let slots = ranging::BROADCAST_SLOTS;
-        aid.ranges.settings.broadcast_errors = Some(ranging::BroadcastStates { time_s: t, slots });
-        let arcs = ranging::BroadcastArcs::of(&ranges, systems, slots);
+    if let Some((t, arcs)) = &arcs {
+        aid.ranges.settings.broadcast_arcs = Some(arcs);
         // Every GLONASS satellite's stretch has a state: no more overlap than there are.
         assert!(arcs.arcs.iter().all(|a| a.slot.is_some()), "{} states", arcs.slots);
         println!("{} stretches in {} states", arcs.arcs.len(), arcs.slots);
-        for b in arcs.blocks(t) {
+        for b in arcs.blocks(*t) {
             blocks.push(Box::new(b));
         }
     }

@@ -727,7 +727,7 @@ fn run_filter<'py>(
                     carrier_sd_m: r.carrier_sd_m,
                     range_rates: r.doppler,
                     weighting: r.weighting,
-                    broadcast_errors: r.broadcast,
+                    broadcast_arcs: r.broadcast_arcs.as_ref(),
                 },
             }),
         };

@@ -5,9 +5,7 @@ use gnssins_core::gnss::ephemeris::Constellation;
 use gnssins_core::gnss::observables::{prepare, RangeEpoch};
 use gnssins_core::gnss::{rinex_nav, rinex_obs};
 use gnssins_core::measurements::carrier::EpochCopy;
-use gnssins_core::measurements::ranging::{
-    BroadcastArcs, BroadcastStates, RangeError, ReceiverClock, SystemOffsets, Weighting,
-};
+use gnssins_core::measurements::ranging::{BroadcastArcs, RangeError, ReceiverClock, SystemOffsets, Weighting};
 use gnssins_core::sim::raw::{simulate_raw, ClockTruth, RawConfig};
 use gnssins_core::sim::TruthState;
 use nalgebra::Vector3;
@@ -105,8 +103,9 @@ pub struct Loaded {
     pub range_error: Option<RangeError>,
     /// The correlation time (s) of the satellites' broadcast error states, or None.
     pub broadcast_error_time_s: Option<f64>,
-    /// Those states as the layout holds them ([`Loaded::broadcast_blocks`]).
-    pub broadcast: Option<BroadcastStates>,
+    /// The satellites' stretches with those states, as the layout holds them
+    /// ([`Loaded::broadcast_blocks`]).
+    pub broadcast_arcs: Option<BroadcastArcs>,
     /// What the user is told of the ranges' use (stretches left without a state).
     pub notes: Vec<String>,
     /// How the satellites' sigmas follow from the zenith sigmas.
@@ -150,11 +149,11 @@ impl Loaded {
     }
 
     /// The blocks of the satellites' broadcast errors where they are states, with at
-    /// most `room` states (what the layout has left), and those states kept for the
-    /// filter's settings ([`Loaded::broadcast`]).
+    /// most `room` states (what the layout has left), and their stretches kept for the
+    /// filter's settings ([`Loaded::broadcast_arcs`]).
     pub fn broadcast_blocks(&mut self, room: usize) -> Vec<Box<dyn gnssins_core::blocks::ErrorBlock>> {
         let Some(time_s) = self.broadcast_error_time_s else {
-            self.broadcast = None;
+            self.broadcast_arcs = None;
             return Vec::new();
         };
         let arcs = BroadcastArcs::of(&self.epochs, &self.systems, room);
@@ -167,15 +166,13 @@ impl Loaded {
                 arcs.slots
             ));
         }
-        // Taking as many again assigns the same (the source's own stretches).
-        self.broadcast = (arcs.slots > 0).then_some(BroadcastStates {
-            time_s,
-            slots: arcs.slots,
-        });
-        arcs.blocks(time_s)
+        let blocks = arcs
+            .blocks(time_s)
             .into_iter()
             .map(|b| Box::new(b) as Box<dyn gnssins_core::blocks::ErrorBlock>)
-            .collect()
+            .collect();
+        self.broadcast_arcs = Some(arcs);
+        blocks
     }
 }
 
@@ -275,7 +272,7 @@ pub fn load(a: &RangeArgs) -> PyResult<Loaded> {
             }
             t => t,
         },
-        broadcast: None,
+        broadcast_arcs: None,
         notes: Vec::new(),
         range_error: match a.range_error_sd_m {
             None => None,

@@ -40,12 +40,12 @@
 //!
 //! That broadcast error is the satellite's, the same in each of its pseudoranges for as
 //! long as its message is used: white, it would average away over the epochs and the
-//! satellites as it does not. With [`Settings::broadcast_errors`] it is a state of
+//! satellites as it does not. With [`Settings::broadcast_arcs`] it is a state of
 //! its own instead ([`BroadcastErrors`]): per satellite and message a stretch of epochs
 //! ([`BroadcastArcs`]: a new message, or a gap of more than [`ARC_GAP_S`], starts a new
 //! one), over which one of up to [`BROADCAST_SLOTS`] states exists
 //! ([`super::Aiding::state_spans`]; fewer where the layout has no room for more,
-//! [`BroadcastStates::slots`]), added with the error's sigma, a first-order Gauss-Markov
+//! [`BroadcastArcs::of`]'s `slots`), added with the error's sigma, a first-order Gauss-Markov
 //! process of that stationary sigma and the given correlation time. The
 //! satellite's pseudorange is then predicted `... + s_k` (its row `-1` in the state,
 //! truth minus estimate as every block's) with the code's sigma alone. The stretches take
@@ -506,19 +506,10 @@ pub struct Settings<'a> {
     pub range_rates: bool,
     /// How each satellite's sigma follows from the zenith sigmas.
     pub weighting: Weighting,
-    /// The satellites' broadcast errors as states, or None: white, in their
-    /// pseudoranges' sigmas (module docs).
-    pub broadcast_errors: Option<BroadcastStates>,
-}
-
-/// The satellites' broadcast errors as states (module docs).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BroadcastStates {
-    /// Their correlation time (s).
-    pub time_s: f64,
-    /// The most states they take at one time, at most [`BROADCAST_SLOTS`]: the states
-    /// of the layout's blocks of [`BroadcastArcs::blocks`].
-    pub slots: usize,
+    /// The stretches of the epochs' satellites whose broadcast errors are states (their
+    /// blocks, [`BroadcastArcs::blocks`], in the layout), or None: those errors white, in
+    /// their pseudoranges' sigmas (module docs).
+    pub broadcast_arcs: Option<&'a BroadcastArcs>,
 }
 
 impl Default for Settings<'_> {
@@ -533,7 +524,7 @@ impl Default for Settings<'_> {
             carrier_sd_m: None,
             range_rates: true,
             weighting: Weighting::Elevation,
-            broadcast_errors: None,
+            broadcast_arcs: None,
         }
     }
 }
@@ -570,11 +561,14 @@ impl Input<'_> {
         if !(s.pseudorange_sd_m > 0.0 && s.range_rate_sd_mps > 0.0) {
             return bad("the pseudorange and range-rate sigmas must be positive".into());
         }
-        if let Some(b) = s.broadcast_errors {
-            if !(b.time_s.is_finite() && b.time_s > 0.0 && b.slots <= BROADCAST_SLOTS) {
+        if let Some(a) = s.broadcast_arcs {
+            let sats: usize = self.epochs.iter().map(|e| e.satellites.len()).sum();
+            if a.first.len() != self.epochs.len() || a.of.len() != sats {
                 return bad(format!(
-                    "broadcast errors' correlation time {} s and {} states: a positive time, at most {BROADCAST_SLOTS} states",
-                    b.time_s, b.slots
+                    "broadcast error stretches of {} epochs and {} satellites, for {} and {sats}",
+                    a.first.len(),
+                    a.of.len(),
+                    self.epochs.len()
                 ));
             }
         }
@@ -774,20 +768,16 @@ pub struct Source<'a> {
     input: Input<'a>,
     kind: Kind,
     /// The satellites' stretches with a broadcast error state (pseudoranges only).
-    arcs: Option<BroadcastArcs>,
+    arcs: Option<&'a BroadcastArcs>,
 }
 
 impl<'a> Source<'a> {
     /// The pseudoranges of `input`.
     pub fn pseudoranges(input: Input<'a>) -> Self {
-        let arcs = input
-            .settings
-            .broadcast_errors
-            .map(|b| BroadcastArcs::of(input.epochs, input.settings.systems, b.slots));
         Self {
             input,
             kind: Kind::Pseudorange,
-            arcs,
+            arcs: input.settings.broadcast_arcs,
         }
     }
 
@@ -871,14 +861,10 @@ impl<const N: usize> Aiding<N> for Source<'_> {
                 Kind::RangeRate => seen.rate + est - sat.clock_drift_mps,
             };
             // The satellite's broadcast error, where it is a state: its column and estimate.
-            let broadcast = self
-                .arcs
-                .as_ref()
-                .and_then(|arcs| arcs.arc(epoch, j)?.slot)
-                .and_then(|k| {
-                    let kind = BROADCAST[k / 3];
-                    Some((ctx.layout.offset(kind)? + k % 3, ctx.layout.extra_slot(kind)? + k % 3))
-                });
+            let broadcast = self.arcs.and_then(|arcs| arcs.arc(epoch, j)?.slot).and_then(|k| {
+                let kind = BROADCAST[k / 3];
+                Some((ctx.layout.offset(kind)? + k % 3, ctx.layout.extra_slot(kind)? + k % 3))
+            });
             let predicted = predicted + broadcast.map_or(0.0, |(_, x)| ctx.correction.extra[x]);
             let mut h = -(e_n.transpose() * jac);
             h[(0, col)] = -1.0;
@@ -912,7 +898,7 @@ impl<const N: usize> Aiding<N> for Source<'_> {
         Some(per_satellite(&rows, Vec::new()))
     }
     fn state_spans(&self) -> Vec<StateSpan> {
-        self.arcs.as_ref().map_or_else(Vec::new, BroadcastArcs::spans)
+        self.arcs.map_or_else(Vec::new, BroadcastArcs::spans)
     }
     fn initial_estimates(
         &self,
@@ -1039,7 +1025,7 @@ pub(crate) fn median(v: &mut [f64]) -> Option<f64> {
 
 #[cfg(test)]
 mod tests {
-    use super::{BroadcastArcs, BroadcastErrors, Weighting, ARC_GAP_S, BROADCAST};
+    use super::{BroadcastArcs, BroadcastErrors, Input, Settings, Weighting, ARC_GAP_S, BROADCAST};
     use crate::blocks::ErrorBlock;
     use crate::gnss::ephemeris::{Constellation, SystemTime};
     use crate::gnss::observables::{RangeEpoch, SatRange};
@@ -1120,6 +1106,21 @@ mod tests {
         let slots: Vec<Option<usize>> = two.arcs.iter().map(|x| x.slot).collect();
         assert_eq!(slots, vec![Some(0), Some(1), None, Some(0), Some(1)]);
         assert_eq!(two.spans().len(), 4);
+        // The stretches go with their epochs: the filter refuses those of others.
+        let with = |epochs| Input {
+            epochs,
+            settings: Settings {
+                systems: &systems,
+                broadcast_arcs: Some(&a),
+                ..Default::default()
+            },
+        };
+        assert!(with(&eps).check().is_ok());
+        let e = with(&eps[..50]).check().unwrap_err().to_string();
+        assert!(
+            e.contains("stretches of 100 epochs and 282 satellites, for 50 and 142"),
+            "{e}"
+        );
         // Without GLONASS among the systems used: none.
         assert!(BroadcastArcs::of(&eps, &[Constellation::Gps], 9).arcs.is_empty());
         // Blocks of three states each, the last with what remains.
