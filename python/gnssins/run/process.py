@@ -203,7 +203,7 @@ def run(
         spilled_bytes=int(d["spilled_bytes"]),
         event_records=(d["event_sbet"], d["event_smrmsg"]) if "event_sbet" in d else None,
         sky=d.get("sky"),
-        input_notes=tuple(d.get("notes", ())),
+        input_notes=tuple(d["notes"]),
     )
 
 
